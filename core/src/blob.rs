@@ -1,0 +1,193 @@
+//! Weight blob: what the trainer exports and the controller loads from flash.
+//! The byte layout is specified in `docs/weight-blob.md`.
+//!
+//! ```text
+//! offset  size  field
+//! 0       4     magic "6DMW"
+//! 4       2     format version, u16 LE (= FORMAT_VERSION)
+//! 6       4     body length B, u32 LE
+//! 10      B     body: postcard of `BlobMeta`
+//! 10+B    4     CRC-32 (ISO-HDLC, as zlib) of bytes [0, 10+B), u32 LE
+//! ```
+//! Decoding borrows the weight bytes from the input: no allocator, no copy.
+
+use crate::mlp::{LayerShape, Numeric};
+use serde::{Deserialize, Serialize};
+
+pub const MAGIC: [u8; 4] = *b"6DMW";
+pub const FORMAT_VERSION: u16 = 1;
+pub const HEADER_LEN: usize = 10;
+pub const CRC_LEN: usize = 4;
+/// Most layers a blob may describe.
+pub const MAX_LAYERS: usize = 4;
+
+const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+
+/// CRC-32 (the zlib/PNG polynomial) of `bytes`.
+pub fn crc32(bytes: &[u8]) -> u32 {
+    CRC32.checksum(bytes)
+}
+
+/// Which agent a blob drives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum AgentKind {
+    /// A UAV agent (index = UAV).
+    Uav = 0,
+    /// The beamforming agent.
+    Beam = 1,
+    /// The 6DMA surface agent.
+    SixDma = 2,
+}
+
+/// Training scheme of Section V (plus non-learning references).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum Scheme {
+    Proposed = 0,
+    Td3 = 1,
+    RotationOnly = 2,
+    CircularOnly = 3,
+    Fpa = 4,
+}
+
+/// Decoded blob: metadata and the borrowed weight bytes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BlobMeta<'a> {
+    pub agent: AgentKind,
+    pub agent_index: u8,
+    pub scheme: Scheme,
+    pub numeric: Numeric,
+    /// [`crate::fingerprint`] of the scenario sizes the weights were trained for.
+    pub fingerprint: u64,
+    pub layers: heapless::Vec<LayerShape, MAX_LAYERS>,
+    /// Layer words, little-endian, as described in [`crate::mlp`].
+    #[serde(borrow)]
+    pub weights: &'a [u8],
+}
+
+/// Every way a blob can be wrong. Each malformation has its own value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BlobError {
+    /// Shorter than its header, or than its header says.
+    Truncated { needed: usize, found: usize },
+    /// Does not start with "6DMW".
+    BadMagic,
+    /// A format version this build does not read.
+    UnsupportedVersion { found: u16 },
+    /// Longer than its header says.
+    TrailingBytes { extra: usize },
+    /// The checksum does not match.
+    CrcMismatch { stored: u32, computed: u32 },
+    /// The body is not valid postcard for `BlobMeta`.
+    MalformedBody,
+    /// The body decodes but leaves bytes unread.
+    BodyTrailingBytes { extra: usize },
+    /// Declared layer shapes disagree with what the controller is built for.
+    ShapeMismatch,
+    /// The weight bytes disagree with the declared layer shapes.
+    WeightLength { expected: usize, found: usize },
+    /// The blob was trained for another scenario size.
+    FingerprintMismatch { expected: u64, found: u64 },
+    /// The blob is for another agent.
+    WrongAgent,
+    /// An f32 weight is NaN or infinite.
+    NonFiniteWeight { word: usize },
+    /// The output buffer of `encode` is too small.
+    BufferTooSmall { needed: usize },
+    /// The metadata could not be serialised.
+    Encode,
+}
+
+/// Decodes and verifies the container (magic, version, lengths, CRC, body, weight length and
+/// finiteness). What the blob must *match* is checked by [`BlobMeta::expect`].
+pub fn decode(blob: &[u8]) -> Result<BlobMeta<'_>, BlobError> {
+    if blob.len() < HEADER_LEN {
+        return Err(BlobError::Truncated { needed: HEADER_LEN, found: blob.len() });
+    }
+    if blob[0..4] != MAGIC {
+        return Err(BlobError::BadMagic);
+    }
+    let version = u16::from_le_bytes([blob[4], blob[5]]);
+    if version != FORMAT_VERSION {
+        return Err(BlobError::UnsupportedVersion { found: version });
+    }
+    let body_len = u32::from_le_bytes([blob[6], blob[7], blob[8], blob[9]]) as usize;
+    let total = HEADER_LEN.saturating_add(body_len).saturating_add(CRC_LEN);
+    if blob.len() < total {
+        return Err(BlobError::Truncated { needed: total, found: blob.len() });
+    }
+    if blob.len() > total {
+        return Err(BlobError::TrailingBytes { extra: blob.len() - total });
+    }
+    let crc_at = HEADER_LEN + body_len;
+    let stored = u32::from_le_bytes([blob[crc_at], blob[crc_at + 1], blob[crc_at + 2], blob[crc_at + 3]]);
+    let computed = crc32(&blob[..crc_at]);
+    if stored != computed {
+        return Err(BlobError::CrcMismatch { stored, computed });
+    }
+    let (meta, rest): (BlobMeta<'_>, &[u8]) =
+        postcard::take_from_bytes(&blob[HEADER_LEN..crc_at]).map_err(|_| BlobError::MalformedBody)?;
+    if !rest.is_empty() {
+        return Err(BlobError::BodyTrailingBytes { extra: rest.len() });
+    }
+    let expected: usize = meta.layers.iter().map(|l| 4 * l.words()).sum();
+    if meta.weights.len() != expected {
+        return Err(BlobError::WeightLength { expected, found: meta.weights.len() });
+    }
+    if meta.numeric == Numeric::F32 {
+        for (i, w) in meta.weights.chunks_exact(4).enumerate() {
+            if !f32::from_le_bytes([w[0], w[1], w[2], w[3]]).is_finite() {
+                return Err(BlobError::NonFiniteWeight { word: i });
+            }
+        }
+    }
+    Ok(meta)
+}
+
+impl BlobMeta<'_> {
+    /// Checks that this blob is the one a controller slot needs.
+    pub fn expect(&self, agent: AgentKind, agent_index: u8, fingerprint: u64, shapes: &[LayerShape]) -> Result<(), BlobError> {
+        if self.fingerprint != fingerprint {
+            return Err(BlobError::FingerprintMismatch { expected: fingerprint, found: self.fingerprint });
+        }
+        if self.agent != agent || self.agent_index != agent_index {
+            return Err(BlobError::WrongAgent);
+        }
+        if self.layers.as_slice() != shapes {
+            return Err(BlobError::ShapeMismatch);
+        }
+        Ok(())
+    }
+}
+
+/// Writes `meta` as a blob into `out`; returns the blob length. No allocation.
+pub fn encode(meta: &BlobMeta<'_>, out: &mut [u8]) -> Result<usize, BlobError> {
+    if out.len() < HEADER_LEN + CRC_LEN {
+        return Err(BlobError::BufferTooSmall { needed: HEADER_LEN + CRC_LEN + meta.weights.len() + 64 });
+    }
+    let body_len = {
+        let body_end = out.len() - CRC_LEN;
+        let body = &mut out[HEADER_LEN..body_end];
+        match postcard::to_slice(meta, body) {
+            Ok(written) => written.len(),
+            Err(postcard::Error::SerializeBufferFull) => {
+                return Err(BlobError::BufferTooSmall { needed: HEADER_LEN + CRC_LEN + meta.weights.len() + 64 });
+            }
+            Err(_) => return Err(BlobError::Encode),
+        }
+    };
+    out[0..4].copy_from_slice(&MAGIC);
+    out[4..6].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out[6..10].copy_from_slice(&(body_len as u32).to_le_bytes());
+    let crc_at = HEADER_LEN + body_len;
+    let crc = crc32(&out[..crc_at]);
+    out[crc_at..crc_at + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
+    Ok(crc_at + CRC_LEN)
+}
+
+/// Upper bound on the encoded size of a blob with `weight_bytes` of weights.
+pub const fn encoded_len_max(weight_bytes: usize) -> usize {
+    // Fixed fields ≤ 16 bytes, 4 layer shapes ≤ 28, two varint lengths ≤ 10.
+    HEADER_LEN + CRC_LEN + weight_bytes + 64
+}

@@ -1,0 +1,369 @@
+//! The constraints of problem (P1) as checks that say which one failed and by how much.
+//!
+//! Every check is exact (no tolerance): the shield is what keeps commands strictly inside,
+//! and it verifies its own output with these same functions.
+
+use crate::channel::C32;
+use crate::geometry::{front_margin_m, Pose, Vec3};
+
+/// Which constraint failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[repr(u8)]
+pub enum ConstraintKind {
+    /// (P1b) pairwise UAV distance ≥ d_min. Excess in metres.
+    UavSpacing = 0,
+    /// (P1c) UAV speed ≤ v_max. Excess in m/s.
+    UavSpeed = 1,
+    /// (P1d) element spacing ≥ λ/2. Excess in metres.
+    ElementSpacing = 2,
+    /// (P1e) rotation within its limit. Excess in radians.
+    Rotation = 3,
+    /// (P1f) mean sensing SNR ≥ Γ_min (soft: reported, not enforced). Excess as linear SNR.
+    SensingSnr = 4,
+    /// (P1g) total transmit power ≤ P_max. Excess in watts.
+    TxPower = 5,
+    /// (P1h) every UAV and target in front of the surface. Excess in metres behind the plane.
+    HalfSpace = 6,
+    /// UAVs stay inside the flight area. Excess in metres outside.
+    FlightArea = 7,
+    /// The surface centre stays inside the rod's reachable set and its per-update step.
+    /// Excess in metres.
+    Reach = 8,
+    /// A value that should be a number is NaN or infinite.
+    NonFinite = 9,
+}
+
+impl ConstraintKind {
+    pub const COUNT: usize = 10;
+    pub const ALL: [ConstraintKind; Self::COUNT] = [
+        ConstraintKind::UavSpacing,
+        ConstraintKind::UavSpeed,
+        ConstraintKind::ElementSpacing,
+        ConstraintKind::Rotation,
+        ConstraintKind::SensingSnr,
+        ConstraintKind::TxPower,
+        ConstraintKind::HalfSpace,
+        ConstraintKind::FlightArea,
+        ConstraintKind::Reach,
+        ConstraintKind::NonFinite,
+    ];
+
+    /// Hard constraints are enforced by the shield; only the sensing SNR is soft.
+    pub fn is_hard(self) -> bool {
+        !matches!(self, ConstraintKind::SensingSnr)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ConstraintKind::UavSpacing => "uav_spacing",
+            ConstraintKind::UavSpeed => "uav_speed",
+            ConstraintKind::ElementSpacing => "element_spacing",
+            ConstraintKind::Rotation => "rotation",
+            ConstraintKind::SensingSnr => "sensing_snr",
+            ConstraintKind::TxPower => "tx_power",
+            ConstraintKind::HalfSpace => "half_space",
+            ConstraintKind::FlightArea => "flight_area",
+            ConstraintKind::Reach => "reach",
+            ConstraintKind::NonFinite => "non_finite",
+        }
+    }
+}
+
+/// A failed check: the worst offender of one constraint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Violation {
+    pub kind: ConstraintKind,
+    /// Index of the offending UAV, element, point or axis (first of a pair).
+    pub index: u16,
+    /// Second of a pair, else equal to `index`.
+    pub other: u16,
+    /// How far past the limit, in the unit of that constraint (see [`ConstraintKind`]).
+    pub excess: f32,
+}
+
+impl Violation {
+    fn new(kind: ConstraintKind, index: usize, other: usize, excess: f32) -> Self {
+        Self { kind, index: index as u16, other: other as u16, excess }
+    }
+    fn non_finite(index: usize) -> Self {
+        Self::new(ConstraintKind::NonFinite, index, index, f32::INFINITY)
+    }
+}
+
+/// Keeps the worst violation seen so far.
+fn worse(current: Option<Violation>, candidate: Violation) -> Option<Violation> {
+    match current {
+        Some(c) if c.kind == ConstraintKind::NonFinite || c.excess >= candidate.excess => Some(c),
+        _ => Some(candidate),
+    }
+}
+
+fn finite3(v: &Vec3) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// Axis-aligned box, e.g. the flight area with its altitude bounds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    pub min_m: Vec3,
+    pub max_m: Vec3,
+}
+
+impl Aabb {
+    pub fn contains(&self, p: &Vec3) -> bool {
+        (0..3).all(|i| p[i] >= self.min_m[i] && p[i] <= self.max_m[i])
+    }
+    pub fn clamp(&self, p: &Vec3) -> Vec3 {
+        Vec3::new(
+            p.x.clamp(self.min_m.x, self.max_m.x),
+            p.y.clamp(self.min_m.y, self.max_m.y),
+            p.z.clamp(self.min_m.z, self.max_m.z),
+        )
+    }
+    /// Largest distance by which `p` is outside (0 inside).
+    pub fn outside_m(&self, p: &Vec3) -> f32 {
+        let mut worst = 0.0f32;
+        for i in 0..3 {
+            worst = worst.max(self.min_m[i] - p[i]).max(p[i] - self.max_m[i]);
+        }
+        worst
+    }
+}
+
+/// What θ_max bounds: the change per 6DMA update, the angle from the rest orientation, or
+/// both. An unbounded side is `f32::INFINITY`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RotationLimit {
+    /// Largest change of each rotation angle per update.
+    pub step_rad_max: f32,
+    /// Largest deviation of each angle from `rest_rad`.
+    pub abs_rad_max: f32,
+    /// Rest orientation (array rotation vector) the absolute bound is measured from.
+    pub rest_rad: [f32; 3],
+}
+
+/// Rod model of the 6DMA positioner: the surface centre sits at the tip of a rod hinged at
+/// `pivot_m`; the rod may tilt by up to `tilt_rad_max` from `axis` (any azimuth) and extend
+/// between `length_m_min` and `length_m_max`. Each update moves the centre by at most
+/// `step_m_max`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RodReach {
+    pub pivot_m: Vec3,
+    /// Unit vector of the rod at rest.
+    pub axis: Vec3,
+    pub length_m_min: f32,
+    pub length_m_max: f32,
+    pub tilt_rad_max: f32,
+    pub step_m_max: f32,
+}
+
+impl RodReach {
+    /// How far `center_m` lies outside the reachable set (0 inside), in metres.
+    pub fn outside_m(&self, center_m: &Vec3) -> f32 {
+        let v = center_m - self.pivot_m;
+        let r = v.norm();
+        let radial = (self.length_m_min - r).max(r - self.length_m_max).max(0.0);
+        if r <= 0.0 {
+            return radial;
+        }
+        let cos_tilt = (v.dot(&self.axis) / r).clamp(-1.0, 1.0);
+        let tilt = libm::acosf(cos_tilt);
+        // Arc length past the tilt limit at this radius.
+        let angular = ((tilt - self.tilt_rad_max) * r).max(0.0);
+        radial.max(angular)
+    }
+
+    /// Nearest reachable point (radial clamp, then tilt clamp towards the axis).
+    pub fn project(&self, center_m: &Vec3) -> Vec3 {
+        let v = center_m - self.pivot_m;
+        let r = v.norm();
+        let dir = if r > 1e-9 && finite3(&v) { v / r } else { self.axis };
+        let cos_tilt = dir.dot(&self.axis).clamp(-1.0, 1.0);
+        let tilt = libm::acosf(cos_tilt);
+        let dir = if tilt > self.tilt_rad_max {
+            let perp = dir - self.axis * cos_tilt;
+            let pn = perp.norm();
+            let perp = if pn > 1e-9 { perp / pn } else { any_perpendicular(&self.axis) };
+            let (s, c) = libm::sincosf(self.tilt_rad_max);
+            self.axis * c + perp * s
+        } else {
+            dir
+        };
+        let r = if r.is_finite() { r.clamp(self.length_m_min, self.length_m_max) } else { self.length_m_min };
+        self.pivot_m + dir * r
+    }
+}
+
+/// Some unit vector perpendicular to `v` (which must be non-zero).
+pub fn any_perpendicular(v: &Vec3) -> Vec3 {
+    let helper = if v.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+    let p = v.cross(&helper);
+    let n = p.norm();
+    if n > 0.0 { p / n } else { Vec3::z() }
+}
+
+/// The bounds of problem (P1) the controller must respect.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    pub slot_s: f32,
+    pub uav_speed_mps_max: f32,
+    pub uav_spacing_m_min: f32,
+    pub flight_area: Aabb,
+    pub tx_power_w_max: f32,
+    /// Γ_min as a linear ratio.
+    pub sensing_snr_min: f32,
+    /// λ/2 for (P1d).
+    pub element_spacing_m_min: f32,
+    pub rotation: RotationLimit,
+    pub reach: RodReach,
+}
+
+/// Where a UAV is after flying `velocity_mps` for one slot. The plant and the shield both use
+/// this, so what the shield checks is exactly what will happen.
+#[inline]
+pub fn advance_m(position_m: &Vec3, velocity_mps: &Vec3, slot_s: f32) -> Vec3 {
+    position_m + velocity_mps * slot_s
+}
+
+/// (P1c) speeds of the commanded velocities.
+pub fn check_uav_speed(velocities_mps: &[Vec3], speed_mps_max: f32) -> Option<Violation> {
+    let mut worst = None;
+    for (i, v) in velocities_mps.iter().enumerate() {
+        if !finite3(v) {
+            return Some(Violation::non_finite(i));
+        }
+        let s = v.norm();
+        if s > speed_mps_max {
+            worst = worse(worst, Violation::new(ConstraintKind::UavSpeed, i, i, s - speed_mps_max));
+        }
+    }
+    worst
+}
+
+/// (P1b) pairwise UAV distances.
+pub fn check_uav_spacing(positions_m: &[Vec3], spacing_m_min: f32) -> Option<Violation> {
+    let mut worst = None;
+    for (i, a) in positions_m.iter().enumerate() {
+        if !finite3(a) {
+            return Some(Violation::non_finite(i));
+        }
+        for (j, b) in positions_m.iter().enumerate().skip(i + 1) {
+            let d = (a - b).norm();
+            if !(d >= spacing_m_min) {
+                worst = worse(worst, Violation::new(ConstraintKind::UavSpacing, i, j, spacing_m_min - d));
+            }
+        }
+    }
+    worst
+}
+
+/// UAVs inside the flight area.
+pub fn check_flight_area(positions_m: &[Vec3], area: &Aabb) -> Option<Violation> {
+    let mut worst = None;
+    for (i, p) in positions_m.iter().enumerate() {
+        if !finite3(p) {
+            return Some(Violation::non_finite(i));
+        }
+        if !area.contains(p) {
+            worst = worse(worst, Violation::new(ConstraintKind::FlightArea, i, i, area.outside_m(p)));
+        }
+    }
+    worst
+}
+
+/// (P1h) every point in front of the surface: `n·(p − p_a) ≥ 0`.
+pub fn check_half_space(center_m: &Vec3, normal: &Vec3, points_m: &[Vec3]) -> Option<Violation> {
+    if !finite3(center_m) || !finite3(normal) {
+        return Some(Violation::non_finite(0));
+    }
+    let mut worst = None;
+    for (i, p) in points_m.iter().enumerate() {
+        let margin = front_margin_m(center_m, normal, p);
+        if !margin.is_finite() {
+            return Some(Violation::non_finite(i));
+        }
+        if margin < 0.0 {
+            worst = worse(worst, Violation::new(ConstraintKind::HalfSpace, i, i, -margin));
+        }
+    }
+    worst
+}
+
+/// (P1d) element spacing ≥ `spacing_m_min` (λ/2) for element positions.
+pub fn check_element_spacing(element_positions_m: &[Vec3], spacing_m_min: f32) -> Option<Violation> {
+    let mut worst = None;
+    for (i, a) in element_positions_m.iter().enumerate() {
+        for (j, b) in element_positions_m.iter().enumerate().skip(i + 1) {
+            let d = (a - b).norm();
+            if !d.is_finite() {
+                return Some(Violation::non_finite(i));
+            }
+            if d < spacing_m_min {
+                worst = worse(worst, Violation::new(ConstraintKind::ElementSpacing, i, j, spacing_m_min - d));
+            }
+        }
+    }
+    worst
+}
+
+/// (P1e) the new rotation against the previous one and the rest orientation.
+pub fn check_rotation(previous: &[f32; 3], next: &[f32; 3], limit: &RotationLimit) -> Option<Violation> {
+    let mut worst = None;
+    for axis in 0..3 {
+        if !next[axis].is_finite() || !previous[axis].is_finite() {
+            return Some(Violation::non_finite(axis));
+        }
+        let step = libm::fabsf(next[axis] - previous[axis]) - limit.step_rad_max;
+        let abs = libm::fabsf(next[axis] - limit.rest_rad[axis]) - limit.abs_rad_max;
+        let excess = step.max(abs);
+        if excess > 0.0 {
+            worst = worse(worst, Violation::new(ConstraintKind::Rotation, axis, axis, excess));
+        }
+    }
+    worst
+}
+
+/// The new surface centre against the rod's reachable set and the per-update step.
+pub fn check_reach(previous_m: &Vec3, next_m: &Vec3, reach: &RodReach) -> Option<Violation> {
+    if !finite3(next_m) || !finite3(previous_m) {
+        return Some(Violation::non_finite(0));
+    }
+    let excess = reach.outside_m(next_m).max((next_m - previous_m).norm() - reach.step_m_max);
+    (excess > 0.0).then(|| Violation::new(ConstraintKind::Reach, 0, 0, excess))
+}
+
+/// (P1g) total transmit power.
+pub fn check_tx_power(beams: &[C32], power_w_max: f32) -> Option<Violation> {
+    let mut total_w = 0.0f32;
+    for (i, w) in beams.iter().enumerate() {
+        if !(w.re.is_finite() && w.im.is_finite()) {
+            return Some(Violation::non_finite(i));
+        }
+        total_w += w.norm_sqr();
+    }
+    if !total_w.is_finite() {
+        return Some(Violation::non_finite(0));
+    }
+    (total_w > power_w_max).then(|| Violation::new(ConstraintKind::TxPower, 0, 0, total_w - power_w_max))
+}
+
+/// (P1f) mean sensing SNR (linear) against Γ_min (linear). Soft: the shield does not enforce it.
+pub fn check_sensing_snr(snr_mean: f32, snr_min: f32) -> Option<Violation> {
+    if !snr_mean.is_finite() {
+        return Some(Violation::non_finite(0));
+    }
+    (snr_mean < snr_min).then(|| Violation::new(ConstraintKind::SensingSnr, 0, 0, snr_min - snr_mean))
+}
+
+/// A pose is admissible after `previous` when rotation, reach and half-space all hold.
+pub fn check_pose(
+    previous: &Pose,
+    next: &Pose,
+    normal: &Vec3,
+    points_m: &[Vec3],
+    limits: &Limits,
+) -> Option<Violation> {
+    check_rotation(&previous.rotation_rad, &next.rotation_rad, &limits.rotation)
+        .or_else(|| check_reach(&previous.center_m, &next.center_m, &limits.reach))
+        .or_else(|| check_half_space(&next.center_m, normal, points_m))
+}

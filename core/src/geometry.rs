@@ -1,0 +1,112 @@
+//! 6DMA surface geometry (paper eqs. 3–9).
+//!
+//! Conventions (shared/NOTES.md §1): all three elementary rotations are *active,
+//! right-handed, counter-clockwise positive* (the paper's printed `R_x` is the transpose of
+//! that; we do not follow the misprint), composed as `R = Rz·Ry·Rx`. In the local frame the
+//! elements lie in the x'y' plane and local +z' is the outward normal (boresight).
+
+use nalgebra::{Matrix3, Vector3};
+
+/// A point or direction in metres (global frame unless the name says local).
+pub type Vec3 = Vector3<f32>;
+/// A 3x3 rotation matrix.
+pub type Mat3 = Matrix3<f32>;
+
+/// Outward normal of the surface in its local frame.
+pub const NORMAL_LOCAL: [f32; 3] = [0.0, 0.0, 1.0];
+
+/// Default element layout: 2x2 grid on a 1 m square surface, 0.5 m pitch (= 4λ at λ = 0.125 m).
+pub const LAYOUT_2X2_M: [[f32; 3]; 4] = [
+    [-0.25, -0.25, 0.0],
+    [0.25, -0.25, 0.0],
+    [-0.25, 0.25, 0.0],
+    [0.25, 0.25, 0.0],
+];
+
+/// `R = Rz(θz)·Ry(θy)·Rx(θx)` for the array rotation vector `[θx, θy, θz]` in radians.
+pub fn rotation_matrix(angles_rad: [f32; 3]) -> Mat3 {
+    let (sx, cx) = libm::sincosf(angles_rad[0]);
+    let (sy, cy) = libm::sincosf(angles_rad[1]);
+    let (sz, cz) = libm::sincosf(angles_rad[2]);
+    let rx = Mat3::new(1.0, 0.0, 0.0, 0.0, cx, -sx, 0.0, sx, cx);
+    let ry = Mat3::new(cy, 0.0, sy, 0.0, 1.0, 0.0, -sy, 0.0, cy);
+    let rz = Mat3::new(cz, -sz, 0.0, sz, cz, 0.0, 0.0, 0.0, 1.0);
+    rz * ry * rx
+}
+
+/// Position of the surface centre and its array rotation vector.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub center_m: Vec3,
+    /// Array rotation vector `[θx, θy, θz]`.
+    pub rotation_rad: [f32; 3],
+}
+
+impl Pose {
+    pub fn is_finite(&self) -> bool {
+        self.center_m.iter().all(|v| v.is_finite()) && self.rotation_rad.iter().all(|v| v.is_finite())
+    }
+}
+
+/// A surface pose with everything that depends on it precomputed: the rotation, the outward
+/// normal and the rotated element offsets `R·p̄_n`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlacedArray<const N: usize> {
+    pub center_m: Vec3,
+    pub rotation: Mat3,
+    pub normal: Vec3,
+    /// `R·p̄_n`: element positions relative to the centre, global axes.
+    pub offsets_m: [Vec3; N],
+}
+
+impl<const N: usize> PlacedArray<N> {
+    pub fn new(pose: &Pose, elements_local_m: &[[f32; 3]; N]) -> Self {
+        let rotation = rotation_matrix(pose.rotation_rad);
+        let normal = rotation * Vec3::from(NORMAL_LOCAL);
+        let mut offsets_m = [Vec3::zeros(); N];
+        for (o, p) in offsets_m.iter_mut().zip(elements_local_m.iter()) {
+            *o = rotation * Vec3::from(*p);
+        }
+        Self { center_m: pose.center_m, rotation, normal, offsets_m }
+    }
+
+    /// Element positions `p_n = p_a + R·p̄_n` (eq. 9).
+    pub fn element_positions_m(&self) -> [Vec3; N] {
+        let mut out = self.offsets_m;
+        for p in out.iter_mut() {
+            *p += self.center_m;
+        }
+        out
+    }
+
+    /// Signed distance of `point_m` in front of the surface plane, `n·(p − p_a)`; the
+    /// half-space constraint (P1h) holds when it is ≥ 0.
+    pub fn front_margin_m(&self, point_m: &Vec3) -> f32 {
+        front_margin_m(&self.center_m, &self.normal, point_m)
+    }
+
+    /// Smallest distance between two elements (constraint P1d compares it with λ/2).
+    pub fn min_element_spacing_m(&self) -> f32 {
+        min_pairwise_distance_m(&self.offsets_m)
+    }
+}
+
+/// `n·(p − p_a)`.
+pub fn front_margin_m(center_m: &Vec3, normal: &Vec3, point_m: &Vec3) -> f32 {
+    normal.dot(&(point_m - center_m))
+}
+
+/// Smallest pairwise distance of a point set; `f32::INFINITY` for fewer than two points.
+pub fn min_pairwise_distance_m(points_m: &[Vec3]) -> f32 {
+    let mut best = f32::INFINITY;
+    for (i, a) in points_m.iter().enumerate() {
+        for b in points_m.iter().skip(i + 1) {
+            let d = (a - b).norm();
+            // NaN compares false: make a NaN distance the minimum so it is never hidden.
+            if !(d >= best) {
+                best = d;
+            }
+        }
+    }
+    best
+}

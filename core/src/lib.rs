@@ -1,0 +1,48 @@
+//! # sixdma-core
+//!
+//! The controller library that is flashed onto the 6DMA positioner's microcontroller:
+//! `#![no_std]`, no allocator, every size fixed at compile time, no panics on any input.
+//!
+//! Data flows scenario → environment → agents ([`mlp`]) → [`shield`] → actuators; this crate
+//! owns the maths of every stage that runs on the device:
+//! - [`geometry`]: rotation, element positions, normal, half-space (paper eqs. 3–9);
+//! - [`channel`]: LoS channel, SINR, rates, sensing SNR, power (eqs. 10–20);
+//! - [`constraints`]: each constraint of (P1) as a check with its excess;
+//! - [`shield`]: any proposed action → one that satisfies the hard constraints;
+//! - [`mlp`]: fixed-size actor forward pass, f32 and Q16.16, weights read from flash;
+//! - [`blob`]: the weight blob container (postcard body, own header, CRC-32).
+#![no_std]
+#![forbid(unsafe_code)]
+
+pub mod blob;
+pub mod channel;
+pub mod constraints;
+pub mod geometry;
+pub mod mlp;
+pub mod shield;
+
+pub use channel::{C32, ElementPattern, RadioParams};
+pub use geometry::{Mat3, Pose, Vec3};
+
+/// Version of the observation/action layout; part of the fingerprint so that a change of
+/// layout invalidates old blobs.
+pub const OBS_LAYOUT_VERSION: u32 = 1;
+
+/// FNV-1a 64 over the controller's sizes: weights trained for one (N, M, J) cannot be loaded
+/// into a controller built for another.
+pub const fn fingerprint(antennas: usize, uavs: usize, targets: usize) -> u64 {
+    let words = [OBS_LAYOUT_VERSION, antennas as u32, uavs as u32, targets as u32];
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut i = 0;
+    while i < words.len() {
+        let bytes = words[i].to_le_bytes();
+        let mut k = 0;
+        while k < 4 {
+            hash ^= bytes[k] as u64;
+            hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+            k += 1;
+        }
+        i += 1;
+    }
+    hash
+}

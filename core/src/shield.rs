@@ -1,0 +1,300 @@
+//! The safety shield: turns any proposed action into one that satisfies the hard constraints.
+//!
+//! Pattern: repair the proposal, then *verify* the repaired command with the exact checks of
+//! [`crate::constraints`], and fall back to a safe action if verification fails. The safe
+//! actions, documented here and in ARCHITECTURE.md:
+//! - UAVs: zero velocity (hover in place);
+//! - 6DMA: keep the current pose;
+//! - beams: MRT with equal power split `P_max / M`, or all-zero beams when the channel itself
+//!   is unusable.
+//!
+//! The guarantee assumes the *current* state is admissible (it is, when the plant starts
+//! admissible and only shielded commands drive it); a shield call on an inadmissible state
+//! says so in its report rather than inventing a state.
+
+use crate::channel::C32;
+use crate::constraints::{
+    advance_m, check_flight_area, check_half_space, check_pose, check_tx_power, check_uav_spacing, check_uav_speed,
+    Limits,
+};
+use crate::geometry::{PlacedArray, Pose, Vec3};
+
+/// What the shield had to do, as bit flags.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ShieldReport(pub u16);
+
+impl ShieldReport {
+    /// A NaN or infinite input was replaced by the safe action.
+    pub const NON_FINITE_INPUT: u16 = 1 << 0;
+    /// A speed above v_max was scaled down.
+    pub const SPEED_CLAMPED: u16 = 1 << 1;
+    /// A move leaving the flight area was clamped to it.
+    pub const AREA_CLAMPED: u16 = 1 << 2;
+    /// A move behind the surface plane was shortened.
+    pub const HALF_SPACE_LIMITED: u16 = 1 << 3;
+    /// Moves were shortened to keep UAVs d_min apart.
+    pub const SPACING_LIMITED: u16 = 1 << 4;
+    /// A rotation was clamped to its limit.
+    pub const ROTATION_CLAMPED: u16 = 1 << 5;
+    /// A surface position was projected onto the reachable set or its step.
+    pub const REACH_CLAMPED: u16 = 1 << 6;
+    /// A pose change was shortened (or dropped) to keep every point in front.
+    pub const POSE_LIMITED: u16 = 1 << 7;
+    /// Beams were scaled down to P_max.
+    pub const POWER_SCALED: u16 = 1 << 8;
+    /// The fallback action was used.
+    pub const FALLBACK: u16 = 1 << 9;
+    /// The current state itself violates a hard constraint: the output holds it.
+    pub const STATE_INADMISSIBLE: u16 = 1 << 10;
+
+    pub fn has(self, flag: u16) -> bool {
+        self.0 & flag != 0
+    }
+    fn set(&mut self, flag: u16) {
+        self.0 |= flag;
+    }
+    pub fn intervened(self) -> bool {
+        self.0 != 0
+    }
+}
+
+fn finite3(v: &Vec3) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// Shields UAV velocity commands for one slot against the current surface.
+///
+/// Order: non-finite → hover; speed clamp; slide along the flight-area walls; shorten to stay
+/// in front of the surface; shorten pairs of moves (halving, at most 4 times, then hover)
+/// until all pairs are d_min apart; verify.
+pub fn shield_uav_velocities<const M: usize, const N: usize>(
+    limits: &Limits,
+    array: &PlacedArray<N>,
+    positions_m: &[Vec3; M],
+    proposed_mps: &[Vec3; M],
+) -> ([Vec3; M], ShieldReport) {
+    let mut report = ShieldReport::default();
+    let mut velocity = [Vec3::zeros(); M];
+    let slot_s = limits.slot_s;
+    let state_ok = positions_m.iter().all(finite3)
+        && check_flight_area(positions_m, &limits.flight_area).is_none()
+        && check_uav_spacing(positions_m, limits.uav_spacing_m_min).is_none()
+        && check_half_space(&array.center_m, &array.normal, positions_m).is_none();
+    if !state_ok || !(slot_s > 0.0) || !slot_s.is_finite() {
+        report.set(ShieldReport::STATE_INADMISSIBLE | ShieldReport::FALLBACK);
+        return (velocity, report);
+    }
+
+    for m in 0..M {
+        let p = positions_m[m];
+        let mut v = proposed_mps[m];
+        if !finite3(&v) {
+            report.set(ShieldReport::NON_FINITE_INPUT);
+            continue; // hover
+        }
+        let speed = v.norm();
+        if speed > limits.uav_speed_mps_max {
+            // A hair inside the limit so rounding in `norm` cannot push it back over.
+            v *= limits.uav_speed_mps_max / speed * (1.0 - 1e-6);
+            report.set(ShieldReport::SPEED_CLAMPED);
+        }
+        let next = advance_m(&p, &v, slot_s);
+        if !limits.flight_area.contains(&next) {
+            // Projection onto a box is non-expansive, so the speed bound survives.
+            v = (limits.flight_area.clamp(&next) - p) / slot_s;
+            report.set(ShieldReport::AREA_CLAMPED);
+        }
+        // Front half-space along the segment p → p + v·Δt is linear in the fraction t.
+        let m0 = array.front_margin_m(&p);
+        let m1 = array.front_margin_m(&advance_m(&p, &v, slot_s));
+        if m1 < 0.0 {
+            let t = if m0 > m1 { (m0 / (m0 - m1)) * 0.999 } else { 0.0 };
+            v *= t.clamp(0.0, 1.0);
+            report.set(ShieldReport::HALF_SPACE_LIMITED);
+        }
+        // Rounding may still leave the single-UAV checks unmet: then hover.
+        let next = advance_m(&p, &v, slot_s);
+        if !(v.norm() <= limits.uav_speed_mps_max)
+            || !limits.flight_area.contains(&next)
+            || array.front_margin_m(&next) < 0.0
+        {
+            report.set(ShieldReport::FALLBACK);
+            v = Vec3::zeros();
+        }
+        velocity[m] = v;
+    }
+
+    // Pairwise spacing: shrink both moves of a violating pair. Each round lowers at least one
+    // scale, each scale takes at most 5 values, so this ends within 5·M rounds.
+    let mut scale = [1.0f32; M];
+    for _ in 0..(5 * M + 1) {
+        let mut next = [Vec3::zeros(); M];
+        for m in 0..M {
+            next[m] = advance_m(&positions_m[m], &(velocity[m] * scale[m]), slot_s);
+        }
+        let Some(violation) = check_uav_spacing(&next, limits.uav_spacing_m_min) else {
+            break;
+        };
+        report.set(ShieldReport::SPACING_LIMITED);
+        let (a, b) = (violation.index as usize, violation.other as usize);
+        for i in [a, b] {
+            if i < M {
+                scale[i] = if scale[i] > 0.125 { scale[i] * 0.5 } else { 0.0 };
+            }
+        }
+    }
+    for m in 0..M {
+        velocity[m] *= scale[m];
+    }
+
+    // Verify the whole command; hover is admissible because the state is.
+    let mut next = [Vec3::zeros(); M];
+    for m in 0..M {
+        next[m] = advance_m(&positions_m[m], &velocity[m], slot_s);
+    }
+    let ok = check_uav_speed(&velocity, limits.uav_speed_mps_max).is_none()
+        && check_flight_area(&next, &limits.flight_area).is_none()
+        && check_uav_spacing(&next, limits.uav_spacing_m_min).is_none()
+        && check_half_space(&array.center_m, &array.normal, &next).is_none();
+    if !ok {
+        report.set(ShieldReport::FALLBACK);
+        velocity = [Vec3::zeros(); M];
+    }
+    (velocity, report)
+}
+
+fn lerp_pose(from: &Pose, to: &Pose, t: f32, limits: &Limits) -> Pose {
+    let mut rotation_rad = from.rotation_rad;
+    for (r, (a, b)) in rotation_rad.iter_mut().zip(from.rotation_rad.iter().zip(to.rotation_rad.iter())) {
+        *r = a + (b - a) * t;
+    }
+    let center = from.center_m + (to.center_m - from.center_m) * t;
+    Pose { center_m: limits.reach.project(&center), rotation_rad }
+}
+
+/// Shields a proposed 6DMA pose (taken every T_r slots) given the current pose, the element
+/// layout and every point that must stay in front (UAVs and targets).
+///
+/// Rotation is clamped per axis to the step and absolute limits; the centre is projected onto
+/// the rod's reachable set; if the step is too long or a point would fall behind the
+/// surface, the change is shortened by bisection along the path from the current pose (which
+/// is admissible), 16 halvings at most; the current pose is the fallback.
+pub fn shield_pose<const N: usize>(
+    limits: &Limits,
+    current: &Pose,
+    proposed: &Pose,
+    elements_local_m: &[[f32; 3]; N],
+    points_m: &[Vec3],
+) -> (Pose, ShieldReport) {
+    let mut report = ShieldReport::default();
+    let admissible = |pose: &Pose| {
+        let placed = PlacedArray::new(pose, elements_local_m);
+        check_pose(current, pose, &placed.normal, points_m, limits).is_none()
+    };
+    if !current.is_finite() || !admissible(current) {
+        report.set(ShieldReport::STATE_INADMISSIBLE | ShieldReport::FALLBACK);
+        return (*current, report);
+    }
+    if !proposed.is_finite() {
+        report.set(ShieldReport::NON_FINITE_INPUT | ShieldReport::FALLBACK);
+        return (*current, report);
+    }
+
+    let rot = &limits.rotation;
+    let mut target = *proposed;
+    for axis in 0..3 {
+        let lo = (current.rotation_rad[axis] - rot.step_rad_max).max(rot.rest_rad[axis] - rot.abs_rad_max);
+        let hi = (current.rotation_rad[axis] + rot.step_rad_max).min(rot.rest_rad[axis] + rot.abs_rad_max);
+        let r = target.rotation_rad[axis];
+        // lo ≤ hi holds because the current pose is admissible.
+        let clamped = r.clamp(lo.min(hi), hi.max(lo));
+        if clamped != r {
+            report.set(ShieldReport::ROTATION_CLAMPED);
+        }
+        target.rotation_rad[axis] = clamped;
+    }
+    let projected = limits.reach.project(&target.center_m);
+    if (projected - target.center_m).norm() > 0.0 {
+        report.set(ShieldReport::REACH_CLAMPED);
+    }
+    target.center_m = projected;
+
+    if admissible(&target) {
+        return (target, report);
+    }
+    report.set(ShieldReport::POSE_LIMITED);
+    let (mut lo, mut hi) = (0.0f32, 1.0f32);
+    let mut best = *current;
+    for _ in 0..16 {
+        let mid = 0.5 * (lo + hi);
+        let candidate = lerp_pose(current, &target, mid, limits);
+        if admissible(&candidate) {
+            lo = mid;
+            best = candidate;
+        } else {
+            hi = mid;
+        }
+    }
+    if lo == 0.0 {
+        report.set(ShieldReport::FALLBACK);
+    }
+    (best, report)
+}
+
+/// Maximum-ratio transmission with equal power `P_max / M` per UAV: `w_m ∝ conj(h_m)`.
+/// A UAV whose channel is non-finite or zero gets a zero beam.
+pub fn mrt_beams<const N: usize, const M: usize>(h_uav: &[[C32; N]; M], power_w_max: f32) -> [[C32; N]; M] {
+    let mut beams = [[C32::new(0.0, 0.0); N]; M];
+    if M == 0 || !(power_w_max > 0.0) || !power_w_max.is_finite() {
+        return beams;
+    }
+    let per_uav_w = power_w_max / M as f32 * (1.0 - 1e-6);
+    for (w, h) in beams.iter_mut().zip(h_uav.iter()) {
+        let norm_sq: f32 = h.iter().map(|c| c.norm_sqr()).sum();
+        if !(norm_sq > 0.0) || !norm_sq.is_finite() {
+            continue;
+        }
+        let scale = libm::sqrtf(per_uav_w / norm_sq);
+        for (wn, hn) in w.iter_mut().zip(h.iter()) {
+            *wn = hn.conj() * scale;
+        }
+    }
+    beams
+}
+
+/// Shields beams: non-finite → MRT fallback; above P_max → scaled onto it; verified.
+pub fn shield_beams<const N: usize, const M: usize>(
+    limits: &Limits,
+    proposed: &[[C32; N]; M],
+    h_uav: &[[C32; N]; M],
+) -> ([[C32; N]; M], ShieldReport) {
+    let mut report = ShieldReport::default();
+    let p_max = limits.tx_power_w_max;
+    let finite = proposed.as_flattened().iter().all(|c| c.re.is_finite() && c.im.is_finite());
+    let mut beams = *proposed;
+    if !finite {
+        report.set(ShieldReport::NON_FINITE_INPUT | ShieldReport::FALLBACK);
+        beams = mrt_beams(h_uav, p_max);
+    } else {
+        let power_w: f32 = crate::channel::tx_power_w(beams.as_flattened());
+        if !power_w.is_finite() {
+            // Finite entries whose squares overflow: treat like non-finite input.
+            report.set(ShieldReport::NON_FINITE_INPUT | ShieldReport::FALLBACK);
+            beams = mrt_beams(h_uav, p_max);
+        } else if power_w > p_max {
+            let scale = libm::sqrtf(p_max / power_w) * (1.0 - 1e-6);
+            for c in beams.as_flattened_mut() {
+                *c *= scale;
+            }
+            report.set(ShieldReport::POWER_SCALED);
+        }
+    }
+    if check_tx_power(beams.as_flattened(), p_max).is_some() {
+        report.set(ShieldReport::FALLBACK);
+        beams = mrt_beams(h_uav, p_max);
+        if check_tx_power(beams.as_flattened(), p_max).is_some() {
+            beams = [[C32::new(0.0, 0.0); N]; M];
+        }
+    }
+    (beams, report)
+}

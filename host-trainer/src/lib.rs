@@ -1,0 +1,7 @@
+//! Host side of the 6DMA-ISAC controller: the `sixdma` command's subcommands as a library,
+//! so integration tests can call them without a process.
+//!
+//! Architecture invariant: this crate owns files, JSON and the command line; the maths is
+//! `sixdma-core`'s, called exactly as the firmware calls it.
+
+pub mod state;
