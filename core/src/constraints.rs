@@ -157,9 +157,19 @@ pub struct RodReach {
     pub step_m_max: f32,
 }
 
+/// Mechanical tolerance of the reachable set. A fixed-length rod's sphere cannot be hit
+/// exactly in floating point (nor by a real actuator), so points within 1 mm of the set count
+/// as inside; `acos` near 1 is the other source of a few tenths of a millimetre.
+pub const REACH_TOLERANCE_M: f32 = 1e-3;
+
 impl RodReach {
-    /// How far `center_m` lies outside the reachable set (0 inside), in metres.
+    /// How far `center_m` lies outside the reachable set (0 inside, within
+    /// [`REACH_TOLERANCE_M`]), in metres.
     pub fn outside_m(&self, center_m: &Vec3) -> f32 {
+        (self.outside_exact_m(center_m) - REACH_TOLERANCE_M).max(0.0)
+    }
+
+    fn outside_exact_m(&self, center_m: &Vec3) -> f32 {
         let v = center_m - self.pivot_m;
         let r = v.norm();
         let radial = (self.length_m_min - r).max(r - self.length_m_max).max(0.0);

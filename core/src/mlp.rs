@@ -7,7 +7,7 @@
 //!
 //! Fixed point: Q16.16 (`I16F16`) weights and activations, exact products accumulated in
 //! Q32.32 with saturation, rounded to nearest on the way back; tanh from a 193-entry table on
-//! [0, 6] with linear interpolation (error < 1e-4, ±tanh(6) beyond).
+//! [0, 6] with linear interpolation (error < 1.2e-4, ±tanh(6) beyond).
 
 use fixed::types::{I16F16, I32F32};
 use serde::{Deserialize, Serialize};

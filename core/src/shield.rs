@@ -14,7 +14,7 @@
 
 use crate::channel::C32;
 use crate::constraints::{
-    advance_m, check_flight_area, check_half_space, check_pose, check_tx_power, check_uav_spacing, check_uav_speed,
+    advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed,
     Limits,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3};
@@ -218,6 +218,23 @@ pub fn shield_pose<const N: usize>(
         report.set(ShieldReport::REACH_CLAMPED);
     }
     target.center_m = projected;
+    if check_reach(&current.center_m, &target.center_m, &limits.reach).is_some() {
+        // Too long a step: shorten the move of the centre alone, keeping the rotation.
+        report.set(ShieldReport::REACH_CLAMPED);
+        let goal = target.center_m;
+        let (mut lo, mut hi) = (0.0f32, 1.0f32);
+        target.center_m = current.center_m;
+        for _ in 0..20 {
+            let mid = 0.5 * (lo + hi);
+            let c = limits.reach.project(&(current.center_m + (goal - current.center_m) * mid));
+            if check_reach(&current.center_m, &c, &limits.reach).is_none() {
+                lo = mid;
+                target.center_m = c;
+            } else {
+                hi = mid;
+            }
+        }
+    }
 
     if admissible(&target) {
         return (target, report);

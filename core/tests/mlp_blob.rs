@@ -1,0 +1,198 @@
+//! MLP forward against an independent f64 implementation; fixed-point error bound; the weight
+//! blob's round trip and corruption detection.
+use proptest::prelude::*;
+use sixdma_core::blob::{self, AgentKind, BlobError, BlobMeta, Scheme};
+use sixdma_core::mlp::{tanh_q16, Actor, Numeric, TANH_TABLE_Q16};
+
+/// The shipped UAV actor shape: 10 observations → 64 → 64 → 4 actions.
+type UavActor<'a> = Actor<'a, 10, 64, 64, 4>;
+
+/// Deterministic weights: a small LCG, He-like scale so activations stay O(1).
+fn weights(seed: u64, words: usize, scale: f32) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    (0..words)
+        .map(|_| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale
+        })
+        .collect()
+}
+
+fn to_bytes(w: &[f32]) -> Vec<u8> {
+    w.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Reference forward in f64 straight from the layer layout (row-major W, then b).
+fn forward_ref(w: &[f32], shapes: &[(usize, usize, bool)], x: &[f64]) -> Vec<f64> {
+    let mut at = 0;
+    let mut h = x.to_vec();
+    for &(i, o, last) in shapes {
+        let mut y = vec![0.0; o];
+        for (r, yr) in y.iter_mut().enumerate() {
+            let mut acc = w[at + i * o + r] as f64;
+            for c in 0..i {
+                acc += w[at + r * i + c] as f64 * h[c];
+            }
+            *yr = if last { acc.tanh() } else { acc.max(0.0) };
+        }
+        at += i * o + o;
+        h = y;
+    }
+    h
+}
+
+const SHAPES: [(usize, usize, bool); 3] = [(10, 64, false), (64, 64, false), (64, 4, true)];
+
+#[test]
+fn tanh_table_matches_libm() {
+    for (i, bits) in TANH_TABLE_Q16.iter().enumerate() {
+        assert_eq!(*bits, (libm::tanh(i as f64 / 32.0) * 65536.0).round() as i32, "entry {i}");
+    }
+    let mut worst = 0.0f64;
+    for k in -10_000..=10_000 {
+        let x = k as f64 / 1000.0;
+        let q = tanh_q16(fixed::types::I16F16::from_num(x)).to_num::<f64>();
+        worst = worst.max((q - x.tanh()).abs());
+    }
+    assert!(worst < 1.2e-4, "tanh table error {worst}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #[test]
+    fn f32_forward_matches_reference_and_fixed_is_bounded(seed in 0u64..10_000, x in prop::collection::vec(-3f32..3.0, 10)) {
+        let w = weights(seed, UavActor::WORDS, 0.3);
+        let bytes = to_bytes(&w);
+        let actor = UavActor::from_weights(Numeric::F32, &bytes).unwrap();
+        let input: [f32; 10] = x.clone().try_into().unwrap();
+        let y = actor.forward_f32(&input).unwrap();
+        let reference = forward_ref(&w, &SHAPES, &x.iter().map(|v| *v as f64).collect::<Vec<_>>());
+        for (a, b) in y.iter().zip(reference.iter()) {
+            prop_assert!((*a as f64 - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        // Fixed point: Q16.16 on the fly from f32 weights, and from a converted Q16.16 blob.
+        let q: Vec<u8> = w.iter().flat_map(|v| fixed::types::I16F16::from_num(*v).to_bits().to_le_bytes()).collect();
+        let actor_q = UavActor::from_weights(Numeric::Q16_16, &q).unwrap();
+        let yq = actor_q.forward_fixed_f32(&input).unwrap();
+        let yq2 = actor.forward_fixed_f32(&input).unwrap();
+        for ((a, b), c) in yq.iter().zip(reference.iter()).zip(yq2.iter()) {
+            // The documented bound of docs/weight-blob.md for 64-64 actors with |w| ≤ 0.3.
+            prop_assert!((*a as f64 - b).abs() < 2e-3, "fixed {a} vs {b}");
+            prop_assert_eq!(a, c);
+        }
+    }
+}
+
+#[test]
+fn nan_observation_is_an_error_not_an_action() {
+    let w = to_bytes(&weights(1, UavActor::WORDS, 0.3));
+    let actor = UavActor::from_weights(Numeric::F32, &w).unwrap();
+    let mut x = [0.5f32; 10];
+    x[3] = f32::NAN;
+    assert_eq!(actor.forward_f32(&x), Err(sixdma_core::mlp::InferenceError::NonFiniteInput { index: 3 }));
+    assert!(actor.forward_fixed_f32(&x).is_err());
+    assert!(UavActor::from_weights(Numeric::F32, &w[..w.len() - 4]).is_err());
+}
+
+fn sample_blob() -> (Vec<u8>, Vec<u8>) {
+    let weights_bytes = to_bytes(&weights(7, UavActor::WORDS, 0.3));
+    let meta = BlobMeta {
+        agent: AgentKind::Uav,
+        agent_index: 2,
+        scheme: Scheme::Proposed,
+        numeric: Numeric::F32,
+        fingerprint: sixdma_core::fingerprint(4, 4, 3),
+        layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(),
+        weights: &weights_bytes,
+    };
+    let mut out = vec![0u8; blob::encoded_len_max(weights_bytes.len())];
+    let len = blob::encode(&meta, &mut out).unwrap();
+    out.truncate(len);
+    (out, weights_bytes)
+}
+
+#[test]
+fn blob_round_trip_and_expectations() {
+    let (bytes, weights_bytes) = sample_blob();
+    let meta = blob::decode(&bytes).unwrap();
+    assert_eq!(meta.weights, &weights_bytes[..]);
+    assert_eq!((meta.agent, meta.agent_index, meta.numeric), (AgentKind::Uav, 2, Numeric::F32));
+    let fp = sixdma_core::fingerprint(4, 4, 3);
+    meta.expect(AgentKind::Uav, 2, fp, &UavActor::SHAPES).unwrap();
+    assert_eq!(
+        meta.expect(AgentKind::Uav, 2, sixdma_core::fingerprint(4, 5, 3), &UavActor::SHAPES),
+        Err(BlobError::FingerprintMismatch { expected: sixdma_core::fingerprint(4, 5, 3), found: fp })
+    );
+    assert_eq!(meta.expect(AgentKind::Beam, 0, fp, &UavActor::SHAPES), Err(BlobError::WrongAgent));
+    assert_eq!(meta.expect(AgentKind::Uav, 2, fp, &Actor::<10, 32, 32, 4>::SHAPES), Err(BlobError::ShapeMismatch));
+    assert!(sixdma_core::fingerprint(4, 4, 3) != sixdma_core::fingerprint(4, 4, 2));
+    // The weights drive an actor directly from the blob bytes.
+    let actor = UavActor::from_weights(meta.numeric, meta.weights).unwrap();
+    assert!(actor.forward_f32(&[0.1; 10]).is_ok());
+}
+
+#[test]
+fn every_corrupted_byte_and_every_truncation_is_detected() {
+    let (bytes, _) = sample_blob();
+    for i in 0..bytes.len() {
+        for flip in [0x01u8, 0x80, 0xFF] {
+            let mut bad = bytes.clone();
+            bad[i] ^= flip;
+            assert!(blob::decode(&bad).is_err(), "flip {flip:#x} at byte {i} undetected");
+        }
+    }
+    for len in 0..bytes.len() {
+        assert!(matches!(blob::decode(&bytes[..len]), Err(BlobError::Truncated { .. })), "truncated to {len}");
+    }
+}
+
+#[test]
+fn each_malformation_has_its_own_error() {
+    let (bytes, _) = sample_blob();
+    let mut bad = bytes.clone();
+    bad[0] = b'X';
+    assert_eq!(blob::decode(&bad), Err(BlobError::BadMagic));
+    let mut bad = bytes.clone();
+    bad[4] = 9;
+    assert_eq!(blob::decode(&bad), Err(BlobError::UnsupportedVersion { found: 9 }));
+    let mut bad = bytes.clone();
+    bad.push(0);
+    assert_eq!(blob::decode(&bad), Err(BlobError::TrailingBytes { extra: 1 }));
+    let mut bad = bytes.clone();
+    bad[20] ^= 0x10;
+    assert!(matches!(blob::decode(&bad), Err(BlobError::CrcMismatch { .. })));
+
+    // Bodies that pass the CRC but are wrong inside: re-seal them with a valid CRC.
+    let reseal = |body: &[u8]| {
+        let mut b = Vec::new();
+        b.extend_from_slice(&blob::MAGIC);
+        b.extend_from_slice(&blob::FORMAT_VERSION.to_le_bytes());
+        b.extend_from_slice(&(body.len() as u32).to_le_bytes());
+        b.extend_from_slice(body);
+        let crc = blob::crc32(&b);
+        b.extend_from_slice(&crc.to_le_bytes());
+        b
+    };
+    let body = &bytes[blob::HEADER_LEN..bytes.len() - blob::CRC_LEN];
+    assert_eq!(blob::decode(&reseal(&body[..5])), Err(BlobError::MalformedBody));
+    let mut longer = body.to_vec();
+    longer.push(0);
+    assert_eq!(blob::decode(&reseal(&longer)), Err(BlobError::BodyTrailingBytes { extra: 1 }));
+    // Shapes that disagree with the weight bytes.
+    let w = [0u8; 8];
+    let meta = BlobMeta {
+        agent: AgentKind::Beam, agent_index: 0, scheme: Scheme::Td3, numeric: Numeric::F32, fingerprint: 1,
+        layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(), weights: &w,
+    };
+    let mut out = vec![0u8; 256];
+    let len = blob::encode(&meta, &mut out).unwrap();
+    assert!(matches!(blob::decode(&out[..len]), Err(BlobError::WeightLength { .. })));
+    // A NaN weight.
+    let mut nan_w = vec![0u8; 4 * UavActor::WORDS];
+    nan_w[8..12].copy_from_slice(&f32::NAN.to_le_bytes());
+    let meta = BlobMeta { weights: &nan_w, ..meta };
+    let mut out = vec![0u8; blob::encoded_len_max(nan_w.len())];
+    let len = blob::encode(&meta, &mut out).unwrap();
+    assert_eq!(blob::decode(&out[..len]), Err(BlobError::NonFiniteWeight { word: 2 }));
+    assert!(matches!(blob::encode(&meta, &mut [0u8; 32]), Err(BlobError::BufferTooSmall { .. })));
+}

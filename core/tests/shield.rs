@@ -1,0 +1,175 @@
+//! The shield's output satisfies every hard constraint, whatever it is given.
+mod common;
+use common::*;
+use proptest::prelude::*;
+use sixdma_core::constraints::*;
+use sixdma_core::geometry::{PlacedArray, LAYOUT_2X2_M};
+use sixdma_core::shield::{mrt_beams, shield_beams, shield_pose, shield_uav_velocities, ShieldReport};
+use sixdma_core::{Pose, Vec3, C32};
+
+const M: usize = 4;
+
+fn rest_pose() -> Pose {
+    Pose { center_m: Vec3::new(0.0, 0.0, 200.0), rotation_rad: [0.0; 3] }
+}
+
+/// Floats including the nasty ones.
+fn wild() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        6 => -50f32..50.0,
+        1 => Just(f32::NAN),
+        1 => Just(f32::INFINITY),
+        1 => Just(f32::NEG_INFINITY),
+        1 => prop_oneof![Just(1e30f32), Just(-1e30f32), Just(f32::MAX), Just(f32::MIN_POSITIVE)],
+    ]
+}
+fn wild3() -> impl Strategy<Value = Vec3> {
+    (wild(), wild(), wild()).prop_map(|(a, b, c)| Vec3::new(a, b, c))
+}
+
+/// Four admissible UAV positions, some close to each other, to walls and to the plane.
+fn admissible_positions() -> impl Strategy<Value = [Vec3; M]> {
+    prop::array::uniform4((-250f32..250.0, -250f32..250.0, 200.5f32..300.0))
+        .prop_map(|ps| ps.map(|p| Vec3::new(p.0, p.1, p.2)))
+        .prop_filter("admissible start", |ps| check_uav_spacing(ps, 3.0).is_none())
+}
+
+fn assert_uav_command_admissible(limits: &Limits, array: &PlacedArray<4>, pos: &[Vec3; M], v: &[Vec3; M]) -> Result<(), TestCaseError> {
+    let next = pos.map(|_| Vec3::zeros());
+    let mut next = next;
+    for m in 0..M {
+        next[m] = advance_m(&pos[m], &v[m], limits.slot_s);
+    }
+    prop_assert_eq!(check_uav_speed(v, limits.uav_speed_mps_max), None);
+    prop_assert_eq!(check_flight_area(&next, &limits.flight_area), None);
+    prop_assert_eq!(check_uav_spacing(&next, limits.uav_spacing_m_min), None);
+    prop_assert_eq!(check_half_space(&array.center_m, &array.normal, &next), None);
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    #[test]
+    fn uav_shield_output_is_admissible(pos in admissible_positions(), proposed in prop::array::uniform4(wild3())) {
+        let limits = limits();
+        let array = PlacedArray::new(&rest_pose(), &LAYOUT_2X2_M);
+        let (v, _report) = shield_uav_velocities(&limits, &array, &pos, &proposed);
+        assert_uav_command_admissible(&limits, &array, &pos, &v)?;
+    }
+
+    /// UAVs packed together and flying at each other: spacing is kept by shortening moves.
+    #[test]
+    fn uav_shield_keeps_spacing_in_a_crowd(dx in prop::array::uniform4(-8f32..8.0), dy in prop::array::uniform4(-8f32..8.0)) {
+        let limits = limits();
+        let array = PlacedArray::new(&rest_pose(), &LAYOUT_2X2_M);
+        let pos = [Vec3::new(0.0, 0.0, 250.0), Vec3::new(3.1, 0.0, 250.0), Vec3::new(0.0, 3.1, 250.0), Vec3::new(3.1, 3.1, 250.0)];
+        let proposed = [0, 1, 2, 3].map(|i| Vec3::new(dx[i], dy[i], 0.0));
+        let (v, _) = shield_uav_velocities(&limits, &array, &pos, &proposed);
+        assert_uav_command_admissible(&limits, &array, &pos, &v)?;
+    }
+
+    #[test]
+    fn pose_shield_output_is_admissible(center in wild3(), rot in prop::array::uniform3(wild()),
+                                        pos in admissible_positions()) {
+        let limits = limits();
+        let current = rest_pose();
+        let targets = [Vec3::new(10.0, 15.0, 215.0), Vec3::new(-15.0, 10.0, 220.0), Vec3::new(5.0, -20.0, 210.0)];
+        let mut points = [Vec3::zeros(); 7];
+        points[..4].copy_from_slice(&pos);
+        points[4..].copy_from_slice(&targets);
+        let proposed = Pose { center_m: current.center_m + center * 0.05, rotation_rad: rot.map(|r| r * 0.02) };
+        let (pose, _) = shield_pose(&limits, &current, &proposed, &LAYOUT_2X2_M, &points);
+        let placed = PlacedArray::new(&pose, &LAYOUT_2X2_M);
+        prop_assert_eq!(check_pose(&current, &pose, &placed.normal, &points, &limits), None);
+        prop_assert_eq!(check_element_spacing(&placed.element_positions_m(), limits.element_spacing_m_min), None);
+    }
+
+    #[test]
+    fn beam_shield_output_is_within_power(beams in prop::collection::vec(wild(), 32), h in prop::collection::vec(wild(), 32)) {
+        let limits = limits();
+        let to_matrix = |v: &[f32], scale: f32| -> [[C32; 4]; 4] {
+            core::array::from_fn(|m| core::array::from_fn(|n| C32::new(v[8 * m + 2 * n] * scale, v[8 * m + 2 * n + 1] * scale)))
+        };
+        let beams = to_matrix(&beams, 1.0);
+        let h = to_matrix(&h, 1e-4);
+        let (w, _) = shield_beams(&limits, &beams, &h);
+        prop_assert_eq!(check_tx_power(w.as_flattened(), limits.tx_power_w_max), None);
+    }
+}
+
+#[test]
+fn non_finite_proposals_get_the_documented_safe_actions() {
+    let limits = limits();
+    let array = PlacedArray::new(&rest_pose(), &LAYOUT_2X2_M);
+    let pos = [Vec3::new(50.0, 0.0, 250.0), Vec3::new(-50.0, 0.0, 250.0), Vec3::new(0.0, 50.0, 250.0), Vec3::new(0.0, -50.0, 250.0)];
+    let nan = Vec3::new(f32::NAN, 0.0, 0.0);
+    let (v, report) = shield_uav_velocities(&limits, &array, &pos, &[nan, Vec3::new(1.0, 0.0, 0.0), nan, nan]);
+    assert!(report.has(ShieldReport::NON_FINITE_INPUT));
+    assert_eq!(v[0], Vec3::zeros(), "NaN → hover");
+    assert_eq!(v[1], Vec3::new(1.0, 0.0, 0.0), "a valid command passes unchanged");
+
+    let current = rest_pose();
+    let bad = Pose { center_m: Vec3::new(f32::NAN, 0.0, 200.0), rotation_rad: [0.0; 3] };
+    let (pose, report) = shield_pose(&limits, &current, &bad, &LAYOUT_2X2_M, &pos);
+    assert_eq!(pose, current, "NaN → keep pose");
+    assert!(report.has(ShieldReport::FALLBACK));
+
+    let h = array.channels(&sixdma_core::RadioParams {
+        wavelength_m: 0.125, noise_comm_w: 1e-8, noise_sense_w: 1e-8, pattern: Default::default(),
+    }, &pos).unwrap();
+    let nan_beams = [[C32::new(f32::NAN, 0.0); 4]; 4];
+    let (w, report) = shield_beams(&limits, &nan_beams, &h);
+    assert!(report.has(ShieldReport::FALLBACK));
+    assert_eq!(w, mrt_beams(&h, limits.tx_power_w_max), "NaN → MRT fallback");
+    let p = sixdma_core::channel::tx_power_w(w.as_flattened());
+    assert!(p <= 0.04 && p > 0.0399, "MRT uses the full budget: {p}");
+}
+
+#[test]
+fn shield_clamps_speed_area_rotation_and_reach() {
+    let limits = limits();
+    let array = PlacedArray::new(&rest_pose(), &LAYOUT_2X2_M);
+    let pos = [Vec3::new(245.0, 0.0, 250.0), Vec3::new(-50.0, 0.0, 250.0), Vec3::new(0.0, 50.0, 250.0), Vec3::new(0.0, -50.0, 250.0)];
+    let proposed = [Vec3::new(8.0, 0.0, 0.0), Vec3::new(0.0, 100.0, 0.0), Vec3::zeros(), Vec3::new(0.0, 0.0, -20.0)];
+    let (v, report) = shield_uav_velocities(&limits, &array, &pos, &proposed);
+    assert!(report.has(ShieldReport::SPEED_CLAMPED) && report.has(ShieldReport::AREA_CLAMPED));
+    assert!((advance_m(&pos[0], &v[0], 5.0).x - 250.0).abs() < 1e-3, "slides to the wall");
+    assert!((v[1].norm() - 8.0).abs() < 1e-3, "speed clamped to v_max, direction kept");
+    assert!(v[1].x.abs() < 1e-6);
+
+    let current = rest_pose();
+    let proposed = Pose { center_m: Vec3::new(0.0, 5.0, 200.0), rotation_rad: [0.5, 0.0, 0.0] };
+    let (pose, report) = shield_pose(&limits, &current, &proposed, &LAYOUT_2X2_M, &pos);
+    assert!(report.has(ShieldReport::ROTATION_CLAMPED) && report.has(ShieldReport::REACH_CLAMPED));
+    assert!((pose.rotation_rad[0] - 10f32.to_radians()).abs() < 1e-6);
+    assert!(check_reach(&current.center_m, &pose.center_m, &limits.reach).is_none());
+    let step_m = (pose.center_m - current.center_m).norm();
+    assert!(step_m > 0.45 && step_m <= 0.5, "moves most of the allowed step towards +y: {step_m}");
+    assert!(pose.center_m.y > 0.4);
+}
+
+#[test]
+fn checks_report_kind_and_excess() {
+    let v = check_uav_speed(&[Vec3::new(10.0, 0.0, 0.0)], 8.0).unwrap();
+    assert_eq!((v.kind, v.excess), (ConstraintKind::UavSpeed, 2.0));
+    let v = check_uav_spacing(&[Vec3::zeros(), Vec3::new(1.0, 0.0, 0.0), Vec3::new(10.0, 0.0, 0.0)], 3.0).unwrap();
+    assert_eq!((v.kind, v.index, v.other, v.excess), (ConstraintKind::UavSpacing, 0, 1, 2.0));
+    let v = check_half_space(&Vec3::zeros(), &Vec3::z(), &[Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, -4.0)]).unwrap();
+    assert_eq!((v.kind, v.index, v.excess), (ConstraintKind::HalfSpace, 1, 4.0));
+    let lim = limits();
+    let v = check_rotation(&[0.0; 3], &[0.0, 0.5, 0.0], &lim.rotation).unwrap();
+    assert_eq!((v.kind, v.index), (ConstraintKind::Rotation, 1));
+    assert!((v.excess - (0.5 - 10f32.to_radians())).abs() < 1e-6);
+    let v = check_tx_power(&[C32::new(0.3, 0.0)], 0.04).unwrap();
+    assert_eq!(v.kind, ConstraintKind::TxPower);
+    assert!((v.excess - 0.05).abs() < 1e-6);
+    assert_eq!(check_sensing_snr(0.5, 1.0).unwrap().kind, ConstraintKind::SensingSnr);
+    assert_eq!(check_element_spacing(&[Vec3::zeros(), Vec3::new(0.05, 0.0, 0.0)], 0.0625).unwrap().kind, ConstraintKind::ElementSpacing);
+    assert_eq!(check_flight_area(&[Vec3::new(260.0, 0.0, 200.0)], &lim.flight_area).unwrap().excess, 10.0);
+    assert_eq!(check_reach(&Vec3::new(0.0, 0.0, 200.0), &Vec3::new(0.0, 0.0, 201.0), &lim.reach).unwrap().kind, ConstraintKind::Reach);
+    assert_eq!(check_uav_speed(&[Vec3::new(f32::NAN, 0.0, 0.0)], 8.0).unwrap().kind, ConstraintKind::NonFinite);
+    // Valid inputs pass.
+    assert_eq!(check_uav_speed(&[Vec3::new(8.0, 0.0, 0.0)], 8.0), None);
+    assert_eq!(check_half_space(&Vec3::zeros(), &Vec3::z(), &[Vec3::new(5.0, 0.0, 0.0)]), None);
+}
