@@ -61,6 +61,10 @@ pub struct BlobMeta<'a> {
     /// [`crate::fingerprint`] of the scenario sizes the weights were trained for.
     pub fingerprint: u64,
     pub layers: heapless::Vec<LayerShape, MAX_LAYERS>,
+    /// 0–3 zero bytes so that `weights` starts at a multiple of 4 from the blob's start:
+    /// a blob placed on a 4-byte boundary is then read as aligned words. [`encode`] sets it.
+    #[serde(borrow)]
+    pub padding: &'a [u8],
     /// Layer words, little-endian, as described in [`crate::mlp`].
     #[serde(borrow)]
     pub weights: &'a [u8],
@@ -161,22 +165,31 @@ impl BlobMeta<'_> {
     }
 }
 
-/// Writes `meta` as a blob into `out`; returns the blob length. No allocation.
+/// Writes `meta` as a blob into `out`, choosing `padding` so the weights are 4-aligned
+/// relative to the blob start; returns the blob length. No allocation.
 pub fn encode(meta: &BlobMeta<'_>, out: &mut [u8]) -> Result<usize, BlobError> {
+    const ZEROS: [u8; 3] = [0; 3];
+    let too_small = BlobError::BufferTooSmall { needed: encoded_len_max(meta.weights.len()) };
     if out.len() < HEADER_LEN + CRC_LEN {
-        return Err(BlobError::BufferTooSmall { needed: HEADER_LEN + CRC_LEN + meta.weights.len() + 64 });
+        return Err(too_small);
     }
-    let body_len = {
+    let mut body_len = 0;
+    // First pass without padding finds the weights' offset; the padding shifts it by its own
+    // length (its varint length prefix is one byte either way).
+    let mut pad = 0usize;
+    for pass in 0..2 {
+        let padded = BlobMeta { padding: &ZEROS[..pad], ..meta.clone() };
         let body_end = out.len() - CRC_LEN;
-        let body = &mut out[HEADER_LEN..body_end];
-        match postcard::to_slice(meta, body) {
+        body_len = match postcard::to_slice(&padded, &mut out[HEADER_LEN..body_end]) {
             Ok(written) => written.len(),
-            Err(postcard::Error::SerializeBufferFull) => {
-                return Err(BlobError::BufferTooSmall { needed: HEADER_LEN + CRC_LEN + meta.weights.len() + 64 });
-            }
+            Err(postcard::Error::SerializeBufferFull) => return Err(too_small),
             Err(_) => return Err(BlobError::Encode),
+        };
+        if pass == 0 {
+            let weights_at = HEADER_LEN + body_len - meta.weights.len();
+            pad = (4 - weights_at % 4) % 4;
         }
-    };
+    }
     out[0..4].copy_from_slice(&MAGIC);
     out[4..6].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
     out[6..10].copy_from_slice(&(body_len as u32).to_le_bytes());
@@ -188,6 +201,6 @@ pub fn encode(meta: &BlobMeta<'_>, out: &mut [u8]) -> Result<usize, BlobError> {
 
 /// Upper bound on the encoded size of a blob with `weight_bytes` of weights.
 pub const fn encoded_len_max(weight_bytes: usize) -> usize {
-    // Fixed fields ≤ 16 bytes, 4 layer shapes ≤ 28, two varint lengths ≤ 10.
+    // Fixed fields ≤ 16 bytes, 4 layer shapes ≤ 28, padding ≤ 4, two varint lengths ≤ 10.
     HEADER_LEN + CRC_LEN + weight_bytes + 64
 }

@@ -64,7 +64,26 @@ pub struct WeightLengthError {
 #[derive(Clone, Copy, Debug)]
 pub struct Actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> {
     numeric: Numeric,
-    layers: [&'a [u8]; 3],
+    layers: [Words<'a>; 3],
+}
+
+/// A layer's 4-byte words: read directly when 4-aligned (blobs pad their weights to a
+/// 4-byte offset; place the blob on a 4-byte boundary to get this path), else decoded.
+#[derive(Clone, Copy, Debug)]
+enum Words<'a> {
+    Aligned(&'a [u32]),
+    Bytes(&'a [u8]),
+}
+
+impl<'a> Words<'a> {
+    fn new(bytes: &'a [u8]) -> Self {
+        // Little-endian words can be reinterpreted only on a little-endian target.
+        #[cfg(target_endian = "little")]
+        if let Ok(words) = bytemuck::try_cast_slice::<u8, u32>(bytes) {
+            return Words::Aligned(words);
+        }
+        Words::Bytes(bytes)
+    }
 }
 
 impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> Actor<'a, I, H1, H2, O> {
@@ -87,7 +106,12 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> Actor
         }
         let (l0, rest) = weights.split_at(4 * Self::SHAPES[0].words());
         let (l1, l2) = rest.split_at(4 * Self::SHAPES[1].words());
-        Ok(Self { numeric, layers: [l0, l1, l2] })
+        Ok(Self { numeric, layers: [Words::new(l0), Words::new(l1), Words::new(l2)] })
+    }
+
+    /// Whether the weights are read as aligned words (the fast path).
+    pub fn is_aligned(&self) -> bool {
+        self.layers.iter().all(|l| matches!(l, Words::Aligned(_)))
     }
 
     pub fn numeric(&self) -> Numeric {
@@ -102,9 +126,9 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> Actor
         let mut h1 = [0.0f32; H1];
         let mut h2 = [0.0f32; H2];
         let mut out = [0.0f32; O];
-        dense_f32(self.layers[0], self.numeric, input, &mut h1, Activation::Relu);
-        dense_f32(self.layers[1], self.numeric, &h1, &mut h2, Activation::Relu);
-        dense_f32(self.layers[2], self.numeric, &h2, &mut out, Activation::Tanh);
+        dense_f32(&self.layers[0], self.numeric, input, &mut h1, Activation::Relu);
+        dense_f32(&self.layers[1], self.numeric, &h1, &mut h2, Activation::Relu);
+        dense_f32(&self.layers[2], self.numeric, &h2, &mut out, Activation::Tanh);
         Ok(out)
     }
 
@@ -114,9 +138,9 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> Actor
         let mut h1 = [I16F16::ZERO; H1];
         let mut h2 = [I16F16::ZERO; H2];
         let mut out = [I16F16::ZERO; O];
-        dense_fixed(self.layers[0], self.numeric, input, &mut h1, Activation::Relu);
-        dense_fixed(self.layers[1], self.numeric, &h1, &mut h2, Activation::Relu);
-        dense_fixed(self.layers[2], self.numeric, &h2, &mut out, Activation::Tanh);
+        dense_fixed(&self.layers[0], self.numeric, input, &mut h1, Activation::Relu);
+        dense_fixed(&self.layers[1], self.numeric, &h1, &mut h2, Activation::Relu);
+        dense_fixed(&self.layers[2], self.numeric, &h2, &mut out, Activation::Tanh);
         out
     }
 
@@ -143,19 +167,14 @@ pub fn to_q16(x: f32) -> I16F16 {
     if x.is_nan() { I16F16::ZERO } else { I16F16::saturating_from_num(x) }
 }
 
+/// Partial sums per dot product in the f32 path.
+const LANES: usize = 8;
+
 #[inline(always)]
 fn word(bytes: &[u8]) -> u32 {
     let mut b = [0u8; 4];
     b.copy_from_slice(&bytes[..4]);
     u32::from_le_bytes(b)
-}
-
-#[inline(always)]
-fn weight_f32(bits: u32, numeric: Numeric) -> f32 {
-    match numeric {
-        Numeric::F32 => f32::from_bits(bits),
-        Numeric::Q16_16 => I16F16::from_bits(bits as i32).to_num::<f32>(),
-    }
 }
 
 #[inline(always)]
@@ -166,14 +185,71 @@ fn weight_q16(bits: u32, numeric: Numeric) -> I16F16 {
     }
 }
 
-fn dense_f32(layer: &[u8], numeric: Numeric, input: &[f32], output: &mut [f32], act: Activation) {
-    let n_in = input.len();
-    let (w, b) = layer.split_at(4 * n_in * output.len());
-    for ((y, row), bias) in output.iter_mut().zip(w.chunks_exact(4 * n_in)).zip(b.chunks_exact(4)) {
-        let mut acc = weight_f32(word(bias), numeric);
-        for (x, wb) in input.iter().zip(row.chunks_exact(4)) {
-            acc += weight_f32(word(wb), numeric) * x;
+/// Row `r` of a layer with `NI` inputs, as a fixed-size view (aligned) or decoded copy.
+#[inline(always)]
+fn with_row<const NI: usize, T>(words: &Words<'_>, r: usize, f: impl FnOnce(&[u32; NI]) -> T) -> Option<T> {
+    match words {
+        Words::Aligned(w) => {
+            let row = w.get(r * NI..(r + 1) * NI)?;
+            <&[u32; NI]>::try_from(row).ok().map(f)
         }
+        Words::Bytes(b) => {
+            let row = b.get(4 * r * NI..4 * (r + 1) * NI)?;
+            let mut buf = [0u32; NI];
+            for (v, c) in buf.iter_mut().zip(row.chunks_exact(4)) {
+                *v = word(c);
+            }
+            Some(f(&buf))
+        }
+    }
+}
+
+#[inline(always)]
+fn word_at(words: &Words<'_>, i: usize) -> u32 {
+    match words {
+        Words::Aligned(w) => w.get(i).copied().unwrap_or(0),
+        Words::Bytes(b) => b.get(4 * i..4 * i + 4).map(word).unwrap_or(0),
+    }
+}
+
+/// `Σ w·x` with LANES independent partial sums: breaks the add-latency chain and lets the
+/// compiler vectorise; the summation order is fixed, so every target gets the same bits.
+#[inline(always)]
+fn dot_f32<const NI: usize>(row: &[u32; NI], x: &[f32; NI], load: &impl Fn(u32) -> f32) -> f32 {
+    let mut lanes = [0.0f32; LANES];
+    let main = NI / LANES * LANES;
+    let mut k = 0;
+    while k < main {
+        for j in 0..LANES {
+            lanes[j] += load(row[k + j]) * x[k + j];
+        }
+        k += LANES;
+    }
+    let mut tail = 0.0f32;
+    for c in main..NI {
+        tail += load(row[c]) * x[c];
+    }
+    (((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))) + tail
+}
+
+fn dense_f32<const NI: usize, const NO: usize>(layer: &Words<'_>, numeric: Numeric, input: &[f32; NI], output: &mut [f32; NO], act: Activation) {
+    // One monomorphised loop per storage format keeps the branch out of the inner loop.
+    match numeric {
+        Numeric::F32 => dense_f32_with(layer, input, output, act, f32::from_bits),
+        Numeric::Q16_16 => dense_f32_with(layer, input, output, act, |bits| I16F16::from_bits(bits as i32).to_num::<f32>()),
+    }
+}
+
+#[inline(always)]
+fn dense_f32_with<const NI: usize, const NO: usize>(
+    layer: &Words<'_>,
+    input: &[f32; NI],
+    output: &mut [f32; NO],
+    act: Activation,
+    load: impl Fn(u32) -> f32,
+) {
+    for (r, y) in output.iter_mut().enumerate() {
+        let acc = load(word_at(layer, NI * NO + r)) + with_row(layer, r, |row| dot_f32(row, input, &load)).unwrap_or(0.0);
         *y = match act {
             Activation::Relu => acc.max(0.0),
             Activation::Tanh => libm::tanhf(acc),
@@ -182,16 +258,25 @@ fn dense_f32(layer: &[u8], numeric: Numeric, input: &[f32], output: &mut [f32], 
     }
 }
 
-fn dense_fixed(layer: &[u8], numeric: Numeric, input: &[I16F16], output: &mut [I16F16], act: Activation) {
-    let n_in = input.len();
-    let (w, b) = layer.split_at(4 * n_in * output.len());
+fn dense_fixed<const NI: usize, const NO: usize>(
+    layer: &Words<'_>,
+    numeric: Numeric,
+    input: &[I16F16; NI],
+    output: &mut [I16F16; NO],
+    act: Activation,
+) {
     // Half an LSB of Q16.16 in Q32.32, so the final truncation rounds to nearest.
     let half = I32F32::from_bits(1 << 15);
-    for ((y, row), bias) in output.iter_mut().zip(w.chunks_exact(4 * n_in)).zip(b.chunks_exact(4)) {
-        let mut acc = I32F32::from_num(weight_q16(word(bias), numeric));
-        for (x, wb) in input.iter().zip(row.chunks_exact(4)) {
-            acc = acc.saturating_add(weight_q16(word(wb), numeric).wide_mul(*x));
-        }
+    for (r, y) in output.iter_mut().enumerate() {
+        let bias = I32F32::from_num(weight_q16(word_at(layer, NI * NO + r), numeric));
+        let acc = with_row(layer, r, |row: &[u32; NI]| {
+            let mut acc = bias;
+            for (w, x) in row.iter().zip(input.iter()) {
+                acc = acc.saturating_add(weight_q16(*w, numeric).wide_mul(*x));
+            }
+            acc
+        })
+        .unwrap_or(bias);
         let z = I16F16::saturating_from_num(acc.saturating_add(half));
         *y = match act {
             Activation::Relu => z.max(I16F16::ZERO),

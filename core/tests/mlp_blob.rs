@@ -103,6 +103,7 @@ fn sample_blob() -> (Vec<u8>, Vec<u8>) {
         numeric: Numeric::F32,
         fingerprint: sixdma_core::fingerprint(4, 4, 3),
         layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(),
+        padding: &[],
         weights: &weights_bytes,
     };
     let mut out = vec![0u8; blob::encoded_len_max(weights_bytes.len())];
@@ -129,6 +130,22 @@ fn blob_round_trip_and_expectations() {
     // The weights drive an actor directly from the blob bytes.
     let actor = UavActor::from_weights(meta.numeric, meta.weights).unwrap();
     assert!(actor.forward_f32(&[0.1; 10]).is_ok());
+    // The weights sit at a multiple of 4 from the blob start: aligned blob → aligned path.
+    let offset = meta.weights.as_ptr() as usize - bytes.as_ptr() as usize;
+    assert_eq!(offset % 4, 0);
+    let aligned: Vec<u32> = bytes.chunks(4).map(|c| { let mut w = [0u8; 4]; w[..c.len()].copy_from_slice(c); u32::from_le_bytes(w) }).collect();
+    let aligned_bytes: &[u8] = bytemuck::cast_slice(&aligned);
+    let meta2 = blob::decode(&aligned_bytes[..bytes.len()]).unwrap();
+    let fast = UavActor::from_weights(meta2.numeric, meta2.weights).unwrap();
+    assert!(fast.is_aligned());
+    // Unaligned bytes take the decoding path and give the same bits.
+    let mut shifted = vec![0u8; 1];
+    shifted.extend_from_slice(meta.weights);
+    let slow = UavActor::from_weights(Numeric::F32, &shifted[1..]).unwrap();
+    assert!(!slow.is_aligned());
+    let x = [0.3f32, -0.2, 0.9, 0.0, 1.5, -1.0, 0.25, 0.5, -0.75, 2.0];
+    assert_eq!(fast.forward_f32(&x), slow.forward_f32(&x));
+    assert_eq!(fast.forward_fixed_f32(&x), slow.forward_fixed_f32(&x));
 }
 
 #[test]
@@ -182,7 +199,7 @@ fn each_malformation_has_its_own_error() {
     let w = [0u8; 8];
     let meta = BlobMeta {
         agent: AgentKind::Beam, agent_index: 0, scheme: Scheme::Td3, numeric: Numeric::F32, fingerprint: 1,
-        layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(), weights: &w,
+        layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(), padding: &[], weights: &w,
     };
     let mut out = vec![0u8; 256];
     let len = blob::encode(&meta, &mut out).unwrap();

@@ -4,4 +4,5 @@
 //! Architecture invariant: this crate owns files, JSON and the command line; the maths is
 //! `sixdma-core`'s, called exactly as the firmware calls it.
 
+pub mod beams;
 pub mod state;

@@ -23,6 +23,16 @@ enum Command {
         #[arg(long, short)]
         input: PathBuf,
     },
+    /// Optimise one slot's beams: maximum sum rate with total power ≤ p_max_w and mean
+    /// sensing SNR ≥ gamma_min_db (JSON out: the `channel` report, the beams, `feasible`).
+    ///
+    /// Reads the `channel` input plus the keys `p_max_w` (W) and `gamma_min_db`; any
+    /// `beamforming` key is ignored. Infeasible targets give the beams closest to Γ_min.
+    Beams {
+        /// State JSON file, or `-` for standard input.
+        #[arg(long, short)]
+        input: PathBuf,
+    },
 }
 
 /// Exit status for malformed input.
@@ -43,6 +53,9 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Channel { input } => read_input(input)
             .and_then(|text| sixdma_host::state::channel_command(&text))
+            .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
+        Command::Beams { input } => read_input(input)
+            .and_then(|text| sixdma_host::beams::beams_command(&text))
             .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
     };
     match result {

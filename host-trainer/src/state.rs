@@ -86,7 +86,11 @@ fn vec3(v: &[f64; 3], what: &str) -> Result<Vec3, String> {
 
 /// Parses the JSON text into a [`StateJson`], with serde's message (key, line, column).
 pub fn parse(text: &str) -> Result<StateJson, String> {
-    serde_json::from_str(text).map_err(|e| format!("invalid state JSON: {e}"))
+    let de = &mut serde_json::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        if path == "." { format!("invalid state JSON: {}", e.inner()) } else { format!("invalid state JSON at `{path}`: {}", e.inner()) }
+    })
 }
 
 /// Validates sizes and values and computes the channels.

@@ -1,1 +1,74 @@
-fn main() {}
+//! `cargo xtask <task>`: every developer chore of the workspace (matklad's cargo-xtask).
+//! Needs only cargo; `cargo xtask ci` passing locally means CI is green.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+const EMBEDDED_TARGET: &str = "thumbv7em-none-eabihf";
+
+const HELP: &str = "\
+cargo xtask <task>
+
+tasks:
+  ci            everything CI runs: embedded build, no_std link check, all tests
+  embedded      build sixdma-core for thumbv7em-none-eabihf (release)
+  nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
+  test          cargo test --workspace
+";
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+}
+
+fn cargo() -> Command {
+    let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    cmd.current_dir(root());
+    cmd
+}
+
+fn run(step: &str, mut cmd: Command) -> Result<(), String> {
+    eprintln!("xtask: {step}");
+    let status = cmd.status().map_err(|e| format!("{step}: cannot start: {e}"))?;
+    if status.success() { Ok(()) } else { Err(format!("{step}: failed ({status})")) }
+}
+
+fn embedded() -> Result<(), String> {
+    let mut cmd = cargo();
+    cmd.args(["build", "-p", "sixdma-core", "--release", "--target", EMBEDDED_TARGET]);
+    run("build sixdma-core for thumbv7em-none-eabihf", cmd)
+}
+
+fn nostd_check() -> Result<(), String> {
+    let manifest = root().join("checks/nostd-link/Cargo.toml");
+    let mut cmd = cargo();
+    cmd.args(["build", "--release", "--manifest-path"]).arg(&manifest);
+    run("no_std link check (checks/nostd-link)", cmd)
+}
+
+fn test() -> Result<(), String> {
+    let mut cmd = cargo();
+    cmd.args(["test", "--workspace"]);
+    run("cargo test --workspace", cmd)
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let result = match args.first().map(String::as_str) {
+        Some("ci") => embedded().and_then(|_| nostd_check()).and_then(|_| test()),
+        Some("embedded") => embedded(),
+        Some("nostd-check") => nostd_check(),
+        Some("test") => test(),
+        Some("-h" | "--help" | "help") | None => {
+            print!("{HELP}");
+            Ok(())
+        }
+        Some(other) => Err(format!("unknown task `{other}`\n\n{HELP}")),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
