@@ -10,15 +10,19 @@
 //! - [`constraints`]: each constraint of (P1) as a check with its excess;
 //! - [`shield`]: any proposed action → one that satisfies the hard constraints;
 //! - [`mlp`]: fixed-size actor forward pass, f32 and Q16.16, weights read from flash;
-//! - [`blob`]: the weight blob container (postcard body, own header, CRC-32).
+//! - [`blob`]: the weight blob container (postcard body, own header, CRC-32);
+//! - [`scenario`]: sizes, limits, the paper's default; [`env`]: the MDP (plant); [`rng`].
 #![no_std]
 #![forbid(unsafe_code)]
 
 pub mod blob;
 pub mod channel;
 pub mod constraints;
+pub mod env;
 pub mod geometry;
 pub mod mlp;
+pub mod rng;
+pub mod scenario;
 pub mod shield;
 
 pub use channel::{C32, ElementPattern, RadioParams};

@@ -1,0 +1,558 @@
+//! The environment: the paper's MDP (Section IV-C), deterministic, allocation-free. The host
+//! trainer learns on it and the firmware simulation uses it as the plant.
+//!
+//! One slot, as in Algorithm 1:
+//! 1. if `k % T_r == 0`: [`Env::observe_sixdma`] → [`Env::act_sixdma`] (pose through the
+//!    shield; its reward window of the next T_r slots opens);
+//! 2. [`Env::observe`] → [`Env::step`]: beams (full power, shielded) and metrics at the
+//!    current positions, then the UAV moves (destination rule, shielded).
+//!
+//! Rewards follow eq. (26); penalties are computed on what the agents *proposed* (before
+//! the shield), because after the shield no hard constraint is ever broken.
+
+use crate::blob::Scheme;
+use crate::channel::{slot_metrics, SlotMetrics, C32};
+use crate::constraints::{
+    advance_m, any_perpendicular, check_flight_area, check_half_space, check_pose, check_tx_power, check_uav_spacing,
+    check_uav_speed, ConstraintKind,
+};
+use crate::geometry::{PlacedArray, Pose, Vec3};
+use crate::rng::SplitMix64;
+use crate::scenario::*;
+use crate::shield::{shield_beams, shield_pose, shield_uav_velocities, ShieldReport};
+
+/// Distance at which the normalised CSI has unit magnitude: `h · 4π d_ref / λ`.
+pub const CSI_REFERENCE_DISTANCE_M: f32 = 100.0;
+
+/// Layer-2 observations.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    pub uav: [[f32; OBS_UAV]; UAVS],
+    pub beam: [f32; OBS_BEAM],
+}
+
+/// Layer-2 actions, each entry in [-1, 1] (values outside are clipped; NaN goes to the
+/// shield's safe action).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Layer2Action {
+    pub uav: [[f32; ACT_UAV]; UAVS],
+    pub beam: [f32; ACT_BEAM],
+}
+
+/// What one slot produced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlotOutcome {
+    /// The slot just played.
+    pub slot: usize,
+    pub metrics: SlotMetrics<UAVS, TARGETS>,
+    /// r_m of eq. (26a).
+    pub reward_uav: [f32; UAVS],
+    /// r_beam of eq. (26b).
+    pub reward_beam: f32,
+    /// r_6DMA of eq. (26c), when this slot closed a 6DMA window.
+    pub reward_sixdma: Option<f32>,
+    /// UAV agents whose proposal would have broken d_min (ε1 = 1).
+    pub collision_proposed: [bool; UAVS],
+    pub shield_uav: ShieldReport,
+    pub shield_beam: ShieldReport,
+    /// Hard constraints broken by what was *commanded* (after the shield): always zero.
+    pub hard_violations: u32,
+    pub done: bool,
+}
+
+/// Result of a 6DMA decision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SixDmaOutcome {
+    pub pose: Pose,
+    /// ε2: the proposal would have blocked a UAV or target.
+    pub blocking_proposed: bool,
+    pub shield: ShieldReport,
+}
+
+/// Per-episode totals.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct EpisodeMetrics {
+    pub slots: u32,
+    /// Σ over slots of R_total (bit/s/Hz); divide by `slots` for the mean.
+    pub sum_rate_total: f32,
+    /// Σ over slots of the linear mean sensing SNR.
+    pub sensing_snr_mean_total: f32,
+    /// Smallest per-slot mean sensing SNR (linear).
+    pub sensing_snr_mean_min: f32,
+    /// Slots whose mean sensing SNR fell below Γ_min.
+    pub sensing_shortfall_slots: u32,
+    /// Commanded violations by [`ConstraintKind`] (hard ones must stay zero).
+    pub violations: [u32; ConstraintKind::COUNT],
+    /// Proposals the shield had to change, UAV moves that broke d_min, blocking poses.
+    pub shield_interventions: u32,
+    pub collision_proposals: u32,
+    pub blocking_proposals: u32,
+    pub destination_misses: u32,
+}
+
+impl EpisodeMetrics {
+    pub fn mean_sum_rate_bps_hz(&self) -> f32 {
+        if self.slots == 0 { 0.0 } else { self.sum_rate_total / self.slots as f32 }
+    }
+    pub fn mean_sensing_snr(&self) -> f32 {
+        if self.slots == 0 { 0.0 } else { self.sensing_snr_mean_total / self.slots as f32 }
+    }
+    pub fn hard_violations(&self) -> u32 {
+        ConstraintKind::ALL.iter().filter(|k| k.is_hard()).map(|k| self.violations[*k as usize]).sum()
+    }
+}
+
+/// Why a call was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EnvError {
+    /// The episode has ended; call `reset`.
+    Done,
+    /// `act_sixdma` outside a 6DMA slot (`k % T_r != 0`) or twice in one.
+    NotSixDmaSlot,
+}
+
+/// The plant: UAVs, the surface, targets, and the slot clock.
+#[derive(Clone, Debug)]
+pub struct Env {
+    scenario: Scenario,
+    scheme: Scheme,
+    slot: usize,
+    uav_m: [Vec3; UAVS],
+    start_m: [Vec3; UAVS],
+    pose: Pose,
+    array: PlacedArray<ANTENNAS>,
+    sixdma_done_for_slot: Option<usize>,
+    window_rate_total: f32,
+    window_open: bool,
+    window_blocking: bool,
+    window_pointing: f32,
+    metrics: EpisodeMetrics,
+    trace_hash: u64,
+}
+
+fn clip(x: f32) -> f32 {
+    // NaN stays NaN so the shield can recognise it.
+    if x.is_nan() { x } else { x.clamp(-1.0, 1.0) }
+}
+
+fn fnv(hash: &mut u64, bits: u32) {
+    for b in bits.to_le_bytes() {
+        *hash ^= b as u64;
+        *hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+}
+
+impl Env {
+    /// A new environment at slot 0 with un-jittered start points; call [`Env::reset`].
+    pub fn new(scenario: Scenario, scheme: Scheme) -> Result<Self, ScenarioError> {
+        scenario.validate()?;
+        let pose = scenario.rest_pose;
+        let mut env = Env {
+            scenario,
+            scheme,
+            slot: 0,
+            uav_m: scenario.uav_start_m,
+            start_m: scenario.uav_start_m,
+            pose,
+            array: PlacedArray::new(&pose, &scenario.elements_local_m),
+            sixdma_done_for_slot: None,
+            window_rate_total: 0.0,
+            window_open: false,
+            window_blocking: false,
+            window_pointing: 0.0,
+            metrics: EpisodeMetrics::default(),
+            trace_hash: 0,
+        };
+        env.reset(0);
+        Ok(env)
+    }
+
+    /// Starts an episode: rest pose, start points moved by the seeded jitter.
+    pub fn reset(&mut self, seed: u64) {
+        let s = &self.scenario;
+        let mut rng = SplitMix64::new(seed);
+        let mut start = s.uav_start_m;
+        for p in start.iter_mut() {
+            let j = Vec3::new(rng.symmetric_f32(), rng.symmetric_f32(), rng.symmetric_f32()) * s.start_jitter_m;
+            *p = s.limits.flight_area.clamp(&(*p + j));
+        }
+        // Validation reserved room for the jitter, so these hold; keep the plain starts if not.
+        let array = PlacedArray::new(&s.rest_pose, &s.elements_local_m);
+        if check_uav_spacing(&start, s.limits.uav_spacing_m_min).is_some()
+            || check_half_space(&array.center_m, &array.normal, &start).is_some()
+        {
+            start = s.uav_start_m;
+        }
+        self.slot = 0;
+        self.uav_m = start;
+        self.start_m = start;
+        self.pose = s.rest_pose;
+        self.array = array;
+        self.sixdma_done_for_slot = None;
+        self.window_rate_total = 0.0;
+        self.window_open = false;
+        self.window_blocking = false;
+        self.window_pointing = 0.0;
+        self.metrics = EpisodeMetrics { sensing_snr_mean_min: f32::INFINITY, ..EpisodeMetrics::default() };
+        self.trace_hash = 0xcbf2_9ce4_8422_2325 ^ seed;
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+    pub fn scheme(&self) -> Scheme {
+        self.scheme
+    }
+    pub fn slot(&self) -> usize {
+        self.slot
+    }
+    pub fn done(&self) -> bool {
+        self.slot >= self.scenario.slots
+    }
+    pub fn uav_positions_m(&self) -> &[Vec3; UAVS] {
+        &self.uav_m
+    }
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+    pub fn array(&self) -> &PlacedArray<ANTENNAS> {
+        &self.array
+    }
+    pub fn metrics(&self) -> &EpisodeMetrics {
+        &self.metrics
+    }
+    /// FNV-1a over every slot's positions, pose, beams' power and metrics: two runs are the
+    /// same trajectory exactly when their hashes agree.
+    pub fn trace_hash(&self) -> u64 {
+        self.trace_hash
+    }
+    /// Whether the 6DMA agent acts at this slot (`k % T_r == 0`).
+    pub fn sixdma_due(&self) -> bool {
+        !self.done() && self.slot % self.scenario.sixdma_period_slots == 0 && self.sixdma_done_for_slot != Some(self.slot)
+    }
+
+    /// A position in O(1) units: centred on the flight area, divided by its largest half-extent.
+    pub fn normalise_position(&self, p: &Vec3) -> [f32; 3] {
+        let a = &self.scenario.limits.flight_area;
+        let centre = (a.min_m + a.max_m) * 0.5;
+        let half = (a.max_m - a.min_m) * 0.5;
+        let scale = half.x.max(half.y).max(half.z);
+        let q = (p - centre) / scale;
+        [q.x, q.y, q.z]
+    }
+
+    /// o_6DMA = {p_BS, p_1 … p_M}, normalised.
+    pub fn observe_sixdma(&self) -> [f32; OBS_SIXDMA] {
+        let mut o = [0.0; OBS_SIXDMA];
+        o[..3].copy_from_slice(&self.normalise_position(&self.scenario.bs_m));
+        for (m, p) in self.uav_m.iter().enumerate() {
+            o[3 + 3 * m..6 + 3 * m].copy_from_slice(&self.normalise_position(p));
+        }
+        o
+    }
+
+    /// Channels to the UAVs and targets at the current pose. Errors (a receiver at the
+    /// surface centre) cannot occur in a validated scenario under the shield; they yield zeros.
+    pub fn channels(&self) -> ([[C32; ANTENNAS]; UAVS], [[C32; ANTENNAS]; TARGETS]) {
+        let r = &self.scenario.radio;
+        let hu = self.array.channels(r, &self.uav_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; UAVS]);
+        let ht = self.array.channels(r, &self.scenario.targets_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; TARGETS]);
+        (hu, ht)
+    }
+
+    /// Layer-2 observations: o_m = {p_m, p_BS, p_m^end, t} and o_beam = {H_c, H_s}.
+    pub fn observe(&self) -> Observation {
+        let s = &self.scenario;
+        let mut uav = [[0.0; OBS_UAV]; UAVS];
+        let bs = self.normalise_position(&s.bs_m);
+        for (m, o) in uav.iter_mut().enumerate() {
+            o[0..3].copy_from_slice(&self.normalise_position(&self.uav_m[m]));
+            o[3..6].copy_from_slice(&bs);
+            o[6..9].copy_from_slice(&self.normalise_position(&s.uav_end_m[m]));
+            o[9] = self.slot as f32 / s.slots as f32;
+        }
+        let (hu, ht) = self.channels();
+        let scale = 4.0 * core::f32::consts::PI * CSI_REFERENCE_DISTANCE_M / s.radio.wavelength_m;
+        let mut beam = [0.0; OBS_BEAM];
+        for (i, h) in hu.as_flattened().iter().chain(ht.as_flattened().iter()).enumerate() {
+            beam[2 * i] = h.re * scale;
+            beam[2 * i + 1] = h.im * scale;
+        }
+        Observation { uav, beam }
+    }
+
+    /// The pose a 6DMA action asks for, restricted by the scheme (before the shield).
+    pub fn sixdma_proposal(&self, action: &[f32; ACT_SIXDMA]) -> Pose {
+        let s = &self.scenario;
+        let reach = &s.limits.reach;
+        let a = action.map(clip);
+        let mut rotation_rad = self.pose.rotation_rad;
+        for (axis, r) in rotation_rad.iter_mut().enumerate() {
+            *r += a[axis] * s.limits.rotation.step_rad_max;
+        }
+        let rod_point = |azimuth_rad: f32, tilt_rad: f32, length_m: f32| {
+            let e1 = any_perpendicular(&reach.axis);
+            let e2 = reach.axis.cross(&e1);
+            let (sa, ca) = libm::sincosf(azimuth_rad);
+            let (st, ct) = libm::sincosf(tilt_rad);
+            reach.pivot_m + (reach.axis * ct + (e1 * ca + e2 * sa) * st) * length_m
+        };
+        let azimuth_rad = a[3] * core::f32::consts::PI;
+        let tilt_rad = (a[4] + 1.0) * 0.5 * reach.tilt_rad_max;
+        let length_m = reach.length_m_min + (a[5] + 1.0) * 0.5 * (reach.length_m_max - reach.length_m_min);
+        let rest = s.rest_pose;
+        match self.scheme {
+            Scheme::Proposed | Scheme::Td3 => Pose { center_m: rod_point(azimuth_rad, tilt_rad, length_m), rotation_rad },
+            Scheme::RotationOnly => Pose { center_m: rest.center_m, rotation_rad },
+            Scheme::CircularOnly => Pose {
+                center_m: rod_point(azimuth_rad, s.circle_tilt_rad, reach.length_m_min),
+                rotation_rad: rest.rotation_rad,
+            },
+            Scheme::Fpa => rest,
+        }
+    }
+
+    fn points_in_front(&self) -> [Vec3; UAVS + TARGETS] {
+        let mut pts = [Vec3::zeros(); UAVS + TARGETS];
+        pts[..UAVS].copy_from_slice(&self.uav_m);
+        pts[UAVS..].copy_from_slice(&self.scenario.targets_m);
+        pts
+    }
+
+    /// The 6DMA agent's decision at a slot with `k % T_r == 0`.
+    pub fn act_sixdma(&mut self, action: &[f32; ACT_SIXDMA]) -> Result<SixDmaOutcome, EnvError> {
+        if self.done() {
+            return Err(EnvError::Done);
+        }
+        if !self.sixdma_due() {
+            return Err(EnvError::NotSixDmaSlot);
+        }
+        let s = self.scenario;
+        let proposal = self.sixdma_proposal(action);
+        let points = self.points_in_front();
+        let proposed_array = PlacedArray::new(&proposal, &s.elements_local_m);
+        let blocking_proposed =
+            !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
+        // The shield also keeps every end point in front: the half-space is convex, so the
+        // straight flight of the destination rule can then never be blocked by the surface.
+        let mut guarded = [Vec3::zeros(); 2 * UAVS + TARGETS];
+        guarded[..UAVS + TARGETS].copy_from_slice(&points);
+        guarded[UAVS + TARGETS..].copy_from_slice(&s.uav_end_m);
+        let (pose, report) = shield_pose(&s.limits, &self.pose, &proposal, &s.elements_local_m, &guarded);
+        let array = PlacedArray::new(&pose, &s.elements_local_m);
+        if check_pose(&self.pose, &pose, &array.normal, &guarded, &s.limits).is_some() {
+            self.metrics.violations[ConstraintKind::Reach as usize] += 1;
+        }
+        if report.intervened() {
+            self.metrics.shield_interventions += 1;
+        }
+        if blocking_proposed {
+            self.metrics.blocking_proposals += 1;
+        }
+        self.pose = pose;
+        self.array = array;
+        self.sixdma_done_for_slot = Some(self.slot);
+        self.window_open = true;
+        self.window_rate_total = 0.0;
+        self.window_blocking = blocking_proposed;
+        // δ5: cosine of the mean angle between the normal and the UAVs, over M.
+        let mut angle_sum_rad = 0.0;
+        for p in self.uav_m.iter() {
+            let d = p - array.center_m;
+            let n = d.norm();
+            let c = if n > 0.0 { (d.dot(&array.normal) / n).clamp(-1.0, 1.0) } else { 1.0 };
+            angle_sum_rad += libm::acosf(c);
+        }
+        self.window_pointing = libm::cosf(angle_sum_rad / UAVS as f32) / UAVS as f32;
+        Ok(SixDmaOutcome { pose, blocking_proposed, shield: report })
+    }
+
+    /// Beams from a beam action: `W = √(P_max / ‖A‖²_F) · A` (NOTES §4: full power loses
+    /// nothing). A zero or non-finite `A` gives NaN, which the shield turns into MRT.
+    pub fn beams_from_action(&self, action: &[f32; ACT_BEAM]) -> [[C32; ANTENNAS]; UAVS] {
+        let mut w = [[C32::new(0.0, 0.0); ANTENNAS]; UAVS];
+        for (i, c) in w.as_flattened_mut().iter_mut().enumerate() {
+            *c = C32::new(clip(action[2 * i]), clip(action[2 * i + 1]));
+        }
+        let norm_sq: f32 = w.as_flattened().iter().map(|c| c.norm_sqr()).sum();
+        let scale = if norm_sq > 0.0 && norm_sq.is_finite() {
+            libm::sqrtf(self.scenario.limits.tx_power_w_max / norm_sq) * (1.0 - 1e-6)
+        } else {
+            f32::NAN
+        };
+        for c in w.as_flattened_mut() {
+            *c *= scale;
+        }
+        w
+    }
+
+    /// Velocity from a UAV action: direction `a[0..3]` (normalised), speed `(a[3]+1)/2·v_max`;
+    /// then the destination rule: once `⌈‖p − p_end‖ / (v_max Δt)⌉ ≥ K − k − 1`, fly straight
+    /// to the end point (DeepLSC's rule, NOTES §4).
+    pub fn uav_velocity_from_action(&self, m: usize, action: &[f32; ACT_UAV]) -> Vec3 {
+        let s = &self.scenario;
+        let v_max = s.limits.uav_speed_mps_max;
+        let p = self.uav_m[m];
+        let to_end = s.uav_end_m[m] - p;
+        let dist_m = to_end.norm();
+        let step_m = v_max * s.slot_s();
+        let remaining = s.slots.saturating_sub(self.slot + 1);
+        if libm::ceilf(dist_m / step_m) as usize >= remaining {
+            if dist_m <= 0.0 {
+                return Vec3::zeros();
+            }
+            let speed = (dist_m / s.slot_s()).min(v_max * (1.0 - 1e-6));
+            return to_end / dist_m * speed;
+        }
+        let a = action.map(clip);
+        let dir = Vec3::new(a[0], a[1], a[2]);
+        if !dir.iter().all(|x| x.is_finite()) || !a[3].is_finite() {
+            return Vec3::new(f32::NAN, f32::NAN, f32::NAN);
+        }
+        let n = dir.norm();
+        if n < 1e-6 {
+            return Vec3::zeros();
+        }
+        dir / n * ((a[3] + 1.0) * 0.5 * v_max)
+    }
+
+    /// Plays one slot with the layer-2 actions.
+    pub fn step(&mut self, action: &Layer2Action) -> Result<SlotOutcome, EnvError> {
+        if self.done() {
+            return Err(EnvError::Done);
+        }
+        let s = self.scenario;
+        let l = &s.limits;
+        // A skipped 6DMA decision keeps the pose and opens an empty window.
+        if self.sixdma_due() {
+            self.sixdma_done_for_slot = Some(self.slot);
+            self.window_open = true;
+            self.window_rate_total = 0.0;
+            self.window_blocking = false;
+            self.window_pointing = 0.0;
+        }
+        let mut hard = 0u32;
+        let mut count = |kind: Option<crate::constraints::Violation>, metrics: &mut EpisodeMetrics| {
+            if let Some(v) = kind {
+                metrics.violations[v.kind as usize] += 1;
+                if v.kind.is_hard() {
+                    hard += 1;
+                }
+            }
+        };
+
+        // Beams and metrics at the current positions and pose.
+        let (hu, ht) = self.channels();
+        let proposed_beams = self.beams_from_action(&action.beam);
+        let (beams, shield_beam) = shield_beams(l, &proposed_beams, &hu);
+        count(check_tx_power(beams.as_flattened(), l.tx_power_w_max), &mut self.metrics);
+        let metrics = slot_metrics(&hu, &ht, &beams, &s.radio);
+
+        // UAV moves.
+        let mut proposed_v = [Vec3::zeros(); UAVS];
+        for (m, v) in proposed_v.iter_mut().enumerate() {
+            *v = self.uav_velocity_from_action(m, &action.uav[m]);
+        }
+        let mut proposed_next = [Vec3::zeros(); UAVS];
+        for m in 0..UAVS {
+            proposed_next[m] = advance_m(&self.uav_m[m], &proposed_v[m], l.slot_s);
+        }
+        let mut collision_proposed = [false; UAVS];
+        for i in 0..UAVS {
+            for j in (i + 1)..UAVS {
+                let d = (proposed_next[i] - proposed_next[j]).norm();
+                if !(d >= l.uav_spacing_m_min) {
+                    collision_proposed[i] = true;
+                    collision_proposed[j] = true;
+                }
+            }
+        }
+        let (velocity, shield_uav) = shield_uav_velocities(l, &self.array, &self.uav_m, &proposed_v);
+        let mut next = self.uav_m;
+        for m in 0..UAVS {
+            next[m] = advance_m(&self.uav_m[m], &velocity[m], l.slot_s);
+        }
+        count(check_uav_speed(&velocity, l.uav_speed_mps_max), &mut self.metrics);
+        count(check_uav_spacing(&next, l.uav_spacing_m_min), &mut self.metrics);
+        count(check_flight_area(&next, &l.flight_area), &mut self.metrics);
+        count(check_half_space(&self.array.center_m, &self.array.normal, &next), &mut self.metrics);
+        count(crate::constraints::check_sensing_snr(metrics.sensing_snr_mean, l.sensing_snr_min), &mut self.metrics);
+
+        // Rewards, eq. (26).
+        let w = &s.rewards;
+        let rate = metrics.sum_rate_bps_hz;
+        let mut reward_uav = [0.0; UAVS];
+        for (r, c) in reward_uav.iter_mut().zip(collision_proposed.iter()) {
+            *r = if *c { -w.collision } else { rate };
+        }
+        let shortfall = (l.sensing_snr_min - metrics.sensing_snr_mean).max(0.0);
+        let excess_w = (metrics.tx_power_w - l.tx_power_w_max).max(0.0);
+        let reward_beam = rate - w.sensing_shortfall * shortfall - w.power_excess * excess_w + w.sensing_bonus * metrics.sensing_snr_mean;
+
+        // Episode bookkeeping.
+        let e = &mut self.metrics;
+        e.slots += 1;
+        e.sum_rate_total += rate;
+        e.sensing_snr_mean_total += metrics.sensing_snr_mean;
+        e.sensing_snr_mean_min = e.sensing_snr_mean_min.min(metrics.sensing_snr_mean);
+        if metrics.sensing_snr_mean < l.sensing_snr_min {
+            e.sensing_shortfall_slots += 1;
+        }
+        if shield_uav.intervened() || shield_beam.intervened() {
+            e.shield_interventions += 1;
+        }
+        if collision_proposed.iter().any(|c| *c) {
+            e.collision_proposals += 1;
+        }
+        let h = &mut self.trace_hash;
+        for p in self.uav_m.iter().chain(next.iter()) {
+            p.iter().for_each(|x| fnv(h, x.to_bits()));
+        }
+        self.pose.center_m.iter().chain(self.pose.rotation_rad.iter()).for_each(|x| fnv(h, x.to_bits()));
+        beams.as_flattened().iter().for_each(|c| {
+            fnv(h, c.re.to_bits());
+            fnv(h, c.im.to_bits());
+        });
+        fnv(h, rate.to_bits());
+        fnv(h, metrics.sensing_snr_mean.to_bits());
+
+        let played = self.slot;
+        self.uav_m = next;
+        self.slot += 1;
+        let done = self.done();
+        if self.window_open {
+            self.window_rate_total += rate;
+        }
+        let reward_sixdma = if self.window_open && (self.slot % s.sixdma_period_slots == 0 || done) {
+            self.window_open = false;
+            let eps = if self.window_blocking { 1.0 } else { 0.0 };
+            Some((1.0 - eps) * self.window_rate_total - eps * w.blocking + w.pointing * self.window_pointing)
+        } else {
+            None
+        };
+        if done {
+            for (p, end) in self.uav_m.iter().zip(s.uav_end_m.iter()) {
+                if !((p - end).norm() <= s.arrival_tolerance_m) {
+                    self.metrics.destination_misses += 1;
+                }
+            }
+        }
+        Ok(SlotOutcome {
+            slot: played,
+            metrics,
+            reward_uav,
+            reward_beam,
+            reward_sixdma,
+            collision_proposed,
+            shield_uav,
+            shield_beam,
+            hard_violations: hard,
+            done,
+        })
+    }
+
+    /// The UAVs' start points of this episode (after the jitter).
+    pub fn start_positions_m(&self) -> &[Vec3; UAVS] {
+        &self.start_m
+    }
+}

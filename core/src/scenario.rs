@@ -1,0 +1,263 @@
+//! The scenario: sizes (compile time), limits and geometry (run time), and the paper's
+//! Section V / Table I default with every value the paper leaves open made explicit.
+//!
+//! Sizes are constants of the build, so every array is fixed-size and the weight blobs'
+//! fingerprint pins them; change them here and rebuild to study other sizes.
+
+use crate::channel::{dbm_to_w, db_to_lin, ElementPattern, RadioParams};
+use crate::constraints::{Aabb, Limits, RodReach, RotationLimit};
+use crate::geometry::{front_margin_m, min_pairwise_distance_m, PlacedArray, Pose, Vec3, LAYOUT_2X2_M};
+
+/// N: antennas on the surface.
+pub const ANTENNAS: usize = 4;
+/// M: UAVs served.
+pub const UAVS: usize = 4;
+/// J: sensing targets.
+pub const TARGETS: usize = 3;
+
+/// o_m = {p_m, p_BS, p_m^end, t}.
+pub const OBS_UAV: usize = 10;
+/// o_beam = {H_c, H_s} as real and imaginary parts.
+pub const OBS_BEAM: usize = 2 * ANTENNAS * (UAVS + TARGETS);
+/// o_6DMA = {p_BS, p_1 … p_M}.
+pub const OBS_SIXDMA: usize = 3 + 3 * UAVS;
+/// UAV action: direction (3, normalised by the environment) and speed.
+pub const ACT_UAV: usize = 4;
+/// Beam action: 2NM reals → W at full power.
+pub const ACT_BEAM: usize = 2 * ANTENNAS * UAVS;
+/// 6DMA action: rotation change (3), rod azimuth, rod tilt, rod length.
+pub const ACT_SIXDMA: usize = 6;
+
+/// Fingerprint of this build's sizes, stamped into every weight blob.
+pub const FINGERPRINT: u64 = crate::fingerprint(ANTENNAS, UAVS, TARGETS);
+
+/// Reward and penalty weights of eq. (26).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RewardWeights {
+    /// δ1: penalty when the UAV agents propose a move that breaks d_min.
+    pub collision: f32,
+    /// δ2: penalty when the 6DMA agent proposes a pose that blocks a UAV or target.
+    pub blocking: f32,
+    /// Weight of δ3 = (Γ_min − mean SNR)⁺ (linear) in r_beam; the paper uses 1.
+    pub sensing_shortfall: f32,
+    /// Weight of δ4 = (power − P_max)⁺ in r_beam; the paper uses 1.
+    pub power_excess: f32,
+    /// Weight of the + mean sensing SNR term in r_beam; the paper uses 1.
+    pub sensing_bonus: f32,
+    /// Weight of δ5 = cos(mean angle between normal and UAVs) / M in r_6DMA; the paper uses 1.
+    pub pointing: f32,
+}
+
+/// Everything a run needs besides the policy.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scenario {
+    pub radio: RadioParams,
+    /// K.
+    pub slots: usize,
+    /// T_r: the 6DMA agent acts when k % T_r == 0.
+    pub sixdma_period_slots: usize,
+    pub limits: Limits,
+    /// p_BS (ground point below the mast).
+    pub bs_m: Vec3,
+    /// Pose at the start of every episode (the surface's rest pose).
+    pub rest_pose: Pose,
+    pub elements_local_m: [[f32; 3]; ANTENNAS],
+    pub uav_start_m: [Vec3; UAVS],
+    pub uav_end_m: [Vec3; UAVS],
+    /// Each episode moves every start point by up to this much per axis (seeded).
+    pub start_jitter_m: f32,
+    pub targets_m: [Vec3; TARGETS],
+    /// Rod tilt of the circular-movement-only scheme (its circle).
+    pub circle_tilt_rad: f32,
+    /// A UAV closer than this to its end point at the end has arrived.
+    pub arrival_tolerance_m: f32,
+    pub rewards: RewardWeights,
+}
+
+/// A rejected scenario value: which key and why.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ScenarioError {
+    pub key: &'static str,
+    pub reason: &'static str,
+}
+
+fn bad(key: &'static str, reason: &'static str) -> Result<(), ScenarioError> {
+    Err(ScenarioError { key, reason })
+}
+
+fn positive(v: f32, key: &'static str) -> Result<(), ScenarioError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { bad(key, "must be a positive finite number") }
+}
+
+fn non_negative(v: f32, key: &'static str) -> Result<(), ScenarioError> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { bad(key, "must be a non-negative finite number") }
+}
+
+fn finite3(v: &Vec3) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl Scenario {
+    /// The paper's Section V and Table I, with documented choices where it is silent
+    /// (see `scenarios/default.toml` for the reasons, value by value).
+    pub fn paper_default() -> Self {
+        let slots = 60;
+        let slot_s = 300.0 / slots as f32;
+        let rest_pose = Pose { center_m: Vec3::new(0.0, 0.0, 200.0), rotation_rad: [0.0; 3] };
+        let wavelength_m = 0.125;
+        Scenario {
+            radio: RadioParams {
+                wavelength_m,
+                noise_comm_w: dbm_to_w(-50.0),
+                noise_sense_w: dbm_to_w(-50.0),
+                pattern: ElementPattern::Isotropic,
+            },
+            slots,
+            sixdma_period_slots: 10,
+            limits: Limits {
+                slot_s,
+                uav_speed_mps_max: 8.0,
+                uav_spacing_m_min: 3.0,
+                flight_area: Aabb { min_m: Vec3::new(-250.0, -250.0, 220.0), max_m: Vec3::new(250.0, 250.0, 300.0) },
+                tx_power_w_max: 0.040,
+                sensing_snr_min: db_to_lin(1.0),
+                element_spacing_m_min: wavelength_m / 2.0,
+                rotation: RotationLimit {
+                    step_rad_max: 10f32.to_radians(),
+                    abs_rad_max: 30f32.to_radians(),
+                    rest_rad: [0.0; 3],
+                },
+                reach: RodReach {
+                    pivot_m: Vec3::new(0.0, 0.0, 198.0),
+                    axis: Vec3::z(),
+                    length_m_min: 2.0,
+                    length_m_max: 2.0,
+                    tilt_rad_max: 30f32.to_radians(),
+                    step_m_max: 0.5,
+                },
+            },
+            bs_m: Vec3::new(0.0, 0.0, 0.0),
+            rest_pose,
+            elements_local_m: LAYOUT_2X2_M,
+            uav_start_m: [
+                Vec3::new(-200.0, -150.0, 250.0),
+                Vec3::new(200.0, 150.0, 250.0),
+                Vec3::new(-150.0, 200.0, 270.0),
+                Vec3::new(150.0, -200.0, 270.0),
+            ],
+            uav_end_m: [
+                Vec3::new(200.0, -150.0, 250.0),
+                Vec3::new(-200.0, 150.0, 250.0),
+                Vec3::new(-150.0, -200.0, 270.0),
+                Vec3::new(150.0, 200.0, 270.0),
+            ],
+            start_jitter_m: 10.0,
+            targets_m: [Vec3::new(12.0, 8.0, 215.0), Vec3::new(-10.0, 12.0, 218.0), Vec3::new(4.0, -14.0, 212.0)],
+            circle_tilt_rad: 20f32.to_radians(),
+            arrival_tolerance_m: 1.0,
+            rewards: RewardWeights {
+                collision: 20.0,
+                blocking: 10.0,
+                sensing_shortfall: 1.0,
+                power_excess: 1.0,
+                sensing_bonus: 1.0,
+                pointing: 1.0,
+            },
+        }
+    }
+
+    /// Δt in seconds.
+    pub fn slot_s(&self) -> f32 {
+        self.limits.slot_s
+    }
+
+    /// Checks every value; the error names the key (as in the TOML file).
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let l = &self.limits;
+        positive(self.radio.wavelength_m, "radio.wavelength_m")?;
+        positive(self.radio.noise_comm_w, "radio.noise_comm_dbm")?;
+        positive(self.radio.noise_sense_w, "radio.noise_sense_dbm")?;
+        if self.slots == 0 || self.slots > 100_000 {
+            bad("time.slots", "must be between 1 and 100000")?;
+        }
+        positive(l.slot_s, "time.total_s")?;
+        if self.sixdma_period_slots == 0 {
+            bad("time.sixdma_period_slots", "must be at least 1")?;
+        }
+        if self.sixdma_period_slots > self.slots {
+            bad("time.sixdma_period_slots", "T_r must not exceed K (time.slots)")?;
+        }
+        positive(l.uav_speed_mps_max, "uav.speed_mps_max")?;
+        non_negative(l.uav_spacing_m_min, "uav.spacing_m_min")?;
+        positive(l.tx_power_w_max, "radio.tx_power_mw_max")?;
+        positive(l.sensing_snr_min, "sensing.snr_db_min")?;
+        non_negative(l.element_spacing_m_min, "surface.elements_local_m")?;
+        positive(l.rotation.step_rad_max, "surface.rotation_deg_step_max")?;
+        positive(l.rotation.abs_rad_max, "surface.rotation_deg_abs_max")?;
+        if !finite3(&l.flight_area.min_m) || !finite3(&l.flight_area.max_m) || (0..3).any(|i| l.flight_area.min_m[i] >= l.flight_area.max_m[i]) {
+            bad("area", "each minimum must be below its maximum")?;
+        }
+        let reach = &l.reach;
+        if !finite3(&reach.pivot_m) || !((reach.axis.norm() - 1.0).abs() < 1e-4) {
+            bad("surface.rod_axis", "pivot must be finite and the axis a unit vector")?;
+        }
+        positive(reach.length_m_min, "surface.rod_length_m_min")?;
+        if !(reach.length_m_max >= reach.length_m_min) || !reach.length_m_max.is_finite() {
+            bad("surface.rod_length_m_max", "must be finite and ≥ rod_length_m_min")?;
+        }
+        non_negative(reach.tilt_rad_max, "surface.rod_tilt_deg_max")?;
+        positive(reach.step_m_max, "surface.step_m_max")?;
+        if !(self.circle_tilt_rad >= 0.0 && self.circle_tilt_rad <= reach.tilt_rad_max) {
+            bad("surface.circle_tilt_deg", "must lie between 0 and rod_tilt_deg_max")?;
+        }
+        non_negative(self.start_jitter_m, "uav.start_jitter_m")?;
+        positive(self.arrival_tolerance_m, "uav.arrival_tolerance_m")?;
+        for w in [self.rewards.collision, self.rewards.blocking, self.rewards.sensing_shortfall, self.rewards.power_excess, self.rewards.sensing_bonus, self.rewards.pointing] {
+            non_negative(w, "rewards")?;
+        }
+        if !finite3(&self.bs_m) {
+            bad("surface.bs_m", "must be finite")?;
+        }
+        // The rest pose must be a pose the positioner can hold.
+        if !self.rest_pose.is_finite() || l.reach.outside_m(&self.rest_pose.center_m) > 0.0 {
+            bad("surface.center_m", "the rest centre must be the rod tip: pivot + length·axis")?;
+        }
+        let array = PlacedArray::new(&self.rest_pose, &self.elements_local_m);
+        if self.elements_local_m.iter().flatten().any(|v| !v.is_finite()) {
+            bad("surface.elements_local_m", "must be finite")?;
+        }
+        if array.min_element_spacing_m() < l.element_spacing_m_min {
+            bad("surface.elements_local_m", "elements closer than λ/2 (P1d)")?;
+        }
+        for p in self.uav_start_m.iter().chain(self.uav_end_m.iter()) {
+            if !finite3(p) || !l.flight_area.contains(p) {
+                bad("uav.start_m / uav.end_m", "every start and end point must lie inside the flight area")?;
+            }
+            if front_margin_m(&array.center_m, &array.normal, p) < 0.0 {
+                bad("uav.start_m / uav.end_m", "a start or end point is behind the surface at its rest pose")?;
+            }
+        }
+        if min_pairwise_distance_m(&self.uav_start_m) < l.uav_spacing_m_min + 2.0 * libm::sqrtf(3.0) * self.start_jitter_m {
+            bad("uav.start_m", "start points (with their jitter) closer than d_min")?;
+        }
+        for t in self.targets_m.iter() {
+            if !finite3(t) {
+                bad("targets.positions_m", "must be finite")?;
+            }
+            if front_margin_m(&array.center_m, &array.normal, t) < 0.0 {
+                bad("targets.positions_m", "a target is behind the surface at its rest pose")?;
+            }
+            if (t - array.center_m).norm() < 1.0 {
+                bad("targets.positions_m", "a target is within 1 m of the surface")?;
+            }
+        }
+        let steps_needed = self.uav_start_m.iter().zip(self.uav_end_m.iter()).map(|(s, e)| {
+            let d = (e - s).norm() + 2.0 * libm::sqrtf(3.0) * self.start_jitter_m;
+            libm::ceilf(d / (l.uav_speed_mps_max * l.slot_s)) as usize
+        });
+        if steps_needed.into_iter().any(|n| n + 1 > self.slots) {
+            bad("uav.end_m", "an end point is unreachable in K slots at v_max")?;
+        }
+        Ok(())
+    }
+}
