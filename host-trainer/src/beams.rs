@@ -553,6 +553,27 @@ pub fn refine(geo: &Geometry, p_max_w: f64, gamma_min: f64, start_beams: &[C64])
     finish(geo, p_max_w, gamma_min, &v, snr_max)
 }
 
+/// Unit beam direction that maximises the mean sensing SNR: the top eigenvector of
+/// `Σ_j h̄_j h_jᵀ` (the matrix of `|h·w|² = wᴴ h̄ hᵀ w`). Used by the heuristic baseline.
+pub fn sensing_direction(geo: &Geometry) -> Vec<C64> {
+    let n = geo.antennas();
+    let mut a = vec![C64::new(0.0, 0.0); n * n];
+    for h in geo.h_target.chunks_exact(n) {
+        let h: Vec<C64> = h.iter().map(|c| C64::new(c.re as f64, c.im as f64)).collect();
+        for r in 0..n {
+            for c in 0..n {
+                a[r * n + c] += h[r].conj() * h[c];
+            }
+        }
+    }
+    // Scale to O(1) so Jacobi's thresholds are relative to sensible numbers.
+    let peak = a.iter().map(|z| z.norm_sqr()).fold(0.0f64, f64::max).sqrt();
+    if peak > 0.0 {
+        a.iter_mut().for_each(|z| *z /= peak);
+    }
+    top_eigen(&a, n).1
+}
+
 /// `sixdma beams`: JSON text in, optimised beams and their metrics out.
 pub fn beams_command(text: &str) -> Result<BeamsReport, String> {
     let state = state::parse(text)?;

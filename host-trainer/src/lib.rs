@@ -4,5 +4,8 @@
 //! Architecture invariant: this crate owns files, JSON and the command line; the maths is
 //! `sixdma-core`'s, called exactly as the firmware calls it.
 
+pub mod baselines;
 pub mod beams;
+pub mod feasibility;
+pub mod scenario_file;
 pub mod state;

@@ -29,7 +29,7 @@ pub struct StateJson {
     pub gamma_min_db: Option<f64>,
 }
 
-#[derive(Debug, Default, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone, Copy, PartialEq, Eq)]
 pub enum PatternJson {
     #[default]
     #[serde(rename = "isotropic")]
@@ -120,38 +120,54 @@ pub fn geometry(state: &StateJson) -> Result<Geometry, String> {
     if state.surface.elements_local.is_empty() {
         return Err("surface.elements_local must list at least one element".into());
     }
-    let rotation = rotation_matrix(rotation_rad);
-    let normal = rotation * Vec3::from(NORMAL_LOCAL);
-    let mut offsets_m = Vec::with_capacity(state.surface.elements_local.len());
-    for (i, p) in state.surface.elements_local.iter().enumerate() {
-        offsets_m.push(rotation * vec3(p, &format!("surface.elements_local[{i}]"))?);
-    }
-
+    let elements_local_m = state
+        .surface
+        .elements_local
+        .iter()
+        .enumerate()
+        .map(|(i, p)| vec3(p, &format!("surface.elements_local[{i}]")))
+        .collect::<Result<Vec<_>, _>>()?;
     if state.uavs.is_empty() {
         return Err("uavs must list at least one UAV".into());
     }
     let uavs_m = state.uavs.iter().enumerate().map(|(i, p)| vec3(p, &format!("uavs[{i}]"))).collect::<Result<Vec<_>, _>>()?;
     let targets_m =
         state.targets.iter().enumerate().map(|(i, p)| vec3(p, &format!("targets[{i}]"))).collect::<Result<Vec<_>, _>>()?;
+    Geometry::new(radio, center_m, rotation_rad, &elements_local_m, uavs_m, targets_m)
+}
 
-    let n = offsets_m.len();
-    let channels = |points: &[Vec3], key: &str| -> Result<Vec<C32>, String> {
-        let mut h = vec![C32::new(0.0, 0.0); points.len() * n];
-        for (i, (p, row)) in points.iter().zip(h.chunks_exact_mut(n)).enumerate() {
-            channel::channel_into(&center_m, &normal, &offsets_m, &radio, p, row).map_err(|e| match e {
-                channel::ChannelError::ZeroDistance => format!(
-                    "{key}[{i}] is {:.3e} m from the surface centre (at least {} m needed)",
-                    (p - center_m).norm(),
-                    channel::DISTANCE_M_MIN
-                ),
-                other => format!("{key}[{i}]: channel cannot be computed ({other:?})"),
-            })?;
-        }
-        Ok(h)
-    };
-    let h_uav = channels(&uavs_m, "uavs")?;
-    let h_target = channels(&targets_m, "targets")?;
-    Ok(Geometry { radio, center_m, normal, offsets_m, uavs_m, targets_m, h_uav, h_target })
+impl Geometry {
+    /// Places the surface and computes every channel; an error names the receiver.
+    pub fn new(
+        radio: RadioParams,
+        center_m: Vec3,
+        rotation_rad: [f32; 3],
+        elements_local_m: &[Vec3],
+        uavs_m: Vec<Vec3>,
+        targets_m: Vec<Vec3>,
+    ) -> Result<Geometry, String> {
+        let rotation = rotation_matrix(rotation_rad);
+        let normal = rotation * Vec3::from(NORMAL_LOCAL);
+        let offsets_m: Vec<Vec3> = elements_local_m.iter().map(|e| rotation * e).collect();
+        let n = offsets_m.len();
+        let channels = |points: &[Vec3], key: &str| -> Result<Vec<C32>, String> {
+            let mut h = vec![C32::new(0.0, 0.0); points.len() * n];
+            for (i, (p, row)) in points.iter().zip(h.chunks_exact_mut(n)).enumerate() {
+                channel::channel_into(&center_m, &normal, &offsets_m, &radio, p, row).map_err(|e| match e {
+                    channel::ChannelError::ZeroDistance => format!(
+                        "{key}[{i}] is {:.3e} m from the surface centre (at least {} m needed)",
+                        (p - center_m).norm(),
+                        channel::DISTANCE_M_MIN
+                    ),
+                    other => format!("{key}[{i}]: channel cannot be computed ({other:?})"),
+                })?;
+            }
+            Ok(h)
+        };
+        let h_uav = channels(&uavs_m, "uavs")?;
+        let h_target = channels(&targets_m, "targets")?;
+        Ok(Geometry { radio, center_m, normal, offsets_m, uavs_m, targets_m, h_uav, h_target })
+    }
 }
 
 /// Validates the `beamforming` key against the geometry: `M` beams of `N` finite values.

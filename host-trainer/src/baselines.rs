@@ -1,0 +1,279 @@
+//! Non-learning policies: the references the learned controller is scored against.
+//!
+//! - `heuristic`: UAVs fly straight start → end at the constant speed that arrives on time;
+//!   beams are MRT with just enough power blended towards the sensing-optimal direction to
+//!   meet Γ_min (bisection on the blend); the 6DMA normal is pointed at the UAVs' centroid
+//!   within the step limits, the rod stays upright.
+//! - `optimizer`: the per-slot beam optimiser of `sixdma beams` every slot, and every T_r
+//!   slots a search over the reachable set (rotation steps × rod positions, each scored by
+//!   the optimiser's sum rate at the current positions). UAVs detour to stations 5 m around
+//!   the mast top, at the lowest altitude, until the destination rule sends them home: the
+//!   link budget is distance-dominated (NOTES §2), so closing in is the big lever.
+//!
+//! Both act through the environment's action interface and so through the shield.
+
+use std::time::Instant;
+
+use serde::Serialize;
+use sixdma_core::blob::Scheme;
+use sixdma_core::env::{Env, EpisodeMetrics, Layer2Action};
+use sixdma_core::scenario::{ACT_BEAM, ACT_SIXDMA, ACT_UAV, UAVS};
+use sixdma_core::shield::shield_pose;
+use sixdma_core::{Vec3, C32};
+
+use crate::beams;
+use crate::feasibility::{mrt, scenario_geometry};
+use crate::state::{evaluate, Geometry};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Policy {
+    Heuristic,
+    Optimizer,
+}
+
+/// Beams (√W, `M × N`) as a beam action: the environment rescales to full power, so only
+/// the direction matters; entries are scaled into [-1, 1].
+pub fn beam_action(beams: &[C32]) -> [f32; ACT_BEAM] {
+    let peak = beams.iter().map(|c| c.re.abs().max(c.im.abs())).fold(0.0f32, f32::max);
+    let scale = if peak > 0.0 { 1.0 / peak } else { 0.0 };
+    let mut a = [0.0; ACT_BEAM];
+    for (i, c) in beams.iter().enumerate().take(ACT_BEAM / 2) {
+        a[2 * i] = c.re * scale;
+        a[2 * i + 1] = c.im * scale;
+    }
+    a
+}
+
+/// MRT blended towards the sensing-optimal direction with the smallest weight that meets
+/// Γ_min (or the full blend when nothing does).
+pub fn heuristic_beams(geo: &Geometry, power_w_max: f32, gamma_min: f32) -> Result<Vec<C32>, String> {
+    let comm = mrt(geo, power_w_max);
+    if geo.targets_m.is_empty() {
+        return Ok(comm);
+    }
+    let sense = beams::sensing_direction(geo);
+    let n = geo.antennas();
+    let mix = |rho: f32| -> Vec<C32> {
+        let mut w: Vec<C32> = comm.clone();
+        for beam in w.chunks_exact_mut(n) {
+            let norm: f32 = beam.iter().map(|c| c.norm_sqr()).sum::<f32>().sqrt();
+            for (x, s) in beam.iter_mut().zip(sense.iter()) {
+                let s = C32::new(s.re as f32, s.im as f32) * norm;
+                *x = *x * (1.0 - rho).sqrt() + s * rho.sqrt();
+            }
+        }
+        // Back to full power.
+        let p: f32 = w.iter().map(|c| c.norm_sqr()).sum();
+        let k = if p > 0.0 { (power_w_max / p).sqrt() * (1.0 - 1e-5) } else { 0.0 };
+        w.iter_mut().for_each(|c| *c *= k);
+        w
+    };
+    let meets = |w: &[C32]| -> Result<bool, String> {
+        let r = evaluate(geo, w)?;
+        Ok(r.sensing_snr.iter().sum::<f32>() / r.sensing_snr.len() as f32 >= gamma_min)
+    };
+    if meets(&comm)? {
+        return Ok(comm);
+    }
+    if !meets(&mix(1.0))? {
+        return Ok(mix(1.0));
+    }
+    let (mut lo, mut hi) = (0.0f32, 1.0f32);
+    for _ in 0..30 {
+        let mid = 0.5 * (lo + hi);
+        if meets(&mix(mid))? { hi = mid } else { lo = mid }
+    }
+    Ok(mix(hi))
+}
+
+/// ARV `[θx, θy, 0]` whose normal `R·z` points along `dir` (θz = 0: `n = (sin θy cos θx,
+/// −sin θx, cos θy cos θx)`).
+pub fn rotation_towards(dir: &Vec3) -> [f32; 3] {
+    let d = dir.normalize();
+    [-(d.y.clamp(-1.0, 1.0)).asin(), d.x.atan2(d.z), 0.0]
+}
+
+fn uav_action_towards(env: &Env, m: usize, goal: &Vec3, speed_mps: f32) -> [f32; ACT_UAV] {
+    let p = env.uav_positions_m()[m];
+    let d = goal - p;
+    let v_max = env.scenario().limits.uav_speed_mps_max;
+    let dist = d.norm();
+    if dist < 1e-3 {
+        return [0.0; ACT_UAV];
+    }
+    let speed = speed_mps.min(v_max).min(dist / env.scenario().slot_s());
+    let u = d / dist;
+    [u.x, u.y, u.z, 2.0 * speed / v_max - 1.0]
+}
+
+/// One policy's decisions for an environment.
+pub struct BaselinePolicy {
+    pub policy: Policy,
+    /// Wall time spent deciding, per slot, milliseconds.
+    pub decide_ms: Vec<f64>,
+}
+
+impl BaselinePolicy {
+    pub fn new(policy: Policy) -> Self {
+        Self { policy, decide_ms: Vec::new() }
+    }
+
+    fn geometry(&self, env: &Env) -> Result<Geometry, String> {
+        scenario_geometry(env.scenario(), env.pose(), env.uav_positions_m())
+    }
+
+    /// The 6DMA action at a due slot.
+    pub fn sixdma_action(&mut self, env: &Env) -> Result<[f32; ACT_SIXDMA], String> {
+        let s = env.scenario();
+        let step = s.limits.rotation.step_rad_max;
+        let current = env.pose().rotation_rad;
+        match self.policy {
+            Policy::Heuristic => {
+                let centroid = env.uav_positions_m().iter().fold(Vec3::zeros(), |a, p| a + p) / UAVS as f32;
+                let target = rotation_towards(&(centroid - env.pose().center_m));
+                let mut a = [0.0, 0.0, 0.0, 0.0, -1.0, -1.0];
+                for axis in 0..3 {
+                    a[axis] = ((target[axis] - current[axis]) / step).clamp(-1.0, 1.0);
+                }
+                Ok(a)
+            }
+            Policy::Optimizer => {
+                let mut best = ([0.0, 0.0, 0.0, 0.0, -1.0, -1.0], f32::NEG_INFINITY);
+                let mut points: Vec<Vec3> = env.uav_positions_m().to_vec();
+                points.extend_from_slice(&s.targets_m);
+                points.extend_from_slice(&s.uav_end_m);
+                let mut seen: Vec<sixdma_core::Pose> = Vec::new();
+                for rx in [-1.0f32, 0.0, 1.0] {
+                    for ry in [-1.0f32, 0.0, 1.0] {
+                        for (az, tilt) in [(0.0f32, -1.0f32), (-1.0, 1.0), (-0.5, 1.0), (0.0, 1.0), (0.5, 1.0)] {
+                            let a = [rx, ry, 0.0, az, tilt, -1.0];
+                            let proposal = env.sixdma_proposal(&a);
+                            let (pose, _) = shield_pose(&s.limits, env.pose(), &proposal, &s.elements_local_m, &points);
+                            if seen.contains(&pose) {
+                                continue;
+                            }
+                            seen.push(pose);
+                            let geo = scenario_geometry(s, &pose, env.uav_positions_m())?;
+                            let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, s.limits.sensing_snr_min as f64)?;
+                            // Feasible poses first, then sum rate.
+                            let score = sol.report.sum_rate_bps_hz + if sol.feasible { 1e3 } else { 0.0 };
+                            if score > best.1 {
+                                best = (a, score);
+                            }
+                        }
+                    }
+                }
+                Ok(best.0)
+            }
+        }
+    }
+
+    /// The layer-2 actions of one slot.
+    pub fn layer2_action(&mut self, env: &Env) -> Result<Layer2Action, String> {
+        let s = env.scenario();
+        let geo = self.geometry(env)?;
+        let beams = match self.policy {
+            Policy::Heuristic => heuristic_beams(&geo, s.limits.tx_power_w_max, s.limits.sensing_snr_min)?,
+            Policy::Optimizer => {
+                beams::optimise(&geo, s.limits.tx_power_w_max as f64, s.limits.sensing_snr_min as f64)?.beams
+            }
+        };
+        let mut uav = [[0.0; ACT_UAV]; UAVS];
+        let remaining_s = (s.slots - env.slot()) as f32 * s.slot_s();
+        for (m, a) in uav.iter_mut().enumerate() {
+            *a = match self.policy {
+                Policy::Heuristic => {
+                    let end = s.uav_end_m[m];
+                    let dist = (end - env.uav_positions_m()[m]).norm();
+                    uav_action_towards(env, m, &end, dist / remaining_s.max(s.slot_s()))
+                }
+                Policy::Optimizer => {
+                    let top = s.rest_pose.center_m;
+                    let phi = std::f32::consts::TAU * m as f32 / UAVS as f32;
+                    let station = Vec3::new(top.x + 5.0 * phi.cos(), top.y + 5.0 * phi.sin(), s.limits.flight_area.min_m.z);
+                    uav_action_towards(env, m, &station, s.limits.uav_speed_mps_max)
+                }
+            };
+        }
+        Ok(Layer2Action { uav, beam: beam_action(&beams) })
+    }
+}
+
+/// What one baseline episode achieved.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeSummary {
+    pub policy: Policy,
+    pub scheme: String,
+    pub seed: u64,
+    pub mean_sum_rate_bps_hz: f32,
+    pub mean_sensing_snr_db: f32,
+    pub min_sensing_snr_db: f32,
+    pub sensing_shortfall_slots: u32,
+    pub hard_violations: u32,
+    pub destination_misses: u32,
+    pub shield_interventions: u32,
+    /// Median decision time per slot, milliseconds.
+    pub decide_ms_median: f64,
+    pub trace_hash: String,
+}
+
+pub fn summarise(env: &Env, policy: Policy, seed: u64, decide_ms: &mut [f64]) -> EpisodeSummary {
+    let m: &EpisodeMetrics = env.metrics();
+    decide_ms.sort_by(f64::total_cmp);
+    EpisodeSummary {
+        policy,
+        scheme: format!("{:?}", env.scheme()),
+        seed,
+        mean_sum_rate_bps_hz: m.mean_sum_rate_bps_hz(),
+        mean_sensing_snr_db: sixdma_core::channel::lin_to_db(m.mean_sensing_snr()),
+        min_sensing_snr_db: sixdma_core::channel::lin_to_db(m.sensing_snr_mean_min),
+        sensing_shortfall_slots: m.sensing_shortfall_slots,
+        hard_violations: m.hard_violations(),
+        destination_misses: m.destination_misses,
+        shield_interventions: m.shield_interventions,
+        decide_ms_median: decide_ms.get(decide_ms.len() / 2).copied().unwrap_or(0.0),
+        trace_hash: format!("{:016x}", env.trace_hash()),
+    }
+}
+
+/// Plays one seeded episode with a baseline policy.
+pub fn run_episode(scenario: sixdma_core::scenario::Scenario, scheme: Scheme, policy: Policy, seed: u64) -> Result<EpisodeSummary, String> {
+    let mut env = Env::new(scenario, scheme).map_err(|e| format!("`{}` {}", e.key, e.reason))?;
+    env.reset(seed);
+    let mut p = BaselinePolicy::new(policy);
+    while !env.done() {
+        let t0 = Instant::now();
+        if env.sixdma_due() {
+            let a = p.sixdma_action(&env)?;
+            env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
+        }
+        let a = p.layer2_action(&env)?;
+        p.decide_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        env.step(&a).map_err(|e| format!("{e:?}"))?;
+    }
+    let mut ms = std::mem::take(&mut p.decide_ms);
+    Ok(summarise(&env, policy, seed, &mut ms))
+}
+
+/// The schemes of Section V on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SchemeArg {
+    Proposed,
+    Td3,
+    RotationOnly,
+    CircularOnly,
+    Fpa,
+}
+
+impl From<SchemeArg> for Scheme {
+    fn from(s: SchemeArg) -> Scheme {
+        match s {
+            SchemeArg::Proposed => Scheme::Proposed,
+            SchemeArg::Td3 => Scheme::Td3,
+            SchemeArg::RotationOnly => Scheme::RotationOnly,
+            SchemeArg::CircularOnly => Scheme::CircularOnly,
+            SchemeArg::Fpa => Scheme::Fpa,
+        }
+    }
+}

@@ -1,0 +1,80 @@
+//! Scenario files, the feasibility report and the non-learning baselines.
+use std::process::Command;
+
+use sixdma_core::blob::Scheme;
+use sixdma_core::scenario::Scenario;
+use sixdma_host::baselines::{run_episode, Policy};
+use sixdma_host::scenario_file::{ScenarioFile, DEFAULT_TOML};
+
+#[test]
+fn shipped_default_file_is_the_paper_default() {
+    let from_file = ScenarioFile::default_file().to_scenario().unwrap();
+    let paper = Scenario::paper_default();
+    // Same values, up to the f64 → f32 rounding of unit conversions.
+    assert_eq!(from_file.slots, paper.slots);
+    assert_eq!(from_file.sixdma_period_slots, paper.sixdma_period_slots);
+    assert_eq!(from_file.uav_start_m, paper.uav_start_m);
+    assert_eq!(from_file.targets_m, paper.targets_m);
+    assert_eq!(from_file.rest_pose, paper.rest_pose);
+    assert!((from_file.limits.tx_power_w_max - paper.limits.tx_power_w_max).abs() < 1e-9);
+    assert!((from_file.limits.sensing_snr_min - paper.limits.sensing_snr_min).abs() < 1e-6);
+    assert!((from_file.radio.noise_comm_w - paper.radio.noise_comm_w).abs() < 1e-15);
+    assert_eq!(from_file.limits.reach, paper.limits.reach);
+}
+
+fn rejects(edit: impl Fn(&str) -> String, needle: &str) {
+    let text = edit(DEFAULT_TOML);
+    let err = ScenarioFile::parse(&text).and_then(|f| f.to_scenario()).unwrap_err();
+    assert!(err.contains(needle), "error {err:?} should name {needle:?}");
+}
+
+#[test]
+fn bad_scenarios_name_the_key() {
+    rejects(|t| t.replace("tx_power_mw_max = 40.0", "tx_power_mw_max = -40.0"), "radio.tx_power_mw_max");
+    rejects(|t| t.replace("sixdma_period_slots = 10", "sixdma_period_slots = 61"), "time.sixdma_period_slots");
+    rejects(|t| t.replace("speed_mps_max = 8.0", "speed_mps_max = 8.0\nspeed_kmh = 3"), "speed_kmh");
+    rejects(|t| t.replace("[4.0, -14.0, 212.0]]", "[4.0, -14.0, 150.0]]"), "targets.positions_m");
+    rejects(|t| t.replace("[4.0, -14.0, 212.0]]", "[4.0, -14.0, 212.0], [1.0, 1.0, 230.0]]"), "targets.positions_m");
+    rejects(|t| t.replace("wavelength_m = 0.125", "wavelength_m = \"blue\""), "wavelength_m");
+    rejects(|t| t.replace("element_pattern = \"isotropic\"", "element_pattern = \"dipole\""), "element_pattern");
+}
+
+#[test]
+fn scenario_check_reports_feasible_and_binding() {
+    let out = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["scenario", "check", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["feasible"], true);
+    assert_eq!(v["binding"], true);
+    assert!(v["mean_snr_db_max"].as_f64().unwrap() > 1.0);
+    assert!(v["mean_snr_db_comm_only_min"].as_f64().unwrap() < 1.0);
+    assert_eq!(v["targets"].as_array().unwrap().len(), 3);
+    // Moving the targets 4x farther makes Γ_min unreachable, and the report says so.
+    let far = DEFAULT_TOML.replace(
+        "positions_m = [[12.0, 8.0, 215.0], [-10.0, 12.0, 218.0], [4.0, -14.0, 212.0]]",
+        "positions_m = [[48.0, 32.0, 260.0], [-40.0, 48.0, 272.0], [16.0, -56.0, 248.0]]",
+    );
+    let path = std::env::temp_dir().join(format!("sixdma-far-{}.toml", std::process::id()));
+    std::fs::write(&path, far).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["scenario", "check"]).arg(&path).output().unwrap();
+    std::fs::remove_file(&path).ok();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("INFEASIBLE"), "{text}");
+}
+
+#[test]
+fn baselines_are_safe_deterministic_and_ordered() {
+    let s = Scenario::paper_default();
+    let h = run_episode(s, Scheme::Proposed, Policy::Heuristic, 3).unwrap();
+    let h2 = run_episode(s, Scheme::Proposed, Policy::Heuristic, 3).unwrap();
+    assert_eq!(h.trace_hash, h2.trace_hash, "a seed replays the episode");
+    let o = run_episode(s, Scheme::Proposed, Policy::Optimizer, 3).unwrap();
+    for r in [&h, &o] {
+        assert_eq!(r.hard_violations, 0);
+        assert_eq!(r.destination_misses, 0);
+        assert!(r.min_sensing_snr_db >= 1.0 - 1e-3, "{r:?}");
+    }
+    assert!(o.mean_sum_rate_bps_hz > h.mean_sum_rate_bps_hz, "{o:?} vs {h:?}");
+    let fpa = run_episode(s, Scheme::Fpa, Policy::Heuristic, 3).unwrap();
+    assert_eq!(fpa.hard_violations, 0);
+}
