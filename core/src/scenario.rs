@@ -261,3 +261,13 @@ impl Scenario {
         Ok(())
     }
 }
+
+/// Hidden width of every shipped actor (two hidden layers, TD3's usual shape; small enough
+/// for a Cortex-M4: see `cargo bench -p sixdma-core`).
+pub const ACTOR_HIDDEN: usize = 64;
+/// The UAV agents' actor: o_m → 64 → 64 → a_m.
+pub type UavActor<'a> = crate::mlp::Actor<'a, OBS_UAV, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_UAV>;
+/// The beamforming agent's actor: o_beam → 64 → 64 → 2NM.
+pub type BeamActor<'a> = crate::mlp::Actor<'a, OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>;
+/// The 6DMA agent's actor: o_6DMA → 64 → 64 → 6.
+pub type SixDmaActor<'a> = crate::mlp::Actor<'a, OBS_SIXDMA, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_SIXDMA>;
