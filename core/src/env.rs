@@ -69,6 +69,27 @@ pub struct SixDmaOutcome {
     pub shield: ShieldReport,
 }
 
+/// Layer-2 commands after the shield: what the actuators receive for one slot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Layer2Command {
+    /// Transmit beams in √W, one row per UAV.
+    pub beams: [[C32; ANTENNAS]; UAVS],
+    pub velocity_mps: [Vec3; UAVS],
+    pub shield_beam: ShieldReport,
+    pub shield_uav: ShieldReport,
+    /// UAV agents whose proposal would have broken d_min (for the reward r_m).
+    pub collision_proposed: [bool; UAVS],
+}
+
+/// A 6DMA command after the shield.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SixDmaCommand {
+    pub pose: Pose,
+    /// ε2: the proposal would have blocked a UAV or target.
+    pub blocking_proposed: bool,
+    pub shield: ShieldReport,
+}
+
 /// Per-episode totals.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct EpisodeMetrics {
@@ -319,7 +340,8 @@ impl Env {
         pts
     }
 
-    /// The 6DMA agent's decision at a slot with `k % T_r == 0`.
+    /// The 6DMA agent's decision at a slot with `k % T_r == 0`: [`Env::shield_sixdma`], then
+    /// [`Env::act_sixdma_commanded`].
     pub fn act_sixdma(&mut self, action: &[f32; ACT_SIXDMA]) -> Result<SixDmaOutcome, EnvError> {
         if self.done() {
             return Err(EnvError::Done);
@@ -327,18 +349,46 @@ impl Env {
         if !self.sixdma_due() {
             return Err(EnvError::NotSixDmaSlot);
         }
-        let s = self.scenario;
+        let command = self.shield_sixdma(action);
+        self.act_sixdma_commanded(&command)
+    }
+
+    /// Points the surface must keep in front: UAVs, targets, and the UAVs' end points (the
+    /// half-space is convex, so the straight flight of the destination rule can then never be
+    /// blocked by the surface).
+    fn guarded_points(&self) -> [Vec3; 2 * UAVS + TARGETS] {
+        let mut guarded = [Vec3::zeros(); 2 * UAVS + TARGETS];
+        guarded[..UAVS + TARGETS].copy_from_slice(&self.points_in_front());
+        guarded[UAVS + TARGETS..].copy_from_slice(&self.scenario.uav_end_m);
+        guarded
+    }
+
+    /// The controller's half of a 6DMA decision: the proposal through the shield, without
+    /// changing the plant (what the positioner's microcontroller computes).
+    pub fn shield_sixdma(&self, action: &[f32; ACT_SIXDMA]) -> SixDmaCommand {
+        let s = &self.scenario;
         let proposal = self.sixdma_proposal(action);
         let points = self.points_in_front();
         let proposed_array = PlacedArray::new(&proposal, &s.elements_local_m);
         let blocking_proposed =
             !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
-        // The shield also keeps every end point in front: the half-space is convex, so the
-        // straight flight of the destination rule can then never be blocked by the surface.
-        let mut guarded = [Vec3::zeros(); 2 * UAVS + TARGETS];
-        guarded[..UAVS + TARGETS].copy_from_slice(&points);
-        guarded[UAVS + TARGETS..].copy_from_slice(&s.uav_end_m);
-        let (pose, report) = shield_pose(&s.limits, &self.pose, &proposal, &s.elements_local_m, &guarded);
+        let (pose, shield) = shield_pose(&s.limits, &self.pose, &proposal, &s.elements_local_m, &self.guarded_points());
+        SixDmaCommand { pose, blocking_proposed, shield }
+    }
+
+    /// The plant's half of a 6DMA decision: moves the surface to an already-shielded pose,
+    /// still checking it (a pose that breaks rotation, reach or half-space is counted under
+    /// [`ConstraintKind::Reach`], as [`Env::act_sixdma`] always did).
+    pub fn act_sixdma_commanded(&mut self, command: &SixDmaCommand) -> Result<SixDmaOutcome, EnvError> {
+        if self.done() {
+            return Err(EnvError::Done);
+        }
+        if !self.sixdma_due() {
+            return Err(EnvError::NotSixDmaSlot);
+        }
+        let s = self.scenario;
+        let SixDmaCommand { pose, blocking_proposed, shield: report } = *command;
+        let guarded = self.guarded_points();
         let array = PlacedArray::new(&pose, &s.elements_local_m);
         if check_pose(&self.pose, &pose, &array.normal, &guarded, &s.limits).is_some() {
             self.metrics.violations[ConstraintKind::Reach as usize] += 1;
@@ -416,8 +466,51 @@ impl Env {
         dir / n * ((a[3] + 1.0) * 0.5 * v_max)
     }
 
-    /// Plays one slot with the layer-2 actions.
+    /// Plays one slot with the layer-2 actions: [`Env::shield_layer2`], then
+    /// [`Env::step_commanded`].
     pub fn step(&mut self, action: &Layer2Action) -> Result<SlotOutcome, EnvError> {
+        if self.done() {
+            return Err(EnvError::Done);
+        }
+        let command = self.shield_layer2(action);
+        self.step_commanded(&command)
+    }
+
+    /// The controller's half of a slot: layer-2 actions → beams and UAV velocities through
+    /// the shield, without changing the plant (what the microcontroller computes).
+    pub fn shield_layer2(&self, action: &Layer2Action) -> Layer2Command {
+        let s = &self.scenario;
+        let l = &s.limits;
+        // Only the UAV channels: the beam shield's MRT fallback needs them.
+        let hu = self.array.channels(&s.radio, &self.uav_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; UAVS]);
+        let proposed_beams = self.beams_from_action(&action.beam);
+        let (beams, shield_beam) = shield_beams(l, &proposed_beams, &hu);
+        let mut proposed_v = [Vec3::zeros(); UAVS];
+        for (m, v) in proposed_v.iter_mut().enumerate() {
+            *v = self.uav_velocity_from_action(m, &action.uav[m]);
+        }
+        let mut proposed_next = [Vec3::zeros(); UAVS];
+        for m in 0..UAVS {
+            proposed_next[m] = advance_m(&self.uav_m[m], &proposed_v[m], l.slot_s);
+        }
+        let mut collision_proposed = [false; UAVS];
+        for i in 0..UAVS {
+            for j in (i + 1)..UAVS {
+                let d = (proposed_next[i] - proposed_next[j]).norm();
+                if !(d >= l.uav_spacing_m_min) {
+                    collision_proposed[i] = true;
+                    collision_proposed[j] = true;
+                }
+            }
+        }
+        let (velocity_mps, shield_uav) = shield_uav_velocities(l, &self.array, &self.uav_m, &proposed_v);
+        Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
+    }
+
+    /// The plant's half of a slot: applies already-shielded commands, checks every hard
+    /// constraint on them (counted in [`EpisodeMetrics::violations`] and
+    /// [`SlotOutcome::hard_violations`], whatever produced them), advances the clock.
+    pub fn step_commanded(&mut self, command: &Layer2Command) -> Result<SlotOutcome, EnvError> {
         if self.done() {
             return Err(EnvError::Done);
         }
@@ -442,32 +535,12 @@ impl Env {
         };
 
         // Beams and metrics at the current positions and pose.
+        let Layer2Command { beams, velocity_mps: velocity, shield_beam, shield_uav, collision_proposed } = *command;
         let (hu, ht) = self.channels();
-        let proposed_beams = self.beams_from_action(&action.beam);
-        let (beams, shield_beam) = shield_beams(l, &proposed_beams, &hu);
         count(check_tx_power(beams.as_flattened(), l.tx_power_w_max), &mut self.metrics);
         let metrics = slot_metrics(&hu, &ht, &beams, &s.radio);
 
         // UAV moves.
-        let mut proposed_v = [Vec3::zeros(); UAVS];
-        for (m, v) in proposed_v.iter_mut().enumerate() {
-            *v = self.uav_velocity_from_action(m, &action.uav[m]);
-        }
-        let mut proposed_next = [Vec3::zeros(); UAVS];
-        for m in 0..UAVS {
-            proposed_next[m] = advance_m(&self.uav_m[m], &proposed_v[m], l.slot_s);
-        }
-        let mut collision_proposed = [false; UAVS];
-        for i in 0..UAVS {
-            for j in (i + 1)..UAVS {
-                let d = (proposed_next[i] - proposed_next[j]).norm();
-                if !(d >= l.uav_spacing_m_min) {
-                    collision_proposed[i] = true;
-                    collision_proposed[j] = true;
-                }
-            }
-        }
-        let (velocity, shield_uav) = shield_uav_velocities(l, &self.array, &self.uav_m, &proposed_v);
         let mut next = self.uav_m;
         for m in 0..UAVS {
             next[m] = advance_m(&self.uav_m[m], &velocity[m], l.slot_s);

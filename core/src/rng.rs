@@ -3,9 +3,10 @@
 //! distributions with it.
 
 use rand_core::{impls, RngCore};
+use serde::{Deserialize, Serialize};
 
 /// Steele, Lea & Flood's SplitMix64 (2014), as in `java.util.SplittableRandom`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SplitMix64 {
     state: u64,
 }

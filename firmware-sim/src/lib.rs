@@ -1,1 +1,68 @@
-//! Firmware simulation (issue 5): the controller under a deterministic slot scheduler.
+//! Firmware simulation (issue 5): the flashed controller (`sixdma_core::controller`, on weight
+//! blobs exactly as flashed) under a deterministic slot scheduler with a virtual clock, against
+//! the plant (`sixdma_core::env::Env`). Every slot is audited against (P1), priced by a cost
+//! model against the compute budget, and written to a bit-exact text trace.
+//!
+//! - [`weights`]: the weight directory layout and a seeded random generator;
+//! - [`scheduler`]: the virtual-clock scheduler, fault injection, wall-clock probes;
+//! - [`cost`]: the instruction cost model and the budget;
+//! - [`report`]: the end-of-run report and the latency table.
+
+pub mod cost;
+pub mod report;
+pub mod scheduler;
+pub mod weights;
+
+use std::path::PathBuf;
+
+use sixdma_core::blob::Scheme;
+use sixdma_core::controller::InferenceMode;
+use sixdma_core::mlp::Numeric;
+
+/// Plant seed of the golden traces.
+pub const GOLDEN_SEED: u64 = 42;
+/// Seed of the golden traces' random weights.
+pub const GOLDEN_WEIGHTS_SEED: u64 = 42;
+
+/// The weights' storage a numeric mode runs natively: f32 words for f32, Q16.16 for fixed.
+pub fn native_storage(mode: InferenceMode) -> Numeric {
+    match mode {
+        InferenceMode::F32 => Numeric::F32,
+        InferenceMode::Fixed => Numeric::Q16_16,
+    }
+}
+
+/// `firmware-sim/golden/seed42_random_<f32|fixed>.trace`.
+pub fn golden_path(mode: InferenceMode) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("golden").join(format!("seed{GOLDEN_SEED}_random_{}.trace", mode.name()))
+}
+
+/// The golden configuration's weights: random, seeded, in the mode's native storage,
+/// scheme Proposed.
+pub fn golden_weights(mode: InferenceMode) -> weights::WeightSet {
+    weights::WeightSet::random(GOLDEN_WEIGHTS_SEED, native_storage(mode), Scheme::Proposed)
+}
+
+/// The golden configuration's trace (one episode, plant seed [`GOLDEN_SEED`]).
+pub fn golden_trace(mode: InferenceMode) -> Result<String, Box<dyn std::error::Error>> {
+    let w = golden_weights(mode);
+    let ctrl = w.controller(mode)?;
+    let result = scheduler::run(&ctrl, &scheduler::SimConfig::new(GOLDEN_SEED))?;
+    result.trace.ok_or_else(|| "no trace kept".into())
+}
+
+/// Parses `f32` / `fixed`.
+pub fn parse_mode(s: &str) -> Option<InferenceMode> {
+    match s {
+        "f32" => Some(InferenceMode::F32),
+        "fixed" => Some(InferenceMode::Fixed),
+        _ => None,
+    }
+}
+
+/// Parses a scheme name as the trace writes it.
+pub fn parse_scheme(s: &str) -> Option<Scheme> {
+    [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa]
+        .into_iter()
+        .find(|x| sixdma_core::controller::scheme_name(*x) == s)
+}

@@ -31,6 +31,9 @@ pub type C64 = Complex<f64>;
 const SENSE_MARGINS: [f64; 3] = [1e-4, 1e-3, 1e-2];
 /// Beams are scaled to this fraction of `p_max_w` so f32 rounding cannot exceed the budget.
 const POWER_FRACTION: f64 = 1.0 - 1e-5;
+/// Every proper subset of the UAVs gets its own start while there are at most this many
+/// (M ≤ 4); beyond, only the add/remove search explores whom to serve.
+const SUBSET_STARTS_MAX: usize = 14;
 
 /// What the optimiser returns.
 #[derive(Debug, Clone)]
@@ -177,6 +180,32 @@ fn solve(mut a: Vec<C64>, n: usize, mut b: Vec<C64>, cols: usize) -> Option<Vec<
     Some(b)
 }
 
+/// Largest eigenvalue and unit eigenvector of `A = Σ_j h̄_j h_jᵀ` (`|h_j·w|² = wᴴ (h̄_j h_jᵀ) w`);
+/// zero and zeros without targets.
+fn sensing_eigen(geo: &Geometry) -> (f64, Vec<C64>) {
+    let n = geo.antennas();
+    if geo.targets_m.is_empty() {
+        return (0.0, vec![C64::new(0.0, 0.0); n]);
+    }
+    let mut a = vec![C64::new(0.0, 0.0); n * n];
+    for row in geo.h_target.chunks_exact(n) {
+        for r in 0..n {
+            for c in 0..n {
+                let (x, y) = (row[r], row[c]);
+                a[r * n + c] += C64::new(x.re as f64, -x.im as f64) * C64::new(y.re as f64, y.im as f64);
+            }
+        }
+    }
+    // Scale to O(1) so that Jacobi's squared entries cannot underflow for weak channels.
+    let peak = a.iter().map(|z| z.norm_sqr()).fold(0.0f64, f64::max).sqrt();
+    if !(peak > 0.0 && peak.is_finite()) {
+        return (0.0, vec![C64::new(0.0, 0.0); n]);
+    }
+    a.iter_mut().for_each(|z| *z /= peak);
+    let (lambda, u) = top_eigen(&a, n);
+    (lambda * peak, u)
+}
+
 /// Augmented-Lagrangian state for `s(V) ≥ target`.
 #[derive(Clone, Copy)]
 struct Multiplier {
@@ -197,6 +226,9 @@ struct Problem {
     u: Vec<C64>,
     /// Mean sensing SNR (linear) at `s = 1`, i.e. its maximum.
     snr_mean_max: f64,
+    /// Inner stopping threshold on the tangent gradient, relative to MRT's rate (the rate and
+    /// its gradient scale together in the low-SNR regime).
+    grad_tol: f64,
     /// Constraint `s(V) ≥ tau`; `None` when vacuous (no targets, `Γ_min ≤ 0`) or out of reach
     /// of any beam (zero channels).
     tau: Option<f64>,
@@ -209,20 +241,15 @@ impl Problem {
         let rate_scale = (p_max_w / geo.radio.noise_comm_w as f64).sqrt();
         let h = geo.h_uav.iter().map(|z| C64::new(z.re as f64, z.im as f64) * rate_scale).collect();
         let ht0: Vec<C64> = geo.h_target.iter().map(|z| C64::new(z.re as f64, z.im as f64)).collect();
-        let mut a = vec![C64::new(0.0, 0.0); n * n];
-        for row in ht0.chunks_exact(n) {
-            for r in 0..n {
-                for c in 0..n {
-                    a[r * n + c] += row[r].conj() * row[c];
-                }
-            }
-        }
-        let (lambda_max, u) = if j == 0 { (0.0, vec![C64::new(0.0, 0.0); n]) } else { top_eigen(&a, n) };
+        let (lambda_max, u) = sensing_eigen(geo);
         let snr_mean_max = if j == 0 { 0.0 } else { p_max_w * lambda_max / (j as f64 * geo.radio.noise_sense_w as f64) };
         let usable = lambda_max > 0.0 && snr_mean_max > 0.0 && snr_mean_max.is_finite();
         let ht = if usable { ht0.iter().map(|z| z / lambda_max.sqrt()).collect() } else { ht0 };
         let tau = (j > 0 && gamma_min > 0.0 && usable).then(|| gamma_min / snr_mean_max);
-        Problem { m, n, h, ht, u, snr_mean_max, tau, amp: vec![C64::new(0.0, 0.0); m * m] }
+        let mut prob = Problem { m, n, h, ht, u, snr_mean_max, grad_tol: 0.0, tau, amp: vec![C64::new(0.0, 0.0); m * m] };
+        let mrt = prob.mrt();
+        prob.grad_tol = 1e-5 * prob.rate(&mrt, None).clamp(1e-200, 1.0);
+        prob
     }
 
     /// Sum rate in nats; writes `∂R/∂v̄` into `grad` when given.
@@ -289,30 +316,57 @@ impl Problem {
         rate + (al.mu * al.mu - q * q) / (2.0 * al.rho)
     }
 
-    /// Riemannian gradient ascent on the unit sphere; true when the gradient fell below `tol`.
+    /// Riemannian L-BFGS ascent on the unit sphere (history not transported: the direction is
+    /// projected onto the tangent space instead); true when the gradient fell below `tol`.
     fn ascend(&mut self, v: &mut Vec<C64>, al: Option<Multiplier>, max_iter: usize, tol: f64) -> bool {
+        const MEMORY: usize = 8;
         let len = v.len();
+        let zero = C64::new(0.0, 0.0);
         let project = |v: &[C64], g: &mut [C64]| {
             let radial = inner_re(v, g);
             g.iter_mut().zip(v).for_each(|(gz, vz)| *gz -= vz * radial);
         };
-        let mut g = vec![C64::new(0.0, 0.0); len];
+        let mut g = vec![zero; len];
         let mut phi = self.objective(v, al, Some(&mut g));
         project(v, &mut g);
-        let mut trial = vec![C64::new(0.0, 0.0); len];
-        let mut g_trial = vec![C64::new(0.0, 0.0); len];
-        let mut step = 1.0 / norm2(&g).sqrt().max(1e-12);
+        let mut hist: Vec<(Vec<C64>, Vec<C64>, f64)> = Vec::with_capacity(MEMORY);
+        let mut alphas = [0.0f64; MEMORY];
+        let mut d = vec![zero; len];
+        let mut trial = vec![zero; len];
+        let mut g_trial = vec![zero; len];
         for _ in 0..max_iter {
-            let g_norm2 = norm2(&g);
-            if g_norm2.sqrt() <= tol {
+            let g_norm = norm2(&g).sqrt();
+            if g_norm <= tol {
                 return true;
             }
+            d.copy_from_slice(&g);
+            for (k, (s, y, rho)) in hist.iter().enumerate().rev() {
+                alphas[k] = rho * inner_re(s, &d);
+                d.iter_mut().zip(y).for_each(|(dz, yz)| *dz -= yz * alphas[k]);
+            }
+            let gamma = match hist.last() {
+                Some((s, y, _)) => inner_re(s, y) / norm2(y),
+                None => 1.0 / g_norm,
+            };
+            d.iter_mut().for_each(|z| *z *= gamma);
+            for (k, (s, y, rho)) in hist.iter().enumerate() {
+                let beta = rho * inner_re(y, &d);
+                d.iter_mut().zip(s).for_each(|(dz, sz)| *dz += sz * (alphas[k] - beta));
+            }
+            project(v, &mut d);
+            let mut slope = inner_re(&d, &g);
+            if !(slope > 0.0) {
+                hist.clear();
+                d.iter_mut().zip(&g).for_each(|(dz, gz)| *dz = gz / g_norm);
+                slope = g_norm;
+            }
+            let mut step = 1.0;
             let mut accepted = false;
-            for _ in 0..50 {
-                trial.iter_mut().zip(v.iter().zip(&g)).for_each(|(t, (vz, gz))| *t = vz + gz * step);
+            for _ in 0..40 {
+                trial.iter_mut().zip(v.iter().zip(&d)).for_each(|(t, (vz, dz))| *t = vz + dz * step);
                 normalise(&mut trial);
                 let phi_trial = self.objective(&trial, al, Some(&mut g_trial));
-                if phi_trial >= phi + 1e-4 * step * g_norm2 {
+                if phi_trial >= phi + 1e-4 * step * slope {
                     phi = phi_trial;
                     accepted = true;
                     break;
@@ -320,43 +374,56 @@ impl Problem {
                 step *= 0.5;
             }
             if !accepted {
-                // No ascent left at f64 precision.
-                return true;
+                if hist.is_empty() {
+                    return true;
+                }
+                hist.clear();
+                continue;
             }
             project(&trial, &mut g_trial);
-            // Barzilai–Borwein step from the last move; doubling where the curvature is not negative.
-            let (mut ss, mut sy) = (0.0, 0.0);
-            for i in 0..len {
-                let s = trial[i] - v[i];
-                let y = g_trial[i] - g[i];
-                ss += s.norm_sqr();
-                sy += s.re * y.re + s.im * y.im;
+            let mut s: Vec<C64> = trial.iter().zip(v.iter()).map(|(a, b)| a - b).collect();
+            project(&trial, &mut s);
+            let mut g_old = g.clone();
+            project(&trial, &mut g_old);
+            let y: Vec<C64> = g_old.iter().zip(&g_trial).map(|(a, b)| a - b).collect();
+            let sy = inner_re(&s, &y);
+            if sy > 1e-12 * (norm2(&s) * norm2(&y)).sqrt() {
+                if hist.len() == MEMORY {
+                    hist.remove(0);
+                }
+                hist.push((s, y, 1.0 / sy));
             }
-            step = if sy < 0.0 { ss / -sy } else { step * 2.0 }.clamp(1e-12, 1e12);
             std::mem::swap(v, &mut trial);
             std::mem::swap(&mut g, &mut g_trial);
         }
         false
     }
 
-    /// Local optimisation from `start` (any scale), constraint aimed at `target` when given.
+    /// Local optimisation from `start` (any scale), constraint aimed at `target` when given:
+    /// repair the start onto the feasible side, estimate the multiplier there, then an
+    /// augmented Lagrangian whose inner problems `ascend` solves.
     fn local(&mut self, start: &[C64], target: Option<f64>) -> Vec<C64> {
         let mut v = start.to_vec();
         normalise(&mut v);
         let Some(target) = target else {
-            self.ascend(&mut v, None, 3000, 1e-9);
+            self.ascend(&mut v, None, 3000, self.grad_tol);
             return v;
         };
-        let mut al = Multiplier { mu: 0.0, rho: 10.0, target };
+        if std::env::var("NOREPAIR").is_err() { v = self.repair(&v, target); }
+        let mu = self.multiplier_estimate(&v, target);
+        // A stiff start (ρ = 100 against s ∈ [0, 1]) keeps the iterates near the boundary the
+        // repaired start sits on; ρ grows only while the violation stalls.
+        let mut al = Multiplier { mu, rho: 100.0, target };
         let mut prev_violation = f64::INFINITY;
         for _ in 0..40 {
-            let converged = self.ascend(&mut v, Some(al), 400, 1e-8);
+            let converged = self.ascend(&mut v, Some(al), 400, self.grad_tol);
             let c = self.sense(&v, None) - target;
             let violation = (-c).max(0.0);
             let mu = (al.mu - al.rho * c).max(0.0);
-            let settled = (mu - al.mu).abs() <= 1e-7 * (1.0 + al.mu);
+            // The final repair absorbs what is left; 1e-7 of the target costs ~1e-7 of rate.
+            let settled = (mu - al.mu).abs() <= 1e-4 * (1.0 + al.mu);
             al.mu = mu;
-            if converged && violation <= 1e-9 && settled {
+            if converged && violation <= 1e-7 * target && settled {
                 break;
             }
             if violation > 0.25 * prev_violation {
@@ -365,6 +432,33 @@ impl Problem {
             prev_violation = violation;
         }
         v
+    }
+
+    /// [`Problem::local`] and the final repair: feasible whenever `target ≤ 1`.
+    fn run(&mut self, start: &[C64], target: Option<f64>) -> Vec<C64> {
+        let v = self.local(start, target);
+        match target {
+            Some(t) => self.repair(&v, t),
+            None => v,
+        }
+    }
+
+    /// Least-squares multiplier of the sensing constraint at `v` (zero where it is slack):
+    /// `∇R + μ∇s ≈ 0` on the sphere's tangent space.
+    fn multiplier_estimate(&mut self, v: &[C64], target: f64) -> f64 {
+        if self.sense(v, None) > target * (1.0 + 1e-6) {
+            return 0.0;
+        }
+        let mut g_rate = vec![C64::new(0.0, 0.0); v.len()];
+        self.rate(v, Some(&mut g_rate));
+        let mut g_sense = vec![C64::new(0.0, 0.0); v.len()];
+        self.sense(v, Some((&mut g_sense, 1.0)));
+        for g in [&mut g_rate, &mut g_sense] {
+            let radial = inner_re(v, g);
+            g.iter_mut().zip(v).for_each(|(gz, vz)| *gz -= vz * radial);
+        }
+        let denom = norm2(&g_sense);
+        if denom > 0.0 { (-inner_re(&g_rate, &g_sense) / denom).max(0.0) } else { 0.0 }
     }
 
     /// Blends every beam toward the sensing-optimal direction (phase-aligned, per-beam power
@@ -387,7 +481,7 @@ impl Problem {
             w
         };
         let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..60 {
+        for _ in 0..50 {
             let mid = 0.5 * (lo + hi);
             if self.sense(&blend(mid), None) >= target {
                 hi = mid;
@@ -408,11 +502,12 @@ impl Problem {
         v
     }
 
-    /// Regularised ZF `(Σ_k h̄_k h_kᵀ + αI)⁻¹ [h̄_1 … h̄_M]`; α = M is the MMSE choice.
-    fn rzf(&self, alpha: f64) -> Option<Vec<C64>> {
+    /// Regularised ZF `(Σ_{k∈S} h̄_k h_kᵀ + αI)⁻¹ [h̄_k]_{k∈S}` for the UAVs in `served`
+    /// (the others' beams zero); α = |S| is the MMSE choice.
+    fn rzf(&self, alpha: f64, served: &[bool]) -> Option<Vec<C64>> {
         let (m, n) = (self.m, self.n);
         let mut a = vec![C64::new(0.0, 0.0); n * n];
-        for row in self.h.chunks_exact(n) {
+        for row in self.h.chunks_exact(n).zip(served).filter(|(_, s)| **s).map(|(row, _)| row) {
             for r in 0..n {
                 for c in 0..n {
                     a[r * n + c] += row[r].conj() * row[c];
@@ -421,7 +516,7 @@ impl Problem {
         }
         (0..n).for_each(|i| a[i * n + i] += alpha);
         let mut b = vec![C64::new(0.0, 0.0); n * m];
-        for k in 0..m {
+        for k in (0..m).filter(|k| served[*k]) {
             for r in 0..n {
                 b[r * m + k] = self.h[k * n + r].conj();
             }
@@ -449,13 +544,24 @@ impl Problem {
         best.1
     }
 
+    /// MRT, MMSE-regularised and near-plain ZF, and (constrained) each blended half-way toward
+    /// the sensing direction; then, for up to `SUBSET_STARTS_MAX` proper subsets of the UAVs,
+    /// regularised ZF serving that subset only.
     fn starts(&self) -> Vec<Vec<C64>> {
+        let m = self.m;
+        let all = vec![true; m];
         let mut starts = vec![self.mrt()];
-        starts.extend(self.rzf(self.m as f64));
-        starts.extend(self.rzf(1e-3 * self.m as f64));
-        if self.tau.is_some() {
+        starts.extend(self.rzf(m as f64, &all));
+        starts.extend(self.rzf(1e-3 * m as f64, &all));
+        if self.tau.is_some() && std::env::var("NO_MIX").is_err() {
             let mixes: Vec<Vec<C64>> = starts.iter().map(|s| self.half_way_to_sensing(s)).collect();
             starts.extend(mixes);
+        }
+        if m < usize::BITS as usize && (1usize << m) - 2 <= SUBSET_STARTS_MAX {
+            for mask in 1..(1usize << m) - 1 {
+                let served: Vec<bool> = (0..m).map(|k| mask >> k & 1 == 1).collect();
+                starts.extend(self.rzf(mask.count_ones() as f64, &served));
+            }
         }
         starts
     }
@@ -514,23 +620,63 @@ pub fn optimise(geo: &Geometry, p_max_w: f64, gamma_min: f64) -> Result<BeamSolu
     Ok(solution)
 }
 
-/// The best feasible result over the deterministic starts (and their plain repairs).
+/// The best feasible result over the deterministic starts (and their plain repairs), then a
+/// local search over the set of served UAVs: a beam at exactly zero is a stationary point
+/// (its gradient vanishes), so ascent alone never switches a UAV back on, and the optima of
+/// tight constraints differ mainly in whom they serve.
 fn best_of(prob: &mut Problem, target: Option<f64>) -> Vec<C64> {
-    let mut best: Option<(f64, Vec<C64>)> = None;
-    for start in prob.starts() {
-        let mut candidates = vec![prob.local(&start, target)];
-        if let Some(t) = target {
-            candidates = candidates.into_iter().map(|v| prob.repair(&v, t)).collect();
-            candidates.push(prob.repair(&start, t));
+    let mut best = (f64::NEG_INFINITY, prob.mrt());
+    let consider = |prob: &mut Problem, best: &mut (f64, Vec<C64>), v: Vec<C64>| {
+        let r = prob.rate(&v, None);
+        if r > best.0 {
+            *best = (r, v);
         }
-        for v in candidates {
-            let r = prob.rate(&v, None);
-            if best.as_ref().is_none_or(|(b, _)| r > *b) {
-                best = Some((r, v));
-            }
+    };
+    for start in prob.starts() {
+        let v = prob.run(&start, target);
+        consider(prob, &mut best, v);
+        if let Some(t) = target {
+            let v = prob.repair(&start, t);
+            consider(prob, &mut best, v);
         }
     }
-    best.map(|b| b.1).unwrap_or_else(|| prob.mrt())
+    let (m, n) = (prob.m, prob.n);
+    let passes = if std::env::var("NO_FLIP").is_ok() { 0 } else { m };
+    for _pass in 0..passes {
+        let served: Vec<bool> = best.1.chunks_exact(n).map(|b| norm2(b) > 1e-6).collect();
+        let count = served.iter().filter(|s| **s).count();
+        let mut improved = best.clone();
+        for k in 0..m {
+            let mut start = best.1.clone();
+            let beam = &mut start[k * n..(k + 1) * n];
+            if served[k] {
+                if count == 1 {
+                    continue;
+                }
+                beam.iter_mut().for_each(|z| *z = C64::new(0.0, 0.0));
+            } else {
+                // Switched on with MRT at an equal share of the power.
+                let share = (1.0 / (count + 1) as f64).sqrt();
+                let hk = &prob.h[k * n..(k + 1) * n];
+                let norm = norm2(hk).sqrt().max(f64::MIN_POSITIVE);
+                beam.iter_mut().zip(hk).for_each(|(b, h)| *b = h.conj() * (share / norm));
+                let rest = (1.0 - share * share).sqrt();
+                for (i, b) in start.chunks_exact_mut(n).enumerate() {
+                    if i != k {
+                        b.iter_mut().for_each(|z| *z *= rest);
+                    }
+                }
+            }
+            let v = prob.run(&start, target);
+            consider(prob, &mut improved, v);
+        }
+        if improved.0 > best.0 * (1.0 + 1e-6) + 1e-12 {
+            best = improved;
+        } else {
+            break;
+        }
+    }
+    best.1
 }
 
 /// One run of the local method (constrained ascent + repair) from `start_beams` (`M × N`,
@@ -542,13 +688,9 @@ pub fn refine(geo: &Geometry, p_max_w: f64, gamma_min: f64, start_beams: &[C64])
     }
     let snr_max = (!geo.targets_m.is_empty()).then_some(prob.snr_mean_max);
     let v = match prob.tau {
-        None => prob.local(start_beams, None),
+        None => prob.run(start_beams, None),
         Some(tau) if tau > 1.0 => prob.sensing_optimal(),
-        Some(tau) => {
-            let target = (tau * (1.0 + SENSE_MARGINS[0])).min(1.0);
-            let v = prob.local(start_beams, Some(target));
-            prob.repair(&v, target)
-        }
+        Some(tau) => prob.run(start_beams, Some((tau * (1.0 + SENSE_MARGINS[0])).min(1.0))),
     };
     finish(geo, p_max_w, gamma_min, &v, snr_max)
 }

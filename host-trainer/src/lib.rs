@@ -9,3 +9,4 @@ pub mod beams;
 pub mod feasibility;
 pub mod scenario_file;
 pub mod state;
+pub mod train;

@@ -51,11 +51,122 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Train the hierarchical controller (TD3 6DMA agent over MATD3 UAV and beam agents).
+    ///
+    /// Writes RUN/config.json (the resolved configuration), RUN/metrics.csv (one row per
+    /// episode) and RUN/checkpoint.bin (every --checkpoint-every episodes and on Ctrl-C, after
+    /// the current episode; written atomically). Exploration: Gaussian noise of std
+    /// --noise-std on the [-1, 1] actions for the first --explore-episodes episodes, then a
+    /// linear decay to --noise-std-final at the last episode.
+    Train(TrainArgs),
+    /// Write flash-ready weight blobs for a run's actors: RUN/weights (f32), RUN/weights-q16.
+    Export {
+        /// Run folder.
+        run: PathBuf,
+    },
     /// Scenario files: feasibility of the sensing constraint.
     Scenario {
         #[command(subcommand)]
         action: ScenarioCommand,
     },
+}
+
+#[derive(clap::Args)]
+struct TrainArgs {
+    /// Scenario TOML [default: the shipped scenarios/default.toml].
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Which scheme of Section V.
+    #[arg(long, value_enum, default_value = "proposed")]
+    scheme: sixdma_host::baselines::SchemeArg,
+    /// Training episodes (the paper: 1000).
+    #[arg(long, default_value_t = 1000)]
+    episodes: u64,
+    /// Seed of networks, exploration and episodes: a seed replays a run bit for bit.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Run folder [default: runs/<scheme>-seed<seed>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in this folder from its last checkpoint (other flags are ignored).
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Replay sampling: prioritized (PER, α = 0.6, β 0.4 → 1) or uniform.
+    #[arg(long, value_enum, default_value = "prioritized")]
+    replay: sixdma_host::train::replay::ReplayKind,
+    /// Minibatch size of every update.
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+    /// Layer-2 gradient updates per slot.
+    #[arg(long, default_value_t = 1)]
+    updates_per_slot: u32,
+    /// Exploration noise std while exploring.
+    #[arg(long, default_value_t = 0.5)]
+    noise_std: f32,
+    /// Exploration noise std at the last episode.
+    #[arg(long, default_value_t = 0.05)]
+    noise_std_final: f32,
+    /// Episodes at full exploration noise [default: 60 % of --episodes, the paper's 600/1000].
+    #[arg(long)]
+    explore_episodes: Option<u64>,
+    /// Hidden width of both hidden layers of every actor (the core is built for 64).
+    #[arg(long, default_value_t = 64)]
+    actor_hidden: usize,
+    /// Hidden width of both hidden layers of every critic.
+    #[arg(long, default_value_t = 64)]
+    critic_hidden: usize,
+    /// Checkpoint every this many episodes.
+    #[arg(long, default_value_t = 50)]
+    checkpoint_every: u64,
+    /// No progress bar (for logs).
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn train(args: &TrainArgs) -> Result<String, String> {
+    use sixdma_host::train::hdrl::{Run, TrainConfig, scheme_name};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| format!("cannot install Ctrl-C handler: {e}"))?;
+    let mut run = if let Some(dir) = &args.resume {
+        Run::resume(dir)?
+    } else {
+        let scheme: sixdma_core::blob::Scheme = args.scheme.into();
+        let toml = match &args.scenario {
+            Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+            None => sixdma_host::scenario_file::DEFAULT_TOML.to_string(),
+        };
+        let mut cfg = TrainConfig::paper(scheme, args.episodes, args.seed, toml);
+        cfg.replay = args.replay;
+        cfg.batch = args.batch;
+        cfg.updates_per_slot = args.updates_per_slot;
+        cfg.noise_std = args.noise_std;
+        cfg.noise_std_final = args.noise_std_final;
+        cfg.explore_episodes = args.explore_episodes.unwrap_or(args.episodes * 3 / 5);
+        cfg.checkpoint_every = args.checkpoint_every.max(1);
+        for l in [&mut cfg.layer1, &mut cfg.layer2] {
+            l.actor_hidden = args.actor_hidden;
+            l.critic_hidden = args.critic_hidden;
+        }
+        if args.actor_hidden != sixdma_core::scenario::ACTOR_HIDDEN {
+            eprintln!("warning: actors of width {} cannot be exported to this core build (64)", args.actor_hidden);
+        }
+        let dir = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-seed{}", scheme_name(scheme), args.seed)));
+        if dir.join("checkpoint.bin").exists() {
+            return Err(format!("{} already holds a run; use --resume {} or another --out", dir.display(), dir.display()));
+        }
+        Run::new(&dir, cfg)?
+    };
+    run.train(stop, !args.quiet)?;
+    let last = run.rows.last().cloned();
+    Ok(match last {
+        Some(r) => format!(
+            "trained {} episodes into {}: last episode sum rate {:.4} bit/s/Hz, mean sensing SNR {:+.2} dB, {} hard violations, {} misses",
+            run.episodes_done, run.dir.display(), r.sum_rate_bps_hz_mean, r.sensing_snr_db_mean, r.hard_violations, r.destination_misses
+        ),
+        None => format!("nothing to train in {}", run.dir.display()),
+    })
 }
 
 #[derive(Subcommand)]
@@ -115,6 +226,13 @@ fn main() -> ExitCode {
                 Ok(lines.join("\n"))
             })
         }
+        Command::Train(args) => train(args),
+        Command::Export { run } => (|| {
+            let cfg_text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
+            let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
+            let files = sixdma_host::train::export::export_run(run, cfg.scheme()?)?;
+            Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
+        })(),
         Command::Scenario { action: ScenarioCommand::Default } => {
             Ok(sixdma_host::scenario_file::DEFAULT_TOML.trim_end().to_string())
         }

@@ -262,7 +262,7 @@ impl Rng {
 fn random_state(rng: &mut Rng, p_max_w: f64) -> Value {
     let mut s = example();
     let centre = [0.0, 0.0, 200.0];
-    let mut point = |rng: &mut Rng, d_lo: f64, d_hi: f64| {
+    let point = |rng: &mut Rng, d_lo: f64, d_hi: f64| {
         // A direction in the front half-space (z > 0.2 keeps it clearly in front).
         let (x, y, z) = loop {
             let (x, y, z) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(0.2, 1.0));
@@ -299,6 +299,7 @@ fn beats_baselines_and_brute_force_multistart() {
         s["gamma_min_db"] = json!(gamma_db);
         let gamma = db_to_lin(gamma_db);
 
+        std::fs::write(format!("/tmp/tcase{case}.json"), s.to_string()).unwrap(); // TMP
         let r = beams::beams_command(&s.to_string()).unwrap();
         assert!(r.feasible, "case {case}: feasible state reported infeasible");
         assert!(mean_snr_of(&r) >= gamma && r.metrics.tx_power_w as f64 <= p_max_w, "case {case}");
@@ -397,4 +398,41 @@ fn solve_time_median() {
     let mut ms: Vec<f64> = (0..200).map(|_| beams::beams_command(&text).unwrap().solve_ms).collect();
     ms.sort_by(f64::total_cmp);
     println!("solve_ms over 200 runs: median {:.3}, min {:.3}, max {:.3}", ms[100], ms[0], ms[199]);
+}
+
+
+/// Survey for tuning: worst ratio to a 100-start multistart over many random scenarios, and
+/// solve times. `cargo test -p sixdma-host --release --test beams -- --ignored --nocapture survey`.
+#[test]
+#[ignore]
+fn survey_against_multistart() {
+    let mut rng = Rng(0x0123_4567_89ab_cdef);
+    let mut worst = (f64::INFINITY, 0);
+    let mut times = Vec::new();
+    for case in 0..40 {
+        let p_max_w = [0.04, 0.3, 1.0, 10.0][case % 4];
+        let mut s = random_state(&mut rng, p_max_w);
+        let geo = geometry_of(&s);
+        let (snr_max, _) = Model::new(&geo).sensing_optimum(p_max_w);
+        let gamma_db = 10.0 * snr_max.log10() - [0.2, 1.0, 3.0, 10.0, 30.0][case % 5];
+        s["gamma_min_db"] = json!(gamma_db);
+        let gamma = db_to_lin(gamma_db);
+        let r = beams::beams_command(&s.to_string()).unwrap();
+        times.push(r.solve_ms);
+        let mut best = 0.0f64;
+        for _ in 0..100 {
+            let start: Vec<C64> = (0..16).map(|_| C64::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0))).collect();
+            let sol = beams::refine(&geo, p_max_w, gamma, &start).unwrap();
+            if sol.feasible {
+                best = best.max(sol.report.sum_rate_bps_hz as f64);
+            }
+        }
+        let ratio = r.metrics.sum_rate_bps_hz as f64 / best;
+        println!("case {case}: P {p_max_w} Γ {gamma_db:.2} dB rate {:.5} multistart {best:.5} ratio {ratio:.4} {:.2} ms feasible {}", r.metrics.sum_rate_bps_hz, r.solve_ms, r.feasible);
+        if ratio < worst.0 {
+            worst = (ratio, case);
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    println!("worst ratio {:.4} (case {}), solve_ms median {:.3} max {:.3}", worst.0, worst.1, times[times.len() / 2], times[times.len() - 1]);
 }

@@ -14,6 +14,9 @@ tasks:
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
   test          cargo test --workspace
+  train [ARGS]  the main job: train the proposed scheme on the default scenario into
+                runs/default and export its weight blobs (ARGS go to `sixdma train`,
+                e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
 ";
 
 fn root() -> PathBuf {
@@ -51,6 +54,31 @@ fn test() -> Result<(), String> {
     run("cargo test --workspace", cmd)
 }
 
+/// `sixdma` through cargo (dev profile: every crate is built with opt-level 3, see the root
+/// Cargo.toml, so burn is compiled once for tests and training alike).
+fn sixdma(args: &[String]) -> Command {
+    let mut cmd = cargo();
+    cmd.args(["run", "--quiet", "-p", "sixdma-host", "--bin", "sixdma", "--"]).args(args);
+    cmd
+}
+
+fn train(extra: &[String]) -> Result<(), String> {
+    let resuming = extra.iter().any(|a| a == "--resume");
+    let has_out = extra.iter().any(|a| a == "--out");
+    let mut args: Vec<String> = vec!["train".into()];
+    if !resuming && !has_out {
+        args.extend(["--out".into(), "runs/default".into()]);
+    }
+    args.extend(extra.iter().cloned());
+    run("train (sixdma train)", sixdma(&args))?;
+    let dir = extra
+        .iter()
+        .position(|a| a == "--out" || a == "--resume")
+        .and_then(|i| extra.get(i + 1).cloned())
+        .unwrap_or_else(|| "runs/default".into());
+    run("export weight blobs (sixdma export)", sixdma(&["export".into(), dir]))
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
@@ -58,6 +86,7 @@ fn main() -> ExitCode {
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),
         Some("test") => test(),
+        Some("train") => train(&args[1..]),
         Some("-h" | "--help" | "help") | None => {
             print!("{HELP}");
             Ok(())

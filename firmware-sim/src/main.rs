@@ -1,0 +1,260 @@
+//! `firmware-sim`: runs the flashed controller under the deterministic slot scheduler.
+//! `cargo xtask sim` is the usual way in; see firmware-sim/README.md.
+//!
+//! Exit status: 0 the run passed; 1 it ran but failed (a hard violation, a budget overrun,
+//! a golden-trace difference); 2 bad command line or bad input (e.g. a corrupt weight blob).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use firmware_sim::cost::Timing;
+use firmware_sim::scheduler::{self, SimConfig};
+use firmware_sim::weights::WeightSet;
+use firmware_sim::{golden_path, golden_trace, native_storage, parse_mode, parse_scheme, report};
+use sixdma_core::blob::Scheme;
+use sixdma_core::controller::{scheme_name, InferenceMode, Stage};
+use sixdma_core::mlp::Numeric;
+
+const HELP: &str = "\
+firmware-sim <command> [options]
+
+commands:
+  run            simulate and print the report (the default command)
+  bless          regenerate the golden traces in firmware-sim/golden/
+  check-golden   replay the golden configurations and diff them against the golden traces
+  export-random  write a random weight directory (uav0.blob … beam.blob, sixdma.blob)
+
+run options:
+  --weights DIR        weight blob directory (default: random weights)
+  --weights-seed W     seed of the random weights (default 42)
+  --scheme NAME        scheme of random weights: proposed, td3, rotation-only, circular-only, fpa
+  --numeric f32|fixed  forward pass (default f32)
+  --seed S             plant seed of episode 0; episode e uses S+e (default 42)
+  --episodes N         episodes (default 1)
+  --trace FILE         write the trace of episode 0
+  --cost-out FILE      write the cost model's instructions per stage for every slot of episode 0
+  --no-latency         skip the wall-clock latency table
+  --period-ms P        control period (default 10)
+  --budget-percent X   share of the period for the controller (default 10)
+  --cpu-mhz F          assumed core clock (default 168)
+  --cpi C              assumed cycles per instruction (default 1.5)
+
+export-random options:
+  --out DIR  --weights-seed W  --storage f32|q16  --scheme NAME
+";
+
+struct Args {
+    rest: Vec<String>,
+}
+
+impl Args {
+    fn value(&mut self, flag: &str) -> Result<Option<String>, String> {
+        match self.rest.iter().position(|a| a == flag) {
+            None => Ok(None),
+            Some(i) => {
+                if i + 1 >= self.rest.len() {
+                    return Err(format!("{flag} needs a value"));
+                }
+                let v = self.rest.remove(i + 1);
+                self.rest.remove(i);
+                Ok(Some(v))
+            }
+        }
+    }
+    fn flag(&mut self, flag: &str) -> bool {
+        match self.rest.iter().position(|a| a == flag) {
+            Some(i) => {
+                self.rest.remove(i);
+                true
+            }
+            None => false,
+        }
+    }
+    fn parsed<T: std::str::FromStr>(&mut self, flag: &str, default: T) -> Result<T, String> {
+        match self.value(flag)? {
+            None => Ok(default),
+            Some(v) => v.parse().map_err(|_| format!("{flag}: cannot parse `{v}`")),
+        }
+    }
+    fn finish(self) -> Result<(), String> {
+        match self.rest.first() {
+            None => Ok(()),
+            Some(a) => Err(format!("unexpected argument `{a}`")),
+        }
+    }
+}
+
+/// A failure and its exit status.
+struct Failure {
+    status: u8,
+    message: String,
+}
+
+fn usage(message: impl Into<String>) -> Failure {
+    Failure { status: 2, message: message.into() }
+}
+
+fn scheme_arg(args: &mut Args) -> Result<Scheme, Failure> {
+    match args.value("--scheme").map_err(usage)? {
+        None => Ok(Scheme::Proposed),
+        Some(s) => parse_scheme(&s).ok_or_else(|| usage(format!("--scheme: unknown scheme `{s}`"))),
+    }
+}
+
+fn cmd_run(mut args: Args) -> Result<(), Failure> {
+    let weights_dir = args.value("--weights").map_err(usage)?.map(PathBuf::from);
+    let weights_seed: u64 = args.parsed("--weights-seed", firmware_sim::GOLDEN_WEIGHTS_SEED).map_err(usage)?;
+    let scheme = scheme_arg(&mut args)?;
+    let mode = match args.value("--numeric").map_err(usage)? {
+        None => InferenceMode::F32,
+        Some(s) => parse_mode(&s).ok_or_else(|| usage(format!("--numeric: expected f32 or fixed, got `{s}`")))?,
+    };
+    let seed: u64 = args.parsed("--seed", firmware_sim::GOLDEN_SEED).map_err(usage)?;
+    let episodes: u32 = args.parsed("--episodes", 1).map_err(usage)?;
+    let trace_out = args.value("--trace").map_err(usage)?.map(PathBuf::from);
+    let cost_out = args.value("--cost-out").map_err(usage)?.map(PathBuf::from);
+    let latency = !args.flag("--no-latency");
+    let defaults = Timing::default();
+    let period_ms: f64 = args.parsed("--period-ms", defaults.period_us / 1e3).map_err(usage)?;
+    let budget_percent: f64 = args.parsed("--budget-percent", defaults.budget_fraction * 100.0).map_err(usage)?;
+    let cpu_mhz: f64 = args.parsed("--cpu-mhz", defaults.cpu_hz / 1e6).map_err(usage)?;
+    let cpi: f64 = args.parsed("--cpi", defaults.cycles_per_insn).map_err(usage)?;
+    args.finish().map_err(usage)?;
+    if episodes == 0 || episodes > 100_000 {
+        return Err(usage("--episodes must be between 1 and 100000"));
+    }
+    for (name, v) in [("--period-ms", period_ms), ("--budget-percent", budget_percent), ("--cpu-mhz", cpu_mhz), ("--cpi", cpi)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(usage(format!("{name} must be a positive number")));
+        }
+    }
+    if weights_dir.is_some() && scheme != Scheme::Proposed {
+        return Err(usage("--scheme applies to random weights only (blobs carry their scheme)"));
+    }
+
+    let weights = match &weights_dir {
+        Some(dir) => WeightSet::load_dir(dir).map_err(|e| Failure { status: 2, message: format!("bad weights: {e}") })?,
+        None => WeightSet::random(weights_seed, native_storage(mode), scheme),
+    };
+    let ctrl = weights.controller(mode).map_err(|e| Failure { status: 2, message: format!("bad weights: {e}") })?;
+    let timing = Timing { period_us: period_ms * 1e3, budget_fraction: budget_percent / 100.0, cpu_hz: cpu_mhz * 1e6, cycles_per_insn: cpi };
+    let config = SimConfig { episodes, timing, measure_latency: latency, ..SimConfig::new(seed) };
+    let result = scheduler::run(&ctrl, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?;
+
+    if let (Some(path), Some(trace)) = (&trace_out, &result.trace) {
+        std::fs::write(path, trace).map_err(|e| usage(format!("{}: cannot write trace: {e}", path.display())))?;
+    }
+    if let Some(path) = &cost_out {
+        let mut text = String::new();
+        for (k, cost) in result.first_episode_cost.iter().enumerate() {
+            text.push_str(&format!("k={k} ctrl={}", cost.controller_insn()));
+            for st in Stage::all().iter().filter(|s| s.is_controller()) {
+                text.push_str(&format!(" {}={}", st.name(), cost.insn[st.index()]));
+            }
+            text.push('\n');
+        }
+        std::fs::write(path, text).map_err(|e| usage(format!("{}: cannot write cost: {e}", path.display())))?;
+    }
+    let header = format!(
+        "firmware-sim: numeric={} scheme={} weights={} (all aligned: {}), plant seeds {}..{}",
+        mode.name(),
+        scheme_name(ctrl.scheme()),
+        weights.description,
+        ctrl.weights_aligned(),
+        seed,
+        seed.wrapping_add(episodes as u64 - 1)
+    );
+    print!("{}", report::render(&result, &timing, &header));
+    let s = &result.summary;
+    let mut failures = Vec::new();
+    if s.hard_violations() > 0 || result.env_hard_violations > 0 {
+        failures.push(format!("{} hard constraint violations", s.hard_violations().max(result.env_hard_violations)));
+    }
+    if result.budget.overruns > 0 {
+        failures.push(format!("{} slots over the compute budget", result.budget.overruns));
+    }
+    if failures.is_empty() {
+        println!("verdict: PASS (no hard violation, every slot within its compute budget)");
+        Ok(())
+    } else {
+        println!("verdict: FAIL ({})", failures.join(", "));
+        Err(Failure { status: 1, message: failures.join(", ") })
+    }
+}
+
+fn cmd_bless(args: Args) -> Result<(), Failure> {
+    args.finish().map_err(usage)?;
+    for mode in [InferenceMode::F32, InferenceMode::Fixed] {
+        let trace = golden_trace(mode).map_err(|e| Failure { status: 1, message: e.to_string() })?;
+        let path = golden_path(mode);
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| usage(format!("{}: {e}", dir.display())))?;
+        }
+        std::fs::write(&path, &trace).map_err(|e| usage(format!("{}: cannot write: {e}", path.display())))?;
+        println!("wrote {} ({} lines)", path.display(), trace.lines().count());
+    }
+    Ok(())
+}
+
+fn cmd_check_golden(args: Args) -> Result<(), Failure> {
+    args.finish().map_err(usage)?;
+    let mut bad = Vec::new();
+    for mode in [InferenceMode::F32, InferenceMode::Fixed] {
+        let path = golden_path(mode);
+        let expected = std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+        let actual = golden_trace(mode).map_err(|e| Failure { status: 1, message: e.to_string() })?;
+        match scheduler::first_difference(&expected, &actual) {
+            None => println!("{}: identical ({} lines)", path.display(), expected.lines().count()),
+            Some(d) => bad.push(format!("{}: {d}", path.display())),
+        }
+    }
+    if bad.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure { status: 1, message: format!("{}\n(if the change is intended: cargo xtask sim --bless)", bad.join("\n")) })
+    }
+}
+
+fn cmd_export_random(mut args: Args) -> Result<(), Failure> {
+    let out = args.value("--out").map_err(usage)?.map(PathBuf::from).ok_or_else(|| usage("export-random needs --out DIR"))?;
+    let seed: u64 = args.parsed("--weights-seed", firmware_sim::GOLDEN_WEIGHTS_SEED).map_err(usage)?;
+    let storage = match args.value("--storage").map_err(usage)?.as_deref() {
+        None | Some("f32") => Numeric::F32,
+        Some("q16") => Numeric::Q16_16,
+        Some(other) => return Err(usage(format!("--storage: expected f32 or q16, got `{other}`"))),
+    };
+    let scheme = scheme_arg(&mut args)?;
+    args.finish().map_err(usage)?;
+    WeightSet::random(seed, storage, scheme)
+        .write_dir(&out)
+        .map_err(|e| usage(format!("{}: cannot write blobs: {e}", out.display())))?;
+    println!("wrote random weights (seed {seed}) to {}", out.display());
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let mut rest: Vec<String> = std::env::args().skip(1).collect();
+    let command = match rest.first().map(String::as_str) {
+        Some("-h" | "--help" | "help") => {
+            print!("{HELP}");
+            return ExitCode::SUCCESS;
+        }
+        Some(c) if !c.starts_with('-') => rest.remove(0),
+        _ => "run".to_string(),
+    };
+    let args = Args { rest };
+    let result = match command.as_str() {
+        "run" => cmd_run(args),
+        "bless" => cmd_bless(args),
+        "check-golden" => cmd_check_golden(args),
+        "export-random" => cmd_export_random(args),
+        other => Err(usage(format!("unknown command `{other}`\n\n{HELP}"))),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("firmware-sim: error: {}", f.message);
+            ExitCode::from(f.status)
+        }
+    }
+}

@@ -1,0 +1,275 @@
+//! The deterministic slot scheduler: a virtual clock releases one control slot per period;
+//! each slot runs [`sixdma_core::controller::run_slot`] on the plant, is audited, priced by
+//! the cost model against its deadline, and traced. Wall time is only *measured* (probes for
+//! the latency table); nothing the controller decides depends on it, on threads, or on
+//! hash-map order.
+
+use std::time::Instant;
+
+use sixdma_core::controller::{run_slot, Controller, RunSummary, SlotHooks, SlotRecord, Stage, Tap, TraceWriter, STAGES};
+use sixdma_core::env::{Env, EnvError};
+use sixdma_core::scenario::Scenario;
+
+use crate::cost::{CostModel, SlotCost, Timing};
+
+/// Slots (0-based, within every episode) where a test replaces values with NaN.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Faults {
+    pub nan_observation_slots: Vec<usize>,
+    pub nan_action_slots: Vec<usize>,
+    pub nan_sixdma_observation_slots: Vec<usize>,
+    pub nan_sixdma_action_slots: Vec<usize>,
+}
+
+impl Faults {
+    pub fn is_empty(&self) -> bool {
+        self.nan_observation_slots.is_empty()
+            && self.nan_action_slots.is_empty()
+            && self.nan_sixdma_observation_slots.is_empty()
+            && self.nan_sixdma_action_slots.is_empty()
+    }
+}
+
+/// Time-ordered per-stage wall-clock samples (nanoseconds).
+#[derive(Clone, Debug, Default)]
+pub struct WallSamples {
+    /// Per [`Stage::index`], one sample per time the stage ran.
+    pub ns: Vec<Vec<u64>>,
+    /// Per slot, the controller stages (agents and shields) together.
+    pub controller_ns_per_slot: Vec<u64>,
+}
+
+/// The host's hooks: fault injection and, optionally, wall-clock probes.
+struct HostHooks<'f> {
+    faults: &'f Faults,
+    probe: Option<(Vec<Option<Instant>>, &'f mut WallSamples)>,
+}
+
+fn poison(xs: &mut [f32]) {
+    xs.iter_mut().for_each(|x| *x = f32::NAN);
+}
+
+impl SlotHooks for HostHooks<'_> {
+    fn enter(&mut self, stage: Stage) {
+        if let Some((started, _)) = &mut self.probe {
+            started[stage.index()] = Some(Instant::now());
+        }
+    }
+    fn exit(&mut self, stage: Stage) {
+        if let Some((started, samples)) = &mut self.probe {
+            if let Some(t0) = started[stage.index()].take() {
+                samples.ns[stage.index()].push(t0.elapsed().as_nanos() as u64);
+            }
+        }
+    }
+    fn tap(&mut self, slot: usize, tap: Tap<'_>) {
+        let f = self.faults;
+        match tap {
+            Tap::SixDmaObservation(o) if f.nan_sixdma_observation_slots.contains(&slot) => poison(o),
+            Tap::SixDmaAction(a) if f.nan_sixdma_action_slots.contains(&slot) => poison(a),
+            Tap::Observation(o) if f.nan_observation_slots.contains(&slot) => {
+                poison(o.uav.as_flattened_mut());
+                poison(&mut o.beam);
+            }
+            Tap::Layer2Action(a) if f.nan_action_slots.contains(&slot) => {
+                poison(a.uav.as_flattened_mut());
+                poison(&mut a.beam);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// What a run is.
+#[derive(Clone, Debug)]
+pub struct SimConfig {
+    pub scenario: Scenario,
+    /// Episode `e` resets the plant with seed `seed + e`.
+    pub seed: u64,
+    pub episodes: u32,
+    pub timing: Timing,
+    pub cost: CostModel,
+    pub faults: Faults,
+    /// Probe wall time per stage (the latency table); off for bit-exact-only runs.
+    pub measure_latency: bool,
+    /// Keep the text trace of the first episode.
+    pub keep_trace: bool,
+}
+
+impl SimConfig {
+    pub fn new(seed: u64) -> Self {
+        Self {
+            scenario: Scenario::paper_default(),
+            seed,
+            episodes: 1,
+            timing: Timing::default(),
+            cost: CostModel::CORTEX_M4F,
+            faults: Faults::default(),
+            measure_latency: false,
+            keep_trace: true,
+        }
+    }
+}
+
+/// The budget check of every slot against the virtual clock.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BudgetReport {
+    pub budget_us: f64,
+    pub slots: u32,
+    /// Slots whose priced controller time exceeded the budget.
+    pub overruns: u32,
+    pub controller_insn_max: u64,
+    pub controller_insn_total: u64,
+    /// (episode, slot) of the most expensive slot.
+    pub worst_slot: (u32, u32),
+    /// Virtual time at which the last slot's controller work completed.
+    pub clock_us_end: u64,
+}
+
+impl BudgetReport {
+    pub fn controller_insn_mean(&self) -> f64 {
+        if self.slots == 0 { 0.0 } else { self.controller_insn_total as f64 / self.slots as f64 }
+    }
+}
+
+/// Why a run stopped early.
+#[derive(Debug)]
+pub enum SimError {
+    Scenario(sixdma_core::scenario::ScenarioError),
+    Env(EnvError),
+}
+
+impl std::fmt::Display for SimError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SimError::Scenario(e) => write!(f, "invalid scenario: {}: {}", e.key, e.reason),
+            SimError::Env(e) => write!(f, "plant refused a step: {e:?}"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+/// Everything a run produced.
+#[derive(Clone, Debug)]
+pub struct RunResult {
+    pub summary: RunSummary,
+    /// The environment's own counters, summed over episodes (cross-check of the audit).
+    pub env_hard_violations: u32,
+    pub env_destination_misses: u32,
+    pub budget: BudgetReport,
+    /// Priced instructions of every slot of the first episode.
+    pub first_episode_cost: Vec<SlotCost>,
+    /// Text trace of the first episode, when kept.
+    pub trace: Option<String>,
+    /// FNV-1a 64 of each episode's trace text (up to its end line).
+    pub episode_hashes: Vec<u64>,
+    pub wall: Option<WallSamples>,
+}
+
+/// Runs `config.episodes` episodes of the controller on the plant.
+pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimError> {
+    let storage = ctrl.storage();
+    let mut env = Env::new(config.scenario, ctrl.scheme()).map_err(SimError::Scenario)?;
+    let mut total = RunSummary::default();
+    let mut budget = BudgetReport { budget_us: config.timing.budget_us(), ..BudgetReport::default() };
+    let mut wall = WallSamples { ns: vec![Vec::new(); STAGES], controller_ns_per_slot: Vec::new() };
+    let mut first_episode_cost = Vec::new();
+    let mut trace = None;
+    let mut episode_hashes = Vec::new();
+    let (mut env_hard, mut env_misses) = (0, 0);
+    // The virtual clock: slot n of the run is released at n · period.
+    let period_us = config.timing.period_us.round() as u64;
+    let mut release_us = 0u64;
+    for episode in 0..config.episodes {
+        let seed = config.seed.wrapping_add(episode as u64);
+        env.reset(seed);
+        let mut writer = TraceWriter::new(String::new());
+        // Writing to a String cannot fail.
+        let _ = writer.header(ctrl, seed);
+        let mut summary = RunSummary::default();
+        while !env.done() {
+            let before: Vec<usize> = wall.ns.iter().map(Vec::len).collect();
+            let mut hooks = HostHooks {
+                faults: &config.faults,
+                probe: config.measure_latency.then(|| (vec![None; STAGES], &mut wall)),
+            };
+            let rec: SlotRecord = run_slot(ctrl, &mut env, &mut hooks).map_err(SimError::Env)?;
+            if config.measure_latency {
+                let slot_ns = Stage::all()
+                    .iter()
+                    .filter(|s| s.is_controller())
+                    .map(|s| wall.ns[s.index()][before[s.index()]..].iter().sum::<u64>())
+                    .sum();
+                wall.controller_ns_per_slot.push(slot_ns);
+            }
+            summary.record(&rec);
+            let _ = writer.slot(&rec);
+            let cost = config.cost.slot(&rec, ctrl.mode(), &storage);
+            let insn = cost.controller_insn();
+            budget.slots += 1;
+            budget.controller_insn_total += insn;
+            if insn > budget.controller_insn_max {
+                budget.controller_insn_max = insn;
+                budget.worst_slot = (episode, rec.slot);
+            }
+            if config.timing.insn_to_us(insn) > budget.budget_us {
+                budget.overruns += 1;
+            }
+            budget.clock_us_end = release_us + config.timing.insn_to_us_ceil(insn);
+            release_us += period_us;
+            if episode == 0 {
+                first_episode_cost.push(cost);
+            }
+        }
+        summary.finish_episode(&env);
+        let _ = writer.end(&summary);
+        // The end line carries the hash of everything before it.
+        episode_hashes.push(writer.hash());
+        env_hard += env.metrics().hard_violations();
+        env_misses += env.metrics().destination_misses;
+        if episode == 0 && config.keep_trace {
+            trace = Some(writer.into_inner());
+        }
+        total.add(&summary);
+    }
+    Ok(RunResult {
+        summary: total,
+        env_hard_violations: env_hard,
+        env_destination_misses: env_misses,
+        budget,
+        first_episode_cost,
+        trace,
+        episode_hashes,
+        wall: config.measure_latency.then_some(wall),
+    })
+}
+
+/// The first difference between two traces: line number, field and both values.
+pub fn first_difference(expected: &str, actual: &str) -> Option<String> {
+    let mut e_lines = expected.lines();
+    let mut a_lines = actual.lines();
+    for line_no in 1.. {
+        match (e_lines.next(), a_lines.next()) {
+            (None, None) => return None,
+            (Some(e), None) => return Some(format!("line {line_no}: missing (expected `{}`…)", prefix(e))),
+            (None, Some(a)) => return Some(format!("line {line_no}: extra line `{}`…", prefix(a))),
+            (Some(e), Some(a)) if e == a => {}
+            (Some(e), Some(a)) => {
+                let slot = e.split(' ').next().unwrap_or("");
+                for (fe, fa) in e.split(' ').zip(a.split(' ')) {
+                    if fe != fa {
+                        let key = fe.split('=').next().unwrap_or(fe);
+                        return Some(format!("line {line_no} ({slot}), field `{key}`: expected `{fe}`, got `{fa}`"));
+                    }
+                }
+                return Some(format!("line {line_no} ({slot}): different number of fields"));
+            }
+        }
+    }
+    None
+}
+
+fn prefix(s: &str) -> &str {
+    s.get(..s.len().min(60)).unwrap_or(s)
+}

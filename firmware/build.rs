@@ -1,0 +1,58 @@
+//! Puts memory.x where link.x finds it, embeds the weight directory named by
+//! SIXDMA_FW_WEIGHTS (uav0.blob … uav3.blob, beam.blob, sixdma.blob; see docs/weight-blob.md),
+//! and writes the run's configuration (SIXDMA_FW_NUMERIC = fixed | f32, SIXDMA_FW_SEED).
+//! `cargo xtask qemu` sets all three.
+
+use std::env;
+use std::fs;
+use std::path::PathBuf;
+use std::process::exit;
+
+/// UAV agents of the controller build (sixdma_core::scenario::UAVS); the core checks each
+/// blob's agent index and fingerprint at boot, so a wrong count fails loudly there too.
+const UAVS: usize = 4;
+
+fn fail(message: &str) -> ! {
+    eprintln!("sixdma-firmware build: {message}");
+    exit(1)
+}
+
+fn main() {
+    let out = PathBuf::from(env::var_os("OUT_DIR").unwrap_or_else(|| fail("OUT_DIR is not set")));
+    fs::copy("memory.x", out.join("memory.x")).unwrap_or_else(|e| fail(&format!("memory.x: {e}")));
+    println!("cargo:rustc-link-search={}", out.display());
+    println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed=build.rs");
+
+    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED"] {
+        println!("cargo:rerun-if-env-changed={var}");
+    }
+    let dir = env::var_os("SIXDMA_FW_WEIGHTS").map(PathBuf::from).unwrap_or_else(|| {
+        fail("set SIXDMA_FW_WEIGHTS to a weight directory (uav0.blob … sixdma.blob); `cargo xtask qemu` does this")
+    });
+    let mut names: Vec<String> = (0..UAVS).map(|m| format!("uav{m}.blob")).collect();
+    names.push("beam.blob".into());
+    names.push("sixdma.blob".into());
+    for name in &names {
+        let src = dir.join(name);
+        println!("cargo:rerun-if-changed={}", src.display());
+        fs::copy(&src, out.join(name)).unwrap_or_else(|e| fail(&format!("{}: {e}", src.display())));
+    }
+
+    let mode = match env::var("SIXDMA_FW_NUMERIC").as_deref() {
+        Ok("fixed") | Err(_) => "Fixed",
+        Ok("f32") => "F32",
+        Ok(other) => fail(&format!("SIXDMA_FW_NUMERIC must be fixed or f32, not `{other}`")),
+    };
+    let seed: u64 = match env::var("SIXDMA_FW_SEED") {
+        Err(_) => 42,
+        Ok(s) => s.parse().unwrap_or_else(|_| fail(&format!("SIXDMA_FW_SEED must be an integer, not `{s}`"))),
+    };
+    let config = format!(
+        "/// Forward pass of this build (SIXDMA_FW_NUMERIC).\n\
+         pub const MODE: sixdma_core::controller::InferenceMode = sixdma_core::controller::InferenceMode::{mode};\n\
+         /// Plant seed of the episode (SIXDMA_FW_SEED).\n\
+         pub const SEED: u64 = {seed};\n"
+    );
+    fs::write(out.join("config.rs"), config).unwrap_or_else(|e| fail(&format!("config.rs: {e}")));
+}

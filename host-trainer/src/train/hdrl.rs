@@ -1,0 +1,429 @@
+//! The hierarchical DRL loop of Algorithm 1: a TD3 6DMA agent every T_r slots over a MATD3 of
+//! M UAV agents and one beamforming agent every slot, on the core's environment.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use sixdma_core::blob::Scheme;
+use sixdma_core::env::{Env, Layer2Action};
+use sixdma_core::rng::SplitMix64;
+use sixdma_core::scenario::*;
+
+use super::replay::{PerConfig, Replay, ReplayKind};
+use super::td3::{gaussian, GroupSpec, MultiTd3, Td3Config, Td3State};
+
+/// Joint layer-2 observation: the M UAV observations, then the beam observation.
+pub const L2_OBS: usize = UAVS * OBS_UAV + OBS_BEAM;
+/// Joint layer-2 action: the M UAV actions, then the beam action.
+pub const L2_ACT: usize = UAVS * ACT_UAV + ACT_BEAM;
+/// Layer-2 agents: M UAVs and the beamformer.
+pub const L2_AGENTS: usize = UAVS + 1;
+
+/// Everything a training run is configured by; saved as `config.json` in the run folder.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct TrainConfig {
+    pub scheme: String,
+    pub episodes: u64,
+    pub seed: u64,
+    pub replay: ReplayKind,
+    pub per: PerConfig,
+    /// Capacity of the layer-2 buffer (transitions); the 6DMA buffer holds a tenth.
+    pub buffer_capacity: usize,
+    pub batch: usize,
+    /// Gaussian exploration std on [-1, 1] actions while `episode < explore_episodes`.
+    pub noise_std: f32,
+    /// Then linearly down to this by the last episode.
+    pub noise_std_final: f32,
+    pub explore_episodes: u64,
+    /// Layer-2 gradient updates per slot once the buffer holds a batch.
+    pub updates_per_slot: u32,
+    pub checkpoint_every: u64,
+    pub layer1: Td3Config,
+    pub layer2: Td3Config,
+    /// The scenario as resolved (TOML text), so a run folder is self-contained.
+    pub scenario_toml: String,
+}
+
+impl TrainConfig {
+    /// Paper Table II defaults for `episodes` episodes (exploration scaled to 60 %).
+    pub fn paper(scheme: Scheme, episodes: u64, seed: u64, scenario_toml: String) -> Self {
+        let layer2 = Td3Config { centralised: scheme != Scheme::Td3, ..Td3Config::default() };
+        Self {
+            scheme: scheme_name(scheme).into(),
+            episodes,
+            seed,
+            replay: ReplayKind::Prioritized,
+            per: PerConfig { alpha: 0.6, beta_start: 0.4 },
+            buffer_capacity: 100_000,
+            batch: 256,
+            noise_std: 0.5,
+            noise_std_final: 0.05,
+            explore_episodes: episodes * 3 / 5,
+            updates_per_slot: 1,
+            checkpoint_every: 50,
+            layer1: Td3Config::default(),
+            layer2,
+            scenario_toml,
+        }
+    }
+
+    pub fn scheme(&self) -> Result<Scheme, String> {
+        parse_scheme(&self.scheme)
+    }
+
+    /// Exploration std for an episode: constant, then a linear decay (documented in --help).
+    pub fn noise_for(&self, episode: u64) -> f32 {
+        if episode < self.explore_episodes || self.episodes <= self.explore_episodes {
+            self.noise_std
+        } else {
+            let f = (episode - self.explore_episodes) as f32 / (self.episodes - self.explore_episodes) as f32;
+            self.noise_std + (self.noise_std_final - self.noise_std) * f.min(1.0)
+        }
+    }
+}
+
+pub fn scheme_name(s: Scheme) -> &'static str {
+    match s {
+        Scheme::Proposed => "proposed",
+        Scheme::Td3 => "td3",
+        Scheme::RotationOnly => "rotation-only",
+        Scheme::CircularOnly => "circular-only",
+        Scheme::Fpa => "fpa",
+    }
+}
+
+pub fn parse_scheme(s: &str) -> Result<Scheme, String> {
+    Ok(match s {
+        "proposed" => Scheme::Proposed,
+        "td3" => Scheme::Td3,
+        "rotation-only" => Scheme::RotationOnly,
+        "circular-only" => Scheme::CircularOnly,
+        "fpa" => Scheme::Fpa,
+        other => return Err(format!("unknown scheme `{other}`")),
+    })
+}
+
+/// The layer-2 agent groups: the UAV actors (one ensemble), then the beam actor.
+pub fn layer2_groups() -> Vec<GroupSpec> {
+    vec![
+        GroupSpec { members: UAVS, obs_offset: 0, obs_dim: OBS_UAV, act_offset: 0, act_dim: ACT_UAV },
+        GroupSpec { members: 1, obs_offset: UAVS * OBS_UAV, obs_dim: OBS_BEAM, act_offset: UAVS * ACT_UAV, act_dim: ACT_BEAM },
+    ]
+}
+
+pub fn layer1_groups() -> Vec<GroupSpec> {
+    vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: OBS_SIXDMA, act_offset: 0, act_dim: ACT_SIXDMA }]
+}
+
+/// One row of `metrics.csv`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct EpisodeRow {
+    pub episode: u64,
+    pub noise_std: f32,
+    pub reward_uav_mean: f32,
+    pub reward_beam: f32,
+    pub reward_sixdma: f32,
+    pub sum_rate_bps_hz_mean: f32,
+    pub sensing_snr_db_mean: f32,
+    pub sensing_snr_db_min: f32,
+    pub sensing_shortfall_slots: u32,
+    pub hard_violations: u32,
+    pub collision_proposals: u32,
+    pub blocking_proposals: u32,
+    pub shield_interventions: u32,
+    pub destination_misses: u32,
+    pub critic_loss_l2: f32,
+    pub actor_loss_l2: f32,
+    pub critic_loss_l1: f32,
+    pub actor_loss_l1: f32,
+    pub slots_per_s: f32,
+}
+
+/// Learners, buffers and generator: the whole resumable state.
+#[derive(Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub episodes_done: u64,
+    pub rng: SplitMix64,
+    pub layer1: Td3State,
+    pub layer2: Td3State,
+    pub replay1: Replay,
+    pub replay2: Replay,
+}
+
+const CHECKPOINT_MAGIC: &[u8; 8] = b"6DMACKP1";
+
+/// Writes `bytes` to `path` atomically (temporary file, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp).map_err(|e| format!("cannot create {}: {e}", tmp.display()))?;
+    f.write_all(bytes).and_then(|_| f.sync_all()).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("cannot rename {} → {}: {e}", tmp.display(), path.display()))
+}
+
+impl Checkpoint {
+    /// magic (8) · CRC-32 of the body (4, LE) · postcard body.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
+        let body = postcard::to_stdvec(self).map_err(|e| format!("cannot encode checkpoint: {e}"))?;
+        let mut out = Vec::with_capacity(body.len() + 12);
+        out.extend_from_slice(CHECKPOINT_MAGIC);
+        out.extend_from_slice(&sixdma_core::blob::crc32(&body).to_le_bytes());
+        out.extend_from_slice(&body);
+        Ok(out)
+    }
+
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
+        if bytes.len() < 12 || &bytes[..8] != CHECKPOINT_MAGIC {
+            return Err("not a sixdma checkpoint (bad magic or truncated)".into());
+        }
+        let stored = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+        let body = &bytes[12..];
+        if sixdma_core::blob::crc32(body) != stored {
+            return Err("checkpoint is corrupt (CRC mismatch); refusing to use it".into());
+        }
+        postcard::from_bytes(body).map_err(|e| format!("checkpoint is corrupt (cannot decode: {e})"))
+    }
+}
+
+/// A training run in a folder: `config.json`, `metrics.csv`, `checkpoint.bin`.
+pub struct Run {
+    pub dir: PathBuf,
+    pub cfg: TrainConfig,
+    pub scenario: Scenario,
+    pub layer1: MultiTd3,
+    pub layer2: MultiTd3,
+    pub replay1: Replay,
+    pub replay2: Replay,
+    pub rng: SplitMix64,
+    pub episodes_done: u64,
+    pub rows: Vec<EpisodeRow>,
+}
+
+impl Run {
+    pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
+        let scenario = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?.to_scenario()?;
+        cfg.scheme()?;
+        let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));
+        let layer2 = MultiTd3::new(layer2_groups(), L2_OBS, L2_ACT, cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
+        let replay2 = Replay::new(cfg.replay, cfg.per, cfg.buffer_capacity, L2_OBS, L2_ACT, L2_AGENTS);
+        let replay1 = Replay::new(cfg.replay, cfg.per, (cfg.buffer_capacity / 10).max(1), OBS_SIXDMA, ACT_SIXDMA, 1);
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            rng: SplitMix64::new(cfg.seed ^ 0x6d6a_7472_6169_6e00),
+            cfg,
+            scenario,
+            layer1,
+            layer2,
+            replay1,
+            replay2,
+            episodes_done: 0,
+            rows: Vec::new(),
+        })
+    }
+
+    /// Reopens a run folder at its last checkpoint.
+    pub fn resume(dir: &Path) -> Result<Self, String> {
+        let cfg_text = std::fs::read_to_string(dir.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", dir.display()))?;
+        let cfg: TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
+        let mut run = Run::new(dir, cfg)?;
+        let bytes = std::fs::read(dir.join("checkpoint.bin")).map_err(|e| format!("cannot read {}/checkpoint.bin: {e}", dir.display()))?;
+        let ck = Checkpoint::from_bytes(&bytes)?;
+        run.layer1 = MultiTd3::from_state(&ck.layer1)?;
+        run.layer2 = MultiTd3::from_state(&ck.layer2)?;
+        run.replay1 = ck.replay1;
+        run.replay2 = ck.replay2;
+        run.rng = ck.rng;
+        run.episodes_done = ck.episodes_done;
+        let mut rows = Vec::new();
+        if let Ok(mut rdr) = csv::Reader::from_path(dir.join("metrics.csv")) {
+            for r in rdr.deserialize::<EpisodeRow>() {
+                let r = r.map_err(|e| format!("metrics.csv: {e}"))?;
+                if r.episode < run.episodes_done {
+                    rows.push(r);
+                }
+            }
+        }
+        run.rows = rows;
+        Ok(run)
+    }
+
+    pub fn checkpoint(&self) -> Result<(), String> {
+        let ck = Checkpoint {
+            episodes_done: self.episodes_done,
+            rng: self.rng,
+            layer1: self.layer1.state()?,
+            layer2: self.layer2.state()?,
+            replay1: self.replay1.clone(),
+            replay2: self.replay2.clone(),
+        };
+        write_atomic(&self.dir.join("checkpoint.bin"), &ck.to_bytes()?)?;
+        self.write_metrics()
+    }
+
+    pub fn write_config(&self) -> Result<(), String> {
+        std::fs::create_dir_all(&self.dir).map_err(|e| format!("cannot create {}: {e}", self.dir.display()))?;
+        let json = serde_json::to_string_pretty(&self.cfg).map_err(|e| e.to_string())?;
+        write_atomic(&self.dir.join("config.json"), json.as_bytes())
+    }
+
+    pub fn write_metrics(&self) -> Result<(), String> {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        for r in &self.rows {
+            w.serialize(r).map_err(|e| e.to_string())?;
+        }
+        let bytes = w.into_inner().map_err(|e| e.to_string())?;
+        write_atomic(&self.dir.join("metrics.csv"), &bytes)
+    }
+
+    fn beta(&self) -> f32 {
+        let f = self.episodes_done as f32 / self.cfg.episodes.max(1) as f32;
+        self.cfg.per.beta_start + (1.0 - self.cfg.per.beta_start) * f.min(1.0)
+    }
+
+    /// Plays and learns one episode.
+    pub fn episode(&mut self) -> Result<EpisodeRow, String> {
+        let scheme = self.cfg.scheme()?;
+        let e = self.episodes_done;
+        let sigma = self.cfg.noise_for(e);
+        let mut env = Env::new(self.scenario, scheme).map_err(|err| format!("`{}` {}", err.key, err.reason))?;
+        env.reset(self.cfg.seed.wrapping_mul(1_000_003).wrapping_add(e));
+        let t0 = Instant::now();
+        let (mut r_uav, mut r_beam, mut r_six) = (0.0f32, 0.0f32, 0.0f32);
+        let (mut cl2, mut al2, mut n_c2, mut n_a2) = (0.0f32, 0.0f32, 0u32, 0u32);
+        let (mut cl1, mut al1, mut n_c1, mut n_a1) = (0.0f32, 0.0f32, 0u32, 0u32);
+        let mut pending: Option<([f32; OBS_SIXDMA], [f32; ACT_SIXDMA])> = None;
+        let train_sixdma = scheme != Scheme::Fpa;
+        let beta = self.beta();
+        while !env.done() {
+            if env.sixdma_due() {
+                let o6 = env.observe_sixdma();
+                let mut a6 = [0.0f32; ACT_SIXDMA];
+                let mean = self.layer1.act(&o6);
+                for (a, m) in a6.iter_mut().zip(mean.iter()) {
+                    *a = (m + sigma * gaussian(&mut self.rng)).clamp(-1.0, 1.0);
+                }
+                env.act_sixdma(&a6).map_err(|err| format!("{err:?}"))?;
+                pending = Some((o6, a6));
+            }
+            let obs = env.observe();
+            let mut s = [0.0f32; L2_OBS];
+            s[..UAVS * OBS_UAV].copy_from_slice(obs.uav.as_flattened());
+            s[UAVS * OBS_UAV..].copy_from_slice(&obs.beam);
+            let mean = self.layer2.act(&s);
+            let mut a = [0.0f32; L2_ACT];
+            for (x, m) in a.iter_mut().zip(mean.iter()) {
+                *x = (m + sigma * gaussian(&mut self.rng)).clamp(-1.0, 1.0);
+            }
+            let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
+            action.uav.as_flattened_mut().copy_from_slice(&a[..UAVS * ACT_UAV]);
+            action.beam.copy_from_slice(&a[UAVS * ACT_UAV..]);
+            let out = env.step(&action).map_err(|err| format!("{err:?}"))?;
+            let next = env.observe();
+            let mut s2 = [0.0f32; L2_OBS];
+            s2[..UAVS * OBS_UAV].copy_from_slice(next.uav.as_flattened());
+            s2[UAVS * OBS_UAV..].copy_from_slice(&next.beam);
+            let mut r = [0.0f32; L2_AGENTS];
+            r[..UAVS].copy_from_slice(&out.reward_uav);
+            r[UAVS] = out.reward_beam;
+            r_uav += out.reward_uav.iter().sum::<f32>() / UAVS as f32;
+            r_beam += out.reward_beam;
+            self.replay2.push(&s, &a, &r, &s2, out.done);
+            if let (Some(r6), Some((o6, a6))) = (out.reward_sixdma, pending) {
+                r_six += r6;
+                if train_sixdma {
+                    self.replay1.push(&o6, &a6, &[r6], &env.observe_sixdma(), out.done);
+                    if self.replay1.len() >= 32 {
+                        let bs = self.cfg.batch.min(self.replay1.len());
+                        let batch = self.replay1.sample(bs, beta, &mut self.rng);
+                        let st = self.layer1.update(&batch, &mut self.rng);
+                        self.replay1.update_priorities(&batch.indices, &st.td_abs);
+                        cl1 += st.critic_loss;
+                        n_c1 += 1;
+                        if let Some(l) = st.actor_loss {
+                            al1 += l;
+                            n_a1 += 1;
+                        }
+                    }
+                }
+                pending = None;
+            }
+            if self.replay2.len() >= self.cfg.batch {
+                for _ in 0..self.cfg.updates_per_slot {
+                    let batch = self.replay2.sample(self.cfg.batch, beta, &mut self.rng);
+                    let st = self.layer2.update(&batch, &mut self.rng);
+                    self.replay2.update_priorities(&batch.indices, &st.td_abs);
+                    cl2 += st.critic_loss;
+                    n_c2 += 1;
+                    if let Some(l) = st.actor_loss {
+                        al2 += l;
+                        n_a2 += 1;
+                    }
+                }
+            }
+        }
+        let m = env.metrics();
+        let avg = |x: f32, n: u32| if n == 0 { f32::NAN } else { x / n as f32 };
+        let row = EpisodeRow {
+            episode: e,
+            noise_std: sigma,
+            reward_uav_mean: r_uav,
+            reward_beam: r_beam,
+            reward_sixdma: r_six,
+            sum_rate_bps_hz_mean: m.mean_sum_rate_bps_hz(),
+            sensing_snr_db_mean: sixdma_core::channel::lin_to_db(m.mean_sensing_snr()),
+            sensing_snr_db_min: sixdma_core::channel::lin_to_db(m.sensing_snr_mean_min),
+            sensing_shortfall_slots: m.sensing_shortfall_slots,
+            hard_violations: m.hard_violations(),
+            collision_proposals: m.collision_proposals,
+            blocking_proposals: m.blocking_proposals,
+            shield_interventions: m.shield_interventions,
+            destination_misses: m.destination_misses,
+            critic_loss_l2: avg(cl2, n_c2),
+            actor_loss_l2: avg(al2, n_a2),
+            critic_loss_l1: avg(cl1, n_c1),
+            actor_loss_l1: avg(al1, n_a1),
+            slots_per_s: m.slots as f32 / t0.elapsed().as_secs_f32().max(1e-9),
+        };
+        self.rows.push(row.clone());
+        self.episodes_done += 1;
+        Ok(row)
+    }
+
+    /// Trains until `cfg.episodes`, checkpointing every `checkpoint_every` episodes and when
+    /// `stop` is raised (Ctrl-C: the current episode finishes first).
+    pub fn train(&mut self, stop: Arc<AtomicBool>, progress: bool) -> Result<(), String> {
+        self.write_config()?;
+        let bar = if progress {
+            let b = indicatif::ProgressBar::new(self.cfg.episodes);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  eta {eta}  {msg}")
+                    .map_err(|e| e.to_string())?,
+            );
+            b.set_position(self.episodes_done);
+            b
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        while self.episodes_done < self.cfg.episodes {
+            let row = self.episode()?;
+            bar.set_position(self.episodes_done);
+            bar.set_message(format!(
+                "sum rate {:.3} bit/s/Hz  SNR {:+.2} dB  violations {}  misses {}",
+                row.sum_rate_bps_hz_mean, row.sensing_snr_db_mean, row.hard_violations, row.destination_misses
+            ));
+            let interrupted = stop.load(Ordering::SeqCst);
+            if self.episodes_done % self.cfg.checkpoint_every == 0 || self.episodes_done == self.cfg.episodes || interrupted {
+                self.checkpoint()?;
+            }
+            if interrupted {
+                bar.abandon_with_message(format!("interrupted: checkpoint at episode {}", self.episodes_done));
+                return Err(format!("interrupted; resume with `sixdma train --resume {}`", self.dir.display()));
+            }
+        }
+        bar.finish();
+        Ok(())
+    }
+}

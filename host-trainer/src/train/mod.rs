@@ -1,0 +1,7 @@
+//! Training: TD3 / MATD3 on burn (flex CPU backend), replay, the HDRL loop, export.
+pub mod nets;
+pub mod replay;
+pub mod td3;
+pub mod pendulum;
+pub mod hdrl;
+pub mod export;

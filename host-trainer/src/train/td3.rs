@@ -1,0 +1,377 @@
+//! TD3 (Fujimoto et al. 2018) for one or many agents: clipped double-Q targets, target policy
+//! smoothing, delayed actor and target updates. With several agents and `centralised`
+//! critics this is MATD3 (every critic sees all observations and actions); without, each
+//! agent's critic sees only its own (the paper's "TD3" scheme).
+//!
+//! Agents come in groups of identically shaped actors (the M UAV agents; the beam agent; the
+//! 6DMA agent), each group one [`Ensemble`]; all 2·n critics are one ensemble: members
+//! `0..n` are the first twins, `n..2n` the second.
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+use sixdma_core::rng::SplitMix64;
+
+use super::nets::{tensor2, to_vec, Ensemble, EnsembleShape, EnsembleWeights, Head};
+use super::replay::Batch;
+
+/// A group of agents with identically shaped actors whose observations and actions are
+/// consecutive blocks of the joint vectors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GroupSpec {
+    pub members: usize,
+    pub obs_offset: usize,
+    pub obs_dim: usize,
+    pub act_offset: usize,
+    pub act_dim: usize,
+}
+
+/// Hyper-parameters (paper Table II and NOTES §5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Td3Config {
+    pub gamma: f32,
+    pub tau: f32,
+    pub lr_actor: f64,
+    pub lr_critic: f64,
+    /// Stated explicitly: burn's default is 1e-5, PyTorch's 1e-8 (NOTES §6).
+    pub adam_epsilon: f32,
+    pub policy_delay: u32,
+    pub target_noise: f32,
+    pub target_noise_clip: f32,
+    pub actor_hidden: usize,
+    pub critic_hidden: usize,
+    pub centralised: bool,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Self {
+            gamma: 0.99,
+            tau: 0.01,
+            lr_actor: 1e-4,
+            lr_critic: 3e-4,
+            adam_epsilon: 1e-8,
+            policy_delay: 2,
+            target_noise: 0.2,
+            target_noise_clip: 0.5,
+            actor_hidden: 64,
+            critic_hidden: 64,
+            centralised: true,
+        }
+    }
+}
+
+/// Standard normal by Box–Muller from the seeded generator.
+pub fn gaussian(rng: &mut SplitMix64) -> f32 {
+    let u1 = rng.unit_f32().max(1e-7);
+    let u2 = rng.unit_f32();
+    (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+}
+
+/// What one update did.
+#[derive(Clone, Debug, Default)]
+pub struct UpdateStats {
+    pub critic_loss: f32,
+    pub actor_loss: Option<f32>,
+    /// Mean |Q1 − y| over agents, per sample (new PER priorities).
+    pub td_abs: Vec<f32>,
+}
+
+/// Everything needed to rebuild a learner exactly (weights, ids, optimiser state).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Td3State {
+    pub groups: Vec<GroupSpec>,
+    pub cfg: Td3Config,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub actors: Vec<EnsembleWeights>,
+    pub actor_targets: Vec<EnsembleWeights>,
+    pub critic: EnsembleWeights,
+    pub critic_target: EnsembleWeights,
+    pub actor_optim: Vec<u8>,
+    pub critic_optim: Vec<u8>,
+    pub updates: u64,
+}
+
+pub struct MultiTd3 {
+    pub groups: Vec<GroupSpec>,
+    pub cfg: Td3Config,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    n_agents: usize,
+    critic_in: usize,
+    actor_shapes: Vec<EnsembleShape>,
+    critic_shape: EnsembleShape,
+    actors: Vec<Ensemble>,
+    actors_valid: Vec<Ensemble>,
+    actor_targets: Vec<Ensemble>,
+    critic: Ensemble,
+    critic_target: Ensemble,
+    actor_opt: ModuleOptimizer,
+    critic_opt: ModuleOptimizer,
+    updates: u64,
+    device: Device,
+    plain: Device,
+}
+
+fn adam(eps: f32) -> ModuleOptimizer {
+    AdamConfig::new().with_epsilon(eps).init()
+}
+
+impl MultiTd3 {
+    pub fn new(groups: Vec<GroupSpec>, obs_dim: usize, act_dim: usize, cfg: Td3Config, seed: u64) -> Self {
+        let plain = Device::flex();
+        let device = plain.clone().autodiff();
+        let n_agents = groups.iter().map(|g| g.members).sum();
+        let critic_in = if cfg.centralised {
+            obs_dim + act_dim
+        } else {
+            groups.iter().map(|g| g.obs_dim + g.act_dim).max().unwrap_or(0)
+        };
+        let actor_shapes: Vec<EnsembleShape> = groups
+            .iter()
+            .map(|g| EnsembleShape {
+                members: g.members,
+                inputs: g.obs_dim,
+                hidden1: cfg.actor_hidden,
+                hidden2: cfg.actor_hidden,
+                outputs: g.act_dim,
+                head: Head::Tanh,
+            })
+            .collect();
+        let critic_shape = EnsembleShape {
+            members: 2 * n_agents,
+            inputs: critic_in,
+            hidden1: cfg.critic_hidden,
+            hidden2: cfg.critic_hidden,
+            outputs: 1,
+            head: Head::Linear,
+        };
+        let actors: Vec<Ensemble> =
+            actor_shapes.iter().enumerate().map(|(k, s)| Ensemble::init(*s, seed.wrapping_add(k as u64 + 1), &device)).collect();
+        let critic = Ensemble::init(critic_shape, seed.wrapping_add(1000), &device);
+        let actors_valid: Vec<Ensemble> = actors.iter().map(|a| a.valid()).collect();
+        Self {
+            actor_targets: actors_valid.clone(),
+            actors_valid,
+            critic_target: critic.valid(),
+            groups,
+            cfg,
+            obs_dim,
+            act_dim,
+            n_agents,
+            critic_in,
+            actor_shapes,
+            critic_shape,
+            actors,
+            critic,
+            actor_opt: adam(cfg.adam_epsilon),
+            critic_opt: adam(cfg.adam_epsilon),
+            updates: 0,
+            device,
+            plain,
+        }
+    }
+
+    pub fn n_agents(&self) -> usize {
+        self.n_agents
+    }
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+    pub fn actor_shapes(&self) -> &[EnsembleShape] {
+        &self.actor_shapes
+    }
+    /// Host copies of the online actors (for export).
+    pub fn actor_weights(&self) -> Vec<EnsembleWeights> {
+        self.actors.iter().zip(self.actor_shapes.iter()).map(|(a, s)| a.to_weights(*s)).collect()
+    }
+
+    /// `[B, S]` joint observations → per group `[members, B, obs_dim]`.
+    fn split_obs(&self, obs: Tensor<2>, batch: usize) -> Vec<Tensor<3>> {
+        self.groups
+            .iter()
+            .map(|g| {
+                obs.clone()
+                    .narrow(1, g.obs_offset, g.members * g.obs_dim)
+                    .reshape([batch, g.members, g.obs_dim])
+                    .swap_dims(0, 1)
+            })
+            .collect()
+    }
+
+    fn split_act(&self, act: Tensor<2>, batch: usize) -> Vec<Tensor<3>> {
+        self.groups
+            .iter()
+            .map(|g| {
+                act.clone()
+                    .narrow(1, g.act_offset, g.members * g.act_dim)
+                    .reshape([batch, g.members, g.act_dim])
+                    .swap_dims(0, 1)
+            })
+            .collect()
+    }
+
+    /// Per-group `[members, B, act_dim]` → joint `[B, A]`.
+    fn join_act(&self, parts: Vec<Tensor<3>>, batch: usize) -> Tensor<2> {
+        let cols: Vec<Tensor<2>> = parts
+            .into_iter()
+            .zip(self.groups.iter())
+            .map(|(p, g)| p.swap_dims(0, 1).reshape([batch, g.members * g.act_dim]))
+            .collect();
+        Tensor::cat(cols, 1)
+    }
+
+    fn policy(actors: &[Ensemble], obs_parts: Vec<Tensor<3>>) -> Vec<Tensor<3>> {
+        actors.iter().zip(obs_parts).map(|(a, o)| a.forward(o, Head::Tanh)).collect()
+    }
+
+    /// Critic input for every agent: `[n, B, critic_in]`. `act_per_agent` is `[n, B, A]`
+    /// (centralised, each agent's own view of the joint action) or the per-group actions.
+    fn critic_input(&self, obs: &Tensor<2>, joint_act_per_agent: Tensor<3>, own_act: &[Tensor<3>], batch: usize) -> Tensor<3> {
+        let n = self.n_agents;
+        if self.cfg.centralised {
+            let o = obs.clone().unsqueeze_dim::<3>(0).repeat_dim(0, n);
+            Tensor::cat(vec![o, joint_act_per_agent], 2)
+        } else {
+            let device = obs.device();
+            let parts: Vec<Tensor<3>> = self
+                .split_obs(obs.clone(), batch)
+                .into_iter()
+                .zip(own_act.iter())
+                .zip(self.groups.iter())
+                .map(|((o, a), g)| {
+                    let x = Tensor::cat(vec![o, a.clone()], 2);
+                    let pad = self.critic_in - g.obs_dim - g.act_dim;
+                    if pad > 0 {
+                        Tensor::cat(vec![x, Tensor::zeros([g.members, batch, pad], &device)], 2)
+                    } else {
+                        x
+                    }
+                })
+                .collect();
+            Tensor::cat(parts, 0)
+        }
+    }
+
+    /// Deterministic joint action for one joint observation (no exploration noise).
+    pub fn act(&self, obs: &[f32]) -> Vec<f32> {
+        let o = tensor2(obs.to_vec(), 1, self.obs_dim, &self.plain);
+        let parts = Self::policy(&self.actors_valid, self.split_obs(o, 1));
+        to_vec(self.join_act(parts, 1))
+    }
+
+    /// One TD3 update on a sampled batch.
+    pub fn update(&mut self, b: &Batch, rng: &mut SplitMix64) -> UpdateStats {
+        let bs = b.weights.len();
+        let n = self.n_agents;
+        let cfg = self.cfg;
+        // Targets on plain tensors: no graph is recorded for them.
+        let next_obs = tensor2(b.next_obs.clone(), bs, self.obs_dim, &self.plain);
+        let noise: Vec<f32> = (0..bs * self.act_dim)
+            .map(|_| (gaussian(rng) * cfg.target_noise).clamp(-cfg.target_noise_clip, cfg.target_noise_clip))
+            .collect();
+        let next_parts = Self::policy(&self.actor_targets, self.split_obs(next_obs.clone(), bs));
+        let next_act = (self.join_act(next_parts, bs) + tensor2(noise, bs, self.act_dim, &self.plain)).clamp(-1.0, 1.0);
+        let next_own = self.split_act(next_act.clone(), bs);
+        let next_joint = next_act.unsqueeze_dim::<3>(0).repeat_dim(0, n);
+        let x_next = self.critic_input(&next_obs, next_joint, &next_own, bs);
+        let q_next = self.critic_target.forward(Tensor::cat(vec![x_next.clone(), x_next], 0), Head::Linear);
+        let q_next = q_next.clone().narrow(0, 0, n).min_pair(q_next.narrow(0, n, n));
+        let rew = tensor2(b.rew.clone(), bs, n, &self.plain).swap_dims(0, 1).unsqueeze_dim::<3>(2);
+        let not_done = tensor2(b.done.clone(), bs, 1, &self.plain).neg().add_scalar(1.0).unsqueeze_dim::<3>(0);
+        let y = rew + q_next * not_done.mul_scalar(cfg.gamma);
+
+        // Critic step.
+        let obs = tensor2(b.obs.clone(), bs, self.obs_dim, &self.device);
+        let act = tensor2(b.act.clone(), bs, self.act_dim, &self.device);
+        let own = self.split_act(act.clone(), bs);
+        let joint = act.clone().unsqueeze_dim::<3>(0).repeat_dim(0, n);
+        let x = self.critic_input(&obs, joint, &own, bs);
+        let q = self.critic.forward(Tensor::cat(vec![x.clone(), x], 0), Head::Linear);
+        let y2 = Tensor::cat(vec![y.clone(), y.clone()], 0);
+        let w = tensor2(b.weights.clone(), bs, 1, &self.device).unsqueeze_dim::<3>(0);
+        let err = q.clone() - y2;
+        let critic_loss = (err.clone().square() * w).mean().mul_scalar(2.0 * n as f32);
+        let td = (q.narrow(0, 0, n).inner() - y).abs().mean_dim(0);
+        let td_abs = to_vec(td);
+        let critic_loss_value = to_vec(critic_loss.clone().inner())[0];
+        let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
+        let critic = std::mem::replace(&mut self.critic, Ensemble::init(self.critic_shape, 0, &self.plain));
+        self.critic = self.critic_opt.step(cfg.lr_critic, critic, grads);
+        self.updates += 1;
+
+        // Delayed actor step and target updates.
+        let mut actor_loss = None;
+        if self.updates % cfg.policy_delay as u64 == 0 {
+            let cur_parts = Self::policy(&self.actors, self.split_obs(obs.clone(), bs));
+            let cur = self.join_act(cur_parts.clone(), bs);
+            // Agent i's view: its own action from its policy, everyone else's from the batch.
+            let mut mask = vec![0.0f32; n * self.act_dim];
+            let mut agent = 0;
+            for g in &self.groups {
+                for m in 0..g.members {
+                    let start = g.act_offset + m * g.act_dim;
+                    mask[agent * self.act_dim + start..agent * self.act_dim + start + g.act_dim].fill(1.0);
+                    agent += 1;
+                }
+            }
+            let mask = tensor2(mask, n, self.act_dim, &self.device).unsqueeze_dim::<3>(1);
+            let inv = mask.clone().neg().add_scalar(1.0);
+            let joint = act.unsqueeze_dim::<3>(0) * inv + cur.unsqueeze_dim::<3>(0) * mask;
+            let x = self.critic_input(&obs, joint, &cur_parts, bs);
+            let q1 = self.critic.forward(Tensor::cat(vec![x.clone(), x], 0), Head::Linear).narrow(0, 0, n);
+            let loss = q1.mean().neg().mul_scalar(n as f32);
+            actor_loss = Some(to_vec(loss.clone().inner())[0]);
+            let grads = GradientsParams::from_grads(loss.backward(), &self.actors);
+            let actors = std::mem::take(&mut self.actors);
+            self.actors = self.actor_opt.step(cfg.lr_actor, actors, grads);
+            self.actors_valid = self.actors.iter().map(|a| a.valid()).collect();
+            let targets = std::mem::take(&mut self.actor_targets);
+            self.actor_targets = targets.into_iter().zip(self.actors.iter()).map(|(t, o)| t.soft_update(o, cfg.tau)).collect();
+            let ct = std::mem::replace(&mut self.critic_target, Ensemble::init(self.critic_shape, 0, &self.plain));
+            self.critic_target = ct.soft_update(&self.critic, cfg.tau);
+        }
+        UpdateStats { critic_loss: critic_loss_value, actor_loss, td_abs }
+    }
+
+    /// Snapshot for a checkpoint.
+    pub fn state(&self) -> Result<Td3State, String> {
+        let shapes = &self.actor_shapes;
+        Ok(Td3State {
+            groups: self.groups.clone(),
+            cfg: self.cfg,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            actors: self.actors.iter().zip(shapes).map(|(a, s)| a.to_weights(*s)).collect(),
+            actor_targets: self.actor_targets.iter().zip(shapes).map(|(a, s)| a.to_weights(*s)).collect(),
+            critic: self.critic.to_weights(self.critic_shape),
+            critic_target: self.critic_target.to_weights(self.critic_shape),
+            actor_optim: self.actor_opt.into_bytes().map_err(|e| format!("actor optimiser state: {e:?}"))?.to_vec(),
+            critic_optim: self.critic_opt.into_bytes().map_err(|e| format!("critic optimiser state: {e:?}"))?.to_vec(),
+            updates: self.updates,
+        })
+    }
+
+    /// Rebuilds a learner from a checkpoint snapshot.
+    pub fn from_state(s: &Td3State) -> Result<Self, String> {
+        let mut me = Self::new(s.groups.clone(), s.obs_dim, s.act_dim, s.cfg, 0);
+        if s.actors.len() != me.actors.len() || s.critic.shape != me.critic_shape {
+            return Err("checkpoint shapes do not match this configuration".into());
+        }
+        me.actors = s.actors.iter().map(|w| Ensemble::from_weights(w, &me.device)).collect();
+        me.actors_valid = me.actors.iter().map(|a| a.valid()).collect();
+        me.actor_targets = s.actor_targets.iter().map(|w| Ensemble::from_weights(w, &me.plain)).collect();
+        me.critic = Ensemble::from_weights(&s.critic, &me.device);
+        me.critic_target = Ensemble::from_weights(&s.critic_target, &me.plain);
+        me.actor_opt = adam(s.cfg.adam_epsilon)
+            .from_bytes(burn::tensor::Bytes::from_bytes_vec(s.actor_optim.clone()))
+            .map_err(|e| format!("actor optimiser state: {e:?}"))?;
+        me.critic_opt = adam(s.cfg.adam_epsilon)
+            .from_bytes(burn::tensor::Bytes::from_bytes_vec(s.critic_optim.clone()))
+            .map_err(|e| format!("critic optimiser state: {e:?}"))?;
+        me.updates = s.updates;
+        Ok(me)
+    }
+}

@@ -1,0 +1,140 @@
+//! The trainer: TD3 learns Pendulum, checkpoints resume exactly and refuse corruption, and
+//! exported blobs drive the core exactly like burn's networks.
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use sixdma_core::blob::{self, AgentKind, Scheme};
+use sixdma_core::scenario::{BeamActor, UavActor, FINGERPRINT, OBS_BEAM, OBS_UAV};
+use sixdma_host::train::hdrl::{Run, TrainConfig};
+use sixdma_host::train::nets::{Ensemble, Head};
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("sixdma-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn small_cfg(episodes: u64) -> TrainConfig {
+    let mut cfg = TrainConfig::paper(Scheme::Proposed, episodes, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    cfg.batch = 32;
+    cfg.checkpoint_every = 1;
+    cfg
+}
+
+#[test]
+fn td3_learns_pendulum() {
+    let returns = sixdma_host::train::pendulum::train(20_000, 0);
+    let last: Vec<f32> = returns.iter().rev().take(10).cloned().collect();
+    let mean = last.iter().sum::<f32>() / last.len() as f32;
+    eprintln!("Pendulum: mean return of the last 10 episodes {mean:.1}; first {:.1}", returns[0]);
+    assert!(mean > -300.0, "mean return {mean}");
+}
+
+#[test]
+fn resume_replays_bit_for_bit_and_corruption_is_refused() {
+    let stop = Arc::new(AtomicBool::new(false));
+    // Straight through: 3 episodes.
+    let a = tmp("straight");
+    let mut run = Run::new(&a, small_cfg(3)).unwrap();
+    run.train(stop.clone(), false).unwrap();
+    let straight = run.rows.clone();
+    // Stop after 2, resume for the third.
+    let b = tmp("resumed");
+    let mut run = Run::new(&b, small_cfg(2)).unwrap();
+    run.train(stop.clone(), false).unwrap();
+    let mut cfg: TrainConfig = serde_json::from_str(&std::fs::read_to_string(b.join("config.json")).unwrap()).unwrap();
+    cfg.episodes = 3;
+    std::fs::write(b.join("config.json"), serde_json::to_string(&cfg).unwrap()).unwrap();
+    let mut run = Run::resume(&b).unwrap();
+    assert_eq!(run.episodes_done, 2);
+    run.train(stop, false).unwrap();
+    assert_eq!(run.rows.len(), 3);
+    for (x, y) in straight.iter().zip(run.rows.iter()) {
+        assert_eq!(x.sum_rate_bps_hz_mean, y.sum_rate_bps_hz_mean, "episode {}", x.episode);
+        assert_eq!(x.critic_loss_l2.to_bits(), y.critic_loss_l2.to_bits(), "episode {}", x.episode);
+    }
+    assert_eq!(straight[2].hard_violations, 0);
+    // A flipped byte in the checkpoint is reported, never used.
+    let path = b.join("checkpoint.bin");
+    let mut bytes = std::fs::read(&path).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    std::fs::write(&path, &bytes).unwrap();
+    let err = Run::resume(&b).err().expect("corrupt checkpoint must be refused");
+    assert!(err.contains("corrupt"), "{err}");
+    // And the exported blobs load into the core (from run `a`).
+    let files = sixdma_host::train::export::export_run(&a, Scheme::Proposed).unwrap();
+    assert_eq!(files.len(), 12);
+    for f in &files {
+        let bytes = std::fs::read(f).unwrap();
+        let meta = blob::decode(&bytes).unwrap();
+        assert_eq!(meta.fingerprint, FINGERPRINT);
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+/// Deterministic pseudo-random inputs.
+fn inputs(n: usize, seed: u64) -> Vec<f32> {
+    let mut r = sixdma_core::rng::SplitMix64::new(seed);
+    (0..n).map(|_| r.symmetric_f32() * 2.0).collect()
+}
+
+#[test]
+fn exported_blobs_match_burn_forward() {
+    use burn::prelude::*;
+    use burn::tensor::TensorData;
+    use sixdma_host::train::export::{encode_blob, member_words};
+    use sixdma_host::train::nets::EnsembleShape;
+    let device = Device::flex();
+    let uav_shape = EnsembleShape { members: 4, inputs: OBS_UAV, hidden1: 64, hidden2: 64, outputs: 4, head: Head::Tanh };
+    let beam_shape = EnsembleShape { members: 1, inputs: OBS_BEAM, hidden1: 64, hidden2: 64, outputs: 32, head: Head::Tanh };
+    // Trained-looking weights: larger than the initial ones so tanh saturates sometimes.
+    let mut uav = Ensemble::init(uav_shape, 3, &device).to_weights(uav_shape);
+    uav.values.iter_mut().for_each(|v| v.iter_mut().for_each(|x| *x *= 3.0));
+    let uav_net = Ensemble::from_weights(&uav, &device);
+    let beam = Ensemble::init(beam_shape, 4, &device).to_weights(beam_shape);
+    let beam_net = Ensemble::from_weights(&beam, &device);
+    let mut worst_f32 = 0.0f32;
+    let mut worst_fixed = 0.0f32;
+    for trial in 0..20u64 {
+        let x = inputs(4 * OBS_UAV, trial);
+        let y = burn_out(&uav_net, x.clone(), [4, 1, OBS_UAV], &device);
+        for m in 0..4 {
+            for numeric in [sixdma_core::mlp::Numeric::F32, sixdma_core::mlp::Numeric::Q16_16] {
+                let blob_bytes = encode_blob(AgentKind::Uav, m as u8, Scheme::Proposed, numeric, &UavActor::SHAPES, &member_words(&uav, m)).unwrap();
+                let meta = blob::decode(&blob_bytes).unwrap();
+                meta.expect(AgentKind::Uav, m as u8, FINGERPRINT, &UavActor::SHAPES).unwrap();
+                let actor = UavActor::from_weights(meta.numeric, meta.weights).unwrap();
+                let obs: [f32; OBS_UAV] = x[m * OBS_UAV..(m + 1) * OBS_UAV].try_into().unwrap();
+                let core_f32 = actor.forward_f32(&obs).unwrap();
+                let core_fixed = actor.forward_fixed_f32(&obs).unwrap();
+                for k in 0..4 {
+                    let reference = y[m * 4 + k];
+                    if numeric == sixdma_core::mlp::Numeric::F32 {
+                        worst_f32 = worst_f32.max((core_f32[k] - reference).abs());
+                    }
+                    worst_fixed = worst_fixed.max((core_fixed[k] - reference).abs());
+                }
+            }
+        }
+        let xb = inputs(OBS_BEAM, 100 + trial);
+        let yb = burn_out(&beam_net, xb.clone(), [1, 1, OBS_BEAM], &device);
+        let blob_bytes = encode_blob(AgentKind::Beam, 0, Scheme::Proposed, sixdma_core::mlp::Numeric::F32, &BeamActor::SHAPES, &member_words(&beam, 0)).unwrap();
+        let meta = blob::decode(&blob_bytes).unwrap();
+        let actor = BeamActor::from_weights(meta.numeric, meta.weights).unwrap();
+        let out = actor.forward_f32(&xb.clone().try_into().unwrap()).unwrap();
+        for k in 0..32 {
+            worst_f32 = worst_f32.max((out[k] - yb[k]).abs());
+        }
+    }
+    eprintln!("core vs burn: f32 {worst_f32:.2e}, Q16.16 {worst_fixed:.2e}");
+    assert!(worst_f32 < 1e-5, "f32 forward differs by {worst_f32}");
+    // The bound docs/weight-blob.md states for the fixed-point path.
+    assert!(worst_fixed < 2e-3, "fixed-point forward differs by {worst_fixed}");
+
+    fn burn_out(net: &Ensemble, x: Vec<f32>, shape: [usize; 3], device: &Device) -> Vec<f32> {
+        let t = Tensor::<3>::from_data(TensorData::new(x, shape), device);
+        net.forward(t, Head::Tanh).into_data().to_vec::<f32>().unwrap()
+    }
+}
