@@ -38,15 +38,13 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
     let mut run = Run::new(&a, small_cfg(3)).unwrap();
     run.train(stop.clone(), false).unwrap();
     let straight = run.rows.clone();
-    // Stop after 2, resume for the third.
+    // Interrupted (as by Ctrl-C) after its first episode, then resumed for the other two.
     let b = tmp("resumed");
-    let mut run = Run::new(&b, small_cfg(2)).unwrap();
-    run.train(stop.clone(), false).unwrap();
-    let mut cfg: TrainConfig = serde_json::from_str(&std::fs::read_to_string(b.join("config.json")).unwrap()).unwrap();
-    cfg.episodes = 3;
-    std::fs::write(b.join("config.json"), serde_json::to_string(&cfg).unwrap()).unwrap();
+    let mut run = Run::new(&b, small_cfg(3)).unwrap();
+    let err = run.train(Arc::new(AtomicBool::new(true)), false).unwrap_err();
+    assert!(err.contains("interrupted"), "{err}");
     let mut run = Run::resume(&b).unwrap();
-    assert_eq!(run.episodes_done, 2);
+    assert_eq!(run.episodes_done, 1);
     run.train(stop, false).unwrap();
     assert_eq!(run.rows.len(), 3);
     for (x, y) in straight.iter().zip(run.rows.iter()) {
@@ -135,6 +133,28 @@ fn exported_blobs_match_burn_forward() {
 
     fn burn_out(net: &Ensemble, x: Vec<f32>, shape: [usize; 3], device: &Device) -> Vec<f32> {
         let t = Tensor::<3>::from_data(TensorData::new(x, shape), device);
-        net.forward(t, Head::Tanh).into_data().to_vec::<f32>().unwrap()
+        net.forward(t, Head::Tanh).into_data().try_to_vec::<f32>().unwrap()
     }
+}
+
+/// A short HDRL run on the default scenario learns: the beamforming agent's reward (sum rate
+/// plus sensing terms) and the mean sensing SNR rise over 40 episodes, with no hard violation
+/// and no missed destination. (It does not yet lift the mean SNR above Γ_min: see the
+/// README's training notes.)
+#[test]
+fn short_hdrl_run_learns_without_violations() {
+    let dir = tmp("hdrl");
+    let cfg = TrainConfig::paper(Scheme::Proposed, 40, 0, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let mut run = Run::new(&dir, cfg).unwrap();
+    run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
+    let rows = &run.rows;
+    let mean = |xs: &[f32]| xs.iter().sum::<f32>() / xs.len() as f32;
+    let beam: Vec<f32> = rows.iter().map(|r| r.reward_beam).collect();
+    let snr: Vec<f32> = rows.iter().map(|r| r.sensing_snr_db_mean).collect();
+    let (first, last) = (mean(&beam[..10]), mean(&beam[30..]));
+    eprintln!("beam reward: first 10 episodes {first:.1}, last 10 {last:.1}; SNR {:.2} → {:.2} dB", mean(&snr[..10]), mean(&snr[30..]));
+    assert!(last > 1.2 * first, "beam reward {first} → {last}");
+    assert!(mean(&snr[30..]) > mean(&snr[..10]) + 0.3);
+    assert!(rows.iter().all(|r| r.hard_violations == 0 && r.destination_misses == 0));
+    let _ = std::fs::remove_dir_all(&dir);
 }
