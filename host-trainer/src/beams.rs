@@ -5,12 +5,16 @@
 //! conjugate, NOTES §1).
 //!
 //! Method: full power is optimal (scaling every beam up raises every SINR and every SNR), so
-//! the beams live on the sphere `‖W‖_F² = P`. From a few deterministic starts (MRT, regularised
-//! ZF, both blended toward the sensing-optimal direction) an augmented Lagrangian handles the
-//! sensing constraint and Riemannian gradient ascent (Barzilai–Borwein steps, Armijo
-//! backtracking) the sum rate on the sphere. A final repair blends each beam toward the
-//! sensing-optimal direction until the constraint holds with a small margin, so the f32
-//! re-evaluation by the core's formulas still meets it. The best feasible start wins.
+//! the beams live on the sphere `‖W‖_F² = P`. The local method repairs a start onto the
+//! feasible side, then runs an augmented Lagrangian for the sensing constraint whose inner
+//! problems Riemannian L-BFGS solves on the sphere; a final repair blends each beam toward the
+//! sensing-optimal direction until the constraint holds with a small margin, so that the f32
+//! re-evaluation by the core's formulas still meets it. The optima of a tight constraint
+//! differ mainly in whom they serve, and a zero beam is stationary (ascent never switches a
+//! UAV back on), so the starts are MRT, regularised and plain ZF, plus regularised ZF for
+//! every proper subset of the UAVs (M ≤ 4); for larger M, single-UAV and pair seeds and a
+//! search that switches UAVs on, off or swaps them. The best feasible result wins. All of it
+//! is deterministic.
 //!
 //! With `|h·w|² = wᴴ (h̄ hᵀ) w`, the mean SNR is `P/(J σ_s²) · Σ_m v_mᴴ A v_m` for
 //! `A = Σ_j h̄_j h_jᵀ` and unit-norm `V`: its maximum is `P λ_max(A)/(J σ_s²)`, reached by any
@@ -32,8 +36,10 @@ const SENSE_MARGINS: [f64; 3] = [1e-4, 1e-3, 1e-2];
 /// Beams are scaled to this fraction of `p_max_w` so f32 rounding cannot exceed the budget.
 const POWER_FRACTION: f64 = 1.0 - 1e-5;
 /// Every proper subset of the UAVs gets its own start while there are at most this many
-/// (M ≤ 4); beyond, only the add/remove search explores whom to serve.
+/// (M ≤ 4); beyond, an add/remove search explores whom to serve.
 const SUBSET_STARTS_MAX: usize = 14;
+/// Up to this many UAVs, every pair seeds a start too (28 at most).
+const PAIR_SEEDS_UAVS_MAX: usize = 8;
 
 /// What the optimiser returns.
 #[derive(Debug, Clone)]
@@ -266,8 +272,11 @@ impl Problem {
             g.iter_mut().for_each(|z| *z = C64::new(0.0, 0.0));
         }
         for k in 0..m {
-            let total: f64 = 1.0 + self.amp[k * m..(k + 1) * m].iter().map(|a| a.norm_sqr()).sum::<f64>();
-            let interference = total - self.amp[k * m + k].norm_sqr();
+            // Summed apart rather than as total − signal, which cancels at high SINR.
+            let signal = self.amp[k * m + k].norm_sqr();
+            let interference: f64 =
+                1.0 + self.amp[k * m..(k + 1) * m].iter().enumerate().filter(|(i, _)| *i != k).map(|(_, a)| a.norm_sqr()).sum::<f64>();
+            let total = interference + signal;
             rate += total.ln() - interference.ln();
             if let Some(g) = grad.as_deref_mut() {
                 let hk = &self.h[k * n..(k + 1) * n];
@@ -308,10 +317,10 @@ impl Problem {
         let Some(al) = al else { return rate };
         let s = self.sense(v, None);
         let q = (al.mu - al.rho * (s - al.target)).max(0.0);
-        if q > 0.0 {
-            if let Some(g) = grad {
-                self.sense(v, Some((g, q)));
-            }
+        if q > 0.0
+            && let Some(g) = grad
+        {
+            self.sense(v, Some((g, q)));
         }
         rate + (al.mu * al.mu - q * q) / (2.0 * al.rho)
     }
@@ -329,34 +338,46 @@ impl Problem {
         let mut g = vec![zero; len];
         let mut phi = self.objective(v, al, Some(&mut g));
         project(v, &mut g);
-        let mut hist: Vec<(Vec<C64>, Vec<C64>, f64)> = Vec::with_capacity(MEMORY);
+        // Ring buffer of (s, y) pairs; `stored` newest at `(head + MEMORY - 1) % MEMORY`.
+        let mut hist_s = vec![zero; MEMORY * len];
+        let mut hist_y = vec![zero; MEMORY * len];
+        let mut hist_rho = [0.0f64; MEMORY];
+        let (mut head, mut stored) = (0usize, 0usize);
         let mut alphas = [0.0f64; MEMORY];
         let mut d = vec![zero; len];
         let mut trial = vec![zero; len];
         let mut g_trial = vec![zero; len];
+        let mut g_old = vec![zero; len];
         for _ in 0..max_iter {
             let g_norm = norm2(&g).sqrt();
             if g_norm <= tol {
                 return true;
             }
             d.copy_from_slice(&g);
-            for (k, (s, y, rho)) in hist.iter().enumerate().rev() {
-                alphas[k] = rho * inner_re(s, &d);
-                d.iter_mut().zip(y).for_each(|(dz, yz)| *dz -= yz * alphas[k]);
+            let slot = |k: usize| (head + MEMORY - 1 - k) % MEMORY;
+            for (k, alpha) in alphas.iter_mut().enumerate().take(stored) {
+                let i = slot(k);
+                let (s, y) = (&hist_s[i * len..(i + 1) * len], &hist_y[i * len..(i + 1) * len]);
+                *alpha = hist_rho[i] * inner_re(s, &d);
+                d.iter_mut().zip(y).for_each(|(dz, yz)| *dz -= yz * *alpha);
             }
-            let gamma = match hist.last() {
-                Some((s, y, _)) => inner_re(s, y) / norm2(y),
-                None => 1.0 / g_norm,
+            let gamma = if stored > 0 {
+                let i = slot(0);
+                1.0 / (hist_rho[i] * norm2(&hist_y[i * len..(i + 1) * len]))
+            } else {
+                1.0 / g_norm
             };
             d.iter_mut().for_each(|z| *z *= gamma);
-            for (k, (s, y, rho)) in hist.iter().enumerate() {
-                let beta = rho * inner_re(y, &d);
+            for k in (0..stored).rev() {
+                let i = slot(k);
+                let (s, y) = (&hist_s[i * len..(i + 1) * len], &hist_y[i * len..(i + 1) * len]);
+                let beta = hist_rho[i] * inner_re(y, &d);
                 d.iter_mut().zip(s).for_each(|(dz, sz)| *dz += sz * (alphas[k] - beta));
             }
             project(v, &mut d);
             let mut slope = inner_re(&d, &g);
-            if !(slope > 0.0) {
-                hist.clear();
+            if slope.is_nan() || slope <= 0.0 {
+                stored = 0;
                 d.iter_mut().zip(&g).for_each(|(dz, gz)| *dz = gz / g_norm);
                 slope = g_norm;
             }
@@ -374,24 +395,28 @@ impl Problem {
                 step *= 0.5;
             }
             if !accepted {
-                if hist.is_empty() {
+                if stored == 0 {
                     return true;
                 }
-                hist.clear();
+                stored = 0;
                 continue;
             }
             project(&trial, &mut g_trial);
-            let mut s: Vec<C64> = trial.iter().zip(v.iter()).map(|(a, b)| a - b).collect();
-            project(&trial, &mut s);
-            let mut g_old = g.clone();
+            // s = move, y = change of the (minimised) negative gradient, both on trial's tangent space.
+            let (s, y) = (&mut hist_s[head * len..(head + 1) * len], &mut hist_y[head * len..(head + 1) * len]);
+            s.iter_mut().zip(trial.iter().zip(v.iter())).for_each(|(sz, (a, b))| *sz = a - b);
+            project(&trial, s);
+            g_old.copy_from_slice(&g);
             project(&trial, &mut g_old);
-            let y: Vec<C64> = g_old.iter().zip(&g_trial).map(|(a, b)| a - b).collect();
-            let sy = inner_re(&s, &y);
-            if sy > 1e-12 * (norm2(&s) * norm2(&y)).sqrt() {
-                if hist.len() == MEMORY {
-                    hist.remove(0);
-                }
-                hist.push((s, y, 1.0 / sy));
+            y.iter_mut().zip(g_old.iter().zip(&g_trial)).for_each(|(yz, (a, b))| *yz = a - b);
+            let sy = inner_re(s, y);
+            if sy > 1e-12 * (norm2(s) * norm2(y)).sqrt() {
+                hist_rho[head] = 1.0 / sy;
+                head = (head + 1) % MEMORY;
+                stored = (stored + 1).min(MEMORY);
+            } else {
+                // The slot written held the oldest pair.
+                stored = stored.min(MEMORY - 1);
             }
             std::mem::swap(v, &mut trial);
             std::mem::swap(&mut g, &mut g_trial);
@@ -405,11 +430,14 @@ impl Problem {
     fn local(&mut self, start: &[C64], target: Option<f64>) -> Vec<C64> {
         let mut v = start.to_vec();
         normalise(&mut v);
+        if norm2(&v) == 0.0 {
+            v = self.mrt();
+        }
         let Some(target) = target else {
             self.ascend(&mut v, None, 3000, self.grad_tol);
             return v;
         };
-        if std::env::var("NOREPAIR").is_err() { v = self.repair(&v, target); }
+        v = self.repair(&v, target);
         let mu = self.multiplier_estimate(&v, target);
         // A stiff start (ρ = 100 against s ∈ [0, 1]) keeps the iterates near the boundary the
         // repaired start sits on; ρ grows only while the violation stalls.
@@ -480,7 +508,35 @@ impl Problem {
             normalise(&mut w);
             w
         };
-        let (mut lo, mut hi) = (0.0, 1.0);
+        // Along x(t) = v + t(U − v), s·‖x‖² and ‖x‖² are quadratics in t, so the smallest
+        // feasible t is a root of f(t) = s‖x‖² − target‖x‖²; f(0) < 0 ≤ f(1).
+        let d: Vec<C64> = aligned.iter().zip(v).map(|(a, b)| a - b).collect();
+        let (mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0);
+        for row in self.ht.chunks_exact(n) {
+            for (vb, db) in v.chunks_exact(n).zip(d.chunks_exact(n)) {
+                let (a, b) = (dot(row, vb), dot(row, db));
+                c0 += a.norm_sqr();
+                c1 += 2.0 * (a.conj() * b).re;
+                c2 += b.norm_sqr();
+            }
+        }
+        c0 -= target * norm2(v);
+        c1 -= target * 2.0 * inner_re(v, &d);
+        c2 -= target * norm2(&d);
+        let root = if c2.abs() <= 1e-14 * (c0.abs() + c1.abs()) {
+            -c0 / c1
+        } else {
+            let q = -0.5 * (c1 + c1.signum() * (c1 * c1 - 4.0 * c2 * c0).max(0.0).sqrt());
+            [q / c2, c0 / q].into_iter().filter(|r| (0.0..=1.0).contains(r)).fold(1.0, f64::min)
+        };
+        let mut lo = if root.is_finite() { root.clamp(0.0, 1.0) } else { 0.0 };
+        let nudged = (lo * (1.0 + 1e-12) + 1e-15).min(1.0);
+        let w = blend(nudged);
+        if self.sense(&w, None) >= target {
+            return w;
+        }
+        // Rounding defeated the root: bisect what is left.
+        let mut hi = 1.0;
         for _ in 0..50 {
             let mid = 0.5 * (lo + hi);
             if self.sense(&blend(mid), None) >= target {
@@ -544,26 +600,63 @@ impl Problem {
         best.1
     }
 
-    /// MRT, MMSE-regularised and near-plain ZF, and (constrained) each blended half-way toward
-    /// the sensing direction; then, for up to `SUBSET_STARTS_MAX` proper subsets of the UAVs,
-    /// regularised ZF serving that subset only.
+    /// Whether [`Problem::starts`] includes one start per proper subset of the UAVs.
+    fn subsets_enumerated(&self) -> bool {
+        self.m < usize::BITS as usize && (1usize << self.m) - 2 <= SUBSET_STARTS_MAX
+    }
+
+    /// MRT, MMSE-regularised and near-plain ZF; then regularised ZF for every proper subset of
+    /// the UAVs where there are few, else (constrained) the first three blended half-way toward
+    /// the sensing direction and each UAV served alone.
     fn starts(&self) -> Vec<Vec<C64>> {
         let m = self.m;
         let all = vec![true; m];
         let mut starts = vec![self.mrt()];
         starts.extend(self.rzf(m as f64, &all));
         starts.extend(self.rzf(1e-3 * m as f64, &all));
-        if self.tau.is_some() && std::env::var("NO_MIX").is_err() {
-            let mixes: Vec<Vec<C64>> = starts.iter().map(|s| self.half_way_to_sensing(s)).collect();
-            starts.extend(mixes);
-        }
-        if m < usize::BITS as usize && (1usize << m) - 2 <= SUBSET_STARTS_MAX {
+        if self.subsets_enumerated() {
             for mask in 1..(1usize << m) - 1 {
                 let served: Vec<bool> = (0..m).map(|k| mask >> k & 1 == 1).collect();
                 starts.extend(self.rzf(mask.count_ones() as f64, &served));
             }
+        } else {
+            if self.tau.is_some() {
+                let mixes: Vec<Vec<C64>> = starts.iter().map(|s| self.half_way_to_sensing(s)).collect();
+                starts.extend(mixes);
+            }
+            // Each UAV alone and each pair, as seeds for the search over whom to serve.
+            for k in 0..m {
+                starts.extend(self.rzf(1.0, &(0..m).map(|i| i == k).collect::<Vec<_>>()));
+            }
+            if m <= PAIR_SEEDS_UAVS_MAX {
+                for k in 0..m {
+                    for l in k + 1..m {
+                        starts.extend(self.rzf(2.0, &(0..m).map(|i| i == k || i == l).collect::<Vec<_>>()));
+                    }
+                }
+            }
         }
         starts
+    }
+
+    /// `v` with beam `off` zeroed and beam `on` switched on as MRT at an equal share of power.
+    fn switched(&self, v: &[C64], off: Option<usize>, on: Option<usize>) -> Vec<C64> {
+        let n = self.n;
+        let mut out = v.to_vec();
+        if let Some(i) = off {
+            out[i * n..(i + 1) * n].iter_mut().for_each(|z| *z = C64::new(0.0, 0.0));
+        }
+        normalise(&mut out);
+        if let Some(k) = on {
+            let count = out.chunks_exact(n).filter(|b| norm2(b) > 1e-6).count() + 1;
+            let share = (1.0 / count as f64).sqrt();
+            let rest = (1.0 - share * share).sqrt();
+            out.iter_mut().for_each(|z| *z *= rest);
+            let hk = &self.h[k * n..(k + 1) * n];
+            let norm = norm2(hk).sqrt().max(f64::MIN_POSITIVE);
+            out[k * n..(k + 1) * n].iter_mut().zip(hk).for_each(|(b, h)| *b = h.conj() * (share / norm));
+        }
+        out
     }
 
     fn half_way_to_sensing(&self, v: &[C64]) -> Vec<C64> {
@@ -604,11 +697,13 @@ pub fn optimise(geo: &Geometry, p_max_w: f64, gamma_min: f64) -> Result<BeamSolu
         let best = best_of(&mut prob, None);
         return finish(geo, p_max_w, gamma_min, &best, snr_max);
     };
-    if tau > 1.0 {
+    if tau * (1.0 + SENSE_MARGINS[0]) >= 1.0 {
+        // Out of reach, or within the margin of the maximum: only beams along the sensing
+        // direction come that close.
         let v = prob.sensing_optimal();
         return finish(geo, p_max_w, gamma_min, &v, snr_max);
     }
-    let mut best = best_of(&mut prob, Some((tau * (1.0 + SENSE_MARGINS[0])).min(1.0)));
+    let mut best = best_of(&mut prob, Some(tau * (1.0 + SENSE_MARGINS[0])));
     let mut solution = finish(geo, p_max_w, gamma_min, &best, snr_max)?;
     for margin in &SENSE_MARGINS[1..] {
         if solution.feasible {
@@ -620,10 +715,8 @@ pub fn optimise(geo: &Geometry, p_max_w: f64, gamma_min: f64) -> Result<BeamSolu
     Ok(solution)
 }
 
-/// The best feasible result over the deterministic starts (and their plain repairs), then a
-/// local search over the set of served UAVs: a beam at exactly zero is a stationary point
-/// (its gradient vanishes), so ascent alone never switches a UAV back on, and the optima of
-/// tight constraints differ mainly in whom they serve.
+/// The best feasible result over the deterministic starts (and their plain repairs), then,
+/// where the subsets were not all started, the search over whom to serve.
 fn best_of(prob: &mut Problem, target: Option<f64>) -> Vec<C64> {
     let mut best = (f64::NEG_INFINITY, prob.mrt());
     let consider = |prob: &mut Problem, best: &mut (f64, Vec<C64>), v: Vec<C64>| {
@@ -640,43 +733,42 @@ fn best_of(prob: &mut Problem, target: Option<f64>) -> Vec<C64> {
             consider(prob, &mut best, v);
         }
     }
+    if !prob.subsets_enumerated() {
+        best = serve_search(prob, target, best);
+    }
+    best.1
+}
+
+/// First-improvement local search over whom to serve: switch one UAV on, one off, or swap
+/// one for another, re-optimise, keep any gain; stops after a pass without one.
+fn serve_search(prob: &mut Problem, target: Option<f64>, mut best: (f64, Vec<C64>)) -> (f64, Vec<C64>) {
     let (m, n) = (prob.m, prob.n);
-    let passes = if std::env::var("NO_FLIP").is_ok() { 0 } else { m };
-    for _pass in 0..passes {
+    for _pass in 0..2 * m {
         let served: Vec<bool> = best.1.chunks_exact(n).map(|b| norm2(b) > 1e-6).collect();
         let count = served.iter().filter(|s| **s).count();
-        let mut improved = best.clone();
-        for k in 0..m {
-            let mut start = best.1.clone();
-            let beam = &mut start[k * n..(k + 1) * n];
-            if served[k] {
-                if count == 1 {
-                    continue;
-                }
-                beam.iter_mut().for_each(|z| *z = C64::new(0.0, 0.0));
-            } else {
-                // Switched on with MRT at an equal share of the power.
-                let share = (1.0 / (count + 1) as f64).sqrt();
-                let hk = &prob.h[k * n..(k + 1) * n];
-                let norm = norm2(hk).sqrt().max(f64::MIN_POSITIVE);
-                beam.iter_mut().zip(hk).for_each(|(b, h)| *b = h.conj() * (share / norm));
-                let rest = (1.0 - share * share).sqrt();
-                for (i, b) in start.chunks_exact_mut(n).enumerate() {
-                    if i != k {
-                        b.iter_mut().for_each(|z| *z *= rest);
-                    }
-                }
-            }
-            let v = prob.run(&start, target);
-            consider(prob, &mut improved, v);
+        let on: Vec<usize> = (0..m).filter(|k| !served[*k]).collect();
+        let off: Vec<usize> = (0..m).filter(|k| served[*k]).collect();
+        let mut moves: Vec<(Option<usize>, Option<usize>)> = on.iter().map(|k| (None, Some(*k))).collect();
+        if count > 1 {
+            moves.extend(off.iter().map(|i| (Some(*i), None)));
         }
-        if improved.0 > best.0 * (1.0 + 1e-6) + 1e-12 {
-            best = improved;
-        } else {
+        moves.extend(off.iter().flat_map(|i| on.iter().map(move |k| (Some(*i), Some(*k)))));
+        let mut improved = false;
+        for (switch_off, switch_on) in moves {
+            let start = prob.switched(&best.1, switch_off, switch_on);
+            let v = prob.run(&start, target);
+            let r = prob.rate(&v, None);
+            if r > best.0 * (1.0 + 1e-6) + 1e-12 {
+                best = (r, v);
+                improved = true;
+                break;
+            }
+        }
+        if !improved {
             break;
         }
     }
-    best.1
+    best
 }
 
 /// One run of the local method (constrained ascent + repair) from `start_beams` (`M × N`,
@@ -689,31 +781,16 @@ pub fn refine(geo: &Geometry, p_max_w: f64, gamma_min: f64, start_beams: &[C64])
     let snr_max = (!geo.targets_m.is_empty()).then_some(prob.snr_mean_max);
     let v = match prob.tau {
         None => prob.run(start_beams, None),
-        Some(tau) if tau > 1.0 => prob.sensing_optimal(),
-        Some(tau) => prob.run(start_beams, Some((tau * (1.0 + SENSE_MARGINS[0])).min(1.0))),
+        Some(tau) if tau * (1.0 + SENSE_MARGINS[0]) >= 1.0 => prob.sensing_optimal(),
+        Some(tau) => prob.run(start_beams, Some(tau * (1.0 + SENSE_MARGINS[0]))),
     };
     finish(geo, p_max_w, gamma_min, &v, snr_max)
 }
 
-/// Unit beam direction that maximises the mean sensing SNR: the top eigenvector of
-/// `Σ_j h̄_j h_jᵀ` (the matrix of `|h·w|² = wᴴ h̄ hᵀ w`). Used by the heuristic baseline.
+/// Unit beam direction that maximises the mean sensing SNR (the top eigenvector of
+/// `Σ_j h̄_j h_jᵀ`); zeros without targets. Used by the heuristic baseline.
 pub fn sensing_direction(geo: &Geometry) -> Vec<C64> {
-    let n = geo.antennas();
-    let mut a = vec![C64::new(0.0, 0.0); n * n];
-    for h in geo.h_target.chunks_exact(n) {
-        let h: Vec<C64> = h.iter().map(|c| C64::new(c.re as f64, c.im as f64)).collect();
-        for r in 0..n {
-            for c in 0..n {
-                a[r * n + c] += h[r].conj() * h[c];
-            }
-        }
-    }
-    // Scale to O(1) so Jacobi's thresholds are relative to sensible numbers.
-    let peak = a.iter().map(|z| z.norm_sqr()).fold(0.0f64, f64::max).sqrt();
-    if peak > 0.0 {
-        a.iter_mut().for_each(|z| *z /= peak);
-    }
-    top_eigen(&a, n).1
+    sensing_eigen(geo).1
 }
 
 /// `sixdma beams`: JSON text in, optimised beams and their metrics out.
@@ -772,6 +849,52 @@ mod tests {
         // Rayleigh quotient of any vector is at most λ_max.
         let trace: f64 = (0..n).map(|i| a[i * n + i].re).sum();
         assert!(lambda <= trace + 1e-12 && lambda >= trace / n as f64);
+    }
+
+    fn example_geometry() -> Geometry {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/state.json")).unwrap();
+        state::geometry(&state::parse(&text).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn repair_stops_on_the_boundary() {
+        let geo = example_geometry();
+        let prob = Problem::new(&geo, 0.04, 1.0);
+        let tau = prob.tau.unwrap();
+        for target in [0.3, 0.9, 0.999] {
+            let mrt = prob.mrt();
+            assert!(prob.sense(&mrt, None) < target);
+            let v = prob.repair(&mrt, target);
+            let s = prob.sense(&v, None);
+            assert!(s >= target && s <= target * (1.0 + 1e-9), "target {target}: s = {s}");
+            assert!((norm2(&v) - 1.0).abs() < 1e-12);
+        }
+        // Already feasible: unchanged.
+        let mut u_beams: Vec<C64> = (0..prob.m).flat_map(|_| prob.u.clone()).collect();
+        normalise(&mut u_beams);
+        assert_eq!(prob.repair(&u_beams, tau), u_beams);
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let geo = example_geometry();
+        let mut prob = Problem::new(&geo, 1.0, 1.0);
+        let mut v: Vec<C64> = (0..prob.m * prob.n).map(|i| C64::new((i as f64 * 0.7).sin(), (i as f64 * 1.3).cos())).collect();
+        normalise(&mut v);
+        let al = Some(Multiplier { mu: 0.7, rho: 50.0, target: 0.9 });
+        let mut g = vec![C64::new(0.0, 0.0); v.len()];
+        prob.objective(&v, al, Some(&mut g));
+        let eps = 1e-6;
+        for i in [0, 5, 11, 15] {
+            for (dir, part) in [(C64::new(1.0, 0.0), g[i].re), (C64::new(0.0, 1.0), g[i].im)] {
+                let (mut up, mut down) = (v.clone(), v.clone());
+                up[i] += dir * eps;
+                down[i] -= dir * eps;
+                // d/dx of f along a real or imaginary part is 2·Re/Im of ∂f/∂v̄.
+                let numeric = (prob.objective(&up, al, None) - prob.objective(&down, al, None)) / (2.0 * eps);
+                assert!((numeric - 2.0 * part).abs() < 1e-5 * (1.0 + numeric.abs()), "v[{i}]: {numeric} vs {}", 2.0 * part);
+            }
+        }
     }
 
     #[test]

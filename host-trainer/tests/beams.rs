@@ -236,12 +236,18 @@ fn example_is_feasible_and_round_trips_through_channel() {
         assert_eq!(ch[key], raw[key], "{key} differs between beams and channel");
     }
 
-    // The input's own beams are ignored: same answer without them.
+    // The rate-only optimum sits near −0.3 dB, so the constraint binds: no slack is wasted.
+    assert!(r.metrics.sensing_snr_mean_db.unwrap() as f64 <= gamma_db + 0.01);
+
+    // The input's own beams are ignored, and the answer is deterministic: the same beams from
+    // a file without `beamforming`.
     let mut without = s.clone();
     without.as_object_mut().unwrap().remove("beamforming");
-    let (code, out2, _) = run("beams", &without.to_string());
-    assert_eq!(code, 0);
-    assert_eq!(report_of(&out2).beamforming, r.beamforming);
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("beams_example.json");
+    std::fs::write(&path, without.to_string()).unwrap();
+    let out2 = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["beams", "--input"]).arg(&path).output().unwrap();
+    assert!(out2.status.success(), "{}", String::from_utf8_lossy(&out2.stderr));
+    assert_eq!(report_of(&String::from_utf8_lossy(&out2.stdout)).beamforming, r.beamforming);
 }
 
 /// Deterministic xorshift64*, uniform in [0, 1).
@@ -260,6 +266,10 @@ impl Rng {
 
 /// A random scenario around the example's surface: UAVs 20–90 m out, targets 8–30 m.
 fn random_state(rng: &mut Rng, p_max_w: f64) -> Value {
+    random_state_sized(rng, p_max_w, 4, 3)
+}
+
+fn random_state_sized(rng: &mut Rng, p_max_w: f64, uav_count: usize, target_count: usize) -> Value {
     let mut s = example();
     let centre = [0.0, 0.0, 200.0];
     let point = |rng: &mut Rng, d_lo: f64, d_hi: f64| {
@@ -274,8 +284,8 @@ fn random_state(rng: &mut Rng, p_max_w: f64) -> Value {
         let d = rng.range(d_lo, d_hi);
         json!([centre[0] + d * x, centre[1] + d * y, centre[2] + d * z])
     };
-    let uavs: Vec<Value> = (0..4).map(|_| point(rng, 20.0, 90.0)).collect();
-    let targets: Vec<Value> = (0..3).map(|_| point(rng, 8.0, 30.0)).collect();
+    let uavs: Vec<Value> = (0..uav_count).map(|_| point(rng, 20.0, 90.0)).collect();
+    let targets: Vec<Value> = (0..target_count).map(|_| point(rng, 8.0, 30.0)).collect();
     s["uavs"] = json!(uavs);
     s["targets"] = json!(targets);
     s["p_max_w"] = json!(p_max_w);
@@ -299,7 +309,6 @@ fn beats_baselines_and_brute_force_multistart() {
         s["gamma_min_db"] = json!(gamma_db);
         let gamma = db_to_lin(gamma_db);
 
-        std::fs::write(format!("/tmp/tcase{case}.json"), s.to_string()).unwrap(); // TMP
         let r = beams::beams_command(&s.to_string()).unwrap();
         assert!(r.feasible, "case {case}: feasible state reported infeasible");
         assert!(mean_snr_of(&r) >= gamma && r.metrics.tx_power_w as f64 <= p_max_w, "case {case}");
@@ -409,9 +418,11 @@ fn survey_against_multistart() {
     let mut rng = Rng(0x0123_4567_89ab_cdef);
     let mut worst = (f64::INFINITY, 0);
     let mut times = Vec::new();
+    let uav_count: usize = std::env::var("SURVEY_UAVS").ok().and_then(|v| v.parse().ok()).unwrap_or(4);
+    let target_count: usize = std::env::var("SURVEY_TARGETS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
     for case in 0..40 {
         let p_max_w = [0.04, 0.3, 1.0, 10.0][case % 4];
-        let mut s = random_state(&mut rng, p_max_w);
+        let mut s = random_state_sized(&mut rng, p_max_w, uav_count, target_count);
         let geo = geometry_of(&s);
         let (snr_max, _) = Model::new(&geo).sensing_optimum(p_max_w);
         let gamma_db = 10.0 * snr_max.log10() - [0.2, 1.0, 3.0, 10.0, 30.0][case % 5];
@@ -420,15 +431,18 @@ fn survey_against_multistart() {
         let r = beams::beams_command(&s.to_string()).unwrap();
         times.push(r.solve_ms);
         let mut best = 0.0f64;
+        let mut best_rates = vec![];
         for _ in 0..100 {
-            let start: Vec<C64> = (0..16).map(|_| C64::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0))).collect();
+            let start: Vec<C64> = (0..uav_count * 4).map(|_| C64::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0))).collect();
             let sol = beams::refine(&geo, p_max_w, gamma, &start).unwrap();
-            if sol.feasible {
-                best = best.max(sol.report.sum_rate_bps_hz as f64);
+            if sol.feasible && sol.report.sum_rate_bps_hz as f64 > best {
+                best = sol.report.sum_rate_bps_hz as f64;
+                best_rates = sol.report.rate_bps_hz.clone();
             }
         }
         let ratio = r.metrics.sum_rate_bps_hz as f64 / best;
         println!("case {case}: P {p_max_w} Γ {gamma_db:.2} dB rate {:.5} multistart {best:.5} ratio {ratio:.4} {:.2} ms feasible {}", r.metrics.sum_rate_bps_hz, r.solve_ms, r.feasible);
+        if std::env::var("SURVEY_RATES").is_ok() { println!("  ours {:?}\n  best {:?}", r.metrics.rate_bps_hz, best_rates); }
         if ratio < worst.0 {
             worst = (ratio, case);
         }

@@ -118,6 +118,20 @@ impl Ensemble {
         }
     }
 
+    /// Like [`forward`](Self::forward) with only members `start..start + count` (their
+    /// parameters sliced, so gradients still reach them): the actor step needs only the first
+    /// twins of the critics.
+    pub fn forward_members(&self, x: Tensor<3>, head: Head, start: usize, count: usize) -> Tensor<3> {
+        let p = |t: &Param<Tensor<3>>| t.val().narrow(0, start, count);
+        let h = burn::tensor::activation::relu(x.matmul(p(&self.w1)) + p(&self.b1));
+        let h = burn::tensor::activation::relu(h.matmul(p(&self.w2)) + p(&self.b2));
+        let y = h.matmul(p(&self.w3)) + p(&self.b3);
+        match head {
+            Head::Tanh => y.tanh(),
+            Head::Linear => y,
+        }
+    }
+
     /// Polyak averaging `self ← τ·online + (1 − τ)·self` on plain (non-autodiff) tensors:
     /// blending autodiff tensors would leak gradients into the online network (NOTES §6).
     pub fn soft_update(self, online: &Ensemble, tau: f32) -> Self {

@@ -321,7 +321,7 @@ impl MultiTd3 {
             let inv = mask.clone().neg().add_scalar(1.0);
             let joint = act.unsqueeze_dim::<3>(0) * inv + cur.unsqueeze_dim::<3>(0) * mask;
             let x = self.critic_input(&obs, joint, &cur_parts, bs);
-            let q1 = self.critic.forward(Tensor::cat(vec![x.clone(), x], 0), Head::Linear).narrow(0, 0, n);
+            let q1 = self.critic.forward_members(x, Head::Linear, 0, n);
             let loss = q1.mean().neg().mul_scalar(n as f32);
             actor_loss = Some(to_vec(loss.clone().inner())[0]);
             let grads = GradientsParams::from_grads(loss.backward(), &self.actors);
