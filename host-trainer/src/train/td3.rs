@@ -190,27 +190,17 @@ impl MultiTd3 {
 
     /// `[B, S]` joint observations → per group `[members, B, obs_dim]`.
     fn split_obs(&self, obs: Tensor<2>, batch: usize) -> Vec<Tensor<3>> {
-        self.groups
-            .iter()
-            .map(|g| {
-                obs.clone()
-                    .narrow(1, g.obs_offset, g.members * g.obs_dim)
-                    .reshape([batch, g.members, g.obs_dim])
-                    .swap_dims(0, 1)
-            })
-            .collect()
+        self.groups.iter().map(|g| Self::block(&obs, batch, g.members, g.obs_offset, g.obs_dim)).collect()
     }
 
+    /// `[B, A]` joint actions → per group `[members, B, act_dim]`.
     fn split_act(&self, act: Tensor<2>, batch: usize) -> Vec<Tensor<3>> {
-        self.groups
-            .iter()
-            .map(|g| {
-                act.clone()
-                    .narrow(1, g.act_offset, g.members * g.act_dim)
-                    .reshape([batch, g.members, g.act_dim])
-                    .swap_dims(0, 1)
-            })
-            .collect()
+        self.groups.iter().map(|g| Self::block(&act, batch, g.members, g.act_offset, g.act_dim)).collect()
+    }
+
+    /// Columns `offset .. offset + members·dim` of `[B, ·]` as `[members, B, dim]`.
+    fn block(t: &Tensor<2>, batch: usize, members: usize, offset: usize, dim: usize) -> Tensor<3> {
+        t.clone().narrow(1, offset, members * dim).reshape([batch, members, dim]).swap_dims(0, 1)
     }
 
     /// Per-group `[members, B, act_dim]` → joint `[B, A]`.
