@@ -6,6 +6,7 @@
 
 pub mod baselines;
 pub mod beams;
+pub mod eval;
 pub mod feasibility;
 pub mod scenario_file;
 pub mod state;

@@ -64,6 +64,27 @@ enum Command {
         /// Run folder.
         run: PathBuf,
     },
+    /// Run a run's exported controller through the core (as the firmware does) for seeded
+    /// episodes, beside the heuristic and optimiser baselines on the same seeds.
+    Eval {
+        /// Run folder (its weights/ are evaluated; run `sixdma export` first).
+        run: PathBuf,
+        /// Episodes; episode i uses seed `seed + i`.
+        #[arg(long, default_value_t = 20)]
+        episodes: u32,
+        /// First environment seed (training used others: 1 000 003·seed + e).
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+        /// Forward pass of the controller.
+        #[arg(long, value_parser = ["f32", "fixed"], default_value = "f32")]
+        numeric: String,
+        /// Skip the baselines.
+        #[arg(long)]
+        no_baselines: bool,
+        /// Print JSON rows instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Scenario files: feasibility of the sensing constraint.
     Scenario {
         #[command(subcommand)]
@@ -232,6 +253,18 @@ fn main() -> ExitCode {
             let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
             let files = sixdma_host::train::export::export_run(run, cfg.scheme()?)?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
+        })(),
+        Command::Eval { run, episodes, seed, numeric, no_baselines, json } => (|| {
+            let cfg_text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
+            let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
+            let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?.to_scenario()?;
+            let mode = if numeric == "fixed" { sixdma_core::controller::InferenceMode::Fixed } else { sixdma_core::controller::InferenceMode::F32 };
+            let rows = sixdma_host::eval::evaluate(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines)?;
+            if *json {
+                Ok(rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect::<Vec<_>>().join("\n"))
+            } else {
+                Ok(sixdma_host::eval::render(&rows).trim_end().to_string())
+            }
         })(),
         Command::Scenario { action: ScenarioCommand::Default } => {
             Ok(sixdma_host::scenario_file::DEFAULT_TOML.trim_end().to_string())

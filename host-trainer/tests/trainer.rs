@@ -68,6 +68,14 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
         let meta = blob::decode(&bytes).unwrap();
         assert_eq!(meta.fingerprint, FINGERPRINT);
     }
+    // The exported controller runs through the core (as the firmware does) without breaking
+    // a hard constraint, in both numerics, and a baseline row comes beside it.
+    for mode in [sixdma_core::controller::InferenceMode::F32, sixdma_core::controller::InferenceMode::Fixed] {
+        let scenario = sixdma_core::scenario::Scenario::paper_default();
+        let rows = sixdma_host::eval::evaluate(&a.join("weights"), scenario, 2, 5, mode, mode == sixdma_core::controller::InferenceMode::F32).unwrap();
+        assert_eq!(rows[0].episodes, 2);
+        assert!(rows.iter().all(|r| r.hard_violations == 0), "{rows:?}");
+    }
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }

@@ -1,0 +1,97 @@
+//! `sixdma eval`: the exported controller, run through the core exactly as the firmware runs
+//! it (`core::controller::run_slot` on the blobs), for seeded episodes, beside the heuristic
+//! and optimiser baselines on the same seeds.
+
+use std::path::Path;
+
+use serde::Serialize;
+use sixdma_core::controller::{run_slot, Controller, InferenceMode, NoHooks};
+use sixdma_core::env::{Env, EpisodeMetrics};
+use sixdma_core::scenario::Scenario;
+
+use crate::baselines::{run_episode, Policy};
+
+/// Averages over the evaluated episodes.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalRow {
+    pub policy: String,
+    pub episodes: u32,
+    pub mean_sum_rate_bps_hz: f32,
+    pub mean_sensing_snr_db: f32,
+    /// Slots whose mean sensing SNR met Γ_min, as a fraction.
+    pub sensing_met_fraction: f32,
+    pub hard_violations: u32,
+    pub destination_misses: u32,
+}
+
+fn row(policy: &str, per_episode: &[(f32, f32, u32, u32, u32, u32)]) -> EvalRow {
+    let n = per_episode.len().max(1) as f32;
+    let slots: u32 = per_episode.iter().map(|e| e.4).sum();
+    let short: u32 = per_episode.iter().map(|e| e.5).sum();
+    EvalRow {
+        policy: policy.into(),
+        episodes: per_episode.len() as u32,
+        mean_sum_rate_bps_hz: per_episode.iter().map(|e| e.0).sum::<f32>() / n,
+        mean_sensing_snr_db: per_episode.iter().map(|e| e.1).sum::<f32>() / n,
+        sensing_met_fraction: if slots == 0 { 0.0 } else { 1.0 - short as f32 / slots as f32 },
+        hard_violations: per_episode.iter().map(|e| e.2).sum(),
+        destination_misses: per_episode.iter().map(|e| e.3).sum(),
+    }
+}
+
+fn summary(m: &EpisodeMetrics) -> (f32, f32, u32, u32, u32, u32) {
+    (
+        m.mean_sum_rate_bps_hz(),
+        sixdma_core::channel::lin_to_db(m.mean_sensing_snr()),
+        m.hard_violations(),
+        m.destination_misses,
+        m.slots,
+        m.sensing_shortfall_slots,
+    )
+}
+
+/// Evaluates the blobs in `weights_dir` and the two baselines for `episodes` seeds.
+pub fn evaluate(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode, baselines: bool) -> Result<Vec<EvalRow>, String> {
+    let set = firmware_sim::weights::WeightSet::load_dir(weights_dir).map_err(|e| e.to_string())?;
+    let blobs = set.blobs();
+    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
+    let mut learned = Vec::new();
+    for e in 0..episodes as u64 {
+        let mut env = Env::new(scenario, ctrl.scheme()).map_err(|err| format!("`{}` {}", err.key, err.reason))?;
+        env.reset(seed + e);
+        while !env.done() {
+            run_slot(&ctrl, &mut env, &mut NoHooks).map_err(|err| format!("{err:?}"))?;
+        }
+        learned.push(summary(env.metrics()));
+    }
+    let mut rows = vec![row(&format!("learned ({})", mode.name()), &learned)];
+    if baselines {
+        for policy in [Policy::Heuristic, Policy::Optimizer] {
+            let mut per = Vec::new();
+            for e in 0..episodes as u64 {
+                let s = run_episode(scenario, ctrl.scheme(), policy, seed + e)?;
+                let snr_lin = sixdma_core::channel::db_to_lin(s.mean_sensing_snr_db);
+                per.push((s.mean_sum_rate_bps_hz, sixdma_core::channel::lin_to_db(snr_lin), s.hard_violations, s.destination_misses, scenario.slots as u32, s.sensing_shortfall_slots));
+            }
+            rows.push(row(&format!("{policy:?}").to_lowercase(), &per));
+        }
+    }
+    Ok(rows)
+}
+
+pub fn render(rows: &[EvalRow]) -> String {
+    let mut out = format!("{:<16} {:>8} {:>14} {:>14} {:>12} {:>10} {:>7}\n", "policy", "episodes", "sum rate b/s/Hz", "mean SNR dB", "SNR met", "hard viol.", "misses");
+    let reference = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);
+    for r in rows {
+        out.push_str(&format!(
+            "{:<16} {:>8} {:>14.4} {:>14.2} {:>11.1}% {:>10} {:>7}\n",
+            r.policy, r.episodes, r.mean_sum_rate_bps_hz, r.mean_sensing_snr_db, 100.0 * r.sensing_met_fraction, r.hard_violations, r.destination_misses
+        ));
+    }
+    if let (Some(opt), Some(first)) = (reference, rows.first()) {
+        if opt > 0.0 {
+            out.push_str(&format!("learned / optimizer sum rate: {:.3}\n", first.mean_sum_rate_bps_hz / opt));
+        }
+    }
+    out
+}
