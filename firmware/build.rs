@@ -1,7 +1,7 @@
 //! Puts memory.x where link.x finds it, embeds the weight directory named by
 //! SIXDMA_FW_WEIGHTS (uav0.blob … uav3.blob, beam.blob, sixdma.blob; see docs/weight-blob.md),
-//! and writes the run's configuration (SIXDMA_FW_NUMERIC = fixed | f32, SIXDMA_FW_SEED).
-//! `cargo xtask qemu` sets all three.
+//! and writes the run's configuration (SIXDMA_FW_NUMERIC = fixed | f32, SIXDMA_FW_SEED,
+//! SIXDMA_FW_EPISODES). `cargo xtask qemu` sets them.
 
 use std::env;
 use std::fs;
@@ -24,7 +24,7 @@ fn main() {
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");
 
-    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED"] {
+    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES"] {
         println!("cargo:rerun-if-env-changed={var}");
     }
     let dir = env::var_os("SIXDMA_FW_WEIGHTS").map(PathBuf::from).unwrap_or_else(|| {
@@ -40,19 +40,28 @@ fn main() {
     }
 
     let mode = match env::var("SIXDMA_FW_NUMERIC").as_deref() {
-        Ok("fixed") | Err(_) => "Fixed",
-        Ok("f32") => "F32",
+        Ok("fixed") | Err(_) => "FixedPass",
+        Ok("f32") => "F32Pass",
         Ok(other) => fail(&format!("SIXDMA_FW_NUMERIC must be fixed or f32, not `{other}`")),
     };
     let seed: u64 = match env::var("SIXDMA_FW_SEED") {
         Err(_) => 42,
         Ok(s) => s.parse().unwrap_or_else(|_| fail(&format!("SIXDMA_FW_SEED must be an integer, not `{s}`"))),
     };
+    let episodes: u32 = match env::var("SIXDMA_FW_EPISODES") {
+        Err(_) => 1,
+        Ok(s) => match s.parse() {
+            Ok(n) if (1..=1000).contains(&n) => n,
+            _ => fail(&format!("SIXDMA_FW_EPISODES must be an integer in 1..=1000, not `{s}`")),
+        },
+    };
     let config = format!(
-        "/// Forward pass of this build (SIXDMA_FW_NUMERIC).\n\
-         pub const MODE: sixdma_core::controller::InferenceMode = sixdma_core::controller::InferenceMode::{mode};\n\
+        "/// Forward pass of this build (SIXDMA_FW_NUMERIC), fixed at compile time.\n\
+         pub const PASS: sixdma_core::controller::{mode} = sixdma_core::controller::{mode};\n\
          /// Plant seed of the episode (SIXDMA_FW_SEED).\n\
-         pub const SEED: u64 = {seed};\n"
+         pub const SEED: u64 = {seed};\n\
+         /// Episodes to run, plant seeds SEED, SEED+1, … (SIXDMA_FW_EPISODES).\n\
+         pub const EPISODES: u32 = {episodes};\n"
     );
     fs::write(out.join("config.rs"), config).unwrap_or_else(|e| fail(&format!("config.rs: {e}")));
 }

@@ -5,7 +5,8 @@
 //! One slot ([`run_slot`]):
 //! 1. if `k % T_r == 0`: 6DMA observation → 6DMA actor → [`Env::shield_sixdma`] →
 //!    [`Env::act_sixdma_commanded`];
-//! 2. layer-2 observation → the M UAV actors and the beam actor → [`Env::shield_layer2`];
+//! 2. layer-2 observation → the M UAV actors and the beam actor → the shield
+//!    ([`Env::shield_layer2_with_channels`], on the slot's CSI);
 //! 3. every constraint of (P1) checked on what was commanded ([`check_commanded`]);
 //! 4. [`Env::step_commanded`] applies it; the sensing SNR is checked on the outcome.
 //!
@@ -40,6 +41,40 @@ impl InferenceMode {
             InferenceMode::F32 => "f32",
             InferenceMode::Fixed => "fixed",
         }
+    }
+}
+
+/// Chooses the forward pass: [`InferenceMode`] at run time (the host), or [`F32Pass`] /
+/// [`FixedPass`] at compile time, so a firmware image carries only the pass it runs (the
+/// other one's code is dead and dropped: ~14 KB of flash).
+pub trait ForwardPass: Copy {
+    fn mode(&self) -> InferenceMode;
+}
+
+impl ForwardPass for InferenceMode {
+    #[inline(always)]
+    fn mode(&self) -> InferenceMode {
+        *self
+    }
+}
+
+/// [`InferenceMode::F32`], fixed at compile time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct F32Pass;
+impl ForwardPass for F32Pass {
+    #[inline(always)]
+    fn mode(&self) -> InferenceMode {
+        InferenceMode::F32
+    }
+}
+
+/// [`InferenceMode::Fixed`], fixed at compile time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FixedPass;
+impl ForwardPass for FixedPass {
+    #[inline(always)]
+    fn mode(&self) -> InferenceMode {
+        InferenceMode::Fixed
     }
 }
 
@@ -169,10 +204,10 @@ pub struct Inference<const O: usize> {
 }
 
 /// The flashed controller: M UAV actors, the beam actor and the 6DMA actor on borrowed
-/// weight bytes (no copy: the weights stay in flash).
+/// weight bytes (no copy: the weights stay in flash), running forward pass `P`.
 #[derive(Clone, Copy, Debug)]
-pub struct Controller<'a> {
-    mode: InferenceMode,
+pub struct Controller<'a, P: ForwardPass = InferenceMode> {
+    pass: P,
     scheme: Scheme,
     uav: [UavActor<'a>; UAVS],
     beam: BeamActor<'a>,
@@ -217,11 +252,11 @@ fn infer<const I: usize, const H1: usize, const H2: usize, const O: usize>(
     }
 }
 
-impl<'a> Controller<'a> {
+impl<'a, P: ForwardPass> Controller<'a, P> {
     /// Verifies and wraps every blob: container ([`blob::decode`]), then agent kind, index,
     /// [`FINGERPRINT`] and layer shapes ([`blob::BlobMeta::expect`]); all blobs must share
     /// one scheme. The first failure is returned, naming its slot.
-    pub fn load(blobs: &WeightBlobs<'a>, mode: InferenceMode) -> Result<Self, LoadError> {
+    pub fn load(blobs: &WeightBlobs<'a>, pass: P) -> Result<Self, LoadError> {
         let (u0, scheme) = load_actor(blobs.uav[0], AgentKind::Uav, 0)?;
         let mut uav = [u0; UAVS];
         let mut crc = [0u32; UAVS + 2];
@@ -244,11 +279,11 @@ impl<'a> Controller<'a> {
         same_scheme(s, AgentKind::SixDma, 0)?;
         crc[UAVS] = blob_crc(blobs.beam);
         crc[UAVS + 1] = blob_crc(blobs.sixdma);
-        Ok(Self { mode, scheme, uav, beam, sixdma, crc })
+        Ok(Self { pass, scheme, uav, beam, sixdma, crc })
     }
 
     pub fn mode(&self) -> InferenceMode {
-        self.mode
+        self.pass.mode()
     }
     /// The scheme the weights were trained for (the environment must run the same one).
     pub fn scheme(&self) -> Scheme {
@@ -273,17 +308,52 @@ impl<'a> Controller<'a> {
 
     /// UAV agent `m`; an index out of range is refused like a non-finite input.
     pub fn infer_uav(&self, m: usize, observation: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
-        match self.uav.get(m) {
-            Some(actor) => infer(actor, self.mode, observation),
-            None => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
+        match (self.uav.get(m), self.mode()) {
+            (Some(actor), InferenceMode::F32) => uav_f32(actor, observation),
+            (Some(actor), InferenceMode::Fixed) => uav_fixed(actor, observation),
+            (None, _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
         }
     }
     pub fn infer_beam(&self, observation: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
-        infer(&self.beam, self.mode, observation)
+        match self.mode() {
+            InferenceMode::F32 => beam_f32(&self.beam, observation),
+            InferenceMode::Fixed => beam_fixed(&self.beam, observation),
+        }
     }
     pub fn infer_sixdma(&self, observation: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
-        infer(&self.sixdma, self.mode, observation)
+        match self.mode() {
+            InferenceMode::F32 => sixdma_f32(&self.sixdma, observation),
+            InferenceMode::Fixed => sixdma_fixed(&self.sixdma, observation),
+        }
     }
+}
+
+// One non-generic function per (actor, pass): compiled here with the core's optimisation
+// level whatever crate instantiates `Controller<P>`, and left out of an image whose pinned
+// pass never calls it. `inline(never)` keeps LTO from re-optimising the loops for size.
+#[inline(never)]
+fn uav_f32(actor: &UavActor<'_>, x: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
+    infer(actor, InferenceMode::F32, x)
+}
+#[inline(never)]
+fn uav_fixed(actor: &UavActor<'_>, x: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
+    infer(actor, InferenceMode::Fixed, x)
+}
+#[inline(never)]
+fn beam_f32(actor: &BeamActor<'_>, x: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
+    infer(actor, InferenceMode::F32, x)
+}
+#[inline(never)]
+fn beam_fixed(actor: &BeamActor<'_>, x: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
+    infer(actor, InferenceMode::Fixed, x)
+}
+#[inline(never)]
+fn sixdma_f32(actor: &SixDmaActor<'_>, x: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
+    infer(actor, InferenceMode::F32, x)
+}
+#[inline(never)]
+fn sixdma_fixed(actor: &SixDmaActor<'_>, x: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
+    infer(actor, InferenceMode::Fixed, x)
 }
 
 /// The parts of a slot that a probe can time.
@@ -300,7 +370,7 @@ pub enum Stage {
     Observe,
     UavAgent(u8),
     BeamAgent,
-    /// Beams and velocities through [`Env::shield_layer2`].
+    /// Beams and velocities through the shield ([`Env::shield_layer2_with_channels`]).
     Shield,
     /// [`check_commanded`]: the simulation's own audit, not flight code.
     Check,
@@ -469,7 +539,7 @@ pub fn check_commanded(env: &Env, previous: &Pose, command: &Layer2Command, next
 }
 
 /// Plays one slot of Algorithm 1 with the controller's actors (see the module docs).
-pub fn run_slot<H: SlotHooks>(ctrl: &Controller<'_>, env: &mut Env, hooks: &mut H) -> Result<SlotRecord, EnvError> {
+pub fn run_slot<P: ForwardPass, H: SlotHooks>(ctrl: &Controller<'_, P>, env: &mut Env, hooks: &mut H) -> Result<SlotRecord, EnvError> {
     if env.done() {
         return Err(EnvError::Done);
     }
@@ -500,7 +570,9 @@ pub fn run_slot<H: SlotHooks>(ctrl: &Controller<'_>, env: &mut Env, hooks: &mut 
     let positions_m = *env.uav_positions_m();
 
     hooks.enter(Stage::Observe);
-    let mut observation = env.observe();
+    // The CSI once per slot: for the beam agent's observation and the beam shield's MRT.
+    let (h_uav, h_target) = env.channels();
+    let mut observation = env.observe_with_channels(&h_uav, &h_target);
     hooks.exit(Stage::Observe);
     hooks.tap(slot, Tap::Observation(&mut observation));
     let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
@@ -523,7 +595,7 @@ pub fn run_slot<H: SlotHooks>(ctrl: &Controller<'_>, env: &mut Env, hooks: &mut 
     let status_beam = status_after_tap(beam.status, &action.beam);
 
     hooks.enter(Stage::Shield);
-    let command = env.shield_layer2(&action);
+    let command = env.shield_layer2_with_channels(&action, &h_uav);
     hooks.exit(Stage::Shield);
 
     hooks.enter(Stage::Check);
@@ -698,7 +770,7 @@ impl<W: Write> TraceWriter<W> {
     }
 
     /// `# sixdma-trace v1 numeric=… scheme=… seed=… fingerprint=… blobs=<CRC-32 ×6>`
-    pub fn header(&mut self, ctrl: &Controller<'_>, seed: u64) -> fmt::Result {
+    pub fn header<P: ForwardPass>(&mut self, ctrl: &Controller<'_, P>, seed: u64) -> fmt::Result {
         write!(
             self,
             "# sixdma-trace v{TRACE_VERSION} numeric={} scheme={} seed={seed} fingerprint={FINGERPRINT:016x} blobs=",

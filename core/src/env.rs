@@ -283,6 +283,13 @@ impl Env {
 
     /// Layer-2 observations: o_m = {p_m, p_BS, p_m^end, t} and o_beam = {H_c, H_s}.
     pub fn observe(&self) -> Observation {
+        let (hu, ht) = self.channels();
+        self.observe_with_channels(&hu, &ht)
+    }
+
+    /// [`Env::observe`] from channels already at hand (those of [`Env::channels`]): the
+    /// controller computes the CSI once per slot for the beam agent and the beam shield.
+    pub fn observe_with_channels(&self, hu: &[[C32; ANTENNAS]; UAVS], ht: &[[C32; ANTENNAS]; TARGETS]) -> Observation {
         let s = &self.scenario;
         let mut uav = [[0.0; OBS_UAV]; UAVS];
         let bs = self.normalise_position(&s.bs_m);
@@ -292,7 +299,6 @@ impl Env {
             o[6..9].copy_from_slice(&self.normalise_position(&s.uav_end_m[m]));
             o[9] = self.slot as f32 / s.slots as f32;
         }
-        let (hu, ht) = self.channels();
         let scale = 4.0 * core::f32::consts::PI * CSI_REFERENCE_DISTANCE_M / s.radio.wavelength_m;
         let mut beam = [0.0; OBS_BEAM];
         for (i, h) in hu.as_flattened().iter().chain(ht.as_flattened().iter()).enumerate() {
@@ -479,12 +485,18 @@ impl Env {
     /// The controller's half of a slot: layer-2 actions → beams and UAV velocities through
     /// the shield, without changing the plant (what the microcontroller computes).
     pub fn shield_layer2(&self, action: &Layer2Action) -> Layer2Command {
+        // Only the UAV channels: the beam shield's MRT fallback needs them.
+        let hu = self.array.channels(&self.scenario.radio, &self.uav_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; UAVS]);
+        self.shield_layer2_with_channels(action, &hu)
+    }
+
+    /// [`Env::shield_layer2`] with the UAV channels of [`Env::channels`] already at hand
+    /// (on a Cortex-M4F each channel costs four `sincosf`, ~3k instructions apiece).
+    pub fn shield_layer2_with_channels(&self, action: &Layer2Action, hu: &[[C32; ANTENNAS]; UAVS]) -> Layer2Command {
         let s = &self.scenario;
         let l = &s.limits;
-        // Only the UAV channels: the beam shield's MRT fallback needs them.
-        let hu = self.array.channels(&s.radio, &self.uav_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; UAVS]);
         let proposed_beams = self.beams_from_action(&action.beam);
-        let (beams, shield_beam) = shield_beams(l, &proposed_beams, &hu);
+        let (beams, shield_beam) = shield_beams(l, &proposed_beams, hu);
         let mut proposed_v = [Vec3::zeros(); UAVS];
         for (m, v) in proposed_v.iter_mut().enumerate() {
             *v = self.uav_velocity_from_action(m, &action.uav[m]);

@@ -3,8 +3,8 @@
 //! Cortex-M4F instructions, then turned into time with an assumed clock and CPI.
 //!
 //! The instruction prices are upper bounds calibrated on the firmware under QEMU
-//! (`cargo xtask qemu` measures every stage of every slot and fails if this model ever
-//! prices a controller stage below what QEMU executed, or more than 2x above it).
+//! (`cargo xtask qemu` measures every controller stage of every slot and fails if this model
+//! ever prices one below what QEMU executed, or more than 2x above it).
 //! No wall time enters: the same record always costs the same.
 
 use sixdma_core::controller::{InferenceMode, SlotRecord, Stage, STAGES};
@@ -12,65 +12,64 @@ use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{BeamActor, SixDmaActor, UavActor, ACTOR_HIDDEN, UAVS};
 use sixdma_core::shield::ShieldReport;
 
-/// Instruction prices (Cortex-M4F, thumbv7em-none-eabihf, firmware's release profile).
+/// Instruction prices (Cortex-M4F, thumbv7em-none-eabihf, the firmware's release profile).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CostModel {
-    /// Per multiply-accumulate, f32 forward on f32 words.
-    pub insn_per_mac_f32: u32,
-    /// Per multiply-accumulate, fixed forward on Q16.16 words.
-    pub insn_per_mac_fixed: u32,
-    /// Extra per MAC when the storage is not the forward pass's own (converted on the fly).
-    pub insn_per_mac_converted: u32,
+    /// Per multiply-accumulate, by (forward pass, weight storage):
+    /// `[[f32 on f32, f32 on Q16.16], [fixed on f32, fixed on Q16.16]]`. A storage that is not
+    /// the pass's own is converted word by word, which costs far more than the MAC.
+    pub insn_per_mac: [[u32; 2]; 2],
     /// Per output neuron: bias, activation, row set-up.
     pub insn_per_neuron: u32,
-    /// Per `libm::tanhf` (f32 output layer).
+    /// Per `libm::tanhf` (output layer of the f32 pass; the fixed pass uses a table).
     pub insn_per_tanhf: u32,
     /// Per observation entry: finiteness check, Q16.16 conversion.
     pub insn_per_input: u32,
     /// Per actor call: fixed overhead.
     pub insn_per_actor: u32,
-    /// Layer-2 shield: action decoding, UAV channels for the MRT fallback, beam and UAV
-    /// shields on the common path.
+    /// Layer-2 shield on the common path: action decoding, beam and UAV shields, verification.
     pub insn_shield_layer2: u32,
     /// Worst case of the spacing repair rounds (when `SPACING_LIMITED` is reported).
     pub insn_spacing_repair: u32,
-    /// MRT fallback of the beam shield (when `FALLBACK` is reported).
+    /// MRT fallback of the beam shield (when its `FALLBACK` is reported).
     pub insn_mrt_fallback: u32,
-    /// 6DMA shield: proposal, blocking test, clamps and the two admissibility tests.
+    /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
+    /// bisection, the two admissibility tests (each builds a rotation: 3 `sincosf`).
     pub insn_shield_pose: u32,
-    /// The 16-step bisection along the pose path (when `POSE_LIMITED` is reported).
+    /// The 16-step bisection along the pose path (when `POSE_LIMITED` is reported): 16 more
+    /// admissibility tests.
     pub insn_pose_bisection: u32,
-    /// The 20-step bisection of the centre's move (when `REACH_CLAMPED` is reported).
-    pub insn_reach_bisection: u32,
 }
 
 impl CostModel {
-    /// Prices calibrated under QEMU (mps2-an386, `-icount shift=0`); see firmware-sim/README.md.
+    /// Prices calibrated under QEMU (mps2-an386, `-icount shift=0`, 20 episodes, both passes,
+    /// both storages): each is an upper bound of what was measured, within 10 % for the
+    /// actors (firmware-sim/README.md, "Cost model").
     pub const CORTEX_M4F: CostModel = CostModel {
-        insn_per_mac_f32: 4,
-        insn_per_mac_fixed: 9,
-        insn_per_mac_converted: 24,
-        insn_per_neuron: 40,
-        insn_per_tanhf: 160,
-        insn_per_input: 40,
+        insn_per_mac: [[4, 38], [98, 18]],
+        insn_per_neuron: 12,
+        insn_per_tanhf: 80,
+        insn_per_input: 30,
         insn_per_actor: 600,
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
-        insn_mrt_fallback: 2_500,
-        insn_shield_pose: 9_000,
-        insn_pose_bisection: 40_000,
-        insn_reach_bisection: 12_000,
+        insn_mrt_fallback: 3_000,
+        insn_shield_pose: 36_000,
+        insn_pose_bisection: 118_000,
     };
 
     fn actor(&self, inputs: usize, outputs: usize, macs: usize, mode: InferenceMode, storage: Numeric) -> u64 {
-        let native = matches!((mode, storage), (InferenceMode::F32, Numeric::F32) | (InferenceMode::Fixed, Numeric::Q16_16));
-        let per_mac = match mode {
-            InferenceMode::F32 => self.insn_per_mac_f32,
-            InferenceMode::Fixed => self.insn_per_mac_fixed,
-        } + if native { 0 } else { self.insn_per_mac_converted };
+        let m = match mode {
+            InferenceMode::F32 => 0,
+            InferenceMode::Fixed => 1,
+        };
+        let st = match storage {
+            Numeric::F32 => 0,
+            Numeric::Q16_16 => 1,
+        };
         let neurons = 2 * ACTOR_HIDDEN + outputs;
         let tanh = if mode == InferenceMode::F32 { outputs as u64 * self.insn_per_tanhf as u64 } else { 0 };
-        macs as u64 * per_mac as u64
+        macs as u64 * self.insn_per_mac[m][st] as u64
             + neurons as u64 * self.insn_per_neuron as u64
             + inputs as u64 * self.insn_per_input as u64
             + tanh
@@ -113,9 +112,6 @@ impl CostModel {
             let mut pose = self.insn_shield_pose as u64;
             if r.has(ShieldReport::POSE_LIMITED) {
                 pose += self.insn_pose_bisection as u64;
-            }
-            if r.has(ShieldReport::REACH_CLAMPED) {
-                pose += self.insn_reach_bisection as u64;
             }
             insn[Stage::SixDmaShield.index()] = pose;
         }

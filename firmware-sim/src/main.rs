@@ -31,8 +31,8 @@ run options:
   --numeric f32|fixed  forward pass (default f32)
   --seed S             plant seed of episode 0; episode e uses S+e (default 42)
   --episodes N         episodes (default 1)
-  --trace FILE         write the trace of episode 0
-  --cost-out FILE      write the cost model's instructions per stage for every slot of episode 0
+  --trace FILE         write the trace (every episode, each header … end)
+  --cost-out FILE      write the cost model's instructions per stage of every slot
   --no-latency         skip the wall-clock latency table
   --period-ms P        control period (default 10)
   --budget-percent X   share of the period for the controller (default 10)
@@ -146,8 +146,10 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
     }
     if let Some(path) = &cost_out {
         let mut text = String::new();
-        for (k, cost) in result.first_episode_cost.iter().enumerate() {
-            text.push_str(&format!("k={k} ctrl={}", cost.controller_insn()));
+        let mut k = 0;
+        for (i, (episode, cost)) in result.slot_costs.iter().enumerate() {
+            k = if i > 0 && result.slot_costs[i - 1].0 == *episode { k + 1 } else { 0 };
+            text.push_str(&format!("e={episode} k={k} ctrl={}", cost.controller_insn()));
             for st in Stage::all().iter().filter(|s| s.is_controller()) {
                 text.push_str(&format!(" {}={}", st.name(), cost.insn[st.index()]));
             }

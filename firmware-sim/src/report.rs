@@ -102,7 +102,7 @@ pub fn render(result: &RunResult, timing: &Timing, header: &str) -> String {
         us_max / b.budget_us * 100.0,
         b.overruns
     );
-    if let Some(cost) = result.first_episode_cost.first() {
+    if let Some((_, cost)) = result.slot_costs.first() {
         let _ = write!(o, "  priced stages of slot 0 (insn):");
         for st in Stage::all() {
             if cost.insn[st.index()] > 0 {

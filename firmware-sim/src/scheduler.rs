@@ -56,10 +56,10 @@ impl SlotHooks for HostHooks<'_> {
         }
     }
     fn exit(&mut self, stage: Stage) {
-        if let Some((started, samples)) = &mut self.probe {
-            if let Some(t0) = started[stage.index()].take() {
-                samples.ns[stage.index()].push(t0.elapsed().as_nanos() as u64);
-            }
+        if let Some((started, samples)) = &mut self.probe
+            && let Some(t0) = started[stage.index()].take()
+        {
+            samples.ns[stage.index()].push(t0.elapsed().as_nanos() as u64);
         }
     }
     fn tap(&mut self, slot: usize, tap: Tap<'_>) {
@@ -92,7 +92,7 @@ pub struct SimConfig {
     pub faults: Faults,
     /// Probe wall time per stage (the latency table); off for bit-exact-only runs.
     pub measure_latency: bool,
-    /// Keep the text trace of the first episode.
+    /// Keep the text trace of every episode.
     pub keep_trace: bool,
 }
 
@@ -158,11 +158,11 @@ pub struct RunResult {
     pub env_hard_violations: u32,
     pub env_destination_misses: u32,
     pub budget: BudgetReport,
-    /// Priced instructions of every slot of the first episode.
-    pub first_episode_cost: Vec<SlotCost>,
-    /// Text trace of the first episode, when kept.
+    /// Priced instructions of every slot: (episode, cost).
+    pub slot_costs: Vec<(u32, SlotCost)>,
+    /// Text trace of every episode (each header … end), when kept.
     pub trace: Option<String>,
-    /// FNV-1a 64 of each episode's trace text (up to its end line).
+    /// FNV-1a 64 of each episode's trace text before its end line (the hash the end line carries).
     pub episode_hashes: Vec<u64>,
     pub wall: Option<WallSamples>,
 }
@@ -174,8 +174,8 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
     let mut total = RunSummary::default();
     let mut budget = BudgetReport { budget_us: config.timing.budget_us(), ..BudgetReport::default() };
     let mut wall = WallSamples { ns: vec![Vec::new(); STAGES], controller_ns_per_slot: Vec::new() };
-    let mut first_episode_cost = Vec::new();
-    let mut trace = None;
+    let mut slot_costs = Vec::new();
+    let mut trace = config.keep_trace.then(String::new);
     let mut episode_hashes = Vec::new();
     let (mut env_hard, mut env_misses) = (0, 0);
     // The virtual clock: slot n of the run is released at n · period.
@@ -218,18 +218,16 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
             }
             budget.clock_us_end = release_us + config.timing.insn_to_us_ceil(insn);
             release_us += period_us;
-            if episode == 0 {
-                first_episode_cost.push(cost);
-            }
+            slot_costs.push((episode, cost));
         }
         summary.finish_episode(&env);
-        let _ = writer.end(&summary);
-        // The end line carries the hash of everything before it.
+        // The hash the end line carries: of everything before it.
         episode_hashes.push(writer.hash());
+        let _ = writer.end(&summary);
         env_hard += env.metrics().hard_violations();
         env_misses += env.metrics().destination_misses;
-        if episode == 0 && config.keep_trace {
-            trace = Some(writer.into_inner());
+        if let Some(t) = &mut trace {
+            t.push_str(&writer.into_inner());
         }
         total.add(&summary);
     }
@@ -238,7 +236,7 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
         env_hard_violations: env_hard,
         env_destination_misses: env_misses,
         budget,
-        first_episode_cost,
+        slot_costs,
         trace,
         episode_hashes,
         wall: config.measure_latency.then_some(wall),

@@ -4,16 +4,26 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
+mod firmware;
+
 const EMBEDDED_TARGET: &str = "thumbv7em-none-eabihf";
 
 const HELP: &str = "\
 cargo xtask <task>
 
 tasks:
-  ci            everything CI runs: embedded build, no_std link check, all tests
+  ci            everything CI runs: embedded build, no_std link check, all tests, QEMU
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
   test          cargo test --workspace
+  sim [ARGS]    the firmware simulation: the flashed controller under the deterministic slot
+                scheduler, its report (violations, budget, latency); ARGS go to
+                `firmware-sim run` (--weights DIR, --seed S, --numeric f32|fixed, …);
+                `sim --bless` regenerates firmware-sim/golden/*.trace
+  qemu [ARGS]   the firmware on QEMU's mps2-an386 (Cortex-M4): its trace against the
+                simulation's bit for bit, flash/RAM/instructions against firmware/limits.toml
+                (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR; needs
+                qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme on the default scenario into
                 runs/default and export its weight blobs (ARGS go to `sixdma train`,
                 e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
@@ -82,11 +92,13 @@ fn train(extra: &[String]) -> Result<(), String> {
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
-        Some("ci") => embedded().and_then(|_| nostd_check()).and_then(|_| test()),
+        Some("ci") => embedded().and_then(|_| nostd_check()).and_then(|_| test()).and_then(|_| firmware::qemu(&[])),
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),
         Some("test") => test(),
         Some("train") => train(&args[1..]),
+        Some("sim") => firmware::sim(&args[1..]),
+        Some("qemu") => firmware::qemu(&args[1..]),
         Some("-h" | "--help" | "help") | None => {
             print!("{HELP}");
             Ok(())

@@ -1,0 +1,53 @@
+//! Golden-trace replay (as RTIC's QEMU tests diff against expected output): the golden
+//! configurations (plant seed 42, random weights seed 42) must reproduce the checked-in traces
+//! byte for byte. Regenerate after an intended change with `cargo xtask sim --bless`.
+use firmware_sim::scheduler::first_difference;
+use firmware_sim::{golden_path, golden_trace};
+use sixdma_core::controller::InferenceMode;
+
+fn replay(mode: InferenceMode) {
+    let path = golden_path(mode);
+    let expected = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run `cargo xtask sim --bless`)", path.display()));
+    let actual = golden_trace(mode).unwrap();
+    if let Some(d) = first_difference(&expected, &actual) {
+        panic!("{} differs from the replay: {d}\n(if the change is intended: cargo xtask sim --bless)", path.display());
+    }
+    // Header, 60 slots, end line.
+    assert_eq!(actual.lines().count(), 62);
+    assert!(actual.lines().next().unwrap().contains(&format!("numeric={}", mode.name())));
+}
+
+#[test]
+fn golden_f32_trace_replays_bit_for_bit() {
+    replay(InferenceMode::F32);
+}
+
+#[test]
+fn golden_fixed_trace_replays_bit_for_bit() {
+    replay(InferenceMode::Fixed);
+}
+
+/// The end line's hash is FNV-1a 64 of every byte before it, so a trace can be checked alone.
+#[test]
+fn end_line_hash_covers_the_trace_text() {
+    let trace = golden_trace(InferenceMode::Fixed).unwrap();
+    let end_at = trace.rfind("end ").unwrap();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in trace[..end_at].bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    assert!(trace.trim_end().ends_with(&format!("hash={h:016x}")), "{}", &trace[end_at..]);
+}
+
+#[test]
+fn a_single_changed_bit_is_located() {
+    let trace = golden_trace(InferenceMode::F32).unwrap();
+    // Flip the last hex digit of the first slot's first observation word.
+    let at = trace.find(" o6=").unwrap() + 4 + 7;
+    let mut bytes = trace.clone().into_bytes();
+    bytes[at] = if bytes[at] == b'0' { b'1' } else { b'0' };
+    let changed = String::from_utf8(bytes).unwrap();
+    let d = first_difference(&trace, &changed).expect("difference found");
+    assert!(d.contains("line 2") && d.contains("field `o6`"), "{d}");
+}

@@ -1,0 +1,285 @@
+//! The simulated controller: zero hard violations over many seeds in both numerics, NaN
+//! inputs and outputs going to the shield's safe actions, the controller's split path equal to
+//! `Env::step`, determinism, the cost model and the latency table.
+use firmware_sim::cost::{CostModel, Timing};
+use firmware_sim::scheduler::{self, Faults, SimConfig};
+use firmware_sim::weights::{encode_blob, AlignedBlob, WeightSet};
+use firmware_sim::{native_storage, report};
+use sixdma_core::blob::{AgentKind, Scheme};
+use sixdma_core::controller::{run_slot, Controller, InferenceMode, InferenceStatus, NoHooks, Stage, WeightBlobs};
+use sixdma_core::env::Env;
+use sixdma_core::mlp::Numeric;
+use sixdma_core::scenario::{BeamActor, Scenario, UAVS};
+use sixdma_core::shield::ShieldReport;
+
+const MODES: [InferenceMode; 2] = [InferenceMode::F32, InferenceMode::Fixed];
+
+fn weights(seed: u64, mode: InferenceMode) -> WeightSet {
+    WeightSet::random(seed, native_storage(mode), Scheme::Proposed)
+}
+
+#[test]
+fn random_weights_never_break_a_hard_constraint_over_many_seeds() {
+    let mut misses = 0;
+    for mode in MODES {
+        for seed in 0..24u64 {
+            let w = weights(1000 + seed, mode);
+            let ctrl = w.controller(mode).unwrap();
+            assert!(ctrl.weights_aligned());
+            let config = SimConfig { keep_trace: false, ..SimConfig::new(seed) };
+            let r = scheduler::run(&ctrl, &config).unwrap();
+            let s = &r.summary;
+            assert_eq!(s.slots, 60);
+            assert_eq!(s.hard_violations(), 0, "{mode:?} seed {seed}: {s:?}");
+            assert_eq!(r.env_hard_violations, 0, "{mode:?} seed {seed}: plant's count");
+            // The audit and the plant agree on arrivals.
+            assert_eq!(s.destination_misses, r.env_destination_misses, "{mode:?} seed {seed}");
+            misses += s.destination_misses;
+            assert_eq!(s.inference_fallbacks, 0);
+            assert!(s.mean_sum_rate_bps_hz().is_finite() && s.mean_sum_rate_bps_hz() > 0.0);
+        }
+    }
+    // The destination rule brings UAVs home, except in a known corner of the core's shields:
+    // (f32, seed 18) leaves UAV 0 and its end point on the surface plane (margins 0 and
+    // 5e-5 m); no move then verifies in f32 and it hovers to the end (firmware-sim/README.md).
+    assert!(misses <= 1, "{misses} destination misses in 48 episodes");
+}
+
+#[test]
+fn every_scheme_runs_clean() {
+    for scheme in [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa] {
+        let w = WeightSet::random(7, Numeric::F32, scheme);
+        let ctrl = w.controller(InferenceMode::F32).unwrap();
+        assert_eq!(ctrl.scheme(), scheme);
+        let r = scheduler::run(&ctrl, &SimConfig { episodes: 3, keep_trace: false, ..SimConfig::new(5) }).unwrap();
+        assert_eq!(r.summary.hard_violations() + r.env_hard_violations, 0, "{scheme:?}");
+    }
+}
+
+fn all_slots() -> Vec<usize> {
+    (0..60).collect()
+}
+
+#[test]
+fn nan_observations_and_outputs_get_the_shields_safe_actions() {
+    for mode in MODES {
+        let w = weights(42, mode);
+        let ctrl = w.controller(mode).unwrap();
+        for (name, faults) in [
+            ("observation", Faults { nan_observation_slots: all_slots(), nan_sixdma_observation_slots: all_slots(), ..Faults::default() }),
+            ("output", Faults { nan_action_slots: all_slots(), nan_sixdma_action_slots: all_slots(), ..Faults::default() }),
+        ] {
+            let mut env = Env::new(Scenario::paper_default(), ctrl.scheme()).unwrap();
+            env.reset(42);
+            let rest = *env.pose();
+            let mut hooks = FaultHooks(&faults);
+            let mut hovered = 0;
+            while !env.done() {
+                let positions = *env.uav_positions_m();
+                let rec = run_slot(&ctrl, &mut env, &mut hooks).unwrap();
+                let expected = if name == "observation" { InferenceStatus::NonFiniteInput } else { InferenceStatus::NonFiniteOutput };
+                assert!(rec.status_uav.iter().all(|s| *s == expected) && rec.status_beam == expected, "{name} {rec:?}");
+                // Beams: MRT fallback at P_max/M each.
+                let sb = rec.command.shield_beam;
+                assert!(sb.has(ShieldReport::NON_FINITE_INPUT) && sb.has(ShieldReport::FALLBACK), "{name} slot {}", rec.slot);
+                assert!(rec.outcome.metrics.tx_power_w <= env.scenario().limits.tx_power_w_max);
+                assert!(rec.outcome.metrics.tx_power_w > 0.9 * env.scenario().limits.tx_power_w_max, "MRT uses the power");
+                // 6DMA: keep the pose (the rest pose, every time).
+                if let Some(six) = &rec.sixdma {
+                    assert_eq!(six.status, expected);
+                    assert!(six.command.shield.has(ShieldReport::FALLBACK));
+                    assert_eq!(six.command.pose, rest);
+                }
+                // UAVs: hover, unless the destination rule (not the agent) flies them home.
+                if rec.command.shield_uav.has(ShieldReport::NON_FINITE_INPUT) {
+                    hovered += 1;
+                    let moved = rec.next_positions_m.iter().zip(positions.iter()).filter(|(a, b)| a != b).count();
+                    assert!(moved < UAVS, "someone hovered in slot {}", rec.slot);
+                }
+                assert_eq!(rec.hard_violations(), 0, "{name} slot {}", rec.slot);
+            }
+            assert!(hovered > 30, "{name}: UAVs hovered in only {hovered} slots");
+            assert_eq!(env.metrics().hard_violations(), 0);
+        }
+    }
+}
+
+struct FaultHooks<'f>(&'f Faults);
+impl sixdma_core::controller::SlotHooks for FaultHooks<'_> {
+    fn tap(&mut self, slot: usize, tap: sixdma_core::controller::Tap<'_>) {
+        use sixdma_core::controller::Tap;
+        let f = self.0;
+        let nan = |xs: &mut [f32]| xs.iter_mut().for_each(|x| *x = f32::NAN);
+        match tap {
+            Tap::SixDmaObservation(o) if f.nan_sixdma_observation_slots.contains(&slot) => nan(o),
+            Tap::SixDmaAction(a) if f.nan_sixdma_action_slots.contains(&slot) => nan(a),
+            Tap::Observation(o) if f.nan_observation_slots.contains(&slot) => {
+                nan(o.uav.as_flattened_mut());
+                nan(&mut o.beam);
+            }
+            Tap::Layer2Action(a) if f.nan_action_slots.contains(&slot) => {
+                nan(a.uav.as_flattened_mut());
+                nan(&mut a.beam);
+            }
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn scheduler_fault_injection_keeps_the_run_clean() {
+    let w = weights(3, InferenceMode::Fixed);
+    let ctrl = w.controller(InferenceMode::Fixed).unwrap();
+    let faults = Faults { nan_observation_slots: vec![0, 5, 17], nan_action_slots: vec![3, 10, 59], ..Faults::default() };
+    let r = scheduler::run(&ctrl, &SimConfig { faults, ..SimConfig::new(9) }).unwrap();
+    assert_eq!(r.summary.hard_violations() + r.env_hard_violations, 0);
+    // Five actors refused in each of the six faulted slots (the 6DMA agent's taps are clean).
+    assert_eq!(r.summary.inference_fallbacks, 6 * 5);
+    let trace = r.trace.unwrap();
+    assert!(trace.lines().nth(1).unwrap().contains(" iu=iiii ib=i"), "slot 0 refused its inputs");
+    assert!(trace.lines().nth(4).unwrap().contains(" iu=oooo ib=o"), "slot 3 refused its outputs");
+}
+
+/// Weights that overflow inside the network: layer 1 saturates to f32::MAX·64 = inf, the
+/// alternating output layer then sums +inf and −inf to NaN. The actor's own NaN must reach
+/// the shield as a refused output.
+#[test]
+fn a_network_that_outputs_nan_gets_the_safe_beams() {
+    let mut w = weights(42, InferenceMode::F32);
+    let shapes = BeamActor::SHAPES;
+    let mut words: Vec<f32> = Vec::new();
+    for (l, s) in shapes.iter().enumerate() {
+        let (i, o) = (s.inputs as usize, s.outputs as usize);
+        for r in 0..o {
+            for c in 0..i {
+                words.push(match l {
+                    0 => 0.0,
+                    1 => 3e38,
+                    _ => if (c + r) % 2 == 0 { 3e38 } else { -3e38 },
+                });
+            }
+        }
+        words.extend(std::iter::repeat_n(if l == 0 { 3e38 } else { 0.0 }, o));
+    }
+    let bytes: Vec<u8> = words.iter().flat_map(|x| x.to_le_bytes()).collect();
+    w.blobs[UAVS] = AlignedBlob::from_bytes(&encode_blob(AgentKind::Beam, 0, Scheme::Proposed, Numeric::F32, &shapes, &bytes));
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let mut env = Env::new(Scenario::paper_default(), Scheme::Proposed).unwrap();
+    env.reset(1);
+    let rec = run_slot(&ctrl, &mut env, &mut NoHooks).unwrap();
+    assert_eq!(rec.status_beam, InferenceStatus::NonFiniteOutput);
+    assert!(rec.action.beam.iter().all(|x| x.is_nan()));
+    assert!(rec.command.shield_beam.has(ShieldReport::FALLBACK));
+    assert_eq!(rec.hard_violations(), 0);
+    assert_eq!(rec.status_uav, [InferenceStatus::Ok; UAVS]);
+}
+
+/// The controller's split path (shield on the controller, `step_commanded` on the plant) plays
+/// exactly the trajectory `Env::step` plays with the same actor outputs.
+#[test]
+fn split_controller_path_equals_env_step() {
+    for mode in MODES {
+        let w = weights(11, mode);
+        let ctrl = w.controller(mode).unwrap();
+        let mut a = Env::new(Scenario::paper_default(), ctrl.scheme()).unwrap();
+        let mut b = a.clone();
+        a.reset(77);
+        b.reset(77);
+        while !a.done() {
+            let rec = run_slot(&ctrl, &mut a, &mut NoHooks).unwrap();
+            if let Some(six) = &rec.sixdma {
+                let out = b.act_sixdma(&six.action).unwrap();
+                assert_eq!(out.pose, six.command.pose);
+            }
+            let out = b.step(&rec.action).unwrap();
+            assert_eq!(out, rec.outcome, "{mode:?} slot {}", rec.slot);
+        }
+        assert_eq!(a.trace_hash(), b.trace_hash());
+        assert_eq!(a.metrics(), b.metrics());
+    }
+}
+
+#[test]
+fn runs_are_deterministic_and_seeds_matter() {
+    let w = weights(5, InferenceMode::F32);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let run = |seed| scheduler::run(&ctrl, &SimConfig { episodes: 2, ..SimConfig::new(seed) }).unwrap();
+    let (x, y, z) = (run(1), run(1), run(2));
+    assert_eq!(x.trace, y.trace);
+    assert_eq!(x.episode_hashes, y.episode_hashes);
+    assert_eq!(x.budget, y.budget, "the cost model sees the same slots");
+    assert_ne!(x.episode_hashes[0], z.episode_hashes[0]);
+    assert_eq!(x.episode_hashes[1], z.episode_hashes[0], "episode e uses seed + e");
+    // f32 and fixed take different paths through the same weights' values.
+    let wq = weights(5, InferenceMode::Fixed);
+    let q = scheduler::run(&wq.controller(InferenceMode::Fixed).unwrap(), &SimConfig::new(1)).unwrap();
+    assert_ne!(q.episode_hashes[0], x.episode_hashes[0]);
+}
+
+#[test]
+fn cost_model_prices_what_ran_and_the_budget_decides() {
+    let w = weights(42, InferenceMode::F32);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let r = scheduler::run(&ctrl, &SimConfig::new(42)).unwrap();
+    let costs: Vec<_> = r.slot_costs.iter().map(|(_, c)| *c).collect();
+    assert_eq!(costs.len(), 60);
+    let m = CostModel::CORTEX_M4F;
+    let uav = 4992 * m.insn_per_mac[0][0] as u64 + 132 * m.insn_per_neuron as u64 + 10 * m.insn_per_input as u64 + 4 * m.insn_per_tanhf as u64 + m.insn_per_actor as u64;
+    for (k, c) in costs.iter().enumerate() {
+        assert_eq!(c.insn[Stage::UavAgent(0).index()], uav);
+        // The 6DMA agent is priced exactly in its slots (T_r = 10).
+        assert_eq!(c.insn[Stage::SixDmaAgent.index()] > 0, k % 10 == 0, "slot {k}");
+        assert_eq!(c.insn[Stage::Plant.index()], 0, "the plant is not flight code");
+    }
+    assert_eq!(r.budget.controller_insn_max, costs.iter().map(|c| c.controller_insn()).max().unwrap());
+    // A 168 MHz M4F at CPI 1.5 (the default) cannot fit 10 % of 10 ms; a 480 MHz part at CPI 1 can.
+    assert!(r.budget.overruns > 0);
+    let fast = Timing { cpu_hz: 480e6, cycles_per_insn: 1.0, ..Timing::default() };
+    let r_fast = scheduler::run(&ctrl, &SimConfig { timing: fast, ..SimConfig::new(42) }).unwrap();
+    assert_eq!(r_fast.budget.overruns, 0, "max {} insn", r_fast.budget.controller_insn_max);
+    // Converted storage (Q16.16 words in the f32 pass) costs more.
+    let wq = weights(42, InferenceMode::Fixed);
+    let r_conv = scheduler::run(&wq.controller(InferenceMode::F32).unwrap(), &SimConfig::new(42)).unwrap();
+    assert!(r_conv.budget.controller_insn_max > 4 * r.budget.controller_insn_max / 2);
+}
+
+#[test]
+fn latency_table_has_every_agent() {
+    let w = weights(42, InferenceMode::F32);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let r = scheduler::run(&ctrl, &SimConfig { episodes: 2, measure_latency: true, ..SimConfig::new(42) }).unwrap();
+    let wall = r.wall.as_ref().unwrap();
+    let rows = report::latency_rows(wall);
+    let names: Vec<&str> = rows.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(&names[..6], ["UAV agent 1", "UAV agent 2", "UAV agent 3", "UAV agent 4", "Beamforming agent", "6DMA agent"]);
+    for (name, s) in &rows {
+        let expected = if name.contains("6DMA") { 12 } else { 120 };
+        assert_eq!(s.samples, expected, "{name}");
+        assert!(s.latency_us_avg > 0.0 && s.latency_us_avg <= s.latency_us_max && s.latency_us_p99 <= s.latency_us_max, "{name}: {s:?}");
+    }
+    assert_eq!(wall.controller_ns_per_slot.len(), 120);
+    let text = report::render(&r, &SimConfig::new(42).timing, "header");
+    assert!(text.contains("latency_us_p99") && text.contains("Beamforming agent") && text.contains("hard violations total: 0"));
+}
+
+#[test]
+fn nearest_rank_p99() {
+    let ns: Vec<u64> = (1..=200).map(|i| i * 1000).collect();
+    let s = report::stats(&ns).unwrap();
+    assert_eq!(s.latency_us_p99, 198.0);
+    assert_eq!(s.latency_us_max, 200.0);
+    assert_eq!(s.latency_us_avg, 100.5);
+    assert!(report::stats(&[]).is_none());
+}
+
+#[test]
+fn controller_refuses_blobs_in_the_wrong_slot() {
+    let w = weights(1, InferenceMode::F32);
+    let b = w.blobs();
+    let swapped = WeightBlobs { uav: [b.uav[1], b.uav[0], b.uav[2], b.uav[3]], ..b };
+    let e = Controller::load(&swapped, InferenceMode::F32).unwrap_err();
+    assert_eq!((e.agent, e.index), (AgentKind::Uav, 0));
+    assert!(e.to_string().contains("another agent"), "{e}");
+    let misplaced = WeightBlobs { beam: b.sixdma, ..b };
+    assert_eq!(Controller::load(&misplaced, InferenceMode::F32).unwrap_err().agent, AgentKind::Beam);
+}

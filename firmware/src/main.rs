@@ -1,0 +1,234 @@
+//! The 6DMA-ISAC controller on a Cortex-M4F: loads the embedded weight blobs (verified like
+//! any flashed image), runs `EPISODES` episodes (default 1) of `sixdma_core::controller::run_slot` against the
+//! plant, and prints over semihosting:
+//! - the slot trace (the same text as the host's firmware-sim, written by the same code);
+//! - `@` lines for the host tooling: the SysTick calibration, SysTick ticks per stage of
+//!   every slot, and the stack's high-water mark.
+//!
+//! Instruction counting: under `qemu-system-arm -icount shift=0` every instruction advances
+//! virtual time by 1 ns, and SysTick (core clock, 25 MHz on the AN386 model) ticks every
+//! 40 ns, i.e. every 40 instructions. QEMU does not emulate the DWT cycle counter (CYCCNT
+//! reads 0), so SysTick it is; `@calib` runs a loop of a known instruction count so the
+//! host can check the 40.
+#![no_std]
+#![no_main]
+
+use core::fmt::Write;
+
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m::peripheral::{Peripherals, SYST};
+use cortex_m_rt::entry;
+use cortex_m_semihosting::{debug, hio};
+use sixdma_core::controller::{run_slot, Controller, RunSummary, SlotHooks, Stage, TraceWriter, WeightBlobs, STAGES};
+use sixdma_core::env::Env;
+use sixdma_core::scenario::Scenario;
+
+include!(concat!(env!("OUT_DIR"), "/config.rs"));
+
+/// 4-byte alignment for `include_bytes!`: aligned blobs take the actors' fast path
+/// (docs/weight-blob.md).
+#[repr(C, align(4))]
+struct Aligned<T: ?Sized>(T);
+
+macro_rules! blob {
+    ($name:literal) => {{
+        static BLOB: &Aligned<[u8]> = &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/", $name)));
+        &BLOB.0
+    }};
+}
+
+/// Semihosting output, one host call per line (or per full buffer).
+struct LineOut {
+    host: Option<hio::HostStream>,
+    buf: [u8; 512],
+    len: usize,
+}
+
+impl LineOut {
+    fn flush(&mut self) {
+        if let Some(h) = &mut self.host {
+            let _ = h.write_all(&self.buf[..self.len]);
+        }
+        self.len = 0;
+    }
+}
+
+impl Write for LineOut {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        for &b in s.as_bytes() {
+            if self.len == self.buf.len() {
+                self.flush();
+            }
+            self.buf[self.len] = b;
+            self.len += 1;
+            if b == b'\n' {
+                self.flush();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// SysTick ticks per stage of one slot.
+struct TickProbe {
+    start: [u32; STAGES],
+    ticks: [u32; STAGES],
+}
+
+impl SlotHooks for TickProbe {
+    fn enter(&mut self, stage: Stage) {
+        self.start[stage.index()] = SYST::get_current();
+    }
+    fn exit(&mut self, stage: Stage) {
+        // SysTick counts down through 24 bits.
+        let now = SYST::get_current();
+        let i = stage.index();
+        self.ticks[i] = self.ticks[i].wrapping_add(self.start[i].wrapping_sub(now) & 0x00FF_FFFF);
+    }
+}
+
+/// `n` iterations of `subs; bne`: exactly 2n instructions.
+fn spin(n: u32) {
+    // SAFETY: a register-only countdown loop; touches no memory, no stack.
+    unsafe { core::arch::asm!("1:", "subs {0}, #1", "bne 1b", inout(reg) n => _, options(nomem, nostack)) };
+}
+
+const STACK_PAINT: u32 = 0x5AD3_A5C3;
+
+unsafe extern "C" {
+    /// End of .data/.bss (cortex-m-rt): the lowest address the stack may reach.
+    static mut _stack_end: u32;
+    /// Top of RAM: the initial stack pointer.
+    static mut _stack_start: u32;
+}
+
+fn stack_bounds() -> (usize, usize) {
+    (&raw const _stack_end as usize, &raw const _stack_start as usize)
+}
+
+/// Fills the unused stack below the current frame (with 256 bytes of slack) with a pattern.
+fn paint_stack() {
+    let (low, _) = stack_bounds();
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut p = low;
+    while p + 4 <= sp.saturating_sub(256) {
+        // SAFETY: [low, sp - 256) is RAM between the statics and the live stack; nothing
+        // else owns it (no heap, no other threads, interrupts not yet enabled).
+        unsafe { core::ptr::write_volatile(p as *mut u32, STACK_PAINT) };
+        p += 4;
+    }
+}
+
+/// Bytes of stack ever used: from the top down to the lowest word no longer painted.
+fn stack_bytes_peak() -> usize {
+    let (low, high) = stack_bounds();
+    let mut p = low;
+    // SAFETY: reads of RAM in [low, high), which is always mapped.
+    while p < high && unsafe { core::ptr::read_volatile(p as *const u32) } == STACK_PAINT {
+        p += 4;
+    }
+    high - p
+}
+
+fn exit(ok: bool) -> ! {
+    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    #[allow(clippy::empty_loop)]
+    loop {}
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    // The location only: formatting the message would keep every panic's float formatting
+    // code in flash (~20 KB, reached from `f32::clamp`'s assertion message alone).
+    if let Ok(mut h) = hio::hstderr() {
+        match info.location() {
+            Some(l) => {
+                let _ = writeln!(h, "@panic at {}:{}:{}", l.file(), l.line(), l.column());
+            }
+            None => {
+                let _ = writeln!(h, "@panic");
+            }
+        }
+    }
+    exit(false)
+}
+
+#[entry]
+fn main() -> ! {
+    paint_stack();
+    let mut out = LineOut { host: hio::hstdout().ok(), buf: [0; 512], len: 0 };
+    let Some(mut p) = Peripherals::take() else {
+        let _ = writeln!(out, "@error peripherals already taken");
+        exit(false)
+    };
+    p.SYST.set_clock_source(SystClkSource::Core);
+    p.SYST.set_reload(0x00FF_FFFF);
+    p.SYST.clear_current();
+    p.SYST.enable_counter();
+
+    let t0 = SYST::get_current();
+    spin(100_000);
+    let t1 = SYST::get_current();
+    let _ = writeln!(out, "@calib insn=200000 ticks={}", t0.wrapping_sub(t1) & 0x00FF_FFFF);
+
+    let blobs = WeightBlobs {
+        uav: [blob!("uav0.blob"), blob!("uav1.blob"), blob!("uav2.blob"), blob!("uav3.blob")],
+        beam: blob!("beam.blob"),
+        sixdma: blob!("sixdma.blob"),
+    };
+    let t0 = SYST::get_current();
+    let loaded = Controller::load(&blobs, PASS);
+    let t1 = SYST::get_current();
+    let ctrl = match loaded {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = writeln!(out, "@error weights: {e}");
+            exit(false)
+        }
+    };
+    let _ = writeln!(out, "@load ticks={} aligned={}", t0.wrapping_sub(t1) & 0x00FF_FFFF, ctrl.weights_aligned() as u8);
+    let mut env = match Env::new(Scenario::paper_default(), ctrl.scheme()) {
+        Ok(e) => e,
+        Err(e) => {
+            let _ = writeln!(out, "@error scenario: {}: {}", e.key, e.reason);
+            exit(false)
+        }
+    };
+
+    let mut trace = TraceWriter::new(out);
+    let mut hard_violations = 0;
+    for episode in 0..EPISODES {
+        let seed = SEED.wrapping_add(episode as u64);
+        env.reset(seed);
+        // Each episode is its own trace (header … end), as the host writes it.
+        trace = TraceWriter::new(trace.into_inner());
+        let _ = trace.header(&ctrl, seed);
+        let mut summary = RunSummary::default();
+        while !env.done() {
+            let mut probe = TickProbe { start: [0; STAGES], ticks: [0; STAGES] };
+            let rec = match run_slot(&ctrl, &mut env, &mut probe) {
+                Ok(r) => r,
+                Err(e) => {
+                    let _ = writeln!(trace.inner_mut(), "@error plant: {e:?}");
+                    exit(false)
+                }
+            };
+            summary.record(&rec);
+            let _ = trace.slot(&rec);
+            let o = trace.inner_mut();
+            let _ = write!(o, "@ticks e={episode} k={}", rec.slot);
+            for s in Stage::all() {
+                let _ = write!(o, " {}={}", s.name(), probe.ticks[s.index()]);
+            }
+            let _ = writeln!(o);
+        }
+        summary.finish_episode(&env);
+        let _ = trace.end(&summary);
+        hard_violations += summary.hard_violations();
+    }
+    let o = trace.inner_mut();
+    let _ = writeln!(o, "@ram stack_bytes_peak={}", stack_bytes_peak());
+    let ok = hard_violations == 0;
+    let _ = writeln!(o, "@done hard_violations={hard_violations}");
+    exit(ok)
+}

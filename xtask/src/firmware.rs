@@ -1,0 +1,508 @@
+//! `cargo xtask sim` (the firmware simulation) and `cargo xtask qemu` (the firmware on a
+//! Cortex-M4 under QEMU, checked bit for bit against the simulation). No dependencies: the
+//! ELF section table and firmware/limits.toml are read by hand.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::{cargo, root, run};
+
+const FIRMWARE_TARGET: &str = "thumbv7em-none-eabihf";
+/// The instruction cost of `@calib`'s loop: 100 000 iterations of `subs; bne`.
+const CALIB_INSN: u64 = 200_000;
+/// Under `-icount shift=0` one instruction is 1 ns; the AN386's SysTick runs at 25 MHz.
+const INSN_PER_TICK_EXPECTED: f64 = 40.0;
+/// The issue's target for the six agents and the shield in one slot.
+const CONTROLLER_INSN_TARGET: u64 = 200_000;
+
+fn sim_command(args: &[&str]) -> Command {
+    let mut cmd = cargo();
+    cmd.args(["run", "--quiet", "--release", "-p", "sixdma-firmware-sim", "--bin", "firmware-sim", "--"]).args(args);
+    cmd
+}
+
+/// `cargo xtask sim [--bless | run options]`.
+pub fn sim(args: &[String]) -> Result<(), String> {
+    if args.iter().any(|a| a == "--bless") {
+        if args.len() > 1 {
+            return Err("--bless takes no other option".into());
+        }
+        return run("firmware-sim bless (rewrite firmware-sim/golden/*.trace)", sim_command(&["bless"]));
+    }
+    let mut cmd = sim_command(&["run"]);
+    cmd.args(args);
+    run("firmware-sim run", cmd)
+}
+
+struct QemuOptions {
+    numerics: Vec<&'static str>,
+    seed: u64,
+    episodes: u32,
+    weights: Option<PathBuf>,
+    timeout_s: u64,
+}
+
+fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
+    let mut o = QemuOptions { numerics: vec!["fixed", "f32"], seed: 42, episodes: 4, weights: None, timeout_s: 120 };
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
+        match a.as_str() {
+            "--numeric" => {
+                o.numerics = match value()?.as_str() {
+                    "fixed" => vec!["fixed"],
+                    "f32" => vec!["f32"],
+                    "both" => vec!["fixed", "f32"],
+                    other => return Err(format!("--numeric: expected fixed, f32 or both, got `{other}`")),
+                }
+            }
+            "--seed" => o.seed = value()?.parse().map_err(|_| "--seed: not an integer".to_string())?,
+            "--episodes" => {
+                o.episodes = value()?.parse().map_err(|_| "--episodes: not an integer".to_string())?;
+                if !(1..=1000).contains(&o.episodes) {
+                    return Err("--episodes must be in 1..=1000".into());
+                }
+            }
+            "--weights" => o.weights = Some(PathBuf::from(value()?)),
+            "--timeout-s" => o.timeout_s = value()?.parse().map_err(|_| "--timeout-s: not an integer".to_string())?,
+            other => return Err(format!("qemu: unknown option `{other}`")),
+        }
+    }
+    Ok(o)
+}
+
+fn target_dir() -> PathBuf {
+    match std::env::var_os("CARGO_TARGET_DIR") {
+        Some(d) => {
+            let d = PathBuf::from(d);
+            if d.is_absolute() { d } else { root().join(d) }
+        }
+        // firmware/.cargo/config.toml puts it here.
+        None => root().join("target/firmware"),
+    }
+}
+
+fn qemu_version() -> Result<String, String> {
+    match Command::new("qemu-system-arm").arg("--version").output() {
+        Ok(out) if out.status.success() => {
+            Ok(String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or("qemu-system-arm").to_string())
+        }
+        Ok(out) => Err(format!("qemu-system-arm --version failed ({})", out.status)),
+        Err(e) => Err(format!(
+            "qemu-system-arm not found ({e}): install it (Debian: `apt-get update && apt-get install -y qemu-system-arm`); \
+             `cargo xtask qemu` runs the firmware on its mps2-an386 machine"
+        )),
+    }
+}
+
+/// Runs QEMU on the ELF, killing it after `timeout`. Returns (exit status code, stdout, stderr).
+fn run_qemu(elf: &Path, timeout: Duration) -> Result<(i32, String, String), String> {
+    let mut child = Command::new("qemu-system-arm")
+        .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
+        .args(["-semihosting-config", "enable=on,target=native", "-icount", "shift=0", "-kernel"])
+        .arg(elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot start qemu-system-arm: {e}"))?;
+    // Drain both pipes on threads so a chatty guest cannot block on a full pipe.
+    let mut out = child.stdout.take().ok_or("no stdout")?;
+    let mut err = child.stderr.take().ok_or("no stderr")?;
+    let out_t = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = out.read_to_string(&mut s);
+        s
+    });
+    let err_t = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let start = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().map_err(|e| e.to_string())? {
+            break st;
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(format!("QEMU did not finish within {} s (killed)", timeout.as_secs()));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let stdout = out_t.join().unwrap_or_default();
+    let stderr = err_t.join().unwrap_or_default();
+    Ok((status.code().unwrap_or(-1), stdout, stderr))
+}
+
+/// Allocated sections of a 32-bit little-endian ELF.
+pub struct ElfSizes {
+    /// Every allocated section with contents (code, read-only data, the .data image).
+    pub flash_bytes: u64,
+    /// Every allocated section placed at 0x2000_0000 and above (.data, .bss, .uninit).
+    pub ram_static_bytes: u64,
+    /// (name, address, size) of each allocated section.
+    pub sections: Vec<(String, u64, u64)>,
+}
+
+pub fn elf_sizes(bytes: &[u8]) -> Result<ElfSizes, String> {
+    let u16_at = |o: usize| bytes.get(o..o + 2).map(|b| u16::from_le_bytes([b[0], b[1]]) as usize);
+    let u32_at = |o: usize| bytes.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64);
+    if bytes.get(0..4) != Some(b"\x7fELF".as_slice()) || bytes.get(4) != Some(&1) || bytes.get(5) != Some(&1) {
+        return Err("not a 32-bit little-endian ELF".into());
+    }
+    let bad = || "truncated ELF section table".to_string();
+    let shoff = u32_at(0x20).ok_or_else(bad)? as usize;
+    let shentsize = u16_at(0x2E).ok_or_else(bad)?;
+    let shnum = u16_at(0x30).ok_or_else(bad)?;
+    let shstrndx = u16_at(0x32).ok_or_else(bad)?;
+    let sh = |i: usize, field: usize| u32_at(shoff + i * shentsize + field).ok_or_else(bad);
+    let strtab = sh(shstrndx, 0x10)? as usize;
+    let name_of = |off: usize| {
+        let start = strtab + off;
+        let end = bytes.get(start..).and_then(|s| s.iter().position(|b| *b == 0)).map(|n| start + n).unwrap_or(start);
+        String::from_utf8_lossy(bytes.get(start..end).unwrap_or(b"")).into_owned()
+    };
+    const SHF_ALLOC: u64 = 2;
+    const SHT_NOBITS: u64 = 8;
+    let (mut flash, mut ram) = (0, 0);
+    let mut sections = Vec::new();
+    for i in 0..shnum {
+        let (name, kind, flags, addr, size) = (sh(i, 0)?, sh(i, 4)?, sh(i, 8)?, sh(i, 0x0C)?, sh(i, 0x14)?);
+        if flags & SHF_ALLOC == 0 || size == 0 {
+            continue;
+        }
+        if kind != SHT_NOBITS {
+            flash += size;
+        }
+        if addr >= 0x2000_0000 {
+            ram += size;
+        }
+        sections.push((name_of(name as usize), addr, size));
+    }
+    Ok(ElfSizes { flash_bytes: flash, ram_static_bytes: ram, sections })
+}
+
+/// `key = integer` lines of firmware/limits.toml (comments with `#`).
+fn read_limits(path: &Path) -> Result<BTreeMap<String, u64>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut limits = BTreeMap::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let (k, v) = line.split_once('=').ok_or_else(|| format!("{}:{}: expected `key = value`", path.display(), n + 1))?;
+        let v: u64 = v.trim().replace('_', "").parse().map_err(|_| format!("{}:{}: `{}` is not an integer", path.display(), n + 1, v.trim()))?;
+        limits.insert(k.trim().to_string(), v);
+    }
+    Ok(limits)
+}
+
+fn limit(limits: &BTreeMap<String, u64>, key: &str) -> Result<u64, String> {
+    limits.get(key).copied().ok_or_else(|| format!("firmware/limits.toml has no `{key}`"))
+}
+
+/// Key=value fields of a line (`@ticks e=0 k=3 uav0_agent=551 …`).
+fn fields(line: &str) -> BTreeMap<&str, u64> {
+    line.split(' ').filter_map(|f| f.split_once('=')).filter_map(|(k, v)| v.parse().ok().map(|v| (k, v))).collect()
+}
+
+fn first_difference(expected: &str, actual: &str) -> Option<String> {
+    let (e, a): (Vec<&str>, Vec<&str>) = (expected.lines().collect(), actual.lines().collect());
+    for i in 0..e.len().max(a.len()) {
+        match (e.get(i), a.get(i)) {
+            (Some(x), Some(y)) if x == y => {}
+            (Some(x), Some(y)) => {
+                let field = x.split(' ').zip(y.split(' ')).find(|(p, q)| p != q).map(|(p, q)| format!("host `{p}`, qemu `{q}`"));
+                return Some(format!("line {}: {}", i + 1, field.unwrap_or_else(|| "different field count".into())));
+            }
+            (Some(x), None) => return Some(format!("line {}: missing in QEMU's trace (host: `{}`)", i + 1, &x[..x.len().min(60)])),
+            (None, Some(y)) => return Some(format!("line {}: extra in QEMU's trace: `{}`", i + 1, &y[..y.len().min(60)])),
+            (None, None) => {}
+        }
+    }
+    None
+}
+
+/// Controller stages (six agents and the two shields), as the firmware names them.
+const CONTROLLER_STAGES: [&str; 8] =
+    ["sixdma_agent", "sixdma_shield", "uav0_agent", "uav1_agent", "uav2_agent", "uav3_agent", "beam_agent", "shield"];
+
+struct Measured {
+    numeric: &'static str,
+    insn_max: u64,
+    insn_mean: f64,
+    insn_max_layer2_slot: u64,
+    insn_max_sixdma_slot: u64,
+    observe_insn_max: u64,
+    plant_insn_max: u64,
+    per_agent_max: BTreeMap<&'static str, u64>,
+    model_ratio_min: f64,
+    model_ratio_max: f64,
+    flash_bytes: u64,
+    ram_static_bytes: u64,
+    stack_bytes_peak: u64,
+    weights_bytes: u64,
+}
+
+fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measured, String> {
+    let storage = if numeric == "fixed" { "q16" } else { "f32" };
+    let weights = match &o.weights {
+        Some(w) => if w.is_absolute() { w.clone() } else { root().join(w) },
+        None => {
+            let w = work.join(format!("weights-random-{storage}"));
+            let out = w.to_string_lossy().into_owned();
+            run(
+                &format!("random weights (seed 42, {storage} storage) → {out}"),
+                sim_command(&["export-random", "--out", &out, "--storage", storage]),
+            )?;
+            w
+        }
+    };
+    let weights_s = weights.to_string_lossy().into_owned();
+    let host_trace = work.join(format!("host-{numeric}.trace"));
+    let host_cost = work.join(format!("host-{numeric}.cost"));
+    let (seed, episodes) = (o.seed.to_string(), o.episodes.to_string());
+    // The simulation's verdict (budget, violations) is its report's business; here it must
+    // only produce the trace and the cost model, so exit 1 (a failed verdict) is accepted.
+    let mut cmd = sim_command(&["run", "--numeric", numeric, "--weights", &weights_s, "--seed", &seed, "--episodes", &episodes, "--no-latency"]);
+    cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
+    eprintln!("xtask: host firmware-sim ({numeric}, seeds {seed}.., {episodes} episodes)");
+    let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
+    if !matches!(out.status.code(), Some(0 | 1)) || !host_trace.exists() {
+        return Err(format!("firmware-sim failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim()));
+    }
+
+    let mut build = cargo();
+    build.current_dir(root().join("firmware")).args(["build", "--release"]);
+    // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
+    build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
+    build.env("SIXDMA_FW_WEIGHTS", &weights).env("SIXDMA_FW_NUMERIC", numeric).env("SIXDMA_FW_SEED", &seed).env("SIXDMA_FW_EPISODES", &episodes);
+    run(&format!("build firmware ({numeric}) for {FIRMWARE_TARGET}"), build)?;
+    let elf = target_dir().join(FIRMWARE_TARGET).join("release/sixdma-firmware");
+    let elf_bytes = std::fs::read(&elf).map_err(|e| format!("{}: {e}", elf.display()))?;
+    let sizes = elf_sizes(&elf_bytes)?;
+    let (flash_bytes, ram_static_bytes) = (sizes.flash_bytes, sizes.ram_static_bytes);
+    let listing: Vec<String> = sizes.sections.iter().map(|(n, a, sz)| format!("{n}@{a:#x}={sz}")).collect();
+    eprintln!("xtask: {numeric} ELF sections: {}", listing.join(" "));
+
+    eprintln!("xtask: qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0 ({numeric})");
+    let (code, stdout, stderr) = run_qemu(&elf, Duration::from_secs(o.timeout_s))?;
+    std::fs::write(work.join(format!("qemu-{numeric}.out")), &stdout).map_err(|e| e.to_string())?;
+    if let Some(l) = stdout.lines().chain(stderr.lines()).find(|l| l.starts_with("@error") || l.starts_with("@panic")) {
+        return Err(format!("firmware ({numeric}): {l}"));
+    }
+    if code != 0 {
+        return Err(format!("firmware ({numeric}) exited with status {code}; stderr: {}", stderr.trim()));
+    }
+
+    // 1. The trace, bit for bit.
+    let qemu_trace: String = stdout.lines().filter(|l| !l.starts_with('@')).flat_map(|l| [l, "\n"]).collect();
+    let host = std::fs::read_to_string(&host_trace).map_err(|e| e.to_string())?;
+    if let Some(d) = first_difference(&host, &qemu_trace) {
+        return Err(format!("{numeric} trace: QEMU differs from the host firmware-sim: {d} (outputs in {})", work.display()));
+    }
+    eprintln!("xtask: {numeric} trace: QEMU == host, {} lines", host.lines().count());
+
+    // 2. The instruction clock.
+    let calib = stdout.lines().find(|l| l.starts_with("@calib")).map(fields).ok_or("no @calib line")?;
+    let ticks = *calib.get("ticks").ok_or("@calib without ticks")?;
+    let insn_per_tick = CALIB_INSN as f64 / ticks.max(1) as f64;
+    if (insn_per_tick - INSN_PER_TICK_EXPECTED).abs() > 0.05 {
+        return Err(format!("SysTick calibration: {insn_per_tick:.3} instructions per tick, expected 40 (-icount shift=0, 25 MHz)"));
+    }
+    let insn = |t: u64| t * INSN_PER_TICK_EXPECTED as u64;
+
+    // 3. Instructions per slot, against the cost model.
+    let cost_text = std::fs::read_to_string(&host_cost).map_err(|e| e.to_string())?;
+    let costs: Vec<BTreeMap<&str, u64>> = cost_text.lines().map(fields).collect();
+    let tick_lines: Vec<BTreeMap<&str, u64>> = stdout.lines().filter(|l| l.starts_with("@ticks")).map(fields).collect();
+    if tick_lines.len() != costs.len() {
+        return Err(format!("{} @ticks lines from QEMU, {} cost lines from the host", tick_lines.len(), costs.len()));
+    }
+    let mut m = Measured {
+        numeric,
+        insn_max: 0,
+        insn_mean: 0.0,
+        insn_max_layer2_slot: 0,
+        insn_max_sixdma_slot: 0,
+        observe_insn_max: 0,
+        plant_insn_max: 0,
+        per_agent_max: BTreeMap::new(),
+        model_ratio_min: f64::INFINITY,
+        model_ratio_max: 0.0,
+        flash_bytes,
+        ram_static_bytes,
+        stack_bytes_peak: 0,
+        weights_bytes: 0,
+    };
+    let mut total = 0u64;
+    for (t, c) in tick_lines.iter().zip(costs.iter()) {
+        let mut slot = 0;
+        for st in CONTROLLER_STAGES {
+            let measured = insn(*t.get(st).unwrap_or(&0));
+            let model = *c.get(st).unwrap_or(&0);
+            slot += measured;
+            let e = m.per_agent_max.entry(st).or_insert(0);
+            *e = (*e).max(measured);
+            if measured == 0 && model == 0 {
+                continue;
+            }
+            // ±1 tick of quantisation on the measurement.
+            let slack = INSN_PER_TICK_EXPECTED as u64;
+            if model + slack < measured {
+                return Err(format!(
+                    "cost model underprices {st} at e={} k={}: model {model}, QEMU {measured} instructions (raise its price in firmware-sim/src/cost.rs)",
+                    t.get("e").unwrap_or(&0),
+                    t.get("k").unwrap_or(&0)
+                ));
+            }
+            if model > 2 * measured + 4_000 {
+                return Err(format!(
+                    "cost model overprices {st} at e={} k={}: model {model}, QEMU {measured} instructions (more than 2x: recalibrate firmware-sim/src/cost.rs)",
+                    t.get("e").unwrap_or(&0),
+                    t.get("k").unwrap_or(&0)
+                ));
+            }
+            if measured > 0 {
+                let r = model as f64 / measured as f64;
+                m.model_ratio_min = m.model_ratio_min.min(r);
+                m.model_ratio_max = m.model_ratio_max.max(r);
+            }
+        }
+        total += slot;
+        m.insn_max = m.insn_max.max(slot);
+        if t.get("sixdma_agent").copied().unwrap_or(0) > 0 {
+            m.insn_max_sixdma_slot = m.insn_max_sixdma_slot.max(slot);
+        } else {
+            m.insn_max_layer2_slot = m.insn_max_layer2_slot.max(slot);
+        }
+        m.observe_insn_max = m.observe_insn_max.max(insn(*t.get("observe").unwrap_or(&0)));
+        m.plant_insn_max = m.plant_insn_max.max(insn(*t.get("plant").unwrap_or(&0)));
+    }
+    m.insn_mean = total as f64 / tick_lines.len().max(1) as f64;
+    m.stack_bytes_peak = stdout.lines().find(|l| l.starts_with("@ram")).map(fields).and_then(|f| f.get("stack_bytes_peak").copied()).ok_or("no @ram line")?;
+    m.weights_bytes = ["uav0", "uav1", "uav2", "uav3", "beam", "sixdma"]
+        .iter()
+        .map(|n| std::fs::metadata(weights.join(format!("{n}.blob"))).map(|md| md.len()).unwrap_or(0))
+        .sum();
+    Ok(m)
+}
+
+/// `cargo xtask qemu [--numeric fixed|f32|both] [--episodes N] [--seed S] [--weights DIR] [--timeout-s T]`
+pub fn qemu(args: &[String]) -> Result<(), String> {
+    let o = parse_qemu_args(args)?;
+    let version = qemu_version()?;
+    eprintln!("xtask: {version}");
+    let limits_path = root().join("firmware/limits.toml");
+    let limits = read_limits(&limits_path)?;
+    let work = target_dir().join("xtask-qemu");
+    std::fs::create_dir_all(&work).map_err(|e| format!("{}: {e}", work.display()))?;
+    let mut results = Vec::new();
+    for numeric in &o.numerics {
+        results.push(qemu_one(&o, numeric, &work)?);
+    }
+
+    println!("\nfirmware on QEMU mps2-an386 (Cortex-M4), {} episodes from seed {}, instructions by SysTick at -icount shift=0", o.episodes, o.seed);
+    println!("{:<8} {:>11} {:>11} {:>12} {:>14} {:>14} {:>12} {:>9} {:>9} {:>10}",
+        "numeric", "flash_bytes", "ram_static", "stack_peak", "ctrl_insn_max", "ctrl_insn_mean", "6dma_slot", "observe", "plant", "model/qemu");
+    for m in &results {
+        println!(
+            "{:<8} {:>11} {:>11} {:>12} {:>14} {:>14.0} {:>12} {:>9} {:>9} {:>4.2}-{:.2}",
+            m.numeric, m.flash_bytes, m.ram_static_bytes, m.stack_bytes_peak, m.insn_max, m.insn_mean,
+            m.insn_max_sixdma_slot, m.observe_insn_max, m.plant_insn_max, m.model_ratio_min, m.model_ratio_max
+        );
+    }
+    for m in &results {
+        let agents: Vec<String> = m.per_agent_max.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        println!("{} per-stage instruction max: {} (weights {} bytes of flash)", m.numeric, agents.join(" "), m.weights_bytes);
+    }
+
+    let mut failures = Vec::new();
+    for m in &results {
+        let ram = m.ram_static_bytes + m.stack_bytes_peak;
+        let checks = [
+            ("flash_bytes", m.flash_bytes, limit(&limits, "flash_bytes_max")?),
+            ("ram_bytes (static + stack peak)", ram, limit(&limits, "ram_bytes_max")?),
+            ("controller_insn_per_slot_max", m.insn_max, limit(&limits, &format!("controller_insn_per_slot_max_{}", m.numeric))?),
+        ];
+        for (name, value, max) in checks {
+            let verdict = if value <= max { "ok" } else { "OVER" };
+            println!("limit {:<6} {name:<32} {value:>9} <= {max:<9} {verdict}", m.numeric);
+            if value > max {
+                failures.push(format!("{} {name} {value} exceeds firmware/limits.toml's {max}", m.numeric));
+            }
+        }
+        let target = if m.insn_max < CONTROLLER_INSN_TARGET { "met" } else { "MISSED (reported, not enforced)" };
+        println!("target {:<5} six agents + shield < {CONTROLLER_INSN_TARGET} insn per slot: max {}, {target}", m.numeric, m.insn_max);
+    }
+    if failures.is_empty() {
+        println!("qemu: PASS (traces identical to the host, cost model bounds every stage, within limits)");
+        Ok(())
+    } else {
+        Err(failures.join("; "))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A hand-built ELF32 with .text (flash), .data (RAM, with contents), .bss (RAM, no bits)
+    /// and a debug section (not allocated).
+    fn elf() -> Vec<u8> {
+        let names = b"\0.text\0.data\0.bss\0.debug\0.shstrtab\0";
+        let mut b = vec![0u8; 52];
+        b[0..4].copy_from_slice(b"\x7fELF");
+        b[4] = 1;
+        b[5] = 1;
+        let strtab_off = b.len();
+        b.extend_from_slice(names);
+        let shoff = b.len();
+        b[0x20..0x24].copy_from_slice(&(shoff as u32).to_le_bytes());
+        b[0x2E..0x30].copy_from_slice(&40u16.to_le_bytes());
+        b[0x30..0x32].copy_from_slice(&6u16.to_le_bytes());
+        b[0x32..0x34].copy_from_slice(&5u16.to_le_bytes());
+        // (name offset, type, flags, addr, offset, size)
+        let sections: [(u32, u32, u32, u32, u32, u32); 6] = [
+            (0, 0, 0, 0, 0, 0),
+            (1, 1, 2 | 4, 0x400, 0, 1000),
+            (7, 1, 2 | 1, 0x2000_0000, 0, 24),
+            (13, 8, 2 | 1, 0x2000_0018, 0, 500),
+            (18, 1, 0, 0, 0, 7777),
+            (25, 3, 0, 0, strtab_off as u32, names.len() as u32),
+        ];
+        for (name, kind, flags, addr, off, size) in sections {
+            let mut h = [0u8; 40];
+            for (i, v) in [name, kind, flags, addr, off, size].iter().enumerate() {
+                h[4 * i..4 * i + 4].copy_from_slice(&v.to_le_bytes());
+            }
+            b.extend_from_slice(&h);
+        }
+        b
+    }
+
+    #[test]
+    fn elf_sizes_count_flash_and_ram_sections() {
+        let s = elf_sizes(&elf()).unwrap();
+        assert_eq!(s.flash_bytes, 1000 + 24, ".text and the .data image");
+        assert_eq!(s.ram_static_bytes, 24 + 500, ".data and .bss");
+        let names: Vec<&str> = s.sections.iter().map(|(n, _, _)| n.as_str()).collect();
+        assert_eq!(names, [".text", ".data", ".bss"]);
+        assert!(elf_sizes(b"not an elf").is_err());
+        assert!(elf_sizes(&elf()[..60]).is_err(), "truncated section table");
+    }
+
+    #[test]
+    fn trace_difference_names_line_and_field() {
+        assert_eq!(first_difference("a=1 b=2\n", "a=1 b=2\n"), None);
+        let d = first_difference("k=0 a=1 b=2\n", "k=0 a=1 b=3\n").unwrap();
+        assert!(d.contains("line 1") && d.contains("b=2") && d.contains("b=3"), "{d}");
+        assert!(first_difference("x\ny\n", "x\n").unwrap().contains("missing"));
+    }
+}
