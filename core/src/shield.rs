@@ -163,6 +163,9 @@ pub fn shield_uav_velocities<const M: usize, const N: usize>(
     (velocity, report)
 }
 
+/// Clearance a *new* pose keeps between the surface plane and every UAV, end point and target.
+pub const POSE_CLEARANCE_M: f32 = 0.01;
+
 fn lerp_pose(from: &Pose, to: &Pose, t: f32, limits: &Limits) -> Pose {
     let mut rotation_rad = from.rotation_rad;
     for (r, (a, b)) in rotation_rad.iter_mut().zip(from.rotation_rad.iter().zip(to.rotation_rad.iter())) {
@@ -236,7 +239,13 @@ pub fn shield_pose<const N: usize>(
         }
     }
 
-    if admissible(&target) {
+    // A new pose also keeps every point at least POSE_CLEARANCE_M in front: a point left
+    // exactly on the plane could never move again without rounding behind it.
+    let clear = |pose: &Pose| {
+        let placed = PlacedArray::new(pose, elements_local_m);
+        admissible(pose) && points_m.iter().all(|p| placed.front_margin_m(p) >= POSE_CLEARANCE_M)
+    };
+    if clear(&target) {
         return (target, report);
     }
     report.set(ShieldReport::POSE_LIMITED);
@@ -245,7 +254,7 @@ pub fn shield_pose<const N: usize>(
     for _ in 0..16 {
         let mid = 0.5 * (lo + hi);
         let candidate = lerp_pose(current, &target, mid, limits);
-        if admissible(&candidate) {
+        if clear(&candidate) {
             lo = mid;
             best = candidate;
         } else {

@@ -39,10 +39,9 @@ fn random_weights_never_break_a_hard_constraint_over_many_seeds() {
             assert!(s.mean_sum_rate_bps_hz().is_finite() && s.mean_sum_rate_bps_hz() > 0.0);
         }
     }
-    // The destination rule brings UAVs home, except in a known corner of the core's shields:
-    // (f32, seed 18) leaves UAV 0 and its end point on the surface plane (margins 0 and
-    // 5e-5 m); no move then verifies in f32 and it hovers to the end (firmware-sim/README.md).
-    assert!(misses <= 1, "{misses} destination misses in 48 episodes");
+    // The destination rule brings every UAV home. (Before the pose shield kept a 1 cm
+    // clearance, (f32, seed 18) left UAV 0 on the surface plane and it hovered to the end.)
+    assert_eq!(misses, 0, "{misses} destination misses in 48 episodes");
 }
 
 #[test]
