@@ -243,7 +243,8 @@ pub fn shield_pose<const N: usize>(
     // exactly on the plane could never move again without rounding behind it.
     let clear = |pose: &Pose| {
         let placed = PlacedArray::new(pose, elements_local_m);
-        admissible(pose) && points_m.iter().all(|p| placed.front_margin_m(p) >= POSE_CLEARANCE_M)
+        check_pose(current, pose, &placed.normal, points_m, limits).is_none()
+            && points_m.iter().all(|p| placed.front_margin_m(p) >= POSE_CLEARANCE_M)
     };
     if clear(&target) {
         return (target, report);
