@@ -87,7 +87,7 @@ pub enum ChannelError {
 /// `e^{jφ}`.
 #[inline]
 fn cis(phase_rad: f32) -> C32 {
-    let (s, c) = libm::sincosf(phase_rad);
+    let (s, c) = crate::trig::sincosf(phase_rad);
     C32::new(c, s)
 }
 

@@ -194,7 +194,7 @@ impl RodReach {
             let perp = dir - self.axis * cos_tilt;
             let pn = perp.norm();
             let perp = if pn > 1e-9 { perp / pn } else { any_perpendicular(&self.axis) };
-            let (s, c) = libm::sincosf(self.tilt_rad_max);
+            let (s, c) = crate::trig::sincosf(self.tilt_rad_max);
             self.axis * c + perp * s
         } else {
             dir

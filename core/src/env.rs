@@ -320,8 +320,8 @@ impl Env {
         let rod_point = |azimuth_rad: f32, tilt_rad: f32, length_m: f32| {
             let e1 = any_perpendicular(&reach.axis);
             let e2 = reach.axis.cross(&e1);
-            let (sa, ca) = libm::sincosf(azimuth_rad);
-            let (st, ct) = libm::sincosf(tilt_rad);
+            let (sa, ca) = crate::trig::sincosf(azimuth_rad);
+            let (st, ct) = crate::trig::sincosf(tilt_rad);
             reach.pivot_m + (reach.axis * ct + (e1 * ca + e2 * sa) * st) * length_m
         };
         let azimuth_rad = a[3] * core::f32::consts::PI;

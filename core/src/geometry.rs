@@ -25,9 +25,9 @@ pub const LAYOUT_2X2_M: [[f32; 3]; 4] = [
 
 /// `R = Rz(θz)·Ry(θy)·Rx(θx)` for the array rotation vector `[θx, θy, θz]` in radians.
 pub fn rotation_matrix(angles_rad: [f32; 3]) -> Mat3 {
-    let (sx, cx) = libm::sincosf(angles_rad[0]);
-    let (sy, cy) = libm::sincosf(angles_rad[1]);
-    let (sz, cz) = libm::sincosf(angles_rad[2]);
+    let (sx, cx) = crate::trig::sincosf(angles_rad[0]);
+    let (sy, cy) = crate::trig::sincosf(angles_rad[1]);
+    let (sz, cz) = crate::trig::sincosf(angles_rad[2]);
     let rx = Mat3::new(1.0, 0.0, 0.0, 0.0, cx, -sx, 0.0, sx, cx);
     let ry = Mat3::new(cy, 0.0, sy, 0.0, 1.0, 0.0, -sy, 0.0, cy);
     let rz = Mat3::new(cz, -sz, 0.0, sz, cz, 0.0, 0.0, 0.0, 1.0);

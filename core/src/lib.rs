@@ -26,6 +26,7 @@ pub mod mlp;
 pub mod rng;
 pub mod scenario;
 pub mod shield;
+pub mod trig;
 
 pub use channel::{C32, ElementPattern, RadioParams};
 pub use geometry::{Mat3, Pose, Vec3};

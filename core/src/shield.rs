@@ -46,6 +46,8 @@ impl ShieldReport {
     pub const FALLBACK: u16 = 1 << 9;
     /// The current state itself violates a hard constraint: the output holds it.
     pub const STATE_INADMISSIBLE: u16 = 1 << 10;
+    /// The surface centre's move was shortened to the per-update step (a bisection ran).
+    pub const STEP_LIMITED: u16 = 1 << 11;
 
     pub fn has(self, flag: u16) -> bool {
         self.0 & flag != 0
@@ -223,7 +225,7 @@ pub fn shield_pose<const N: usize>(
     target.center_m = projected;
     if check_reach(&current.center_m, &target.center_m, &limits.reach).is_some() {
         // Too long a step: shorten the move of the centre alone, keeping the rotation.
-        report.set(ShieldReport::REACH_CLAMPED);
+        report.set(ShieldReport::REACH_CLAMPED | ShieldReport::STEP_LIMITED);
         let goal = target.center_m;
         let (mut lo, mut hi) = (0.0f32, 1.0f32);
         target.center_m = current.center_m;

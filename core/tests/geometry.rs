@@ -64,3 +64,19 @@ proptest! {
         prop_assert!(array.front_margin_m(&behind) < -9.99);
     }
 }
+
+#[test]
+fn single_precision_sincos_matches_f64() {
+    let mut worst = 0.0f64;
+    for k in -200_000..=200_000 {
+        let x = k as f32 * 1e-4 * 3.7; // −74 … 74 rad
+        let (s, c) = sixdma_core::trig::sincosf(x);
+        let (es, ec) = (x as f64).sin_cos();
+        worst = worst.max((s as f64 - es).abs()).max((c as f64 - ec).abs());
+    }
+    assert!(worst < 5e-7, "worst error {worst}");
+    let (s, c) = sixdma_core::trig::sincosf(f32::NAN);
+    assert!(s.is_nan() && c.is_nan());
+    let (s, _) = sixdma_core::trig::sincosf(1e6);
+    assert!((s as f64 - 1e6f64.sin()).abs() < 1e-6);
+}

@@ -34,8 +34,11 @@ pub struct CostModel {
     /// MRT fallback of the beam shield (when its `FALLBACK` is reported).
     pub insn_mrt_fallback: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
-    /// bisection, the two admissibility tests (each builds a rotation: 3 `sincosf`).
+    /// bisection, the two admissibility tests (each builds a rotation: 3 f32 `sincosf`).
     pub insn_shield_pose: u32,
+    /// The 20-step bisection of the centre's move to the per-update step (when
+    /// `STEP_LIMITED` is reported).
+    pub insn_step_bisection: u32,
     /// The 16-step bisection along the pose path (when `POSE_LIMITED` is reported): 16 more
     /// admissibility tests.
     pub insn_pose_bisection: u32,
@@ -54,8 +57,9 @@ impl CostModel {
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
-        insn_shield_pose: 36_000,
-        insn_pose_bisection: 118_000,
+        insn_shield_pose: 6_000,
+        insn_step_bisection: 14_000,
+        insn_pose_bisection: 26_000,
     };
 
     fn actor(&self, inputs: usize, outputs: usize, macs: usize, mode: InferenceMode, storage: Numeric) -> u64 {
@@ -110,6 +114,9 @@ impl CostModel {
             );
             let r = six.command.shield;
             let mut pose = self.insn_shield_pose as u64;
+            if r.has(ShieldReport::STEP_LIMITED) {
+                pose += self.insn_step_bisection as u64;
+            }
             if r.has(ShieldReport::POSE_LIMITED) {
                 pose += self.insn_pose_bisection as u64;
             }
