@@ -70,8 +70,7 @@ pub fn evaluate(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64
             let mut per = Vec::new();
             for e in 0..episodes as u64 {
                 let s = run_episode(scenario, ctrl.scheme(), policy, seed + e)?;
-                let snr_lin = sixdma_core::channel::db_to_lin(s.mean_sensing_snr_db);
-                per.push((s.mean_sum_rate_bps_hz, sixdma_core::channel::lin_to_db(snr_lin), s.hard_violations, s.destination_misses, scenario.slots as u32, s.sensing_shortfall_slots));
+                per.push((s.mean_sum_rate_bps_hz, s.mean_sensing_snr_db, s.hard_violations, s.destination_misses, scenario.slots as u32, s.sensing_shortfall_slots));
             }
             rows.push(row(&format!("{policy:?}").to_lowercase(), &per));
         }

@@ -119,6 +119,46 @@ pub fn layer1_groups() -> Vec<GroupSpec> {
     vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: OBS_SIXDMA, act_offset: 0, act_dim: ACT_SIXDMA }]
 }
 
+/// Running sums of one layer's losses over an episode.
+#[derive(Default)]
+struct LossTally {
+    critic: f32,
+    actor: f32,
+    critic_updates: u32,
+    actor_updates: u32,
+}
+
+impl LossTally {
+    fn critic_mean(&self) -> f32 {
+        if self.critic_updates == 0 { f32::NAN } else { self.critic / self.critic_updates as f32 }
+    }
+    fn actor_mean(&self) -> f32 {
+        if self.actor_updates == 0 { f32::NAN } else { self.actor / self.actor_updates as f32 }
+    }
+}
+
+/// One update of `agent` from `replay`: sample, learn, re-prioritise, tally.
+fn learn(replay: &mut Replay, agent: &mut MultiTd3, batch: usize, beta: f32, rng: &mut SplitMix64, tally: &mut LossTally) {
+    let b = replay.sample(batch, beta, rng);
+    let st = agent.update(&b, rng);
+    replay.update_priorities(&b.indices, &st.td_abs);
+    tally.critic += st.critic_loss;
+    tally.critic_updates += 1;
+    if let Some(l) = st.actor_loss {
+        tally.actor += l;
+        tally.actor_updates += 1;
+    }
+}
+
+/// Joint layer-2 observation of the environment's current state.
+fn joint_obs(env: &Env) -> [f32; L2_OBS] {
+    let obs = env.observe();
+    let mut s = [0.0f32; L2_OBS];
+    s[..UAVS * OBS_UAV].copy_from_slice(obs.uav.as_flattened());
+    s[UAVS * OBS_UAV..].copy_from_slice(&obs.beam);
+    s
+}
+
 /// One row of `metrics.csv`.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct EpisodeRow {
@@ -292,9 +332,9 @@ impl Run {
         env.reset(self.cfg.seed.wrapping_mul(1_000_003).wrapping_add(e));
         let t0 = Instant::now();
         let (mut r_uav, mut r_beam, mut r_six) = (0.0f32, 0.0f32, 0.0f32);
-        let (mut cl2, mut al2, mut n_c2, mut n_a2) = (0.0f32, 0.0f32, 0u32, 0u32);
-        let (mut cl1, mut al1, mut n_c1, mut n_a1) = (0.0f32, 0.0f32, 0u32, 0u32);
+        let (mut l1, mut l2) = (LossTally::default(), LossTally::default());
         let mut pending: Option<([f32; OBS_SIXDMA], [f32; ACT_SIXDMA])> = None;
+        let mut carried: Option<[f32; L2_OBS]> = None;
         let train_sixdma = scheme != Scheme::Fpa;
         let beta = self.beta();
         while !env.done() {
@@ -307,11 +347,10 @@ impl Run {
                 }
                 env.act_sixdma(&a6).map_err(|err| format!("{err:?}"))?;
                 pending = Some((o6, a6));
+                carried = None;
             }
-            let obs = env.observe();
-            let mut s = [0.0f32; L2_OBS];
-            s[..UAVS * OBS_UAV].copy_from_slice(obs.uav.as_flattened());
-            s[UAVS * OBS_UAV..].copy_from_slice(&obs.beam);
+            // The previous slot's next observation, unless a 6DMA decision moved the surface.
+            let s = carried.take().unwrap_or_else(|| joint_obs(&env));
             let mean = self.layer2.act(&s);
             let mut a = [0.0f32; L2_ACT];
             for (x, m) in a.iter_mut().zip(mean.iter()) {
@@ -321,10 +360,8 @@ impl Run {
             action.uav.as_flattened_mut().copy_from_slice(&a[..UAVS * ACT_UAV]);
             action.beam.copy_from_slice(&a[UAVS * ACT_UAV..]);
             let out = env.step(&action).map_err(|err| format!("{err:?}"))?;
-            let next = env.observe();
-            let mut s2 = [0.0f32; L2_OBS];
-            s2[..UAVS * OBS_UAV].copy_from_slice(next.uav.as_flattened());
-            s2[UAVS * OBS_UAV..].copy_from_slice(&next.beam);
+            let s2 = joint_obs(&env);
+            carried = Some(s2);
             let mut r = [0.0f32; L2_AGENTS];
             r[..UAVS].copy_from_slice(&out.reward_uav);
             r[UAVS] = out.reward_beam;
@@ -337,35 +374,18 @@ impl Run {
                     self.replay1.push(&o6, &a6, &[r6], &env.observe_sixdma(), out.done);
                     if self.replay1.len() >= 32 {
                         let bs = self.cfg.batch.min(self.replay1.len());
-                        let batch = self.replay1.sample(bs, beta, &mut self.rng);
-                        let st = self.layer1.update(&batch, &mut self.rng);
-                        self.replay1.update_priorities(&batch.indices, &st.td_abs);
-                        cl1 += st.critic_loss;
-                        n_c1 += 1;
-                        if let Some(l) = st.actor_loss {
-                            al1 += l;
-                            n_a1 += 1;
-                        }
+                        learn(&mut self.replay1, &mut self.layer1, bs, beta, &mut self.rng, &mut l1);
                     }
                 }
                 pending = None;
             }
             if self.replay2.len() >= self.cfg.batch {
                 for _ in 0..self.cfg.updates_per_slot {
-                    let batch = self.replay2.sample(self.cfg.batch, beta, &mut self.rng);
-                    let st = self.layer2.update(&batch, &mut self.rng);
-                    self.replay2.update_priorities(&batch.indices, &st.td_abs);
-                    cl2 += st.critic_loss;
-                    n_c2 += 1;
-                    if let Some(l) = st.actor_loss {
-                        al2 += l;
-                        n_a2 += 1;
-                    }
+                    learn(&mut self.replay2, &mut self.layer2, self.cfg.batch, beta, &mut self.rng, &mut l2);
                 }
             }
         }
         let m = env.metrics();
-        let avg = |x: f32, n: u32| if n == 0 { f32::NAN } else { x / n as f32 };
         let row = EpisodeRow {
             episode: e,
             noise_std: sigma,
@@ -381,10 +401,10 @@ impl Run {
             blocking_proposals: m.blocking_proposals,
             shield_interventions: m.shield_interventions,
             destination_misses: m.destination_misses,
-            critic_loss_l2: avg(cl2, n_c2),
-            actor_loss_l2: avg(al2, n_a2),
-            critic_loss_l1: avg(cl1, n_c1),
-            actor_loss_l1: avg(al1, n_a1),
+            critic_loss_l2: l2.critic_mean(),
+            actor_loss_l2: l2.actor_mean(),
+            critic_loss_l1: l1.critic_mean(),
+            actor_loss_l1: l1.actor_mean(),
             slots_per_s: m.slots as f32 / t0.elapsed().as_secs_f32().max(1e-9),
         };
         self.rows.push(row.clone());
