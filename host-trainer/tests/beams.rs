@@ -1,15 +1,15 @@
 //! `sixdma beams` (issue 7): the binary end to end, and the optimiser against baselines and a
 //! brute-force multistart computed here with independent f64 formulas.
-use std::io::Write;
-use std::process::{Command, Stdio};
+mod common;
+use common::run;
+use std::process::Command;
 
 use serde_json::{Value, json};
 use sixdma_host::beams::{self, BeamsReport, C64};
 use sixdma_host::state::{self, Geometry};
 
 fn example() -> Value {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/state.json")).unwrap();
-    serde_json::from_str(&text).unwrap()
+    common::example()
 }
 
 /// The example with the two keys `beams` needs.
@@ -20,19 +20,6 @@ fn example_beams(p_max_w: f64, gamma_min_db: f64) -> Value {
     s
 }
 
-/// Runs `sixdma <sub> --input -` on `input`; returns (exit code, stdout, stderr).
-fn run(sub: &str, input: &str) -> (i32, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_sixdma"))
-        .args([sub, "--input", "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
-    let out = child.wait_with_output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
-}
 
 fn geometry_of(s: &Value) -> Geometry {
     state::geometry(&state::parse(&s.to_string()).unwrap()).unwrap()
