@@ -50,26 +50,67 @@ fn summary(m: &EpisodeMetrics) -> (f32, f32, u32, u32, u32, u32) {
     )
 }
 
-/// Evaluates the blobs in `weights_dir` and the two baselines for `episodes` seeds.
-pub fn evaluate(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode, baselines: bool) -> Result<Vec<EvalRow>, String> {
-    let set = firmware_sim::weights::WeightSet::load_dir(weights_dir).map_err(|e| e.to_string())?;
+/// One evaluated episode (the figures keep these to draw error bars).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct EpisodeEval {
+    pub seed: u64,
+    pub sum_rate_bps_hz: f32,
+    pub sensing_snr_db: f32,
+    pub hard_violations: u32,
+    pub destination_misses: u32,
+    pub slots: u32,
+    pub sensing_shortfall_slots: u32,
+}
+
+impl EpisodeEval {
+    fn tuple(&self) -> (f32, f32, u32, u32, u32, u32) {
+        (self.sum_rate_bps_hz, self.sensing_snr_db, self.hard_violations, self.destination_misses, self.slots, self.sensing_shortfall_slots)
+    }
+
+    /// A baseline episode's summary, over `slots` slots.
+    pub fn from_baseline(s: &crate::baselines::EpisodeSummary, slots: u32) -> Self {
+        Self {
+            seed: s.seed,
+            sum_rate_bps_hz: s.mean_sum_rate_bps_hz,
+            sensing_snr_db: s.mean_sensing_snr_db,
+            hard_violations: s.hard_violations,
+            destination_misses: s.destination_misses,
+            slots,
+            sensing_shortfall_slots: s.sensing_shortfall_slots,
+        }
+    }
+}
+
+/// Runs the blobs in `weights_dir` through the core for `episodes` seeds (`seed + e`) and
+/// returns every episode's metrics.
+pub fn evaluate_episodes(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode) -> Result<Vec<EpisodeEval>, String> {
+    let set = firmware_sim::weights::WeightSet::load_dir(weights_dir).map_err(|e| format!("{}: {e}", weights_dir.display()))?;
     let blobs = set.blobs();
     let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
-    let mut learned = Vec::new();
+    let mut out = Vec::new();
     for e in 0..episodes as u64 {
         let mut env = Env::new(scenario, ctrl.scheme()).map_err(|err| format!("`{}` {}", err.key, err.reason))?;
         env.reset(seed + e);
         while !env.done() {
             run_slot(&ctrl, &mut env, &mut NoHooks).map_err(|err| format!("{err:?}"))?;
         }
-        learned.push(summary(env.metrics()));
+        let (sum_rate_bps_hz, sensing_snr_db, hard_violations, destination_misses, slots, sensing_shortfall_slots) = summary(env.metrics());
+        out.push(EpisodeEval { seed: seed + e, sum_rate_bps_hz, sensing_snr_db, hard_violations, destination_misses, slots, sensing_shortfall_slots });
     }
+    Ok(out)
+}
+
+/// Evaluates the blobs in `weights_dir` and the two baselines for `episodes` seeds.
+pub fn evaluate(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode, baselines: bool) -> Result<Vec<EvalRow>, String> {
+    let set = firmware_sim::weights::WeightSet::load_dir(weights_dir).map_err(|e| e.to_string())?;
+    let scheme = Controller::load(&set.blobs(), mode).map_err(|e| e.to_string())?.scheme();
+    let learned: Vec<_> = evaluate_episodes(weights_dir, scenario, episodes, seed, mode)?.iter().map(EpisodeEval::tuple).collect();
     let mut rows = vec![row(&format!("learned ({})", mode.name()), &learned)];
     if baselines {
         for policy in [Policy::Heuristic, Policy::Optimizer] {
             let mut per = Vec::new();
             for e in 0..episodes as u64 {
-                let s = run_episode(scenario, ctrl.scheme(), policy, seed + e)?;
+                let s = run_episode(scenario, scheme, policy, seed + e)?;
                 per.push((s.mean_sum_rate_bps_hz, s.mean_sensing_snr_db, s.hard_violations, s.destination_misses, scenario.slots as u32, s.sensing_shortfall_slots));
             }
             rows.push(row(&format!("{policy:?}").to_lowercase(), &per));

@@ -8,6 +8,7 @@ pub mod baselines;
 pub mod beams;
 pub mod eval;
 pub mod feasibility;
+pub mod figures;
 pub mod scenario_file;
 pub mod state;
 pub mod train;

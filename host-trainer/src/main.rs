@@ -85,6 +85,15 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The paper's Section V (Figs. 5–10, Table III) and our additions: a job list, its
+    /// jobs, and the render into CSVs, PNG/SVG figures and RESULTS.md.
+    ///
+    /// `cargo xtask figures` runs all of it in parallel; README "Reproduce the paper's
+    /// figures" shows how to run the job list by hand or on a cluster.
+    Figures {
+        #[command(subcommand)]
+        action: FiguresCommand,
+    },
     /// Scenario files: feasibility of the sensing constraint.
     Scenario {
         #[command(subcommand)]
@@ -191,6 +200,74 @@ fn train(args: &TrainArgs) -> Result<String, String> {
 }
 
 #[derive(Subcommand)]
+enum FiguresCommand {
+    /// Write DIR/jobs.txt (one shell command per line), DIR/jobs.deps and DIR/plan.json,
+    /// and print the job list.
+    Jobs {
+        /// The CI configuration: 6 episodes, 2 seeds, two points per sweep, 2 evaluation
+        /// episodes.
+        #[arg(long)]
+        quick: bool,
+        /// Training episodes per run [default: 1000, quick: 6].
+        #[arg(long)]
+        episodes: Option<u64>,
+        /// Training seeds of the convergence figures [default: 3, quick: 2].
+        #[arg(long)]
+        seeds: Option<u64>,
+        /// Output folder.
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+    },
+    /// Run one job (idempotent: a done job is skipped, training resumes its checkpoint).
+    Job {
+        /// Job id, e.g. proposed-p40-tr10-iso-s0-e1000 (see DIR/jobs.txt).
+        id: String,
+        /// Output folder.
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+        /// Evaluation episodes (seeds 1 000 000 …).
+        #[arg(long, default_value_t = 20)]
+        eval_episodes: u32,
+    },
+    /// Read every job's output and write the CSVs, figures (PNG, SVG) and RESULTS.md.
+    Render {
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+    },
+    /// Check that every expected file exists and every CSV parses (nonzero exit if not).
+    Check {
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+    },
+}
+
+fn figures(action: &FiguresCommand) -> Result<String, String> {
+    use sixdma_host::figures::{self, Plan, PlanConfig};
+    match action {
+        FiguresCommand::Jobs { quick, episodes, seeds, out } => {
+            let mut cfg = if *quick { PlanConfig::quick() } else { PlanConfig::full() };
+            cfg.episodes = episodes.unwrap_or(cfg.episodes);
+            cfg.seeds = seeds.unwrap_or(cfg.seeds);
+            let plan = Plan::new(cfg)?;
+            plan.write(out)?;
+            Ok(plan.job_lines(out).trim_end().to_string())
+        }
+        FiguresCommand::Job { id, out, eval_episodes } => {
+            use std::sync::atomic::{AtomicBool, Ordering};
+            let stop = std::sync::Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| format!("cannot install Ctrl-C handler: {e}"))?;
+            figures::run_job(id, out, *eval_episodes, stop)
+        }
+        FiguresCommand::Render { out } => {
+            let files = figures::render::render(out)?;
+            Ok(format!("wrote {} files into {} (see {})", files.len(), out.display(), out.join("RESULTS.md").display()))
+        }
+        FiguresCommand::Check { out } => figures::render::check(out),
+    }
+}
+
+#[derive(Subcommand)]
 enum ScenarioCommand {
     /// Feasibility report: per target the best sensing SNR at full power from the rest pose,
     /// whether Γ_min can be met, and whether communication-only beams would violate it.
@@ -248,6 +325,7 @@ fn main() -> ExitCode {
             })
         }
         Command::Train(args) => train(args),
+        Command::Figures { action } => figures(action),
         Command::Export { run } => (|| {
             let cfg_text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
             let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
+mod figures;
 mod firmware;
 
 const EMBEDDED_TARGET: &str = "thumbv7em-none-eabihf";
@@ -12,7 +13,8 @@ const HELP: &str = "\
 cargo xtask <task>
 
 tasks:
-  ci            everything CI runs: embedded build, no_std link check, all tests, QEMU
+  ci            everything CI runs: embedded build, no_std link check, all tests,
+                `figures --quick --out target/figures-quick`, QEMU
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
   test          cargo test --workspace
@@ -27,6 +29,11 @@ tasks:
   train [ARGS]  the main job: train the proposed scheme on the default scenario into
                 runs/default and export its weight blobs (ARGS go to `sixdma train`,
                 e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
+  figures [--quick] [--jobs N] [--out DIR] [--episodes N] [--seeds S]
+                reproduce the paper's Section V: every figure and Table III as PNG, SVG
+                and CSV plus DIR/RESULTS.md (default DIR results/); trains what is missing,
+                N jobs at a time (default: one per core), resumable; --quick is the
+                few-minute pipeline check CI runs
 ";
 
 fn root() -> PathBuf {
@@ -92,11 +99,16 @@ fn train(extra: &[String]) -> Result<(), String> {
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
-        Some("ci") => embedded().and_then(|_| nostd_check()).and_then(|_| test()).and_then(|_| firmware::qemu(&[])),
+        Some("ci") => embedded()
+            .and_then(|_| nostd_check())
+            .and_then(|_| test())
+            .and_then(|_| figures::figures(&["--quick".into(), "--out".into(), "target/figures-quick".into()]))
+            .and_then(|_| firmware::qemu(&[])),
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),
         Some("test") => test(),
         Some("train") => train(&args[1..]),
+        Some("figures") => figures::figures(&args[1..]),
         Some("sim") => firmware::sim(&args[1..]),
         Some("qemu") => firmware::qemu(&args[1..]),
         Some("-h" | "--help" | "help") | None => {

@@ -1,0 +1,348 @@
+//! The figures as PNG and SVG (plotters). Text is laid out with the embedded DejaVu Sans
+//! (ab_glyph), so rendering needs no system font library.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+
+/// DejaVu Sans (its licence: assets/fonts/LICENSE-DejaVu.txt).
+static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+const FONT: &str = "sans-serif";
+
+/// Registers the embedded font once; every later call returns the first outcome.
+pub fn register_fonts() -> Result<(), String> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| register_font(FONT, FontStyle::Normal, DEJAVU_SANS).map_err(|_| "the embedded DejaVu Sans font is invalid".to_string()))
+        .clone()
+}
+
+fn de<E: std::fmt::Debug>(e: E) -> String {
+    format!("plotting failed: {e:?}")
+}
+
+/// One value with its spread (`lo ≤ y ≤ hi`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pt {
+    pub x: f64,
+    pub y: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Spread {
+    /// A shaded band (convergence over seeds).
+    Band,
+    /// Vertical error bars (sweep points over evaluation episodes).
+    ErrorBars,
+}
+
+#[derive(Clone, Debug)]
+pub struct Series {
+    pub name: String,
+    pub color: RGBColor,
+    pub points: Vec<Pt>,
+    pub spread: Spread,
+    /// Drawn dashed: a reference (baseline), not a learned scheme.
+    pub dashed: bool,
+}
+
+/// A 2D plot of series over x.
+#[derive(Clone, Debug)]
+pub struct XyPlot {
+    pub title: String,
+    /// A smaller second title line (what the spread means, the configuration).
+    pub subtitle: String,
+    pub legend: SeriesLabelPosition,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    /// A horizontal reference line and its legend name (Γ_min).
+    pub hline: Option<(f64, String)>,
+    /// Log-scale y (values ≤ 0 are drawn at the floor).
+    pub log_y: bool,
+    /// Names of the x positions 0, 1, … (a categorical axis).
+    pub x_categories: Option<Vec<String>>,
+}
+
+/// Colours by name, so a scheme has one colour in every figure.
+pub fn color_of(name: &str) -> RGBColor {
+    match name {
+        "proposed" => RGBColor(214, 39, 40),
+        "td3" => RGBColor(31, 119, 180),
+        "rotation-only" => RGBColor(44, 160, 44),
+        "circular-only" => RGBColor(148, 103, 189),
+        "fpa" => RGBColor(140, 86, 75),
+        "heuristic" => RGBColor(127, 127, 127),
+        "optimizer" => RGBColor(23, 23, 23),
+        "isotropic" | "iso" => RGBColor(31, 119, 180),
+        "3gpp" => RGBColor(255, 127, 14),
+        _ => RGBColor(188, 189, 34),
+    }
+}
+
+/// Figure size in pixels (PNG and SVG alike).
+const SIZE: (u32, u32) = (1000, 650);
+
+/// Draws with `$draw(&root)` on an SVG and a PNG backend: `dir/name.svg`, `dir/name.png`.
+macro_rules! save_both {
+    ($dir:expr, $name:expr, $draw:expr) => {{
+        register_fonts()?;
+        let svg = $dir.join(format!("{}.svg", $name));
+        let png = $dir.join(format!("{}.png", $name));
+        {
+            let root = SVGBackend::new(&svg, SIZE).into_drawing_area();
+            $draw(&root)?;
+            root.present().map_err(de)?;
+        }
+        {
+            let root = BitMapBackend::new(&png, SIZE).into_drawing_area();
+            $draw(&root)?;
+            root.present().map_err(de)?;
+        }
+        Ok(vec![png, svg])
+    }};
+}
+
+/// A short number for tick labels.
+pub fn fmt_num(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else if a >= 1.0 {
+        format!("{v:.2}").trim_end_matches('0').trim_end_matches('.').to_string()
+    } else if a >= 1e-3 {
+        let digits = (-a.log10()).ceil() as usize + 1;
+        format!("{v:.digits$}")
+    } else {
+        format!("{v:.1e}")
+    }
+}
+
+fn span(lo: f64, hi: f64, pad: f64) -> (f64, f64) {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-12 {
+        let d = if lo.abs() > 1e-9 { lo.abs() * 0.1 } else { 1.0 };
+        return (lo - d, hi + d);
+    }
+    let d = (hi - lo) * pad;
+    (lo - d, hi + d)
+}
+
+/// Writes `dir/name.png` and `dir/name.svg` of a 2D plot.
+pub fn save_xy(dir: &Path, name: &str, plot: &XyPlot) -> Result<Vec<PathBuf>, String> {
+    save_both!(dir, name, |root: &DrawingArea<_, Shift>| draw_xy(root, plot))
+}
+
+fn draw_xy<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &XyPlot) -> Result<(), String> {
+    root.fill(&WHITE).map_err(de)?;
+    // Log scale: plot log10 of the values, label the ticks with the values themselves.
+    let all: Vec<f64> = plot.series.iter().flat_map(|s| s.points.iter().flat_map(|p| [p.y, p.lo, p.hi])).filter(|v| v.is_finite()).collect();
+    let floor = all.iter().copied().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
+    let floor = if floor.is_finite() { floor / 2.0 } else { 1e-4 };
+    let log_y = plot.log_y;
+    let f = move |v: f64| if log_y { v.max(floor).log10() } else { v };
+    let mut y_values: Vec<f64> = all.iter().map(|v| f(*v)).collect();
+    if let Some((h, _)) = &plot.hline {
+        y_values.push(f(*h));
+    }
+    let (y0, y1) = span(y_values.iter().copied().fold(f64::INFINITY, f64::min), y_values.iter().copied().fold(f64::NEG_INFINITY, f64::max), 0.08);
+    let (x0, x1) = match &plot.x_categories {
+        Some(c) => (-0.5, c.len().max(1) as f64 - 0.5),
+        None => {
+            let xs = plot.series.iter().flat_map(|s| s.points.iter().map(|p| p.x));
+            let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+            span(lo, hi, 0.04)
+        }
+    };
+    let area = root.titled(&plot.title, (FONT, 24)).map_err(de)?;
+    let area = area.titled(&plot.subtitle, (FONT, 15)).map_err(de)?;
+    let mut chart = ChartBuilder::on(&area)
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(de)?;
+    let y_fmt = move |v: &f64| if log_y { fmt_num(10f64.powf(*v)) } else { fmt_num(*v) };
+    let categories = plot.x_categories.clone();
+    let x_fmt = move |v: &f64| match &categories {
+        Some(c) => {
+            let i = v.round();
+            if (v - i).abs() < 1e-6 && i >= 0.0 { c.get(i as usize).cloned().unwrap_or_default() } else { String::new() }
+        }
+        None => fmt_num(*v),
+    };
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(plot.x_label.as_str())
+        .y_desc(plot.y_label.as_str())
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .y_label_formatter(&y_fmt)
+        .x_label_formatter(&x_fmt)
+        .light_line_style(BLACK.mix(0.05));
+    if let Some(c) = &plot.x_categories {
+        mesh.x_labels(c.len().max(1) * 2 + 1);
+    }
+    mesh.draw().map_err(de)?;
+    let cap = (x1 - x0) * 0.006;
+    for s in &plot.series {
+        let color = s.color;
+        match s.spread {
+            Spread::Band => {
+                let mut poly: Vec<(f64, f64)> = s.points.iter().map(|p| (p.x, f(p.hi))).collect();
+                poly.extend(s.points.iter().rev().map(|p| (p.x, f(p.lo))));
+                chart.draw_series(std::iter::once(Polygon::new(poly, color.mix(0.18).filled()))).map_err(de)?;
+            }
+            Spread::ErrorBars => {
+                chart
+                    .draw_series(s.points.iter().map(|p| {
+                        PathElement::new(vec![(p.x - cap, f(p.lo)), (p.x + cap, f(p.lo)), (p.x, f(p.lo)), (p.x, f(p.hi)), (p.x - cap, f(p.hi)), (p.x + cap, f(p.hi))], color.stroke_width(1))
+                    }))
+                    .map_err(de)?;
+            }
+        }
+        let line: Vec<(f64, f64)> = s.points.iter().map(|p| (p.x, f(p.y))).collect();
+        // Categories are not a continuum: no line between them (an empty one keeps the legend).
+        let drawn = if plot.x_categories.is_some() { Vec::new() } else { line.clone() };
+        let anno = if s.dashed {
+            chart.draw_series(DashedLineSeries::new(drawn, 10, 6, color.stroke_width(2))).map_err(de)?
+        } else {
+            chart.draw_series(LineSeries::new(drawn, color.stroke_width(2))).map_err(de)?
+        };
+        anno.label(s.name.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2)));
+        if s.spread == Spread::ErrorBars {
+            chart.draw_series(line.iter().map(|c| Circle::new(*c, if plot.x_categories.is_some() { 6 } else { 4 }, color.filled()))).map_err(de)?;
+        }
+    }
+    if let Some((h, name)) = &plot.hline {
+        let y = f(*h);
+        chart
+            .draw_series(DashedLineSeries::new(vec![(x0, y), (x1, y)], 4, 4, BLACK.stroke_width(1)))
+            .map_err(de)?
+            .label(name.as_str())
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(1)));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .position(plot.legend.clone())
+        .draw()
+        .map_err(de)?;
+    Ok(())
+}
+
+/// A path in 3D (x east, y north, z altitude; metres).
+#[derive(Clone, Debug)]
+pub struct Path3 {
+    pub name: String,
+    pub color: RGBColor,
+    pub points: Vec<[f64; 3]>,
+    pub dashed: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MarkerShape {
+    Circle,
+    Triangle,
+    Cross,
+    Square,
+}
+
+/// A marked point with a text label beside it.
+#[derive(Clone, Debug)]
+pub struct Marker3 {
+    pub label: String,
+    pub color: RGBColor,
+    pub at: [f64; 3],
+    pub shape: MarkerShape,
+}
+
+#[derive(Clone, Debug)]
+pub struct TrajectoryPlot {
+    pub title: String,
+    pub subtitle: String,
+    pub paths: Vec<Path3>,
+    pub markers: Vec<Marker3>,
+}
+
+pub fn save_trajectory(dir: &Path, name: &str, plot: &TrajectoryPlot) -> Result<Vec<PathBuf>, String> {
+    save_both!(dir, name, |root: &DrawingArea<_, Shift>| draw_trajectory(root, plot))
+}
+
+fn draw_trajectory<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &TrajectoryPlot) -> Result<(), String> {
+    root.fill(&WHITE).map_err(de)?;
+    let pts: Vec<[f64; 3]> = plot.paths.iter().flat_map(|p| p.points.iter().copied()).chain(plot.markers.iter().map(|m| m.at)).collect();
+    let range = |k: usize| {
+        let (lo, hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[k]), b.max(p[k])));
+        let (lo, hi) = span(lo, hi, 0.05);
+        lo..hi
+    };
+    // plotters' 3D y axis is the vertical one: (east, altitude, north).
+    let (xr, yr, zr) = (range(0), range(2), range(1));
+    let area = root.titled(&plot.title, (FONT, 22)).map_err(de)?;
+    let area = area.titled(&plot.subtitle, (FONT, 14)).map_err(de)?;
+    let mut chart = ChartBuilder::on(&area).margin(20).build_cartesian_3d(xr, yr, zr).map_err(de)?;
+    chart.with_projection(|mut p| {
+        p.yaw = 0.65;
+        p.pitch = 0.35;
+        p.scale = 0.85;
+        p.into_matrix()
+    });
+    chart
+        .configure_axes()
+        .label_style((FONT, 13))
+        .light_grid_style(BLACK.mix(0.08))
+        .max_light_lines(4)
+        .x_formatter(&|v| format!("x {}", fmt_num(*v)))
+        .y_formatter(&|v| format!("alt {}", fmt_num(*v)))
+        .z_formatter(&|v| format!("y {}", fmt_num(*v)))
+        .draw()
+        .map_err(de)?;
+    let to = |p: &[f64; 3]| (p[0], p[2], p[1]);
+    for path in &plot.paths {
+        let color = path.color;
+        let line: Vec<(f64, f64, f64)> = path.points.iter().map(to).collect();
+        let anno = if path.dashed {
+            chart.draw_series(DashedLineSeries::new(line, 8, 5, color.stroke_width(2))).map_err(de)?
+        } else {
+            chart.draw_series(LineSeries::new(line, color.stroke_width(2))).map_err(de)?
+        };
+        anno.label(path.name.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2)));
+    }
+    for m in &plot.markers {
+        let c = to(&m.at);
+        let style = m.color.filled();
+        let font = (FONT, 13).into_font().color(&m.color);
+        // Labels sit beside the marker (pixel offsets), destinations above, ends below.
+        let offset = match m.shape {
+            MarkerShape::Triangle => (9, -18),
+            MarkerShape::Circle if m.label.starts_with("end") => (9, 4),
+            _ => (10, -7),
+        };
+        let label = Text::new(m.label.clone(), offset, font);
+        match m.shape {
+            MarkerShape::Circle => chart.draw_series(std::iter::once(EmptyElement::at(c) + Circle::new((0, 0), 5, style) + label)).map_err(de)?,
+            MarkerShape::Triangle => chart.draw_series(std::iter::once(EmptyElement::at(c) + TriangleMarker::new((0, 0), 7, style) + label)).map_err(de)?,
+            MarkerShape::Cross => chart.draw_series(std::iter::once(EmptyElement::at(c) + Cross::new((0, 0), 6, m.color.stroke_width(2)) + label)).map_err(de)?,
+            MarkerShape::Square => chart.draw_series(std::iter::once(EmptyElement::at(c) + Rectangle::new([(-6, -6), (6, 6)], style) + label)).map_err(de)?,
+        };
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(de)?;
+    Ok(())
+}
