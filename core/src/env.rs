@@ -384,7 +384,7 @@ impl Env {
 
     /// The plant's half of a 6DMA decision: moves the surface to an already-shielded pose,
     /// still checking it (a pose that breaks rotation, reach or half-space is counted under
-    /// [`ConstraintKind::Reach`], as [`Env::act_sixdma`] always did).
+    /// that constraint's [`ConstraintKind`]).
     pub fn act_sixdma_commanded(&mut self, command: &SixDmaCommand) -> Result<SixDmaOutcome, EnvError> {
         if self.done() {
             return Err(EnvError::Done);
@@ -396,8 +396,8 @@ impl Env {
         let SixDmaCommand { pose, blocking_proposed, shield: report } = *command;
         let guarded = self.guarded_points();
         let array = PlacedArray::new(&pose, &s.elements_local_m);
-        if check_pose(&self.pose, &pose, &array.normal, &guarded, &s.limits).is_some() {
-            self.metrics.violations[ConstraintKind::Reach as usize] += 1;
+        if let Some(v) = check_pose(&self.pose, &pose, &array.normal, &guarded, &s.limits) {
+            self.metrics.violations[v.kind as usize] += 1;
         }
         if report.intervened() {
             self.metrics.shield_interventions += 1;

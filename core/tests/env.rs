@@ -221,3 +221,22 @@ fn bad_scenarios_are_rejected_by_key() {
     s.uav_end_m[0] = Vec3::new(0.0, 0.0, 500.0);
     assert!(s.validate().is_err());
 }
+
+/// A commanded pose that breaks a pose constraint (here: a rotation step beyond θ_max, which
+/// only a faulty controller could command) is counted under that constraint, not another.
+#[test]
+fn commanded_pose_violation_is_counted_under_its_own_kind() {
+    use sixdma_core::constraints::ConstraintKind;
+    use sixdma_core::env::SixDmaCommand;
+    use sixdma_core::shield::ShieldReport;
+    let mut env = Env::new(Scenario::paper_default(), Scheme::Proposed).unwrap();
+    env.reset(3);
+    let mut pose = *env.pose();
+    pose.rotation_rad[0] += 2.0 * env.scenario().limits.rotation.step_rad_max;
+    let command = SixDmaCommand { pose, blocking_proposed: false, shield: ShieldReport::default() };
+    env.act_sixdma_commanded(&command).unwrap();
+    let v = env.metrics().violations;
+    assert_eq!(v[ConstraintKind::Rotation as usize], 1, "{v:?}");
+    assert_eq!(v[ConstraintKind::Reach as usize], 0, "{v:?}");
+    assert_eq!(env.metrics().hard_violations(), 1);
+}
