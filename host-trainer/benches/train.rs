@@ -1,6 +1,7 @@
 //! `cargo bench -p sixdma-host --bench train`: trainer throughput on this machine.
 //! Prints layer-2 MATD3 update throughput at batch 256, the batched-ensemble speed-up over
-//! separate networks (one run, as a ratio), and end-to-end training slots per second with
+//! separate networks and of the shared-input first layer over the batched one (one run,
+//! as ratios), and end-to-end training slots per second with
 //! the projected time of the paper's 1000 × 60-slot run.
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -25,6 +26,10 @@ fn filled_replay(n: usize, rng: &mut SplitMix64) -> Replay {
         r.push(&o, &a, &rw, &o2, false);
     }
     r
+}
+
+fn to_host(t: &Tensor<3>) -> Vec<f32> {
+    t.clone().into_data().try_to_vec::<f32>().unwrap()
 }
 
 fn main() {
@@ -73,6 +78,18 @@ fn main() {
     println!(
         "10 critics fwd+bwd, batch 256: one batched ensemble {batched_ms:.2} ms, ten separate {separate_ms:.2} ms → {:.2}x",
         separate_ms / batched_ms
+    );
+
+    // The centralised critics' case: every member reads the same [B, in] input.
+    let x2 = Tensor::<2>::from_data(TensorData::new(to_host(&xin), [256, L2_OBS + L2_ACT]), &device);
+    let t0 = Instant::now();
+    for _ in 0..reps {
+        let _ = big.forward_shared(x2.clone(), Head::Linear).square().mean().backward();
+    }
+    let shared_ms = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
+    println!(
+        "10 critics fwd+bwd on one shared input, batch 256: first layer as one matmul {shared_ms:.2} ms, batched on a repeated input {batched_ms:.2} ms → {:.2}x",
+        batched_ms / shared_ms
     );
 
     // End to end: a short run; episodes after the buffer holds a batch include every update.

@@ -118,6 +118,23 @@ impl Ensemble {
         }
     }
 
+    /// [`forward`](Self::forward) for an input `[B, in]` that every member shares: the first
+    /// layer becomes one `[B, in] × [in, A·h1]` matmul, which flex runs faster than `A`
+    /// batched ones (and the input is not repeated `A` times).
+    pub fn forward_shared(&self, x: Tensor<2>, head: Head) -> Tensor<3> {
+        let [members, inputs, hidden1] = self.w1.val().dims();
+        let batch = x.dims()[0];
+        let w1 = self.w1.val().swap_dims(0, 1).reshape([inputs, members * hidden1]);
+        let h = x.matmul(w1).reshape([batch, members, hidden1]).swap_dims(0, 1);
+        let h = burn::tensor::activation::relu(h + self.b1.val());
+        let h = burn::tensor::activation::relu(h.matmul(self.w2.val()) + self.b2.val());
+        let y = h.matmul(self.w3.val()) + self.b3.val();
+        match head {
+            Head::Tanh => y.tanh(),
+            Head::Linear => y,
+        }
+    }
+
     /// Like [`forward`](Self::forward) with only members `start..start + count` (their
     /// parameters sliced, so gradients still reach them): the actor step needs only the first
     /// twins of the critics.
@@ -153,4 +170,25 @@ impl Ensemble {
 /// `[rows, cols]` host data → tensor.
 pub fn tensor2(values: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(values, [rows, cols]), device)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shared-input path computes what the batched path computes on a repeated input.
+    #[test]
+    fn forward_shared_matches_forward_on_a_repeated_input() {
+        let device = Device::flex();
+        let shape = EnsembleShape { members: 6, inputs: 20, hidden1: 16, hidden2: 8, outputs: 3, head: Head::Linear };
+        let net = Ensemble::init(shape, 11, &device);
+        let mut rng = SplitMix64::new(5);
+        let x: Vec<f32> = (0..32 * 20).map(|_| rng.symmetric_f32() * 3.0).collect();
+        let shared = to_vec(net.forward_shared(tensor2(x.clone(), 32, 20, &device), Head::Tanh));
+        let repeated = to_vec(net.forward(tensor3(x, [1, 32, 20], &device).repeat_dim(0, 6), Head::Tanh));
+        assert_eq!(shared.len(), 6 * 32 * 3);
+        let worst = shared.iter().zip(&repeated).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "paths differ by {worst}");
+        assert!(shared.iter().any(|v| v.abs() > 1e-3), "degenerate outputs");
+    }
 }

@@ -245,6 +245,19 @@ impl MultiTd3 {
         }
     }
 
+    /// Q-values of all 2·n critic members `[2n, B, 1]` for one joint action `[B, A]`. With
+    /// centralised critics every member sees the same input, so it is not repeated.
+    fn all_twins(&self, net: &Ensemble, obs: &Tensor<2>, act: Tensor<2>, batch: usize) -> Tensor<3> {
+        if self.cfg.centralised {
+            net.forward_shared(Tensor::cat(vec![obs.clone(), act], 1), Head::Linear)
+        } else {
+            let own = self.split_act(act.clone(), batch);
+            let joint = act.unsqueeze_dim::<3>(0).repeat_dim(0, self.n_agents);
+            let x = self.critic_input(obs, joint, &own, batch);
+            net.forward(Tensor::cat(vec![x.clone(), x], 0), Head::Linear)
+        }
+    }
+
     /// Deterministic joint action for one joint observation (no exploration noise).
     pub fn act(&self, obs: &[f32]) -> Vec<f32> {
         let o = tensor2(obs.to_vec(), 1, self.obs_dim, &self.plain);
@@ -264,10 +277,7 @@ impl MultiTd3 {
             .collect();
         let next_parts = Self::policy(&self.actor_targets, self.split_obs(next_obs.clone(), bs));
         let next_act = (self.join_act(next_parts, bs) + tensor2(noise, bs, self.act_dim, &self.plain)).clamp(-1.0, 1.0);
-        let next_own = self.split_act(next_act.clone(), bs);
-        let next_joint = next_act.unsqueeze_dim::<3>(0).repeat_dim(0, n);
-        let x_next = self.critic_input(&next_obs, next_joint, &next_own, bs);
-        let q_next = self.critic_target.forward(Tensor::cat(vec![x_next.clone(), x_next], 0), Head::Linear);
+        let q_next = self.all_twins(&self.critic_target, &next_obs, next_act, bs);
         let q_next = q_next.clone().narrow(0, 0, n).min_pair(q_next.narrow(0, n, n));
         let rew = tensor2(b.rew.clone(), bs, n, &self.plain).swap_dims(0, 1).unsqueeze_dim::<3>(2);
         let not_done = tensor2(b.done.clone(), bs, 1, &self.plain).neg().add_scalar(1.0).unsqueeze_dim::<3>(0);
@@ -276,10 +286,7 @@ impl MultiTd3 {
         // Critic step.
         let obs = tensor2(b.obs.clone(), bs, self.obs_dim, &self.device);
         let act = tensor2(b.act.clone(), bs, self.act_dim, &self.device);
-        let own = self.split_act(act.clone(), bs);
-        let joint = act.clone().unsqueeze_dim::<3>(0).repeat_dim(0, n);
-        let x = self.critic_input(&obs, joint, &own, bs);
-        let q = self.critic.forward(Tensor::cat(vec![x.clone(), x], 0), Head::Linear);
+        let q = self.all_twins(&self.critic, &obs, act.clone(), bs);
         let y2 = Tensor::cat(vec![y.clone(), y.clone()], 0);
         let w = tensor2(b.weights.clone(), bs, 1, &self.device).unsqueeze_dim::<3>(0);
         let err = q.clone() - y2;
