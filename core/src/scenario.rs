@@ -81,6 +81,13 @@ pub struct ScenarioError {
     pub reason: &'static str,
 }
 
+/// "`key` reason", the form every host message uses.
+impl core::fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "`{}` {}", self.key, self.reason)
+    }
+}
+
 fn bad(key: &'static str, reason: &'static str) -> Result<(), ScenarioError> {
     Err(ScenarioError { key, reason })
 }

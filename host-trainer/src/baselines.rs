@@ -32,6 +32,18 @@ pub enum Policy {
     Optimizer,
 }
 
+impl Policy {
+    pub const ALL: [Policy; 2] = [Policy::Heuristic, Policy::Optimizer];
+
+    /// The name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::Heuristic => "heuristic",
+            Policy::Optimizer => "optimizer",
+        }
+    }
+}
+
 /// Beams (√W, `M × N`) as a beam action: the environment rescales to full power, so only
 /// the direction matters; entries are scaled into [-1, 1].
 pub fn beam_action(beams: &[C32]) -> [f32; ACT_BEAM] {
@@ -239,8 +251,21 @@ pub fn summarise(env: &Env, policy: Policy, seed: u64, decide_ms: &mut [f64]) ->
 
 /// Plays one seeded episode with a baseline policy.
 pub fn run_episode(scenario: sixdma_core::scenario::Scenario, scheme: Scheme, policy: Policy, seed: u64) -> Result<EpisodeSummary, String> {
-    let mut env = Env::new(scenario, scheme).map_err(|e| format!("`{}` {}", e.key, e.reason))?;
+    run_episode_observed(scenario, scheme, policy, seed, |_| {})
+}
+
+/// [`run_episode`], calling `on_state` after the reset and after every slot (outside the
+/// timed decisions).
+pub fn run_episode_observed(
+    scenario: sixdma_core::scenario::Scenario,
+    scheme: Scheme,
+    policy: Policy,
+    seed: u64,
+    mut on_state: impl FnMut(&Env),
+) -> Result<EpisodeSummary, String> {
+    let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
     env.reset(seed);
+    on_state(&env);
     let mut p = BaselinePolicy::new(policy);
     while !env.done() {
         let t0 = Instant::now();
@@ -251,6 +276,7 @@ pub fn run_episode(scenario: sixdma_core::scenario::Scenario, scheme: Scheme, po
         let a = p.layer2_action(&env)?;
         p.decide_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         env.step(&a).map_err(|e| format!("{e:?}"))?;
+        on_state(&env);
     }
     let mut ms = std::mem::take(&mut p.decide_ms);
     Ok(summarise(&env, policy, seed, &mut ms))

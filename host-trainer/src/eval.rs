@@ -24,30 +24,20 @@ pub struct EvalRow {
     pub destination_misses: u32,
 }
 
-fn row(policy: &str, per_episode: &[(f32, f32, u32, u32, u32, u32)]) -> EvalRow {
+/// Averages over `per_episode`.
+fn row(policy: &str, per_episode: &[EpisodeEval]) -> EvalRow {
     let n = per_episode.len().max(1) as f32;
-    let slots: u32 = per_episode.iter().map(|e| e.4).sum();
-    let short: u32 = per_episode.iter().map(|e| e.5).sum();
+    let slots: u32 = per_episode.iter().map(|e| e.slots).sum();
+    let short: u32 = per_episode.iter().map(|e| e.sensing_shortfall_slots).sum();
     EvalRow {
         policy: policy.into(),
         episodes: per_episode.len() as u32,
-        mean_sum_rate_bps_hz: per_episode.iter().map(|e| e.0).sum::<f32>() / n,
-        mean_sensing_snr_db: per_episode.iter().map(|e| e.1).sum::<f32>() / n,
+        mean_sum_rate_bps_hz: per_episode.iter().map(|e| e.sum_rate_bps_hz).sum::<f32>() / n,
+        mean_sensing_snr_db: per_episode.iter().map(|e| e.sensing_snr_db).sum::<f32>() / n,
         sensing_met_fraction: if slots == 0 { 0.0 } else { 1.0 - short as f32 / slots as f32 },
-        hard_violations: per_episode.iter().map(|e| e.2).sum(),
-        destination_misses: per_episode.iter().map(|e| e.3).sum(),
+        hard_violations: per_episode.iter().map(|e| e.hard_violations).sum(),
+        destination_misses: per_episode.iter().map(|e| e.destination_misses).sum(),
     }
-}
-
-fn summary(m: &EpisodeMetrics) -> (f32, f32, u32, u32, u32, u32) {
-    (
-        m.mean_sum_rate_bps_hz(),
-        sixdma_core::channel::lin_to_db(m.mean_sensing_snr()),
-        m.hard_violations(),
-        m.destination_misses,
-        m.slots,
-        m.sensing_shortfall_slots,
-    )
 }
 
 /// One evaluated episode (the figures keep these to draw error bars).
@@ -63,8 +53,17 @@ pub struct EpisodeEval {
 }
 
 impl EpisodeEval {
-    fn tuple(&self) -> (f32, f32, u32, u32, u32, u32) {
-        (self.sum_rate_bps_hz, self.sensing_snr_db, self.hard_violations, self.destination_misses, self.slots, self.sensing_shortfall_slots)
+    /// A played episode's metrics.
+    pub fn from_metrics(seed: u64, m: &EpisodeMetrics) -> Self {
+        Self {
+            seed,
+            sum_rate_bps_hz: m.mean_sum_rate_bps_hz(),
+            sensing_snr_db: sixdma_core::channel::lin_to_db(m.mean_sensing_snr()),
+            hard_violations: m.hard_violations(),
+            destination_misses: m.destination_misses,
+            slots: m.slots,
+            sensing_shortfall_slots: m.sensing_shortfall_slots,
+        }
     }
 
     /// A baseline episode's summary, over `slots` slots.
@@ -81,39 +80,53 @@ impl EpisodeEval {
     }
 }
 
+/// A weight directory, loaded as the firmware simulation loads it (the controller borrows it).
+pub fn load_weights(dir: &Path) -> Result<firmware_sim::weights::WeightSet, String> {
+    firmware_sim::weights::WeightSet::load_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))
+}
+
+/// Plays one seeded episode with `ctrl` through the core (`run_slot`, as the firmware does),
+/// calling `on_state` after the reset and after every slot; returns the finished plant.
+pub fn play_episode(ctrl: &Controller<'_>, scenario: Scenario, seed: u64, mut on_state: impl FnMut(&Env)) -> Result<Env, String> {
+    let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
+    env.reset(seed);
+    on_state(&env);
+    while !env.done() {
+        run_slot(ctrl, &mut env, &mut NoHooks).map_err(|err| format!("{err:?}"))?;
+        on_state(&env);
+    }
+    Ok(env)
+}
+
+fn controller_episodes(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32, seed: u64) -> Result<Vec<EpisodeEval>, String> {
+    (seed..seed + episodes as u64)
+        .map(|s| play_episode(ctrl, scenario, s, |_| {}).map(|env| EpisodeEval::from_metrics(s, env.metrics())))
+        .collect()
+}
+
 /// Runs the blobs in `weights_dir` through the core for `episodes` seeds (`seed + e`) and
 /// returns every episode's metrics.
 pub fn evaluate_episodes(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode) -> Result<Vec<EpisodeEval>, String> {
-    let set = firmware_sim::weights::WeightSet::load_dir(weights_dir).map_err(|e| format!("{}: {e}", weights_dir.display()))?;
+    let set = load_weights(weights_dir)?;
     let blobs = set.blobs();
     let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
-    let mut out = Vec::new();
-    for e in 0..episodes as u64 {
-        let mut env = Env::new(scenario, ctrl.scheme()).map_err(|err| format!("`{}` {}", err.key, err.reason))?;
-        env.reset(seed + e);
-        while !env.done() {
-            run_slot(&ctrl, &mut env, &mut NoHooks).map_err(|err| format!("{err:?}"))?;
-        }
-        let (sum_rate_bps_hz, sensing_snr_db, hard_violations, destination_misses, slots, sensing_shortfall_slots) = summary(env.metrics());
-        out.push(EpisodeEval { seed: seed + e, sum_rate_bps_hz, sensing_snr_db, hard_violations, destination_misses, slots, sensing_shortfall_slots });
-    }
-    Ok(out)
+    controller_episodes(&ctrl, scenario, episodes, seed)
 }
 
 /// Evaluates the blobs in `weights_dir` and the two baselines for `episodes` seeds.
 pub fn evaluate(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode, baselines: bool) -> Result<Vec<EvalRow>, String> {
-    let set = firmware_sim::weights::WeightSet::load_dir(weights_dir).map_err(|e| e.to_string())?;
-    let scheme = Controller::load(&set.blobs(), mode).map_err(|e| e.to_string())?.scheme();
-    let learned: Vec<_> = evaluate_episodes(weights_dir, scenario, episodes, seed, mode)?.iter().map(EpisodeEval::tuple).collect();
-    let mut rows = vec![row(&format!("learned ({})", mode.name()), &learned)];
+    let set = load_weights(weights_dir)?;
+    let blobs = set.blobs();
+    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
+    let mut rows = vec![row(&format!("learned ({})", mode.name()), &controller_episodes(&ctrl, scenario, episodes, seed)?)];
     if baselines {
-        for policy in [Policy::Heuristic, Policy::Optimizer] {
+        for policy in Policy::ALL {
             let mut per = Vec::new();
             for e in 0..episodes as u64 {
-                let s = run_episode(scenario, scheme, policy, seed + e)?;
-                per.push((s.mean_sum_rate_bps_hz, s.mean_sensing_snr_db, s.hard_violations, s.destination_misses, scenario.slots as u32, s.sensing_shortfall_slots));
+                let s = run_episode(scenario, ctrl.scheme(), policy, seed + e)?;
+                per.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
             }
-            rows.push(row(&format!("{policy:?}").to_lowercase(), &per));
+            rows.push(row(policy.name(), &per));
         }
     }
     Ok(rows)

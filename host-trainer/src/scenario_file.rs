@@ -195,7 +195,7 @@ impl ScenarioFile {
                 pointing: self.rewards.pointing as f32,
             },
         };
-        scenario.validate().map_err(|e| format!("invalid scenario: `{}` {}", e.key, e.reason))?;
+        scenario.validate().map_err(|e| format!("invalid scenario: {e}"))?;
         Ok(scenario)
     }
 }

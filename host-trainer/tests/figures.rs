@@ -70,7 +70,7 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
         .collect();
     let three_gpp = GridPoint { pattern: Pattern::ThreeGpp, ..DEFAULT_POINT };
     for point in sweep.iter().chain([&three_gpp]) {
-        for policy in POLICIES {
+        for policy in Policy::ALL {
             assert!(has(&Job::Baseline { policy, point: *point }));
         }
     }
@@ -154,7 +154,7 @@ fn synthesize(out: &Path, plan: &Plan) {
             Job::Baseline { policy, point } => {
                 let rate = if policy == Policy::Optimizer { 1.8 } else { 0.03 };
                 let per_episode = (0..k as u64).map(|e| episode(EVAL_SEED + e, rate)).collect();
-                write(&dir.join("eval.json"), &EvalOutput { id: id.clone(), policy: policy_name(policy).into(), learned: false, point, seed: 0, episodes: 0, eval_seed: EVAL_SEED, per_episode });
+                write(&dir.join("eval.json"), &EvalOutput { id: id.clone(), policy: policy.name().into(), learned: false, point, seed: 0, episodes: 0, eval_seed: EVAL_SEED, per_episode });
             }
             Job::Latency { .. } => {
                 let rows = ["UAV agent 1", "UAV agent 2", "UAV agent 3", "UAV agent 4", "Beamforming agent", "6DMA agent"]

@@ -21,13 +21,13 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use sixdma_core::blob::Scheme;
-use sixdma_core::controller::{run_slot, Controller, InferenceMode, NoHooks};
+use sixdma_core::controller::{Controller, InferenceMode};
 use sixdma_core::env::Env;
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{Scenario, UAVS};
 
-use crate::baselines::{BaselinePolicy, Policy};
-use crate::eval::EpisodeEval;
+use crate::baselines::{run_episode_observed, Policy};
+use crate::eval::{load_weights, play_episode, EpisodeEval};
 use crate::scenario_file::{ScenarioFile, DEFAULT_TOML};
 use crate::state::PatternJson;
 use crate::train::hdrl::{parse_scheme, scheme_name, write_atomic, Run, TrainConfig};
@@ -36,18 +36,8 @@ use crate::train::hdrl::{parse_scheme, scheme_name, write_atomic, Run, TrainConf
 pub const EVAL_SEED: u64 = 1_000_000;
 /// The five schemes of Section V, in the paper's order.
 pub const SCHEMES: [Scheme; 5] = [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa];
-/// The baselines of the environment issue.
-pub const POLICIES: [Policy; 2] = [Policy::Heuristic, Policy::Optimizer];
-
-pub fn policy_name(p: Policy) -> &'static str {
-    match p {
-        Policy::Heuristic => "heuristic",
-        Policy::Optimizer => "optimizer",
-    }
-}
-
 fn parse_policy(s: &str) -> Option<Policy> {
-    POLICIES.into_iter().find(|p| policy_name(*p) == s)
+    Policy::ALL.into_iter().find(|p| p.name() == s)
 }
 
 /// Element pattern of the surface's antennas.
@@ -134,7 +124,7 @@ impl Job {
     pub fn id(&self) -> String {
         match self {
             Job::Train { scheme, point, seed, episodes } => format!("{}-{}-s{seed}-e{episodes}", scheme_name(*scheme), point.tag()),
-            Job::Baseline { policy, point } => format!("{}-{}", policy_name(*policy), point.tag()),
+            Job::Baseline { policy, point } => format!("{}-{}", policy.name(), point.tag()),
             Job::Latency { episodes, repeats } => format!("latency-e{episodes}-r{repeats}"),
             Job::Trajectory { episodes } => format!("trajectory-e{episodes}"),
         }
@@ -264,7 +254,7 @@ impl Plan {
         };
         // Cheap baselines first, so a partial run already shows the references.
         for point in config.points() {
-            for policy in POLICIES {
+            for policy in Policy::ALL {
                 add(Job::Baseline { policy, point });
             }
         }
@@ -443,7 +433,7 @@ pub fn run_job(id: &str, out: &Path, eval_episodes: u32, stop: Arc<AtomicBool>) 
         Job::Train { scheme, point, seed, episodes } => train_job(id, out, scheme, point, seed, episodes, eval_episodes, stop)?,
         Job::Baseline { policy, point } => baseline_job(id, out, policy, point, eval_episodes)?,
         Job::Latency { episodes, repeats } => latency_job(id, out, episodes, repeats, eval_episodes)?,
-        Job::Trajectory { episodes } => trajectory_job(id, out, episodes, eval_episodes)?,
+        Job::Trajectory { episodes } => trajectory_job(id, out, episodes)?,
     };
     let wall_s = t0.elapsed().as_secs_f64();
     write_json(&job_dir(out, id).join("done.json"), &Done { id: id.into(), eval_episodes, wall_s })?;
@@ -499,7 +489,7 @@ fn baseline_job(id: &str, out: &Path, policy: Policy, point: GridPoint, eval_epi
     let mean = per_episode.iter().map(|e| e.sum_rate_bps_hz as f64).sum::<f64>() / per_episode.len().max(1) as f64;
     write_json(
         &job_dir(out, id).join("eval.json"),
-        &EvalOutput { id: id.into(), policy: policy_name(policy).into(), learned: false, point, seed: 0, episodes: 0, eval_seed: EVAL_SEED, per_episode },
+        &EvalOutput { id: id.into(), policy: policy.name().into(), learned: false, point, seed: 0, episodes: 0, eval_seed: EVAL_SEED, per_episode },
     )?;
     Ok(format!("evaluated (mean sum rate {mean:.4} bit/s/Hz)"))
 }
@@ -509,9 +499,7 @@ fn latency_weights(out: &Path, episodes: u64, numeric: Numeric) -> Result<(firmw
     let dep = proposed_default(episodes).id();
     let sub = if numeric == Numeric::F32 { "weights" } else { "weights-q16" };
     if job_dir(out, &dep).join("done.json").exists() {
-        let dir = run_dir(out, &dep).join(sub);
-        let set = firmware_sim::weights::WeightSet::load_dir(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        Ok((set, format!("trained ({dep})")))
+        Ok((load_weights(&run_dir(out, &dep).join(sub))?, format!("trained ({dep})")))
     } else {
         Ok((firmware_sim::weights::WeightSet::random(firmware_sim::GOLDEN_WEIGHTS_SEED, numeric, Scheme::Proposed), format!("random (seed {}; {dep} not done)", firmware_sim::GOLDEN_WEIGHTS_SEED)))
     }
@@ -540,15 +528,15 @@ fn latency_job(id: &str, out: &Path, episodes: u64, repeats: u32, eval_episodes:
         // Real observations (the evaluation episodes' own), cycled through the timed calls.
         let (mut layer2, mut layer1) = (Vec::new(), Vec::new());
         for e in 0..eval_episodes.max(1) as u64 {
-            let mut env = Env::new(scenario, ctrl.scheme()).map_err(|err| format!("`{}` {}", err.key, err.reason))?;
-            env.reset(EVAL_SEED + e);
-            while !env.done() {
+            play_episode(&ctrl, scenario, EVAL_SEED + e, |env| {
+                if env.done() {
+                    return;
+                }
                 if env.sixdma_due() {
                     layer1.push(env.observe_sixdma());
                 }
                 layer2.push(env.observe());
-                run_slot(&ctrl, &mut env, &mut NoHooks).map_err(|err| format!("{err:?}"))?;
-            }
+            })?;
         }
         let name = mode.name().to_string();
         let mut push = |agent: String, ns: Vec<u64>| {
@@ -575,40 +563,20 @@ fn record(env: &Env) -> TrajectorySlot {
     }
 }
 
-fn trajectory_job(id: &str, out: &Path, episodes: u64, _eval_episodes: u32) -> Result<String, String> {
+fn trajectory_job(id: &str, out: &Path, episodes: u64) -> Result<String, String> {
     let dep = proposed_default(episodes).id();
     if !job_dir(out, &dep).join("done.json").exists() {
         return Err(format!("job {dep} is not done; run it first (`sixdma figures job {dep} --out {}`)", out.display()));
     }
     let scenario = DEFAULT_POINT.scenario()?;
-    let dir = run_dir(out, &dep).join("weights");
-    let set = firmware_sim::weights::WeightSet::load_dir(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let set = load_weights(&run_dir(out, &dep).join("weights"))?;
     let blobs = set.blobs();
     let ctrl = Controller::load(&blobs, InferenceMode::F32).map_err(|e| e.to_string())?;
-    let env_err = |err: sixdma_core::scenario::ScenarioError| format!("`{}` {}", err.key, err.reason);
-
-    let mut env = Env::new(scenario, ctrl.scheme()).map_err(env_err)?;
-    env.reset(EVAL_SEED);
-    let mut learned = vec![record(&env)];
-    while !env.done() {
-        run_slot(&ctrl, &mut env, &mut NoHooks).map_err(|err| format!("{err:?}"))?;
-        learned.push(record(&env));
-    }
-
-    // The optimiser's flight on the same seed (the loop of `baselines::run_episode`).
-    let mut env = Env::new(scenario, Scheme::Proposed).map_err(env_err)?;
-    env.reset(EVAL_SEED);
-    let mut policy = BaselinePolicy::new(Policy::Optimizer);
-    let mut optimised = vec![record(&env)];
-    while !env.done() {
-        if env.sixdma_due() {
-            let a = policy.sixdma_action(&env)?;
-            env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
-        }
-        let a = policy.layer2_action(&env)?;
-        env.step(&a).map_err(|e| format!("{e:?}"))?;
-        optimised.push(record(&env));
-    }
+    let mut learned = Vec::new();
+    play_episode(&ctrl, scenario, EVAL_SEED, |env| learned.push(record(env)))?;
+    // The optimiser's flight on the same seed.
+    let mut optimised = Vec::new();
+    run_episode_observed(scenario, Scheme::Proposed, Policy::Optimizer, EVAL_SEED, |env| optimised.push(record(env)))?;
     let output = TrajectoryOutput {
         id: id.into(),
         eval_seed: EVAL_SEED,

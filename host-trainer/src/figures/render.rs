@@ -230,7 +230,7 @@ fn rows_at(inp: &Inputs, points: &[GridPoint], schemes: &[Scheme]) -> Result<Vec
     let mut rows = Vec::new();
     for &point in points {
         let mut ids: Vec<String> = schemes.iter().map(|&scheme| Job::Train { scheme, point, seed: 0, episodes: e }.id()).collect();
-        ids.extend(POLICIES.iter().map(|&policy| Job::Baseline { policy, point }.id()));
+        ids.extend(Policy::ALL.iter().map(|&policy| Job::Baseline { policy, point }.id()));
         for id in ids {
             let eval = inp.evals.get(&id).ok_or_else(|| format!("no evaluation of job {id}"))?;
             rows.push(sweep_row(eval));

@@ -328,7 +328,7 @@ impl Run {
         let scheme = self.cfg.scheme()?;
         let e = self.episodes_done;
         let sigma = self.cfg.noise_for(e);
-        let mut env = Env::new(self.scenario, scheme).map_err(|err| format!("`{}` {}", err.key, err.reason))?;
+        let mut env = Env::new(self.scenario, scheme).map_err(|e| e.to_string())?;
         env.reset(self.cfg.seed.wrapping_mul(1_000_003).wrapping_add(e));
         let t0 = Instant::now();
         let (mut r_uav, mut r_beam, mut r_six) = (0.0f32, 0.0f32, 0.0f32);
