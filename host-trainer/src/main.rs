@@ -145,6 +145,11 @@ struct TrainArgs {
     /// Hidden width of both hidden layers of every critic.
     #[arg(long, default_value_t = 64)]
     critic_hidden: usize,
+    /// Where the beam actor's gradient comes from: `reward` (the known r_beam; exact, since
+    /// beams do not change the next state) or `critic` (its first centralised critic, the
+    /// paper's MATD3 as written, which does not learn Γ_min once the surface moves).
+    #[arg(long, value_enum, default_value = "reward")]
+    beam_gradient: sixdma_host::train::hdrl::BeamGradient,
     /// Checkpoint every this many episodes.
     #[arg(long, default_value_t = 50)]
     checkpoint_every: u64,
@@ -175,6 +180,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         cfg.noise_std_final = args.noise_std_final;
         cfg.explore_episodes = args.explore_episodes.unwrap_or(args.episodes * 3 / 5);
         cfg.checkpoint_every = args.checkpoint_every.max(1);
+        cfg.beam_gradient = args.beam_gradient;
         for l in [&mut cfg.layer1, &mut cfg.layer2] {
             l.actor_hidden = args.actor_hidden;
             l.critic_hidden = args.critic_hidden;

@@ -167,22 +167,23 @@ fn short_hdrl_run_learns_without_violations() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The criterion, on the layer-2 MATD3 (fixed antenna, so no 6DMA agent moves the
-/// targets' channels): after a short seeded run the exported controller, run through the core
-/// on 10 held-out seeds, has a higher sum rate than the untrained one while its mean sensing
-/// SNR stays above Γ_min. The proposed scheme does not meet it yet (README, training notes).
+/// The criterion on the proposed scheme (the 6DMA agent moves the surface): after a
+/// short seeded run the exported controller, run through the core on 10 held-out seeds, has a
+/// higher sum rate than the untrained one while its mean sensing SNR stays above Γ_min.
+/// With `--beam-gradient critic` (the paper's MATD3 as written) this fails: see
+/// docs/training.md.
 #[test]
-fn short_layer2_run_raises_sum_rate_and_meets_gamma_min() {
+fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     use sixdma_core::controller::InferenceMode;
-    let dir = tmp("layer2");
-    let cfg = TrainConfig::paper(Scheme::Fpa, 40, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let dir = tmp("proposed");
+    let cfg = TrainConfig::paper(Scheme::Proposed, 40, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
     let mut run = Run::new(&dir, cfg).unwrap();
     let scenario = run.scenario;
     let gamma_min_db = 10.0 * scenario.limits.sensing_snr_min.log10();
     let score = |run: &Run| {
         run.write_config().unwrap();
         run.checkpoint().unwrap();
-        sixdma_host::train::export::export_run(&dir, Scheme::Fpa).unwrap();
+        sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
         let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 10, 1_000_000, InferenceMode::F32, false).unwrap();
         (rows[0].mean_sum_rate_bps_hz, rows[0].mean_sensing_snr_db, rows[0].hard_violations)
     };

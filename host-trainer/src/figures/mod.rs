@@ -30,7 +30,7 @@ use crate::baselines::{run_episode_observed, Policy};
 use crate::eval::{load_weights, play_episode, EpisodeEval};
 use crate::scenario_file::{ScenarioFile, DEFAULT_TOML};
 use crate::state::PatternJson;
-use crate::train::hdrl::{parse_scheme, scheme_name, write_atomic, Run, TrainConfig};
+use crate::train::hdrl::{parse_scheme, scheme_name, write_atomic, BeamGradient, Run, TrainConfig};
 
 /// First evaluation seed (training uses `1 000 003·seed + e`, far below it).
 pub const EVAL_SEED: u64 = 1_000_000;
@@ -334,6 +334,9 @@ pub struct Done {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Trained {
     pub episodes: u64,
+    /// Runs trained before `--beam-gradient` existed used the critic.
+    #[serde(default)]
+    pub beam_gradient: BeamGradient,
 }
 
 /// `DIR/jobs/ID/eval.json` of a training or baseline job.
@@ -444,18 +447,22 @@ pub fn run_job(id: &str, out: &Path, eval_episodes: u32, stop: Arc<AtomicBool>) 
 fn train_job(id: &str, out: &Path, scheme: Scheme, point: GridPoint, seed: u64, episodes: u64, eval_episodes: u32, stop: Arc<AtomicBool>) -> Result<String, String> {
     let dir = run_dir(out, id);
     let trained_path = dir.join("trained.json");
-    let trained = matches!(read_json::<Trained>(&trained_path), Ok(t) if t.episodes == episodes);
+    let config = TrainConfig::paper(scheme, episodes, seed, point.scenario_toml()?);
+    let trained = matches!(read_json::<Trained>(&trained_path), Ok(t) if t.episodes == episodes && t.beam_gradient == config.beam_gradient);
+    if !trained && trained_path.exists() {
+        return Err(format!("{} was trained with other settings than job {id} now uses; remove it", dir.display()));
+    }
     if !trained {
         let mut run = if dir.join("checkpoint.bin").exists() {
             let run = Run::resume(&dir)?;
-            if run.cfg.episodes != episodes || run.cfg.seed != seed || run.cfg.scheme()? != scheme {
+            if run.cfg.episodes != episodes || run.cfg.seed != seed || run.cfg.scheme()? != scheme || run.cfg.beam_gradient != config.beam_gradient {
                 return Err(format!("{} holds a run of other settings than job {id}; remove it", dir.display()));
             }
             eprintln!("{id}: resuming at episode {} of {episodes}", run.episodes_done);
             run
         } else {
             eprintln!("{id}: training {episodes} episodes into {}", dir.display());
-            Run::new(&dir, TrainConfig::paper(scheme, episodes, seed, point.scenario_toml()?))?
+            Run::new(&dir, config.clone())?
         };
         run.train(stop.clone(), false).map_err(|e| {
             if stop.load(std::sync::atomic::Ordering::SeqCst) {
@@ -467,7 +474,7 @@ fn train_job(id: &str, out: &Path, scheme: Scheme, point: GridPoint, seed: u64, 
         crate::train::export::export_run(&dir, scheme)?;
         // The weights and metrics.csv are all the figures need; a finished checkpoint (about
         // 100 MB, mostly replay buffer) would only fill the disk, 56 times over.
-        write_json(&trained_path, &Trained { episodes })?;
+        write_json(&trained_path, &Trained { episodes, beam_gradient: config.beam_gradient })?;
         std::fs::remove_file(dir.join("checkpoint.bin")).map_err(|e| format!("cannot remove {}/checkpoint.bin: {e}", dir.display()))?;
     }
     let per_episode = crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario()?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;

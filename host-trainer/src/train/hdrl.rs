@@ -23,6 +23,18 @@ pub const L2_ACT: usize = UAVS * ACT_UAV + ACT_BEAM;
 /// Layer-2 agents: M UAVs and the beamformer.
 pub const L2_AGENTS: usize = UAVS + 1;
 
+/// Where the beam agent's actor step takes `∂Q/∂a_beam` from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum BeamGradient {
+    /// Its first centralised critic, the paper's MATD3 as written (and what runs saved before
+    /// this option existed used).
+    #[default]
+    Critic,
+    /// The known reward r_beam (exact: beams do not change the next state; `beam_reward`).
+    Reward,
+}
+
 /// Everything a training run is configured by; saved as `config.json` in the run folder.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct TrainConfig {
@@ -44,6 +56,8 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     pub layer1: Td3Config,
     pub layer2: Td3Config,
+    #[serde(default)]
+    pub beam_gradient: BeamGradient,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
     pub scenario_toml: String,
 }
@@ -67,6 +81,9 @@ impl TrainConfig {
             checkpoint_every: 50,
             layer1: Td3Config::default(),
             layer2,
+            // The project's default (docs/training.md): with the critic's gradient the beam agent
+            // does not learn the sensing constraint once the surface moves.
+            beam_gradient: BeamGradient::Reward,
             scenario_toml,
         }
     }
@@ -117,6 +134,18 @@ pub fn layer2_groups() -> Vec<GroupSpec> {
 
 pub fn layer1_groups() -> Vec<GroupSpec> {
     vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: OBS_SIXDMA, act_offset: 0, act_dim: ACT_SIXDMA }]
+}
+
+/// Index of the beam agent's group in [`layer2_groups`].
+pub const BEAM_GROUP: usize = 1;
+
+/// With `--beam-gradient reward`, the beam actor ascends r_beam itself.
+fn attach_beam_reward(layer2: &mut MultiTd3, cfg: &TrainConfig, scenario: &Scenario) {
+    let model: Option<Box<dyn super::td3::ActionReward>> = match cfg.beam_gradient {
+        BeamGradient::Critic => None,
+        BeamGradient::Reward => Some(Box::new(super::beam_reward::BeamRewardModel::new(scenario))),
+    };
+    layer2.set_action_reward(BEAM_GROUP, model);
 }
 
 /// Running sums of one layer's losses over an episode.
@@ -247,7 +276,8 @@ impl Run {
         let scenario = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?.to_scenario()?;
         cfg.scheme()?;
         let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));
-        let layer2 = MultiTd3::new(layer2_groups(), L2_OBS, L2_ACT, cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
+        let mut layer2 = MultiTd3::new(layer2_groups(), L2_OBS, L2_ACT, cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
+        attach_beam_reward(&mut layer2, &cfg, &scenario);
         let replay2 = Replay::new(cfg.replay, cfg.per, cfg.buffer_capacity, L2_OBS, L2_ACT, L2_AGENTS);
         let replay1 = Replay::new(cfg.replay, cfg.per, (cfg.buffer_capacity / 10).max(1), OBS_SIXDMA, ACT_SIXDMA, 1);
         Ok(Self {
@@ -273,6 +303,7 @@ impl Run {
         let ck = Checkpoint::from_bytes(&bytes)?;
         run.layer1 = MultiTd3::from_state(&ck.layer1)?;
         run.layer2 = MultiTd3::from_state(&ck.layer2)?;
+        attach_beam_reward(&mut run.layer2, &run.cfg, &run.scenario);
         run.replay1 = ck.replay1;
         run.replay2 = ck.replay2;
         run.rng = ck.rng;

@@ -2,6 +2,7 @@
 pub mod nets;
 pub mod replay;
 pub mod td3;
+pub mod beam_reward;
 pub mod pendulum;
 pub mod hdrl;
 pub mod export;

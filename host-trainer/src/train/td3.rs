@@ -62,6 +62,14 @@ impl Default for Td3Config {
     }
 }
 
+/// A known, differentiable reward of one agent's own observation and action, for agents whose
+/// action does not change the next state: their `∂Q/∂a` is `∂r/∂a`, so the actor step can
+/// ascend this exactly instead of a learned critic (the beam agent: `beam_reward`).
+pub trait ActionReward: Send {
+    /// `obs` `[B, obs_dim]`, `act` `[B, act_dim]` → `[B, 1]`.
+    fn reward(&self, obs: Tensor<2>, act: Tensor<2>) -> Tensor<2>;
+}
+
 /// Standard normal by Box–Muller from the seeded generator.
 pub fn gaussian(rng: &mut SplitMix64) -> f32 {
     let u1 = rng.unit_f32().max(1e-7);
@@ -113,6 +121,8 @@ pub struct MultiTd3 {
     updates: u64,
     device: Device,
     plain: Device,
+    /// Per group: the reward its actors ascend instead of their first critic (None: the critic).
+    action_rewards: Vec<Option<Box<dyn ActionReward>>>,
 }
 
 fn adam(eps: f32) -> ModuleOptimizer {
@@ -171,6 +181,18 @@ impl MultiTd3 {
             updates: 0,
             device,
             plain,
+            action_rewards: Vec::new(),
+        }
+    }
+
+    /// Lets group `group`'s actors ascend `reward` instead of their first critic (None undoes
+    /// it). Not part of the checkpoint: the run configuration decides it.
+    pub fn set_action_reward(&mut self, group: usize, reward: Option<Box<dyn ActionReward>>) {
+        if self.action_rewards.len() < self.groups.len() {
+            self.action_rewards.resize_with(self.groups.len(), || None);
+        }
+        if group < self.groups.len() {
+            self.action_rewards[group] = reward;
         }
     }
 
@@ -302,7 +324,8 @@ impl MultiTd3 {
         // Delayed actor step and target updates.
         let mut actor_loss = None;
         if self.updates % cfg.policy_delay as u64 == 0 {
-            let cur_parts = Self::policy(&self.actors, self.split_obs(obs.clone(), bs));
+            let obs_parts = self.split_obs(obs.clone(), bs);
+            let cur_parts = Self::policy(&self.actors, obs_parts.clone());
             let cur = self.join_act(cur_parts.clone(), bs);
             // Agent i's view: its own action from its policy, everyone else's from the batch.
             let mut mask = vec![0.0f32; n * self.act_dim];
@@ -319,7 +342,8 @@ impl MultiTd3 {
             let joint = act.unsqueeze_dim::<3>(0) * inv + cur.unsqueeze_dim::<3>(0) * mask;
             let x = self.critic_input(&obs, joint, &cur_parts, bs);
             let q1 = self.critic.forward_members(x, Head::Linear, 0, n);
-            let loss = q1.mean().neg().mul_scalar(n as f32);
+            let objective = self.actor_objective(q1, &obs_parts, &cur_parts, bs);
+            let loss = objective.mean().neg().mul_scalar(n as f32);
             actor_loss = Some(to_vec(loss.clone().inner())[0]);
             let grads = GradientsParams::from_grads(loss.backward(), &self.actors);
             let actors = std::mem::take(&mut self.actors);
@@ -331,6 +355,30 @@ impl MultiTd3 {
             self.critic_target = ct.soft_update(&self.critic, cfg.tau);
         }
         UpdateStats { critic_loss: critic_loss_value, actor_loss, td_abs }
+    }
+
+    /// What each agent's actor ascends, `[n, B, 1]`: its first critic, or its group's
+    /// [`ActionReward`] of its own observation and current action.
+    fn actor_objective(&self, q1: Tensor<3>, obs_parts: &[Tensor<3>], cur_parts: &[Tensor<3>], batch: usize) -> Tensor<3> {
+        if self.action_rewards.iter().all(|r| r.is_none()) {
+            return q1;
+        }
+        let mut parts = Vec::new();
+        let mut agent = 0;
+        for (k, g) in self.groups.iter().enumerate() {
+            match self.action_rewards.get(k).and_then(|r| r.as_ref()) {
+                Some(model) => {
+                    for m in 0..g.members {
+                        let o = obs_parts[k].clone().narrow(0, m, 1).reshape([batch, g.obs_dim]);
+                        let a = cur_parts[k].clone().narrow(0, m, 1).reshape([batch, g.act_dim]);
+                        parts.push(model.reward(o, a).unsqueeze_dim::<3>(0));
+                    }
+                }
+                None => parts.push(q1.clone().narrow(0, agent, g.members)),
+            }
+            agent += g.members;
+        }
+        Tensor::cat(parts, 0)
     }
 
     /// Snapshot for a checkpoint.
