@@ -38,7 +38,8 @@ pub struct RewardWeights {
     pub collision: f32,
     /// δ2: penalty when the 6DMA agent proposes a pose that blocks a UAV or target.
     pub blocking: f32,
-    /// Weight of δ3 = (Γ_min − mean SNR)⁺ (linear) in r_beam; the paper uses 1.
+    /// Weight of δ3 = (Γ_min − mean SNR)⁺ (linear) in r_beam; the paper uses 1, the shipped
+    /// default DeepLSC's 10 (scenarios/default.toml says why).
     pub sensing_shortfall: f32,
     /// Weight of δ4 = (power − P_max)⁺ in r_beam; the paper uses 1.
     pub power_excess: f32,
@@ -165,7 +166,7 @@ impl Scenario {
             rewards: RewardWeights {
                 collision: 20.0,
                 blocking: 10.0,
-                sensing_shortfall: 1.0,
+                sensing_shortfall: 10.0,
                 power_excess: 1.0,
                 sensing_bonus: 1.0,
                 pointing: 1.0,

@@ -150,6 +150,10 @@ struct TrainArgs {
     /// paper's MATD3 as written, which does not learn Γ_min once the surface moves).
     #[arg(long, value_enum, default_value = "reward")]
     beam_gradient: sixdma_host::train::hdrl::BeamGradient,
+    /// κ of a potential-based shaping of the UAV rewards, Φ(p) = −κ·(distance to the surface's
+    /// rest centre)/100 m; policy-invariant (Ng et al. 1999). 0 = off, the paper's rewards.
+    #[arg(long, default_value_t = 1.0)]
+    uav_shaping: f32,
     /// Checkpoint every this many episodes.
     #[arg(long, default_value_t = 50)]
     checkpoint_every: u64,
@@ -181,6 +185,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         cfg.explore_episodes = args.explore_episodes.unwrap_or(args.episodes * 3 / 5);
         cfg.checkpoint_every = args.checkpoint_every.max(1);
         cfg.beam_gradient = args.beam_gradient;
+        cfg.uav_shaping = args.uav_shaping;
         for l in [&mut cfg.layer1, &mut cfg.layer2] {
             l.actor_hidden = args.actor_hidden;
             l.critic_hidden = args.critic_hidden;

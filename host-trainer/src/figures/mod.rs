@@ -330,13 +330,23 @@ pub struct Done {
     pub wall_s: f64,
 }
 
-/// `DIR/runs/ID/trained.json`: training and export finished (the checkpoint is removed).
+/// `DIR/runs/ID/trained.json`: training and export finished (the checkpoint is removed), with
+/// the settings that decide the result besides the job id.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Trained {
     pub episodes: u64,
     /// Runs trained before `--beam-gradient` existed used the critic.
     #[serde(default)]
     pub beam_gradient: BeamGradient,
+    /// Runs trained before `--uav-shaping` existed used none (0).
+    #[serde(default)]
+    pub uav_shaping: f32,
+}
+
+impl Trained {
+    fn of(cfg: &TrainConfig) -> Self {
+        Self { episodes: cfg.episodes, beam_gradient: cfg.beam_gradient, uav_shaping: cfg.uav_shaping }
+    }
 }
 
 /// `DIR/jobs/ID/eval.json` of a training or baseline job.
@@ -448,14 +458,14 @@ fn train_job(id: &str, out: &Path, scheme: Scheme, point: GridPoint, seed: u64, 
     let dir = run_dir(out, id);
     let trained_path = dir.join("trained.json");
     let config = TrainConfig::paper(scheme, episodes, seed, point.scenario_toml()?);
-    let trained = matches!(read_json::<Trained>(&trained_path), Ok(t) if t.episodes == episodes && t.beam_gradient == config.beam_gradient);
+    let trained = matches!(read_json::<Trained>(&trained_path), Ok(t) if t == Trained::of(&config));
     if !trained && trained_path.exists() {
         return Err(format!("{} was trained with other settings than job {id} now uses; remove it", dir.display()));
     }
     if !trained {
         let mut run = if dir.join("checkpoint.bin").exists() {
             let run = Run::resume(&dir)?;
-            if run.cfg.episodes != episodes || run.cfg.seed != seed || run.cfg.scheme()? != scheme || run.cfg.beam_gradient != config.beam_gradient {
+            if run.cfg.episodes != episodes || run.cfg.seed != seed || run.cfg.scheme()? != scheme || Trained::of(&run.cfg) != Trained::of(&config) {
                 return Err(format!("{} holds a run of other settings than job {id}; remove it", dir.display()));
             }
             eprintln!("{id}: resuming at episode {} of {episodes}", run.episodes_done);
@@ -474,7 +484,7 @@ fn train_job(id: &str, out: &Path, scheme: Scheme, point: GridPoint, seed: u64, 
         crate::train::export::export_run(&dir, scheme)?;
         // The weights and metrics.csv are all the figures need; a finished checkpoint (about
         // 100 MB, mostly replay buffer) would only fill the disk, 56 times over.
-        write_json(&trained_path, &Trained { episodes, beam_gradient: config.beam_gradient })?;
+        write_json(&trained_path, &Trained::of(&config))?;
         std::fs::remove_file(dir.join("checkpoint.bin")).map_err(|e| format!("cannot remove {}/checkpoint.bin: {e}", dir.display()))?;
     }
     let per_episode = crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario()?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;

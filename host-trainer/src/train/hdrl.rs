@@ -10,6 +10,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 use sixdma_core::blob::Scheme;
 use sixdma_core::env::{Env, Layer2Action};
+use sixdma_core::geometry::Vec3;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 
@@ -58,6 +59,11 @@ pub struct TrainConfig {
     pub layer2: Td3Config,
     #[serde(default)]
     pub beam_gradient: BeamGradient,
+    /// κ of the potential-based shaping of the UAV rewards (Ng, Harada, Russell, ICML 1999):
+    /// `r_m + γ·Φ(p'_m) − Φ(p_m)` with `Φ(p) = −κ·‖p − q_rest‖ / 100 m`. It leaves the optimal
+    /// policies unchanged; 0 turns it off.
+    #[serde(default)]
+    pub uav_shaping: f32,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
     pub scenario_toml: String,
 }
@@ -84,6 +90,8 @@ impl TrainConfig {
             // The project's default (docs/training.md): with the critic's gradient the beam agent
             // does not learn the sensing constraint once the surface moves.
             beam_gradient: BeamGradient::Reward,
+            // Policy-invariant; without it the UAVs do not find the mast (docs/training.md).
+            uav_shaping: 1.0,
             scenario_toml,
         }
     }
@@ -146,6 +154,16 @@ fn attach_beam_reward(layer2: &mut MultiTd3, cfg: &TrainConfig, scenario: &Scena
         BeamGradient::Reward => Some(Box::new(super::beam_reward::BeamRewardModel::new(scenario))),
     };
     layer2.set_action_reward(BEAM_GROUP, model);
+}
+
+/// The potential-based shaping term `γ·Φ(after) − Φ(before)` of one UAV's reward, with
+/// `Φ(p) = −κ·‖p − centre‖ / 100 m` and `Φ = 0` after the last slot (so over an episode the
+/// terms telescope to `−Φ(start)` plus discounting, whatever the path: the optimal policies do
+/// not change; Ng, Harada, Russell, ICML 1999; for several agents Devlin, Kudenko, AAMAS 2011).
+pub fn uav_shaping_term(kappa: f32, gamma: f32, centre_m: &Vec3, before_m: &Vec3, after_m: &Vec3, done: bool) -> f32 {
+    let phi = |p: &Vec3| -kappa * (p - centre_m).norm() / 100.0;
+    let next = if done { 0.0 } else { gamma * phi(after_m) };
+    next - phi(before_m)
 }
 
 /// Running sums of one layer's losses over an episode.
@@ -390,11 +408,18 @@ impl Run {
             let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
             action.uav.as_flattened_mut().copy_from_slice(&a[..UAVS * ACT_UAV]);
             action.beam.copy_from_slice(&a[UAVS * ACT_UAV..]);
+            let before_m = *env.uav_positions_m();
             let out = env.step(&action).map_err(|err| format!("{err:?}"))?;
             let s2 = joint_obs(&env);
             carried = Some(s2);
             let mut r = [0.0f32; L2_AGENTS];
             r[..UAVS].copy_from_slice(&out.reward_uav);
+            if self.cfg.uav_shaping != 0.0 {
+                let centre_m = self.scenario.rest_pose.center_m;
+                for (m, after) in env.uav_positions_m().iter().enumerate() {
+                    r[m] += uav_shaping_term(self.cfg.uav_shaping, self.cfg.layer2.gamma, &centre_m, &before_m[m], after, out.done);
+                }
+            }
             r[UAVS] = out.reward_beam;
             r_uav += out.reward_uav.iter().sum::<f32>() / UAVS as f32;
             r_beam += out.reward_beam;
@@ -476,5 +501,28 @@ impl Run {
         }
         bar.finish();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shaping_rewards_approach_and_telescopes_over_an_episode() {
+        let c = Vec3::new(0.0, 0.0, 200.0);
+        let far = Vec3::new(250.0, 0.0, 250.0);
+        let near = Vec3::new(210.0, 0.0, 250.0);
+        assert!(uav_shaping_term(1.0, 0.99, &c, &far, &near, false) > 0.0);
+        assert!(uav_shaping_term(1.0, 0.99, &c, &near, &far, false) < 0.0);
+        assert_eq!(uav_shaping_term(0.0, 0.99, &c, &far, &near, false), 0.0);
+        // γ = 1: the terms of any path sum to −Φ(start), so two paths with the same start
+        // collect the same total.
+        let path_a = [far, near, Vec3::new(50.0, 10.0, 230.0), Vec3::new(0.0, 0.0, 220.0)];
+        let path_b = [far, Vec3::new(250.0, 40.0, 250.0), Vec3::new(290.0, 40.0, 260.0), Vec3::new(0.0, 5.0, 230.0)];
+        let total = |p: &[Vec3; 4]| (0..3).map(|k| uav_shaping_term(2.0, 1.0, &c, &p[k], &p[k + 1], k == 2)).sum::<f32>();
+        let start_phi = -2.0 * (far - c).norm() / 100.0;
+        assert!((total(&path_a) + start_phi).abs() < 1e-5);
+        assert!((total(&path_a) - total(&path_b)).abs() < 1e-5);
     }
 }
