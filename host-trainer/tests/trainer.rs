@@ -170,13 +170,14 @@ fn short_hdrl_run_learns_without_violations() {
 /// The criterion on the proposed scheme (the 6DMA agent moves the surface): after a
 /// short seeded run the exported controller, run through the core on 10 held-out seeds, has a
 /// higher sum rate than the untrained one while its mean sensing SNR stays above Γ_min.
-/// With `--beam-gradient critic` (the paper's MATD3 as written) this fails: see
-/// docs/training.md.
+/// Measured: 0.0107 → 0.0243 bit/s/Hz, −2.16 → +1.27 dB (Γ_min 1 dB). At 80 episodes seeds
+/// 0–3 also pass (docs/training.md); with `--beam-gradient critic` (the paper's MATD3 as
+/// written) the mean sensing SNR stays below Γ_min.
 #[test]
 fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     use sixdma_core::controller::InferenceMode;
     let dir = tmp("proposed");
-    let cfg = TrainConfig::paper(Scheme::Proposed, 40, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let cfg = TrainConfig::paper(Scheme::Proposed, 80, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
     let mut run = Run::new(&dir, cfg).unwrap();
     let scenario = run.scenario;
     let gamma_min_db = 10.0 * scenario.limits.sensing_snr_min.log10();
@@ -190,8 +191,8 @@ fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     let (rate0, snr0, _) = score(&run);
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     let (rate1, snr1, hard) = score(&run);
-    eprintln!("untrained: {rate0:.4} bit/s/Hz, {snr0:+.2} dB; after 40 episodes: {rate1:.4} bit/s/Hz, {snr1:+.2} dB (Γ_min {gamma_min_db:+.2} dB)");
-    assert!(rate1 > rate0, "sum rate {rate0} → {rate1}");
+    eprintln!("untrained: {rate0:.4} bit/s/Hz, {snr0:+.2} dB; after 80 episodes: {rate1:.4} bit/s/Hz, {snr1:+.2} dB (Γ_min {gamma_min_db:+.2} dB)");
+    assert!(rate1 > 1.5 * rate0, "sum rate {rate0} → {rate1}: less than 1.5×");
     assert!(snr1 >= gamma_min_db, "mean sensing SNR {snr1} dB below Γ_min {gamma_min_db} dB");
     assert_eq!(hard, 0);
     let _ = std::fs::remove_dir_all(&dir);
