@@ -420,3 +420,51 @@ impl MultiTd3 {
         Ok(me)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// r = −(a − target(o))², target(o) = 0.5·o₀: the best action depends on the observation.
+    struct Quadratic;
+    impl ActionReward for Quadratic {
+        fn reward(&self, obs: Tensor<2>, act: Tensor<2>) -> Tensor<2> {
+            (act - obs.narrow(1, 0, 1).mul_scalar(0.5)).square().neg()
+        }
+    }
+
+    /// With an action reward attached, the actor climbs it (whatever its critic says, here one
+    /// trained on zero rewards); without, the same updates leave the policy where it was.
+    #[test]
+    fn an_action_reward_replaces_the_critic_in_the_actor_step() {
+        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1 }];
+        let cfg = Td3Config { lr_actor: 3e-3, ..Td3Config::default() };
+        let mut rng = SplitMix64::new(9);
+        let batch = 64;
+        let obs: Vec<f32> = (0..batch * 2).map(|_| rng.symmetric_f32()).collect();
+        let b = Batch {
+            indices: (0..batch).collect(),
+            obs: obs.clone(),
+            act: vec![0.0; batch],
+            rew: vec![0.0; batch],
+            next_obs: obs.clone(),
+            done: vec![1.0; batch],
+            weights: vec![1.0; batch],
+        };
+        let error = |agent: &MultiTd3| {
+            (0..batch).map(|k| (agent.act(&obs[2 * k..2 * k + 2])[0] - 0.5 * obs[2 * k]).powi(2)).sum::<f32>() / batch as f32
+        };
+        let mut with = MultiTd3::new(groups.clone(), 2, 1, cfg, 4);
+        with.set_action_reward(0, Some(Box::new(Quadratic)));
+        let mut without = MultiTd3::new(groups, 2, 1, cfg, 4);
+        let start = error(&with);
+        assert_eq!(start, error(&without));
+        for _ in 0..400 {
+            with.update(&b, &mut rng);
+            without.update(&b, &mut rng);
+        }
+        let (learned, critic_only) = (error(&with), error(&without));
+        assert!(learned < 0.1 * start, "squared error {start} → {learned}");
+        assert!(critic_only > 0.5 * start, "critic-only run moved too: {start} → {critic_only}");
+    }
+}
