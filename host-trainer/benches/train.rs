@@ -11,7 +11,8 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use sixdma_core::blob::Scheme;
 use sixdma_core::rng::SplitMix64;
-use sixdma_host::train::hdrl::{layer2_groups, Run, TrainConfig, L2_ACT, L2_AGENTS, L2_OBS};
+use sixdma_host::train::beam_reward::BeamRewardModel;
+use sixdma_host::train::hdrl::{layer2_groups, Run, TrainConfig, BEAM_GROUP, L2_ACT, L2_AGENTS, L2_OBS};
 use sixdma_host::train::nets::{Ensemble, EnsembleShape, Head};
 use sixdma_host::train::replay::{PerConfig, Replay, ReplayKind};
 use sixdma_host::train::td3::{MultiTd3, Td3Config};
@@ -35,8 +36,17 @@ fn to_host(t: &Tensor<3>) -> Vec<f32> {
 fn main() {
     let mut rng = SplitMix64::new(1);
     let replay = filled_replay(4096, &mut rng);
-    for (label, centralised) in [("MATD3 (proposed, centralised critics)", true), ("TD3 scheme (own-observation critics)", false)] {
+    let scenario = sixdma_core::scenario::Scenario::paper_default();
+    let mut update_ms = Vec::new();
+    for (label, centralised, beam_reward) in [
+        ("MATD3 (proposed, centralised critics), beam gradient from r_beam (default)", true, true),
+        ("MATD3 (proposed, centralised critics), beam gradient from the critic", true, false),
+        ("TD3 scheme (own-observation critics), beam gradient from r_beam", false, true),
+    ] {
         let mut agent = MultiTd3::new(layer2_groups(), L2_OBS, L2_ACT, Td3Config { centralised, ..Td3Config::default() }, 3);
+        if beam_reward {
+            agent.set_action_reward(BEAM_GROUP, Some(Box::new(BeamRewardModel::new(&scenario))));
+        }
         for _ in 0..10 {
             let b = replay.sample(256, 0.5, &mut rng);
             agent.update(&b, &mut rng);
@@ -49,7 +59,9 @@ fn main() {
         }
         let ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64;
         println!("layer-2 update, {label}, batch 256, 5 agents: {ms:.2} ms/update ({:.0} updates/s)", 1e3 / ms);
+        update_ms.push(ms);
     }
+    println!("beam gradient from r_beam vs from the critic (same run): {:.2}x the time per update", update_ms[0] / update_ms[1]);
 
     // One ensemble of 10 critics against 10 separate critics: forward + backward, batch 256.
     let device = Device::flex().autodiff();
