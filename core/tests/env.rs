@@ -109,8 +109,9 @@ fn beam_reward_is_eq_26b_and_uses_full_power() {
     let m = out.metrics;
     assert!((m.tx_power_w - s.limits.tx_power_w_max).abs() < 1e-7, "full power: {}", m.tx_power_w);
     let shortfall = (s.limits.sensing_snr_min - m.sensing_snr_mean).max(0.0);
-    let want = m.sum_rate_bps_hz - shortfall + m.sensing_snr_mean;
-    assert!((out.reward_beam - want).abs() < 1e-6);
+    let w = &s.rewards;
+    let want = m.sum_rate_bps_hz - w.sensing_shortfall * shortfall + w.sensing_bonus * m.sensing_snr_mean;
+    assert!((out.reward_beam - want).abs() < 1e-6, "r_beam {} against eq. (26b) {want}", out.reward_beam);
     assert!(out.reward_uav.iter().all(|r| *r == m.sum_rate_bps_hz));
     // A NaN beam action falls back to MRT, still at (just under) full power.
     let mut a = random_action(&mut rng);
