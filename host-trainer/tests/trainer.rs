@@ -147,8 +147,8 @@ fn exported_blobs_match_burn_forward() {
 
 /// A short HDRL run on the default scenario learns: the beamforming agent's reward (sum rate
 /// plus sensing terms) and the mean sensing SNR rise over 40 episodes, with no hard violation
-/// and no missed destination. (It does not yet lift the mean SNR above Γ_min: see the
-/// README's training notes.)
+/// and no missed destination (training episodes, with exploration noise; the evaluated
+/// controller is checked by `short_proposed_run_raises_sum_rate_and_meets_gamma_min`).
 #[test]
 fn short_hdrl_run_learns_without_violations() {
     let dir = tmp("hdrl");
@@ -161,7 +161,8 @@ fn short_hdrl_run_learns_without_violations() {
     let snr: Vec<f32> = rows.iter().map(|r| r.sensing_snr_db_mean).collect();
     let (first, last) = (mean(&beam[..10]), mean(&beam[30..]));
     eprintln!("beam reward: first 10 episodes {first:.1}, last 10 {last:.1}; SNR {:.2} → {:.2} dB", mean(&snr[..10]), mean(&snr[30..]));
-    assert!(last > 1.2 * first, "beam reward {first} → {last}");
+    // The shortfall penalty makes early beam rewards negative: compare the gain to |first|.
+    assert!(last - first > 0.2 * first.abs(), "beam reward {first} → {last}");
     assert!(mean(&snr[30..]) > mean(&snr[..10]) + 0.3);
     assert!(rows.iter().all(|r| r.hard_violations == 0 && r.destination_misses == 0));
     let _ = std::fs::remove_dir_all(&dir);
