@@ -198,3 +198,13 @@ fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     assert_eq!(hard, 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_bad_shaping_weight_is_an_error_not_a_poisoned_run() {
+    for kappa in [f32::NAN, -1.0, f32::INFINITY] {
+        let mut cfg = small_cfg(1);
+        cfg.uav_shaping = kappa;
+        let err = Run::new(&tmp("bad-shaping"), cfg).err().expect("accepted a bad κ");
+        assert!(err.contains("uav_shaping"), "{err}");
+    }
+}

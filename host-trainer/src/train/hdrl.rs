@@ -293,6 +293,9 @@ impl Run {
     pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
         let scenario = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?.to_scenario()?;
         cfg.scheme()?;
+        if !(cfg.uav_shaping.is_finite() && cfg.uav_shaping >= 0.0) {
+            return Err(format!("uav_shaping must be a finite number ≥ 0 (got {})", cfg.uav_shaping));
+        }
         let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));
         let mut layer2 = MultiTd3::new(layer2_groups(), L2_OBS, L2_ACT, cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
         attach_beam_reward(&mut layer2, &cfg, &scenario);
