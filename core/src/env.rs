@@ -24,6 +24,11 @@ use crate::shield::{shield_beams, shield_pose, shield_uav_velocities, ShieldRepo
 /// Distance at which the normalised CSI has unit magnitude: `h · 4π d_ref / λ`.
 pub const CSI_REFERENCE_DISTANCE_M: f32 = 100.0;
 
+/// The factor `4π·d_ref/λ` that turns a channel into the beam agent's observed CSI.
+pub fn csi_scale(wavelength_m: f32) -> f32 {
+    4.0 * core::f32::consts::PI * CSI_REFERENCE_DISTANCE_M / wavelength_m
+}
+
 /// Layer-2 observations.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Observation {
@@ -299,7 +304,7 @@ impl Env {
             o[6..9].copy_from_slice(&self.normalise_position(&s.uav_end_m[m]));
             o[9] = self.slot as f32 / s.slots as f32;
         }
-        let scale = 4.0 * core::f32::consts::PI * CSI_REFERENCE_DISTANCE_M / s.radio.wavelength_m;
+        let scale = csi_scale(s.radio.wavelength_m);
         let mut beam = [0.0; OBS_BEAM];
         for (i, h) in hu.as_flattened().iter().chain(ht.as_flattened().iter()).enumerate() {
             beam[2 * i] = h.re * scale;

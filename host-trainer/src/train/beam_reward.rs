@@ -14,7 +14,7 @@
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use sixdma_core::env::CSI_REFERENCE_DISTANCE_M;
+use sixdma_core::env::csi_scale;
 use sixdma_core::scenario::{Scenario, ANTENNAS, TARGETS, UAVS};
 
 /// Everything of a scenario that r_beam depends on besides the CSI and the beams.
@@ -31,7 +31,7 @@ pub struct BeamRewardModel {
 
 impl BeamRewardModel {
     pub fn new(s: &Scenario) -> Self {
-        let scale = 4.0 * core::f32::consts::PI * CSI_REFERENCE_DISTANCE_M / s.radio.wavelength_m;
+        let scale = csi_scale(s.radio.wavelength_m);
         // Computed in f64: scale² ≈ 1e8 and σ² ≈ 1e-8 sit at the ends of f32's comfortable range.
         let scale2 = (scale as f64) * (scale as f64);
         Self {
