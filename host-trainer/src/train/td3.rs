@@ -134,6 +134,7 @@ impl MultiTd3 {
         let plain = Device::flex();
         let device = plain.clone().autodiff();
         let n_agents = groups.iter().map(|g| g.members).sum();
+        let n_groups = groups.len();
         let critic_in = if cfg.centralised {
             obs_dim + act_dim
         } else {
@@ -181,18 +182,15 @@ impl MultiTd3 {
             updates: 0,
             device,
             plain,
-            action_rewards: Vec::new(),
+            action_rewards: (0..n_groups).map(|_| None).collect(),
         }
     }
 
     /// Lets group `group`'s actors ascend `reward` instead of their first critic (None undoes
     /// it). Not part of the checkpoint: the run configuration decides it.
     pub fn set_action_reward(&mut self, group: usize, reward: Option<Box<dyn ActionReward>>) {
-        if self.action_rewards.len() < self.groups.len() {
-            self.action_rewards.resize_with(self.groups.len(), || None);
-        }
-        if group < self.groups.len() {
-            self.action_rewards[group] = reward;
+        if let Some(slot) = self.action_rewards.get_mut(group) {
+            *slot = reward;
         }
     }
 
@@ -341,8 +339,7 @@ impl MultiTd3 {
             let inv = mask.clone().neg().add_scalar(1.0);
             let joint = act.unsqueeze_dim::<3>(0) * inv + cur.unsqueeze_dim::<3>(0) * mask;
             let x = self.critic_input(&obs, joint, &cur_parts, bs);
-            let q1 = self.critic.forward_members(x, Head::Linear, 0, n);
-            let objective = self.actor_objective(q1, &obs_parts, &cur_parts, bs);
+            let objective = self.actor_objective(x, &obs_parts, &cur_parts, bs);
             let loss = objective.mean().neg().mul_scalar(n as f32);
             actor_loss = Some(to_vec(loss.clone().inner())[0]);
             let grads = GradientsParams::from_grads(loss.backward(), &self.actors);
@@ -357,16 +354,17 @@ impl MultiTd3 {
         UpdateStats { critic_loss: critic_loss_value, actor_loss, td_abs }
     }
 
-    /// What each agent's actor ascends, `[n, B, 1]`: its first critic, or its group's
-    /// [`ActionReward`] of its own observation and current action.
-    fn actor_objective(&self, q1: Tensor<3>, obs_parts: &[Tensor<3>], cur_parts: &[Tensor<3>], batch: usize) -> Tensor<3> {
+    /// What each agent's actor ascends, `[n, B, 1]`: its first critic on `critic_x`
+    /// (`[n, B, critic_in]`), or its group's [`ActionReward`] of its own observation and
+    /// current action. Critics are evaluated only for the groups that ascend them.
+    fn actor_objective(&self, critic_x: Tensor<3>, obs_parts: &[Tensor<3>], cur_parts: &[Tensor<3>], batch: usize) -> Tensor<3> {
         if self.action_rewards.iter().all(|r| r.is_none()) {
-            return q1;
+            return self.critic.forward_members(critic_x, Head::Linear, 0, self.n_agents);
         }
         let mut parts = Vec::new();
         let mut agent = 0;
         for (k, g) in self.groups.iter().enumerate() {
-            match self.action_rewards.get(k).and_then(|r| r.as_ref()) {
+            match &self.action_rewards[k] {
                 Some(model) => {
                     for m in 0..g.members {
                         let o = obs_parts[k].clone().narrow(0, m, 1).reshape([batch, g.obs_dim]);
@@ -374,7 +372,10 @@ impl MultiTd3 {
                         parts.push(model.reward(o, a).unsqueeze_dim::<3>(0));
                     }
                 }
-                None => parts.push(q1.clone().narrow(0, agent, g.members)),
+                None => {
+                    let x = critic_x.clone().narrow(0, agent, g.members);
+                    parts.push(self.critic.forward_members(x, Head::Linear, agent, g.members));
+                }
             }
             agent += g.members;
         }
