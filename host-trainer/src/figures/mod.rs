@@ -465,7 +465,8 @@ fn train_job(id: &str, out: &Path, scheme: Scheme, point: GridPoint, seed: u64, 
     if !trained {
         let mut run = if dir.join("checkpoint.bin").exists() {
             let run = Run::resume(&dir)?;
-            if run.cfg.episodes != episodes || run.cfg.seed != seed || run.cfg.scheme()? != scheme || Trained::of(&run.cfg) != Trained::of(&config) {
+            // Trained::of covers the episodes, the beam gradient and the shaping.
+            if run.cfg.seed != seed || run.cfg.scheme()? != scheme || Trained::of(&run.cfg) != Trained::of(&config) {
                 return Err(format!("{} holds a run of other settings than job {id}; remove it", dir.display()));
             }
             eprintln!("{id}: resuming at episode {} of {episodes}", run.episodes_done);
