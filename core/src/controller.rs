@@ -23,6 +23,8 @@ use crate::constraints::{
 };
 use crate::env::{Env, EnvError, Layer2Action, Layer2Command, Observation, SixDmaCommand, SlotOutcome};
 use crate::geometry::{Pose, Vec3};
+use crate::shield::ShieldReport;
+use crate::C32;
 use crate::mlp::{Actor, Numeric, WeightLengthError};
 use crate::scenario::*;
 
@@ -538,6 +540,18 @@ pub fn check_commanded(env: &Env, previous: &Pose, command: &Layer2Command, next
     v
 }
 
+/// The controller's sensing guard on shielded layer-2 commands ([`crate::shield::guard_sensing`]
+/// with the scenario's Γ_min and sensing noise): blended beams are flagged
+/// [`ShieldReport::SENSING_GUARDED`] in `command.shield_beam`.
+pub fn guard_command_sensing(scenario: &crate::scenario::Scenario, command: &mut Layer2Command, h_target: &[[C32; ANTENNAS]; TARGETS]) {
+    let (beams, changed) =
+        crate::shield::guard_sensing(&command.beams, h_target, scenario.radio.noise_sense_w, scenario.limits.sensing_snr_min);
+    if changed {
+        command.beams = beams;
+        command.shield_beam = ShieldReport(command.shield_beam.0 | ShieldReport::SENSING_GUARDED);
+    }
+}
+
 /// Plays one slot of Algorithm 1 with the controller's actors (see the module docs).
 pub fn run_slot<P: ForwardPass, H: SlotHooks>(ctrl: &Controller<'_, P>, env: &mut Env, hooks: &mut H) -> Result<SlotRecord, EnvError> {
     if env.done() {
@@ -595,7 +609,8 @@ pub fn run_slot<P: ForwardPass, H: SlotHooks>(ctrl: &Controller<'_, P>, env: &mu
     let status_beam = status_after_tap(beam.status, &action.beam);
 
     hooks.enter(Stage::Shield);
-    let command = env.shield_layer2_with_channels(&action, &h_uav);
+    let mut command = env.shield_layer2_with_channels(&action, &h_uav);
+    guard_command_sensing(env.scenario(), &mut command, &h_target);
     hooks.exit(Stage::Shield);
 
     hooks.enter(Stage::Check);

@@ -156,6 +156,12 @@ pub struct Env {
     trace_hash: u64,
 }
 
+/// `conj(z)/|z|`, the unit factor that turns `z` real and positive (1 for zero or non-finite `z`).
+pub fn phase_reference(z: &C32) -> C32 {
+    let mag = libm::sqrtf(z.norm_sqr());
+    if mag > 0.0 && mag.is_finite() { C32::new(z.re / mag, -z.im / mag) } else { C32::new(1.0, 0.0) }
+}
+
 fn clip(x: f32) -> f32 {
     // NaN stays NaN so the shield can recognise it.
     if x.is_nan() { x } else { x.clamp(-1.0, 1.0) }
@@ -286,7 +292,8 @@ impl Env {
         (hu, ht)
     }
 
-    /// Layer-2 observations: o_m = {p_m, p_BS, p_m^end, t} and o_beam = {H_c, H_s}.
+    /// Layer-2 observations: o_m = {p_m, p_BS, p_m^end, t} and o_beam = {H_c, H_s}, each CSI
+    /// row scaled by [`csi_scale`] and turned by [`phase_reference`] of its first entry.
     pub fn observe(&self) -> Observation {
         let (hu, ht) = self.channels();
         self.observe_with_channels(&hu, &ht)
@@ -306,9 +313,15 @@ impl Env {
         }
         let scale = csi_scale(s.radio.wavelength_m);
         let mut beam = [0.0; OBS_BEAM];
-        for (i, h) in hu.as_flattened().iter().chain(ht.as_flattened().iter()).enumerate() {
-            beam[2 * i] = h.re * scale;
-            beam[2 * i + 1] = h.im * scale;
+        for (row, h) in hu.iter().chain(ht.iter()).enumerate() {
+            // A row's common phase carries no information (rates and sensing SNRs depend on
+            // |h·w| only), so it is removed: the beam agent sees one CSI per geometry.
+            let turn = phase_reference(&h[0]) * scale;
+            for (n, x) in h.iter().enumerate() {
+                let z = *x * turn;
+                beam[2 * (row * ANTENNAS + n)] = z.re;
+                beam[2 * (row * ANTENNAS + n) + 1] = z.im;
+            }
         }
         Observation { uav, beam }
     }

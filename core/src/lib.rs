@@ -32,8 +32,9 @@ pub use channel::{C32, ElementPattern, RadioParams};
 pub use geometry::{Mat3, Pose, Vec3};
 
 /// Version of the observation/action layout; part of the fingerprint so that a change of
-/// layout invalidates old blobs.
-pub const OBS_LAYOUT_VERSION: u32 = 1;
+/// layout invalidates old blobs. 2: each CSI row of o_beam is turned to a real first entry
+/// (`env::observe_with_channels`).
+pub const OBS_LAYOUT_VERSION: u32 = 2;
 
 /// FNV-1a 64 over the controller's sizes: weights trained for one (N, M, J) cannot be loaded
 /// into a controller built for another.

@@ -48,6 +48,8 @@ impl ShieldReport {
     pub const STATE_INADMISSIBLE: u16 = 1 << 10;
     /// The surface centre's move was shortened to the per-update step (a bisection ran).
     pub const STEP_LIMITED: u16 = 1 << 11;
+    /// The beams missed Γ_min and were blended towards sensing ([`guard_sensing`]).
+    pub const SENSING_GUARDED: u16 = 1 << 12;
 
     pub fn has(self, flag: u16) -> bool {
         self.0 & flag != 0
@@ -326,4 +328,125 @@ pub fn shield_beams<const N: usize, const M: usize>(
         }
     }
     (beams, report)
+}
+
+/// Power-iteration steps for the sensing direction of [`guard_sensing`].
+pub const GUARD_POWER_ITERATIONS: usize = 8;
+/// Bisection steps on the blend weight of [`guard_sensing`] (ρ to 2⁻¹⁰).
+pub const GUARD_BISECTIONS: usize = 10;
+
+/// Mean over targets of the sensing SNR (eq. 20), linear.
+fn sensing_snr_mean<const N: usize, const M: usize, const J: usize>(beams: &[[C32; N]; M], h_target: &[[C32; N]; J], noise_w: f32) -> f32 {
+    let mut total = 0.0f32;
+    for h in h_target.iter() {
+        for w in beams.iter() {
+            total += crate::channel::amplitude(h, w).norm_sqr();
+        }
+    }
+    total / (noise_w * J as f32)
+}
+
+/// The unit direction `u` that maximises `Σ_j |h_j·u|²`: the principal eigenvector of
+/// `Σ_j h_jᴴh_j`, by power iteration from the first target's matched direction.
+fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J]) -> Option<[C32; N]> {
+    let normalise = |v: &mut [C32; N]| -> bool {
+        let n = libm::sqrtf(v.iter().map(|c| c.norm_sqr()).sum::<f32>());
+        if !(n > 0.0 && n.is_finite()) {
+            return false;
+        }
+        v.iter_mut().for_each(|c| *c /= n);
+        true
+    };
+    let mut v = [C32::new(0.0, 0.0); N];
+    for (x, h) in v.iter_mut().zip(h_target.first()?.iter()) {
+        *x = h.conj();
+    }
+    if !normalise(&mut v) {
+        return None;
+    }
+    for _ in 0..GUARD_POWER_ITERATIONS {
+        let mut next = [C32::new(0.0, 0.0); N];
+        for h in h_target.iter() {
+            let a = crate::channel::amplitude(h, &v);
+            for (x, hn) in next.iter_mut().zip(h.iter()) {
+                *x += hn.conj() * a;
+            }
+        }
+        if !normalise(&mut next) {
+            return None;
+        }
+        v = next;
+    }
+    Some(v)
+}
+
+/// The sensing guard (constraint P1f is soft, so the hard-constraint shields leave it alone).
+/// When `beams` give a mean sensing SNR below `gamma_min`, every beam is blended towards the
+/// sensing direction `u` (in phase with its own component along `u`),
+/// `w_i ← √(1−ρ)·w_i + √ρ·‖w_i‖·u·e^{jθ_i}`, and the set is rescaled to the power it had; ρ is
+/// the smallest weight that meets Γ_min ([`GUARD_BISECTIONS`] steps), or 1 when none does (the
+/// most sensing this power can give). Returns the beams and whether they changed; beams that
+/// meet Γ_min, zero or non-finite beams, and scenarios without targets pass unchanged.
+pub fn guard_sensing<const N: usize, const M: usize, const J: usize>(
+    beams: &[[C32; N]; M],
+    h_target: &[[C32; N]; J],
+    noise_sense_w: f32,
+    gamma_min: f32,
+) -> ([[C32; N]; M], bool) {
+    let power_w = crate::channel::tx_power_w(beams.as_flattened());
+    let unchanged = (*beams, false);
+    if J == 0 || !(power_w > 0.0 && power_w.is_finite()) || !(noise_sense_w > 0.0) || !gamma_min.is_finite() {
+        return unchanged;
+    }
+    let snr = sensing_snr_mean(beams, h_target, noise_sense_w);
+    if !(snr < gamma_min) {
+        return unchanged;
+    }
+    let Some(u) = sensing_direction(h_target) else { return unchanged };
+    // Each beam's sensing part: its norm along u, in phase with its own projection.
+    let mut towards = [[C32::new(0.0, 0.0); N]; M];
+    for (t, w) in towards.iter_mut().zip(beams.iter()) {
+        let norm = libm::sqrtf(w.iter().map(|c| c.norm_sqr()).sum::<f32>());
+        let mut proj = C32::new(0.0, 0.0);
+        for (un, wn) in u.iter().zip(w.iter()) {
+            proj += un.conj() * wn;
+        }
+        let mag = libm::sqrtf(proj.norm_sqr());
+        let phase = if mag > 0.0 { proj / mag } else { C32::new(1.0, 0.0) };
+        for (tn, un) in t.iter_mut().zip(u.iter()) {
+            *tn = un * phase * norm;
+        }
+    }
+    let blend = |rho: f32| -> [[C32; N]; M] {
+        let (a, b) = (libm::sqrtf(1.0 - rho), libm::sqrtf(rho));
+        let mut out = *beams;
+        for (o, t) in out.iter_mut().zip(towards.iter()) {
+            for (on, tn) in o.iter_mut().zip(t.iter()) {
+                *on = *on * a + tn * b;
+            }
+        }
+        let p = crate::channel::tx_power_w(out.as_flattened());
+        if p > 0.0 && p.is_finite() {
+            let k = libm::sqrtf(power_w / p) * (1.0 - 1e-6);
+            out.as_flattened_mut().iter_mut().for_each(|c| *c *= k);
+        }
+        out
+    };
+    // A hair above Γ_min, so that other summation orders of the same SNR still meet it.
+    let aim = gamma_min * (1.0 + 1e-4);
+    let (mut lo, mut hi) = (0.0f32, 1.0f32);
+    for _ in 0..GUARD_BISECTIONS {
+        let mid = 0.5 * (lo + hi);
+        if sensing_snr_mean(&blend(mid), h_target, noise_sense_w) >= aim {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let guarded = blend(hi);
+    // Never trade a hard constraint for the soft one: the rescale must not exceed the power.
+    if !(crate::channel::tx_power_w(guarded.as_flattened()) <= power_w) || !guarded.as_flattened().iter().all(|c| c.re.is_finite() && c.im.is_finite()) {
+        return unchanged;
+    }
+    (guarded, true)
 }

@@ -173,3 +173,59 @@ fn checks_report_kind_and_excess() {
     assert_eq!(check_uav_speed(&[Vec3::new(8.0, 0.0, 0.0)], 8.0), None);
     assert_eq!(check_half_space(&Vec3::zeros(), &Vec3::z(), &[Vec3::new(5.0, 0.0, 0.0)]), None);
 }
+
+/// Mean sensing SNR as `slot_metrics` computes it.
+fn mean_snr(beams: &[[C32; 4]; M], h_target: &[[C32; 4]; 3], noise_w: f32) -> f32 {
+    let mut snr = [0.0f32; 3];
+    sixdma_core::channel::sensing_snr_into(h_target.as_flattened(), beams.as_flattened(), 4, noise_w, &mut snr).unwrap();
+    snr.iter().sum::<f32>() / 3.0
+}
+
+proptest! {
+    /// The sensing guard meets Γ_min whenever full sensing can, never raises the power, passes
+    /// beams that already meet it bit for bit, and leaves non-finite beams to the hard shield.
+    #[test]
+    fn sensing_guard_meets_gamma_min_at_the_same_power(
+        h in prop::array::uniform12((-1f32..1.0, -1f32..1.0)),
+        w in prop::array::uniform16((-1f32..1.0, -1f32..1.0)),
+        gamma in 0.1f32..40.0,
+        nan_at in prop::option::of(0usize..16),
+    ) {
+        use sixdma_core::shield::guard_sensing;
+        let mut h_target = [[C32::new(0.0, 0.0); 4]; 3];
+        for (c, (re, im)) in h_target.as_flattened_mut().iter_mut().zip(h.iter()) {
+            *c = C32::new(*re, *im);
+        }
+        let mut beams = [[C32::new(0.0, 0.0); 4]; M];
+        for (c, (re, im)) in beams.as_flattened_mut().iter_mut().zip(w.iter()) {
+            *c = C32::new(*re, *im) * 0.05;
+        }
+        if let Some(i) = nan_at {
+            beams.as_flattened_mut()[i] = C32::new(f32::NAN, 0.0);
+            let (out, changed) = guard_sensing(&beams, &h_target, 1e-3, gamma);
+            prop_assert!(!changed);
+            prop_assert!(out.as_flattened()[i].re.is_nan());
+            return Ok(());
+        }
+        let noise_w = 1e-3;
+        let power_w = sixdma_core::channel::tx_power_w(beams.as_flattened());
+        let before = mean_snr(&beams, &h_target, noise_w);
+        let (out, changed) = guard_sensing(&beams, &h_target, noise_w, gamma);
+        let after = mean_snr(&out, &h_target, noise_w);
+        prop_assert!(sixdma_core::channel::tx_power_w(out.as_flattened()) <= power_w);
+        if before >= gamma {
+            prop_assert!(!changed);
+            prop_assert_eq!(out, beams);
+        } else {
+            prop_assert!(changed);
+            prop_assert!(after >= before * 0.999, "the guard lowered the SNR: {} → {}", before, after);
+            // An unreachable Γ gives ρ = 1, all on the sensing direction: the most this power
+            // can sense. Where that clears Γ_min, the guard must meet it.
+            let full = sixdma_core::shield::guard_sensing(&beams, &h_target, noise_w, f32::MAX).0;
+            let best = mean_snr(&full, &h_target, noise_w);
+            if best >= gamma * 1.01 {
+                prop_assert!(after >= gamma, "feasible (best {}) but guarded to {} < Γ {}", best, after, gamma);
+            }
+        }
+    }
+}

@@ -33,6 +33,8 @@ pub struct CostModel {
     pub insn_spacing_repair: u32,
     /// MRT fallback of the beam shield (when its `FALLBACK` is reported).
     pub insn_mrt_fallback: u32,
+    /// The sensing guard's power iteration and bisection (when `SENSING_GUARDED` is reported).
+    pub insn_sensing_guard: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
     /// bisection, the two admissibility tests (each builds a rotation: 3 f32 `sincosf`).
     pub insn_shield_pose: u32,
@@ -57,6 +59,7 @@ impl CostModel {
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
+        insn_sensing_guard: 30_000,
         insn_shield_pose: 6_000,
         insn_step_bisection: 14_000,
         insn_pose_bisection: 26_000,
@@ -102,6 +105,9 @@ impl CostModel {
         }
         if c.shield_beam.has(ShieldReport::FALLBACK) {
             shield += self.insn_mrt_fallback as u64;
+        }
+        if c.shield_beam.has(ShieldReport::SENSING_GUARDED) {
+            shield += self.insn_sensing_guard as u64;
         }
         insn[Stage::Shield.index()] = shield;
         if let Some(six) = &rec.sixdma {

@@ -124,11 +124,19 @@ pub struct BaselinePolicy {
     pub policy: Policy,
     /// Wall time spent deciding, per slot, milliseconds.
     pub decide_ms: Vec<f64>,
+    /// The optimiser's beams aim at Γ_min plus this margin (dB); 0 for the baseline itself.
+    /// The teacher uses a margin so that its students' small errors still meet Γ_min.
+    pub gamma_margin_db: f32,
 }
 
 impl BaselinePolicy {
     pub fn new(policy: Policy) -> Self {
-        Self { policy, decide_ms: Vec::new() }
+        Self { policy, decide_ms: Vec::new(), gamma_margin_db: 0.0 }
+    }
+
+    /// Γ_min (linear) the optimiser's beams aim at: the scenario's, raised by the margin.
+    fn gamma_min_aimed(&self, s: &sixdma_core::scenario::Scenario) -> f64 {
+        s.limits.sensing_snr_min as f64 * 10f64.powf(self.gamma_margin_db as f64 / 10.0)
     }
 
     fn geometry(&self, env: &Env) -> Result<Geometry, String> {
@@ -167,7 +175,7 @@ impl BaselinePolicy {
                             }
                             seen.push(pose);
                             let geo = scenario_geometry(s, &pose, env.uav_positions_m())?;
-                            let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, s.limits.sensing_snr_min as f64)?;
+                            let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?;
                             // Feasible poses first, then sum rate.
                             let score = sol.report.sum_rate_bps_hz + if sol.feasible { 1e3 } else { 0.0 };
                             if score > best.1 {
@@ -187,9 +195,7 @@ impl BaselinePolicy {
         let geo = self.geometry(env)?;
         let beams = match self.policy {
             Policy::Heuristic => heuristic_beams(&geo, s.limits.tx_power_w_max, s.limits.sensing_snr_min)?,
-            Policy::Optimizer => {
-                beams::optimise(&geo, s.limits.tx_power_w_max as f64, s.limits.sensing_snr_min as f64)?.beams
-            }
+            Policy::Optimizer => beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?.beams,
         };
         let mut uav = [[0.0; ACT_UAV]; UAVS];
         let remaining_s = (s.slots - env.slot()) as f32 * s.slot_s();

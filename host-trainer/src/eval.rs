@@ -148,3 +148,192 @@ pub fn render(rows: &[EvalRow]) -> String {
     }
     out
 }
+
+/// Who decides a part of each slot in a decomposition episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Decider {
+    /// The controller's actors, through the core's forward pass.
+    Learned,
+    /// The optimiser baseline (`baselines::Policy::Optimizer`).
+    Optimizer,
+    /// The heuristic baseline's beams (MRT blended towards sensing just enough for Γ_min): a
+    /// closed-form reference for the beams only.
+    Heuristic,
+}
+
+/// Sums over the slots of episodes played by the learned flight and pose: the learned beams
+/// against the optimiser's beams on the same CSI (same positions, same pose).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct BeamRegret {
+    pub slots: u32,
+    /// Σ sum rate of the learned beams (after the shield), bit/s/Hz.
+    pub learned_rate_total: f32,
+    /// Σ sum rate of the optimiser's beams on the same states.
+    pub optimizer_rate_total: f32,
+    pub learned_meets_gamma_slots: u32,
+    pub optimizer_meets_gamma_slots: u32,
+}
+
+/// One row of `sixdma eval --decompose`.
+#[derive(Clone, Debug, Serialize)]
+pub struct DecomposeRow {
+    pub flight_and_pose: Decider,
+    pub beams: Decider,
+    pub eval: EvalRow,
+    /// This row's sum rate over the optimiser row's.
+    pub fraction_of_optimizer: f32,
+}
+
+/// The decomposition: every mix of learned and optimiser flight-and-pose and beams, plus the
+/// optimiser's flight with the heuristic's closed-form beams, on the same seeded episodes,
+/// and the beam regret on the learned states. The last row is the optimiser.
+#[derive(Clone, Debug, Serialize)]
+pub struct Decomposition {
+    pub rows: Vec<DecomposeRow>,
+    pub beam_regret: BeamRegret,
+}
+
+/// Plays one seeded episode where `flight` decides the UAV moves and the pose and `beams` the
+/// beams. With both `Learned` this is exactly [`play_episode`] (the same environment calls as
+/// `run_slot`). `regret`, when given, is charged on every slot's state with the optimiser's
+/// beams beside the played ones.
+pub fn mixed_episode(
+    ctrl: &Controller<'_>,
+    scenario: Scenario,
+    seed: u64,
+    flight: Decider,
+    beams: Decider,
+    mut regret: Option<&mut BeamRegret>,
+) -> Result<Env, String> {
+    use crate::baselines::BaselinePolicy;
+    use sixdma_core::channel::slot_metrics;
+    use sixdma_core::controller::guard_command_sensing;
+    use sixdma_core::env::Layer2Action;
+    use sixdma_core::scenario::{ACT_UAV, UAVS};
+    let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
+    env.reset(seed);
+    let mut teacher = BaselinePolicy::new(Policy::Optimizer);
+    let mut heuristic = BaselinePolicy::new(Policy::Heuristic);
+    let gamma = scenario.limits.sensing_snr_min;
+    while !env.done() {
+        if env.sixdma_due() {
+            let a = match flight {
+                Decider::Learned => ctrl.infer_sixdma(&env.observe_sixdma()).action,
+                Decider::Optimizer => teacher.sixdma_action(&env)?,
+                Decider::Heuristic => heuristic.sixdma_action(&env)?,
+            };
+            env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
+        }
+        let obs = env.observe();
+        let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: ctrl.infer_beam(&obs.beam).action };
+        for (m, a) in action.uav.iter_mut().enumerate() {
+            *a = ctrl.infer_uav(m, &obs.uav[m]).action;
+        }
+        let needs_teacher = flight == Decider::Optimizer || beams == Decider::Optimizer || regret.is_some();
+        let taught = if needs_teacher { Some(teacher.layer2_action(&env)?) } else { None };
+        if let Some(t) = taught {
+            if flight == Decider::Optimizer {
+                action.uav = t.uav;
+            }
+            if let Some(r) = regret.as_deref_mut() {
+                let (hu, ht) = env.channels();
+                let mut learned = env.shield_layer2(&action);
+                guard_command_sensing(&scenario, &mut learned, &ht);
+                let learned = slot_metrics(&hu, &ht, &learned.beams, &scenario.radio);
+                let best = slot_metrics(&hu, &ht, &env.shield_layer2(&Layer2Action { beam: t.beam, ..action }).beams, &scenario.radio);
+                r.slots += 1;
+                r.learned_rate_total += learned.sum_rate_bps_hz;
+                r.optimizer_rate_total += best.sum_rate_bps_hz;
+                r.learned_meets_gamma_slots += (learned.sensing_snr_mean >= gamma) as u32;
+                r.optimizer_meets_gamma_slots += (best.sensing_snr_mean >= gamma) as u32;
+            }
+            if beams == Decider::Optimizer {
+                action.beam = t.beam;
+            }
+        }
+        if flight == Decider::Heuristic {
+            action.uav = heuristic.layer2_action(&env)?.uav;
+        }
+        if beams == Decider::Heuristic {
+            let l = &scenario.limits;
+            let geo = crate::feasibility::scenario_geometry(&scenario, env.pose(), env.uav_positions_m())?;
+            action.beam = crate::baselines::beam_action(&crate::baselines::heuristic_beams(&geo, l.tx_power_w_max, l.sensing_snr_min)?);
+        }
+        // As run_slot: the shield, and for the controller's beams its sensing guard.
+        let mut command = env.shield_layer2(&action);
+        if beams == Decider::Learned {
+            guard_command_sensing(&scenario, &mut command, &env.channels().1);
+        }
+        env.step_commanded(&command).map_err(|e| format!("{e:?}"))?;
+    }
+    Ok(env)
+}
+
+/// `sixdma eval --decompose`: where the learned controller loses against the optimiser.
+pub fn decompose(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode) -> Result<Decomposition, String> {
+    let set = load_weights(weights_dir)?;
+    let blobs = set.blobs();
+    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
+    let mut regret = BeamRegret::default();
+    let mixes = [
+        (Decider::Learned, Decider::Learned),
+        (Decider::Learned, Decider::Optimizer),
+        (Decider::Optimizer, Decider::Learned),
+        (Decider::Optimizer, Decider::Heuristic),
+        (Decider::Optimizer, Decider::Optimizer),
+    ];
+    let mut rows = Vec::new();
+    for (flight, beams) in mixes {
+        let mut per = Vec::new();
+        for s in seed..seed + episodes as u64 {
+            let charge = (flight, beams) == (Decider::Learned, Decider::Learned);
+            let env = mixed_episode(&ctrl, scenario, s, flight, beams, charge.then_some(&mut regret))?;
+            per.push(EpisodeEval::from_metrics(s, env.metrics()));
+        }
+        let name = format!("{:?} flight+pose, {:?} beams", flight, beams).to_lowercase();
+        rows.push(DecomposeRow { flight_and_pose: flight, beams, eval: row(&name, &per), fraction_of_optimizer: 0.0 });
+    }
+    let optimum = rows.last().map(|r| r.eval.mean_sum_rate_bps_hz).unwrap_or(0.0);
+    for r in rows.iter_mut() {
+        r.fraction_of_optimizer = if optimum > 0.0 { r.eval.mean_sum_rate_bps_hz / optimum } else { 0.0 };
+    }
+    Ok(Decomposition { rows, beam_regret: regret })
+}
+
+pub fn render_decomposition(d: &Decomposition) -> String {
+    let mut out = format!(
+        "{:<12} {:<10} {:>15} {:>12} {:>9} {:>10} {:>7} {:>10}\n",
+        "flight+pose", "beams", "sum rate b/s/Hz", "mean SNR dB", "SNR met", "hard viol.", "misses", "/ optimum"
+    );
+    for r in &d.rows {
+        let name = |w: Decider| match w {
+            Decider::Learned => "learned",
+            Decider::Optimizer => "optimizer",
+            Decider::Heuristic => "heuristic",
+        };
+        out.push_str(&format!(
+            "{:<12} {:<10} {:>15.4} {:>12.2} {:>8.1}% {:>10} {:>7} {:>10.3}\n",
+            name(r.flight_and_pose),
+            name(r.beams),
+            r.eval.mean_sum_rate_bps_hz,
+            r.eval.mean_sensing_snr_db,
+            100.0 * r.eval.sensing_met_fraction,
+            r.eval.hard_violations,
+            r.eval.destination_misses,
+            r.fraction_of_optimizer
+        ));
+    }
+    let g = &d.beam_regret;
+    let n = g.slots.max(1) as f32;
+    out.push_str(&format!(
+        "beam regret on the learned states ({} slots): learned beams {:.4} vs optimiser beams {:.4} bit/s/Hz per slot (ratio {:.3}); Γ_min met {:.1}% vs {:.1}%\n",
+        g.slots,
+        g.learned_rate_total / n,
+        g.optimizer_rate_total / n,
+        if g.optimizer_rate_total > 0.0 { g.learned_rate_total / g.optimizer_rate_total } else { 0.0 },
+        100.0 * g.learned_meets_gamma_slots as f32 / n,
+        100.0 * g.optimizer_meets_gamma_slots as f32 / n
+    ));
+    out
+}

@@ -84,6 +84,10 @@ enum Command {
         /// Print JSON rows instead of a table.
         #[arg(long)]
         json: bool,
+        /// Where the loss is: the same episodes with learned or optimiser flight-and-pose and
+        /// beams in all four mixes, and the learned beams' regret on the learned states.
+        #[arg(long)]
+        decompose: bool,
     },
     /// The paper's Section V (Figs. 5–10, Table III) and our additions: a job list, its
     /// jobs, and the render into CSVs, PNG/SVG figures and RESULTS.md.
@@ -109,9 +113,11 @@ struct TrainArgs {
     /// Which scheme of Section V.
     #[arg(long, value_enum, default_value = "proposed")]
     scheme: sixdma_host::baselines::SchemeArg,
-    /// Training episodes (the paper: 1000).
-    #[arg(long, default_value_t = 1000)]
-    episodes: u64,
+    /// Episodes of learning from rewards (Algorithm 1; the paper: 1000) [default: 0 after a
+    /// teacher phase, whose clone fine-tuning makes worse (docs/training.md); 1000 with
+    /// --teacher-rounds 0 or --paper].
+    #[arg(long)]
+    episodes: Option<u64>,
     /// Seed of networks, exploration and episodes: a seed replays a run bit for bit.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -154,7 +160,32 @@ struct TrainArgs {
     /// rest centre)/100 m; policy-invariant (Ng et al. 1999). 0 = off, the paper's rewards.
     #[arg(long, default_value_t = 1.0)]
     uav_shaping: f32,
-    /// Checkpoint every this many episodes.
+    /// DAgger rounds of the teacher phase before the episodes: the optimiser baseline labels
+    /// the states the actors visit and every actor is behaviour-cloned on them
+    /// (docs/training.md). 0 = learn from rewards alone, as the paper does.
+    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.rounds)]
+    teacher_rounds: u32,
+    /// Episodes rolled out and labelled per teacher round.
+    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.episodes_per_round)]
+    teacher_episodes: u32,
+    /// Gradient steps of the cloning fit after each teacher round.
+    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.fit_steps)]
+    teacher_fit_steps: u32,
+    /// The teacher's beams aim at Γ_min plus this margin, in dB.
+    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.margin_db)]
+    teacher_margin_db: f32,
+    /// Adam learning rate of the cloning fit.
+    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.lr)]
+    teacher_lr: f64,
+    /// Episodes at the start of the reward-learning phase in which only the critics learn.
+    #[arg(long, default_value_t = 0)]
+    critic_warmup_episodes: u64,
+    /// The paper's algorithm as written: no teacher, the beam actor ascends its critic, no
+    /// UAV shaping (overrides --teacher-rounds, --beam-gradient and --uav-shaping). The
+    /// shipped scenario's sensing-shortfall weight (10, not the paper's 1) is a scenario value.
+    #[arg(long)]
+    paper: bool,
+    /// Checkpoint every this many episodes (≥ 1).
     #[arg(long, default_value_t = 50)]
     checkpoint_every: u64,
     /// No progress bar (for logs).
@@ -176,16 +207,31 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
             None => sixdma_host::scenario_file::DEFAULT_TOML.to_string(),
         };
-        let mut cfg = TrainConfig::paper(scheme, args.episodes, args.seed, toml);
+        let taught = args.teacher_rounds > 0 && !args.paper;
+        let episodes = args.episodes.unwrap_or(if taught { 0 } else { 1000 });
+        let mut cfg = TrainConfig::paper(scheme, episodes, args.seed, toml);
         cfg.replay = args.replay;
         cfg.batch = args.batch;
         cfg.updates_per_slot = args.updates_per_slot;
         cfg.noise_std = args.noise_std;
         cfg.noise_std_final = args.noise_std_final;
-        cfg.explore_episodes = args.explore_episodes.unwrap_or(args.episodes * 3 / 5);
-        cfg.checkpoint_every = args.checkpoint_every.max(1);
+        cfg.explore_episodes = args.explore_episodes.unwrap_or(episodes * 3 / 5);
+        cfg.checkpoint_every = args.checkpoint_every;
         cfg.beam_gradient = args.beam_gradient;
         cfg.uav_shaping = args.uav_shaping;
+        cfg.teacher = sixdma_host::train::teacher::TeacherConfig {
+            rounds: args.teacher_rounds,
+            episodes_per_round: args.teacher_episodes,
+            fit_steps: args.teacher_fit_steps,
+            margin_db: args.teacher_margin_db,
+            lr: args.teacher_lr,
+        };
+        cfg.critic_warmup_episodes = args.critic_warmup_episodes;
+        if args.paper {
+            cfg.teacher = sixdma_host::train::teacher::TeacherConfig::OFF;
+            cfg.beam_gradient = sixdma_host::train::hdrl::BeamGradient::Critic;
+            cfg.uav_shaping = 0.0;
+        }
         for l in [&mut cfg.layer1, &mut cfg.layer2] {
             l.actor_hidden = args.actor_hidden;
             l.critic_hidden = args.critic_hidden;
@@ -206,7 +252,19 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             "trained {} episodes into {}: last episode sum rate {:.4} bit/s/Hz, mean sensing SNR {:+.2} dB, {} hard violations, {} misses",
             run.episodes_done, run.dir.display(), r.sum_rate_bps_hz_mean, r.sensing_snr_db_mean, r.hard_violations, r.destination_misses
         ),
-        None => format!("nothing to train in {}", run.dir.display()),
+        None => match run.teacher_rows.last() {
+            Some(t) => format!(
+                "teacher phase done into {} ({} rounds, {} labelled states): the last student rollouts reached {:.4} bit/s/Hz, mean sensing SNR {:+.2} dB, {} hard violations, {} misses",
+                run.dir.display(),
+                run.teacher_rows.len(),
+                t.layer2_samples,
+                t.sum_rate_bps_hz_mean,
+                t.sensing_snr_db_mean,
+                t.hard_violations,
+                t.destination_misses
+            ),
+            None => format!("nothing to train in {}", run.dir.display()),
+        },
     })
 }
 
@@ -343,11 +401,19 @@ fn main() -> ExitCode {
             let files = sixdma_host::train::export::export_run(run, cfg.scheme()?)?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
         })(),
-        Command::Eval { run, episodes, seed, numeric, no_baselines, json } => (|| {
+        Command::Eval { run, episodes, seed, numeric, no_baselines, json, decompose } => (|| {
             let cfg_text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
             let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
             let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?.to_scenario()?;
             let mode = if numeric == "fixed" { sixdma_core::controller::InferenceMode::Fixed } else { sixdma_core::controller::InferenceMode::F32 };
+            if *decompose {
+                let d = sixdma_host::eval::decompose(&run.join("weights"), scenario, *episodes, *seed, mode)?;
+                return if *json {
+                    serde_json::to_string_pretty(&d).map_err(|e| e.to_string())
+                } else {
+                    Ok(sixdma_host::eval::render_decomposition(&d).trim_end().to_string())
+                };
+            }
             let rows = sixdma_host::eval::evaluate(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines)?;
             if *json {
                 Ok(rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect::<Vec<_>>().join("\n"))

@@ -208,3 +208,38 @@ fn a_bad_shaping_weight_is_an_error_not_a_poisoned_run() {
         assert!(err.contains("uav_shaping"), "{err}");
     }
 }
+
+/// The teacher phase (DAgger from the optimiser baseline) gives a controller that, run through
+/// the core on held-out seeds, reaches at least half the optimiser's sum rate under the same
+/// scheme, with no hard violation and no missed destination. A short seeded run (the default
+/// has more rounds: docs/training.md).
+#[test]
+fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
+    use sixdma_core::controller::InferenceMode;
+    use sixdma_host::train::teacher::TeacherConfig;
+    let dir = tmp("teacher");
+    let mut cfg = TrainConfig::paper(Scheme::Proposed, 0, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    cfg.teacher = TeacherConfig { rounds: 6, episodes_per_round: 6, fit_steps: 1500, ..TeacherConfig::DEFAULT };
+    let mut run = Run::new(&dir, cfg).unwrap();
+    let scenario = run.scenario;
+    run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
+    assert_eq!(run.teacher_rows.len(), 6);
+    assert!(dir.join("teacher.csv").exists());
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
+    let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 5, 1_000_000, InferenceMode::F32, true).unwrap();
+    let (learned, optimizer) = (&rows[0], rows.iter().find(|r| r.policy == "optimizer").unwrap());
+    let fraction = learned.mean_sum_rate_bps_hz / optimizer.mean_sum_rate_bps_hz;
+    eprintln!(
+        "teacher run: {:.4} bit/s/Hz ({fraction:.3} of the optimiser's {:.4}), Γ_min met in {:.1} % of slots",
+        learned.mean_sum_rate_bps_hz,
+        optimizer.mean_sum_rate_bps_hz,
+        100.0 * learned.sensing_met_fraction
+    );
+    assert!(fraction >= 0.5, "{fraction:.3} of the optimiser");
+    assert_eq!(learned.hard_violations, 0);
+    assert_eq!(learned.destination_misses, 0);
+    // A resumed run does not repeat the teacher phase.
+    let again = Run::resume(&dir).unwrap();
+    assert_eq!(again.teacher_rows.len(), 6);
+    let _ = std::fs::remove_dir_all(&dir);
+}

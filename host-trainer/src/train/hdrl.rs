@@ -64,6 +64,14 @@ pub struct TrainConfig {
     /// policies unchanged; 0 turns it off.
     #[serde(default)]
     pub uav_shaping: f32,
+    /// The teacher phase before the episodes (DAgger from the optimiser baseline,
+    /// `teacher.rs`); absent in runs saved before it existed, which means off.
+    #[serde(default)]
+    pub teacher: super::teacher::TeacherConfig,
+    /// Episodes at the start of the reward-learning phase in which only the critics learn (the
+    /// actors stay as cloned): a remedy for the collapse of fine-tuned clones.
+    #[serde(default)]
+    pub critic_warmup_episodes: u64,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
     pub scenario_toml: String,
 }
@@ -92,12 +100,43 @@ impl TrainConfig {
             beam_gradient: BeamGradient::Reward,
             // Policy-invariant; without it the UAVs do not find the mast (docs/training.md).
             uav_shaping: 1.0,
+            // The paper learns from rewards alone.
+            teacher: super::teacher::TeacherConfig::OFF,
+            critic_warmup_episodes: 0,
             scenario_toml,
         }
     }
 
     pub fn scheme(&self) -> Result<Scheme, String> {
         parse_scheme(&self.scheme)
+    }
+
+    /// Nonsense values are errors that name the key (a zero batch used to panic inside burn,
+    /// a NaN noise to train on NaN actions).
+    pub fn validate_numbers(&self) -> Result<(), String> {
+        let finite_nonneg = |key: &str, v: f32| -> Result<(), String> {
+            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(format!("{key} must be a finite number ≥ 0 (got {v})")) }
+        };
+        if self.batch == 0 {
+            return Err("batch must be ≥ 1".into());
+        }
+        if self.buffer_capacity < self.batch {
+            return Err(format!("buffer_capacity ({}) must be ≥ batch ({})", self.buffer_capacity, self.batch));
+        }
+        if self.checkpoint_every == 0 {
+            return Err("checkpoint_every must be ≥ 1 (episodes between checkpoints)".into());
+        }
+        finite_nonneg("noise_std", self.noise_std)?;
+        finite_nonneg("noise_std_final", self.noise_std_final)?;
+        for (name, l) in [("layer1", &self.layer1), ("layer2", &self.layer2)] {
+            if l.actor_hidden == 0 || l.critic_hidden == 0 {
+                return Err(format!("{name}: hidden widths must be ≥ 1"));
+            }
+            if !(l.lr_actor.is_finite() && l.lr_actor > 0.0 && l.lr_critic.is_finite() && l.lr_critic > 0.0) {
+                return Err(format!("{name}: learning rates must be finite and > 0"));
+            }
+        }
+        Ok(())
     }
 
     /// Exploration std for an episode: constant, then a linear decay (documented in --help).
@@ -198,7 +237,7 @@ fn learn(replay: &mut Replay, agent: &mut MultiTd3, batch: usize, beta: f32, rng
 }
 
 /// Joint layer-2 observation of the environment's current state.
-fn joint_obs(env: &Env) -> [f32; L2_OBS] {
+pub fn joint_obs(env: &Env) -> [f32; L2_OBS] {
     let obs = env.observe();
     let mut s = [0.0f32; L2_OBS];
     s[..UAVS * OBS_UAV].copy_from_slice(obs.uav.as_flattened());
@@ -287,6 +326,8 @@ pub struct Run {
     pub rng: SplitMix64,
     pub episodes_done: u64,
     pub rows: Vec<EpisodeRow>,
+    /// The teacher phase's rounds (`teacher.csv`), once it has run.
+    pub teacher_rows: Vec<super::teacher::RoundRow>,
 }
 
 impl Run {
@@ -296,6 +337,8 @@ impl Run {
         if !(cfg.uav_shaping.is_finite() && cfg.uav_shaping >= 0.0) {
             return Err(format!("uav_shaping must be a finite number ≥ 0 (got {})", cfg.uav_shaping));
         }
+        cfg.validate_numbers()?;
+        cfg.teacher.validate()?;
         let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));
         let mut layer2 = MultiTd3::new(layer2_groups(), L2_OBS, L2_ACT, cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
         attach_beam_reward(&mut layer2, &cfg, &scenario);
@@ -312,6 +355,7 @@ impl Run {
             replay2,
             episodes_done: 0,
             rows: Vec::new(),
+            teacher_rows: Vec::new(),
         })
     }
 
@@ -339,6 +383,12 @@ impl Run {
             }
         }
         run.rows = rows;
+        // The checkpoint holds the cloned actors once teacher.csv exists.
+        if let Ok(mut rdr) = csv::Reader::from_path(dir.join("teacher.csv")) {
+            for r in rdr.deserialize::<super::teacher::RoundRow>() {
+                run.teacher_rows.push(r.map_err(|e| format!("teacher.csv: {e}"))?);
+            }
+        }
         Ok(run)
     }
 
@@ -370,6 +420,40 @@ impl Run {
         write_atomic(&self.dir.join("metrics.csv"), &bytes)
     }
 
+    /// The teacher phase (when configured and not yet run): DAgger on both layers' actors,
+    /// then `teacher.csv` and a checkpoint, so a resumed run never repeats it.
+    pub fn teach(&mut self) -> Result<(), String> {
+        let t = self.cfg.teacher;
+        if t.rounds == 0 || !self.teacher_rows.is_empty() || self.episodes_done > 0 {
+            return Ok(());
+        }
+        let scheme = self.cfg.scheme()?;
+        let rows = super::teacher::dagger(&t, self.scenario, scheme, self.cfg.seed, &mut self.layer1, &mut self.layer2, |r| {
+            // A line per round in logs too (--quiet hides only the progress bar).
+            {
+                eprintln!(
+                    "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}, {:.0} s",
+                    r.round + 1,
+                    t.rounds,
+                    r.rollout,
+                    r.sum_rate_bps_hz_mean,
+                    r.sensing_snr_db_mean,
+                    r.layer2_samples,
+                    r.fit_loss_l2,
+                    r.seconds
+                );
+            }
+        })?;
+        self.teacher_rows = rows;
+        let mut w = csv::Writer::from_writer(Vec::new());
+        for r in &self.teacher_rows {
+            w.serialize(r).map_err(|e| e.to_string())?;
+        }
+        let bytes = w.into_inner().map_err(|e| e.to_string())?;
+        write_atomic(&self.dir.join("teacher.csv"), &bytes)?;
+        self.checkpoint()
+    }
+
     fn beta(&self) -> f32 {
         let f = self.episodes_done as f32 / self.cfg.episodes.max(1) as f32;
         self.cfg.per.beta_start + (1.0 - self.cfg.per.beta_start) * f.min(1.0)
@@ -389,6 +473,9 @@ impl Run {
         let mut carried: Option<[f32; L2_OBS]> = None;
         let train_sixdma = scheme != Scheme::Fpa;
         let beta = self.beta();
+        let frozen = e < self.cfg.critic_warmup_episodes;
+        self.layer1.actors_frozen = frozen;
+        self.layer2.actors_frozen = frozen;
         while !env.done() {
             if env.sixdma_due() {
                 let o6 = env.observe_sixdma();
@@ -475,6 +562,7 @@ impl Run {
     /// `stop` is raised (Ctrl-C: the current episode finishes first).
     pub fn train(&mut self, stop: Arc<AtomicBool>, progress: bool) -> Result<(), String> {
         self.write_config()?;
+        self.teach()?;
         let bar = if progress {
             let b = indicatif::ProgressBar::new(self.cfg.episodes);
             b.set_style(

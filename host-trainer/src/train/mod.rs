@@ -5,4 +5,5 @@ pub mod td3;
 pub mod beam_reward;
 pub mod pendulum;
 pub mod hdrl;
+pub mod teacher;
 pub mod export;

@@ -123,6 +123,9 @@ pub struct MultiTd3 {
     plain: Device,
     /// Per group: the reward its actors ascend instead of their first critic (None: the critic).
     action_rewards: Vec<Option<Box<dyn ActionReward>>>,
+    /// Critic-only updates (a critic warm-up before fine-tuning cloned actors); not part of
+    /// the checkpoint: the run configuration decides it.
+    pub actors_frozen: bool,
 }
 
 fn adam(eps: f32) -> ModuleOptimizer {
@@ -183,6 +186,7 @@ impl MultiTd3 {
             device,
             plain,
             action_rewards: (0..n_groups).map(|_| None).collect(),
+            actors_frozen: false,
         }
     }
 
@@ -321,7 +325,7 @@ impl MultiTd3 {
 
         // Delayed actor step and target updates.
         let mut actor_loss = None;
-        if self.updates % cfg.policy_delay as u64 == 0 {
+        if self.updates % cfg.policy_delay as u64 == 0 && !self.actors_frozen {
             let obs_parts = self.split_obs(obs.clone(), bs);
             let cur_parts = Self::policy(&self.actors, obs_parts.clone());
             let cur = self.join_act(cur_parts.clone(), bs);
@@ -352,6 +356,30 @@ impl MultiTd3 {
             self.critic_target = ct.soft_update(&self.critic, cfg.tau);
         }
         UpdateStats { critic_loss: critic_loss_value, actor_loss, td_abs }
+    }
+
+    /// A fresh Adam for [`MultiTd3::clone_step`], so that cloning leaves the TD3 actor
+    /// optimiser's moments untouched.
+    pub fn clone_optimizer(&self) -> ModuleOptimizer {
+        adam(self.cfg.adam_epsilon)
+    }
+
+    /// One behaviour-cloning step: every actor regresses on `target` (`[B, A]` joint actions in
+    /// [-1, 1]) from `obs` (`[B, S]`), mean squared error over all action entries. Targets are
+    /// reset to the online actors, so a TD3 phase that follows starts from the clone.
+    pub fn clone_step(&mut self, opt: &mut ModuleOptimizer, obs: &[f32], target: &[f32], lr: f64) -> f32 {
+        let bs = target.len() / self.act_dim.max(1);
+        let o = tensor2(obs.to_vec(), bs, self.obs_dim, &self.device);
+        let t = tensor2(target.to_vec(), bs, self.act_dim, &self.device);
+        let cur = self.join_act(Self::policy(&self.actors, self.split_obs(o, bs)), bs);
+        let loss = (cur - t).square().mean();
+        let value = to_vec(loss.clone().inner())[0];
+        let grads = GradientsParams::from_grads(loss.backward(), &self.actors);
+        let actors = std::mem::take(&mut self.actors);
+        self.actors = opt.step(lr, actors, grads);
+        self.actors_valid = self.actors.iter().map(|a| a.valid()).collect();
+        self.actor_targets = self.actors_valid.clone();
+        value
     }
 
     /// What each agent's actor ascends, `[n, B, 1]`: its first critic on `critic_x`

@@ -1,0 +1,392 @@
+//! Learning from a teacher: the optimiser baseline (`baselines::Policy::Optimizer`) labels
+//! states and every actor is behaviour-cloned from those labels with DAgger (Ross, Gordon,
+//! Bagnell, AISTATS 2011).
+//!
+//! Round 0 rolls out the teacher itself; every later round rolls out the current student
+//! (the actors being trained, without exploration noise) and labels the states it visits
+//! with the teacher's actions. All labelled states are kept (the aggregate) and the actors
+//! are refitted on them after each round. Plain cloning is round 0 alone; its error compounds
+//! off the teacher's states (O(εT²)), DAgger's grows as O(εT).
+//!
+//! Labels are made regressable first:
+//! - a beam times `e^{jφ}` is the same beam, so each UAV's beam is turned until `h_m·w_m` is
+//!   real and positive, with `h_m` as the beam agent sees it (its row of o_beam, whose own
+//!   common phase the environment has removed), then the whole
+//!   beam matrix is scaled to a peak of [`BEAM_LABEL_PEAK`] (the environment rescales to full
+//!   power, so only the direction matters);
+//! - the teacher's hover (`[0, 0, 0, 0]`: no direction, half speed) becomes "speed 0", and
+//!   every entry is clipped to ±[`LABEL_CLIP`], inside the actors' tanh range.
+
+use serde::{Deserialize, Serialize};
+use sixdma_core::blob::Scheme;
+use sixdma_core::env::{Env, Layer2Action};
+use sixdma_core::rng::SplitMix64;
+use sixdma_core::scenario::*;
+use sixdma_core::C32;
+
+use super::hdrl::{joint_obs, L2_ACT, L2_OBS};
+use super::td3::MultiTd3;
+use crate::baselines::{BaselinePolicy, Policy};
+
+/// Peak magnitude of a beam label's entries.
+pub const BEAM_LABEL_PEAK: f32 = 0.9;
+/// Largest magnitude of any other label entry (tanh reaches ±1 only in the limit).
+pub const LABEL_CLIP: f32 = 0.99;
+
+/// How the teacher phase runs; saved in `config.json`. `rounds = 0` turns it off (the
+/// paper's algorithm, learning from rewards alone).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TeacherConfig {
+    /// DAgger rounds (0: no teacher; 1: plain behaviour cloning on teacher rollouts).
+    pub rounds: u32,
+    /// Episodes rolled out (and labelled) per round.
+    pub episodes_per_round: u32,
+    /// Gradient steps of the fit after each round.
+    pub fit_steps: u32,
+    /// Adam learning rate of the fit.
+    pub lr: f64,
+    /// The teacher's beams aim at Γ_min plus this margin (dB), so that a clone's small
+    /// errors still meet Γ_min itself.
+    pub margin_db: f32,
+}
+
+impl TeacherConfig {
+    /// No teacher: the paper's method.
+    pub const OFF: TeacherConfig = TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0 };
+
+    /// This project's default (docs/training.md has the measurements behind it).
+    pub const DEFAULT: TeacherConfig = TeacherConfig { rounds: 20, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 1.0 };
+
+    /// Errors name the key, as config.json and the command line spell it.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.rounds == 0 {
+            return Ok(());
+        }
+        if self.episodes_per_round == 0 {
+            return Err("teacher.episodes_per_round must be ≥ 1 when teacher.rounds > 0".into());
+        }
+        if self.fit_steps == 0 {
+            return Err("teacher.fit_steps must be ≥ 1 when teacher.rounds > 0".into());
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(format!("teacher.lr must be a finite number > 0 (got {})", self.lr));
+        }
+        if !(self.margin_db.is_finite() && (0.0..=10.0).contains(&self.margin_db)) {
+            return Err(format!("teacher.margin_db must be a finite number in [0, 10] dB (got {})", self.margin_db));
+        }
+        Ok(())
+    }
+}
+
+impl Default for TeacherConfig {
+    /// What a `config.json` without the key means: no teacher (runs saved before it existed).
+    fn default() -> Self {
+        Self::OFF
+    }
+}
+
+/// Labelled states of both layers.
+#[derive(Clone, Debug, Default)]
+pub struct Dataset {
+    pub l2_obs: Vec<f32>,
+    pub l2_act: Vec<f32>,
+    pub l1_obs: Vec<f32>,
+    pub l1_act: Vec<f32>,
+}
+
+impl Dataset {
+    pub fn l2_len(&self) -> usize {
+        self.l2_act.len() / L2_ACT
+    }
+    pub fn l1_len(&self) -> usize {
+        self.l1_act.len() / ACT_SIXDMA
+    }
+}
+
+/// One DAgger round, as `teacher.csv` records it.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RoundRow {
+    pub round: u32,
+    /// Who acted: `teacher` (round 0) or `student`.
+    pub rollout: String,
+    /// Mean sum rate of the round's rollouts (bit/s/Hz), before the refit.
+    pub sum_rate_bps_hz_mean: f32,
+    /// Mean sensing SNR of those rollouts, dB.
+    pub sensing_snr_db_mean: f32,
+    pub hard_violations: u32,
+    pub destination_misses: u32,
+    /// Aggregate size after the round.
+    pub layer2_samples: usize,
+    pub layer1_samples: usize,
+    /// Mean squared error of the last 100 fit steps.
+    pub fit_loss_l2: f32,
+    pub fit_loss_l1: f32,
+    pub seconds: f32,
+}
+
+/// The UAV beams `[re, im]` of a beam action turned so that each `h_m·w_m` is real ≥ 0, then
+/// scaled to a peak of [`BEAM_LABEL_PEAK`].
+pub fn canonical_beam_label(action: &[f32; ACT_BEAM], h_uav: &[[C32; ANTENNAS]; UAVS]) -> [f32; ACT_BEAM] {
+    let mut out = *action;
+    for (m, h) in h_uav.iter().enumerate() {
+        let row = &mut out[2 * ANTENNAS * m..2 * ANTENNAS * (m + 1)];
+        let mut g = C32::new(0.0, 0.0);
+        for (n, hn) in h.iter().enumerate() {
+            g += *hn * C32::new(row[2 * n], row[2 * n + 1]);
+        }
+        let mag = g.norm_sqr().sqrt();
+        if !(mag > 0.0 && mag.is_finite()) {
+            continue;
+        }
+        let turn = g.conj() / mag;
+        for n in 0..ANTENNAS {
+            let w = C32::new(row[2 * n], row[2 * n + 1]) * turn;
+            row[2 * n] = w.re;
+            row[2 * n + 1] = w.im;
+        }
+    }
+    let peak = out.iter().fold(0.0f32, |p, x| p.max(x.abs()));
+    if peak > 0.0 && peak.is_finite() {
+        out.iter_mut().for_each(|x| *x *= BEAM_LABEL_PEAK / peak);
+    }
+    out
+}
+
+/// A UAV label: the teacher's hover (zero direction) as "speed 0", entries clipped.
+pub fn uav_label(action: &[f32; ACT_UAV]) -> [f32; ACT_UAV] {
+    let mut a = *action;
+    if a[..3].iter().all(|x| *x == 0.0) {
+        a[3] = -1.0;
+    }
+    a.map(|x| x.clamp(-LABEL_CLIP, LABEL_CLIP))
+}
+
+/// The UAV rows of the CSI in a joint layer-2 observation (scaled and phase-turned as the
+/// beam agent sees them; only their phases matter to [`canonical_beam_label`]).
+fn observed_uav_csi(obs: &[f32; L2_OBS]) -> [[C32; ANTENNAS]; UAVS] {
+    let csi = &obs[UAVS * OBS_UAV..];
+    let mut h = [[C32::new(0.0, 0.0); ANTENNAS]; UAVS];
+    for (i, c) in h.as_flattened_mut().iter_mut().enumerate() {
+        *c = C32::new(csi[2 * i], csi[2 * i + 1]);
+    }
+    h
+}
+
+/// The teacher's joint layer-2 label for the environment's current state, whose joint
+/// observation is `obs`.
+fn layer2_label(teacher: &mut BaselinePolicy, env: &Env, obs: &[f32; L2_OBS]) -> Result<[f32; L2_ACT], String> {
+    let a = teacher.layer2_action(env)?;
+    let h_uav = observed_uav_csi(obs);
+    let mut label = [0.0f32; L2_ACT];
+    for m in 0..UAVS {
+        label[m * ACT_UAV..(m + 1) * ACT_UAV].copy_from_slice(&uav_label(&a.uav[m]));
+    }
+    label[UAVS * ACT_UAV..].copy_from_slice(&canonical_beam_label(&a.beam, &h_uav));
+    Ok(label)
+}
+
+/// Seed of teacher episode `k` of training seed `seed`: a range of its own, apart from the
+/// training episodes (`seed·1 000 003 + e`), validation (2 000 000 …) and evaluation
+/// (1 000 000 …) seeds.
+pub fn teacher_episode_seed(seed: u64, k: u64) -> u64 {
+    (1u64 << 40).wrapping_add(seed.wrapping_mul(1_000_003)).wrapping_add(k)
+}
+
+/// Plays one labelled episode: the teacher acts when `student` is None, else the student
+/// (deterministic actors); the teacher labels every state either way. Returns the finished
+/// environment.
+fn labelled_episode(
+    scenario: Scenario,
+    scheme: Scheme,
+    seed: u64,
+    teacher: &mut BaselinePolicy,
+    student: Option<(&MultiTd3, &MultiTd3)>,
+    data: &mut Dataset,
+) -> Result<Env, String> {
+    let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
+    env.reset(seed);
+    let learns_pose = scheme != Scheme::Fpa;
+    while !env.done() {
+        if env.sixdma_due() {
+            let o6 = env.observe_sixdma();
+            let label = if learns_pose { teacher.sixdma_action(&env)? } else { [0.0; ACT_SIXDMA] };
+            let act = match student {
+                Some((l1, _)) => {
+                    let v = l1.act(&o6);
+                    let mut a = [0.0f32; ACT_SIXDMA];
+                    a.copy_from_slice(&v);
+                    a
+                }
+                None => label,
+            };
+            if learns_pose {
+                data.l1_obs.extend_from_slice(&o6);
+                data.l1_act.extend(label.iter().map(|x| x.clamp(-LABEL_CLIP, LABEL_CLIP)));
+            }
+            env.act_sixdma(&act).map_err(|e| format!("{e:?}"))?;
+        }
+        let s = joint_obs(&env);
+        let label = layer2_label(teacher, &env, &s)?;
+        data.l2_obs.extend_from_slice(&s);
+        data.l2_act.extend_from_slice(&label);
+        let joint: Vec<f32> = match student {
+            Some((_, l2)) => l2.act(&s),
+            None => label.to_vec(),
+        };
+        let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
+        action.uav.as_flattened_mut().copy_from_slice(&joint[..UAVS * ACT_UAV]);
+        action.beam.copy_from_slice(&joint[UAVS * ACT_UAV..]);
+        env.step(&action).map_err(|e| format!("{e:?}"))?;
+    }
+    Ok(env)
+}
+
+/// `steps` minibatch steps of behaviour cloning on `(obs, act)`; returns the mean loss of
+/// the last 100 steps.
+fn fit(agent: &mut MultiTd3, obs: &[f32], act: &[f32], steps: u32, lr: f64, batch: usize, rng: &mut SplitMix64) -> f32 {
+    let (s_dim, a_dim) = (agent.obs_dim, agent.act_dim);
+    let n = act.len() / a_dim;
+    if n == 0 {
+        return f32::NAN;
+    }
+    let mut opt = agent.clone_optimizer();
+    let bs = batch.min(n);
+    let (mut o, mut a) = (Vec::with_capacity(bs * s_dim), Vec::with_capacity(bs * a_dim));
+    let (mut tail, mut tail_n) = (0.0f32, 0u32);
+    for step in 0..steps {
+        o.clear();
+        a.clear();
+        for _ in 0..bs {
+            let i = ((rng.unit_f32() * n as f32) as usize).min(n - 1);
+            o.extend_from_slice(&obs[i * s_dim..(i + 1) * s_dim]);
+            a.extend_from_slice(&act[i * a_dim..(i + 1) * a_dim]);
+        }
+        let loss = agent.clone_step(&mut opt, &o, &a, lr);
+        if step + 100 >= steps {
+            tail += loss;
+            tail_n += 1;
+        }
+    }
+    tail / tail_n.max(1) as f32
+}
+
+/// Minibatch of the fit.
+const FIT_BATCH: usize = 256;
+
+/// Runs the teacher phase on both layers' actors; returns one row per round.
+pub fn dagger(
+    cfg: &TeacherConfig,
+    scenario: Scenario,
+    scheme: Scheme,
+    seed: u64,
+    layer1: &mut MultiTd3,
+    layer2: &mut MultiTd3,
+    mut on_round: impl FnMut(&RoundRow),
+) -> Result<Vec<RoundRow>, String> {
+    cfg.validate()?;
+    debug_assert_eq!(layer2.obs_dim, L2_OBS);
+    let mut teacher = BaselinePolicy::new(Policy::Optimizer);
+    teacher.gamma_margin_db = cfg.margin_db;
+    let mut rng = SplitMix64::new(seed ^ 0x7465_6163_6865_7200);
+    let mut data = Dataset::default();
+    let mut rows = Vec::new();
+    let mut k = 0u64;
+    for round in 0..cfg.rounds {
+        let t0 = std::time::Instant::now();
+        let (mut rate, mut snr_db, mut hard, mut misses) = (0.0f32, 0.0f32, 0u32, 0u32);
+        for _ in 0..cfg.episodes_per_round {
+            let student = if round == 0 { None } else { Some((&*layer1, &*layer2)) };
+            let env = labelled_episode(scenario, scheme, teacher_episode_seed(seed, k), &mut teacher, student, &mut data)?;
+            k += 1;
+            let m = env.metrics();
+            rate += m.mean_sum_rate_bps_hz();
+            snr_db += sixdma_core::channel::lin_to_db(m.mean_sensing_snr());
+            hard += m.hard_violations();
+            misses += m.destination_misses;
+        }
+        let e = cfg.episodes_per_round as f32;
+        let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, FIT_BATCH, &mut rng);
+        let loss1 = if scheme == Scheme::Fpa {
+            f32::NAN
+        } else {
+            fit(layer1, &data.l1_obs, &data.l1_act, cfg.fit_steps, cfg.lr, FIT_BATCH, &mut rng)
+        };
+        let row = RoundRow {
+            round,
+            rollout: if round == 0 { "teacher".into() } else { "student".into() },
+            sum_rate_bps_hz_mean: rate / e,
+            sensing_snr_db_mean: snr_db / e,
+            hard_violations: hard,
+            destination_misses: misses,
+            layer2_samples: data.l2_len(),
+            layer1_samples: data.l1_len(),
+            fit_loss_l2: loss2,
+            fit_loss_l1: loss1,
+            seconds: t0.elapsed().as_secs_f32(),
+        };
+        on_round(&row);
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A beam label does not depend on the phase the teacher's solver happened to return.
+    #[test]
+    fn beam_labels_are_phase_canonical() {
+        let mut rng = SplitMix64::new(3);
+        let mut h = [[C32::new(0.0, 0.0); ANTENNAS]; UAVS];
+        h.as_flattened_mut().iter_mut().for_each(|c| *c = C32::new(rng.symmetric_f32(), rng.symmetric_f32()));
+        let mut a = [0.0f32; ACT_BEAM];
+        a.iter_mut().for_each(|x| *x = rng.symmetric_f32());
+        // The same beams, each UAV's row turned by its own phase.
+        let mut turned = a;
+        for m in 0..UAVS {
+            let phi = C32::new((0.7 + m as f32).cos(), (0.7 + m as f32).sin());
+            for n in 0..ANTENNAS {
+                let i = 2 * (ANTENNAS * m + n);
+                let w = C32::new(turned[i], turned[i + 1]) * phi;
+                turned[i] = w.re;
+                turned[i + 1] = w.im;
+            }
+        }
+        let (x, y) = (canonical_beam_label(&a, &h), canonical_beam_label(&turned, &h));
+        let worst = x.iter().zip(y.iter()).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "labels differ by {worst}");
+        let peak = x.iter().fold(0.0f32, |p, v| p.max(v.abs()));
+        assert!((peak - BEAM_LABEL_PEAK).abs() < 1e-6);
+        // h_m·w_m is real and positive.
+        for m in 0..UAVS {
+            let mut g = C32::new(0.0, 0.0);
+            for n in 0..ANTENNAS {
+                g += h[m][n] * C32::new(x[2 * (ANTENNAS * m + n)], x[2 * (ANTENNAS * m + n) + 1]);
+            }
+            assert!(g.re > 0.0 && g.im.abs() < 1e-5 * g.re.max(1.0), "{g:?}");
+        }
+    }
+
+    #[test]
+    fn a_hover_label_means_speed_zero() {
+        assert_eq!(uav_label(&[0.0; ACT_UAV]), [0.0, 0.0, 0.0, -LABEL_CLIP]);
+        assert_eq!(uav_label(&[1.0, 0.0, 0.0, 1.0]), [LABEL_CLIP, 0.0, 0.0, LABEL_CLIP]);
+    }
+
+    #[test]
+    fn bad_teacher_settings_name_their_key() {
+        let bad = [
+            TeacherConfig { episodes_per_round: 0, ..TeacherConfig::DEFAULT },
+            TeacherConfig { fit_steps: 0, ..TeacherConfig::DEFAULT },
+            TeacherConfig { lr: f64::NAN, ..TeacherConfig::DEFAULT },
+            TeacherConfig { margin_db: -1.0, ..TeacherConfig::DEFAULT },
+        ];
+        for (cfg, key) in bad.iter().zip(["episodes_per_round", "fit_steps", "lr", "margin_db"]) {
+            let err = cfg.validate().unwrap_err();
+            assert!(err.contains(key), "{err}");
+        }
+        assert!(TeacherConfig::OFF.validate().is_ok());
+        assert!(TeacherConfig::DEFAULT.validate().is_ok());
+    }
+}
