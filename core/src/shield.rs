@@ -330,10 +330,12 @@ pub fn shield_beams<const N: usize, const M: usize>(
     (beams, report)
 }
 
-/// Power-iteration steps for the sensing direction of [`guard_sensing`].
-pub const GUARD_POWER_ITERATIONS: usize = 8;
-/// Bisection steps on the blend weight of [`guard_sensing`] (ρ to 2⁻¹⁰).
-pub const GUARD_BISECTIONS: usize = 10;
+/// Squarings of the targets' Gram matrix for the sensing direction of [`guard_sensing`]:
+/// `A^(2^k)·v` is 2^k power-iteration steps (64 here) for the price of k 4×4 products.
+pub const GUARD_SQUARINGS: usize = 6;
+/// Bisection steps on the blend weight of [`guard_sensing`] (x to 2⁻¹⁶); each is a handful of
+/// scalar operations, because the blend's SNR and power are quadratic forms computed once.
+pub const GUARD_BISECTIONS: usize = 16;
 
 /// Mean over targets of the sensing SNR (eq. 20), linear.
 fn sensing_snr_mean<const N: usize, const M: usize, const J: usize>(beams: &[[C32; N]; M], h_target: &[[C32; N]; J], noise_w: f32) -> f32 {
@@ -346,44 +348,57 @@ fn sensing_snr_mean<const N: usize, const M: usize, const J: usize>(beams: &[[C3
     total / (noise_w * J as f32)
 }
 
-/// The unit direction `u` that maximises `Σ_j |h_j·u|²`: the principal eigenvector of
-/// `Σ_j h_jᴴh_j`, by power iteration from the first target's matched direction.
+/// The unit direction `u` that maximises `Σ_j |h_j·u|²`: the principal eigenvector of the
+/// Gram matrix `A[a][b] = Σ_j conj(h_j[a])·h_j[b]`, as `A^(2^k)` applied to the first
+/// target's matched direction.
 fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J]) -> Option<[C32; N]> {
-    let normalise = |v: &mut [C32; N]| -> bool {
-        let n = libm::sqrtf(v.iter().map(|c| c.norm_sqr()).sum::<f32>());
-        if !(n > 0.0 && n.is_finite()) {
-            return false;
-        }
-        v.iter_mut().for_each(|c| *c /= n);
-        true
-    };
-    let mut v = [C32::new(0.0, 0.0); N];
-    for (x, h) in v.iter_mut().zip(h_target.first()?.iter()) {
-        *x = h.conj();
-    }
-    if !normalise(&mut v) {
-        return None;
-    }
-    for _ in 0..GUARD_POWER_ITERATIONS {
-        let mut next = [C32::new(0.0, 0.0); N];
-        for h in h_target.iter() {
-            let a = crate::channel::amplitude(h, &v);
-            for (x, hn) in next.iter_mut().zip(h.iter()) {
-                *x += hn.conj() * a;
+    let zero = C32::new(0.0, 0.0);
+    let mut a = [[zero; N]; N];
+    for h in h_target.iter() {
+        for (r, row) in a.iter_mut().enumerate() {
+            for (c, x) in row.iter_mut().enumerate() {
+                *x += h[r].conj() * h[c];
             }
         }
-        if !normalise(&mut next) {
+    }
+    for _ in 0..GUARD_SQUARINGS {
+        let mut sq = [[zero; N]; N];
+        let mut peak = 0.0f32;
+        for r in 0..N {
+            for c in 0..N {
+                let mut acc = zero;
+                for k in 0..N {
+                    acc += a[r][k] * a[k][c];
+                }
+                sq[r][c] = acc;
+                peak = peak.max(acc.re.abs()).max(acc.im.abs());
+            }
+        }
+        // Rescaled each time: only the direction matters, and the powers would overflow.
+        if !(peak > 0.0 && peak.is_finite()) {
             return None;
         }
-        v = next;
+        sq.iter_mut().flatten().for_each(|x| *x /= peak);
+        a = sq;
     }
+    let mut v = [zero; N];
+    for (r, x) in v.iter_mut().enumerate() {
+        for (c, h0) in h_target.first()?.iter().enumerate() {
+            *x += a[r][c] * h0.conj();
+        }
+    }
+    let n = libm::sqrtf(v.iter().map(|c| c.norm_sqr()).sum::<f32>());
+    if !(n > 0.0 && n.is_finite()) {
+        return None;
+    }
+    v.iter_mut().for_each(|c| *c /= n);
     Some(v)
 }
 
 /// The sensing guard (constraint P1f is soft, so the hard-constraint shields leave it alone).
 /// When `beams` give a mean sensing SNR below `gamma_min`, every beam is blended towards the
 /// sensing direction `u` (in phase with its own component along `u`),
-/// `w_i ← √(1−ρ)·w_i + √ρ·‖w_i‖·u·e^{jθ_i}`, and the set is rescaled to the power it had; ρ is
+/// `w_i ← (1−x)·w_i + x·‖w_i‖·u·e^{jθ_i}`, and the set is rescaled to the power it had; x is
 /// the smallest weight that meets Γ_min ([`GUARD_BISECTIONS`] steps), or 1 when none does (the
 /// most sensing this power can give). Returns the beams and whether they changed; beams that
 /// meet Γ_min, zero or non-finite beams, and scenarios without targets pass unchanged.
@@ -398,16 +413,19 @@ pub fn guard_sensing<const N: usize, const M: usize, const J: usize>(
     if J == 0 || !(power_w > 0.0 && power_w.is_finite()) || !(noise_sense_w > 0.0) || !gamma_min.is_finite() {
         return unchanged;
     }
-    let snr = sensing_snr_mean(beams, h_target, noise_sense_w);
-    if !(snr < gamma_min) {
+    if !(sensing_snr_mean(beams, h_target, noise_sense_w) < gamma_min) {
         return unchanged;
     }
     let Some(u) = sensing_direction(h_target) else { return unchanged };
-    // Each beam's sensing part: its norm along u, in phase with its own projection.
-    let mut towards = [[C32::new(0.0, 0.0); N]; M];
+    // Each beam's sensing part t_i: its norm along u, in phase with its own projection.
+    let zero = C32::new(0.0, 0.0);
+    let mut towards = [[zero; N]; M];
+    // The blend's received power at the targets, Σ|h_j·(a·w + b·t)|², and its transmit power,
+    // Σ‖a·w + b·t‖², are a²·X_ww + 2ab·X_wt + b²·X_tt: six sums, computed once.
+    let (mut s_ww, mut s_wt, mut s_tt, mut p_wt) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
     for (t, w) in towards.iter_mut().zip(beams.iter()) {
         let norm = libm::sqrtf(w.iter().map(|c| c.norm_sqr()).sum::<f32>());
-        let mut proj = C32::new(0.0, 0.0);
+        let mut proj = zero;
         for (un, wn) in u.iter().zip(w.iter()) {
             proj += un.conj() * wn;
         }
@@ -416,34 +434,46 @@ pub fn guard_sensing<const N: usize, const M: usize, const J: usize>(
         for (tn, un) in t.iter_mut().zip(u.iter()) {
             *tn = un * phase * norm;
         }
+        p_wt += norm * mag;
+        for h in h_target.iter() {
+            let hw = crate::channel::amplitude(h, w);
+            let ht = crate::channel::amplitude(h, t);
+            s_ww += hw.norm_sqr();
+            s_tt += ht.norm_sqr();
+            s_wt += (hw.conj() * ht).re;
+        }
     }
-    let blend = |rho: f32| -> [[C32; N]; M] {
-        let (a, b) = (libm::sqrtf(1.0 - rho), libm::sqrtf(rho));
-        let mut out = *beams;
-        for (o, t) in out.iter_mut().zip(towards.iter()) {
-            for (on, tn) in o.iter_mut().zip(t.iter()) {
-                *on = *on * a + tn * b;
-            }
-        }
-        let p = crate::channel::tx_power_w(out.as_flattened());
-        if p > 0.0 && p.is_finite() {
-            let k = libm::sqrtf(power_w / p) * (1.0 - 1e-6);
-            out.as_flattened_mut().iter_mut().for_each(|c| *c *= k);
-        }
-        out
+    // Mean SNR after the rescale to power_w of the blend (1 − x)·w + x·t (x ∈ [0, 1] spans the
+    // same directions as √(1−ρ), √ρ, and needs no square root per step).
+    let snr_of = |x: f32| -> f32 {
+        let (a, b) = (1.0 - x, x);
+        let received = a * a * s_ww + 2.0 * a * b * s_wt + b * b * s_tt;
+        let sent = (a * a + b * b) * power_w + 2.0 * a * b * p_wt;
+        if sent > 0.0 { received / sent * power_w / (noise_sense_w * J as f32) } else { 0.0 }
     };
     // A hair above Γ_min, so that other summation orders of the same SNR still meet it.
     let aim = gamma_min * (1.0 + 1e-4);
     let (mut lo, mut hi) = (0.0f32, 1.0f32);
     for _ in 0..GUARD_BISECTIONS {
         let mid = 0.5 * (lo + hi);
-        if sensing_snr_mean(&blend(mid), h_target, noise_sense_w) >= aim {
+        if snr_of(mid) >= aim {
             hi = mid;
         } else {
             lo = mid;
         }
     }
-    let guarded = blend(hi);
+    let (a, b) = (1.0 - hi, hi);
+    let mut guarded = *beams;
+    for (o, t) in guarded.iter_mut().zip(towards.iter()) {
+        for (on, tn) in o.iter_mut().zip(t.iter()) {
+            *on = *on * a + tn * b;
+        }
+    }
+    let p = crate::channel::tx_power_w(guarded.as_flattened());
+    if p > 0.0 && p.is_finite() {
+        let k = libm::sqrtf(power_w / p) * (1.0 - 1e-6);
+        guarded.as_flattened_mut().iter_mut().for_each(|c| *c *= k);
+    }
     // Never trade a hard constraint for the soft one: the rescale must not exceed the power.
     if !(crate::channel::tx_power_w(guarded.as_flattened()) <= power_w) || !guarded.as_flattened().iter().all(|c| c.re.is_finite() && c.im.is_finite()) {
         return unchanged;

@@ -59,7 +59,7 @@ impl CostModel {
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
-        insn_sensing_guard: 30_000,
+        insn_sensing_guard: 13_500,
         insn_shield_pose: 6_000,
         insn_step_bisection: 14_000,
         insn_pose_bisection: 26_000,

@@ -173,11 +173,14 @@ fn a_network_that_outputs_nan_gets_the_safe_beams() {
     assert_eq!(rec.status_uav, [InferenceStatus::Ok; UAVS]);
 }
 
-/// The controller's split path (shield on the controller, `step_commanded` on the plant) plays
-/// exactly the trajectory `Env::step` plays with the same actor outputs.
+/// The controller's split path (shield and sensing guard on the controller, `step_commanded` on
+/// the plant) plays exactly the trajectory of `Env`'s own shield plus the controller's sensing
+/// guard with the same actor outputs; with random weights the guard does fire.
 #[test]
 fn split_controller_path_equals_env_step() {
+    use sixdma_core::controller::guard_command_sensing;
     for mode in MODES {
+        let mut guarded = 0;
         let w = weights(11, mode);
         let ctrl = w.controller(mode).unwrap();
         let mut a = Env::new(Scenario::paper_default(), ctrl.scheme()).unwrap();
@@ -190,9 +193,13 @@ fn split_controller_path_equals_env_step() {
                 let out = b.act_sixdma(&six.action).unwrap();
                 assert_eq!(out.pose, six.command.pose);
             }
-            let out = b.step(&rec.action).unwrap();
+            let mut command = b.shield_layer2(&rec.action);
+            guard_command_sensing(b.scenario(), &mut command, &b.channels().1);
+            guarded += command.shield_beam.has(ShieldReport::SENSING_GUARDED) as u32;
+            let out = b.step_commanded(&command).unwrap();
             assert_eq!(out, rec.outcome, "{mode:?} slot {}", rec.slot);
         }
+        assert!(guarded > 0, "{mode:?}: the sensing guard never fired");
         assert_eq!(a.trace_hash(), b.trace_hash());
         assert_eq!(a.metrics(), b.metrics());
     }

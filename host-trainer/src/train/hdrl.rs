@@ -432,7 +432,7 @@ impl Run {
             // A line per round in logs too (--quiet hides only the progress bar).
             {
                 eprintln!(
-                    "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}, {:.0} s",
+                    "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}; validation {:.4} bit/s/Hz, Γ_min met {:.1} %{}; {:.0} s",
                     r.round + 1,
                     t.rounds,
                     r.rollout,
@@ -440,6 +440,9 @@ impl Run {
                     r.sensing_snr_db_mean,
                     r.layer2_samples,
                     r.fit_loss_l2,
+                    r.validation_sum_rate_bps_hz,
+                    100.0 * r.validation_gamma_met,
+                    if r.kept { " (best so far)" } else { "" },
                     r.seconds
                 );
             }

@@ -212,6 +212,14 @@ impl MultiTd3 {
         self.actors.iter().zip(self.actor_shapes.iter()).map(|(a, s)| a.to_weights(*s)).collect()
     }
 
+    /// Puts back actors saved by [`MultiTd3::actor_weights`] (same shapes and parameter ids);
+    /// their targets become copies.
+    pub fn set_actor_weights(&mut self, weights: &[EnsembleWeights]) {
+        self.actors = weights.iter().map(|w| Ensemble::from_weights(w, &self.device)).collect();
+        self.actors_valid = self.actors.iter().map(|a| a.valid()).collect();
+        self.actor_targets = self.actors_valid.clone();
+    }
+
     /// `[B, S]` joint observations → per group `[members, B, obs_dim]`.
     fn split_obs(&self, obs: Tensor<2>, batch: usize) -> Vec<Tensor<3>> {
         self.groups.iter().map(|g| Self::block(&obs, batch, g.members, g.obs_offset, g.obs_dim)).collect()

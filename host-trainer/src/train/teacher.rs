@@ -8,6 +8,10 @@
 //! are refitted on them after each round. Plain cloning is round 0 alone; its error compounds
 //! off the teacher's states (O(εT²)), DAgger's grows as O(εT).
 //!
+//! After each refit the student plays the validation episodes ([`VALIDATION_SEED`] …) with
+//! the controller's sensing guard; the phase ends with the round that scored best there
+//! (DAgger's guarantee is for the best policy of the sequence, not the last).
+//!
 //! Labels are made regressable first:
 //! - a beam times `e^{jφ}` is the same beam, so each UAV's beam is turned until `h_m·w_m` is
 //!   real and positive, with `h_m` as the beam agent sees it (its row of o_beam, whose own
@@ -121,6 +125,13 @@ pub struct RoundRow {
     /// Mean squared error of the last 100 fit steps.
     pub fit_loss_l2: f32,
     pub fit_loss_l1: f32,
+    /// After the refit: the student's mean sum rate on the validation episodes (seeds
+    /// [`VALIDATION_SEED`] …), with the controller's sensing guard, as the core plays it.
+    pub validation_sum_rate_bps_hz: f32,
+    /// Share of validation slots meeting Γ_min.
+    pub validation_gamma_met: f32,
+    /// Whether this round's actors are the best so far on validation (the phase keeps those).
+    pub kept: bool,
     pub seconds: f32,
 }
 
@@ -183,6 +194,42 @@ fn layer2_label(teacher: &mut BaselinePolicy, env: &Env, obs: &[f32; L2_OBS]) ->
     }
     label[UAVS * ACT_UAV..].copy_from_slice(&canonical_beam_label(&a.beam, &h_uav));
     Ok(label)
+}
+
+/// First validation seed: the teacher phase keeps the round whose actors score best on
+/// [`VALIDATION_EPISODES`] episodes from here, apart from the evaluation seeds (1 000 000 …)
+/// that `sixdma eval` reports.
+pub const VALIDATION_SEED: u64 = 2_000_000;
+/// Validation episodes after each round.
+pub const VALIDATION_EPISODES: u64 = 5;
+
+/// The student (deterministic actors) on the validation episodes, with the controller's
+/// sensing guard: (mean sum rate, share of slots meeting Γ_min).
+fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &MultiTd3) -> Result<(f32, f32), String> {
+    let (mut rate, mut met, mut slots) = (0.0f32, 0u32, 0u32);
+    for seed in VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES {
+        let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
+        env.reset(seed);
+        while !env.done() {
+            if env.sixdma_due() {
+                let mut a = [0.0f32; ACT_SIXDMA];
+                a.copy_from_slice(&layer1.act(&env.observe_sixdma()));
+                env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
+            }
+            let joint = layer2.act(&joint_obs(&env));
+            let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
+            action.uav.as_flattened_mut().copy_from_slice(&joint[..UAVS * ACT_UAV]);
+            action.beam.copy_from_slice(&joint[UAVS * ACT_UAV..]);
+            let mut command = env.shield_layer2(&action);
+            sixdma_core::controller::guard_command_sensing(&scenario, &mut command, &env.channels().1);
+            let out = env.step_commanded(&command).map_err(|e| format!("{e:?}"))?;
+            rate += out.metrics.sum_rate_bps_hz;
+            met += (out.metrics.sensing_snr_mean >= scenario.limits.sensing_snr_min) as u32;
+            slots += 1;
+        }
+    }
+    let n = slots.max(1) as f32;
+    Ok((rate / n, met as f32 / n))
 }
 
 /// Seed of teacher episode `k` of training seed `seed`: a range of its own, apart from the
@@ -261,7 +308,10 @@ fn fit(agent: &mut MultiTd3, obs: &[f32], act: &[f32], steps: u32, lr: f64, batc
             o.extend_from_slice(&obs[i * s_dim..(i + 1) * s_dim]);
             a.extend_from_slice(&act[i * a_dim..(i + 1) * a_dim]);
         }
-        let loss = agent.clone_step(&mut opt, &o, &a, lr);
+        // Linear decay to lr/10 within each fit: the last steps settle instead of rattling at
+        // Adam's noise floor.
+        let lr_step = lr * (1.0 - 0.9 * step as f64 / steps as f64);
+        let loss = agent.clone_step(&mut opt, &o, &a, lr_step);
         if step + 100 >= steps {
             tail += loss;
             tail_n += 1;
@@ -291,6 +341,8 @@ pub fn dagger(
     let mut data = Dataset::default();
     let mut rows = Vec::new();
     let mut k = 0u64;
+    type Actors = (Vec<super::nets::EnsembleWeights>, Vec<super::nets::EnsembleWeights>);
+    let mut best: Option<(f32, f32, Actors)> = None;
     for round in 0..cfg.rounds {
         let t0 = std::time::Instant::now();
         let (mut rate, mut snr_db, mut hard, mut misses) = (0.0f32, 0.0f32, 0u32, 0u32);
@@ -311,6 +363,15 @@ pub fn dagger(
         } else {
             fit(layer1, &data.l1_obs, &data.l1_act, cfg.fit_steps, cfg.lr, FIT_BATCH, &mut rng)
         };
+        let (val_rate, val_met) = validate(scenario, scheme, layer1, layer2)?;
+        // Best validation sum rate among rounds that meet Γ_min as well as the best so far.
+        let kept = match best {
+            None => true,
+            Some((r, m, _)) => val_met > m + 0.005 || (val_met >= m - 0.005 && val_rate > r),
+        };
+        if kept {
+            best = Some((val_rate, val_met, (layer1.actor_weights(), layer2.actor_weights())));
+        }
         let row = RoundRow {
             round,
             rollout: if round == 0 { "teacher".into() } else { "student".into() },
@@ -322,10 +383,17 @@ pub fn dagger(
             layer1_samples: data.l1_len(),
             fit_loss_l2: loss2,
             fit_loss_l1: loss1,
+            validation_sum_rate_bps_hz: val_rate,
+            validation_gamma_met: val_met,
+            kept,
             seconds: t0.elapsed().as_secs_f32(),
         };
         on_round(&row);
         rows.push(row);
+    }
+    if let Some((_, _, (w1, w2))) = best {
+        layer1.set_actor_weights(&w1);
+        layer2.set_actor_weights(&w2);
     }
     Ok(rows)
 }
