@@ -171,9 +171,10 @@ fn short_hdrl_run_learns_without_violations() {
 /// The criterion on the proposed scheme (the 6DMA agent moves the surface): after a
 /// short seeded run the exported controller, run through the core on 10 held-out seeds, has a
 /// higher sum rate than the untrained one while its mean sensing SNR stays above Γ_min.
-/// Measured: 0.0107 → 0.0243 bit/s/Hz, −2.16 → +1.27 dB (Γ_min 1 dB). At 80 episodes seeds
-/// 0–3 also pass (docs/training.md); with `--beam-gradient critic` (the paper's MATD3 as
-/// written) the mean sensing SNR stays below Γ_min.
+/// Measured with observation layout 2 and the controller's sensing guard: 0.0092 → 0.0497
+/// bit/s/Hz, +1.00 → +3.49 dB (Γ_min 1 dB; the guard holds the untrained controller at Γ_min).
+/// Before them (layout 1, no guard): 0.0107 → 0.0243 bit/s/Hz, −2.16 → +1.27 dB, and seeds 0–3
+/// also passed (docs/training.md).
 #[test]
 fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     use sixdma_core::controller::InferenceMode;

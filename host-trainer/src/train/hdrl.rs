@@ -245,6 +245,15 @@ pub fn joint_obs(env: &Env) -> [f32; L2_OBS] {
     s
 }
 
+/// A joint layer-2 action (`[L2_ACT]`: the M UAV actions, then the beam action) as the
+/// environment's action type.
+pub fn layer2_action(joint: &[f32]) -> Layer2Action {
+    let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
+    action.uav.as_flattened_mut().copy_from_slice(&joint[..UAVS * ACT_UAV]);
+    action.beam.copy_from_slice(&joint[UAVS * ACT_UAV..L2_ACT]);
+    action
+}
+
 /// One row of `metrics.csv`.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct EpisodeRow {
@@ -498,9 +507,7 @@ impl Run {
             for (x, m) in a.iter_mut().zip(mean.iter()) {
                 *x = (m + sigma * gaussian(&mut self.rng)).clamp(-1.0, 1.0);
             }
-            let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
-            action.uav.as_flattened_mut().copy_from_slice(&a[..UAVS * ACT_UAV]);
-            action.beam.copy_from_slice(&a[UAVS * ACT_UAV..]);
+            let action = layer2_action(&a);
             let before_m = *env.uav_positions_m();
             let out = env.step(&action).map_err(|err| format!("{err:?}"))?;
             let s2 = joint_obs(&env);

@@ -23,12 +23,12 @@
 
 use serde::{Deserialize, Serialize};
 use sixdma_core::blob::Scheme;
-use sixdma_core::env::{Env, Layer2Action};
+use sixdma_core::env::Env;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 use sixdma_core::C32;
 
-use super::hdrl::{joint_obs, L2_ACT, L2_OBS};
+use super::hdrl::{joint_obs, layer2_action, L2_ACT, L2_OBS};
 use super::td3::MultiTd3;
 use crate::baselines::{BaselinePolicy, Policy};
 
@@ -217,10 +217,7 @@ fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &Mult
                 env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
             }
             let joint = layer2.act(&joint_obs(&env));
-            let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
-            action.uav.as_flattened_mut().copy_from_slice(&joint[..UAVS * ACT_UAV]);
-            action.beam.copy_from_slice(&joint[UAVS * ACT_UAV..]);
-            let mut command = env.shield_layer2(&action);
+            let mut command = env.shield_layer2(&layer2_action(&joint));
             sixdma_core::controller::guard_command_sensing(&scenario, &mut command, &env.channels().1);
             let out = env.step_commanded(&command).map_err(|e| format!("{e:?}"))?;
             rate += out.metrics.sum_rate_bps_hz;
@@ -280,10 +277,7 @@ fn labelled_episode(
             Some((_, l2)) => l2.act(&s),
             None => label.to_vec(),
         };
-        let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
-        action.uav.as_flattened_mut().copy_from_slice(&joint[..UAVS * ACT_UAV]);
-        action.beam.copy_from_slice(&joint[UAVS * ACT_UAV..]);
-        env.step(&action).map_err(|e| format!("{e:?}"))?;
+        env.step(&layer2_action(&joint)).map_err(|e| format!("{e:?}"))?;
     }
     Ok(env)
 }
