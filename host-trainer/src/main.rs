@@ -174,6 +174,10 @@ struct TrainArgs {
     /// The teacher's beams aim at Γ_min plus this margin, in dB.
     #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.margin_db)]
     teacher_margin_db: f32,
+    /// Steps that polish the beam actor on the teacher's objective after the teacher rounds
+    /// (kept only if validation improves; 0 = off).
+    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.polish_steps)]
+    teacher_polish_steps: u32,
     /// Adam learning rate of the cloning fit.
     #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.lr)]
     teacher_lr: f64,
@@ -225,6 +229,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             fit_steps: args.teacher_fit_steps,
             margin_db: args.teacher_margin_db,
             lr: args.teacher_lr,
+            polish_steps: args.teacher_polish_steps,
         };
         cfg.critic_warmup_episodes = args.critic_warmup_episodes;
         if args.paper {
@@ -252,7 +257,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             "trained {} episodes into {}: last episode sum rate {:.4} bit/s/Hz, mean sensing SNR {:+.2} dB, {} hard violations, {} misses",
             run.episodes_done, run.dir.display(), r.sum_rate_bps_hz_mean, r.sensing_snr_db_mean, r.hard_violations, r.destination_misses
         ),
-        None => match run.teacher_rows.last() {
+        None => match run.teacher_rows.iter().rev().find(|t| t.rollout != "polish") {
             Some(t) => format!(
                 "teacher phase done into {} ({} rounds, {} labelled states): the last student rollouts reached {:.4} bit/s/Hz, mean sensing SNR {:+.2} dB, {} hard violations, {} misses",
                 run.dir.display(),

@@ -224,7 +224,10 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     let mut run = Run::new(&dir, cfg).unwrap();
     let scenario = run.scenario;
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
-    assert_eq!(run.teacher_rows.len(), 6);
+    // Six rounds, then the beam actor's polish (kept or dropped by validation).
+    assert_eq!(run.teacher_rows.len(), 7);
+    assert_eq!(run.teacher_rows[6].rollout, "polish");
+    assert!(run.teacher_rows.iter().any(|r| r.kept));
     assert!(dir.join("teacher.csv").exists());
     sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
     let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 5, 1_000_000, InferenceMode::F32, true).unwrap();
@@ -239,8 +242,23 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     assert!(fraction >= 0.5, "{fraction:.3} of the optimiser");
     assert_eq!(learned.hard_violations, 0);
     assert_eq!(learned.destination_misses, 0);
+    // The decomposition's pure rows are the controller and the baseline themselves.
+    {
+        use sixdma_host::eval::{mixed_episode, play_episode, Decider};
+        let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+        let blobs = set.blobs();
+        let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
+        let seed = 1_000_003;
+        let core = play_episode(&ctrl, scenario, seed, |_| {}).unwrap();
+        let mixed = mixed_episode(&ctrl, scenario, seed, Decider::Learned, Decider::Learned, None).unwrap();
+        assert_eq!(core.trace_hash(), mixed.trace_hash());
+        assert_eq!(core.metrics(), mixed.metrics());
+        let teacher = mixed_episode(&ctrl, scenario, seed, Decider::Optimizer, Decider::Optimizer, None).unwrap();
+        let baseline = sixdma_host::baselines::run_episode(scenario, Scheme::Proposed, sixdma_host::baselines::Policy::Optimizer, seed).unwrap();
+        assert_eq!(format!("{:016x}", teacher.trace_hash()), baseline.trace_hash);
+    }
     // A resumed run does not repeat the teacher phase.
     let again = Run::resume(&dir).unwrap();
-    assert_eq!(again.teacher_rows.len(), 6);
+    assert_eq!(again.teacher_rows.len(), 7);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -439,7 +439,16 @@ impl Run {
         let scheme = self.cfg.scheme()?;
         let rows = super::teacher::dagger(&t, self.scenario, scheme, self.cfg.seed, &mut self.layer1, &mut self.layer2, |r| {
             // A line per round in logs too (--quiet hides only the progress bar).
-            {
+            if r.rollout == "polish" {
+                eprintln!(
+                    "teacher polish of the beam actor: objective {:.4}; validation {:.4} bit/s/Hz, Γ_min met {:.1} %, {}; {:.0} s",
+                    -r.fit_loss_l2,
+                    r.validation_sum_rate_bps_hz,
+                    100.0 * r.validation_gamma_met,
+                    if r.kept { "kept" } else { "not better: dropped" },
+                    r.seconds
+                );
+            } else {
                 eprintln!(
                     "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}; validation {:.4} bit/s/Hz, Γ_min met {:.1} %{}; {:.0} s",
                     r.round + 1,

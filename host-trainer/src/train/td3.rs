@@ -382,11 +382,48 @@ impl MultiTd3 {
         let cur = self.join_act(Self::policy(&self.actors, self.split_obs(o, bs)), bs);
         let loss = (cur - t).square().mean();
         let value = to_vec(loss.clone().inner())[0];
+        self.descend_actors(opt, lr, loss);
+        value
+    }
+
+    /// One optimiser step of the online actors on `loss`, their targets reset to copies (the
+    /// supervised steps of the teacher phase).
+    fn descend_actors(&mut self, opt: &mut ModuleOptimizer, lr: f64, loss: Tensor<1>) {
         let grads = GradientsParams::from_grads(loss.backward(), &self.actors);
         let actors = std::mem::take(&mut self.actors);
         self.actors = opt.step(lr, actors, grads);
         self.actors_valid = self.actors.iter().map(|a| a.valid()).collect();
         self.actor_targets = self.actors_valid.clone();
+    }
+
+    /// One step that ascends a known reward for group `group`'s actors (`reward` of their own
+    /// observation and action, as [`ActionReward`]) while every actor stays near `target`
+    /// (`[B, A]`, weight `bc_weight` on the mean squared error): a clone polished on the
+    /// objective its teacher optimises. Returns the mean reward of the batch.
+    #[allow(clippy::too_many_arguments)]
+    pub fn reward_step(
+        &mut self,
+        opt: &mut ModuleOptimizer,
+        obs: &[f32],
+        target: &[f32],
+        lr: f64,
+        reward: &dyn ActionReward,
+        group: usize,
+        bc_weight: f32,
+    ) -> f32 {
+        let bs = target.len() / self.act_dim.max(1);
+        let o = tensor2(obs.to_vec(), bs, self.obs_dim, &self.device);
+        let t = tensor2(target.to_vec(), bs, self.act_dim, &self.device);
+        let obs_parts = self.split_obs(o, bs);
+        let cur_parts = Self::policy(&self.actors, obs_parts.clone());
+        let g = self.groups[group];
+        let ro = obs_parts[group].clone().narrow(0, 0, 1).reshape([bs, g.obs_dim]);
+        let ra = cur_parts[group].clone().narrow(0, 0, 1).reshape([bs, g.act_dim]);
+        let r = reward.reward(ro, ra).mean();
+        let value = to_vec(r.clone().inner())[0];
+        let cur = self.join_act(cur_parts, bs);
+        let loss = r.neg() + (cur - t).square().mean().mul_scalar(bc_weight);
+        self.descend_actors(opt, lr, loss);
         value
     }
 
@@ -468,6 +505,32 @@ mod tests {
         fn reward(&self, obs: Tensor<2>, act: Tensor<2>) -> Tensor<2> {
             (act - obs.narrow(1, 0, 1).mul_scalar(0.5)).square().neg()
         }
+    }
+
+    /// `reward_step` climbs the given reward; a heavy label anchor holds the actor at the
+    /// labels instead.
+    #[test]
+    fn reward_step_climbs_the_reward_and_the_anchor_holds() {
+        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1 }];
+        let cfg = Td3Config::default();
+        let mut rng = SplitMix64::new(5);
+        let batch = 64;
+        let obs: Vec<f32> = (0..batch * 2).map(|_| rng.symmetric_f32()).collect();
+        let labels = vec![-0.8f32; batch];
+        let error = |agent: &MultiTd3| {
+            (0..batch).map(|k| (agent.act(&obs[2 * k..2 * k + 2])[0] - 0.5 * obs[2 * k]).powi(2)).sum::<f32>() / batch as f32
+        };
+        let mut free = MultiTd3::new(groups.clone(), 2, 1, cfg, 4);
+        let mut anchored = MultiTd3::new(groups, 2, 1, cfg, 4);
+        let start = error(&free);
+        let (mut opt_free, mut opt_anchored) = (free.clone_optimizer(), anchored.clone_optimizer());
+        for _ in 0..400 {
+            free.reward_step(&mut opt_free, &obs, &labels, 3e-3, &Quadratic, 0, 0.0);
+            anchored.reward_step(&mut opt_anchored, &obs, &labels, 3e-3, &Quadratic, 0, 100.0);
+        }
+        assert!(error(&free) < 0.1 * start, "squared error {start} → {}", error(&free));
+        let off_label = (0..batch).map(|k| (anchored.act(&obs[2 * k..2 * k + 2])[0] + 0.8).abs()).fold(0.0f32, f32::max);
+        assert!(off_label < 0.05, "the anchored actor left its labels by {off_label}");
     }
 
     /// With an action reward attached, the actor climbs it (whatever its critic says, here one

@@ -52,14 +52,19 @@ pub struct TeacherConfig {
     /// The teacher's beams aim at Γ_min plus this margin (dB), so that a clone's small
     /// errors still meet Γ_min itself.
     pub margin_db: f32,
+    /// Steps that polish the beam actor on the teacher's own objective after the last round
+    /// (sum rate with a shortfall penalty below Γ_min + margin, from the clone, anchored to the
+    /// labels); kept only if the validation score improves. 0 = off.
+    #[serde(default)]
+    pub polish_steps: u32,
 }
 
 impl TeacherConfig {
     /// No teacher: the paper's method.
-    pub const OFF: TeacherConfig = TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0 };
+    pub const OFF: TeacherConfig = TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0, polish_steps: 0 };
 
     /// This project's default (docs/training.md has the measurements behind it).
-    pub const DEFAULT: TeacherConfig = TeacherConfig { rounds: 20, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 1.0 };
+    pub const DEFAULT: TeacherConfig = TeacherConfig { rounds: 20, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 1.0, polish_steps: 3000 };
 
     /// Errors name the key, as config.json and the command line spell it.
     pub fn validate(&self) -> Result<(), String> {
@@ -282,36 +287,76 @@ fn labelled_episode(
     Ok(env)
 }
 
-/// `steps` minibatch steps of behaviour cloning on `(obs, act)`; returns the mean loss of
+/// `bs` samples drawn uniformly with replacement from `(obs, act)` (rows of `dims`) into
+/// `o`, `a`.
+fn sample(obs: &[f32], act: &[f32], dims: (usize, usize), bs: usize, rng: &mut SplitMix64, o: &mut Vec<f32>, a: &mut Vec<f32>) {
+    let (s_dim, a_dim) = dims;
+    let n = act.len() / a_dim;
+    o.clear();
+    a.clear();
+    for _ in 0..bs {
+        let i = ((rng.unit_f32() * n as f32) as usize).min(n - 1);
+        o.extend_from_slice(&obs[i * s_dim..(i + 1) * s_dim]);
+        a.extend_from_slice(&act[i * a_dim..(i + 1) * a_dim]);
+    }
+}
+
+/// `steps` minibatch steps of `step` (given the agent, its optimiser, a batch and the step's
+/// learning rate) on `(obs, act)`, with the learning rate decaying linearly from `lr` to `lr/10`
+/// (the last steps settle instead of rattling at Adam's noise floor); returns the mean value of
 /// the last 100 steps.
-fn fit(agent: &mut MultiTd3, obs: &[f32], act: &[f32], steps: u32, lr: f64, batch: usize, rng: &mut SplitMix64) -> f32 {
+fn minibatch_steps(
+    agent: &mut MultiTd3,
+    (obs, act): (&[f32], &[f32]),
+    steps: u32,
+    lr: f64,
+    rng: &mut SplitMix64,
+    mut step: impl FnMut(&mut MultiTd3, &mut burn::optim::ModuleOptimizer, &[f32], &[f32], f64) -> f32,
+) -> f32 {
     let (s_dim, a_dim) = (agent.obs_dim, agent.act_dim);
     let n = act.len() / a_dim;
     if n == 0 {
         return f32::NAN;
     }
     let mut opt = agent.clone_optimizer();
-    let bs = batch.min(n);
+    let bs = FIT_BATCH.min(n);
     let (mut o, mut a) = (Vec::with_capacity(bs * s_dim), Vec::with_capacity(bs * a_dim));
     let (mut tail, mut tail_n) = (0.0f32, 0u32);
-    for step in 0..steps {
-        o.clear();
-        a.clear();
-        for _ in 0..bs {
-            let i = ((rng.unit_f32() * n as f32) as usize).min(n - 1);
-            o.extend_from_slice(&obs[i * s_dim..(i + 1) * s_dim]);
-            a.extend_from_slice(&act[i * a_dim..(i + 1) * a_dim]);
-        }
-        // Linear decay to lr/10 within each fit: the last steps settle instead of rattling at
-        // Adam's noise floor.
-        let lr_step = lr * (1.0 - 0.9 * step as f64 / steps as f64);
-        let loss = agent.clone_step(&mut opt, &o, &a, lr_step);
-        if step + 100 >= steps {
-            tail += loss;
+    for k in 0..steps {
+        sample(obs, act, (s_dim, a_dim), bs, rng, &mut o, &mut a);
+        let lr_k = lr * (1.0 - 0.9 * k as f64 / steps as f64);
+        let value = step(agent, &mut opt, &o, &a, lr_k);
+        if k + 100 >= steps {
+            tail += value;
             tail_n += 1;
         }
     }
     tail / tail_n.max(1) as f32
+}
+
+/// `steps` steps of behaviour cloning on `(obs, act)`; returns the last 100 steps' mean loss.
+fn fit(agent: &mut MultiTd3, obs: &[f32], act: &[f32], steps: u32, lr: f64, rng: &mut SplitMix64) -> f32 {
+    minibatch_steps(agent, (obs, act), steps, lr, rng, |agent, opt, o, a, lr| agent.clone_step(opt, o, a, lr))
+}
+
+/// Weight of the label anchor while polishing (the rewards are O(1) bit/s/Hz).
+const POLISH_BC_WEIGHT: f32 = 1.0;
+
+/// [`TeacherConfig::polish_steps`] steps of [`MultiTd3::reward_step`] for the beam actor on the
+/// aggregate's states, from lr·0.1: the objective is the sum rate minus the scenario's shortfall
+/// weight times the shortfall below Γ_min + margin, without the paper's sensing bonus (which
+/// rewards SNR beyond Γ_min, not what the teacher optimises). Returns the last 100 steps' mean
+/// objective.
+fn polish_beams(cfg: &TeacherConfig, scenario: &Scenario, layer2: &mut MultiTd3, data: &Dataset, rng: &mut SplitMix64) -> f32 {
+    let base = super::beam_reward::BeamRewardModel::new(scenario);
+    let model = super::beam_reward::BeamRewardModel {
+        sensing_snr_min: scenario.limits.sensing_snr_min * 10f32.powf(cfg.margin_db / 10.0),
+        w_bonus: 0.0,
+        ..base
+    };
+    minibatch_steps(layer2, (&data.l2_obs, &data.l2_act), cfg.polish_steps, cfg.lr * 0.1, rng, |agent, opt, o, a, lr| {
+        agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT)
+    })
 }
 
 /// Minibatch of the fit.
@@ -351,11 +396,11 @@ pub fn dagger(
             misses += m.destination_misses;
         }
         let e = cfg.episodes_per_round as f32;
-        let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, FIT_BATCH, &mut rng);
+        let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, &mut rng);
         let loss1 = if scheme == Scheme::Fpa {
             f32::NAN
         } else {
-            fit(layer1, &data.l1_obs, &data.l1_act, cfg.fit_steps, cfg.lr, FIT_BATCH, &mut rng)
+            fit(layer1, &data.l1_obs, &data.l1_act, cfg.fit_steps, cfg.lr, &mut rng)
         };
         let (val_rate, val_met) = validate(scenario, scheme, layer1, layer2)?;
         // Best validation sum rate among rounds that meet Γ_min as well as the best so far.
@@ -385,9 +430,35 @@ pub fn dagger(
         on_round(&row);
         rows.push(row);
     }
-    if let Some((_, _, (w1, w2))) = best {
+    if let Some((rate, met, (w1, w2))) = best {
         layer1.set_actor_weights(&w1);
         layer2.set_actor_weights(&w2);
+        if cfg.polish_steps > 0 {
+            let t0 = std::time::Instant::now();
+            let before = layer2.actor_weights();
+            let value = polish_beams(cfg, &scenario, layer2, &data, &mut rng);
+            let (val_rate, val_met) = validate(scenario, scheme, layer1, layer2)?;
+            let kept = val_met >= met - 0.005 && val_rate > rate;
+            if !kept {
+                layer2.set_actor_weights(&before);
+            }
+            let last = rows.last().cloned().ok_or("no teacher round ran")?;
+            let row = RoundRow {
+                round: cfg.rounds,
+                rollout: "polish".into(),
+                sum_rate_bps_hz_mean: f32::NAN,
+                sensing_snr_db_mean: f32::NAN,
+                fit_loss_l2: -value,
+                fit_loss_l1: f32::NAN,
+                validation_sum_rate_bps_hz: val_rate,
+                validation_gamma_met: val_met,
+                kept,
+                seconds: t0.elapsed().as_secs_f32(),
+                ..last
+            };
+            on_round(&row);
+            rows.push(row);
+        }
     }
     Ok(rows)
 }
