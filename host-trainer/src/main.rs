@@ -51,11 +51,14 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Train the hierarchical controller (TD3 6DMA agent over MATD3 UAV and beam agents).
+    /// Train the hierarchical controller (6DMA agent over UAV and beam agents): by default a
+    /// teacher phase (DAgger from the optimiser baseline), optionally followed by episodes of
+    /// Algorithm 1 (TD3 6DMA agent over a MATD3 of the UAV and beam agents).
     ///
-    /// Writes RUN/config.json (the resolved configuration), RUN/metrics.csv (one row per
-    /// episode) and RUN/checkpoint.bin (every --checkpoint-every episodes and on Ctrl-C, after
-    /// the current episode; written atomically). Exploration: Gaussian noise of std
+    /// Writes RUN/config.json (the resolved configuration), RUN/teacher.csv (one row per teacher
+    /// round), RUN/metrics.csv (one row per episode) and RUN/checkpoint.bin (after the teacher
+    /// phase, every --checkpoint-every episodes and on Ctrl-C, after the current episode;
+    /// written atomically). Exploration: Gaussian noise of std
     /// --noise-std on the [-1, 1] actions for the first --explore-episodes episodes, then a
     /// linear decay to --noise-std-final at the last episode.
     Train(TrainArgs),
