@@ -301,8 +301,8 @@ fn sample(obs: &[f32], act: &[f32], dims: (usize, usize), bs: usize, rng: &mut S
     }
 }
 
-/// `steps` minibatch steps of `step` (given the agent, its optimiser, a batch and the step's
-/// learning rate) on `(obs, act)`, with the learning rate decaying linearly from `lr` to `lr/10`
+/// `steps` minibatch steps of `step` (given the agent, its optimiser, a batch, the step's
+/// learning rate and its index) on `(obs, act)`, with the learning rate decaying linearly from `lr` to `lr/10`
 /// (the last steps settle instead of rattling at Adam's noise floor); returns the mean value of
 /// the last 100 steps.
 fn minibatch_steps(
@@ -311,7 +311,7 @@ fn minibatch_steps(
     steps: u32,
     lr: f64,
     rng: &mut SplitMix64,
-    mut step: impl FnMut(&mut MultiTd3, &mut burn::optim::ModuleOptimizer, &[f32], &[f32], f64) -> f32,
+    mut step: impl FnMut(&mut MultiTd3, &mut burn::optim::ModuleOptimizer, &[f32], &[f32], f64, u32) -> f32,
 ) -> f32 {
     let (s_dim, a_dim) = (agent.obs_dim, agent.act_dim);
     let n = act.len() / a_dim;
@@ -325,7 +325,7 @@ fn minibatch_steps(
     for k in 0..steps {
         sample(obs, act, (s_dim, a_dim), bs, rng, &mut o, &mut a);
         let lr_k = lr * (1.0 - 0.9 * k as f64 / steps as f64);
-        let value = step(agent, &mut opt, &o, &a, lr_k);
+        let value = step(agent, &mut opt, &o, &a, lr_k, k);
         if k + 100 >= steps {
             tail += value;
             tail_n += 1;
@@ -336,27 +336,61 @@ fn minibatch_steps(
 
 /// `steps` steps of behaviour cloning on `(obs, act)`; returns the last 100 steps' mean loss.
 fn fit(agent: &mut MultiTd3, obs: &[f32], act: &[f32], steps: u32, lr: f64, rng: &mut SplitMix64) -> f32 {
-    minibatch_steps(agent, (obs, act), steps, lr, rng, |agent, opt, o, a, lr| agent.clone_step(opt, o, a, lr))
+    minibatch_steps(agent, (obs, act), steps, lr, rng, |agent, opt, o, a, lr, _| agent.clone_step(opt, o, a, lr))
 }
 
 /// Weight of the label anchor while polishing (the rewards are O(1) bit/s/Hz).
 const POLISH_BC_WEIGHT: f32 = 1.0;
 
+/// Polish steps between validations: the polish keeps the best of its checkpoints.
+const POLISH_CHECK_EVERY: u32 = 500;
+
+/// What the polish ended with: the objective, and the validation score of what it kept.
+struct Polish {
+    objective: f32,
+    validation: (f32, f32),
+    improved: bool,
+}
+
 /// [`TeacherConfig::polish_steps`] steps of [`MultiTd3::reward_step`] for the beam actor on the
 /// aggregate's states, from lr·0.1: the objective is the sum rate minus the scenario's shortfall
 /// weight times the shortfall below Γ_min + margin, without the paper's sensing bonus (which
-/// rewards SNR beyond Γ_min, not what the teacher optimises). Returns the last 100 steps' mean
-/// objective.
-fn polish_beams(cfg: &TeacherConfig, scenario: &Scenario, layer2: &mut MultiTd3, data: &Dataset, rng: &mut SplitMix64) -> f32 {
-    let base = super::beam_reward::BeamRewardModel::new(scenario);
+/// rewards SNR beyond Γ_min, not what the teacher optimises). Every [`POLISH_CHECK_EVERY`]
+/// steps the student plays the validation episodes; the best checkpoint that beats `start` (the
+/// clone's validation score) is kept, else the clone.
+#[allow(clippy::too_many_arguments)]
+fn polish_beams(
+    cfg: &TeacherConfig,
+    scenario: Scenario,
+    scheme: Scheme,
+    layer1: &MultiTd3,
+    layer2: &mut MultiTd3,
+    data: &Dataset,
+    start: (f32, f32),
+    rng: &mut SplitMix64,
+) -> Polish {
+    let base = super::beam_reward::BeamRewardModel::new(&scenario);
     let model = super::beam_reward::BeamRewardModel {
         sensing_snr_min: scenario.limits.sensing_snr_min * 10f32.powf(cfg.margin_db / 10.0),
         w_bonus: 0.0,
         ..base
     };
-    minibatch_steps(layer2, (&data.l2_obs, &data.l2_act), cfg.polish_steps, cfg.lr * 0.1, rng, |agent, opt, o, a, lr| {
-        agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT)
-    })
+    let mut best = (start, layer2.actor_weights(), false);
+    let objective = minibatch_steps(layer2, (&data.l2_obs, &data.l2_act), cfg.polish_steps, cfg.lr * 0.1, rng, |agent, opt, o, a, lr, k| {
+        let value = agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT);
+        if (k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps {
+            if let Ok((rate, met)) = validate(scenario, scheme, layer1, agent) {
+                let ((best_rate, best_met), _, _) = best;
+                if met >= best_met - 0.005 && rate > best_rate {
+                    best = ((rate, met), agent.actor_weights(), true);
+                }
+            }
+        }
+        value
+    });
+    let (validation, weights, improved) = best;
+    layer2.set_actor_weights(&weights);
+    Polish { objective, validation, improved }
 }
 
 /// Minibatch of the fit.
@@ -435,13 +469,8 @@ pub fn dagger(
         layer2.set_actor_weights(&w2);
         if cfg.polish_steps > 0 {
             let t0 = std::time::Instant::now();
-            let before = layer2.actor_weights();
-            let value = polish_beams(cfg, &scenario, layer2, &data, &mut rng);
-            let (val_rate, val_met) = validate(scenario, scheme, layer1, layer2)?;
-            let kept = val_met >= met - 0.005 && val_rate > rate;
-            if !kept {
-                layer2.set_actor_weights(&before);
-            }
+            let p = polish_beams(cfg, scenario, scheme, layer1, layer2, &data, (rate, met), &mut rng);
+            let ((val_rate, val_met), kept, value) = (p.validation, p.improved, p.objective);
             let last = rows.last().cloned().ok_or("no teacher round ran")?;
             let row = RoundRow {
                 round: cfg.rounds,
