@@ -10,14 +10,16 @@
 //!
 //! After each refit the student plays the validation episodes ([`VALIDATION_SEED`] …) with
 //! the controller's sensing guard; the phase ends with the round that scored best there
-//! (DAgger's guarantee is for the best policy of the sequence, not the last).
+//! (DAgger's guarantee is for the best policy of the sequence, not the last). A polish of the
+//! beam actor on the teacher's own objective follows ([`TeacherConfig::polish_steps`]); its
+//! best validated checkpoint replaces the clone only if it scores better.
 //!
 //! Labels are made regressable first:
 //! - a beam times `e^{jφ}` is the same beam, so each UAV's beam is turned until `h_m·w_m` is
 //!   real and positive, with `h_m` as the beam agent sees it (its row of o_beam, whose own
-//!   common phase the environment has removed), then the whole
-//!   beam matrix is scaled to a peak of [`BEAM_LABEL_PEAK`] (the environment rescales to full
-//!   power, so only the direction matters);
+//!   common phase the environment has removed), then the whole beam matrix is scaled to a
+//!   peak of [`BEAM_LABEL_PEAK`] (the environment rescales to full power, so only the
+//!   direction matters);
 //! - the teacher's hover (`[0, 0, 0, 0]`: no direction, half speed) becomes "speed 0", and
 //!   every entry is clipped to ±[`LABEL_CLIP`], inside the actors' tanh range.
 
