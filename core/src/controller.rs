@@ -548,7 +548,7 @@ pub fn guard_command_sensing(scenario: &crate::scenario::Scenario, command: &mut
         crate::shield::guard_sensing(&command.beams, h_target, scenario.radio.noise_sense_w, scenario.limits.sensing_snr_min);
     if changed {
         command.beams = beams;
-        command.shield_beam = ShieldReport(command.shield_beam.0 | ShieldReport::SENSING_GUARDED);
+        command.shield_beam.set(ShieldReport::SENSING_GUARDED);
     }
 }
 

@@ -54,7 +54,7 @@ impl ShieldReport {
     pub fn has(self, flag: u16) -> bool {
         self.0 & flag != 0
     }
-    fn set(&mut self, flag: u16) {
+    pub(crate) fn set(&mut self, flag: u16) {
         self.0 |= flag;
     }
     pub fn intervened(self) -> bool {
@@ -337,15 +337,13 @@ pub const GUARD_SQUARINGS: usize = 6;
 /// scalar operations, because the blend's SNR and power are quadratic forms computed once.
 pub const GUARD_BISECTIONS: usize = 16;
 
-/// Mean over targets of the sensing SNR (eq. 20), linear.
+/// Mean over targets of the sensing SNR (eq. 20), linear, summed as `channel::slot_metrics`
+/// sums it, so the guard and the plant agree on whether Γ_min is met.
 fn sensing_snr_mean<const N: usize, const M: usize, const J: usize>(beams: &[[C32; N]; M], h_target: &[[C32; N]; J], noise_w: f32) -> f32 {
-    let mut total = 0.0f32;
-    for h in h_target.iter() {
-        for w in beams.iter() {
-            total += crate::channel::amplitude(h, w).norm_sqr();
-        }
-    }
-    total / (noise_w * J as f32)
+    let mut snr = [0.0f32; J];
+    // Sizes are consistent by construction, so this cannot fail.
+    let _ = crate::channel::sensing_snr_into(h_target.as_flattened(), beams.as_flattened(), N, noise_w, &mut snr);
+    snr.iter().sum::<f32>() / J as f32
 }
 
 /// The unit direction `u` that maximises `Σ_j |h_j·u|²`: the principal eigenvector of the

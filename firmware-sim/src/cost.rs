@@ -33,7 +33,7 @@ pub struct CostModel {
     pub insn_spacing_repair: u32,
     /// MRT fallback of the beam shield (when its `FALLBACK` is reported).
     pub insn_mrt_fallback: u32,
-    /// The sensing guard's power iteration and bisection (when `SENSING_GUARDED` is reported).
+    /// The sensing guard's Gram-matrix squarings and bisection (when `SENSING_GUARDED` is reported).
     pub insn_sensing_guard: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
     /// bisection, the two admissibility tests (each builds a rotation: 3 f32 `sincosf`).
