@@ -162,6 +162,17 @@ pub enum Decider {
     Heuristic,
 }
 
+impl Decider {
+    /// The name in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Decider::Learned => "learned",
+            Decider::Optimizer => "optimizer",
+            Decider::Heuristic => "heuristic",
+        }
+    }
+}
+
 /// Sums over the slots of episodes played by the learned flight and pose: the learned beams
 /// against the optimiser's beams on the same CSI (same positions, same pose).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -196,8 +207,8 @@ pub struct Decomposition {
 
 /// Plays one seeded episode where `flight` decides the UAV moves and the pose and `beams` the
 /// beams. With both `Learned` this is exactly [`play_episode`] (the same environment calls as
-/// `run_slot`). `regret`, when given, is charged on every slot's state with the optimiser's
-/// beams beside the played ones.
+/// `run_slot`, the slot's channels computed once). `regret`, when given and the beams are the
+/// learned ones, is charged on every slot's state with the optimiser's beams beside them.
 pub fn mixed_episode(
     ctrl: &Controller<'_>,
     scenario: Scenario,
@@ -216,6 +227,7 @@ pub fn mixed_episode(
     let mut teacher = BaselinePolicy::new(Policy::Optimizer);
     let mut heuristic = BaselinePolicy::new(Policy::Heuristic);
     let gamma = scenario.limits.sensing_snr_min;
+    let charge = beams == Decider::Learned;
     while !env.done() {
         if env.sixdma_due() {
             let a = match flight {
@@ -225,45 +237,40 @@ pub fn mixed_episode(
             };
             env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
         }
-        let obs = env.observe();
+        let (hu, ht) = env.channels();
+        let obs = env.observe_with_channels(&hu, &ht);
         let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: ctrl.infer_beam(&obs.beam).action };
         for (m, a) in action.uav.iter_mut().enumerate() {
             *a = ctrl.infer_uav(m, &obs.uav[m]).action;
         }
-        let needs_teacher = flight == Decider::Optimizer || beams == Decider::Optimizer || regret.is_some();
-        let taught = if needs_teacher { Some(teacher.layer2_action(&env)?) } else { None };
-        if let Some(t) = taught {
-            if flight == Decider::Optimizer {
-                action.uav = t.uav;
-            }
-            if let Some(r) = regret.as_deref_mut() {
-                let (hu, ht) = env.channels();
-                let mut learned = env.shield_layer2(&action);
-                guard_command_sensing(&scenario, &mut learned, &ht);
-                let learned = slot_metrics(&hu, &ht, &learned.beams, &scenario.radio);
-                let best = slot_metrics(&hu, &ht, &env.shield_layer2(&Layer2Action { beam: t.beam, ..action }).beams, &scenario.radio);
-                r.slots += 1;
-                r.learned_rate_total += learned.sum_rate_bps_hz;
-                r.optimizer_rate_total += best.sum_rate_bps_hz;
-                r.learned_meets_gamma_slots += (learned.sensing_snr_mean >= gamma) as u32;
-                r.optimizer_meets_gamma_slots += (best.sensing_snr_mean >= gamma) as u32;
-            }
-            if beams == Decider::Optimizer {
-                action.beam = t.beam;
-            }
+        let wants = |who: Decider| flight == who || beams == who;
+        let taught = if wants(Decider::Optimizer) || (charge && regret.is_some()) { Some(teacher.layer2_action(&env)?) } else { None };
+        let guided = if wants(Decider::Heuristic) { Some(heuristic.layer2_action(&env)?) } else { None };
+        let pick = |who: Decider| match who {
+            Decider::Learned => None,
+            Decider::Optimizer => taught,
+            Decider::Heuristic => guided,
+        };
+        if let Some(a) = pick(flight) {
+            action.uav = a.uav;
         }
-        if flight == Decider::Heuristic {
-            action.uav = heuristic.layer2_action(&env)?.uav;
-        }
-        if beams == Decider::Heuristic {
-            let l = &scenario.limits;
-            let geo = crate::feasibility::scenario_geometry(&scenario, env.pose(), env.uav_positions_m())?;
-            action.beam = crate::baselines::beam_action(&crate::baselines::heuristic_beams(&geo, l.tx_power_w_max, l.sensing_snr_min)?);
+        if let Some(a) = pick(beams) {
+            action.beam = a.beam;
         }
         // As run_slot: the shield, and for the controller's beams its sensing guard.
-        let mut command = env.shield_layer2(&action);
-        if beams == Decider::Learned {
-            guard_command_sensing(&scenario, &mut command, &env.channels().1);
+        let mut command = env.shield_layer2_with_channels(&action, &hu);
+        if charge {
+            guard_command_sensing(&scenario, &mut command, &ht);
+        }
+        if let (Some(r), Some(t), true) = (regret.as_deref_mut(), taught, charge) {
+            let learned = slot_metrics(&hu, &ht, &command.beams, &scenario.radio);
+            let best_beams = env.shield_layer2_with_channels(&Layer2Action { beam: t.beam, ..action }, &hu).beams;
+            let best = slot_metrics(&hu, &ht, &best_beams, &scenario.radio);
+            r.slots += 1;
+            r.learned_rate_total += learned.sum_rate_bps_hz;
+            r.optimizer_rate_total += best.sum_rate_bps_hz;
+            r.learned_meets_gamma_slots += (learned.sensing_snr_mean >= gamma) as u32;
+            r.optimizer_meets_gamma_slots += (best.sensing_snr_mean >= gamma) as u32;
         }
         env.step_commanded(&command).map_err(|e| format!("{e:?}"))?;
     }
@@ -291,7 +298,7 @@ pub fn decompose(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u6
             let env = mixed_episode(&ctrl, scenario, s, flight, beams, charge.then_some(&mut regret))?;
             per.push(EpisodeEval::from_metrics(s, env.metrics()));
         }
-        let name = format!("{:?} flight+pose, {:?} beams", flight, beams).to_lowercase();
+        let name = format!("{} flight+pose, {} beams", flight.name(), beams.name());
         rows.push(DecomposeRow { flight_and_pose: flight, beams, eval: row(&name, &per), fraction_of_optimizer: 0.0 });
     }
     let optimum = rows.last().map(|r| r.eval.mean_sum_rate_bps_hz).unwrap_or(0.0);
@@ -307,15 +314,10 @@ pub fn render_decomposition(d: &Decomposition) -> String {
         "flight+pose", "beams", "sum rate b/s/Hz", "mean SNR dB", "SNR met", "hard viol.", "misses", "/ optimum"
     );
     for r in &d.rows {
-        let name = |w: Decider| match w {
-            Decider::Learned => "learned",
-            Decider::Optimizer => "optimizer",
-            Decider::Heuristic => "heuristic",
-        };
         out.push_str(&format!(
             "{:<12} {:<10} {:>15.4} {:>12.2} {:>8.1}% {:>10} {:>7} {:>10.3}\n",
-            name(r.flight_and_pose),
-            name(r.beams),
+            r.flight_and_pose.name(),
+            r.beams.name(),
             r.eval.mean_sum_rate_bps_hz,
             r.eval.mean_sensing_snr_db,
             100.0 * r.eval.sensing_met_fraction,

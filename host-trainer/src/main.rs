@@ -88,7 +88,8 @@ enum Command {
         #[arg(long)]
         json: bool,
         /// Where the loss is: the same episodes with learned or optimiser flight-and-pose and
-        /// beams in all four mixes, and the learned beams' regret on the learned states.
+        /// beams in all four mixes, the optimiser's flight with the heuristic's beams, and the
+        /// learned beams' regret on the learned states.
         #[arg(long)]
         decompose: bool,
     },

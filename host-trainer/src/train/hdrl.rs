@@ -126,6 +126,7 @@ impl TrainConfig {
         if self.checkpoint_every == 0 {
             return Err("checkpoint_every must be ≥ 1 (episodes between checkpoints)".into());
         }
+        finite_nonneg("uav_shaping", self.uav_shaping)?;
         finite_nonneg("noise_std", self.noise_std)?;
         finite_nonneg("noise_std_final", self.noise_std_final)?;
         for (name, l) in [("layer1", &self.layer1), ("layer2", &self.layer2)] {
@@ -343,9 +344,6 @@ impl Run {
     pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
         let scenario = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?.to_scenario()?;
         cfg.scheme()?;
-        if !(cfg.uav_shaping.is_finite() && cfg.uav_shaping >= 0.0) {
-            return Err(format!("uav_shaping must be a finite number ≥ 0 (got {})", cfg.uav_shaping));
-        }
         cfg.validate_numbers()?;
         cfg.teacher.validate()?;
         let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));

@@ -148,15 +148,12 @@ pub fn canonical_beam_label(action: &[f32; ACT_BEAM], h_uav: &[[C32; ANTENNAS]; 
     let mut out = *action;
     for (m, h) in h_uav.iter().enumerate() {
         let row = &mut out[2 * ANTENNAS * m..2 * ANTENNAS * (m + 1)];
-        let mut g = C32::new(0.0, 0.0);
-        for (n, hn) in h.iter().enumerate() {
-            g += *hn * C32::new(row[2 * n], row[2 * n + 1]);
-        }
-        let mag = g.norm_sqr().sqrt();
-        if !(mag > 0.0 && mag.is_finite()) {
+        let w: [C32; ANTENNAS] = core::array::from_fn(|n| C32::new(row[2 * n], row[2 * n + 1]));
+        let g = sixdma_core::channel::amplitude(h, &w);
+        if !(g.norm_sqr() > 0.0 && g.norm_sqr().is_finite()) {
             continue;
         }
-        let turn = g.conj() / mag;
+        let turn = sixdma_core::env::phase_reference(&g);
         for n in 0..ANTENNAS {
             let w = C32::new(row[2 * n], row[2 * n + 1]) * turn;
             row[2 * n] = w.re;
