@@ -102,6 +102,14 @@ fn finite3(v: &Vec3) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
+/// `x.clamp(lo, hi)` when `lo ≤ hi` (neither NaN), else `None`: `f32::clamp` panics there, and
+/// `Limits` is plain public data that only `Scenario::validate` checks. For valid bounds the
+/// result is exactly `f32::clamp`'s.
+#[inline]
+pub(crate) fn clamp_checked(x: f32, lo: f32, hi: f32) -> Option<f32> {
+    if lo <= hi { Some(x.clamp(lo, hi)) } else { None }
+}
+
 /// Axis-aligned box, e.g. the flight area with its altitude bounds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
@@ -113,12 +121,13 @@ impl Aabb {
     pub fn contains(&self, p: &Vec3) -> bool {
         (0..3).all(|i| p[i] >= self.min_m[i] && p[i] <= self.max_m[i])
     }
+    /// Nearest point of the box. An axis whose bounds are empty (min > max) or NaN admits no
+    /// point, and `contains` is false for every point: that coordinate is left as it is (finite
+    /// stays finite) instead of `f32::clamp`'s panic, and the caller's `contains` check rejects
+    /// the result.
     pub fn clamp(&self, p: &Vec3) -> Vec3 {
-        Vec3::new(
-            p.x.clamp(self.min_m.x, self.max_m.x),
-            p.y.clamp(self.min_m.y, self.max_m.y),
-            p.z.clamp(self.min_m.z, self.max_m.z),
-        )
+        let axis = |i: usize| clamp_checked(p[i], self.min_m[i], self.max_m[i]).unwrap_or(p[i]);
+        Vec3::new(axis(0), axis(1), axis(2))
     }
     /// Largest distance by which `p` is outside (0 inside).
     pub fn outside_m(&self, p: &Vec3) -> f32 {
@@ -184,7 +193,14 @@ impl RodReach {
     }
 
     /// Nearest reachable point (radial clamp, then tilt clamp towards the axis).
+    ///
+    /// An empty or NaN length interval (`!(length_m_min <= length_m_max)`) has no reachable
+    /// point: the result is then a NaN point, which every check rejects (the pose shield keeps
+    /// the current centre), rather than a point the rod cannot be shown to reach.
     pub fn project(&self, center_m: &Vec3) -> Vec3 {
+        if !(self.length_m_min <= self.length_m_max) {
+            return Vec3::repeat(f32::NAN);
+        }
         let v = center_m - self.pivot_m;
         let r = v.norm();
         let dir = if r > 1e-9 && finite3(&v) { v / r } else { self.axis };

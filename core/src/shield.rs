@@ -14,7 +14,7 @@
 
 use crate::channel::C32;
 use crate::constraints::{
-    advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed,
+    advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed, clamp_checked,
     Limits,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3};
@@ -213,8 +213,10 @@ pub fn shield_pose<const N: usize>(
         let lo = (current.rotation_rad[axis] - rot.step_rad_max).max(rot.rest_rad[axis] - rot.abs_rad_max);
         let hi = (current.rotation_rad[axis] + rot.step_rad_max).min(rot.rest_rad[axis] + rot.abs_rad_max);
         let r = target.rotation_rad[axis];
-        // lo ≤ hi holds because the current pose is admissible.
-        let clamped = r.clamp(lo.min(hi), hi.max(lo));
+        // lo ≤ hi holds because the current pose is admissible. With NaN limits both bounds
+        // can be NaN (no bound known on this axis): hold the current angle, the one move that
+        // needs no bound, rather than f32::clamp's panic.
+        let clamped = clamp_checked(r, lo.min(hi), hi.max(lo)).unwrap_or(current.rotation_rad[axis]);
         if clamped != r {
             report.set(ShieldReport::ROTATION_CLAMPED);
         }

@@ -229,3 +229,155 @@ proptest! {
         }
     }
 }
+
+/// A limit that may be anything: NaN, ±inf, signed zeros, extremes, or an ordinary number.
+fn any_limit() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        2 => Just(f32::NAN),
+        1 => Just(f32::INFINITY),
+        1 => Just(f32::NEG_INFINITY),
+        1 => prop_oneof![Just(0.0f32), Just(-0.0f32)],
+        1 => prop_oneof![Just(f32::MAX), Just(-f32::MAX), Just(f32::MIN_POSITIVE), Just(1e-30f32)],
+        3 => -300f32..300.0,
+    ]
+}
+
+/// The default limits with about a third of their 27 numbers replaced by [`any_limit`], so
+/// NaN bounds, empty intervals (min > max) and infinite or negative steps occur alone and
+/// together, next to limits that still let the shield reach its clamps.
+fn broken_limits() -> impl Strategy<Value = Limits> {
+    prop::collection::vec(prop_oneof![2 => Just(None), 1 => any_limit().prop_map(Some)], 27).prop_map(|values| {
+        let mut l = limits();
+        let mut values = values.into_iter();
+        let mut set = |x: &mut f32| {
+            if let Some(Some(v)) = values.next() {
+                *x = v;
+            }
+        };
+        set(&mut l.slot_s);
+        set(&mut l.uav_speed_mps_max);
+        set(&mut l.uav_spacing_m_min);
+        l.flight_area.min_m.iter_mut().chain(l.flight_area.max_m.iter_mut()).for_each(&mut set);
+        set(&mut l.tx_power_w_max);
+        set(&mut l.sensing_snr_min);
+        set(&mut l.element_spacing_m_min);
+        set(&mut l.rotation.step_rad_max);
+        set(&mut l.rotation.abs_rad_max);
+        l.rotation.rest_rad.iter_mut().for_each(&mut set);
+        l.reach.pivot_m.iter_mut().chain(l.reach.axis.iter_mut()).for_each(&mut set);
+        set(&mut l.reach.length_m_min);
+        set(&mut l.reach.length_m_max);
+        set(&mut l.reach.tilt_rad_max);
+        set(&mut l.reach.step_m_max);
+        l
+    })
+}
+
+fn finite_beams(w: &[[C32; 4]; 4]) -> bool {
+    w.as_flattened().iter().all(|c| c.re.is_finite() && c.im.is_finite())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 2048, ..ProptestConfig::default() })]
+
+    /// `Limits` is plain public data: the shield and the constraint functions must not panic
+    /// on any of it (f32::clamp panics on NaN or min > max bounds), and the shields' outputs
+    /// stay finite: the safe action, or a command that passed the checks.
+    #[test]
+    fn shield_is_total_over_any_limits(
+        limits in broken_limits(),
+        pos in prop::array::uniform4(wild3()),
+        proposed_v in prop::array::uniform4(wild3()),
+        center in wild3(),
+        rot in prop::array::uniform3(wild()),
+        near in any::<bool>(),
+        beams in prop::collection::vec(wild(), 32),
+        h in prop::collection::vec(wild(), 32),
+    ) {
+        let current = rest_pose();
+        let array = PlacedArray::new(&current, &LAYOUT_2X2_M);
+        // Admissible UAV positions too, so that the per-UAV clamps run and not only the guards.
+        let admissible = [Vec3::new(50.0, 0.0, 250.0), Vec3::new(-50.0, 0.0, 250.0), Vec3::new(0.0, 50.0, 250.0), Vec3::new(0.0, -50.0, 250.0)];
+        for positions in [&pos, &admissible] {
+            let (v, _) = shield_uav_velocities(&limits, &array, positions, &proposed_v);
+            prop_assert!(v.iter().all(|x| x.iter().all(|c| c.is_finite())), "{:?}", v);
+        }
+
+        // Near proposals reach the rotation clamp and the rod projection; wild ones the guards.
+        let proposed = if near {
+            Pose { center_m: current.center_m + center * 0.05, rotation_rad: rot.map(|r| r * 0.02) }
+        } else {
+            Pose { center_m: center, rotation_rad: rot }
+        };
+        for points in [&pos[..], &admissible[..]] {
+            let (pose, _) = shield_pose(&limits, &current, &proposed, &LAYOUT_2X2_M, points);
+            prop_assert!(pose.is_finite(), "{:?}", pose);
+            let placed = PlacedArray::new(&pose, &LAYOUT_2X2_M);
+            prop_assert!(pose == current || check_pose(&current, &pose, &placed.normal, points, &limits).is_none());
+        }
+
+        let to_matrix = |v: &[f32], scale: f32| -> [[C32; 4]; 4] {
+            core::array::from_fn(|m| core::array::from_fn(|n| C32::new(v[8 * m + 2 * n] * scale, v[8 * m + 2 * n + 1] * scale)))
+        };
+        let (beams, h) = (to_matrix(&beams, 1.0), to_matrix(&h, 1e-4));
+        let (w, _) = shield_beams(&limits, &beams, &h);
+        prop_assert!(finite_beams(&w), "{:?}", w);
+        // Not always finite (P_max near f32::MAX over a tiny channel overflows), but no panic;
+        // shield_beams verifies it before use.
+        let _ = mrt_beams(&h, limits.tx_power_w_max);
+        let h_target: [[C32; 4]; 3] = [h[0], h[1], h[2]];
+        let (g, _) = sixdma_core::shield::guard_sensing(&w, &h_target, limits.slot_s, limits.sensing_snr_min);
+        prop_assert!(finite_beams(&g));
+
+        // The constraint functions on their own.
+        let _ = limits.reach.project(&center);
+        let _ = limits.reach.outside_m(&center);
+        let _ = limits.flight_area.outside_m(&center);
+        let clamped = limits.flight_area.clamp(&center);
+        let area = &limits.flight_area;
+        if center.iter().chain(area.min_m.iter()).chain(area.max_m.iter()).all(|x| x.is_finite()) {
+            prop_assert!(clamped.iter().all(|c| c.is_finite()), "{:?}", clamped);
+        }
+        let _ = check_uav_speed(&proposed_v, limits.uav_speed_mps_max);
+        let _ = check_uav_spacing(&pos, limits.uav_spacing_m_min);
+        let _ = check_flight_area(&pos, &limits.flight_area);
+        let _ = check_element_spacing(&array.element_positions_m(), limits.element_spacing_m_min);
+        let _ = check_rotation(&current.rotation_rad, &proposed.rotation_rad, &limits.rotation);
+        let _ = check_reach(&current.center_m, &proposed.center_m, &limits.reach);
+        let _ = check_tx_power(beams.as_flattened(), limits.tx_power_w_max);
+        let _ = check_sensing_snr(center.x, limits.sensing_snr_min);
+        let _ = check_pose(&current, &proposed, &array.normal, &pos, &limits);
+    }
+}
+
+/// The reported panic, `shield_pose` → `RodReach::project` → `f32::clamp`: NaN or empty rod
+/// length intervals, and NaN rotation limits. No bound known means no move: the centre (or
+/// the angle) stays where it is.
+#[test]
+fn nan_and_empty_limits_hold_the_current_pose() {
+    let current = rest_pose();
+    let proposed = Pose { center_m: Vec3::new(0.0, 0.3, 199.98), rotation_rad: [0.1, 0.0, 0.0] };
+    let points = [Vec3::new(50.0, 0.0, 250.0)];
+    let nan = f32::NAN;
+    for (lo, hi) in [(nan, 2.0), (2.0, nan), (nan, nan), (2.0, 2.0 - 1e-4), (3.0, 2.0)] {
+        let mut l = limits();
+        l.reach.length_m_min = lo;
+        l.reach.length_m_max = hi;
+        let (pose, _) = shield_pose(&l, &current, &proposed, &LAYOUT_2X2_M, &points);
+        assert_eq!(pose.center_m, current.center_m, "length limits {lo}..{hi}");
+        assert!(l.reach.project(&proposed.center_m).iter().all(|c| c.is_nan()), "no reachable point");
+    }
+    let mut l = limits();
+    l.rotation.step_rad_max = nan;
+    l.rotation.abs_rad_max = nan;
+    let (pose, report) = shield_pose(&l, &current, &proposed, &LAYOUT_2X2_M, &points);
+    assert_eq!(pose.rotation_rad, current.rotation_rad, "NaN rotation limits: the angles stay");
+    assert!(report.has(ShieldReport::ROTATION_CLAMPED));
+
+    let mut area = l.flight_area;
+    area.min_m.x = 300.0; // above max: empty
+    area.max_m.y = nan;
+    let p = Vec3::new(10.0, 20.0, 400.0);
+    assert_eq!(area.clamp(&p), Vec3::new(10.0, 20.0, 300.0), "empty or NaN axes keep the coordinate");
+    assert!(!area.contains(&area.clamp(&p)));
+}
