@@ -98,7 +98,8 @@ fn worse(current: Option<Violation>, candidate: Violation) -> Option<Violation> 
     }
 }
 
-fn finite3(v: &Vec3) -> bool {
+/// Every coordinate is a number (not NaN, not infinite). The crate's one copy.
+pub(crate) fn finite3(v: &Vec3) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 

@@ -721,22 +721,17 @@ impl RunSummary {
 /// Version of the trace text format (docs in firmware-sim/README.md).
 pub const TRACE_VERSION: u32 = 1;
 
-const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-
 /// Writes the slot trace: one header line, one line per slot, one `end` line carrying the
 /// FNV-1a 64 hash of every byte before it. Floats are their IEEE-754 bits in hex, so the
 /// text is bit-exact; host and firmware print it with this same code.
 pub struct TraceWriter<W: Write> {
     out: W,
-    hash: u64,
+    hash: crate::hash::Fnv1a64,
 }
 
 impl<W: Write> Write for TraceWriter<W> {
     fn write_str(&mut self, s: &str) -> fmt::Result {
-        for b in s.bytes() {
-            self.hash ^= b as u64;
-            self.hash = self.hash.wrapping_mul(0x0000_0100_0000_01b3);
-        }
+        self.hash.write(s.as_bytes());
         self.out.write_str(s)
     }
 }
@@ -771,11 +766,11 @@ fn pose_field<W: Write>(w: &mut W, key: &str, p: &Pose) -> fmt::Result {
 
 impl<W: Write> TraceWriter<W> {
     pub fn new(out: W) -> Self {
-        Self { out, hash: FNV_OFFSET }
+        Self { out, hash: crate::hash::Fnv1a64::new() }
     }
     /// FNV-1a 64 of everything written so far.
     pub fn hash(&self) -> u64 {
-        self.hash
+        self.hash.finish()
     }
     pub fn into_inner(self) -> W {
         self.out
@@ -855,7 +850,7 @@ impl<W: Write> TraceWriter<W> {
 
     /// `end slots=… hard=… viol=<count per kind> short=… miss=… fallback=… shield=… rate=<bits> hash=<FNV of all before>`
     pub fn end(&mut self, s: &RunSummary) -> fmt::Result {
-        let hash = self.hash;
+        let hash = self.hash.finish();
         write!(self, "end slots={} hard={} viol=", s.slots, s.hard_violations())?;
         for (i, n) in s.violations.iter().enumerate() {
             if i > 0 {

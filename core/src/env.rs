@@ -17,6 +17,7 @@ use crate::constraints::{
     check_uav_speed, ConstraintKind,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3};
+use crate::hash::{Fnv1a64, FNV1A64_OFFSET};
 use crate::rng::SplitMix64;
 use crate::scenario::*;
 use crate::shield::{shield_beams, shield_pose, shield_uav_velocities, ShieldReport};
@@ -153,7 +154,7 @@ pub struct Env {
     window_blocking: bool,
     window_pointing: f32,
     metrics: EpisodeMetrics,
-    trace_hash: u64,
+    trace_hash: Fnv1a64,
 }
 
 /// `conj(z)/|z|`, the unit factor that turns `z` real and positive (1 for zero or non-finite `z`).
@@ -165,13 +166,6 @@ pub fn phase_reference(z: &C32) -> C32 {
 fn clip(x: f32) -> f32 {
     // NaN stays NaN so the shield can recognise it.
     if x.is_nan() { x } else { x.clamp(-1.0, 1.0) }
-}
-
-fn fnv(hash: &mut u64, bits: u32) {
-    for b in bits.to_le_bytes() {
-        *hash ^= b as u64;
-        *hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
-    }
 }
 
 impl Env {
@@ -193,7 +187,7 @@ impl Env {
             window_blocking: false,
             window_pointing: 0.0,
             metrics: EpisodeMetrics::default(),
-            trace_hash: 0,
+            trace_hash: Fnv1a64::new(),
         };
         env.reset(0);
         Ok(env)
@@ -226,7 +220,7 @@ impl Env {
         self.window_blocking = false;
         self.window_pointing = 0.0;
         self.metrics = EpisodeMetrics { sensing_snr_mean_min: f32::INFINITY, ..EpisodeMetrics::default() };
-        self.trace_hash = 0xcbf2_9ce4_8422_2325 ^ seed;
+        self.trace_hash = Fnv1a64::with_state(FNV1A64_OFFSET ^ seed);
     }
 
     pub fn scenario(&self) -> &Scenario {
@@ -256,7 +250,7 @@ impl Env {
     /// FNV-1a over every slot's positions, pose, beams' power and metrics: two runs are the
     /// same trajectory exactly when their hashes agree.
     pub fn trace_hash(&self) -> u64 {
-        self.trace_hash
+        self.trace_hash.finish()
     }
     /// Whether the 6DMA agent acts at this slot (`k % T_r == 0`).
     pub fn sixdma_due(&self) -> bool {
@@ -609,15 +603,15 @@ impl Env {
         }
         let h = &mut self.trace_hash;
         for p in self.uav_m.iter().chain(next.iter()) {
-            p.iter().for_each(|x| fnv(h, x.to_bits()));
+            p.iter().for_each(|x| h.write_u32(x.to_bits()));
         }
-        self.pose.center_m.iter().chain(self.pose.rotation_rad.iter()).for_each(|x| fnv(h, x.to_bits()));
+        self.pose.center_m.iter().chain(self.pose.rotation_rad.iter()).for_each(|x| h.write_u32(x.to_bits()));
         beams.as_flattened().iter().for_each(|c| {
-            fnv(h, c.re.to_bits());
-            fnv(h, c.im.to_bits());
+            h.write_u32(c.re.to_bits());
+            h.write_u32(c.im.to_bits());
         });
-        fnv(h, rate.to_bits());
-        fnv(h, metrics.sensing_snr_mean.to_bits());
+        h.write_u32(rate.to_bits());
+        h.write_u32(metrics.sensing_snr_mean.to_bits());
 
         let played = self.slot;
         self.uav_m = next;

@@ -22,6 +22,7 @@ pub mod constraints;
 pub mod controller;
 pub mod env;
 pub mod geometry;
+pub mod hash;
 pub mod mlp;
 pub mod rng;
 pub mod scenario;
@@ -40,17 +41,11 @@ pub const OBS_LAYOUT_VERSION: u32 = 2;
 /// into a controller built for another.
 pub const fn fingerprint(antennas: usize, uavs: usize, targets: usize) -> u64 {
     let words = [OBS_LAYOUT_VERSION, antennas as u32, uavs as u32, targets as u32];
-    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut h = hash::Fnv1a64::new();
     let mut i = 0;
     while i < words.len() {
-        let bytes = words[i].to_le_bytes();
-        let mut k = 0;
-        while k < 4 {
-            hash ^= bytes[k] as u64;
-            hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
-            k += 1;
-        }
+        h.write_u32(words[i]);
         i += 1;
     }
-    hash
+    h.finish()
 }

@@ -5,7 +5,7 @@
 //! fingerprint pins them; change them here and rebuild to study other sizes.
 
 use crate::channel::{dbm_to_w, db_to_lin, ElementPattern, RadioParams};
-use crate::constraints::{Aabb, Limits, RodReach, RotationLimit};
+use crate::constraints::{finite3, Aabb, Limits, RodReach, RotationLimit};
 use crate::geometry::{front_margin_m, min_pairwise_distance_m, PlacedArray, Pose, Vec3, LAYOUT_2X2_M};
 
 /// N: antennas on the surface.
@@ -99,10 +99,6 @@ fn positive(v: f32, key: &'static str) -> Result<(), ScenarioError> {
 
 fn non_negative(v: f32, key: &'static str) -> Result<(), ScenarioError> {
     if v.is_finite() && v >= 0.0 { Ok(()) } else { bad(key, "must be a non-negative finite number") }
-}
-
-fn finite3(v: &Vec3) -> bool {
-    v.iter().all(|x| x.is_finite())
 }
 
 impl Scenario {

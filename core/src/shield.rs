@@ -15,6 +15,7 @@
 use crate::channel::C32;
 use crate::constraints::{
     advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed, clamp_checked,
+    finite3,
     Limits,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3};
@@ -60,10 +61,6 @@ impl ShieldReport {
     pub fn intervened(self) -> bool {
         self.0 != 0
     }
-}
-
-fn finite3(v: &Vec3) -> bool {
-    v.iter().all(|x| x.is_finite())
 }
 
 /// Shields UAV velocity commands for one slot against the current surface.

@@ -27,16 +27,13 @@ fn golden_fixed_trace_replays_bit_for_bit() {
     replay(InferenceMode::Fixed);
 }
 
-/// The end line's hash is FNV-1a 64 of every byte before it, so a trace can be checked alone.
+/// The end line's hash is FNV-1a 64 of every byte before it, so a trace can be checked alone
+/// (`sixdma_core::hash` is checked against the published FNV-1a vectors).
 #[test]
 fn end_line_hash_covers_the_trace_text() {
     let trace = golden_trace(InferenceMode::Fixed).unwrap();
     let end_at = trace.rfind("end ").unwrap();
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in trace[..end_at].bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
+    let h = sixdma_core::hash::fnv1a64(trace[..end_at].as_bytes());
     assert!(trace.trim_end().ends_with(&format!("hash={h:016x}")), "{}", &trace[end_at..]);
 }
 
