@@ -18,6 +18,9 @@ pub const MAGIC: [u8; 4] = *b"6DMW";
 pub const FORMAT_VERSION: u16 = 1;
 pub const HEADER_LEN: usize = 10;
 pub const CRC_LEN: usize = 4;
+// The header is the magic, the u16 version and the u32 body length; the trailer a u32 CRC.
+const _: () = assert!(HEADER_LEN == MAGIC.len() + core::mem::size_of::<u16>() + core::mem::size_of::<u32>());
+const _: () = assert!(CRC_LEN == core::mem::size_of::<u32>());
 /// Most layers a blob may describe.
 pub const MAX_LAYERS: usize = 4;
 

@@ -69,6 +69,17 @@ impl ConstraintKind {
     }
 }
 
+// `ALL` lists every kind once, in discriminant order, so `kind as usize` indexes the
+// per-kind tables (`[_; ConstraintKind::COUNT]`, the trace's `viol=` counts).
+const _: () = {
+    let mut i = 0;
+    while i < ConstraintKind::COUNT {
+        assert!(ConstraintKind::ALL[i] as usize == i, "ConstraintKind::ALL must be in discriminant order");
+        i += 1;
+    }
+    assert!(ConstraintKind::NonFinite as usize + 1 == ConstraintKind::COUNT, "COUNT must count every kind");
+};
+
 /// A failed check: the worst offender of one constraint.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Violation {

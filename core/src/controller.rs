@@ -385,14 +385,14 @@ pub const STAGES: usize = 9 + UAVS;
 
 impl Stage {
     /// Dense index in `0..STAGES`, for per-stage tables.
-    pub fn index(self) -> usize {
+    pub const fn index(self) -> usize {
         match self {
             Stage::SixDmaObserve => 0,
             Stage::SixDmaAgent => 1,
             Stage::SixDmaShield => 2,
             Stage::SixDmaApply => 3,
             Stage::Observe => 4,
-            Stage::UavAgent(m) => 5 + (m as usize).min(UAVS - 1),
+            Stage::UavAgent(m) => 5 + if (m as usize) < UAVS { m as usize } else { UAVS - 1 },
             Stage::BeamAgent => 5 + UAVS,
             Stage::Shield => 6 + UAVS,
             Stage::Check => 7 + UAVS,
@@ -401,10 +401,11 @@ impl Stage {
     }
 
     /// Every stage, in [`Stage::index`] order.
-    pub fn all() -> [Stage; STAGES] {
+    pub const fn all() -> [Stage; STAGES] {
         let mut all = [Stage::Plant; STAGES];
-        for (i, s) in all.iter_mut().enumerate() {
-            *s = match i {
+        let mut i = 0;
+        while i < STAGES {
+            all[i] = match i {
                 0 => Stage::SixDmaObserve,
                 1 => Stage::SixDmaAgent,
                 2 => Stage::SixDmaShield,
@@ -416,6 +417,7 @@ impl Stage {
                 i if i == 7 + UAVS => Stage::Check,
                 _ => Stage::Plant,
             };
+            i += 1;
         }
         all
     }
@@ -444,6 +446,20 @@ impl Stage {
         }
     }
 }
+
+// The per-stage tables are tied to the sizes: `Stage::all` lists each index of `0..STAGES`
+// once, in order (so `[_; STAGES]` tables indexed by `Stage::index` have no hole and no
+// collision), and `Stage::name` has a name of its own for each UAV agent only up to four.
+const _: () = {
+    let all = Stage::all();
+    let mut i = 0;
+    while i < STAGES {
+        assert!(all[i].index() == i, "Stage::all must be in Stage::index order");
+        i += 1;
+    }
+    assert!(Stage::Plant.index() + 1 == STAGES, "STAGES must count every Stage::index");
+    assert!(UAVS >= 1 && UAVS <= 4, "Stage::name names uav0_agent … uav3_agent: extend it for more UAVs");
+};
 
 /// Where a test may change what flows between the plant and the agents (fault injection).
 pub enum Tap<'r> {

@@ -169,6 +169,8 @@ pub fn to_q16(x: f32) -> I16F16 {
 
 /// Partial sums per dot product in the f32 path.
 const LANES: usize = 8;
+// `dot_f32` ends in a fixed pairwise reduction of exactly eight partial sums.
+const _: () = assert!(LANES == 8);
 
 #[inline(always)]
 fn word(bytes: &[u8]) -> u32 {

@@ -27,6 +27,10 @@ pub const ACT_UAV: usize = 4;
 pub const ACT_BEAM: usize = 2 * ANTENNAS * UAVS;
 /// 6DMA action: rotation change (3), rod azimuth, rod tilt, rod length.
 pub const ACT_SIXDMA: usize = 6;
+// The layouts the constants above count (`Env::observe_with_channels`, the action decoders).
+const _: () = assert!(OBS_UAV == 3 + 3 + 3 + 1, "o_m: p_m, p_BS, p_m^end, t");
+const _: () = assert!(ACT_UAV == 3 + 1, "direction, speed");
+const _: () = assert!(ACT_SIXDMA == 3 + 3, "rotation change, azimuth, tilt, length");
 
 /// Fingerprint of this build's sizes, stamped into every weight blob.
 pub const FINGERPRINT: u64 = crate::fingerprint(ANTENNAS, UAVS, TARGETS);

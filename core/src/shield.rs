@@ -63,6 +63,32 @@ impl ShieldReport {
     }
 }
 
+// Each flag is its own bit of the u16.
+const _: () = {
+    let flags = [
+        ShieldReport::NON_FINITE_INPUT,
+        ShieldReport::SPEED_CLAMPED,
+        ShieldReport::AREA_CLAMPED,
+        ShieldReport::HALF_SPACE_LIMITED,
+        ShieldReport::SPACING_LIMITED,
+        ShieldReport::ROTATION_CLAMPED,
+        ShieldReport::REACH_CLAMPED,
+        ShieldReport::POSE_LIMITED,
+        ShieldReport::POWER_SCALED,
+        ShieldReport::FALLBACK,
+        ShieldReport::STATE_INADMISSIBLE,
+        ShieldReport::STEP_LIMITED,
+        ShieldReport::SENSING_GUARDED,
+    ];
+    let mut seen = 0u16;
+    let mut i = 0;
+    while i < flags.len() {
+        assert!(flags[i].count_ones() == 1 && seen & flags[i] == 0, "ShieldReport flags must be distinct single bits");
+        seen |= flags[i];
+        i += 1;
+    }
+};
+
 /// Shields UAV velocity commands for one slot against the current surface.
 ///
 /// Order: non-finite → hover; speed clamp; slide along the flight-area walls; shorten to stay
