@@ -24,6 +24,7 @@ use crate::constraints::{
 use crate::env::{Env, EnvError, Layer2Action, Layer2Command, Observation, SixDmaCommand, SlotOutcome};
 use crate::geometry::{Pose, Vec3};
 use crate::shield::ShieldReport;
+use crate::beam_head::BeamHead;
 use crate::C32;
 use crate::mlp::{Actor, Numeric, WeightLengthError};
 use crate::scenario::*;
@@ -212,7 +213,7 @@ pub struct Controller<'a, P: ForwardPass = InferenceMode> {
     pass: P,
     scheme: Scheme,
     uav: [UavActor<'a>; UAVS],
-    beam: BeamActor<'a>,
+    beam: BeamNet<'a>,
     sixdma: SixDmaActor<'a>,
     /// CRC-32 of each blob (its last four bytes), UAVs then beam then 6DMA: names the
     /// weights in the trace header.
@@ -236,6 +237,61 @@ fn load_actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usi
     meta.expect(agent, index, FINGERPRINT, &Actor::<I, H1, H2, O>::SHAPES).map_err(|e| err(LoadErrorKind::Blob(e)))?;
     let actor = Actor::from_weights(meta.numeric, meta.weights).map_err(|e| err(LoadErrorKind::Weights(e)))?;
     Ok((actor, meta.scheme))
+}
+
+#[cfg(not(any(feature = "direct-beam-head", feature = "structured-beam-head")))]
+compile_error!("sixdma-core needs at least one beam head: feature direct-beam-head or structured-beam-head");
+
+/// The beam actor, with either head; the blob's output width says which. Each head is a
+/// feature of the crate (both by default), so a firmware image carries only the code of the
+/// head it ships (the pair does not fit the part's flash beside a direct head's weights).
+#[derive(Clone, Copy, Debug)]
+enum BeamNet<'a> {
+    #[cfg(feature = "direct-beam-head")]
+    Direct(BeamActor<'a>),
+    #[cfg(feature = "structured-beam-head")]
+    Structured(HeadActor<'a>),
+}
+
+impl BeamNet<'_> {
+    fn numeric(&self) -> Numeric {
+        match self {
+            #[cfg(feature = "direct-beam-head")]
+            BeamNet::Direct(a) => a.numeric(),
+            #[cfg(feature = "structured-beam-head")]
+            BeamNet::Structured(a) => a.numeric(),
+        }
+    }
+    fn is_aligned(&self) -> bool {
+        match self {
+            #[cfg(feature = "direct-beam-head")]
+            BeamNet::Direct(a) => a.is_aligned(),
+            #[cfg(feature = "structured-beam-head")]
+            BeamNet::Structured(a) => a.is_aligned(),
+        }
+    }
+}
+
+/// The beam blob as a direct actor, or else as a structured one, among the heads this build
+/// has; a blob that is neither gets the first head's error (a shape mismatch for a head that
+/// was compiled out).
+fn load_beam(bytes: &[u8]) -> Result<(BeamNet<'_>, Scheme), LoadError> {
+    #[cfg(feature = "direct-beam-head")]
+    let first = match load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>(bytes, AgentKind::Beam, 0) {
+        Ok((a, s)) => return Ok((BeamNet::Direct(a), s)),
+        Err(e) if e.kind == LoadErrorKind::Blob(BlobError::ShapeMismatch) => e,
+        Err(e) => return Err(e),
+    };
+    #[cfg(feature = "structured-beam-head")]
+    {
+        let second = load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::beam_head::HEAD_PARAMS }>(bytes, AgentKind::Beam, 0);
+        #[cfg(feature = "direct-beam-head")]
+        return second.map(|(a, s)| (BeamNet::Structured(a), s)).map_err(|_| first);
+        #[cfg(not(feature = "direct-beam-head"))]
+        return second.map(|(a, s)| (BeamNet::Structured(a), s));
+    }
+    #[cfg(not(feature = "structured-beam-head"))]
+    Err(first)
 }
 
 fn infer<const I: usize, const H1: usize, const H2: usize, const O: usize>(
@@ -275,7 +331,7 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
             *slot = actor;
             crc[m] = blob_crc(bytes);
         }
-        let (beam, s) = load_actor(blobs.beam, AgentKind::Beam, 0)?;
+        let (beam, s) = load_beam(blobs.beam)?;
         same_scheme(s, AgentKind::Beam, 0)?;
         let (sixdma, s) = load_actor(blobs.sixdma, AgentKind::SixDma, 0)?;
         same_scheme(s, AgentKind::SixDma, 0)?;
@@ -316,10 +372,31 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
             (None, _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
         }
     }
+    /// Which head the beam actor has.
+    pub fn beam_head(&self) -> BeamHead {
+        match self.beam {
+            #[cfg(feature = "direct-beam-head")]
+            BeamNet::Direct(_) => BeamHead::Direct,
+            #[cfg(feature = "structured-beam-head")]
+            BeamNet::Structured(_) => BeamHead::Structured,
+        }
+    }
+    /// The beam action; a structured head's parameters become beams here
+    /// ([`crate::beam_head::structured_beam_action`], on the observation's CSI).
     pub fn infer_beam(&self, observation: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
-        match self.mode() {
-            InferenceMode::F32 => beam_f32(&self.beam, observation),
-            InferenceMode::Fixed => beam_fixed(&self.beam, observation),
+        match (&self.beam, self.mode()) {
+            #[cfg(feature = "direct-beam-head")]
+            (BeamNet::Direct(a), InferenceMode::F32) => beam_f32(a, observation),
+            #[cfg(feature = "direct-beam-head")]
+            (BeamNet::Direct(a), InferenceMode::Fixed) => beam_fixed(a, observation),
+            #[cfg(feature = "structured-beam-head")]
+            (BeamNet::Structured(a), mode) => {
+                let params = match mode {
+                    InferenceMode::F32 => head_f32(a, observation),
+                    InferenceMode::Fixed => head_fixed(a, observation),
+                };
+                beam_from_head(&params, observation)
+            }
         }
     }
     pub fn infer_sixdma(&self, observation: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
@@ -341,13 +418,36 @@ fn uav_f32(actor: &UavActor<'_>, x: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
 fn uav_fixed(actor: &UavActor<'_>, x: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
     infer(actor, InferenceMode::Fixed, x)
 }
+#[cfg(feature = "direct-beam-head")]
 #[inline(never)]
 fn beam_f32(actor: &BeamActor<'_>, x: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
     infer(actor, InferenceMode::F32, x)
 }
+#[cfg(feature = "direct-beam-head")]
 #[inline(never)]
 fn beam_fixed(actor: &BeamActor<'_>, x: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
     infer(actor, InferenceMode::Fixed, x)
+}
+#[cfg(feature = "structured-beam-head")]
+#[inline(never)]
+fn head_f32(actor: &HeadActor<'_>, x: &[f32; OBS_BEAM]) -> Inference<{ crate::beam_head::HEAD_PARAMS }> {
+    infer(actor, InferenceMode::F32, x)
+}
+#[cfg(feature = "structured-beam-head")]
+#[inline(never)]
+fn head_fixed(actor: &HeadActor<'_>, x: &[f32; OBS_BEAM]) -> Inference<{ crate::beam_head::HEAD_PARAMS }> {
+    infer(actor, InferenceMode::Fixed, x)
+}
+/// Parameters → beam action; a refused or non-finite actor output stays all-NaN (the
+/// shield's MRT fallback), and unusable CSI gives NaN beams as well.
+#[cfg(feature = "structured-beam-head")]
+#[inline(never)]
+fn beam_from_head(params: &Inference<{ crate::beam_head::HEAD_PARAMS }>, x: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
+    if params.status != InferenceStatus::Ok {
+        return Inference { action: [f32::NAN; ACT_BEAM], status: params.status };
+    }
+    let action = crate::beam_head::structured_beam_action(&params.action, x);
+    Inference { action, status: InferenceStatus::Ok }
 }
 #[inline(never)]
 fn sixdma_f32(actor: &SixDmaActor<'_>, x: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {

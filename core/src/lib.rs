@@ -16,6 +16,7 @@
 #![no_std]
 #![forbid(unsafe_code)]
 
+pub mod beam_head;
 pub mod blob;
 pub mod channel;
 pub mod constraints;

@@ -277,5 +277,7 @@ pub const ACTOR_HIDDEN: usize = 64;
 pub type UavActor<'a> = crate::mlp::Actor<'a, OBS_UAV, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_UAV>;
 /// The beamforming agent's actor: o_beam → 64 → 64 → 2NM.
 pub type BeamActor<'a> = crate::mlp::Actor<'a, OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>;
+/// A beam actor with the structured head ([`crate::beam_head`]): 2M parameters, not beams.
+pub type HeadActor<'a> = crate::mlp::Actor<'a, OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::beam_head::HEAD_PARAMS }>;
 /// The 6DMA agent's actor: o_6DMA → 64 → 64 → 6.
 pub type SixDmaActor<'a> = crate::mlp::Actor<'a, OBS_SIXDMA, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_SIXDMA>;

@@ -7,9 +7,10 @@
 //! ever prices one below what QEMU executed, or more than 2x above it).
 //! No wall time enters: the same record always costs the same.
 
+use sixdma_core::beam_head::BeamHead;
 use sixdma_core::controller::{InferenceMode, SlotRecord, Stage, STAGES};
 use sixdma_core::mlp::Numeric;
-use sixdma_core::scenario::{BeamActor, SixDmaActor, UavActor, ACTOR_HIDDEN, UAVS};
+use sixdma_core::scenario::{BeamActor, HeadActor, SixDmaActor, UavActor, ACTOR_HIDDEN, UAVS};
 use sixdma_core::shield::ShieldReport;
 
 /// Instruction prices (Cortex-M4F, thumbv7em-none-eabihf, the firmware's release profile).
@@ -27,6 +28,9 @@ pub struct CostModel {
     pub insn_per_input: u32,
     /// Per actor call: fixed overhead.
     pub insn_per_actor: u32,
+    /// The structured beam head's closed form (`core::beam_head`): the N×N matrix, its
+    /// Cholesky factor, M solves and 2M `expf`; added to the beam agent's stage.
+    pub insn_structured_head: u32,
     /// Layer-2 shield on the common path: action decoding, beam and UAV shields, verification.
     pub insn_shield_layer2: u32,
     /// Worst case of the spacing repair rounds (when `SPACING_LIMITED` is reported).
@@ -56,6 +60,7 @@ impl CostModel {
         insn_per_tanhf: 80,
         insn_per_input: 30,
         insn_per_actor: 600,
+        insn_structured_head: 8_000,
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
@@ -85,7 +90,7 @@ impl CostModel {
 
     /// Instructions of every stage the record executed (indexed by [`Stage::index`]); plant
     /// and audit stages are not priced (they are not flight code).
-    pub fn slot(&self, rec: &SlotRecord, mode: InferenceMode, storage: &[Numeric; UAVS + 2]) -> SlotCost {
+    pub fn slot(&self, rec: &SlotRecord, mode: InferenceMode, storage: &[Numeric; UAVS + 2], head: BeamHead) -> SlotCost {
         let mut insn = [0u64; STAGES];
         for m in 0..UAVS {
             insn[Stage::UavAgent(m as u8).index()] = self.actor(
@@ -96,8 +101,15 @@ impl CostModel {
                 storage[m],
             );
         }
-        insn[Stage::BeamAgent.index()] =
-            self.actor(BeamActor::SHAPES[0].inputs as usize, BeamActor::SHAPES[2].outputs as usize, BeamActor::MACS, mode, storage[UAVS]);
+        insn[Stage::BeamAgent.index()] = match head {
+            BeamHead::Direct => {
+                self.actor(BeamActor::SHAPES[0].inputs as usize, BeamActor::SHAPES[2].outputs as usize, BeamActor::MACS, mode, storage[UAVS])
+            }
+            BeamHead::Structured => {
+                self.actor(HeadActor::SHAPES[0].inputs as usize, HeadActor::SHAPES[2].outputs as usize, HeadActor::MACS, mode, storage[UAVS])
+                    + self.insn_structured_head as u64
+            }
+        };
         let c = &rec.command;
         let mut shield = self.insn_shield_layer2 as u64;
         if c.shield_uav.has(ShieldReport::SPACING_LIMITED) {

@@ -41,6 +41,8 @@ run options:
 
 export-random options:
   --out DIR  --weights-seed W  --storage f32|q16  --scheme NAME
+  --beam-head direct|structured  (default direct: the beam actor outputs beams; structured:
+                                  2M head parameters, sixdma_core::beam_head)
 ";
 
 struct Args {
@@ -226,8 +228,13 @@ fn cmd_export_random(mut args: Args) -> Result<(), Failure> {
         Some(other) => return Err(usage(format!("--storage: expected f32 or q16, got `{other}`"))),
     };
     let scheme = scheme_arg(&mut args)?;
+    let head = match args.value("--beam-head").map_err(usage)?.as_deref() {
+        None | Some("direct") => sixdma_core::beam_head::BeamHead::Direct,
+        Some("structured") => sixdma_core::beam_head::BeamHead::Structured,
+        Some(other) => return Err(usage(format!("--beam-head: expected direct or structured, got `{other}`"))),
+    };
     args.finish().map_err(usage)?;
-    WeightSet::random(seed, storage, scheme)
+    WeightSet::random_with_head(seed, storage, scheme, head)
         .write_dir(&out)
         .map_err(|e| usage(format!("{}: cannot write blobs: {e}", out.display())))?;
     println!("wrote random weights (seed {seed}) to {}", out.display());

@@ -205,7 +205,7 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
             }
             summary.record(&rec);
             let _ = writer.slot(&rec);
-            let cost = config.cost.slot(&rec, ctrl.mode(), &storage);
+            let cost = config.cost.slot(&rec, ctrl.mode(), &storage, ctrl.beam_head());
             let insn = cost.controller_insn();
             budget.slots += 1;
             budget.controller_insn_total += insn;

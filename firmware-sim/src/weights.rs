@@ -9,7 +9,8 @@ use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::controller::{Controller, InferenceMode, LoadError, WeightBlobs};
 use sixdma_core::mlp::{LayerShape, Numeric};
 use sixdma_core::rng::SplitMix64;
-use sixdma_core::scenario::{BeamActor, SixDmaActor, UavActor, FINGERPRINT, UAVS};
+use sixdma_core::beam_head::BeamHead;
+use sixdma_core::scenario::{BeamActor, HeadActor, SixDmaActor, UavActor, FINGERPRINT, UAVS};
 
 /// Largest blob file accepted: the biggest actor is ~40 KB; anything far larger is not ours.
 pub const BLOB_BYTES_MAX: u64 = 1 << 20;
@@ -128,7 +129,17 @@ impl WeightSet {
     /// Deterministic random weights (He-uniform, SplitMix64 seeded per agent from `seed`),
     /// stored as `storage` words.
     pub fn random(seed: u64, storage: Numeric, scheme: Scheme) -> Self {
+        Self::random_with_head(seed, storage, scheme, BeamHead::Direct)
+    }
+
+    /// [`WeightSet::random`] with a beam actor of either head (the structured one has
+    /// [`HeadActor`]'s shapes: 2M outputs).
+    pub fn random_with_head(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead) -> Self {
         let names = blob_file_names();
+        let beam_shapes: &[LayerShape] = match head {
+            BeamHead::Direct => &BeamActor::SHAPES,
+            BeamHead::Structured => &HeadActor::SHAPES,
+        };
         let blobs = core::array::from_fn(|i| {
             // A distinct stream per slot: the same seed gives the same blob for a slot
             // whatever the other slots are.
@@ -138,7 +149,7 @@ impl WeightSet {
                     encode_blob(AgentKind::Uav, i as u8, scheme, storage, &UavActor::SHAPES, &random_weights(&mut rng, &UavActor::SHAPES, storage))
                 }
                 i if i == UAVS => {
-                    encode_blob(AgentKind::Beam, 0, scheme, storage, &BeamActor::SHAPES, &random_weights(&mut rng, &BeamActor::SHAPES, storage))
+                    encode_blob(AgentKind::Beam, 0, scheme, storage, beam_shapes, &random_weights(&mut rng, beam_shapes, storage))
                 }
                 _ => encode_blob(
                     AgentKind::SixDma,
@@ -158,7 +169,10 @@ impl WeightSet {
         Self {
             blobs,
             origins: names.map(|n| PathBuf::from(format!("random:{n}"))),
-            description: format!("random (He-uniform, weights seed {seed}, {storage_name} storage)"),
+            description: match head {
+                BeamHead::Direct => format!("random (He-uniform, weights seed {seed}, {storage_name} storage)"),
+                BeamHead::Structured => format!("random (He-uniform, weights seed {seed}, {storage_name} storage, structured beam head)"),
+            },
         }
     }
 

@@ -289,3 +289,43 @@ fn controller_refuses_blobs_in_the_wrong_slot() {
     let misplaced = WeightBlobs { beam: b.sixdma, ..b };
     assert_eq!(Controller::load(&misplaced, InferenceMode::F32).unwrap_err().agent, AgentKind::Beam);
 }
+
+/// The structured beam head in the simulated controller: loaded from its own blob shapes, run
+/// clean in both passes, NaN parameters sent to the shield's fallback, and priced with its
+/// closed form on top of a smaller actor.
+#[test]
+fn structured_beam_head_runs_clean_in_both_passes() {
+    use sixdma_core::beam_head::{BeamHead, HEAD_PARAMS};
+    use sixdma_core::scenario::OBS_BEAM;
+    for mode in MODES {
+        for seed in 0..6u64 {
+            let w = WeightSet::random_with_head(500 + seed, native_storage(mode), Scheme::Proposed, BeamHead::Structured);
+            let ctrl = w.controller(mode).unwrap();
+            assert_eq!(ctrl.beam_head(), BeamHead::Structured);
+            let r = scheduler::run(&ctrl, &SimConfig { keep_trace: false, ..SimConfig::new(seed) }).unwrap();
+            let s = &r.summary;
+            assert_eq!(s.hard_violations() + r.env_hard_violations, 0, "{mode:?} seed {seed}: {s:?}");
+            assert_eq!(s.inference_fallbacks, 0, "{mode:?} seed {seed}");
+            assert!(s.mean_sum_rate_bps_hz() > 0.0);
+            // Bit for bit again.
+            let again = scheduler::run(&ctrl, &SimConfig { keep_trace: false, ..SimConfig::new(seed) }).unwrap();
+            assert_eq!(r.episode_hashes, again.episode_hashes);
+        }
+    }
+    // A refused observation: NaN beams, which the shield replaces by MRT.
+    let w = WeightSet::random_with_head(3, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let bad = ctrl.infer_beam(&[f32::NAN; OBS_BEAM]);
+    assert_eq!(bad.status, InferenceStatus::NonFiniteInput);
+    assert!(bad.action.iter().all(|x| x.is_nan()));
+    // The cost model prices the head: fewer MACs than the direct actor, plus the closed form.
+    let model = CostModel::CORTEX_M4F;
+    let direct = WeightSet::random(3, Numeric::F32, Scheme::Proposed);
+    let ctrl_d = direct.controller(InferenceMode::F32).unwrap();
+    let config = SimConfig { keep_trace: false, ..SimConfig::new(1) };
+    let (rs, rd) = (scheduler::run(&ctrl, &config).unwrap(), scheduler::run(&ctrl_d, &config).unwrap());
+    let beam = |r: &scheduler::RunResult| r.slot_costs[0].1.insn[Stage::BeamAgent.index()];
+    let macs_saved = (BeamActor::SHAPES[2].outputs as u64 - HEAD_PARAMS as u64) * 64 * model.insn_per_mac[0][0] as u64;
+    assert!(beam(&rs) + macs_saved > beam(&rd), "the closed form is priced");
+    assert!(beam(&rs) >= model.insn_structured_head as u64);
+}

@@ -185,6 +185,11 @@ struct TrainArgs {
     /// Adam learning rate of the cloning fit.
     #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.lr)]
     teacher_lr: f64,
+    /// The beam actor's output: `structured` (a power share and a λ per UAV; the core makes
+    /// the beams in closed form, docs/training.md) or `direct` (the beams themselves, the
+    /// paper's design) [default: structured after a teacher phase, else direct].
+    #[arg(long, value_enum)]
+    beam_head: Option<sixdma_host::train::hdrl::BeamHeadArg>,
     /// Episodes at the start of the reward-learning phase in which only the critics learn.
     #[arg(long, default_value_t = 0)]
     critic_warmup_episodes: u64,
@@ -236,7 +241,10 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             polish_steps: args.teacher_polish_steps,
         };
         cfg.critic_warmup_episodes = args.critic_warmup_episodes;
+        use sixdma_host::train::hdrl::BeamHeadArg;
+        cfg.beam_head = args.beam_head.unwrap_or(if taught { BeamHeadArg::Structured } else { BeamHeadArg::Direct });
         if args.paper {
+            cfg.beam_head = BeamHeadArg::Direct;
             cfg.teacher = sixdma_host::train::teacher::TeacherConfig::OFF;
             cfg.beam_gradient = sixdma_host::train::hdrl::BeamGradient::Critic;
             cfg.uav_shaping = 0.0;

@@ -221,10 +221,12 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     let dir = tmp("teacher");
     let mut cfg = TrainConfig::paper(Scheme::Proposed, 0, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
     cfg.teacher = TeacherConfig { rounds: 6, episodes_per_round: 6, fit_steps: 1500, ..TeacherConfig::DEFAULT };
+    // The trainer's default method: the structured beam head.
+    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
     let mut run = Run::new(&dir, cfg).unwrap();
     let scenario = run.scenario;
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
-    // Six rounds, then the beam actor's polish (kept or dropped by validation).
+    // Six rounds, then the polish (kept or dropped by validation).
     assert_eq!(run.teacher_rows.len(), 7);
     assert_eq!(run.teacher_rows[6].rollout, "polish");
     assert!(run.teacher_rows.iter().any(|r| r.kept));
@@ -257,8 +259,36 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
         let baseline = sixdma_host::baselines::run_episode(scenario, Scheme::Proposed, sixdma_host::baselines::Policy::Optimizer, seed).unwrap();
         assert_eq!(format!("{:016x}", teacher.trace_hash()), baseline.trace_hash);
     }
+    {
+        let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+        let blobs = set.blobs();
+        let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
+        assert_eq!(ctrl.beam_head(), sixdma_core::beam_head::BeamHead::Structured);
+    }
     // A resumed run does not repeat the teacher phase.
     let again = Run::resume(&dir).unwrap();
     assert_eq!(again.teacher_rows.len(), 7);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The direct head's teacher path with its polish, in miniature (one round, few steps): the
+/// polish row is written and the exported beam actor outputs beams.
+#[test]
+fn direct_head_teacher_run_polishes_and_exports_beams() {
+    use sixdma_core::controller::InferenceMode;
+    use sixdma_host::train::teacher::TeacherConfig;
+    let dir = tmp("teacher-direct");
+    let mut cfg = TrainConfig::paper(Scheme::Proposed, 0, 3, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 50, polish_steps: 20, ..TeacherConfig::DEFAULT };
+    assert_eq!(cfg.beam_head, sixdma_host::train::hdrl::BeamHeadArg::Direct);
+    let mut run = Run::new(&dir, cfg).unwrap();
+    run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
+    assert_eq!(run.teacher_rows.len(), 2);
+    assert_eq!(run.teacher_rows[1].rollout, "polish");
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
+    let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+    let blobs = set.blobs();
+    let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
+    assert_eq!(ctrl.beam_head(), sixdma_core::beam_head::BeamHead::Direct);
     let _ = std::fs::remove_dir_all(&dir);
 }

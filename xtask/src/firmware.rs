@@ -42,11 +42,13 @@ struct QemuOptions {
     seed: u64,
     episodes: u32,
     weights: Option<PathBuf>,
+    /// Beam head of the random weights (`direct` or `structured`), when `weights` is None.
+    beam_head: String,
     timeout_s: u64,
 }
 
 fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
-    let mut o = QemuOptions { numerics: vec!["fixed", "f32"], seed: 42, episodes: 4, weights: None, timeout_s: 120 };
+    let mut o = QemuOptions { numerics: vec!["fixed", "f32"], seed: 42, episodes: 4, weights: None, beam_head: "direct".into(), timeout_s: 120 };
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
@@ -67,6 +69,12 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
                 }
             }
             "--weights" => o.weights = Some(PathBuf::from(value()?)),
+            "--beam-head" => {
+                o.beam_head = value()?;
+                if !matches!(o.beam_head.as_str(), "direct" | "structured") {
+                    return Err(format!("--beam-head: expected direct or structured, got `{}`", o.beam_head));
+                }
+            }
             "--timeout-s" => o.timeout_s = value()?.parse().map_err(|_| "--timeout-s: not an integer".to_string())?,
             other => return Err(format!("qemu: unknown option `{other}`")),
         }
@@ -255,11 +263,11 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     let weights = match &o.weights {
         Some(w) => if w.is_absolute() { w.clone() } else { root().join(w) },
         None => {
-            let w = work.join(format!("weights-random-{storage}"));
+            let w = work.join(format!("weights-random-{storage}-{}", o.beam_head));
             let out = w.to_string_lossy().into_owned();
             run(
-                &format!("random weights (seed 42, {storage} storage) → {out}"),
-                sim_command(&["export-random", "--out", &out, "--storage", storage]),
+                &format!("random weights (seed 42, {storage} storage, {} beam head) → {out}", o.beam_head),
+                sim_command(&["export-random", "--out", &out, "--storage", storage, "--beam-head", &o.beam_head]),
             )?;
             w
         }
@@ -279,7 +287,8 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     }
 
     let mut build = cargo();
-    build.current_dir(root().join("firmware")).args(["build", "--release"]);
+    build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--features"]);
+    build.arg(format!("{}-beam-head", o.beam_head));
     // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
     build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
     build.env("SIXDMA_FW_WEIGHTS", &weights).env("SIXDMA_FW_NUMERIC", numeric).env("SIXDMA_FW_SEED", &seed).env("SIXDMA_FW_EPISODES", &episodes);

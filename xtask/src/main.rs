@@ -36,8 +36,12 @@ tasks:
                 few-minute pipeline check CI runs
 ";
 
+/// The workspace root. `cargo run` sets CARGO_MANIFEST_DIR at run time too; it is read first
+/// because a build cache shared between clones may hold an xtask compiled in another clone,
+/// whose compile-time path would point there.
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+    let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")));
+    manifest_dir.parent().map(Path::to_path_buf).unwrap_or_default()
 }
 
 fn cargo() -> Command {
@@ -103,7 +107,9 @@ fn main() -> ExitCode {
             .and_then(|_| nostd_check())
             .and_then(|_| test())
             .and_then(|_| figures::figures(&["--quick".into(), "--out".into(), "target/figures-quick".into()]))
-            .and_then(|_| firmware::qemu(&[])),
+            .and_then(|_| firmware::qemu(&[]))
+            // The trainer's default beam head: its closed form measured on QEMU as well.
+            .and_then(|_| firmware::qemu(&["--beam-head".into(), "structured".into()])),
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),
         Some("test") => test(),

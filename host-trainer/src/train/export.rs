@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::mlp::{LayerShape, Numeric};
-use sixdma_core::scenario::{BeamActor, SixDmaActor, UavActor, FINGERPRINT, UAVS};
+use sixdma_core::scenario::{BeamActor, HeadActor, SixDmaActor, UavActor, FINGERPRINT, UAVS};
 
 use super::hdrl::{Checkpoint, write_atomic};
 use super::nets::EnsembleWeights;
@@ -67,7 +67,10 @@ pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String
         for m in 0..UAVS {
             jobs.push((format!("uav{m}.blob"), AgentKind::Uav, m as u8, &UavActor::SHAPES, member_words(uav, m)));
         }
-        jobs.push(("beam.blob".into(), AgentKind::Beam, 0, &BeamActor::SHAPES, member_words(beam, 0)));
+        // The structured head's blob differs only in its output width (how the core tells them apart).
+        let beam_shapes: &[LayerShape] =
+            if beam.shape.outputs == sixdma_core::beam_head::HEAD_PARAMS { &HeadActor::SHAPES } else { &BeamActor::SHAPES };
+        jobs.push(("beam.blob".into(), AgentKind::Beam, 0, beam_shapes, member_words(beam, 0)));
         jobs.push(("sixdma.blob".into(), AgentKind::SixDma, 0, &SixDmaActor::SHAPES, member_words(six, 0)));
         for (name, kind, index, shapes, words) in jobs {
             let blob = encode_blob(kind, index, scheme, numeric, shapes, &words)?;

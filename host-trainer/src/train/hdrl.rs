@@ -8,6 +8,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
+use sixdma_core::beam_head::{structured_beam_action, BeamHead, HEAD_PARAMS};
 use sixdma_core::blob::Scheme;
 use sixdma_core::env::{Env, Layer2Action};
 use sixdma_core::geometry::Vec3;
@@ -23,6 +24,38 @@ pub const L2_OBS: usize = UAVS * OBS_UAV + OBS_BEAM;
 pub const L2_ACT: usize = UAVS * ACT_UAV + ACT_BEAM;
 /// Layer-2 agents: M UAVs and the beamformer.
 pub const L2_AGENTS: usize = UAVS + 1;
+
+/// The beam actor's head (`sixdma_core::beam_head`), saved in `config.json`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum BeamHeadArg {
+    /// The actor outputs the beams (the paper's design, and what runs saved before this option
+    /// existed used).
+    #[default]
+    Direct,
+    /// The actor outputs a power share and a λ per UAV; the core computes the beams in closed
+    /// form. Its gradient in reward learning is the critic's.
+    Structured,
+}
+
+impl BeamHeadArg {
+    pub fn core(self) -> BeamHead {
+        match self {
+            BeamHeadArg::Direct => BeamHead::Direct,
+            BeamHeadArg::Structured => BeamHead::Structured,
+        }
+    }
+}
+
+/// Width of the layer-2 learners' joint action under `head`.
+pub fn l2_act(head: BeamHead) -> usize {
+    UAVS * ACT_UAV + head.outputs()
+}
+
+/// The head of a layer-2 learner, from its joint action width.
+pub fn head_of(layer2: &MultiTd3) -> BeamHead {
+    if layer2.act_dim == L2_ACT { BeamHead::Direct } else { BeamHead::Structured }
+}
 
 /// Where the beam agent's actor step takes `∂Q/∂a_beam` from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -72,6 +105,8 @@ pub struct TrainConfig {
     /// actors stay as cloned): a remedy for the collapse of fine-tuned clones.
     #[serde(default)]
     pub critic_warmup_episodes: u64,
+    #[serde(default)]
+    pub beam_head: BeamHeadArg,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
     pub scenario_toml: String,
 }
@@ -103,6 +138,7 @@ impl TrainConfig {
             // The paper learns from rewards alone.
             teacher: super::teacher::TeacherConfig::OFF,
             critic_warmup_episodes: 0,
+            beam_head: BeamHeadArg::Direct,
             scenario_toml,
         }
     }
@@ -173,10 +209,10 @@ pub fn parse_scheme(s: &str) -> Result<Scheme, String> {
 }
 
 /// The layer-2 agent groups: the UAV actors (one ensemble), then the beam actor.
-pub fn layer2_groups() -> Vec<GroupSpec> {
+pub fn layer2_groups(head: BeamHead) -> Vec<GroupSpec> {
     vec![
         GroupSpec { members: UAVS, obs_offset: 0, obs_dim: OBS_UAV, act_offset: 0, act_dim: ACT_UAV },
-        GroupSpec { members: 1, obs_offset: UAVS * OBS_UAV, obs_dim: OBS_BEAM, act_offset: UAVS * ACT_UAV, act_dim: ACT_BEAM },
+        GroupSpec { members: 1, obs_offset: UAVS * OBS_UAV, obs_dim: OBS_BEAM, act_offset: UAVS * ACT_UAV, act_dim: head.outputs() },
     ]
 }
 
@@ -187,11 +223,12 @@ pub fn layer1_groups() -> Vec<GroupSpec> {
 /// Index of the beam agent's group in [`layer2_groups`].
 pub const BEAM_GROUP: usize = 1;
 
-/// With `--beam-gradient reward`, the beam actor ascends r_beam itself.
+/// With `--beam-gradient reward`, the beam actor ascends r_beam itself (a direct head only:
+/// the reward model is a function of the beams, not of the structured head's parameters).
 fn attach_beam_reward(layer2: &mut MultiTd3, cfg: &TrainConfig, scenario: &Scenario) {
-    let model: Option<Box<dyn super::td3::ActionReward>> = match cfg.beam_gradient {
-        BeamGradient::Critic => None,
-        BeamGradient::Reward => Some(Box::new(super::beam_reward::BeamRewardModel::new(scenario))),
+    let model: Option<Box<dyn super::td3::ActionReward>> = match (cfg.beam_gradient, cfg.beam_head) {
+        (BeamGradient::Reward, BeamHeadArg::Direct) => Some(Box::new(super::beam_reward::BeamRewardModel::new(scenario))),
+        _ => None,
     };
     layer2.set_action_reward(BEAM_GROUP, model);
 }
@@ -246,12 +283,22 @@ pub fn joint_obs(env: &Env) -> [f32; L2_OBS] {
     s
 }
 
-/// A joint layer-2 action (`[L2_ACT]`: the M UAV actions, then the beam action) as the
-/// environment's action type.
-pub fn layer2_action(joint: &[f32]) -> Layer2Action {
+/// A joint layer-2 action (the M UAV actions, then the beam action, or the structured head's
+/// parameters, which become beams on the CSI of the joint observation `obs`, as the controller
+/// makes them) as the environment's action type.
+pub fn layer2_action(joint: &[f32], obs: &[f32; L2_OBS]) -> Layer2Action {
     let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
     action.uav.as_flattened_mut().copy_from_slice(&joint[..UAVS * ACT_UAV]);
-    action.beam.copy_from_slice(&joint[UAVS * ACT_UAV..L2_ACT]);
+    let beam = &joint[UAVS * ACT_UAV..];
+    if beam.len() == HEAD_PARAMS {
+        let mut params = [0.0f32; HEAD_PARAMS];
+        params.copy_from_slice(beam);
+        let mut obs_beam = [0.0f32; OBS_BEAM];
+        obs_beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
+        action.beam = structured_beam_action(&params, &obs_beam);
+    } else {
+        action.beam.copy_from_slice(&beam[..ACT_BEAM]);
+    }
     action
 }
 
@@ -347,9 +394,10 @@ impl Run {
         cfg.validate_numbers()?;
         cfg.teacher.validate()?;
         let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));
-        let mut layer2 = MultiTd3::new(layer2_groups(), L2_OBS, L2_ACT, cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
+        let head = cfg.beam_head.core();
+        let mut layer2 = MultiTd3::new(layer2_groups(head), L2_OBS, l2_act(head), cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
         attach_beam_reward(&mut layer2, &cfg, &scenario);
-        let replay2 = Replay::new(cfg.replay, cfg.per, cfg.buffer_capacity, L2_OBS, L2_ACT, L2_AGENTS);
+        let replay2 = Replay::new(cfg.replay, cfg.per, cfg.buffer_capacity, L2_OBS, l2_act(head), L2_AGENTS);
         let replay1 = Replay::new(cfg.replay, cfg.per, (cfg.buffer_capacity / 10).max(1), OBS_SIXDMA, ACT_SIXDMA, 1);
         Ok(Self {
             dir: dir.to_path_buf(),
@@ -510,11 +558,8 @@ impl Run {
             // The previous slot's next observation, unless a 6DMA decision moved the surface.
             let s = carried.take().unwrap_or_else(|| joint_obs(&env));
             let mean = self.layer2.act(&s);
-            let mut a = [0.0f32; L2_ACT];
-            for (x, m) in a.iter_mut().zip(mean.iter()) {
-                *x = (m + sigma * gaussian(&mut self.rng)).clamp(-1.0, 1.0);
-            }
-            let action = layer2_action(&a);
+            let a: Vec<f32> = mean.iter().map(|m| (m + sigma * gaussian(&mut self.rng)).clamp(-1.0, 1.0)).collect();
+            let action = layer2_action(&a, &s);
             let before_m = *env.uav_positions_m();
             let out = env.step(&action).map_err(|err| format!("{err:?}"))?;
             let s2 = joint_obs(&env);

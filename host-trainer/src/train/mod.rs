@@ -6,4 +6,5 @@ pub mod beam_reward;
 pub mod pendulum;
 pub mod hdrl;
 pub mod teacher;
+pub mod head_label;
 pub mod export;

@@ -21,7 +21,10 @@
 //!   peak of [`BEAM_LABEL_PEAK`] (the environment rescales to full power, so only the
 //!   direction matters);
 //! - the teacher's hover (`[0, 0, 0, 0]`: no direction, half speed) becomes "speed 0", and
-//!   every entry is clipped to ±[`LABEL_CLIP`], inside the actors' tanh range.
+//!   every entry is clipped to ±[`LABEL_CLIP`], inside the actors' tanh range;
+//! - a structured beam head (`--beam-head structured`) is labelled with the head parameters
+//!   that do best on the slot ([`super::head_label`]), not with beams; its polish is a
+//!   further slow fit of the layer-2 actors on the aggregate, validated the same way.
 
 use serde::{Deserialize, Serialize};
 use sixdma_core::blob::Scheme;
@@ -30,7 +33,8 @@ use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 use sixdma_core::C32;
 
-use super::hdrl::{joint_obs, layer2_action, L2_ACT, L2_OBS};
+use super::hdrl::{head_of, joint_obs, l2_act, layer2_action, L2_OBS};
+use sixdma_core::beam_head::BeamHead;
 use super::td3::MultiTd3;
 use crate::baselines::{BaselinePolicy, Policy};
 
@@ -97,8 +101,10 @@ impl Default for TeacherConfig {
 }
 
 /// Labelled states of both layers.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct Dataset {
+    /// Which beam head the layer-2 labels are for (their width).
+    pub head: BeamHead,
     pub l2_obs: Vec<f32>,
     pub l2_act: Vec<f32>,
     pub l1_obs: Vec<f32>,
@@ -106,8 +112,11 @@ pub struct Dataset {
 }
 
 impl Dataset {
+    pub fn new(head: BeamHead) -> Self {
+        Self { head, l2_obs: Vec::new(), l2_act: Vec::new(), l1_obs: Vec::new(), l1_act: Vec::new() }
+    }
     pub fn l2_len(&self) -> usize {
-        self.l2_act.len() / L2_ACT
+        self.l2_act.len() / l2_act(self.head)
     }
     pub fn l1_len(&self) -> usize {
         self.l1_act.len() / ACT_SIXDMA
@@ -188,15 +197,21 @@ fn observed_uav_csi(obs: &[f32; L2_OBS]) -> [[C32; ANTENNAS]; UAVS] {
 }
 
 /// The teacher's joint layer-2 label for the environment's current state, whose joint
-/// observation is `obs`.
-fn layer2_label(teacher: &mut BaselinePolicy, env: &Env, obs: &[f32; L2_OBS]) -> Result<[f32; L2_ACT], String> {
+/// observation is `obs`, for a beam actor with `head`.
+fn layer2_label(teacher: &mut BaselinePolicy, env: &Env, obs: &[f32; L2_OBS], head: BeamHead) -> Result<Vec<f32>, String> {
     let a = teacher.layer2_action(env)?;
-    let h_uav = observed_uav_csi(obs);
-    let mut label = [0.0f32; L2_ACT];
+    let mut label = Vec::with_capacity(l2_act(head));
     for m in 0..UAVS {
-        label[m * ACT_UAV..(m + 1) * ACT_UAV].copy_from_slice(&uav_label(&a.uav[m]));
+        label.extend_from_slice(&uav_label(&a.uav[m]));
     }
-    label[UAVS * ACT_UAV..].copy_from_slice(&canonical_beam_label(&a.beam, &h_uav));
+    match head {
+        BeamHead::Direct => label.extend_from_slice(&canonical_beam_label(&a.beam, &observed_uav_csi(obs))),
+        BeamHead::Structured => {
+            let mut obs_beam = [0.0f32; OBS_BEAM];
+            obs_beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
+            label.extend_from_slice(&super::head_label::head_label(env, &obs_beam, &a.beam));
+        }
+    }
     Ok(label)
 }
 
@@ -220,8 +235,9 @@ fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &Mult
                 a.copy_from_slice(&layer1.act(&env.observe_sixdma()));
                 env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
             }
-            let joint = layer2.act(&joint_obs(&env));
-            let mut command = env.shield_layer2(&layer2_action(&joint));
+            let obs = joint_obs(&env);
+            let joint = layer2.act(&obs);
+            let mut command = env.shield_layer2(&layer2_action(&joint, &obs));
             sixdma_core::controller::guard_command_sensing(&scenario, &mut command, &env.channels().1);
             let out = env.step_commanded(&command).map_err(|e| format!("{e:?}"))?;
             rate += out.metrics.sum_rate_bps_hz;
@@ -274,14 +290,14 @@ fn labelled_episode(
             env.act_sixdma(&act).map_err(|e| format!("{e:?}"))?;
         }
         let s = joint_obs(&env);
-        let label = layer2_label(teacher, &env, &s)?;
+        let label = layer2_label(teacher, &env, &s, data.head)?;
         data.l2_obs.extend_from_slice(&s);
         data.l2_act.extend_from_slice(&label);
         let joint: Vec<f32> = match student {
             Some((_, l2)) => l2.act(&s),
-            None => label.to_vec(),
+            None => label.clone(),
         };
-        env.step(&layer2_action(&joint)).map_err(|e| format!("{e:?}"))?;
+        env.step(&layer2_action(&joint, &s)).map_err(|e| format!("{e:?}"))?;
     }
     Ok(env)
 }
@@ -375,8 +391,14 @@ fn polish_beams(
         ..base
     };
     let mut best = (start, layer2.actor_weights(), false);
+    let head = data.head;
     let objective = minibatch_steps(layer2, (&data.l2_obs, &data.l2_act), cfg.polish_steps, cfg.lr * 0.1, rng, |agent, opt, o, a, lr, k| {
-        let value = agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT);
+        // A structured head's parameters are no beams that r_beam could grade: its polish is a
+        // longer, slower fit on the aggregate (the value is then minus the loss).
+        let value = match head {
+            BeamHead::Direct => agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT),
+            BeamHead::Structured => -agent.clone_step(opt, o, a, lr),
+        };
         if (k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps {
             if let Ok((rate, met)) = validate(scenario, scheme, layer1, agent) {
                 let ((best_rate, best_met), _, _) = best;
@@ -410,7 +432,7 @@ pub fn dagger(
     let mut teacher = BaselinePolicy::new(Policy::Optimizer);
     teacher.gamma_margin_db = cfg.margin_db;
     let mut rng = SplitMix64::new(seed ^ 0x7465_6163_6865_7200);
-    let mut data = Dataset::default();
+    let mut data = Dataset::new(head_of(layer2));
     let mut rows = Vec::new();
     let mut k = 0u64;
     type Actors = (Vec<super::nets::EnsembleWeights>, Vec<super::nets::EnsembleWeights>);
