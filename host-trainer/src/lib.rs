@@ -3,12 +3,17 @@
 //!
 //! Architecture invariant: this crate owns files, JSON and the command line; the maths is
 //! `sixdma-core`'s, called exactly as the firmware calls it.
+//!
+//! Feature `trainer` (default): burn, [`train`] and [`figures`]. Without it the crate is the
+//! calculators, scenario files, baselines and evaluation only (what python/ links).
 
 pub mod baselines;
 pub mod beams;
 pub mod eval;
 pub mod feasibility;
+#[cfg(feature = "trainer")]
 pub mod figures;
 pub mod scenario_file;
 pub mod state;
+#[cfg(feature = "trainer")]
 pub mod train;
