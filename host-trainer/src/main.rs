@@ -92,6 +92,11 @@ enum Command {
         /// learned beams' regret on the learned states.
         #[arg(long)]
         decompose: bool,
+        /// Evaluate in this scenario instead of the one the run trained on (other missions,
+        /// targets, P_max, jitter; the sizes N, M, J must be this build's, and an error names
+        /// the key that differs).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
     },
     /// The paper's Section V (Figs. 5–10, Table III) and our additions: a job list, its
     /// jobs, and the render into CSVs, PNG/SVG figures and RESULTS.md.
@@ -190,6 +195,10 @@ struct TrainArgs {
     /// paper's design) [default: structured after a teacher phase, else direct].
     #[arg(long, value_enum)]
     beam_head: Option<sixdma_host::train::hdrl::BeamHeadArg>,
+    /// One actor shared by the M UAV agents (parameter sharing; each agent's observation holds
+    /// its own position and end point), exported as M equal blobs.
+    #[arg(long)]
+    shared_uav_actor: bool,
     /// Episodes at the start of the reward-learning phase in which only the critics learn.
     #[arg(long, default_value_t = 0)]
     critic_warmup_episodes: u64,
@@ -242,6 +251,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         };
         cfg.critic_warmup_episodes = args.critic_warmup_episodes;
         use sixdma_host::train::hdrl::BeamHeadArg;
+        cfg.shared_uav_actor = args.shared_uav_actor;
         cfg.beam_head = args.beam_head.unwrap_or(if taught { BeamHeadArg::Structured } else { BeamHeadArg::Direct });
         if args.paper {
             cfg.beam_head = BeamHeadArg::Direct;
@@ -418,10 +428,16 @@ fn main() -> ExitCode {
             let files = sixdma_host::train::export::export_run(run, cfg.scheme()?)?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
         })(),
-        Command::Eval { run, episodes, seed, numeric, no_baselines, json, decompose } => (|| {
-            let cfg_text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
-            let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
-            let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?.to_scenario()?;
+        Command::Eval { run, episodes, seed, numeric, no_baselines, json, decompose, scenario } => (|| {
+            let scenario_toml = match scenario {
+                Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+                None => {
+                    let cfg_text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
+                    let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
+                    cfg.scenario_toml
+                }
+            };
+            let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&scenario_toml)?.to_scenario()?;
             let mode = if numeric == "fixed" { sixdma_core::controller::InferenceMode::Fixed } else { sixdma_core::controller::InferenceMode::F32 };
             if *decompose {
                 let d = sixdma_host::eval::decompose(&run.join("weights"), scenario, *episodes, *seed, mode)?;

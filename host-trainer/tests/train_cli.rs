@@ -34,3 +34,23 @@ fn nonsense_flags_are_errors_that_name_the_setting() {
         assert!(!dir.join("config.json").exists(), "{args:?} wrote a run folder");
     }
 }
+
+/// `sixdma eval --scenario` refuses a scenario of other sizes before it loads anything, naming
+/// the key that has the wrong count.
+#[test]
+fn eval_in_a_scenario_of_other_sizes_names_the_mismatch() {
+    let dir = std::env::temp_dir().join(format!("sixdma-eval-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = sixdma_host::scenario_file::DEFAULT_TOML.replace(
+        "positions_m = [[12.0, 8.0, 215.0], [-10.0, 12.0, 218.0], [4.0, -14.0, 212.0]]",
+        "positions_m = [[12.0, 8.0, 215.0], [-10.0, 12.0, 218.0]]",
+    );
+    assert_ne!(text, sixdma_host::scenario_file::DEFAULT_TOML, "the test's edit must apply");
+    let file = dir.join("two-targets.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["eval"]).arg(dir.join("no-run")).arg("--scenario").arg(&file).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("targets.positions_m") && stderr.contains("compiled for 3"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -65,7 +65,9 @@ pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String
         std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         let mut jobs: Vec<(String, AgentKind, u8, &[LayerShape], Vec<f32>)> = Vec::new();
         for m in 0..UAVS {
-            jobs.push((format!("uav{m}.blob"), AgentKind::Uav, m as u8, &UavActor::SHAPES, member_words(uav, m)));
+            // A shared UAV actor (one member) goes into every UAV's blob.
+            let member = if uav.shape.members == 1 { 0 } else { m };
+            jobs.push((format!("uav{m}.blob"), AgentKind::Uav, m as u8, &UavActor::SHAPES, member_words(uav, member)));
         }
         // The structured head's blob differs only in its output width (how the core tells them apart).
         let beam_shapes: &[LayerShape] =

@@ -107,6 +107,9 @@ pub struct TrainConfig {
     pub critic_warmup_episodes: u64,
     #[serde(default)]
     pub beam_head: BeamHeadArg,
+    /// One actor shared by the M UAV agents (parameter sharing), exported as M equal blobs.
+    #[serde(default)]
+    pub shared_uav_actor: bool,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
     pub scenario_toml: String,
 }
@@ -139,6 +142,7 @@ impl TrainConfig {
             teacher: super::teacher::TeacherConfig::OFF,
             critic_warmup_episodes: 0,
             beam_head: BeamHeadArg::Direct,
+            shared_uav_actor: false,
             scenario_toml,
         }
     }
@@ -396,6 +400,9 @@ impl Run {
         let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));
         let head = cfg.beam_head.core();
         let mut layer2 = MultiTd3::new(layer2_groups(head), L2_OBS, l2_act(head), cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
+        if cfg.shared_uav_actor {
+            layer2.share_group(0, cfg.seed.wrapping_mul(31).wrapping_add(3));
+        }
         attach_beam_reward(&mut layer2, &cfg, &scenario);
         let replay2 = Replay::new(cfg.replay, cfg.per, cfg.buffer_capacity, L2_OBS, l2_act(head), L2_AGENTS);
         let replay1 = Replay::new(cfg.replay, cfg.per, (cfg.buffer_capacity / 10).max(1), OBS_SIXDMA, ACT_SIXDMA, 1);
@@ -487,16 +494,17 @@ impl Run {
             // A line per round in logs too (--quiet hides only the progress bar).
             if r.rollout == "polish" {
                 eprintln!(
-                    "teacher polish of the beam actor: objective {:.4}; validation {:.4} bit/s/Hz, Γ_min met {:.1} %, {}; {:.0} s",
+                    "teacher polish of the beam actor: objective {:.4}; validation {:.4} bit/s/Hz ({:.3} of the optimiser), Γ_min met {:.1} %, {}; {:.0} s",
                     -r.fit_loss_l2,
                     r.validation_sum_rate_bps_hz,
+                    r.validation_fraction,
                     100.0 * r.validation_gamma_met,
                     if r.kept { "kept" } else { "not better: dropped" },
                     r.seconds
                 );
             } else {
                 eprintln!(
-                    "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}; validation {:.4} bit/s/Hz, Γ_min met {:.1} %{}; {:.0} s",
+                    "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}; validation {:.4} bit/s/Hz ({:.3} of the optimiser), Γ_min met {:.1} %{}; {:.0} s",
                     r.round + 1,
                     t.rounds,
                     r.rollout,
@@ -505,6 +513,7 @@ impl Run {
                     r.layer2_samples,
                     r.fit_loss_l2,
                     r.validation_sum_rate_bps_hz,
+                    r.validation_fraction,
                     100.0 * r.validation_gamma_met,
                     if r.kept { " (best so far)" } else { "" },
                     r.seconds

@@ -43,9 +43,16 @@ fn score(outcome: (f32, bool)) -> f32 {
     if met { rate } else { rate - 1e6 }
 }
 
+/// A student's own parameters are the search's start when they score within this share of
+/// the best grid start: the label is then the best point near what the actor already outputs
+/// (a local improvement, as in expert iteration), not an arbitrary one of several equally good
+/// optima, so neighbouring states get consistent labels.
+const STUDENT_START_SLACK: f32 = 0.05;
+
 /// Head parameters for the environment's current slot. `teacher_beam` is the optimiser's beam
-/// action for it: its power split seeds the search (which UAVs it serves).
-pub fn head_label(env: &Env, obs_beam: &[f32; OBS_BEAM], teacher_beam: &[f32; ACT_BEAM]) -> [f32; HEAD_PARAMS] {
+/// action for it: its power split seeds the search (which UAVs it serves). `student` is the
+/// student actor's own output on this state, when a student acts.
+pub fn head_label(env: &Env, obs_beam: &[f32; OBS_BEAM], teacher_beam: &[f32; ACT_BEAM], student: Option<&[f32; HEAD_PARAMS]>) -> [f32; HEAD_PARAMS] {
     let (hu, ht) = env.channels();
     let eval = |p: &[f32; HEAD_PARAMS]| score(head_outcome(env, obs_beam, &hu, &ht, p));
     // Shares of the teacher's beams: a_k = 1 + ln(p_k / p_max) / κ, so the strongest is at 1.
@@ -65,6 +72,13 @@ pub fn head_label(env: &Env, obs_beam: &[f32; OBS_BEAM], teacher_beam: &[f32; AC
             if v > best.1 {
                 best = (p, v);
             }
+        }
+    }
+    if let Some(p) = student {
+        let p = p.map(|x| if x.is_finite() { x.clamp(-BOUND, BOUND) } else { 0.0 });
+        let v = eval(&p);
+        if v >= best.1 - STUDENT_START_SLACK * best.1.abs() {
+            best = (p, v);
         }
     }
     let (mut x, mut fx) = best;
@@ -120,7 +134,7 @@ mod tests {
             let mut obs_beam = [0.0f32; OBS_BEAM];
             obs_beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
             let (hu, ht) = env.channels();
-            let label = head_label(&env, &obs_beam, &a.beam);
+            let label = head_label(&env, &obs_beam, &a.beam, None);
             let (r, met) = head_outcome(&env, &obs_beam, &hu, &ht, &label);
             assert!(met, "slot {slots}: the guarded head misses Γ_min");
             assert!(label.iter().all(|x| x.abs() <= BOUND));

@@ -107,6 +107,11 @@ impl Ensemble {
         }
     }
 
+    /// Members A of the ensemble.
+    pub fn members(&self) -> usize {
+        self.w1.val().dims()[0]
+    }
+
     /// `x`: `[A, B, in]` (or `[1, B, in]`, broadcast to every member) → `[A, B, out]`.
     pub fn forward(&self, x: Tensor<3>, head: Head) -> Tensor<3> {
         let h = burn::tensor::activation::relu(x.matmul(self.w1.val()) + self.b1.val());

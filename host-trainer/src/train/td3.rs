@@ -245,8 +245,36 @@ impl MultiTd3 {
         Tensor::cat(cols, 1)
     }
 
+    /// Per group `[members, B, obs_dim]` → `[members, B, act_dim]`. A group whose ensemble has
+    /// one member for several agents shares it: the agents' rows go through it as one batch
+    /// (parameter sharing; [`MultiTd3::share_group`]).
     fn policy(actors: &[Ensemble], obs_parts: Vec<Tensor<3>>) -> Vec<Tensor<3>> {
-        actors.iter().zip(obs_parts).map(|(a, o)| a.forward(o, Head::Tanh)).collect()
+        actors
+            .iter()
+            .zip(obs_parts)
+            .map(|(a, o)| {
+                let [agents, batch, dim] = o.dims();
+                if agents > 1 && a.members() == 1 {
+                    let out = a.forward(o.reshape([1, agents * batch, dim]), Head::Tanh);
+                    let act = out.dims()[2];
+                    out.reshape([agents, batch, act])
+                } else {
+                    a.forward(o, Head::Tanh)
+                }
+            })
+            .collect()
+    }
+
+    /// Makes group `group` share one actor among its agents (Terry et al., "Revisiting
+    /// parameter sharing in multi-agent deep RL", 2020): each agent's own observation tells it
+    /// apart, and the actor learns from all agents' samples. Re-initialises that actor.
+    pub fn share_group(&mut self, group: usize, seed: u64) {
+        let Some(shape) = self.actor_shapes.get_mut(group) else { return };
+        shape.members = 1;
+        self.actors[group] = Ensemble::init(*shape, seed, &self.device);
+        self.actors_valid = self.actors.iter().map(|a| a.valid()).collect();
+        self.actor_targets = self.actors_valid.clone();
+        self.actor_opt = adam(self.cfg.adam_epsilon);
     }
 
     /// Critic input for every agent: `[n, B, critic_in]`. `act_per_agent` is `[n, B, A]`
@@ -479,6 +507,8 @@ impl MultiTd3 {
         if s.actors.len() != me.actors.len() || s.critic.shape != me.critic_shape {
             return Err("checkpoint shapes do not match this configuration".into());
         }
+        // A shared group's actor has one member: the checkpoint's shapes say so.
+        me.actor_shapes = s.actors.iter().map(|w| w.shape).collect();
         me.actors = s.actors.iter().map(|w| Ensemble::from_weights(w, &me.device)).collect();
         me.actors_valid = me.actors.iter().map(|a| a.valid()).collect();
         me.actor_targets = s.actor_targets.iter().map(|w| Ensemble::from_weights(w, &me.plain)).collect();
@@ -505,6 +535,34 @@ mod tests {
         fn reward(&self, obs: Tensor<2>, act: Tensor<2>) -> Tensor<2> {
             (act - obs.narrow(1, 0, 1).mul_scalar(0.5)).square().neg()
         }
+    }
+
+    /// A shared group: one actor serves three agents, learns one map from all their samples,
+    /// and a checkpoint keeps it shared.
+    #[test]
+    fn a_shared_group_clones_one_map_for_every_agent_and_survives_a_checkpoint() {
+        let groups = vec![GroupSpec { members: 3, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1 }];
+        let mut agent = MultiTd3::new(groups, 6, 3, Td3Config::default(), 2);
+        agent.share_group(0, 11);
+        assert_eq!(agent.actor_shapes()[0].members, 1);
+        let mut rng = SplitMix64::new(3);
+        let batch = 64;
+        let obs: Vec<f32> = (0..batch * 6).map(|_| rng.symmetric_f32()).collect();
+        // Each agent's label is half its own first observation entry.
+        let labels: Vec<f32> = obs.chunks_exact(2).map(|o| 0.5 * o[0]).collect();
+        let mut opt = agent.clone_optimizer();
+        let first = agent.clone_step(&mut opt, &obs, &labels, 3e-3);
+        let mut last = first;
+        for _ in 0..300 {
+            last = agent.clone_step(&mut opt, &obs, &labels, 3e-3);
+        }
+        assert!(last < 0.1 * first, "loss {first} → {last}");
+        // The same observation gives the same action whichever agent sees it.
+        let a = agent.act(&[0.4, -0.2, 0.4, -0.2, 0.4, -0.2]);
+        assert!(a[0] == a[1] && a[1] == a[2], "{a:?}");
+        let back = MultiTd3::from_state(&agent.state().unwrap()).unwrap();
+        assert_eq!(back.actor_shapes()[0].members, 1);
+        assert_eq!(back.act(&obs[..6]), agent.act(&obs[..6]));
     }
 
     /// `reward_step` climbs the given reward; a heavy label anchor holds the actor at the

@@ -146,6 +146,10 @@ pub struct RoundRow {
     pub validation_sum_rate_bps_hz: f32,
     /// Share of validation slots meeting Γ_min.
     pub validation_gamma_met: f32,
+    /// The validation sum rate over the teacher's (the optimiser with no margin, same scheme,
+    /// same validation seeds): where the student stands against its ceiling after this round.
+    #[serde(default)]
+    pub validation_fraction: f32,
     /// Whether this round's actors are the best so far on validation (the phase keeps those).
     pub kept: bool,
     pub seconds: f32,
@@ -198,7 +202,9 @@ fn observed_uav_csi(obs: &[f32; L2_OBS]) -> [[C32; ANTENNAS]; UAVS] {
 
 /// The teacher's joint layer-2 label for the environment's current state, whose joint
 /// observation is `obs`, for a beam actor with `head`.
-fn layer2_label(teacher: &mut BaselinePolicy, env: &Env, obs: &[f32; L2_OBS], head: BeamHead) -> Result<Vec<f32>, String> {
+/// `student_beam` is the student's own beam output on this state, when a student acts: a
+/// structured head's search also starts from it (see [`super::head_label::head_label`]).
+fn layer2_label(teacher: &mut BaselinePolicy, env: &Env, obs: &[f32; L2_OBS], head: BeamHead, student_beam: Option<&[f32]>) -> Result<Vec<f32>, String> {
     let a = teacher.layer2_action(env)?;
     let mut label = Vec::with_capacity(l2_act(head));
     for m in 0..UAVS {
@@ -209,7 +215,8 @@ fn layer2_label(teacher: &mut BaselinePolicy, env: &Env, obs: &[f32; L2_OBS], he
         BeamHead::Structured => {
             let mut obs_beam = [0.0f32; OBS_BEAM];
             obs_beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
-            label.extend_from_slice(&super::head_label::head_label(env, &obs_beam, &a.beam));
+            let start = student_beam.and_then(|b| <[f32; sixdma_core::beam_head::HEAD_PARAMS]>::try_from(b).ok());
+            label.extend_from_slice(&super::head_label::head_label(env, &obs_beam, &a.beam, start.as_ref()));
         }
     }
     Ok(label)
@@ -247,6 +254,16 @@ fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &Mult
     }
     let n = slots.max(1) as f32;
     Ok((rate / n, met as f32 / n))
+}
+
+/// The optimiser's mean sum rate on the validation episodes (the ceiling the rounds report
+/// against: `sixdma baseline --policy optimizer --seed 2000000 --episodes 5`).
+fn validation_ceiling(scenario: Scenario, scheme: Scheme) -> Result<f32, String> {
+    let mut total = 0.0f32;
+    for seed in VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES {
+        total += crate::baselines::run_episode(scenario, scheme, Policy::Optimizer, seed)?.mean_sum_rate_bps_hz;
+    }
+    Ok(total / VALIDATION_EPISODES as f32)
 }
 
 /// Seed of teacher episode `k` of training seed `seed`: a range of its own, apart from the
@@ -290,13 +307,12 @@ fn labelled_episode(
             env.act_sixdma(&act).map_err(|e| format!("{e:?}"))?;
         }
         let s = joint_obs(&env);
-        let label = layer2_label(teacher, &env, &s, data.head)?;
+        let student_joint = student.map(|(_, l2)| l2.act(&s));
+        let own = student_joint.as_deref().map(|j| &j[UAVS * ACT_UAV..]);
+        let label = layer2_label(teacher, &env, &s, data.head, own)?;
         data.l2_obs.extend_from_slice(&s);
         data.l2_act.extend_from_slice(&label);
-        let joint: Vec<f32> = match student {
-            Some((_, l2)) => l2.act(&s),
-            None => label.clone(),
-        };
+        let joint: Vec<f32> = student_joint.unwrap_or_else(|| label.clone());
         env.step(&layer2_action(&joint, &s)).map_err(|e| format!("{e:?}"))?;
     }
     Ok(env)
@@ -429,6 +445,7 @@ pub fn dagger(
 ) -> Result<Vec<RoundRow>, String> {
     cfg.validate()?;
     debug_assert_eq!(layer2.obs_dim, L2_OBS);
+    let ceiling = validation_ceiling(scenario, scheme)?;
     let mut teacher = BaselinePolicy::new(Policy::Optimizer);
     teacher.gamma_margin_db = cfg.margin_db;
     let mut rng = SplitMix64::new(seed ^ 0x7465_6163_6865_7200);
@@ -479,6 +496,7 @@ pub fn dagger(
             fit_loss_l1: loss1,
             validation_sum_rate_bps_hz: val_rate,
             validation_gamma_met: val_met,
+            validation_fraction: val_rate / ceiling,
             kept,
             seconds: t0.elapsed().as_secs_f32(),
         };
@@ -502,6 +520,7 @@ pub fn dagger(
                 fit_loss_l1: f32::NAN,
                 validation_sum_rate_bps_hz: val_rate,
                 validation_gamma_met: val_met,
+                validation_fraction: val_rate / ceiling,
                 kept,
                 seconds: t0.elapsed().as_secs_f32(),
                 ..last
