@@ -11,6 +11,7 @@ from . import _core
 from ._calc import Controller, beams, channel, write_random_weights
 from ._env import (
     AGENTS,
+    CONSTRAINT_NAMES,
     SixdmaGymEnv,
     SixdmaParallelEnv,
     SixdmaVectorEnv,
@@ -18,10 +19,12 @@ from ._env import (
     parallel_env,
     slot_info,
     vector_env,
+    violations_by_name,
 )
 
 __all__ = [
     "AGENTS",
+    "CONSTRAINT_NAMES",
     "Controller",
     "SixdmaGymEnv",
     "SixdmaParallelEnv",
@@ -32,5 +35,6 @@ __all__ = [
     "parallel_env",
     "slot_info",
     "vector_env",
+    "violations_by_name",
     "write_random_weights",
 ]

@@ -130,33 +130,65 @@ def _action(value, key, width):
     return a.reshape(width)
 
 
-def slot_info(rec):
-    """The per-slot metrics of one record (the ``infos`` of PettingZoo and Gymnasium)."""
-    mean = float(rec[_R["sensing_snr_mean"]])
-    violations = rec[_R["violations"]]
-    return {
-        "slot": int(rec[_R["slot"]]),
-        "sum_rate_bps_hz": float(rec[_R["sum_rate_bps_hz"]]),
-        "rate_bps_hz": rec[_R["rate_bps_hz"]].copy(),
-        "sinr": rec[_R["sinr"]].copy(),
-        "sensing_snr": rec[_R["sensing_snr"]].copy(),
-        "sensing_snr_mean": mean,
-        "sensing_snr_mean_db": 10.0 * math.log10(mean) if mean > 0 else -math.inf,
-        "tx_power_w": float(rec[_R["tx_power_w"]]),
-        "hard_violations": int(rec[_R["hard_violations"]]),
-        "violations": {k: int(v) for k, v in zip(CONSTRAINT_NAMES, violations)},
-        "shield_interventions": int(rec[_R["shield_interventions"]]),
-        "shield_uav": int(rec[_R["shield_uav"]]),
-        "shield_beam": int(rec[_R["shield_beam"]]),
-        "shield_sixdma": int(rec[_R["shield_sixdma"]]),
-        "sensing_guarded": bool(rec[_R["sensing_guarded"]]),
-        "sixdma_acted": bool(rec[_R["sixdma_acted"]]),
-        "blocking_proposed": bool(rec[_R["blocking_proposed"]]),
-        "collision_proposed": rec[_R["collision_proposed"]].astype(bool),
-        "sixdma_reward_paid": bool(rec[_R["sixdma_reward_paid"]]),
-        "sixdma_due": bool(rec[_R["sixdma_due"]]),
-        "rewards": dict(zip(AGENTS, rec[_REWARD_COLS].tolist())),
-    }
+_I = {k: a for k, (a, b) in _REC.items()}
+_S = {k: slice(a, b) for k, (a, b) in _REC.items()}
+_N_AGENTS = len(AGENTS)
+assert _REWARD_COLS == list(range(_N_AGENTS)), "the six rewards lead the record"
+
+
+def _make_slot_info():
+    i = {k: a for k, a in _I.items()}
+    slot, rate, mean_i, power, hard = i["slot"], i["sum_rate_bps_hz"], i["sensing_snr_mean"], i["tx_power_w"], i["hard_violations"]
+    shield, s_uav, s_beam, s_six = i["shield_interventions"], i["shield_uav"], i["shield_beam"], i["shield_sixdma"]
+    guarded, acted, blocking = i["sensing_guarded"], i["sixdma_acted"], i["blocking_proposed"]
+    paid, due = i["sixdma_reward_paid"], i["sixdma_due"]
+    rates, sinr, snr = _S["rate_bps_hz"], _S["sinr"], _S["sensing_snr"]
+    viol, coll, rew = _S["violations"], _S["collision_proposed"], slice(0, _N_AGENTS)
+    log10, inf = math.log10, math.inf
+
+    def slot_info(rec):
+        """The per-slot metrics of one record (the ``infos`` of PettingZoo and Gymnasium).
+        Arrays are views of the step's own record (a fresh float64 array every step):
+        ``violations`` counts this slot's violations per constraint (``sixdma.CONSTRAINT_NAMES``
+        order), ``rewards`` every agent's reward (``sixdma.AGENTS`` order)."""
+        r = rec.tolist()
+        mean = r[mean_i]
+        return {
+            "slot": int(r[slot]),
+            "sum_rate_bps_hz": r[rate],
+            "rate_bps_hz": rec[rates],
+            "sinr": rec[sinr],
+            "sensing_snr": rec[snr],
+            "sensing_snr_mean": mean,
+            "sensing_snr_mean_db": 10.0 * log10(mean) if mean > 0 else -inf,
+            "tx_power_w": r[power],
+            "hard_violations": int(r[hard]),
+            "violations": rec[viol],
+            "shield_interventions": int(r[shield]),
+            "shield_uav": int(r[s_uav]),
+            "shield_beam": int(r[s_beam]),
+            "shield_sixdma": int(r[s_six]),
+            "sensing_guarded": r[guarded] != 0,
+            "sixdma_acted": r[acted] != 0,
+            "blocking_proposed": r[blocking] != 0,
+            "collision_proposed": rec[coll],
+            "sixdma_reward_paid": r[paid] != 0,
+            "sixdma_due": r[due] != 0,
+            "rewards": rec[rew],
+        }
+
+    return slot_info
+
+
+slot_info = _make_slot_info()
+
+
+def violations_by_name(info):
+    """``info["violations"]`` as a dict keyed by constraint name."""
+    return {k: int(v) for k, v in zip(CONSTRAINT_NAMES, info["violations"])}
+
+
+_REWARD_INDEX = {"sum": 0, "beam": 1, "sum_rate": 2}
 
 
 def scalar_reward(rec, reward):
@@ -278,14 +310,14 @@ class SixdmaParallelEnv(_Core, ParallelEnv):
 
     def _finish(self, obs, rec, done):
         info = slot_info(rec)
-        rewards = info["rewards"]
+        rewards = dict(zip(AGENTS, info["rewards"].tolist()))
         self.agents = [] if done else list(AGENTS)
         if done:
             info["trace_hash"] = self._core.trace_hash
             info["episode"] = self._core.episode_metrics()
         return (
             self._split(obs),
-            dict(rewards),
+            rewards,
             {a: done for a in AGENTS},
             {a: False for a in AGENTS},
             {a: info for a in AGENTS},
@@ -297,7 +329,7 @@ class SixdmaParallelEnv(_Core, ParallelEnv):
         flat = self._flat_actions(actions)
         obs = np.empty(OBS_TOTAL, dtype=np.float32)
         rec = np.empty(RECORD_LEN, dtype=np.float64)
-        done = self._core.step(flat, obs, rec)
+        done, _ = self._core.step(flat, obs, rec)
         return self._finish(obs, rec, done)
 
     def render(self):
@@ -313,13 +345,14 @@ class SixdmaGymEnv(_Core, gymnasium.Env):
     every agent's action concatenated in the same order (54 floats in [-1, 1]; the sixdma part
     is read only on slots where it is due). ``reward``: ``"sum"`` (default) the sum of the six
     agents' core rewards of the slot, ``"beam"`` the core's r_beam, ``"sum_rate"`` R_total.
-    ``info`` is the per-slot metrics (``info["rewards"]`` has every agent's reward)."""
+    ``info`` is the per-slot metrics (``info["rewards"]``: every agent's reward, AGENTS order)."""
 
     metadata = {"render_modes": []}
 
     def __init__(self, scenario=None, scheme="proposed", seed=0, reward="sum"):
         self._init_core(scenario, scheme, seed)
         self.reward_kind = check_reward(reward)
+        self._reward_index = _REWARD_INDEX[reward]
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(ACT_TOTAL,), dtype=np.float32)
         self.render_mode = None
@@ -337,16 +370,18 @@ class SixdmaGymEnv(_Core, gymnasium.Env):
         a = _action(action, "action", ACT_TOTAL)
         obs = np.empty(OBS_TOTAL, dtype=np.float32)
         rec = np.empty(RECORD_LEN, dtype=np.float64)
-        done = self._core.step(a, obs, rec)
-        return self._finish(obs, rec, done)
+        done, reward = self._core.step(a, obs, rec, self._reward_index)
+        return self._finish(obs, rec, done, reward)
 
-    def _finish(self, obs, rec, done):
+    def _finish(self, obs, rec, done, reward=None):
         info = slot_info(rec)
         if done:
             self._running = False
             info["trace_hash"] = self._core.trace_hash
             info["episode"] = self._core.episode_metrics()
-        return obs, float(scalar_reward(rec, self.reward_kind)), bool(done), False, info
+        if reward is None:
+            reward = float(scalar_reward(rec, self.reward_kind))
+        return obs, reward, done, False, info
 
 
 _AUTORESET = getattr(getattr(gymnasium.vector, "AutoresetMode", None), "NEXT_STEP", None)
@@ -369,6 +404,7 @@ class SixdmaVectorEnv(gymnasium.vector.VectorEnv):
         self._core = _core.CoreVecEnv(self.num_envs, kind, text, check_scheme(scheme))
         self._seed = check_seed(seed)
         self.reward_kind = check_reward(reward)
+        self._reward_index = _REWARD_INDEX[reward]
         lo, hi = self._core.observation_bounds()
         self.single_observation_space = spaces.Box(np.asarray(lo, np.float32), np.asarray(hi, np.float32), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(ACT_TOTAL,), dtype=np.float32)
@@ -396,7 +432,8 @@ class SixdmaVectorEnv(gymnasium.vector.VectorEnv):
             raise ValueError(f"`actions` has shape {a.shape}, expected {(self.num_envs, ACT_TOTAL)}")
         obs = np.empty((self.num_envs, OBS_TOTAL), dtype=np.float32)
         rec = np.empty((self.num_envs, RECORD_LEN), dtype=np.float64)
-        self._core.step(a, obs, rec)
+        rewards = np.empty(self.num_envs, dtype=np.float64)
+        self._core.step(a, obs, rec, rewards, self._reward_index)
         terminated = rec[:, _R["done"]] != 0
         infos = {
             "sum_rate_bps_hz": rec[:, _R["sum_rate_bps_hz"]],
@@ -406,7 +443,7 @@ class SixdmaVectorEnv(gymnasium.vector.VectorEnv):
             "rewards": rec[:, _REWARD_COLS],
             "slot": rec[:, _R["slot"]].astype(np.int64),
         }
-        return obs, scalar_reward(rec, self.reward_kind), terminated, np.zeros(self.num_envs, dtype=bool), infos
+        return obs, rewards, terminated, np.zeros(self.num_envs, dtype=bool), infos
 
     def trace_hashes(self):
         """Each sub-environment's ``Env::trace_hash`` (the episode just finished, until reset)."""

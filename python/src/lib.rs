@@ -142,13 +142,18 @@ fn write_buf<T: pyo3::buffer::Element + Copy>(py: Python<'_>, obj: &Bound<'_, Py
     buf.copy_from_slice(py, src)
 }
 
-fn observe_all(env: &Env, out: &mut [f32]) {
-    let o = env.observe();
+type UavChannels = [[sixdma_core::C32; ANTENNAS]; UAVS];
+
+/// Writes every observation; returns the UAV channels it computed them from.
+fn observe_all(env: &Env, out: &mut [f32]) -> UavChannels {
+    let (hu, ht) = env.channels();
+    let o = env.observe_with_channels(&hu, &ht);
     for m in 0..UAVS {
         out[m * OBS_UAV..(m + 1) * OBS_UAV].copy_from_slice(&o.uav[m]);
     }
     out[OBS_BEAM_AT..OBS_SIXDMA_AT].copy_from_slice(&o.beam);
     out[OBS_SIXDMA_AT..OBS_TOTAL].copy_from_slice(&env.observe_sixdma());
+    hu
 }
 
 fn layer2(a: &[f32; ACT_TOTAL]) -> Layer2Action {
@@ -200,13 +205,31 @@ fn fill_record(rec: &mut [f64; REC], env: &Env, before: &EpisodeMetrics, out: &S
 }
 
 /// One slot as the parallel API maps it: if the 6DMA agent is due, `act_sixdma` with its
-/// action first (ignored otherwise), then `step` with the layer-2 actions.
-fn play_slot(env: &mut Env, a: &[f32; ACT_TOTAL], rec: &mut [f64; REC]) -> Result<(), EnvError> {
+/// action first (ignored otherwise), then `step` with the layer-2 actions. `hu` is the UAV
+/// channels of the current state when already computed (for the observation): `Env::step`
+/// is `shield_layer2` (which computes exactly these) then `step_commanded`, so passing them
+/// through `shield_layer2_with_channels` changes no bit; a 6DMA move invalidates them.
+fn play_slot(env: &mut Env, a: &[f32; ACT_TOTAL], rec: &mut [f64; REC], hu: Option<&UavChannels>) -> Result<(), EnvError> {
     let before = *env.metrics();
     let six = if env.sixdma_due() { Some(env.act_sixdma(&sixdma_action(a))?) } else { None };
-    let out = env.step(&layer2(a))?;
+    let l2 = layer2(a);
+    let command = match (hu, six) {
+        (Some(hu), None) => env.shield_layer2_with_channels(&l2, hu),
+        _ => env.shield_layer2(&l2),
+    };
+    let out = env.step_commanded(&command)?;
     fill_record(rec, env, &before, &out, six.as_ref(), false);
     Ok(())
+}
+
+/// The centralised reward of a record: 0 the sum of the six agents' rewards (in agent order,
+/// f64), 1 r_beam, 2 R_total.
+fn scalar_reward(rec: &[f64; REC], kind: u8) -> f64 {
+    match kind {
+        0 => rec[..UAVS + 2].iter().fold(0.0, |s, r| s + r),
+        1 => rec[at("reward_beam")],
+        _ => rec[at("sum_rate_bps_hz")],
+    }
 }
 
 fn record_from_controller(rec: &mut [f64; REC], env: &Env, before: &EpisodeMetrics, r: &SlotRecord) {
@@ -293,6 +316,8 @@ fn metrics_dict<'py>(py: Python<'py>, m: &EpisodeMetrics) -> PyResult<Bound<'py,
 struct CoreEnv {
     env: Env,
     seed: u64,
+    /// UAV channels of the current state, when the last observation computed them.
+    hu: Option<UavChannels>,
 }
 
 #[pymethods]
@@ -302,7 +327,7 @@ impl CoreEnv {
         let scheme = parse_scheme(scheme)?;
         let scenario = scenario_from(kind, text).map_err(py_err)?;
         let env = Env::new(scenario, scheme).map_err(|e| PyValueError::new_err(format!("invalid scenario: {e}")))?;
-        Ok(CoreEnv { env, seed: 0 })
+        Ok(CoreEnv { env, seed: 0, hu: None })
     }
 
     /// Resets with `seed` and writes the observations (float32, OBS_TOTAL) into `obs`.
@@ -310,20 +335,23 @@ impl CoreEnv {
         self.env.reset(seed);
         self.seed = seed;
         let mut o = [0.0f32; OBS_TOTAL];
-        observe_all(&self.env, &mut o);
+        self.hu = Some(observe_all(&self.env, &mut o));
         write_buf(py, obs, &o, "obs")
     }
 
     /// Plays one slot with the flat actions; writes the next observations and the record.
-    fn step(&mut self, py: Python<'_>, action: &Bound<'_, PyAny>, obs: &Bound<'_, PyAny>, rec: &Bound<'_, PyAny>) -> PyResult<bool> {
+    /// Returns (done, the centralised reward of kind `reward`: see `scalar_reward`).
+    #[pyo3(signature = (action, obs, rec, reward = 0))]
+    fn step(&mut self, py: Python<'_>, action: &Bound<'_, PyAny>, obs: &Bound<'_, PyAny>, rec: &Bound<'_, PyAny>, reward: u8) -> PyResult<(bool, f64)> {
         let a = read_f32::<ACT_TOTAL>(py, action, "action")?;
         let mut r = [0.0f64; REC];
-        play_slot(&mut self.env, &a, &mut r).map_err(env_err)?;
+        let hu = self.hu.take();
+        play_slot(&mut self.env, &a, &mut r, hu.as_ref()).map_err(env_err)?;
         let mut o = [0.0f32; OBS_TOTAL];
-        observe_all(&self.env, &mut o);
+        self.hu = Some(observe_all(&self.env, &mut o));
         write_buf(py, obs, &o, "obs")?;
         write_buf(py, rec, &r, "rec")?;
-        Ok(self.env.done())
+        Ok((self.env.done(), scalar_reward(&r, reward)))
     }
 
     fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
@@ -389,6 +417,7 @@ impl CoreEnv {
 #[pyclass(module = "sixdma._core")]
 struct CoreVecEnv {
     envs: Vec<Env>,
+    hu: Vec<Option<UavChannels>>,
     seed: u64,
     episode: Vec<u64>,
     needs_reset: Vec<bool>,
@@ -408,7 +437,7 @@ impl CoreVecEnv {
             return Err(PyValueError::new_err("`num_envs` must be at least 1"));
         }
         let one = CoreEnv::new(kind, text, scheme)?;
-        Ok(CoreVecEnv { envs: vec![one.env; n], seed: 0, episode: vec![0; n], needs_reset: vec![false; n] })
+        Ok(CoreVecEnv { envs: vec![one.env; n], hu: vec![None; n], seed: 0, episode: vec![0; n], needs_reset: vec![false; n] })
     }
 
     fn reset(&mut self, py: Python<'_>, seed: u64, obs: &Bound<'_, PyAny>) -> PyResult<()> {
@@ -420,15 +449,16 @@ impl CoreVecEnv {
             self.needs_reset[i] = false;
             let s = self.seed_of(i);
             self.envs[i].reset(s);
-            observe_all(&self.envs[i], &mut o[i * OBS_TOTAL..(i + 1) * OBS_TOTAL]);
+            self.hu[i] = Some(observe_all(&self.envs[i], &mut o[i * OBS_TOTAL..(i + 1) * OBS_TOTAL]));
         }
         write_buf(py, obs, &o, "obs")
     }
 
-    /// `actions`: float32 (n, ACT_TOTAL); writes `obs` (n, OBS_TOTAL) and `rec` (n, REC).
-    /// A sub-environment reset by this call has an all-zero record except `reset` = its new seed
-    /// in `slot` set to -1.
-    fn step(&mut self, py: Python<'_>, actions: &Bound<'_, PyAny>, obs: &Bound<'_, PyAny>, rec: &Bound<'_, PyAny>) -> PyResult<()> {
+    /// `actions`: float32 (n, ACT_TOTAL); writes `obs` (n, OBS_TOTAL), `rec` (n, REC) and the
+    /// centralised rewards of kind `reward` (float64, n). A sub-environment reset by this call
+    /// has an all-zero record with `slot` = -1 and reward 0.
+    #[pyo3(signature = (actions, obs, rec, rewards, reward = 0))]
+    fn step(&mut self, py: Python<'_>, actions: &Bound<'_, PyAny>, obs: &Bound<'_, PyAny>, rec: &Bound<'_, PyAny>, rewards: &Bound<'_, PyAny>, reward: u8) -> PyResult<()> {
         let n = self.envs.len();
         let buf = PyBuffer::<f32>::get(actions).map_err(|e| PyTypeError::new_err(format!("`actions` must be a float32 buffer: {e}")))?;
         if buf.item_count() != n * ACT_TOTAL {
@@ -438,6 +468,7 @@ impl CoreVecEnv {
         buf.copy_to_slice(py, &mut a)?;
         let mut o = vec![0.0f32; n * OBS_TOTAL];
         let mut r = vec![0.0f64; n * REC];
+        let mut scalar = vec![0.0f64; n];
         for i in 0..n {
             let ri: &mut [f64; REC] = (&mut r[i * REC..(i + 1) * REC]).try_into().expect("record width");
             if self.needs_reset[i] {
@@ -449,13 +480,16 @@ impl CoreVecEnv {
                 ri[at("sixdma_due")] = self.envs[i].sixdma_due() as u8 as f64;
             } else {
                 let ai: &[f32; ACT_TOTAL] = (&a[i * ACT_TOTAL..(i + 1) * ACT_TOTAL]).try_into().expect("action width");
-                play_slot(&mut self.envs[i], ai, ri).map_err(env_err)?;
+                let hu = self.hu[i].take();
+                play_slot(&mut self.envs[i], ai, ri, hu.as_ref()).map_err(env_err)?;
+                scalar[i] = scalar_reward(ri, reward);
                 self.needs_reset[i] = self.envs[i].done();
             }
-            observe_all(&self.envs[i], &mut o[i * OBS_TOTAL..(i + 1) * OBS_TOTAL]);
+            self.hu[i] = Some(observe_all(&self.envs[i], &mut o[i * OBS_TOTAL..(i + 1) * OBS_TOTAL]));
         }
         write_buf(py, obs, &o, "obs")?;
-        write_buf(py, rec, &r, "rec")
+        write_buf(py, rec, &r, "rec")?;
+        write_buf(py, rewards, &scalar, "rewards")
     }
 
     /// Trace hash of each sub-environment's current (or just finished) episode.
@@ -575,7 +609,7 @@ impl CoreController {
         let mut out = [0.0f64; REC];
         record_from_controller(&mut out, &core.env, &before, &r);
         let mut o = [0.0f32; OBS_TOTAL];
-        observe_all(&core.env, &mut o);
+        core.hu = Some(observe_all(&core.env, &mut o));
         write_buf(py, obs, &o, "obs")?;
         write_buf(py, rec, &out, "rec")?;
         Ok(core.env.done())

@@ -71,8 +71,8 @@ def test_infos_and_sixdma_period():
         info = infos["beam"]
         for key in ("sum_rate_bps_hz", "sensing_snr_mean", "violations", "hard_violations", "shield_interventions"):
             assert key in info
-        assert set(info["violations"]) == set(_core.CONSTRAINT_NAMES)
-        assert rewards["beam"] == info["rewards"]["beam"]
+        assert set(sixdma.violations_by_name(info)) == set(_core.CONSTRAINT_NAMES)
+        assert list(rewards.values()) == info["rewards"].tolist()
         if info["sixdma_acted"]:
             acted.append(info["slot"])
         if info["sixdma_reward_paid"]:
@@ -113,11 +113,11 @@ def test_gym_reward_kinds(reward):
     env.reset(seed=1)
     obs, r, *_, info = env.step(np.zeros(54, np.float32) + 0.2)
     expected = {
-        "sum": sum(info["rewards"].values()),
-        "beam": info["rewards"]["beam"],
+        "sum": sum(info["rewards"].tolist()),
+        "beam": info["rewards"][4],
         "sum_rate": info["sum_rate_bps_hz"],
     }[reward]
-    assert r == pytest.approx(expected, rel=1e-12)
+    assert r == expected
 
 
 def test_vector_env_matches_single_envs():
