@@ -104,6 +104,59 @@ pub fn check(s: &Scenario) -> Result<FeasibilityReport, String> {
     })
 }
 
+/// What the 6DMA freedom is worth at the optimiser on a scenario: the optimiser baseline
+/// under each scheme over the same seeded episodes (issue 13).
+#[derive(Debug, Serialize)]
+pub struct SixDmaValue {
+    pub episodes: u32,
+    pub first_seed: u64,
+    /// (scheme, mean sum rate in bit/s/Hz), fpa first.
+    pub sum_rate_bps_hz: Vec<(String, f32)>,
+    /// Each scheme's sum rate over fpa's.
+    pub ratio_to_fpa: Vec<(String, f32)>,
+    /// Which single freedom earns more: "rotation" (rotation-only/fpa) or "position"
+    /// (circular-only/fpa), or "neither" when both gain under 1 %.
+    pub gain_from: String,
+}
+
+/// [`SixDmaValue`] over `episodes` episodes from seed `first_seed` (`sixdma baseline --policy
+/// optimizer --scheme S --episodes N --seed first_seed`, each scheme).
+pub fn sixdma_value(s: &Scenario, episodes: u32, first_seed: u64) -> Result<SixDmaValue, String> {
+    use crate::baselines::{run_episode, Policy};
+    use sixdma_core::blob::Scheme;
+    let schemes = [Scheme::Fpa, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Proposed];
+    let mut rates = Vec::new();
+    for scheme in schemes {
+        let mut total = 0.0f32;
+        for e in 0..episodes.max(1) as u64 {
+            total += run_episode(*s, scheme, Policy::Optimizer, first_seed + e)?.mean_sum_rate_bps_hz;
+        }
+        rates.push((crate::train::hdrl::scheme_name(scheme).to_string(), total / episodes.max(1) as f32));
+    }
+    let fpa = rates[0].1;
+    let ratio: Vec<(String, f32)> = rates.iter().map(|(n, r)| (n.clone(), if fpa > 0.0 { r / fpa } else { f32::NAN })).collect();
+    let (rot, circ) = (ratio[1].1, ratio[2].1);
+    let gain_from = if rot.max(circ) < 1.01 {
+        "neither"
+    } else if rot >= circ {
+        "rotation"
+    } else {
+        "position"
+    };
+    Ok(SixDmaValue { episodes: episodes.max(1), first_seed, sum_rate_bps_hz: rates, ratio_to_fpa: ratio, gain_from: gain_from.into() })
+}
+
+/// [`SixDmaValue`] as text.
+pub fn render_value(v: &SixDmaValue) -> String {
+    let mut out = format!("6DMA value at the optimiser ({} episodes from seed {}):
+", v.episodes, v.first_seed);
+    for ((name, rate), (_, ratio)) in v.sum_rate_bps_hz.iter().zip(v.ratio_to_fpa.iter()) {
+        out.push_str(&format!("  {name:<14} {rate:.4} bit/s/Hz  {ratio:.3} × fpa\n"));
+    }
+    out.push_str(&format!("the larger single freedom: {}\n", v.gain_from));
+    out
+}
+
 /// The report as text for a terminal.
 pub fn render(r: &FeasibilityReport) -> String {
     let mut out = String::new();

@@ -373,6 +373,12 @@ enum ScenarioCommand {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+        /// Episodes of the optimiser under each scheme for the 6DMA value (0: skip it).
+        #[arg(long, default_value_t = 4)]
+        value_episodes: u32,
+        /// First seed of those episodes.
+        #[arg(long, default_value_t = 1_000_000)]
+        value_seed: u64,
     },
     /// Print the shipped default scenario (TOML, with the reason for every value).
     Default,
@@ -400,13 +406,24 @@ fn main() -> ExitCode {
         Command::Beams { input } => read_input(input)
             .and_then(|text| sixdma_host::beams::beams_command(&text))
             .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
-        Command::Scenario { action: ScenarioCommand::Check { file, json } } => {
+        Command::Scenario { action: ScenarioCommand::Check { file, json, value_episodes, value_seed } } => {
             sixdma_host::scenario_file::load(file.as_deref()).and_then(|(_, scenario)| {
                 let report = sixdma_host::feasibility::check(&scenario)?;
-                if *json {
-                    serde_json::to_string_pretty(&report).map_err(|e| e.to_string())
+                let value = if *value_episodes > 0 {
+                    Some(sixdma_host::feasibility::sixdma_value(&scenario, *value_episodes, *value_seed)?)
                 } else {
-                    Ok(sixdma_host::feasibility::render(&report).trim_end().to_string())
+                    None
+                };
+                if *json {
+                    let mut v = serde_json::to_value(&report).map_err(|e| e.to_string())?;
+                    v["sixdma_value"] = serde_json::to_value(&value).map_err(|e| e.to_string())?;
+                    serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
+                } else {
+                    let mut text = sixdma_host::feasibility::render(&report);
+                    if let Some(v) = &value {
+                        text.push_str(&sixdma_host::feasibility::render_value(v));
+                    }
+                    Ok(text.trim_end().to_string())
                 }
             })
         }

@@ -49,6 +49,15 @@ fn scenario_check_reports_feasible_and_binding() {
     assert!(v["mean_snr_db_max"].as_f64().unwrap() > 1.0);
     assert!(v["mean_snr_db_comm_only_min"].as_f64().unwrap() < 1.0);
     assert_eq!(v["targets"].as_array().unwrap().len(), 3);
+    // The 6DMA value: the optimiser under each scheme, fpa first and 1 × itself.
+    let value = &v["sixdma_value"];
+    assert_eq!(value["episodes"], 4);
+    let ratios = value["ratio_to_fpa"].as_array().unwrap();
+    assert_eq!(ratios.len(), 4);
+    assert_eq!(ratios[0][0], "fpa");
+    assert!((ratios[0][1].as_f64().unwrap() - 1.0).abs() < 1e-6);
+    assert!(ratios.iter().all(|r| r[1].as_f64().unwrap() > 0.5), "{ratios:?}");
+    assert!(["rotation", "position", "neither"].contains(&value["gain_from"].as_str().unwrap()));
     // Moving the targets 4x farther makes Γ_min unreachable, and the report says so.
     let far = DEFAULT_TOML.replace(
         "positions_m = [[12.0, 8.0, 215.0], [-10.0, 12.0, 218.0], [4.0, -14.0, 212.0]]",
@@ -56,7 +65,7 @@ fn scenario_check_reports_feasible_and_binding() {
     );
     let path = std::env::temp_dir().join(format!("sixdma-far-{}.toml", std::process::id()));
     std::fs::write(&path, far).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["scenario", "check"]).arg(&path).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["scenario", "check", "--value-episodes", "0"]).arg(&path).output().unwrap();
     std::fs::remove_file(&path).ok();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("INFEASIBLE"), "{text}");
