@@ -131,7 +131,7 @@ pub fn sixdma_value(s: &Scenario, episodes: u32, first_seed: u64) -> Result<SixD
         for e in 0..episodes.max(1) as u64 {
             total += run_episode(*s, scheme, Policy::Optimizer, first_seed + e)?.mean_sum_rate_bps_hz;
         }
-        rates.push((crate::train::hdrl::scheme_name(scheme).to_string(), total / episodes.max(1) as f32));
+        rates.push((sixdma_core::controller::scheme_name(scheme).to_string(), total / episodes.max(1) as f32));
     }
     let fpa = rates[0].1;
     let ratio: Vec<(String, f32)> = rates.iter().map(|(n, r)| (n.clone(), if fpa > 0.0 { r / fpa } else { f32::NAN })).collect();
