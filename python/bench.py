@@ -5,7 +5,9 @@
 Prints one line per path: the Gymnasium wrapper (`sixdma.gym_env`) with uniform random
 actions drawn up front in blocks and with `action_space.sample()` per step, the batched vector
 env (`sixdma.vector_env`, one Rust call per batch of slots), and the PettingZoo env.
-Episodes are reset as they end, inside the timed loop.
+Episodes are reset as they end, inside the timed loop. Each line gives slot-steps per second
+of wall time and per second of this process's CPU time (the same on an idle machine; on a
+shared one the second is what a free core would give).
 """
 
 import argparse
@@ -17,12 +19,14 @@ import sixdma
 
 
 def timed(seconds, body):
-    steps, t0 = 0, time.perf_counter()
+    """(steps per wall second, steps per CPU second of this process): on a shared machine
+    the second is what an idle core would give."""
+    steps, t0, c0 = 0, time.perf_counter(), time.process_time()
     while True:
         steps += body()
         dt = time.perf_counter() - t0
         if dt >= seconds:
-            return steps / dt
+            return steps / dt, steps / max(time.process_time() - c0, 1e-9)
 
 
 def gym_block(seconds, block=4096):
@@ -96,8 +100,9 @@ def main():
         (f"vector_env(num_envs={args.num_envs}), random actions", vector(args.seconds, args.num_envs)),
         ("parallel_env (PettingZoo), random actions", parallel(args.seconds)),
     ]
-    for name, rate in rows:
-        print(f"{rate:12,.0f} slot-steps/s  {name}")
+    print(f"{'wall':>12} {'per CPU-s':>12}  slot-steps/s")
+    for name, (wall, cpu) in rows:
+        print(f"{wall:12,.0f} {cpu:12,.0f}  {name}")
 
 
 if __name__ == "__main__":
