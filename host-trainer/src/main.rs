@@ -199,6 +199,10 @@ struct TrainArgs {
     /// its own position and end point), exported as M equal blobs.
     #[arg(long)]
     shared_uav_actor: bool,
+    /// Initial weight of a behaviour-cloning term toward the actors the reward-learning phase
+    /// starts from (the clone), decaying linearly to 0 by the last episode (TD3+BC's term).
+    #[arg(long, default_value_t = 0.0)]
+    bc_weight: f32,
     /// Episodes at the start of the reward-learning phase in which only the critics learn.
     #[arg(long, default_value_t = 0)]
     critic_warmup_episodes: u64,
@@ -252,6 +256,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         cfg.critic_warmup_episodes = args.critic_warmup_episodes;
         use sixdma_host::train::hdrl::BeamHeadArg;
         cfg.shared_uav_actor = args.shared_uav_actor;
+        cfg.bc_weight = args.bc_weight;
         cfg.beam_head = args.beam_head.unwrap_or(if taught { BeamHeadArg::Structured } else { BeamHeadArg::Direct });
         if args.paper {
             cfg.beam_head = BeamHeadArg::Direct;

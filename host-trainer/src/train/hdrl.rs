@@ -110,6 +110,11 @@ pub struct TrainConfig {
     /// One actor shared by the M UAV agents (parameter sharing), exported as M equal blobs.
     #[serde(default)]
     pub shared_uav_actor: bool,
+    /// Initial weight of a behaviour-cloning term toward the actors as the reward-learning
+    /// phase finds them (the clone, after a teacher phase), decaying linearly to 0 by the last
+    /// episode: TD3+BC's remedy for the collapse of fine-tuned clones. 0 = off.
+    #[serde(default)]
+    pub bc_weight: f32,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
     pub scenario_toml: String,
 }
@@ -143,6 +148,7 @@ impl TrainConfig {
             critic_warmup_episodes: 0,
             beam_head: BeamHeadArg::Direct,
             shared_uav_actor: false,
+            bc_weight: 0.0,
             scenario_toml,
         }
     }
@@ -167,6 +173,7 @@ impl TrainConfig {
             return Err("checkpoint_every must be ≥ 1 (episodes between checkpoints)".into());
         }
         finite_nonneg("uav_shaping", self.uav_shaping)?;
+        finite_nonneg("bc_weight", self.bc_weight)?;
         finite_nonneg("noise_std", self.noise_std)?;
         finite_nonneg("noise_std_final", self.noise_std_final)?;
         for (name, l) in [("layer1", &self.layer1), ("layer2", &self.layer2)] {
@@ -552,6 +559,15 @@ impl Run {
         let frozen = e < self.cfg.critic_warmup_episodes;
         self.layer1.actors_frozen = frozen;
         self.layer2.actors_frozen = frozen;
+        let bc = self.cfg.bc_weight * (1.0 - e as f32 / self.cfg.episodes.max(1) as f32);
+        for layer in [&mut self.layer1, &mut self.layer2] {
+            // The anchor: the actors as this process finds them (a resumed run anchors to the
+            // actors it resumes with).
+            if self.cfg.bc_weight > 0.0 && !layer.has_bc_anchor() {
+                layer.set_bc_anchor();
+            }
+            layer.bc_weight = bc;
+        }
         while !env.done() {
             if env.sixdma_due() {
                 let o6 = env.observe_sixdma();

@@ -126,6 +126,11 @@ pub struct MultiTd3 {
     /// Critic-only updates (a critic warm-up before fine-tuning cloned actors); not part of
     /// the checkpoint: the run configuration decides it.
     pub actors_frozen: bool,
+    /// Weight of a behaviour-cloning term toward [`MultiTd3::set_bc_anchor`]'s actors in the
+    /// actor step (TD3+BC's term, Fujimoto & Gu, NeurIPS 2021, with the clone standing in for
+    /// the dataset's actions); 0 = off. Set by the run per episode, not checkpointed.
+    pub bc_weight: f32,
+    bc_anchor: Option<Vec<Ensemble>>,
 }
 
 fn adam(eps: f32) -> ModuleOptimizer {
@@ -187,6 +192,8 @@ impl MultiTd3 {
             plain,
             action_rewards: (0..n_groups).map(|_| None).collect(),
             actors_frozen: false,
+            bc_weight: 0.0,
+            bc_anchor: None,
         }
     }
 
@@ -263,6 +270,15 @@ impl MultiTd3 {
                 }
             })
             .collect()
+    }
+
+    /// Fixes the current actors as the behaviour-cloning anchor of [`MultiTd3::bc_weight`].
+    pub fn set_bc_anchor(&mut self) {
+        self.bc_anchor = Some(self.actors_valid.clone());
+    }
+
+    pub fn has_bc_anchor(&self) -> bool {
+        self.bc_anchor.is_some()
     }
 
     /// Makes group `group` share one actor among its agents (Terry et al., "Revisiting
@@ -365,6 +381,7 @@ impl MultiTd3 {
             let obs_parts = self.split_obs(obs.clone(), bs);
             let cur_parts = Self::policy(&self.actors, obs_parts.clone());
             let cur = self.join_act(cur_parts.clone(), bs);
+            let cur_bc = cur.clone();
             // Agent i's view: its own action from its policy, everyone else's from the batch.
             let mut mask = vec![0.0f32; n * self.act_dim];
             let mut agent = 0;
@@ -380,7 +397,13 @@ impl MultiTd3 {
             let joint = act.unsqueeze_dim::<3>(0) * inv + cur.unsqueeze_dim::<3>(0) * mask;
             let x = self.critic_input(&obs, joint, &cur_parts, bs);
             let objective = self.actor_objective(x, &obs_parts, &cur_parts, bs);
-            let loss = objective.mean().neg().mul_scalar(n as f32);
+            let mut loss = objective.mean().neg().mul_scalar(n as f32);
+            if let (Some(anchor), true) = (&self.bc_anchor, self.bc_weight > 0.0) {
+                let plain_obs = tensor2(b.obs.clone(), bs, self.obs_dim, &self.plain);
+                let target = to_vec(self.join_act(Self::policy(anchor, self.split_obs(plain_obs, bs)), bs));
+                let target = tensor2(target, bs, self.act_dim, &self.device);
+                loss = loss + (cur_bc - target).square().mean().mul_scalar(self.bc_weight);
+            }
             actor_loss = Some(to_vec(loss.clone().inner())[0]);
             let grads = GradientsParams::from_grads(loss.backward(), &self.actors);
             let actors = std::mem::take(&mut self.actors);
@@ -624,5 +647,42 @@ mod tests {
         let (learned, critic_only) = (error(&with), error(&without));
         assert!(learned < 0.1 * start, "squared error {start} → {learned}");
         assert!(critic_only > 0.5 * start, "critic-only run moved too: {start} → {critic_only}");
+    }
+
+    /// The behaviour-cloning term holds the actor at its anchor while the reward pulls away;
+    /// without it the same updates move the actor to the reward's optimum.
+    #[test]
+    fn a_bc_term_holds_the_actor_at_its_anchor() {
+        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1 }];
+        let cfg = Td3Config { lr_actor: 3e-3, ..Td3Config::default() };
+        let mut rng = SplitMix64::new(12);
+        let batch = 64;
+        let obs: Vec<f32> = (0..batch * 2).map(|_| rng.symmetric_f32()).collect();
+        let b = Batch {
+            indices: (0..batch).collect(),
+            obs: obs.clone(),
+            act: vec![0.0; batch],
+            rew: vec![0.0; batch],
+            next_obs: obs.clone(),
+            done: vec![1.0; batch],
+            weights: vec![1.0; batch],
+        };
+        let moved = |agent: &MultiTd3, before: &[f32]| {
+            (0..batch).map(|k| (agent.act(&obs[2 * k..2 * k + 2])[0] - before[k]).abs()).fold(0.0f32, f32::max)
+        };
+        let mut anchored = MultiTd3::new(groups.clone(), 2, 1, cfg, 4);
+        let mut free = MultiTd3::new(groups, 2, 1, cfg, 4);
+        let before: Vec<f32> = (0..batch).map(|k| free.act(&obs[2 * k..2 * k + 2])[0]).collect();
+        for agent in [&mut anchored, &mut free] {
+            agent.set_action_reward(0, Some(Box::new(Quadratic)));
+        }
+        anchored.set_bc_anchor();
+        anchored.bc_weight = 100.0;
+        for _ in 0..400 {
+            anchored.update(&b, &mut rng);
+            free.update(&b, &mut rng);
+        }
+        let (held, left) = (moved(&anchored, &before), moved(&free, &before));
+        assert!(held < 0.2 * left, "anchored moved {held}, free {left}");
     }
 }
