@@ -87,3 +87,17 @@ fn baselines_are_safe_deterministic_and_ordered() {
     let fpa = run_episode(s, Scheme::Fpa, Policy::Heuristic, 3).unwrap();
     assert_eq!(fpa.hard_violations, 0);
 }
+
+/// The second shipped scenario is where the pose pays: at the optimiser the proposed scheme
+/// beats the fixed antenna by ≥ 1.3× (issue 13), and Γ_min stays feasible.
+#[test]
+fn the_sectors_scenario_pays_for_the_6dma() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/sectors.toml")).unwrap();
+    let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&text).unwrap().to_scenario().unwrap();
+    let report = sixdma_host::feasibility::check(&scenario).unwrap();
+    assert!(report.feasible);
+    let v = sixdma_host::feasibility::sixdma_value(&scenario, 2, 1_000_000).unwrap();
+    let proposed = v.ratio_to_fpa.iter().find(|(n, _)| n == "proposed").unwrap().1;
+    assert!(proposed >= 1.3, "proposed/fpa {proposed}");
+    assert_eq!(v.gain_from, "rotation");
+}
