@@ -1,9 +1,9 @@
 //! `cargo bench -p sixdma-core`: actor forward passes (f32 and Q16.16) for the shipped actor
 //! sizes, and one slot of channel metrics for M = 4, N = 4, J = 3.
 //! Before the timings it prints the measured fixed-point error against f32.
-use divan::{black_box, Bencher};
-use sixdma_core::channel::{slot_metrics, ElementPattern, RadioParams, C32};
-use sixdma_core::geometry::{PlacedArray, LAYOUT_2X2_M};
+use divan::{Bencher, black_box};
+use sixdma_core::channel::{C32, ElementPattern, RadioParams, slot_metrics};
+use sixdma_core::geometry::{LAYOUT_2X2_M, PlacedArray};
 use sixdma_core::mlp::{Actor, Numeric};
 use sixdma_core::{Pose, Vec3};
 
@@ -93,7 +93,6 @@ fn main() {
     println!("MACs per forward: uav {}, beam {}, 6dma {}", Uav::MACS, Beam::MACS, SixDma::MACS);
     divan::main();
 }
-
 
 /// Reference point for the MLP figures: the same UAV-actor arithmetic on a plain `&[f32]`.
 #[divan::bench]

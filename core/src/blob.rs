@@ -133,8 +133,7 @@ pub fn decode(blob: &[u8]) -> Result<BlobMeta<'_>, BlobError> {
     if stored != computed {
         return Err(BlobError::CrcMismatch { stored, computed });
     }
-    let (meta, rest): (BlobMeta<'_>, &[u8]) =
-        postcard::take_from_bytes(&blob[HEADER_LEN..crc_at]).map_err(|_| BlobError::MalformedBody)?;
+    let (meta, rest): (BlobMeta<'_>, &[u8]) = postcard::take_from_bytes(&blob[HEADER_LEN..crc_at]).map_err(|_| BlobError::MalformedBody)?;
     if !rest.is_empty() {
         return Err(BlobError::BodyTrailingBytes { extra: rest.len() });
     }

@@ -116,8 +116,7 @@ pub fn channel_into(
         return Err(ChannelError::ZeroDistance);
     }
     let f = diff / distance_m;
-    let gain = radio.wavelength_m / (4.0 * core::f32::consts::PI * distance_m)
-        * radio.pattern.field_gain(f.dot(normal));
+    let gain = radio.wavelength_m / (4.0 * core::f32::consts::PI * distance_m) * radio.pattern.field_gain(f.dot(normal));
     // Reduce d/λ to its fractional part first: 2πd/λ is ~10⁴ rad and f32 would lose the phase.
     let cycles = distance_m / radio.wavelength_m;
     let common = -core::f32::consts::TAU * (cycles - libm::floorf(cycles));
@@ -140,11 +139,7 @@ impl<const N: usize> PlacedArray<N> {
     }
 
     /// Channel vectors of `K` receivers, one row each.
-    pub fn channels<const K: usize>(
-        &self,
-        radio: &RadioParams,
-        points_m: &[Vec3; K],
-    ) -> Result<[[C32; N]; K], ChannelError> {
+    pub fn channels<const K: usize>(&self, radio: &RadioParams, points_m: &[Vec3; K]) -> Result<[[C32; N]; K], ChannelError> {
         let mut h = [[C32::new(0.0, 0.0); N]; K];
         for (row, p) in h.iter_mut().zip(points_m.iter()) {
             *row = self.channel(radio, p)?;

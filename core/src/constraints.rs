@@ -4,7 +4,7 @@
 //! and it verifies its own output with these same functions.
 
 use crate::channel::C32;
-use crate::geometry::{front_margin_m, Pose, Vec3};
+use crate::geometry::{Pose, Vec3, front_margin_m};
 
 /// Which constraint failed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -394,13 +394,7 @@ pub fn check_sensing_snr(snr_mean: f32, snr_min: f32) -> Option<Violation> {
 }
 
 /// A pose is admissible after `previous` when rotation, reach and half-space all hold.
-pub fn check_pose(
-    previous: &Pose,
-    next: &Pose,
-    normal: &Vec3,
-    points_m: &[Vec3],
-    limits: &Limits,
-) -> Option<Violation> {
+pub fn check_pose(previous: &Pose, next: &Pose, normal: &Vec3, points_m: &[Vec3], limits: &Limits) -> Option<Violation> {
     check_rotation(&previous.rotation_rad, &next.rotation_rad, &limits.rotation)
         .or_else(|| check_reach(&previous.center_m, &next.center_m, &limits.reach))
         .or_else(|| check_half_space(&next.center_m, normal, points_m))

@@ -16,18 +16,18 @@
 
 use core::fmt::{self, Write};
 
+use crate::C32;
+use crate::beam_head::BeamHead;
 use crate::blob::{self, AgentKind, BlobError, Scheme};
 use crate::constraints::{
-    advance_m, check_element_spacing, check_flight_area, check_half_space, check_reach, check_rotation, check_sensing_snr,
-    check_tx_power, check_uav_spacing, check_uav_speed, ConstraintKind, Violation,
+    ConstraintKind, Violation, advance_m, check_element_spacing, check_flight_area, check_half_space, check_reach, check_rotation,
+    check_sensing_snr, check_tx_power, check_uav_spacing, check_uav_speed,
 };
 use crate::env::{Env, EnvError, Layer2Action, Layer2Command, Observation, SixDmaCommand, SlotOutcome};
 use crate::geometry::{Pose, Vec3};
-use crate::shield::ShieldReport;
-use crate::beam_head::BeamHead;
-use crate::C32;
 use crate::mlp::{Actor, Numeric, WeightLengthError};
 use crate::scenario::*;
+use crate::shield::ShieldReport;
 
 /// Which forward pass the actors run (the storage format of the weights is the blob's own).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -139,12 +139,9 @@ impl fmt::Display for LoadError {
             LoadErrorKind::Weights(e) => {
                 write!(f, "weights are {} bytes, the actor needs {}", e.found_bytes, e.expected_bytes)
             }
-            LoadErrorKind::SchemeMismatch { expected, found } => write!(
-                f,
-                "trained for scheme {} but the other blobs are {}",
-                scheme_name(found),
-                scheme_name(expected)
-            ),
+            LoadErrorKind::SchemeMismatch { expected, found } => {
+                write!(f, "trained for scheme {} but the other blobs are {}", scheme_name(found), scheme_name(expected))
+            }
         }
     }
 }
@@ -167,10 +164,9 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
         BlobError::WeightLength { expected, found } => {
             write!(f, "weights are {found} bytes, the declared layers need {expected}")
         }
-        BlobError::FingerprintMismatch { expected, found } => write!(
-            f,
-            "trained for other scenario sizes (fingerprint {found:#018x}, this build is {expected:#018x})"
-        ),
+        BlobError::FingerprintMismatch { expected, found } => {
+            write!(f, "trained for other scenario sizes (fingerprint {found:#018x}, this build is {expected:#018x})")
+        }
         BlobError::WrongAgent => f.write_str("blob is for another agent or agent index"),
         BlobError::NonFiniteWeight { word } => write!(f, "weight word {word} is NaN or infinite"),
         BlobError::BufferTooSmall { needed } => write!(f, "encode buffer too small ({needed} bytes needed)"),
@@ -762,11 +758,7 @@ pub fn run_slot<P: ForwardPass, H: SlotHooks>(ctrl: &Controller<'_, P>, env: &mu
 
 /// A tap may have replaced a finite output with NaN: say so.
 fn status_after_tap(status: InferenceStatus, action: &[f32]) -> InferenceStatus {
-    if status == InferenceStatus::Ok && !action.iter().all(|x| x.is_finite()) {
-        InferenceStatus::NonFiniteOutput
-    } else {
-        status
-    }
+    if status == InferenceStatus::Ok && !action.iter().all(|x| x.is_finite()) { InferenceStatus::NonFiniteOutput } else { status }
 }
 
 /// Totals of a run, from the controller's own audit (not the environment's counters).

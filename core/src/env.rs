@@ -11,16 +11,16 @@
 //! the shield), because after the shield no hard constraint is ever broken.
 
 use crate::blob::Scheme;
-use crate::channel::{slot_metrics, SlotMetrics, C32};
+use crate::channel::{C32, SlotMetrics, slot_metrics};
 use crate::constraints::{
-    advance_m, any_perpendicular, check_flight_area, check_half_space, check_pose, check_tx_power, check_uav_spacing,
-    check_uav_speed, ConstraintKind,
+    ConstraintKind, advance_m, any_perpendicular, check_flight_area, check_half_space, check_pose, check_tx_power, check_uav_spacing,
+    check_uav_speed,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3};
-use crate::hash::{Fnv1a64, FNV1A64_OFFSET};
+use crate::hash::{FNV1A64_OFFSET, Fnv1a64};
 use crate::rng::SplitMix64;
 use crate::scenario::*;
-use crate::shield::{shield_beams, shield_pose, shield_uav_velocities, ShieldReport};
+use crate::shield::{ShieldReport, shield_beams, shield_pose, shield_uav_velocities};
 
 /// Distance at which the normalised CSI has unit magnitude: `h · 4π d_ref / λ`.
 pub const CSI_REFERENCE_DISTANCE_M: f32 = 100.0;
@@ -343,10 +343,9 @@ impl Env {
         match self.scheme {
             Scheme::Proposed | Scheme::Td3 => Pose { center_m: rod_point(azimuth_rad, tilt_rad, length_m), rotation_rad },
             Scheme::RotationOnly => Pose { center_m: rest.center_m, rotation_rad },
-            Scheme::CircularOnly => Pose {
-                center_m: rod_point(azimuth_rad, s.circle_tilt_rad, reach.length_m_min),
-                rotation_rad: rest.rotation_rad,
-            },
+            Scheme::CircularOnly => {
+                Pose { center_m: rod_point(azimuth_rad, s.circle_tilt_rad, reach.length_m_min), rotation_rad: rest.rotation_rad }
+            }
             Scheme::Fpa => rest,
         }
     }

@@ -16,12 +16,7 @@ pub type Mat3 = Matrix3<f32>;
 pub const NORMAL_LOCAL: [f32; 3] = [0.0, 0.0, 1.0];
 
 /// Default element layout: 2x2 grid on a 1 m square surface, 0.5 m pitch (= 4λ at λ = 0.125 m).
-pub const LAYOUT_2X2_M: [[f32; 3]; 4] = [
-    [-0.25, -0.25, 0.0],
-    [0.25, -0.25, 0.0],
-    [-0.25, 0.25, 0.0],
-    [0.25, 0.25, 0.0],
-];
+pub const LAYOUT_2X2_M: [[f32; 3]; 4] = [[-0.25, -0.25, 0.0], [0.25, -0.25, 0.0], [-0.25, 0.25, 0.0], [0.25, 0.25, 0.0]];
 
 /// `R = Rz(θz)·Ry(θy)·Rx(θx)` for the array rotation vector `[θx, θy, θz]` in radians.
 pub fn rotation_matrix(angles_rad: [f32; 3]) -> Mat3 {

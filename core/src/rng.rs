@@ -2,7 +2,7 @@
 //! target; it implements `rand_core::RngCore` so callers can use the `rand` ecosystem's
 //! distributions with it.
 
-use rand_core::{impls, RngCore};
+use rand_core::{RngCore, impls};
 use serde::{Deserialize, Serialize};
 
 /// Steele, Lea & Flood's SplitMix64 (2014), as in `java.util.SplittableRandom`.

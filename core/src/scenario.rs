@@ -4,9 +4,9 @@
 //! Sizes are constants of the build, so every array is fixed-size and the weight blobs'
 //! fingerprint pins them; change them here and rebuild to study other sizes.
 
-use crate::channel::{dbm_to_w, db_to_lin, ElementPattern, RadioParams};
-use crate::constraints::{finite3, Aabb, Limits, RodReach, RotationLimit};
-use crate::geometry::{front_margin_m, min_pairwise_distance_m, PlacedArray, Pose, Vec3, LAYOUT_2X2_M};
+use crate::channel::{ElementPattern, RadioParams, db_to_lin, dbm_to_w};
+use crate::constraints::{Aabb, Limits, RodReach, RotationLimit, finite3};
+use crate::geometry::{LAYOUT_2X2_M, PlacedArray, Pose, Vec3, front_margin_m, min_pairwise_distance_m};
 
 /// N: antennas on the surface.
 pub const ANTENNAS: usize = 4;
@@ -130,11 +130,7 @@ impl Scenario {
                 tx_power_w_max: 0.040,
                 sensing_snr_min: db_to_lin(1.0),
                 element_spacing_m_min: wavelength_m / 2.0,
-                rotation: RotationLimit {
-                    step_rad_max: 10f32.to_radians(),
-                    abs_rad_max: 30f32.to_radians(),
-                    rest_rad: [0.0; 3],
-                },
+                rotation: RotationLimit { step_rad_max: 10f32.to_radians(), abs_rad_max: 30f32.to_radians(), rest_rad: [0.0; 3] },
                 reach: RodReach {
                     pivot_m: Vec3::new(0.0, 0.0, 198.0),
                     axis: Vec3::z(),
@@ -202,7 +198,10 @@ impl Scenario {
         non_negative(l.element_spacing_m_min, "surface.elements_local_m")?;
         positive(l.rotation.step_rad_max, "surface.rotation_deg_step_max")?;
         positive(l.rotation.abs_rad_max, "surface.rotation_deg_abs_max")?;
-        if !finite3(&l.flight_area.min_m) || !finite3(&l.flight_area.max_m) || (0..3).any(|i| l.flight_area.min_m[i] >= l.flight_area.max_m[i]) {
+        if !finite3(&l.flight_area.min_m)
+            || !finite3(&l.flight_area.max_m)
+            || (0..3).any(|i| l.flight_area.min_m[i] >= l.flight_area.max_m[i])
+        {
             bad("area", "each minimum must be below its maximum")?;
         }
         let reach = &l.reach;
@@ -220,7 +219,14 @@ impl Scenario {
         }
         non_negative(self.start_jitter_m, "uav.start_jitter_m")?;
         positive(self.arrival_tolerance_m, "uav.arrival_tolerance_m")?;
-        for w in [self.rewards.collision, self.rewards.blocking, self.rewards.sensing_shortfall, self.rewards.power_excess, self.rewards.sensing_bonus, self.rewards.pointing] {
+        for w in [
+            self.rewards.collision,
+            self.rewards.blocking,
+            self.rewards.sensing_shortfall,
+            self.rewards.power_excess,
+            self.rewards.sensing_bonus,
+            self.rewards.pointing,
+        ] {
             non_negative(w, "rewards")?;
         }
         if !finite3(&self.bs_m) {

@@ -14,9 +14,8 @@
 
 use crate::channel::C32;
 use crate::constraints::{
-    advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed, clamp_checked,
-    finite3,
-    Limits,
+    Limits, advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed,
+    clamp_checked, finite3,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3};
 
@@ -141,10 +140,7 @@ pub fn shield_uav_velocities<const M: usize, const N: usize>(
         }
         // Rounding may still leave the single-UAV checks unmet: then hover.
         let next = advance_m(&p, &v, slot_s);
-        if !(v.norm() <= limits.uav_speed_mps_max)
-            || !limits.flight_area.contains(&next)
-            || array.front_margin_m(&next) < 0.0
-        {
+        if !(v.norm() <= limits.uav_speed_mps_max) || !limits.flight_area.contains(&next) || array.front_margin_m(&next) < 0.0 {
             report.set(ShieldReport::FALLBACK);
             v = Vec3::zeros();
         }
@@ -498,7 +494,9 @@ pub fn guard_sensing<const N: usize, const M: usize, const J: usize>(
         guarded.as_flattened_mut().iter_mut().for_each(|c| *c *= k);
     }
     // Never trade a hard constraint for the soft one: the rescale must not exceed the power.
-    if !(crate::channel::tx_power_w(guarded.as_flattened()) <= power_w) || !guarded.as_flattened().iter().all(|c| c.re.is_finite() && c.im.is_finite()) {
+    if !(crate::channel::tx_power_w(guarded.as_flattened()) <= power_w)
+        || !guarded.as_flattened().iter().all(|c| c.re.is_finite() && c.im.is_finite())
+    {
         return unchanged;
     }
     (guarded, true)

@@ -1,8 +1,8 @@
 mod common;
 use common::*;
 use proptest::prelude::*;
-use sixdma_core::channel::{self, slot_metrics, ElementPattern, RadioParams, C32};
-use sixdma_core::geometry::{PlacedArray, LAYOUT_2X2_M};
+use sixdma_core::channel::{self, C32, ElementPattern, RadioParams, slot_metrics};
+use sixdma_core::geometry::{LAYOUT_2X2_M, PlacedArray};
 use sixdma_core::{Pose, Vec3};
 
 const LAMBDA: f32 = 0.125;

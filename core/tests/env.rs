@@ -1,11 +1,11 @@
 //! The environment: determinism, rewards, the destination rule, schemes, and a random policy
 //! that never gets a hard constraint broken.
+use sixdma_core::Vec3;
 use sixdma_core::blob::Scheme;
 use sixdma_core::env::{Env, Layer2Action};
 use sixdma_core::geometry::PlacedArray;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
-use sixdma_core::Vec3;
 
 const SCHEMES: [Scheme; 5] = [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa];
 

@@ -1,7 +1,7 @@
 mod common;
 use common::*;
 use proptest::prelude::*;
-use sixdma_core::geometry::{rotation_matrix, PlacedArray, LAYOUT_2X2_M};
+use sixdma_core::geometry::{LAYOUT_2X2_M, PlacedArray, rotation_matrix};
 use sixdma_core::{Pose, Vec3};
 
 fn close(a: f32, b: f64, tol: f64) -> bool {

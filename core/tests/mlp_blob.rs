@@ -2,7 +2,7 @@
 //! blob's round trip and corruption detection.
 use proptest::prelude::*;
 use sixdma_core::blob::{self, AgentKind, BlobError, BlobMeta, Scheme};
-use sixdma_core::mlp::{tanh_q16, Actor, Numeric, TANH_TABLE_Q16};
+use sixdma_core::mlp::{Actor, Numeric, TANH_TABLE_Q16, tanh_q16};
 
 /// The shipped UAV actor shape: 10 observations → 64 → 64 → 4 actions.
 type UavActor<'a> = Actor<'a, 10, 64, 64, 4>;
@@ -133,7 +133,14 @@ fn blob_round_trip_and_expectations() {
     // The weights sit at a multiple of 4 from the blob start: aligned blob → aligned path.
     let offset = meta.weights.as_ptr() as usize - bytes.as_ptr() as usize;
     assert_eq!(offset % 4, 0);
-    let aligned: Vec<u32> = bytes.chunks(4).map(|c| { let mut w = [0u8; 4]; w[..c.len()].copy_from_slice(c); u32::from_le_bytes(w) }).collect();
+    let aligned: Vec<u32> = bytes
+        .chunks(4)
+        .map(|c| {
+            let mut w = [0u8; 4];
+            w[..c.len()].copy_from_slice(c);
+            u32::from_le_bytes(w)
+        })
+        .collect();
     let aligned_bytes: &[u8] = bytemuck::cast_slice(&aligned);
     let meta2 = blob::decode(&aligned_bytes[..bytes.len()]).unwrap();
     let fast = UavActor::from_weights(meta2.numeric, meta2.weights).unwrap();
@@ -198,8 +205,14 @@ fn each_malformation_has_its_own_error() {
     // Shapes that disagree with the weight bytes.
     let w = [0u8; 8];
     let meta = BlobMeta {
-        agent: AgentKind::Beam, agent_index: 0, scheme: Scheme::Td3, numeric: Numeric::F32, fingerprint: 1,
-        layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(), padding: &[], weights: &w,
+        agent: AgentKind::Beam,
+        agent_index: 0,
+        scheme: Scheme::Td3,
+        numeric: Numeric::F32,
+        fingerprint: 1,
+        layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(),
+        padding: &[],
+        weights: &w,
     };
     let mut out = vec![0u8; 256];
     let len = blob::encode(&meta, &mut out).unwrap();

@@ -3,9 +3,9 @@ mod common;
 use common::*;
 use proptest::prelude::*;
 use sixdma_core::constraints::*;
-use sixdma_core::geometry::{PlacedArray, LAYOUT_2X2_M};
-use sixdma_core::shield::{mrt_beams, shield_beams, shield_pose, shield_uav_velocities, ShieldReport};
-use sixdma_core::{Pose, Vec3, C32};
+use sixdma_core::geometry::{LAYOUT_2X2_M, PlacedArray};
+use sixdma_core::shield::{ShieldReport, mrt_beams, shield_beams, shield_pose, shield_uav_velocities};
+use sixdma_core::{C32, Pose, Vec3};
 
 const M: usize = 4;
 
@@ -115,9 +115,12 @@ fn non_finite_proposals_get_the_documented_safe_actions() {
     assert_eq!(pose, current, "NaN → keep pose");
     assert!(report.has(ShieldReport::FALLBACK));
 
-    let h = array.channels(&sixdma_core::RadioParams {
-        wavelength_m: 0.125, noise_comm_w: 1e-8, noise_sense_w: 1e-8, pattern: Default::default(),
-    }, &pos).unwrap();
+    let h = array
+        .channels(
+            &sixdma_core::RadioParams { wavelength_m: 0.125, noise_comm_w: 1e-8, noise_sense_w: 1e-8, pattern: Default::default() },
+            &pos,
+        )
+        .unwrap();
     let nan_beams = [[C32::new(f32::NAN, 0.0); 4]; 4];
     let (w, report) = shield_beams(&limits, &nan_beams, &h);
     assert!(report.has(ShieldReport::FALLBACK));

@@ -8,9 +8,9 @@
 //! No wall time enters: the same record always costs the same.
 
 use sixdma_core::beam_head::BeamHead;
-use sixdma_core::controller::{InferenceMode, SlotRecord, Stage, STAGES};
+use sixdma_core::controller::{InferenceMode, STAGES, SlotRecord, Stage};
 use sixdma_core::mlp::Numeric;
-use sixdma_core::scenario::{BeamActor, HeadActor, SixDmaActor, UavActor, ACTOR_HIDDEN, UAVS};
+use sixdma_core::scenario::{ACTOR_HIDDEN, BeamActor, HeadActor, SixDmaActor, UAVS, UavActor};
 use sixdma_core::shield::ShieldReport;
 
 /// Instruction prices (Cortex-M4F, thumbv7em-none-eabihf, the firmware's release profile).
@@ -93,21 +93,25 @@ impl CostModel {
     pub fn slot(&self, rec: &SlotRecord, mode: InferenceMode, storage: &[Numeric; UAVS + 2], head: BeamHead) -> SlotCost {
         let mut insn = [0u64; STAGES];
         for m in 0..UAVS {
-            insn[Stage::UavAgent(m as u8).index()] = self.actor(
-                UavActor::SHAPES[0].inputs as usize,
-                UavActor::SHAPES[2].outputs as usize,
-                UavActor::MACS,
-                mode,
-                storage[m],
-            );
+            insn[Stage::UavAgent(m as u8).index()] =
+                self.actor(UavActor::SHAPES[0].inputs as usize, UavActor::SHAPES[2].outputs as usize, UavActor::MACS, mode, storage[m]);
         }
         insn[Stage::BeamAgent.index()] = match head {
-            BeamHead::Direct => {
-                self.actor(BeamActor::SHAPES[0].inputs as usize, BeamActor::SHAPES[2].outputs as usize, BeamActor::MACS, mode, storage[UAVS])
-            }
+            BeamHead::Direct => self.actor(
+                BeamActor::SHAPES[0].inputs as usize,
+                BeamActor::SHAPES[2].outputs as usize,
+                BeamActor::MACS,
+                mode,
+                storage[UAVS],
+            ),
             BeamHead::Structured => {
-                self.actor(HeadActor::SHAPES[0].inputs as usize, HeadActor::SHAPES[2].outputs as usize, HeadActor::MACS, mode, storage[UAVS])
-                    + self.insn_structured_head as u64
+                self.actor(
+                    HeadActor::SHAPES[0].inputs as usize,
+                    HeadActor::SHAPES[2].outputs as usize,
+                    HeadActor::MACS,
+                    mode,
+                    storage[UAVS],
+                ) + self.insn_structured_head as u64
             }
         };
         let c = &rec.command;

@@ -12,7 +12,7 @@ use firmware_sim::scheduler::{self, SimConfig};
 use firmware_sim::weights::WeightSet;
 use firmware_sim::{golden_path, golden_trace, native_storage, parse_mode, parse_scheme, report};
 use sixdma_core::blob::Scheme;
-use sixdma_core::controller::{scheme_name, InferenceMode, Stage};
+use sixdma_core::controller::{InferenceMode, Stage, scheme_name};
 use sixdma_core::mlp::Numeric;
 
 const HELP: &str = "\
@@ -139,7 +139,8 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         None => WeightSet::random(weights_seed, native_storage(mode), scheme),
     };
     let ctrl = weights.controller(mode).map_err(|e| Failure { status: 2, message: format!("bad weights: {e}") })?;
-    let timing = Timing { period_us: period_ms * 1e3, budget_fraction: budget_percent / 100.0, cpu_hz: cpu_mhz * 1e6, cycles_per_insn: cpi };
+    let timing =
+        Timing { period_us: period_ms * 1e3, budget_fraction: budget_percent / 100.0, cpu_hz: cpu_mhz * 1e6, cycles_per_insn: cpi };
     let config = SimConfig { episodes, timing, measure_latency: latency, ..SimConfig::new(seed) };
     let result = scheduler::run(&ctrl, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?;
 

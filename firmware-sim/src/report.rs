@@ -114,7 +114,8 @@ pub fn render(result: &RunResult, timing: &Timing, header: &str) -> String {
 
     if let Some(wall) = &result.wall {
         let _ = writeln!(o, "\nhost latency per agent (wall time on this machine, like the paper's Table III):");
-        let _ = writeln!(o, "  {:<22} {:>14} {:>14} {:>14} {:>8}", "agent", "latency_us_avg", "latency_us_p99", "latency_us_max", "samples");
+        let _ =
+            writeln!(o, "  {:<22} {:>14} {:>14} {:>14} {:>8}", "agent", "latency_us_avg", "latency_us_p99", "latency_us_max", "samples");
         for (name, st) in latency_rows(wall) {
             let _ = writeln!(
                 o,

@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use sixdma_core::controller::{run_slot, Controller, RunSummary, SlotHooks, SlotRecord, Stage, Tap, TraceWriter, STAGES};
+use sixdma_core::controller::{Controller, RunSummary, STAGES, SlotHooks, SlotRecord, Stage, Tap, TraceWriter, run_slot};
 use sixdma_core::env::{Env, EnvError};
 use sixdma_core::scenario::Scenario;
 
@@ -190,10 +190,7 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
         let mut summary = RunSummary::default();
         while !env.done() {
             let before: Vec<usize> = wall.ns.iter().map(Vec::len).collect();
-            let mut hooks = HostHooks {
-                faults: &config.faults,
-                probe: config.measure_latency.then(|| (vec![None; STAGES], &mut wall)),
-            };
+            let mut hooks = HostHooks { faults: &config.faults, probe: config.measure_latency.then(|| (vec![None; STAGES], &mut wall)) };
             let rec: SlotRecord = run_slot(ctrl, &mut env, &mut hooks).map_err(SimError::Env)?;
             if config.measure_latency {
                 let slot_ns = Stage::all()

@@ -5,12 +5,12 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use sixdma_core::beam_head::BeamHead;
 use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::controller::{Controller, InferenceMode, LoadError, WeightBlobs};
 use sixdma_core::mlp::{LayerShape, Numeric};
 use sixdma_core::rng::SplitMix64;
-use sixdma_core::beam_head::BeamHead;
-use sixdma_core::scenario::{BeamActor, HeadActor, SixDmaActor, UavActor, FINGERPRINT, UAVS};
+use sixdma_core::scenario::{BeamActor, FINGERPRINT, HeadActor, SixDmaActor, UAVS, UavActor};
 
 /// Largest blob file accepted: the biggest actor is ~40 KB; anything far larger is not ours.
 pub const BLOB_BYTES_MAX: u64 = 1 << 20;
@@ -145,9 +145,14 @@ impl WeightSet {
             // whatever the other slots are.
             let mut rng = SplitMix64::new(seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(i as u64 + 1)));
             let bytes = match i {
-                i if i < UAVS => {
-                    encode_blob(AgentKind::Uav, i as u8, scheme, storage, &UavActor::SHAPES, &random_weights(&mut rng, &UavActor::SHAPES, storage))
-                }
+                i if i < UAVS => encode_blob(
+                    AgentKind::Uav,
+                    i as u8,
+                    scheme,
+                    storage,
+                    &UavActor::SHAPES,
+                    &random_weights(&mut rng, &UavActor::SHAPES, storage),
+                ),
                 i if i == UAVS => {
                     encode_blob(AgentKind::Beam, 0, scheme, storage, beam_shapes, &random_weights(&mut rng, beam_shapes, storage))
                 }

@@ -3,10 +3,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use firmware_sim::weights::{blob_file_names, encode_blob, WeightSet};
+use firmware_sim::weights::{WeightSet, blob_file_names, encode_blob};
 use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::mlp::{LayerShape, Numeric};
-use sixdma_core::scenario::{UavActor, UAVS};
+use sixdma_core::scenario::{UAVS, UavActor};
 
 fn sim(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_firmware-sim")).args(args).output().expect("runs")
@@ -48,12 +48,31 @@ fn a_good_directory_runs_and_reports() {
     let out = sim(&["run", "--weights", d.to_str().unwrap(), "--episodes", "2"]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(1), "{stdout}");
-    for needle in ["hard violations total: 0", "sensing-SNR shortfall slots", "destination misses: 0", "mean sum rate", "latency_us_p99", "6DMA agent", "verdict: FAIL"] {
+    for needle in [
+        "hard violations total: 0",
+        "sensing-SNR shortfall slots",
+        "destination misses: 0",
+        "mean sum rate",
+        "latency_us_p99",
+        "6DMA agent",
+        "verdict: FAIL",
+    ] {
         assert!(stdout.contains(needle), "missing `{needle}` in:\n{stdout}");
     }
     // A faster part meets the budget: PASS, status 0, and the trace is written.
     let trace = d.join("run.trace");
-    let out = sim(&["run", "--weights", d.to_str().unwrap(), "--cpu-mhz", "480", "--cpi", "1", "--trace", trace.to_str().unwrap(), "--no-latency"]);
+    let out = sim(&[
+        "run",
+        "--weights",
+        d.to_str().unwrap(),
+        "--cpu-mhz",
+        "480",
+        "--cpi",
+        "1",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--no-latency",
+    ]);
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
     assert_eq!(std::fs::read_to_string(&trace).unwrap().lines().count(), 62);
 }
@@ -98,7 +117,16 @@ fn every_bad_blob_is_a_clear_error() {
     let w = vec![0u8; 4 * UavActor::WORDS];
     let mut layers = heapless::Vec::new();
     UavActor::SHAPES.iter().for_each(|s| layers.push(*s).unwrap());
-    let meta = BlobMeta { agent: AgentKind::Uav, agent_index: 1, scheme: Scheme::Proposed, numeric: Numeric::F32, fingerprint: 0xDEAD, layers, padding: &[], weights: &w };
+    let meta = BlobMeta {
+        agent: AgentKind::Uav,
+        agent_index: 1,
+        scheme: Scheme::Proposed,
+        numeric: Numeric::F32,
+        fingerprint: 0xDEAD,
+        layers,
+        padding: &[],
+        weights: &w,
+    };
     let mut buf = vec![0u8; blob::encoded_len_max(w.len())];
     let n = blob::encode(&meta, &mut buf).unwrap();
     std::fs::write(d.join("uav1.blob"), &buf[..n]).unwrap();

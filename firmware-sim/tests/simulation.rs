@@ -3,10 +3,10 @@
 //! `Env::step`, determinism, the cost model and the latency table.
 use firmware_sim::cost::{CostModel, Timing};
 use firmware_sim::scheduler::{self, Faults, SimConfig};
-use firmware_sim::weights::{encode_blob, AlignedBlob, WeightSet};
+use firmware_sim::weights::{AlignedBlob, WeightSet, encode_blob};
 use firmware_sim::{native_storage, report};
 use sixdma_core::blob::{AgentKind, Scheme};
-use sixdma_core::controller::{run_slot, Controller, InferenceMode, InferenceStatus, NoHooks, Stage, WeightBlobs};
+use sixdma_core::controller::{Controller, InferenceMode, InferenceStatus, NoHooks, Stage, WeightBlobs, run_slot};
 use sixdma_core::env::Env;
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{BeamActor, Scenario, UAVS};
@@ -154,7 +154,13 @@ fn a_network_that_outputs_nan_gets_the_safe_beams() {
                 words.push(match l {
                     0 => 0.0,
                     1 => 3e38,
-                    _ => if (c + r) % 2 == 0 { 3e38 } else { -3e38 },
+                    _ => {
+                        if (c + r) % 2 == 0 {
+                            3e38
+                        } else {
+                            -3e38
+                        }
+                    }
                 });
             }
         }
@@ -230,7 +236,11 @@ fn cost_model_prices_what_ran_and_the_budget_decides() {
     let costs: Vec<_> = r.slot_costs.iter().map(|(_, c)| *c).collect();
     assert_eq!(costs.len(), 60);
     let m = CostModel::CORTEX_M4F;
-    let uav = 4992 * m.insn_per_mac[0][0] as u64 + 132 * m.insn_per_neuron as u64 + 10 * m.insn_per_input as u64 + 4 * m.insn_per_tanhf as u64 + m.insn_per_actor as u64;
+    let uav = 4992 * m.insn_per_mac[0][0] as u64
+        + 132 * m.insn_per_neuron as u64
+        + 10 * m.insn_per_input as u64
+        + 4 * m.insn_per_tanhf as u64
+        + m.insn_per_actor as u64;
     for (k, c) in costs.iter().enumerate() {
         assert_eq!(c.insn[Stage::UavAgent(0).index()], uav);
         // The 6DMA agent is priced exactly in its slots (T_r = 10).

@@ -3,8 +3,8 @@
 //! separate networks and of the shared-input first layer over the batched one (one run,
 //! as ratios), and end-to-end training slots per second with
 //! the projected time of the paper's 1000 × 60-slot run.
-use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use burn::prelude::*;
@@ -12,7 +12,7 @@ use burn::tensor::TensorData;
 use sixdma_core::blob::Scheme;
 use sixdma_core::rng::SplitMix64;
 use sixdma_host::train::beam_reward::BeamRewardModel;
-use sixdma_host::train::hdrl::{layer2_groups, Run, TrainConfig, BEAM_GROUP, L2_ACT, L2_AGENTS, L2_OBS};
+use sixdma_host::train::hdrl::{BEAM_GROUP, L2_ACT, L2_AGENTS, L2_OBS, Run, TrainConfig, layer2_groups};
 use sixdma_host::train::nets::{Ensemble, EnsembleShape, Head};
 use sixdma_host::train::replay::{PerConfig, Replay, ReplayKind};
 use sixdma_host::train::td3::{MultiTd3, Td3Config};
@@ -82,7 +82,10 @@ fn main() {
         let mut loss: Option<Tensor<1>> = None;
         for s in &singles {
             let l = s.forward(xin.clone(), Head::Linear).square().mean();
-            loss = Some(match loss { Some(acc) => acc + l, None => l });
+            loss = Some(match loss {
+                Some(acc) => acc + l,
+                None => l,
+            });
         }
         let _ = loss.map(|l| l.backward());
     }

@@ -19,11 +19,11 @@ use sixdma_core::blob::Scheme;
 use sixdma_core::env::{Env, EpisodeMetrics, Layer2Action};
 use sixdma_core::scenario::{ACT_BEAM, ACT_SIXDMA, ACT_UAV, UAVS};
 use sixdma_core::shield::shield_pose;
-use sixdma_core::{Vec3, C32};
+use sixdma_core::{C32, Vec3};
 
 use crate::beams;
 use crate::feasibility::{mrt, scenario_geometry};
-use crate::state::{evaluate, Geometry};
+use crate::state::{Geometry, evaluate};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]

@@ -115,11 +115,7 @@ fn top_eigen(a: &[C64], n: usize) -> (f64, Vec<C64>) {
                     continue;
                 }
                 let theta = (s[q * k + q] - s[p * k + p]) / (2.0 * apq);
-                let t = if theta.abs() > 1e150 {
-                    0.5 / theta
-                } else {
-                    theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt())
-                };
+                let t = if theta.abs() > 1e150 { 0.5 / theta } else { theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt()) };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let sn = t * c;
                 for r in 0..k {
@@ -797,15 +793,12 @@ pub fn sensing_direction(geo: &Geometry) -> Vec<C64> {
 pub fn beams_command(text: &str) -> Result<BeamsReport, String> {
     let state = state::parse(text)?;
     let geo = state::geometry(&state)?;
-    let p_max_w = state
-        .p_max_w
-        .ok_or("missing key `p_max_w` (total transmit power budget in W, required by `sixdma beams`)")?;
+    let p_max_w = state.p_max_w.ok_or("missing key `p_max_w` (total transmit power budget in W, required by `sixdma beams`)")?;
     if !(p_max_w > 0.0 && p_max_w.is_finite() && (p_max_w as f32) > 0.0 && (p_max_w as f32).is_finite()) {
         return Err(format!("p_max_w must be a positive, finite power in W within f32's range (got {p_max_w})"));
     }
-    let gamma_min_db = state
-        .gamma_min_db
-        .ok_or("missing key `gamma_min_db` (minimum mean sensing SNR in dB, required by `sixdma beams`)")?;
+    let gamma_min_db =
+        state.gamma_min_db.ok_or("missing key `gamma_min_db` (minimum mean sensing SNR in dB, required by `sixdma beams`)")?;
     if !gamma_min_db.is_finite() {
         return Err(format!("gamma_min_db must be a finite number of dB (got {gamma_min_db})"));
     }

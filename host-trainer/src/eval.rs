@@ -5,11 +5,11 @@
 use std::path::Path;
 
 use serde::Serialize;
-use sixdma_core::controller::{run_slot, Controller, InferenceMode, NoHooks};
+use sixdma_core::controller::{Controller, InferenceMode, NoHooks, run_slot};
 use sixdma_core::env::{Env, EpisodeMetrics};
 use sixdma_core::scenario::Scenario;
 
-use crate::baselines::{run_episode, Policy};
+use crate::baselines::{Policy, run_episode};
 
 /// Averages over the evaluated episodes.
 #[derive(Debug, Clone, Serialize)]
@@ -106,7 +106,13 @@ fn controller_episodes(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32,
 
 /// Runs the blobs in `weights_dir` through the core for `episodes` seeds (`seed + e`) and
 /// returns every episode's metrics.
-pub fn evaluate_episodes(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode) -> Result<Vec<EpisodeEval>, String> {
+pub fn evaluate_episodes(
+    weights_dir: &Path,
+    scenario: Scenario,
+    episodes: u32,
+    seed: u64,
+    mode: InferenceMode,
+) -> Result<Vec<EpisodeEval>, String> {
     let set = load_weights(weights_dir)?;
     let blobs = set.blobs();
     let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
@@ -114,7 +120,14 @@ pub fn evaluate_episodes(weights_dir: &Path, scenario: Scenario, episodes: u32, 
 }
 
 /// Evaluates the blobs in `weights_dir` and the two baselines for `episodes` seeds.
-pub fn evaluate(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode, baselines: bool) -> Result<Vec<EvalRow>, String> {
+pub fn evaluate(
+    weights_dir: &Path,
+    scenario: Scenario,
+    episodes: u32,
+    seed: u64,
+    mode: InferenceMode,
+    baselines: bool,
+) -> Result<Vec<EvalRow>, String> {
     let set = load_weights(weights_dir)?;
     let blobs = set.blobs();
     let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
@@ -133,12 +146,21 @@ pub fn evaluate(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64
 }
 
 pub fn render(rows: &[EvalRow]) -> String {
-    let mut out = format!("{:<16} {:>8} {:>14} {:>14} {:>12} {:>10} {:>7}\n", "policy", "episodes", "sum rate b/s/Hz", "mean SNR dB", "SNR met", "hard viol.", "misses");
+    let mut out = format!(
+        "{:<16} {:>8} {:>14} {:>14} {:>12} {:>10} {:>7}\n",
+        "policy", "episodes", "sum rate b/s/Hz", "mean SNR dB", "SNR met", "hard viol.", "misses"
+    );
     let reference = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);
     for r in rows {
         out.push_str(&format!(
             "{:<16} {:>8} {:>14.4} {:>14.2} {:>11.1}% {:>10} {:>7}\n",
-            r.policy, r.episodes, r.mean_sum_rate_bps_hz, r.mean_sensing_snr_db, 100.0 * r.sensing_met_fraction, r.hard_violations, r.destination_misses
+            r.policy,
+            r.episodes,
+            r.mean_sum_rate_bps_hz,
+            r.mean_sensing_snr_db,
+            100.0 * r.sensing_met_fraction,
+            r.hard_violations,
+            r.destination_misses
         ));
     }
     if let (Some(opt), Some(first)) = (reference, rows.first()) {

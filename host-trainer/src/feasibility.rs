@@ -5,10 +5,10 @@ use serde::Serialize;
 use sixdma_core::channel::lin_to_db;
 use sixdma_core::scenario::{Scenario, UAVS};
 use sixdma_core::shield::mrt_beams;
-use sixdma_core::{Pose, Vec3, C32};
+use sixdma_core::{C32, Pose, Vec3};
 
 use crate::beams;
-use crate::state::{evaluate, Geometry};
+use crate::state::{Geometry, evaluate};
 
 /// Channels of a scenario for a pose and UAV positions.
 pub fn scenario_geometry(s: &Scenario, pose: &Pose, uavs_m: &[Vec3]) -> Result<Geometry, String> {
@@ -122,7 +122,7 @@ pub struct SixDmaValue {
 /// [`SixDmaValue`] over `episodes` episodes from seed `first_seed` (`sixdma baseline --policy
 /// optimizer --scheme S --episodes N --seed first_seed`, each scheme).
 pub fn sixdma_value(s: &Scenario, episodes: u32, first_seed: u64) -> Result<SixDmaValue, String> {
-    use crate::baselines::{run_episode, Policy};
+    use crate::baselines::{Policy, run_episode};
     use sixdma_core::blob::Scheme;
     let schemes = [Scheme::Fpa, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Proposed];
     let mut rates = Vec::new();
@@ -148,8 +148,11 @@ pub fn sixdma_value(s: &Scenario, episodes: u32, first_seed: u64) -> Result<SixD
 
 /// [`SixDmaValue`] as text.
 pub fn render_value(v: &SixDmaValue) -> String {
-    let mut out = format!("6DMA value at the optimiser ({} episodes from seed {}):
-", v.episodes, v.first_seed);
+    let mut out = format!(
+        "6DMA value at the optimiser ({} episodes from seed {}):
+",
+        v.episodes, v.first_seed
+    );
     for ((name, rate), (_, ratio)) in v.sum_rate_bps_hz.iter().zip(v.ratio_to_fpa.iter()) {
         out.push_str(&format!("  {name:<14} {rate:.4} bit/s/Hz  {ratio:.3} × fpa\n"));
     }

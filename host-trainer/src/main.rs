@@ -282,7 +282,12 @@ fn train(args: &TrainArgs) -> Result<String, String> {
     Ok(match last {
         Some(r) => format!(
             "trained {} episodes into {}: last episode sum rate {:.4} bit/s/Hz, mean sensing SNR {:+.2} dB, {} hard violations, {} misses",
-            run.episodes_done, run.dir.display(), r.sum_rate_bps_hz_mean, r.sensing_snr_db_mean, r.hard_violations, r.destination_misses
+            run.episodes_done,
+            run.dir.display(),
+            r.sum_rate_bps_hz_mean,
+            r.sensing_snr_db_mean,
+            r.hard_violations,
+            r.destination_misses
         ),
         None => match run.teacher_rows.iter().rev().find(|t| t.rollout != "polish") {
             Some(t) => format!(
@@ -445,7 +450,8 @@ fn main() -> ExitCode {
         Command::Train(args) => train(args),
         Command::Figures { action } => figures(action),
         Command::Export { run } => (|| {
-            let cfg_text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
+            let cfg_text =
+                std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
             let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
             let files = sixdma_host::train::export::export_run(run, cfg.scheme()?)?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
@@ -454,13 +460,19 @@ fn main() -> ExitCode {
             let scenario_toml = match scenario {
                 Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
                 None => {
-                    let cfg_text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
-                    let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
+                    let cfg_text = std::fs::read_to_string(run.join("config.json"))
+                        .map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
+                    let cfg: sixdma_host::train::hdrl::TrainConfig =
+                        serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
                     cfg.scenario_toml
                 }
             };
             let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&scenario_toml)?.to_scenario()?;
-            let mode = if numeric == "fixed" { sixdma_core::controller::InferenceMode::Fixed } else { sixdma_core::controller::InferenceMode::F32 };
+            let mode = if numeric == "fixed" {
+                sixdma_core::controller::InferenceMode::Fixed
+            } else {
+                sixdma_core::controller::InferenceMode::F32
+            };
             if *decompose {
                 let d = sixdma_host::eval::decompose(&run.join("weights"), scenario, *episodes, *seed, mode)?;
                 return if *json {
@@ -476,9 +488,7 @@ fn main() -> ExitCode {
                 Ok(sixdma_host::eval::render(&rows).trim_end().to_string())
             }
         })(),
-        Command::Scenario { action: ScenarioCommand::Default } => {
-            Ok(sixdma_host::scenario_file::DEFAULT_TOML.trim_end().to_string())
-        }
+        Command::Scenario { action: ScenarioCommand::Default } => Ok(sixdma_host::scenario_file::DEFAULT_TOML.trim_end().to_string()),
     };
     match result {
         Ok(json) => {

@@ -2,9 +2,9 @@
 //! SI in the core. Unknown keys and bad values are errors that name the key.
 
 use serde::{Deserialize, Serialize};
-use sixdma_core::channel::{db_to_lin, dbm_to_w, ElementPattern};
+use sixdma_core::channel::{ElementPattern, db_to_lin, dbm_to_w};
 use sixdma_core::constraints::{Aabb, Limits, RodReach, RotationLimit};
-use sixdma_core::scenario::{RewardWeights, Scenario, ANTENNAS, TARGETS, UAVS};
+use sixdma_core::scenario::{ANTENNAS, RewardWeights, Scenario, TARGETS, UAVS};
 use sixdma_core::{Pose, Vec3};
 
 /// The shipped default scenario (`scenarios/default.toml`), compiled in.

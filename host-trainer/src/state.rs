@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 use sixdma_core::channel::{self, C32, ElementPattern, RadioParams};
-use sixdma_core::geometry::{front_margin_m, min_pairwise_distance_m, rotation_matrix, Vec3, NORMAL_LOCAL};
+use sixdma_core::geometry::{NORMAL_LOCAL, Vec3, front_margin_m, min_pairwise_distance_m, rotation_matrix};
 
 /// Input document. Unknown keys are rejected so a typo cannot silently fall back to a default.
 #[derive(Debug, Deserialize)]
@@ -77,11 +77,7 @@ fn finite32(value: f64, what: &str) -> Result<f32, String> {
 }
 
 fn vec3(v: &[f64; 3], what: &str) -> Result<Vec3, String> {
-    Ok(Vec3::new(
-        finite32(v[0], &format!("{what}[0]"))?,
-        finite32(v[1], &format!("{what}[1]"))?,
-        finite32(v[2], &format!("{what}[2]"))?,
-    ))
+    Ok(Vec3::new(finite32(v[0], &format!("{what}[0]"))?, finite32(v[1], &format!("{what}[1]"))?, finite32(v[2], &format!("{what}[2]"))?))
 }
 
 /// Parses the JSON text into a [`StateJson`], with serde's message (key, line, column).
@@ -131,8 +127,7 @@ pub fn geometry(state: &StateJson) -> Result<Geometry, String> {
         return Err("uavs must list at least one UAV".into());
     }
     let uavs_m = state.uavs.iter().enumerate().map(|(i, p)| vec3(p, &format!("uavs[{i}]"))).collect::<Result<Vec<_>, _>>()?;
-    let targets_m =
-        state.targets.iter().enumerate().map(|(i, p)| vec3(p, &format!("targets[{i}]"))).collect::<Result<Vec<_>, _>>()?;
+    let targets_m = state.targets.iter().enumerate().map(|(i, p)| vec3(p, &format!("targets[{i}]"))).collect::<Result<Vec<_>, _>>()?;
     Geometry::new(radio, center_m, rotation_rad, &elements_local_m, uavs_m, targets_m)
 }
 
@@ -225,8 +220,7 @@ pub fn evaluate(geo: &Geometry, beams: &[C32]) -> Result<ChannelReport, String> 
     let mut sinr = vec![0.0f32; m];
     channel::sinr_into(&geo.h_uav, beams, n, geo.radio.noise_comm_w, &mut sinr).map_err(|e| format!("{e:?}"))?;
     let mut sensing_snr = vec![0.0f32; j];
-    channel::sensing_snr_into(&geo.h_target, beams, n, geo.radio.noise_sense_w, &mut sensing_snr)
-        .map_err(|e| format!("{e:?}"))?;
+    channel::sensing_snr_into(&geo.h_target, beams, n, geo.radio.noise_sense_w, &mut sensing_snr).map_err(|e| format!("{e:?}"))?;
     let rate_bps_hz: Vec<f32> = sinr.iter().map(|s| channel::rate_bps_hz(*s)).collect();
     let mean = (j > 0).then(|| sensing_snr.iter().sum::<f32>() / j as f32);
     let sensing_snr_mean_db = mean.map(channel::lin_to_db).filter(|db| db.is_finite());
@@ -242,10 +236,14 @@ pub fn evaluate(geo: &Geometry, beams: &[C32]) -> Result<ChannelReport, String> 
         sensing_snr_mean_db,
         tx_power_w: channel::tx_power_w(beams),
         normal: [geo.normal.x, geo.normal.y, geo.normal.z],
-        antenna_positions: geo.offsets_m.iter().map(|o| {
-            let p = o + geo.center_m;
-            [p.x, p.y, p.z]
-        }).collect(),
+        antenna_positions: geo
+            .offsets_m
+            .iter()
+            .map(|o| {
+                let p = o + geo.center_m;
+                [p.x, p.y, p.z]
+            })
+            .collect(),
         half_space_ok: half_space_margin_uavs_m.iter().chain(half_space_margin_targets_m.iter()).all(|m| *m >= 0.0),
         half_space_margin_uavs_m,
         half_space_margin_targets_m,

@@ -20,7 +20,6 @@ fn example_beams(p_max_w: f64, gamma_min_db: f64) -> Value {
     s
 }
 
-
 fn geometry_of(s: &Value) -> Geometry {
     state::geometry(&state::parse(&s.to_string()).unwrap()).unwrap()
 }
@@ -140,7 +139,10 @@ impl Model {
         let mut k = vec![C64::new(0.0, 0.0); m * m];
         for a in 0..m {
             for b in 0..m {
-                k[a * m + b] = Model::amp(&self.h_uav[a * n..(a + 1) * n], &self.h_uav[b * n..(b + 1) * n].iter().map(|z| z.conj()).collect::<Vec<_>>());
+                k[a * m + b] = Model::amp(
+                    &self.h_uav[a * n..(a + 1) * n],
+                    &self.h_uav[b * n..(b + 1) * n].iter().map(|z| z.conj()).collect::<Vec<_>>(),
+                );
             }
         }
         let mut x = vec![C64::new(0.0, 0.0); m * m];
@@ -201,7 +203,9 @@ fn example_is_feasible_and_round_trips_through_channel() {
     let (code, out, err) = run("beams", &s.to_string());
     assert_eq!(code, 0, "{err}");
     let raw: Value = serde_json::from_str(&out).unwrap();
-    for key in ["sum_rate_bps_hz", "sensing_snr", "sensing_snr_mean_db", "tx_power_w", "half_space_ok", "beamforming", "feasible", "solve_ms"] {
+    for key in
+        ["sum_rate_bps_hz", "sensing_snr", "sensing_snr_mean_db", "tx_power_w", "half_space_ok", "beamforming", "feasible", "solve_ms"]
+    {
         assert!(raw.get(key).is_some(), "missing output key {key}");
     }
     let r = report_of(&out);
@@ -396,7 +400,6 @@ fn solve_time_median() {
     println!("solve_ms over 200 runs: median {:.3}, min {:.3}, max {:.3}", ms[100], ms[0], ms[199]);
 }
 
-
 /// Survey for tuning: worst ratio to a 100-start multistart over many random scenarios, and
 /// solve times. `cargo test -p sixdma-host --release --test beams -- --ignored --nocapture survey`.
 #[test]
@@ -428,12 +431,23 @@ fn survey_against_multistart() {
             }
         }
         let ratio = r.metrics.sum_rate_bps_hz as f64 / best;
-        println!("case {case}: P {p_max_w} Γ {gamma_db:.2} dB rate {:.5} multistart {best:.5} ratio {ratio:.4} {:.2} ms feasible {}", r.metrics.sum_rate_bps_hz, r.solve_ms, r.feasible);
-        if std::env::var("SURVEY_RATES").is_ok() { println!("  ours {:?}\n  best {:?}", r.metrics.rate_bps_hz, best_rates); }
+        println!(
+            "case {case}: P {p_max_w} Γ {gamma_db:.2} dB rate {:.5} multistart {best:.5} ratio {ratio:.4} {:.2} ms feasible {}",
+            r.metrics.sum_rate_bps_hz, r.solve_ms, r.feasible
+        );
+        if std::env::var("SURVEY_RATES").is_ok() {
+            println!("  ours {:?}\n  best {:?}", r.metrics.rate_bps_hz, best_rates);
+        }
         if ratio < worst.0 {
             worst = (ratio, case);
         }
     }
     times.sort_by(f64::total_cmp);
-    println!("worst ratio {:.4} (case {}), solve_ms median {:.3} max {:.3}", worst.0, worst.1, times[times.len() / 2], times[times.len() - 1]);
+    println!(
+        "worst ratio {:.4} (case {}), solve_ms median {:.3} max {:.3}",
+        worst.0,
+        worst.1,
+        times[times.len() / 2],
+        times[times.len() - 1]
+    );
 }

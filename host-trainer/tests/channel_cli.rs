@@ -14,7 +14,17 @@ fn example_state_prints_every_key() {
     let out = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["channel", "--input", path]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["sinr", "rate_bps_hz", "sum_rate_bps_hz", "sensing_snr", "sensing_snr_mean_db", "tx_power_w", "normal", "antenna_positions", "half_space_ok"] {
+    for key in [
+        "sinr",
+        "rate_bps_hz",
+        "sum_rate_bps_hz",
+        "sensing_snr",
+        "sensing_snr_mean_db",
+        "tx_power_w",
+        "normal",
+        "antenna_positions",
+        "half_space_ok",
+    ] {
         assert!(v.get(key).is_some(), "missing output key {key}");
     }
     assert_eq!(v["sinr"].as_array().unwrap().len(), 4);

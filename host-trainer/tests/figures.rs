@@ -3,13 +3,13 @@
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 use sixdma_core::blob::Scheme;
 use sixdma_host::baselines::Policy;
 use sixdma_host::eval::EpisodeEval;
-use sixdma_host::figures::render::{self, expected_files, CSV_FILES};
+use sixdma_host::figures::render::{self, CSV_FILES, expected_files};
 use sixdma_host::figures::*;
 use sixdma_host::train::hdrl::EpisodeRow;
 
@@ -31,9 +31,29 @@ fn job_ids_are_unique_and_parse_back() {
         }
     }
     let j = Job::parse("rotation-only-p40-tr10-3gpp-s2-e1000").unwrap();
-    assert_eq!(j, Job::Train { scheme: Scheme::RotationOnly, point: GridPoint { p_max_mw: 40, t_r_slots: 10, pattern: Pattern::ThreeGpp }, seed: 2, episodes: 1000 });
-    assert_eq!(Job::parse("optimizer-p10-tr10-iso").unwrap(), Job::Baseline { policy: Policy::Optimizer, point: GridPoint { p_max_mw: 10, ..DEFAULT_POINT } });
-    for bad in ["", "proposed", "proposed-p040-tr10-iso-s0-e6", "nope-p40-tr10-iso-s0-e6", "proposed-p40-tr10-omni-s0-e6", "latency-e6", "optimizer-p40-tr10", "trajectory-e6-x"] {
+    assert_eq!(
+        j,
+        Job::Train {
+            scheme: Scheme::RotationOnly,
+            point: GridPoint { p_max_mw: 40, t_r_slots: 10, pattern: Pattern::ThreeGpp },
+            seed: 2,
+            episodes: 1000
+        }
+    );
+    assert_eq!(
+        Job::parse("optimizer-p10-tr10-iso").unwrap(),
+        Job::Baseline { policy: Policy::Optimizer, point: GridPoint { p_max_mw: 10, ..DEFAULT_POINT } }
+    );
+    for bad in [
+        "",
+        "proposed",
+        "proposed-p040-tr10-iso-s0-e6",
+        "nope-p40-tr10-iso-s0-e6",
+        "proposed-p40-tr10-omni-s0-e6",
+        "latency-e6",
+        "optimizer-p40-tr10",
+        "trajectory-e6-x",
+    ] {
         assert!(Job::parse(bad).is_err(), "`{bad}` parsed");
     }
 }
@@ -109,7 +129,15 @@ fn write<T: serde::Serialize>(path: &Path, value: &T) {
 }
 
 fn episode(seed: u64, rate: f32) -> EpisodeEval {
-    EpisodeEval { seed, sum_rate_bps_hz: rate, sensing_snr_db: 0.5, hard_violations: 0, destination_misses: 0, slots: 60, sensing_shortfall_slots: 3 }
+    EpisodeEval {
+        seed,
+        sum_rate_bps_hz: rate,
+        sensing_snr_db: 0.5,
+        hard_violations: 0,
+        destination_misses: 0,
+        slots: 60,
+        sensing_shortfall_slots: 3,
+    }
 }
 
 /// Every job's output files, made up, as the jobs would write them.
@@ -120,8 +148,21 @@ fn synthesize(out: &Path, plan: &Plan) {
         let dir = job_dir(out, &id);
         match job {
             Job::Train { scheme, point, seed, episodes } => {
-                let per_episode = (0..k as u64).map(|e| episode(EVAL_SEED + e, 0.01 + 0.001 * e as f32 + point.p_max_mw as f32 * 1e-4)).collect();
-                write(&dir.join("eval.json"), &EvalOutput { id: id.clone(), policy: sixdma_host::train::hdrl::scheme_name(scheme).into(), learned: true, point, seed, episodes, eval_seed: EVAL_SEED, per_episode });
+                let per_episode =
+                    (0..k as u64).map(|e| episode(EVAL_SEED + e, 0.01 + 0.001 * e as f32 + point.p_max_mw as f32 * 1e-4)).collect();
+                write(
+                    &dir.join("eval.json"),
+                    &EvalOutput {
+                        id: id.clone(),
+                        policy: sixdma_host::train::hdrl::scheme_name(scheme).into(),
+                        learned: true,
+                        point,
+                        seed,
+                        episodes,
+                        eval_seed: EVAL_SEED,
+                        per_episode,
+                    },
+                );
                 let run = run_dir(out, &id);
                 std::fs::create_dir_all(&run).unwrap();
                 let mut w = csv::Writer::from_path(run.join("metrics.csv")).unwrap();
@@ -154,12 +195,33 @@ fn synthesize(out: &Path, plan: &Plan) {
             Job::Baseline { policy, point } => {
                 let rate = if policy == Policy::Optimizer { 1.8 } else { 0.03 };
                 let per_episode = (0..k as u64).map(|e| episode(EVAL_SEED + e, rate)).collect();
-                write(&dir.join("eval.json"), &EvalOutput { id: id.clone(), policy: policy.name().into(), learned: false, point, seed: 0, episodes: 0, eval_seed: EVAL_SEED, per_episode });
+                write(
+                    &dir.join("eval.json"),
+                    &EvalOutput {
+                        id: id.clone(),
+                        policy: policy.name().into(),
+                        learned: false,
+                        point,
+                        seed: 0,
+                        episodes: 0,
+                        eval_seed: EVAL_SEED,
+                        per_episode,
+                    },
+                );
             }
             Job::Latency { .. } => {
                 let rows = ["UAV agent 1", "UAV agent 2", "UAV agent 3", "UAV agent 4", "Beamforming agent", "6DMA agent"]
                     .iter()
-                    .flat_map(|a| ["f32", "fixed"].map(|n| LatencyRow { agent: a.to_string(), numeric: n.into(), samples: 100, latency_us_avg: 4.0, latency_us_p99: 9.0, latency_us_max: 50.0 }))
+                    .flat_map(|a| {
+                        ["f32", "fixed"].map(|n| LatencyRow {
+                            agent: a.to_string(),
+                            numeric: n.into(),
+                            samples: 100,
+                            latency_us_avg: 4.0,
+                            latency_us_p99: 9.0,
+                            latency_us_max: 50.0,
+                        })
+                    })
                     .collect();
                 write(&dir.join("latency.json"), &LatencyOutput { id: id.clone(), weights: "random (test)".into(), rows });
             }

@@ -3,8 +3,8 @@ use std::process::Command;
 
 use sixdma_core::blob::Scheme;
 use sixdma_core::scenario::Scenario;
-use sixdma_host::baselines::{run_episode, Policy};
-use sixdma_host::scenario_file::{ScenarioFile, DEFAULT_TOML};
+use sixdma_host::baselines::{Policy, run_episode};
+use sixdma_host::scenario_file::{DEFAULT_TOML, ScenarioFile};
 
 #[test]
 fn shipped_default_file_is_the_paper_default() {

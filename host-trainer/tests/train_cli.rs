@@ -48,7 +48,8 @@ fn eval_in_a_scenario_of_other_sizes_names_the_mismatch() {
     assert_ne!(text, sixdma_host::scenario_file::DEFAULT_TOML, "the test's edit must apply");
     let file = dir.join("two-targets.toml");
     std::fs::write(&file, text).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["eval"]).arg(dir.join("no-run")).arg("--scenario").arg(&file).output().unwrap();
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["eval"]).arg(dir.join("no-run")).arg("--scenario").arg(&file).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("targets.positions_m") && stderr.contains("compiled for 3"), "{stderr}");

@@ -1,10 +1,10 @@
 //! The trainer: TD3 learns Pendulum, checkpoints resume exactly and refuse corruption, and
 //! exported blobs drive the core exactly like burn's networks.
-use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 use sixdma_core::blob::{self, AgentKind, Scheme};
-use sixdma_core::scenario::{BeamActor, UavActor, FINGERPRINT, OBS_BEAM, OBS_UAV};
+use sixdma_core::scenario::{BeamActor, FINGERPRINT, OBS_BEAM, OBS_UAV, UavActor};
 use sixdma_host::train::hdrl::{Run, TrainConfig};
 use sixdma_host::train::nets::{Ensemble, Head};
 
@@ -72,7 +72,9 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
     // a hard constraint, in both numerics, and a baseline row comes beside it.
     for mode in [sixdma_core::controller::InferenceMode::F32, sixdma_core::controller::InferenceMode::Fixed] {
         let scenario = sixdma_core::scenario::Scenario::paper_default();
-        let rows = sixdma_host::eval::evaluate(&a.join("weights"), scenario, 2, 5, mode, mode == sixdma_core::controller::InferenceMode::F32).unwrap();
+        let rows =
+            sixdma_host::eval::evaluate(&a.join("weights"), scenario, 2, 5, mode, mode == sixdma_core::controller::InferenceMode::F32)
+                .unwrap();
         assert_eq!(rows[0].episodes, 2);
         assert!(rows.iter().all(|r| r.hard_violations == 0), "{rows:?}");
     }
@@ -108,7 +110,8 @@ fn exported_blobs_match_burn_forward() {
         let y = burn_out(&uav_net, x.clone(), [4, 1, OBS_UAV], &device);
         for m in 0..4 {
             for numeric in [sixdma_core::mlp::Numeric::F32, sixdma_core::mlp::Numeric::Q16_16] {
-                let blob_bytes = encode_blob(AgentKind::Uav, m as u8, Scheme::Proposed, numeric, &UavActor::SHAPES, &member_words(&uav, m)).unwrap();
+                let blob_bytes =
+                    encode_blob(AgentKind::Uav, m as u8, Scheme::Proposed, numeric, &UavActor::SHAPES, &member_words(&uav, m)).unwrap();
                 let meta = blob::decode(&blob_bytes).unwrap();
                 meta.expect(AgentKind::Uav, m as u8, FINGERPRINT, &UavActor::SHAPES).unwrap();
                 let actor = UavActor::from_weights(meta.numeric, meta.weights).unwrap();
@@ -126,7 +129,9 @@ fn exported_blobs_match_burn_forward() {
         }
         let xb = inputs(OBS_BEAM, 100 + trial);
         let yb = burn_out(&beam_net, xb.clone(), [1, 1, OBS_BEAM], &device);
-        let blob_bytes = encode_blob(AgentKind::Beam, 0, Scheme::Proposed, sixdma_core::mlp::Numeric::F32, &BeamActor::SHAPES, &member_words(&beam, 0)).unwrap();
+        let blob_bytes =
+            encode_blob(AgentKind::Beam, 0, Scheme::Proposed, sixdma_core::mlp::Numeric::F32, &BeamActor::SHAPES, &member_words(&beam, 0))
+                .unwrap();
         let meta = blob::decode(&blob_bytes).unwrap();
         let actor = BeamActor::from_weights(meta.numeric, meta.weights).unwrap();
         let out = actor.forward_f32(&xb.clone().try_into().unwrap()).unwrap();
@@ -193,7 +198,9 @@ fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     let (rate0, snr0, _) = score(&run);
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     let (rate1, snr1, hard) = score(&run);
-    eprintln!("untrained: {rate0:.4} bit/s/Hz, {snr0:+.2} dB; after 80 episodes: {rate1:.4} bit/s/Hz, {snr1:+.2} dB (Γ_min {gamma_min_db:+.2} dB)");
+    eprintln!(
+        "untrained: {rate0:.4} bit/s/Hz, {snr0:+.2} dB; after 80 episodes: {rate1:.4} bit/s/Hz, {snr1:+.2} dB (Γ_min {gamma_min_db:+.2} dB)"
+    );
     assert!(rate1 > 1.5 * rate0, "sum rate {rate0} → {rate1}: less than 1.5×");
     assert!(snr1 >= gamma_min_db, "mean sensing SNR {snr1} dB below Γ_min {gamma_min_db} dB");
     assert_eq!(hard, 0);
@@ -246,7 +253,7 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     assert_eq!(learned.destination_misses, 0);
     // The decomposition's pure rows are the controller and the baseline themselves.
     {
-        use sixdma_host::eval::{mixed_episode, play_episode, Decider};
+        use sixdma_host::eval::{Decider, mixed_episode, play_episode};
         let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
         let blobs = set.blobs();
         let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
@@ -256,7 +263,8 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
         assert_eq!(core.trace_hash(), mixed.trace_hash());
         assert_eq!(core.metrics(), mixed.metrics());
         let teacher = mixed_episode(&ctrl, scenario, seed, Decider::Optimizer, Decider::Optimizer, None).unwrap();
-        let baseline = sixdma_host::baselines::run_episode(scenario, Scheme::Proposed, sixdma_host::baselines::Policy::Optimizer, seed).unwrap();
+        let baseline =
+            sixdma_host::baselines::run_episode(scenario, Scheme::Proposed, sixdma_host::baselines::Policy::Optimizer, seed).unwrap();
         assert_eq!(format!("{:016x}", teacher.trace_hash()), baseline.trace_hash);
     }
     {

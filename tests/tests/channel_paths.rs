@@ -1,6 +1,6 @@
 //! The host calculator (runtime sizes, slice primitives) and the controller's typed path
 //! (const-generic arrays) compute the same bits for the same state.
-use sixdma_core::channel::{slot_metrics, C32};
+use sixdma_core::channel::{C32, slot_metrics};
 use sixdma_core::geometry::PlacedArray;
 use sixdma_core::{Pose, Vec3};
 
@@ -29,10 +29,12 @@ fn calculator_and_controller_paths_agree_bit_for_bit() {
         };
         let uavs: [Vec3; 4] = core::array::from_fn(|i| v3(&state["uavs"][i]));
         let targets: [Vec3; 3] = core::array::from_fn(|i| v3(&state["targets"][i]));
-        let beams: [[C32; 4]; 4] = core::array::from_fn(|m| core::array::from_fn(|n| {
-            let c = &state["beamforming"][m][n];
-            C32::new(f(&c[0]), f(&c[1]))
-        }));
+        let beams: [[C32; 4]; 4] = core::array::from_fn(|m| {
+            core::array::from_fn(|n| {
+                let c = &state["beamforming"][m][n];
+                C32::new(f(&c[0]), f(&c[1]))
+            })
+        });
         let m = slot_metrics(&array.channels(&radio, &uavs).unwrap(), &array.channels(&radio, &targets).unwrap(), &beams, &radio);
         assert_eq!(report.sinr, m.sinr.to_vec());
         assert_eq!(report.sensing_snr, m.sensing_snr.to_vec());

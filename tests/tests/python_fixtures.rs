@@ -20,7 +20,7 @@
 //! `SIXDMA_BLESS=1 cargo test -p sixdma-tests --test python_fixtures` rewrites the files
 //! after an intended change of the core.
 
-use serde_json::{json, Value};
+use serde_json::{Value, json};
 use sixdma_core::blob::Scheme;
 use sixdma_core::env::{Env, Layer2Action};
 use sixdma_core::rng::SplitMix64;
@@ -119,7 +119,8 @@ fn check_or_bless(name: &str, text: &str) {
 
 #[test]
 fn python_calculator_fixtures_match_the_cli() {
-    let example = |name: &str| std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name)).unwrap();
+    let example =
+        |name: &str| std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name)).unwrap();
     let channel = sixdma_host::state::channel_command(&example("state.json")).unwrap();
     // Printed as `sixdma channel` prints it (main.rs: serde_json::to_string_pretty).
     check_or_bless("channel-state.json", &serde_json::to_string_pretty(&channel).unwrap());

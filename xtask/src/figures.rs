@@ -39,7 +39,9 @@ fn parse(args: &[String]) -> Result<Options, String> {
             "--out" => o.out = PathBuf::from(value("--out")?),
             "--episodes" => o.episodes = Some(value("--episodes")?),
             "--seeds" => o.seeds = Some(value("--seeds")?),
-            other => return Err(format!("figures: unknown option `{other}` (options: --quick, --jobs N, --out DIR, --episodes N, --seeds S)")),
+            other => {
+                return Err(format!("figures: unknown option `{other}` (options: --quick, --jobs N, --out DIR, --episodes N, --seeds S)"));
+            }
         }
     }
     if o.jobs == 0 {
@@ -129,7 +131,8 @@ fn run_jobs(bin: &Path, jobs: &[JobLine], n: usize, out: &Path) -> Result<Vec<St
     loop {
         // Dependencies of a failed job fail it too.
         for i in 0..jobs.len() {
-            if state[i] == State::Pending && jobs[i].deps.iter().any(|d| index.get(d.as_str()).is_some_and(|&k| state[k] == State::Failed)) {
+            if state[i] == State::Pending && jobs[i].deps.iter().any(|d| index.get(d.as_str()).is_some_and(|&k| state[k] == State::Failed))
+            {
                 state[i] = State::Failed;
                 finished += 1;
                 failures.push(format!("{}: not run, a dependency failed", jobs[i].id));
@@ -146,7 +149,8 @@ fn run_jobs(bin: &Path, jobs: &[JobLine], n: usize, out: &Path) -> Result<Vec<St
             }
             if jobs[i].exclusive {
                 // Alone, and after every non-exclusive job, so the timings see an idle machine.
-                let others_left = (0..jobs.len()).any(|k| k != i && !jobs[k].exclusive && matches!(state[k], State::Pending | State::Running));
+                let others_left =
+                    (0..jobs.len()).any(|k| k != i && !jobs[k].exclusive && matches!(state[k], State::Pending | State::Running));
                 if running > 0 || others_left {
                     continue;
                 }

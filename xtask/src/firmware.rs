@@ -48,7 +48,8 @@ struct QemuOptions {
 }
 
 fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
-    let mut o = QemuOptions { numerics: vec!["fixed", "f32"], seed: 42, episodes: 4, weights: None, beam_head: "direct".into(), timeout_s: 120 };
+    let mut o =
+        QemuOptions { numerics: vec!["fixed", "f32"], seed: 42, episodes: 4, weights: None, beam_head: "direct".into(), timeout_s: 120 };
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
@@ -95,9 +96,7 @@ fn target_dir() -> PathBuf {
 
 fn qemu_version() -> Result<String, String> {
     match Command::new("qemu-system-arm").arg("--version").output() {
-        Ok(out) if out.status.success() => {
-            Ok(String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or("qemu-system-arm").to_string())
-        }
+        Ok(out) if out.status.success() => Ok(String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or("qemu-system-arm").to_string()),
         Ok(out) => Err(format!("qemu-system-arm --version failed ({})", out.status)),
         Err(e) => Err(format!(
             "qemu-system-arm not found ({e}): install it (Debian: `apt-get update && apt-get install -y qemu-system-arm`); \
@@ -205,7 +204,8 @@ fn read_limits(path: &Path) -> Result<BTreeMap<String, u64>, String> {
             continue;
         }
         let (k, v) = line.split_once('=').ok_or_else(|| format!("{}:{}: expected `key = value`", path.display(), n + 1))?;
-        let v: u64 = v.trim().replace('_', "").parse().map_err(|_| format!("{}:{}: `{}` is not an integer", path.display(), n + 1, v.trim()))?;
+        let v: u64 =
+            v.trim().replace('_', "").parse().map_err(|_| format!("{}:{}: `{}` is not an integer", path.display(), n + 1, v.trim()))?;
         limits.insert(k.trim().to_string(), v);
     }
     Ok(limits)
@@ -261,7 +261,13 @@ struct Measured {
 fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measured, String> {
     let storage = if numeric == "fixed" { "q16" } else { "f32" };
     let weights = match &o.weights {
-        Some(w) => if w.is_absolute() { w.clone() } else { root().join(w) },
+        Some(w) => {
+            if w.is_absolute() {
+                w.clone()
+            } else {
+                root().join(w)
+            }
+        }
         None => {
             let w = work.join(format!("weights-random-{storage}-{}", o.beam_head));
             let out = w.to_string_lossy().into_owned();
@@ -278,7 +284,8 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     let (seed, episodes) = (o.seed.to_string(), o.episodes.to_string());
     // The simulation's verdict (budget, violations) is its report's business; here it must
     // only produce the trace and the cost model, so exit 1 (a failed verdict) is accepted.
-    let mut cmd = sim_command(&["run", "--numeric", numeric, "--weights", &weights_s, "--seed", &seed, "--episodes", &episodes, "--no-latency"]);
+    let mut cmd =
+        sim_command(&["run", "--numeric", numeric, "--weights", &weights_s, "--seed", &seed, "--episodes", &episodes, "--no-latency"]);
     cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
     eprintln!("xtask: host firmware-sim ({numeric}, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
@@ -291,7 +298,11 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     build.arg(format!("{}-beam-head", o.beam_head));
     // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
     build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
-    build.env("SIXDMA_FW_WEIGHTS", &weights).env("SIXDMA_FW_NUMERIC", numeric).env("SIXDMA_FW_SEED", &seed).env("SIXDMA_FW_EPISODES", &episodes);
+    build
+        .env("SIXDMA_FW_WEIGHTS", &weights)
+        .env("SIXDMA_FW_NUMERIC", numeric)
+        .env("SIXDMA_FW_SEED", &seed)
+        .env("SIXDMA_FW_EPISODES", &episodes);
     run(&format!("build firmware ({numeric}) for {FIRMWARE_TARGET}"), build)?;
     let elf = target_dir().join(FIRMWARE_TARGET).join("release/sixdma-firmware");
     let elf_bytes = std::fs::read(&elf).map_err(|e| format!("{}: {e}", elf.display()))?;
@@ -395,7 +406,12 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
         m.plant_insn_max = m.plant_insn_max.max(insn(*t.get("plant").unwrap_or(&0)));
     }
     m.insn_mean = total as f64 / tick_lines.len().max(1) as f64;
-    m.stack_bytes_peak = stdout.lines().find(|l| l.starts_with("@ram")).map(fields).and_then(|f| f.get("stack_bytes_peak").copied()).ok_or("no @ram line")?;
+    m.stack_bytes_peak = stdout
+        .lines()
+        .find(|l| l.starts_with("@ram"))
+        .map(fields)
+        .and_then(|f| f.get("stack_bytes_peak").copied())
+        .ok_or("no @ram line")?;
     m.weights_bytes = ["uav0", "uav1", "uav2", "uav3", "beam", "sixdma"]
         .iter()
         .map(|n| std::fs::metadata(weights.join(format!("{n}.blob"))).map(|md| md.len()).unwrap_or(0))
@@ -417,14 +433,37 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
         results.push(qemu_one(&o, numeric, &work)?);
     }
 
-    println!("\nfirmware on QEMU mps2-an386 (Cortex-M4), {} episodes from seed {}, instructions by SysTick at -icount shift=0", o.episodes, o.seed);
-    println!("{:<8} {:>11} {:>11} {:>12} {:>14} {:>14} {:>12} {:>9} {:>9} {:>10}",
-        "numeric", "flash_bytes", "ram_static", "stack_peak", "ctrl_insn_max", "ctrl_insn_mean", "6dma_slot", "observe", "plant", "model/qemu");
+    println!(
+        "\nfirmware on QEMU mps2-an386 (Cortex-M4), {} episodes from seed {}, instructions by SysTick at -icount shift=0",
+        o.episodes, o.seed
+    );
+    println!(
+        "{:<8} {:>11} {:>11} {:>12} {:>14} {:>14} {:>12} {:>9} {:>9} {:>10}",
+        "numeric",
+        "flash_bytes",
+        "ram_static",
+        "stack_peak",
+        "ctrl_insn_max",
+        "ctrl_insn_mean",
+        "6dma_slot",
+        "observe",
+        "plant",
+        "model/qemu"
+    );
     for m in &results {
         println!(
             "{:<8} {:>11} {:>11} {:>12} {:>14} {:>14.0} {:>12} {:>9} {:>9} {:>4.2}-{:.2}",
-            m.numeric, m.flash_bytes, m.ram_static_bytes, m.stack_bytes_peak, m.insn_max, m.insn_mean,
-            m.insn_max_sixdma_slot, m.observe_insn_max, m.plant_insn_max, m.model_ratio_min, m.model_ratio_max
+            m.numeric,
+            m.flash_bytes,
+            m.ram_static_bytes,
+            m.stack_bytes_peak,
+            m.insn_max,
+            m.insn_mean,
+            m.insn_max_sixdma_slot,
+            m.observe_insn_max,
+            m.plant_insn_max,
+            m.model_ratio_min,
+            m.model_ratio_max
         );
     }
     for m in &results {

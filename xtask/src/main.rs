@@ -13,8 +13,9 @@ const HELP: &str = "\
 cargo xtask <task>
 
 tasks:
-  ci            everything CI runs: embedded build, no_std link check, all tests,
-                `figures --quick --out target/figures-quick`, QEMU
+  ci            everything CI runs: formatting (cargo fmt --check), embedded build, no_std
+                link check, all tests, `figures --quick --out target/figures-quick`, QEMU
+                (both beam heads)
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
   test          cargo test --workspace
@@ -24,8 +25,9 @@ tasks:
                 `sim --bless` regenerates firmware-sim/golden/*.trace
   qemu [ARGS]   the firmware on QEMU's mps2-an386 (Cortex-M4): its trace against the
                 simulation's bit for bit, flash/RAM/instructions against firmware/limits.toml
-                (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR; needs
-                qemu-system-arm)
+                (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR,
+                --beam-head direct|structured: the head of the image and of its random
+                weights; needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme on the default scenario into
                 runs/default and export its weight blobs (ARGS go to `sixdma train`,
                 e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
@@ -40,7 +42,8 @@ tasks:
 /// because a build cache shared between clones may hold an xtask compiled in another clone,
 /// whose compile-time path would point there.
 fn root() -> PathBuf {
-    let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")));
+    let manifest_dir =
+        std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")));
     manifest_dir.parent().map(Path::to_path_buf).unwrap_or_default()
 }
 
@@ -60,6 +63,12 @@ fn embedded() -> Result<(), String> {
     let mut cmd = cargo();
     cmd.args(["build", "-p", "sixdma-core", "--release", "--target", EMBEDDED_TARGET]);
     run("build sixdma-core for thumbv7em-none-eabihf", cmd)
+}
+
+fn fmt_check() -> Result<(), String> {
+    let mut cmd = cargo();
+    cmd.args(["fmt", "--all", "--", "--check"]);
+    run("formatting (cargo fmt --all -- --check; rustfmt.toml)", cmd)
 }
 
 fn nostd_check() -> Result<(), String> {
@@ -103,7 +112,8 @@ fn train(extra: &[String]) -> Result<(), String> {
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
-        Some("ci") => embedded()
+        Some("ci") => fmt_check()
+            .and_then(|_| embedded())
             .and_then(|_| nostd_check())
             .and_then(|_| test())
             .and_then(|_| figures::figures(&["--quick".into(), "--out".into(), "target/figures-quick".into()]))

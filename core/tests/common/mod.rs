@@ -1,8 +1,8 @@
 //! Shared fixtures and an independent f64 reference of the paper's formulas.
 #![allow(dead_code)]
 
-use sixdma_core::constraints::{Aabb, Limits, RodReach, RotationLimit};
 use sixdma_core::Vec3;
+use sixdma_core::constraints::{Aabb, Limits, RodReach, RotationLimit};
 
 /// Elementary rotations written out from their definition (active, counter-clockwise), f64.
 pub fn rot_x(t: f64) -> [[f64; 3]; 3] {
@@ -43,7 +43,8 @@ pub fn channel_ref(center: [f64; 3], rot_deg: [f64; 3], elems: &[[f64; 3]], lamb
         .map(|e| {
             let o = matvec(&r, e);
             let p = [center[0] + o[0], center[1] + o[1], center[2] + o[2]];
-            let phase = -2.0 * std::f64::consts::PI * d / lambda + 2.0 * std::f64::consts::PI / lambda * (f[0] * p[0] + f[1] * p[1] + f[2] * p[2]);
+            let phase =
+                -2.0 * std::f64::consts::PI * d / lambda + 2.0 * std::f64::consts::PI / lambda * (f[0] * p[0] + f[1] * p[1] + f[2] * p[2]);
             (g * phase.cos(), g * phase.sin())
         })
         .collect()

@@ -15,8 +15,8 @@ pub mod plots;
 pub mod render;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -26,11 +26,11 @@ use sixdma_core::env::Env;
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{Scenario, UAVS};
 
-use crate::baselines::{run_episode_observed, Policy};
-use crate::eval::{load_weights, play_episode, EpisodeEval};
-use crate::scenario_file::{ScenarioFile, DEFAULT_TOML};
+use crate::baselines::{Policy, run_episode_observed};
+use crate::eval::{EpisodeEval, load_weights, play_episode};
+use crate::scenario_file::{DEFAULT_TOML, ScenarioFile};
 use crate::state::PatternJson;
-use crate::train::hdrl::{parse_scheme, scheme_name, write_atomic, BeamGradient, Run, TrainConfig};
+use crate::train::hdrl::{BeamGradient, Run, TrainConfig, parse_scheme, scheme_name, write_atomic};
 
 /// First evaluation seed (training uses `1 000 003·seed + e`, far below it).
 pub const EVAL_SEED: u64 = 1_000_000;
@@ -132,11 +132,18 @@ impl Job {
 
     /// Parses an id written by [`Job::id`] (and only those: the round trip must match).
     pub fn parse(id: &str) -> Result<Job, String> {
-        let bad = || format!("`{id}` is not a figures job id (e.g. proposed-p40-tr10-iso-s0-e1000, optimizer-p40-tr10-iso, latency-e1000-r20000, trajectory-e1000)");
+        let bad = || {
+            format!(
+                "`{id}` is not a figures job id (e.g. proposed-p40-tr10-iso-s0-e1000, optimizer-p40-tr10-iso, latency-e1000-r20000, trajectory-e1000)"
+            )
+        };
         let parts: Vec<&str> = id.split('-').collect();
         let num = |s: &str, prefix: &str| s.strip_prefix(prefix).and_then(|v| v.parse::<u64>().ok());
         let job = match parts.as_slice() {
-            ["latency", e, r] => Job::Latency { episodes: num(e, "e").ok_or_else(bad)?, repeats: num(r, "r").and_then(|r| u32::try_from(r).ok()).ok_or_else(bad)? },
+            ["latency", e, r] => Job::Latency {
+                episodes: num(e, "e").ok_or_else(bad)?,
+                repeats: num(r, "r").and_then(|r| u32::try_from(r).ok()).ok_or_else(bad)?,
+            },
             ["trajectory", e] => Job::Trajectory { episodes: num(e, "e").ok_or_else(bad)? },
             [policy, p, tr, pat] if parse_policy(policy).is_some() => {
                 Job::Baseline { policy: parse_policy(policy).ok_or_else(bad)?, point: GridPoint::parse(p, tr, pat).ok_or_else(bad)? }
@@ -192,13 +199,29 @@ pub struct PlanConfig {
 
 impl PlanConfig {
     pub fn full() -> Self {
-        Self { quick: false, episodes: 1000, seeds: 3, eval_episodes: 20, p_max_grid_mw: vec![10, 20, 30, 40, 50], t_r_grid_slots: vec![5, 10, 15, 20, 30], latency_repeats: 20_000 }
+        Self {
+            quick: false,
+            episodes: 1000,
+            seeds: 3,
+            eval_episodes: 20,
+            p_max_grid_mw: vec![10, 20, 30, 40, 50],
+            t_r_grid_slots: vec![5, 10, 15, 20, 30],
+            latency_repeats: 20_000,
+        }
     }
 
     /// Exercises every code path in minutes: 6 episodes (layer-2 updates start in episode 5,
     /// once the buffer holds a 256-transition batch), 2 seeds, two points per sweep.
     pub fn quick() -> Self {
-        Self { quick: true, episodes: 6, seeds: 2, eval_episodes: 2, p_max_grid_mw: vec![10, 40], t_r_grid_slots: vec![5, 10], latency_repeats: 2_000 }
+        Self {
+            quick: true,
+            episodes: 6,
+            seeds: 2,
+            eval_episodes: 2,
+            p_max_grid_mw: vec![10, 40],
+            t_r_grid_slots: vec![5, 10],
+            latency_repeats: 2_000,
+        }
     }
 
     /// The P_max sweep's points (at the default T_r), then the T_r sweep's (at the default
@@ -309,7 +332,8 @@ impl Plan {
 
     pub fn read(out: &Path) -> Result<Self, String> {
         let path = out.join("plan.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| format!("cannot read {}: {e} (run `sixdma figures jobs --out {}` first)", path.display(), out.display()))?;
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| format!("cannot read {}: {e} (run `sixdma figures jobs --out {}` first)", path.display(), out.display()))?;
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     }
 }
@@ -454,7 +478,16 @@ pub fn run_job(id: &str, out: &Path, eval_episodes: u32, stop: Arc<AtomicBool>) 
 }
 
 #[allow(clippy::too_many_arguments)]
-fn train_job(id: &str, out: &Path, scheme: Scheme, point: GridPoint, seed: u64, episodes: u64, eval_episodes: u32, stop: Arc<AtomicBool>) -> Result<String, String> {
+fn train_job(
+    id: &str,
+    out: &Path,
+    scheme: Scheme,
+    point: GridPoint,
+    seed: u64,
+    episodes: u64,
+    eval_episodes: u32,
+    stop: Arc<AtomicBool>,
+) -> Result<String, String> {
     let dir = run_dir(out, id);
     let trained_path = dir.join("trained.json");
     let config = TrainConfig::paper(scheme, episodes, seed, point.scenario_toml()?);
@@ -488,11 +521,21 @@ fn train_job(id: &str, out: &Path, scheme: Scheme, point: GridPoint, seed: u64, 
         write_json(&trained_path, &Trained::of(&config))?;
         std::fs::remove_file(dir.join("checkpoint.bin")).map_err(|e| format!("cannot remove {}/checkpoint.bin: {e}", dir.display()))?;
     }
-    let per_episode = crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario()?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
+    let per_episode =
+        crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario()?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
     let mean = per_episode.iter().map(|e| e.sum_rate_bps_hz as f64).sum::<f64>() / per_episode.len().max(1) as f64;
     write_json(
         &job_dir(out, id).join("eval.json"),
-        &EvalOutput { id: id.into(), policy: scheme_name(scheme).into(), learned: true, point, seed, episodes, eval_seed: EVAL_SEED, per_episode },
+        &EvalOutput {
+            id: id.into(),
+            policy: scheme_name(scheme).into(),
+            learned: true,
+            point,
+            seed,
+            episodes,
+            eval_seed: EVAL_SEED,
+            per_episode,
+        },
     )?;
     Ok(format!("trained and evaluated (mean sum rate {mean:.4} bit/s/Hz)"))
 }
@@ -507,7 +550,16 @@ fn baseline_job(id: &str, out: &Path, policy: Policy, point: GridPoint, eval_epi
     let mean = per_episode.iter().map(|e| e.sum_rate_bps_hz as f64).sum::<f64>() / per_episode.len().max(1) as f64;
     write_json(
         &job_dir(out, id).join("eval.json"),
-        &EvalOutput { id: id.into(), policy: policy.name().into(), learned: false, point, seed: 0, episodes: 0, eval_seed: EVAL_SEED, per_episode },
+        &EvalOutput {
+            id: id.into(),
+            policy: policy.name().into(),
+            learned: false,
+            point,
+            seed: 0,
+            episodes: 0,
+            eval_seed: EVAL_SEED,
+            per_episode,
+        },
     )?;
     Ok(format!("evaluated (mean sum rate {mean:.4} bit/s/Hz)"))
 }
@@ -519,7 +571,10 @@ fn latency_weights(out: &Path, episodes: u64, numeric: Numeric) -> Result<(firmw
     if job_dir(out, &dep).join("done.json").exists() {
         Ok((load_weights(&run_dir(out, &dep).join(sub))?, format!("trained ({dep})")))
     } else {
-        Ok((firmware_sim::weights::WeightSet::random(firmware_sim::GOLDEN_WEIGHTS_SEED, numeric, Scheme::Proposed), format!("random (seed {}; {dep} not done)", firmware_sim::GOLDEN_WEIGHTS_SEED)))
+        Ok((
+            firmware_sim::weights::WeightSet::random(firmware_sim::GOLDEN_WEIGHTS_SEED, numeric, Scheme::Proposed),
+            format!("random (seed {}; {dep} not done)", firmware_sim::GOLDEN_WEIGHTS_SEED),
+        ))
     }
 }
 
@@ -559,7 +614,14 @@ fn latency_job(id: &str, out: &Path, episodes: u64, repeats: u32, eval_episodes:
         let name = mode.name().to_string();
         let mut push = |agent: String, ns: Vec<u64>| {
             if let Some(s) = firmware_sim::report::stats(&ns) {
-                rows.push(LatencyRow { agent, numeric: name.clone(), samples: s.samples, latency_us_avg: s.latency_us_avg, latency_us_p99: s.latency_us_p99, latency_us_max: s.latency_us_max });
+                rows.push(LatencyRow {
+                    agent,
+                    numeric: name.clone(),
+                    samples: s.samples,
+                    latency_us_avg: s.latency_us_avg,
+                    latency_us_p99: s.latency_us_p99,
+                    latency_us_max: s.latency_us_max,
+                });
             }
         };
         for m in 0..UAVS {
@@ -600,7 +662,10 @@ fn trajectory_job(id: &str, out: &Path, episodes: u64) -> Result<String, String>
         eval_seed: EVAL_SEED,
         targets_m: scenario.targets_m.iter().map(v).collect(),
         uav_end_m: scenario.uav_end_m.iter().map(v).collect(),
-        flights: vec![Flight { policy: format!("learned ({dep})"), slots: learned }, Flight { policy: "optimizer".into(), slots: optimised }],
+        flights: vec![
+            Flight { policy: format!("learned ({dep})"), slots: learned },
+            Flight { policy: "optimizer".into(), slots: optimised },
+        ],
     };
     write_json(&job_dir(out, id).join("trajectory.json"), &output)?;
     Ok(format!("recorded {} slots of the learned and the optimiser's flights", scenario.slots))

@@ -6,7 +6,7 @@ use std::sync::OnceLock;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::{register_font, FontStyle};
+use plotters::style::{FontStyle, register_font};
 
 /// DejaVu Sans (its licence: assets/fonts/LICENSE-DejaVu.txt).
 static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
@@ -15,8 +15,10 @@ const FONT: &str = "sans-serif";
 /// Registers the embedded font once; every later call returns the first outcome.
 pub fn register_fonts() -> Result<(), String> {
     static DONE: OnceLock<Result<(), String>> = OnceLock::new();
-    DONE.get_or_init(|| register_font(FONT, FontStyle::Normal, DEJAVU_SANS).map_err(|_| "the embedded DejaVu Sans font is invalid".to_string()))
-        .clone()
+    DONE.get_or_init(|| {
+        register_font(FONT, FontStyle::Normal, DEJAVU_SANS).map_err(|_| "the embedded DejaVu Sans font is invalid".to_string())
+    })
+    .clone()
 }
 
 fn de<E: std::fmt::Debug>(e: E) -> String {
@@ -144,7 +146,8 @@ pub fn save_xy(dir: &Path, name: &str, plot: &XyPlot) -> Result<Vec<PathBuf>, St
 fn draw_xy<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &XyPlot) -> Result<(), String> {
     root.fill(&WHITE).map_err(de)?;
     // Log scale: plot log10 of the values, label the ticks with the values themselves.
-    let all: Vec<f64> = plot.series.iter().flat_map(|s| s.points.iter().flat_map(|p| [p.y, p.lo, p.hi])).filter(|v| v.is_finite()).collect();
+    let all: Vec<f64> =
+        plot.series.iter().flat_map(|s| s.points.iter().flat_map(|p| [p.y, p.lo, p.hi])).filter(|v| v.is_finite()).collect();
     let floor = all.iter().copied().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
     let floor = if floor.is_finite() { floor / 2.0 } else { 1e-4 };
     let log_y = plot.log_y;
@@ -153,7 +156,8 @@ fn draw_xy<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &XyPlot) -> 
     if let Some((h, _)) = &plot.hline {
         y_values.push(f(*h));
     }
-    let (y0, y1) = span(y_values.iter().copied().fold(f64::INFINITY, f64::min), y_values.iter().copied().fold(f64::NEG_INFINITY, f64::max), 0.08);
+    let (y0, y1) =
+        span(y_values.iter().copied().fold(f64::INFINITY, f64::min), y_values.iter().copied().fold(f64::NEG_INFINITY, f64::max), 0.08);
     let (x0, x1) = match &plot.x_categories {
         Some(c) => (-0.5, c.len().max(1) as f64 - 0.5),
         None => {
@@ -164,12 +168,8 @@ fn draw_xy<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &XyPlot) -> 
     };
     let area = root.titled(&plot.title, (FONT, 24)).map_err(de)?;
     let area = area.titled(&plot.subtitle, (FONT, 15)).map_err(de)?;
-    let mut chart = ChartBuilder::on(&area)
-        .margin(16)
-        .x_label_area_size(50)
-        .y_label_area_size(80)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(de)?;
+    let mut chart =
+        ChartBuilder::on(&area).margin(16).x_label_area_size(50).y_label_area_size(80).build_cartesian_2d(x0..x1, y0..y1).map_err(de)?;
     let y_fmt = move |v: &f64| if log_y { fmt_num(10f64.powf(*v)) } else { fmt_num(*v) };
     let categories = plot.x_categories.clone();
     let x_fmt = move |v: &f64| match &categories {
@@ -203,7 +203,17 @@ fn draw_xy<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &XyPlot) -> 
             Spread::ErrorBars => {
                 chart
                     .draw_series(s.points.iter().map(|p| {
-                        PathElement::new(vec![(p.x - cap, f(p.lo)), (p.x + cap, f(p.lo)), (p.x, f(p.lo)), (p.x, f(p.hi)), (p.x - cap, f(p.hi)), (p.x + cap, f(p.hi))], color.stroke_width(1))
+                        PathElement::new(
+                            vec![
+                                (p.x - cap, f(p.lo)),
+                                (p.x + cap, f(p.lo)),
+                                (p.x, f(p.lo)),
+                                (p.x, f(p.hi)),
+                                (p.x - cap, f(p.hi)),
+                                (p.x + cap, f(p.hi)),
+                            ],
+                            color.stroke_width(1),
+                        )
                     }))
                     .map_err(de)?;
             }
@@ -218,7 +228,9 @@ fn draw_xy<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &XyPlot) -> 
         };
         anno.label(s.name.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2)));
         if s.spread == Spread::ErrorBars {
-            chart.draw_series(line.iter().map(|c| Circle::new(*c, if plot.x_categories.is_some() { 6 } else { 4 }, color.filled()))).map_err(de)?;
+            chart
+                .draw_series(line.iter().map(|c| Circle::new(*c, if plot.x_categories.is_some() { 6 } else { 4 }, color.filled())))
+                .map_err(de)?;
         }
     }
     if let Some((h, name)) = &plot.hline {
@@ -330,10 +342,18 @@ fn draw_trajectory<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Tra
         };
         let label = Text::new(m.label.clone(), offset, font);
         match m.shape {
-            MarkerShape::Circle => chart.draw_series(std::iter::once(EmptyElement::at(c) + Circle::new((0, 0), 5, style) + label)).map_err(de)?,
-            MarkerShape::Triangle => chart.draw_series(std::iter::once(EmptyElement::at(c) + TriangleMarker::new((0, 0), 7, style) + label)).map_err(de)?,
-            MarkerShape::Cross => chart.draw_series(std::iter::once(EmptyElement::at(c) + Cross::new((0, 0), 6, m.color.stroke_width(2)) + label)).map_err(de)?,
-            MarkerShape::Square => chart.draw_series(std::iter::once(EmptyElement::at(c) + Rectangle::new([(-6, -6), (6, 6)], style) + label)).map_err(de)?,
+            MarkerShape::Circle => {
+                chart.draw_series(std::iter::once(EmptyElement::at(c) + Circle::new((0, 0), 5, style) + label)).map_err(de)?
+            }
+            MarkerShape::Triangle => {
+                chart.draw_series(std::iter::once(EmptyElement::at(c) + TriangleMarker::new((0, 0), 7, style) + label)).map_err(de)?
+            }
+            MarkerShape::Cross => chart
+                .draw_series(std::iter::once(EmptyElement::at(c) + Cross::new((0, 0), 6, m.color.stroke_width(2)) + label))
+                .map_err(de)?,
+            MarkerShape::Square => {
+                chart.draw_series(std::iter::once(EmptyElement::at(c) + Rectangle::new([(-6, -6), (6, 6)], style) + label)).map_err(de)?
+            }
         };
     }
     chart

@@ -9,7 +9,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use sixdma_core::blob::Scheme;
 
-use super::plots::{self, color_of, MarkerShape, Pt, Spread, XyPlot};
+use super::plots::{self, MarkerShape, Pt, Spread, XyPlot, color_of};
 use super::*;
 use crate::train::hdrl::EpisodeRow;
 
@@ -104,7 +104,8 @@ pub const PAPER_TABLE_III_MS: [(&str, f64, f64, f64); 6] = [
 ];
 
 /// The CSVs `render` writes, each checked by parsing it as its row type.
-pub const CSV_FILES: [&str; 7] = ["convergence.csv", "pmax_sweep.csv", "tr_sweep.csv", "patterns.csv", "latency.csv", "trajectory.csv", "fraction_of_optimizer.csv"];
+pub const CSV_FILES: [&str; 7] =
+    ["convergence.csv", "pmax_sweep.csv", "tr_sweep.csv", "patterns.csv", "latency.csv", "trajectory.csv", "fraction_of_optimizer.csv"];
 
 /// The figures `render` writes, each as PNG and SVG.
 pub const FIGURES: [&str; 9] = [
@@ -310,7 +311,13 @@ fn sweep_series(rows: &[SweepRow], x: fn(&SweepRow) -> f64, y: fn(&SweepRow) -> 
                 })
                 .collect();
             let learned = rows.iter().any(|r| &r.policy == name && r.learned);
-            plots::Series { name: if learned { name.clone() } else { format!("{name} (baseline)") }, color: color_of(name), points, spread: Spread::ErrorBars, dashed: !learned }
+            plots::Series {
+                name: if learned { name.clone() } else { format!("{name} (baseline)") },
+                color: color_of(name),
+                points,
+                spread: Spread::ErrorBars,
+                dashed: !learned,
+            }
         })
         .collect()
 }
@@ -327,7 +334,9 @@ fn wants_log(rows: &[SweepRow]) -> bool {
 fn fractions(sweep: &str, rows: &[SweepRow]) -> Vec<FractionRow> {
     let mut out = Vec::new();
     for r in rows.iter().filter(|r| r.policy != "optimizer") {
-        let opt = rows.iter().find(|o| o.policy == "optimizer" && o.p_max_mw == r.p_max_mw && o.t_r_slots == r.t_r_slots && o.pattern == r.pattern);
+        let opt = rows
+            .iter()
+            .find(|o| o.policy == "optimizer" && o.p_max_mw == r.p_max_mw && o.t_r_slots == r.t_r_slots && o.pattern == r.pattern);
         if let Some(o) = opt {
             out.push(FractionRow {
                 sweep: sweep.into(),
@@ -337,7 +346,11 @@ fn fractions(sweep: &str, rows: &[SweepRow]) -> Vec<FractionRow> {
                 policy: r.policy.clone(),
                 sum_rate_bps_hz_mean: r.sum_rate_bps_hz_mean,
                 optimizer_sum_rate_bps_hz_mean: o.sum_rate_bps_hz_mean,
-                fraction_of_optimizer: if o.sum_rate_bps_hz_mean > 0.0 { r.sum_rate_bps_hz_mean / o.sum_rate_bps_hz_mean } else { f64::NAN },
+                fraction_of_optimizer: if o.sum_rate_bps_hz_mean > 0.0 {
+                    r.sum_rate_bps_hz_mean / o.sum_rate_bps_hz_mean
+                } else {
+                    f64::NAN
+                },
             });
         }
     }
@@ -349,7 +362,14 @@ fn trajectory_rows(t: &TrajectoryOutput) -> Vec<TrajectoryRow> {
     for f in &t.flights {
         for s in &f.slots {
             for (m, p) in s.uav_m.iter().enumerate() {
-                rows.push(TrajectoryRow { policy: f.policy.clone(), slot: s.slot, body: format!("uav{}", m + 1), x_m: p[0], y_m: p[1], z_m: p[2] });
+                rows.push(TrajectoryRow {
+                    policy: f.policy.clone(),
+                    slot: s.slot,
+                    body: format!("uav{}", m + 1),
+                    x_m: p[0],
+                    y_m: p[1],
+                    z_m: p[2],
+                });
             }
             let c = s.surface_center_m;
             rows.push(TrajectoryRow { policy: f.policy.clone(), slot: s.slot, body: "surface".into(), x_m: c[0], y_m: c[1], z_m: c[2] });
@@ -365,8 +385,12 @@ fn d3(p: &[f32; 3]) -> [f64; 3] {
     [p[0] as f64, p[1] as f64, p[2] as f64]
 }
 
-const UAV_COLORS: [plotters::style::RGBColor; 4] =
-    [plotters::style::RGBColor(214, 39, 40), plotters::style::RGBColor(31, 119, 180), plotters::style::RGBColor(44, 160, 44), plotters::style::RGBColor(148, 103, 189)];
+const UAV_COLORS: [plotters::style::RGBColor; 4] = [
+    plotters::style::RGBColor(214, 39, 40),
+    plotters::style::RGBColor(31, 119, 180),
+    plotters::style::RGBColor(44, 160, 44),
+    plotters::style::RGBColor(148, 103, 189),
+];
 
 /// The trajectory figure: UAVs `uavs` of the learned flight (solid) and the optimiser's
 /// (dashed), with start, destination, the surface and the targets marked.
@@ -385,7 +409,12 @@ fn trajectory_plot(t: &TrajectoryOutput, uavs: &[usize], title: &str) -> plots::
                     markers.push(plots::Marker3 { label: format!("end {}", m + 1), color, at: *p, shape: MarkerShape::Circle });
                 }
                 if let Some(p) = t.uav_end_m.get(m) {
-                    markers.push(plots::Marker3 { label: format!("destination {}", m + 1), color, at: d3(p), shape: MarkerShape::Triangle });
+                    markers.push(plots::Marker3 {
+                        label: format!("destination {}", m + 1),
+                        color,
+                        at: d3(p),
+                        shape: MarkerShape::Triangle,
+                    });
                 }
             }
             let color = if k == 0 { color } else { plotters::style::RGBColor(color.0 / 2, color.1 / 2, color.2 / 2) };
@@ -394,12 +423,30 @@ fn trajectory_plot(t: &TrajectoryOutput, uavs: &[usize], title: &str) -> plots::
         }
     }
     if let Some(s) = t.flights.first().and_then(|f| f.slots.first()) {
-        markers.push(plots::Marker3 { label: "6DMA surface".into(), color: plotters::style::RGBColor(0, 0, 0), at: d3(&s.surface_center_m), shape: MarkerShape::Square });
+        markers.push(plots::Marker3 {
+            label: "6DMA surface".into(),
+            color: plotters::style::RGBColor(0, 0, 0),
+            at: d3(&s.surface_center_m),
+            shape: MarkerShape::Square,
+        });
     }
     for (j, p) in t.targets_m.iter().enumerate() {
-        markers.push(plots::Marker3 { label: format!("target {}", j + 1), color: plotters::style::RGBColor(255, 127, 14), at: d3(p), shape: MarkerShape::Cross });
+        markers.push(plots::Marker3 {
+            label: format!("target {}", j + 1),
+            color: plotters::style::RGBColor(255, 127, 14),
+            at: d3(p),
+            shape: MarkerShape::Cross,
+        });
     }
-    plots::TrajectoryPlot { title: title.into(), subtitle: format!("evaluation seed {}; solid: learned (proposed, training seed 0), dashed: optimiser baseline; metres", t.eval_seed), paths, markers }
+    plots::TrajectoryPlot {
+        title: title.into(),
+        subtitle: format!(
+            "evaluation seed {}; solid: learned (proposed, training seed 0), dashed: optimiser baseline; metres",
+            t.eval_seed
+        ),
+        paths,
+        markers,
+    }
 }
 
 fn pm(m: f64, s: f64) -> String {
@@ -422,10 +469,15 @@ fn table(rows: &[SweepRow], key: fn(&SweepRow) -> String, key_name: &str, val: f
     for k in &keys {
         let cells: Vec<String> = policies
             .iter()
-            .map(|p| rows.iter().find(|r| &r.policy == p && &key(r) == k).map(|r| match val(r) {
-                (m, Some(sd)) => pm(m, sd),
-                (m, None) => plots::fmt_num(m),
-            }).unwrap_or_default())
+            .map(|p| {
+                rows.iter()
+                    .find(|r| &r.policy == p && &key(r) == k)
+                    .map(|r| match val(r) {
+                        (m, Some(sd)) => pm(m, sd),
+                        (m, None) => plots::fmt_num(m),
+                    })
+                    .unwrap_or_default()
+            })
             .collect();
         let _ = writeln!(s, "| {k} | {} |", cells.join(" | "));
     }
@@ -447,7 +499,9 @@ fn wins_and_losses(sweep: &str, rows: &[SweepRow], key: fn(&SweepRow) -> String)
         for p in &proposed {
             let Some(o) = rows.iter().find(|r| &r.policy == other && key(r) == key(p)) else { continue };
             // Two standard errors of the difference of the means: below that, a tie.
-            let se = ((p.sum_rate_bps_hz_std.powi(2) / p.eval_episodes.max(1) as f64) + (o.sum_rate_bps_hz_std.powi(2) / o.eval_episodes.max(1) as f64)).sqrt();
+            let se = ((p.sum_rate_bps_hz_std.powi(2) / p.eval_episodes.max(1) as f64)
+                + (o.sum_rate_bps_hz_std.powi(2) / o.eval_episodes.max(1) as f64))
+                .sqrt();
             let d = p.sum_rate_bps_hz_mean - o.sum_rate_bps_hz_mean;
             if d.abs() <= 2.0 * se {
                 ties.push(key(p));
@@ -475,7 +529,9 @@ fn wins_and_losses(sweep: &str, rows: &[SweepRow], key: fn(&SweepRow) -> String)
     let mut fails = Vec::new();
     for p in &proposed {
         let at = |name: &str| rows.iter().find(|r| r.policy == name && key(r) == key(p)).map(|r| r.sum_rate_bps_hz_mean);
-        if let (Some(a), Some(b), Some(c1), Some(c2), Some(d)) = (at("proposed"), at("td3"), at("rotation-only"), at("circular-only"), at("fpa")) {
+        if let (Some(a), Some(b), Some(c1), Some(c2), Some(d)) =
+            (at("proposed"), at("td3"), at("rotation-only"), at("circular-only"), at("fpa"))
+        {
             if a > b && b > c1.max(c2) && c1.min(c2) > d {
                 holds.push(key(p));
             } else {
@@ -531,9 +587,16 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
     let w = smoothing_window(e);
     let band = format!("{w}-episode moving average; line: mean over {} seeds, band: min–max", cfg.seeds);
     for (name, title, y_label, metric) in [
-        ("fig5_reward_beam", "Fig. 5: beamforming agent reward", "episode reward (beamforming agent)", (|r: &ConvergenceRow| r.reward_beam) as fn(&ConvergenceRow) -> f32),
+        (
+            "fig5_reward_beam",
+            "Fig. 5: beamforming agent reward",
+            "episode reward (beamforming agent)",
+            (|r: &ConvergenceRow| r.reward_beam) as fn(&ConvergenceRow) -> f32,
+        ),
         ("fig6_reward_sixdma", "Fig. 6: 6DMA agent reward", "episode reward (6DMA agent)", |r: &ConvergenceRow| r.reward_sixdma),
-        ("fig7_sum_rate_convergence", "Fig. 7: sum rate during training", "mean sum rate (bit/s/Hz)", |r: &ConvergenceRow| r.sum_rate_bps_hz),
+        ("fig7_sum_rate_convergence", "Fig. 7: sum rate during training", "mean sum rate (bit/s/Hz)", |r: &ConvergenceRow| {
+            r.sum_rate_bps_hz
+        }),
     ] {
         let plot = XyPlot {
             title: title.into(),
@@ -552,8 +615,16 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
     // Trajectory (Fig. 7's flight figure).
     let traj = &inp.trajectory;
     write_csv(&csv_path("trajectory.csv"), &trajectory_rows(traj))?;
-    written.extend(plots::save_trajectory(out, "fig7_trajectory_uav1", &trajectory_plot(traj, &[0], "Fig. 7 (trajectory): the first UAV"))?);
-    written.extend(plots::save_trajectory(out, "trajectory_all_uavs", &trajectory_plot(traj, &(0..UAVS).collect::<Vec<_>>(), "Trajectories of all UAVs"))?);
+    written.extend(plots::save_trajectory(
+        out,
+        "fig7_trajectory_uav1",
+        &trajectory_plot(traj, &[0], "Fig. 7 (trajectory): the first UAV"),
+    )?);
+    written.extend(plots::save_trajectory(
+        out,
+        "trajectory_all_uavs",
+        &trajectory_plot(traj, &(0..UAVS).collect::<Vec<_>>(), "Trajectories of all UAVs"),
+    )?);
 
     // P_max sweep (Figs. 8, 9) and T_r sweep (Fig. 10), baselines included.
     let p_points: Vec<GridPoint> = cfg.p_max_grid_mw.iter().map(|&p| GridPoint { p_max_mw: p, ..DEFAULT_POINT }).collect();
@@ -567,39 +638,51 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
     let rate = |r: &SweepRow| (r.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_std);
     let snr = |r: &SweepRow| (r.sensing_snr_db_mean, r.sensing_snr_db_std);
     let log_note = |rows: &[SweepRow]| if wants_log(rows) { " (log scale)" } else { "" };
-    written.extend(plots::save_xy(out, "fig8_sum_rate_vs_pmax", &XyPlot {
-        title: "Fig. 8: sum rate versus P_max (T_r = 10)".into(),
-        subtitle: format!("{err}; dashed: baselines"),
-        legend: SeriesLabelPosition::MiddleRight,
-        x_label: "P_max (mW)".into(),
-        y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&p_rows)),
-        series: sweep_series(&p_rows, |r| r.p_max_mw as f64, rate),
-        hline: None,
-        log_y: wants_log(&p_rows),
-        x_categories: None,
-    })?);
-    written.extend(plots::save_xy(out, "fig9_sensing_snr_vs_pmax", &XyPlot {
-        title: "Fig. 9: mean sensing SNR versus P_max (T_r = 10)".into(),
-        subtitle: format!("{err}; dashed: baselines"),
-        legend: SeriesLabelPosition::LowerRight,
-        x_label: "P_max (mW)".into(),
-        y_label: "mean sensing SNR (dB)".into(),
-        series: sweep_series(&p_rows, |r| r.p_max_mw as f64, snr),
-        hline: Some((gamma_min_db, format!("Γ_min = {gamma_min_db} dB"))),
-        log_y: false,
-        x_categories: None,
-    })?);
-    written.extend(plots::save_xy(out, "fig10_sum_rate_vs_tr", &XyPlot {
-        title: "Fig. 10: sum rate versus T_r (P_max = 40 mW)".into(),
-        subtitle: format!("{err}; dashed: baselines"),
-        legend: SeriesLabelPosition::MiddleRight,
-        x_label: "6DMA update period T_r (slots)".into(),
-        y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&t_rows)),
-        series: sweep_series(&t_rows, |r| r.t_r_slots as f64, rate),
-        hline: None,
-        log_y: wants_log(&t_rows),
-        x_categories: None,
-    })?);
+    written.extend(plots::save_xy(
+        out,
+        "fig8_sum_rate_vs_pmax",
+        &XyPlot {
+            title: "Fig. 8: sum rate versus P_max (T_r = 10)".into(),
+            subtitle: format!("{err}; dashed: baselines"),
+            legend: SeriesLabelPosition::MiddleRight,
+            x_label: "P_max (mW)".into(),
+            y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&p_rows)),
+            series: sweep_series(&p_rows, |r| r.p_max_mw as f64, rate),
+            hline: None,
+            log_y: wants_log(&p_rows),
+            x_categories: None,
+        },
+    )?);
+    written.extend(plots::save_xy(
+        out,
+        "fig9_sensing_snr_vs_pmax",
+        &XyPlot {
+            title: "Fig. 9: mean sensing SNR versus P_max (T_r = 10)".into(),
+            subtitle: format!("{err}; dashed: baselines"),
+            legend: SeriesLabelPosition::LowerRight,
+            x_label: "P_max (mW)".into(),
+            y_label: "mean sensing SNR (dB)".into(),
+            series: sweep_series(&p_rows, |r| r.p_max_mw as f64, snr),
+            hline: Some((gamma_min_db, format!("Γ_min = {gamma_min_db} dB"))),
+            log_y: false,
+            x_categories: None,
+        },
+    )?);
+    written.extend(plots::save_xy(
+        out,
+        "fig10_sum_rate_vs_tr",
+        &XyPlot {
+            title: "Fig. 10: sum rate versus T_r (P_max = 40 mW)".into(),
+            subtitle: format!("{err}; dashed: baselines"),
+            legend: SeriesLabelPosition::MiddleRight,
+            x_label: "6DMA update period T_r (slots)".into(),
+            y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&t_rows)),
+            series: sweep_series(&t_rows, |r| r.t_r_slots as f64, rate),
+            hline: None,
+            log_y: wants_log(&t_rows),
+            x_categories: None,
+        },
+    )?);
 
     // Element patterns for the rotation-only scheme (and the baselines) at the default point.
     let pattern_points = [DEFAULT_POINT, GridPoint { pattern: Pattern::ThreeGpp, ..DEFAULT_POINT }];
@@ -615,22 +698,37 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
                 .iter()
                 .enumerate()
                 .filter_map(|(i, c)| pat_rows.iter().find(|r| &r.policy == c && r.pattern == tag).map(|r| (i, r)))
-                .map(|(i, r)| Pt { x: i as f64 + if k == 0 { -0.08 } else { 0.08 }, y: r.sum_rate_bps_hz_mean, lo: r.sum_rate_bps_hz_mean - r.sum_rate_bps_hz_std, hi: r.sum_rate_bps_hz_mean + r.sum_rate_bps_hz_std })
+                .map(|(i, r)| Pt {
+                    x: i as f64 + if k == 0 { -0.08 } else { 0.08 },
+                    y: r.sum_rate_bps_hz_mean,
+                    lo: r.sum_rate_bps_hz_mean - r.sum_rate_bps_hz_std,
+                    hi: r.sum_rate_bps_hz_mean + r.sum_rate_bps_hz_std,
+                })
                 .collect();
-            plots::Series { name: if tag == "iso" { "isotropic elements".into() } else { "3GPP elements (8 dBi)".into() }, color: color_of(tag), points, spread: Spread::ErrorBars, dashed: false }
+            plots::Series {
+                name: if tag == "iso" { "isotropic elements".into() } else { "3GPP elements (8 dBi)".into() },
+                color: color_of(tag),
+                points,
+                spread: Spread::ErrorBars,
+                dashed: false,
+            }
         })
         .collect();
-    written.extend(plots::save_xy(out, "patterns_rotation_only", &XyPlot {
-        title: "Element patterns: isotropic versus 3GPP".into(),
-        subtitle: format!("rotation-only scheme (learned) and the baselines at P_max 40 mW, T_r 10; {err}"),
-        legend: SeriesLabelPosition::UpperLeft,
-        x_label: "policy".into(),
-        y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&pat_rows)),
-        series: pattern_series,
-        hline: None,
-        log_y: wants_log(&pat_rows),
-        x_categories: Some(categories),
-    })?);
+    written.extend(plots::save_xy(
+        out,
+        "patterns_rotation_only",
+        &XyPlot {
+            title: "Element patterns: isotropic versus 3GPP".into(),
+            subtitle: format!("rotation-only scheme (learned) and the baselines at P_max 40 mW, T_r 10; {err}"),
+            legend: SeriesLabelPosition::UpperLeft,
+            x_label: "policy".into(),
+            y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&pat_rows)),
+            series: pattern_series,
+            hline: None,
+            log_y: wants_log(&pat_rows),
+            x_categories: Some(categories),
+        },
+    )?);
 
     // Fraction of the optimiser's sum rate.
     let mut frac = fractions("p_max", &p_rows);
@@ -671,7 +769,16 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn results_md(out: &Path, inp: &Inputs, conv: &[ConvergenceRow], p_rows: &[SweepRow], t_rows: &[SweepRow], pat_rows: &[SweepRow], frac: &[FractionRow], lat: &[LatencyCsvRow]) -> Result<String, String> {
+fn results_md(
+    out: &Path,
+    inp: &Inputs,
+    conv: &[ConvergenceRow],
+    p_rows: &[SweepRow],
+    t_rows: &[SweepRow],
+    pat_rows: &[SweepRow],
+    frac: &[FractionRow],
+    lat: &[LatencyCsvRow],
+) -> Result<String, String> {
     let cfg = &inp.plan.config;
     let e = cfg.episodes;
     let w = smoothing_window(e);
@@ -695,9 +802,18 @@ fn results_md(out: &Path, inp: &Inputs, conv: &[ConvergenceRow], p_rows: &[Sweep
     let _ = writeln!(s, "| setting | value |\n|---|---|");
     let _ = writeln!(s, "| training episodes per run | {e} (the paper: 1000) |");
     let _ = writeln!(s, "| training seeds (convergence figures) | {} (sweeps use seed 0) |", cfg.seeds);
-    let _ = writeln!(s, "| evaluation episodes per point | {} (seeds {EVAL_SEED}…{}; the paper: 20 executions) |", cfg.eval_episodes, EVAL_SEED + cfg.eval_episodes as u64 - 1);
+    let _ = writeln!(
+        s,
+        "| evaluation episodes per point | {} (seeds {EVAL_SEED}…{}; the paper: 20 executions) |",
+        cfg.eval_episodes,
+        EVAL_SEED + cfg.eval_episodes as u64 - 1
+    );
     let _ = writeln!(s, "| P_max grid (T_r = 10) | {} mW |", cfg.p_max_grid_mw.iter().map(u32::to_string).collect::<Vec<_>>().join(", "));
-    let _ = writeln!(s, "| T_r grid (P_max = 40 mW) | {} slots |", cfg.t_r_grid_slots.iter().map(u32::to_string).collect::<Vec<_>>().join(", "));
+    let _ = writeln!(
+        s,
+        "| T_r grid (P_max = 40 mW) | {} slots |",
+        cfg.t_r_grid_slots.iter().map(u32::to_string).collect::<Vec<_>>().join(", ")
+    );
     let _ = writeln!(s, "| jobs | {} (list: `jobs.txt`) |", inp.plan.jobs.len());
     let _ = writeln!(s, "| latency repeats | {} timed forward passes per agent and numeric mode |\n", cfg.latency_repeats);
     let _ = writeln!(
@@ -710,12 +826,19 @@ fn results_md(out: &Path, inp: &Inputs, conv: &[ConvergenceRow], p_rows: &[Sweep
     );
 
     let _ = writeln!(s, "## Figs. 5–7: convergence at the default point (P_max 40 mW, T_r 10)\n");
-    let _ = writeln!(s, "Smoothed with a {w}-episode trailing moving average; line: mean over the {} training seeds, band: their min–max. Data: `convergence.csv`.\n", cfg.seeds);
+    let _ = writeln!(
+        s,
+        "Smoothed with a {w}-episode trailing moving average; line: mean over the {} training seeds, band: their min–max. Data: `convergence.csv`.\n",
+        cfg.seeds
+    );
     s.push_str(&img("fig5_reward_beam"));
     s.push_str(&img("fig6_reward_sixdma"));
     s.push_str(&img("fig7_sum_rate_convergence"));
     let _ = writeln!(s, "\nLast {w} training episodes, mean over seeds, and the evaluation (through the core) of every seed's run:\n");
-    let _ = writeln!(s, "| scheme | training sum rate (last {w}) | beam reward | 6DMA reward | evaluated sum rate per seed (bit/s/Hz) |\n|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| scheme | training sum rate (last {w}) | beam reward | 6DMA reward | evaluated sum rate per seed (bit/s/Hz) |\n|---|---|---|---|---|"
+    );
     for scheme in SCHEMES {
         let name = scheme_name(scheme);
         let tail = |f: fn(&ConvergenceRow) -> f32| {
@@ -730,24 +853,49 @@ fn results_md(out: &Path, inp: &Inputs, conv: &[ConvergenceRow], p_rows: &[Sweep
         };
         let evals: Vec<String> = (0..cfg.seeds)
             .filter_map(|seed| inp.evals.get(&Job::Train { scheme, point: DEFAULT_POINT, seed, episodes: e }.id()))
-            .map(|ev| { let r = sweep_row(ev); pm(r.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_std) })
+            .map(|ev| {
+                let r = sweep_row(ev);
+                pm(r.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_std)
+            })
             .collect();
-        let _ = writeln!(s, "| {name} | {} | {} | {} | {} |", tail(|r| r.sum_rate_bps_hz), tail(|r| r.reward_beam), tail(|r| r.reward_sixdma), evals.join("; "));
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} | {} |",
+            tail(|r| r.sum_rate_bps_hz),
+            tail(|r| r.reward_beam),
+            tail(|r| r.reward_sixdma),
+            evals.join("; ")
+        );
     }
 
     let _ = writeln!(s, "\n## Fig. 7 (trajectory): the first UAV, and all UAVs\n");
-    let _ = writeln!(s, "The proposed scheme's run (seed 0) through the core on evaluation seed {EVAL_SEED}, solid; the optimiser baseline on the same seed, dashed. Circles: start and end, triangles: destinations, the large dot: the 6DMA surface, crosses: the targets. Data: `trajectory.csv`.\n");
+    let _ = writeln!(
+        s,
+        "The proposed scheme's run (seed 0) through the core on evaluation seed {EVAL_SEED}, solid; the optimiser baseline on the same seed, dashed. Circles: start and end, triangles: destinations, the large dot: the 6DMA surface, crosses: the targets. Data: `trajectory.csv`.\n"
+    );
     s.push_str(&img("fig7_trajectory_uav1"));
     s.push_str(&img("trajectory_all_uavs"));
 
     let _ = writeln!(s, "\n## Figs. 8, 9: sum rate and mean sensing SNR versus P_max (T_r = 10)\n");
-    let mut feasibility = String::from("| P_max (mW) | best mean sensing SNR at full power, rest pose | Γ_min feasible | comm-only MRT SNR at start |\n|---|---|---|---|\n");
+    let mut feasibility = String::from(
+        "| P_max (mW) | best mean sensing SNR at full power, rest pose | Γ_min feasible | comm-only MRT SNR at start |\n|---|---|---|---|\n",
+    );
     let (mut feasible, mut infeasible) = (Vec::new(), Vec::new());
     for &p in &cfg.p_max_grid_mw {
         let point = GridPoint { p_max_mw: p, ..DEFAULT_POINT };
         let r = crate::feasibility::check(&point.scenario()?)?;
-        if r.feasible { feasible.push(p.to_string()) } else { infeasible.push(p.to_string()) }
-        let _ = writeln!(feasibility, "| {p} | {:+.2} dB | {} | {:+.2} dB |", r.mean_snr_db_max, if r.feasible { "yes" } else { "no" }, r.mean_snr_db_comm_only_start);
+        if r.feasible {
+            feasible.push(p.to_string())
+        } else {
+            infeasible.push(p.to_string())
+        }
+        let _ = writeln!(
+            feasibility,
+            "| {p} | {:+.2} dB | {} | {:+.2} dB |",
+            r.mean_snr_db_max,
+            if r.feasible { "yes" } else { "no" },
+            r.mean_snr_db_comm_only_start
+        );
     }
     let or_none = |v: &[String]| if v.is_empty() { "none".to_string() } else { format!("{} mW", v.join(", ")) };
     let _ = writeln!(
@@ -784,7 +932,10 @@ fn results_md(out: &Path, inp: &Inputs, conv: &[ConvergenceRow], p_rows: &[Sweep
          Under `cargo xtask figures` the latency job runs alone, after every other job.\n",
         cfg.latency_repeats, inp.latency.weights
     );
-    let _ = writeln!(s, "| agent | ours f32 avg / P99 / max (ms) | ours fixed avg / P99 / max (ms) | paper avg / P99 / max (ms) |\n|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| agent | ours f32 avg / P99 / max (ms) | ours fixed avg / P99 / max (ms) | paper avg / P99 / max (ms) |\n|---|---|---|---|"
+    );
     for (agent, pa, pp, px) in PAPER_TABLE_III_MS {
         let ours = |numeric: &str| {
             lat.iter()
@@ -796,7 +947,10 @@ fn results_md(out: &Path, inp: &Inputs, conv: &[ConvergenceRow], p_rows: &[Sweep
     }
 
     let _ = writeln!(s, "\n## Beyond the paper\n");
-    let _ = writeln!(s, "The heuristic and optimiser baselines are on Figs. 8–10 (dashed). The learned schemes' sum rate as a fraction of the optimiser's at the same point (data: `fraction_of_optimizer.csv`):\n");
+    let _ = writeln!(
+        s,
+        "The heuristic and optimiser baselines are on Figs. 8–10 (dashed). The learned schemes' sum rate as a fraction of the optimiser's at the same point (data: `fraction_of_optimizer.csv`):\n"
+    );
     let mut policies: Vec<String> = Vec::new();
     for f in frac {
         if !policies.contains(&f.policy) {
@@ -813,17 +967,29 @@ fn results_md(out: &Path, inp: &Inputs, conv: &[ConvergenceRow], p_rows: &[Sweep
         seen.push(key.clone());
         let cells: Vec<String> = policies
             .iter()
-            .map(|p| frac.iter().find(|g| (g.sweep.clone(), g.p_max_mw, g.t_r_slots, g.pattern.clone()) == key && &g.policy == p).map(|g| format!("{:.3}", g.fraction_of_optimizer)).unwrap_or_default())
+            .map(|p| {
+                frac.iter()
+                    .find(|g| (g.sweep.clone(), g.p_max_mw, g.t_r_slots, g.pattern.clone()) == key && &g.policy == p)
+                    .map(|g| format!("{:.3}", g.fraction_of_optimizer))
+                    .unwrap_or_default()
+            })
             .collect();
         let _ = writeln!(s, "| {} | {} mW, T_r {}, {} | {} |", f.sweep, f.p_max_mw, f.t_r_slots, f.pattern, cells.join(" | "));
     }
-    let _ = writeln!(s, "\nElement patterns, rotation-only scheme (learned) and the baselines, isotropic versus 3GPP (8 dBi, 65°, 30 dB) elements at the default point (data: `patterns.csv`):\n");
+    let _ = writeln!(
+        s,
+        "\nElement patterns, rotation-only scheme (learned) and the baselines, isotropic versus 3GPP (8 dBi, 65°, 30 dB) elements at the default point (data: `patterns.csv`):\n"
+    );
     s.push_str(&img("patterns_rotation_only"));
     s.push('\n');
     s.push_str(&table(pat_rows, |r| r.pattern.clone(), "pattern", |r| (r.sum_rate_bps_hz_mean, Some(r.sum_rate_bps_hz_std))));
 
     let _ = writeln!(s, "\n## Where the proposed scheme wins and loses (measured, sum rate)\n");
-    let _ = writeln!(s, "Computed from the tables above: \"higher\"/\"lower\" needs the difference of the means to exceed two standard errors of that difference (std/√{} per side).\n", cfg.eval_episodes);
+    let _ = writeln!(
+        s,
+        "Computed from the tables above: \"higher\"/\"lower\" needs the difference of the means to exceed two standard errors of that difference (std/√{} per side).\n",
+        cfg.eval_episodes
+    );
     s.push_str(&wins_and_losses("P_max sweep", p_rows, |r| format!("{} mW", r.p_max_mw)));
     s.push_str(&wins_and_losses("T_r sweep", t_rows, |r| format!("T_r {}", r.t_r_slots)));
     let violations: u32 = p_rows.iter().chain(t_rows).chain(pat_rows).map(|r| r.hard_violations).sum();
@@ -887,7 +1053,12 @@ pub fn check(out: &Path) -> Result<String, String> {
         }
     }
     if problems.is_empty() {
-        Ok(format!("figures check: {} files present in {}, {} CSVs parse ({rows_total} rows)", expected_files().len(), out.display(), CSV_FILES.len()))
+        Ok(format!(
+            "figures check: {} files present in {}, {} CSVs parse ({rows_total} rows)",
+            expected_files().len(),
+            out.display(),
+            CSV_FILES.len()
+        ))
     } else {
         Err(format!("figures check failed in {}:\n  {}", out.display(), problems.join("\n  ")))
     }

@@ -15,7 +15,7 @@
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use sixdma_core::env::csi_scale;
-use sixdma_core::scenario::{Scenario, ANTENNAS, TARGETS, UAVS};
+use sixdma_core::scenario::{ANTENNAS, Scenario, TARGETS, UAVS};
 
 /// Everything of a scenario that r_beam depends on besides the CSI and the beams.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::mlp::{LayerShape, Numeric};
-use sixdma_core::scenario::{BeamActor, HeadActor, SixDmaActor, UavActor, FINGERPRINT, UAVS};
+use sixdma_core::scenario::{BeamActor, FINGERPRINT, HeadActor, SixDmaActor, UAVS, UavActor};
 
 use super::hdrl::{Checkpoint, write_atomic};
 use super::nets::EnsembleWeights;
@@ -32,7 +32,14 @@ pub fn member_words(w: &EnsembleWeights, member: usize) -> Vec<f32> {
 }
 
 /// Encodes one blob.
-pub fn encode_blob(agent: AgentKind, index: u8, scheme: Scheme, numeric: Numeric, shapes: &[LayerShape], words: &[f32]) -> Result<Vec<u8>, String> {
+pub fn encode_blob(
+    agent: AgentKind,
+    index: u8,
+    scheme: Scheme,
+    numeric: Numeric,
+    shapes: &[LayerShape],
+    words: &[f32],
+) -> Result<Vec<u8>, String> {
     let bytes: Vec<u8> = match numeric {
         Numeric::F32 => words.iter().flat_map(|w| w.to_le_bytes()).collect(),
         Numeric::Q16_16 => words.iter().flat_map(|w| sixdma_core::mlp::to_q16(*w).to_bits().to_le_bytes()).collect(),
@@ -55,7 +62,8 @@ pub fn encode_blob(agent: AgentKind, index: u8, scheme: Scheme, numeric: Numeric
 
 /// Writes every agent's blob for a checkpoint into `dir/weights` and `dir/weights-q16`.
 pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String> {
-    let bytes = std::fs::read(run_dir.join("checkpoint.bin")).map_err(|e| format!("cannot read {}/checkpoint.bin: {e}", run_dir.display()))?;
+    let bytes =
+        std::fs::read(run_dir.join("checkpoint.bin")).map_err(|e| format!("cannot read {}/checkpoint.bin: {e}", run_dir.display()))?;
     let ck = Checkpoint::from_bytes(&bytes)?;
     let (uav, beam) = (&ck.layer2.actors[0], &ck.layer2.actors[1]);
     let six = &ck.layer1.actors[0];

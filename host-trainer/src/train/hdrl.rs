@@ -3,12 +3,12 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
-use sixdma_core::beam_head::{structured_beam_action, BeamHead, HEAD_PARAMS};
+use sixdma_core::beam_head::{BeamHead, HEAD_PARAMS, structured_beam_action};
 use sixdma_core::blob::Scheme;
 use sixdma_core::env::{Env, Layer2Action};
 use sixdma_core::geometry::Vec3;
@@ -16,7 +16,7 @@ use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 
 use super::replay::{PerConfig, Replay, ReplayKind};
-use super::td3::{gaussian, GroupSpec, MultiTd3, Td3Config, Td3State};
+use super::td3::{GroupSpec, MultiTd3, Td3Config, Td3State, gaussian};
 
 /// Joint layer-2 observation: the M UAV observations, then the beam observation.
 pub const L2_OBS: usize = UAVS * OBS_UAV + OBS_BEAM;
@@ -430,7 +430,8 @@ impl Run {
 
     /// Reopens a run folder at its last checkpoint.
     pub fn resume(dir: &Path) -> Result<Self, String> {
-        let cfg_text = std::fs::read_to_string(dir.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", dir.display()))?;
+        let cfg_text =
+            std::fs::read_to_string(dir.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", dir.display()))?;
         let cfg: TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
         let mut run = Run::new(dir, cfg)?;
         let bytes = std::fs::read(dir.join("checkpoint.bin")).map_err(|e| format!("cannot read {}/checkpoint.bin: {e}", dir.display()))?;
@@ -653,8 +654,7 @@ impl Run {
         let bar = if progress {
             let b = indicatif::ProgressBar::new(self.cfg.episodes);
             b.set_style(
-                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  eta {eta}  {msg}")
-                    .map_err(|e| e.to_string())?,
+                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  eta {eta}  {msg}").map_err(|e| e.to_string())?,
             );
             b.set_position(self.episodes_done);
             b

@@ -3,12 +3,12 @@
 //! highest sum rate on the slot's true channels. A deterministic pattern search, started from
 //! the power shares of the optimiser's beams and from a grid of λ levels.
 
-use sixdma_core::beam_head::{structured_beam_action, HEAD_PARAMS, POWER_SHARE_SPAN};
+use sixdma_core::C32;
+use sixdma_core::beam_head::{HEAD_PARAMS, POWER_SHARE_SPAN, structured_beam_action};
 use sixdma_core::channel::slot_metrics;
 use sixdma_core::env::Env;
 use sixdma_core::scenario::{ACT_BEAM, ANTENNAS, OBS_BEAM, TARGETS, UAVS};
 use sixdma_core::shield::{guard_sensing, shield_beams};
-use sixdma_core::C32;
 
 /// Labels stay inside the actor's tanh range (as the other labels do).
 const BOUND: f32 = 0.99;
@@ -52,13 +52,16 @@ const STUDENT_START_SLACK: f32 = 0.05;
 /// Head parameters for the environment's current slot. `teacher_beam` is the optimiser's beam
 /// action for it: its power split seeds the search (which UAVs it serves). `student` is the
 /// student actor's own output on this state, when a student acts.
-pub fn head_label(env: &Env, obs_beam: &[f32; OBS_BEAM], teacher_beam: &[f32; ACT_BEAM], student: Option<&[f32; HEAD_PARAMS]>) -> [f32; HEAD_PARAMS] {
+pub fn head_label(
+    env: &Env,
+    obs_beam: &[f32; OBS_BEAM],
+    teacher_beam: &[f32; ACT_BEAM],
+    student: Option<&[f32; HEAD_PARAMS]>,
+) -> [f32; HEAD_PARAMS] {
     let (hu, ht) = env.channels();
     let eval = |p: &[f32; HEAD_PARAMS]| score(head_outcome(env, obs_beam, &hu, &ht, p));
     // Shares of the teacher's beams: a_k = 1 + ln(p_k / p_max) / κ, so the strongest is at 1.
-    let power: [f32; UAVS] = core::array::from_fn(|k| {
-        teacher_beam[2 * ANTENNAS * k..2 * ANTENNAS * (k + 1)].iter().map(|x| x * x).sum()
-    });
+    let power: [f32; UAVS] = core::array::from_fn(|k| teacher_beam[2 * ANTENNAS * k..2 * ANTENNAS * (k + 1)].iter().map(|x| x * x).sum());
     let p_max = power.iter().fold(0.0f32, |a, b| a.max(*b));
     let teacher_share: [f32; UAVS] = core::array::from_fn(|k| {
         if p_max > 0.0 && power[k] > 0.0 { (1.0 + (power[k] / p_max).ln() / POWER_SHARE_SPAN).clamp(-BOUND, BOUND) } else { -BOUND }
@@ -114,7 +117,7 @@ mod tests {
     use crate::baselines::{BaselinePolicy, Policy};
     use crate::train::hdrl::joint_obs;
     use sixdma_core::blob::Scheme;
-    use sixdma_core::scenario::{Scenario, OBS_UAV};
+    use sixdma_core::scenario::{OBS_UAV, Scenario};
 
     /// On the optimiser's own states the searched head reaches most of the optimiser's beams,
     /// meets Γ_min, and beats the best starting point of its grid.

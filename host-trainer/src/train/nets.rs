@@ -100,11 +100,7 @@ impl Ensemble {
 
     pub fn to_weights(&self, shape: EnsembleShape) -> EnsembleWeights {
         let params = [&self.w1, &self.b1, &self.w2, &self.b2, &self.w3, &self.b3];
-        EnsembleWeights {
-            shape,
-            ids: params.map(|p| p.id.val()),
-            values: params.map(|p| to_vec(p.val().inner())),
-        }
+        EnsembleWeights { shape, ids: params.map(|p| p.id.val()), values: params.map(|p| to_vec(p.val().inner())) }
     }
 
     /// Members A of the ensemble.

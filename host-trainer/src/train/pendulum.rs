@@ -5,7 +5,7 @@
 use sixdma_core::rng::SplitMix64;
 
 use super::replay::{PerConfig, Replay, ReplayKind};
-use super::td3::{gaussian, GroupSpec, MultiTd3, Td3Config};
+use super::td3::{GroupSpec, MultiTd3, Td3Config, gaussian};
 
 pub const MAX_TORQUE: f32 = 2.0;
 pub const STEPS_PER_EPISODE: usize = 200;
@@ -45,15 +45,8 @@ impl Pendulum {
 /// Settings follow RL-Zoo's TD3 Pendulum entry where they matter (γ 0.98, lr 1e-3, Gaussian
 /// exploration 0.1), with 64-unit networks and 1000 random warm-up steps to fit CI.
 pub fn train(steps: usize, seed: u64) -> Vec<f32> {
-    let cfg = Td3Config {
-        gamma: 0.98,
-        tau: 0.005,
-        lr_actor: 1e-3,
-        lr_critic: 1e-3,
-        actor_hidden: 64,
-        critic_hidden: 64,
-        ..Td3Config::default()
-    };
+    let cfg =
+        Td3Config { gamma: 0.98, tau: 0.005, lr_actor: 1e-3, lr_critic: 1e-3, actor_hidden: 64, critic_hidden: 64, ..Td3Config::default() };
     let group = GroupSpec { members: 1, obs_offset: 0, obs_dim: 3, act_offset: 0, act_dim: 1 };
     let mut agent = MultiTd3::new(vec![group], 3, 1, cfg, seed);
     let mut replay = Replay::new(ReplayKind::Uniform, PerConfig { alpha: 0.6, beta_start: 0.4 }, steps, 3, 1, 1);
@@ -63,11 +56,7 @@ pub fn train(steps: usize, seed: u64) -> Vec<f32> {
     let warmup = 1000;
     for t in 0..steps {
         let obs = env.obs();
-        let a = if t < warmup {
-            rng.symmetric_f32()
-        } else {
-            (agent.act(&obs)[0] + 0.1 * gaussian(&mut rng)).clamp(-1.0, 1.0)
-        };
+        let a = if t < warmup { rng.symmetric_f32() } else { (agent.act(&obs)[0] + 0.1 * gaussian(&mut rng)).clamp(-1.0, 1.0) };
         let (r, done) = env.step(a * MAX_TORQUE);
         ret += r;
         // Time-limit ends are not terminal states: bootstrap through them.

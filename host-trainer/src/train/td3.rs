@@ -13,7 +13,7 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 use sixdma_core::rng::SplitMix64;
 
-use super::nets::{tensor2, to_vec, Ensemble, EnsembleShape, EnsembleWeights, Head};
+use super::nets::{Ensemble, EnsembleShape, EnsembleWeights, Head, tensor2, to_vec};
 use super::replay::Batch;
 
 /// A group of agents with identically shaped actors whose observations and actions are
@@ -143,11 +143,7 @@ impl MultiTd3 {
         let device = plain.clone().autodiff();
         let n_agents = groups.iter().map(|g| g.members).sum();
         let n_groups = groups.len();
-        let critic_in = if cfg.centralised {
-            obs_dim + act_dim
-        } else {
-            groups.iter().map(|g| g.obs_dim + g.act_dim).max().unwrap_or(0)
-        };
+        let critic_in = if cfg.centralised { obs_dim + act_dim } else { groups.iter().map(|g| g.obs_dim + g.act_dim).max().unwrap_or(0) };
         let actor_shapes: Vec<EnsembleShape> = groups
             .iter()
             .map(|g| EnsembleShape {
@@ -244,11 +240,8 @@ impl MultiTd3 {
 
     /// Per-group `[members, B, act_dim]` → joint `[B, A]`.
     fn join_act(&self, parts: Vec<Tensor<3>>, batch: usize) -> Tensor<2> {
-        let cols: Vec<Tensor<2>> = parts
-            .into_iter()
-            .zip(self.groups.iter())
-            .map(|(p, g)| p.swap_dims(0, 1).reshape([batch, g.members * g.act_dim]))
-            .collect();
+        let cols: Vec<Tensor<2>> =
+            parts.into_iter().zip(self.groups.iter()).map(|(p, g)| p.swap_dims(0, 1).reshape([batch, g.members * g.act_dim])).collect();
         Tensor::cat(cols, 1)
     }
 
@@ -310,11 +303,7 @@ impl MultiTd3 {
                 .map(|((o, a), g)| {
                     let x = Tensor::cat(vec![o, a.clone()], 2);
                     let pad = self.critic_in - g.obs_dim - g.act_dim;
-                    if pad > 0 {
-                        Tensor::cat(vec![x, Tensor::zeros([g.members, batch, pad], &device)], 2)
-                    } else {
-                        x
-                    }
+                    if pad > 0 { Tensor::cat(vec![x, Tensor::zeros([g.members, batch, pad], &device)], 2) } else { x }
                 })
                 .collect();
             Tensor::cat(parts, 0)

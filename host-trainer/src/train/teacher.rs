@@ -27,16 +27,16 @@
 //!   further slow fit of the layer-2 actors on the aggregate, validated the same way.
 
 use serde::{Deserialize, Serialize};
+use sixdma_core::C32;
 use sixdma_core::blob::Scheme;
 use sixdma_core::env::Env;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
-use sixdma_core::C32;
 
-use super::hdrl::{head_of, joint_obs, l2_act, layer2_action, L2_OBS};
-use sixdma_core::beam_head::BeamHead;
+use super::hdrl::{L2_OBS, head_of, joint_obs, l2_act, layer2_action};
 use super::td3::MultiTd3;
 use crate::baselines::{BaselinePolicy, Policy};
+use sixdma_core::beam_head::BeamHead;
 
 /// Peak magnitude of a beam label's entries.
 pub const BEAM_LABEL_PEAK: f32 = 0.9;
@@ -67,10 +67,12 @@ pub struct TeacherConfig {
 
 impl TeacherConfig {
     /// No teacher: the paper's method.
-    pub const OFF: TeacherConfig = TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0, polish_steps: 0 };
+    pub const OFF: TeacherConfig =
+        TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0, polish_steps: 0 };
 
     /// This project's default (docs/training.md has the measurements behind it).
-    pub const DEFAULT: TeacherConfig = TeacherConfig { rounds: 20, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 1.0, polish_steps: 3000 };
+    pub const DEFAULT: TeacherConfig =
+        TeacherConfig { rounds: 20, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 1.0, polish_steps: 3000 };
 
     /// Errors name the key, as config.json and the command line spell it.
     pub fn validate(&self) -> Result<(), String> {
@@ -204,7 +206,13 @@ fn observed_uav_csi(obs: &[f32; L2_OBS]) -> [[C32; ANTENNAS]; UAVS] {
 /// observation is `obs`, for a beam actor with `head`.
 /// `student_beam` is the student's own beam output on this state, when a student acts: a
 /// structured head's search also starts from it (see [`super::head_label::head_label`]).
-fn layer2_label(teacher: &mut BaselinePolicy, env: &Env, obs: &[f32; L2_OBS], head: BeamHead, student_beam: Option<&[f32]>) -> Result<Vec<f32>, String> {
+fn layer2_label(
+    teacher: &mut BaselinePolicy,
+    env: &Env,
+    obs: &[f32; L2_OBS],
+    head: BeamHead,
+    student_beam: Option<&[f32]>,
+) -> Result<Vec<f32>, String> {
     let a = teacher.layer2_action(env)?;
     let mut label = Vec::with_capacity(l2_act(head));
     for m in 0..UAVS {
@@ -408,23 +416,24 @@ fn polish_beams(
     };
     let mut best = (start, layer2.actor_weights(), false);
     let head = data.head;
-    let objective = minibatch_steps(layer2, (&data.l2_obs, &data.l2_act), cfg.polish_steps, cfg.lr * 0.1, rng, |agent, opt, o, a, lr, k| {
-        // A structured head's parameters are no beams that r_beam could grade: its polish is a
-        // longer, slower fit on the aggregate (the value is then minus the loss).
-        let value = match head {
-            BeamHead::Direct => agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT),
-            BeamHead::Structured => -agent.clone_step(opt, o, a, lr),
-        };
-        if (k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps {
-            if let Ok((rate, met)) = validate(scenario, scheme, layer1, agent) {
-                let ((best_rate, best_met), _, _) = best;
-                if met >= best_met - 0.005 && rate > best_rate {
-                    best = ((rate, met), agent.actor_weights(), true);
+    let objective =
+        minibatch_steps(layer2, (&data.l2_obs, &data.l2_act), cfg.polish_steps, cfg.lr * 0.1, rng, |agent, opt, o, a, lr, k| {
+            // A structured head's parameters are no beams that r_beam could grade: its polish is a
+            // longer, slower fit on the aggregate (the value is then minus the loss).
+            let value = match head {
+                BeamHead::Direct => agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT),
+                BeamHead::Structured => -agent.clone_step(opt, o, a, lr),
+            };
+            if (k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps {
+                if let Ok((rate, met)) = validate(scenario, scheme, layer1, agent) {
+                    let ((best_rate, best_met), _, _) = best;
+                    if met >= best_met - 0.005 && rate > best_rate {
+                        best = ((rate, met), agent.actor_weights(), true);
+                    }
                 }
             }
-        }
-        value
-    });
+            value
+        });
     let (validation, weights, improved) = best;
     layer2.set_actor_weights(&weights);
     Polish { objective, validation, improved }
@@ -469,11 +478,7 @@ pub fn dagger(
         }
         let e = cfg.episodes_per_round as f32;
         let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, &mut rng);
-        let loss1 = if scheme == Scheme::Fpa {
-            f32::NAN
-        } else {
-            fit(layer1, &data.l1_obs, &data.l1_act, cfg.fit_steps, cfg.lr, &mut rng)
-        };
+        let loss1 = if scheme == Scheme::Fpa { f32::NAN } else { fit(layer1, &data.l1_obs, &data.l1_act, cfg.fit_steps, cfg.lr, &mut rng) };
         let (val_rate, val_met) = validate(scenario, scheme, layer1, layer2)?;
         // Best validation sum rate among rounds that meet Γ_min as well as the best so far.
         let kept = match best {
