@@ -188,7 +188,7 @@ pub fn sinr_into(h_uav: &[C32], beams: &[C32], n: usize, noise_w: f32, out: &mut
 /// Per-target sensing SNR (eq. 20): `Σ_m |h_j·w_m|² / σ_s²`. `h_target` is `J` rows.
 pub fn sensing_snr_into(h_target: &[C32], beams: &[C32], n: usize, noise_w: f32, out: &mut [f32]) -> Result<(), ChannelError> {
     let j = out.len();
-    if n == 0 || h_target.len() != j * n || beams.len() % n != 0 {
+    if n == 0 || h_target.len() != j * n || !beams.len().is_multiple_of(n) {
         return Err(ChannelError::LengthMismatch);
     }
     for (h, slot) in h_target.chunks_exact(n).zip(out.iter_mut()) {

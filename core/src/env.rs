@@ -254,7 +254,7 @@ impl Env {
     }
     /// Whether the 6DMA agent acts at this slot (`k % T_r == 0`).
     pub fn sixdma_due(&self) -> bool {
-        !self.done() && self.slot % self.scenario.sixdma_period_slots == 0 && self.sixdma_done_for_slot != Some(self.slot)
+        !self.done() && self.slot.is_multiple_of(self.scenario.sixdma_period_slots) && self.sixdma_done_for_slot != Some(self.slot)
     }
 
     /// A position in O(1) units: centred on the flight area, divided by its largest half-extent.
@@ -619,7 +619,7 @@ impl Env {
         if self.window_open {
             self.window_rate_total += rate;
         }
-        let reward_sixdma = if self.window_open && (self.slot % s.sixdma_period_slots == 0 || done) {
+        let reward_sixdma = if self.window_open && (self.slot.is_multiple_of(s.sixdma_period_slots) || done) {
             self.window_open = false;
             let eps = if self.window_blocking { 1.0 } else { 0.0 };
             Some((1.0 - eps) * self.window_rate_total - eps * w.blocking + w.pointing * self.window_pointing)

@@ -24,7 +24,7 @@ fn single_antenna_free_space_by_hand() {
     let w = [[C32::new(0.2, 0.0)]];
     let m = slot_metrics(&[h], &[h], &w, &radio(ElementPattern::Isotropic));
     assert!((m.sinr[0] - 0.039580).abs() < 1e-5, "{}", m.sinr[0]);
-    assert!((m.rate_bps_hz[0] - (1.039580f32).log2()).abs() < 1e-5);
+    assert!((m.rate_bps_hz[0] - 1.039_58_f32.log2()).abs() < 1e-5);
     assert!((m.tx_power_w - 0.04).abs() < 1e-8);
     assert!((m.sensing_snr[0] - 0.039580).abs() < 1e-5);
 }

@@ -33,7 +33,7 @@ fn golden_fixed_trace_replays_bit_for_bit() {
 fn end_line_hash_covers_the_trace_text() {
     let trace = golden_trace(InferenceMode::Fixed).unwrap();
     let end_at = trace.rfind("end ").unwrap();
-    let h = sixdma_core::hash::fnv1a64(trace[..end_at].as_bytes());
+    let h = sixdma_core::hash::fnv1a64(&trace.as_bytes()[..end_at]);
     assert!(trace.trim_end().ends_with(&format!("hash={h:016x}")), "{}", &trace[end_at..]);
 }
 

@@ -43,7 +43,13 @@ fn main() {
         ("MATD3 (proposed, centralised critics), beam gradient from the critic", true, false),
         ("TD3 scheme (own-observation critics), beam gradient from r_beam", false, true),
     ] {
-        let mut agent = MultiTd3::new(layer2_groups(), L2_OBS, L2_ACT, Td3Config { centralised, ..Td3Config::default() }, 3);
+        let mut agent = MultiTd3::new(
+            layer2_groups(sixdma_core::beam_head::BeamHead::Direct),
+            L2_OBS,
+            L2_ACT,
+            Td3Config { centralised, ..Td3Config::default() },
+            3,
+        );
         if beam_reward {
             agent.set_action_reward(BEAM_GROUP, Some(Box::new(BeamRewardModel::new(&scenario))));
         }

@@ -163,10 +163,10 @@ pub fn render(rows: &[EvalRow]) -> String {
             r.destination_misses
         ));
     }
-    if let (Some(opt), Some(first)) = (reference, rows.first()) {
-        if opt > 0.0 {
-            out.push_str(&format!("learned / optimizer sum rate: {:.3}\n", first.mean_sum_rate_bps_hz / opt));
-        }
+    if let (Some(opt), Some(first)) = (reference, rows.first())
+        && opt > 0.0
+    {
+        out.push_str(&format!("learned / optimizer sum rate: {:.3}\n", first.mean_sum_rate_bps_hz / opt));
     }
     out
 }

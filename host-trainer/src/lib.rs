@@ -7,6 +7,9 @@
 //! Feature `trainer` (default): burn, [`train`] and [`figures`]. Without it the crate is the
 //! calculators, scenario files, baselines and evaluation only (what python/ links).
 
+// `!(x > 0.0)` is deliberate: it is true for NaN, so a NaN setting is refused.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod baselines;
 pub mod beams;
 pub mod eval;

@@ -2,9 +2,9 @@
 //! compares with the package bit for bit.
 //!
 //! 1. The determinism check (python/tests/test_determinism.py):
-//! episodes of the core's `Env` driven by a documented action sequence, their trace hashes
-//! and reward sums pinned in `python/tests/data/rust_trace_hashes.json`, which the Python test
-//! replays through `sixdma.parallel_env` and compares bit for bit.
+//!    episodes of the core's `Env` driven by a documented action sequence, their trace hashes
+//!    and reward sums pinned in `python/tests/data/rust_trace_hashes.json`, which the Python test
+//!    replays through `sixdma.parallel_env` and compares bit for bit.
 //!
 //! Action sequence of case (scheme, seed, action_seed): `SplitMix64::new(action_seed)`; each
 //! slot k draws 54 `symmetric_f32` values in the flat order uav_0 … uav_3 (4 each), beam (32),
@@ -61,8 +61,8 @@ fn run(scheme: Scheme, seed: u64, action_seed: u64) -> (u64, Vec<f64>, u32) {
             beam: core::array::from_fn(|i| a[UAVS * ACT_UAV + i]),
         };
         let out = env.step(&action).expect("running");
-        for m in 0..UAVS {
-            sums[m] += out.reward_uav[m] as f64;
+        for (sum, r) in sums.iter_mut().zip(out.reward_uav.iter()) {
+            *sum += *r as f64;
         }
         sums[UAVS] += out.reward_beam as f64;
         sums[UAVS + 1] += out.reward_sixdma.unwrap_or(0.0) as f64;

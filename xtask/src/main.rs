@@ -13,7 +13,8 @@ const HELP: &str = "\
 cargo xtask <task>
 
 tasks:
-  ci            everything CI runs: formatting (cargo fmt --check), embedded build, no_std
+  ci            everything CI runs: formatting (cargo fmt --check), clippy -D warnings
+                (benches too), embedded build, no_std
                 link check, all tests, `figures --quick --out target/figures-quick`, QEMU
                 (both beam heads)
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
@@ -71,6 +72,12 @@ fn fmt_check() -> Result<(), String> {
     run("formatting (cargo fmt --all -- --check; rustfmt.toml)", cmd)
 }
 
+fn clippy() -> Result<(), String> {
+    let mut cmd = cargo();
+    cmd.args(["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"]);
+    run("lints (cargo clippy --workspace --all-targets -- -D warnings)", cmd)
+}
+
 fn nostd_check() -> Result<(), String> {
     let manifest = root().join("checks/nostd-link/Cargo.toml");
     let mut cmd = cargo();
@@ -113,6 +120,7 @@ fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
         Some("ci") => fmt_check()
+            .and_then(|_| clippy())
             .and_then(|_| embedded())
             .and_then(|_| nostd_check())
             .and_then(|_| test())

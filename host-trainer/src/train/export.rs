@@ -71,7 +71,9 @@ pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String
     for (sub, numeric) in [("weights", Numeric::F32), ("weights-q16", Numeric::Q16_16)] {
         let dir = run_dir.join(sub);
         std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        let mut jobs: Vec<(String, AgentKind, u8, &[LayerShape], Vec<f32>)> = Vec::new();
+        // (file name, agent, index, layer shapes, weight words)
+        type Job<'a> = (String, AgentKind, u8, &'a [LayerShape], Vec<f32>);
+        let mut jobs: Vec<Job> = Vec::new();
         for m in 0..UAVS {
             // A shared UAV actor (one member) goes into every UAV's blob.
             let member = if uav.shape.members == 1 { 0 } else { m };

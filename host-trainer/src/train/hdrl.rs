@@ -669,7 +669,7 @@ impl Run {
                 row.sum_rate_bps_hz_mean, row.sensing_snr_db_mean, row.hard_violations, row.destination_misses
             ));
             let interrupted = stop.load(Ordering::SeqCst);
-            if self.episodes_done % self.cfg.checkpoint_every == 0 || self.episodes_done == self.cfg.episodes || interrupted {
+            if self.episodes_done.is_multiple_of(self.cfg.checkpoint_every) || self.episodes_done == self.cfg.episodes || interrupted {
                 self.checkpoint()?;
             }
             if interrupted {

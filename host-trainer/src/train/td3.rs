@@ -366,7 +366,7 @@ impl MultiTd3 {
 
         // Delayed actor step and target updates.
         let mut actor_loss = None;
-        if self.updates % cfg.policy_delay as u64 == 0 && !self.actors_frozen {
+        if self.updates.is_multiple_of(cfg.policy_delay as u64) && !self.actors_frozen {
             let obs_parts = self.split_obs(obs.clone(), bs);
             let cur_parts = Self::policy(&self.actors, obs_parts.clone());
             let cur = self.join_act(cur_parts.clone(), bs);

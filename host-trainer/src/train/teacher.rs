@@ -424,12 +424,12 @@ fn polish_beams(
                 BeamHead::Direct => agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT),
                 BeamHead::Structured => -agent.clone_step(opt, o, a, lr),
             };
-            if (k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps {
-                if let Ok((rate, met)) = validate(scenario, scheme, layer1, agent) {
-                    let ((best_rate, best_met), _, _) = best;
-                    if met >= best_met - 0.005 && rate > best_rate {
-                        best = ((rate, met), agent.actor_weights(), true);
-                    }
+            if ((k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps)
+                && let Ok((rate, met)) = validate(scenario, scheme, layer1, agent)
+            {
+                let ((best_rate, best_met), _, _) = best;
+                if met >= best_met - 0.005 && rate > best_rate {
+                    best = ((rate, met), agent.actor_weights(), true);
                 }
             }
             value
