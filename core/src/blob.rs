@@ -54,6 +54,27 @@ pub enum Scheme {
     Fpa = 4,
 }
 
+impl Scheme {
+    /// Every scheme, in the paper's order.
+    pub const ALL: [Scheme; 5] = [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa];
+
+    /// Lower-case name, as the trace, the files and the command lines write it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Scheme::Proposed => "proposed",
+            Scheme::Td3 => "td3",
+            Scheme::RotationOnly => "rotation-only",
+            Scheme::CircularOnly => "circular-only",
+            Scheme::Fpa => "fpa",
+        }
+    }
+
+    /// The scheme of a [`Scheme::name`].
+    pub fn parse(name: &str) -> Option<Scheme> {
+        Scheme::ALL.into_iter().find(|s| s.name() == name)
+    }
+}
+
 /// Decoded blob: metadata and the borrowed weight bytes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BlobMeta<'a> {

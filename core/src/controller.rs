@@ -81,15 +81,9 @@ impl ForwardPass for FixedPass {
     }
 }
 
-/// Lower-case name of a scheme, as the trace and the command lines write it.
+/// Lower-case name of a scheme ([`Scheme::name`]).
 pub fn scheme_name(scheme: Scheme) -> &'static str {
-    match scheme {
-        Scheme::Proposed => "proposed",
-        Scheme::Td3 => "td3",
-        Scheme::RotationOnly => "rotation-only",
-        Scheme::CircularOnly => "circular-only",
-        Scheme::Fpa => "fpa",
-    }
+    scheme.name()
 }
 
 /// The six blobs a controller needs, borrowed (from flash, or from a host buffer).

@@ -7,7 +7,7 @@ use sixdma_core::geometry::PlacedArray;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 
-const SCHEMES: [Scheme; 5] = [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa];
+const SCHEMES: [Scheme; 5] = Scheme::ALL;
 
 fn random_action(rng: &mut SplitMix64) -> Layer2Action {
     let mut a = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
@@ -240,4 +240,12 @@ fn commanded_pose_violation_is_counted_under_its_own_kind() {
     assert_eq!(v[ConstraintKind::Rotation as usize], 1, "{v:?}");
     assert_eq!(v[ConstraintKind::Reach as usize], 0, "{v:?}");
     assert_eq!(env.metrics().hard_violations(), 1);
+}
+
+#[test]
+fn scheme_names_round_trip() {
+    for s in Scheme::ALL {
+        assert_eq!(Scheme::parse(s.name()), Some(s));
+    }
+    assert_eq!(Scheme::parse("Proposed"), None);
 }

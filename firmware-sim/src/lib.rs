@@ -62,7 +62,5 @@ pub fn parse_mode(s: &str) -> Option<InferenceMode> {
 
 /// Parses a scheme name as the trace writes it.
 pub fn parse_scheme(s: &str) -> Option<Scheme> {
-    [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa]
-        .into_iter()
-        .find(|x| sixdma_core::controller::scheme_name(*x) == s)
+    Scheme::parse(s)
 }

@@ -46,7 +46,7 @@ fn random_weights_never_break_a_hard_constraint_over_many_seeds() {
 
 #[test]
 fn every_scheme_runs_clean() {
-    for scheme in [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa] {
+    for scheme in Scheme::ALL {
         let w = WeightSet::random(7, Numeric::F32, scheme);
         let ctrl = w.controller(InferenceMode::F32).unwrap();
         assert_eq!(ctrl.scheme(), scheme);

@@ -35,7 +35,7 @@ use crate::train::hdrl::{BeamGradient, Run, TrainConfig, parse_scheme, scheme_na
 /// First evaluation seed (training uses `1 000 003·seed + e`, far below it).
 pub const EVAL_SEED: u64 = 1_000_000;
 /// The five schemes of Section V, in the paper's order.
-pub const SCHEMES: [Scheme; 5] = [Scheme::Proposed, Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa];
+pub const SCHEMES: [Scheme; 5] = Scheme::ALL;
 fn parse_policy(s: &str) -> Option<Policy> {
     Policy::ALL.into_iter().find(|p| p.name() == s)
 }

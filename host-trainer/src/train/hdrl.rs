@@ -199,24 +199,11 @@ impl TrainConfig {
 }
 
 pub fn scheme_name(s: Scheme) -> &'static str {
-    match s {
-        Scheme::Proposed => "proposed",
-        Scheme::Td3 => "td3",
-        Scheme::RotationOnly => "rotation-only",
-        Scheme::CircularOnly => "circular-only",
-        Scheme::Fpa => "fpa",
-    }
+    s.name()
 }
 
 pub fn parse_scheme(s: &str) -> Result<Scheme, String> {
-    Ok(match s {
-        "proposed" => Scheme::Proposed,
-        "td3" => Scheme::Td3,
-        "rotation-only" => Scheme::RotationOnly,
-        "circular-only" => Scheme::CircularOnly,
-        "fpa" => Scheme::Fpa,
-        other => return Err(format!("unknown scheme `{other}`")),
-    })
+    Scheme::parse(s).ok_or_else(|| format!("unknown scheme `{s}`"))
 }
 
 /// The layer-2 agent groups: the UAV actors (one ensemble), then the beam actor.
