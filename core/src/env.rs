@@ -648,6 +648,14 @@ impl Env {
     }
 
     /// The UAVs' start points of this episode (after the jitter).
+    /// A copy of this plant whose UAVs stand at `uav_m`: what a decision maker with position
+    /// errors perceives (evaluation of imperfect information). Decide on it, never step it.
+    pub fn perceived_with_positions(&self, uav_m: &[Vec3; UAVS]) -> Env {
+        let mut seen = self.clone();
+        seen.uav_m = *uav_m;
+        seen
+    }
+
     pub fn start_positions_m(&self) -> &[Vec3; UAVS] {
         &self.start_m
     }

@@ -127,11 +127,14 @@ pub struct BaselinePolicy {
     /// The optimiser's beams aim at Γ_min plus this margin (dB); 0 for the baseline itself.
     /// The teacher uses a margin so that its students' small errors still meet Γ_min.
     pub gamma_margin_db: f32,
+    /// CSI errors of the beam optimiser's geometry (and the episode seed they are drawn for);
+    /// None = perfect CSI (`crate::perception`).
+    pub csi_errors: Option<(crate::perception::InputErrors, u64)>,
 }
 
 impl BaselinePolicy {
     pub fn new(policy: Policy) -> Self {
-        Self { policy, decide_ms: Vec::new(), gamma_margin_db: 0.0 }
+        Self { policy, decide_ms: Vec::new(), gamma_margin_db: 0.0, csi_errors: None }
     }
 
     /// Γ_min (linear) the optimiser's beams aim at: the scenario's, raised by the margin.
@@ -140,7 +143,17 @@ impl BaselinePolicy {
     }
 
     fn geometry(&self, env: &Env) -> Result<Geometry, String> {
-        scenario_geometry(env.scenario(), env.pose(), env.uav_positions_m())
+        let mut geo = scenario_geometry(env.scenario(), env.pose(), env.uav_positions_m())?;
+        if let Some((errors, episode_seed)) = &self.csi_errors {
+            let n = geo.antennas();
+            let mut rows = geo.h_uav.clone();
+            rows.extend_from_slice(&geo.h_target);
+            errors.perturb_csi(&mut rows, n, *episode_seed, env.slot(), crate::perception::CSI_OBSERVED);
+            let split = geo.h_uav.len();
+            geo.h_target = rows.split_off(split);
+            geo.h_uav = rows;
+        }
+        Ok(geo)
     }
 
     /// The 6DMA action at a due slot.
@@ -283,6 +296,37 @@ pub fn run_episode_observed(
         p.decide_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         env.step(&a).map_err(|e| format!("{e:?}"))?;
         on_state(&env);
+    }
+    let mut ms = std::mem::take(&mut p.decide_ms);
+    Ok(summarise(&env, policy, seed, &mut ms))
+}
+
+/// [`run_episode`] with imperfect information: every decision is taken on the plant as
+/// perceived with `errors` (noisy positions, and noisy CSI in the beam optimiser's geometry);
+/// the plant steps on the truth. With [`crate::perception::InputErrors::NONE`] it is
+/// [`run_episode`], bit for bit.
+pub fn run_episode_with_errors(
+    scenario: sixdma_core::scenario::Scenario,
+    scheme: Scheme,
+    policy: Policy,
+    seed: u64,
+    errors: crate::perception::InputErrors,
+) -> Result<EpisodeSummary, String> {
+    let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
+    env.reset(seed);
+    let mut p = BaselinePolicy::new(policy);
+    if errors.csi_error_db.is_some() {
+        p.csi_errors = Some((errors, seed));
+    }
+    while !env.done() {
+        let t0 = Instant::now();
+        if env.sixdma_due() {
+            let a = p.sixdma_action(&errors.perceived(&env, seed))?;
+            env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
+        }
+        let a = p.layer2_action(&errors.perceived(&env, seed))?;
+        p.decide_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        env.step(&a).map_err(|e| format!("{e:?}"))?;
     }
     let mut ms = std::mem::take(&mut p.decide_ms);
     Ok(summarise(&env, policy, seed, &mut ms))

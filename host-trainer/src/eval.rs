@@ -104,6 +104,55 @@ fn controller_episodes(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32,
         .collect()
 }
 
+/// [`play_episode`] with the controller deciding on observations with `errors`
+/// ([`crate::perception::NoisyObservations`]); the plant runs on the truth.
+pub fn play_episode_with_errors(
+    ctrl: &Controller<'_>,
+    scenario: Scenario,
+    seed: u64,
+    errors: crate::perception::InputErrors,
+) -> Result<Env, String> {
+    let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
+    env.reset(seed);
+    let mut hooks = crate::perception::NoisyObservations::new(errors, seed, &scenario);
+    while !env.done() {
+        run_slot(ctrl, &mut env, &mut hooks).map_err(|err| format!("{err:?}"))?;
+    }
+    Ok(env)
+}
+
+/// [`evaluate`] with imperfect information for the controller and both baselines
+/// (`crate::perception`).
+pub fn evaluate_with_errors(
+    weights_dir: &Path,
+    scenario: Scenario,
+    episodes: u32,
+    seed: u64,
+    mode: InferenceMode,
+    baselines: bool,
+    errors: crate::perception::InputErrors,
+) -> Result<Vec<EvalRow>, String> {
+    errors.validate()?;
+    let set = load_weights(weights_dir)?;
+    let blobs = set.blobs();
+    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
+    let learned: Vec<EpisodeEval> = (seed..seed + episodes as u64)
+        .map(|s| play_episode_with_errors(&ctrl, scenario, s, errors).map(|env| EpisodeEval::from_metrics(s, env.metrics())))
+        .collect::<Result<_, _>>()?;
+    let mut rows = vec![row(&format!("learned ({})", mode.name()), &learned)];
+    if baselines {
+        for policy in Policy::ALL {
+            let mut per = Vec::new();
+            for e in 0..episodes as u64 {
+                let s = crate::baselines::run_episode_with_errors(scenario, ctrl.scheme(), policy, seed + e, errors)?;
+                per.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
+            }
+            rows.push(row(policy.name(), &per));
+        }
+    }
+    Ok(rows)
+}
+
 /// Runs the blobs in `weights_dir` through the core for `episodes` seeds (`seed + e`) and
 /// returns every episode's metrics.
 pub fn evaluate_episodes(

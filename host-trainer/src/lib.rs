@@ -16,6 +16,7 @@ pub mod eval;
 pub mod feasibility;
 #[cfg(feature = "trainer")]
 pub mod figures;
+pub mod perception;
 pub mod scenario_file;
 pub mod state;
 #[cfg(feature = "trainer")]

@@ -97,6 +97,17 @@ enum Command {
         /// the key that differs).
         #[arg(long)]
         scenario: Option<PathBuf>,
+        /// Imperfect CSI: the controller and the baselines see channel estimates with this
+        /// NMSE in dB (e.g. -10), the plant the true channels.
+        #[arg(long, allow_hyphen_values = true)]
+        csi_error_db: Option<f32>,
+        /// Imperfect positions: every coordinate of every UAV position they see is off by
+        /// N(0, σ²), σ in metres.
+        #[arg(long, default_value_t = 0.0)]
+        position_error_m: f32,
+        /// Seed of those errors (a seed replays a noisy run bit for bit).
+        #[arg(long, default_value_t = 0)]
+        error_seed: u64,
     },
     /// The paper's Section V (Figs. 5–10, Table III) and our additions: a job list, its
     /// jobs, and the render into CSVs, PNG/SVG figures and RESULTS.md.
@@ -456,7 +467,25 @@ fn main() -> ExitCode {
             let files = sixdma_host::train::export::export_run(run, cfg.scheme()?)?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
         })(),
-        Command::Eval { run, episodes, seed, numeric, no_baselines, json, decompose, scenario } => (|| {
+        Command::Eval {
+            run,
+            episodes,
+            seed,
+            numeric,
+            no_baselines,
+            json,
+            decompose,
+            scenario,
+            csi_error_db,
+            position_error_m,
+            error_seed,
+        } => (|| {
+            let errors = sixdma_host::perception::InputErrors {
+                csi_error_db: *csi_error_db,
+                position_error_m: *position_error_m,
+                seed: *error_seed,
+            };
+            errors.validate()?;
             let scenario_toml = match scenario {
                 Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
                 None => {
@@ -473,6 +502,9 @@ fn main() -> ExitCode {
             } else {
                 sixdma_core::controller::InferenceMode::F32
             };
+            if *decompose && !errors.is_none() {
+                return Err("--decompose runs on perfect information: drop --csi-error-db / --position-error-m".into());
+            }
             if *decompose {
                 let d = sixdma_host::eval::decompose(&run.join("weights"), scenario, *episodes, *seed, mode)?;
                 return if *json {
@@ -481,7 +513,11 @@ fn main() -> ExitCode {
                     Ok(sixdma_host::eval::render_decomposition(&d).trim_end().to_string())
                 };
             }
-            let rows = sixdma_host::eval::evaluate(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines)?;
+            let rows = if errors.is_none() {
+                sixdma_host::eval::evaluate(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines)?
+            } else {
+                sixdma_host::eval::evaluate_with_errors(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines, errors)?
+            };
             if *json {
                 Ok(rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect::<Vec<_>>().join("\n"))
             } else {
