@@ -553,6 +553,9 @@ const _: () = {
 
 /// Where a test may change what flows between the plant and the agents (fault injection).
 pub enum Tap<'r> {
+    /// The slot's CSI as the controller obtains it (UAVs, targets), before the observation,
+    /// the beam shield and the sensing guard use it: where channel-estimation errors enter.
+    Channels(&'r mut [[C32; ANTENNAS]; UAVS], &'r mut [[C32; ANTENNAS]; TARGETS]),
     SixDmaObservation(&'r mut [f32; OBS_SIXDMA]),
     SixDmaAction(&'r mut [f32; ACT_SIXDMA]),
     Observation(&'r mut Observation),
@@ -691,7 +694,8 @@ pub fn run_slot<P: ForwardPass, H: SlotHooks>(ctrl: &Controller<'_, P>, env: &mu
 
     hooks.enter(Stage::Observe);
     // The CSI once per slot: for the beam agent's observation and the beam shield's MRT.
-    let (h_uav, h_target) = env.channels();
+    let (mut h_uav, mut h_target) = env.channels();
+    hooks.tap(slot, Tap::Channels(&mut h_uav, &mut h_target));
     let mut observation = env.observe_with_channels(&h_uav, &h_target);
     hooks.exit(Stage::Observe);
     hooks.tap(slot, Tap::Observation(&mut observation));

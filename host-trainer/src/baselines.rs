@@ -130,11 +130,15 @@ pub struct BaselinePolicy {
     /// CSI errors of the beam optimiser's geometry (and the episode seed they are drawn for);
     /// None = perfect CSI (`crate::perception`).
     pub csi_errors: Option<(crate::perception::InputErrors, u64)>,
+    /// Where the UAVs truly are when the policy decides on a perceived plant: the per-slot
+    /// beams use channels measured there (plus `csi_errors`), not predicted from the
+    /// perceived positions.
+    pub measured_at_m: Option<[Vec3; UAVS]>,
 }
 
 impl BaselinePolicy {
     pub fn new(policy: Policy) -> Self {
-        Self { policy, decide_ms: Vec::new(), gamma_margin_db: 0.0, csi_errors: None }
+        Self { policy, decide_ms: Vec::new(), gamma_margin_db: 0.0, csi_errors: None, measured_at_m: None }
     }
 
     /// Γ_min (linear) the optimiser's beams aim at: the scenario's, raised by the margin.
@@ -143,15 +147,12 @@ impl BaselinePolicy {
     }
 
     fn geometry(&self, env: &Env) -> Result<Geometry, String> {
-        let mut geo = scenario_geometry(env.scenario(), env.pose(), env.uav_positions_m())?;
+        let at = self.measured_at_m.as_ref().unwrap_or(env.uav_positions_m());
+        let mut geo = scenario_geometry(env.scenario(), env.pose(), at)?;
         if let Some((errors, episode_seed)) = &self.csi_errors {
             let n = geo.antennas();
-            let mut rows = geo.h_uav.clone();
-            rows.extend_from_slice(&geo.h_target);
-            errors.perturb_csi(&mut rows, n, *episode_seed, env.slot(), crate::perception::CSI_OBSERVED);
-            let split = geo.h_uav.len();
-            geo.h_target = rows.split_off(split);
-            geo.h_uav = rows;
+            errors.perturb_csi(&mut geo.h_uav, n, *episode_seed, env.slot(), crate::perception::CSI_OBSERVED);
+            errors.perturb_csi(&mut geo.h_target, n, *episode_seed, env.slot(), crate::perception::CSI_TARGETS);
         }
         Ok(geo)
     }
@@ -301,9 +302,8 @@ pub fn run_episode_observed(
     Ok(summarise(&env, policy, seed, &mut ms))
 }
 
-/// [`run_episode`] with imperfect information: every decision is taken on the plant as
-/// perceived with `errors` (noisy positions, and noisy CSI in the beam optimiser's geometry);
-/// the plant steps on the truth. With [`crate::perception::InputErrors::NONE`] it is
+/// [`run_episode`] with imperfect information (`crate::perception`): flight and pose on the
+/// perceived positions, beams on the measured CSI with its error; the plant steps on the truth. With [`crate::perception::InputErrors::NONE`] it is
 /// [`run_episode`], bit for bit.
 pub fn run_episode_with_errors(
     scenario: sixdma_core::scenario::Scenario,
@@ -324,6 +324,7 @@ pub fn run_episode_with_errors(
             let a = p.sixdma_action(&errors.perceived(&env, seed))?;
             env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
         }
+        p.measured_at_m = Some(*env.uav_positions_m());
         let a = p.layer2_action(&errors.perceived(&env, seed))?;
         p.decide_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         env.step(&a).map_err(|e| format!("{e:?}"))?;

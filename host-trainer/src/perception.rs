@@ -9,12 +9,15 @@
 //! The noise of slot k of the episode with seed e comes from its own SplitMix64 stream,
 //! derived from (`seed`, e, k): a seed replays a noisy run bit for bit, whatever order the
 //! decisions read it in. What each decider sees:
-//! - the learned controller: its observations (o_m, o_beam, o_6DMA) through `run_slot`'s taps;
-//!   its beam shield's MRT fallback and its sensing guard still run on the plant's CSI inside
-//!   `run_slot` (a device would run them on its estimates);
-//! - the baselines: a copy of the plant with the noisy positions
-//!   (`Env::perceived_with_positions`) for every decision, and noisy CSI in the per-slot beam
-//!   optimiser's geometry; the optimiser's pose search sees the position errors only.
+//! - the learned controller: through `run_slot`'s taps, the slot's CSI (which its beam
+//!   observation, its beam shield's MRT fallback and its sensing guard all use) and the
+//!   positions in o_m and o_6DMA;
+//! - the baselines: the same CSI estimate (true channels plus the same error) for their
+//!   per-slot beams, and a copy of the plant with the noisy positions
+//!   (`Env::perceived_with_positions`) for flight and for the pose search, which predicts the
+//!   channels of poses not yet taken from the positions.
+//!
+//! So both measure CSI and both navigate on noisy positions.
 
 use sixdma_core::C32;
 use sixdma_core::controller::{SlotHooks, Tap};
@@ -35,8 +38,10 @@ pub struct InputErrors {
 
 /// Streams within a slot.
 const POSITIONS: u64 = 1;
-/// Stream of CSI seen by the learned controller's o_beam, or by a baseline's geometry.
+/// Stream of the UAV channels' errors (the learned controller's, or a baseline's geometry).
 pub const CSI_OBSERVED: u64 = 2;
+/// Stream of the target channels' errors.
+pub const CSI_TARGETS: u64 = 3;
 
 impl InputErrors {
     pub const NONE: InputErrors = InputErrors { csi_error_db: None, position_error_m: 0.0, seed: 0 };
@@ -128,17 +133,17 @@ impl SlotHooks for NoisyObservations {
         }
         let offsets = self.errors.position_offsets_m(self.episode_seed, slot);
         match tap {
+            Tap::Channels(uav, target) => {
+                // The estimate the controller works with: its observation, its beam shield's
+                // fallback and its sensing guard all use it.
+                self.errors.perturb_csi(uav.as_flattened_mut(), ANTENNAS, self.episode_seed, slot, CSI_OBSERVED);
+                self.errors.perturb_csi(target.as_flattened_mut(), ANTENNAS, self.episode_seed, slot, CSI_TARGETS);
+            }
             Tap::Observation(obs) => {
                 for (o, d) in obs.uav.iter_mut().zip(offsets.iter()) {
                     for (x, e) in o[0..3].iter_mut().zip([d.x, d.y, d.z]) {
                         *x += e / self.scale_m;
                     }
-                }
-                let mut rows: Vec<C32> = obs.beam.chunks_exact(2).map(|p| C32::new(p[0], p[1])).collect();
-                self.errors.perturb_csi(&mut rows, ANTENNAS, self.episode_seed, slot, CSI_OBSERVED);
-                for (p, c) in obs.beam.chunks_exact_mut(2).zip(rows.iter()) {
-                    p[0] = c.re;
-                    p[1] = c.im;
                 }
             }
             Tap::SixDmaObservation(o) => {
