@@ -146,6 +146,73 @@ pub fn sixdma_value(s: &Scenario, episodes: u32, first_seed: u64) -> Result<SixD
     Ok(SixDmaValue { episodes: episodes.max(1), first_seed, sum_rate_bps_hz: rates, ratio_to_fpa: ratio, gain_from: gain_from.into() })
 }
 
+/// One point of [`value_map`].
+#[derive(Debug, Clone, Serialize)]
+pub struct ValuePoint {
+    /// Rest rotation about y (the normal tilted towards +x), degrees.
+    pub rest_tilt_deg: f64,
+    /// Factor on the targets' horizontal offsets from the mast (1 = the file's targets).
+    pub target_spread: f64,
+    pub fpa_bps_hz: f32,
+    pub proposed_bps_hz: f32,
+    /// proposed / fpa at the optimiser.
+    pub value: f32,
+}
+
+/// The 6DMA value (the optimiser's proposed / fpa over `episodes` seeded episodes) over a grid
+/// of the rest normal's tilt and the targets' angular spread, from scenario file `file`;
+/// points that are no valid scenario are NaN.
+pub fn value_map(
+    file: &crate::scenario_file::ScenarioFile,
+    tilts_deg: &[f64],
+    spreads: &[f64],
+    episodes: u32,
+    first_seed: u64,
+) -> Result<Vec<ValuePoint>, String> {
+    use crate::baselines::{Policy, run_episode};
+    use sixdma_core::blob::Scheme;
+    let mast = file.surface.rod_pivot_m;
+    let mut out = Vec::new();
+    for &tilt in tilts_deg {
+        for &spread in spreads {
+            let mut f = file.clone();
+            f.surface.rest_rotation_deg = [0.0, tilt, 0.0];
+            for t in f.targets.positions_m.iter_mut() {
+                t[0] = mast[0] + (t[0] - mast[0]) * spread;
+                t[1] = mast[1] + (t[1] - mast[1]) * spread;
+            }
+            // A point whose rest pose puts a mission or a target behind the surface is not a
+            // valid scenario: it stays empty (NaN) on the map.
+            let Ok(s) = f.to_scenario() else {
+                out.push(ValuePoint {
+                    rest_tilt_deg: tilt,
+                    target_spread: spread,
+                    fpa_bps_hz: f32::NAN,
+                    proposed_bps_hz: f32::NAN,
+                    value: f32::NAN,
+                });
+                continue;
+            };
+            let mean = |scheme| -> Result<f32, String> {
+                let mut total = 0.0f32;
+                for e in 0..episodes.max(1) as u64 {
+                    total += run_episode(s, scheme, Policy::Optimizer, first_seed + e)?.mean_sum_rate_bps_hz;
+                }
+                Ok(total / episodes.max(1) as f32)
+            };
+            let (fpa, proposed) = (mean(Scheme::Fpa)?, mean(Scheme::Proposed)?);
+            out.push(ValuePoint {
+                rest_tilt_deg: tilt,
+                target_spread: spread,
+                fpa_bps_hz: fpa,
+                proposed_bps_hz: proposed,
+                value: proposed / fpa,
+            });
+        }
+    }
+    Ok(out)
+}
+
 /// [`SixDmaValue`] as text.
 pub fn render_value(v: &SixDmaValue) -> String {
     let mut out = format!(

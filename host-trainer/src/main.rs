@@ -403,6 +403,24 @@ enum ScenarioCommand {
     },
     /// Print the shipped default scenario (TOML, with the reason for every value).
     Default,
+    /// Map of the 6DMA value (the optimiser's proposed / fpa) over the rest normal's tilt
+    /// towards +x and the targets' angular spread: DIR/sixdma_value_map.{png,svg,csv}.
+    ValueMap {
+        /// Scenario TOML [default: the shipped default scenario].
+        file: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Episodes of the optimiser per scheme and point.
+        #[arg(long, default_value_t = 2)]
+        episodes: u32,
+        /// Rest tilts, degrees.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = vec![-20.0, -10.0, 0.0, 10.0, 20.0])]
+        tilts_deg: Vec<f64>,
+        /// Factors on the targets' horizontal offsets from the mast.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![0.5, 1.0, 2.0, 4.0])]
+        spreads: Vec<f64>,
+    },
 }
 
 /// Exit status for malformed input.
@@ -523,6 +541,40 @@ fn main() -> ExitCode {
             } else {
                 Ok(sixdma_host::eval::render(&rows).trim_end().to_string())
             }
+        })(),
+        Command::Scenario { action: ScenarioCommand::ValueMap { file, out, episodes, tilts_deg, spreads } } => (|| {
+            let text = match file {
+                Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+                None => sixdma_host::scenario_file::DEFAULT_TOML.to_string(),
+            };
+            let f = sixdma_host::scenario_file::ScenarioFile::parse(&text)?;
+            let points = sixdma_host::feasibility::value_map(&f, tilts_deg, spreads, *episodes, 1_000_000)?;
+            std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+            let mut csv = String::from("rest_tilt_deg,target_spread,fpa_bps_hz,proposed_bps_hz,proposed_over_fpa\n");
+            for p in &points {
+                csv.push_str(&format!("{},{},{},{},{}\n", p.rest_tilt_deg, p.target_spread, p.fpa_bps_hz, p.proposed_bps_hz, p.value));
+            }
+            std::fs::write(out.join("sixdma_value_map.csv"), csv).map_err(|e| e.to_string())?;
+            let source = file.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "the default scenario".into());
+            let values = spreads
+                .iter()
+                .flat_map(|s| tilts_deg.iter().map(move |t| (*s, *t)))
+                .map(|(s, t)| {
+                    points.iter().find(|p| p.rest_tilt_deg == t && p.target_spread == s).map(|p| p.value as f64).unwrap_or(f64::NAN)
+                })
+                .collect();
+            let plot = sixdma_host::figures::plots::HeatPlot {
+                title: "6DMA value at the optimiser: proposed / fpa sum rate".into(),
+                subtitle: format!("{source}; {episodes} episodes per scheme and point from seed 1000000"),
+                x_label: "rest tilt of the surface normal towards +x (deg)".into(),
+                y_label: "targets' angular spread (× their horizontal offsets)".into(),
+                xs: tilts_deg.clone(),
+                ys: spreads.clone(),
+                values,
+            };
+            let files = sixdma_host::figures::plots::save_heat(out, "sixdma_value_map", &plot)?;
+            let names: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
+            Ok(format!("wrote {} and sixdma_value_map.csv ({} points)", names.join(", "), points.len()))
         })(),
         Command::Scenario { action: ScenarioCommand::Default } => Ok(sixdma_host::scenario_file::DEFAULT_TOML.trim_end().to_string()),
     };

@@ -101,3 +101,17 @@ fn the_sectors_scenario_pays_for_the_6dma() {
     assert!(proposed >= 1.3, "proposed/fpa {proposed}");
     assert_eq!(v.gain_from, "rotation");
 }
+
+/// The value map: a point that is no valid scenario is empty (NaN), not an error; the others
+/// are the optimiser's proposed / fpa.
+#[test]
+fn the_value_map_skips_invalid_points() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/sectors.toml")).unwrap();
+    let file = sixdma_host::scenario_file::ScenarioFile::parse(&text).unwrap();
+    // Tilted 40° west, the east missions are behind the surface.
+    let points = sixdma_host::feasibility::value_map(&file, &[-40.0, 0.0], &[1.0], 1, 1_000_000).unwrap();
+    assert_eq!(points.len(), 2);
+    assert!(points[0].value.is_nan());
+    assert!(points[1].value >= 1.3, "{:?}", points[1]);
+    assert!((points[1].value - points[1].proposed_bps_hz / points[1].fpa_bps_hz).abs() < 1e-6);
+}

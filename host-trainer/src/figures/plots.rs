@@ -366,3 +366,76 @@ fn draw_trajectory<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Tra
         .map_err(de)?;
     Ok(())
 }
+
+/// A grid of values over two parameters, one labelled cell per point.
+#[derive(Clone, Debug)]
+pub struct HeatPlot {
+    pub title: String,
+    pub subtitle: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Cell centres along x and y.
+    pub xs: Vec<f64>,
+    pub ys: Vec<f64>,
+    /// `values[iy * xs.len() + ix]`.
+    pub values: Vec<f64>,
+}
+
+pub fn save_heat(dir: &Path, name: &str, plot: &HeatPlot) -> Result<Vec<PathBuf>, String> {
+    save_both!(dir, name, |root: &DrawingArea<_, Shift>| draw_heat(root, plot))
+}
+
+fn draw_heat<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &HeatPlot) -> Result<(), String> {
+    root.fill(&WHITE).map_err(de)?;
+    let (nx, ny) = (plot.xs.len(), plot.ys.len());
+    if nx == 0 || ny == 0 || plot.values.len() != nx * ny {
+        return Err("heat map: the values do not match the grid".into());
+    }
+    let titled = root.titled(&plot.title, (FONT, 24)).map_err(de)?;
+    let (top, body) = titled.split_vertically(28);
+    top.draw(&Text::new(plot.subtitle.clone(), (10, 4), (FONT, 15))).map_err(de)?;
+    // Cells at [ix, ix+1] × [iy, iy+1]; the margin below and left of them holds the headers.
+    let mut chart = ChartBuilder::on(&body)
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(36)
+        .build_cartesian_2d(-0.6..nx as f64, -0.3..ny as f64)
+        .map_err(de)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_labels(0)
+        .y_labels(0)
+        .x_desc(plot.x_label.clone())
+        .y_desc(plot.y_label.clone())
+        .label_style((FONT, 15))
+        .draw()
+        .map_err(de)?;
+    for (ix, x) in plot.xs.iter().enumerate() {
+        chart.draw_series(std::iter::once(Text::new(fmt_num(*x), (ix as f64 + 0.45, -0.12), (FONT, 16)))).map_err(de)?;
+    }
+    for (iy, y) in plot.ys.iter().enumerate() {
+        chart.draw_series(std::iter::once(Text::new(fmt_num(*y), (-0.45, iy as f64 + 0.55), (FONT, 16)))).map_err(de)?;
+    }
+    let hi = plot.values.iter().cloned().filter(|v| v.is_finite()).fold(1.0f64, f64::max);
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let v = plot.values[iy * nx + ix];
+            let (x0, y0) = (ix as f64, iy as f64);
+            if !v.is_finite() {
+                // Not a valid scenario (a mission or a target behind the surface at rest).
+                chart
+                    .draw_series(std::iter::once(Rectangle::new([(x0, y0), (x0 + 1.0, y0 + 1.0)], RGBColor(200, 200, 200).filled())))
+                    .map_err(de)?;
+                chart.draw_series(std::iter::once(Text::new("n/a", (x0 + 0.4, y0 + 0.55), (FONT, 16)))).map_err(de)?;
+                continue;
+            }
+            // White at 1 (the 6DMA is worth nothing) to red at the map's largest value.
+            let t = if hi > 1.0 { ((v - 1.0) / (hi - 1.0)).clamp(0.0, 1.0) } else { 0.0 };
+            let c = RGBColor(255, (255.0 * (1.0 - 0.8 * t)) as u8, (255.0 * (1.0 - 0.85 * t)) as u8);
+            chart.draw_series(std::iter::once(Rectangle::new([(x0, y0), (x0 + 1.0, y0 + 1.0)], c.filled()))).map_err(de)?;
+            chart.draw_series(std::iter::once(Text::new(format!("{v:.2}"), (x0 + 0.38, y0 + 0.55), (FONT, 16)))).map_err(de)?;
+        }
+    }
+    Ok(())
+}
