@@ -47,6 +47,7 @@ impl BeamHead {
             BeamHead::Structured => HEAD_PARAMS,
         }
     }
+    /// Lower-case name, for reports and logs.
     pub const fn name(self) -> &'static str {
         match self {
             BeamHead::Direct => "direct",

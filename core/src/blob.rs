@@ -14,9 +14,13 @@
 use crate::mlp::{LayerShape, Numeric};
 use serde::{Deserialize, Serialize};
 
+/// The blob's first four bytes.
 pub const MAGIC: [u8; 4] = *b"6DMW";
+/// Container format version this build writes and reads.
 pub const FORMAT_VERSION: u16 = 1;
+/// Bytes before the body: magic, version, body length.
 pub const HEADER_LEN: usize = 10;
+/// Bytes of the CRC-32 trailer.
 pub const CRC_LEN: usize = 4;
 // The header is the magic, the u16 version and the u32 body length; the trailer a u32 CRC.
 const _: () = assert!(HEADER_LEN == MAGIC.len() + core::mem::size_of::<u16>() + core::mem::size_of::<u32>());
@@ -47,10 +51,15 @@ pub enum AgentKind {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Scheme {
+    /// The paper's scheme: full 6DMA (rod position and rotation), MATD3 in layer 2.
     Proposed = 0,
+    /// Full 6DMA as [`Scheme::Proposed`], but each layer-2 agent with its own (decentralised) critics.
     Td3 = 1,
+    /// The surface only rotates; its centre stays at the rest position.
     RotationOnly = 2,
+    /// The centre moves on a circle (rod at `Scenario::circle_tilt_rad`, shortest length); no rotation.
     CircularOnly = 3,
+    /// Fixed-position array: the surface stays at its rest pose.
     Fpa = 4,
 }
 
@@ -78,12 +87,17 @@ impl Scheme {
 /// Decoded blob: metadata and the borrowed weight bytes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BlobMeta<'a> {
+    /// Which agent the weights drive.
     pub agent: AgentKind,
+    /// UAV index for [`AgentKind::Uav`], else 0.
     pub agent_index: u8,
+    /// Training scheme of the weights.
     pub scheme: Scheme,
+    /// Storage format of the weight words.
     pub numeric: Numeric,
     /// [`crate::fingerprint`] of the scenario sizes the weights were trained for.
     pub fingerprint: u64,
+    /// Shape of each dense layer, input to output.
     pub layers: heapless::Vec<LayerShape, MAX_LAYERS>,
     /// 0–3 zero bytes so that `weights` starts at a multiple of 4 from the blob's start:
     /// a blob placed on a 4-byte boundary is then read as aligned words. [`encode`] sets it.
@@ -98,31 +112,66 @@ pub struct BlobMeta<'a> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BlobError {
     /// Shorter than its header, or than its header says.
-    Truncated { needed: usize, found: usize },
+    Truncated {
+        /// Bytes the header, or the length it declares, requires.
+        needed: usize,
+        /// Bytes present.
+        found: usize,
+    },
     /// Does not start with "6DMW".
     BadMagic,
     /// A format version this build does not read.
-    UnsupportedVersion { found: u16 },
+    UnsupportedVersion {
+        /// The version the blob declares.
+        found: u16,
+    },
     /// Longer than its header says.
-    TrailingBytes { extra: usize },
+    TrailingBytes {
+        /// Bytes past the declared end.
+        extra: usize,
+    },
     /// The checksum does not match.
-    CrcMismatch { stored: u32, computed: u32 },
+    CrcMismatch {
+        /// The CRC in the blob's trailer.
+        stored: u32,
+        /// The CRC of the bytes before it.
+        computed: u32,
+    },
     /// The body is not valid postcard for `BlobMeta`.
     MalformedBody,
     /// The body decodes but leaves bytes unread.
-    BodyTrailingBytes { extra: usize },
+    BodyTrailingBytes {
+        /// Body bytes left after `BlobMeta`.
+        extra: usize,
+    },
     /// Declared layer shapes disagree with what the controller is built for.
     ShapeMismatch,
     /// The weight bytes disagree with the declared layer shapes.
-    WeightLength { expected: usize, found: usize },
+    WeightLength {
+        /// Bytes the declared layers need (4 per word).
+        expected: usize,
+        /// Weight bytes present.
+        found: usize,
+    },
     /// The blob was trained for another scenario size.
-    FingerprintMismatch { expected: u64, found: u64 },
+    FingerprintMismatch {
+        /// The fingerprint the caller expects (the controller's: this build's sizes).
+        expected: u64,
+        /// The blob's fingerprint.
+        found: u64,
+    },
     /// The blob is for another agent.
     WrongAgent,
     /// An f32 weight is NaN or infinite.
-    NonFiniteWeight { word: usize },
+    NonFiniteWeight {
+        /// Index of the first such weight word.
+        word: usize,
+    },
     /// The output buffer of `encode` is too small.
-    BufferTooSmall { needed: usize },
+    BufferTooSmall {
+        /// An upper bound on the bytes needed ([`encoded_len_max`]).
+        needed: usize,
+    },
     /// The metadata could not be serialised.
     Encode,
 }

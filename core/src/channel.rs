@@ -48,11 +48,13 @@ impl ElementPattern {
 /// Radio parameters of a scenario.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RadioParams {
+    /// Carrier wavelength λ in metres.
     pub wavelength_m: f32,
     /// Noise power at each UAV receiver, σ_c² in watts.
     pub noise_comm_w: f32,
     /// Noise power at the BS sensing receiver, σ_s² in watts.
     pub noise_sense_w: f32,
+    /// Radiation pattern of every element.
     pub pattern: ElementPattern,
 }
 
@@ -207,13 +209,17 @@ pub fn rate_bps_hz(sinr: f32) -> f32 {
 /// Everything the channel yields for one slot.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SlotMetrics<const M: usize, const J: usize> {
+    /// Linear SINR per UAV (eq. 15).
     pub sinr: [f32; M],
+    /// Rate per UAV, `log2(1 + SINR)` in bit/s/Hz.
     pub rate_bps_hz: [f32; M],
+    /// R_total: sum of the UAV rates, in bit/s/Hz.
     pub sum_rate_bps_hz: f32,
     /// Linear SNR per target.
     pub sensing_snr: [f32; J],
     /// Linear mean over targets (the quantity constraint P1f bounds).
     pub sensing_snr_mean: f32,
+    /// Total transmit power `Σ_m ‖w_m‖²` in watts.
     pub tx_power_w: f32,
 }
 

@@ -34,7 +34,9 @@ pub enum ConstraintKind {
 }
 
 impl ConstraintKind {
+    /// Number of kinds: the length of per-kind tables.
     pub const COUNT: usize = 10;
+    /// Every kind once, in discriminant order (`kind as usize` indexes per-kind tables).
     pub const ALL: [ConstraintKind; Self::COUNT] = [
         ConstraintKind::UavSpacing,
         ConstraintKind::UavSpeed,
@@ -53,6 +55,7 @@ impl ConstraintKind {
         !matches!(self, ConstraintKind::SensingSnr)
     }
 
+    /// Snake-case name, as the reports and the Python bindings write it.
     pub fn name(self) -> &'static str {
         match self {
             ConstraintKind::UavSpacing => "uav_spacing",
@@ -83,6 +86,7 @@ const _: () = {
 /// A failed check: the worst offender of one constraint.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Violation {
+    /// Which constraint failed.
     pub kind: ConstraintKind,
     /// Index of the offending UAV, element, point or axis (first of a pair).
     pub index: u16,
@@ -125,11 +129,14 @@ pub(crate) fn clamp_checked(x: f32, lo: f32, hi: f32) -> Option<f32> {
 /// Axis-aligned box, e.g. the flight area with its altitude bounds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
+    /// Lower corner.
     pub min_m: Vec3,
+    /// Upper corner.
     pub max_m: Vec3,
 }
 
 impl Aabb {
+    /// Whether `p` lies inside, faces included (false for a NaN coordinate).
     pub fn contains(&self, p: &Vec3) -> bool {
         (0..3).all(|i| p[i] >= self.min_m[i] && p[i] <= self.max_m[i])
     }
@@ -169,12 +176,17 @@ pub struct RotationLimit {
 /// `step_m_max`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RodReach {
+    /// Hinge point of the rod.
     pub pivot_m: Vec3,
     /// Unit vector of the rod at rest.
     pub axis: Vec3,
+    /// Shortest rod length.
     pub length_m_min: f32,
+    /// Longest rod length.
     pub length_m_max: f32,
+    /// Largest angle between the rod and `axis`.
     pub tilt_rad_max: f32,
+    /// Largest move of the surface centre per 6DMA update.
     pub step_m_max: f32,
 }
 
@@ -243,16 +255,23 @@ pub fn any_perpendicular(v: &Vec3) -> Vec3 {
 /// The bounds of problem (P1) the controller must respect.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Limits {
+    /// Δt: duration of one slot.
     pub slot_s: f32,
+    /// v_max of (P1c).
     pub uav_speed_mps_max: f32,
+    /// d_min of (P1b).
     pub uav_spacing_m_min: f32,
+    /// Where the UAVs may fly, altitude bounds included.
     pub flight_area: Aabb,
+    /// P_max of (P1g).
     pub tx_power_w_max: f32,
     /// Γ_min as a linear ratio.
     pub sensing_snr_min: f32,
     /// λ/2 for (P1d).
     pub element_spacing_m_min: f32,
+    /// θ_max of (P1e).
     pub rotation: RotationLimit,
+    /// Reachable set of the surface centre.
     pub reach: RodReach,
 }
 

@@ -39,6 +39,7 @@ pub enum InferenceMode {
 }
 
 impl InferenceMode {
+    /// Lower-case name, as the trace header (`numeric=`) and the golden files write it.
     pub fn name(self) -> &'static str {
         match self {
             InferenceMode::F32 => "f32",
@@ -51,6 +52,7 @@ impl InferenceMode {
 /// [`FixedPass`] at compile time, so a firmware image carries only the pass it runs (the
 /// other one's code is dead and dropped: ~14 KB of flash).
 pub trait ForwardPass: Copy {
+    /// The forward pass to run.
     fn mode(&self) -> InferenceMode;
 }
 
@@ -89,8 +91,11 @@ pub fn scheme_name(scheme: Scheme) -> &'static str {
 /// The six blobs a controller needs, borrowed (from flash, or from a host buffer).
 #[derive(Clone, Copy, Debug)]
 pub struct WeightBlobs<'a> {
+    /// One blob per UAV agent, in UAV order.
     pub uav: [&'a [u8]; UAVS],
+    /// The beam agent's blob (either head).
     pub beam: &'a [u8],
+    /// The 6DMA agent's blob.
     pub sixdma: &'a [u8],
 }
 
@@ -102,15 +107,22 @@ pub enum LoadErrorKind {
     /// The weights disagree with the actor type (cannot happen after `expect`; kept typed).
     Weights(WeightLengthError),
     /// The blobs were trained under different schemes.
-    SchemeMismatch { expected: Scheme, found: Scheme },
+    SchemeMismatch {
+        /// The scheme of the first UAV blob.
+        expected: Scheme,
+        /// The scheme of this blob.
+        found: Scheme,
+    },
 }
 
 /// A load failure and the slot it happened in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LoadError {
+    /// Which agent's blob failed.
     pub agent: AgentKind,
     /// UAV index for [`AgentKind::Uav`], else 0.
     pub index: u8,
+    /// What was wrong.
     pub kind: LoadErrorKind,
 }
 
@@ -171,6 +183,7 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
 /// How an actor's inference went.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InferenceStatus {
+    /// The action is the actor's finite output.
     Ok,
     /// The observation had a NaN or infinite entry: the action is all NaN (safe action).
     NonFiniteInput,
@@ -192,7 +205,9 @@ impl InferenceStatus {
 /// An actor's action and how it was obtained.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Inference<const O: usize> {
+    /// The action; all NaN when `status` is not [`InferenceStatus::Ok`].
     pub action: [f32; O],
+    /// How the action was obtained.
     pub status: InferenceStatus,
 }
 
@@ -330,6 +345,7 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
         Ok(Self { pass, scheme, uav, beam, sixdma, crc })
     }
 
+    /// The forward pass the actors run.
     pub fn mode(&self) -> InferenceMode {
         self.pass.mode()
     }
@@ -337,6 +353,7 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     pub fn scheme(&self) -> Scheme {
         self.scheme
     }
+    /// CRC-32 of each blob (its trailer), UAVs then beam then 6DMA, as the trace header lists them.
     pub fn blob_crcs(&self) -> &[u32; UAVS + 2] {
         &self.crc
     }
@@ -389,6 +406,7 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
             }
         }
     }
+    /// The 6DMA agent's action.
     pub fn infer_sixdma(&self, observation: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
         match self.mode() {
             InferenceMode::F32 => sixdma_f32(&self.sixdma, observation),
@@ -453,6 +471,7 @@ fn sixdma_fixed(actor: &SixDmaActor<'_>, x: &[f32; OBS_SIXDMA]) -> Inference<ACT
 pub enum Stage {
     /// o_6DMA from the plant.
     SixDmaObserve,
+    /// The 6DMA actor's forward pass.
     SixDmaAgent,
     /// The 6DMA proposal through [`Env::shield_sixdma`].
     SixDmaShield,
@@ -460,7 +479,9 @@ pub enum Stage {
     SixDmaApply,
     /// Layer-2 observations (positions, CSI) from the plant.
     Observe,
+    /// UAV agent `m`'s forward pass.
     UavAgent(u8),
+    /// The beam actor's forward pass (and a structured head's beams).
     BeamAgent,
     /// Beams and velocities through the shield ([`Env::shield_layer2_with_channels`]).
     Shield,
@@ -517,6 +538,7 @@ impl Stage {
         matches!(self, Stage::SixDmaAgent | Stage::SixDmaShield | Stage::UavAgent(_) | Stage::BeamAgent | Stage::Shield)
     }
 
+    /// Snake-case name, as the cost reports write it.
     pub fn name(self) -> &'static str {
         match self {
             Stage::SixDmaObserve => "sixdma_observe",
@@ -556,17 +578,24 @@ pub enum Tap<'r> {
     /// The slot's CSI as the controller obtains it (UAVs, targets), before the observation,
     /// the beam shield and the sensing guard use it: where channel-estimation errors enter.
     Channels(&'r mut [[C32; ANTENNAS]; UAVS], &'r mut [[C32; ANTENNAS]; TARGETS]),
+    /// o_6DMA, before the 6DMA actor reads it.
     SixDmaObservation(&'r mut [f32; OBS_SIXDMA]),
+    /// The 6DMA actor's output, before the shield.
     SixDmaAction(&'r mut [f32; ACT_SIXDMA]),
+    /// The layer-2 observations, before the actors read them.
     Observation(&'r mut Observation),
+    /// The layer-2 actors' outputs, before the shield.
     Layer2Action(&'r mut Layer2Action),
 }
 
 /// Probes and fault injection around a slot; every method defaults to nothing. Timing
 /// probes only observe: no decision of the slot depends on them.
 pub trait SlotHooks {
+    /// Called as `stage` starts.
     fn enter(&mut self, _stage: Stage) {}
+    /// Called as `stage` ends.
     fn exit(&mut self, _stage: Stage) {}
+    /// May change what flows at `tap` in slot `slot`.
     fn tap(&mut self, _slot: usize, _tap: Tap<'_>) {}
 }
 
@@ -577,10 +606,13 @@ impl SlotHooks for NoHooks {}
 /// A 6DMA decision as it happened.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SixDmaRecord {
+    /// o_6DMA as the actor read it (after any tap).
     pub observation: [f32; OBS_SIXDMA],
     /// What the actor proposed (after any tap), before the shield.
     pub action: [f32; ACT_SIXDMA],
+    /// How the action was obtained (after any tap).
     pub status: InferenceStatus,
+    /// The shielded command the positioner received.
     pub command: SixDmaCommand,
 }
 
@@ -591,19 +623,29 @@ pub type SlotViolations = [Option<Violation>; ConstraintKind::COUNT];
 /// Everything one slot read, decided and produced.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SlotRecord {
+    /// Index k of the slot.
     pub slot: u32,
+    /// The 6DMA decision, when this slot had one.
     pub sixdma: Option<SixDmaRecord>,
     /// Pose in force during the slot (after any 6DMA decision).
     pub pose: Pose,
+    /// UAV positions at the start of the slot.
     pub positions_m: [Vec3; UAVS],
+    /// Layer-2 observations as the actors read them (after any tap).
     pub observation: Observation,
     /// Actor outputs (after any tap), before the shield.
     pub action: Layer2Action,
+    /// How each UAV action was obtained (after any tap).
     pub status_uav: [InferenceStatus; UAVS],
+    /// How the beam action was obtained (after any tap).
     pub status_beam: InferenceStatus,
+    /// The shielded commands, after the sensing guard: what the actuators received.
     pub command: Layer2Command,
+    /// UAV positions at the end of the slot under the commanded velocities.
     pub next_positions_m: [Vec3; UAVS],
+    /// What the plant reported for the slot.
     pub outcome: SlotOutcome,
+    /// The controller's audit: [`check_commanded`], and the sensing SNR on the outcome.
     pub violations: SlotViolations,
 }
 
@@ -612,6 +654,7 @@ impl SlotRecord {
     pub fn violation_mask(&self) -> u16 {
         self.violations.iter().flatten().fold(0u16, |m, v| m | (1 << (v.kind as u16)))
     }
+    /// Hard constraints the audit found broken this slot (must be zero).
     pub fn hard_violations(&self) -> u32 {
         self.violations.iter().flatten().filter(|v| v.kind.is_hard()).count() as u32
     }
@@ -762,7 +805,9 @@ fn status_after_tap(status: InferenceStatus, action: &[f32]) -> InferenceStatus 
 /// Totals of a run, from the controller's own audit (not the environment's counters).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct RunSummary {
+    /// Episodes closed with [`RunSummary::finish_episode`].
     pub episodes: u32,
+    /// Slots recorded.
     pub slots: u32,
     /// Violations by the kind the checks reported (index = [`ConstraintKind`]).
     pub violations: [u32; ConstraintKind::COUNT],
@@ -777,6 +822,7 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
+    /// Adds one slot's audit.
     pub fn record(&mut self, rec: &SlotRecord) {
         self.slots += 1;
         for v in rec.violations.iter().flatten() {
@@ -800,6 +846,7 @@ impl RunSummary {
         }
     }
 
+    /// Adds another summary's totals to this one.
     pub fn add(&mut self, other: &RunSummary) {
         self.episodes += other.episodes;
         self.slots += other.slots;
@@ -812,6 +859,7 @@ impl RunSummary {
         self.sum_rate_total += other.sum_rate_total;
     }
 
+    /// Hard-constraint violations over the run (must be zero).
     pub fn hard_violations(&self) -> u32 {
         ConstraintKind::ALL.iter().filter(|k| k.is_hard()).map(|k| self.violations[*k as usize]).sum()
     }
@@ -819,6 +867,7 @@ impl RunSummary {
     pub fn sensing_shortfall_slots(&self) -> u32 {
         self.violations[ConstraintKind::SensingSnr as usize]
     }
+    /// Mean R_total per slot in bit/s/Hz (0 with no slots).
     pub fn mean_sum_rate_bps_hz(&self) -> f32 {
         if self.slots == 0 { 0.0 } else { self.sum_rate_total / self.slots as f32 }
     }
@@ -871,6 +920,7 @@ fn pose_field<W: Write>(w: &mut W, key: &str, p: &Pose) -> fmt::Result {
 }
 
 impl<W: Write> TraceWriter<W> {
+    /// Wraps `out`; the hash starts empty.
     pub fn new(out: W) -> Self {
         Self { out, hash: crate::hash::Fnv1a64::new() }
     }
@@ -878,9 +928,11 @@ impl<W: Write> TraceWriter<W> {
     pub fn hash(&self) -> u64 {
         self.hash.finish()
     }
+    /// The underlying writer.
     pub fn into_inner(self) -> W {
         self.out
     }
+    /// The underlying writer; what is written through it is not hashed.
     pub fn inner_mut(&mut self) -> &mut W {
         &mut self.out
     }

@@ -33,7 +33,9 @@ pub fn csi_scale(wavelength_m: f32) -> f32 {
 /// Layer-2 observations.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Observation {
+    /// o_m per UAV agent: positions normalised ([`Env::normalise_position`]), t = k/K.
     pub uav: [[f32; OBS_UAV]; UAVS],
+    /// o_beam: the scaled, phase-turned CSI rows (UAVs, then targets) as real and imaginary parts.
     pub beam: [f32; OBS_BEAM],
 }
 
@@ -41,7 +43,9 @@ pub struct Observation {
 /// shield's safe action).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Layer2Action {
+    /// a_m per UAV agent: direction (3) and speed.
     pub uav: [[f32; ACT_UAV]; UAVS],
+    /// The beam action: 2NM reals, scaled to full power by [`Env::beams_from_action`].
     pub beam: [f32; ACT_BEAM],
 }
 
@@ -50,6 +54,7 @@ pub struct Layer2Action {
 pub struct SlotOutcome {
     /// The slot just played.
     pub slot: usize,
+    /// Channel metrics of the slot, at the positions before the UAVs moved.
     pub metrics: SlotMetrics<UAVS, TARGETS>,
     /// r_m of eq. (26a).
     pub reward_uav: [f32; UAVS],
@@ -59,19 +64,24 @@ pub struct SlotOutcome {
     pub reward_sixdma: Option<f32>,
     /// UAV agents whose proposal would have broken d_min (ε1 = 1).
     pub collision_proposed: [bool; UAVS],
+    /// What the shield did to the UAV velocities.
     pub shield_uav: ShieldReport,
+    /// What the shield did to the beams.
     pub shield_beam: ShieldReport,
     /// Hard constraints broken by what was *commanded* (after the shield): always zero.
     pub hard_violations: u32,
+    /// The episode ended with this slot.
     pub done: bool,
 }
 
 /// Result of a 6DMA decision.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SixDmaOutcome {
+    /// The pose the surface moved to.
     pub pose: Pose,
     /// ε2: the proposal would have blocked a UAV or target.
     pub blocking_proposed: bool,
+    /// What the shield did to the proposed pose.
     pub shield: ShieldReport,
 }
 
@@ -80,8 +90,11 @@ pub struct SixDmaOutcome {
 pub struct Layer2Command {
     /// Transmit beams in √W, one row per UAV.
     pub beams: [[C32; ANTENNAS]; UAVS],
+    /// UAV velocities for the slot.
     pub velocity_mps: [Vec3; UAVS],
+    /// What the shield did to the beams.
     pub shield_beam: ShieldReport,
+    /// What the shield did to the UAV velocities.
     pub shield_uav: ShieldReport,
     /// UAV agents whose proposal would have broken d_min (for the reward r_m).
     pub collision_proposed: [bool; UAVS],
@@ -90,15 +103,18 @@ pub struct Layer2Command {
 /// A 6DMA command after the shield.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SixDmaCommand {
+    /// The shielded pose.
     pub pose: Pose,
     /// ε2: the proposal would have blocked a UAV or target.
     pub blocking_proposed: bool,
+    /// What the shield did to the proposed pose.
     pub shield: ShieldReport,
 }
 
 /// Per-episode totals.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct EpisodeMetrics {
+    /// Slots played.
     pub slots: u32,
     /// Σ over slots of R_total (bit/s/Hz); divide by `slots` for the mean.
     pub sum_rate_total: f32,
@@ -110,20 +126,26 @@ pub struct EpisodeMetrics {
     pub sensing_shortfall_slots: u32,
     /// Commanded violations by [`ConstraintKind`] (hard ones must stay zero).
     pub violations: [u32; ConstraintKind::COUNT],
-    /// Proposals the shield had to change, UAV moves that broke d_min, blocking poses.
+    /// Slots in which the shield changed a layer-2 proposal, plus 6DMA decisions it changed.
     pub shield_interventions: u32,
+    /// Slots in which some UAV proposal would have broken d_min.
     pub collision_proposals: u32,
+    /// 6DMA decisions whose proposal would have blocked a UAV or target.
     pub blocking_proposals: u32,
+    /// UAVs farther than the arrival tolerance from their end point when the episode ended.
     pub destination_misses: u32,
 }
 
 impl EpisodeMetrics {
+    /// Mean R_total per slot in bit/s/Hz (0 before the first slot).
     pub fn mean_sum_rate_bps_hz(&self) -> f32 {
         if self.slots == 0 { 0.0 } else { self.sum_rate_total / self.slots as f32 }
     }
+    /// Mean over slots of the linear mean sensing SNR (0 before the first slot).
     pub fn mean_sensing_snr(&self) -> f32 {
         if self.slots == 0 { 0.0 } else { self.sensing_snr_mean_total / self.slots as f32 }
     }
+    /// Commanded violations of hard constraints (must stay zero).
     pub fn hard_violations(&self) -> u32 {
         ConstraintKind::ALL.iter().filter(|k| k.is_hard()).map(|k| self.violations[*k as usize]).sum()
     }
@@ -223,27 +245,35 @@ impl Env {
         self.trace_hash = Fnv1a64::with_state(FNV1A64_OFFSET ^ seed);
     }
 
+    /// The scenario this plant runs.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
     }
+    /// The scheme, which restricts the 6DMA action ([`Env::sixdma_proposal`]).
     pub fn scheme(&self) -> Scheme {
         self.scheme
     }
+    /// Index k of the next slot to play.
     pub fn slot(&self) -> usize {
         self.slot
     }
+    /// Whether all K slots have been played.
     pub fn done(&self) -> bool {
         self.slot >= self.scenario.slots
     }
+    /// Current UAV positions.
     pub fn uav_positions_m(&self) -> &[Vec3; UAVS] {
         &self.uav_m
     }
+    /// Current surface pose.
     pub fn pose(&self) -> &Pose {
         &self.pose
     }
+    /// The surface at its current pose, precomputed.
     pub fn array(&self) -> &PlacedArray<ANTENNAS> {
         &self.array
     }
+    /// Totals of the episode so far.
     pub fn metrics(&self) -> &EpisodeMetrics {
         &self.metrics
     }
@@ -647,7 +677,6 @@ impl Env {
         })
     }
 
-    /// The UAVs' start points of this episode (after the jitter).
     /// A copy of this plant whose UAVs stand at `uav_m`: what a decision maker with position
     /// errors perceives (evaluation of imperfect information). Decide on it, never step it.
     pub fn perceived_with_positions(&self, uav_m: &[Vec3; UAVS]) -> Env {
@@ -656,6 +685,7 @@ impl Env {
         seen
     }
 
+    /// The UAVs' start points of this episode (after the jitter).
     pub fn start_positions_m(&self) -> &[Vec3; UAVS] {
         &self.start_m
     }

@@ -32,12 +32,14 @@ pub fn rotation_matrix(angles_rad: [f32; 3]) -> Mat3 {
 /// Position of the surface centre and its array rotation vector.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
+    /// Surface centre `p_a`, metres.
     pub center_m: Vec3,
     /// Array rotation vector `[θx, θy, θz]`.
     pub rotation_rad: [f32; 3],
 }
 
 impl Pose {
+    /// Whether every coordinate and angle is finite.
     pub fn is_finite(&self) -> bool {
         self.center_m.iter().all(|v| v.is_finite()) && self.rotation_rad.iter().all(|v| v.is_finite())
     }
@@ -47,14 +49,18 @@ impl Pose {
 /// normal and the rotated element offsets `R·p̄_n`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlacedArray<const N: usize> {
+    /// Surface centre `p_a`.
     pub center_m: Vec3,
+    /// `R = Rz·Ry·Rx` of the pose's rotation vector.
     pub rotation: Mat3,
+    /// Outward unit normal `R·ẑ'` (boresight), global axes.
     pub normal: Vec3,
     /// `R·p̄_n`: element positions relative to the centre, global axes.
     pub offsets_m: [Vec3; N],
 }
 
 impl<const N: usize> PlacedArray<N> {
+    /// Precomputes `pose` for the local element layout `elements_local_m` (p̄_n).
     pub fn new(pose: &Pose, elements_local_m: &[[f32; 3]; N]) -> Self {
         let rotation = rotation_matrix(pose.rotation_rad);
         let normal = rotation * Vec3::from(NORMAL_LOCAL);

@@ -15,6 +15,7 @@
 //! - [`controller`]: the flashed controller: blobs → actors → shield, one slot, its trace.
 #![no_std]
 #![forbid(unsafe_code)]
+#![warn(missing_docs)]
 // `!(x >= limit)` is deliberate throughout: it is true for NaN, so a NaN input takes the safe
 // branch. Rewriting it with partial_cmp would hide that.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::nonminimal_bool)]

@@ -16,8 +16,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Activation {
+    /// `max(0, x)`.
     Relu = 0,
+    /// `tanh(x)`.
     Tanh = 1,
+    /// `x` unchanged.
     Identity = 2,
 }
 
@@ -34,8 +37,11 @@ pub enum Numeric {
 /// One dense layer's shape.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct LayerShape {
+    /// Input width.
     pub inputs: u16,
+    /// Output width (neurons).
     pub outputs: u16,
+    /// Activation applied to the outputs.
     pub activation: Activation,
 }
 
@@ -50,13 +56,18 @@ impl LayerShape {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InferenceError {
     /// Observation entry `index` is NaN or infinite.
-    NonFiniteInput { index: usize },
+    NonFiniteInput {
+        /// Index of the first such entry.
+        index: usize,
+    },
 }
 
 /// The weights did not fit the actor's shape.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct WeightLengthError {
+    /// Bytes the actor's shape needs (4 per word).
     pub expected_bytes: usize,
+    /// Bytes given.
     pub found_bytes: usize,
 }
 
@@ -114,6 +125,7 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> Actor
         self.layers.iter().all(|l| matches!(l, Words::Aligned(_)))
     }
 
+    /// Storage format of the weights.
     pub fn numeric(&self) -> Numeric {
         self.numeric
     }

@@ -12,6 +12,7 @@ pub struct SplitMix64 {
 }
 
 impl SplitMix64 {
+    /// A generator whose state is `seed`.
     pub const fn new(seed: u64) -> Self {
         Self { state: seed }
     }

@@ -56,33 +56,42 @@ pub struct RewardWeights {
 /// Everything a run needs besides the policy.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Scenario {
+    /// Wavelength, noise powers and element pattern.
     pub radio: RadioParams,
     /// K.
     pub slots: usize,
     /// T_r: the 6DMA agent acts when k % T_r == 0.
     pub sixdma_period_slots: usize,
+    /// The bounds of (P1).
     pub limits: Limits,
     /// p_BS (ground point below the mast).
     pub bs_m: Vec3,
     /// Pose at the start of every episode (the surface's rest pose).
     pub rest_pose: Pose,
+    /// p̄_n: element positions in the surface's local frame (x'y' plane).
     pub elements_local_m: [[f32; 3]; ANTENNAS],
+    /// Start point of each UAV, before the per-episode jitter.
     pub uav_start_m: [Vec3; UAVS],
+    /// p_m^end: the point each UAV must reach by the last slot.
     pub uav_end_m: [Vec3; UAVS],
     /// Each episode moves every start point by up to this much per axis (seeded).
     pub start_jitter_m: f32,
+    /// Positions of the J sensing targets.
     pub targets_m: [Vec3; TARGETS],
     /// Rod tilt of the circular-movement-only scheme (its circle).
     pub circle_tilt_rad: f32,
     /// A UAV closer than this to its end point at the end has arrived.
     pub arrival_tolerance_m: f32,
+    /// Reward and penalty weights of eq. (26).
     pub rewards: RewardWeights,
 }
 
 /// A rejected scenario value: which key and why.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ScenarioError {
+    /// The rejected key, as in the TOML file (e.g. `radio.wavelength_m`).
     pub key: &'static str,
+    /// Why it was rejected.
     pub reason: &'static str,
 }
 

@@ -51,12 +51,14 @@ impl ShieldReport {
     /// The beams missed Γ_min and were blended towards sensing ([`guard_sensing`]).
     pub const SENSING_GUARDED: u16 = 1 << 12;
 
+    /// Whether `flag` is set.
     pub fn has(self, flag: u16) -> bool {
         self.0 & flag != 0
     }
     pub(crate) fn set(&mut self, flag: u16) {
         self.0 |= flag;
     }
+    /// Whether the shield changed anything.
     pub fn intervened(self) -> bool {
         self.0 != 0
     }
