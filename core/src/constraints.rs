@@ -55,6 +55,12 @@ impl ConstraintKind {
         !matches!(self, ConstraintKind::SensingSnr)
     }
 
+    /// Hard violations in a per-kind count table (the rule both the plant's
+    /// `EpisodeMetrics` and the controller's `RunSummary` report by).
+    pub fn hard_total(counts: &[u32; Self::COUNT]) -> u32 {
+        Self::ALL.iter().filter(|k| k.is_hard()).map(|k| counts[*k as usize]).sum()
+    }
+
     /// Snake-case name, as the reports and the Python bindings write it.
     pub fn name(self) -> &'static str {
         match self {
@@ -114,6 +120,17 @@ fn worse(current: Option<Violation>, candidate: Violation) -> Option<Violation> 
 }
 
 /// Every coordinate is a number (not NaN, not infinite). The crate's one copy.
+/// Whether a UAV at `position_m` has arrived at `end_m` (the destination rule, checked at the
+/// last slot).
+pub fn arrived(position_m: &Vec3, end_m: &Vec3, tolerance_m: f32) -> bool {
+    (position_m - end_m).norm() <= tolerance_m
+}
+
+/// Mean per slot of a running total; 0 before the first slot.
+pub fn per_slot_mean(total: f32, slots: u32) -> f32 {
+    if slots == 0 { 0.0 } else { total / slots as f32 }
+}
+
 pub(crate) fn finite3(v: &Vec3) -> bool {
     v.iter().all(|x| x.is_finite())
 }

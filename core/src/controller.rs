@@ -840,7 +840,7 @@ impl RunSummary {
         self.episodes += 1;
         let s = env.scenario();
         for (p, end) in env.uav_positions_m().iter().zip(s.uav_end_m.iter()) {
-            if !((p - end).norm() <= s.arrival_tolerance_m) {
+            if !crate::constraints::arrived(p, end, s.arrival_tolerance_m) {
                 self.destination_misses += 1;
             }
         }
@@ -861,7 +861,7 @@ impl RunSummary {
 
     /// Hard-constraint violations over the run (must be zero).
     pub fn hard_violations(&self) -> u32 {
-        ConstraintKind::ALL.iter().filter(|k| k.is_hard()).map(|k| self.violations[*k as usize]).sum()
+        ConstraintKind::hard_total(&self.violations)
     }
     /// Slots whose mean sensing SNR fell below Γ_min.
     pub fn sensing_shortfall_slots(&self) -> u32 {
@@ -869,7 +869,7 @@ impl RunSummary {
     }
     /// Mean R_total per slot in bit/s/Hz (0 with no slots).
     pub fn mean_sum_rate_bps_hz(&self) -> f32 {
-        if self.slots == 0 { 0.0 } else { self.sum_rate_total / self.slots as f32 }
+        crate::constraints::per_slot_mean(self.sum_rate_total, self.slots)
     }
 }
 

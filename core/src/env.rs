@@ -139,15 +139,15 @@ pub struct EpisodeMetrics {
 impl EpisodeMetrics {
     /// Mean R_total per slot in bit/s/Hz (0 before the first slot).
     pub fn mean_sum_rate_bps_hz(&self) -> f32 {
-        if self.slots == 0 { 0.0 } else { self.sum_rate_total / self.slots as f32 }
+        crate::constraints::per_slot_mean(self.sum_rate_total, self.slots)
     }
     /// Mean over slots of the linear mean sensing SNR (0 before the first slot).
     pub fn mean_sensing_snr(&self) -> f32 {
-        if self.slots == 0 { 0.0 } else { self.sensing_snr_mean_total / self.slots as f32 }
+        crate::constraints::per_slot_mean(self.sensing_snr_mean_total, self.slots)
     }
     /// Commanded violations of hard constraints (must stay zero).
     pub fn hard_violations(&self) -> u32 {
-        ConstraintKind::ALL.iter().filter(|k| k.is_hard()).map(|k| self.violations[*k as usize]).sum()
+        ConstraintKind::hard_total(&self.violations)
     }
 }
 
@@ -658,7 +658,7 @@ impl Env {
         };
         if done {
             for (p, end) in self.uav_m.iter().zip(s.uav_end_m.iter()) {
-                if !((p - end).norm() <= s.arrival_tolerance_m) {
+                if !crate::constraints::arrived(p, end, s.arrival_tolerance_m) {
                     self.metrics.destination_misses += 1;
                 }
             }

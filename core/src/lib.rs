@@ -11,7 +11,7 @@
 //! - [`shield`]: any proposed action → one that satisfies the hard constraints;
 //! - [`mlp`]: fixed-size actor forward pass, f32 and Q16.16, weights read from flash;
 //! - [`blob`]: the weight blob container (postcard body, own header, CRC-32);
-//! - [`scenario`]: sizes, limits, the paper's default; [`env`]: the MDP (plant); [`rng`];
+//! - [`scenario`]: sizes, limits, the paper's default; [`env`](mod@env): the MDP (plant); [`rng`];
 //! - [`controller`]: the flashed controller: blobs → actors → shield, one slot, its trace.
 #![no_std]
 #![forbid(unsafe_code)]
