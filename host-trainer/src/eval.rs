@@ -9,7 +9,7 @@ use sixdma_core::controller::{Controller, InferenceMode, NoHooks, run_slot};
 use sixdma_core::env::{Env, EpisodeMetrics};
 use sixdma_core::scenario::Scenario;
 
-use crate::baselines::{Policy, run_episode};
+use crate::baselines::Policy;
 
 /// Averages over the evaluated episodes.
 #[derive(Debug, Clone, Serialize)]
@@ -168,7 +168,9 @@ pub fn evaluate_episodes(
     controller_episodes(&ctrl, scenario, episodes, seed)
 }
 
-/// Evaluates the blobs in `weights_dir` and the two baselines for `episodes` seeds.
+/// Evaluates the blobs in `weights_dir` and the two baselines for `episodes` seeds, on
+/// perfect information ([`evaluate_with_errors`] with no errors, which is bit for bit the
+/// plain run: `tests/imperfect_information.rs`).
 pub fn evaluate(
     weights_dir: &Path,
     scenario: Scenario,
@@ -177,21 +179,7 @@ pub fn evaluate(
     mode: InferenceMode,
     baselines: bool,
 ) -> Result<Vec<EvalRow>, String> {
-    let set = load_weights(weights_dir)?;
-    let blobs = set.blobs();
-    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
-    let mut rows = vec![row(&format!("learned ({})", mode.name()), &controller_episodes(&ctrl, scenario, episodes, seed)?)];
-    if baselines {
-        for policy in Policy::ALL {
-            let mut per = Vec::new();
-            for e in 0..episodes as u64 {
-                let s = run_episode(scenario, ctrl.scheme(), policy, seed + e)?;
-                per.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
-            }
-            rows.push(row(policy.name(), &per));
-        }
-    }
-    Ok(rows)
+    evaluate_with_errors(weights_dir, scenario, episodes, seed, mode, baselines, crate::perception::InputErrors::NONE)
 }
 
 pub fn render(rows: &[EvalRow]) -> String {

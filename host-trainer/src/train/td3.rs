@@ -603,6 +603,20 @@ mod tests {
         assert!(off_label < 0.05, "the anchored actor left its labels by {off_label}");
     }
 
+    /// One-step transitions from `obs` (2 entries each) with action 0, reward 0, all terminal:
+    /// the critics learn Q = 0, so only an action reward or a BC term moves the actor.
+    fn terminal_zero_reward_batch(obs: &[f32], batch: usize) -> Batch {
+        Batch {
+            indices: (0..batch).collect(),
+            obs: obs.to_vec(),
+            act: vec![0.0; batch],
+            rew: vec![0.0; batch],
+            next_obs: obs.to_vec(),
+            done: vec![1.0; batch],
+            weights: vec![1.0; batch],
+        }
+    }
+
     /// With an action reward attached, the actor climbs it (whatever its critic says, here one
     /// trained on zero rewards); without, the same updates leave the policy where it was.
     #[test]
@@ -612,15 +626,7 @@ mod tests {
         let mut rng = SplitMix64::new(9);
         let batch = 64;
         let obs: Vec<f32> = (0..batch * 2).map(|_| rng.symmetric_f32()).collect();
-        let b = Batch {
-            indices: (0..batch).collect(),
-            obs: obs.clone(),
-            act: vec![0.0; batch],
-            rew: vec![0.0; batch],
-            next_obs: obs.clone(),
-            done: vec![1.0; batch],
-            weights: vec![1.0; batch],
-        };
+        let b = terminal_zero_reward_batch(&obs, batch);
         let error = |agent: &MultiTd3| {
             (0..batch).map(|k| (agent.act(&obs[2 * k..2 * k + 2])[0] - 0.5 * obs[2 * k]).powi(2)).sum::<f32>() / batch as f32
         };
@@ -647,15 +653,7 @@ mod tests {
         let mut rng = SplitMix64::new(12);
         let batch = 64;
         let obs: Vec<f32> = (0..batch * 2).map(|_| rng.symmetric_f32()).collect();
-        let b = Batch {
-            indices: (0..batch).collect(),
-            obs: obs.clone(),
-            act: vec![0.0; batch],
-            rew: vec![0.0; batch],
-            next_obs: obs.clone(),
-            done: vec![1.0; batch],
-            weights: vec![1.0; batch],
-        };
+        let b = terminal_zero_reward_batch(&obs, batch);
         let moved = |agent: &MultiTd3, before: &[f32]| {
             (0..batch).map(|k| (agent.act(&obs[2 * k..2 * k + 2])[0] - before[k]).abs()).fold(0.0f32, f32::max)
         };
