@@ -19,7 +19,8 @@
 //! everything downstream of the actor is the same for both heads.
 
 use crate::channel::C32;
-use crate::scenario::{ACT_BEAM, ANTENNAS, OBS_BEAM, UAVS};
+use crate::mlp::LayerShape;
+use crate::scenario::{ACT_BEAM, ANTENNAS, BeamActor, HeadActor, OBS_BEAM, UAVS};
 
 /// Outputs of a structured beam actor: a power share and a λ per UAV.
 pub const HEAD_PARAMS: usize = 2 * UAVS;
@@ -45,6 +46,28 @@ impl BeamHead {
         match self {
             BeamHead::Direct => ACT_BEAM,
             BeamHead::Structured => HEAD_PARAMS,
+        }
+    }
+    /// Layer shapes of a beam actor with this head (what its blob declares).
+    pub const fn shapes(self) -> [LayerShape; 3] {
+        match self {
+            BeamHead::Direct => BeamActor::SHAPES,
+            BeamHead::Structured => HeadActor::SHAPES,
+        }
+    }
+    /// Multiply-accumulates of one forward pass of that actor.
+    pub const fn macs(self) -> usize {
+        match self {
+            BeamHead::Direct => BeamActor::MACS,
+            BeamHead::Structured => HeadActor::MACS,
+        }
+    }
+    /// The head whose actor has `outputs` outputs, if any.
+    pub const fn from_outputs(outputs: usize) -> Option<BeamHead> {
+        match outputs {
+            ACT_BEAM => Some(BeamHead::Direct),
+            HEAD_PARAMS => Some(BeamHead::Structured),
+            _ => None,
         }
     }
     /// Lower-case name, for reports and logs.

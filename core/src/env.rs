@@ -289,10 +289,7 @@ impl Env {
 
     /// A position in O(1) units: centred on the flight area, divided by its largest half-extent.
     pub fn normalise_position(&self, p: &Vec3) -> [f32; 3] {
-        let a = &self.scenario.limits.flight_area;
-        let centre = (a.min_m + a.max_m) * 0.5;
-        let half = (a.max_m - a.min_m) * 0.5;
-        let scale = half.x.max(half.y).max(half.z);
+        let (centre, scale) = self.scenario.position_normalisation();
         let q = (p - centre) / scale;
         [q.x, q.y, q.z]
     }

@@ -184,6 +184,15 @@ impl Scenario {
         self.limits.slot_s
     }
 
+    /// How observations normalise positions: the flight area's centre, and its largest
+    /// half-extent in metres (one observation unit).
+    pub fn position_normalisation(&self) -> (Vec3, f32) {
+        let a = &self.limits.flight_area;
+        let centre = (a.min_m + a.max_m) * 0.5;
+        let half = (a.max_m - a.min_m) * 0.5;
+        (centre, half.x.max(half.y).max(half.z))
+    }
+
     /// Checks every value; the error names the key (as in the TOML file).
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let l = &self.limits;

@@ -10,7 +10,7 @@
 use sixdma_core::beam_head::BeamHead;
 use sixdma_core::controller::{InferenceMode, STAGES, SlotRecord, Stage};
 use sixdma_core::mlp::Numeric;
-use sixdma_core::scenario::{ACTOR_HIDDEN, BeamActor, HeadActor, SixDmaActor, UAVS, UavActor};
+use sixdma_core::scenario::{ACTOR_HIDDEN, SixDmaActor, UAVS, UavActor};
 use sixdma_core::shield::ShieldReport;
 
 /// Instruction prices (Cortex-M4F, thumbv7em-none-eabihf, the firmware's release profile).
@@ -96,24 +96,10 @@ impl CostModel {
             insn[Stage::UavAgent(m as u8).index()] =
                 self.actor(UavActor::SHAPES[0].inputs as usize, UavActor::SHAPES[2].outputs as usize, UavActor::MACS, mode, storage[m]);
         }
-        insn[Stage::BeamAgent.index()] = match head {
-            BeamHead::Direct => self.actor(
-                BeamActor::SHAPES[0].inputs as usize,
-                BeamActor::SHAPES[2].outputs as usize,
-                BeamActor::MACS,
-                mode,
-                storage[UAVS],
-            ),
-            BeamHead::Structured => {
-                self.actor(
-                    HeadActor::SHAPES[0].inputs as usize,
-                    HeadActor::SHAPES[2].outputs as usize,
-                    HeadActor::MACS,
-                    mode,
-                    storage[UAVS],
-                ) + self.insn_structured_head as u64
-            }
-        };
+        let beam = head.shapes();
+        let closed_form = if head == BeamHead::Structured { self.insn_structured_head as u64 } else { 0 };
+        insn[Stage::BeamAgent.index()] =
+            self.actor(beam[0].inputs as usize, beam[2].outputs as usize, head.macs(), mode, storage[UAVS]) + closed_form;
         let c = &rec.command;
         let mut shield = self.insn_shield_layer2 as u64;
         if c.shield_uav.has(ShieldReport::SPACING_LIMITED) {

@@ -10,7 +10,7 @@ use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::controller::{Controller, InferenceMode, LoadError, WeightBlobs};
 use sixdma_core::mlp::{LayerShape, Numeric};
 use sixdma_core::rng::SplitMix64;
-use sixdma_core::scenario::{BeamActor, FINGERPRINT, HeadActor, SixDmaActor, UAVS, UavActor};
+use sixdma_core::scenario::{FINGERPRINT, SixDmaActor, UAVS, UavActor};
 
 /// Largest blob file accepted: the biggest actor is ~40 KB; anything far larger is not ours.
 pub const BLOB_BYTES_MAX: u64 = 1 << 20;
@@ -136,10 +136,7 @@ impl WeightSet {
     /// [`HeadActor`]'s shapes: 2M outputs).
     pub fn random_with_head(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead) -> Self {
         let names = blob_file_names();
-        let beam_shapes: &[LayerShape] = match head {
-            BeamHead::Direct => &BeamActor::SHAPES,
-            BeamHead::Structured => &HeadActor::SHAPES,
-        };
+        let beam_shapes: &[LayerShape] = &head.shapes();
         let blobs = core::array::from_fn(|i| {
             // A distinct stream per slot: the same seed gives the same blob for a slot
             // whatever the other slots are.

@@ -281,19 +281,54 @@ pub fn run_episode_observed(
     scheme: Scheme,
     policy: Policy,
     seed: u64,
+    on_state: impl FnMut(&Env),
+) -> Result<EpisodeSummary, String> {
+    play_baseline(scenario, scheme, policy, seed, crate::perception::InputErrors::NONE, on_state)
+}
+
+/// [`run_episode`] with imperfect information (`crate::perception`): flight and pose on the
+/// perceived positions, beams on the measured CSI with its error; the plant steps on the
+/// truth. With [`crate::perception::InputErrors::NONE`] it is [`run_episode`], bit for bit.
+pub fn run_episode_with_errors(
+    scenario: sixdma_core::scenario::Scenario,
+    scheme: Scheme,
+    policy: Policy,
+    seed: u64,
+    errors: crate::perception::InputErrors,
+) -> Result<EpisodeSummary, String> {
+    play_baseline(scenario, scheme, policy, seed, errors, |_| {})
+}
+
+/// One baseline episode deciding with `errors` (the perceived plant is a copy only when
+/// positions are noisy), calling `on_state` after the reset and after every slot.
+fn play_baseline(
+    scenario: sixdma_core::scenario::Scenario,
+    scheme: Scheme,
+    policy: Policy,
+    seed: u64,
+    errors: crate::perception::InputErrors,
     mut on_state: impl FnMut(&Env),
 ) -> Result<EpisodeSummary, String> {
     let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
     env.reset(seed);
     on_state(&env);
     let mut p = BaselinePolicy::new(policy);
+    if errors.csi_error_db.is_some() {
+        p.csi_errors = Some((errors, seed));
+    }
+    let noisy_positions = errors.position_error_m != 0.0;
     while !env.done() {
         let t0 = Instant::now();
         if env.sixdma_due() {
-            let a = p.sixdma_action(&env)?;
+            let a = if noisy_positions { p.sixdma_action(&errors.perceived(&env, seed))? } else { p.sixdma_action(&env)? };
             env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
         }
-        let a = p.layer2_action(&env)?;
+        let a = if noisy_positions {
+            p.measured_at_m = Some(*env.uav_positions_m());
+            p.layer2_action(&errors.perceived(&env, seed))?
+        } else {
+            p.layer2_action(&env)?
+        };
         p.decide_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         env.step(&a).map_err(|e| format!("{e:?}"))?;
         on_state(&env);
@@ -302,35 +337,19 @@ pub fn run_episode_observed(
     Ok(summarise(&env, policy, seed, &mut ms))
 }
 
-/// [`run_episode`] with imperfect information (`crate::perception`): flight and pose on the
-/// perceived positions, beams on the measured CSI with its error; the plant steps on the truth. With [`crate::perception::InputErrors::NONE`] it is
-/// [`run_episode`], bit for bit.
-pub fn run_episode_with_errors(
+/// Mean sum rate of `policy` over `episodes` episodes from seed `first_seed` (at least one).
+pub fn mean_sum_rate_bps_hz(
     scenario: sixdma_core::scenario::Scenario,
     scheme: Scheme,
     policy: Policy,
-    seed: u64,
-    errors: crate::perception::InputErrors,
-) -> Result<EpisodeSummary, String> {
-    let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
-    env.reset(seed);
-    let mut p = BaselinePolicy::new(policy);
-    if errors.csi_error_db.is_some() {
-        p.csi_errors = Some((errors, seed));
+    first_seed: u64,
+    episodes: u32,
+) -> Result<f32, String> {
+    let mut total = 0.0f32;
+    for e in 0..episodes.max(1) as u64 {
+        total += run_episode(scenario, scheme, policy, first_seed + e)?.mean_sum_rate_bps_hz;
     }
-    while !env.done() {
-        let t0 = Instant::now();
-        if env.sixdma_due() {
-            let a = p.sixdma_action(&errors.perceived(&env, seed))?;
-            env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
-        }
-        p.measured_at_m = Some(*env.uav_positions_m());
-        let a = p.layer2_action(&errors.perceived(&env, seed))?;
-        p.decide_ms.push(t0.elapsed().as_secs_f64() * 1e3);
-        env.step(&a).map_err(|e| format!("{e:?}"))?;
-    }
-    let mut ms = std::mem::take(&mut p.decide_ms);
-    Ok(summarise(&env, policy, seed, &mut ms))
+    Ok(total / episodes.max(1) as f32)
 }
 
 /// The schemes of Section V on the command line.

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use serde::Serialize;
-use sixdma_core::controller::{Controller, InferenceMode, NoHooks, run_slot};
+use sixdma_core::controller::{Controller, InferenceMode, NoHooks, SlotHooks, run_slot};
 use sixdma_core::env::{Env, EpisodeMetrics};
 use sixdma_core::scenario::Scenario;
 
@@ -85,23 +85,29 @@ pub fn load_weights(dir: &Path) -> Result<firmware_sim::weights::WeightSet, Stri
     firmware_sim::weights::WeightSet::load_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))
 }
 
-/// Plays one seeded episode with `ctrl` through the core (`run_slot`, as the firmware does),
-/// calling `on_state` after the reset and after every slot; returns the finished plant.
-pub fn play_episode(ctrl: &Controller<'_>, scenario: Scenario, seed: u64, mut on_state: impl FnMut(&Env)) -> Result<Env, String> {
+/// One seeded episode of `ctrl` through the core with `hooks`, calling `on_state` after the
+/// reset and after every slot; returns the finished plant.
+fn play_with_hooks(
+    ctrl: &Controller<'_>,
+    scenario: Scenario,
+    seed: u64,
+    hooks: &mut impl SlotHooks,
+    mut on_state: impl FnMut(&Env),
+) -> Result<Env, String> {
     let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
     env.reset(seed);
     on_state(&env);
     while !env.done() {
-        run_slot(ctrl, &mut env, &mut NoHooks).map_err(|err| format!("{err:?}"))?;
+        run_slot(ctrl, &mut env, hooks).map_err(|err| format!("{err:?}"))?;
         on_state(&env);
     }
     Ok(env)
 }
 
-fn controller_episodes(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32, seed: u64) -> Result<Vec<EpisodeEval>, String> {
-    (seed..seed + episodes as u64)
-        .map(|s| play_episode(ctrl, scenario, s, |_| {}).map(|env| EpisodeEval::from_metrics(s, env.metrics())))
-        .collect()
+/// Plays one seeded episode with `ctrl` through the core (`run_slot`, as the firmware does),
+/// calling `on_state` after the reset and after every slot; returns the finished plant.
+pub fn play_episode(ctrl: &Controller<'_>, scenario: Scenario, seed: u64, on_state: impl FnMut(&Env)) -> Result<Env, String> {
+    play_with_hooks(ctrl, scenario, seed, &mut NoHooks, on_state)
 }
 
 /// [`play_episode`] with the controller deciding on observations with `errors`
@@ -112,13 +118,29 @@ pub fn play_episode_with_errors(
     seed: u64,
     errors: crate::perception::InputErrors,
 ) -> Result<Env, String> {
-    let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
-    env.reset(seed);
     let mut hooks = crate::perception::NoisyObservations::new(errors, seed, &scenario);
-    while !env.done() {
-        run_slot(ctrl, &mut env, &mut hooks).map_err(|err| format!("{err:?}"))?;
-    }
-    Ok(env)
+    play_with_hooks(ctrl, scenario, seed, &mut hooks, |_| {})
+}
+
+/// The controller's metrics on seeds `seed ..`, deciding with `errors`.
+fn controller_episodes(
+    ctrl: &Controller<'_>,
+    scenario: Scenario,
+    episodes: u32,
+    seed: u64,
+    errors: crate::perception::InputErrors,
+) -> Result<Vec<EpisodeEval>, String> {
+    (seed..seed + episodes as u64)
+        .map(|s| play_episode_with_errors(ctrl, scenario, s, errors).map(|env| EpisodeEval::from_metrics(s, env.metrics())))
+        .collect()
+}
+
+/// Runs `f` on the controller of the blobs in `weights_dir` (the blobs stay borrowed by it).
+fn with_controller<R>(weights_dir: &Path, mode: InferenceMode, f: impl FnOnce(&Controller<'_>) -> Result<R, String>) -> Result<R, String> {
+    let set = load_weights(weights_dir)?;
+    let blobs = set.blobs();
+    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
+    f(&ctrl)
 }
 
 /// [`evaluate`] with imperfect information for the controller and both baselines
@@ -133,24 +155,20 @@ pub fn evaluate_with_errors(
     errors: crate::perception::InputErrors,
 ) -> Result<Vec<EvalRow>, String> {
     errors.validate()?;
-    let set = load_weights(weights_dir)?;
-    let blobs = set.blobs();
-    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
-    let learned: Vec<EpisodeEval> = (seed..seed + episodes as u64)
-        .map(|s| play_episode_with_errors(&ctrl, scenario, s, errors).map(|env| EpisodeEval::from_metrics(s, env.metrics())))
-        .collect::<Result<_, _>>()?;
-    let mut rows = vec![row(&format!("learned ({})", mode.name()), &learned)];
-    if baselines {
-        for policy in Policy::ALL {
-            let mut per = Vec::new();
-            for e in 0..episodes as u64 {
-                let s = crate::baselines::run_episode_with_errors(scenario, ctrl.scheme(), policy, seed + e, errors)?;
-                per.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
+    with_controller(weights_dir, mode, |ctrl| {
+        let mut rows = vec![row(&format!("learned ({})", mode.name()), &controller_episodes(ctrl, scenario, episodes, seed, errors)?)];
+        if baselines {
+            for policy in Policy::ALL {
+                let mut per = Vec::new();
+                for e in 0..episodes as u64 {
+                    let s = crate::baselines::run_episode_with_errors(scenario, ctrl.scheme(), policy, seed + e, errors)?;
+                    per.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
+                }
+                rows.push(row(policy.name(), &per));
             }
-            rows.push(row(policy.name(), &per));
         }
-    }
-    Ok(rows)
+        Ok(rows)
+    })
 }
 
 /// Runs the blobs in `weights_dir` through the core for `episodes` seeds (`seed + e`) and
@@ -162,10 +180,7 @@ pub fn evaluate_episodes(
     seed: u64,
     mode: InferenceMode,
 ) -> Result<Vec<EpisodeEval>, String> {
-    let set = load_weights(weights_dir)?;
-    let blobs = set.blobs();
-    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
-    controller_episodes(&ctrl, scenario, episodes, seed)
+    with_controller(weights_dir, mode, |ctrl| controller_episodes(ctrl, scenario, episodes, seed, crate::perception::InputErrors::NONE))
 }
 
 /// Evaluates the blobs in `weights_dir` and the two baselines for `episodes` seeds, on
@@ -338,9 +353,10 @@ pub fn mixed_episode(
 
 /// `sixdma eval --decompose`: where the learned controller loses against the optimiser.
 pub fn decompose(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode) -> Result<Decomposition, String> {
-    let set = load_weights(weights_dir)?;
-    let blobs = set.blobs();
-    let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
+    with_controller(weights_dir, mode, |ctrl| decompose_with(ctrl, scenario, episodes, seed))
+}
+
+fn decompose_with(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32, seed: u64) -> Result<Decomposition, String> {
     let mut regret = BeamRegret::default();
     let mixes = [
         (Decider::Learned, Decider::Learned),
@@ -354,7 +370,7 @@ pub fn decompose(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u6
         let mut per = Vec::new();
         for s in seed..seed + episodes as u64 {
             let charge = (flight, beams) == (Decider::Learned, Decider::Learned);
-            let env = mixed_episode(&ctrl, scenario, s, flight, beams, charge.then_some(&mut regret))?;
+            let env = mixed_episode(ctrl, scenario, s, flight, beams, charge.then_some(&mut regret))?;
             per.push(EpisodeEval::from_metrics(s, env.metrics()));
         }
         let name = format!("{} flight+pose, {} beams", flight.name(), beams.name());

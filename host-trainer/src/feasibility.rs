@@ -122,16 +122,12 @@ pub struct SixDmaValue {
 /// [`SixDmaValue`] over `episodes` episodes from seed `first_seed` (`sixdma baseline --policy
 /// optimizer --scheme S --episodes N --seed first_seed`, each scheme).
 pub fn sixdma_value(s: &Scenario, episodes: u32, first_seed: u64) -> Result<SixDmaValue, String> {
-    use crate::baselines::{Policy, run_episode};
+    use crate::baselines::{Policy, mean_sum_rate_bps_hz};
     use sixdma_core::blob::Scheme;
     let schemes = [Scheme::Fpa, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Proposed];
     let mut rates = Vec::new();
     for scheme in schemes {
-        let mut total = 0.0f32;
-        for e in 0..episodes.max(1) as u64 {
-            total += run_episode(*s, scheme, Policy::Optimizer, first_seed + e)?.mean_sum_rate_bps_hz;
-        }
-        rates.push((sixdma_core::controller::scheme_name(scheme).to_string(), total / episodes.max(1) as f32));
+        rates.push((scheme.name().to_string(), mean_sum_rate_bps_hz(*s, scheme, Policy::Optimizer, first_seed, episodes)?));
     }
     let fpa = rates[0].1;
     let ratio: Vec<(String, f32)> = rates.iter().map(|(n, r)| (n.clone(), if fpa > 0.0 { r / fpa } else { f32::NAN })).collect();
@@ -169,7 +165,7 @@ pub fn value_map(
     episodes: u32,
     first_seed: u64,
 ) -> Result<Vec<ValuePoint>, String> {
-    use crate::baselines::{Policy, run_episode};
+    use crate::baselines::{Policy, mean_sum_rate_bps_hz};
     use sixdma_core::blob::Scheme;
     let mast = file.surface.rod_pivot_m;
     let mut out = Vec::new();
@@ -193,13 +189,7 @@ pub fn value_map(
                 });
                 continue;
             };
-            let mean = |scheme| -> Result<f32, String> {
-                let mut total = 0.0f32;
-                for e in 0..episodes.max(1) as u64 {
-                    total += run_episode(s, scheme, Policy::Optimizer, first_seed + e)?.mean_sum_rate_bps_hz;
-                }
-                Ok(total / episodes.max(1) as f32)
-            };
+            let mean = |scheme| mean_sum_rate_bps_hz(s, scheme, Policy::Optimizer, first_seed, episodes);
             let (fpa, proposed) = (mean(Scheme::Fpa)?, mean(Scheme::Proposed)?);
             out.push(ValuePoint {
                 rest_tilt_deg: tilt,

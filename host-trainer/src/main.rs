@@ -531,11 +531,8 @@ fn main() -> ExitCode {
                     Ok(sixdma_host::eval::render_decomposition(&d).trim_end().to_string())
                 };
             }
-            let rows = if errors.is_none() {
-                sixdma_host::eval::evaluate(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines)?
-            } else {
-                sixdma_host::eval::evaluate_with_errors(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines, errors)?
-            };
+            let rows =
+                sixdma_host::eval::evaluate_with_errors(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines, errors)?;
             if *json {
                 Ok(rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect::<Vec<_>>().join("\n"))
             } else {

@@ -114,15 +114,13 @@ fn gaussian(rng: &mut SplitMix64) -> f32 {
 pub struct NoisyObservations {
     pub errors: InputErrors,
     pub episode_seed: u64,
-    /// `Env::normalise_position`'s scale (metres per unit).
+    /// `Scenario::position_normalisation`'s scale (metres per unit).
     scale_m: f32,
 }
 
 impl NoisyObservations {
     pub fn new(errors: InputErrors, episode_seed: u64, scenario: &Scenario) -> Self {
-        let a = &scenario.limits.flight_area;
-        let half = (a.max_m - a.min_m) * 0.5;
-        Self { errors, episode_seed, scale_m: half.x.max(half.y).max(half.z) }
+        Self { errors, episode_seed, scale_m: scenario.position_normalisation().1 }
     }
 }
 

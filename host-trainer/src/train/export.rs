@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::mlp::{LayerShape, Numeric};
-use sixdma_core::scenario::{BeamActor, FINGERPRINT, HeadActor, SixDmaActor, UAVS, UavActor};
+use sixdma_core::scenario::{FINGERPRINT, SixDmaActor, UAVS, UavActor};
 
 use super::hdrl::{Checkpoint, write_atomic};
 use super::nets::EnsembleWeights;
@@ -80,8 +80,9 @@ pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String
             jobs.push((format!("uav{m}.blob"), AgentKind::Uav, m as u8, &UavActor::SHAPES, member_words(uav, member)));
         }
         // The structured head's blob differs only in its output width (how the core tells them apart).
-        let beam_shapes: &[LayerShape] =
-            if beam.shape.outputs == sixdma_core::beam_head::HEAD_PARAMS { &HeadActor::SHAPES } else { &BeamActor::SHAPES };
+        let beam_shapes: &[LayerShape] = &sixdma_core::beam_head::BeamHead::from_outputs(beam.shape.outputs)
+            .unwrap_or(sixdma_core::beam_head::BeamHead::Direct)
+            .shapes();
         jobs.push(("beam.blob".into(), AgentKind::Beam, 0, beam_shapes, member_words(beam, 0)));
         jobs.push(("sixdma.blob".into(), AgentKind::SixDma, 0, &SixDmaActor::SHAPES, member_words(six, 0)));
         for (name, kind, index, shapes, words) in jobs {

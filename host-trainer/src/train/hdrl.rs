@@ -281,6 +281,13 @@ pub fn joint_obs(env: &Env) -> [f32; L2_OBS] {
     s
 }
 
+/// The beam agent's part of a joint layer-2 observation.
+pub fn beam_observation(obs: &[f32; L2_OBS]) -> [f32; OBS_BEAM] {
+    let mut beam = [0.0f32; OBS_BEAM];
+    beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
+    beam
+}
+
 /// A joint layer-2 action (the M UAV actions, then the beam action, or the structured head's
 /// parameters, which become beams on the CSI of the joint observation `obs`, as the controller
 /// makes them) as the environment's action type.
@@ -291,9 +298,7 @@ pub fn layer2_action(joint: &[f32], obs: &[f32; L2_OBS]) -> Layer2Action {
     if beam.len() == HEAD_PARAMS {
         let mut params = [0.0f32; HEAD_PARAMS];
         params.copy_from_slice(beam);
-        let mut obs_beam = [0.0f32; OBS_BEAM];
-        obs_beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
-        action.beam = structured_beam_action(&params, &obs_beam);
+        action.beam = structured_beam_action(&params, &beam_observation(obs));
     } else {
         action.beam.copy_from_slice(&beam[..ACT_BEAM]);
     }

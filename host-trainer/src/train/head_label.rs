@@ -117,7 +117,7 @@ mod tests {
     use crate::baselines::{BaselinePolicy, Policy};
     use crate::train::hdrl::joint_obs;
     use sixdma_core::blob::Scheme;
-    use sixdma_core::scenario::{OBS_UAV, Scenario};
+    use sixdma_core::scenario::Scenario;
 
     /// On the optimiser's own states the searched head reaches most of the optimiser's beams,
     /// meets Γ_min, and beats the best starting point of its grid.
@@ -134,8 +134,7 @@ mod tests {
             }
             let a = teacher.layer2_action(&env).unwrap();
             let obs = joint_obs(&env);
-            let mut obs_beam = [0.0f32; OBS_BEAM];
-            obs_beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
+            let obs_beam = crate::train::hdrl::beam_observation(&obs);
             let (hu, ht) = env.channels();
             let label = head_label(&env, &obs_beam, &a.beam, None);
             let (r, met) = head_outcome(&env, &obs_beam, &hu, &ht, &label);

@@ -33,7 +33,7 @@ use sixdma_core::env::Env;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 
-use super::hdrl::{L2_OBS, head_of, joint_obs, l2_act, layer2_action};
+use super::hdrl::{L2_OBS, beam_observation, head_of, joint_obs, l2_act, layer2_action};
 use super::td3::MultiTd3;
 use crate::baselines::{BaselinePolicy, Policy};
 use sixdma_core::beam_head::BeamHead;
@@ -191,17 +191,6 @@ pub fn uav_label(action: &[f32; ACT_UAV]) -> [f32; ACT_UAV] {
     a.map(|x| x.clamp(-LABEL_CLIP, LABEL_CLIP))
 }
 
-/// The UAV rows of the CSI in a joint layer-2 observation (scaled and phase-turned as the
-/// beam agent sees them; only their phases matter to [`canonical_beam_label`]).
-fn observed_uav_csi(obs: &[f32; L2_OBS]) -> [[C32; ANTENNAS]; UAVS] {
-    let csi = &obs[UAVS * OBS_UAV..];
-    let mut h = [[C32::new(0.0, 0.0); ANTENNAS]; UAVS];
-    for (i, c) in h.as_flattened_mut().iter_mut().enumerate() {
-        *c = C32::new(csi[2 * i], csi[2 * i + 1]);
-    }
-    h
-}
-
 /// The teacher's joint layer-2 label for the environment's current state, whose joint
 /// observation is `obs`, for a beam actor with `head`.
 /// `student_beam` is the student's own beam output on this state, when a student acts: a
@@ -219,10 +208,11 @@ fn layer2_label(
         label.extend_from_slice(&uav_label(&a.uav[m]));
     }
     match head {
-        BeamHead::Direct => label.extend_from_slice(&canonical_beam_label(&a.beam, &observed_uav_csi(obs))),
+        BeamHead::Direct => {
+            label.extend_from_slice(&canonical_beam_label(&a.beam, &sixdma_core::beam_head::uav_rows(&beam_observation(obs))))
+        }
         BeamHead::Structured => {
-            let mut obs_beam = [0.0f32; OBS_BEAM];
-            obs_beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
+            let obs_beam = beam_observation(obs);
             let start = student_beam.and_then(|b| <[f32; sixdma_core::beam_head::HEAD_PARAMS]>::try_from(b).ok());
             label.extend_from_slice(&super::head_label::head_label(env, &obs_beam, &a.beam, start.as_ref()));
         }
@@ -267,11 +257,7 @@ fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &Mult
 /// The optimiser's mean sum rate on the validation episodes (the ceiling the rounds report
 /// against: `sixdma baseline --policy optimizer --seed 2000000 --episodes 5`).
 fn validation_ceiling(scenario: Scenario, scheme: Scheme) -> Result<f32, String> {
-    let mut total = 0.0f32;
-    for seed in VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES {
-        total += crate::baselines::run_episode(scenario, scheme, Policy::Optimizer, seed)?.mean_sum_rate_bps_hz;
-    }
-    Ok(total / VALIDATION_EPISODES as f32)
+    crate::baselines::mean_sum_rate_bps_hz(scenario, scheme, Policy::Optimizer, VALIDATION_SEED, VALIDATION_EPISODES as u32)
 }
 
 /// Seed of teacher episode `k` of training seed `seed`: a range of its own, apart from the
