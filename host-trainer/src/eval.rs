@@ -12,7 +12,7 @@ use sixdma_core::scenario::Scenario;
 use crate::baselines::Policy;
 
 /// Averages over the evaluated episodes.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct EvalRow {
     pub policy: String,
     pub episodes: u32,

@@ -325,19 +325,34 @@ enum FiguresCommand {
         /// episodes.
         #[arg(long)]
         quick: bool,
-        /// Training episodes per run [default: 1000, quick: 6].
+        /// Reward-learning episodes of the paper's line [default: 100, quick: 6].
         #[arg(long)]
         episodes: Option<u64>,
-        /// Training seeds of the convergence figures [default: 3, quick: 2].
+        /// DAgger rounds of the default method's teacher [default: 6, quick: 1].
+        #[arg(long)]
+        teacher_rounds: Option<u32>,
+        /// Training seeds at the scenario's own point [default: 3, quick: 2].
         #[arg(long)]
         seeds: Option<u64>,
-        /// Output folder.
+        /// The base scenario (TOML); every grid point overrides its P_max, T_r or pattern
+        /// [default: the shipped scenarios/default.toml].
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// P_max grid in mW, comma-separated; must contain the scenario's P_max
+        /// [default: 10,20,30,40,50; quick: 10,40].
+        #[arg(long, value_delimiter = ',')]
+        p_max_grid_mw: Option<Vec<u32>>,
+        /// T_r grid in slots, comma-separated; must contain the scenario's T_r
+        /// [default: 5,10,15,20,30; quick: 5,10].
+        #[arg(long, value_delimiter = ',')]
+        t_r_grid_slots: Option<Vec<u32>>,
+        /// Output folder (one per scenario).
         #[arg(long, default_value = "results")]
         out: PathBuf,
     },
     /// Run one job (idempotent: a done job is skipped, training resumes its checkpoint).
     Job {
-        /// Job id, e.g. proposed-p40-tr10-iso-s0-e1000 (see DIR/jobs.txt).
+        /// Job id, e.g. proposed-p40-tr10-iso-s0-t6 (see DIR/jobs.txt).
         id: String,
         /// Output folder.
         #[arg(long, default_value = "results")]
@@ -361,10 +376,23 @@ enum FiguresCommand {
 fn figures(action: &FiguresCommand) -> Result<String, String> {
     use sixdma_host::figures::{self, Plan, PlanConfig};
     match action {
-        FiguresCommand::Jobs { quick, episodes, seeds, out } => {
+        FiguresCommand::Jobs { quick, episodes, teacher_rounds, seeds, scenario, p_max_grid_mw, t_r_grid_slots, out } => {
             let mut cfg = if *quick { PlanConfig::quick() } else { PlanConfig::full() };
             cfg.episodes = episodes.unwrap_or(cfg.episodes);
             cfg.seeds = seeds.unwrap_or(cfg.seeds);
+            if let (Some(r), figures::Method::Teacher { rounds, .. }) = (teacher_rounds, &mut cfg.teacher) {
+                *rounds = *r;
+            }
+            if let Some(g) = p_max_grid_mw {
+                cfg.p_max_grid_mw = g.clone();
+            }
+            if let Some(g) = t_r_grid_slots {
+                cfg.t_r_grid_slots = g.clone();
+            }
+            if let Some(path) = scenario {
+                let toml = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+                cfg.scenario = Some(figures::BaseScenario { file: path.display().to_string(), toml });
+            }
             let plan = Plan::new(cfg)?;
             plan.write(out)?;
             Ok(plan.job_lines(out).trim_end().to_string())

@@ -37,13 +37,31 @@ fn job_ids_are_unique_and_parse_back() {
             scheme: Scheme::RotationOnly,
             point: GridPoint { p_max_mw: 40, t_r_slots: 10, pattern: Pattern::ThreeGpp },
             seed: 2,
-            episodes: 1000
+            method: Method::Reward { episodes: 1000 }
+        }
+    );
+    assert_eq!(
+        Job::parse("td3-p40-tr10-iso-s0-t6").unwrap(),
+        Job::Train { scheme: Scheme::Td3, point: DEFAULT_POINT, seed: 0, method: Method::teacher(6) }
+    );
+    assert_eq!(
+        Job::parse("fpa-p40-tr10-iso-s0-t1.2.50").unwrap(),
+        Job::Train {
+            scheme: Scheme::Fpa,
+            point: DEFAULT_POINT,
+            seed: 0,
+            method: Method::Teacher { rounds: 1, episodes: 2, fit_steps: 50 }
         }
     );
     assert_eq!(
         Job::parse("optimizer-p10-tr10-iso").unwrap(),
-        Job::Baseline { policy: Policy::Optimizer, point: GridPoint { p_max_mw: 10, ..DEFAULT_POINT } }
+        Job::Baseline { policy: Policy::Optimizer, scheme: Scheme::Proposed, point: GridPoint { p_max_mw: 10, ..DEFAULT_POINT } }
     );
+    assert_eq!(
+        Job::parse("optimizer-rotation-only-p10-tr10-iso").unwrap(),
+        Job::Baseline { policy: Policy::Optimizer, scheme: Scheme::RotationOnly, point: GridPoint { p_max_mw: 10, ..DEFAULT_POINT } }
+    );
+    assert_eq!(Job::parse("errors-t6").unwrap(), Job::Errors { method: Method::teacher(6) });
     for bad in [
         "",
         "proposed",
@@ -53,6 +71,10 @@ fn job_ids_are_unique_and_parse_back() {
         "latency-e6",
         "optimizer-p40-tr10",
         "trajectory-e6-x",
+        "proposed-p40-tr10-iso-s0-t6.10.3000",
+        "proposed-p40-tr10-iso-s0-x6",
+        "optimizer-proposed-p40-tr10-iso",
+        "optimizer-nope-p40-tr10-iso",
     ] {
         assert!(Job::parse(bad).is_err(), "`{bad}` parsed");
     }
@@ -62,11 +84,18 @@ fn job_ids_are_unique_and_parse_back() {
 fn the_full_plan_has_the_issue_grid() {
     let plan = Plan::new(PlanConfig::full()).unwrap();
     let jobs = plan.parsed().unwrap();
-    let trains = jobs.iter().filter(|j| matches!(j, Job::Train { .. })).count();
-    // 5 schemes × 9 points (P_max and T_r sweeps share (40, 10)) + 2 more seeds × 5 + 3GPP.
-    assert_eq!(trains, 5 * 9 + 2 * 5 + 1);
-    assert!(jobs.iter().all(|j| !matches!(j, Job::Train { episodes, .. } if *episodes != 1000)));
-    assert!(plan.jobs.contains(&"proposed-p40-tr10-iso-s0-e1000".to_string()));
+    let taught = jobs.iter().filter(|j| matches!(j, Job::Train { method: Method::Teacher { .. }, .. })).count();
+    // 5 schemes × 9 points (P_max and T_r sweeps share (40, 10)) + 2 more proposed seeds + 3GPP.
+    assert_eq!(taught, 5 * 9 + 2 + 1);
+    // The paper's method: the proposed scheme at the 9 sweep points + 2 more seeds.
+    let rewarded =
+        jobs.iter().filter(|j| matches!(j, Job::Train { scheme: Scheme::Proposed, method: Method::Reward { episodes: 100 }, .. })).count();
+    assert_eq!(rewarded, 9 + 2);
+    assert_eq!(jobs.iter().filter(|j| matches!(j, Job::Train { .. })).count(), taught + rewarded);
+    // Each scheme's ceiling at every point (td3 shares the proposed one), and the heuristic.
+    assert_eq!(jobs.iter().filter(|j| matches!(j, Job::Baseline { .. })).count(), 10 * 5);
+    assert!(plan.jobs.contains(&"proposed-p40-tr10-iso-s0-t6".to_string()));
+    assert!(plan.jobs.contains(&"optimizer-fpa-p10-tr10-iso".to_string()));
     assert_eq!(plan.config.eval_episodes, 20);
 }
 
@@ -76,10 +105,11 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
     let plan = Plan::new(cfg.clone()).unwrap();
     let jobs = plan.parsed().unwrap();
     let has = |j: &Job| jobs.contains(j);
-    let e = cfg.episodes;
+    let (teacher, reward) = (cfg.teacher, Method::Reward { episodes: cfg.episodes });
     for seed in 0..cfg.seeds {
-        for scheme in SCHEMES {
-            assert!(has(&Job::Train { scheme, point: DEFAULT_POINT, seed, episodes: e }), "convergence input {scheme:?} seed {seed}");
+        for method in [teacher, reward] {
+            let j = Job::Train { scheme: Scheme::Proposed, point: DEFAULT_POINT, seed, method };
+            assert!(has(&j), "convergence input {}", j.id());
         }
     }
     let sweep: Vec<GridPoint> = cfg
@@ -90,18 +120,21 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
         .collect();
     let three_gpp = GridPoint { pattern: Pattern::ThreeGpp, ..DEFAULT_POINT };
     for point in sweep.iter().chain([&three_gpp]) {
-        for policy in Policy::ALL {
-            assert!(has(&Job::Baseline { policy, point: *point }));
+        assert!(has(&Job::Baseline { policy: Policy::Heuristic, scheme: Scheme::Proposed, point: *point }));
+        for scheme in CEILING_SCHEMES {
+            assert!(has(&Job::Baseline { policy: Policy::Optimizer, scheme, point: *point }));
         }
     }
     for point in &sweep {
         for scheme in SCHEMES {
-            assert!(has(&Job::Train { scheme, point: *point, seed: 0, episodes: e }));
+            assert!(has(&Job::Train { scheme, point: *point, seed: 0, method: teacher }));
         }
+        assert!(has(&Job::Train { scheme: Scheme::Proposed, point: *point, seed: 0, method: reward }));
     }
-    assert!(has(&Job::Train { scheme: Scheme::RotationOnly, point: three_gpp, seed: 0, episodes: e }));
+    assert!(has(&Job::Train { scheme: Scheme::RotationOnly, point: three_gpp, seed: 0, method: teacher }));
+    assert!(has(&Job::Errors { method: teacher }));
     for (i, j) in jobs.iter().enumerate() {
-        for dep in j.depends_on() {
+        for dep in j.depends_on(DEFAULT_POINT) {
             let at = jobs.iter().position(|k| *k == dep).unwrap_or_else(|| panic!("{} depends on missing {}", j.id(), dep.id()));
             assert!(at < i, "{} listed before its dependency {}", j.id(), dep.id());
         }
@@ -114,13 +147,36 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
 }
 
 #[test]
-fn grid_points_override_the_shipped_scenario() {
-    let s = GridPoint { p_max_mw: 10, t_r_slots: 5, pattern: Pattern::ThreeGpp }.scenario().unwrap();
+fn grid_points_override_the_base_scenario() {
+    let default = sixdma_host::scenario_file::DEFAULT_TOML;
+    let s = GridPoint { p_max_mw: 10, t_r_slots: 5, pattern: Pattern::ThreeGpp }.scenario(default).unwrap();
     assert!((s.limits.tx_power_w_max - 0.010).abs() < 1e-9);
     assert_eq!(s.sixdma_period_slots, 5);
     assert_eq!(s.radio.pattern, sixdma_core::channel::ElementPattern::ThreeGpp);
-    let d = DEFAULT_POINT.scenario().unwrap();
+    let d = DEFAULT_POINT.scenario(default).unwrap();
     assert_eq!(d, sixdma_host::scenario_file::ScenarioFile::default_file().to_scenario().unwrap());
+    assert_eq!(PlanConfig::full().default_point().unwrap(), DEFAULT_POINT);
+
+    // Another base scenario: its own point is the default point, the pattern point flips.
+    let sectors = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/sectors.toml")).unwrap();
+    let cfg =
+        PlanConfig { scenario: Some(BaseScenario { file: "scenarios/sectors.toml".into(), toml: sectors.clone() }), ..PlanConfig::quick() };
+    let own = cfg.default_point().unwrap();
+    assert_eq!(own.pattern, Pattern::ThreeGpp);
+    assert_eq!(cfg.pattern_point().unwrap().pattern, Pattern::Isotropic);
+    let base = sixdma_host::scenario_file::ScenarioFile::parse(&sectors).unwrap().to_scenario().unwrap();
+    assert_eq!(own.scenario(&sectors).unwrap(), base);
+    let plan = Plan::new(cfg.clone()).unwrap();
+    assert!(plan.jobs.contains(&"rotation-only-p40-tr10-iso-s0-t1.1.50".to_string()), "{:?}", plan.jobs);
+    // A grid without the scenario's own point is refused, naming it.
+    let err = Plan::new(PlanConfig { p_max_grid_mw: vec![10, 20], ..cfg.clone() }).unwrap_err();
+    assert!(err.contains("P_max 40 mW"), "{err}");
+    // A folder holding one scenario's plan refuses another's.
+    let out = tmp("two-scenarios");
+    plan.write(&out).unwrap();
+    let err = Plan::new(PlanConfig::quick()).unwrap().write(&out).unwrap_err();
+    assert!(err.contains("another scenario") && err.contains("sectors"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
 }
 
 fn write<T: serde::Serialize>(path: &Path, value: &T) {
@@ -147,7 +203,11 @@ fn synthesize(out: &Path, plan: &Plan) {
         let id = job.id();
         let dir = job_dir(out, &id);
         match job {
-            Job::Train { scheme, point, seed, episodes } => {
+            Job::Train { scheme, point, seed, method } => {
+                let episodes = match method {
+                    Method::Reward { episodes } => episodes,
+                    Method::Teacher { rounds, .. } => rounds as u64,
+                };
                 let per_episode =
                     (0..k as u64).map(|e| episode(EVAL_SEED + e, 0.01 + 0.001 * e as f32 + point.p_max_mw as f32 * 1e-4)).collect();
                 write(
@@ -155,6 +215,8 @@ fn synthesize(out: &Path, plan: &Plan) {
                     &EvalOutput {
                         id: id.clone(),
                         policy: sixdma_host::train::hdrl::scheme_name(scheme).into(),
+                        scheme: sixdma_host::train::hdrl::scheme_name(scheme).into(),
+                        method: method.kind().into(),
                         learned: true,
                         point,
                         seed,
@@ -165,6 +227,30 @@ fn synthesize(out: &Path, plan: &Plan) {
                 );
                 let run = run_dir(out, &id);
                 std::fs::create_dir_all(&run).unwrap();
+                if let Method::Teacher { rounds, .. } = method {
+                    let mut w = csv::Writer::from_path(run.join("teacher.csv")).unwrap();
+                    for round in 0..=rounds {
+                        w.serialize(sixdma_host::train::teacher::RoundRow {
+                            round,
+                            rollout: if round == 0 { "teacher".into() } else { "polish".into() },
+                            sum_rate_bps_hz_mean: 1.0,
+                            sensing_snr_db_mean: 1.0,
+                            hard_violations: 0,
+                            destination_misses: 0,
+                            layer2_samples: 10,
+                            layer1_samples: 1,
+                            fit_loss_l2: 0.1,
+                            fit_loss_l1: 0.1,
+                            validation_sum_rate_bps_hz: 1.0 + round as f32 * 0.5,
+                            validation_gamma_met: 1.0,
+                            validation_fraction: 0.5 + 0.4 * round as f32,
+                            kept: true,
+                            seconds: 2.0,
+                        })
+                        .unwrap();
+                    }
+                    w.flush().unwrap();
+                }
                 let mut w = csv::Writer::from_path(run.join("metrics.csv")).unwrap();
                 for ep in 0..episodes {
                     w.serialize(EpisodeRow {
@@ -192,14 +278,20 @@ fn synthesize(out: &Path, plan: &Plan) {
                 }
                 w.flush().unwrap();
             }
-            Job::Baseline { policy, point } => {
-                let rate = if policy == Policy::Optimizer { 1.8 } else { 0.03 };
+            Job::Baseline { policy, scheme, point } => {
+                let rate = match (policy, scheme) {
+                    (Policy::Heuristic, _) => 0.03,
+                    (_, Scheme::Fpa) => 1.5,
+                    _ => 1.8,
+                };
                 let per_episode = (0..k as u64).map(|e| episode(EVAL_SEED + e, rate)).collect();
                 write(
                     &dir.join("eval.json"),
                     &EvalOutput {
                         id: id.clone(),
                         policy: policy.name().into(),
+                        scheme: sixdma_host::train::hdrl::scheme_name(scheme).into(),
+                        method: "baseline".into(),
                         learned: false,
                         point,
                         seed: 0,
@@ -248,6 +340,29 @@ fn synthesize(out: &Path, plan: &Plan) {
                     },
                 );
             }
+            Job::Errors { .. } => {
+                let levels = ERROR_LEVELS
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &(csi_error_db, position_error_m))| ErrorLevel {
+                        csi_error_db,
+                        position_error_m,
+                        rows: ["learned (f32)", "heuristic", "optimizer"]
+                            .iter()
+                            .map(|p| sixdma_host::eval::EvalRow {
+                                policy: p.to_string(),
+                                episodes: k,
+                                mean_sum_rate_bps_hz: 1.0 - 0.1 * i as f32,
+                                mean_sensing_snr_db: 1.0,
+                                sensing_met_fraction: 1.0 - 0.05 * i as f32,
+                                hard_violations: 0,
+                                destination_misses: 0,
+                            })
+                            .collect(),
+                    })
+                    .collect();
+                write(&dir.join("errors.json"), &ErrorsOutput { id: id.clone(), weights: "x".into(), error_seed: ERROR_SEED, levels });
+            }
         }
         write(&dir.join("done.json"), &Done { id, eval_episodes: k, wall_s: 0.0 });
     }
@@ -270,15 +385,27 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
         assert!(out.join(&f).metadata().map(|m| m.len() > 0).unwrap_or(false), "{f} not written");
     }
     let summary = render::check(&out).unwrap();
-    assert!(summary.contains("7 CSVs parse"), "{summary}");
+    assert!(summary.contains("10 CSVs parse"), "{summary}");
     let md = std::fs::read_to_string(out.join("RESULTS.md")).unwrap();
     for f in render::FIGURES {
         assert!(md.contains(&format!("({f}.png)")), "RESULTS.md does not embed {f}");
     }
     assert!(md.contains("0.185") && md.contains("wins and loses") && md.contains("--quick"));
     let pmax = std::fs::read_to_string(out.join("pmax_sweep.csv")).unwrap();
-    // 2 points × (5 schemes + 2 baselines) rows.
-    assert_eq!(pmax.lines().count(), 1 + 2 * 7);
+    // 2 points × (5 schemes + the paper's method + the heuristic + 4 ceilings) rows.
+    assert_eq!(pmax.lines().count(), 1 + 2 * 11);
+    // The fractions: of the proposed ceiling (1.8) and of the own one (fpa's: 1.5).
+    let frac: Vec<render::FractionRow> =
+        csv::Reader::from_path(out.join("fraction_of_optimizer.csv")).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
+    let fpa = frac.iter().find(|f| f.policy == "fpa" && f.sweep == "p_max").unwrap();
+    assert!((fpa.fraction_of_optimizer - fpa.sum_rate_bps_hz_mean / 1.8).abs() < 1e-6);
+    assert!((fpa.fraction_of_own_ceiling - fpa.sum_rate_bps_hz_mean / 1.5).abs() < 1e-6);
+    let td3 = frac.iter().find(|f| f.policy == "td3").unwrap();
+    assert_eq!(td3.fraction_of_own_ceiling, td3.fraction_of_optimizer);
+    let value: Vec<render::ValueRow> =
+        csv::Reader::from_path(out.join("sixdma_value.csv")).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
+    assert!(value.iter().all(|v| (v.proposed_over_fpa - 1.2).abs() < 1e-6), "{value:?}");
+    assert!(md.contains("| proposed, Algorithm 1 |") && md.contains("fraction of its ceiling"));
 
     // A missing figure, a truncated header, an empty CSV: each is named.
     std::fs::remove_file(out.join("fig8_sum_rate_vs_pmax.svg")).unwrap();
@@ -289,7 +416,7 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     assert!(err.contains("fig8_sum_rate_vs_pmax.svg: missing"), "{err}");
     assert!(err.contains("latency.csv"), "{err}");
     assert!(err.contains("tr_sweep.csv: no data rows"), "{err}");
-    assert_eq!(CSV_FILES.len(), 7);
+    assert_eq!(CSV_FILES.len(), 10);
 
     // A corrupt job output is an error, not a panic.
     std::fs::write(job_dir(&out, &plan.jobs[1]).join("eval.json"), "{ not json").unwrap();
@@ -302,9 +429,13 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
 fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     let out = tmp("jobs");
     let stop = Arc::new(AtomicBool::new(false));
+    // Jobs read the base scenario from the folder's plan.
+    let err = run_job("heuristic-p20-tr10-iso", &out, 2, stop.clone()).unwrap_err();
+    assert!(err.contains("plan.json"), "{err}");
+    Plan::new(PlanConfig::quick()).unwrap().write(&out).unwrap();
     // Trajectory needs the proposed default run.
-    let err = run_job("trajectory-e2", &out, 1, stop.clone()).unwrap_err();
-    assert!(err.contains("proposed-p40-tr10-iso-s0-e2"), "{err}");
+    let err = run_job("trajectory-t1.1.50", &out, 1, stop.clone()).unwrap_err();
+    assert!(err.contains("proposed-p40-tr10-iso-s0-t1.1.50"), "{err}");
 
     let first = run_job("heuristic-p20-tr10-iso", &out, 2, stop.clone()).unwrap();
     assert!(first.contains("evaluated"), "{first}");
@@ -314,14 +445,26 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     assert!(run_job("heuristic-p20-tr10-iso", &out, 2, stop.clone()).unwrap().contains("already done"));
     // Other evaluation settings rerun it.
     assert!(run_job("heuristic-p20-tr10-iso", &out, 1, stop.clone()).unwrap().contains("evaluated"));
+    // A scheme's ceiling is the optimiser under that scheme.
+    run_job("optimizer-fpa-p40-tr10-iso", &out, 1, stop.clone()).unwrap();
+    let fpa: EvalOutput = read_json(&job_dir(&out, "optimizer-fpa-p40-tr10-iso").join("eval.json")).unwrap();
+    let direct = sixdma_host::baselines::run_episode(
+        DEFAULT_POINT.scenario(sixdma_host::scenario_file::DEFAULT_TOML).unwrap(),
+        Scheme::Fpa,
+        Policy::Optimizer,
+        EVAL_SEED,
+    )
+    .unwrap();
+    assert_eq!(fpa.per_episode[0].sum_rate_bps_hz, direct.mean_sum_rate_bps_hz);
+    assert_eq!((fpa.scheme.as_str(), fpa.method.as_str()), ("fpa", "baseline"));
 
-    let lat = run_job("latency-e2-r50", &out, 1, stop.clone()).unwrap();
+    let lat = run_job("latency-t1.1.50-r50", &out, 1, stop.clone()).unwrap();
     assert!(lat.contains("random"), "{lat}");
-    let l: LatencyOutput = read_json(&job_dir(&out, "latency-e2-r50").join("latency.json")).unwrap();
+    let l: LatencyOutput = read_json(&job_dir(&out, "latency-t1.1.50-r50").join("latency.json")).unwrap();
     assert_eq!(l.rows.len(), 12);
     assert!(l.rows.iter().all(|r| r.samples == 50 && r.latency_us_avg > 0.0 && r.latency_us_p99 <= r.latency_us_max));
 
-    // A two-episode training job: trains, exports, evaluates through the core.
+    // A two-episode reward-learning job: trains, exports, evaluates through the core.
     let id = "proposed-p40-tr10-iso-s0-e2";
     run_job(id, &out, 1, stop.clone()).unwrap();
     assert!(run_dir(&out, id).join("weights/sixdma.blob").exists());
@@ -331,11 +474,23 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     run_job(id, &out, 2, stop.clone()).unwrap();
     assert_eq!(std::fs::read(run_dir(&out, id).join("metrics.csv")).unwrap(), metrics_before);
     let eval: EvalOutput = read_json(&job_dir(&out, id).join("eval.json")).unwrap();
-    assert_eq!(eval.per_episode.len(), 2);
-    let t = run_job("trajectory-e2", &out, 1, stop).unwrap();
+    assert_eq!((eval.per_episode.len(), eval.method.as_str()), (2, "reward"));
+
+    // The default method: a one-round teacher with the structured head, then what reads it.
+    let taught = "proposed-p40-tr10-iso-s0-t1.1.50";
+    run_job(taught, &out, 1, stop.clone()).unwrap();
+    let cfg: sixdma_host::figures::Trained = read_json(&run_dir(&out, taught).join("trained.json")).unwrap();
+    assert_eq!((cfg.config.episodes, cfg.config.teacher.rounds), (0, 1));
+    assert_eq!(cfg.config.beam_head, sixdma_host::train::hdrl::BeamHeadArg::Structured);
+    assert!(std::fs::read_to_string(run_dir(&out, taught).join("teacher.csv")).unwrap().lines().count() >= 2);
+    let t = run_job("trajectory-t1.1.50", &out, 1, stop.clone()).unwrap();
     assert!(t.contains("recorded"), "{t}");
-    let traj: TrajectoryOutput = read_json(&job_dir(&out, "trajectory-e2").join("trajectory.json")).unwrap();
+    let traj: TrajectoryOutput = read_json(&job_dir(&out, "trajectory-t1.1.50").join("trajectory.json")).unwrap();
     assert_eq!(traj.flights.len(), 2);
     assert!(traj.flights.iter().all(|f| f.slots.len() == 61 && f.slots[0].uav_m.len() == 4));
+    run_job("errors-t1.1.50", &out, 1, stop).unwrap();
+    let errors: ErrorsOutput = read_json(&job_dir(&out, "errors-t1.1.50").join("errors.json")).unwrap();
+    assert_eq!(errors.levels.len(), ERROR_LEVELS.len());
+    assert!(errors.levels.iter().all(|l| l.rows.len() == 3 && l.rows.iter().all(|r| r.hard_violations == 0)));
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -20,6 +20,9 @@ struct Options {
     out: PathBuf,
     episodes: Option<String>,
     seeds: Option<String>,
+    /// `--scenario`, `--teacher-rounds`, `--p-max-grid-mw`, `--t-r-grid-slots`: passed on to
+    /// `sixdma figures jobs` as given.
+    pass: Vec<String>,
 }
 
 fn parse(args: &[String]) -> Result<Options, String> {
@@ -29,6 +32,7 @@ fn parse(args: &[String]) -> Result<Options, String> {
         out: PathBuf::from("results"),
         episodes: None,
         seeds: None,
+        pass: Vec::new(),
     };
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -39,8 +43,14 @@ fn parse(args: &[String]) -> Result<Options, String> {
             "--out" => o.out = PathBuf::from(value("--out")?),
             "--episodes" => o.episodes = Some(value("--episodes")?),
             "--seeds" => o.seeds = Some(value("--seeds")?),
+            "--scenario" | "--teacher-rounds" | "--p-max-grid-mw" | "--t-r-grid-slots" => {
+                let v = value(a)?;
+                o.pass.extend([a.clone(), v]);
+            }
             other => {
-                return Err(format!("figures: unknown option `{other}` (options: --quick, --jobs N, --out DIR, --episodes N, --seeds S)"));
+                return Err(format!(
+                    "figures: unknown option `{other}` (options: --quick, --jobs N, --out DIR, --episodes N, --seeds S, --scenario FILE, --teacher-rounds R, --p-max-grid-mw A,B,…, --t-r-grid-slots A,B,…)"
+                ));
             }
         }
     }
@@ -202,7 +212,8 @@ fn run_jobs(bin: &Path, jobs: &[JobLine], n: usize, out: &Path) -> Result<Vec<St
     Ok(failures)
 }
 
-/// `cargo xtask figures [--quick] [--jobs N] [--out DIR] [--episodes N] [--seeds S]`.
+/// `cargo xtask figures [--quick] [--jobs N] [--out DIR] [--episodes N] [--seeds S]
+/// [--scenario FILE] [--teacher-rounds R] [--p-max-grid-mw …] [--t-r-grid-slots …]`.
 pub fn figures(args: &[String]) -> Result<(), String> {
     let o = parse(args)?;
     let t0 = Instant::now();
@@ -222,6 +233,7 @@ pub fn figures(args: &[String]) -> Result<(), String> {
     if let Some(e) = &o.episodes {
         plan.args(["--episodes", e]);
     }
+    plan.args(&o.pass);
     if let Some(s) = &o.seeds {
         plan.args(["--seeds", s]);
     }

@@ -32,11 +32,13 @@ tasks:
   train [ARGS]  the main job: train the proposed scheme on the default scenario into
                 runs/default and export its weight blobs (ARGS go to `sixdma train`,
                 e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
-  figures [--quick] [--jobs N] [--out DIR] [--episodes N] [--seeds S]
-                reproduce the paper's Section V: every figure and Table III as PNG, SVG
-                and CSV plus DIR/RESULTS.md (default DIR results/); trains what is missing,
-                N jobs at a time (default: one per core), resumable; --quick is the
-                few-minute pipeline check CI runs
+  figures [--quick] [--jobs N] [--out DIR] [--episodes N] [--seeds S] [--scenario FILE]
+          [--teacher-rounds R] [--p-max-grid-mw A,B,..] [--t-r-grid-slots A,B,..]
+                reproduce the paper's Section V for a scenario (default: the shipped one):
+                every figure and Table III as PNG, SVG and CSV plus DIR/RESULTS.md (default
+                DIR results/, one DIR per scenario); trains what is missing, N jobs at a time
+                (default: one per core), resumable; --quick is the few-minute pipeline check
+                CI runs
 ";
 
 /// The workspace root. `cargo run` sets CARGO_MANIFEST_DIR at run time too; it is read first

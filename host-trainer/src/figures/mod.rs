@@ -1,15 +1,17 @@
 //! `sixdma figures`: the paper's Section V (Figs. 5–10, Table III) and our additions, as a
-//! list of independent, idempotent jobs plus a render step.
+//! list of independent, idempotent jobs plus a render step, for any scenario.
 //!
 //! - [`Plan`]: which jobs a configuration needs (`jobs`), written as `DIR/jobs.txt` (one
 //!   shell command per line), `DIR/jobs.deps` (ordering for schedulers) and `DIR/plan.json`
-//!   (what `render` and `check` expect);
-//! - [`run_job`]: one job (train + export + evaluate, a baseline, latency, trajectory); a job
-//!   whose `DIR/jobs/ID/done.json` exists is skipped, a training job resumes its checkpoint;
+//!   (what `render` and `check` expect, and the base scenario the jobs read);
+//! - [`run_job`]: one job (train + export + evaluate, a baseline, latency, trajectory, the
+//!   imperfect-information sweep); a job whose `DIR/jobs/ID/done.json` exists is skipped, a
+//!   training job resumes its checkpoint;
 //! - [`render`]: CSVs, PNG/SVG figures and `RESULTS.md` from the jobs' outputs;
 //! - [`render::check`]: every expected file exists and every CSV parses.
 //!
-//! A job id encodes everything that decides its result, so other settings never reuse a run.
+//! A job id encodes everything that decides its result beside the base scenario, which
+//! `DIR/plan.json` holds: one output folder per scenario.
 
 pub mod plots;
 pub mod render;
@@ -27,17 +29,33 @@ use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{Scenario, UAVS};
 
 use crate::baselines::{Policy, run_episode_observed};
-use crate::eval::{EpisodeEval, load_weights, play_episode};
+use crate::eval::{EpisodeEval, EvalRow, load_weights, play_episode};
+use crate::perception::InputErrors;
 use crate::scenario_file::{DEFAULT_TOML, ScenarioFile};
 use crate::state::PatternJson;
-use crate::train::hdrl::{BeamGradient, Run, TrainConfig, parse_scheme, scheme_name, write_atomic};
+use crate::train::hdrl::{BeamHeadArg, Run, TrainConfig, parse_scheme, scheme_name, write_atomic};
+use crate::train::teacher::TeacherConfig;
 
 /// First evaluation seed (training uses `1 000 003·seed + e`, far below it).
 pub const EVAL_SEED: u64 = 1_000_000;
 /// The five schemes of Section V, in the paper's order.
 pub const SCHEMES: [Scheme; 5] = Scheme::ALL;
+/// The schemes with their own optimiser ceiling: `td3` has the proposed scheme's freedom (it
+/// differs only in how it learns), so its ceiling is the proposed one's.
+pub const CEILING_SCHEMES: [Scheme; 4] = [Scheme::Proposed, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa];
+/// Error levels of the imperfect-information sweep: (CSI NMSE dB, position σ m), perfect first.
+pub const ERROR_LEVELS: [(Option<f32>, f32); 5] =
+    [(None, 0.0), (Some(-20.0), 0.5), (Some(-15.0), 1.0), (Some(-10.0), 2.0), (Some(-5.0), 5.0)];
+/// Seed of the imperfect-information noise.
+pub const ERROR_SEED: u64 = 7;
+
 fn parse_policy(s: &str) -> Option<Policy> {
     Policy::ALL.into_iter().find(|p| p.name() == s)
+}
+
+/// The scheme whose optimiser bounds `scheme` (see [`CEILING_SCHEMES`]).
+pub fn ceiling_scheme(scheme: Scheme) -> Scheme {
+    if scheme == Scheme::Td3 { Scheme::Proposed } else { scheme }
 }
 
 /// Element pattern of the surface's antennas.
@@ -59,9 +77,16 @@ impl Pattern {
     fn parse(s: &str) -> Option<Self> {
         [Pattern::Isotropic, Pattern::ThreeGpp].into_iter().find(|p| p.tag() == s)
     }
+    /// The other pattern (the element-pattern comparison's second point).
+    pub fn other(self) -> Self {
+        match self {
+            Pattern::Isotropic => Pattern::ThreeGpp,
+            Pattern::ThreeGpp => Pattern::Isotropic,
+        }
+    }
 }
 
-/// One scenario variant: the shipped default with P_max, T_r and the element pattern set.
+/// One scenario variant: the plan's base scenario with P_max, T_r and the element pattern set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, PartialOrd, Ord)]
 pub struct GridPoint {
     pub p_max_mw: u32,
@@ -69,7 +94,7 @@ pub struct GridPoint {
     pub pattern: Pattern,
 }
 
-/// The paper's default: P_max = 40 mW, T_r = 10, isotropic elements.
+/// The shipped default scenario's point: P_max = 40 mW, T_r = 10, isotropic elements.
 pub const DEFAULT_POINT: GridPoint = GridPoint { p_max_mw: 40, t_r_slots: 10, pattern: Pattern::Isotropic };
 
 impl GridPoint {
@@ -85,9 +110,25 @@ impl GridPoint {
         })
     }
 
-    /// The scenario file of this point (the shipped default with three keys overridden).
-    pub fn scenario_file(&self) -> Result<ScenarioFile, String> {
-        let mut f = ScenarioFile::parse(DEFAULT_TOML)?;
+    /// The point a base scenario is at (P_max must be a whole number of mW).
+    pub fn of(base: &ScenarioFile) -> Result<Self, String> {
+        let p = base.radio.tx_power_mw_max;
+        if !(p.is_finite() && p >= 1.0 && p.fract() == 0.0 && p <= u32::MAX as f64) {
+            return Err(format!("figures need a whole number of mW for radio.tx_power_mw_max (got {p})"));
+        }
+        Ok(Self {
+            p_max_mw: p as u32,
+            t_r_slots: base.time.sixdma_period_slots as u32,
+            pattern: match base.radio.element_pattern {
+                PatternJson::Isotropic => Pattern::Isotropic,
+                PatternJson::ThreeGpp => Pattern::ThreeGpp,
+            },
+        })
+    }
+
+    /// The scenario file of this point: `base` (TOML) with three keys overridden.
+    pub fn scenario_file(&self, base: &str) -> Result<ScenarioFile, String> {
+        let mut f = ScenarioFile::parse(base)?;
         f.radio.tx_power_mw_max = self.p_max_mw as f64;
         f.time.sixdma_period_slots = self.t_r_slots as usize;
         f.radio.element_pattern = match self.pattern {
@@ -98,12 +139,77 @@ impl GridPoint {
         Ok(f)
     }
 
-    pub fn scenario_toml(&self) -> Result<String, String> {
-        toml::to_string(&self.scenario_file()?).map_err(|e| format!("grid point {}: cannot write TOML: {e}", self.tag()))
+    pub fn scenario_toml(&self, base: &str) -> Result<String, String> {
+        toml::to_string(&self.scenario_file(base)?).map_err(|e| format!("grid point {}: cannot write TOML: {e}", self.tag()))
     }
 
-    pub fn scenario(&self) -> Result<Scenario, String> {
-        self.scenario_file()?.to_scenario()
+    pub fn scenario(&self, base: &str) -> Result<Scenario, String> {
+        self.scenario_file(base)?.to_scenario()
+    }
+}
+
+/// How a learned point is trained.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Method {
+    /// This project's default (`sixdma train`): a teacher phase of DAgger rounds from the
+    /// optimiser with the structured beam head, no reward episodes. `episodes` per round and
+    /// `fit_steps` (also the polish steps) are the defaults (10, 3000) unless the id says so.
+    Teacher { rounds: u32, episodes: u32, fit_steps: u32 },
+    /// Algorithm 1 of the paper: `episodes` episodes of learning from rewards, with this
+    /// project's two reward-side departures (the beam agent ascends r_beam, the UAV rewards are
+    /// shaped; docs/training.md) and the paper's direct beam head.
+    Reward { episodes: u64 },
+}
+
+impl Method {
+    /// A teacher phase of `rounds` rounds at the default round size.
+    pub const fn teacher(rounds: u32) -> Self {
+        Method::Teacher { rounds, episodes: TeacherConfig::DEFAULT.episodes_per_round, fit_steps: TeacherConfig::DEFAULT.fit_steps }
+    }
+
+    /// `t6` (default round size), `t1.2.50` (rounds.episodes.fit_steps), `e100`.
+    pub fn tag(&self) -> String {
+        match *self {
+            Method::Teacher { rounds, .. } if *self == Method::teacher(rounds) => format!("t{rounds}"),
+            Method::Teacher { rounds, episodes, fit_steps } => format!("t{rounds}.{episodes}.{fit_steps}"),
+            Method::Reward { episodes } => format!("e{episodes}"),
+        }
+    }
+
+    fn parse(s: &str) -> Option<Self> {
+        if let Some(e) = s.strip_prefix('e') {
+            return Some(Method::Reward { episodes: e.parse().ok()? });
+        }
+        let t = s.strip_prefix('t')?;
+        let parts: Vec<&str> = t.split('.').collect();
+        match parts.as_slice() {
+            [r] => Some(Method::teacher(r.parse().ok()?)),
+            [r, e, f] => Some(Method::Teacher { rounds: r.parse().ok()?, episodes: e.parse().ok()?, fit_steps: f.parse().ok()? }),
+            _ => None,
+        }
+    }
+
+    /// `teacher` or `reward` (the `method` column of the CSVs).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Method::Teacher { .. } => "teacher",
+            Method::Reward { .. } => "reward",
+        }
+    }
+
+    /// The training configuration of this method.
+    pub fn config(&self, scheme: Scheme, seed: u64, scenario_toml: String) -> TrainConfig {
+        match *self {
+            Method::Reward { episodes } => TrainConfig::paper(scheme, episodes, seed, scenario_toml),
+            Method::Teacher { rounds, episodes, fit_steps } => {
+                // What `sixdma train` resolves with its defaults and --teacher-rounds.
+                let mut cfg = TrainConfig::paper(scheme, 0, seed, scenario_toml);
+                cfg.teacher =
+                    TeacherConfig { rounds, episodes_per_round: episodes, fit_steps, polish_steps: fit_steps, ..TeacherConfig::DEFAULT };
+                cfg.beam_head = BeamHeadArg::Structured;
+                cfg
+            }
+        }
     }
 }
 
@@ -111,22 +217,28 @@ impl GridPoint {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Job {
     /// Train a scheme at a grid point, export, evaluate through the core.
-    Train { scheme: Scheme, point: GridPoint, seed: u64, episodes: u64 },
-    /// A non-learning policy at a grid point, with the proposed scheme's 6DMA freedom.
-    Baseline { policy: Policy, point: GridPoint },
+    Train { scheme: Scheme, point: GridPoint, seed: u64, method: Method },
+    /// A non-learning policy at a grid point under a scheme's 6DMA freedom (the heuristic
+    /// always with the proposed scheme's).
+    Baseline { policy: Policy, scheme: Scheme, point: GridPoint },
     /// Table III: per-agent forward latency of the proposed default run's actors.
-    Latency { episodes: u64, repeats: u32 },
+    Latency { method: Method, repeats: u32 },
     /// The proposed default run's (and the optimiser's) flight, slot by slot.
-    Trajectory { episodes: u64 },
+    Trajectory { method: Method },
+    /// The proposed default run, the heuristic and the optimiser on noisy CSI and positions
+    /// ([`ERROR_LEVELS`]).
+    Errors { method: Method },
 }
 
 impl Job {
     pub fn id(&self) -> String {
         match self {
-            Job::Train { scheme, point, seed, episodes } => format!("{}-{}-s{seed}-e{episodes}", scheme_name(*scheme), point.tag()),
-            Job::Baseline { policy, point } => format!("{}-{}", policy.name(), point.tag()),
-            Job::Latency { episodes, repeats } => format!("latency-e{episodes}-r{repeats}"),
-            Job::Trajectory { episodes } => format!("trajectory-e{episodes}"),
+            Job::Train { scheme, point, seed, method } => format!("{}-{}-s{seed}-{}", scheme_name(*scheme), point.tag(), method.tag()),
+            Job::Baseline { policy, scheme: Scheme::Proposed, point } => format!("{}-{}", policy.name(), point.tag()),
+            Job::Baseline { policy, scheme, point } => format!("{}-{}-{}", policy.name(), scheme_name(*scheme), point.tag()),
+            Job::Latency { method, repeats } => format!("latency-{}-r{repeats}", method.tag()),
+            Job::Trajectory { method } => format!("trajectory-{}", method.tag()),
+            Job::Errors { method } => format!("errors-{}", method.tag()),
         }
     }
 
@@ -134,25 +246,28 @@ impl Job {
     pub fn parse(id: &str) -> Result<Job, String> {
         let bad = || {
             format!(
-                "`{id}` is not a figures job id (e.g. proposed-p40-tr10-iso-s0-e1000, optimizer-p40-tr10-iso, latency-e1000-r20000, trajectory-e1000)"
+                "`{id}` is not a figures job id (e.g. proposed-p40-tr10-iso-s0-t6, proposed-p40-tr10-iso-s0-e100, optimizer-p40-tr10-iso, optimizer-fpa-p40-tr10-iso, latency-t6-r20000, trajectory-t6, errors-t6)"
             )
         };
         let parts: Vec<&str> = id.split('-').collect();
         let num = |s: &str, prefix: &str| s.strip_prefix(prefix).and_then(|v| v.parse::<u64>().ok());
+        let method = |s: &str| Method::parse(s).ok_or_else(bad);
         let job = match parts.as_slice() {
-            ["latency", e, r] => Job::Latency {
-                episodes: num(e, "e").ok_or_else(bad)?,
-                repeats: num(r, "r").and_then(|r| u32::try_from(r).ok()).ok_or_else(bad)?,
-            },
-            ["trajectory", e] => Job::Trajectory { episodes: num(e, "e").ok_or_else(bad)? },
-            [policy, p, tr, pat] if parse_policy(policy).is_some() => {
-                Job::Baseline { policy: parse_policy(policy).ok_or_else(bad)?, point: GridPoint::parse(p, tr, pat).ok_or_else(bad)? }
+            ["latency", m, r] => {
+                Job::Latency { method: method(m)?, repeats: num(r, "r").and_then(|r| u32::try_from(r).ok()).ok_or_else(bad)? }
             }
-            [scheme @ .., p, tr, pat, s, e] if !scheme.is_empty() => Job::Train {
+            ["trajectory", m] => Job::Trajectory { method: method(m)? },
+            ["errors", m] => Job::Errors { method: method(m)? },
+            [policy, scheme @ .., p, tr, pat] if parse_policy(policy).is_some() => Job::Baseline {
+                policy: parse_policy(policy).ok_or_else(bad)?,
+                scheme: if scheme.is_empty() { Scheme::Proposed } else { parse_scheme(&scheme.join("-")).map_err(|_| bad())? },
+                point: GridPoint::parse(p, tr, pat).ok_or_else(bad)?,
+            },
+            [scheme @ .., p, tr, pat, s, m] if !scheme.is_empty() => Job::Train {
                 scheme: parse_scheme(&scheme.join("-")).map_err(|_| bad())?,
                 point: GridPoint::parse(p, tr, pat).ok_or_else(bad)?,
                 seed: num(s, "s").ok_or_else(bad)?,
-                episodes: num(e, "e").ok_or_else(bad)?,
+                method: method(m)?,
             },
             _ => return Err(bad()),
         };
@@ -162,10 +277,10 @@ impl Job {
         Ok(job)
     }
 
-    /// Jobs whose outputs this one reads.
-    pub fn depends_on(&self) -> Vec<Job> {
+    /// Jobs whose outputs this one reads (`default`: the plan's base point).
+    pub fn depends_on(&self, default: GridPoint) -> Vec<Job> {
         match self {
-            Job::Latency { episodes, .. } | Job::Trajectory { episodes } => vec![proposed_default(*episodes)],
+            Job::Latency { method, .. } | Job::Trajectory { method } | Job::Errors { method } => vec![proposed_default(default, *method)],
             _ => Vec::new(),
         }
     }
@@ -177,17 +292,28 @@ impl Job {
 }
 
 /// The proposed scheme at the default point, training seed 0: Table III and the trajectory.
-pub fn proposed_default(episodes: u64) -> Job {
-    Job::Train { scheme: Scheme::Proposed, point: DEFAULT_POINT, seed: 0, episodes }
+pub fn proposed_default(point: GridPoint, method: Method) -> Job {
+    Job::Train { scheme: Scheme::Proposed, point, seed: 0, method }
+}
+
+/// The scenario a plan reproduces.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BaseScenario {
+    /// How the command line named it (`--scenario FILE`), for RESULTS.md.
+    pub file: String,
+    /// Its TOML text, so an output folder is self-contained.
+    pub toml: String,
 }
 
 /// What a reproduction is configured by; saved as `DIR/plan.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PlanConfig {
     pub quick: bool,
-    /// Training episodes of every run (the paper: 1000).
+    /// Episodes of every reward-learning run (the paper's line; the paper: 1000).
     pub episodes: u64,
-    /// Training seeds of the convergence figures (the sweeps use seed 0).
+    /// The default method's teacher: DAgger rounds, episodes per round, fit steps.
+    pub teacher: Method,
+    /// Training seeds at the default point (the sweeps use seed 0).
     pub seeds: u64,
     /// Evaluation episodes per point (the paper: 20 executions).
     pub eval_episodes: u32,
@@ -195,64 +321,96 @@ pub struct PlanConfig {
     pub t_r_grid_slots: Vec<u32>,
     /// Timed forward passes per agent and numeric mode.
     pub latency_repeats: u32,
+    /// The base scenario; None = the shipped `scenarios/default.toml`.
+    pub scenario: Option<BaseScenario>,
 }
 
 impl PlanConfig {
+    /// The reduced reproduction: the paper's grids, a 6-round teacher (the main job runs 20),
+    /// 100 reward episodes for the paper's line (the paper: 1000).
     pub fn full() -> Self {
         Self {
             quick: false,
-            episodes: 1000,
+            episodes: 100,
+            teacher: Method::teacher(6),
             seeds: 3,
             eval_episodes: 20,
             p_max_grid_mw: vec![10, 20, 30, 40, 50],
             t_r_grid_slots: vec![5, 10, 15, 20, 30],
             latency_repeats: 20_000,
+            scenario: None,
         }
     }
 
-    /// Exercises every code path in minutes: 6 episodes (layer-2 updates start in episode 5,
-    /// once the buffer holds a 256-transition batch), 2 seeds, two points per sweep.
+    /// Exercises every code path in minutes: 6 reward episodes (layer-2 updates start in
+    /// episode 5, once the buffer holds a 256-transition batch), a one-round teacher of one
+    /// episode and 50 fit steps, 2 seeds, two points per sweep.
     pub fn quick() -> Self {
         Self {
             quick: true,
             episodes: 6,
+            teacher: Method::Teacher { rounds: 1, episodes: 1, fit_steps: 50 },
             seeds: 2,
             eval_episodes: 2,
             p_max_grid_mw: vec![10, 40],
             t_r_grid_slots: vec![5, 10],
             latency_repeats: 2_000,
+            scenario: None,
         }
     }
 
-    /// The P_max sweep's points (at the default T_r), then the T_r sweep's (at the default
-    /// P_max), the shared default point once, then the 3GPP default point.
-    pub fn points(&self) -> Vec<GridPoint> {
-        let mut out: Vec<GridPoint> = Vec::new();
-        let mut add = |p: GridPoint| {
+    /// The base scenario's TOML text.
+    pub fn base_toml(&self) -> &str {
+        self.scenario.as_ref().map_or(DEFAULT_TOML, |s| s.toml.as_str())
+    }
+
+    /// The point the base scenario is at (the convergence runs, Table III, the trajectory).
+    pub fn default_point(&self) -> Result<GridPoint, String> {
+        GridPoint::of(&ScenarioFile::parse(self.base_toml())?)
+    }
+
+    /// The point with the other element pattern (the element-pattern comparison).
+    pub fn pattern_point(&self) -> Result<GridPoint, String> {
+        let d = self.default_point()?;
+        Ok(GridPoint { pattern: d.pattern.other(), ..d })
+    }
+
+    /// The P_max sweep's points (at the base T_r).
+    pub fn p_points(&self) -> Result<Vec<GridPoint>, String> {
+        let d = self.default_point()?;
+        Ok(self.p_max_grid_mw.iter().map(|&p| GridPoint { p_max_mw: p, ..d }).collect())
+    }
+
+    /// The T_r sweep's points (at the base P_max).
+    pub fn t_points(&self) -> Result<Vec<GridPoint>, String> {
+        let d = self.default_point()?;
+        Ok(self.t_r_grid_slots.iter().map(|&t| GridPoint { t_r_slots: t, ..d }).collect())
+    }
+
+    /// The sweep points (the default point once), then the other-pattern point.
+    pub fn points(&self) -> Result<Vec<GridPoint>, String> {
+        let mut out: Vec<GridPoint> = vec![self.default_point()?];
+        for p in self.p_points()?.into_iter().chain(self.t_points()?).chain([self.pattern_point()?]) {
             if !out.contains(&p) {
                 out.push(p);
             }
-        };
-        add(DEFAULT_POINT);
-        for &p in &self.p_max_grid_mw {
-            add(GridPoint { p_max_mw: p, ..DEFAULT_POINT });
         }
-        for &t in &self.t_r_grid_slots {
-            add(GridPoint { t_r_slots: t, ..DEFAULT_POINT });
-        }
-        add(GridPoint { pattern: Pattern::ThreeGpp, ..DEFAULT_POINT });
-        out
+        Ok(out)
     }
 
     pub fn validate(&self) -> Result<(), String> {
         if self.episodes == 0 || self.seeds == 0 || self.eval_episodes == 0 || self.latency_repeats == 0 {
             return Err("episodes, seeds, eval episodes and latency repeats must be at least 1".into());
         }
-        if !self.p_max_grid_mw.contains(&DEFAULT_POINT.p_max_mw) || !self.t_r_grid_slots.contains(&DEFAULT_POINT.t_r_slots) {
-            return Err("the grids must contain the default point (P_max 40 mW, T_r 10)".into());
+        if !matches!(self.teacher, Method::Teacher { rounds, episodes, fit_steps } if rounds > 0 && episodes > 0 && fit_steps > 0) {
+            return Err("the teacher needs at least one round, one episode per round and one fit step".into());
         }
-        for p in self.points() {
-            p.scenario()?;
+        let d = self.default_point()?;
+        if !self.p_max_grid_mw.contains(&d.p_max_mw) || !self.t_r_grid_slots.contains(&d.t_r_slots) {
+            return Err(format!("the grids must contain the scenario's own point (P_max {} mW, T_r {})", d.p_max_mw, d.t_r_slots));
+        }
+        for p in self.points()? {
+            p.scenario(self.base_toml())?;
         }
         Ok(())
     }
@@ -268,32 +426,45 @@ pub struct Plan {
 impl Plan {
     pub fn new(config: PlanConfig) -> Result<Self, String> {
         config.validate()?;
-        let e = config.episodes;
-        let mut jobs = vec![proposed_default(e)];
+        let (teacher, reward) = (config.teacher, Method::Reward { episodes: config.episodes });
+        let default = config.default_point()?;
+        let mut jobs = vec![proposed_default(default, teacher)];
         let mut add = |j: Job| {
             if !jobs.contains(&j) {
                 jobs.push(j);
             }
         };
-        // Cheap baselines first, so a partial run already shows the references.
-        for point in config.points() {
-            for policy in Policy::ALL {
-                add(Job::Baseline { policy, point });
+        // Cheap baselines first, so a partial run already shows the references: the heuristic,
+        // and the optimiser under every scheme (each scheme's ceiling).
+        for point in config.points()? {
+            add(Job::Baseline { policy: Policy::Heuristic, scheme: Scheme::Proposed, point });
+            for scheme in CEILING_SCHEMES {
+                add(Job::Baseline { policy: Policy::Optimizer, scheme, point });
             }
         }
-        add(Job::Trajectory { episodes: e });
-        for point in config.points() {
-            let schemes: &[Scheme] = if point.pattern == Pattern::ThreeGpp { &[Scheme::RotationOnly] } else { &SCHEMES };
+        add(Job::Trajectory { method: teacher });
+        add(Job::Errors { method: teacher });
+        // The default method: every scheme at every sweep point, the rotation-only scheme at the
+        // other pattern, more seeds at the default point.
+        let pattern = config.pattern_point()?;
+        for point in config.points()? {
+            let schemes: &[Scheme] = if point == pattern { &[Scheme::RotationOnly] } else { &SCHEMES };
             for &scheme in schemes {
-                add(Job::Train { scheme, point, seed: 0, episodes: e });
+                add(Job::Train { scheme, point, seed: 0, method: teacher });
             }
         }
         for seed in 1..config.seeds {
-            for scheme in SCHEMES {
-                add(Job::Train { scheme, point: DEFAULT_POINT, seed, episodes: e });
-            }
+            add(Job::Train { scheme: Scheme::Proposed, point: default, seed, method: teacher });
         }
-        add(Job::Latency { episodes: e, repeats: config.latency_repeats });
+        // The paper's method, the proposed scheme, beside it: every sweep point, and every seed
+        // at the default point (Figs. 5–7).
+        for point in config.p_points()?.into_iter().chain(config.t_points()?) {
+            add(Job::Train { scheme: Scheme::Proposed, point, seed: 0, method: reward });
+        }
+        for seed in 1..config.seeds {
+            add(Job::Train { scheme: Scheme::Proposed, point: default, seed, method: reward });
+        }
+        add(Job::Latency { method: teacher, repeats: config.latency_repeats });
         Ok(Self { config, jobs: jobs.iter().map(Job::id).collect() })
     }
 
@@ -313,16 +484,27 @@ impl Plan {
     /// `ID<TAB>exclusive|shared<TAB>DEP,DEP…` for every job (a scheduler starts a job when its
     /// dependencies are done; an exclusive one runs alone).
     pub fn deps_lines(&self) -> Result<String, String> {
+        let default = self.config.default_point()?;
         let mut s = String::new();
         for job in self.parsed()? {
-            let deps: Vec<String> = job.depends_on().iter().map(Job::id).collect();
+            let deps: Vec<String> = job.depends_on(default).iter().map(Job::id).collect();
             s.push_str(&format!("{}\t{}\t{}\n", job.id(), if job.exclusive() { "exclusive" } else { "shared" }, deps.join(",")));
         }
         Ok(s)
     }
 
-    /// Writes `jobs.txt`, `jobs.deps` and `plan.json` into `out`.
+    /// Writes `jobs.txt`, `jobs.deps` and `plan.json` into `out`. A folder that holds another
+    /// scenario's plan is refused: its jobs' outputs would be mixed up.
     pub fn write(&self, out: &Path) -> Result<(), String> {
+        if let Ok(old) = Self::read(out)
+            && old.config.base_toml() != self.config.base_toml()
+        {
+            return Err(format!(
+                "{} holds the reproduction of another scenario ({}); use another --out",
+                out.display(),
+                old.config.scenario.as_ref().map_or("the shipped default", |s| s.file.as_str())
+            ));
+        }
         std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
         write_atomic(&out.join("jobs.txt"), self.job_lines(out).as_bytes())?;
         write_atomic(&out.join("jobs.deps"), self.deps_lines()?.as_bytes())?;
@@ -334,7 +516,8 @@ impl Plan {
         let path = out.join("plan.json");
         let text = std::fs::read_to_string(&path)
             .map_err(|e| format!("cannot read {}: {e} (run `sixdma figures jobs --out {}` first)", path.display(), out.display()))?;
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+        serde_json::from_str(&text)
+            .map_err(|e| format!("{}: {e} (written by another version? rerun `sixdma figures jobs`)", path.display()))
     }
 }
 
@@ -355,22 +538,10 @@ pub struct Done {
 }
 
 /// `DIR/runs/ID/trained.json`: training and export finished (the checkpoint is removed), with
-/// the settings that decide the result besides the job id.
+/// the whole configuration it ran (the scenario included), so other settings never reuse it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Trained {
-    pub episodes: u64,
-    /// Runs trained before `--beam-gradient` existed used the critic.
-    #[serde(default)]
-    pub beam_gradient: BeamGradient,
-    /// Runs trained before `--uav-shaping` existed used none (0).
-    #[serde(default)]
-    pub uav_shaping: f32,
-}
-
-impl Trained {
-    fn of(cfg: &TrainConfig) -> Self {
-        Self { episodes: cfg.episodes, beam_gradient: cfg.beam_gradient, uav_shaping: cfg.uav_shaping }
-    }
+    pub config: TrainConfig,
 }
 
 /// `DIR/jobs/ID/eval.json` of a training or baseline job.
@@ -379,9 +550,13 @@ pub struct EvalOutput {
     pub id: String,
     /// A scheme name (learned) or a baseline's name.
     pub policy: String,
+    /// The scheme: learned, or whose 6DMA freedom the baseline had.
+    pub scheme: String,
+    /// `teacher`, `reward` (learned) or `baseline`.
+    pub method: String,
     pub learned: bool,
     pub point: GridPoint,
-    /// Training seed and episodes (zero for baselines).
+    /// Training seed, and reward episodes or teacher rounds (zero for baselines).
     pub seed: u64,
     pub episodes: u64,
     pub eval_seed: u64,
@@ -433,6 +608,24 @@ pub struct TrajectoryOutput {
     pub flights: Vec<Flight>,
 }
 
+/// One error level of the imperfect-information sweep: the learned controller and both
+/// baselines on the same noisy episodes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorLevel {
+    pub csi_error_db: Option<f32>,
+    pub position_error_m: f32,
+    pub rows: Vec<EvalRow>,
+}
+
+/// `DIR/jobs/errors-…/errors.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorsOutput {
+    pub id: String,
+    pub weights: String,
+    pub error_seed: u64,
+    pub levels: Vec<ErrorLevel>,
+}
+
 fn v(p: &sixdma_core::Vec3) -> [f32; 3] {
     [p.x, p.y, p.z]
 }
@@ -455,8 +648,9 @@ pub fn is_done(out: &Path, id: &str, eval_episodes: u32) -> bool {
     matches!(read_json::<Done>(&job_dir(out, id).join("done.json")), Ok(d) if d.eval_episodes == eval_episodes)
 }
 
-/// Runs one job into `out` (idempotent: a done job is skipped; training resumes from its
-/// checkpoint). `stop` interrupts training after the current episode. Returns a summary line.
+/// Runs one job into `out`, whose `plan.json` names the base scenario (idempotent: a done job
+/// is skipped; training resumes from its checkpoint). `stop` interrupts training after the
+/// current episode. Returns a summary line.
 pub fn run_job(id: &str, out: &Path, eval_episodes: u32, stop: Arc<AtomicBool>) -> Result<String, String> {
     let job = Job::parse(id)?;
     if eval_episodes == 0 {
@@ -465,12 +659,18 @@ pub fn run_job(id: &str, out: &Path, eval_episodes: u32, stop: Arc<AtomicBool>) 
     if is_done(out, id, eval_episodes) {
         return Ok(format!("{id}: already done ({})", job_dir(out, id).join("done.json").display()));
     }
+    let plan = Plan::read(out)?;
+    let base = plan.config.base_toml();
+    let default = plan.config.default_point()?;
     let t0 = Instant::now();
     let what = match job {
-        Job::Train { scheme, point, seed, episodes } => train_job(id, out, scheme, point, seed, episodes, eval_episodes, stop)?,
-        Job::Baseline { policy, point } => baseline_job(id, out, policy, point, eval_episodes)?,
-        Job::Latency { episodes, repeats } => latency_job(id, out, episodes, repeats, eval_episodes)?,
-        Job::Trajectory { episodes } => trajectory_job(id, out, episodes)?,
+        Job::Train { scheme, point, seed, method } => train_job(id, out, base, scheme, point, seed, method, eval_episodes, stop)?,
+        Job::Baseline { policy, scheme, point } => baseline_job(id, out, &point.scenario(base)?, policy, scheme, point, eval_episodes)?,
+        Job::Latency { method, repeats } => {
+            latency_job(id, out, default.scenario(base)?, proposed_default(default, method), repeats, eval_episodes)?
+        }
+        Job::Trajectory { method } => trajectory_job(id, out, default.scenario(base)?, proposed_default(default, method))?,
+        Job::Errors { method } => errors_job(id, out, default.scenario(base)?, proposed_default(default, method), eval_episodes)?,
     };
     let wall_s = t0.elapsed().as_secs_f64();
     write_json(&job_dir(out, id).join("done.json"), &Done { id: id.into(), eval_episodes, wall_s })?;
@@ -481,31 +681,31 @@ pub fn run_job(id: &str, out: &Path, eval_episodes: u32, stop: Arc<AtomicBool>) 
 fn train_job(
     id: &str,
     out: &Path,
+    base: &str,
     scheme: Scheme,
     point: GridPoint,
     seed: u64,
-    episodes: u64,
+    method: Method,
     eval_episodes: u32,
     stop: Arc<AtomicBool>,
 ) -> Result<String, String> {
     let dir = run_dir(out, id);
     let trained_path = dir.join("trained.json");
-    let config = TrainConfig::paper(scheme, episodes, seed, point.scenario_toml()?);
-    let trained = matches!(read_json::<Trained>(&trained_path), Ok(t) if t == Trained::of(&config));
+    let config = method.config(scheme, seed, point.scenario_toml(base)?);
+    let trained = matches!(read_json::<Trained>(&trained_path), Ok(t) if t.config == config);
     if !trained && trained_path.exists() {
         return Err(format!("{} was trained with other settings than job {id} now uses; remove it", dir.display()));
     }
     if !trained {
         let mut run = if dir.join("checkpoint.bin").exists() {
             let run = Run::resume(&dir)?;
-            // Trained::of covers the episodes, the beam gradient and the shaping.
-            if run.cfg.seed != seed || run.cfg.scheme()? != scheme || Trained::of(&run.cfg) != Trained::of(&config) {
+            if run.cfg != config {
                 return Err(format!("{} holds a run of other settings than job {id}; remove it", dir.display()));
             }
-            eprintln!("{id}: resuming at episode {} of {episodes}", run.episodes_done);
+            eprintln!("{id}: resuming at episode {} of {}", run.episodes_done, config.episodes);
             run
         } else {
-            eprintln!("{id}: training {episodes} episodes into {}", dir.display());
+            eprintln!("{id}: training ({}) into {}", method.tag(), dir.display());
             Run::new(&dir, config.clone())?
         };
         run.train(stop.clone(), false).map_err(|e| {
@@ -516,19 +716,28 @@ fn train_job(
             }
         })?;
         crate::train::export::export_run(&dir, scheme)?;
-        // The weights and metrics.csv are all the figures need; a finished checkpoint (about
-        // 100 MB, mostly replay buffer) would only fill the disk, 56 times over.
-        write_json(&trained_path, &Trained::of(&config))?;
-        std::fs::remove_file(dir.join("checkpoint.bin")).map_err(|e| format!("cannot remove {}/checkpoint.bin: {e}", dir.display()))?;
+        // The weights, metrics.csv and teacher.csv are all the figures need; a finished
+        // checkpoint (about 100 MB, mostly replay buffer) would only fill the disk.
+        write_json(&trained_path, &Trained { config: config.clone() })?;
+        let ckpt = dir.join("checkpoint.bin");
+        if ckpt.exists() {
+            std::fs::remove_file(&ckpt).map_err(|e| format!("cannot remove {}: {e}", ckpt.display()))?;
+        }
     }
     let per_episode =
-        crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario()?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
+        crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario(base)?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
     let mean = per_episode.iter().map(|e| e.sum_rate_bps_hz as f64).sum::<f64>() / per_episode.len().max(1) as f64;
+    let episodes = match method {
+        Method::Teacher { rounds, .. } => rounds as u64,
+        Method::Reward { episodes } => episodes,
+    };
     write_json(
         &job_dir(out, id).join("eval.json"),
         &EvalOutput {
             id: id.into(),
             policy: scheme_name(scheme).into(),
+            scheme: scheme_name(scheme).into(),
+            method: method.kind().into(),
             learned: true,
             point,
             seed,
@@ -540,11 +749,18 @@ fn train_job(
     Ok(format!("trained and evaluated (mean sum rate {mean:.4} bit/s/Hz)"))
 }
 
-fn baseline_job(id: &str, out: &Path, policy: Policy, point: GridPoint, eval_episodes: u32) -> Result<String, String> {
-    let scenario = point.scenario()?;
+fn baseline_job(
+    id: &str,
+    out: &Path,
+    scenario: &Scenario,
+    policy: Policy,
+    scheme: Scheme,
+    point: GridPoint,
+    eval_episodes: u32,
+) -> Result<String, String> {
     let mut per_episode = Vec::new();
     for e in 0..eval_episodes as u64 {
-        let s = crate::baselines::run_episode(scenario, Scheme::Proposed, policy, EVAL_SEED + e)?;
+        let s = crate::baselines::run_episode(*scenario, scheme, policy, EVAL_SEED + e)?;
         per_episode.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
     }
     let mean = per_episode.iter().map(|e| e.sum_rate_bps_hz as f64).sum::<f64>() / per_episode.len().max(1) as f64;
@@ -553,6 +769,8 @@ fn baseline_job(id: &str, out: &Path, policy: Policy, point: GridPoint, eval_epi
         &EvalOutput {
             id: id.into(),
             policy: policy.name().into(),
+            scheme: scheme_name(scheme).into(),
+            method: "baseline".into(),
             learned: false,
             point,
             seed: 0,
@@ -565,8 +783,8 @@ fn baseline_job(id: &str, out: &Path, policy: Policy, point: GridPoint, eval_epi
 }
 
 /// The weights of the proposed default run when its job is done, else seeded random ones.
-fn latency_weights(out: &Path, episodes: u64, numeric: Numeric) -> Result<(firmware_sim::weights::WeightSet, String), String> {
-    let dep = proposed_default(episodes).id();
+fn latency_weights(out: &Path, dep: Job, numeric: Numeric) -> Result<(firmware_sim::weights::WeightSet, String), String> {
+    let dep = dep.id();
     let sub = if numeric == Numeric::F32 { "weights" } else { "weights-q16" };
     if job_dir(out, &dep).join("done.json").exists() {
         Ok((load_weights(&run_dir(out, &dep).join(sub))?, format!("trained ({dep})")))
@@ -589,12 +807,11 @@ fn time_calls<T>(repeats: u32, mut f: impl FnMut(usize) -> T) -> Vec<u64> {
     ns
 }
 
-fn latency_job(id: &str, out: &Path, episodes: u64, repeats: u32, eval_episodes: u32) -> Result<String, String> {
-    let scenario = DEFAULT_POINT.scenario()?;
+fn latency_job(id: &str, out: &Path, scenario: Scenario, dep: Job, repeats: u32, eval_episodes: u32) -> Result<String, String> {
     let mut rows = Vec::new();
     let mut source = String::new();
     for (mode, numeric) in [(InferenceMode::F32, Numeric::F32), (InferenceMode::Fixed, Numeric::Q16_16)] {
-        let (set, weights) = latency_weights(out, episodes, numeric)?;
+        let (set, weights) = latency_weights(out, dep, numeric)?;
         source = weights;
         let blobs = set.blobs();
         let ctrl = Controller::load(&blobs, mode).map_err(|e| e.to_string())?;
@@ -643,13 +860,17 @@ fn record(env: &Env) -> TrajectorySlot {
     }
 }
 
-fn trajectory_job(id: &str, out: &Path, episodes: u64) -> Result<String, String> {
-    let dep = proposed_default(episodes).id();
+/// The weights folder of a done training job, or an error naming the job to run first.
+fn trained_weights(out: &Path, dep: Job) -> Result<PathBuf, String> {
+    let dep = dep.id();
     if !job_dir(out, &dep).join("done.json").exists() {
         return Err(format!("job {dep} is not done; run it first (`sixdma figures job {dep} --out {}`)", out.display()));
     }
-    let scenario = DEFAULT_POINT.scenario()?;
-    let set = load_weights(&run_dir(out, &dep).join("weights"))?;
+    Ok(run_dir(out, &dep).join("weights"))
+}
+
+fn trajectory_job(id: &str, out: &Path, scenario: Scenario, dep: Job) -> Result<String, String> {
+    let set = load_weights(&trained_weights(out, dep)?)?;
     let blobs = set.blobs();
     let ctrl = Controller::load(&blobs, InferenceMode::F32).map_err(|e| e.to_string())?;
     let mut learned = Vec::new();
@@ -663,10 +884,25 @@ fn trajectory_job(id: &str, out: &Path, episodes: u64) -> Result<String, String>
         targets_m: scenario.targets_m.iter().map(v).collect(),
         uav_end_m: scenario.uav_end_m.iter().map(v).collect(),
         flights: vec![
-            Flight { policy: format!("learned ({dep})"), slots: learned },
+            Flight { policy: format!("learned ({})", dep.id()), slots: learned },
             Flight { policy: "optimizer".into(), slots: optimised },
         ],
     };
     write_json(&job_dir(out, id).join("trajectory.json"), &output)?;
     Ok(format!("recorded {} slots of the learned and the optimiser's flights", scenario.slots))
+}
+
+fn errors_job(id: &str, out: &Path, scenario: Scenario, dep: Job, eval_episodes: u32) -> Result<String, String> {
+    let weights = trained_weights(out, dep)?;
+    let mut levels = Vec::new();
+    for (csi_error_db, position_error_m) in ERROR_LEVELS {
+        let errors = InputErrors { csi_error_db, position_error_m, seed: ERROR_SEED };
+        let rows = crate::eval::evaluate_with_errors(&weights, scenario, eval_episodes, EVAL_SEED, InferenceMode::F32, true, errors)?;
+        levels.push(ErrorLevel { csi_error_db, position_error_m, rows });
+    }
+    write_json(
+        &job_dir(out, id).join("errors.json"),
+        &ErrorsOutput { id: id.into(), weights: format!("trained ({})", dep.id()), error_seed: ERROR_SEED, levels },
+    )?;
+    Ok(format!("evaluated {} error levels", ERROR_LEVELS.len()))
 }

@@ -33,7 +33,13 @@ pub struct ConvergenceRow {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SweepRow {
+    /// The series: a scheme (the default method), `proposed, Algorithm 1` (the paper's
+    /// method), `heuristic`, or `optimizer` / `optimizer, SCHEME` (a scheme's ceiling).
     pub policy: String,
+    /// The learned scheme, or whose 6DMA freedom the baseline had.
+    pub scheme: String,
+    /// `teacher`, `reward` or `baseline`.
+    pub method: String,
     pub learned: bool,
     pub p_max_mw: u32,
     pub t_r_slots: u32,
@@ -79,7 +85,8 @@ pub struct TrajectoryRow {
     pub z_m: f32,
 }
 
-/// `fraction_of_optimizer.csv`: a policy's mean sum rate over the optimiser's at one point.
+/// `fraction_of_optimizer.csv`: a policy's mean sum rate over the optimiser's at one point,
+/// with the proposed scheme's freedom and with its own scheme's (its own ceiling).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FractionRow {
@@ -91,6 +98,55 @@ pub struct FractionRow {
     pub sum_rate_bps_hz_mean: f64,
     pub optimizer_sum_rate_bps_hz_mean: f64,
     pub fraction_of_optimizer: f64,
+    /// The optimiser under this policy's own scheme (td3: the proposed scheme's freedom).
+    pub ceiling_sum_rate_bps_hz_mean: f64,
+    pub fraction_of_own_ceiling: f64,
+}
+
+/// `sixdma_value.csv`: the 6DMA value at the optimiser, each scheme's ceiling over fpa's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValueRow {
+    pub sweep: String,
+    pub p_max_mw: u32,
+    pub t_r_slots: u32,
+    pub pattern: String,
+    pub fpa_sum_rate_bps_hz_mean: f64,
+    pub proposed_over_fpa: f64,
+    pub rotation_only_over_fpa: f64,
+    pub circular_only_over_fpa: f64,
+}
+
+/// `teacher_rounds.csv`: the default method's DAgger rounds at the scenario's own point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeacherRoundRow {
+    pub scheme: String,
+    pub seed: u64,
+    pub round: u32,
+    /// `teacher` (round 0), `student` (DAgger) or `polish`.
+    pub rollout: String,
+    pub validation_sum_rate_bps_hz: f32,
+    /// Over the optimiser on the validation episodes (seeds 2 000 000 …, not evaluation's).
+    pub validation_fraction: f32,
+    pub kept: bool,
+    pub seconds: f32,
+}
+
+/// `imperfect_information.csv`: one policy at one error level (the scenario's own point).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorCsvRow {
+    pub level: usize,
+    /// NMSE of the CSI the deciders see, dB (empty: perfect).
+    pub csi_error_db: Option<f32>,
+    pub position_error_m: f32,
+    pub policy: String,
+    pub episodes: u32,
+    pub sum_rate_bps_hz_mean: f32,
+    pub sensing_met_fraction: f32,
+    pub hard_violations: u32,
+    pub destination_misses: u32,
 }
 
 /// The paper's Table III (RTX 5060 Ti desktop), ms: agent, avg, P99, max.
@@ -104,20 +160,34 @@ pub const PAPER_TABLE_III_MS: [(&str, f64, f64, f64); 6] = [
 ];
 
 /// The CSVs `render` writes, each checked by parsing it as its row type.
-pub const CSV_FILES: [&str; 7] =
-    ["convergence.csv", "pmax_sweep.csv", "tr_sweep.csv", "patterns.csv", "latency.csv", "trajectory.csv", "fraction_of_optimizer.csv"];
+pub const CSV_FILES: [&str; 10] = [
+    "convergence.csv",
+    "pmax_sweep.csv",
+    "tr_sweep.csv",
+    "patterns.csv",
+    "latency.csv",
+    "trajectory.csv",
+    "fraction_of_optimizer.csv",
+    "sixdma_value.csv",
+    "teacher_rounds.csv",
+    "imperfect_information.csv",
+];
 
 /// The figures `render` writes, each as PNG and SVG.
-pub const FIGURES: [&str; 9] = [
+pub const FIGURES: [&str; 13] = [
     "fig5_reward_beam",
     "fig6_reward_sixdma",
     "fig7_sum_rate_convergence",
+    "teacher_rounds",
     "fig7_trajectory_uav1",
     "trajectory_all_uavs",
     "fig8_sum_rate_vs_pmax",
     "fig9_sensing_snr_vs_pmax",
     "fig10_sum_rate_vs_tr",
     "patterns_rotation_only",
+    "sixdma_value_pmax",
+    "imperfect_information_sum_rate",
+    "imperfect_information_gamma_met",
 ];
 
 /// Every file `render` writes into the output folder.
@@ -135,14 +205,18 @@ pub fn expected_files() -> Vec<String> {
 struct Inputs {
     plan: Plan,
     evals: BTreeMap<String, EvalOutput>,
+    /// Reward-learning runs' episodes.
     metrics: BTreeMap<String, Vec<EpisodeRow>>,
+    /// Teacher runs' rounds.
+    rounds: BTreeMap<String, Vec<crate::train::teacher::RoundRow>>,
     latency: LatencyOutput,
     trajectory: TrajectoryOutput,
+    errors: ErrorsOutput,
 }
 
-fn read_metrics(path: &Path) -> Result<Vec<EpisodeRow>, String> {
+fn read_rows<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, String> {
     let mut rdr = csv::Reader::from_path(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    rdr.deserialize::<EpisodeRow>().map(|r| r.map_err(|e| format!("{} is corrupt: {e}", path.display()))).collect()
+    rdr.deserialize::<T>().map(|r| r.map_err(|e| format!("{} is corrupt: {e}", path.display()))).collect()
 }
 
 fn load(out: &Path) -> Result<Inputs, String> {
@@ -160,29 +234,39 @@ fn load(out: &Path) -> Result<Inputs, String> {
             list.join("\n")
         ));
     }
-    let (mut evals, mut metrics) = (BTreeMap::new(), BTreeMap::new());
-    let (mut latency, mut trajectory) = (None, None);
+    let (mut evals, mut metrics, mut rounds) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
+    let (mut latency, mut trajectory, mut errors) = (None, None, None);
     for job in plan.parsed()? {
         let id = job.id();
         let dir = job_dir(out, &id);
         match job {
-            Job::Train { .. } => {
+            Job::Train { method, .. } => {
                 evals.insert(id.clone(), read_json::<EvalOutput>(&dir.join("eval.json"))?);
-                metrics.insert(id.clone(), read_metrics(&run_dir(out, &id).join("metrics.csv"))?);
+                match method {
+                    Method::Reward { .. } => {
+                        metrics.insert(id.clone(), read_rows(&run_dir(out, &id).join("metrics.csv"))?);
+                    }
+                    Method::Teacher { .. } => {
+                        rounds.insert(id.clone(), read_rows(&run_dir(out, &id).join("teacher.csv"))?);
+                    }
+                }
             }
             Job::Baseline { .. } => {
                 evals.insert(id.clone(), read_json::<EvalOutput>(&dir.join("eval.json"))?);
             }
             Job::Latency { .. } => latency = Some(read_json::<LatencyOutput>(&dir.join("latency.json"))?),
             Job::Trajectory { .. } => trajectory = Some(read_json::<TrajectoryOutput>(&dir.join("trajectory.json"))?),
+            Job::Errors { .. } => errors = Some(read_json::<ErrorsOutput>(&dir.join("errors.json"))?),
         }
     }
     Ok(Inputs {
         plan,
         evals,
         metrics,
+        rounds,
         latency: latency.ok_or("the plan has no latency job")?,
         trajectory: trajectory.ok_or("the plan has no trajectory job")?,
+        errors: errors.ok_or("the plan has no imperfect-information job")?,
     })
 }
 
@@ -199,6 +283,26 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
+/// The series a job's evaluation belongs to (see [`SweepRow::policy`]).
+pub fn series_name(e: &EvalOutput) -> String {
+    match e.method.as_str() {
+        "reward" => format!("{}, Algorithm 1", e.scheme),
+        "baseline" if e.policy == "optimizer" && e.scheme != "proposed" => format!("optimizer, {}", e.scheme),
+        "baseline" => e.policy.clone(),
+        _ => e.scheme.clone(),
+    }
+}
+
+/// A series' colour: each scheme's own (its ceiling too), the baselines' and the paper's line's.
+fn series_color(r: &SweepRow) -> plotters::style::RGBColor {
+    match r.method.as_str() {
+        "reward" => color_of("algorithm-1"),
+        "baseline" if r.policy == "optimizer" || r.policy.starts_with("optimizer,") => color_of(&r.scheme),
+        "baseline" => color_of(&r.policy),
+        _ => color_of(&r.scheme),
+    }
+}
+
 fn sweep_row(e: &EvalOutput) -> SweepRow {
     let rates: Vec<f64> = e.per_episode.iter().map(|x| x.sum_rate_bps_hz as f64).collect();
     let snrs: Vec<f64> = e.per_episode.iter().map(|x| x.sensing_snr_db as f64).collect();
@@ -207,7 +311,9 @@ fn sweep_row(e: &EvalOutput) -> SweepRow {
     let slots: u32 = e.per_episode.iter().map(|x| x.slots).sum();
     let short: u32 = e.per_episode.iter().map(|x| x.sensing_shortfall_slots).sum();
     SweepRow {
-        policy: e.policy.clone(),
+        policy: series_name(e),
+        scheme: e.scheme.clone(),
+        method: e.method.clone(),
         learned: e.learned,
         p_max_mw: e.point.p_max_mw,
         t_r_slots: e.point.t_r_slots,
@@ -225,13 +331,20 @@ fn sweep_row(e: &EvalOutput) -> SweepRow {
     }
 }
 
-/// The learned schemes (training seed 0) and the baselines at each point, in order.
+/// At each point, in order: the learned `schemes` (default method, training seed 0), the
+/// paper's method (proposed scheme) where the plan has it, the heuristic, and the optimiser
+/// under each scheme of [`CEILING_SCHEMES`].
 fn rows_at(inp: &Inputs, points: &[GridPoint], schemes: &[Scheme]) -> Result<Vec<SweepRow>, String> {
-    let e = inp.plan.config.episodes;
+    let cfg = &inp.plan.config;
     let mut rows = Vec::new();
     for &point in points {
-        let mut ids: Vec<String> = schemes.iter().map(|&scheme| Job::Train { scheme, point, seed: 0, episodes: e }.id()).collect();
-        ids.extend(Policy::ALL.iter().map(|&policy| Job::Baseline { policy, point }.id()));
+        let mut ids: Vec<String> = schemes.iter().map(|&scheme| Job::Train { scheme, point, seed: 0, method: cfg.teacher }.id()).collect();
+        let paper = Job::Train { scheme: Scheme::Proposed, point, seed: 0, method: Method::Reward { episodes: cfg.episodes } }.id();
+        if inp.evals.contains_key(&paper) {
+            ids.push(paper);
+        }
+        ids.push(Job::Baseline { policy: Policy::Heuristic, scheme: Scheme::Proposed, point }.id());
+        ids.extend(CEILING_SCHEMES.iter().map(|&scheme| Job::Baseline { policy: Policy::Optimizer, scheme, point }.id()));
         for id in ids {
             let eval = inp.evals.get(&id).ok_or_else(|| format!("no evaluation of job {id}"))?;
             rows.push(sweep_row(eval));
@@ -278,6 +391,9 @@ fn convergence_series(rows: &[ConvergenceRow], seeds: u64, w: usize, metric: fn(
             .filter(|v| !v.is_empty())
             .collect();
         let n = per_seed.iter().map(Vec::len).min().unwrap_or(0);
+        if n == 0 {
+            continue;
+        }
         let points = (0..n)
             .map(|i| {
                 let vals: Vec<f64> = per_seed.iter().map(|v| v[i]).collect();
@@ -310,14 +426,15 @@ fn sweep_series(rows: &[SweepRow], x: fn(&SweepRow) -> f64, y: fn(&SweepRow) -> 
                     Pt { x: x(r), y: m, lo: m - s, hi: m + s }
                 })
                 .collect();
-            let learned = rows.iter().any(|r| &r.policy == name && r.learned);
-            plots::Series {
-                name: if learned { name.clone() } else { format!("{name} (baseline)") },
-                color: color_of(name),
-                points,
-                spread: Spread::ErrorBars,
-                dashed: !learned,
-            }
+            let first = rows.iter().find(|r| &r.policy == name).expect("a name comes from a row");
+            let legend = if first.learned {
+                name.clone()
+            } else if first.policy.starts_with("optimizer") {
+                format!("{} ceiling (optimizer)", first.scheme)
+            } else {
+                format!("{name} (baseline)")
+            };
+            plots::Series { name: legend, color: series_color(first), points, spread: Spread::ErrorBars, dashed: !first.learned }
         })
         .collect()
 }
@@ -331,13 +448,25 @@ fn wants_log(rows: &[SweepRow]) -> bool {
     pos.len() >= 2 && hi / lo > 30.0
 }
 
+fn is_optimizer(r: &SweepRow) -> bool {
+    r.method == "baseline" && r.policy.starts_with("optimizer")
+}
+
+/// The optimiser's row under `scheme`'s freedom at `r`'s point.
+fn ceiling_of<'a>(rows: &'a [SweepRow], r: &SweepRow, scheme: &str) -> Option<&'a SweepRow> {
+    let scheme = parse_scheme(scheme).map(ceiling_scheme).map(scheme_name).unwrap_or("proposed");
+    rows.iter()
+        .find(|o| is_optimizer(o) && o.scheme == scheme && o.p_max_mw == r.p_max_mw && o.t_r_slots == r.t_r_slots && o.pattern == r.pattern)
+}
+
+fn ratio(a: f64, b: f64) -> f64 {
+    if b > 0.0 { a / b } else { f64::NAN }
+}
+
 fn fractions(sweep: &str, rows: &[SweepRow]) -> Vec<FractionRow> {
     let mut out = Vec::new();
-    for r in rows.iter().filter(|r| r.policy != "optimizer") {
-        let opt = rows
-            .iter()
-            .find(|o| o.policy == "optimizer" && o.p_max_mw == r.p_max_mw && o.t_r_slots == r.t_r_slots && o.pattern == r.pattern);
-        if let Some(o) = opt {
+    for r in rows.iter().filter(|r| !is_optimizer(r)) {
+        if let (Some(o), Some(c)) = (ceiling_of(rows, r, "proposed"), ceiling_of(rows, r, &r.scheme)) {
             out.push(FractionRow {
                 sweep: sweep.into(),
                 p_max_mw: r.p_max_mw,
@@ -346,13 +475,30 @@ fn fractions(sweep: &str, rows: &[SweepRow]) -> Vec<FractionRow> {
                 policy: r.policy.clone(),
                 sum_rate_bps_hz_mean: r.sum_rate_bps_hz_mean,
                 optimizer_sum_rate_bps_hz_mean: o.sum_rate_bps_hz_mean,
-                fraction_of_optimizer: if o.sum_rate_bps_hz_mean > 0.0 {
-                    r.sum_rate_bps_hz_mean / o.sum_rate_bps_hz_mean
-                } else {
-                    f64::NAN
-                },
+                fraction_of_optimizer: ratio(r.sum_rate_bps_hz_mean, o.sum_rate_bps_hz_mean),
+                ceiling_sum_rate_bps_hz_mean: c.sum_rate_bps_hz_mean,
+                fraction_of_own_ceiling: ratio(r.sum_rate_bps_hz_mean, c.sum_rate_bps_hz_mean),
             });
         }
+    }
+    out
+}
+
+/// The 6DMA value at each point of a sweep: every scheme's ceiling over fpa's.
+fn values(sweep: &str, rows: &[SweepRow]) -> Vec<ValueRow> {
+    let mut out: Vec<ValueRow> = Vec::new();
+    for r in rows.iter().filter(|r| is_optimizer(r) && r.scheme == "fpa") {
+        let at = |scheme: &str| ceiling_of(rows, r, scheme).map_or(f64::NAN, |c| ratio(c.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_mean));
+        out.push(ValueRow {
+            sweep: sweep.into(),
+            p_max_mw: r.p_max_mw,
+            t_r_slots: r.t_r_slots,
+            pattern: r.pattern.clone(),
+            fpa_sum_rate_bps_hz_mean: r.sum_rate_bps_hz_mean,
+            proposed_over_fpa: at("proposed"),
+            rotation_only_over_fpa: at("rotation-only"),
+            circular_only_over_fpa: at("circular-only"),
+        });
     }
     out
 }
@@ -490,7 +636,7 @@ fn wins_and_losses(sweep: &str, rows: &[SweepRow], key: fn(&SweepRow) -> String)
     let proposed: Vec<&SweepRow> = rows.iter().filter(|r| r.policy == "proposed").collect();
     let mut others: Vec<String> = Vec::new();
     for r in rows {
-        if r.policy != "proposed" && !others.contains(&r.policy) {
+        if r.learned && r.policy != "proposed" && !others.contains(&r.policy) {
             others.push(r.policy.clone());
         }
     }
@@ -546,11 +692,60 @@ fn wins_and_losses(sweep: &str, rows: &[SweepRow], key: fn(&SweepRow) -> String)
         holds.len() + fails.len(),
         if fails.is_empty() { String::new() } else { format!("; not at {}", fails.join(", ")) }
     );
+    // The same order at the ceilings (td3 shares the proposed ceiling, so it drops out).
+    let (mut c_holds, mut c_fails) = (Vec::new(), Vec::new());
+    for p in &proposed {
+        let at = |scheme: &str| ceiling_of(rows, p, scheme).map(|r| r.sum_rate_bps_hz_mean);
+        if let (Some(a), Some(c1), Some(c2), Some(f)) = (at("proposed"), at("rotation-only"), at("circular-only"), at("fpa")) {
+            if a > c1.max(c2) && c1.min(c2) > f {
+                c_holds.push(key(p));
+            } else {
+                c_fails.push(key(p));
+            }
+        }
+    }
+    let _ = writeln!(
+        s,
+        "- {sweep}: at the ceilings (the optimiser), proposed > rotation-only, circular-only > FPA holds at {} of {} points{}.",
+        c_holds.len(),
+        c_holds.len() + c_fails.len(),
+        if c_fails.is_empty() { String::new() } else { format!("; not at {}", c_fails.join(", ")) }
+    );
     s
 }
 
 fn img(name: &str) -> String {
     format!("![{name}]({name}.png)\n")
+}
+
+/// The imperfect-information job's rows, one per level and policy.
+fn error_rows(e: &ErrorsOutput) -> Vec<ErrorCsvRow> {
+    let mut out = Vec::new();
+    for (level, l) in e.levels.iter().enumerate() {
+        for r in &l.rows {
+            out.push(ErrorCsvRow {
+                level,
+                csi_error_db: l.csi_error_db,
+                position_error_m: l.position_error_m,
+                policy: r.policy.clone(),
+                episodes: r.episodes,
+                sum_rate_bps_hz_mean: r.mean_sum_rate_bps_hz,
+                sensing_met_fraction: r.sensing_met_fraction,
+                hard_violations: r.hard_violations,
+                destination_misses: r.destination_misses,
+            });
+        }
+    }
+    out
+}
+
+/// `perfect`, or `−10 dB, 2 m`.
+fn error_label(csi_error_db: Option<f32>, position_error_m: f32) -> String {
+    match csi_error_db {
+        None if position_error_m == 0.0 => "perfect".into(),
+        None => format!("{position_error_m} m"),
+        Some(db) => format!("{db} dB, {position_error_m} m"),
+    }
 }
 
 /// Reads every job's outputs in `out` and writes the CSVs, the figures and RESULTS.md there.
@@ -559,27 +754,29 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
     let inp = load(out)?;
     let cfg = inp.plan.config.clone();
     let e = cfg.episodes;
+    let d = cfg.default_point()?;
+    let at_d = format!("P_max {} mW, T_r {}, {}", d.p_max_mw, d.t_r_slots, d.pattern.tag());
     let mut written = Vec::new();
 
-    // Convergence (Figs. 5–7): every seed of every scheme at the default point.
+    // Convergence (Figs. 5–7): the paper's method (the proposed scheme) at the scenario's own
+    // point, every seed.
     let mut conv = Vec::new();
     for seed in 0..cfg.seeds {
-        for scheme in SCHEMES {
-            let id = Job::Train { scheme, point: DEFAULT_POINT, seed, episodes: e }.id();
-            let rows = inp.metrics.get(&id).ok_or_else(|| format!("no metrics of job {id}"))?;
-            for r in rows {
-                conv.push(ConvergenceRow {
-                    scheme: scheme_name(scheme).into(),
-                    seed,
-                    episode: r.episode,
-                    reward_beam: r.reward_beam,
-                    reward_sixdma: r.reward_sixdma,
-                    reward_uav_mean: r.reward_uav_mean,
-                    sum_rate_bps_hz: r.sum_rate_bps_hz_mean,
-                    sensing_snr_db: r.sensing_snr_db_mean,
-                    hard_violations: r.hard_violations,
-                });
-            }
+        let scheme = Scheme::Proposed;
+        let id = Job::Train { scheme, point: d, seed, method: Method::Reward { episodes: e } }.id();
+        let rows = inp.metrics.get(&id).ok_or_else(|| format!("no metrics of job {id}"))?;
+        for r in rows {
+            conv.push(ConvergenceRow {
+                scheme: scheme_name(scheme).into(),
+                seed,
+                episode: r.episode,
+                reward_beam: r.reward_beam,
+                reward_sixdma: r.reward_sixdma,
+                reward_uav_mean: r.reward_uav_mean,
+                sum_rate_bps_hz: r.sum_rate_bps_hz_mean,
+                sensing_snr_db: r.sensing_snr_db_mean,
+                hard_violations: r.hard_violations,
+            });
         }
     }
     let csv_path = |name: &str| out.join(name);
@@ -589,18 +786,23 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
     for (name, title, y_label, metric) in [
         (
             "fig5_reward_beam",
-            "Fig. 5: beamforming agent reward",
+            "Fig. 5: beamforming agent reward (Algorithm 1)",
             "episode reward (beamforming agent)",
             (|r: &ConvergenceRow| r.reward_beam) as fn(&ConvergenceRow) -> f32,
         ),
-        ("fig6_reward_sixdma", "Fig. 6: 6DMA agent reward", "episode reward (6DMA agent)", |r: &ConvergenceRow| r.reward_sixdma),
-        ("fig7_sum_rate_convergence", "Fig. 7: sum rate during training", "mean sum rate (bit/s/Hz)", |r: &ConvergenceRow| {
-            r.sum_rate_bps_hz
+        ("fig6_reward_sixdma", "Fig. 6: 6DMA agent reward (Algorithm 1)", "episode reward (6DMA agent)", |r: &ConvergenceRow| {
+            r.reward_sixdma
         }),
+        (
+            "fig7_sum_rate_convergence",
+            "Fig. 7: sum rate during training (Algorithm 1)",
+            "mean sum rate (bit/s/Hz)",
+            |r: &ConvergenceRow| r.sum_rate_bps_hz,
+        ),
     ] {
         let plot = XyPlot {
             title: title.into(),
-            subtitle: format!("default point (P_max 40 mW, T_r 10); {band}"),
+            subtitle: format!("proposed scheme, learning from rewards, at {at_d}; {band}"),
             legend: SeriesLabelPosition::LowerRight,
             x_label: "training episode".into(),
             y_label: y_label.into(),
@@ -611,6 +813,56 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         };
         written.extend(plots::save_xy(out, name, &plot)?);
     }
+
+    // The default method's convergence: validation fraction per DAgger round.
+    let mut rounds = Vec::new();
+    let mut round_series = Vec::new();
+    let runs: Vec<(Scheme, u64)> = SCHEMES.iter().map(|&s| (s, 0)).chain((1..cfg.seeds).map(|seed| (Scheme::Proposed, seed))).collect();
+    for (scheme, seed) in runs {
+        let id = Job::Train { scheme, point: d, seed, method: cfg.teacher }.id();
+        let rows = inp.rounds.get(&id).ok_or_else(|| format!("no teacher rounds of job {id}"))?;
+        let mut points = Vec::new();
+        for r in rows {
+            rounds.push(TeacherRoundRow {
+                scheme: scheme_name(scheme).into(),
+                seed,
+                round: r.round,
+                rollout: r.rollout.clone(),
+                validation_sum_rate_bps_hz: r.validation_sum_rate_bps_hz,
+                validation_fraction: r.validation_fraction,
+                kept: r.kept,
+                seconds: r.seconds,
+            });
+            let y = r.validation_fraction as f64;
+            points.push(Pt { x: r.round as f64, y, lo: y, hi: y });
+        }
+        let name = scheme_name(scheme);
+        round_series.push(plots::Series {
+            name: if seed == 0 { name.into() } else { format!("{name}, seed {seed}") },
+            color: color_of(name),
+            points,
+            spread: Spread::ErrorBars,
+            dashed: seed > 0,
+        });
+    }
+    write_csv(&csv_path("teacher_rounds.csv"), &rounds)?;
+    written.extend(plots::save_xy(
+        out,
+        "teacher_rounds",
+        &XyPlot {
+            title: "The default method's convergence: DAgger rounds from the optimiser".into(),
+            subtitle: format!(
+                "validation episodes (seeds 2000000…), fraction of the optimiser under the same scheme; at {at_d}; the last round is the polish"
+            ),
+            legend: SeriesLabelPosition::LowerRight,
+            x_label: "teacher round".into(),
+            y_label: "validation sum rate / optimiser's".into(),
+            series: round_series,
+            hline: Some((0.9, "0.9 (issue 12's target)".into())),
+            log_y: false,
+            x_categories: None,
+        },
+    )?);
 
     // Trajectory (Fig. 7's flight figure).
     let traj = &inp.trajectory;
@@ -626,15 +878,14 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         &trajectory_plot(traj, &(0..UAVS).collect::<Vec<_>>(), "Trajectories of all UAVs"),
     )?);
 
-    // P_max sweep (Figs. 8, 9) and T_r sweep (Fig. 10), baselines included.
-    let p_points: Vec<GridPoint> = cfg.p_max_grid_mw.iter().map(|&p| GridPoint { p_max_mw: p, ..DEFAULT_POINT }).collect();
-    let t_points: Vec<GridPoint> = cfg.t_r_grid_slots.iter().map(|&t| GridPoint { t_r_slots: t, ..DEFAULT_POINT }).collect();
-    let p_rows = rows_at(&inp, &p_points, &SCHEMES)?;
-    let t_rows = rows_at(&inp, &t_points, &SCHEMES)?;
+    // P_max sweep (Figs. 8, 9) and T_r sweep (Fig. 10), the paper's line and ceilings included.
+    let p_rows = rows_at(&inp, &cfg.p_points()?, &SCHEMES)?;
+    let t_rows = rows_at(&inp, &cfg.t_points()?, &SCHEMES)?;
     write_csv(&csv_path("pmax_sweep.csv"), &p_rows)?;
     write_csv(&csv_path("tr_sweep.csv"), &t_rows)?;
-    let gamma_min_db = ScenarioFile::parse(DEFAULT_TOML)?.sensing.snr_db_min;
+    let gamma_min_db = ScenarioFile::parse(cfg.base_toml())?.sensing.snr_db_min;
     let err = format!("error bars: ±1 std over {} evaluation episodes", cfg.eval_episodes);
+    let dashed = "solid: learned (teacher), dashed: each scheme's ceiling (the optimiser under it) and the heuristic";
     let rate = |r: &SweepRow| (r.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_std);
     let snr = |r: &SweepRow| (r.sensing_snr_db_mean, r.sensing_snr_db_std);
     let log_note = |rows: &[SweepRow]| if wants_log(rows) { " (log scale)" } else { "" };
@@ -642,8 +893,8 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         out,
         "fig8_sum_rate_vs_pmax",
         &XyPlot {
-            title: "Fig. 8: sum rate versus P_max (T_r = 10)".into(),
-            subtitle: format!("{err}; dashed: baselines"),
+            title: format!("Fig. 8: sum rate versus P_max (T_r = {})", d.t_r_slots),
+            subtitle: format!("{err}; {dashed}"),
             legend: SeriesLabelPosition::MiddleRight,
             x_label: "P_max (mW)".into(),
             y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&p_rows)),
@@ -657,8 +908,8 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         out,
         "fig9_sensing_snr_vs_pmax",
         &XyPlot {
-            title: "Fig. 9: mean sensing SNR versus P_max (T_r = 10)".into(),
-            subtitle: format!("{err}; dashed: baselines"),
+            title: format!("Fig. 9: mean sensing SNR versus P_max (T_r = {})", d.t_r_slots),
+            subtitle: format!("{err}; {dashed}"),
             legend: SeriesLabelPosition::LowerRight,
             x_label: "P_max (mW)".into(),
             y_label: "mean sensing SNR (dB)".into(),
@@ -672,8 +923,8 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         out,
         "fig10_sum_rate_vs_tr",
         &XyPlot {
-            title: "Fig. 10: sum rate versus T_r (P_max = 40 mW)".into(),
-            subtitle: format!("{err}; dashed: baselines"),
+            title: format!("Fig. 10: sum rate versus T_r (P_max = {} mW)", d.p_max_mw),
+            subtitle: format!("{err}; {dashed}"),
             legend: SeriesLabelPosition::MiddleRight,
             x_label: "6DMA update period T_r (slots)".into(),
             y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&t_rows)),
@@ -684,11 +935,46 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         },
     )?);
 
+    // The 6DMA value at the optimiser over the P_max sweep.
+    let mut value = values("p_max", &p_rows);
+    value.extend(values("t_r", &t_rows));
+    write_csv(&csv_path("sixdma_value.csv"), &value)?;
+    let value_series = [
+        ("proposed", (|v: &ValueRow| v.proposed_over_fpa) as fn(&ValueRow) -> f64),
+        ("rotation-only", |v: &ValueRow| v.rotation_only_over_fpa),
+        ("circular-only", |v: &ValueRow| v.circular_only_over_fpa),
+    ]
+    .into_iter()
+    .map(|(name, f)| plots::Series {
+        name: format!("{name} / fpa"),
+        color: color_of(name),
+        points: value.iter().filter(|v| v.sweep == "p_max").map(|v| Pt { x: v.p_max_mw as f64, y: f(v), lo: f(v), hi: f(v) }).collect(),
+        spread: Spread::ErrorBars,
+        dashed: true,
+    })
+    .collect();
+    written.extend(plots::save_xy(
+        out,
+        "sixdma_value_pmax",
+        &XyPlot {
+            title: "The 6DMA value: each scheme's ceiling over the fixed array's".into(),
+            subtitle: format!("the optimiser's mean sum rate under each scheme over fpa's, T_r = {}", d.t_r_slots),
+            legend: SeriesLabelPosition::UpperRight,
+            x_label: "P_max (mW)".into(),
+            y_label: "sum rate ratio to fpa (optimiser)".into(),
+            series: value_series,
+            hline: Some((1.0, "no gain".into())),
+            log_y: false,
+            x_categories: None,
+        },
+    )?);
+
     // Element patterns for the rotation-only scheme (and the baselines) at the default point.
-    let pattern_points = [DEFAULT_POINT, GridPoint { pattern: Pattern::ThreeGpp, ..DEFAULT_POINT }];
+    let pattern_points = [d, cfg.pattern_point()?];
     let pat_rows = rows_at(&inp, &pattern_points, &[Scheme::RotationOnly])?;
     write_csv(&csv_path("patterns.csv"), &pat_rows)?;
-    let categories: Vec<String> = ["rotation-only", "heuristic", "optimizer"].iter().map(|s| s.to_string()).collect();
+    let categories: Vec<String> =
+        ["rotation-only", "optimizer, rotation-only", "heuristic", "optimizer"].iter().map(|s| s.to_string()).collect();
     let pattern_series = pattern_points
         .iter()
         .enumerate()
@@ -719,7 +1005,10 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         "patterns_rotation_only",
         &XyPlot {
             title: "Element patterns: isotropic versus 3GPP".into(),
-            subtitle: format!("rotation-only scheme (learned) and the baselines at P_max 40 mW, T_r 10; {err}"),
+            subtitle: format!(
+                "rotation-only scheme (learned, and its ceiling) and the baselines at P_max {} mW, T_r {}; {err}",
+                d.p_max_mw, d.t_r_slots
+            ),
             legend: SeriesLabelPosition::UpperLeft,
             x_label: "policy".into(),
             y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&pat_rows)),
@@ -730,7 +1019,61 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         },
     )?);
 
-    // Fraction of the optimiser's sum rate.
+    // Imperfect information at the default point.
+    let err_rows = error_rows(&inp.errors);
+    write_csv(&csv_path("imperfect_information.csv"), &err_rows)?;
+    let labels: Vec<String> = ERROR_LEVELS.iter().map(|&(c, p)| error_label(c, p)).collect();
+    for (name, title, y_label, f) in [
+        (
+            "imperfect_information_sum_rate",
+            "Imperfect information: sum rate",
+            "mean sum rate (bit/s/Hz)",
+            (|r: &ErrorCsvRow| r.sum_rate_bps_hz_mean as f64) as fn(&ErrorCsvRow) -> f64,
+        ),
+        (
+            "imperfect_information_gamma_met",
+            "Imperfect information: slots meeting Γ_min",
+            "fraction of slots meeting Γ_min",
+            |r: &ErrorCsvRow| r.sensing_met_fraction as f64,
+        ),
+    ] {
+        let mut names: Vec<String> = Vec::new();
+        for r in &err_rows {
+            if !names.contains(&r.policy) {
+                names.push(r.policy.clone());
+            }
+        }
+        let series = names
+            .iter()
+            .map(|n| plots::Series {
+                name: n.clone(),
+                color: color_of(if n.starts_with("learned") { "proposed" } else { n }),
+                points: err_rows.iter().filter(|r| &r.policy == n).map(|r| Pt { x: r.level as f64, y: f(r), lo: f(r), hi: f(r) }).collect(),
+                spread: Spread::ErrorBars,
+                dashed: !n.starts_with("learned"),
+            })
+            .collect();
+        written.extend(plots::save_xy(
+            out,
+            name,
+            &XyPlot {
+                title: title.into(),
+                subtitle: format!(
+                    "the deciders see noisy CSI (NMSE) and positions (σ per axis), the plant the truth; {at_d}; {} episodes, noise seed {}",
+                    cfg.eval_episodes, inp.errors.error_seed
+                ),
+                legend: SeriesLabelPosition::LowerLeft,
+                x_label: "CSI NMSE, position error".into(),
+                y_label: y_label.into(),
+                series,
+                hline: None,
+                log_y: false,
+                x_categories: Some(labels.clone()),
+            },
+        )?);
+    }
+
+    // Fraction of the optimiser's sum rate, and of each scheme's own ceiling.
     let mut frac = fractions("p_max", &p_rows);
     frac.extend(fractions("t_r", &t_rows));
     frac.extend(fractions("pattern", &pat_rows));
@@ -762,7 +1105,7 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         written.push(out.join(name));
     }
 
-    let md = results_md(out, &inp, &conv, &p_rows, &t_rows, &pat_rows, &frac, &lat)?;
+    let md = results_md(out, &inp, &conv, &rounds, &p_rows, &t_rows, &pat_rows, &frac, &value, &err_rows, &lat)?;
     write_atomic(&out.join("RESULTS.md"), md.as_bytes())?;
     written.push(out.join("RESULTS.md"));
     Ok(written)
@@ -773,62 +1116,150 @@ fn results_md(
     out: &Path,
     inp: &Inputs,
     conv: &[ConvergenceRow],
+    rounds: &[TeacherRoundRow],
     p_rows: &[SweepRow],
     t_rows: &[SweepRow],
     pat_rows: &[SweepRow],
     frac: &[FractionRow],
+    value: &[ValueRow],
+    err_rows: &[ErrorCsvRow],
     lat: &[LatencyCsvRow],
 ) -> Result<String, String> {
     let cfg = &inp.plan.config;
     let e = cfg.episodes;
     let w = smoothing_window(e);
+    let d = cfg.default_point()?;
+    let base = ScenarioFile::parse(cfg.base_toml())?;
+    let scenario_name = cfg.scenario.as_ref().map_or("scenarios/default.toml (the shipped default)".to_string(), |s| s.file.clone());
     let mut s = String::new();
     let mut command = String::from("cargo xtask figures");
     let default = if cfg.quick { PlanConfig::quick() } else { PlanConfig::full() };
     if cfg.quick {
         command.push_str(" --quick");
     }
+    if let Some(b) = &cfg.scenario {
+        let _ = write!(command, " --scenario {}", b.file);
+    }
     if cfg.episodes != default.episodes {
         let _ = write!(command, " --episodes {}", cfg.episodes);
+    }
+    if let (Method::Teacher { rounds: a, .. }, Method::Teacher { rounds: b, .. }) = (cfg.teacher, default.teacher)
+        && a != b
+    {
+        let _ = write!(command, " --teacher-rounds {a}");
     }
     if cfg.seeds != default.seeds {
         let _ = write!(command, " --seeds {}", cfg.seeds);
     }
+    let join = |v: &[u32]| v.iter().map(u32::to_string).collect::<Vec<_>>().join(",");
+    if cfg.p_max_grid_mw != default.p_max_grid_mw {
+        let _ = write!(command, " --p-max-grid-mw {}", join(&cfg.p_max_grid_mw));
+    }
+    if cfg.t_r_grid_slots != default.t_r_grid_slots {
+        let _ = write!(command, " --t-r-grid-slots {}", join(&cfg.t_r_grid_slots));
+    }
     if out != Path::new("results") {
         let _ = write!(command, " --out {}", out.display());
     }
-    let _ = writeln!(s, "# Section V reproduction{}\n", if cfg.quick { " (QUICK MODE: a pipeline check, not results)" } else { "" });
+    let (rounds_n, per_round, steps) = match cfg.teacher {
+        Method::Teacher { rounds, episodes, fit_steps } => (rounds, episodes, fit_steps),
+        Method::Reward { .. } => (0, 0, 0),
+    };
+    let _ = writeln!(
+        s,
+        "# Section V reproduction: {scenario_name}{}\n",
+        if cfg.quick { " (QUICK MODE: a pipeline check, not results)" } else { "" }
+    );
     let _ = writeln!(s, "Generated by `sixdma figures render` from the job outputs; regenerate with `{command}`. Do not edit by hand.\n");
     let _ = writeln!(s, "| setting | value |\n|---|---|");
-    let _ = writeln!(s, "| training episodes per run | {e} (the paper: 1000) |");
-    let _ = writeln!(s, "| training seeds (convergence figures) | {} (sweeps use seed 0) |", cfg.seeds);
+    let _ =
+        writeln!(s, "| scenario | {scenario_name}; its own point: {} mW, T_r {}, {} elements |", d.p_max_mw, d.t_r_slots, d.pattern.tag());
+    let _ = writeln!(
+        s,
+        "| learned schemes (solid lines) | this project's default method: a teacher phase of {rounds_n} DAgger rounds from the optimiser ({per_round} episodes each, {steps} fit steps), structured beam head, no reward episodes (`cargo xtask train` runs 20 rounds) |"
+    );
+    let _ = writeln!(
+        s,
+        "| the paper's method (`proposed, Algorithm 1`) | {e} episodes of learning from rewards (the paper: 1000), with this project's reward beam gradient and UAV shaping, at every sweep point |"
+    );
+    let _ = writeln!(s, "| training seeds at the scenario's own point | {} (sweeps use seed 0) |", cfg.seeds);
     let _ = writeln!(
         s,
         "| evaluation episodes per point | {} (seeds {EVAL_SEED}…{}; the paper: 20 executions) |",
         cfg.eval_episodes,
         EVAL_SEED + cfg.eval_episodes as u64 - 1
     );
-    let _ = writeln!(s, "| P_max grid (T_r = 10) | {} mW |", cfg.p_max_grid_mw.iter().map(u32::to_string).collect::<Vec<_>>().join(", "));
-    let _ = writeln!(
-        s,
-        "| T_r grid (P_max = 40 mW) | {} slots |",
-        cfg.t_r_grid_slots.iter().map(u32::to_string).collect::<Vec<_>>().join(", ")
-    );
+    let _ = writeln!(s, "| P_max grid (T_r = {}) | {} mW |", d.t_r_slots, join(&cfg.p_max_grid_mw).replace(',', ", "));
+    let _ = writeln!(s, "| T_r grid (P_max = {} mW) | {} slots |", d.p_max_mw, join(&cfg.t_r_grid_slots).replace(',', ", "));
     let _ = writeln!(s, "| jobs | {} (list: `jobs.txt`) |", inp.plan.jobs.len());
     let _ = writeln!(s, "| latency repeats | {} timed forward passes per agent and numeric mode |\n", cfg.latency_repeats);
     let _ = writeln!(
         s,
-        "Every learned point is one trained run (training seed 0) evaluated through the core's controller (`run_slot` on the exported f32 blobs, as the firmware runs it); \
-         baselines (`heuristic`, `optimizer`) act with the proposed scheme's full 6DMA freedom. \
+        "Every learned point is one trained run (training seed 0) evaluated through the core's controller (`run_slot` on the exported f32 blobs, as the firmware runs it). \
+         Each scheme's **ceiling** is the optimiser baseline under that scheme's 6DMA freedom (td3 has the proposed scheme's freedom, so the proposed ceiling); \
+         the heuristic acts with the proposed scheme's freedom. \
          Error bars: ±1 sample standard deviation over the {} evaluation episodes (spread of the episodes, not of training). \
-         Sum-rate axes switch to log scale when values span more than 30×.\n",
+         Sum-rate axes switch to log scale when values span more than 30×. The teacher chose its method on validation episodes (seeds 2 000 000 …), never on these.\n",
         cfg.eval_episodes
     );
 
-    let _ = writeln!(s, "## Figs. 5–7: convergence at the default point (P_max 40 mW, T_r 10)\n");
+    // The headline: each learned scheme against its own ceiling at the scenario's own point.
+    let _ = writeln!(s, "## Each learned scheme against its own ceiling ({} mW, T_r {}, {})\n", d.p_max_mw, d.t_r_slots, d.pattern.tag());
     let _ = writeln!(
         s,
-        "Smoothed with a {w}-episode trailing moving average; line: mean over the {} training seeds, band: their min–max. Data: `convergence.csv`.\n",
+        "| scheme | learned sum rate (bit/s/Hz) | its ceiling | fraction of its ceiling | fraction of the proposed ceiling | slots meeting Γ_min | hard violations | misses |\n|---|---|---|---|---|---|---|---|"
+    );
+    for r in p_rows.iter().filter(|r| r.learned && r.p_max_mw == d.p_max_mw) {
+        if let Some(f) = frac.iter().find(|f| f.sweep == "p_max" && f.p_max_mw == d.p_max_mw && f.policy == r.policy) {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {:.3} | {:.3} | {:.1} % | {} | {} |",
+                r.policy,
+                pm(r.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_std),
+                plots::fmt_num(f.ceiling_sum_rate_bps_hz_mean),
+                f.fraction_of_own_ceiling,
+                f.fraction_of_optimizer,
+                100.0 * r.sensing_met_fraction,
+                r.hard_violations,
+                r.destination_misses
+            );
+        }
+    }
+    let seeds: Vec<String> = (0..cfg.seeds)
+        .filter_map(|seed| inp.evals.get(&Job::Train { scheme: Scheme::Proposed, point: d, seed, method: cfg.teacher }.id()))
+        .map(|ev| plots::fmt_num(sweep_row(ev).sum_rate_bps_hz_mean))
+        .collect();
+    let _ = writeln!(s, "\nThe proposed scheme over its {} training seeds: {} bit/s/Hz.\n", cfg.seeds, seeds.join(", "));
+
+    let _ = writeln!(s, "## The 6DMA value at the optimiser\n");
+    let _ = writeln!(
+        s,
+        "What the freedom is worth physically, independent of learning: each scheme's ceiling over the fixed array's, at every point (data: `sixdma_value.csv`).\n"
+    );
+    s.push_str(&img("sixdma_value_pmax"));
+    let _ = writeln!(
+        s,
+        "\n| sweep | point | fpa ceiling (bit/s/Hz) | proposed / fpa | rotation-only / fpa | circular-only / fpa |\n|---|---|---|---|---|---|"
+    );
+    for v in value {
+        let _ = writeln!(
+            s,
+            "| {} | {} mW, T_r {}, {} | {} | {:.3} | {:.3} | {:.3} |",
+            v.sweep,
+            v.p_max_mw,
+            v.t_r_slots,
+            v.pattern,
+            plots::fmt_num(v.fpa_sum_rate_bps_hz_mean),
+            v.proposed_over_fpa,
+            v.rotation_only_over_fpa,
+            v.circular_only_over_fpa
+        );
+    }
+
+    let _ = writeln!(s, "\n## Figs. 5–7: convergence of the paper's method ({} mW, T_r {})\n", d.p_max_mw, d.t_r_slots);
+    let _ = writeln!(
+        s,
+        "The proposed scheme learning from rewards (Algorithm 1). Smoothed with a {w}-episode trailing moving average; line: mean over the {} training seeds, band: their min–max. Data: `convergence.csv`.\n",
         cfg.seeds
     );
     s.push_str(&img("fig5_reward_beam"));
@@ -839,51 +1270,72 @@ fn results_md(
         s,
         "| scheme | training sum rate (last {w}) | beam reward | 6DMA reward | evaluated sum rate per seed (bit/s/Hz) |\n|---|---|---|---|---|"
     );
-    for scheme in SCHEMES {
-        let name = scheme_name(scheme);
-        let tail = |f: fn(&ConvergenceRow) -> f32| {
-            let v: Vec<f64> = (0..cfg.seeds)
-                .flat_map(|seed| {
-                    let rows: Vec<&ConvergenceRow> = conv.iter().filter(|r| r.scheme == name && r.seed == seed).collect();
-                    let skip = rows.len().saturating_sub(w);
-                    rows.into_iter().skip(skip).map(f).map(f64::from).collect::<Vec<_>>()
-                })
-                .collect();
-            plots::fmt_num(mean_std(&v).0)
-        };
-        let evals: Vec<String> = (0..cfg.seeds)
-            .filter_map(|seed| inp.evals.get(&Job::Train { scheme, point: DEFAULT_POINT, seed, episodes: e }.id()))
-            .map(|ev| {
-                let r = sweep_row(ev);
-                pm(r.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_std)
+    let name = scheme_name(Scheme::Proposed);
+    let tail = |f: fn(&ConvergenceRow) -> f32| {
+        let v: Vec<f64> = (0..cfg.seeds)
+            .flat_map(|seed| {
+                let rows: Vec<&ConvergenceRow> = conv.iter().filter(|r| r.scheme == name && r.seed == seed).collect();
+                let skip = rows.len().saturating_sub(w);
+                rows.into_iter().skip(skip).map(f).map(f64::from).collect::<Vec<_>>()
             })
             .collect();
-        let _ = writeln!(
-            s,
-            "| {name} | {} | {} | {} | {} |",
-            tail(|r| r.sum_rate_bps_hz),
-            tail(|r| r.reward_beam),
-            tail(|r| r.reward_sixdma),
-            evals.join("; ")
-        );
+        plots::fmt_num(mean_std(&v).0)
+    };
+    let evals: Vec<String> = (0..cfg.seeds)
+        .filter_map(|seed| {
+            inp.evals.get(&Job::Train { scheme: Scheme::Proposed, point: d, seed, method: Method::Reward { episodes: e } }.id())
+        })
+        .map(|ev| {
+            let r = sweep_row(ev);
+            pm(r.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_std)
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "| {name}, Algorithm 1 | {} | {} | {} | {} |",
+        tail(|r| r.sum_rate_bps_hz),
+        tail(|r| r.reward_beam),
+        tail(|r| r.reward_sixdma),
+        evals.join("; ")
+    );
+
+    let _ = writeln!(s, "\n## The default method's convergence: teacher rounds\n");
+    let _ = writeln!(
+        s,
+        "Validation sum rate over the optimiser's (validation seeds, not evaluation seeds) after each DAgger round; a round's fit is kept only when it improves validation, the last row is the polish. Data: `teacher_rounds.csv`.\n"
+    );
+    s.push_str(&img("teacher_rounds"));
+    let _ = writeln!(s, "\n| run | best validation fraction | reached 0.9 at round | teacher phase (s) |\n|---|---|---|---|");
+    let mut runs: Vec<(String, u64)> = Vec::new();
+    for r in rounds {
+        if !runs.contains(&(r.scheme.clone(), r.seed)) {
+            runs.push((r.scheme.clone(), r.seed));
+        }
+    }
+    for (scheme, seed) in &runs {
+        let rs: Vec<&TeacherRoundRow> = rounds.iter().filter(|r| &r.scheme == scheme && r.seed == *seed).collect();
+        let best = rs.iter().filter(|r| r.kept).map(|r| r.validation_fraction).fold(f32::NEG_INFINITY, f32::max);
+        let reached = rs.iter().find(|r| r.validation_fraction >= 0.9).map_or("not reached".to_string(), |r| r.round.to_string());
+        let secs: f32 = rs.iter().map(|r| r.seconds).sum();
+        let _ = writeln!(s, "| {scheme}, seed {seed} | {best:.3} | {reached} | {secs:.0} |");
     }
 
     let _ = writeln!(s, "\n## Fig. 7 (trajectory): the first UAV, and all UAVs\n");
     let _ = writeln!(
         s,
-        "The proposed scheme's run (seed 0) through the core on evaluation seed {EVAL_SEED}, solid; the optimiser baseline on the same seed, dashed. Circles: start and end, triangles: destinations, the large dot: the 6DMA surface, crosses: the targets. Data: `trajectory.csv`.\n"
+        "The proposed scheme's default-method run (seed 0) through the core on evaluation seed {EVAL_SEED}, solid; the optimiser baseline on the same seed, dashed. Circles: start and end, triangles: destinations, the large dot: the 6DMA surface, crosses: the targets. Data: `trajectory.csv`.\n"
     );
     s.push_str(&img("fig7_trajectory_uav1"));
     s.push_str(&img("trajectory_all_uavs"));
 
-    let _ = writeln!(s, "\n## Figs. 8, 9: sum rate and mean sensing SNR versus P_max (T_r = 10)\n");
+    let _ = writeln!(s, "\n## Figs. 8, 9: sum rate and mean sensing SNR versus P_max (T_r = {})\n", d.t_r_slots);
     let mut feasibility = String::from(
         "| P_max (mW) | best mean sensing SNR at full power, rest pose | Γ_min feasible | comm-only MRT SNR at start |\n|---|---|---|---|\n",
     );
     let (mut feasible, mut infeasible) = (Vec::new(), Vec::new());
-    for &p in &cfg.p_max_grid_mw {
-        let point = GridPoint { p_max_mw: p, ..DEFAULT_POINT };
-        let r = crate::feasibility::check(&point.scenario()?)?;
+    for point in cfg.p_points()? {
+        let p = point.p_max_mw;
+        let r = crate::feasibility::check(&point.scenario(cfg.base_toml())?)?;
         if r.feasible {
             feasible.push(p.to_string())
         } else {
@@ -900,11 +1352,9 @@ fn results_md(
     let or_none = |v: &[String]| if v.is_empty() { "none".to_string() } else { format!("{} mW", v.join(", ")) };
     let _ = writeln!(
         s,
-        "Why {} mW: the grid contains the paper's default 40 mW and crosses the edge of the sensing constraint's feasibility, \
-         so the figures show both regimes. With the shipped targets, Γ_min = {} dB can be met from the rest pose at {} and cannot at {} \
+        "With this scenario's targets, Γ_min = {} dB can be met from the rest pose at {} and cannot at {} \
          (`sixdma scenario check` per point; a moving surface or closer UAVs can do better):\n",
-        cfg.p_max_grid_mw.iter().map(u32::to_string).collect::<Vec<_>>().join(", "),
-        ScenarioFile::parse(DEFAULT_TOML)?.sensing.snr_db_min,
+        base.sensing.snr_db_min,
         or_none(&feasible),
         or_none(&infeasible)
     );
@@ -919,7 +1369,7 @@ fn results_md(
     let _ = writeln!(s, "\nSlots meeting Γ_min (fraction):\n");
     s.push_str(&table(p_rows, |r| r.p_max_mw.to_string(), "P_max (mW)", |r| (r.sensing_met_fraction, None)));
 
-    let _ = writeln!(s, "\n## Fig. 10: sum rate versus T_r (P_max = 40 mW)\n");
+    let _ = writeln!(s, "\n## Fig. 10: sum rate versus T_r (P_max = {} mW)\n", d.p_max_mw);
     s.push_str(&img("fig10_sum_rate_vs_tr"));
     let _ = writeln!(s, "\nSum rate (bit/s/Hz; data: `tr_sweep.csv`):\n");
     s.push_str(&table(t_rows, |r| r.t_r_slots.to_string(), "T_r (slots)", |r| (r.sum_rate_bps_hz_mean, Some(r.sum_rate_bps_hz_std))));
@@ -949,7 +1399,7 @@ fn results_md(
     let _ = writeln!(s, "\n## Beyond the paper\n");
     let _ = writeln!(
         s,
-        "The heuristic and optimiser baselines are on Figs. 8–10 (dashed). The learned schemes' sum rate as a fraction of the optimiser's at the same point (data: `fraction_of_optimizer.csv`):\n"
+        "Each learned scheme's sum rate as a fraction of **its own ceiling** (the optimiser under its scheme) at the same point; in brackets, of the proposed ceiling (data: `fraction_of_optimizer.csv`):\n"
     );
     let mut policies: Vec<String> = Vec::new();
     for f in frac {
@@ -970,7 +1420,7 @@ fn results_md(
             .map(|p| {
                 frac.iter()
                     .find(|g| (g.sweep.clone(), g.p_max_mw, g.t_r_slots, g.pattern.clone()) == key && &g.policy == p)
-                    .map(|g| format!("{:.3}", g.fraction_of_optimizer))
+                    .map(|g| format!("{:.3} ({:.3})", g.fraction_of_own_ceiling, g.fraction_of_optimizer))
                     .unwrap_or_default()
             })
             .collect();
@@ -978,11 +1428,36 @@ fn results_md(
     }
     let _ = writeln!(
         s,
-        "\nElement patterns, rotation-only scheme (learned) and the baselines, isotropic versus 3GPP (8 dBi, 65°, 30 dB) elements at the default point (data: `patterns.csv`):\n"
+        "\nElement patterns, rotation-only scheme (learned, and its ceiling) and the baselines, isotropic versus 3GPP (8 dBi, 65°, 30 dB) elements (data: `patterns.csv`):\n"
     );
     s.push_str(&img("patterns_rotation_only"));
     s.push('\n');
     s.push_str(&table(pat_rows, |r| r.pattern.clone(), "pattern", |r| (r.sum_rate_bps_hz_mean, Some(r.sum_rate_bps_hz_std))));
+
+    let _ = writeln!(s, "\n## Imperfect information\n");
+    let _ = writeln!(
+        s,
+        "The proposed scheme's default-method run, the heuristic and the optimiser decide on noisy CSI (complex Gaussian error of the given NMSE per channel row) and noisy UAV positions (the given σ per axis); the plant runs on the truth (`sixdma eval --csi-error-db X --position-error-m Y --error-seed {}`). Data: `imperfect_information.csv`.\n",
+        inp.errors.error_seed
+    );
+    s.push_str(&img("imperfect_information_sum_rate"));
+    s.push_str(&img("imperfect_information_gamma_met"));
+    let _ = writeln!(
+        s,
+        "\n| error level | policy | sum rate (bit/s/Hz) | slots meeting Γ_min | hard violations | misses |\n|---|---|---|---|---|---|"
+    );
+    for r in err_rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.1} % | {} | {} |",
+            error_label(r.csi_error_db, r.position_error_m),
+            r.policy,
+            plots::fmt_num(r.sum_rate_bps_hz_mean as f64),
+            100.0 * r.sensing_met_fraction,
+            r.hard_violations,
+            r.destination_misses
+        );
+    }
 
     let _ = writeln!(s, "\n## Where the proposed scheme wins and loses (measured, sum rate)\n");
     let _ = writeln!(
@@ -1037,6 +1512,9 @@ pub fn check(out: &Path) -> Result<String, String> {
             "pmax_sweep.csv" | "tr_sweep.csv" | "patterns.csv" => check_csv::<SweepRow>(&path),
             "latency.csv" => check_csv::<LatencyCsvRow>(&path),
             "trajectory.csv" => check_csv::<TrajectoryRow>(&path),
+            "sixdma_value.csv" => check_csv::<ValueRow>(&path),
+            "teacher_rounds.csv" => check_csv::<TeacherRoundRow>(&path),
+            "imperfect_information.csv" => check_csv::<ErrorCsvRow>(&path),
             _ => check_csv::<FractionRow>(&path),
         };
         match n {
