@@ -87,10 +87,10 @@ fn the_full_plan_has_the_issue_grid() {
     let taught = jobs.iter().filter(|j| matches!(j, Job::Train { method: Method::Teacher { .. }, .. })).count();
     // 5 schemes × 9 points (P_max and T_r sweeps share (40, 10)) + 2 more proposed seeds + 3GPP.
     assert_eq!(taught, 5 * 9 + 2 + 1);
-    // The paper's method: the proposed scheme at the 9 sweep points + 2 more seeds.
+    // The paper's method: the proposed scheme at the 5 P_max points + 2 more seeds.
     let rewarded =
         jobs.iter().filter(|j| matches!(j, Job::Train { scheme: Scheme::Proposed, method: Method::Reward { episodes: 100 }, .. })).count();
-    assert_eq!(rewarded, 9 + 2);
+    assert_eq!(rewarded, 5 + 2);
     assert_eq!(jobs.iter().filter(|j| matches!(j, Job::Train { .. })).count(), taught + rewarded);
     // Each scheme's ceiling at every point (td3 shares the proposed one), and the heuristic.
     assert_eq!(jobs.iter().filter(|j| matches!(j, Job::Baseline { .. })).count(), 10 * 5);
@@ -129,7 +129,8 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
         for scheme in SCHEMES {
             assert!(has(&Job::Train { scheme, point: *point, seed: 0, method: teacher }));
         }
-        assert!(has(&Job::Train { scheme: Scheme::Proposed, point: *point, seed: 0, method: reward }));
+        let paper_line = has(&Job::Train { scheme: Scheme::Proposed, point: *point, seed: 0, method: reward });
+        assert_eq!(paper_line, point.t_r_slots == DEFAULT_POINT.t_r_slots, "{point:?}");
     }
     assert!(has(&Job::Train { scheme: Scheme::RotationOnly, point: three_gpp, seed: 0, method: teacher }));
     assert!(has(&Job::Errors { method: teacher }));

@@ -1180,7 +1180,7 @@ fn results_md(
     );
     let _ = writeln!(
         s,
-        "| the paper's method (`proposed, Algorithm 1`) | {e} episodes of learning from rewards (the paper: 1000), with this project's reward beam gradient and UAV shaping, at every sweep point |"
+        "| the paper's method (`proposed, Algorithm 1`) | {e} episodes of learning from rewards (the paper: 1000), with this project's reward beam gradient and UAV shaping, at every P_max point and at the T_r sweep's own point |"
     );
     let _ = writeln!(s, "| training seeds at the scenario's own point | {} (sweeps use seed 0) |", cfg.seeds);
     let _ = writeln!(
