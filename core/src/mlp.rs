@@ -5,9 +5,16 @@
 //! matrix row-major (`outputs × inputs`) then its bias. Nothing is copied into RAM, so a
 //! 35 k-parameter controller fits a 64 KiB-RAM part with its weights in flash.
 //!
+//! f32: each dot product has 4 partial sums (product `c` goes to sum `c mod 4`), summed in
+//! one fixed order ([`dot_f32`]); rows are computed 4 at a time so each input is loaded once
+//! per block. No fused operations: the host and the Cortex-M4F compute the same bits.
+//!
 //! Fixed point: Q16.16 (`I16F16`) weights and activations, exact products accumulated in
 //! Q32.32 with saturation, rounded to nearest on the way back; tanh from a 193-entry table on
-//! [0, 6] with linear interpolation (error < 1.2e-4, ±tanh(6) beyond).
+//! [0, 6] with linear interpolation (error < 1.2e-4, ±tanh(6) beyond). When no partial sum
+//! can leave the i64 range (`NI·max|w|·max|x| ≤ 2^62`, checked per layer call from a bound
+//! taken at load), the sum is a plain i32×i32→i64 multiply-accumulate with one rounding
+//! shift per row: the same bits as saturating every partial sum, at a third of the cost.
 
 use fixed::types::{I16F16, I32F32};
 use serde::{Deserialize, Serialize};
@@ -76,6 +83,8 @@ pub struct WeightLengthError {
 pub struct Actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> {
     numeric: Numeric,
     layers: [Words<'a>; 3],
+    /// Per layer, the largest |weight| in Q16.16 bits (the fixed pass's overflow bound).
+    max_abs_weight: [u32; 3],
 }
 
 /// A layer's 4-byte words: read directly when 4-aligned (blobs pad their weights to a
@@ -117,7 +126,12 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> Actor
         }
         let (l0, rest) = weights.split_at(4 * Self::SHAPES[0].words());
         let (l1, l2) = rest.split_at(4 * Self::SHAPES[1].words());
-        Ok(Self { numeric, layers: [Words::new(l0), Words::new(l1), Words::new(l2)] })
+        let layers = [Words::new(l0), Words::new(l1), Words::new(l2)];
+        let mut max_abs_weight = [0u32; 3];
+        for ((m, words), shape) in max_abs_weight.iter_mut().zip(&layers).zip(Self::SHAPES) {
+            *m = max_abs_weight_q16(words, shape.inputs as usize * shape.outputs as usize, numeric);
+        }
+        Ok(Self { numeric, layers, max_abs_weight })
     }
 
     /// Whether the weights are read as aligned words (the fast path).
@@ -150,9 +164,10 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> Actor
         let mut h1 = [I16F16::ZERO; H1];
         let mut h2 = [I16F16::ZERO; H2];
         let mut out = [I16F16::ZERO; O];
-        dense_fixed(&self.layers[0], self.numeric, input, &mut h1, Activation::Relu);
-        dense_fixed(&self.layers[1], self.numeric, &h1, &mut h2, Activation::Relu);
-        dense_fixed(&self.layers[2], self.numeric, &h2, &mut out, Activation::Tanh);
+        let m = &self.max_abs_weight;
+        dense_fixed(&self.layers[0], self.numeric, m[0], input, &mut h1, Activation::Relu);
+        dense_fixed(&self.layers[1], self.numeric, m[1], &h1, &mut h2, Activation::Relu);
+        dense_fixed(&self.layers[2], self.numeric, m[2], &h2, &mut out, Activation::Tanh);
         out
     }
 
@@ -180,9 +195,12 @@ pub fn to_q16(x: f32) -> I16F16 {
 }
 
 /// Partial sums per dot product in the f32 path.
-const LANES: usize = 8;
-// `dot_f32` ends in a fixed pairwise reduction of exactly eight partial sums.
-const _: () = assert!(LANES == 8);
+const LANES: usize = 4;
+// `dot_f32` and `dot_block_f32` end in a fixed pairwise reduction of exactly four partial sums.
+const _: () = assert!(LANES == 4);
+/// Rows of a layer computed together in the f32 path: each input chunk is loaded once for
+/// the whole block. Blocking changes no bits (each row keeps its own partial sums).
+const ROW_BLOCK: usize = 4;
 
 #[inline(always)]
 fn word(bytes: &[u8]) -> u32 {
@@ -199,25 +217,6 @@ fn weight_q16(bits: u32, numeric: Numeric) -> I16F16 {
     }
 }
 
-/// Row `r` of a layer with `NI` inputs, as a fixed-size view (aligned) or decoded copy.
-#[inline(always)]
-fn with_row<const NI: usize, T>(words: &Words<'_>, r: usize, f: impl FnOnce(&[u32; NI]) -> T) -> Option<T> {
-    match words {
-        Words::Aligned(w) => {
-            let row = w.get(r * NI..(r + 1) * NI)?;
-            <&[u32; NI]>::try_from(row).ok().map(f)
-        }
-        Words::Bytes(b) => {
-            let row = b.get(4 * r * NI..4 * (r + 1) * NI)?;
-            let mut buf = [0u32; NI];
-            for (v, c) in buf.iter_mut().zip(row.chunks_exact(4)) {
-                *v = word(c);
-            }
-            Some(f(&buf))
-        }
-    }
-}
-
 #[inline(always)]
 fn word_at(words: &Words<'_>, i: usize) -> u32 {
     match words {
@@ -226,26 +225,96 @@ fn word_at(words: &Words<'_>, i: usize) -> u32 {
     }
 }
 
-/// `Σ w·x` with LANES independent partial sums: breaks the add-latency chain and lets the
-/// compiler vectorise; the summation order is fixed, so every target gets the same bits.
+/// The layer's words when they are aligned and exactly `NI·NO` weights then `NO` biases.
 #[inline(always)]
-fn dot_f32<const NI: usize>(row: &[u32; NI], x: &[f32; NI], load: &impl Fn(u32) -> f32) -> f32 {
-    let mut lanes = [0.0f32; LANES];
-    let main = NI / LANES * LANES;
-    let mut k = 0;
-    while k < main {
-        for j in 0..LANES {
-            lanes[j] += load(row[k + j]) * x[k + j];
+fn aligned_layer<'w, const NI: usize, const NO: usize>(layer: &Words<'w>) -> Option<(&'w [[u32; NI]], &'w [u32])> {
+    match layer {
+        Words::Aligned(w) if w.len() == NI * NO + NO => {
+            let (weights, bias) = w.split_at(NI * NO);
+            Some((weights.as_chunks::<NI>().0, bias))
         }
-        k += LANES;
+        _ => None,
     }
-    let mut tail = 0.0f32;
-    for c in main..NI {
-        tail += load(row[c]) * x[c];
-    }
-    (((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))) + tail
 }
 
+#[inline(always)]
+fn load_f32(bits: u32, numeric: Numeric) -> f32 {
+    match numeric {
+        Numeric::F32 => f32::from_bits(bits),
+        Numeric::Q16_16 => I16F16::from_bits(bits as i32).to_num::<f32>(),
+    }
+}
+
+/// The f32 dot product's one summation order, which every path reproduces bit for bit:
+/// partial sum `j` (of `LANES`) adds `w[c]·x[c]` for `c ≡ j (mod LANES)` in increasing `c`
+/// over the whole chunks, the `NI mod LANES` leftover products go to a tail sum in order,
+/// then `((s0 + s1) + (s2 + s3)) + tail`. Independent partial sums break the add-latency
+/// chain (the M4's FPU pipeline, the host's vector units); no fused operations, so every
+/// target gets the same bits.
+#[inline(always)]
+fn dot_f32<const NI: usize>(row: &[u32; NI], x: &[f32; NI]) -> f32 {
+    let (wc, wt) = row.as_chunks::<LANES>();
+    let (xc, xt) = x.as_chunks::<LANES>();
+    let mut s = [0.0f32; LANES];
+    for (w, x) in wc.iter().zip(xc) {
+        for j in 0..LANES {
+            s[j] += f32::from_bits(w[j]) * x[j];
+        }
+    }
+    let mut tail = 0.0f32;
+    for (w, x) in wt.iter().zip(xt) {
+        tail += f32::from_bits(*w) * *x;
+    }
+    ((s[0] + s[1]) + (s[2] + s[3])) + tail
+}
+
+/// [`dot_f32`] of `ROW_BLOCK` rows at once (the same bits per row): each chunk of inputs is
+/// loaded once and used by every row of the block.
+#[inline(always)]
+fn dot_block_f32<const NI: usize>(rows: &[[u32; NI]; ROW_BLOCK], x: &[f32; NI]) -> [f32; ROW_BLOCK] {
+    let (xc, xt) = x.as_chunks::<LANES>();
+    let main = xc.len() * LANES;
+    let mut s = [[0.0f32; LANES]; ROW_BLOCK];
+    for (c, xs) in xc.iter().enumerate() {
+        for (si, row) in s.iter_mut().zip(rows) {
+            for j in 0..LANES {
+                si[j] += f32::from_bits(row[c * LANES + j]) * xs[j];
+            }
+        }
+    }
+    let mut tail = [0.0f32; ROW_BLOCK];
+    for (t, row) in tail.iter_mut().zip(rows) {
+        for (w, x) in row[main..].iter().zip(xt) {
+            *t += f32::from_bits(*w) * *x;
+        }
+    }
+    let mut out = [0.0f32; ROW_BLOCK];
+    for ((o, si), t) in out.iter_mut().zip(&s).zip(tail) {
+        *o = ((si[0] + si[1]) + (si[2] + si[3])) + t;
+    }
+    out
+}
+
+#[inline(always)]
+fn activate_f32(acc: f32, act: Activation) -> f32 {
+    match act {
+        // Not `f32::max`: without VMAXNM (Armv8) that is a call to `fmaxf`. Same result,
+        // NaN included (→ 0).
+        Activation::Relu => {
+            if acc > 0.0 {
+                acc
+            } else {
+                0.0
+            }
+        }
+        Activation::Tanh => libm::tanhf(acc),
+        Activation::Identity => acc,
+    }
+}
+
+/// f32 layer. The fast path (aligned f32 words: a blob placed on a 4-byte boundary) is
+/// monomorphised per shape; every other case takes one shared runtime-size loop with the
+/// same summation order, so the results are the same bits and the flash holds it once.
 fn dense_f32<const NI: usize, const NO: usize>(
     layer: &Words<'_>,
     numeric: Numeric,
@@ -253,56 +322,144 @@ fn dense_f32<const NI: usize, const NO: usize>(
     output: &mut [f32; NO],
     act: Activation,
 ) {
-    // One monomorphised loop per storage format keeps the branch out of the inner loop.
-    match numeric {
-        Numeric::F32 => dense_f32_with(layer, input, output, act, f32::from_bits),
-        Numeric::Q16_16 => dense_f32_with(layer, input, output, act, |bits| I16F16::from_bits(bits as i32).to_num::<f32>()),
+    if numeric == Numeric::F32
+        && let Some((rows, bias)) = aligned_layer::<NI, NO>(layer)
+    {
+        let (blocks, rest) = rows.as_chunks::<ROW_BLOCK>();
+        let (out_blocks, out_rest) = output.as_chunks_mut::<ROW_BLOCK>();
+        let (bias_blocks, bias_rest) = bias.as_chunks::<ROW_BLOCK>();
+        for ((block, y), b) in blocks.iter().zip(out_blocks).zip(bias_blocks) {
+            let dots = dot_block_f32(block, input);
+            for ((y, d), b) in y.iter_mut().zip(dots).zip(b) {
+                *y = activate_f32(f32::from_bits(*b) + d, act);
+            }
+        }
+        for ((row, y), b) in rest.iter().zip(out_rest).zip(bias_rest) {
+            *y = activate_f32(f32::from_bits(*b) + dot_f32(row, input), act);
+        }
+        return;
     }
+    dense_f32_dyn(layer, numeric, input, output, act);
+}
+
+/// [`dense_f32`] for any words and storage, sizes at run time (not inlined: one copy).
+#[inline(never)]
+fn dense_f32_dyn(layer: &Words<'_>, numeric: Numeric, input: &[f32], output: &mut [f32], act: Activation) {
+    let ni = input.len();
+    let main = ni / LANES * LANES;
+    let bias_at = ni * output.len();
+    for (r, y) in output.iter_mut().enumerate() {
+        let w = |c: usize| load_f32(word_at(layer, r * ni + c), numeric);
+        let mut s = [0.0f32; LANES];
+        for k in (0..main).step_by(LANES) {
+            for (j, s) in s.iter_mut().enumerate() {
+                *s += w(k + j) * input[k + j];
+            }
+        }
+        let mut tail = 0.0f32;
+        for (c, x) in input.iter().enumerate().skip(main) {
+            tail += w(c) * *x;
+        }
+        let dot = ((s[0] + s[1]) + (s[2] + s[3])) + tail;
+        *y = activate_f32(load_f32(word_at(layer, bias_at + r), numeric) + dot, act);
+    }
+}
+
+/// Largest `|w|` (Q16.16 bits) of a layer's weights (not its biases), for the fixed pass's
+/// overflow bound; `u32::MAX` (never the exact path) when the words are not Q16.16.
+fn max_abs_weight_q16(words: &Words<'_>, weights: usize, numeric: Numeric) -> u32 {
+    if numeric != Numeric::Q16_16 {
+        return u32::MAX;
+    }
+    (0..weights).map(|i| (word_at(words, i) as i32).unsigned_abs()).max().unwrap_or(0)
 }
 
 #[inline(always)]
-fn dense_f32_with<const NI: usize, const NO: usize>(
-    layer: &Words<'_>,
-    input: &[f32; NI],
-    output: &mut [f32; NO],
-    act: Activation,
-    load: impl Fn(u32) -> f32,
-) {
-    for (r, y) in output.iter_mut().enumerate() {
-        let acc = load(word_at(layer, NI * NO + r)) + with_row(layer, r, |row| dot_f32(row, input, &load)).unwrap_or(0.0);
-        *y = match act {
-            Activation::Relu => acc.max(0.0),
-            Activation::Tanh => libm::tanhf(acc),
-            Activation::Identity => acc,
-        };
+fn activate_q16(z: I16F16, act: Activation) -> I16F16 {
+    match act {
+        Activation::Relu => z.max(I16F16::ZERO),
+        Activation::Tanh => tanh_q16(z),
+        Activation::Identity => z,
     }
 }
 
+/// Q32.32 sum → Q16.16, rounded to nearest (half up) and saturated.
+#[inline(always)]
+fn round_q32_to_q16(acc: i64) -> I16F16 {
+    let z = acc.wrapping_add(1 << 15) >> 16;
+    I16F16::from_bits(z.clamp(i32::MIN as i64, i32::MAX as i64) as i32)
+}
+
+/// One row of the fixed pass without intermediate saturation: exact i32×i32→i64 products
+/// summed in Q32.32 (one rounding shift per row, by the caller). Only called when no partial
+/// sum can leave the i64 range, so it equals the saturating sum bit for bit, in any order.
+#[inline(always)]
+fn row_q16<const NI: usize>(row: &[u32; NI], bias_bits: u32, input: &[I16F16; NI]) -> i64 {
+    let mut acc = ((bias_bits as i32) as i64) << 16;
+    let mac = |acc: i64, w: u32, x: I16F16| acc.wrapping_add(((w as i32) as i64) * (x.to_bits() as i64));
+    // Unrolled chunks of 16, then of 4, then single products: the loads take immediate
+    // offsets and the loop overhead is paid once per chunk.
+    let (wc, wt) = row.as_chunks::<16>();
+    let (xc, xt) = input.as_chunks::<16>();
+    for (w, x) in wc.iter().zip(xc) {
+        for j in 0..16 {
+            acc = mac(acc, w[j], x[j]);
+        }
+    }
+    let (wc, wt) = wt.as_chunks::<4>();
+    let (xc, xt) = xt.as_chunks::<4>();
+    for (w, x) in wc.iter().zip(xc) {
+        for j in 0..4 {
+            acc = mac(acc, w[j], x[j]);
+        }
+    }
+    for (w, x) in wt.iter().zip(xt) {
+        acc = mac(acc, *w, *x);
+    }
+    acc
+}
+
+/// Fixed-point layer. The fast path (aligned Q16.16 words, and a proof that no partial sum
+/// can overflow) is monomorphised per shape; every other case takes one shared runtime-size
+/// loop that saturates every partial sum. Both give the same bits whenever the fast one runs.
 fn dense_fixed<const NI: usize, const NO: usize>(
     layer: &Words<'_>,
     numeric: Numeric,
+    max_abs_weight: u32,
     input: &[I16F16; NI],
     output: &mut [I16F16; NO],
     act: Activation,
 ) {
+    // The exact path needs every partial sum inside i64: |Σ w·x| ≤ NI·max|w|·max|x| ≤ 2^62
+    // (Q32.32 bits), plus the bias (< 2^47) and the rounding half. Any sane net is far below
+    // that (NI·|w|·|x| ≈ 2^6·2^16·2^20); inputs near saturation go the saturating way.
+    let max_abs_input = input.iter().map(|x| x.to_bits().unsigned_abs()).max().unwrap_or(0);
+    let exact = numeric == Numeric::Q16_16
+        && (NI as u64).checked_mul(max_abs_weight as u64).and_then(|s| s.checked_mul(max_abs_input as u64)).is_some_and(|s| s <= 1 << 62);
+    if exact && let Some((rows, bias)) = aligned_layer::<NI, NO>(layer) {
+        for ((row, b), y) in rows.iter().zip(bias).zip(output.iter_mut()) {
+            *y = activate_q16(round_q32_to_q16(row_q16(row, *b, input)), act);
+        }
+        return;
+    }
+    dense_fixed_dyn(layer, numeric, input, output, act);
+}
+
+/// [`dense_fixed`] for any words and storage, sizes at run time, every partial sum
+/// saturated in Q32.32 (not inlined: one copy).
+#[inline(never)]
+fn dense_fixed_dyn(layer: &Words<'_>, numeric: Numeric, input: &[I16F16], output: &mut [I16F16], act: Activation) {
+    let ni = input.len();
+    let bias_at = ni * output.len();
     // Half an LSB of Q16.16 in Q32.32, so the final truncation rounds to nearest.
     let half = I32F32::from_bits(1 << 15);
     for (r, y) in output.iter_mut().enumerate() {
-        let bias = I32F32::from_num(weight_q16(word_at(layer, NI * NO + r), numeric));
-        let acc = with_row(layer, r, |row: &[u32; NI]| {
-            let mut acc = bias;
-            for (w, x) in row.iter().zip(input.iter()) {
-                acc = acc.saturating_add(weight_q16(*w, numeric).wide_mul(*x));
-            }
-            acc
-        })
-        .unwrap_or(bias);
+        let mut acc = I32F32::from_num(weight_q16(word_at(layer, bias_at + r), numeric));
+        for (c, x) in input.iter().enumerate() {
+            acc = acc.saturating_add(weight_q16(word_at(layer, r * ni + c), numeric).wide_mul(*x));
+        }
         let z = I16F16::saturating_from_num(acc.saturating_add(half));
-        *y = match act {
-            Activation::Relu => z.max(I16F16::ZERO),
-            Activation::Tanh => tanh_q16(z),
-            Activation::Identity => z,
-        };
+        *y = activate_q16(z, act);
     }
 }
 
@@ -338,3 +495,53 @@ pub const TANH_TABLE_Q16: [i32; 193] = [
     65533, 65533, 65534, 65534, 65534, 65534, 65534, 65534, 65534, 65534, 65534, 65535, 65535, 65535, 65535, 65535, 65535, 65535, 65535,
     65535, 65535,
 ];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn words(n: usize, seed: u64, scale: i64) -> [u32; 16 * 8 + 8] {
+        let mut s = seed;
+        let mut w = [0u32; 16 * 8 + 8];
+        for v in w.iter_mut().take(n) {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            *v = (((s >> 33) as i64 % (2 * scale + 1)) - scale) as i32 as u32;
+        }
+        w
+    }
+
+    /// The exact (one rounding per row) path equals the per-product saturating path
+    /// whenever the overflow bound lets it run, and the bound sends near-saturated inputs
+    /// the saturating way.
+    #[test]
+    fn exact_fixed_rows_equal_the_saturating_sum() {
+        const NI: usize = 16;
+        const NO: usize = 8;
+        for seed in 0..200u64 {
+            let scale = [1 << 10, 1 << 16, 1 << 20, 1 << 30][seed as usize % 4];
+            let w = words(NI * NO + NO, seed, scale);
+            let layer = Words::Aligned(&w[..NI * NO + NO]);
+            let m = max_abs_weight_q16(&layer, NI * NO, Numeric::Q16_16);
+            let x: [I16F16; NI] = core::array::from_fn(|i| I16F16::from_bits(words(NI, seed ^ 0xABCD, scale)[i] as i32));
+            let (mut fast, mut slow) = ([I16F16::ZERO; NO], [I16F16::ZERO; NO]);
+            dense_fixed(&layer, Numeric::Q16_16, m, &x, &mut fast, Activation::Identity);
+            dense_fixed_dyn(&layer, Numeric::Q16_16, &x, &mut slow, Activation::Identity);
+            assert_eq!(fast, slow, "seed {seed} scale {scale}");
+        }
+    }
+
+    /// Blocked f32 rows and single rows (the unaligned path) give the same bits.
+    #[test]
+    fn blocked_f32_rows_equal_single_rows() {
+        const NI: usize = 15;
+        const NO: usize = 7;
+        let w = words(NI * NO + NO, 3, 1 << 20);
+        let wf: [u32; 16 * 8 + 8] = core::array::from_fn(|i| ((w[i] as i32) as f32 * 1e-6).to_bits());
+        let layer = Words::Aligned(&wf[..NI * NO + NO]);
+        let x: [f32; NI] = core::array::from_fn(|i| (i as f32 * 0.37).sin() * 3.0);
+        let (mut fast, mut slow) = ([0.0f32; NO], [0.0f32; NO]);
+        dense_f32(&layer, Numeric::F32, &x, &mut fast, Activation::Identity);
+        dense_f32_dyn(&layer, Numeric::F32, &x, &mut slow, Activation::Identity);
+        assert_eq!(fast.map(f32::to_bits), slow.map(f32::to_bits));
+    }
+}
