@@ -200,10 +200,12 @@ pub fn sensing_snr_into(h_target: &[C32], beams: &[C32], n: usize, noise_w: f32,
     Ok(())
 }
 
-/// Achievable rate `log2(1 + SINR)` in bit/s/Hz.
+/// Achievable rate `log2(1 + SINR)` in bit/s/Hz, as `log1p(SINR) · log2(e)`: forming `1 + SINR`
+/// in f32 first would round away all but a few bits of a low SINR (at 1.4e-5 the rate came
+/// out 0.4 % high); `log1pf` keeps the full relative precision down to the smallest SINR.
 #[inline]
 pub fn rate_bps_hz(sinr: f32) -> f32 {
-    libm::log2f(1.0 + sinr)
+    libm::log1pf(sinr) * core::f32::consts::LOG2_E
 }
 
 /// Everything the channel yields for one slot.

@@ -97,3 +97,24 @@ proptest! {
         prop_assert!((m.sum_rate_bps_hz - m.rate_bps_hz.iter().sum::<f32>()).abs() < 1e-6);
     }
 }
+
+/// Low-SINR rates against an f64 reference: `log2f(1 + x)` rounded `1 + x` to f32 first and
+/// was off by up to ~0.4 % at a rate of 2e-5 bit/s/Hz (x ≈ 1.39e-5) and by ~100 % below 1e-7;
+/// `log1pf(x)·log2(e)` stays within a few f32 ulps everywhere.
+#[test]
+fn rate_keeps_relative_precision_at_low_sinr() {
+    let reference = |x: f32| (x as f64).ln_1p() / core::f64::consts::LN_2;
+    let rel = |x: f32| ((channel::rate_bps_hz(x) as f64 - reference(x)) / reference(x)).abs();
+    // The issue's example: the SINR whose rate is 2.0e-5 bit/s/Hz.
+    let x_issue = (2.0e-5f64 * core::f64::consts::LN_2).exp_m1() as f32;
+    assert!(rel(x_issue) < 1e-6, "rate at SINR {x_issue:e}: relative error {:e}", rel(x_issue));
+    let old = ((libm::log2f(1.0 + x_issue) as f64 - reference(x_issue)) / reference(x_issue)).abs();
+    assert!(old > 1e-3, "the old formula's error at this SINR ({old:e}) is what the test guards against");
+    let mut x = 1e-12f32;
+    while x < 1e6 {
+        assert!(rel(x) < 1e-6, "rate at SINR {x:e}: relative error {:e}", rel(x));
+        x *= 1.37;
+    }
+    assert_eq!(channel::rate_bps_hz(0.0), 0.0);
+    assert!(channel::rate_bps_hz(f32::NAN).is_nan());
+}
