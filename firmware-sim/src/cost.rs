@@ -16,10 +16,11 @@ use sixdma_core::shield::ShieldReport;
 /// Instruction prices (Cortex-M4F, thumbv7em-none-eabihf, the firmware's release profile).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CostModel {
-    /// Per multiply-accumulate, by (forward pass, weight storage):
-    /// `[[f32 on f32, f32 on Q16.16], [fixed on f32, fixed on Q16.16]]`. A storage that is not
-    /// the pass's own is converted word by word, which costs far more than the MAC.
-    pub insn_per_mac: [[u32; 2]; 2],
+    /// Per 1 000 multiply-accumulates (milli-instructions per MAC), by (forward pass, weight
+    /// storage): `[[f32 on f32, f32 on Q16.16], [fixed on f32, fixed on Q16.16]]`. A storage
+    /// that is not the pass's own is converted word by word in the shared runtime-size loop,
+    /// which costs far more than the MAC.
+    pub milli_insn_per_mac: [[u32; 2]; 2],
     /// Per output neuron: bias, activation, row set-up.
     pub insn_per_neuron: u32,
     /// Per `libm::tanhf` (output layer of the f32 pass; the fixed pass uses a table).
@@ -51,16 +52,19 @@ pub struct CostModel {
 }
 
 impl CostModel {
-    /// Prices calibrated under QEMU (mps2-an386, `-icount shift=0`, 20 episodes, both passes,
-    /// both storages): each is an upper bound of what was measured, within 10 % for the
-    /// actors (firmware-sim/README.md, "Cost model").
+    /// Prices calibrated under QEMU (mps2-an386, `-icount shift=0`, both passes, both
+    /// storages, both beam heads): each is an upper bound of what was measured, within 10 %
+    /// for the actors (firmware-sim/README.md, "Cost model"). The MAC prices include the
+    /// per-row epilogue of the dense loops (rounding, activation), which the per-neuron price
+    /// does not cover: f32 2.7 (blocked 4×4 rows, VMLA), fixed 4.85 (SMLAL rows), the
+    /// converting storages 50 and 113.5.
     pub const CORTEX_M4F: CostModel = CostModel {
-        insn_per_mac: [[4, 38], [98, 18]],
+        milli_insn_per_mac: [[2_700, 50_000], [113_500, 4_850]],
         insn_per_neuron: 12,
         insn_per_tanhf: 80,
         insn_per_input: 30,
         insn_per_actor: 600,
-        insn_structured_head: 8_000,
+        insn_structured_head: 3_000,
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
@@ -81,7 +85,7 @@ impl CostModel {
         };
         let neurons = 2 * ACTOR_HIDDEN + outputs;
         let tanh = if mode == InferenceMode::F32 { outputs as u64 * self.insn_per_tanhf as u64 } else { 0 };
-        macs as u64 * self.insn_per_mac[m][st] as u64
+        (macs as u64 * self.milli_insn_per_mac[m][st] as u64).div_ceil(1000)
             + neurons as u64 * self.insn_per_neuron as u64
             + inputs as u64 * self.insn_per_input as u64
             + tanh

@@ -236,7 +236,7 @@ fn cost_model_prices_what_ran_and_the_budget_decides() {
     let costs: Vec<_> = r.slot_costs.iter().map(|(_, c)| *c).collect();
     assert_eq!(costs.len(), 60);
     let m = CostModel::CORTEX_M4F;
-    let uav = 4992 * m.insn_per_mac[0][0] as u64
+    let uav = (4992 * m.milli_insn_per_mac[0][0] as u64).div_ceil(1000)
         + 132 * m.insn_per_neuron as u64
         + 10 * m.insn_per_input as u64
         + 4 * m.insn_per_tanhf as u64
@@ -335,7 +335,8 @@ fn structured_beam_head_runs_clean_in_both_passes() {
     let config = SimConfig { keep_trace: false, ..SimConfig::new(1) };
     let (rs, rd) = (scheduler::run(&ctrl, &config).unwrap(), scheduler::run(&ctrl_d, &config).unwrap());
     let beam = |r: &scheduler::RunResult| r.slot_costs[0].1.insn[Stage::BeamAgent.index()];
-    let macs_saved = (BeamActor::SHAPES[2].outputs as u64 - HEAD_PARAMS as u64) * 64 * model.insn_per_mac[0][0] as u64;
+    let macs_saved =
+        ((BeamActor::SHAPES[2].outputs as u64 - HEAD_PARAMS as u64) * 64 * model.milli_insn_per_mac[0][0] as u64).div_ceil(1000);
     assert!(beam(&rs) + macs_saved > beam(&rd), "the closed form is priced");
     assert!(beam(&rs) >= model.insn_structured_head as u64);
 }
