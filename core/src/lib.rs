@@ -34,6 +34,7 @@ pub mod mlp;
 pub mod rng;
 pub mod scenario;
 pub mod shield;
+pub mod slot;
 pub mod trig;
 
 pub use channel::{C32, ElementPattern, RadioParams};

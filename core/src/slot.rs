@@ -1,0 +1,285 @@
+//! The plant-free maths of one slot: what the agents observe, and how their actions become
+//! shielded commands. Every function here is pure: it reads the scenario and what the device
+//! measured (UAV positions, the surface pose, the CSI), never a plant. The controller
+//! ([`crate::controller`]) runs it on the device; the simulated plant (`env`, feature `sim`)
+//! calls the same functions, so both compute the same bits.
+//!
+//! - observations: [`encode_sixdma_observation`] (o_6DMA), [`encode_observation`] (o_m, o_beam);
+//! - actions → commands: [`shield_sixdma`] (6DMA proposal → shielded pose),
+//!   [`decode_and_shield`] (beam and UAV actions → shielded beams and velocities).
+
+use crate::blob::Scheme;
+use crate::channel::C32;
+use crate::constraints::{advance_m, any_perpendicular, check_half_space};
+use crate::geometry::{PlacedArray, Pose, Vec3};
+use crate::scenario::*;
+use crate::shield::{ShieldReport, shield_beams, shield_pose, shield_uav_velocities};
+
+/// Distance at which the normalised CSI has unit magnitude: `h · 4π d_ref / λ`.
+pub const CSI_REFERENCE_DISTANCE_M: f32 = 100.0;
+
+/// The factor `4π·d_ref/λ` that turns a channel into the beam agent's observed CSI.
+pub fn csi_scale(wavelength_m: f32) -> f32 {
+    4.0 * core::f32::consts::PI * CSI_REFERENCE_DISTANCE_M / wavelength_m
+}
+
+/// Layer-2 observations.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// o_m per UAV agent: positions normalised ([`normalise_position`]), t = k/K.
+    pub uav: [[f32; OBS_UAV]; UAVS],
+    /// o_beam: the scaled, phase-turned CSI rows (UAVs, then targets) as real and imaginary parts.
+    pub beam: [f32; OBS_BEAM],
+}
+
+/// Layer-2 actions, each entry in [-1, 1] (values outside are clipped; NaN goes to the
+/// shield's safe action).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Layer2Action {
+    /// a_m per UAV agent: direction (3) and speed.
+    pub uav: [[f32; ACT_UAV]; UAVS],
+    /// The beam action: 2NM reals, scaled to full power by [`beams_from_action`].
+    pub beam: [f32; ACT_BEAM],
+}
+
+/// Layer-2 commands after the shield: what the actuators receive for one slot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Layer2Command {
+    /// Transmit beams in √W, one row per UAV.
+    pub beams: [[C32; ANTENNAS]; UAVS],
+    /// UAV velocities for the slot.
+    pub velocity_mps: [Vec3; UAVS],
+    /// What the shield did to the beams.
+    pub shield_beam: ShieldReport,
+    /// What the shield did to the UAV velocities.
+    pub shield_uav: ShieldReport,
+    /// UAV agents whose proposal would have broken d_min (for the reward r_m).
+    pub collision_proposed: [bool; UAVS],
+}
+
+/// A 6DMA command after the shield.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SixDmaCommand {
+    /// The shielded pose.
+    pub pose: Pose,
+    /// ε2: the proposal would have blocked a UAV or target.
+    pub blocking_proposed: bool,
+    /// What the shield did to the proposed pose.
+    pub shield: ShieldReport,
+}
+
+/// `conj(z)/|z|`, the unit factor that turns `z` real and positive (1 for zero or non-finite `z`).
+pub fn phase_reference(z: &C32) -> C32 {
+    let mag = libm::sqrtf(z.norm_sqr());
+    if mag > 0.0 && mag.is_finite() { C32::new(z.re / mag, -z.im / mag) } else { C32::new(1.0, 0.0) }
+}
+
+fn clip(x: f32) -> f32 {
+    // NaN stays NaN so the shield can recognise it.
+    if x.is_nan() { x } else { x.clamp(-1.0, 1.0) }
+}
+
+/// A position in O(1) units: centred on the flight area, divided by its largest half-extent
+/// ([`Scenario::position_normalisation`]).
+pub fn normalise_position(s: &Scenario, p: &Vec3) -> [f32; 3] {
+    let (centre, scale) = s.position_normalisation();
+    let q = (p - centre) / scale;
+    [q.x, q.y, q.z]
+}
+
+/// o_6DMA = {p_BS, p_1 … p_M}, normalised.
+pub fn encode_sixdma_observation(s: &Scenario, uav_m: &[Vec3; UAVS]) -> [f32; OBS_SIXDMA] {
+    let mut o = [0.0; OBS_SIXDMA];
+    o[..3].copy_from_slice(&normalise_position(s, &s.bs_m));
+    for (m, p) in uav_m.iter().enumerate() {
+        o[3 + 3 * m..6 + 3 * m].copy_from_slice(&normalise_position(s, p));
+    }
+    o
+}
+
+/// The channels a surface at `array` has to the UAVs at `uav_m` and to the scenario's targets
+/// (the CSI computed from positions, when the device has no estimate). A receiver at the
+/// surface centre cannot occur under the shield; such a set yields zeros.
+pub fn model_channels(s: &Scenario, array: &PlacedArray<ANTENNAS>, uav_m: &[Vec3; UAVS]) -> ([[C32; ANTENNAS]; UAVS], [[C32; ANTENNAS]; TARGETS]) {
+    let r = &s.radio;
+    let hu = array.channels(r, uav_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; UAVS]);
+    let ht = array.channels(r, &s.targets_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; TARGETS]);
+    (hu, ht)
+}
+
+/// Layer-2 observations at slot `slot`: o_m = {p_m, p_BS, p_m^end, t} and o_beam = {H_c, H_s},
+/// each CSI row scaled by [`csi_scale`] and turned by [`phase_reference`] of its first entry.
+pub fn encode_observation(
+    s: &Scenario,
+    slot: usize,
+    uav_m: &[Vec3; UAVS],
+    hu: &[[C32; ANTENNAS]; UAVS],
+    ht: &[[C32; ANTENNAS]; TARGETS],
+) -> Observation {
+    let mut uav = [[0.0; OBS_UAV]; UAVS];
+    let bs = normalise_position(s, &s.bs_m);
+    for (m, o) in uav.iter_mut().enumerate() {
+        o[0..3].copy_from_slice(&normalise_position(s, &uav_m[m]));
+        o[3..6].copy_from_slice(&bs);
+        o[6..9].copy_from_slice(&normalise_position(s, &s.uav_end_m[m]));
+        o[9] = slot as f32 / s.slots as f32;
+    }
+    let scale = csi_scale(s.radio.wavelength_m);
+    let mut beam = [0.0; OBS_BEAM];
+    for (row, h) in hu.iter().chain(ht.iter()).enumerate() {
+        // A row's common phase carries no information (rates and sensing SNRs depend on
+        // |h·w| only), so it is removed: the beam agent sees one CSI per geometry.
+        let turn = phase_reference(&h[0]) * scale;
+        for (n, x) in h.iter().enumerate() {
+            let z = *x * turn;
+            beam[2 * (row * ANTENNAS + n)] = z.re;
+            beam[2 * (row * ANTENNAS + n) + 1] = z.im;
+        }
+    }
+    Observation { uav, beam }
+}
+
+/// The pose a 6DMA action asks for from the pose `current`, restricted by the scheme (before
+/// the shield).
+pub fn sixdma_proposal(s: &Scenario, scheme: Scheme, current: &Pose, action: &[f32; ACT_SIXDMA]) -> Pose {
+    let reach = &s.limits.reach;
+    let a = action.map(clip);
+    let mut rotation_rad = current.rotation_rad;
+    for (axis, r) in rotation_rad.iter_mut().enumerate() {
+        *r += a[axis] * s.limits.rotation.step_rad_max;
+    }
+    let rod_point = |azimuth_rad: f32, tilt_rad: f32, length_m: f32| {
+        let e1 = any_perpendicular(&reach.axis);
+        let e2 = reach.axis.cross(&e1);
+        let (sa, ca) = crate::trig::sincosf(azimuth_rad);
+        let (st, ct) = crate::trig::sincosf(tilt_rad);
+        reach.pivot_m + (reach.axis * ct + (e1 * ca + e2 * sa) * st) * length_m
+    };
+    let azimuth_rad = a[3] * core::f32::consts::PI;
+    let tilt_rad = (a[4] + 1.0) * 0.5 * reach.tilt_rad_max;
+    let length_m = reach.length_m_min + (a[5] + 1.0) * 0.5 * (reach.length_m_max - reach.length_m_min);
+    let rest = s.rest_pose;
+    match scheme {
+        Scheme::Proposed | Scheme::Td3 => Pose { center_m: rod_point(azimuth_rad, tilt_rad, length_m), rotation_rad },
+        Scheme::RotationOnly => Pose { center_m: rest.center_m, rotation_rad },
+        Scheme::CircularOnly => {
+            Pose { center_m: rod_point(azimuth_rad, s.circle_tilt_rad, reach.length_m_min), rotation_rad: rest.rotation_rad }
+        }
+        Scheme::Fpa => rest,
+    }
+}
+
+/// The UAVs and the targets: the points a pose must not block.
+pub fn points_in_front(s: &Scenario, uav_m: &[Vec3; UAVS]) -> [Vec3; UAVS + TARGETS] {
+    let mut pts = [Vec3::zeros(); UAVS + TARGETS];
+    pts[..UAVS].copy_from_slice(uav_m);
+    pts[UAVS..].copy_from_slice(&s.targets_m);
+    pts
+}
+
+/// Points the surface must keep in front: UAVs, targets, and the UAVs' end points (the
+/// half-space is convex, so the straight flight of the destination rule can then never be
+/// blocked by the surface).
+pub fn guarded_points(s: &Scenario, uav_m: &[Vec3; UAVS]) -> [Vec3; 2 * UAVS + TARGETS] {
+    let mut guarded = [Vec3::zeros(); 2 * UAVS + TARGETS];
+    guarded[..UAVS + TARGETS].copy_from_slice(&points_in_front(s, uav_m));
+    guarded[UAVS + TARGETS..].copy_from_slice(&s.uav_end_m);
+    guarded
+}
+
+/// A 6DMA decision's command: the proposal from `current` ([`sixdma_proposal`]) through the
+/// pose shield, with the UAVs at `uav_m`.
+pub fn shield_sixdma(s: &Scenario, scheme: Scheme, current: &Pose, uav_m: &[Vec3; UAVS], action: &[f32; ACT_SIXDMA]) -> SixDmaCommand {
+    let proposal = sixdma_proposal(s, scheme, current, action);
+    let points = points_in_front(s, uav_m);
+    let proposed_array = PlacedArray::new(&proposal, &s.elements_local_m);
+    let blocking_proposed =
+        !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
+    let (pose, shield) = shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded_points(s, uav_m));
+    SixDmaCommand { pose, blocking_proposed, shield }
+}
+
+/// Beams from a beam action: `W = √(P_max / ‖A‖²_F) · A` (NOTES §4: full power loses
+/// nothing). A zero or non-finite `A` gives NaN, which the shield turns into MRT.
+pub fn beams_from_action(s: &Scenario, action: &[f32; ACT_BEAM]) -> [[C32; ANTENNAS]; UAVS] {
+    let mut w = [[C32::new(0.0, 0.0); ANTENNAS]; UAVS];
+    for (i, c) in w.as_flattened_mut().iter_mut().enumerate() {
+        *c = C32::new(clip(action[2 * i]), clip(action[2 * i + 1]));
+    }
+    let norm_sq: f32 = w.as_flattened().iter().map(|c| c.norm_sqr()).sum();
+    let scale =
+        if norm_sq > 0.0 && norm_sq.is_finite() { libm::sqrtf(s.limits.tx_power_w_max / norm_sq) * (1.0 - 1e-6) } else { f32::NAN };
+    for c in w.as_flattened_mut() {
+        *c *= scale;
+    }
+    w
+}
+
+/// Velocity of UAV `m` at `p` in slot `slot` from its action: direction `a[0..3]`
+/// (normalised), speed `(a[3]+1)/2·v_max`; then the destination rule: once
+/// `⌈‖p − p_end‖ / (v_max Δt)⌉ ≥ K − k − 1`, fly straight to the end point (DeepLSC's rule,
+/// NOTES §4).
+pub fn uav_velocity_from_action(s: &Scenario, slot: usize, m: usize, p: &Vec3, action: &[f32; ACT_UAV]) -> Vec3 {
+    let v_max = s.limits.uav_speed_mps_max;
+    let to_end = s.uav_end_m[m] - p;
+    let dist_m = to_end.norm();
+    let step_m = v_max * s.slot_s();
+    let remaining = s.slots.saturating_sub(slot + 1);
+    if libm::ceilf(dist_m / step_m) as usize >= remaining {
+        if dist_m <= 0.0 {
+            return Vec3::zeros();
+        }
+        let speed = (dist_m / s.slot_s()).min(v_max * (1.0 - 1e-6));
+        return to_end / dist_m * speed;
+    }
+    let a = action.map(clip);
+    let dir = Vec3::new(a[0], a[1], a[2]);
+    if !dir.iter().all(|x| x.is_finite()) || !a[3].is_finite() {
+        return Vec3::new(f32::NAN, f32::NAN, f32::NAN);
+    }
+    let n = dir.norm();
+    if n < 1e-6 {
+        return Vec3::zeros();
+    }
+    dir / n * ((a[3] + 1.0) * 0.5 * v_max)
+}
+
+/// Layer-2 actions → beams and UAV velocities through the shield, in slot `slot` with the
+/// surface at `array`, the UAVs at `uav_m` and their channels `hu` (the beam shield's MRT
+/// fallback needs them). A UAV with `hold[m]` set is commanded to hover whatever its action
+/// (the controller's response to lost telemetry); the shield then keeps the others clear of it.
+pub fn decode_and_shield(
+    s: &Scenario,
+    slot: usize,
+    array: &PlacedArray<ANTENNAS>,
+    uav_m: &[Vec3; UAVS],
+    action: &Layer2Action,
+    hu: &[[C32; ANTENNAS]; UAVS],
+    hold: &[bool; UAVS],
+) -> Layer2Command {
+    let l = &s.limits;
+    let proposed_beams = beams_from_action(s, &action.beam);
+    let (beams, shield_beam) = shield_beams(l, &proposed_beams, hu);
+    let mut proposed_v = [Vec3::zeros(); UAVS];
+    for (m, v) in proposed_v.iter_mut().enumerate() {
+        if !hold[m] {
+            *v = uav_velocity_from_action(s, slot, m, &uav_m[m], &action.uav[m]);
+        }
+    }
+    let mut proposed_next = [Vec3::zeros(); UAVS];
+    for m in 0..UAVS {
+        proposed_next[m] = advance_m(&uav_m[m], &proposed_v[m], l.slot_s);
+    }
+    let mut collision_proposed = [false; UAVS];
+    for i in 0..UAVS {
+        for j in (i + 1)..UAVS {
+            let d = (proposed_next[i] - proposed_next[j]).norm();
+            if !(d >= l.uav_spacing_m_min) {
+                collision_proposed[i] = true;
+                collision_proposed[j] = true;
+            }
+        }
+    }
+    let (velocity_mps, shield_uav) = shield_uav_velocities(l, array, uav_m, &proposed_v);
+    Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
+}
