@@ -1,33 +1,34 @@
 //! The controller as flashed: weight blobs → actors → one slot of Algorithm 1 → shield →
-//! commands, plus the bit-exact slot trace. The firmware binary and the host firmware
-//! simulation both run exactly this code; only the plant ([`Env`]) and the probes differ.
+//! commands. It reads only what a device measures ([`SlotInput`]: the slot index, UAV
+//! positions with their age, the encoder's pose, CSI when the device has it) and returns what
+//! the actuators receive ([`SlotCommand`]); it never sees the plant. The simulated plant and
+//! the slot trace live in `sim` and `env` (feature `sim`); docs/integration.md is the
+//! integrator's guide, the firmware's main loop (firmware/src/main.rs) its example.
 //!
-//! One slot ([`run_slot`]):
-//! 1. if `k % T_r == 0`: 6DMA observation → 6DMA actor → [`Env::shield_sixdma`] →
-//!    [`Env::act_sixdma_commanded`];
-//! 2. layer-2 observation → the M UAV actors and the beam actor → the shield
-//!    ([`Env::shield_layer2_with_channels`], on the slot's CSI);
-//! 3. every constraint of (P1) checked on what was commanded ([`check_commanded`]);
-//! 4. [`Env::step_commanded`] applies it; the sensing SNR is checked on the outcome.
+//! One slot:
+//! 1. if `k % T_r == 0`: [`Controller::decide_pose`]: o_6DMA → 6DMA actor →
+//!    [`slot::shield_sixdma`] → a pose command;
+//! 2. [`Controller::decide_layer2`], at the pose in force (the encoder read after the move):
+//!    CSI (measured, or computed from the positions) → observations → the M UAV actors and
+//!    the beam actor → [`slot::decode_and_shield`] → the sensing guard ([`guard_command_sensing`]).
 //!
+//! [`Controller::decide`] does both in one call, planning layer 2 at the commanded pose.
 //! A refused observation (NaN or infinite) gives an all-NaN action, and so does an actor
-//! whose output is not finite: the environment maps NaN to the shield's documented safe
-//! action (hover, MRT at P_max/M, keep the pose). Nothing here panics or allocates.
+//! whose output is not finite: the decoders map NaN to the shield's documented safe action
+//! (hover, MRT at P_max/M, keep the pose). Missing or bad inputs have their own documented
+//! responses ([`InputReport`]). Nothing here panics or allocates.
 
 use core::fmt::{self, Write};
 
 use crate::C32;
 use crate::beam_head::BeamHead;
 use crate::blob::{self, AgentKind, BlobError, Scheme};
-use crate::constraints::{
-    ConstraintKind, Violation, advance_m, check_element_spacing, check_flight_area, check_half_space, check_reach, check_rotation,
-    check_sensing_snr, check_tx_power, check_uav_spacing, check_uav_speed,
-};
-use crate::env::{Env, EnvError, Layer2Action, Layer2Command, Observation, SixDmaCommand, SlotOutcome};
-use crate::geometry::{Pose, Vec3};
+use crate::constraints::advance_m;
+use crate::geometry::{PlacedArray, Pose, Vec3};
 use crate::mlp::{Actor, Numeric, WeightLengthError};
 use crate::scenario::*;
 use crate::shield::ShieldReport;
+use crate::slot::{self, Layer2Action, Layer2Command, Observation, SixDmaCommand};
 
 /// Which forward pass the actors run (the storage format of the weights is the blob's own).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -189,15 +190,19 @@ pub enum InferenceStatus {
     NonFiniteInput,
     /// The actor produced a NaN or infinite output: the action is all NaN (safe action).
     NonFiniteOutput,
+    /// No actor: safe mode after refused blobs ([`decide_layer2`] with no controller); the
+    /// action is all NaN (safe action).
+    Unavailable,
 }
 
 impl InferenceStatus {
-    /// One character in the trace: `.` ok, `i` input refused, `o` output refused.
+    /// One character in the trace: `.` ok, `i` input refused, `o` output refused, `s` safe mode.
     pub fn code(self) -> char {
         match self {
             InferenceStatus::Ok => '.',
             InferenceStatus::NonFiniteInput => 'i',
             InferenceStatus::NonFiniteOutput => 'o',
+            InferenceStatus::Unavailable => 's',
         }
     }
 }
@@ -469,25 +474,25 @@ fn sixdma_fixed(actor: &SixDmaActor<'_>, x: &[f32; OBS_SIXDMA]) -> Inference<ACT
 /// The parts of a slot that a probe can time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {
-    /// o_6DMA from the plant.
+    /// o_6DMA from the measured positions.
     SixDmaObserve,
     /// The 6DMA actor's forward pass.
     SixDmaAgent,
-    /// The 6DMA proposal through [`Env::shield_sixdma`].
+    /// The 6DMA proposal through [`slot::shield_sixdma`].
     SixDmaShield,
-    /// The positioner moves ([`Env::act_sixdma_commanded`]): plant side.
+    /// The positioner moves: plant side (the simulation's `Env::act_sixdma_commanded`).
     SixDmaApply,
-    /// Layer-2 observations (positions, CSI) from the plant.
+    /// Layer-2 observations: positions, the CSI (measured or computed), [`slot::encode_observation`].
     Observe,
     /// UAV agent `m`'s forward pass.
     UavAgent(u8),
     /// The beam actor's forward pass (and a structured head's beams).
     BeamAgent,
-    /// Beams and velocities through the shield ([`Env::shield_layer2_with_channels`]).
+    /// Beams and velocities through the shield ([`slot::decode_and_shield`], the sensing guard).
     Shield,
-    /// [`check_commanded`]: the simulation's own audit, not flight code.
+    /// The simulation's own audit of the commands (`sim::check_commanded`), not flight code.
     Check,
-    /// The plant applies the commands ([`Env::step_commanded`]).
+    /// The plant applies the commands (the simulation's `Env::step_commanded`).
     Plant,
 }
 
@@ -575,6 +580,13 @@ const _: () = {
 
 /// Where a test may change what flows between the plant and the agents (fault injection).
 pub enum Tap<'r> {
+    /// What the device measured for the slot, before the controller reads it (the simulation
+    /// assembles it from the plant): where telemetry, encoder and CSI faults enter. A 6DMA slot
+    /// has two: before the 6DMA decision, and after the move (the encoder read again, the CSI).
+    Input(&'r mut SlotInput),
+    /// The pose the positioner actually reaches for a 6DMA command (plant side): where a stuck
+    /// or slipping actuator enters.
+    Actuator(&'r mut Pose),
     /// The slot's CSI as the controller obtains it (UAVs, targets), before the observation,
     /// the beam shield and the sensing guard use it: where channel-estimation errors enter.
     Channels(&'r mut [[C32; ANTENNAS]; UAVS], &'r mut [[C32; ANTENNAS]; TARGETS]),
@@ -597,39 +609,217 @@ pub trait SlotHooks {
     fn exit(&mut self, _stage: Stage) {}
     /// May change what flows at `tap` in slot `slot`.
     fn tap(&mut self, _slot: usize, _tap: Tap<'_>) {}
+    /// Whether the simulated device has a CSI estimate in slot `slot` (default: no, the
+    /// controller computes the CSI from the positions).
+    fn csi_measured(&mut self, _slot: usize) -> bool {
+        false
+    }
 }
 
 /// No probes, no faults.
 pub struct NoHooks;
 impl SlotHooks for NoHooks {}
 
-/// A 6DMA decision as it happened.
+/// One UAV's position as the device knows it (telemetry).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SixDmaRecord {
+pub struct UavFix {
+    /// Position in metres, in the scenario's frame; NaN when the device has none.
+    pub position_m: Vec3,
+    /// Slots since the fix was taken: 0 when it was taken for this slot.
+    pub age_slots: u32,
+}
+
+impl UavFix {
+    /// A fix taken for this slot.
+    pub fn fresh(position_m: Vec3) -> Self {
+        Self { position_m, age_slots: 0 }
+    }
+}
+
+/// Channel estimates in √W-normalised amplitude (the units of [`crate::channel`]), one row
+/// per receiver: the UAVs, then the targets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Csi {
+    /// h_m, one row per UAV.
+    pub uav: [[C32; ANTENNAS]; UAVS],
+    /// h_j, one row per sensing target.
+    pub target: [[C32; ANTENNAS]; TARGETS],
+}
+
+/// Everything the controller reads for one slot (docs/integration.md: units and rates).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlotInput {
+    /// Index k of the slot, `0 ≤ k < K`.
+    pub slot: usize,
+    /// The UAVs' telemetry.
+    pub uav: [UavFix; UAVS],
+    /// The surface pose as the positioner's encoders read it.
+    pub pose: Pose,
+    /// The CSI, when the device has an estimate (else it is computed from the positions).
+    pub csi: Option<Csi>,
+}
+
+/// Where a UAV's position came from this slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TelemetryStatus {
+    /// A finite fix of age 0.
+    Fresh,
+    /// No fresh fix: the last position the controller used, moved by the velocity it
+    /// commanded (at most [`MAX_DEAD_RECKONING_SLOTS`] slots in a row).
+    DeadReckoned,
+    /// No fresh fix for longer, or no estimate of the controller's own: the UAV is commanded
+    /// to hover, at its dead-reckoned position (or its fix, or its start point, in that order).
+    Held,
+}
+
+impl TelemetryStatus {
+    /// One character in the trace: `.` fresh, `d` dead-reckoned, `h` held.
+    pub fn code(self) -> char {
+        match self {
+            TelemetryStatus::Fresh => '.',
+            TelemetryStatus::DeadReckoned => 'd',
+            TelemetryStatus::Held => 'h',
+        }
+    }
+}
+
+/// Where the slot's CSI came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CsiSource {
+    /// Computed from the positions and the pose (the device had no estimate).
+    Computed,
+    /// The device's estimate, every entry finite.
+    Measured,
+    /// The device's estimate with `rows` rows refused (a NaN or infinite entry): those rows
+    /// computed from the positions instead.
+    Repaired {
+        /// Rows replaced (UAVs and targets together).
+        rows: u8,
+    },
+}
+
+/// What the controller made of its inputs: telemetry per UAV, the CSI, the encoder.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InputReport {
+    /// Per UAV, where its position came from.
+    pub telemetry: [TelemetryStatus; UAVS],
+    /// Where the CSI came from.
+    pub csi: CsiSource,
+    /// The encoder's pose disagreed with the last pose command (by more than
+    /// [`POSE_TOLERANCE_M`] or [`POSE_TOLERANCE_RAD`]): the controller trusts the encoder.
+    pub pose_mismatch: bool,
+}
+
+impl InputReport {
+    /// Fresh telemetry, computed CSI, the encoder as commanded: what the golden traces have.
+    pub fn is_plain(&self) -> bool {
+        self.telemetry.iter().all(|t| *t == TelemetryStatus::Fresh) && self.csi == CsiSource::Computed && !self.pose_mismatch
+    }
+}
+
+/// Slots in a row a UAV may fly on dead reckoning before it is held (commanded to hover).
+pub const MAX_DEAD_RECKONING_SLOTS: u32 = 4;
+/// Largest disagreement of the encoder's centre with the last pose command, per axis (m).
+pub const POSE_TOLERANCE_M: f32 = 1e-3;
+/// Largest disagreement of the encoder's rotation with the last pose command, per axis (rad).
+pub const POSE_TOLERANCE_RAD: f32 = 1e-3;
+
+/// What the controller carries from one slot to the next (a few hundred bytes; the caller
+/// owns it, one per controller, [`ControllerState::new`] at the start of an episode).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerState {
+    last_slot: Option<usize>,
+    position_m: [Vec3; UAVS],
+    velocity_mps: [Vec3; UAVS],
+    blind_slots: [u32; UAVS],
+    pose_expected: Option<Pose>,
+}
+
+impl Default for ControllerState {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ControllerState {
+    /// No history: the first slot's telemetry must be fresh for the UAVs to fly.
+    pub fn new() -> Self {
+        Self {
+            last_slot: None,
+            position_m: [Vec3::zeros(); UAVS],
+            velocity_mps: [Vec3::zeros(); UAVS],
+            blind_slots: [0; UAVS],
+            pose_expected: None,
+        }
+    }
+    /// The pose the controller expects the encoder to read: its last command, or the last
+    /// pose it planned at.
+    pub fn pose_expected(&self) -> Option<&Pose> {
+        self.pose_expected.as_ref()
+    }
+}
+
+fn finite3(v: &Vec3) -> bool {
+    v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
+}
+
+/// The positions a slot decides on, per [`TelemetryStatus`].
+struct Resolved {
+    position_m: [Vec3; UAVS],
+    status: [TelemetryStatus; UAVS],
+    blind: [u32; UAVS],
+}
+
+fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -> Resolved {
+    let mut r = Resolved { position_m: [Vec3::zeros(); UAVS], status: [TelemetryStatus::Fresh; UAVS], blind: [0; UAVS] };
+    let follows = state.last_slot.is_some_and(|k| k.checked_add(1) == Some(input.slot));
+    for m in 0..UAVS {
+        let fix = &input.uav[m];
+        if fix.age_slots == 0 && finite3(&fix.position_m) {
+            r.position_m[m] = fix.position_m;
+            continue;
+        }
+        let blind = state.blind_slots[m].saturating_add(1);
+        r.blind[m] = blind;
+        let (p, reckoned) = if follows {
+            (advance_m(&state.position_m[m], &state.velocity_mps[m], s.limits.slot_s), true)
+        } else if finite3(&fix.position_m) {
+            (fix.position_m, false)
+        } else {
+            (s.uav_start_m[m], false)
+        };
+        r.position_m[m] = p;
+        r.status[m] = if reckoned && blind <= MAX_DEAD_RECKONING_SLOTS { TelemetryStatus::DeadReckoned } else { TelemetryStatus::Held };
+    }
+    r
+}
+
+fn pose_disagrees(state: &ControllerState, measured: &Pose) -> bool {
+    let Some(expected) = &state.pose_expected else { return false };
+    let centre = (0..3).any(|i| !((measured.center_m[i] - expected.center_m[i]).abs() <= POSE_TOLERANCE_M));
+    let rotation = (0..3).any(|i| !((measured.rotation_rad[i] - expected.rotation_rad[i]).abs() <= POSE_TOLERANCE_RAD));
+    centre || rotation
+}
+
+/// A 6DMA decision: what the 6DMA actor read and proposed, and the shielded pose command.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseDecision {
     /// o_6DMA as the actor read it (after any tap).
     pub observation: [f32; OBS_SIXDMA],
     /// What the actor proposed (after any tap), before the shield.
     pub action: [f32; ACT_SIXDMA],
     /// How the action was obtained (after any tap).
     pub status: InferenceStatus,
-    /// The shielded command the positioner received.
+    /// The shielded command for the positioner.
     pub command: SixDmaCommand,
+    /// Where the UAV positions came from; whether the encoder disagreed with the last command.
+    pub input: InputReport,
 }
 
-/// The controller's audit of one slot: per constraint *checked* (index = [`ConstraintKind`]),
-/// the worst violation, whose `kind` is that constraint or [`ConstraintKind::NonFinite`].
-pub type SlotViolations = [Option<Violation>; ConstraintKind::COUNT];
-
-/// Everything one slot read, decided and produced.
+/// The layer-2 decision of a slot: what the agents read and proposed, and the commands.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SlotRecord {
-    /// Index k of the slot.
-    pub slot: u32,
-    /// The 6DMA decision, when this slot had one.
-    pub sixdma: Option<SixDmaRecord>,
-    /// Pose in force during the slot (after any 6DMA decision).
-    pub pose: Pose,
-    /// UAV positions at the start of the slot.
+pub struct Layer2Decision {
+    /// The UAV positions the controller decided on (fixes or estimates).
     pub positions_m: [Vec3; UAVS],
     /// Layer-2 observations as the actors read them (after any tap).
     pub observation: Observation,
@@ -639,57 +829,196 @@ pub struct SlotRecord {
     pub status_uav: [InferenceStatus; UAVS],
     /// How the beam action was obtained (after any tap).
     pub status_beam: InferenceStatus,
-    /// The shielded commands, after the sensing guard: what the actuators received.
+    /// The shielded commands, after the sensing guard: beams and UAV velocities.
     pub command: Layer2Command,
-    /// UAV positions at the end of the slot under the commanded velocities.
-    pub next_positions_m: [Vec3; UAVS],
-    /// What the plant reported for the slot.
-    pub outcome: SlotOutcome,
-    /// The controller's audit: [`check_commanded`], and the sensing SNR on the outcome.
-    pub violations: SlotViolations,
+    /// What the controller made of the slot's inputs.
+    pub input: InputReport,
 }
 
-impl SlotRecord {
-    /// Bit `k` set when a check reported a violation of kind `k`.
-    pub fn violation_mask(&self) -> u16 {
-        self.violations.iter().flatten().fold(0u16, |m, v| m | (1 << (v.kind as u16)))
+/// Everything the actuators receive for one slot ([`Controller::decide`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlotCommand {
+    /// The 6DMA decision, in slots with `k % T_r == 0`: `pose.command.pose` goes to the positioner.
+    pub pose: Option<PoseDecision>,
+    /// Beams (to the radio) and velocities (to the UAVs).
+    pub layer2: Layer2Decision,
+}
+
+/// Whether slot `slot` has a 6DMA decision: `k < K` and `k % T_r == 0`.
+pub fn sixdma_due(s: &Scenario, slot: usize) -> bool {
+    slot < s.slots && slot.is_multiple_of(s.sixdma_period_slots)
+}
+
+/// The 6DMA half of a slot ([`Controller::decide_pose`]); `None` is safe mode: no pose commands.
+pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
+    ctrl: Option<&Controller<'_, P>>,
+    s: &Scenario,
+    state: &mut ControllerState,
+    input: &SlotInput,
+    hooks: &mut H,
+) -> Option<PoseDecision> {
+    let ctrl = ctrl?;
+    if !sixdma_due(s, input.slot) {
+        return None;
     }
-    /// Hard constraints the audit found broken this slot (must be zero).
-    pub fn hard_violations(&self) -> u32 {
-        self.violations.iter().flatten().filter(|v| v.kind.is_hard()).count() as u32
+    let slot = input.slot;
+    let pose_mismatch = pose_disagrees(state, &input.pose);
+    hooks.enter(Stage::SixDmaObserve);
+    let telemetry = resolve_telemetry(s, state, input);
+    let mut observation = slot::encode_sixdma_observation(s, &telemetry.position_m);
+    hooks.exit(Stage::SixDmaObserve);
+    hooks.tap(slot, Tap::SixDmaObservation(&mut observation));
+    hooks.enter(Stage::SixDmaAgent);
+    let inference = ctrl.infer_sixdma(&observation);
+    hooks.exit(Stage::SixDmaAgent);
+    let mut action = inference.action;
+    hooks.tap(slot, Tap::SixDmaAction(&mut action));
+    hooks.enter(Stage::SixDmaShield);
+    let command = slot::shield_sixdma(s, ctrl.scheme(), &input.pose, &telemetry.position_m, &action);
+    hooks.exit(Stage::SixDmaShield);
+    state.pose_expected = Some(command.pose);
+    let input = InputReport { telemetry: telemetry.status, csi: CsiSource::Computed, pose_mismatch };
+    Some(PoseDecision { observation, action, status: status_after_tap(inference.status, &action), command, input })
+}
+
+/// The layer-2 half of a slot ([`Controller::decide_layer2`]); `None` is safe mode: every
+/// agent's action is the safe action (hover unless the destination rule flies the UAV home,
+/// MRT beams through the sensing guard).
+pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
+    ctrl: Option<&Controller<'_, P>>,
+    s: &Scenario,
+    state: &mut ControllerState,
+    input: &SlotInput,
+    hooks: &mut H,
+) -> Layer2Decision {
+    let slot = input.slot;
+    let pose_mismatch = pose_disagrees(state, &input.pose);
+    hooks.enter(Stage::Observe);
+    let telemetry = resolve_telemetry(s, state, input);
+    let positions_m = telemetry.position_m;
+    let array = PlacedArray::new(&input.pose, &s.elements_local_m);
+    // The CSI once per slot: for the beam agent's observation and the beam shield's MRT.
+    let (mut h_uav, mut h_target, csi) = match &input.csi {
+        None => {
+            let (hu, ht) = slot::model_channels(s, &array, &positions_m);
+            (hu, ht, CsiSource::Computed)
+        }
+        Some(measured) => {
+            let mut rows = 0u8;
+            let mut take = |row: &[C32; ANTENNAS], p: &Vec3| {
+                if row.iter().all(|z| z.re.is_finite() && z.im.is_finite()) {
+                    *row
+                } else {
+                    rows += 1;
+                    array.channel(&s.radio, p).unwrap_or([C32::new(0.0, 0.0); ANTENNAS])
+                }
+            };
+            let hu: [[C32; ANTENNAS]; UAVS] = core::array::from_fn(|m| take(&measured.uav[m], &positions_m[m]));
+            let ht: [[C32; ANTENNAS]; TARGETS] = core::array::from_fn(|j| take(&measured.target[j], &s.targets_m[j]));
+            (hu, ht, if rows == 0 { CsiSource::Measured } else { CsiSource::Repaired { rows } })
+        }
+    };
+    hooks.tap(slot, Tap::Channels(&mut h_uav, &mut h_target));
+    let mut observation = slot::encode_observation(s, slot, &positions_m, &h_uav, &h_target);
+    hooks.exit(Stage::Observe);
+    hooks.tap(slot, Tap::Observation(&mut observation));
+    let mut action = Layer2Action { uav: [[f32::NAN; ACT_UAV]; UAVS], beam: [f32::NAN; ACT_BEAM] };
+    let mut status_uav = [InferenceStatus::Unavailable; UAVS];
+    let mut beam_status = InferenceStatus::Unavailable;
+    if let Some(ctrl) = ctrl {
+        for (m, (a, st)) in action.uav.iter_mut().zip(status_uav.iter_mut()).enumerate() {
+            hooks.enter(Stage::UavAgent(m as u8));
+            let inference = ctrl.infer_uav(m, &observation.uav[m]);
+            hooks.exit(Stage::UavAgent(m as u8));
+            *a = inference.action;
+            *st = inference.status;
+        }
+        hooks.enter(Stage::BeamAgent);
+        let beam = ctrl.infer_beam(&observation.beam);
+        hooks.exit(Stage::BeamAgent);
+        action.beam = beam.action;
+        beam_status = beam.status;
     }
-    /// Actors whose output was replaced by the safe action this slot.
-    pub fn inference_fallbacks(&self) -> u32 {
-        let six = self.sixdma.map(|s| s.status != InferenceStatus::Ok).unwrap_or(false) as u32;
-        let uav = self.status_uav.iter().filter(|s| **s != InferenceStatus::Ok).count() as u32;
-        six + uav + (self.status_beam != InferenceStatus::Ok) as u32
+    hooks.tap(slot, Tap::Layer2Action(&mut action));
+    for (st, a) in status_uav.iter_mut().zip(action.uav.iter()) {
+        *st = status_after_tap(*st, a);
+    }
+    let status_beam = status_after_tap(beam_status, &action.beam);
+
+    hooks.enter(Stage::Shield);
+    let hold = telemetry.status.map(|t| t == TelemetryStatus::Held);
+    let mut command = slot::decode_and_shield(s, slot, &array, &positions_m, &action, &h_uav, &hold);
+    guard_command_sensing(s, &mut command, &h_target);
+    hooks.exit(Stage::Shield);
+
+    state.last_slot = Some(slot);
+    state.position_m = positions_m;
+    state.velocity_mps = command.velocity_mps;
+    state.blind_slots = telemetry.blind;
+    state.pose_expected = Some(input.pose);
+    let input = InputReport { telemetry: telemetry.status, csi, pose_mismatch };
+    Layer2Decision { positions_m, observation, action, status_uav, status_beam, command, input }
+}
+
+/// Both halves of a slot in one call ([`Controller::decide`]); layer 2 is planned at the
+/// commanded pose, and a CSI estimate is dropped when the pose moves (it was measured at the
+/// old pose).
+pub fn decide<P: ForwardPass, H: SlotHooks>(
+    ctrl: Option<&Controller<'_, P>>,
+    s: &Scenario,
+    state: &mut ControllerState,
+    input: &SlotInput,
+    hooks: &mut H,
+) -> SlotCommand {
+    let pose = decide_pose(ctrl, s, state, input, hooks);
+    let layer2 = match &pose {
+        Some(d) => {
+            let moved = SlotInput { pose: d.command.pose, csi: None, ..*input };
+            let mut layer2 = decide_layer2(ctrl, s, state, &moved, hooks);
+            layer2.input.pose_mismatch |= d.input.pose_mismatch;
+            layer2
+        }
+        None => decide_layer2(ctrl, s, state, input, hooks),
+    };
+    SlotCommand { pose, layer2 }
+}
+
+impl<P: ForwardPass> Controller<'_, P> {
+    /// One slot: the 6DMA decision when due, then layer 2 planned at the commanded pose.
+    /// For a positioner that may not reach its command within the slot, call
+    /// [`Controller::decide_pose`], move, read the encoder, then [`Controller::decide_layer2`].
+    pub fn decide<H: SlotHooks>(&self, scenario: &Scenario, state: &mut ControllerState, input: &SlotInput, hooks: &mut H) -> SlotCommand {
+        decide(Some(self), scenario, state, input, hooks)
+    }
+    /// The 6DMA decision, in slots with `k % T_r == 0` (else `None`): o_6DMA from the
+    /// positions, the 6DMA actor, the pose shield from the encoder's pose.
+    pub fn decide_pose<H: SlotHooks>(
+        &self,
+        scenario: &Scenario,
+        state: &mut ControllerState,
+        input: &SlotInput,
+        hooks: &mut H,
+    ) -> Option<PoseDecision> {
+        decide_pose(Some(self), scenario, state, input, hooks)
+    }
+    /// Beams and UAV velocities at the pose in force (`input.pose`: the encoder, read after
+    /// any move): CSI, observations, the UAV and beam actors, the shield, the sensing guard.
+    pub fn decide_layer2<H: SlotHooks>(
+        &self,
+        scenario: &Scenario,
+        state: &mut ControllerState,
+        input: &SlotInput,
+        hooks: &mut H,
+    ) -> Layer2Decision {
+        decide_layer2(Some(self), scenario, state, input, hooks)
     }
 }
 
-/// Every constraint of (P1), plus flight area and rod reach, on what was commanded for a
-/// slot: `previous` is the pose before the slot's 6DMA decision, `env` holds the pose in
-/// force, the UAV positions at the start of the slot, and the targets. The sensing SNR
-/// (soft) is checked on the outcome by [`run_slot`].
-pub fn check_commanded(env: &Env, previous: &Pose, command: &Layer2Command, next_m: &[Vec3; UAVS]) -> SlotViolations {
-    let s = env.scenario();
-    let l = &s.limits;
-    let array = env.array();
-    let pose = env.pose();
-    let mut v: SlotViolations = [None; ConstraintKind::COUNT];
-    v[ConstraintKind::UavSpacing as usize] = check_uav_spacing(next_m, l.uav_spacing_m_min);
-    v[ConstraintKind::UavSpeed as usize] = check_uav_speed(&command.velocity_mps, l.uav_speed_mps_max);
-    v[ConstraintKind::ElementSpacing as usize] = check_element_spacing(&array.element_positions_m(), l.element_spacing_m_min);
-    v[ConstraintKind::Rotation as usize] = check_rotation(&previous.rotation_rad, &pose.rotation_rad, &l.rotation);
-    v[ConstraintKind::TxPower as usize] = check_tx_power(command.beams.as_flattened(), l.tx_power_w_max);
-    // Every UAV where it starts and ends the slot, and every target, in front.
-    let mut points = [Vec3::zeros(); 2 * UAVS + TARGETS];
-    points[..UAVS].copy_from_slice(env.uav_positions_m());
-    points[UAVS..2 * UAVS].copy_from_slice(next_m);
-    points[2 * UAVS..].copy_from_slice(&s.targets_m);
-    v[ConstraintKind::HalfSpace as usize] = check_half_space(&array.center_m, &array.normal, &points);
-    v[ConstraintKind::FlightArea as usize] = check_flight_area(next_m, &l.flight_area);
-    v[ConstraintKind::Reach as usize] = check_reach(&previous.center_m, &pose.center_m, &l.reach);
-    v
+/// Safe mode, for a device whose blobs were refused at boot: [`decide`] with no actors (no
+/// pose commands; hover unless the destination rule flies a UAV home; MRT beams through the
+/// sensing guard). Never panics; every hard constraint still holds.
+pub fn decide_safe_mode<H: SlotHooks>(scenario: &Scenario, state: &mut ControllerState, input: &SlotInput, hooks: &mut H) -> SlotCommand {
+    decide(None::<&Controller<'_, InferenceMode>>, scenario, state, input, hooks)
 }
 
 /// The controller's sensing guard on shielded layer-2 commands ([`crate::shield::guard_sensing`]
@@ -704,326 +1033,7 @@ pub fn guard_command_sensing(scenario: &crate::scenario::Scenario, command: &mut
     }
 }
 
-/// Plays one slot of Algorithm 1 with the controller's actors (see the module docs).
-pub fn run_slot<P: ForwardPass, H: SlotHooks>(ctrl: &Controller<'_, P>, env: &mut Env, hooks: &mut H) -> Result<SlotRecord, EnvError> {
-    if env.done() {
-        return Err(EnvError::Done);
-    }
-    let slot = env.slot();
-    let previous = *env.pose();
-    let sixdma = if env.sixdma_due() {
-        hooks.enter(Stage::SixDmaObserve);
-        let mut observation = env.observe_sixdma();
-        hooks.exit(Stage::SixDmaObserve);
-        hooks.tap(slot, Tap::SixDmaObservation(&mut observation));
-        hooks.enter(Stage::SixDmaAgent);
-        let inference = ctrl.infer_sixdma(&observation);
-        hooks.exit(Stage::SixDmaAgent);
-        let mut action = inference.action;
-        hooks.tap(slot, Tap::SixDmaAction(&mut action));
-        hooks.enter(Stage::SixDmaShield);
-        let command = env.shield_sixdma(&action);
-        hooks.exit(Stage::SixDmaShield);
-        hooks.enter(Stage::SixDmaApply);
-        let applied = env.act_sixdma_commanded(&command);
-        hooks.exit(Stage::SixDmaApply);
-        applied?;
-        Some(SixDmaRecord { observation, action, status: status_after_tap(inference.status, &action), command })
-    } else {
-        None
-    };
-    let pose = *env.pose();
-    let positions_m = *env.uav_positions_m();
-
-    hooks.enter(Stage::Observe);
-    // The CSI once per slot: for the beam agent's observation and the beam shield's MRT.
-    let (mut h_uav, mut h_target) = env.channels();
-    hooks.tap(slot, Tap::Channels(&mut h_uav, &mut h_target));
-    let mut observation = env.observe_with_channels(&h_uav, &h_target);
-    hooks.exit(Stage::Observe);
-    hooks.tap(slot, Tap::Observation(&mut observation));
-    let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
-    let mut status_uav = [InferenceStatus::Ok; UAVS];
-    for (m, (a, st)) in action.uav.iter_mut().zip(status_uav.iter_mut()).enumerate() {
-        hooks.enter(Stage::UavAgent(m as u8));
-        let inference = ctrl.infer_uav(m, &observation.uav[m]);
-        hooks.exit(Stage::UavAgent(m as u8));
-        *a = inference.action;
-        *st = inference.status;
-    }
-    hooks.enter(Stage::BeamAgent);
-    let beam = ctrl.infer_beam(&observation.beam);
-    hooks.exit(Stage::BeamAgent);
-    action.beam = beam.action;
-    hooks.tap(slot, Tap::Layer2Action(&mut action));
-    for (st, a) in status_uav.iter_mut().zip(action.uav.iter()) {
-        *st = status_after_tap(*st, a);
-    }
-    let status_beam = status_after_tap(beam.status, &action.beam);
-
-    hooks.enter(Stage::Shield);
-    let mut command = env.shield_layer2_with_channels(&action, &h_uav);
-    guard_command_sensing(env.scenario(), &mut command, &h_target);
-    hooks.exit(Stage::Shield);
-
-    hooks.enter(Stage::Check);
-    let slot_s = env.scenario().limits.slot_s;
-    let mut next_positions_m = positions_m;
-    for (n, (p, v)) in next_positions_m.iter_mut().zip(positions_m.iter().zip(command.velocity_mps.iter())) {
-        *n = advance_m(p, v, slot_s);
-    }
-    let mut violations = check_commanded(env, &previous, &command, &next_positions_m);
-    hooks.exit(Stage::Check);
-
-    hooks.enter(Stage::Plant);
-    let stepped = env.step_commanded(&command);
-    hooks.exit(Stage::Plant);
-    let outcome = stepped?;
-    violations[ConstraintKind::SensingSnr as usize] =
-        check_sensing_snr(outcome.metrics.sensing_snr_mean, env.scenario().limits.sensing_snr_min);
-    Ok(SlotRecord {
-        slot: slot as u32,
-        sixdma,
-        pose,
-        positions_m,
-        observation,
-        action,
-        status_uav,
-        status_beam,
-        command,
-        next_positions_m,
-        outcome,
-        violations,
-    })
-}
-
 /// A tap may have replaced a finite output with NaN: say so.
 fn status_after_tap(status: InferenceStatus, action: &[f32]) -> InferenceStatus {
     if status == InferenceStatus::Ok && !action.iter().all(|x| x.is_finite()) { InferenceStatus::NonFiniteOutput } else { status }
-}
-
-/// Totals of a run, from the controller's own audit (not the environment's counters).
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct RunSummary {
-    /// Episodes closed with [`RunSummary::finish_episode`].
-    pub episodes: u32,
-    /// Slots recorded.
-    pub slots: u32,
-    /// Violations by the kind the checks reported (index = [`ConstraintKind`]).
-    pub violations: [u32; ConstraintKind::COUNT],
-    /// UAVs farther than the arrival tolerance from their end point when an episode ended.
-    pub destination_misses: u32,
-    /// Actor outputs replaced by the safe action.
-    pub inference_fallbacks: u32,
-    /// Slots in which the shield changed a layer-2 proposal, plus 6DMA decisions it changed.
-    pub shield_interventions: u32,
-    /// Σ over slots of R_total (bit/s/Hz).
-    pub sum_rate_total: f32,
-}
-
-impl RunSummary {
-    /// Adds one slot's audit.
-    pub fn record(&mut self, rec: &SlotRecord) {
-        self.slots += 1;
-        for v in rec.violations.iter().flatten() {
-            self.violations[v.kind as usize] += 1;
-        }
-        self.inference_fallbacks += rec.inference_fallbacks();
-        let c = &rec.command;
-        self.shield_interventions += (c.shield_uav.intervened() || c.shield_beam.intervened()) as u32;
-        self.shield_interventions += rec.sixdma.map(|s| s.command.shield.intervened()).unwrap_or(false) as u32;
-        self.sum_rate_total += rec.outcome.metrics.sum_rate_bps_hz;
-    }
-
-    /// Closes an episode: the destination check on the final positions.
-    pub fn finish_episode(&mut self, env: &Env) {
-        self.episodes += 1;
-        let s = env.scenario();
-        for (p, end) in env.uav_positions_m().iter().zip(s.uav_end_m.iter()) {
-            if !crate::constraints::arrived(p, end, s.arrival_tolerance_m) {
-                self.destination_misses += 1;
-            }
-        }
-    }
-
-    /// Adds another summary's totals to this one.
-    pub fn add(&mut self, other: &RunSummary) {
-        self.episodes += other.episodes;
-        self.slots += other.slots;
-        for (a, b) in self.violations.iter_mut().zip(other.violations.iter()) {
-            *a += b;
-        }
-        self.destination_misses += other.destination_misses;
-        self.inference_fallbacks += other.inference_fallbacks;
-        self.shield_interventions += other.shield_interventions;
-        self.sum_rate_total += other.sum_rate_total;
-    }
-
-    /// Hard-constraint violations over the run (must be zero).
-    pub fn hard_violations(&self) -> u32 {
-        ConstraintKind::hard_total(&self.violations)
-    }
-    /// Slots whose mean sensing SNR fell below Γ_min.
-    pub fn sensing_shortfall_slots(&self) -> u32 {
-        self.violations[ConstraintKind::SensingSnr as usize]
-    }
-    /// Mean R_total per slot in bit/s/Hz (0 with no slots).
-    pub fn mean_sum_rate_bps_hz(&self) -> f32 {
-        crate::constraints::per_slot_mean(self.sum_rate_total, self.slots)
-    }
-}
-
-/// Version of the trace text format (docs in firmware-sim/README.md).
-pub const TRACE_VERSION: u32 = 1;
-
-/// Writes the slot trace: one header line, one line per slot, one `end` line carrying the
-/// FNV-1a 64 hash of every byte before it. Floats are their IEEE-754 bits in hex, so the
-/// text is bit-exact; host and firmware print it with this same code.
-pub struct TraceWriter<W: Write> {
-    out: W,
-    hash: crate::hash::Fnv1a64,
-}
-
-impl<W: Write> Write for TraceWriter<W> {
-    fn write_str(&mut self, s: &str) -> fmt::Result {
-        self.hash.write(s.as_bytes());
-        self.out.write_str(s)
-    }
-}
-
-fn floats<W: Write>(w: &mut W, key: &str, xs: &[f32]) -> fmt::Result {
-    write!(w, " {key}=")?;
-    for (i, x) in xs.iter().enumerate() {
-        if i > 0 {
-            w.write_char(',')?;
-        }
-        write!(w, "{:08x}", x.to_bits())?;
-    }
-    Ok(())
-}
-
-fn vecs<W: Write>(w: &mut W, key: &str, vs: &[Vec3]) -> fmt::Result {
-    write!(w, " {key}=")?;
-    for (i, v) in vs.iter().enumerate() {
-        if i > 0 {
-            w.write_char(',')?;
-        }
-        write!(w, "{:08x},{:08x},{:08x}", v.x.to_bits(), v.y.to_bits(), v.z.to_bits())?;
-    }
-    Ok(())
-}
-
-fn pose_field<W: Write>(w: &mut W, key: &str, p: &Pose) -> fmt::Result {
-    let c = p.center_m;
-    let r = p.rotation_rad;
-    floats(w, key, &[c.x, c.y, c.z, r[0], r[1], r[2]])
-}
-
-impl<W: Write> TraceWriter<W> {
-    /// Wraps `out`; the hash starts empty.
-    pub fn new(out: W) -> Self {
-        Self { out, hash: crate::hash::Fnv1a64::new() }
-    }
-    /// FNV-1a 64 of everything written so far.
-    pub fn hash(&self) -> u64 {
-        self.hash.finish()
-    }
-    /// The underlying writer.
-    pub fn into_inner(self) -> W {
-        self.out
-    }
-    /// The underlying writer; what is written through it is not hashed.
-    pub fn inner_mut(&mut self) -> &mut W {
-        &mut self.out
-    }
-
-    /// `# sixdma-trace v1 numeric=… scheme=… seed=… fingerprint=… blobs=<CRC-32 ×6>`
-    pub fn header<P: ForwardPass>(&mut self, ctrl: &Controller<'_, P>, seed: u64) -> fmt::Result {
-        write!(
-            self,
-            "# sixdma-trace v{TRACE_VERSION} numeric={} scheme={} seed={seed} fingerprint={FINGERPRINT:016x} blobs=",
-            ctrl.mode().name(),
-            scheme_name(ctrl.scheme())
-        )?;
-        for (i, c) in ctrl.blob_crcs().iter().enumerate() {
-            if i > 0 {
-                self.write_char(',')?;
-            }
-            write!(self, "{c:08x}")?;
-        }
-        self.write_char('\n')
-    }
-
-    /// One slot, one line (field order fixed; see firmware-sim/README.md).
-    pub fn slot(&mut self, r: &SlotRecord) -> fmt::Result {
-        write!(self, "k={}", r.slot)?;
-        match &r.sixdma {
-            Some(s) => {
-                floats(self, "o6", &s.observation)?;
-                floats(self, "a6", &s.action)?;
-                write!(self, " i6={}", s.status.code())?;
-                pose_field(self, "pose6", &s.command.pose)?;
-                write!(self, " s6={:04x} bp={}", s.command.shield.0, s.command.blocking_proposed as u8)?;
-            }
-            None => self.write_str(" o6=- a6=- i6=- pose6=- s6=- bp=-")?,
-        }
-        pose_field(self, "pose", &r.pose)?;
-        vecs(self, "p", &r.positions_m)?;
-        floats(self, "ou", r.observation.uav.as_flattened())?;
-        floats(self, "ob", &r.observation.beam)?;
-        floats(self, "au", r.action.uav.as_flattened())?;
-        floats(self, "ab", &r.action.beam)?;
-        self.write_str(" iu=")?;
-        for s in r.status_uav.iter() {
-            self.write_char(s.code())?;
-        }
-        write!(self, " ib={}", r.status_beam.code())?;
-        let c = &r.command;
-        vecs(self, "v", &c.velocity_mps)?;
-        write!(self, " w=")?;
-        for (i, b) in c.beams.as_flattened().iter().enumerate() {
-            if i > 0 {
-                self.write_char(',')?;
-            }
-            write!(self, "{:08x},{:08x}", b.re.to_bits(), b.im.to_bits())?;
-        }
-        write!(self, " su={:04x} sb={:04x} cp=", c.shield_uav.0, c.shield_beam.0)?;
-        for p in c.collision_proposed.iter() {
-            self.write_char(if *p { '1' } else { '0' })?;
-        }
-        vecs(self, "q", &r.next_positions_m)?;
-        let m = &r.outcome.metrics;
-        floats(self, "sinr", &m.sinr)?;
-        floats(self, "rate", &m.rate_bps_hz)?;
-        floats(self, "snr", &m.sensing_snr)?;
-        floats(self, "sum", &[m.sum_rate_bps_hz, m.sensing_snr_mean, m.tx_power_w])?;
-        floats(self, "ru", &r.outcome.reward_uav)?;
-        floats(self, "rb", &[r.outcome.reward_beam])?;
-        match r.outcome.reward_sixdma {
-            Some(x) => floats(self, "r6", &[x])?,
-            None => self.write_str(" r6=-")?,
-        }
-        writeln!(self, " viol={:04x} done={}", r.violation_mask(), r.outcome.done as u8)
-    }
-
-    /// `end slots=… hard=… viol=<count per kind> short=… miss=… fallback=… shield=… rate=<bits> hash=<FNV of all before>`
-    pub fn end(&mut self, s: &RunSummary) -> fmt::Result {
-        let hash = self.hash.finish();
-        write!(self, "end slots={} hard={} viol=", s.slots, s.hard_violations())?;
-        for (i, n) in s.violations.iter().enumerate() {
-            if i > 0 {
-                self.write_char(',')?;
-            }
-            write!(self, "{n}")?;
-        }
-        writeln!(
-            self,
-            " short={} miss={} fallback={} shield={} rate={:08x} hash={hash:016x}",
-            s.sensing_shortfall_slots(),
-            s.destination_misses,
-            s.inference_fallbacks,
-            s.shield_interventions,
-            s.sum_rate_total.to_bits()
-        )
-    }
 }

@@ -11,8 +11,15 @@
 //! - [`shield`]: any proposed action → one that satisfies the hard constraints;
 //! - [`mlp`]: fixed-size actor forward pass, f32 and Q16.16, weights read from flash;
 //! - [`blob`]: the weight blob container (postcard body, own header, CRC-32);
-//! - [`scenario`]: sizes, limits, the paper's default; [`env`](mod@env): the MDP (plant); [`rng`];
-//! - [`controller`]: the flashed controller: blobs → actors → shield, one slot, its trace.
+//! - [`scenario`]: sizes, limits, the paper's default; [`rng`];
+//! - [`slot`]: the plant-free maths of a slot (observations, action decoders with the shield);
+//! - [`controller`]: the flashed controller: blobs → actors → shield, one slot from what the
+//!   device measures ([`controller::SlotInput`]) to what the actuators receive
+//!   ([`controller::SlotCommand`]).
+//!
+//! With feature `sim` (default): `env`, the MDP (the simulated plant, for the trainer and the
+//! simulations), and `sim`, one slot of the controller against it, its audit and its trace.
+//! The controller's modules never import them (`cargo xtask ci` checks).
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
@@ -27,6 +34,7 @@ pub mod blob;
 pub mod channel;
 pub mod constraints;
 pub mod controller;
+#[cfg(feature = "sim")]
 pub mod env;
 pub mod geometry;
 pub mod hash;
@@ -34,6 +42,8 @@ pub mod mlp;
 pub mod rng;
 pub mod scenario;
 pub mod shield;
+#[cfg(feature = "sim")]
+pub mod sim;
 pub mod slot;
 pub mod trig;
 
@@ -42,7 +52,7 @@ pub use geometry::{Mat3, Pose, Vec3};
 
 /// Version of the observation/action layout; part of the fingerprint so that a change of
 /// layout invalidates old blobs. 2: each CSI row of o_beam is turned to a real first entry
-/// (`env::observe_with_channels`).
+/// (`slot::encode_observation`).
 pub const OBS_LAYOUT_VERSION: u32 = 2;
 
 /// FNV-1a 64 over the controller's sizes: weights trained for one (N, M, J) cannot be loaded

@@ -8,7 +8,8 @@
 //! No wall time enters: the same record always costs the same.
 
 use sixdma_core::beam_head::BeamHead;
-use sixdma_core::controller::{InferenceMode, STAGES, SlotRecord, Stage};
+use sixdma_core::controller::{InferenceMode, STAGES, Stage};
+use sixdma_core::sim::SlotRecord;
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{ACTOR_HIDDEN, SixDmaActor, UAVS, UavActor};
 use sixdma_core::shield::ShieldReport;

@@ -1,12 +1,13 @@
 //! The deterministic slot scheduler: a virtual clock releases one control slot per period;
-//! each slot runs [`sixdma_core::controller::run_slot`] on the plant, is audited, priced by
+//! each slot runs [`sixdma_core::sim::run_slot`] on the plant, is audited, priced by
 //! the cost model against its deadline, and traced. Wall time is only *measured* (probes for
 //! the latency table); nothing the controller decides depends on it, on threads, or on
 //! hash-map order.
 
 use std::time::Instant;
 
-use sixdma_core::controller::{Controller, RunSummary, STAGES, SlotHooks, SlotRecord, Stage, Tap, TraceWriter, run_slot};
+use sixdma_core::controller::{Controller, ControllerState, STAGES, SlotHooks, Stage, Tap};
+use sixdma_core::sim::{RunSummary, SlotRecord, TraceWriter, run_slot};
 use sixdma_core::env::{Env, EnvError};
 use sixdma_core::scenario::Scenario;
 
@@ -188,10 +189,11 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
         // Writing to a String cannot fail.
         let _ = writer.header(ctrl, seed);
         let mut summary = RunSummary::default();
+        let mut state = ControllerState::new();
         while !env.done() {
             let before: Vec<usize> = wall.ns.iter().map(Vec::len).collect();
             let mut hooks = HostHooks { faults: &config.faults, probe: config.measure_latency.then(|| (vec![None; STAGES], &mut wall)) };
-            let rec: SlotRecord = run_slot(ctrl, &mut env, &mut hooks).map_err(SimError::Env)?;
+            let rec: SlotRecord = run_slot(ctrl, &mut state, &mut env, &mut hooks).map_err(SimError::Env)?;
             if config.measure_latency {
                 let slot_ns = Stage::all()
                     .iter()

@@ -6,7 +6,8 @@ use firmware_sim::scheduler::{self, Faults, SimConfig};
 use firmware_sim::weights::{AlignedBlob, WeightSet, encode_blob};
 use firmware_sim::{native_storage, report};
 use sixdma_core::blob::{AgentKind, Scheme};
-use sixdma_core::controller::{Controller, InferenceMode, InferenceStatus, NoHooks, Stage, WeightBlobs, run_slot};
+use sixdma_core::controller::{Controller, ControllerState, InferenceMode, InferenceStatus, NoHooks, Stage, WeightBlobs};
+use sixdma_core::sim::run_slot;
 use sixdma_core::env::Env;
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{BeamActor, Scenario, UAVS};
@@ -73,9 +74,10 @@ fn nan_observations_and_outputs_get_the_shields_safe_actions() {
             let rest = *env.pose();
             let mut hooks = FaultHooks(&faults);
             let mut hovered = 0;
+            let mut state = ControllerState::new();
             while !env.done() {
                 let positions = *env.uav_positions_m();
-                let rec = run_slot(&ctrl, &mut env, &mut hooks).unwrap();
+                let rec = run_slot(&ctrl, &mut state, &mut env, &mut hooks).unwrap();
                 let expected = if name == "observation" { InferenceStatus::NonFiniteInput } else { InferenceStatus::NonFiniteOutput };
                 assert!(rec.status_uav.iter().all(|s| *s == expected) && rec.status_beam == expected, "{name} {rec:?}");
                 // Beams: MRT fallback at P_max/M each.
@@ -171,7 +173,7 @@ fn a_network_that_outputs_nan_gets_the_safe_beams() {
     let ctrl = w.controller(InferenceMode::F32).unwrap();
     let mut env = Env::new(Scenario::paper_default(), Scheme::Proposed).unwrap();
     env.reset(1);
-    let rec = run_slot(&ctrl, &mut env, &mut NoHooks).unwrap();
+    let rec = run_slot(&ctrl, &mut ControllerState::new(), &mut env, &mut NoHooks).unwrap();
     assert_eq!(rec.status_beam, InferenceStatus::NonFiniteOutput);
     assert!(rec.action.beam.iter().all(|x| x.is_nan()));
     assert!(rec.command.shield_beam.has(ShieldReport::FALLBACK));
@@ -193,8 +195,9 @@ fn split_controller_path_equals_env_step() {
         let mut b = a.clone();
         a.reset(77);
         b.reset(77);
+        let mut state = ControllerState::new();
         while !a.done() {
-            let rec = run_slot(&ctrl, &mut a, &mut NoHooks).unwrap();
+            let rec = run_slot(&ctrl, &mut state, &mut a, &mut NoHooks).unwrap();
             if let Some(six) = &rec.sixdma {
                 let out = b.act_sixdma(&six.action).unwrap();
                 assert_eq!(out.pose, six.command.pose);

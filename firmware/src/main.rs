@@ -1,6 +1,13 @@
-//! The 6DMA-ISAC controller on a Cortex-M4F: loads the embedded weight blobs (verified like
-//! any flashed image), runs `EPISODES` episodes (default 1) of `sixdma_core::controller::run_slot` against the
-//! plant, and prints over semihosting:
+//! The 6DMA-ISAC controller on a Cortex-M4F, and the integration example of the controller
+//! API (docs/integration.md): loads the embedded weight blobs (verified like any flashed
+//! image; refused blobs put it in safe mode), then runs `EPISODES` episodes (default 1) of the
+//! slot loop against the simulated plant, which stands in for the sensors and actuators:
+//!
+//! 1. sensors → `SlotInput` (telemetry, encoder, CSI when there is an estimate);
+//! 2. every T_r slots `decide_pose` → the positioner, then the encoder read again;
+//! 3. `decide_layer2` → the beams to the radio, the velocities to the UAVs.
+//!
+//! It prints over semihosting:
 //! - the slot trace (the same text as the host's firmware-sim, written by the same code);
 //! - `@` lines for the host tooling: the SysTick calibration, SysTick ticks per stage of
 //!   every slot, and the stack's high-water mark.
@@ -19,8 +26,9 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::{Peripherals, SYST};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hio};
-use sixdma_core::controller::{run_slot, Controller, RunSummary, SlotHooks, Stage, TraceWriter, WeightBlobs, STAGES};
+use sixdma_core::controller::{decide_layer2, decide_pose, Controller, ControllerState, SlotHooks, Stage, WeightBlobs, STAGES};
 use sixdma_core::env::Env;
+use sixdma_core::sim::{finish_slot, measure, move_positioner, RunSummary, TraceWriter};
 use sixdma_core::scenario::Scenario;
 
 include!(concat!(env!("OUT_DIR"), "/config.rs"));
@@ -179,15 +187,21 @@ fn main() -> ! {
     let t0 = SYST::get_current();
     let loaded = Controller::load(&blobs, PASS);
     let t1 = SYST::get_current();
-    let ctrl = match loaded {
-        Ok(c) => c,
+    // Refused blobs: safe mode (no actors: hover unless the destination rule flies a UAV home,
+    // MRT beams through the sensing guard, the pose kept), never a panic.
+    let ctrl = match &loaded {
+        Ok(c) => {
+            let _ = writeln!(out, "@load ticks={} aligned={}", t0.wrapping_sub(t1) & 0x00FF_FFFF, c.weights_aligned() as u8);
+            Some(c)
+        }
         Err(e) => {
-            let _ = writeln!(out, "@error weights: {e}");
-            exit(false)
+            let _ = writeln!(out, "@safe-mode weights: {e}");
+            None
         }
     };
-    let _ = writeln!(out, "@load ticks={} aligned={}", t0.wrapping_sub(t1) & 0x00FF_FFFF, ctrl.weights_aligned() as u8);
-    let mut env = match Env::new(Scenario::paper_default(), ctrl.scheme()) {
+    let scenario = Scenario::paper_default();
+    let scheme = ctrl.map(|c| c.scheme()).unwrap_or(sixdma_core::blob::Scheme::Fpa);
+    let mut env = match Env::new(scenario, scheme) {
         Ok(e) => e,
         Err(e) => {
             let _ = writeln!(out, "@error scenario: {}: {}", e.key, e.reason);
@@ -202,11 +216,29 @@ fn main() -> ! {
         env.reset(seed);
         // Each episode is its own trace (header … end), as the host writes it.
         trace = TraceWriter::new(trace.into_inner());
-        let _ = trace.header(&ctrl, seed);
+        let _ = match ctrl {
+            Some(c) => trace.header(c, seed),
+            None => trace.header_safe_mode(seed),
+        };
         let mut summary = RunSummary::default();
+        let mut state = ControllerState::new();
         while !env.done() {
             let mut probe = TickProbe { start: [0; STAGES], ticks: [0; STAGES] };
-            let rec = match run_slot(&ctrl, &mut env, &mut probe) {
+            let previous = *env.pose();
+            // 1. Sensors: telemetry and the encoder (the CSI is computed from the positions).
+            let mut input = measure(&env, false);
+            // 2. The 6DMA decision when due; the positioner moves; the encoder is read again.
+            let pose = decide_pose(ctrl, &scenario, &mut state, &input, &mut probe);
+            if let Some(d) = &pose {
+                if let Err(e) = move_positioner(&mut env, d, &mut probe) {
+                    let _ = writeln!(trace.inner_mut(), "@error plant: {e:?}");
+                    exit(false)
+                }
+                input.pose = *env.pose();
+            }
+            // 3. Beams and UAV velocities at the pose in force; the plant applies them.
+            let layer2 = decide_layer2(ctrl, &scenario, &mut state, &input, &mut probe);
+            let rec = match finish_slot(&mut env, &previous, pose, &layer2, ctrl.is_none(), &mut probe) {
                 Ok(r) => r,
                 Err(e) => {
                     let _ = writeln!(trace.inner_mut(), "@error plant: {e:?}");

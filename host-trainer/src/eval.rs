@@ -1,11 +1,12 @@
 //! `sixdma eval`: the exported controller, run through the core exactly as the firmware runs
-//! it (`core::controller::run_slot` on the blobs), for seeded episodes, beside the heuristic
+//! it (`core::sim::run_slot` on the blobs), for seeded episodes, beside the heuristic
 //! and optimiser baselines on the same seeds.
 
 use std::path::Path;
 
 use serde::Serialize;
-use sixdma_core::controller::{Controller, InferenceMode, NoHooks, SlotHooks, run_slot};
+use sixdma_core::controller::{Controller, ControllerState, InferenceMode, NoHooks, SlotHooks};
+use sixdma_core::sim::run_slot;
 use sixdma_core::env::{Env, EpisodeMetrics};
 use sixdma_core::scenario::Scenario;
 
@@ -97,8 +98,9 @@ fn play_with_hooks(
     let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
     env.reset(seed);
     on_state(&env);
+    let mut state = ControllerState::new();
     while !env.done() {
-        run_slot(ctrl, &mut env, hooks).map_err(|err| format!("{err:?}"))?;
+        run_slot(ctrl, &mut state, &mut env, hooks).map_err(|err| format!("{err:?}"))?;
         on_state(&env);
     }
     Ok(env)

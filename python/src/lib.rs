@@ -1,7 +1,7 @@
 //! `sixdma._core`: the 6DMA-ISAC core for Python. The Python package (`sixdma/`) wraps it in
 //! PettingZoo / Gymnasium classes; everything that computes is here, in the core's own code:
 //! `Env::act_sixdma` / `Env::step` for the MDP, `sixdma_host::{state, beams}` for the
-//! calculators, `controller::run_slot` for the flashed controller.
+//! calculators, `sim::run_slot` for the flashed controller.
 //!
 //! The hot path moves flat `float32` / `float64` buffers (the buffer protocol, no per-element
 //! conversion): actions in, observations and a per-slot record out. The layouts are exported
@@ -16,7 +16,8 @@ use pyo3::types::PyDict;
 use sixdma_core::blob::Scheme;
 use sixdma_core::channel::{ElementPattern, DISTANCE_M_MIN};
 use sixdma_core::constraints::ConstraintKind;
-use sixdma_core::controller::{run_slot, scheme_name, Controller, InferenceMode, NoHooks, RunSummary, SlotRecord, TraceWriter};
+use sixdma_core::controller::{scheme_name, Controller, ControllerState, InferenceMode, NoHooks};
+use sixdma_core::sim::{run_slot, RunSummary, SlotRecord, TraceWriter};
 use sixdma_core::env::{Env, EnvError, EpisodeMetrics, Layer2Action, SixDmaOutcome, SlotOutcome, CSI_REFERENCE_DISTANCE_M};
 use sixdma_core::scenario::{Scenario, ACT_BEAM, ACT_SIXDMA, ACT_UAV, ANTENNAS, OBS_BEAM, OBS_SIXDMA, OBS_UAV, TARGETS, UAVS};
 use sixdma_core::Vec3;
@@ -318,6 +319,8 @@ struct CoreEnv {
     seed: u64,
     /// UAV channels of the current state, when the last observation computed them.
     hu: Option<UavChannels>,
+    /// The controller's state when a `Controller` plays this environment (`run_slot`).
+    state: ControllerState,
 }
 
 #[pymethods]
@@ -327,12 +330,13 @@ impl CoreEnv {
         let scheme = parse_scheme(scheme)?;
         let scenario = scenario_from(kind, text).map_err(py_err)?;
         let env = Env::new(scenario, scheme).map_err(|e| PyValueError::new_err(format!("invalid scenario: {e}")))?;
-        Ok(CoreEnv { env, seed: 0, hu: None })
+        Ok(CoreEnv { env, seed: 0, hu: None, state: ControllerState::new() })
     }
 
     /// Resets with `seed` and writes the observations (float32, OBS_TOTAL) into `obs`.
     fn reset(&mut self, py: Python<'_>, seed: u64, obs: &Bound<'_, PyAny>) -> PyResult<()> {
         self.env.reset(seed);
+        self.state = ControllerState::new();
         self.seed = seed;
         let mut o = [0.0f32; OBS_TOTAL];
         self.hu = Some(observe_all(&self.env, &mut o));
@@ -605,7 +609,7 @@ impl CoreController {
             )));
         }
         let before = *core.env.metrics();
-        let r = run_slot(&ctrl, &mut core.env, &mut NoHooks).map_err(env_err)?;
+        let r = run_slot(&ctrl, &mut core.state, &mut core.env, &mut NoHooks).map_err(env_err)?;
         let mut out = [0.0f64; REC];
         record_from_controller(&mut out, &core.env, &before, &r);
         let mut o = [0.0f32; OBS_TOTAL];
@@ -627,8 +631,9 @@ impl CoreController {
             env.reset(s);
             let mut summary = RunSummary::default();
             let mut guarded = 0u32;
+            let mut state = ControllerState::new();
             while !env.done() {
-                let r = run_slot(&ctrl, &mut env, &mut NoHooks).map_err(env_err)?;
+                let r = run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).map_err(env_err)?;
                 guarded += r.command.shield_beam.has(sixdma_core::shield::ShieldReport::SENSING_GUARDED) as u32;
                 summary.record(&r);
             }
@@ -654,8 +659,9 @@ impl CoreController {
         let mut writer = TraceWriter::new(String::new());
         let _ = writer.header(&ctrl, seed);
         let mut summary = RunSummary::default();
+        let mut state = ControllerState::new();
         while !env.done() {
-            let r = run_slot(&ctrl, &mut env, &mut NoHooks).map_err(env_err)?;
+            let r = run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).map_err(env_err)?;
             summary.record(&r);
             let _ = writer.slot(&r);
         }
