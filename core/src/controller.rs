@@ -774,26 +774,30 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
     let mut r = Resolved { position_m: [Vec3::zeros(); UAVS], status: [TelemetryStatus::Fresh; UAVS], blind: [0; UAVS] };
     let follows = state.last_slot.is_some_and(|k| k.checked_add(1) == Some(input.slot));
     for m in 0..UAVS {
-        let fix = &input.uav[m];
-        if fix.age_slots == 0 && finite3(&fix.position_m) {
-            r.position_m[m] = fix.position_m;
-            continue;
-        }
-        let blind = state.blind_slots[m].saturating_add(1);
-        r.blind[m] = blind;
-        let (p, reckoned) = if follows {
-            (advance_m(&state.position_m[m], &state.velocity_mps[m], s.limits.slot_s), true)
-        } else if finite3(&fix.position_m) {
-            (fix.position_m, false)
-        } else {
-            (s.uav_start_m[m], false)
-        };
-        r.position_m[m] = p;
-        r.status[m] = if reckoned && blind <= MAX_DEAD_RECKONING_SLOTS { TelemetryStatus::DeadReckoned } else { TelemetryStatus::Held };
+        (r.position_m[m], r.status[m], r.blind[m]) = resolve_uav(s, state, &input.uav[m], m, follows);
     }
     r
 }
 
+// Not inlined: one copy of the per-UAV rule, not one per unrolled UAV (flash).
+#[inline(never)]
+fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, follows: bool) -> (Vec3, TelemetryStatus, u32) {
+    if fix.age_slots == 0 && finite3(&fix.position_m) {
+        return (fix.position_m, TelemetryStatus::Fresh, 0);
+    }
+    let blind = state.blind_slots[m].saturating_add(1);
+    let (p, reckoned) = if follows {
+        (advance_m(&state.position_m[m], &state.velocity_mps[m], s.limits.slot_s), true)
+    } else if finite3(&fix.position_m) {
+        (fix.position_m, false)
+    } else {
+        (s.uav_start_m[m], false)
+    };
+    let status = if reckoned && blind <= MAX_DEAD_RECKONING_SLOTS { TelemetryStatus::DeadReckoned } else { TelemetryStatus::Held };
+    (p, status, blind)
+}
+
+#[inline(never)]
 fn pose_disagrees(state: &ControllerState, measured: &Pose) -> bool {
     let Some(expected) = &state.pose_expected else { return false };
     let centre = (0..3).any(|i| !((measured.center_m[i] - expected.center_m[i]).abs() <= POSE_TOLERANCE_M));
@@ -898,26 +902,21 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let positions_m = telemetry.position_m;
     let array = PlacedArray::new(&input.pose, &s.elements_local_m);
     // The CSI once per slot: for the beam agent's observation and the beam shield's MRT.
-    let (mut h_uav, mut h_target, csi) = match &input.csi {
-        None => {
-            let (hu, ht) = slot::model_channels(s, &array, &positions_m);
-            (hu, ht, CsiSource::Computed)
+    let (mut h_uav, mut h_target) = slot::model_channels(s, &array, &positions_m);
+    let mut csi = CsiSource::Computed;
+    if let Some(measured) = &input.csi {
+        // Row by row: a row with a NaN or infinite entry keeps the computed channel.
+        let mut rows = 0u8;
+        let uav = h_uav.iter_mut().zip(measured.uav.iter());
+        for (h, m) in uav.chain(h_target.iter_mut().zip(measured.target.iter())) {
+            if m.iter().all(|z| z.re.is_finite() && z.im.is_finite()) {
+                *h = *m;
+            } else {
+                rows += 1;
+            }
         }
-        Some(measured) => {
-            let mut rows = 0u8;
-            let mut take = |row: &[C32; ANTENNAS], p: &Vec3| {
-                if row.iter().all(|z| z.re.is_finite() && z.im.is_finite()) {
-                    *row
-                } else {
-                    rows += 1;
-                    array.channel(&s.radio, p).unwrap_or([C32::new(0.0, 0.0); ANTENNAS])
-                }
-            };
-            let hu: [[C32; ANTENNAS]; UAVS] = core::array::from_fn(|m| take(&measured.uav[m], &positions_m[m]));
-            let ht: [[C32; ANTENNAS]; TARGETS] = core::array::from_fn(|j| take(&measured.target[j], &s.targets_m[j]));
-            (hu, ht, if rows == 0 { CsiSource::Measured } else { CsiSource::Repaired { rows } })
-        }
-    };
+        csi = if rows == 0 { CsiSource::Measured } else { CsiSource::Repaired { rows } };
+    }
     hooks.tap(slot, Tap::Channels(&mut h_uav, &mut h_target));
     let mut observation = slot::encode_observation(s, slot, &positions_m, &h_uav, &h_target);
     hooks.exit(Stage::Observe);
