@@ -14,9 +14,11 @@ cargo xtask <task>
 
 tasks:
   ci            everything CI runs: formatting (cargo fmt --check), clippy -D warnings
-                (benches too), embedded build, no_std
+                (benches too), plant-free, embedded build, no_std
                 link check, all tests, `figures --quick --out target/figures-quick`, QEMU
                 (both beam heads)
+  plant-free    the controller's modules do not name the plant (env, sim; outside comments),
+                and sixdma-core builds without feature `sim`
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
   test          cargo test --workspace
@@ -80,6 +82,73 @@ fn clippy() -> Result<(), String> {
     run("lints (cargo clippy --workspace --all-targets -- -D warnings)", cmd)
 }
 
+/// The plant (`env`) and the slot loop against it (`sim`) are the simulator's: no other core
+/// module may name them (outside comments), and the core builds without feature `sim`.
+const PLANT_MODULES: [&str; 2] = ["env.rs", "sim.rs"];
+const PLANT_NAMES: [&str; 9] =
+    ["crate::env", "crate::sim", "super::env", "super::sim", "env::", "sim::", "Env", "EnvError", "SlotOutcome"];
+
+/// Lines of `text` (Rust source) outside comments that name the plant.
+fn plant_references(text: &str) -> Vec<(usize, String)> {
+    let is_word = |c: char| c.is_alphanumeric() || c == '_';
+    text.lines()
+        .enumerate()
+        .filter(|(_, line)| !line.trim_start().starts_with("//"))
+        .filter(|(_, line)| {
+            let code = line.split("//").next().unwrap_or("");
+            PLANT_NAMES.iter().any(|name| {
+                code.match_indices(name).any(|(at, _)| {
+                    let before = code[..at].chars().next_back();
+                    let after = code[at + name.len()..].chars().next();
+                    !before.is_some_and(|c| is_word(c) || c == ':') && !(name.ends_with(|c: char| is_word(c)) && after.is_some_and(is_word))
+                })
+            })
+        })
+        .map(|(i, line)| (i + 1, line.trim().to_string()))
+        .collect()
+}
+
+fn plant_free_check() -> Result<(), String> {
+    eprintln!("xtask: the controller's modules do not import the plant (core/src minus env.rs, sim.rs)");
+    let dir = root().join("core/src");
+    let mut found = Vec::new();
+    let entries = std::fs::read_dir(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut files: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    files.sort();
+    for path in files.iter().filter(|p| p.extension().is_some_and(|x| x == "rs")) {
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if PLANT_MODULES.contains(&name) || name == "lib.rs" {
+            continue;
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        for (line, code) in plant_references(&text) {
+            found.push(format!("core/src/{name}:{line}: {code}"));
+        }
+    }
+    let lib = std::fs::read_to_string(dir.join("lib.rs")).map_err(|e| format!("lib.rs: {e}"))?;
+    for module in ["env", "sim"] {
+        if !lib.contains(&format!("#[cfg(feature = \"sim\")]\npub mod {module};")) {
+            found.push(format!("core/src/lib.rs: `pub mod {module};` must be behind #[cfg(feature = \"sim\")]"));
+        }
+    }
+    if !found.is_empty() {
+        return Err(format!("the controller names the plant:\n  {}", found.join("\n  ")));
+    }
+    let mut cmd = cargo();
+    cmd.args([
+        "check",
+        "-p",
+        "sixdma-core",
+        "--lib",
+        "--no-default-features",
+        "--features",
+        "direct-beam-head,structured-beam-head",
+        "--target",
+        EMBEDDED_TARGET,
+    ]);
+    run("sixdma-core without the plant (--no-default-features: no `sim`)", cmd)
+}
+
 fn nostd_check() -> Result<(), String> {
     let manifest = root().join("checks/nostd-link/Cargo.toml");
     let mut cmd = cargo();
@@ -123,6 +192,7 @@ fn main() -> ExitCode {
     let result = match args.first().map(String::as_str) {
         Some("ci") => fmt_check()
             .and_then(|_| clippy())
+            .and_then(|_| plant_free_check())
             .and_then(|_| embedded())
             .and_then(|_| nostd_check())
             .and_then(|_| test())
@@ -132,6 +202,7 @@ fn main() -> ExitCode {
             .and_then(|_| firmware::qemu(&["--beam-head".into(), "structured".into()])),
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),
+        Some("plant-free") => plant_free_check(),
         Some("test") => test(),
         Some("train") => train(&args[1..]),
         Some("figures") => figures::figures(&args[1..]),
@@ -149,5 +220,18 @@ fn main() -> ExitCode {
             eprintln!("xtask: error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::plant_references;
+
+    #[test]
+    fn plant_references_are_found_in_code_not_in_comments() {
+        let text = "use crate::env::Env;\n/// [`Env::step`] in a doc\nlet e: EnvError = x; // Env here is a comment\nlet environment = 1;\nfn f(x: &sim::SlotRecord) {}\n";
+        let lines: Vec<usize> = plant_references(text).into_iter().map(|(l, _)| l).collect();
+        assert_eq!(lines, vec![1, 3, 5]);
+        assert!(plant_references("let envelope = Envelope::new(); let simd = 2;").is_empty());
     }
 }
