@@ -6,9 +6,11 @@
 //! - [`weights`]: the weight directory layout and a seeded random generator;
 //! - [`scheduler`]: the virtual-clock scheduler, fault injection, wall-clock probes;
 //! - [`cost`]: the instruction cost model and the budget;
+//! - [`faults`]: faults injected by seed (telemetry, CSI, actuator, a bad blob);
 //! - [`report`]: the end-of-run report and the latency table.
 
 pub mod cost;
+pub mod faults;
 pub mod report;
 pub mod scheduler;
 pub mod weights;
@@ -63,4 +65,48 @@ pub fn parse_mode(s: &str) -> Option<InferenceMode> {
 /// Parses a scheme name as the trace writes it.
 pub fn parse_scheme(s: &str) -> Option<Scheme> {
     Scheme::parse(s)
+}
+
+/// Runs `config` on `weights` in `mode`, with its faults: a `bad-blob` fault flips one seeded
+/// byte of one seeded blob first, and the refused load puts the run in safe mode.
+pub fn run_with_faults(
+    weights: &weights::WeightSet,
+    mode: InferenceMode,
+    config: &scheduler::SimConfig,
+) -> Result<scheduler::RunResult, Box<dyn std::error::Error>> {
+    if config.fault_kinds.contains(&faults::FaultKind::BadBlob) {
+        let mut bad = weights.clone();
+        let mut rng = sixdma_core::rng::SplitMix64::new(config.fault_seed ^ config.seed ^ 0xB10B);
+        let which = ((rng.unit_f32() * bad.blobs.len() as f32) as usize).min(bad.blobs.len() - 1);
+        let mut bytes = bad.blobs[which].bytes().to_vec();
+        let at = ((rng.unit_f32() * bytes.len() as f32) as usize).min(bytes.len() - 1);
+        bytes[at] ^= 1 << ((rng.unit_f32() * 8.0) as u32).min(7);
+        bad.blobs[which] = weights::AlignedBlob::from_bytes(&bytes);
+        return match bad.controller(mode) {
+            Ok(ctrl) => Ok(scheduler::run(&ctrl, config)?),
+            Err(e) => Ok(scheduler::run_safe_mode(config, &e.to_string())?),
+        };
+    }
+    let ctrl = weights.controller(mode)?;
+    Ok(scheduler::run(&ctrl, config)?)
+}
+
+/// Fault seed of the golden fault traces.
+pub const GOLDEN_FAULT_SEED: u64 = 7;
+
+/// `firmware-sim/golden/faults/<fault>.trace` (`:` written `_`).
+pub fn golden_fault_path(kind: faults::FaultKind) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("golden").join("faults").join(format!("{}.trace", kind.name().replace(':', "_")))
+}
+
+/// The golden fault configuration: the golden f32 one with `kind` injected, fault seed
+/// [`GOLDEN_FAULT_SEED`].
+pub fn golden_fault_config(kind: faults::FaultKind) -> scheduler::SimConfig {
+    scheduler::SimConfig { fault_kinds: vec![kind], fault_seed: GOLDEN_FAULT_SEED, ..scheduler::SimConfig::new(GOLDEN_SEED) }
+}
+
+/// The golden fault run of `kind` (its trace in `trace`).
+pub fn golden_fault_run(kind: faults::FaultKind) -> Result<scheduler::RunResult, Box<dyn std::error::Error>> {
+    let mode = InferenceMode::F32;
+    run_with_faults(&golden_weights(mode), mode, &golden_fault_config(kind))
 }

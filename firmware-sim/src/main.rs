@@ -10,7 +10,8 @@ use std::process::ExitCode;
 use firmware_sim::cost::Timing;
 use firmware_sim::scheduler::{self, SimConfig};
 use firmware_sim::weights::WeightSet;
-use firmware_sim::{golden_path, golden_trace, native_storage, parse_mode, parse_scheme, report};
+use firmware_sim::faults::FaultKind;
+use firmware_sim::{golden_fault_path, golden_fault_run, golden_path, golden_trace, native_storage, parse_mode, parse_scheme, report, run_with_faults};
 use sixdma_core::blob::Scheme;
 use sixdma_core::controller::{InferenceMode, Stage, scheme_name};
 use sixdma_core::mlp::Numeric;
@@ -21,7 +22,8 @@ firmware-sim <command> [options]
 commands:
   run            simulate and print the report (the default command)
   bless          regenerate the golden traces in firmware-sim/golden/
-  check-golden   replay the golden configurations and diff them against the golden traces
+  check-golden   replay the golden configurations (and golden/faults/) and diff them against
+                 the golden traces
   export-random  write a random weight directory (uav0.blob … beam.blob, sixdma.blob)
 
 run options:
@@ -38,6 +40,11 @@ run options:
   --budget-percent X   share of the period for the controller (default 10)
   --cpu-mhz F          assumed core clock (default 168)
   --cpi C              assumed cycles per instruction (default 1.5)
+  --fault KIND[:K]     inject a fault (repeatable): telemetry-stale:K, telemetry-dropout:K,
+                       csi-nan:K, csi-inf:K, pose-stuck:K, pose-slip:K, bad-blob
+                       (docs/integration.md has the controller's response to each)
+  --fault-seed F       where the faults land (UAV, slots, entries, blob byte): with the plant
+                       seed it fixes every injection, so a run replays bit for bit (default 1)
 
 export-random options:
   --out DIR  --weights-seed W  --storage f32|q16  --scheme NAME
@@ -121,6 +128,11 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
     let budget_percent: f64 = args.parsed("--budget-percent", defaults.budget_fraction * 100.0).map_err(usage)?;
     let cpu_mhz: f64 = args.parsed("--cpu-mhz", defaults.cpu_hz / 1e6).map_err(usage)?;
     let cpi: f64 = args.parsed("--cpi", defaults.cycles_per_insn).map_err(usage)?;
+    let mut fault_kinds = Vec::new();
+    while let Some(f) = args.value("--fault").map_err(usage)? {
+        fault_kinds.push(FaultKind::parse(&f).map_err(|e| usage(format!("--fault: {e}")))?);
+    }
+    let fault_seed: u64 = args.parsed("--fault-seed", 1).map_err(usage)?;
     args.finish().map_err(usage)?;
     if episodes == 0 || episodes > 100_000 {
         return Err(usage("--episodes must be between 1 and 100000"));
@@ -138,11 +150,16 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         Some(dir) => WeightSet::load_dir(dir).map_err(|e| Failure { status: 2, message: format!("bad weights: {e}") })?,
         None => WeightSet::random(weights_seed, native_storage(mode), scheme),
     };
-    let ctrl = weights.controller(mode).map_err(|e| Failure { status: 2, message: format!("bad weights: {e}") })?;
+    let bad_blob = fault_kinds.contains(&FaultKind::BadBlob);
+    // A refused blob is bad input, except under the bad-blob fault (safe mode).
+    let checked = if bad_blob { None } else { Some(weights.controller(mode).map_err(|e| Failure { status: 2, message: format!("bad weights: {e}") })?) };
     let timing =
         Timing { period_us: period_ms * 1e3, budget_fraction: budget_percent / 100.0, cpu_hz: cpu_mhz * 1e6, cycles_per_insn: cpi };
-    let config = SimConfig { episodes, timing, measure_latency: latency, ..SimConfig::new(seed) };
-    let result = scheduler::run(&ctrl, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?;
+    let config = SimConfig { episodes, timing, measure_latency: latency, fault_kinds: fault_kinds.clone(), fault_seed, ..SimConfig::new(seed) };
+    let result = match &checked {
+        Some(ctrl) => scheduler::run(ctrl, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?,
+        None => run_with_faults(&weights, mode, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?,
+    };
 
     if let (Some(path), Some(trace)) = (&trace_out, &result.trace) {
         std::fs::write(path, trace).map_err(|e| usage(format!("{}: cannot write trace: {e}", path.display())))?;
@@ -160,15 +177,23 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         }
         std::fs::write(path, text).map_err(|e| usage(format!("{}: cannot write cost: {e}", path.display())))?;
     }
-    let header = format!(
+    let (scheme_label, aligned) = match &checked {
+        Some(c) => (scheme_name(c.scheme()), c.weights_aligned().to_string()),
+        None => ("-", "-".to_string()),
+    };
+    let mut header = format!(
         "firmware-sim: numeric={} scheme={} weights={} (all aligned: {}), plant seeds {}..{}",
         mode.name(),
-        scheme_name(ctrl.scheme()),
+        scheme_label,
         weights.description,
-        ctrl.weights_aligned(),
+        aligned,
         seed,
         seed.wrapping_add(episodes as u64 - 1)
     );
+    if !fault_kinds.is_empty() {
+        let names: Vec<String> = fault_kinds.iter().map(FaultKind::name).collect();
+        header.push_str(&format!("\nfaults: {} (fault seed {fault_seed})", names.join(", ")));
+    }
     print!("{}", report::render(&result, &timing, &header));
     let s = &result.summary;
     let mut failures = Vec::new();
@@ -198,12 +223,30 @@ fn cmd_bless(args: Args) -> Result<(), Failure> {
         std::fs::write(&path, &trace).map_err(|e| usage(format!("{}: cannot write: {e}", path.display())))?;
         println!("wrote {} ({} lines)", path.display(), trace.lines().count());
     }
+    for kind in FaultKind::GOLDEN {
+        let trace = golden_fault_run(kind).map_err(|e| Failure { status: 1, message: e.to_string() })?.trace.unwrap_or_default();
+        let path = golden_fault_path(kind);
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| usage(format!("{}: {e}", dir.display())))?;
+        }
+        std::fs::write(&path, &trace).map_err(|e| usage(format!("{}: cannot write: {e}", path.display())))?;
+        println!("wrote {} ({} lines)", path.display(), trace.lines().count());
+    }
     Ok(())
 }
 
 fn cmd_check_golden(args: Args) -> Result<(), Failure> {
     args.finish().map_err(usage)?;
     let mut bad = Vec::new();
+    for kind in FaultKind::GOLDEN {
+        let path = golden_fault_path(kind);
+        let expected = std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+        let actual = golden_fault_run(kind).map_err(|e| Failure { status: 1, message: e.to_string() })?.trace.unwrap_or_default();
+        match scheduler::first_difference(&expected, &actual) {
+            None => println!("{}: identical ({} lines)", path.display(), expected.lines().count()),
+            Some(d) => bad.push(format!("{}: {d}", path.display())),
+        }
+    }
     for mode in [InferenceMode::F32, InferenceMode::Fixed] {
         let path = golden_path(mode);
         let expected = std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;

@@ -76,6 +76,25 @@ pub fn render(result: &RunResult, timing: &Timing, header: &str) -> String {
     );
     let _ = writeln!(o, "inference fallbacks (safe action): {}, shield interventions: {}", s.inference_fallbacks, s.shield_interventions);
     let _ = writeln!(o, "mean sum rate: {:.6} bit/s/Hz", s.mean_sum_rate_bps_hz());
+    let (i, r) = (&result.injected, &s.responses);
+    if *i != crate::faults::InjectedCounts::default() || !r.is_empty() {
+        let _ = writeln!(o, "\nfaults injected → the controller's responses (docs/integration.md):");
+        let _ = writeln!(
+            o,
+            "  telemetry stale or missing: {} UAV-slots → dead-reckoned {}, held (hover) {}",
+            i.telemetry_slots, r.dead_reckoned, r.held
+        );
+        let _ = writeln!(o, "  CSI rows with NaN/inf:      {} → rows computed from the positions {}", i.csi_rows, r.csi_rows_repaired);
+        let _ = writeln!(
+            o,
+            "  actuator off its command:   {} 6DMA commands → encoder mismatches reported {} (encoder trusted)",
+            i.actuator_commands, r.pose_mismatches
+        );
+        let _ = writeln!(o, "  bad blob at boot:           {} → safe-mode slots {}", i.bad_blobs, r.safe_mode_slots);
+        if let Some(why) = &result.safe_mode {
+            let _ = writeln!(o, "  safe mode because: {why}");
+        }
+    }
 
     let b = &result.budget;
     let insn_mean = b.controller_insn_mean();

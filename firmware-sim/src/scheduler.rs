@@ -7,11 +7,12 @@
 use std::time::Instant;
 
 use sixdma_core::controller::{Controller, ControllerState, STAGES, SlotHooks, Stage, Tap};
-use sixdma_core::sim::{RunSummary, SlotRecord, TraceWriter, run_slot};
+use sixdma_core::sim::{RunSummary, SlotRecord, TraceWriter, run_slot, run_slot_safe_mode};
 use sixdma_core::env::{Env, EnvError};
 use sixdma_core::scenario::Scenario;
 
 use crate::cost::{CostModel, SlotCost, Timing};
+use crate::faults::{FaultKind, FaultPlan, InjectedCounts};
 
 /// Slots (0-based, within every episode) where a test replaces values with NaN.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -43,6 +44,8 @@ pub struct WallSamples {
 /// The host's hooks: fault injection and, optionally, wall-clock probes.
 struct HostHooks<'f> {
     faults: &'f Faults,
+    plan: &'f mut FaultPlan,
+    period_slots: usize,
     probe: Option<(Vec<Option<Instant>>, &'f mut WallSamples)>,
 }
 
@@ -63,7 +66,11 @@ impl SlotHooks for HostHooks<'_> {
             samples.ns[stage.index()].push(t0.elapsed().as_nanos() as u64);
         }
     }
-    fn tap(&mut self, slot: usize, tap: Tap<'_>) {
+    fn csi_measured(&mut self, _slot: usize) -> bool {
+        self.plan.csi_measured()
+    }
+    fn tap(&mut self, slot: usize, mut tap: Tap<'_>) {
+        self.plan.tap(slot, &mut tap, self.period_slots);
         let f = self.faults;
         match tap {
             Tap::SixDmaObservation(o) if f.nan_sixdma_observation_slots.contains(&slot) => poison(o),
@@ -91,6 +98,11 @@ pub struct SimConfig {
     pub timing: Timing,
     pub cost: CostModel,
     pub faults: Faults,
+    /// Faults injected by seed ([`crate::faults`]); `BadBlob` is applied at the load
+    /// ([`crate::run_with_faults`]).
+    pub fault_kinds: Vec<FaultKind>,
+    /// Where the faults land: with each episode's plant seed, it fixes every injection.
+    pub fault_seed: u64,
     /// Probe wall time per stage (the latency table); off for bit-exact-only runs.
     pub measure_latency: bool,
     /// Keep the text trace of every episode.
@@ -106,6 +118,8 @@ impl SimConfig {
             timing: Timing::default(),
             cost: CostModel::CORTEX_M4F,
             faults: Faults::default(),
+            fault_kinds: Vec::new(),
+            fault_seed: 0,
             measure_latency: false,
             keep_trace: true,
         }
@@ -166,12 +180,31 @@ pub struct RunResult {
     /// FNV-1a 64 of each episode's trace text before its end line (the hash the end line carries).
     pub episode_hashes: Vec<u64>,
     pub wall: Option<WallSamples>,
+    /// Faults injected over the run.
+    pub injected: InjectedCounts,
+    /// The run was in safe mode: why the blobs were refused.
+    pub safe_mode: Option<String>,
 }
 
 /// Runs `config.episodes` episodes of the controller on the plant.
 pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimError> {
-    let storage = ctrl.storage();
-    let mut env = Env::new(config.scenario, ctrl.scheme()).map_err(SimError::Scenario)?;
+    run_with(Some(ctrl), config)
+}
+
+/// [`run`] in safe mode: the blobs were refused (`why`), no actors; the compute budget is
+/// not priced (no agent runs).
+pub fn run_safe_mode(config: &SimConfig, why: &str) -> Result<RunResult, SimError> {
+    let mut r = run_with(None, config)?;
+    r.safe_mode = Some(why.to_string());
+    r.injected.bad_blobs = 1;
+    Ok(r)
+}
+
+fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResult, SimError> {
+    // Safe mode keeps the rest pose whatever the scheme: FPA names that.
+    let scheme = ctrl.map(|c| c.scheme()).unwrap_or(sixdma_core::blob::Scheme::Fpa);
+    let mut env = Env::new(config.scenario, scheme).map_err(SimError::Scenario)?;
+    let mut injected = InjectedCounts::default();
     let mut total = RunSummary::default();
     let mut budget = BudgetReport { budget_us: config.timing.budget_us(), ..BudgetReport::default() };
     let mut wall = WallSamples { ns: vec![Vec::new(); STAGES], controller_ns_per_slot: Vec::new() };
@@ -187,13 +220,27 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
         env.reset(seed);
         let mut writer = TraceWriter::new(String::new());
         // Writing to a String cannot fail.
-        let _ = writer.header(ctrl, seed);
+        let _ = match ctrl {
+            Some(c) => writer.header(c, seed),
+            None => writer.header_safe_mode(seed),
+        };
         let mut summary = RunSummary::default();
         let mut state = ControllerState::new();
+        let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
         while !env.done() {
             let before: Vec<usize> = wall.ns.iter().map(Vec::len).collect();
-            let mut hooks = HostHooks { faults: &config.faults, probe: config.measure_latency.then(|| (vec![None; STAGES], &mut wall)) };
-            let rec: SlotRecord = run_slot(ctrl, &mut state, &mut env, &mut hooks).map_err(SimError::Env)?;
+            let mut hooks = HostHooks {
+                faults: &config.faults,
+                plan: &mut plan,
+                period_slots: config.scenario.sixdma_period_slots,
+                probe: config.measure_latency.then(|| (vec![None; STAGES], &mut wall)),
+            };
+            let rec: SlotRecord = match ctrl {
+                Some(c) => run_slot(c, &mut state, &mut env, &mut hooks),
+                None => run_slot_safe_mode(&mut state, &mut env, &mut hooks),
+            }
+            .map_err(SimError::Env)?;
+            plan.end_slot();
             if config.measure_latency {
                 let slot_ns = Stage::all()
                     .iter()
@@ -204,7 +251,8 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
             }
             summary.record(&rec);
             let _ = writer.slot(&rec);
-            let cost = config.cost.slot(&rec, ctrl.mode(), &storage, ctrl.beam_head());
+            let Some(ctrl) = ctrl else { continue };
+            let cost = config.cost.slot(&rec, ctrl.mode(), &ctrl.storage(), ctrl.beam_head());
             let insn = cost.controller_insn();
             budget.slots += 1;
             budget.controller_insn_total += insn;
@@ -219,6 +267,7 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
             release_us += period_us;
             slot_costs.push((episode, cost));
         }
+        injected.add(&plan.injected);
         summary.finish_episode(&env);
         // The hash the end line carries: of everything before it.
         episode_hashes.push(writer.hash());
@@ -239,6 +288,8 @@ pub fn run(ctrl: &Controller<'_>, config: &SimConfig) -> Result<RunResult, SimEr
         trace,
         episode_hashes,
         wall: config.measure_latency.then_some(wall),
+        injected,
+        safe_mode: None,
     })
 }
 

@@ -1,0 +1,274 @@
+//! Faults injected by seed (issue 14): where each one lands (UAV, slots, CSI entries, 6DMA
+//! decisions, blob byte) follows from the fault seed and the episode's plant seed alone, so a
+//! faulted run replays bit for bit. The controller's responses are its own
+//! (docs/integration.md); the simulation only corrupts what the device measures, or what the
+//! positioner does.
+//!
+//! | fault | what the plant side does | the controller's response |
+//! |---|---|---|
+//! | `telemetry-stale:K` | one UAV's fix repeats, ageing, for K slots | dead reckoning, held (hover) after 4 slots |
+//! | `telemetry-dropout:K` | one UAV's fix is NaN for K slots | the same |
+//! | `csi-nan:K`, `csi-inf:K` | the device has CSI; for K slots one row has a NaN / inf entry | the row computed from the positions |
+//! | `pose-stuck:K` | the positioner ignores K 6DMA commands (that move the surface) | encoder trusted, mismatch reported |
+//! | `pose-slip:K` | the positioner moves half-way for K 6DMA commands (that move it) | the same |
+//! | `bad-blob` | one byte of one blob flipped | the load refuses it: safe mode |
+
+use sixdma_core::C32;
+use sixdma_core::controller::{SlotInput, Tap};
+use sixdma_core::geometry::Pose;
+use sixdma_core::rng::SplitMix64;
+use sixdma_core::scenario::{ANTENNAS, Scenario, TARGETS, UAVS};
+
+/// One kind of fault and its length.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FaultKind {
+    /// One UAV's telemetry repeats its last fix (age growing) for `k` slots.
+    TelemetryStale(usize),
+    /// One UAV's telemetry is NaN (no fix) for `k` slots.
+    TelemetryDropout(usize),
+    /// The device has CSI every slot; for `k` slots one entry of one row is NaN.
+    CsiNan(usize),
+    /// As [`FaultKind::CsiNan`] with +inf.
+    CsiInf(usize),
+    /// The positioner does not move for `k` 6DMA commands.
+    PoseStuck(usize),
+    /// The positioner reaches only half of the move for `k` 6DMA commands.
+    PoseSlip(usize),
+    /// One byte of one weight blob is flipped before the load.
+    BadBlob,
+}
+
+impl FaultKind {
+    /// Every kind, as the golden fault traces cover them.
+    pub const GOLDEN: [FaultKind; 7] = [
+        FaultKind::TelemetryStale(3),
+        FaultKind::TelemetryDropout(8),
+        FaultKind::CsiNan(5),
+        FaultKind::CsiInf(5),
+        FaultKind::PoseStuck(2),
+        FaultKind::PoseSlip(2),
+        FaultKind::BadBlob,
+    ];
+
+    /// Parses `telemetry-stale:K`, `telemetry-dropout:K`, `csi-nan:K`, `csi-inf:K`,
+    /// `pose-stuck:K`, `pose-slip:K` (K ≥ 1) or `bad-blob`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        if s == "bad-blob" {
+            return Ok(FaultKind::BadBlob);
+        }
+        let (name, k) = s.split_once(':').ok_or_else(|| format!("fault `{s}`: expected KIND:K or bad-blob"))?;
+        let k: usize = k.parse().map_err(|_| format!("fault `{s}`: K must be a whole number"))?;
+        if k == 0 || k > 1000 {
+            return Err(format!("fault `{s}`: K must be between 1 and 1000"));
+        }
+        Ok(match name {
+            "telemetry-stale" => FaultKind::TelemetryStale(k),
+            "telemetry-dropout" => FaultKind::TelemetryDropout(k),
+            "csi-nan" => FaultKind::CsiNan(k),
+            "csi-inf" => FaultKind::CsiInf(k),
+            "pose-stuck" => FaultKind::PoseStuck(k),
+            "pose-slip" => FaultKind::PoseSlip(k),
+            other => return Err(format!("unknown fault `{other}` (telemetry-stale, telemetry-dropout, csi-nan, csi-inf, pose-stuck, pose-slip, bad-blob)")),
+        })
+    }
+
+    /// The name as [`FaultKind::parse`] reads it.
+    pub fn name(&self) -> String {
+        match *self {
+            FaultKind::TelemetryStale(k) => format!("telemetry-stale:{k}"),
+            FaultKind::TelemetryDropout(k) => format!("telemetry-dropout:{k}"),
+            FaultKind::CsiNan(k) => format!("csi-nan:{k}"),
+            FaultKind::CsiInf(k) => format!("csi-inf:{k}"),
+            FaultKind::PoseStuck(k) => format!("pose-stuck:{k}"),
+            FaultKind::PoseSlip(k) => format!("pose-slip:{k}"),
+            FaultKind::BadBlob => "bad-blob".into(),
+        }
+    }
+}
+
+/// Faults actually injected (the report's left column).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct InjectedCounts {
+    /// UAV-slots whose telemetry was stale or missing.
+    pub telemetry_slots: u32,
+    /// CSI rows corrupted.
+    pub csi_rows: u32,
+    /// 6DMA commands the positioner did not (fully) follow.
+    pub actuator_commands: u32,
+    /// Blobs corrupted before the load.
+    pub bad_blobs: u32,
+}
+
+impl InjectedCounts {
+    /// Adds another count.
+    pub fn add(&mut self, o: &InjectedCounts) {
+        self.telemetry_slots += o.telemetry_slots;
+        self.csi_rows += o.csi_rows;
+        self.actuator_commands += o.actuator_commands;
+        self.bad_blobs += o.bad_blobs;
+    }
+}
+
+/// A draw in `0..n` (0 when `n` is 0).
+fn draw(rng: &mut SplitMix64, n: usize) -> usize {
+    ((rng.unit_f32() * n as f32) as usize).min(n.saturating_sub(1))
+}
+
+/// Where the faults of one episode land: from `fault_seed` and the episode's plant seed.
+#[derive(Clone, Debug)]
+pub struct FaultPlan {
+    telemetry: Option<(bool, usize, std::ops::Range<usize>)>,
+    csi: Option<(f32, std::ops::Range<usize>, u64)>,
+    /// (stuck, first decision, commands still to disobey): only commands that move count.
+    actuator: Option<(bool, usize, usize)>,
+    /// Last fix delivered per UAV (slot, input), for stale telemetry.
+    last_fix: [Option<sixdma_core::controller::UavFix>; UAVS],
+    last_fix_slot: [usize; UAVS],
+    pose_before: Option<Pose>,
+    reach: sixdma_core::constraints::RodReach,
+    /// What was injected so far.
+    pub injected: InjectedCounts,
+}
+
+impl FaultPlan {
+    /// The plan of `kinds` for the episode with plant seed `episode_seed`.
+    pub fn new(kinds: &[FaultKind], fault_seed: u64, episode_seed: u64, s: &Scenario) -> Self {
+        let mut rng = SplitMix64::new(fault_seed ^ episode_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut plan = FaultPlan {
+            telemetry: None,
+            csi: None,
+            actuator: None,
+            last_fix: [None; UAVS],
+            last_fix_slot: [0; UAVS],
+            pose_before: None,
+            reach: s.limits.reach,
+            injected: InjectedCounts::default(),
+        };
+        let k_max = s.slots;
+        for kind in kinds {
+            match *kind {
+                FaultKind::TelemetryStale(k) | FaultKind::TelemetryDropout(k) => {
+                    let k = k.min(k_max.saturating_sub(2));
+                    let uav = draw(&mut rng, UAVS);
+                    // Never slot 0: the controller needs one fresh fix to reckon from.
+                    let start = 1 + draw(&mut rng, k_max.saturating_sub(k + 1));
+                    plan.telemetry = Some((matches!(kind, FaultKind::TelemetryStale(_)), uav, start..start + k));
+                }
+                FaultKind::CsiNan(k) | FaultKind::CsiInf(k) => {
+                    let k = k.min(k_max);
+                    let start = draw(&mut rng, k_max - k + 1);
+                    let bad = if matches!(kind, FaultKind::CsiNan(_)) { f32::NAN } else { f32::INFINITY };
+                    plan.csi = Some((bad, start..start + k, fault_seed ^ episode_seed.rotate_left(17) ^ 0xC5A1));
+                }
+                FaultKind::PoseStuck(k) | FaultKind::PoseSlip(k) => {
+                    let decisions = s.slots.div_ceil(s.sixdma_period_slots);
+                    // Never the first decision; from a seeded one on, the next k that move.
+                    let first = 1 + draw(&mut rng, decisions.saturating_sub(1) / 2);
+                    plan.actuator = Some((matches!(kind, FaultKind::PoseStuck(_)), first, k));
+                }
+                FaultKind::BadBlob => {}
+            }
+        }
+        plan
+    }
+
+    /// Whether the device has a CSI estimate in `slot` (it does under a CSI fault).
+    pub fn csi_measured(&self) -> bool {
+        self.csi.is_some()
+    }
+
+    /// Corrupts `tap` in `slot` as planned (idempotent within a slot).
+    pub fn tap(&mut self, slot: usize, tap: &mut Tap<'_>, period_slots: usize) {
+        match tap {
+            Tap::Input(input) => {
+                self.pose_before.get_or_insert(input.pose);
+                if input.slot != slot {
+                    return;
+                }
+                self.telemetry_tap(input);
+                self.csi_tap(input);
+            }
+            Tap::Actuator(pose) => {
+                let before = self.pose_before.take();
+                let Some((stuck, first, left)) = &mut self.actuator else { return };
+                let Some(from) = before else { return };
+                if slot / period_slots < *first || *left == 0 || from == **pose {
+                    return;
+                }
+                *left -= 1;
+                self.injected.actuator_commands += 1;
+                if *stuck {
+                    **pose = from;
+                } else {
+                    let mut half = from;
+                    for i in 0..3 {
+                        half.center_m[i] = from.center_m[i] + 0.5 * (pose.center_m[i] - from.center_m[i]);
+                        half.rotation_rad[i] = from.rotation_rad[i] + 0.5 * (pose.rotation_rad[i] - from.rotation_rad[i]);
+                    }
+                    // A rod can only be where it reaches: the half-way centre projected.
+                    half.center_m = self.reach.project(&half.center_m);
+                    **pose = half;
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Clears the per-slot memory (call after each slot).
+    pub fn end_slot(&mut self) {
+        self.pose_before = None;
+    }
+
+    fn telemetry_tap(&mut self, input: &mut SlotInput) {
+        let slot = input.slot;
+        let window = self.telemetry.clone();
+        for m in 0..UAVS {
+            let faulted = matches!(&window, Some((_, uav, slots)) if *uav == m && slots.contains(&slot));
+            if !faulted {
+                if input.uav[m].age_slots == 0 {
+                    self.last_fix[m] = Some(input.uav[m]);
+                    self.last_fix_slot[m] = slot;
+                }
+                continue;
+            }
+            let Some((stale, _, _)) = &window else { continue };
+            // Idempotent: the second input of a 6DMA slot gets the same corruption.
+            let fix = &mut input.uav[m];
+            let already = if *stale { fix.age_slots > 0 } else { fix.position_m.x.is_nan() };
+            if already {
+                continue;
+            }
+            self.injected.telemetry_slots += 1;
+            if *stale {
+                if let Some(last) = self.last_fix[m] {
+                    fix.position_m = last.position_m;
+                    fix.age_slots = (slot - self.last_fix_slot[m]) as u32;
+                }
+            } else {
+                fix.position_m = sixdma_core::Vec3::new(f32::NAN, f32::NAN, f32::NAN);
+                fix.age_slots = 0;
+            }
+        }
+    }
+
+    fn csi_tap(&mut self, input: &mut SlotInput) {
+        let slot = input.slot;
+        let Some((bad, slots, base)) = &self.csi else { return };
+        let Some(csi) = &mut input.csi else { return };
+        if !slots.contains(&slot) {
+            return;
+        }
+        let rows = UAVS + TARGETS;
+        // One entry of one row per slot; drawn from the slot so that both inputs of a 6DMA
+        // slot are corrupted alike.
+        let mut pick = SplitMix64::new(*base ^ (slot as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
+        let row = draw(&mut pick, rows);
+        let entry = draw(&mut pick, ANTENNAS);
+        let z: &mut C32 = if row < UAVS { &mut csi.uav[row][entry] } else { &mut csi.target[row - UAVS][entry] };
+        let fresh = z.re.is_finite();
+        z.re = *bad;
+        if fresh {
+            self.injected.csi_rows += 1;
+        }
+    }
+}
