@@ -27,9 +27,9 @@ fn main() {
     for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES"] {
         println!("cargo:rerun-if-env-changed={var}");
     }
-    let dir = env::var_os("SIXDMA_FW_WEIGHTS").map(PathBuf::from).unwrap_or_else(|| {
-        fail("set SIXDMA_FW_WEIGHTS to a weight directory (uav0.blob … sixdma.blob); `cargo xtask qemu` does this")
-    });
+    let dir = env::var_os("SIXDMA_FW_WEIGHTS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| fail("set SIXDMA_FW_WEIGHTS to a weight directory (uav0.blob … sixdma.blob); `cargo xtask qemu` does this"));
     let mut names: Vec<String> = (0..UAVS).map(|m| format!("uav{m}.blob")).collect();
     names.push("beam.blob".into());
     names.push("sixdma.blob".into());

@@ -13,17 +13,14 @@
 use crate::blob::Scheme;
 use crate::channel::{C32, SlotMetrics, slot_metrics};
 use crate::constraints::{
-    ConstraintKind, advance_m, check_flight_area, check_half_space, check_pose, check_tx_power, check_uav_spacing,
-    check_uav_speed,
+    ConstraintKind, advance_m, check_flight_area, check_half_space, check_pose, check_tx_power, check_uav_spacing, check_uav_speed,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3};
 use crate::hash::{FNV1A64_OFFSET, Fnv1a64};
 use crate::rng::SplitMix64;
 use crate::scenario::*;
 use crate::shield::ShieldReport;
-pub use crate::slot::{
-    CSI_REFERENCE_DISTANCE_M, Layer2Action, Layer2Command, Observation, SixDmaCommand, csi_scale, phase_reference,
-};
+pub use crate::slot::{CSI_REFERENCE_DISTANCE_M, Layer2Action, Layer2Command, Observation, SixDmaCommand, csi_scale, phase_reference};
 
 /// What one slot produced.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -13,8 +13,8 @@ use crate::constraints::{
     check_sensing_snr, check_tx_power, check_uav_spacing, check_uav_speed,
 };
 use crate::controller::{
-    Controller, ControllerState, Csi, CsiSource, ForwardPass, InferenceMode, InferenceStatus, InputReport, Layer2Decision, PoseDecision, SlotHooks,
-    SlotInput, Stage, Tap, TelemetryStatus, UavFix, decide_layer2, decide_pose, scheme_name, sixdma_due,
+    Controller, ControllerState, Csi, CsiSource, ForwardPass, InferenceMode, InferenceStatus, InputReport, Layer2Decision, PoseDecision,
+    SlotHooks, SlotInput, Stage, Tap, TelemetryStatus, UavFix, decide_layer2, decide_pose, scheme_name, sixdma_due,
 };
 use crate::env::{Env, EnvError, Layer2Action, Layer2Command, Observation, SlotOutcome};
 use crate::geometry::{Pose, Vec3};
@@ -102,7 +102,6 @@ pub fn check_commanded(env: &Env, previous: &Pose, command: &Layer2Command, next
     v[ConstraintKind::Reach as usize] = check_reach(&previous.center_m, &pose.center_m, &l.reach);
     v
 }
-
 
 /// What the simulated device measures in the plant's current state: every fix fresh, the
 /// encoder exact, the CSI (the plant's channels) when `with_csi`.
@@ -520,4 +519,3 @@ impl<W: Write> TraceWriter<W> {
         writeln!(self, " hash={hash:016x}")
     }
 }
-

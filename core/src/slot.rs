@@ -100,7 +100,11 @@ pub fn encode_sixdma_observation(s: &Scenario, uav_m: &[Vec3; UAVS]) -> [f32; OB
 /// The channels a surface at `array` has to the UAVs at `uav_m` and to the scenario's targets
 /// (the CSI computed from positions, when the device has no estimate). A receiver at the
 /// surface centre cannot occur under the shield; such a set yields zeros.
-pub fn model_channels(s: &Scenario, array: &PlacedArray<ANTENNAS>, uav_m: &[Vec3; UAVS]) -> ([[C32; ANTENNAS]; UAVS], [[C32; ANTENNAS]; TARGETS]) {
+pub fn model_channels(
+    s: &Scenario,
+    array: &PlacedArray<ANTENNAS>,
+    uav_m: &[Vec3; UAVS],
+) -> ([[C32; ANTENNAS]; UAVS], [[C32; ANTENNAS]; TARGETS]) {
     let r = &s.radio;
     let hu = array.channels(r, uav_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; UAVS]);
     let ht = array.channels(r, &s.targets_m).unwrap_or([[C32::new(0.0, 0.0); ANTENNAS]; TARGETS]);
@@ -193,8 +197,7 @@ pub fn shield_sixdma(s: &Scenario, scheme: Scheme, current: &Pose, uav_m: &[Vec3
     let proposal = sixdma_proposal(s, scheme, current, action);
     let points = points_in_front(s, uav_m);
     let proposed_array = PlacedArray::new(&proposal, &s.elements_local_m);
-    let blocking_proposed =
-        !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
+    let blocking_proposed = !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
     let (pose, shield) = shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded_points(s, uav_m));
     SixDmaCommand { pose, blocking_proposed, shield }
 }
@@ -207,8 +210,7 @@ pub fn beams_from_action(s: &Scenario, action: &[f32; ACT_BEAM]) -> [[C32; ANTEN
         *c = C32::new(clip(action[2 * i]), clip(action[2 * i + 1]));
     }
     let norm_sq: f32 = w.as_flattened().iter().map(|c| c.norm_sqr()).sum();
-    let scale =
-        if norm_sq > 0.0 && norm_sq.is_finite() { libm::sqrtf(s.limits.tx_power_w_max / norm_sq) * (1.0 - 1e-6) } else { f32::NAN };
+    let scale = if norm_sq > 0.0 && norm_sq.is_finite() { libm::sqrtf(s.limits.tx_power_w_max / norm_sq) * (1.0 - 1e-6) } else { f32::NAN };
     for c in w.as_flattened_mut() {
         *c *= scale;
     }

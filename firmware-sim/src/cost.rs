@@ -9,10 +9,10 @@
 
 use sixdma_core::beam_head::BeamHead;
 use sixdma_core::controller::{InferenceMode, STAGES, Stage};
-use sixdma_core::sim::SlotRecord;
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{ACTOR_HIDDEN, SixDmaActor, UAVS, UavActor};
 use sixdma_core::shield::ShieldReport;
+use sixdma_core::sim::SlotRecord;
 
 /// Instruction prices (Cortex-M4F, thumbv7em-none-eabihf, the firmware's release profile).
 #[derive(Clone, Copy, Debug, PartialEq)]

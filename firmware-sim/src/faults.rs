@@ -68,7 +68,11 @@ impl FaultKind {
             "csi-inf" => FaultKind::CsiInf(k),
             "pose-stuck" => FaultKind::PoseStuck(k),
             "pose-slip" => FaultKind::PoseSlip(k),
-            other => return Err(format!("unknown fault `{other}` (telemetry-stale, telemetry-dropout, csi-nan, csi-inf, pose-stuck, pose-slip, bad-blob)")),
+            other => {
+                return Err(format!(
+                    "unknown fault `{other}` (telemetry-stale, telemetry-dropout, csi-nan, csi-inf, pose-stuck, pose-slip, bad-blob)"
+                ));
+            }
         })
     }
 

@@ -8,10 +8,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use firmware_sim::cost::Timing;
+use firmware_sim::faults::FaultKind;
 use firmware_sim::scheduler::{self, SimConfig};
 use firmware_sim::weights::WeightSet;
-use firmware_sim::faults::FaultKind;
-use firmware_sim::{golden_fault_path, golden_fault_run, golden_path, golden_trace, native_storage, parse_mode, parse_scheme, report, run_with_faults};
+use firmware_sim::{
+    golden_fault_path, golden_fault_run, golden_path, golden_trace, native_storage, parse_mode, parse_scheme, report, run_with_faults,
+};
 use sixdma_core::blob::Scheme;
 use sixdma_core::controller::{InferenceMode, Stage, scheme_name};
 use sixdma_core::mlp::Numeric;
@@ -152,10 +154,15 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
     };
     let bad_blob = fault_kinds.contains(&FaultKind::BadBlob);
     // A refused blob is bad input, except under the bad-blob fault (safe mode).
-    let checked = if bad_blob { None } else { Some(weights.controller(mode).map_err(|e| Failure { status: 2, message: format!("bad weights: {e}") })?) };
+    let checked = if bad_blob {
+        None
+    } else {
+        Some(weights.controller(mode).map_err(|e| Failure { status: 2, message: format!("bad weights: {e}") })?)
+    };
     let timing =
         Timing { period_us: period_ms * 1e3, budget_fraction: budget_percent / 100.0, cpu_hz: cpu_mhz * 1e6, cycles_per_insn: cpi };
-    let config = SimConfig { episodes, timing, measure_latency: latency, fault_kinds: fault_kinds.clone(), fault_seed, ..SimConfig::new(seed) };
+    let config =
+        SimConfig { episodes, timing, measure_latency: latency, fault_kinds: fault_kinds.clone(), fault_seed, ..SimConfig::new(seed) };
     let result = match &checked {
         Some(ctrl) => scheduler::run(ctrl, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?,
         None => run_with_faults(&weights, mode, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?,

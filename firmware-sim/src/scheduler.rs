@@ -7,9 +7,9 @@
 use std::time::Instant;
 
 use sixdma_core::controller::{Controller, ControllerState, STAGES, SlotHooks, Stage, Tap};
-use sixdma_core::sim::{RunSummary, SlotRecord, TraceWriter, run_slot, run_slot_safe_mode};
 use sixdma_core::env::{Env, EnvError};
 use sixdma_core::scenario::Scenario;
+use sixdma_core::sim::{RunSummary, SlotRecord, TraceWriter, run_slot, run_slot_safe_mode};
 
 use crate::cost::{CostModel, SlotCost, Timing};
 use crate::faults::{FaultKind, FaultPlan, InjectedCounts};

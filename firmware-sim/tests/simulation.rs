@@ -7,11 +7,11 @@ use firmware_sim::weights::{AlignedBlob, WeightSet, encode_blob};
 use firmware_sim::{native_storage, report};
 use sixdma_core::blob::{AgentKind, Scheme};
 use sixdma_core::controller::{Controller, ControllerState, InferenceMode, InferenceStatus, NoHooks, Stage, WeightBlobs};
-use sixdma_core::sim::run_slot;
 use sixdma_core::env::Env;
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{BeamActor, Scenario, UAVS};
 use sixdma_core::shield::ShieldReport;
+use sixdma_core::sim::run_slot;
 
 const MODES: [InferenceMode; 2] = [InferenceMode::F32, InferenceMode::Fixed];
 

@@ -26,10 +26,10 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::{Peripherals, SYST};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hio};
-use sixdma_core::controller::{decide_layer2, decide_pose, Controller, ControllerState, SlotHooks, Stage, WeightBlobs, STAGES};
+use sixdma_core::controller::{Controller, ControllerState, STAGES, SlotHooks, Stage, WeightBlobs, decide_layer2, decide_pose};
 use sixdma_core::env::Env;
-use sixdma_core::sim::{finish_slot, measure, move_positioner, RunSummary, TraceWriter};
 use sixdma_core::scenario::Scenario;
+use sixdma_core::sim::{RunSummary, TraceWriter, finish_slot, measure, move_positioner};
 
 include!(concat!(env!("OUT_DIR"), "/config.rs"));
 

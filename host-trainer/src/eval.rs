@@ -6,9 +6,9 @@ use std::path::Path;
 
 use serde::Serialize;
 use sixdma_core::controller::{Controller, ControllerState, InferenceMode, NoHooks, SlotHooks};
-use sixdma_core::sim::run_slot;
 use sixdma_core::env::{Env, EpisodeMetrics};
 use sixdma_core::scenario::Scenario;
+use sixdma_core::sim::run_slot;
 
 use crate::baselines::Policy;
 

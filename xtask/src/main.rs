@@ -85,8 +85,7 @@ fn clippy() -> Result<(), String> {
 /// The plant (`env`) and the slot loop against it (`sim`) are the simulator's: no other core
 /// module may name them (outside comments), and the core builds without feature `sim`.
 const PLANT_MODULES: [&str; 2] = ["env.rs", "sim.rs"];
-const PLANT_NAMES: [&str; 9] =
-    ["crate::env", "crate::sim", "super::env", "super::sim", "env::", "sim::", "Env", "EnvError", "SlotOutcome"];
+const PLANT_NAMES: [&str; 9] = ["crate::env", "crate::sim", "super::env", "super::sim", "env::", "sim::", "Env", "EnvError", "SlotOutcome"];
 
 /// Lines of `text` (Rust source) outside comments that name the plant.
 fn plant_references(text: &str) -> Vec<(usize, String)> {
