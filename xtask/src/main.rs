@@ -99,7 +99,9 @@ fn plant_references(text: &str) -> Vec<(usize, String)> {
                 code.match_indices(name).any(|(at, _)| {
                     let before = code[..at].chars().next_back();
                     let after = code[at + name.len()..].chars().next();
-                    !before.is_some_and(|c| is_word(c) || c == ':') && !(name.ends_with(|c: char| is_word(c)) && after.is_some_and(is_word))
+                    let joined_before = before.is_some_and(|c| is_word(c) || c == ':');
+                    let joined_after = name.ends_with(is_word) && after.is_some_and(is_word);
+                    !joined_before && !joined_after
                 })
             })
         })
