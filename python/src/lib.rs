@@ -609,6 +609,7 @@ impl CoreController {
             )));
         }
         let before = *core.env.metrics();
+        let core = &mut *core;
         let r = run_slot(&ctrl, &mut core.state, &mut core.env, &mut NoHooks).map_err(env_err)?;
         let mut out = [0.0f64; REC];
         record_from_controller(&mut out, &core.env, &before, &r);
