@@ -390,31 +390,39 @@ fn round_q32_to_q16(acc: i64) -> I16F16 {
     I16F16::from_bits(z.clamp(i32::MIN as i64, i32::MAX as i64) as i32)
 }
 
-/// One row of the fixed pass without intermediate saturation: exact i32×i32→i64 products
+/// Two rows of the fixed pass without intermediate saturation: exact i32×i32→i64 products
 /// summed in Q32.32 (one rounding shift per row, by the caller). Only called when no partial
 /// sum can leave the i64 range, so it equals the saturating sum bit for bit, in any order.
+/// Each input word is loaded once for both rows.
+#[inline(always)]
+fn rows2_q16<const NI: usize>(rows: &[[u32; NI]; 2], bias_bits: [u32; 2], input: &[I16F16; NI]) -> [i64; 2] {
+    let mut acc = bias_bits.map(|b| ((b as i32) as i64) << 16);
+    let mac = |acc: i64, w: u32, x: i32| acc.wrapping_add(((w as i32) as i64) * (x as i64));
+    // Chunks of 2 (word pairs: LDRD), then single products. Wider chunks make LLVM hoist
+    // every load of the chunk and spill the accumulators on the M4's 13 free registers.
+    let (xc, xt) = input.as_chunks::<2>();
+    let (w0c, w0t) = rows[0].as_chunks::<2>();
+    let (w1c, w1t) = rows[1].as_chunks::<2>();
+    for ((x, w0), w1) in xc.iter().zip(w0c).zip(w1c) {
+        for j in 0..2 {
+            let xj = x[j].to_bits();
+            acc[0] = mac(acc[0], w0[j], xj);
+            acc[1] = mac(acc[1], w1[j], xj);
+        }
+    }
+    for ((x, w0), w1) in xt.iter().zip(w0t).zip(w1t) {
+        acc[0] = mac(acc[0], *w0, x.to_bits());
+        acc[1] = mac(acc[1], *w1, x.to_bits());
+    }
+    acc
+}
+
+/// [`rows2_q16`] for one row (an odd layer's last).
 #[inline(always)]
 fn row_q16<const NI: usize>(row: &[u32; NI], bias_bits: u32, input: &[I16F16; NI]) -> i64 {
     let mut acc = ((bias_bits as i32) as i64) << 16;
-    let mac = |acc: i64, w: u32, x: I16F16| acc.wrapping_add(((w as i32) as i64) * (x.to_bits() as i64));
-    // Unrolled chunks of 16, then of 4, then single products: the loads take immediate
-    // offsets and the loop overhead is paid once per chunk.
-    let (wc, wt) = row.as_chunks::<16>();
-    let (xc, xt) = input.as_chunks::<16>();
-    for (w, x) in wc.iter().zip(xc) {
-        for j in 0..16 {
-            acc = mac(acc, w[j], x[j]);
-        }
-    }
-    let (wc, wt) = wt.as_chunks::<4>();
-    let (xc, xt) = xt.as_chunks::<4>();
-    for (w, x) in wc.iter().zip(xc) {
-        for j in 0..4 {
-            acc = mac(acc, w[j], x[j]);
-        }
-    }
-    for (w, x) in wt.iter().zip(xt) {
-        acc = mac(acc, *w, *x);
+    for (w, x) in row.iter().zip(input) {
+        acc = acc.wrapping_add(((*w as i32) as i64) * (x.to_bits() as i64));
     }
     acc
 }
@@ -437,7 +445,15 @@ fn dense_fixed<const NI: usize, const NO: usize>(
     let exact = numeric == Numeric::Q16_16
         && (NI as u64).checked_mul(max_abs_weight as u64).and_then(|s| s.checked_mul(max_abs_input as u64)).is_some_and(|s| s <= 1 << 62);
     if exact && let Some((rows, bias)) = aligned_layer::<NI, NO>(layer) {
-        for ((row, b), y) in rows.iter().zip(bias).zip(output.iter_mut()) {
+        let (pairs, rest) = rows.as_chunks::<2>();
+        let (out_pairs, out_rest) = output.as_chunks_mut::<2>();
+        let (bias_pairs, bias_rest) = bias.as_chunks::<2>();
+        for ((pair, b), y) in pairs.iter().zip(bias_pairs).zip(out_pairs) {
+            let acc = rows2_q16(pair, *b, input);
+            y[0] = activate_q16(round_q32_to_q16(acc[0]), act);
+            y[1] = activate_q16(round_q32_to_q16(acc[1]), act);
+        }
+        for ((row, b), y) in rest.iter().zip(bias_rest).zip(out_rest) {
             *y = activate_q16(round_q32_to_q16(row_q16(row, *b, input)), act);
         }
         return;
