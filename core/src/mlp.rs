@@ -275,7 +275,20 @@ fn dot_block_f32<const NI: usize>(rows: &[[u32; NI]; ROW_BLOCK], x: &[f32; NI]) 
     let (xc, xt) = x.as_chunks::<LANES>();
     let main = xc.len() * LANES;
     let mut s = [[0.0f32; LANES]; ROW_BLOCK];
-    for (c, xs) in xc.iter().enumerate() {
+    // Two chunks per step (the same order per partial sum): half the loop overhead.
+    let (xc2, xc1) = xc.as_chunks::<2>();
+    for (c2, xs2) in xc2.iter().enumerate() {
+        for (h, xs) in xs2.iter().enumerate() {
+            let c = 2 * c2 + h;
+            for (si, row) in s.iter_mut().zip(rows) {
+                for j in 0..LANES {
+                    si[j] += f32::from_bits(row[c * LANES + j]) * xs[j];
+                }
+            }
+        }
+    }
+    for (h, xs) in xc1.iter().enumerate() {
+        let c = 2 * xc2.len() + h;
         for (si, row) in s.iter_mut().zip(rows) {
             for j in 0..LANES {
                 si[j] += f32::from_bits(row[c * LANES + j]) * xs[j];
