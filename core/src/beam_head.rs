@@ -163,7 +163,7 @@ pub fn structured_beams<const N: usize, const M: usize>(params: &[f32], h: &[[C3
         return nan;
     }
     // Power shares: a softmax, shifted by the largest exponent so that nothing overflows.
-    let top = params[..M].iter().fold(-1.0f32, |t, x| t.max(x.clamp(-1.0, 1.0)));
+    let top = params[..M].iter().fold(-1.0f32, |t, x| crate::constraints::max_f32(t, x.clamp(-1.0, 1.0)));
     let mut share = [0.0f32; M];
     for (q, x) in share.iter_mut().zip(params[..M].iter()) {
         *q = libm::expf(POWER_SHARE_SPAN * (x.clamp(-1.0, 1.0) - top));

@@ -138,6 +138,76 @@ pub(crate) fn finite3(v: &Vec3) -> bool {
 /// `x.clamp(lo, hi)` when `lo ≤ hi` (neither NaN), else `None`: `f32::clamp` panics there, and
 /// `Limits` is plain public data that only `Scenario::validate` checks. For valid bounds the
 /// result is exactly `f32::clamp`'s.
+/// `a.max(b)` without the `fmaxf` call a Cortex-M4 makes for `f32::max` (no VMAXNM before
+/// Armv8): the result of libm's `fmaxf` (a NaN operand ignored; of two equal operands, ±0
+/// included, `a`) on every target.
+#[inline(always)]
+pub(crate) fn max_f32(a: f32, b: f32) -> f32 {
+    if a.is_nan() || a < b { b } else { a }
+}
+
+/// `a.min(b)` without the `fminf` call (see [`max_f32`]): libm's `fminf` result.
+#[inline(always)]
+pub(crate) fn min_f32(a: f32, b: f32) -> f32 {
+    if b.is_nan() || a < b { a } else { b }
+}
+
+/// Relative margin around `m²` outside which the square-root comparisons below are decided
+/// without the root: far wider than the roundings of `m²` and of the root (2⁻²⁴ each).
+const SQRT_MARGIN: f32 = 1e-5;
+
+/// `m²` when it is a positive normal float and `m ≥ 0` (the fast paths' condition).
+#[inline(always)]
+fn square_bound(m: f32) -> Option<f32> {
+    let m2 = m * m;
+    (m >= 0.0 && m2 >= f32::MIN_POSITIVE && m2 <= f32::MAX).then_some(m2)
+}
+
+/// `libm::sqrtf(s) >= m`, the same answer (NaN included), taking the root only when `s` is
+/// within [`SQRT_MARGIN`] of `m²` (the Cortex-M4 has no `VSQRT` reachable from safe stable
+/// Rust, and `libm::sqrtf` is ~40 instructions there). A correctly rounded root is monotone,
+/// so `s ≥ m²(1+δ)` gives a root above `m` and `s ≤ m²(1−δ)` one below it.
+#[inline(always)]
+pub(crate) fn sqrt_ge(s: f32, m: f32) -> bool {
+    if let Some(m2) = square_bound(m) {
+        if s >= m2 * (1.0 + SQRT_MARGIN) {
+            return true;
+        }
+        if s <= m2 * (1.0 - SQRT_MARGIN) {
+            return false;
+        }
+    }
+    libm::sqrtf(s) >= m
+}
+
+/// `libm::sqrtf(s) > m`, decided like [`sqrt_ge`].
+#[inline(always)]
+pub(crate) fn sqrt_gt(s: f32, m: f32) -> bool {
+    if let Some(m2) = square_bound(m) {
+        if s >= m2 * (1.0 + SQRT_MARGIN) {
+            return true;
+        }
+        if s <= m2 * (1.0 - SQRT_MARGIN) {
+            return false;
+        }
+    }
+    libm::sqrtf(s) > m
+}
+
+/// `libm::sqrtf(s) <= m`, decided like [`sqrt_ge`] (a negative `s` has a NaN root: false).
+#[inline(always)]
+pub(crate) fn sqrt_le(s: f32, m: f32) -> bool {
+    if let Some(m2) = square_bound(m) {
+        if s >= m2 * (1.0 + SQRT_MARGIN) {
+            return false;
+        }
+        if s <= m2 * (1.0 - SQRT_MARGIN) && s >= 0.0 {
+            return true;
+        }
+    }
+    libm::sqrtf(s) <= m
+}
+
 #[inline]
 pub(crate) fn clamp_checked(x: f32, lo: f32, hi: f32) -> Option<f32> {
     if lo <= hi { Some(x.clamp(lo, hi)) } else { None }
@@ -169,7 +239,7 @@ impl Aabb {
     pub fn outside_m(&self, p: &Vec3) -> f32 {
         let mut worst = 0.0f32;
         for i in 0..3 {
-            worst = worst.max(self.min_m[i] - p[i]).max(p[i] - self.max_m[i]);
+            worst = max_f32(max_f32(worst, self.min_m[i] - p[i]), p[i] - self.max_m[i]);
         }
         worst
     }
@@ -216,21 +286,21 @@ impl RodReach {
     /// How far `center_m` lies outside the reachable set (0 inside, within
     /// [`REACH_TOLERANCE_M`]), in metres.
     pub fn outside_m(&self, center_m: &Vec3) -> f32 {
-        (self.outside_exact_m(center_m) - REACH_TOLERANCE_M).max(0.0)
+        max_f32(self.outside_exact_m(center_m) - REACH_TOLERANCE_M, 0.0)
     }
 
     fn outside_exact_m(&self, center_m: &Vec3) -> f32 {
         let v = center_m - self.pivot_m;
         let r = v.norm();
-        let radial = (self.length_m_min - r).max(r - self.length_m_max).max(0.0);
+        let radial = max_f32(max_f32(self.length_m_min - r, r - self.length_m_max), 0.0);
         if r <= 0.0 {
             return radial;
         }
         let cos_tilt = (v.dot(&self.axis) / r).clamp(-1.0, 1.0);
         let tilt = libm::acosf(cos_tilt);
         // Arc length past the tilt limit at this radius.
-        let angular = ((tilt - self.tilt_rad_max) * r).max(0.0);
-        radial.max(angular)
+        let angular = max_f32((tilt - self.tilt_rad_max) * r, 0.0);
+        max_f32(radial, angular)
     }
 
     /// Nearest reachable point (radial clamp, then tilt clamp towards the axis).
@@ -306,8 +376,8 @@ pub fn check_uav_speed(velocities_mps: &[Vec3], speed_mps_max: f32) -> Option<Vi
         if !finite3(v) {
             return Some(Violation::non_finite(i));
         }
-        let s = v.norm();
-        if s > speed_mps_max {
+        if sqrt_gt(v.norm_squared(), speed_mps_max) {
+            let s = v.norm();
             worst = worse(worst, Violation::new(ConstraintKind::UavSpeed, i, i, s - speed_mps_max));
         }
     }
@@ -322,8 +392,8 @@ pub fn check_uav_spacing(positions_m: &[Vec3], spacing_m_min: f32) -> Option<Vio
             return Some(Violation::non_finite(i));
         }
         for (j, b) in positions_m.iter().enumerate().skip(i + 1) {
-            let d = (a - b).norm();
-            if !(d >= spacing_m_min) {
+            if !sqrt_ge((a - b).norm_squared(), spacing_m_min) {
+                let d = (a - b).norm();
                 worst = worse(worst, Violation::new(ConstraintKind::UavSpacing, i, j, spacing_m_min - d));
             }
         }
@@ -389,7 +459,7 @@ pub fn check_rotation(previous: &[f32; 3], next: &[f32; 3], limit: &RotationLimi
         }
         let step = libm::fabsf(next[axis] - previous[axis]) - limit.step_rad_max;
         let abs = libm::fabsf(next[axis] - limit.rest_rad[axis]) - limit.abs_rad_max;
-        let excess = step.max(abs);
+        let excess = max_f32(step, abs);
         if excess > 0.0 {
             worst = worse(worst, Violation::new(ConstraintKind::Rotation, axis, axis, excess));
         }
@@ -402,7 +472,10 @@ pub fn check_reach(previous_m: &Vec3, next_m: &Vec3, reach: &RodReach) -> Option
     if !finite3(next_m) || !finite3(previous_m) {
         return Some(Violation::non_finite(0));
     }
-    let excess = reach.outside_m(next_m).max((next_m - previous_m).norm() - reach.step_m_max);
+    let outside = reach.outside_m(next_m);
+    // A step within the limit adds nothing to a finite `outside` (≥ 0): skip its root.
+    let step_ok = outside.is_finite() && sqrt_le((next_m - previous_m).norm_squared(), reach.step_m_max);
+    let excess = if step_ok { outside } else { max_f32(outside, (next_m - previous_m).norm() - reach.step_m_max) };
     (excess > 0.0).then(|| Violation::new(ConstraintKind::Reach, 0, 0, excess))
 }
 
@@ -434,4 +507,39 @@ pub fn check_pose(previous: &Pose, next: &Pose, normal: &Vec3, points_m: &[Vec3]
     check_rotation(&previous.rotation_rad, &next.rotation_rad, &limits.rotation)
         .or_else(|| check_reach(&previous.center_m, &next.center_m, &limits.reach))
         .or_else(|| check_half_space(&next.center_m, normal, points_m))
+}
+
+#[cfg(test)]
+mod fast_path_tests {
+    use super::*;
+
+    /// The root-free comparisons and the inline max/min give exactly the answers of the
+    /// libm calls they replace, near the boundary, far from it, and for NaN, ±0 and ±inf.
+    #[test]
+    fn sqrt_comparisons_and_max_min_equal_the_libm_forms() {
+        let specials = [0.0f32, -0.0, 1.0, -1.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::MIN_POSITIVE, 1e-30, 1e30, f32::MAX];
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 40) as u32
+        };
+        for i in 0..200_000 {
+            let m = if i % 10 == 0 { specials[(next() as usize) % specials.len()] } else { f32::from_bits(next() % 0x4780_0000) };
+            let m2 = m * m;
+            // Near m² (a few ulps either side), or anywhere.
+            let s = match i % 3 {
+                0 => f32::from_bits(m2.to_bits().wrapping_add(next() % 64).wrapping_sub(32)),
+                1 => specials[(next() as usize) % specials.len()],
+                _ => f32::from_bits(next()),
+            };
+            let r = libm::sqrtf(s);
+            assert_eq!(sqrt_ge(s, m), r >= m, "ge s={s:e} m={m:e}");
+            assert_eq!(sqrt_gt(s, m), r > m, "gt s={s:e} m={m:e}");
+            assert_eq!(sqrt_le(s, m), r <= m, "le s={s:e} m={m:e}");
+            // Bits, except a NaN's payload when both operands are NaN.
+            let same = |a: f32, b: f32| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+            assert!(same(max_f32(s, m), libm::fmaxf(s, m)), "max {s:e} {m:e}");
+            assert!(same(min_f32(s, m), libm::fminf(s, m)), "min {s:e} {m:e}");
+        }
+    }
 }

@@ -15,7 +15,7 @@
 use crate::channel::C32;
 use crate::constraints::{
     Limits, advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed,
-    clamp_checked, finite3,
+    clamp_checked, finite3, max_f32, min_f32, sqrt_gt, sqrt_le,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3};
 
@@ -120,8 +120,8 @@ pub fn shield_uav_velocities<const M: usize, const N: usize>(
             report.set(ShieldReport::NON_FINITE_INPUT);
             continue; // hover
         }
-        let speed = v.norm();
-        if speed > limits.uav_speed_mps_max {
+        if sqrt_gt(v.norm_squared(), limits.uav_speed_mps_max) {
+            let speed = v.norm();
             // A hair inside the limit so rounding in `norm` cannot push it back over.
             v *= limits.uav_speed_mps_max / speed * (1.0 - 1e-6);
             report.set(ShieldReport::SPEED_CLAMPED);
@@ -142,7 +142,8 @@ pub fn shield_uav_velocities<const M: usize, const N: usize>(
         }
         // Rounding may still leave the single-UAV checks unmet: then hover.
         let next = advance_m(&p, &v, slot_s);
-        if !(v.norm() <= limits.uav_speed_mps_max) || !limits.flight_area.contains(&next) || array.front_margin_m(&next) < 0.0 {
+        if !sqrt_le(v.norm_squared(), limits.uav_speed_mps_max) || !limits.flight_area.contains(&next) || array.front_margin_m(&next) < 0.0
+        {
             report.set(ShieldReport::FALLBACK);
             v = Vec3::zeros();
         }
@@ -231,13 +232,13 @@ pub fn shield_pose<const N: usize>(
     let rot = &limits.rotation;
     let mut target = *proposed;
     for axis in 0..3 {
-        let lo = (current.rotation_rad[axis] - rot.step_rad_max).max(rot.rest_rad[axis] - rot.abs_rad_max);
-        let hi = (current.rotation_rad[axis] + rot.step_rad_max).min(rot.rest_rad[axis] + rot.abs_rad_max);
+        let lo = max_f32(current.rotation_rad[axis] - rot.step_rad_max, rot.rest_rad[axis] - rot.abs_rad_max);
+        let hi = min_f32(current.rotation_rad[axis] + rot.step_rad_max, rot.rest_rad[axis] + rot.abs_rad_max);
         let r = target.rotation_rad[axis];
         // lo ≤ hi holds because the current pose is admissible. With NaN limits both bounds
         // can be NaN (no bound known on this axis): hold the current angle, the one move that
         // needs no bound, rather than f32::clamp's panic.
-        let clamped = clamp_checked(r, lo.min(hi), hi.max(lo)).unwrap_or(current.rotation_rad[axis]);
+        let clamped = clamp_checked(r, min_f32(lo, hi), max_f32(hi, lo)).unwrap_or(current.rotation_rad[axis]);
         if clamped != r {
             report.set(ShieldReport::ROTATION_CLAMPED);
         }
@@ -392,7 +393,7 @@ fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J]) -
                     acc += a[r][k] * a[k][c];
                 }
                 sq[r][c] = acc;
-                peak = peak.max(acc.re.abs()).max(acc.im.abs());
+                peak = max_f32(max_f32(peak, acc.re.abs()), acc.im.abs());
             }
         }
         // Rescaled each time: only the direction matters, and the powers would overflow.
