@@ -57,10 +57,10 @@ impl CostModel {
     /// storages, both beam heads): each is an upper bound of what was measured, within 10 %
     /// for the actors (firmware-sim/README.md, "Cost model"). The MAC prices include the
     /// per-row epilogue of the dense loops (rounding, activation), which the per-neuron price
-    /// does not cover: f32 2.7 (blocked 4×4 rows, VMLA), fixed 4.85 (SMLAL rows), the
-    /// converting storages 50 and 113.5.
+    /// does not cover: f32 2.56 (blocked 4×4 rows, two input chunks per step, VMLA), fixed 3.8
+    /// (SMLAL rows two at a time, word pairs), the converting storages 50 and 113.5.
     pub const CORTEX_M4F: CostModel = CostModel {
-        milli_insn_per_mac: [[2_700, 50_000], [113_500, 4_850]],
+        milli_insn_per_mac: [[2_560, 50_000], [113_500, 3_800]],
         insn_per_neuron: 12,
         insn_per_tanhf: 80,
         insn_per_input: 30,
@@ -69,10 +69,10 @@ impl CostModel {
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
-        insn_sensing_guard: 13_500,
+        insn_sensing_guard: 11_000,
         insn_shield_pose: 6_000,
         insn_step_bisection: 14_000,
-        insn_pose_bisection: 26_000,
+        insn_pose_bisection: 23_000,
     };
 
     fn actor(&self, inputs: usize, outputs: usize, macs: usize, mode: InferenceMode, storage: Numeric) -> u64 {
