@@ -160,7 +160,7 @@ const SQRT_MARGIN: f32 = 1e-5;
 #[inline(always)]
 fn square_bound(m: f32) -> Option<f32> {
     let m2 = m * m;
-    (m >= 0.0 && m2 >= f32::MIN_POSITIVE && m2 <= f32::MAX).then_some(m2)
+    (m >= 0.0 && (f32::MIN_POSITIVE..=f32::MAX).contains(&m2)).then_some(m2)
 }
 
 /// `libm::sqrtf(s) >= m`, the same answer (NaN included), taking the root only when `s` is
