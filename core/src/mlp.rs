@@ -320,7 +320,7 @@ fn activate_f32(acc: f32, act: Activation) -> f32 {
                 0.0
             }
         }
-        Activation::Tanh => libm::tanhf(acc),
+        Activation::Tanh => crate::trig::tanhf(acc),
         Activation::Identity => acc,
     }
 }
@@ -338,6 +338,15 @@ fn dense_f32<const NI: usize, const NO: usize>(
     if numeric == Numeric::F32
         && let Some((rows, bias)) = aligned_layer::<NI, NO>(layer)
     {
+        if !cfg!(target_arch = "arm") {
+            // Off the M4 one row at a time: LLVM vectorises `dot_f32` per row (lane j of one
+            // SSE register accumulates products j, j + 4, …) but vectorises the blocked form
+            // across rows, with shuffles, at ~2/3 of the speed. The same bits either way.
+            for ((row, y), b) in rows.iter().zip(output.iter_mut()).zip(bias) {
+                *y = activate_f32(f32::from_bits(*b) + dot_f32(row, input), act);
+            }
+            return;
+        }
         let (blocks, rest) = rows.as_chunks::<ROW_BLOCK>();
         let (out_blocks, out_rest) = output.as_chunks_mut::<ROW_BLOCK>();
         let (bias_blocks, bias_rest) = bias.as_chunks::<ROW_BLOCK>();
