@@ -297,6 +297,10 @@ impl RodReach {
             return radial;
         }
         let cos_tilt = (v.dot(&self.axis) / r).clamp(-1.0, 1.0);
+        // Within the tilt limit (acos is decreasing): no arc, and no acosf.
+        if cos_tilt >= crate::trig::sincosf(self.tilt_rad_max).1 {
+            return radial;
+        }
         let tilt = libm::acosf(cos_tilt);
         // Arc length past the tilt limit at this radius.
         let angular = max_f32((tilt - self.tilt_rad_max) * r, 0.0);
@@ -316,12 +320,12 @@ impl RodReach {
         let r = v.norm();
         let dir = if r > 1e-9 && finite3(&v) { v / r } else { self.axis };
         let cos_tilt = dir.dot(&self.axis).clamp(-1.0, 1.0);
-        let tilt = libm::acosf(cos_tilt);
-        let dir = if tilt > self.tilt_rad_max {
+        // tilt > tilt_max as cos(tilt) < cos(tilt_max) (acos is decreasing): no acosf.
+        let (s, c) = crate::trig::sincosf(self.tilt_rad_max);
+        let dir = if cos_tilt < c {
             let perp = dir - self.axis * cos_tilt;
             let pn = perp.norm();
             let perp = if pn > 1e-9 { perp / pn } else { any_perpendicular(&self.axis) };
-            let (s, c) = crate::trig::sincosf(self.tilt_rad_max);
             self.axis * c + perp * s
         } else {
             dir

@@ -18,15 +18,26 @@ pub const NORMAL_LOCAL: [f32; 3] = [0.0, 0.0, 1.0];
 /// Default element layout: 2x2 grid on a 1 m square surface, 0.5 m pitch (= 4λ at λ = 0.125 m).
 pub const LAYOUT_2X2_M: [[f32; 3]; 4] = [[-0.25, -0.25, 0.0], [0.25, -0.25, 0.0], [-0.25, 0.25, 0.0], [0.25, 0.25, 0.0]];
 
-/// `R = Rz(θz)·Ry(θy)·Rx(θx)` for the array rotation vector `[θx, θy, θz]` in radians.
+/// `R = Rz(θz)·Ry(θy)·Rx(θx)` for the array rotation vector `[θx, θy, θz]` in radians, in
+/// closed form (each entry one product of sines and cosines, at most one sum), not as two
+/// matrix products.
 pub fn rotation_matrix(angles_rad: [f32; 3]) -> Mat3 {
-    let (sx, cx) = crate::trig::sincosf(angles_rad[0]);
-    let (sy, cy) = crate::trig::sincosf(angles_rad[1]);
-    let (sz, cz) = crate::trig::sincosf(angles_rad[2]);
-    let rx = Mat3::new(1.0, 0.0, 0.0, 0.0, cx, -sx, 0.0, sx, cx);
-    let ry = Mat3::new(cy, 0.0, sy, 0.0, 1.0, 0.0, -sy, 0.0, cy);
-    let rz = Mat3::new(cz, -sz, 0.0, sz, cz, 0.0, 0.0, 0.0, 1.0);
-    rz * ry * rx
+    let [(sx, cx), (sy, cy), (sz, cz)] = angles_rad.map(crate::trig::sincosf);
+    let n = normal_from_sincos([(sx, cx), (sy, cy), (sz, cz)]);
+    Mat3::new(cz * cy, cz * sy * sx - sz * cx, n[0], sz * cy, sz * sy * sx + cz * cx, n[1], -sy, cy * sx, n[2])
+}
+
+/// The outward normal `R·ẑ'` (the third column of [`rotation_matrix`], the same bits) from
+/// `(sin, cos)` of the three angles.
+fn normal_from_sincos([(sx, cx), (sy, cy), (sz, cz)]: [(f32, f32); 3]) -> Vec3 {
+    Vec3::new(cz * sy * cx + sz * sx, sz * sy * cx - cz * sx, cy * cx)
+}
+
+/// The outward normal `R·ẑ'` of a rotation vector alone: what the pose shield's admissibility
+/// tests need, without the matrix and the element offsets. The same bits as
+/// `PlacedArray::new(..).normal`.
+pub fn normal_of(angles_rad: [f32; 3]) -> Vec3 {
+    normal_from_sincos(angles_rad.map(crate::trig::sincosf))
 }
 
 /// Position of the surface centre and its array rotation vector.
@@ -63,7 +74,8 @@ impl<const N: usize> PlacedArray<N> {
     /// Precomputes `pose` for the local element layout `elements_local_m` (p̄_n).
     pub fn new(pose: &Pose, elements_local_m: &[[f32; 3]; N]) -> Self {
         let rotation = rotation_matrix(pose.rotation_rad);
-        let normal = rotation * Vec3::from(NORMAL_LOCAL);
+        // R·ẑ' is R's third column: taken, not multiplied (the same bits as `normal_of`).
+        let normal = rotation.column(2).into_owned();
         let mut offsets_m = [Vec3::zeros(); N];
         for (o, p) in offsets_m.iter_mut().zip(elements_local_m.iter()) {
             *o = rotation * Vec3::from(*p);

@@ -17,7 +17,7 @@ use crate::constraints::{
     Limits, advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed,
     clamp_checked, finite3, max_f32, min_f32, sqrt_gt, sqrt_le,
 };
-use crate::geometry::{PlacedArray, Pose, Vec3};
+use crate::geometry::{PlacedArray, Pose, Vec3, front_margin_m, normal_of};
 
 /// What the shield had to do, as bit flags.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -216,10 +216,10 @@ pub fn shield_pose<const N: usize>(
     points_m: &[Vec3],
 ) -> (Pose, ShieldReport) {
     let mut report = ShieldReport::default();
-    let admissible = |pose: &Pose| {
-        let placed = PlacedArray::new(pose, elements_local_m);
-        check_pose(current, pose, &placed.normal, points_m, limits).is_none()
-    };
+    // The admissibility tests need only the normal (the element layout is rigid: spacing
+    // never changes with the pose), so none of them builds the matrix or the offsets.
+    let _ = elements_local_m;
+    let admissible = |pose: &Pose| check_pose(current, pose, &normal_of(pose.rotation_rad), points_m, limits).is_none();
     if !current.is_finite() || !admissible(current) {
         report.set(ShieldReport::STATE_INADMISSIBLE | ShieldReport::FALLBACK);
         return (*current, report);
@@ -270,9 +270,9 @@ pub fn shield_pose<const N: usize>(
     // A new pose also keeps every point at least POSE_CLEARANCE_M in front: a point left
     // exactly on the plane could never move again without rounding behind it.
     let clear = |pose: &Pose| {
-        let placed = PlacedArray::new(pose, elements_local_m);
-        check_pose(current, pose, &placed.normal, points_m, limits).is_none()
-            && points_m.iter().all(|p| placed.front_margin_m(p) >= POSE_CLEARANCE_M)
+        let normal = normal_of(pose.rotation_rad);
+        check_pose(current, pose, &normal, points_m, limits).is_none()
+            && points_m.iter().all(|p| front_margin_m(&pose.center_m, &normal, p) >= POSE_CLEARANCE_M)
     };
     if clear(&target) {
         return (target, report);
