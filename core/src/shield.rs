@@ -383,16 +383,20 @@ fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J]) -
             }
         }
     }
+    // A is Hermitian bit for bit (conj(x)·y and conj(y)·x are exact conjugates in f32), and so
+    // is every power: each squaring computes the upper triangle and mirrors it, the same bits
+    // as the full product at 10 of 16 entries' cost.
     for _ in 0..GUARD_SQUARINGS {
         let mut sq = [[zero; N]; N];
         let mut peak = 0.0f32;
         for r in 0..N {
-            for c in 0..N {
+            for c in r..N {
                 let mut acc = zero;
                 for k in 0..N {
                     acc += a[r][k] * a[k][c];
                 }
                 sq[r][c] = acc;
+                sq[c][r] = acc.conj();
                 peak = max_f32(max_f32(peak, acc.re.abs()), acc.im.abs());
             }
         }
@@ -400,8 +404,11 @@ fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J]) -
         if !(peak > 0.0 && peak.is_finite()) {
             return None;
         }
-        sq.iter_mut().flatten().for_each(|x| *x /= peak);
-        a = sq;
+        for (ar, sr) in a.iter_mut().zip(sq.iter()) {
+            for (x, y) in ar.iter_mut().zip(sr.iter()) {
+                *x = y / peak;
+            }
+        }
     }
     let mut v = [zero; N];
     for (r, x) in v.iter_mut().enumerate() {
