@@ -24,7 +24,7 @@ pub struct CostModel {
     pub milli_insn_per_mac: [[u32; 2]; 2],
     /// Per output neuron: bias, activation, row set-up.
     pub insn_per_neuron: u32,
-    /// Per `libm::tanhf` (output layer of the f32 pass; the fixed pass uses a table).
+    /// Per `trig::tanhf` (output layer of the f32 pass; the fixed pass uses a table).
     pub insn_per_tanhf: u32,
     /// Per observation entry: finiteness check, Q16.16 conversion.
     pub insn_per_input: u32,
@@ -42,7 +42,7 @@ pub struct CostModel {
     /// The sensing guard's Gram-matrix squarings and bisection (when `SENSING_GUARDED` is reported).
     pub insn_sensing_guard: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
-    /// bisection, the two admissibility tests (each builds a rotation: 3 f32 `sincosf`).
+    /// bisection, the two admissibility tests (each the normal alone: 3 f32 `sincosf`).
     pub insn_shield_pose: u32,
     /// The 20-step bisection of the centre's move to the per-update step (when
     /// `STEP_LIMITED` is reported).
@@ -62,17 +62,17 @@ impl CostModel {
     pub const CORTEX_M4F: CostModel = CostModel {
         milli_insn_per_mac: [[2_560, 50_000], [113_500, 3_800]],
         insn_per_neuron: 12,
-        insn_per_tanhf: 80,
+        insn_per_tanhf: 25,
         insn_per_input: 30,
         insn_per_actor: 600,
         insn_structured_head: 3_000,
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
-        insn_sensing_guard: 11_000,
+        insn_sensing_guard: 9_000,
         insn_shield_pose: 6_000,
         insn_step_bisection: 14_000,
-        insn_pose_bisection: 23_000,
+        insn_pose_bisection: 20_000,
     };
 
     fn actor(&self, inputs: usize, outputs: usize, macs: usize, mode: InferenceMode, storage: Numeric) -> u64 {
