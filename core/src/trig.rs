@@ -55,14 +55,7 @@ pub fn tanhf(x: f32) -> f32 {
     let t = x * x;
     let p = 1.0 + t * (P[0] + t * (P[1] + t * (P[2] + t * P[3])));
     let q = 1.0 + t * (Q[0] + t * (Q[1] + t * (Q[2] + t * Q[3])));
-    let y = x * p / q;
-    if y > 1.0 {
-        1.0
-    } else if y < -1.0 {
-        -1.0
-    } else {
-        y
-    }
+    (x * p / q).clamp(-1.0, 1.0)
 }
 
 #[cfg(test)]
