@@ -114,6 +114,13 @@ pub enum LoadErrorKind {
         /// The scheme of this blob.
         found: Scheme,
     },
+    /// The blobs were trained on different observation layouts ([`UavLayout`]).
+    LayoutMismatch {
+        /// The layout of the first UAV blob.
+        expected: UavLayout,
+        /// The layout of this blob.
+        found: UavLayout,
+    },
 }
 
 /// A load failure and the slot it happened in.
@@ -149,6 +156,14 @@ impl fmt::Display for LoadError {
             LoadErrorKind::SchemeMismatch { expected, found } => {
                 write!(f, "trained for scheme {} but the other blobs are {}", scheme_name(found), scheme_name(expected))
             }
+            LoadErrorKind::LayoutMismatch { expected, found } => write!(
+                f,
+                "trained on observation layout {} ({}) but the other blobs are layout {} ({})",
+                found.version(),
+                found.describe(),
+                expected.version(),
+                expected.describe()
+            ),
         }
     }
 }
@@ -171,9 +186,18 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
         BlobError::WeightLength { expected, found } => {
             write!(f, "weights are {found} bytes, the declared layers need {expected}")
         }
-        BlobError::FingerprintMismatch { expected, found } => {
-            write!(f, "trained for other scenario sizes (fingerprint {found:#018x}, this build is {expected:#018x})")
-        }
+        BlobError::FingerprintMismatch { expected, found } => match (UavLayout::from_fingerprint(found), UavLayout::from_fingerprint(expected)) {
+            (Some(layout), Some(runs)) => write!(
+                f,
+                "trained on observation layout {} ({}), this controller runs layout {} ({}){}",
+                layout.version(),
+                layout.describe(),
+                runs.version(),
+                runs.describe(),
+                if cfg!(feature = "uav-neighbours") { "" } else { "; this build has no UAV neighbours (core feature uav-neighbours)" }
+            ),
+            _ => write!(f, "trained for other scenario sizes (fingerprint {found:#018x}, this build is {expected:#018x})"),
+        },
         BlobError::WrongAgent => f.write_str("blob is for another agent or agent index"),
         BlobError::NonFiniteWeight { word } => write!(f, "weight word {word} is NaN or infinite"),
         BlobError::BufferTooSmall { needed } => write!(f, "encode buffer too small ({needed} bytes needed)"),
@@ -222,7 +246,7 @@ pub struct Inference<const O: usize> {
 pub struct Controller<'a, P: ForwardPass = InferenceMode> {
     pass: P,
     scheme: Scheme,
-    uav: [UavActor<'a>; UAVS],
+    uav: [UavNet<'a>; UAVS],
     beam: BeamNet<'a>,
     sixdma: SixDmaActor<'a>,
     /// CRC-32 of each blob (its last four bytes), UAVs then beam then 6DMA: names the
@@ -241,12 +265,72 @@ fn load_actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usi
     bytes: &'a [u8],
     agent: AgentKind,
     index: u8,
+    layout: UavLayout,
 ) -> Result<(Actor<'a, I, H1, H2, O>, Scheme), LoadError> {
     let err = |kind| LoadError { agent, index, kind };
     let meta = blob::decode(bytes).map_err(|e| err(LoadErrorKind::Blob(e)))?;
-    meta.expect(agent, index, FINGERPRINT, &Actor::<I, H1, H2, O>::SHAPES).map_err(|e| err(LoadErrorKind::Blob(e)))?;
+    if let Some(found) = UavLayout::from_fingerprint(meta.fingerprint).filter(|f| *f != layout && layout_built(*f)) {
+        return Err(err(LoadErrorKind::LayoutMismatch { expected: layout, found }));
+    }
+    meta.expect(agent, index, layout.fingerprint(), &Actor::<I, H1, H2, O>::SHAPES).map_err(|e| err(LoadErrorKind::Blob(e)))?;
     let actor = Actor::from_weights(meta.numeric, meta.weights).map_err(|e| err(LoadErrorKind::Weights(e)))?;
     Ok((actor, meta.scheme))
+}
+
+/// Whether this build can run UAV actors on `layout` (the neighbours need feature `uav-neighbours`).
+const fn layout_built(layout: UavLayout) -> bool {
+    match layout {
+        UavLayout::Plain => true,
+        UavLayout::Neighbours => cfg!(feature = "uav-neighbours"),
+    }
+}
+
+/// The observation layout a blob set runs on: the first UAV blob's, where this build has it
+/// (a blob of a layout left out of the build is then refused by its fingerprint).
+fn layout_of(bytes: &[u8]) -> UavLayout {
+    match blob::decode(bytes).ok().and_then(|m| UavLayout::from_fingerprint(m.fingerprint)) {
+        Some(layout) if layout_built(layout) => layout,
+        _ => UavLayout::Plain,
+    }
+}
+
+/// A UAV actor on its observation layout ([`UavLayout`]).
+#[derive(Clone, Copy, Debug)]
+enum UavNet<'a> {
+    Plain(UavActor<'a>),
+    #[cfg(feature = "uav-neighbours")]
+    Neighbours(UavNeighboursActor<'a>),
+}
+
+impl<'a> UavNet<'a> {
+    fn load(bytes: &'a [u8], index: u8, layout: UavLayout) -> Result<(Self, Scheme), LoadError> {
+        match layout {
+            #[cfg(feature = "uav-neighbours")]
+            UavLayout::Neighbours => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Neighbours(a), s)),
+            _ => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Plain(a), s)),
+        }
+    }
+    fn layout(&self) -> UavLayout {
+        match self {
+            UavNet::Plain(_) => UavLayout::Plain,
+            #[cfg(feature = "uav-neighbours")]
+            UavNet::Neighbours(_) => UavLayout::Neighbours,
+        }
+    }
+    fn numeric(&self) -> Numeric {
+        match self {
+            UavNet::Plain(a) => a.numeric(),
+            #[cfg(feature = "uav-neighbours")]
+            UavNet::Neighbours(a) => a.numeric(),
+        }
+    }
+    fn is_aligned(&self) -> bool {
+        match self {
+            UavNet::Plain(a) => a.is_aligned(),
+            #[cfg(feature = "uav-neighbours")]
+            UavNet::Neighbours(a) => a.is_aligned(),
+        }
+    }
 }
 
 #[cfg(not(any(feature = "direct-beam-head", feature = "structured-beam-head")))]
@@ -285,16 +369,16 @@ impl BeamNet<'_> {
 /// The beam blob as a direct actor, or else as a structured one, among the heads this build
 /// has; a blob that is neither gets the first head's error (a shape mismatch for a head that
 /// was compiled out).
-fn load_beam(bytes: &[u8]) -> Result<(BeamNet<'_>, Scheme), LoadError> {
+fn load_beam(bytes: &[u8], layout: UavLayout) -> Result<(BeamNet<'_>, Scheme), LoadError> {
     #[cfg(feature = "direct-beam-head")]
-    let first = match load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>(bytes, AgentKind::Beam, 0) {
+    let first = match load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>(bytes, AgentKind::Beam, 0, layout) {
         Ok((a, s)) => return Ok((BeamNet::Direct(a), s)),
         Err(e) if e.kind == LoadErrorKind::Blob(BlobError::ShapeMismatch) => e,
         Err(e) => return Err(e),
     };
     #[cfg(feature = "structured-beam-head")]
     {
-        let second = load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::beam_head::HEAD_PARAMS }>(bytes, AgentKind::Beam, 0);
+        let second = load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::beam_head::HEAD_PARAMS }>(bytes, AgentKind::Beam, 0, layout);
         #[cfg(feature = "direct-beam-head")]
         return second.map(|(a, s)| (BeamNet::Structured(a), s)).map_err(|_| first);
         #[cfg(not(feature = "direct-beam-head"))]
@@ -322,10 +406,13 @@ fn infer<const I: usize, const H1: usize, const H2: usize, const O: usize>(
 
 impl<'a, P: ForwardPass> Controller<'a, P> {
     /// Verifies and wraps every blob: container ([`blob::decode`]), then agent kind, index,
-    /// [`FINGERPRINT`] and layer shapes ([`blob::BlobMeta::expect`]); all blobs must share
-    /// one scheme. The first failure is returned, naming its slot.
+    /// fingerprint and layer shapes ([`blob::BlobMeta::expect`]); all blobs must share one
+    /// scheme and one observation layout (the first UAV blob's fingerprint names it:
+    /// [`FINGERPRINT`] or, with feature `uav-neighbours`, [`FINGERPRINT_NEIGHBOURS`]). The first
+    /// failure is returned, naming its slot.
     pub fn load(blobs: &WeightBlobs<'a>, pass: P) -> Result<Self, LoadError> {
-        let (u0, scheme) = load_actor(blobs.uav[0], AgentKind::Uav, 0)?;
+        let layout = layout_of(blobs.uav[0]);
+        let (u0, scheme) = UavNet::load(blobs.uav[0], 0, layout)?;
         let mut uav = [u0; UAVS];
         let mut crc = [0u32; UAVS + 2];
         let same_scheme = |found: Scheme, agent, index| {
@@ -336,14 +423,14 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
             }
         };
         for (m, (slot, bytes)) in uav.iter_mut().zip(blobs.uav.iter()).enumerate() {
-            let (actor, s) = load_actor(bytes, AgentKind::Uav, m as u8)?;
+            let (actor, s) = UavNet::load(bytes, m as u8, layout)?;
             same_scheme(s, AgentKind::Uav, m as u8)?;
             *slot = actor;
             crc[m] = blob_crc(bytes);
         }
-        let (beam, s) = load_beam(blobs.beam)?;
+        let (beam, s) = load_beam(blobs.beam, layout)?;
         same_scheme(s, AgentKind::Beam, 0)?;
-        let (sixdma, s) = load_actor(blobs.sixdma, AgentKind::SixDma, 0)?;
+        let (sixdma, s) = load_actor(blobs.sixdma, AgentKind::SixDma, 0, layout)?;
         same_scheme(s, AgentKind::SixDma, 0)?;
         crc[UAVS] = blob_crc(blobs.beam);
         crc[UAVS + 1] = blob_crc(blobs.sixdma);
@@ -357,6 +444,14 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     /// The scheme the weights were trained for (the environment must run the same one).
     pub fn scheme(&self) -> Scheme {
         self.scheme
+    }
+    /// The observation layout the UAV actors were trained on.
+    pub fn uav_layout(&self) -> UavLayout {
+        self.uav[0].layout()
+    }
+    /// The fingerprint every blob of this controller carries ([`UavLayout::fingerprint`]).
+    pub fn fingerprint(&self) -> u64 {
+        self.uav_layout().fingerprint()
     }
     /// CRC-32 of each blob (its trailer), UAVs then beam then 6DMA, as the trace header lists them.
     pub fn blob_crcs(&self) -> &[u32; UAVS + 2] {
@@ -376,11 +471,39 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
         self.uav.iter().all(|a| a.is_aligned()) && self.beam.is_aligned() && self.sixdma.is_aligned()
     }
 
-    /// UAV agent `m`; an index out of range is refused like a non-finite input.
+    /// UAV agent `m` on a layout-2 o_m; an index out of range is refused like a non-finite
+    /// input, and a controller on the neighbours layout answers [`InferenceStatus::Unavailable`]
+    /// (it needs [`Controller::infer_uav_in`] or [`Controller::infer_uav_neighbours`]).
     pub fn infer_uav(&self, m: usize, observation: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
         match (self.uav.get(m), self.mode()) {
-            (Some(actor), InferenceMode::F32) => uav_f32(actor, observation),
-            (Some(actor), InferenceMode::Fixed) => uav_fixed(actor, observation),
+            (Some(UavNet::Plain(actor)), InferenceMode::F32) => uav_f32(actor, observation),
+            (Some(UavNet::Plain(actor)), InferenceMode::Fixed) => uav_fixed(actor, observation),
+            #[cfg(feature = "uav-neighbours")]
+            (Some(UavNet::Neighbours(_)), _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::Unavailable },
+            (None, _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
+        }
+    }
+    /// UAV agent `m` on its own layout, reading o_m (and, on the neighbours layout, the other
+    /// UAVs' positions: [`slot::uav_observation_with_neighbours`]) from `observation`.
+    pub fn infer_uav_in(&self, m: usize, observation: &Observation) -> Inference<ACT_UAV> {
+        match (self.uav.get(m), observation.uav.get(m)) {
+            (Some(UavNet::Plain(_)), Some(o)) => self.infer_uav(m, o),
+            #[cfg(feature = "uav-neighbours")]
+            (Some(UavNet::Neighbours(_)), Some(_)) => match slot::uav_observation_with_neighbours(observation, m) {
+                Some(o) => self.infer_uav_neighbours(m, &o),
+                None => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
+            },
+            _ => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
+        }
+    }
+    /// UAV agent `m` on a layout-3 o_m (with neighbours); a controller on layout 2 answers
+    /// [`InferenceStatus::Unavailable`], an index out of range is refused like a non-finite input.
+    #[cfg(feature = "uav-neighbours")]
+    pub fn infer_uav_neighbours(&self, m: usize, observation: &[f32; OBS_UAV_NEIGHBOURS]) -> Inference<ACT_UAV> {
+        match (self.uav.get(m), self.mode()) {
+            (Some(UavNet::Neighbours(actor)), InferenceMode::F32) => uav_neighbours_f32(actor, observation),
+            (Some(UavNet::Neighbours(actor)), InferenceMode::Fixed) => uav_neighbours_fixed(actor, observation),
+            (Some(UavNet::Plain(_)), _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::Unavailable },
             (None, _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
         }
     }
@@ -429,6 +552,16 @@ fn uav_f32(actor: &UavActor<'_>, x: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
 }
 #[inline(never)]
 fn uav_fixed(actor: &UavActor<'_>, x: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
+    infer(actor, InferenceMode::Fixed, x)
+}
+#[cfg(feature = "uav-neighbours")]
+#[inline(never)]
+fn uav_neighbours_f32(actor: &UavNeighboursActor<'_>, x: &[f32; OBS_UAV_NEIGHBOURS]) -> Inference<ACT_UAV> {
+    infer(actor, InferenceMode::F32, x)
+}
+#[cfg(feature = "uav-neighbours")]
+#[inline(never)]
+fn uav_neighbours_fixed(actor: &UavNeighboursActor<'_>, x: &[f32; OBS_UAV_NEIGHBOURS]) -> Inference<ACT_UAV> {
     infer(actor, InferenceMode::Fixed, x)
 }
 #[cfg(feature = "direct-beam-head")]
@@ -927,7 +1060,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     if let Some(ctrl) = ctrl {
         for (m, (a, st)) in action.uav.iter_mut().zip(status_uav.iter_mut()).enumerate() {
             hooks.enter(Stage::UavAgent(m as u8));
-            let inference = ctrl.infer_uav(m, &observation.uav[m]);
+            let inference = ctrl.infer_uav_in(m, &observation);
             hooks.exit(Stage::UavAgent(m as u8));
             *a = inference.action;
             *st = inference.status;

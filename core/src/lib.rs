@@ -54,11 +54,21 @@ pub use geometry::{Mat3, Pose, Vec3};
 /// layout invalidates old blobs. 2: each CSI row of o_beam is turned to a real first entry
 /// (`slot::encode_observation`).
 pub const OBS_LAYOUT_VERSION: u32 = 2;
+/// The opt-in layout a run chooses with `sixdma train --uav-neighbours`: layout 2, and each
+/// o_m also carries the other M−1 UAVs' positions relative to UAV m
+/// ([`slot::uav_observation_with_neighbours`], [`scenario::UavLayout::Neighbours`]). Its blobs
+/// carry their own fingerprint ([`scenario::FINGERPRINT_NEIGHBOURS`]).
+pub const OBS_LAYOUT_VERSION_NEIGHBOURS: u32 = 3;
 
 /// FNV-1a 64 over the controller's sizes: weights trained for one (N, M, J) cannot be loaded
 /// into a controller built for another.
 pub const fn fingerprint(antennas: usize, uavs: usize, targets: usize) -> u64 {
-    let words = [OBS_LAYOUT_VERSION, antennas as u32, uavs as u32, targets as u32];
+    fingerprint_of_layout(OBS_LAYOUT_VERSION, antennas, uavs, targets)
+}
+
+/// [`fingerprint`] for observation layout `layout` (a blob names the layout it was trained on).
+pub const fn fingerprint_of_layout(layout: u32, antennas: usize, uavs: usize, targets: usize) -> u64 {
+    let words = [layout, antennas as u32, uavs as u32, targets as u32];
     let mut h = hash::Fnv1a64::new();
     let mut i = 0;
     while i < words.len() {

@@ -17,6 +17,11 @@ pub const TARGETS: usize = 3;
 
 /// o_m = {p_m, p_BS, p_m^end, t}.
 pub const OBS_UAV: usize = 10;
+/// Entries the neighbours add to o_m ([`UavLayout::Neighbours`]): the other M−1 UAVs'
+/// positions relative to UAV m.
+pub const OBS_NEIGHBOURS: usize = 3 * (UAVS - 1);
+/// o_m with its neighbours: {p_m, p_BS, p_m^end, t, p_k − p_m for k ≠ m}.
+pub const OBS_UAV_NEIGHBOURS: usize = OBS_UAV + OBS_NEIGHBOURS;
 /// o_beam = {H_c, H_s} as real and imaginary parts.
 pub const OBS_BEAM: usize = 2 * ANTENNAS * (UAVS + TARGETS);
 /// o_6DMA = {p_BS, p_1 … p_M}.
@@ -34,6 +39,69 @@ const _: () = assert!(ACT_SIXDMA == 3 + 3, "rotation change, azimuth, tilt, leng
 
 /// Fingerprint of this build's sizes, stamped into every weight blob.
 pub const FINGERPRINT: u64 = crate::fingerprint(ANTENNAS, UAVS, TARGETS);
+/// The fingerprint of blobs trained on the neighbours layout ([`UavLayout::Neighbours`]).
+pub const FINGERPRINT_NEIGHBOURS: u64 =
+    crate::fingerprint_of_layout(crate::OBS_LAYOUT_VERSION_NEIGHBOURS, ANTENNAS, UAVS, TARGETS);
+
+/// What a UAV agent's observation o_m carries, chosen per training run and stamped into every
+/// blob of the run through its fingerprint: the controller runs each blob set with its own
+/// layout and refuses a set that mixes them, or a layout its build left out (core feature
+/// `uav-neighbours`, on by default, off in the firmware images).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum UavLayout {
+    /// Observation layout 2: o_m = {p_m, p_BS, p_m^end, t} (the paper's).
+    #[default]
+    Plain,
+    /// Observation layout 3: layout 2, then the other M−1 UAVs' positions relative to UAV m,
+    /// in UAV order ([`crate::slot::uav_observation_with_neighbours`]).
+    Neighbours,
+}
+
+impl UavLayout {
+    /// The observation layout version (`OBS_LAYOUT_VERSION…`).
+    pub const fn version(self) -> u32 {
+        match self {
+            UavLayout::Plain => crate::OBS_LAYOUT_VERSION,
+            UavLayout::Neighbours => crate::OBS_LAYOUT_VERSION_NEIGHBOURS,
+        }
+    }
+    /// The fingerprint the blobs of this layout carry.
+    pub const fn fingerprint(self) -> u64 {
+        match self {
+            UavLayout::Plain => FINGERPRINT,
+            UavLayout::Neighbours => FINGERPRINT_NEIGHBOURS,
+        }
+    }
+    /// The layout a blob's fingerprint names, if it is one of this build's sizes.
+    pub const fn from_fingerprint(fingerprint: u64) -> Option<Self> {
+        match fingerprint {
+            FINGERPRINT => Some(UavLayout::Plain),
+            FINGERPRINT_NEIGHBOURS => Some(UavLayout::Neighbours),
+            _ => None,
+        }
+    }
+    /// Width of o_m.
+    pub const fn obs_dim(self) -> usize {
+        match self {
+            UavLayout::Plain => OBS_UAV,
+            UavLayout::Neighbours => OBS_UAV_NEIGHBOURS,
+        }
+    }
+    /// The UAV actor's layer shapes under this layout.
+    pub const fn shapes(self) -> [crate::mlp::LayerShape; 3] {
+        match self {
+            UavLayout::Plain => UavActor::SHAPES,
+            UavLayout::Neighbours => UavNeighboursActor::SHAPES,
+        }
+    }
+    /// What the layout adds, in words (errors and reports).
+    pub const fn describe(self) -> &'static str {
+        match self {
+            UavLayout::Plain => "o_m without neighbours",
+            UavLayout::Neighbours => "o_m with the neighbours' relative positions",
+        }
+    }
+}
 
 /// Reward and penalty weights of eq. (26).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -299,6 +367,8 @@ impl Scenario {
 pub const ACTOR_HIDDEN: usize = 64;
 /// The UAV agents' actor: o_m → 64 → 64 → a_m.
 pub type UavActor<'a> = crate::mlp::Actor<'a, OBS_UAV, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_UAV>;
+/// A UAV actor on the neighbours layout ([`UavLayout::Neighbours`]): o_m with neighbours → 64 → 64 → a_m.
+pub type UavNeighboursActor<'a> = crate::mlp::Actor<'a, OBS_UAV_NEIGHBOURS, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_UAV>;
 /// The beamforming agent's actor: o_beam → 64 → 64 → 2NM.
 pub type BeamActor<'a> = crate::mlp::Actor<'a, OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>;
 /// A beam actor with the structured head ([`crate::beam_head`]): 2M parameters, not beams.

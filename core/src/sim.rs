@@ -404,9 +404,10 @@ impl<W: Write> TraceWriter<W> {
     pub fn header<P: ForwardPass>(&mut self, ctrl: &Controller<'_, P>, seed: u64) -> fmt::Result {
         write!(
             self,
-            "# sixdma-trace v{TRACE_VERSION} numeric={} scheme={} seed={seed} fingerprint={FINGERPRINT:016x} blobs=",
+            "# sixdma-trace v{TRACE_VERSION} numeric={} scheme={} seed={seed} fingerprint={:016x} blobs=",
             ctrl.mode().name(),
-            scheme_name(ctrl.scheme())
+            scheme_name(ctrl.scheme()),
+            ctrl.fingerprint()
         )?;
         for (i, c) in ctrl.blob_crcs().iter().enumerate() {
             if i > 0 {

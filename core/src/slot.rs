@@ -143,6 +143,25 @@ pub fn encode_observation(
     Observation { uav, beam }
 }
 
+/// UAV m's observation on the neighbours layout ([`UavLayout::Neighbours`], observation layout
+/// 3): its layout-2 o_m, then for every other UAV k in UAV order the position relative to
+/// UAV m, `p̂_k − p̂_m`, the difference of the normalised positions o_k[0..3] − o_m[0..3]
+/// (so normalised like the other positions: relative metres over the same half-extent, with
+/// no centre offset). Built from `observation` alone, it sees what the taps put there
+/// (perception errors, faults) exactly as o_m does. `None` for `m ≥ M`.
+pub fn uav_observation_with_neighbours(observation: &Observation, m: usize) -> Option<[f32; OBS_UAV_NEIGHBOURS]> {
+    let own = observation.uav.get(m)?;
+    let mut o = [0.0; OBS_UAV_NEIGHBOURS];
+    o[..OBS_UAV].copy_from_slice(own);
+    let others = observation.uav.iter().enumerate().filter(|(k, _)| *k != m);
+    for (slot, (_, other)) in o[OBS_UAV..].chunks_exact_mut(3).zip(others) {
+        for (d, (a, b)) in slot.iter_mut().zip(other[..3].iter().zip(own[..3].iter())) {
+            *d = a - b;
+        }
+    }
+    Some(o)
+}
+
 /// The pose a 6DMA action asks for from the pose `current`, restricted by the scheme (before
 /// the shield).
 pub fn sixdma_proposal(s: &Scenario, scheme: Scheme, current: &Pose, action: &[f32; ACT_SIXDMA]) -> Pose {

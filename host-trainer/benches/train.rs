@@ -44,7 +44,7 @@ fn main() {
         ("TD3 scheme (own-observation critics), beam gradient from r_beam", false, true),
     ] {
         let mut agent = MultiTd3::new(
-            layer2_groups(sixdma_core::beam_head::BeamHead::Direct),
+            layer2_groups(sixdma_core::beam_head::BeamHead::Direct, sixdma_core::scenario::UavLayout::Plain),
             L2_OBS,
             L2_ACT,
             Td3Config { centralised, ..Td3Config::default() },

@@ -317,7 +317,7 @@ pub fn mixed_episode(
         let obs = env.observe_with_channels(&hu, &ht);
         let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: ctrl.infer_beam(&obs.beam).action };
         for (m, a) in action.uav.iter_mut().enumerate() {
-            *a = ctrl.infer_uav(m, &obs.uav[m]).action;
+            *a = ctrl.infer_uav_in(m, &obs).action;
         }
         let wants = |who: Decider| flight == who || beams == who;
         let taught = if wants(Decider::Optimizer) || (charge && regret.is_some()) { Some(teacher.layer2_action(&env)?) } else { None };

@@ -210,6 +210,11 @@ struct TrainArgs {
     /// its own position and end point), exported as M equal blobs.
     #[arg(long)]
     shared_uav_actor: bool,
+    /// Each UAV's observation also carries the other UAVs' positions relative to it
+    /// (observation layout 3; its blobs carry their own fingerprint, and the firmware images,
+    /// built without core feature uav-neighbours, refuse them).
+    #[arg(long)]
+    uav_neighbours: bool,
     /// Initial weight of a behaviour-cloning term toward the actors the reward-learning phase
     /// starts from (the clone), decaying linearly to 0 by the last episode (TD3+BC's term).
     #[arg(long, default_value_t = 0.0)]
@@ -267,6 +272,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         cfg.critic_warmup_episodes = args.critic_warmup_episodes;
         use sixdma_host::train::hdrl::BeamHeadArg;
         cfg.shared_uav_actor = args.shared_uav_actor;
+        cfg.uav_neighbours = args.uav_neighbours;
         cfg.bc_weight = args.bc_weight;
         cfg.beam_head = args.beam_head.unwrap_or(if taught { BeamHeadArg::Structured } else { BeamHeadArg::Direct });
         if args.paper {

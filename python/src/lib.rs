@@ -585,11 +585,16 @@ impl CoreController {
         let o = read_f32::<OBS_TOTAL>(py, obs, "obs")?;
         let ctrl = self.controller()?;
         let mut a = [0.0f32; ACT_TOTAL];
-        for m in 0..UAVS {
-            let om: [f32; OBS_UAV] = core::array::from_fn(|i| o[m * OBS_UAV + i]);
-            a[m * ACT_UAV..(m + 1) * ACT_UAV].copy_from_slice(&ctrl.infer_uav(m, &om).action);
-        }
         let ob: [f32; OBS_BEAM] = core::array::from_fn(|i| o[OBS_BEAM_AT + i]);
+        // Each UAV actor on its own layout: a neighbours controller takes the other UAVs'
+        // relative positions from their o_k, as the firmware's controller does.
+        let observation = sixdma_core::slot::Observation {
+            uav: core::array::from_fn(|m| core::array::from_fn(|i| o[m * OBS_UAV + i])),
+            beam: ob,
+        };
+        for m in 0..UAVS {
+            a[m * ACT_UAV..(m + 1) * ACT_UAV].copy_from_slice(&ctrl.infer_uav_in(m, &observation).action);
+        }
         a[ACT_BEAM_AT..ACT_SIXDMA_AT].copy_from_slice(&ctrl.infer_beam(&ob).action);
         let os: [f32; OBS_SIXDMA] = core::array::from_fn(|i| o[OBS_SIXDMA_AT + i]);
         a[ACT_SIXDMA_AT..].copy_from_slice(&ctrl.infer_sixdma(&os).action);

@@ -843,7 +843,7 @@ fn latency_job(id: &str, out: &Path, scenario: Scenario, dep: Job, repeats: u32,
             }
         };
         for m in 0..UAVS {
-            push(format!("UAV agent {}", m + 1), time_calls(repeats, |i| ctrl.infer_uav(m, &layer2[i % layer2.len()].uav[m])));
+            push(format!("UAV agent {}", m + 1), time_calls(repeats, |i| ctrl.infer_uav_in(m, &layer2[i % layer2.len()])));
         }
         push("Beamforming agent".into(), time_calls(repeats, |i| ctrl.infer_beam(&layer2[i % layer2.len()].beam)));
         push("6DMA agent".into(), time_calls(repeats, |i| ctrl.infer_sixdma(&layer1[i % layer1.len()])));

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::mlp::{LayerShape, Numeric};
-use sixdma_core::scenario::{FINGERPRINT, SixDmaActor, UAVS, UavActor};
+use sixdma_core::scenario::{OBS_UAV_NEIGHBOURS, SixDmaActor, UAVS, UavLayout};
 
 use super::hdrl::{Checkpoint, write_atomic};
 use super::nets::EnsembleWeights;
@@ -31,8 +31,21 @@ pub fn member_words(w: &EnsembleWeights, member: usize) -> Vec<f32> {
     out
 }
 
-/// Encodes one blob.
+/// Encodes one blob for the default observation layout.
 pub fn encode_blob(
+    agent: AgentKind,
+    index: u8,
+    scheme: Scheme,
+    numeric: Numeric,
+    shapes: &[LayerShape],
+    words: &[f32],
+) -> Result<Vec<u8>, String> {
+    encode_blob_for(UavLayout::Plain, agent, index, scheme, numeric, shapes, words)
+}
+
+/// Encodes one blob of a run on observation layout `layout` (its fingerprint).
+pub fn encode_blob_for(
+    layout: UavLayout,
     agent: AgentKind,
     index: u8,
     scheme: Scheme,
@@ -49,7 +62,7 @@ pub fn encode_blob(
         agent_index: index,
         scheme,
         numeric,
-        fingerprint: FINGERPRINT,
+        fingerprint: layout.fingerprint(),
         layers: heapless::Vec::from_slice(shapes).map_err(|_| "too many layers".to_string())?,
         padding: &[],
         weights: &bytes,
@@ -67,6 +80,9 @@ pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String
     let ck = Checkpoint::from_bytes(&bytes)?;
     let (uav, beam) = (&ck.layer2.actors[0], &ck.layer2.actors[1]);
     let six = &ck.layer1.actors[0];
+    // The UAV actors' input width says the run's observation layout; every blob carries it.
+    let layout = if uav.shape.inputs == OBS_UAV_NEIGHBOURS { UavLayout::Neighbours } else { UavLayout::Plain };
+    let uav_shapes = layout.shapes();
     let mut written = Vec::new();
     for (sub, numeric) in [("weights", Numeric::F32), ("weights-q16", Numeric::Q16_16)] {
         let dir = run_dir.join(sub);
@@ -77,7 +93,7 @@ pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String
         for m in 0..UAVS {
             // A shared UAV actor (one member) goes into every UAV's blob.
             let member = if uav.shape.members == 1 { 0 } else { m };
-            jobs.push((format!("uav{m}.blob"), AgentKind::Uav, m as u8, &UavActor::SHAPES, member_words(uav, member)));
+            jobs.push((format!("uav{m}.blob"), AgentKind::Uav, m as u8, &uav_shapes, member_words(uav, member)));
         }
         // The structured head's blob differs only in its output width (how the core tells them apart).
         let beam_shapes: &[LayerShape] = &sixdma_core::beam_head::BeamHead::from_outputs(beam.shape.outputs)
@@ -86,7 +102,7 @@ pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String
         jobs.push(("beam.blob".into(), AgentKind::Beam, 0, beam_shapes, member_words(beam, 0)));
         jobs.push(("sixdma.blob".into(), AgentKind::SixDma, 0, &SixDmaActor::SHAPES, member_words(six, 0)));
         for (name, kind, index, shapes, words) in jobs {
-            let blob = encode_blob(kind, index, scheme, numeric, shapes, &words)?;
+            let blob = encode_blob_for(layout, kind, index, scheme, numeric, shapes, &words)?;
             let path = dir.join(name);
             write_atomic(&path, &blob)?;
             written.push(path);

@@ -18,8 +18,19 @@ use sixdma_core::scenario::*;
 use super::replay::{PerConfig, Replay, ReplayKind};
 use super::td3::{GroupSpec, MultiTd3, Td3Config, Td3State, gaussian};
 
-/// Joint layer-2 observation: the M UAV observations, then the beam observation.
+/// Joint layer-2 observation on the default layout: the M UAV observations, then the beam
+/// observation ([`l2_obs`] for either layout).
 pub const L2_OBS: usize = UAVS * OBS_UAV + OBS_BEAM;
+
+/// Width of the joint layer-2 observation when o_m has `layout`.
+pub fn l2_obs(layout: UavLayout) -> usize {
+    UAVS * layout.obs_dim() + OBS_BEAM
+}
+
+/// The UAV observation layout of a layer-2 learner, from its joint observation width.
+pub fn layout_of(layer2: &MultiTd3) -> UavLayout {
+    if layer2.obs_dim == l2_obs(UavLayout::Neighbours) { UavLayout::Neighbours } else { UavLayout::Plain }
+}
 /// Joint layer-2 action: the M UAV actions, then the beam action.
 pub const L2_ACT: usize = UAVS * ACT_UAV + ACT_BEAM;
 /// Layer-2 agents: M UAVs and the beamformer.
@@ -110,6 +121,10 @@ pub struct TrainConfig {
     /// One actor shared by the M UAV agents (parameter sharing), exported as M equal blobs.
     #[serde(default)]
     pub shared_uav_actor: bool,
+    /// o_m also carries the other UAVs' positions relative to UAV m (observation layout 3,
+    /// `UavLayout::Neighbours`). Written only when on, so a default run's config.json is as before.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub uav_neighbours: bool,
     /// Initial weight of a behaviour-cloning term toward the actors as the reward-learning
     /// phase finds them (the clone, after a teacher phase), decaying linearly to 0 by the last
     /// episode: TD3+BC's remedy for the collapse of fine-tuned clones. 0 = off.
@@ -148,6 +163,7 @@ impl TrainConfig {
             critic_warmup_episodes: 0,
             beam_head: BeamHeadArg::Direct,
             shared_uav_actor: false,
+            uav_neighbours: false,
             bc_weight: 0.0,
             scenario_toml,
         }
@@ -155,6 +171,11 @@ impl TrainConfig {
 
     pub fn scheme(&self) -> Result<Scheme, String> {
         parse_scheme(&self.scheme)
+    }
+
+    /// The UAV observation layout of the run.
+    pub fn uav_layout(&self) -> UavLayout {
+        if self.uav_neighbours { UavLayout::Neighbours } else { UavLayout::Plain }
     }
 
     /// Nonsense values are errors that name the key (a zero batch used to panic inside burn,
@@ -207,10 +228,11 @@ pub fn parse_scheme(s: &str) -> Result<Scheme, String> {
 }
 
 /// The layer-2 agent groups: the UAV actors (one ensemble), then the beam actor.
-pub fn layer2_groups(head: BeamHead) -> Vec<GroupSpec> {
+pub fn layer2_groups(head: BeamHead, layout: UavLayout) -> Vec<GroupSpec> {
+    let o = layout.obs_dim();
     vec![
-        GroupSpec { members: UAVS, obs_offset: 0, obs_dim: OBS_UAV, act_offset: 0, act_dim: ACT_UAV },
-        GroupSpec { members: 1, obs_offset: UAVS * OBS_UAV, obs_dim: OBS_BEAM, act_offset: UAVS * ACT_UAV, act_dim: head.outputs() },
+        GroupSpec { members: UAVS, obs_offset: 0, obs_dim: o, act_offset: 0, act_dim: ACT_UAV },
+        GroupSpec { members: 1, obs_offset: UAVS * o, obs_dim: OBS_BEAM, act_offset: UAVS * ACT_UAV, act_dim: head.outputs() },
     ]
 }
 
@@ -272,26 +294,35 @@ fn learn(replay: &mut Replay, agent: &mut MultiTd3, batch: usize, beta: f32, rng
     }
 }
 
-/// Joint layer-2 observation of the environment's current state.
-pub fn joint_obs(env: &Env) -> [f32; L2_OBS] {
+/// Joint layer-2 observation of the environment's current state, with o_m on `layout`
+/// (the controller's: `sixdma_core::slot::uav_observation_with_neighbours` for the neighbours).
+pub fn joint_obs(env: &Env, layout: UavLayout) -> Vec<f32> {
     let obs = env.observe();
-    let mut s = [0.0f32; L2_OBS];
-    s[..UAVS * OBS_UAV].copy_from_slice(obs.uav.as_flattened());
-    s[UAVS * OBS_UAV..].copy_from_slice(&obs.beam);
+    let mut s = Vec::with_capacity(l2_obs(layout));
+    match layout {
+        UavLayout::Plain => s.extend_from_slice(obs.uav.as_flattened()),
+        UavLayout::Neighbours => {
+            for m in 0..UAVS {
+                s.extend_from_slice(&sixdma_core::slot::uav_observation_with_neighbours(&obs, m).expect("m < M"));
+            }
+        }
+    }
+    s.extend_from_slice(&obs.beam);
     s
 }
 
-/// The beam agent's part of a joint layer-2 observation.
-pub fn beam_observation(obs: &[f32; L2_OBS]) -> [f32; OBS_BEAM] {
+/// The beam agent's part of a joint layer-2 observation (its last [`OBS_BEAM`] entries,
+/// whichever the UAV layout).
+pub fn beam_observation(obs: &[f32]) -> [f32; OBS_BEAM] {
     let mut beam = [0.0f32; OBS_BEAM];
-    beam.copy_from_slice(&obs[UAVS * OBS_UAV..]);
+    beam.copy_from_slice(&obs[obs.len() - OBS_BEAM..]);
     beam
 }
 
 /// A joint layer-2 action (the M UAV actions, then the beam action, or the structured head's
 /// parameters, which become beams on the CSI of the joint observation `obs`, as the controller
 /// makes them) as the environment's action type.
-pub fn layer2_action(joint: &[f32], obs: &[f32; L2_OBS]) -> Layer2Action {
+pub fn layer2_action(joint: &[f32], obs: &[f32]) -> Layer2Action {
     let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: [0.0; ACT_BEAM] };
     action.uav.as_flattened_mut().copy_from_slice(&joint[..UAVS * ACT_UAV]);
     let beam = &joint[UAVS * ACT_UAV..];
@@ -398,12 +429,14 @@ impl Run {
         cfg.teacher.validate()?;
         let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));
         let head = cfg.beam_head.core();
-        let mut layer2 = MultiTd3::new(layer2_groups(head), L2_OBS, l2_act(head), cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
+        let layout = cfg.uav_layout();
+        let mut layer2 =
+            MultiTd3::new(layer2_groups(head, layout), l2_obs(layout), l2_act(head), cfg.layer2, cfg.seed.wrapping_mul(31).wrapping_add(2));
         if cfg.shared_uav_actor {
             layer2.share_group(0, cfg.seed.wrapping_mul(31).wrapping_add(3));
         }
         attach_beam_reward(&mut layer2, &cfg, &scenario);
-        let replay2 = Replay::new(cfg.replay, cfg.per, cfg.buffer_capacity, L2_OBS, l2_act(head), L2_AGENTS);
+        let replay2 = Replay::new(cfg.replay, cfg.per, cfg.buffer_capacity, l2_obs(layout), l2_act(head), L2_AGENTS);
         let replay1 = Replay::new(cfg.replay, cfg.per, (cfg.buffer_capacity / 10).max(1), OBS_SIXDMA, ACT_SIXDMA, 1);
         Ok(Self {
             dir: dir.to_path_buf(),
@@ -546,7 +579,8 @@ impl Run {
         let (mut r_uav, mut r_beam, mut r_six) = (0.0f32, 0.0f32, 0.0f32);
         let (mut l1, mut l2) = (LossTally::default(), LossTally::default());
         let mut pending: Option<([f32; OBS_SIXDMA], [f32; ACT_SIXDMA])> = None;
-        let mut carried: Option<[f32; L2_OBS]> = None;
+        let mut carried: Option<Vec<f32>> = None;
+        let layout = self.cfg.uav_layout();
         let train_sixdma = scheme != Scheme::Fpa;
         let beta = self.beta();
         let frozen = e < self.cfg.critic_warmup_episodes;
@@ -574,14 +608,14 @@ impl Run {
                 carried = None;
             }
             // The previous slot's next observation, unless a 6DMA decision moved the surface.
-            let s = carried.take().unwrap_or_else(|| joint_obs(&env));
+            let s = carried.take().unwrap_or_else(|| joint_obs(&env, layout));
             let mean = self.layer2.act(&s);
             let a: Vec<f32> = mean.iter().map(|m| (m + sigma * gaussian(&mut self.rng)).clamp(-1.0, 1.0)).collect();
             let action = layer2_action(&a, &s);
             let before_m = *env.uav_positions_m();
             let out = env.step(&action).map_err(|err| format!("{err:?}"))?;
-            let s2 = joint_obs(&env);
-            carried = Some(s2);
+            let s2 = joint_obs(&env, layout);
+            carried = Some(s2.clone());
             let mut r = [0.0f32; L2_AGENTS];
             r[..UAVS].copy_from_slice(&out.reward_uav);
             if self.cfg.uav_shaping != 0.0 {

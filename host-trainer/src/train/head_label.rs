@@ -133,7 +133,7 @@ mod tests {
                 env.act_sixdma(&a).unwrap();
             }
             let a = teacher.layer2_action(&env).unwrap();
-            let obs = joint_obs(&env);
+            let obs = joint_obs(&env, sixdma_core::scenario::UavLayout::Plain);
             let obs_beam = crate::train::hdrl::beam_observation(&obs);
             let (hu, ht) = env.channels();
             let label = head_label(&env, &obs_beam, &a.beam, None);

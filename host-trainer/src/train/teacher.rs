@@ -33,7 +33,7 @@ use sixdma_core::env::Env;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 
-use super::hdrl::{L2_OBS, beam_observation, head_of, joint_obs, l2_act, layer2_action};
+use super::hdrl::{beam_observation, head_of, joint_obs, l2_act, l2_obs, layer2_action, layout_of};
 use super::td3::MultiTd3;
 use crate::baselines::{BaselinePolicy, Policy};
 use sixdma_core::beam_head::BeamHead;
@@ -107,6 +107,8 @@ impl Default for TeacherConfig {
 pub struct Dataset {
     /// Which beam head the layer-2 labels are for (their width).
     pub head: BeamHead,
+    /// The UAV observation layout of the layer-2 observations (their width).
+    pub layout: sixdma_core::scenario::UavLayout,
     pub l2_obs: Vec<f32>,
     pub l2_act: Vec<f32>,
     pub l1_obs: Vec<f32>,
@@ -114,8 +116,8 @@ pub struct Dataset {
 }
 
 impl Dataset {
-    pub fn new(head: BeamHead) -> Self {
-        Self { head, l2_obs: Vec::new(), l2_act: Vec::new(), l1_obs: Vec::new(), l1_act: Vec::new() }
+    pub fn new(head: BeamHead, layout: sixdma_core::scenario::UavLayout) -> Self {
+        Self { head, layout, l2_obs: Vec::new(), l2_act: Vec::new(), l1_obs: Vec::new(), l1_act: Vec::new() }
     }
     pub fn l2_len(&self) -> usize {
         self.l2_act.len() / l2_act(self.head)
@@ -198,7 +200,7 @@ pub fn uav_label(action: &[f32; ACT_UAV]) -> [f32; ACT_UAV] {
 fn layer2_label(
     teacher: &mut BaselinePolicy,
     env: &Env,
-    obs: &[f32; L2_OBS],
+    obs: &[f32],
     head: BeamHead,
     student_beam: Option<&[f32]>,
 ) -> Result<Vec<f32>, String> {
@@ -231,6 +233,7 @@ pub const VALIDATION_EPISODES: u64 = 5;
 /// sensing guard: (mean sum rate, share of slots meeting Γ_min).
 fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &MultiTd3) -> Result<(f32, f32), String> {
     let (mut rate, mut met, mut slots) = (0.0f32, 0u32, 0u32);
+    let layout = layout_of(layer2);
     for seed in VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES {
         let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
         env.reset(seed);
@@ -240,7 +243,7 @@ fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &Mult
                 a.copy_from_slice(&layer1.act(&env.observe_sixdma()));
                 env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
             }
-            let obs = joint_obs(&env);
+            let obs = joint_obs(&env, layout);
             let joint = layer2.act(&obs);
             let mut command = env.shield_layer2(&layer2_action(&joint, &obs));
             sixdma_core::controller::guard_command_sensing(&scenario, &mut command, &env.channels().1);
@@ -300,7 +303,7 @@ fn labelled_episode(
             }
             env.act_sixdma(&act).map_err(|e| format!("{e:?}"))?;
         }
-        let s = joint_obs(&env);
+        let s = joint_obs(&env, data.layout);
         let student_joint = student.map(|(_, l2)| l2.act(&s));
         let own = student_joint.as_deref().map(|j| &j[UAVS * ACT_UAV..]);
         let label = layer2_label(teacher, &env, &s, data.head, own)?;
@@ -439,12 +442,12 @@ pub fn dagger(
     mut on_round: impl FnMut(&RoundRow),
 ) -> Result<Vec<RoundRow>, String> {
     cfg.validate()?;
-    debug_assert_eq!(layer2.obs_dim, L2_OBS);
+    debug_assert_eq!(layer2.obs_dim, l2_obs(layout_of(layer2)));
     let ceiling = validation_ceiling(scenario, scheme)?;
     let mut teacher = BaselinePolicy::new(Policy::Optimizer);
     teacher.gamma_margin_db = cfg.margin_db;
     let mut rng = SplitMix64::new(seed ^ 0x7465_6163_6865_7200);
-    let mut data = Dataset::new(head_of(layer2));
+    let mut data = Dataset::new(head_of(layer2), layout_of(layer2));
     let mut rows = Vec::new();
     let mut k = 0u64;
     type Actors = (Vec<super::nets::EnsembleWeights>, Vec<super::nets::EnsembleWeights>);
