@@ -186,18 +186,20 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
         BlobError::WeightLength { expected, found } => {
             write!(f, "weights are {found} bytes, the declared layers need {expected}")
         }
-        BlobError::FingerprintMismatch { expected, found } => match (UavLayout::from_fingerprint(found), UavLayout::from_fingerprint(expected)) {
-            (Some(layout), Some(runs)) => write!(
-                f,
-                "trained on observation layout {} ({}), this controller runs layout {} ({}){}",
-                layout.version(),
-                layout.describe(),
-                runs.version(),
-                runs.describe(),
-                if cfg!(feature = "uav-neighbours") { "" } else { "; this build has no UAV neighbours (core feature uav-neighbours)" }
-            ),
-            _ => write!(f, "trained for other scenario sizes (fingerprint {found:#018x}, this build is {expected:#018x})"),
-        },
+        BlobError::FingerprintMismatch { expected, found } => {
+            match (UavLayout::from_fingerprint(found), UavLayout::from_fingerprint(expected)) {
+                (Some(layout), Some(runs)) => write!(
+                    f,
+                    "trained on observation layout {} ({}), this controller runs layout {} ({}){}",
+                    layout.version(),
+                    layout.describe(),
+                    runs.version(),
+                    runs.describe(),
+                    if cfg!(feature = "uav-neighbours") { "" } else { "; this build has no UAV neighbours (core feature uav-neighbours)" }
+                ),
+                _ => write!(f, "trained for other scenario sizes (fingerprint {found:#018x}, this build is {expected:#018x})"),
+            }
+        }
         BlobError::WrongAgent => f.write_str("blob is for another agent or agent index"),
         BlobError::NonFiniteWeight { word } => write!(f, "weight word {word} is NaN or infinite"),
         BlobError::BufferTooSmall { needed } => write!(f, "encode buffer too small ({needed} bytes needed)"),
@@ -378,7 +380,8 @@ fn load_beam(bytes: &[u8], layout: UavLayout) -> Result<(BeamNet<'_>, Scheme), L
     };
     #[cfg(feature = "structured-beam-head")]
     {
-        let second = load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::beam_head::HEAD_PARAMS }>(bytes, AgentKind::Beam, 0, layout);
+        let second =
+            load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::beam_head::HEAD_PARAMS }>(bytes, AgentKind::Beam, 0, layout);
         #[cfg(feature = "direct-beam-head")]
         return second.map(|(a, s)| (BeamNet::Structured(a), s)).map_err(|_| first);
         #[cfg(not(feature = "direct-beam-head"))]

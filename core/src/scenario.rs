@@ -40,8 +40,7 @@ const _: () = assert!(ACT_SIXDMA == 3 + 3, "rotation change, azimuth, tilt, leng
 /// Fingerprint of this build's sizes, stamped into every weight blob.
 pub const FINGERPRINT: u64 = crate::fingerprint(ANTENNAS, UAVS, TARGETS);
 /// The fingerprint of blobs trained on the neighbours layout ([`UavLayout::Neighbours`]).
-pub const FINGERPRINT_NEIGHBOURS: u64 =
-    crate::fingerprint_of_layout(crate::OBS_LAYOUT_VERSION_NEIGHBOURS, ANTENNAS, UAVS, TARGETS);
+pub const FINGERPRINT_NEIGHBOURS: u64 = crate::fingerprint_of_layout(crate::OBS_LAYOUT_VERSION_NEIGHBOURS, ANTENNAS, UAVS, TARGETS);
 
 /// What a UAV agent's observation o_m carries, chosen per training run and stamped into every
 /// blob of the run through its fingerprint: the controller runs each blob set with its own

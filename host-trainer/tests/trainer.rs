@@ -300,3 +300,69 @@ fn direct_head_teacher_run_polishes_and_exports_beams() {
     assert_eq!(ctrl.beam_head(), sixdma_core::beam_head::BeamHead::Direct);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--uav-neighbours` in miniature (one teacher round, one reward-learning episode): the same
+/// seed replays bit for bit, config.json records the layout, the blobs carry layout 3's
+/// fingerprint and run in the core on the same observation the trainer built.
+#[test]
+fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
+    use sixdma_core::controller::{Controller, InferenceMode};
+    use sixdma_core::scenario::{ACT_UAV, FINGERPRINT_NEIGHBOURS, UAVS, UavLayout};
+    use sixdma_host::train::teacher::TeacherConfig;
+    let cfg = || {
+        let mut cfg = small_cfg(1);
+        cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 60, polish_steps: 0, ..TeacherConfig::DEFAULT };
+        cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
+        cfg.uav_neighbours = true;
+        cfg
+    };
+    let assert_default_config_unchanged = serde_json::to_string(&small_cfg(1)).unwrap();
+    assert!(!assert_default_config_unchanged.contains("uav_neighbours"), "a default config.json has no new key");
+    let mut runs = Vec::new();
+    for name in ["neighbours-a", "neighbours-b"] {
+        let dir = tmp(name);
+        let mut run = Run::new(&dir, cfg()).unwrap();
+        assert_eq!(run.layer2.obs_dim, sixdma_host::train::hdrl::l2_obs(UavLayout::Neighbours));
+        run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
+        let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
+        assert!(config.contains("\"uav_neighbours\": true") || config.contains("\"uav_neighbours\":true"), "{config}");
+        sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
+        runs.push((dir, run));
+    }
+    let (a, b) = (&runs[0], &runs[1]);
+    assert_eq!(a.1.teacher_rows.len(), b.1.teacher_rows.len());
+    for (x, y) in a.1.teacher_rows.iter().zip(b.1.teacher_rows.iter()) {
+        assert_eq!(x.fit_loss_l2.to_bits(), y.fit_loss_l2.to_bits());
+        assert_eq!(x.validation_sum_rate_bps_hz.to_bits(), y.validation_sum_rate_bps_hz.to_bits());
+    }
+    assert_eq!(a.1.rows.len(), 1);
+    assert_eq!(a.1.rows[0].critic_loss_l2.to_bits(), b.1.rows[0].critic_loss_l2.to_bits());
+    for m in 0..UAVS {
+        let name = format!("weights/uav{m}.blob");
+        assert_eq!(std::fs::read(a.0.join(&name)).unwrap(), std::fs::read(b.0.join(&name)).unwrap(), "{name}");
+    }
+    // Resumed, the run keeps its layout.
+    let again = Run::resume(&a.0).unwrap();
+    assert_eq!(again.cfg.uav_layout(), UavLayout::Neighbours);
+    // Every blob names layout 3; the core runs them on it, as the trainer's actors do.
+    let set = sixdma_host::eval::load_weights(&a.0.join("weights")).unwrap();
+    let blobs = set.blobs();
+    for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {
+        assert_eq!(blob::decode(bytes).unwrap().fingerprint, FINGERPRINT_NEIGHBOURS);
+    }
+    let ctrl = Controller::load(&blobs, InferenceMode::F32).unwrap();
+    assert_eq!(ctrl.uav_layout(), UavLayout::Neighbours);
+    let mut env = sixdma_core::env::Env::new(a.1.scenario, Scheme::Proposed).unwrap();
+    env.reset(1_000_000);
+    let joint = a.1.layer2.act(&sixdma_host::train::hdrl::joint_obs(&env, UavLayout::Neighbours));
+    let obs = env.observe();
+    for m in 0..UAVS {
+        let core = ctrl.infer_uav_in(m, &obs).action;
+        for (c, t) in core.iter().zip(joint[m * ACT_UAV..(m + 1) * ACT_UAV].iter()) {
+            assert!((c - t).abs() < 1e-4, "UAV {m}: core {c} vs trainer {t}");
+        }
+    }
+    for (dir, _) in runs {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
