@@ -271,7 +271,10 @@ fn load_actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usi
 ) -> Result<(Actor<'a, I, H1, H2, O>, Scheme), LoadError> {
     let err = |kind| LoadError { agent, index, kind };
     let meta = blob::decode(bytes).map_err(|e| err(LoadErrorKind::Blob(e)))?;
-    if let Some(found) = UavLayout::from_fingerprint(meta.fingerprint).filter(|f| *f != layout && layout_built(*f)) {
+    // Only a build with both layouts can meet a set that mixes them; one without the
+    // neighbours refuses their fingerprint below (`write_blob_error` names the layout).
+    #[cfg(feature = "uav-neighbours")]
+    if let Some(found) = UavLayout::from_fingerprint(meta.fingerprint).filter(|f| *f != layout) {
         return Err(err(LoadErrorKind::LayoutMismatch { expected: layout, found }));
     }
     meta.expect(agent, index, layout.fingerprint(), &Actor::<I, H1, H2, O>::SHAPES).map_err(|e| err(LoadErrorKind::Blob(e)))?;
@@ -279,21 +282,17 @@ fn load_actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usi
     Ok((actor, meta.scheme))
 }
 
-/// Whether this build can run UAV actors on `layout` (the neighbours need feature `uav-neighbours`).
-const fn layout_built(layout: UavLayout) -> bool {
-    match layout {
-        UavLayout::Plain => true,
-        UavLayout::Neighbours => cfg!(feature = "uav-neighbours"),
-    }
-}
-
-/// The observation layout a blob set runs on: the first UAV blob's, where this build has it
-/// (a blob of a layout left out of the build is then refused by its fingerprint).
+/// The observation layout a blob set runs on: the first UAV blob's (a blob that names none is
+/// refused by its fingerprint when it loads).
+#[cfg(feature = "uav-neighbours")]
 fn layout_of(bytes: &[u8]) -> UavLayout {
-    match blob::decode(bytes).ok().and_then(|m| UavLayout::from_fingerprint(m.fingerprint)) {
-        Some(layout) if layout_built(layout) => layout,
-        _ => UavLayout::Plain,
-    }
+    blob::decode(bytes).ok().and_then(|m| UavLayout::from_fingerprint(m.fingerprint)).unwrap_or_default()
+}
+/// Without feature `uav-neighbours` every set runs on layout 2 (a neighbours blob is refused
+/// by its fingerprint when it loads).
+#[cfg(not(feature = "uav-neighbours"))]
+fn layout_of(_: &[u8]) -> UavLayout {
+    UavLayout::Plain
 }
 
 /// A UAV actor on its observation layout ([`UavLayout`]).
