@@ -226,7 +226,13 @@ fn draw_xy<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &XyPlot) -> 
         } else {
             chart.draw_series(LineSeries::new(drawn, color.stroke_width(2))).map_err(de)?
         };
-        anno.label(s.name.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2)));
+        // The legend shows the line's style too: a gap for a dashed (reference) series.
+        let gap = if s.dashed { 6 } else { 0 };
+        anno.label(s.name.as_str()).legend(move |(x, y)| {
+            EmptyElement::at((x, y))
+                + PathElement::new(vec![(0, 0), (9, 0)], color.stroke_width(2))
+                + PathElement::new(vec![(9 + gap, 0), (24, 0)], color.stroke_width(2))
+        });
         if s.spread == Spread::ErrorBars {
             chart
                 .draw_series(line.iter().map(|c| Circle::new(*c, if plot.x_categories.is_some() { 6 } else { 4 }, color.filled())))
