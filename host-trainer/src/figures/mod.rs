@@ -457,8 +457,8 @@ impl Plan {
             add(Job::Train { scheme: Scheme::Proposed, point: default, seed, method: teacher });
         }
         // The paper's method, the proposed scheme, beside it: the P_max sweep (Figs. 8, 9), and
-        // every seed at the default point (Figs. 5–7). Not the T_r sweep: at 100 episodes these
-        // runs cost four teacher runs each, and Fig. 10 keeps its default point.
+        // every seed at the default point (Figs. 5–7). Not the T_r sweep, to keep the reduced
+        // reproduction short (it learns little at 100 episodes); Fig. 10 keeps its default point.
         for point in config.p_points()? {
             add(Job::Train { scheme: Scheme::Proposed, point, seed: 0, method: reward });
         }
