@@ -211,21 +211,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                 };
                 let per_episode =
                     (0..k as u64).map(|e| episode(EVAL_SEED + e, 0.01 + 0.001 * e as f32 + point.p_max_mw as f32 * 1e-4)).collect();
-                write(
-                    &dir.join("eval.json"),
-                    &EvalOutput {
-                        id: id.clone(),
-                        policy: sixdma_host::train::hdrl::scheme_name(scheme).into(),
-                        scheme: sixdma_host::train::hdrl::scheme_name(scheme).into(),
-                        method: method.kind().into(),
-                        learned: true,
-                        point,
-                        seed,
-                        episodes,
-                        eval_seed: EVAL_SEED,
-                        per_episode,
-                    },
-                );
+                write(&dir.join("eval.json"), &EvalOutput::learned(&id, scheme, method, point, seed, per_episode));
                 let run = run_dir(out, &id);
                 std::fs::create_dir_all(&run).unwrap();
                 if let Method::Teacher { rounds, .. } = method {
@@ -286,21 +272,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                     _ => 1.8,
                 };
                 let per_episode = (0..k as u64).map(|e| episode(EVAL_SEED + e, rate)).collect();
-                write(
-                    &dir.join("eval.json"),
-                    &EvalOutput {
-                        id: id.clone(),
-                        policy: policy.name().into(),
-                        scheme: sixdma_host::train::hdrl::scheme_name(scheme).into(),
-                        method: "baseline".into(),
-                        learned: false,
-                        point,
-                        seed: 0,
-                        episodes: 0,
-                        eval_seed: EVAL_SEED,
-                        per_episode,
-                    },
-                );
+                write(&dir.join("eval.json"), &EvalOutput::baseline(&id, policy, scheme, point, per_episode));
             }
             Job::Latency { .. } => {
                 let rows = ["UAV agent 1", "UAV agent 2", "UAV agent 3", "UAV agent 4", "Beamforming agent", "6DMA agent"]

@@ -564,6 +564,50 @@ pub struct EvalOutput {
     pub per_episode: Vec<EpisodeEval>,
 }
 
+impl EvalOutput {
+    /// A learned scheme's evaluation (`episodes`: reward episodes or teacher rounds).
+    pub fn learned(id: &str, scheme: Scheme, method: Method, point: GridPoint, seed: u64, per_episode: Vec<EpisodeEval>) -> Self {
+        let episodes = match method {
+            Method::Teacher { rounds, .. } => rounds as u64,
+            Method::Reward { episodes } => episodes,
+        };
+        let name = scheme_name(scheme).to_string();
+        Self {
+            id: id.into(),
+            policy: name.clone(),
+            scheme: name,
+            method: method.kind().into(),
+            learned: true,
+            point,
+            seed,
+            episodes,
+            eval_seed: EVAL_SEED,
+            per_episode,
+        }
+    }
+
+    /// A baseline's evaluation under `scheme`'s freedom.
+    pub fn baseline(id: &str, policy: Policy, scheme: Scheme, point: GridPoint, per_episode: Vec<EpisodeEval>) -> Self {
+        Self {
+            id: id.into(),
+            policy: policy.name().into(),
+            scheme: scheme_name(scheme).into(),
+            method: "baseline".into(),
+            learned: false,
+            point,
+            seed: 0,
+            episodes: 0,
+            eval_seed: EVAL_SEED,
+            per_episode,
+        }
+    }
+
+    /// The mean sum rate over the episodes.
+    pub fn mean_sum_rate_bps_hz(&self) -> f64 {
+        self.per_episode.iter().map(|e| e.sum_rate_bps_hz as f64).sum::<f64>() / self.per_episode.len().max(1) as f64
+    }
+}
+
 /// One timed agent of Table III.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LatencyRow {
@@ -727,27 +771,9 @@ fn train_job(
     }
     let per_episode =
         crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario(base)?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
-    let mean = per_episode.iter().map(|e| e.sum_rate_bps_hz as f64).sum::<f64>() / per_episode.len().max(1) as f64;
-    let episodes = match method {
-        Method::Teacher { rounds, .. } => rounds as u64,
-        Method::Reward { episodes } => episodes,
-    };
-    write_json(
-        &job_dir(out, id).join("eval.json"),
-        &EvalOutput {
-            id: id.into(),
-            policy: scheme_name(scheme).into(),
-            scheme: scheme_name(scheme).into(),
-            method: method.kind().into(),
-            learned: true,
-            point,
-            seed,
-            episodes,
-            eval_seed: EVAL_SEED,
-            per_episode,
-        },
-    )?;
-    Ok(format!("trained and evaluated (mean sum rate {mean:.4} bit/s/Hz)"))
+    let eval = EvalOutput::learned(id, scheme, method, point, seed, per_episode);
+    write_json(&job_dir(out, id).join("eval.json"), &eval)?;
+    Ok(format!("trained and evaluated (mean sum rate {:.4} bit/s/Hz)", eval.mean_sum_rate_bps_hz()))
 }
 
 fn baseline_job(
@@ -764,23 +790,9 @@ fn baseline_job(
         let s = crate::baselines::run_episode(*scenario, scheme, policy, EVAL_SEED + e)?;
         per_episode.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
     }
-    let mean = per_episode.iter().map(|e| e.sum_rate_bps_hz as f64).sum::<f64>() / per_episode.len().max(1) as f64;
-    write_json(
-        &job_dir(out, id).join("eval.json"),
-        &EvalOutput {
-            id: id.into(),
-            policy: policy.name().into(),
-            scheme: scheme_name(scheme).into(),
-            method: "baseline".into(),
-            learned: false,
-            point,
-            seed: 0,
-            episodes: 0,
-            eval_seed: EVAL_SEED,
-            per_episode,
-        },
-    )?;
-    Ok(format!("evaluated (mean sum rate {mean:.4} bit/s/Hz)"))
+    let eval = EvalOutput::baseline(id, policy, scheme, point, per_episode);
+    write_json(&job_dir(out, id).join("eval.json"), &eval)?;
+    Ok(format!("evaluated (mean sum rate {:.4} bit/s/Hz)", eval.mean_sum_rate_bps_hz()))
 }
 
 /// The weights of the proposed default run when its job is done, else seeded random ones.

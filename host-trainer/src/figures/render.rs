@@ -889,51 +889,49 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
     let rate = |r: &SweepRow| (r.sum_rate_bps_hz_mean, r.sum_rate_bps_hz_std);
     let snr = |r: &SweepRow| (r.sensing_snr_db_mean, r.sensing_snr_db_std);
     let log_note = |rows: &[SweepRow]| if wants_log(rows) { " (log scale)" } else { "" };
-    written.extend(plots::save_xy(
-        out,
-        "fig8_sum_rate_vs_pmax",
-        &XyPlot {
-            title: format!("Fig. 8: sum rate versus P_max (T_r = {})", d.t_r_slots),
-            subtitle: format!("{err}; {dashed}"),
-            legend: SeriesLabelPosition::MiddleRight,
-            x_label: "P_max (mW)".into(),
-            y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&p_rows)),
-            series: sweep_series(&p_rows, |r| r.p_max_mw as f64, rate),
-            hline: None,
-            log_y: wants_log(&p_rows),
-            x_categories: None,
-        },
-    )?);
-    written.extend(plots::save_xy(
-        out,
-        "fig9_sensing_snr_vs_pmax",
-        &XyPlot {
-            title: format!("Fig. 9: mean sensing SNR versus P_max (T_r = {})", d.t_r_slots),
-            subtitle: format!("{err}; {dashed}"),
-            legend: SeriesLabelPosition::LowerRight,
-            x_label: "P_max (mW)".into(),
-            y_label: "mean sensing SNR (dB)".into(),
-            series: sweep_series(&p_rows, |r| r.p_max_mw as f64, snr),
-            hline: Some((gamma_min_db, format!("Γ_min = {gamma_min_db} dB"))),
-            log_y: false,
-            x_categories: None,
-        },
-    )?);
-    written.extend(plots::save_xy(
-        out,
-        "fig10_sum_rate_vs_tr",
-        &XyPlot {
-            title: format!("Fig. 10: sum rate versus T_r (P_max = {} mW)", d.p_max_mw),
-            subtitle: format!("{err}; {dashed}"),
-            legend: SeriesLabelPosition::MiddleRight,
-            x_label: "6DMA update period T_r (slots)".into(),
-            y_label: format!("mean sum rate (bit/s/Hz){}", log_note(&t_rows)),
-            series: sweep_series(&t_rows, |r| r.t_r_slots as f64, rate),
-            hline: None,
-            log_y: wants_log(&t_rows),
-            x_categories: None,
-        },
-    )?);
+    let sweep_plot = |title: String, legend, x_label: &str, rows: &[SweepRow], x: fn(&SweepRow) -> f64, sum_rate: bool| XyPlot {
+        title,
+        subtitle: format!("{err}; {dashed}"),
+        legend,
+        x_label: x_label.into(),
+        y_label: if sum_rate { format!("mean sum rate (bit/s/Hz){}", log_note(rows)) } else { "mean sensing SNR (dB)".into() },
+        series: sweep_series(rows, x, if sum_rate { rate } else { snr }),
+        hline: if sum_rate { None } else { Some((gamma_min_db, format!("Γ_min = {gamma_min_db} dB"))) },
+        log_y: sum_rate && wants_log(rows),
+        x_categories: None,
+    };
+    let p_mw = |r: &SweepRow| r.p_max_mw as f64;
+    for (name, title, legend, rows, x_label, x, sum_rate) in [
+        (
+            "fig8_sum_rate_vs_pmax",
+            format!("Fig. 8: sum rate versus P_max (T_r = {})", d.t_r_slots),
+            SeriesLabelPosition::MiddleRight,
+            &p_rows,
+            "P_max (mW)",
+            p_mw as fn(&SweepRow) -> f64,
+            true,
+        ),
+        (
+            "fig9_sensing_snr_vs_pmax",
+            format!("Fig. 9: mean sensing SNR versus P_max (T_r = {})", d.t_r_slots),
+            SeriesLabelPosition::LowerRight,
+            &p_rows,
+            "P_max (mW)",
+            p_mw,
+            false,
+        ),
+        (
+            "fig10_sum_rate_vs_tr",
+            format!("Fig. 10: sum rate versus T_r (P_max = {} mW)", d.p_max_mw),
+            SeriesLabelPosition::MiddleRight,
+            &t_rows,
+            "6DMA update period T_r (slots)",
+            |r: &SweepRow| r.t_r_slots as f64,
+            true,
+        ),
+    ] {
+        written.extend(plots::save_xy(out, name, &sweep_plot(title, legend, x_label, rows, x, sum_rate))?);
+    }
 
     // The 6DMA value at the optimiser over the P_max sweep.
     let mut value = values("p_max", &p_rows);
