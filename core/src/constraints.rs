@@ -169,20 +169,19 @@ fn square_bound(m: f32) -> Option<f32> {
 /// so `s ≥ m²(1+δ)` gives a root above `m` and `s ≤ m²(1−δ)` one below it.
 #[inline(always)]
 pub(crate) fn sqrt_ge(s: f32, m: f32) -> bool {
-    if let Some(m2) = square_bound(m) {
-        if s >= m2 * (1.0 + SQRT_MARGIN) {
-            return true;
-        }
-        if s <= m2 * (1.0 - SQRT_MARGIN) {
-            return false;
-        }
-    }
-    libm::sqrtf(s) >= m
+    sqrt_cmp(s, m, |root, m| root >= m)
 }
 
 /// `libm::sqrtf(s) > m`, decided like [`sqrt_ge`].
 #[inline(always)]
 pub(crate) fn sqrt_gt(s: f32, m: f32) -> bool {
+    sqrt_cmp(s, m, |root, m| root > m)
+}
+
+/// `cmp(libm::sqrtf(s), m)` for `cmp` one of ≥, >: outside the margin both agree, so the
+/// root is taken only inside it.
+#[inline(always)]
+fn sqrt_cmp(s: f32, m: f32, cmp: impl Fn(f32, f32) -> bool) -> bool {
     if let Some(m2) = square_bound(m) {
         if s >= m2 * (1.0 + SQRT_MARGIN) {
             return true;
@@ -191,7 +190,7 @@ pub(crate) fn sqrt_gt(s: f32, m: f32) -> bool {
             return false;
         }
     }
-    libm::sqrtf(s) > m
+    cmp(libm::sqrtf(s), m)
 }
 
 /// `libm::sqrtf(s) <= m`, decided like [`sqrt_ge`] (a negative `s` has a NaN root: false).

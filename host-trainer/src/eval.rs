@@ -137,6 +137,23 @@ fn controller_episodes(
         .collect()
 }
 
+/// A baseline's metrics on seeds `seed ..` under `scheme`'s freedom, deciding with `errors`.
+pub fn baseline_episodes(
+    scenario: Scenario,
+    scheme: sixdma_core::blob::Scheme,
+    policy: Policy,
+    episodes: u32,
+    seed: u64,
+    errors: crate::perception::InputErrors,
+) -> Result<Vec<EpisodeEval>, String> {
+    (seed..seed + episodes as u64)
+        .map(|s| {
+            crate::baselines::run_episode_with_errors(scenario, scheme, policy, s, errors)
+                .map(|summary| EpisodeEval::from_baseline(&summary, scenario.slots as u32))
+        })
+        .collect()
+}
+
 /// Runs `f` on the controller of the blobs in `weights_dir` (the blobs stay borrowed by it).
 fn with_controller<R>(weights_dir: &Path, mode: InferenceMode, f: impl FnOnce(&Controller<'_>) -> Result<R, String>) -> Result<R, String> {
     let set = load_weights(weights_dir)?;
@@ -161,12 +178,7 @@ pub fn evaluate_with_errors(
         let mut rows = vec![row(&format!("learned ({})", mode.name()), &controller_episodes(ctrl, scenario, episodes, seed, errors)?)];
         if baselines {
             for policy in Policy::ALL {
-                let mut per = Vec::new();
-                for e in 0..episodes as u64 {
-                    let s = crate::baselines::run_episode_with_errors(scenario, ctrl.scheme(), policy, seed + e, errors)?;
-                    per.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
-                }
-                rows.push(row(policy.name(), &per));
+                rows.push(row(policy.name(), &baseline_episodes(scenario, ctrl.scheme(), policy, episodes, seed, errors)?));
             }
         }
         Ok(rows)

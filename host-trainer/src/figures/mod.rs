@@ -785,11 +785,7 @@ fn baseline_job(
     point: GridPoint,
     eval_episodes: u32,
 ) -> Result<String, String> {
-    let mut per_episode = Vec::new();
-    for e in 0..eval_episodes as u64 {
-        let s = crate::baselines::run_episode(*scenario, scheme, policy, EVAL_SEED + e)?;
-        per_episode.push(EpisodeEval::from_baseline(&s, scenario.slots as u32));
-    }
+    let per_episode = crate::eval::baseline_episodes(*scenario, scheme, policy, eval_episodes, EVAL_SEED, InputErrors::NONE)?;
     let eval = EvalOutput::baseline(id, policy, scheme, point, per_episode);
     write_json(&job_dir(out, id).join("eval.json"), &eval)?;
     Ok(format!("evaluated (mean sum rate {:.4} bit/s/Hz)", eval.mean_sum_rate_bps_hz()))

@@ -671,47 +671,45 @@ fn wins_and_losses(sweep: &str, rows: &[SweepRow], key: fn(&SweepRow) -> String)
         );
     }
     // The paper's claimed order: proposed > TD3 > rotation-only, circular-only > FPA.
-    let mut holds = Vec::new();
-    let mut fails = Vec::new();
-    for p in &proposed {
+    let learned_order = proposed.iter().map(|p| {
         let at = |name: &str| rows.iter().find(|r| r.policy == name && key(r) == key(p)).map(|r| r.sum_rate_bps_hz_mean);
-        if let (Some(a), Some(b), Some(c1), Some(c2), Some(d)) =
-            (at("proposed"), at("td3"), at("rotation-only"), at("circular-only"), at("fpa"))
-        {
-            if a > b && b > c1.max(c2) && c1.min(c2) > d {
-                holds.push(key(p));
-            } else {
-                fails.push(key(p));
-            }
+        let holds = match (at("proposed"), at("td3"), at("rotation-only"), at("circular-only"), at("fpa")) {
+            (Some(a), Some(b), Some(c1), Some(c2), Some(d)) => Some(a > b && b > c1.max(c2) && c1.min(c2) > d),
+            _ => None,
+        };
+        (key(p), holds)
+    });
+    s.push_str(&order_line(sweep, "the paper's order proposed > TD3 > rotation-only, circular-only > FPA (on the means)", learned_order));
+    // The same order at the ceilings (td3 shares the proposed ceiling, so it drops out).
+    let ceiling_order = proposed.iter().map(|p| {
+        let at = |scheme: &str| ceiling_of(rows, p, scheme).map(|r| r.sum_rate_bps_hz_mean);
+        let holds = match (at("proposed"), at("rotation-only"), at("circular-only"), at("fpa")) {
+            (Some(a), Some(c1), Some(c2), Some(f)) => Some(a > c1.max(c2) && c1.min(c2) > f),
+            _ => None,
+        };
+        (key(p), holds)
+    });
+    s.push_str(&order_line(sweep, "at the ceilings (the optimiser), proposed > rotation-only, circular-only > FPA", ceiling_order));
+    s
+}
+
+/// "- SWEEP: CLAIM holds at h of n points; not at …" over (point, holds) pairs; a point
+/// missing a value (None) is not counted.
+fn order_line(sweep: &str, claim: &str, points: impl Iterator<Item = (String, Option<bool>)>) -> String {
+    let (mut holds, mut fails) = (Vec::new(), Vec::new());
+    for (point, h) in points {
+        match h {
+            Some(true) => holds.push(point),
+            Some(false) => fails.push(point),
+            None => {}
         }
     }
-    let _ = writeln!(
-        s,
-        "- {sweep}: the paper's order proposed > TD3 > rotation-only, circular-only > FPA (on the means) holds at {} of {} points{}.",
+    format!(
+        "- {sweep}: {claim} holds at {} of {} points{}.\n",
         holds.len(),
         holds.len() + fails.len(),
         if fails.is_empty() { String::new() } else { format!("; not at {}", fails.join(", ")) }
-    );
-    // The same order at the ceilings (td3 shares the proposed ceiling, so it drops out).
-    let (mut c_holds, mut c_fails) = (Vec::new(), Vec::new());
-    for p in &proposed {
-        let at = |scheme: &str| ceiling_of(rows, p, scheme).map(|r| r.sum_rate_bps_hz_mean);
-        if let (Some(a), Some(c1), Some(c2), Some(f)) = (at("proposed"), at("rotation-only"), at("circular-only"), at("fpa")) {
-            if a > c1.max(c2) && c1.min(c2) > f {
-                c_holds.push(key(p));
-            } else {
-                c_fails.push(key(p));
-            }
-        }
-    }
-    let _ = writeln!(
-        s,
-        "- {sweep}: at the ceilings (the optimiser), proposed > rotation-only, circular-only > FPA holds at {} of {} points{}.",
-        c_holds.len(),
-        c_holds.len() + c_fails.len(),
-        if c_fails.is_empty() { String::new() } else { format!("; not at {}", c_fails.join(", ")) }
-    );
-    s
+    )
 }
 
 fn img(name: &str) -> String {
