@@ -285,25 +285,7 @@ impl RodReach {
     /// How far `center_m` lies outside the reachable set (0 inside, within
     /// [`REACH_TOLERANCE_M`]), in metres.
     pub fn outside_m(&self, center_m: &Vec3) -> f32 {
-        max_f32(self.outside_exact_m(center_m) - REACH_TOLERANCE_M, 0.0)
-    }
-
-    fn outside_exact_m(&self, center_m: &Vec3) -> f32 {
-        let v = center_m - self.pivot_m;
-        let r = v.norm();
-        let radial = max_f32(max_f32(self.length_m_min - r, r - self.length_m_max), 0.0);
-        if r <= 0.0 {
-            return radial;
-        }
-        let cos_tilt = (v.dot(&self.axis) / r).clamp(-1.0, 1.0);
-        // Within the tilt limit (acos is decreasing): no arc, and no acosf.
-        if cos_tilt >= crate::trig::sincosf(self.tilt_rad_max).1 {
-            return radial;
-        }
-        let tilt = libm::acosf(cos_tilt);
-        // Arc length past the tilt limit at this radius.
-        let angular = max_f32((tilt - self.tilt_rad_max) * r, 0.0);
-        max_f32(radial, angular)
+        self.tilted().outside_m(center_m)
     }
 
     /// Nearest reachable point (radial clamp, then tilt clamp towards the axis).
@@ -312,25 +294,73 @@ impl RodReach {
     /// point: the result is then a NaN point, which every check rejects (the pose shield keeps
     /// the current centre), rather than a point the rod cannot be shown to reach.
     pub fn project(&self, center_m: &Vec3) -> Vec3 {
-        if !(self.length_m_min <= self.length_m_max) {
+        self.tilted().project(center_m)
+    }
+
+    /// This reach with `(sin, cos)` of its tilt limit computed once.
+    pub(crate) fn tilted(&self) -> TiltedReach<'_> {
+        let (sin, cos) = crate::trig::sincosf(self.tilt_rad_max);
+        TiltedReach { reach: self, tilt_sin: sin, tilt_cos: cos }
+    }
+}
+
+/// A [`RodReach`] with `(sin, cos)` of its tilt limit at hand: the pose shield tests up to 37
+/// candidate centres per call against the same limit, so it computes them once (the same
+/// bits as computing them per test).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TiltedReach<'a> {
+    pub(crate) reach: &'a RodReach,
+    tilt_sin: f32,
+    tilt_cos: f32,
+}
+
+impl TiltedReach<'_> {
+    /// [`RodReach::outside_m`].
+    pub(crate) fn outside_m(&self, center_m: &Vec3) -> f32 {
+        max_f32(self.outside_exact_m(center_m) - REACH_TOLERANCE_M, 0.0)
+    }
+
+    fn outside_exact_m(&self, center_m: &Vec3) -> f32 {
+        let reach = self.reach;
+        let v = center_m - reach.pivot_m;
+        let r = v.norm();
+        let radial = max_f32(max_f32(reach.length_m_min - r, r - reach.length_m_max), 0.0);
+        if r <= 0.0 {
+            return radial;
+        }
+        let cos_tilt = (v.dot(&reach.axis) / r).clamp(-1.0, 1.0);
+        // Within the tilt limit (acos is decreasing): no arc, and no acosf.
+        if cos_tilt >= self.tilt_cos {
+            return radial;
+        }
+        let tilt = libm::acosf(cos_tilt);
+        // Arc length past the tilt limit at this radius.
+        let angular = max_f32((tilt - reach.tilt_rad_max) * r, 0.0);
+        max_f32(radial, angular)
+    }
+
+    /// [`RodReach::project`].
+    pub(crate) fn project(&self, center_m: &Vec3) -> Vec3 {
+        let reach = self.reach;
+        if !(reach.length_m_min <= reach.length_m_max) {
             return Vec3::repeat(f32::NAN);
         }
-        let v = center_m - self.pivot_m;
+        let v = center_m - reach.pivot_m;
         let r = v.norm();
-        let dir = if r > 1e-9 && finite3(&v) { v / r } else { self.axis };
-        let cos_tilt = dir.dot(&self.axis).clamp(-1.0, 1.0);
+        let dir = if r > 1e-9 && finite3(&v) { v / r } else { reach.axis };
+        let cos_tilt = dir.dot(&reach.axis).clamp(-1.0, 1.0);
         // tilt > tilt_max as cos(tilt) < cos(tilt_max) (acos is decreasing): no acosf.
-        let (s, c) = crate::trig::sincosf(self.tilt_rad_max);
+        let (s, c) = (self.tilt_sin, self.tilt_cos);
         let dir = if cos_tilt < c {
-            let perp = dir - self.axis * cos_tilt;
+            let perp = dir - reach.axis * cos_tilt;
             let pn = perp.norm();
-            let perp = if pn > 1e-9 { perp / pn } else { any_perpendicular(&self.axis) };
-            self.axis * c + perp * s
+            let perp = if pn > 1e-9 { perp / pn } else { any_perpendicular(&reach.axis) };
+            reach.axis * c + perp * s
         } else {
             dir
         };
-        let r = if r.is_finite() { r.clamp(self.length_m_min, self.length_m_max) } else { self.length_m_min };
-        self.pivot_m + dir * r
+        let r = if r.is_finite() { r.clamp(reach.length_m_min, reach.length_m_max) } else { reach.length_m_min };
+        reach.pivot_m + dir * r
     }
 }
 
@@ -472,10 +502,16 @@ pub fn check_rotation(previous: &[f32; 3], next: &[f32; 3], limit: &RotationLimi
 
 /// The new surface centre against the rod's reachable set and the per-update step.
 pub fn check_reach(previous_m: &Vec3, next_m: &Vec3, reach: &RodReach) -> Option<Violation> {
+    check_reach_tilted(previous_m, next_m, &reach.tilted())
+}
+
+/// [`check_reach`] with the tilt limit's `(sin, cos)` at hand.
+pub(crate) fn check_reach_tilted(previous_m: &Vec3, next_m: &Vec3, tilted: &TiltedReach<'_>) -> Option<Violation> {
+    let reach = tilted.reach;
     if !finite3(next_m) || !finite3(previous_m) {
         return Some(Violation::non_finite(0));
     }
-    let outside = reach.outside_m(next_m);
+    let outside = tilted.outside_m(next_m);
     // A step within the limit adds nothing to a finite `outside` (≥ 0): skip its root.
     let step_ok = outside.is_finite() && sqrt_le((next_m - previous_m).norm_squared(), reach.step_m_max);
     let excess = if step_ok { outside } else { max_f32(outside, (next_m - previous_m).norm() - reach.step_m_max) };
@@ -507,8 +543,20 @@ pub fn check_sensing_snr(snr_mean: f32, snr_min: f32) -> Option<Violation> {
 
 /// A pose is admissible after `previous` when rotation, reach and half-space all hold.
 pub fn check_pose(previous: &Pose, next: &Pose, normal: &Vec3, points_m: &[Vec3], limits: &Limits) -> Option<Violation> {
+    check_pose_tilted(previous, next, normal, points_m, limits, &limits.reach.tilted())
+}
+
+/// [`check_pose`] with the tilt limit's `(sin, cos)` at hand (`tilted` is `limits.reach`'s).
+pub(crate) fn check_pose_tilted(
+    previous: &Pose,
+    next: &Pose,
+    normal: &Vec3,
+    points_m: &[Vec3],
+    limits: &Limits,
+    tilted: &TiltedReach<'_>,
+) -> Option<Violation> {
     check_rotation(&previous.rotation_rad, &next.rotation_rad, &limits.rotation)
-        .or_else(|| check_reach(&previous.center_m, &next.center_m, &limits.reach))
+        .or_else(|| check_reach_tilted(&previous.center_m, &next.center_m, tilted))
         .or_else(|| check_half_space(&next.center_m, normal, points_m))
 }
 

@@ -21,7 +21,7 @@
 //! simulations), and `sim`, one slot of the controller against it, its audit and its trace.
 //! The controller's modules never import them (`cargo xtask ci` checks).
 #![no_std]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 // `!(x >= limit)` is deliberate throughout: it is true for NaN, so a NaN input takes the safe
 // branch. Rewriting it with partial_cmp would hide that.
@@ -34,6 +34,8 @@ pub mod blob;
 pub mod channel;
 pub mod constraints;
 pub mod controller;
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+mod dense_m4;
 #[cfg(feature = "sim")]
 pub mod env;
 pub mod geometry;

@@ -6,8 +6,9 @@
 //! 35 k-parameter controller fits a 64 KiB-RAM part with its weights in flash.
 //!
 //! f32: each dot product has 4 partial sums (product `c` goes to sum `c mod 4`), summed in
-//! one fixed order ([`dot_f32`]); rows are computed 4 at a time so each input is loaded once
-//! per block. No fused operations: the host and the Cortex-M4F compute the same bits.
+//! one fixed order ([`dot_f32`]). On the Cortex-M4F an assembly kernel (`dense_m4`, the
+//! core's one `unsafe` module) computes 4 rows at a time with multi-register loads; no fused
+//! operations anywhere, so the host and the M4 compute the same bits.
 //!
 //! Fixed point: Q16.16 (`I16F16`) weights and activations, exact products accumulated in
 //! Q32.32 with saturation, rounded to nearest on the way back; tanh from a 193-entry table on
@@ -196,11 +197,9 @@ pub fn to_q16(x: f32) -> I16F16 {
 
 /// Partial sums per dot product in the f32 path.
 const LANES: usize = 4;
-// `dot_f32` and `dot_block_f32` end in a fixed pairwise reduction of exactly four partial sums.
+// `dot_f32` ends in a fixed pairwise reduction of exactly four partial sums, and the M4
+// kernel keeps four per row.
 const _: () = assert!(LANES == 4);
-/// Rows of a layer computed together in the f32 path: each input chunk is loaded once for
-/// the whole block. Blocking changes no bits (each row keeps its own partial sums).
-const ROW_BLOCK: usize = 4;
 
 #[inline(always)]
 fn word(bytes: &[u8]) -> u32 {
@@ -248,9 +247,9 @@ fn load_f32(bits: u32, numeric: Numeric) -> f32 {
 /// The f32 dot product's one summation order, which every path reproduces bit for bit:
 /// partial sum `j` (of `LANES`) adds `w[c]·x[c]` for `c ≡ j (mod LANES)` in increasing `c`
 /// over the whole chunks, the `NI mod LANES` leftover products go to a tail sum in order,
-/// then `((s0 + s1) + (s2 + s3)) + tail`. Independent partial sums break the add-latency
-/// chain (the M4's FPU pipeline, the host's vector units); no fused operations, so every
-/// target gets the same bits.
+/// then `((s0 + s1) + (s2 + s3)) + tail` ([`with_tail`]: no `+ tail` when nothing is left
+/// over). Independent partial sums break the add-latency chain (the M4's FPU pipeline, the
+/// host's vector units); no fused operations, so every target gets the same bits.
 #[inline(always)]
 fn dot_f32<const NI: usize>(row: &[u32; NI], x: &[f32; NI]) -> f32 {
     let (wc, wt) = row.as_chunks::<LANES>();
@@ -261,51 +260,37 @@ fn dot_f32<const NI: usize>(row: &[u32; NI], x: &[f32; NI]) -> f32 {
             s[j] += f32::from_bits(w[j]) * x[j];
         }
     }
+    with_tail((s[0] + s[1]) + (s[2] + s[3]), wt, xt)
+}
+
+/// `reduced + tail`, the tail being the `NI mod LANES` leftover products summed in order; with
+/// no leftover, `reduced` itself (not `reduced + 0`, which differs only at −0).
+#[inline(always)]
+fn with_tail(reduced: f32, wt: &[u32], xt: &[f32]) -> f32 {
+    if wt.is_empty() {
+        return reduced;
+    }
     let mut tail = 0.0f32;
     for (w, x) in wt.iter().zip(xt) {
         tail += f32::from_bits(*w) * *x;
     }
-    ((s[0] + s[1]) + (s[2] + s[3])) + tail
+    reduced + tail
 }
 
-/// [`dot_f32`] of `ROW_BLOCK` rows at once (the same bits per row): each chunk of inputs is
-/// loaded once and used by every row of the block.
+/// The aligned f32 layer on the Cortex-M4F: [`crate::dense_m4`] computes the dot products of
+/// every whole 4-row block over the whole chunks of inputs; each row gets its tail, bias and
+/// activation here, in [`dot_f32`]'s order, so the bits are the host's.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
 #[inline(always)]
-fn dot_block_f32<const NI: usize>(rows: &[[u32; NI]; ROW_BLOCK], x: &[f32; NI]) -> [f32; ROW_BLOCK] {
-    let (xc, xt) = x.as_chunks::<LANES>();
-    let main = xc.len() * LANES;
-    let mut s = [[0.0f32; LANES]; ROW_BLOCK];
-    // Two chunks per step (the same order per partial sum): half the loop overhead.
-    let (xc2, xc1) = xc.as_chunks::<2>();
-    for (c2, xs2) in xc2.iter().enumerate() {
-        for (h, xs) in xs2.iter().enumerate() {
-            let c = 2 * c2 + h;
-            for (si, row) in s.iter_mut().zip(rows) {
-                for j in 0..LANES {
-                    si[j] += f32::from_bits(row[c * LANES + j]) * xs[j];
-                }
-            }
-        }
+fn dense_f32_m4<const NI: usize>(rows: &[[u32; NI]], bias: &[u32], x: &[f32; NI], output: &mut [f32], act: Activation) {
+    use crate::dense_m4::{BLOCK_ROWS, block_dots};
+    let blocked = if NI >= LANES { output.len() / BLOCK_ROWS * BLOCK_ROWS } else { 0 };
+    block_dots(rows, x, output);
+    let (_, xt) = x.as_chunks::<LANES>();
+    for (r, ((row, y), b)) in rows.iter().zip(output.iter_mut()).zip(bias).enumerate() {
+        let dot = if r < blocked { with_tail(*y, row.as_chunks::<LANES>().1, xt) } else { dot_f32(row, x) };
+        *y = activate_f32(f32::from_bits(*b) + dot, act);
     }
-    for (h, xs) in xc1.iter().enumerate() {
-        let c = 2 * xc2.len() + h;
-        for (si, row) in s.iter_mut().zip(rows) {
-            for j in 0..LANES {
-                si[j] += f32::from_bits(row[c * LANES + j]) * xs[j];
-            }
-        }
-    }
-    let mut tail = [0.0f32; ROW_BLOCK];
-    for (t, row) in tail.iter_mut().zip(rows) {
-        for (w, x) in row[main..].iter().zip(xt) {
-            *t += f32::from_bits(*w) * *x;
-        }
-    }
-    let mut out = [0.0f32; ROW_BLOCK];
-    for ((o, si), t) in out.iter_mut().zip(&s).zip(tail) {
-        *o = ((si[0] + si[1]) + (si[2] + si[3])) + t;
-    }
-    out
 }
 
 #[inline(always)]
@@ -338,25 +323,12 @@ fn dense_f32<const NI: usize, const NO: usize>(
     if numeric == Numeric::F32
         && let Some((rows, bias)) = aligned_layer::<NI, NO>(layer)
     {
-        if !cfg!(target_arch = "arm") {
-            // Off the M4 one row at a time: LLVM vectorises `dot_f32` per row (lane j of one
-            // SSE register accumulates products j, j + 4, …) but vectorises the blocked form
-            // across rows, with shuffles, at ~2/3 of the speed. The same bits either way.
-            for ((row, y), b) in rows.iter().zip(output.iter_mut()).zip(bias) {
-                *y = activate_f32(f32::from_bits(*b) + dot_f32(row, input), act);
-            }
-            return;
-        }
-        let (blocks, rest) = rows.as_chunks::<ROW_BLOCK>();
-        let (out_blocks, out_rest) = output.as_chunks_mut::<ROW_BLOCK>();
-        let (bias_blocks, bias_rest) = bias.as_chunks::<ROW_BLOCK>();
-        for ((block, y), b) in blocks.iter().zip(out_blocks).zip(bias_blocks) {
-            let dots = dot_block_f32(block, input);
-            for ((y, d), b) in y.iter_mut().zip(dots).zip(b) {
-                *y = activate_f32(f32::from_bits(*b) + d, act);
-            }
-        }
-        for ((row, y), b) in rest.iter().zip(out_rest).zip(bias_rest) {
+        #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+        dense_f32_m4(rows, bias, input, output, act);
+        // Off the M4 one row at a time: LLVM vectorises `dot_f32` per row (lane j of one SSE
+        // register accumulates products j, j + 4, …). The same bits either way.
+        #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+        for ((row, y), b) in rows.iter().zip(output.iter_mut()).zip(bias) {
             *y = activate_f32(f32::from_bits(*b) + dot_f32(row, input), act);
         }
         return;
@@ -378,11 +350,14 @@ fn dense_f32_dyn(layer: &Words<'_>, numeric: Numeric, input: &[f32], output: &mu
                 *s += w(k + j) * input[k + j];
             }
         }
-        let mut tail = 0.0f32;
-        for (c, x) in input.iter().enumerate().skip(main) {
-            tail += w(c) * *x;
+        let mut dot = (s[0] + s[1]) + (s[2] + s[3]);
+        if main < ni {
+            let mut tail = 0.0f32;
+            for (c, x) in input.iter().enumerate().skip(main) {
+                tail += w(c) * *x;
+            }
+            dot += tail;
         }
-        let dot = ((s[0] + s[1]) + (s[2] + s[3])) + tail;
         *y = activate_f32(load_f32(word_at(layer, bias_at + r), numeric) + dot, act);
     }
 }

@@ -14,8 +14,8 @@
 
 use crate::channel::C32;
 use crate::constraints::{
-    Limits, advance_m, check_flight_area, check_half_space, check_pose, check_reach, check_tx_power, check_uav_spacing, check_uav_speed,
-    clamp_checked, finite3, max_f32, min_f32, sqrt_gt, sqrt_le,
+    Limits, TiltedReach, advance_m, check_flight_area, check_half_space, check_pose_tilted, check_reach_tilted, check_tx_power,
+    check_uav_spacing, check_uav_speed, clamp_checked, finite3, max_f32, min_f32, sqrt_gt, sqrt_le,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3, front_margin_m, normal_of};
 
@@ -192,13 +192,13 @@ pub fn shield_uav_velocities<const M: usize, const N: usize>(
 /// Clearance a *new* pose keeps between the surface plane and every UAV, end point and target.
 pub const POSE_CLEARANCE_M: f32 = 0.01;
 
-fn lerp_pose(from: &Pose, to: &Pose, t: f32, limits: &Limits) -> Pose {
+fn lerp_pose(from: &Pose, to: &Pose, t: f32, reach: &TiltedReach<'_>) -> Pose {
     let mut rotation_rad = from.rotation_rad;
     for (r, (a, b)) in rotation_rad.iter_mut().zip(from.rotation_rad.iter().zip(to.rotation_rad.iter())) {
         *r = a + (b - a) * t;
     }
     let center = from.center_m + (to.center_m - from.center_m) * t;
-    Pose { center_m: limits.reach.project(&center), rotation_rad }
+    Pose { center_m: reach.project(&center), rotation_rad }
 }
 
 /// Shields a proposed 6DMA pose (taken every T_r slots) given the current pose, the element
@@ -219,7 +219,9 @@ pub fn shield_pose<const N: usize>(
     // The admissibility tests need only the normal (the element layout is rigid: spacing
     // never changes with the pose), so none of them builds the matrix or the offsets.
     let _ = elements_local_m;
-    let admissible = |pose: &Pose| check_pose(current, pose, &normal_of(pose.rotation_rad), points_m, limits).is_none();
+    // Every candidate is tested against the same tilt limit: its sin and cos once.
+    let reach = limits.reach.tilted();
+    let admissible = |pose: &Pose| check_pose_tilted(current, pose, &normal_of(pose.rotation_rad), points_m, limits, &reach).is_none();
     if !current.is_finite() || !admissible(current) {
         report.set(ShieldReport::STATE_INADMISSIBLE | ShieldReport::FALLBACK);
         return (*current, report);
@@ -244,12 +246,12 @@ pub fn shield_pose<const N: usize>(
         }
         target.rotation_rad[axis] = clamped;
     }
-    let projected = limits.reach.project(&target.center_m);
+    let projected = reach.project(&target.center_m);
     if (projected - target.center_m).norm() > 0.0 {
         report.set(ShieldReport::REACH_CLAMPED);
     }
     target.center_m = projected;
-    if check_reach(&current.center_m, &target.center_m, &limits.reach).is_some() {
+    if check_reach_tilted(&current.center_m, &target.center_m, &reach).is_some() {
         // Too long a step: shorten the move of the centre alone, keeping the rotation.
         report.set(ShieldReport::REACH_CLAMPED | ShieldReport::STEP_LIMITED);
         let goal = target.center_m;
@@ -257,8 +259,8 @@ pub fn shield_pose<const N: usize>(
         target.center_m = current.center_m;
         for _ in 0..20 {
             let mid = 0.5 * (lo + hi);
-            let c = limits.reach.project(&(current.center_m + (goal - current.center_m) * mid));
-            if check_reach(&current.center_m, &c, &limits.reach).is_none() {
+            let c = reach.project(&(current.center_m + (goal - current.center_m) * mid));
+            if check_reach_tilted(&current.center_m, &c, &reach).is_none() {
                 lo = mid;
                 target.center_m = c;
             } else {
@@ -271,7 +273,7 @@ pub fn shield_pose<const N: usize>(
     // exactly on the plane could never move again without rounding behind it.
     let clear = |pose: &Pose| {
         let normal = normal_of(pose.rotation_rad);
-        check_pose(current, pose, &normal, points_m, limits).is_none()
+        check_pose_tilted(current, pose, &normal, points_m, limits, &reach).is_none()
             && points_m.iter().all(|p| front_margin_m(&pose.center_m, &normal, p) >= POSE_CLEARANCE_M)
     };
     if clear(&target) {
@@ -282,7 +284,7 @@ pub fn shield_pose<const N: usize>(
     let mut best = *current;
     for _ in 0..16 {
         let mid = 0.5 * (lo + hi);
-        let candidate = lerp_pose(current, &target, mid, limits);
+        let candidate = lerp_pose(current, &target, mid, &reach);
         if clear(&candidate) {
             lo = mid;
             best = candidate;

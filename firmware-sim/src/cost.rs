@@ -9,8 +9,8 @@
 
 use sixdma_core::beam_head::BeamHead;
 use sixdma_core::controller::{InferenceMode, STAGES, Stage};
-use sixdma_core::mlp::Numeric;
-use sixdma_core::scenario::{ACTOR_HIDDEN, SixDmaActor, UAVS, UavActor};
+use sixdma_core::mlp::{LayerShape, Numeric};
+use sixdma_core::scenario::{SixDmaActor, UAVS, UavActor};
 use sixdma_core::shield::ShieldReport;
 use sixdma_core::sim::SlotRecord;
 
@@ -21,13 +21,20 @@ pub struct CostModel {
     /// storage): `[[f32 on f32, f32 on Q16.16], [fixed on f32, fixed on Q16.16]]`. A storage
     /// that is not the pass's own is converted word by word in the shared runtime-size loop,
     /// which costs far more than the MAC.
+    /// For the f32 pass on f32 words this prices the MACs the M4 kernel computes (whole
+    /// 4-row blocks over whole 4-input chunks, `core::dense_m4`); the rest are
+    /// [`Self::milli_insn_per_mac_f32_rest`].
     pub milli_insn_per_mac: [[u32; 2]; 2],
-    /// Per output neuron: bias, activation, row set-up.
-    pub insn_per_neuron: u32,
+    /// f32 pass on f32 words: per MAC outside the kernel (the `NI mod 4` tail products, the
+    /// rows after the last whole block), computed by the safe per-row loop.
+    pub milli_insn_per_mac_f32_rest: u32,
+    /// Per output neuron (bias, activation, row set-up), by pass `[f32, fixed]`.
+    pub insn_per_neuron: [u32; 2],
     /// Per `trig::tanhf` (output layer of the f32 pass; the fixed pass uses a table).
     pub insn_per_tanhf: u32,
-    /// Per observation entry: finiteness check, Q16.16 conversion.
-    pub insn_per_input: u32,
+    /// Per observation entry, by pass `[f32, fixed]`: finiteness check (and the fixed pass's
+    /// Q16.16 conversion).
+    pub insn_per_input: [u32; 2],
     /// Per actor call: fixed overhead.
     pub insn_per_actor: u32,
     /// The structured beam head's closed form (`core::beam_head`): the N×N matrix, its
@@ -55,27 +62,28 @@ pub struct CostModel {
 impl CostModel {
     /// Prices calibrated under QEMU (mps2-an386, `-icount shift=0`, both passes, both
     /// storages, both beam heads): each is an upper bound of what was measured, within 10 %
-    /// for the actors (firmware-sim/README.md, "Cost model"). The MAC prices include the
-    /// per-row epilogue of the dense loops (rounding, activation), which the per-neuron price
-    /// does not cover: f32 2.56 (blocked 4×4 rows, two input chunks per step, VMLA), fixed 3.8
-    /// (SMLAL rows two at a time, word pairs), the converting storages 50 and 113.5.
+    /// for the actors (firmware-sim/README.md, "Cost model"). f32: 1.47 per kernel MAC (the
+    /// assembly kernel's 39 instructions per 32 MACs plus its per-block reduction), 6.5 per
+    /// MAC outside it (short loops with their set-up). Fixed: 3.8 per MAC (SMLAL rows two at a
+    /// time, word pairs, the per-row epilogue included). The converting storages 50 and 113.5.
     pub const CORTEX_M4F: CostModel = CostModel {
-        milli_insn_per_mac: [[2_560, 50_000], [113_500, 3_800]],
-        insn_per_neuron: 12,
+        milli_insn_per_mac: [[1_470, 50_000], [113_500, 3_800]],
+        milli_insn_per_mac_f32_rest: 6_500,
+        insn_per_neuron: [8, 12],
         insn_per_tanhf: 25,
-        insn_per_input: 30,
+        insn_per_input: [6, 30],
         insn_per_actor: 600,
         insn_structured_head: 3_000,
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
         insn_sensing_guard: 9_000,
-        insn_shield_pose: 6_000,
-        insn_step_bisection: 14_000,
-        insn_pose_bisection: 20_000,
+        insn_shield_pose: 5_000,
+        insn_step_bisection: 11_000,
+        insn_pose_bisection: 18_000,
     };
 
-    fn actor(&self, inputs: usize, outputs: usize, macs: usize, mode: InferenceMode, storage: Numeric) -> u64 {
+    fn actor(&self, shapes: [LayerShape; 3], mode: InferenceMode, storage: Numeric) -> u64 {
         let m = match mode {
             InferenceMode::F32 => 0,
             InferenceMode::Fixed => 1,
@@ -84,11 +92,20 @@ impl CostModel {
             Numeric::F32 => 0,
             Numeric::Q16_16 => 1,
         };
-        let neurons = 2 * ACTOR_HIDDEN + outputs;
-        let tanh = if mode == InferenceMode::F32 { outputs as u64 * self.insn_per_tanhf as u64 } else { 0 };
-        (macs as u64 * self.milli_insn_per_mac[m][st] as u64).div_ceil(1000)
-            + neurons as u64 * self.insn_per_neuron as u64
-            + inputs as u64 * self.insn_per_input as u64
+        let macs: u64 = shapes.iter().map(|l| l.inputs as u64 * l.outputs as u64).sum();
+        let mac_milli = if (m, st) == (0, 0) {
+            // The M4 kernel's share: whole 4-row blocks × whole 4-input chunks.
+            let kernel: u64 = shapes.iter().map(|l| (l.outputs as u64 / 4 * 4) * (l.inputs as u64 / 4 * 4)).sum();
+            kernel * self.milli_insn_per_mac[0][0] as u64 + (macs - kernel) * self.milli_insn_per_mac_f32_rest as u64
+        } else {
+            macs * self.milli_insn_per_mac[m][st] as u64
+        };
+        let outputs = shapes[2].outputs as u64;
+        let neurons: u64 = shapes.iter().map(|l| l.outputs as u64).sum();
+        let tanh = if mode == InferenceMode::F32 { outputs * self.insn_per_tanhf as u64 } else { 0 };
+        mac_milli.div_ceil(1000)
+            + neurons * self.insn_per_neuron[m] as u64
+            + shapes[0].inputs as u64 * self.insn_per_input[m] as u64
             + tanh
             + self.insn_per_actor as u64
     }
@@ -98,13 +115,11 @@ impl CostModel {
     pub fn slot(&self, rec: &SlotRecord, mode: InferenceMode, storage: &[Numeric; UAVS + 2], head: BeamHead) -> SlotCost {
         let mut insn = [0u64; STAGES];
         for m in 0..UAVS {
-            insn[Stage::UavAgent(m as u8).index()] =
-                self.actor(UavActor::SHAPES[0].inputs as usize, UavActor::SHAPES[2].outputs as usize, UavActor::MACS, mode, storage[m]);
+            insn[Stage::UavAgent(m as u8).index()] = self.actor(UavActor::SHAPES, mode, storage[m]);
         }
         let beam = head.shapes();
         let closed_form = if head == BeamHead::Structured { self.insn_structured_head as u64 } else { 0 };
-        insn[Stage::BeamAgent.index()] =
-            self.actor(beam[0].inputs as usize, beam[2].outputs as usize, head.macs(), mode, storage[UAVS]) + closed_form;
+        insn[Stage::BeamAgent.index()] = self.actor(beam, mode, storage[UAVS]) + closed_form;
         let c = &rec.command;
         let mut shield = self.insn_shield_layer2 as u64;
         if c.shield_uav.has(ShieldReport::SPACING_LIMITED) {
@@ -118,13 +133,7 @@ impl CostModel {
         }
         insn[Stage::Shield.index()] = shield;
         if let Some(six) = &rec.sixdma {
-            insn[Stage::SixDmaAgent.index()] = self.actor(
-                SixDmaActor::SHAPES[0].inputs as usize,
-                SixDmaActor::SHAPES[2].outputs as usize,
-                SixDmaActor::MACS,
-                mode,
-                storage[UAVS + 1],
-            );
+            insn[Stage::SixDmaAgent.index()] = self.actor(SixDmaActor::SHAPES, mode, storage[UAVS + 1]);
             let r = six.command.shield;
             let mut pose = self.insn_shield_pose as u64;
             if r.has(ShieldReport::STEP_LIMITED) {

@@ -121,8 +121,10 @@ pub fn render(result: &RunResult, timing: &Timing, header: &str) -> String {
         us_max / b.budget_us * 100.0,
         b.overruns
     );
-    if let Some((_, cost)) = result.slot_costs.first() {
-        let _ = write!(o, "  priced stages of slot 0 (insn):");
+    // The first slot of the highest price: the one the verdict is decided by.
+    let worst = result.slot_costs.iter().rev().max_by_key(|(_, c)| c.controller_insn());
+    if let Some((_, cost)) = worst {
+        let _ = write!(o, "  priced stages of that slot (insn):");
         for st in Stage::all() {
             if cost.insn[st.index()] > 0 {
                 let _ = write!(o, " {}={}", st.name(), cost.insn[st.index()]);

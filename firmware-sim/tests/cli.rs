@@ -44,8 +44,8 @@ fn rewrite(dir: &Path, file: &str, f: impl FnOnce(&mut Vec<u8>)) {
 #[test]
 fn a_good_directory_runs_and_reports() {
     let d = good_dir("good");
-    // Default timing (168 MHz, CPI 1.5) overruns the 1 ms budget: verdict FAIL, status 1.
-    let out = sim(&["run", "--weights", d.to_str().unwrap(), "--episodes", "2"]);
+    // Half the default clock (84 MHz, CPI 1.5) overruns the 1 ms budget: verdict FAIL, status 1.
+    let out = sim(&["run", "--weights", d.to_str().unwrap(), "--episodes", "2", "--cpu-mhz", "84"]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(1), "{stdout}");
     for needle in [
@@ -59,21 +59,12 @@ fn a_good_directory_runs_and_reports() {
     ] {
         assert!(stdout.contains(needle), "missing `{needle}` in:\n{stdout}");
     }
-    // A faster part meets the budget: PASS, status 0, and the trace is written.
+    // The default part (168 MHz, CPI 1.5) meets it: PASS, status 0, and the trace is written.
     let trace = d.join("run.trace");
-    let out = sim(&[
-        "run",
-        "--weights",
-        d.to_str().unwrap(),
-        "--cpu-mhz",
-        "480",
-        "--cpi",
-        "1",
-        "--trace",
-        trace.to_str().unwrap(),
-        "--no-latency",
-    ]);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
+    let out = sim(&["run", "--weights", d.to_str().unwrap(), "--trace", trace.to_str().unwrap(), "--no-latency"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("verdict: PASS"), "{stdout}");
     assert_eq!(std::fs::read_to_string(&trace).unwrap().lines().count(), 62);
 }
 

@@ -239,9 +239,12 @@ fn cost_model_prices_what_ran_and_the_budget_decides() {
     let costs: Vec<_> = r.slot_costs.iter().map(|(_, c)| *c).collect();
     assert_eq!(costs.len(), 60);
     let m = CostModel::CORTEX_M4F;
-    let uav = (4992 * m.milli_insn_per_mac[0][0] as u64).div_ceil(1000)
-        + 132 * m.insn_per_neuron as u64
-        + 10 * m.insn_per_input as u64
+    // 10 → 64 → 64 → 4: the M4 kernel covers 64·8 + 64·64 + 4·64 MACs, the 2-input tails
+    // of the first layer (64·2) are the rest.
+    let kernel_macs = 64 * 8 + 64 * 64 + 4 * 64;
+    let uav = (kernel_macs * m.milli_insn_per_mac[0][0] as u64 + 64 * 2 * m.milli_insn_per_mac_f32_rest as u64).div_ceil(1000)
+        + 132 * m.insn_per_neuron[0] as u64
+        + 10 * m.insn_per_input[0] as u64
         + 4 * m.insn_per_tanhf as u64
         + m.insn_per_actor as u64;
     for (k, c) in costs.iter().enumerate() {
@@ -251,8 +254,12 @@ fn cost_model_prices_what_ran_and_the_budget_decides() {
         assert_eq!(c.insn[Stage::Plant.index()], 0, "the plant is not flight code");
     }
     assert_eq!(r.budget.controller_insn_max, costs.iter().map(|c| c.controller_insn()).max().unwrap());
-    // A 168 MHz M4F at CPI 1.5 (the default) cannot fit 10 % of 10 ms; a 480 MHz part at CPI 1 can.
-    assert!(r.budget.overruns > 0);
+    // A 168 MHz M4F at CPI 1.5 (the default) fits 10 % of 10 ms; at half the clock it does
+    // not; a 480 MHz part at CPI 1 fits with room.
+    assert_eq!(r.budget.overruns, 0, "max {} insn", r.budget.controller_insn_max);
+    let slow = Timing { cpu_hz: 84e6, ..Timing::default() };
+    let r_slow = scheduler::run(&ctrl, &SimConfig { timing: slow, ..SimConfig::new(42) }).unwrap();
+    assert!(r_slow.budget.overruns > 0);
     let fast = Timing { cpu_hz: 480e6, cycles_per_insn: 1.0, ..Timing::default() };
     let r_fast = scheduler::run(&ctrl, &SimConfig { timing: fast, ..SimConfig::new(42) }).unwrap();
     assert_eq!(r_fast.budget.overruns, 0, "max {} insn", r_fast.budget.controller_insn_max);

@@ -252,6 +252,8 @@ struct Measured {
     per_agent_max: BTreeMap<&'static str, u64>,
     model_ratio_min: f64,
     model_ratio_max: f64,
+    /// Per stage: the model's price over QEMU's count, least and most over the slots.
+    stage_ratio: BTreeMap<&'static str, (f64, f64)>,
     flash_bytes: u64,
     ram_static_bytes: u64,
     stack_bytes_peak: u64,
@@ -356,6 +358,7 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
         per_agent_max: BTreeMap::new(),
         model_ratio_min: f64::INFINITY,
         model_ratio_max: 0.0,
+        stage_ratio: BTreeMap::new(),
         flash_bytes,
         ram_static_bytes,
         stack_bytes_peak: 0,
@@ -393,6 +396,8 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
                 let r = model as f64 / measured as f64;
                 m.model_ratio_min = m.model_ratio_min.min(r);
                 m.model_ratio_max = m.model_ratio_max.max(r);
+                let e = m.stage_ratio.entry(st).or_insert((f64::INFINITY, 0.0));
+                *e = (e.0.min(r), e.1.max(r));
             }
         }
         total += slot;
@@ -469,6 +474,8 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
     for m in &results {
         let agents: Vec<String> = m.per_agent_max.iter().map(|(k, v)| format!("{k}={v}")).collect();
         println!("{} per-stage instruction max: {} (weights {} bytes of flash)", m.numeric, agents.join(" "), m.weights_bytes);
+        let ratios: Vec<String> = m.stage_ratio.iter().map(|(k, (lo, hi))| format!("{k}={lo:.2}-{hi:.2}")).collect();
+        println!("{} per-stage model/qemu: {}", m.numeric, ratios.join(" "));
     }
 
     let mut failures = Vec::new();

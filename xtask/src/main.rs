@@ -18,7 +18,8 @@ tasks:
                 link check, all tests, `figures --quick --out target/figures-quick`, QEMU
                 (both beam heads)
   plant-free    the controller's modules do not name the plant (env, sim; outside comments),
-                and sixdma-core builds without feature `sim`
+                only core/src/dense_m4.rs may allow unsafe code, and sixdma-core builds
+                without feature `sim`
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
   test          cargo test --workspace
@@ -85,6 +86,8 @@ fn clippy() -> Result<(), String> {
 /// The plant (`env`) and the slot loop against it (`sim`) are the simulator's: no other core
 /// module may name them (outside comments), and the core builds without feature `sim`.
 const PLANT_MODULES: [&str; 2] = ["env.rs", "sim.rs"];
+/// The one core module that may contain `unsafe` (the Cortex-M4F dense kernel).
+const UNSAFE_MODULE: &str = "dense_m4.rs";
 const PLANT_NAMES: [&str; 9] = ["crate::env", "crate::sim", "super::env", "super::sim", "env::", "sim::", "Env", "EnvError", "SlotOutcome"];
 
 /// Lines of `text` (Rust source) outside comments that name the plant.
@@ -127,13 +130,25 @@ fn plant_free_check() -> Result<(), String> {
         }
     }
     let lib = std::fs::read_to_string(dir.join("lib.rs")).map_err(|e| format!("lib.rs: {e}"))?;
+    // `unsafe` is denied crate-wide and allowed in the M4 kernel's module alone (its audit
+    // notes are in that file).
+    if !lib.contains("#![deny(unsafe_code)]") {
+        found.push("core/src/lib.rs: `#![deny(unsafe_code)]` is missing".into());
+    }
+    for path in files.iter().filter(|p| p.extension().is_some_and(|x| x == "rs")) {
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        if name != UNSAFE_MODULE && text.contains("allow(unsafe_code)") {
+            found.push(format!("core/src/{name}: allows unsafe code (only core/src/{UNSAFE_MODULE} may)"));
+        }
+    }
     for module in ["env", "sim"] {
         if !lib.contains(&format!("#[cfg(feature = \"sim\")]\npub mod {module};")) {
             found.push(format!("core/src/lib.rs: `pub mod {module};` must be behind #[cfg(feature = \"sim\")]"));
         }
     }
     if !found.is_empty() {
-        return Err(format!("the controller names the plant:\n  {}", found.join("\n  ")));
+        return Err(format!("the controller names the plant or allows unsafe code:\n  {}", found.join("\n  ")));
     }
     let mut cmd = cargo();
     cmd.args([
