@@ -277,6 +277,42 @@ fn with_tail(reduced: f32, wt: &[u32], xt: &[f32]) -> f32 {
     reduced + tail
 }
 
+/// The aligned f32 layer off the M4: 4 rows at a time, each row's 4 partial sums one vector
+/// (one SSE register on x86-64), each input chunk loaded once for the 4 rows; then each row
+/// is reduced and finished as in [`dot_f32`], so the bits are the same.
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+#[inline(always)]
+fn dense_f32_host<const NI: usize>(rows: &[[u32; NI]], bias: &[u32], x: &[f32; NI], output: &mut [f32], act: Activation) {
+    const ROWS: usize = 4;
+    let (xc, xt) = x.as_chunks::<LANES>();
+    let (blocks, rest) = rows.as_chunks::<ROWS>();
+    let (out_blocks, out_rest) = output.as_chunks_mut::<ROWS>();
+    let (bias_blocks, bias_rest) = bias.as_chunks::<ROWS>();
+    for ((block, y), b) in blocks.iter().zip(out_blocks).zip(bias_blocks) {
+        let w: [&[[f32; LANES]]; ROWS] = core::array::from_fn(|r| bytemuck::cast_slice::<u32, f32>(&block[r]).as_chunks::<LANES>().0);
+        let mut s = [[0.0f32; LANES]; ROWS];
+        for (c, x) in xc.iter().enumerate() {
+            for (s, w) in s.iter_mut().zip(&w) {
+                for j in 0..LANES {
+                    s[j] += w[c][j] * x[j];
+                }
+            }
+        }
+        // An optimisation barrier, not a semantic one: seeing the reduction, LLVM's SLP
+        // vectoriser splits each row's sums over two registers with shuffles (2.5× slower,
+        // measured on x86-64).
+        let s = core::hint::black_box(s);
+        for r in 0..ROWS {
+            let reduced = (s[r][0] + s[r][1]) + (s[r][2] + s[r][3]);
+            let dot = with_tail(reduced, block[r].as_chunks::<LANES>().1, xt);
+            y[r] = activate_f32(f32::from_bits(b[r]) + dot, act);
+        }
+    }
+    for ((row, y), b) in rest.iter().zip(out_rest).zip(bias_rest) {
+        *y = activate_f32(f32::from_bits(*b) + dot_f32(row, x), act);
+    }
+}
+
 /// The aligned f32 layer on the Cortex-M4F: [`crate::dense_m4`] computes the dot products of
 /// every whole 4-row block over the whole chunks of inputs; each row gets its tail, bias and
 /// activation here, in [`dot_f32`]'s order, so the bits are the host's.
@@ -325,12 +361,8 @@ fn dense_f32<const NI: usize, const NO: usize>(
     {
         #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
         dense_f32_m4(rows, bias, input, output, act);
-        // Off the M4 one row at a time: LLVM vectorises `dot_f32` per row (lane j of one SSE
-        // register accumulates products j, j + 4, …). The same bits either way.
         #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
-        for ((row, y), b) in rows.iter().zip(output.iter_mut()).zip(bias) {
-            *y = activate_f32(f32::from_bits(*b) + dot_f32(row, input), act);
-        }
+        dense_f32_host(rows, bias, input, output, act);
         return;
     }
     dense_f32_dyn(layer, numeric, input, output, act);
@@ -543,18 +575,25 @@ mod tests {
         }
     }
 
-    /// Blocked f32 rows and single rows (the unaligned path) give the same bits.
+    /// Blocked f32 rows (the aligned path: 4-row blocks, then single rows) and the runtime-size
+    /// path give the same bits, with and without a tail of `NI mod 4` inputs.
     #[test]
     fn blocked_f32_rows_equal_single_rows() {
-        const NI: usize = 15;
-        const NO: usize = 7;
-        let w = words(NI * NO + NO, 3, 1 << 20);
-        let wf: [u32; 16 * 8 + 8] = core::array::from_fn(|i| ((w[i] as i32) as f32 * 1e-6).to_bits());
-        let layer = Words::Aligned(&wf[..NI * NO + NO]);
-        let x: [f32; NI] = core::array::from_fn(|i| (i as f32 * 0.37).sin() * 3.0);
-        let (mut fast, mut slow) = ([0.0f32; NO], [0.0f32; NO]);
-        dense_f32(&layer, Numeric::F32, &x, &mut fast, Activation::Identity);
-        dense_f32_dyn(&layer, Numeric::F32, &x, &mut slow, Activation::Identity);
-        assert_eq!(fast.map(f32::to_bits), slow.map(f32::to_bits));
+        fn check<const NI: usize, const NO: usize>(seed: u64) {
+            let w = words(NI * NO + NO, seed, 1 << 20);
+            let wf: [u32; 16 * 8 + 8] = core::array::from_fn(|i| ((w[i] as i32) as f32 * 1e-6).to_bits());
+            let layer = Words::Aligned(&wf[..NI * NO + NO]);
+            let x: [f32; NI] = core::array::from_fn(|i| (i as f32 * 0.37 + seed as f32).sin() * 3.0);
+            let (mut fast, mut slow) = ([0.0f32; NO], [0.0f32; NO]);
+            dense_f32(&layer, Numeric::F32, &x, &mut fast, Activation::Identity);
+            dense_f32_dyn(&layer, Numeric::F32, &x, &mut slow, Activation::Identity);
+            assert_eq!(fast.map(f32::to_bits), slow.map(f32::to_bits), "{NI}x{NO}, seed {seed}");
+        }
+        for seed in 0..20 {
+            check::<15, 7>(seed);
+            check::<16, 7>(seed);
+            check::<10, 8>(seed);
+            check::<3, 9>(seed);
+        }
     }
 }
