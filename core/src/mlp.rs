@@ -277,13 +277,13 @@ fn with_tail(reduced: f32, wt: &[u32], xt: &[f32]) -> f32 {
     reduced + tail
 }
 
-/// The aligned f32 layer off the M4: 4 rows at a time, each row's 4 partial sums one vector
-/// (one SSE register on x86-64), each input chunk loaded once for the 4 rows; then each row
+/// The aligned f32 layer off the M4: 8 rows at a time, each row's 4 partial sums one vector
+/// (one SSE register on x86-64), each input chunk loaded once for the 8 rows; then each row
 /// is reduced and finished as in [`dot_f32`], so the bits are the same.
 #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
 #[inline(always)]
 fn dense_f32_host<const NI: usize>(rows: &[[u32; NI]], bias: &[u32], x: &[f32; NI], output: &mut [f32], act: Activation) {
-    const ROWS: usize = 4;
+    const ROWS: usize = 8;
     let (xc, xt) = x.as_chunks::<LANES>();
     let (blocks, rest) = rows.as_chunks::<ROWS>();
     let (out_blocks, out_rest) = output.as_chunks_mut::<ROWS>();
@@ -545,9 +545,9 @@ pub const TANH_TABLE_Q16: [i32; 193] = [
 mod tests {
     use super::*;
 
-    fn words(n: usize, seed: u64, scale: i64) -> [u32; 16 * 8 + 8] {
+    fn words(n: usize, seed: u64, scale: i64) -> [u32; 16 * 16 + 16] {
         let mut s = seed;
-        let mut w = [0u32; 16 * 8 + 8];
+        let mut w = [0u32; 16 * 16 + 16];
         for v in w.iter_mut().take(n) {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             *v = (((s >> 33) as i64 % (2 * scale + 1)) - scale) as i32 as u32;
@@ -575,13 +575,13 @@ mod tests {
         }
     }
 
-    /// Blocked f32 rows (the aligned path: 4-row blocks, then single rows) and the runtime-size
+    /// Blocked f32 rows (the aligned path: blocks of rows, then single rows) and the runtime-size
     /// path give the same bits, with and without a tail of `NI mod 4` inputs.
     #[test]
     fn blocked_f32_rows_equal_single_rows() {
         fn check<const NI: usize, const NO: usize>(seed: u64) {
             let w = words(NI * NO + NO, seed, 1 << 20);
-            let wf: [u32; 16 * 8 + 8] = core::array::from_fn(|i| ((w[i] as i32) as f32 * 1e-6).to_bits());
+            let wf: [u32; 16 * 16 + 16] = core::array::from_fn(|i| ((w[i] as i32) as f32 * 1e-6).to_bits());
             let layer = Words::Aligned(&wf[..NI * NO + NO]);
             let x: [f32; NI] = core::array::from_fn(|i| (i as f32 * 0.37 + seed as f32).sin() * 3.0);
             let (mut fast, mut slow) = ([0.0f32; NO], [0.0f32; NO]);
@@ -591,8 +591,9 @@ mod tests {
         }
         for seed in 0..20 {
             check::<15, 7>(seed);
-            check::<16, 7>(seed);
-            check::<10, 8>(seed);
+            check::<15, 11>(seed);
+            check::<16, 13>(seed);
+            check::<10, 16>(seed);
             check::<3, 9>(seed);
         }
     }
