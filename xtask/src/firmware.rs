@@ -15,8 +15,10 @@ const FIRMWARE_TARGET: &str = "thumbv7em-none-eabihf";
 const CALIB_INSN: u64 = 200_000;
 /// Under `-icount shift=0` one instruction is 1 ns; the AN386's SysTick runs at 25 MHz.
 const INSN_PER_TICK_EXPECTED: f64 = 40.0;
-/// The target for the six agents and the shield in one slot.
+/// The targets for the six agents and the shields in one slot: Q16.16 ≤ 200k instructions; f32
+/// the 1 ms budget at 168 MHz and CPI 1.5 (the cost model's default part).
 const CONTROLLER_INSN_TARGET: u64 = 200_000;
+const CONTROLLER_INSN_TARGET_F32: u64 = 112_000;
 
 fn sim_command(args: &[&str]) -> Command {
     let mut cmd = cargo();
@@ -260,9 +262,107 @@ struct Measured {
     weights_bytes: u64,
 }
 
-fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measured, String> {
+/// Builds the firmware image of `numeric` around the blobs in `weights` (plant seeds and
+/// episodes from `o`), runs it on QEMU and returns its output and section sizes; an `@error`
+/// or `@panic` line, or a non-zero exit, is an error. `tag` names the output file.
+fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path, tag: &str) -> Result<(String, ElfSizes), String> {
+    let (seed, episodes) = (o.seed.to_string(), o.episodes.to_string());
+    let mut build = cargo();
+    build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--features"]);
+    build.arg(format!("{}-beam-head", o.beam_head));
+    // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
+    build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
+    build
+        .env("SIXDMA_FW_WEIGHTS", weights)
+        .env("SIXDMA_FW_NUMERIC", numeric)
+        .env("SIXDMA_FW_SEED", &seed)
+        .env("SIXDMA_FW_EPISODES", &episodes);
+    run(&format!("build firmware ({tag}) for {FIRMWARE_TARGET}"), build)?;
+    let elf = target_dir().join(FIRMWARE_TARGET).join("release/sixdma-firmware");
+    let elf_bytes = std::fs::read(&elf).map_err(|e| format!("{}: {e}", elf.display()))?;
+    let sizes = elf_sizes(&elf_bytes)?;
+    let listing: Vec<String> = sizes.sections.iter().map(|(n, a, sz)| format!("{n}@{a:#x}={sz}")).collect();
+    eprintln!("xtask: {tag} ELF sections: {}", listing.join(" "));
+
+    eprintln!("xtask: qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0 ({tag})");
+    let (code, stdout, stderr) = run_qemu(&elf, Duration::from_secs(o.timeout_s))?;
+    std::fs::write(work.join(format!("qemu-{tag}.out")), &stdout).map_err(|e| e.to_string())?;
+    if let Some(l) = stdout.lines().chain(stderr.lines()).find(|l| l.starts_with("@error") || l.starts_with("@panic")) {
+        return Err(format!("firmware ({tag}): {l}"));
+    }
+    if code != 0 {
+        return Err(format!("firmware ({tag}) exited with status {code}; stderr: {}", stderr.trim()));
+    }
+    Ok((stdout, sizes))
+}
+
+/// The refused-blob path on the device: the f32 image built around `good` with one byte of
+/// its beam blob flipped must boot into safe mode (an `@safe-mode` line naming the blob), run
+/// without a panic, and write the host's safe-mode trace (`firmware-sim run --fault bad-blob`)
+/// line for line. Returns the safe mode's most instructions in one slot.
+fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, String> {
+    let bad = work.join("weights-bad-blob");
+    std::fs::create_dir_all(&bad).map_err(|e| format!("{}: {e}", bad.display()))?;
+    for name in ["uav0.blob", "uav1.blob", "uav2.blob", "uav3.blob", "beam.blob", "sixdma.blob"] {
+        let mut bytes = std::fs::read(good.join(name)).map_err(|e| format!("{}: {e}", good.join(name).display()))?;
+        if name == "beam.blob" {
+            let at = bytes.len() / 2;
+            bytes[at] ^= 0x01;
+        }
+        std::fs::write(bad.join(name), bytes).map_err(|e| format!("{}: {e}", bad.join(name).display()))?;
+    }
+    let host_trace = work.join("host-safe-mode.trace");
+    let (seed, episodes) = (o.seed.to_string(), o.episodes.to_string());
+    let good_s = good.to_string_lossy().into_owned();
+    let mut cmd = sim_command(&[
+        "run",
+        "--numeric",
+        "f32",
+        "--weights",
+        &good_s,
+        "--seed",
+        &seed,
+        "--episodes",
+        &episodes,
+        "--no-latency",
+        "--fault",
+        "bad-blob",
+    ]);
+    cmd.arg("--trace").arg(&host_trace);
+    eprintln!("xtask: host firmware-sim (safe mode: --fault bad-blob, seeds {seed}.., {episodes} episodes)");
+    let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
+    if !matches!(out.status.code(), Some(0 | 1)) || !host_trace.exists() {
+        return Err(format!("firmware-sim (safe mode) failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim()));
+    }
+    let (stdout, _) = firmware_on_qemu(o, "f32", &bad, work, "safe-mode")?;
+    let why =
+        stdout.lines().find(|l| l.starts_with("@safe-mode")).ok_or("safe mode: the image with a flipped byte did not refuse its blob")?;
+    if !why.contains("beam") {
+        return Err(format!("safe mode: the refusal does not name the beam blob: {why}"));
+    }
+    let qemu_trace: String = stdout.lines().filter(|l| !l.starts_with('@')).flat_map(|l| [l, "\n"]).collect();
+    let host = std::fs::read_to_string(&host_trace).map_err(|e| e.to_string())?;
+    if let Some(d) = first_difference(&host, &qemu_trace) {
+        return Err(format!("safe-mode trace: QEMU differs from the host firmware-sim: {d} (outputs in {})", work.display()));
+    }
+    eprintln!("xtask: safe-mode trace: QEMU == host, {} lines ({})", host.lines().count(), why.trim_start_matches('@'));
+    let slot_max = stdout
+        .lines()
+        .filter(|l| l.starts_with("@ticks"))
+        .map(|l| {
+            let f = fields(l);
+            CONTROLLER_STAGES.iter().map(|st| f.get(st).copied().unwrap_or(0)).sum::<u64>() * INSN_PER_TICK_EXPECTED as u64
+        })
+        .max()
+        .unwrap_or(0);
+    Ok(slot_max)
+}
+
+/// The weights of the `numeric` image: `--weights`, else random ones (seed 42) in that pass's
+/// own storage, written under `work`.
+fn weights_dir(o: &QemuOptions, numeric: &str, work: &Path) -> Result<PathBuf, String> {
     let storage = if numeric == "fixed" { "q16" } else { "f32" };
-    let weights = match &o.weights {
+    Ok(match &o.weights {
         Some(w) => {
             if w.is_absolute() {
                 w.clone()
@@ -279,7 +379,11 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
             )?;
             w
         }
-    };
+    })
+}
+
+fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measured, String> {
+    let weights = weights_dir(o, numeric, work)?;
     let weights_s = weights.to_string_lossy().into_owned();
     let host_trace = work.join(format!("host-{numeric}.trace"));
     let host_cost = work.join(format!("host-{numeric}.cost"));
@@ -295,33 +399,8 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
         return Err(format!("firmware-sim failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim()));
     }
 
-    let mut build = cargo();
-    build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--features"]);
-    build.arg(format!("{}-beam-head", o.beam_head));
-    // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
-    build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
-    build
-        .env("SIXDMA_FW_WEIGHTS", &weights)
-        .env("SIXDMA_FW_NUMERIC", numeric)
-        .env("SIXDMA_FW_SEED", &seed)
-        .env("SIXDMA_FW_EPISODES", &episodes);
-    run(&format!("build firmware ({numeric}) for {FIRMWARE_TARGET}"), build)?;
-    let elf = target_dir().join(FIRMWARE_TARGET).join("release/sixdma-firmware");
-    let elf_bytes = std::fs::read(&elf).map_err(|e| format!("{}: {e}", elf.display()))?;
-    let sizes = elf_sizes(&elf_bytes)?;
+    let (stdout, sizes) = firmware_on_qemu(o, numeric, &weights, work, numeric)?;
     let (flash_bytes, ram_static_bytes) = (sizes.flash_bytes, sizes.ram_static_bytes);
-    let listing: Vec<String> = sizes.sections.iter().map(|(n, a, sz)| format!("{n}@{a:#x}={sz}")).collect();
-    eprintln!("xtask: {numeric} ELF sections: {}", listing.join(" "));
-
-    eprintln!("xtask: qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0 ({numeric})");
-    let (code, stdout, stderr) = run_qemu(&elf, Duration::from_secs(o.timeout_s))?;
-    std::fs::write(work.join(format!("qemu-{numeric}.out")), &stdout).map_err(|e| e.to_string())?;
-    if let Some(l) = stdout.lines().chain(stderr.lines()).find(|l| l.starts_with("@error") || l.starts_with("@panic")) {
-        return Err(format!("firmware ({numeric}): {l}"));
-    }
-    if code != 0 {
-        return Err(format!("firmware ({numeric}) exited with status {code}; stderr: {}", stderr.trim()));
-    }
 
     // 1. The trace, bit for bit.
     let qemu_trace: String = stdout.lines().filter(|l| !l.starts_with('@')).flat_map(|l| [l, "\n"]).collect();
@@ -437,6 +516,7 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
     for numeric in &o.numerics {
         results.push(qemu_one(&o, numeric, &work)?);
     }
+    let safe_mode_insn = if o.numerics.contains(&"f32") { Some(qemu_safe_mode(&o, &weights_dir(&o, "f32", &work)?, &work)?) } else { None };
 
     println!(
         "\nfirmware on QEMU mps2-an386 (Cortex-M4), {} episodes from seed {}, instructions by SysTick at -icount shift=0",
@@ -493,11 +573,20 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
                 failures.push(format!("{} {name} {value} exceeds firmware/limits.toml's {max}", m.numeric));
             }
         }
-        let target = if m.insn_max < CONTROLLER_INSN_TARGET { "met" } else { "MISSED (reported, not enforced)" };
-        println!("target {:<5} six agents + shield < {CONTROLLER_INSN_TARGET} insn per slot: max {}, {target}", m.numeric, m.insn_max);
+        let goal = if m.numeric == "f32" { CONTROLLER_INSN_TARGET_F32 } else { CONTROLLER_INSN_TARGET };
+        let target = if m.insn_max <= goal { "met" } else { "MISSED (reported, not enforced)" };
+        println!("target {:<5} six agents + shield <= {goal} insn per slot: max {}, {target}", m.numeric, m.insn_max);
+    }
+    if let Some(insn) = safe_mode_insn {
+        let max = limit(&limits, "controller_insn_per_slot_max_f32")?;
+        let verdict = if insn <= max { "ok" } else { "OVER" };
+        println!("limit f32    safe mode (beam blob refused at boot)  {insn:>9} <= {max:<9} {verdict}");
+        if insn > max {
+            failures.push(format!("safe mode {insn} instructions per slot exceeds firmware/limits.toml's {max}"));
+        }
     }
     if failures.is_empty() {
-        println!("qemu: PASS (traces identical to the host, cost model bounds every stage, within limits)");
+        println!("qemu: PASS (traces identical to the host, safe mode included; cost model bounds every stage; within limits)");
         Ok(())
     } else {
         Err(failures.join("; "))
