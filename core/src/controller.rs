@@ -805,15 +805,20 @@ pub enum TelemetryStatus {
     /// No fresh fix for longer, or no estimate of the controller's own: the UAV is commanded
     /// to hover, at its dead-reckoned position (or its fix, or its start point, in that order).
     Held,
+    /// A fresh, finite fix farther from the controller's own estimate than the UAV could have
+    /// flown since ([`telemetry_gate_m`]): refused, and the position dead-reckoned as for a
+    /// missing fix (a blind slot; held after [`MAX_DEAD_RECKONING_SLOTS`]).
+    Rejected,
 }
 
 impl TelemetryStatus {
-    /// One character in the trace: `.` fresh, `d` dead-reckoned, `h` held.
+    /// One character in the trace: `.` fresh, `d` dead-reckoned, `h` held, `x` rejected.
     pub fn code(self) -> char {
         match self {
             TelemetryStatus::Fresh => '.',
             TelemetryStatus::DeadReckoned => 'd',
             TelemetryStatus::Held => 'h',
+            TelemetryStatus::Rejected => 'x',
         }
     }
 }
@@ -854,6 +859,17 @@ impl InputReport {
 
 /// Slots in a row a UAV may fly on dead reckoning before it is held (commanded to hover).
 pub const MAX_DEAD_RECKONING_SLOTS: u32 = 4;
+/// Fix noise the telemetry gate allows on top of the flight distance (m): GNSS-class error.
+pub const TELEMETRY_GATE_MARGIN_M: f32 = 5.0;
+
+/// The telemetry gate (m): how far a fresh fix may lie from the controller's estimate of the
+/// UAV, `2·(1 + blind_slots)·v_max·Δt + TELEMETRY_GATE_MARGIN_M`. After `b` blind slots the
+/// last fix is `b + 1` slots old, and both the UAV and the estimate are within
+/// `(b + 1)·v_max·Δt` of it, so a fix of a UAV within its speed limit is never refused; one
+/// beyond the gate is a glitch (a jump, a frame error), not a flight.
+pub fn telemetry_gate_m(limits: &crate::constraints::Limits, blind_slots: u32) -> f32 {
+    2.0 * (1 + blind_slots) as f32 * limits.uav_speed_mps_max * limits.slot_s + TELEMETRY_GATE_MARGIN_M
+}
 /// Largest disagreement of the encoder's centre with the last pose command, per axis (m).
 pub const POSE_TOLERANCE_M: f32 = 1e-3;
 /// Largest disagreement of the encoder's rotation with the last pose command, per axis (rad).
@@ -917,8 +933,14 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
 // Not inlined: one copy of the per-UAV rule, not one per unrolled UAV (flash).
 #[inline(never)]
 fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, follows: bool) -> (Vec3, TelemetryStatus, u32) {
+    let mut rejected = false;
     if fix.age_slots == 0 && finite3(&fix.position_m) {
-        return (fix.position_m, TelemetryStatus::Fresh, 0);
+        // Gated only against an estimate of the controller's own (a slot that follows).
+        let gate_m = telemetry_gate_m(&s.limits, state.blind_slots[m]);
+        if !follows || (fix.position_m - state.position_m[m]).norm_squared() <= gate_m * gate_m {
+            return (fix.position_m, TelemetryStatus::Fresh, 0);
+        }
+        rejected = true;
     }
     let blind = state.blind_slots[m].saturating_add(1);
     let (p, reckoned) = if follows {
@@ -928,7 +950,11 @@ fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, fo
     } else {
         (s.uav_start_m[m], false)
     };
-    let status = if reckoned && blind <= MAX_DEAD_RECKONING_SLOTS { TelemetryStatus::DeadReckoned } else { TelemetryStatus::Held };
+    let status = match (reckoned && blind <= MAX_DEAD_RECKONING_SLOTS, rejected) {
+        (true, true) => TelemetryStatus::Rejected,
+        (true, false) => TelemetryStatus::DeadReckoned,
+        (false, _) => TelemetryStatus::Held,
+    };
     (p, status, blind)
 }
 

@@ -251,6 +251,9 @@ pub struct Responses {
     pub dead_reckoned: u32,
     /// UAV-slots held in hover for want of telemetry ([`TelemetryStatus::Held`]).
     pub held: u32,
+    /// UAV-slots whose fresh fix failed the telemetry gate and was dead-reckoned instead
+    /// ([`TelemetryStatus::Rejected`]).
+    pub fixes_rejected: u32,
     /// CSI rows refused (NaN or infinite) and computed from the positions instead.
     pub csi_rows_repaired: u32,
     /// Slots whose encoder disagreed with the last pose command.
@@ -267,6 +270,7 @@ impl Responses {
     fn add(&mut self, o: &Responses) {
         self.dead_reckoned += o.dead_reckoned;
         self.held += o.held;
+        self.fixes_rejected += o.fixes_rejected;
         self.csi_rows_repaired += o.csi_rows_repaired;
         self.pose_mismatches += o.pose_mismatches;
         self.safe_mode_slots += o.safe_mode_slots;
@@ -289,6 +293,7 @@ impl RunSummary {
         for t in rec.input.telemetry.iter() {
             r.dead_reckoned += (*t == TelemetryStatus::DeadReckoned) as u32;
             r.held += (*t == TelemetryStatus::Held) as u32;
+            r.fixes_rejected += (*t == TelemetryStatus::Rejected) as u32;
         }
         if let CsiSource::Repaired { rows } = rec.input.csi {
             r.csi_rows_repaired += rows as u32;
@@ -513,8 +518,8 @@ impl<W: Write> TraceWriter<W> {
             let r = &s.responses;
             write!(
                 self,
-                " responses=dead_reckoned:{},held:{},csi_rows_repaired:{},pose_mismatches:{},safe_mode_slots:{}",
-                r.dead_reckoned, r.held, r.csi_rows_repaired, r.pose_mismatches, r.safe_mode_slots
+                " responses=dead_reckoned:{},held:{},fixes_rejected:{},csi_rows_repaired:{},pose_mismatches:{},safe_mode_slots:{}",
+                r.dead_reckoned, r.held, r.fixes_rejected, r.csi_rows_repaired, r.pose_mismatches, r.safe_mode_slots
             )?;
         }
         writeln!(self, " hash={hash:016x}")

@@ -8,6 +8,7 @@
 //! |---|---|---|
 //! | `telemetry-stale:K` | one UAV's fix repeats, ageing, for K slots | dead reckoning, held (hover) after 4 slots |
 //! | `telemetry-dropout:K` | one UAV's fix is NaN for K slots | the same |
+//! | `telemetry-jump:K` | one UAV's fix is 500 m off (finite, fresh) for K slots | refused by the telemetry gate, dead reckoning |
 //! | `csi-nan:K`, `csi-inf:K` | the device has CSI; for K slots one row has a NaN / inf entry | the row computed from the positions |
 //! | `pose-stuck:K` | the positioner ignores K 6DMA commands (that move the surface) | encoder trusted, mismatch reported |
 //! | `pose-slip:K` | the positioner moves half-way for K 6DMA commands (that move it) | the same |
@@ -26,6 +27,9 @@ pub enum FaultKind {
     TelemetryStale(usize),
     /// One UAV's telemetry is NaN (no fix) for `k` slots.
     TelemetryDropout(usize),
+    /// One UAV's fix is fresh and finite but [`JUMP_M`] off, in a seeded horizontal
+    /// direction, for `k` slots (a GNSS glitch, a frame error).
+    TelemetryJump(usize),
     /// The device has CSI every slot; for `k` slots one entry of one row is NaN.
     CsiNan(usize),
     /// As [`FaultKind::CsiNan`] with +inf.
@@ -40,9 +44,10 @@ pub enum FaultKind {
 
 impl FaultKind {
     /// Every kind, as the golden fault traces cover them.
-    pub const GOLDEN: [FaultKind; 7] = [
+    pub const GOLDEN: [FaultKind; 8] = [
         FaultKind::TelemetryStale(3),
         FaultKind::TelemetryDropout(8),
+        FaultKind::TelemetryJump(3),
         FaultKind::CsiNan(5),
         FaultKind::CsiInf(5),
         FaultKind::PoseStuck(2),
@@ -50,7 +55,7 @@ impl FaultKind {
         FaultKind::BadBlob,
     ];
 
-    /// Parses `telemetry-stale:K`, `telemetry-dropout:K`, `csi-nan:K`, `csi-inf:K`,
+    /// Parses `telemetry-stale:K`, `telemetry-dropout:K`, `telemetry-jump:K`, `csi-nan:K`, `csi-inf:K`,
     /// `pose-stuck:K`, `pose-slip:K` (K ≥ 1) or `bad-blob`.
     pub fn parse(s: &str) -> Result<Self, String> {
         if s == "bad-blob" {
@@ -64,13 +69,14 @@ impl FaultKind {
         Ok(match name {
             "telemetry-stale" => FaultKind::TelemetryStale(k),
             "telemetry-dropout" => FaultKind::TelemetryDropout(k),
+            "telemetry-jump" => FaultKind::TelemetryJump(k),
             "csi-nan" => FaultKind::CsiNan(k),
             "csi-inf" => FaultKind::CsiInf(k),
             "pose-stuck" => FaultKind::PoseStuck(k),
             "pose-slip" => FaultKind::PoseSlip(k),
             other => {
                 return Err(format!(
-                    "unknown fault `{other}` (telemetry-stale, telemetry-dropout, csi-nan, csi-inf, pose-stuck, pose-slip, bad-blob)"
+                    "unknown fault `{other}` (telemetry-stale, telemetry-dropout, telemetry-jump, csi-nan, csi-inf, pose-stuck, pose-slip, bad-blob)"
                 ));
             }
         })
@@ -81,6 +87,7 @@ impl FaultKind {
         match *self {
             FaultKind::TelemetryStale(k) => format!("telemetry-stale:{k}"),
             FaultKind::TelemetryDropout(k) => format!("telemetry-dropout:{k}"),
+            FaultKind::TelemetryJump(k) => format!("telemetry-jump:{k}"),
             FaultKind::CsiNan(k) => format!("csi-nan:{k}"),
             FaultKind::CsiInf(k) => format!("csi-inf:{k}"),
             FaultKind::PoseStuck(k) => format!("pose-stuck:{k}"),
@@ -95,6 +102,8 @@ impl FaultKind {
 pub struct InjectedCounts {
     /// UAV-slots whose telemetry was stale or missing.
     pub telemetry_slots: u32,
+    /// UAV-slots whose fix was displaced (fresh and finite, but wrong).
+    pub telemetry_jumps: u32,
     /// CSI rows corrupted.
     pub csi_rows: u32,
     /// 6DMA commands the positioner did not (fully) follow.
@@ -107,10 +116,23 @@ impl InjectedCounts {
     /// Adds another count.
     pub fn add(&mut self, o: &InjectedCounts) {
         self.telemetry_slots += o.telemetry_slots;
+        self.telemetry_jumps += o.telemetry_jumps;
         self.csi_rows += o.csi_rows;
         self.actuator_commands += o.actuator_commands;
         self.bad_blobs += o.bad_blobs;
     }
+}
+
+/// How far a telemetry jump displaces the fix (m): well beyond the telemetry gate
+/// (`sixdma_core::controller::telemetry_gate_m`, 85 m after a fresh fix in the default scenario).
+pub const JUMP_M: f32 = 500.0;
+
+/// How a UAV's telemetry is corrupted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum TelemetryFault {
+    Stale,
+    Dropout,
+    Jump,
 }
 
 /// A draw in `0..n` (0 when `n` is 0).
@@ -121,7 +143,11 @@ fn draw(rng: &mut SplitMix64, n: usize) -> usize {
 /// Where the faults of one episode land: from `fault_seed` and the episode's plant seed.
 #[derive(Clone, Debug)]
 pub struct FaultPlan {
-    telemetry: Option<(bool, usize, std::ops::Range<usize>)>,
+    telemetry: Option<(TelemetryFault, usize, std::ops::Range<usize>)>,
+    /// The seeded unit direction of a telemetry jump.
+    jump_dir: (f32, f32),
+    /// The last slot a jump was counted in (a 6DMA slot reads the telemetry twice).
+    jump_counted: Option<usize>,
     csi: Option<(f32, std::ops::Range<usize>, u64)>,
     /// (stuck, first decision, commands still to disobey): only commands that move count.
     actuator: Option<(bool, usize, usize)>,
@@ -140,6 +166,8 @@ impl FaultPlan {
         let mut rng = SplitMix64::new(fault_seed ^ episode_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut plan = FaultPlan {
             telemetry: None,
+            jump_dir: (1.0, 0.0),
+            jump_counted: None,
             csi: None,
             actuator: None,
             last_fix: [None; UAVS],
@@ -151,12 +179,21 @@ impl FaultPlan {
         let k_max = s.slots;
         for kind in kinds {
             match *kind {
-                FaultKind::TelemetryStale(k) | FaultKind::TelemetryDropout(k) => {
+                FaultKind::TelemetryStale(k) | FaultKind::TelemetryDropout(k) | FaultKind::TelemetryJump(k) => {
                     let k = k.min(k_max.saturating_sub(2));
                     let uav = draw(&mut rng, UAVS);
                     // Never slot 0: the controller needs one fresh fix to reckon from.
                     let start = 1 + draw(&mut rng, k_max.saturating_sub(k + 1));
-                    plan.telemetry = Some((matches!(kind, FaultKind::TelemetryStale(_)), uav, start..start + k));
+                    let how = match kind {
+                        FaultKind::TelemetryStale(_) => TelemetryFault::Stale,
+                        FaultKind::TelemetryDropout(_) => TelemetryFault::Dropout,
+                        _ => TelemetryFault::Jump,
+                    };
+                    let angle_rad = rng.unit_f32() * core::f32::consts::TAU;
+                    // The core's f32 sin/cos: the same bits on every host.
+                    let (sin, cos) = sixdma_core::trig::sincosf(angle_rad);
+                    plan.jump_dir = (cos, sin);
+                    plan.telemetry = Some((how, uav, start..start + k));
                 }
                 FaultKind::CsiNan(k) | FaultKind::CsiInf(k) => {
                     let k = k.min(k_max);
@@ -235,15 +272,26 @@ impl FaultPlan {
                 }
                 continue;
             }
-            let Some((stale, _, _)) = &window else { continue };
-            // Idempotent: the second input of a 6DMA slot gets the same corruption.
+            let Some((how, _, _)) = &window else { continue };
             let fix = &mut input.uav[m];
-            let already = if *stale { fix.age_slots > 0 } else { fix.position_m.x.is_nan() };
+            if *how == TelemetryFault::Jump {
+                // Each read of the slot is displaced; the slot is counted once.
+                fix.position_m.x += JUMP_M * self.jump_dir.0;
+                fix.position_m.y += JUMP_M * self.jump_dir.1;
+                if self.jump_counted != Some(slot) {
+                    self.jump_counted = Some(slot);
+                    self.injected.telemetry_jumps += 1;
+                }
+                continue;
+            }
+            let stale = *how == TelemetryFault::Stale;
+            // Idempotent: the second input of a 6DMA slot gets the same corruption.
+            let already = if stale { fix.age_slots > 0 } else { fix.position_m.x.is_nan() };
             if already {
                 continue;
             }
             self.injected.telemetry_slots += 1;
-            if *stale {
+            if stale {
                 if let Some(last) = self.last_fix[m] {
                     fix.position_m = last.position_m;
                     fix.age_slots = (slot - self.last_fix_slot[m]) as u32;

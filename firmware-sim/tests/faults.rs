@@ -33,6 +33,10 @@ fn every_fault_has_zero_hard_violations_and_its_counted_response() {
             }
             // 4 slots of dead reckoning, then held (hover) for the rest of the dropout.
             FaultKind::TelemetryDropout(k) => assert_eq!((i.telemetry_slots, resp.dead_reckoned, resp.held), (k as u32, 4, k as u32 - 4)),
+            // Each displaced fix is refused and the UAV dead-reckoned: nothing else.
+            FaultKind::TelemetryJump(k) => {
+                assert_eq!((i.telemetry_jumps, resp.fixes_rejected, resp.dead_reckoned, resp.held), (k as u32, k as u32, 0, 0), "{name}")
+            }
             FaultKind::CsiNan(k) | FaultKind::CsiInf(k) => assert_eq!((i.csi_rows, resp.csi_rows_repaired), (k as u32, k as u32), "{name}"),
             FaultKind::PoseStuck(k) | FaultKind::PoseSlip(k) => {
                 assert_eq!((i.actuator_commands, resp.pose_mismatches), (k as u32, k as u32), "{name}")
@@ -47,8 +51,8 @@ fn every_fault_has_zero_hard_violations_and_its_counted_response() {
     }
 }
 
-/// Dead reckoning on the controller's own commands is exact in the simulation, and a repaired
-/// CSI row is the channel the device would have computed: these faults leave every command and
+/// Dead reckoning on the controller's own commands is exact in the simulation (so a refused
+/// jump costs nothing), and a repaired CSI row is the channel the device would have computed: these faults leave every command and
 /// outcome of the clean golden run unchanged; only the `in=` field and the counts differ.
 #[test]
 fn exact_responses_leave_the_clean_run_unchanged() {
@@ -56,7 +60,7 @@ fn exact_responses_leave_the_clean_run_unchanged() {
     let strip = |t: &str| -> Vec<String> {
         t.lines().filter(|l| l.starts_with("k=")).map(|l| l.split(" in=").next().unwrap().to_string()).collect()
     };
-    for kind in [FaultKind::TelemetryStale(3), FaultKind::CsiNan(5), FaultKind::CsiInf(5)] {
+    for kind in [FaultKind::TelemetryStale(3), FaultKind::TelemetryJump(3), FaultKind::CsiNan(5), FaultKind::CsiInf(5)] {
         let faulted = golden_fault_run(kind).unwrap().trace.unwrap();
         assert_ne!(faulted, clean, "{}", kind.name());
         assert_eq!(strip(&faulted), strip(&clean), "{}", kind.name());
