@@ -846,7 +846,8 @@ pub struct InputReport {
     /// Where the CSI came from.
     pub csi: CsiSource,
     /// The encoder's pose disagreed with the last pose command (by more than
-    /// [`POSE_TOLERANCE_M`] or [`POSE_TOLERANCE_RAD`]): the controller trusts the encoder.
+    /// [`POSE_TOLERANCE_M`] or [`POSE_TOLERANCE_RAD`]): the controller plans at the encoder's
+    /// pose, and a pose command must be admissible from both ([`slot::hedge_pose`]).
     pub pose_mismatch: bool,
 }
 
@@ -884,6 +885,9 @@ pub struct ControllerState {
     velocity_mps: [Vec3; UAVS],
     blind_slots: [u32; UAVS],
     pose_expected: Option<Pose>,
+    /// The last pose command (kept across slots, unlike `pose_expected`): what the encoder
+    /// must read for the next pose decision to trust it alone.
+    pose_commanded: Option<Pose>,
 }
 
 impl Default for ControllerState {
@@ -901,6 +905,7 @@ impl ControllerState {
             velocity_mps: [Vec3::zeros(); UAVS],
             blind_slots: [0; UAVS],
             pose_expected: None,
+            pose_commanded: None,
         }
     }
     /// The pose the controller expects the encoder to read: its last command, or the last
@@ -960,7 +965,11 @@ fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, fo
 
 #[inline(never)]
 fn pose_disagrees(state: &ControllerState, measured: &Pose) -> bool {
-    let Some(expected) = &state.pose_expected else { return false };
+    state.pose_expected.as_ref().is_some_and(|expected| poses_differ(expected, measured))
+}
+
+/// Whether two poses differ by more than the encoder tolerance on any axis (NaN differs).
+fn poses_differ(expected: &Pose, measured: &Pose) -> bool {
     let centre = (0..3).any(|i| !((measured.center_m[i] - expected.center_m[i]).abs() <= POSE_TOLERANCE_M));
     let rotation = (0..3).any(|i| !((measured.rotation_rad[i] - expected.rotation_rad[i]).abs() <= POSE_TOLERANCE_RAD));
     centre || rotation
@@ -1039,9 +1048,17 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     let mut action = inference.action;
     hooks.tap(slot, Tap::SixDmaAction(&mut action));
     hooks.enter(Stage::SixDmaShield);
-    let command = slot::shield_sixdma(s, ctrl.scheme(), &input.pose, &telemetry.position_m, &action);
+    let mut command = slot::shield_sixdma(s, ctrl.scheme(), &input.pose, &telemetry.position_m, &action);
+    // The encoder off the last command (now, or since it was given): a stuck actuator or a
+    // wrong encoder, which the controller cannot tell apart; the command must suit both.
+    if let Some(commanded) = state.pose_commanded
+        && poses_differ(&commanded, &input.pose)
+    {
+        command = slot::hedge_pose(s, &input.pose, &commanded, &telemetry.position_m, command);
+    }
     hooks.exit(Stage::SixDmaShield);
     state.pose_expected = Some(command.pose);
+    state.pose_commanded = Some(command.pose);
     let input = InputReport { telemetry: telemetry.status, csi: CsiSource::Computed, pose_mismatch };
     Some(PoseDecision { observation, action, status: status_after_tap(inference.status, &action), command, input })
 }

@@ -50,6 +50,11 @@ impl ShieldReport {
     pub const STEP_LIMITED: u16 = 1 << 11;
     /// The beams missed Γ_min and were blended towards sensing ([`guard_sensing`]).
     pub const SENSING_GUARDED: u16 = 1 << 12;
+    /// The encoder disagreed with the last pose command: the pose had to be admissible from
+    /// both ([`crate::slot::hedge_pose`]).
+    pub const ENCODER_UNCONFIRMED: u16 = 1 << 13;
+    /// ... and the shielded pose was not, so it was replaced.
+    pub const ENCODER_HEDGED: u16 = 1 << 14;
 
     /// Whether `flag` is set.
     pub fn has(self, flag: u16) -> bool {
@@ -80,6 +85,8 @@ const _: () = {
         ShieldReport::STATE_INADMISSIBLE,
         ShieldReport::STEP_LIMITED,
         ShieldReport::SENSING_GUARDED,
+        ShieldReport::ENCODER_UNCONFIRMED,
+        ShieldReport::ENCODER_HEDGED,
     ];
     let mut seen = 0u16;
     let mut i = 0;

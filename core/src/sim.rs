@@ -258,6 +258,9 @@ pub struct Responses {
     pub csi_rows_repaired: u32,
     /// Slots whose encoder disagreed with the last pose command.
     pub pose_mismatches: u32,
+    /// 6DMA decisions whose shielded pose was replaced to be admissible from both the
+    /// encoder's pose and the last command ([`ShieldReport::ENCODER_HEDGED`]).
+    pub poses_hedged: u32,
     /// Slots run in safe mode (refused blobs).
     pub safe_mode_slots: u32,
 }
@@ -273,6 +276,7 @@ impl Responses {
         self.fixes_rejected += o.fixes_rejected;
         self.csi_rows_repaired += o.csi_rows_repaired;
         self.pose_mismatches += o.pose_mismatches;
+        self.poses_hedged += o.poses_hedged;
         self.safe_mode_slots += o.safe_mode_slots;
     }
 }
@@ -299,6 +303,7 @@ impl RunSummary {
             r.csi_rows_repaired += rows as u32;
         }
         r.pose_mismatches += rec.input.pose_mismatch as u32;
+        r.poses_hedged += rec.sixdma.is_some_and(|d| d.command.shield.has(crate::shield::ShieldReport::ENCODER_HEDGED)) as u32;
         r.safe_mode_slots += rec.safe_mode as u32;
     }
 
@@ -518,8 +523,8 @@ impl<W: Write> TraceWriter<W> {
             let r = &s.responses;
             write!(
                 self,
-                " responses=dead_reckoned:{},held:{},fixes_rejected:{},csi_rows_repaired:{},pose_mismatches:{},safe_mode_slots:{}",
-                r.dead_reckoned, r.held, r.fixes_rejected, r.csi_rows_repaired, r.pose_mismatches, r.safe_mode_slots
+                " responses=dead_reckoned:{},held:{},fixes_rejected:{},csi_rows_repaired:{},pose_mismatches:{},poses_hedged:{},safe_mode_slots:{}",
+                r.dead_reckoned, r.held, r.fixes_rejected, r.csi_rows_repaired, r.pose_mismatches, r.poses_hedged, r.safe_mode_slots
             )?;
         }
         writeln!(self, " hash={hash:016x}")

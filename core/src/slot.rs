@@ -10,8 +10,8 @@
 
 use crate::blob::Scheme;
 use crate::channel::C32;
-use crate::constraints::{advance_m, any_perpendicular, check_half_space};
-use crate::geometry::{PlacedArray, Pose, Vec3};
+use crate::constraints::{advance_m, any_perpendicular, check_half_space, check_pose_tilted};
+use crate::geometry::{PlacedArray, Pose, Vec3, normal_of};
 use crate::scenario::*;
 use crate::shield::{ShieldReport, shield_beams, shield_pose, shield_uav_velocities};
 
@@ -219,6 +219,41 @@ pub fn shield_sixdma(s: &Scenario, scheme: Scheme, current: &Pose, uav_m: &[Vec3
     let blocking_proposed = !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
     let (pose, shield) = shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded_points(s, uav_m));
     SixDmaCommand { pose, blocking_proposed, shield }
+}
+
+/// The 6DMA command when the encoder disagrees with the last pose command. The controller
+/// cannot tell a stuck or slipping actuator (the encoder is right) from a wrong encoder (the
+/// last command is right), so the pose it commands must be admissible from both: rotation
+/// step and bounds, reach and step, every point in front. `command` is [`shield_sixdma`]'s
+/// from the encoder's pose, so unless it is a `FALLBACK` it is admissible from the encoder's
+/// pose already and is tested from the last command only. It is kept if it passes; else the
+/// last command, else the encoder's pose, the first admissible from both (flagged
+/// [`ShieldReport::ENCODER_HEDGED`]); else the last command, the positioner's setpoint kept
+/// (also [`ShieldReport::FALLBACK`]). Always flags [`ShieldReport::ENCODER_UNCONFIRMED`].
+pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; UAVS], mut command: SixDmaCommand) -> SixDmaCommand {
+    command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
+    let points = guarded_points(s, uav_m);
+    let reach = s.limits.reach.tilted();
+    let from = |start: &Pose, p: &Pose, normal: &Vec3| check_pose_tilted(start, p, normal, &points, &s.limits, &reach).is_none();
+    let shielded_from_encoder = !command.shield.has(ShieldReport::FALLBACK);
+    let normal = normal_of(command.pose.rotation_rad);
+    if from(expected, &command.pose, &normal) && (shielded_from_encoder || from(encoder, &command.pose, &normal)) {
+        return command;
+    }
+    command.shield.set(ShieldReport::ENCODER_HEDGED);
+    let from_both = |p: &Pose| {
+        let normal = normal_of(p.rotation_rad);
+        from(encoder, p, &normal) && from(expected, p, &normal)
+    };
+    command.pose = if from_both(expected) {
+        *expected
+    } else if from_both(encoder) {
+        *encoder
+    } else {
+        command.shield.set(ShieldReport::FALLBACK);
+        *expected
+    };
+    command
 }
 
 /// Beams from a beam action: `W = √(P_max / ‖A‖²_F) · A` (NOTES §4: full power loses

@@ -57,6 +57,14 @@ pub struct CostModel {
     /// The 16-step bisection along the pose path (when `POSE_LIMITED` is reported): 16 more
     /// admissibility tests.
     pub insn_pose_bisection: u32,
+    /// The encoder hedge (when `ENCODER_UNCONFIRMED` is reported): the shielded pose tested
+    /// from the last command (one normal, one or two admissibility tests). Not measured on
+    /// QEMU (its runs have no faults): priced from ≈ 250 instructions per normal (3 `sincosf`)
+    /// and ≈ 250 per admissibility test.
+    pub insn_encoder_hedge: u32,
+    /// The hedge's replacement (when `ENCODER_HEDGED` is reported): two more candidates, each
+    /// one normal and two tests.
+    pub insn_encoder_replace: u32,
 }
 
 impl CostModel {
@@ -80,7 +88,9 @@ impl CostModel {
         insn_sensing_guard: 9_000,
         insn_shield_pose: 5_000,
         insn_step_bisection: 11_000,
-        insn_pose_bisection: 18_000,
+        insn_pose_bisection: 18_500,
+        insn_encoder_hedge: 1_000,
+        insn_encoder_replace: 2_000,
     };
 
     fn actor(&self, shapes: [LayerShape; 3], mode: InferenceMode, storage: Numeric) -> u64 {
@@ -141,6 +151,12 @@ impl CostModel {
             }
             if r.has(ShieldReport::POSE_LIMITED) {
                 pose += self.insn_pose_bisection as u64;
+            }
+            if r.has(ShieldReport::ENCODER_UNCONFIRMED) {
+                pose += self.insn_encoder_hedge as u64;
+            }
+            if r.has(ShieldReport::ENCODER_HEDGED) {
+                pose += self.insn_encoder_replace as u64;
             }
             insn[Stage::SixDmaShield.index()] = pose;
         }

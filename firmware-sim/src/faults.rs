@@ -12,6 +12,7 @@
 //! | `csi-nan:K`, `csi-inf:K` | the device has CSI; for K slots one row has a NaN / inf entry | the row computed from the positions |
 //! | `pose-stuck:K` | the positioner ignores K 6DMA commands (that move the surface) | encoder trusted, mismatch reported |
 //! | `pose-slip:K` | the positioner moves half-way for K 6DMA commands (that move it) | the same |
+//! | `encoder-offset:K` | the positioner moves, its encoder reads 0.1 rad off on one axis for K slots (from a 6DMA slot) | mismatch reported; pose commands admissible from both the encoder and the last command |
 //! | `bad-blob` | one byte of one blob flipped | the load refuses it: safe mode |
 
 use sixdma_core::C32;
@@ -38,13 +39,16 @@ pub enum FaultKind {
     PoseStuck(usize),
     /// The positioner reaches only half of the move for `k` 6DMA commands.
     PoseSlip(usize),
+    /// The positioner follows its commands, but for `k` slots from a seeded 6DMA slot on its
+    /// encoder reads [`ENCODER_OFFSET_RAD`] off on a seeded rotation axis.
+    EncoderOffset(usize),
     /// One byte of one weight blob is flipped before the load.
     BadBlob,
 }
 
 impl FaultKind {
     /// Every kind, as the golden fault traces cover them.
-    pub const GOLDEN: [FaultKind; 8] = [
+    pub const GOLDEN: [FaultKind; 9] = [
         FaultKind::TelemetryStale(3),
         FaultKind::TelemetryDropout(8),
         FaultKind::TelemetryJump(3),
@@ -52,6 +56,7 @@ impl FaultKind {
         FaultKind::CsiInf(5),
         FaultKind::PoseStuck(2),
         FaultKind::PoseSlip(2),
+        FaultKind::EncoderOffset(12),
         FaultKind::BadBlob,
     ];
 
@@ -74,9 +79,10 @@ impl FaultKind {
             "csi-inf" => FaultKind::CsiInf(k),
             "pose-stuck" => FaultKind::PoseStuck(k),
             "pose-slip" => FaultKind::PoseSlip(k),
+            "encoder-offset" => FaultKind::EncoderOffset(k),
             other => {
                 return Err(format!(
-                    "unknown fault `{other}` (telemetry-stale, telemetry-dropout, telemetry-jump, csi-nan, csi-inf, pose-stuck, pose-slip, bad-blob)"
+                    "unknown fault `{other}` (telemetry-stale, telemetry-dropout, telemetry-jump, csi-nan, csi-inf, pose-stuck, pose-slip, encoder-offset, bad-blob)"
                 ));
             }
         })
@@ -92,6 +98,7 @@ impl FaultKind {
             FaultKind::CsiInf(k) => format!("csi-inf:{k}"),
             FaultKind::PoseStuck(k) => format!("pose-stuck:{k}"),
             FaultKind::PoseSlip(k) => format!("pose-slip:{k}"),
+            FaultKind::EncoderOffset(k) => format!("encoder-offset:{k}"),
             FaultKind::BadBlob => "bad-blob".into(),
         }
     }
@@ -108,6 +115,8 @@ pub struct InjectedCounts {
     pub csi_rows: u32,
     /// 6DMA commands the positioner did not (fully) follow.
     pub actuator_commands: u32,
+    /// Slots whose encoder read off the positioner's pose.
+    pub encoder_slots: u32,
     /// Blobs corrupted before the load.
     pub bad_blobs: u32,
 }
@@ -119,6 +128,7 @@ impl InjectedCounts {
         self.telemetry_jumps += o.telemetry_jumps;
         self.csi_rows += o.csi_rows;
         self.actuator_commands += o.actuator_commands;
+        self.encoder_slots += o.encoder_slots;
         self.bad_blobs += o.bad_blobs;
     }
 }
@@ -126,6 +136,10 @@ impl InjectedCounts {
 /// How far a telemetry jump displaces the fix (m): well beyond the telemetry gate
 /// (`sixdma_core::controller::telemetry_gate_m`, 85 m after a fresh fix in the default scenario).
 pub const JUMP_M: f32 = 500.0;
+
+/// How far an encoder offset is off (rad, ≈ 5.7°): over half the default rotation step
+/// (10°), so a step planned from the wrong reading can break the limit from the true pose.
+pub const ENCODER_OFFSET_RAD: f32 = 0.1;
 
 /// How a UAV's telemetry is corrupted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -151,6 +165,10 @@ pub struct FaultPlan {
     csi: Option<(f32, std::ops::Range<usize>, u64)>,
     /// (stuck, first decision, commands still to disobey): only commands that move count.
     actuator: Option<(bool, usize, usize)>,
+    /// (slots, axis, signed offset in rad) of an encoder offset.
+    encoder: Option<(std::ops::Range<usize>, usize, f32)>,
+    /// The last slot an encoder offset was counted in (a 6DMA slot reads the encoder twice).
+    encoder_counted: Option<usize>,
     /// Last fix delivered per UAV (slot, input), for stale telemetry.
     last_fix: [Option<sixdma_core::controller::UavFix>; UAVS],
     last_fix_slot: [usize; UAVS],
@@ -170,6 +188,8 @@ impl FaultPlan {
             jump_counted: None,
             csi: None,
             actuator: None,
+            encoder: None,
+            encoder_counted: None,
             last_fix: [None; UAVS],
             last_fix_slot: [0; UAVS],
             pose_before: None,
@@ -207,6 +227,14 @@ impl FaultPlan {
                     let first = 1 + draw(&mut rng, decisions.saturating_sub(1) / 2);
                     plan.actuator = Some((matches!(kind, FaultKind::PoseStuck(_)), first, k));
                 }
+                FaultKind::EncoderOffset(k) => {
+                    let decisions = s.slots.div_ceil(s.sixdma_period_slots);
+                    // From a seeded 6DMA slot (never the first), so a decision reads it.
+                    let start = (1 + draw(&mut rng, decisions.saturating_sub(1) / 2)) * s.sixdma_period_slots;
+                    let axis = draw(&mut rng, 3);
+                    let sign = if rng.unit_f32() < 0.5 { -1.0 } else { 1.0 };
+                    plan.encoder = Some((start..start + k, axis, sign * ENCODER_OFFSET_RAD));
+                }
                 FaultKind::BadBlob => {}
             }
         }
@@ -228,6 +256,7 @@ impl FaultPlan {
                 }
                 self.telemetry_tap(input);
                 self.csi_tap(input);
+                self.encoder_tap(input);
             }
             Tap::Actuator(pose) => {
                 let before = self.pose_before.take();
@@ -258,6 +287,19 @@ impl FaultPlan {
     /// Clears the per-slot memory (call after each slot).
     pub fn end_slot(&mut self) {
         self.pose_before = None;
+    }
+
+    fn encoder_tap(&mut self, input: &mut SlotInput) {
+        let Some((slots, axis, offset_rad)) = &self.encoder else { return };
+        if !slots.contains(&input.slot) {
+            return;
+        }
+        // Each read of the slot is off; the slot is counted once.
+        input.pose.rotation_rad[*axis] += *offset_rad;
+        if self.encoder_counted != Some(input.slot) {
+            self.encoder_counted = Some(input.slot);
+            self.injected.encoder_slots += 1;
+        }
     }
 
     fn telemetry_tap(&mut self, input: &mut SlotInput) {

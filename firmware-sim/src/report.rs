@@ -89,8 +89,8 @@ pub fn render(result: &RunResult, timing: &Timing, header: &str) -> String {
         let _ = writeln!(o, "  CSI rows with NaN/inf:      {} → rows computed from the positions {}", i.csi_rows, r.csi_rows_repaired);
         let _ = writeln!(
             o,
-            "  actuator off its command:   {} 6DMA commands → encoder mismatches reported {} (encoder trusted)",
-            i.actuator_commands, r.pose_mismatches
+            "  actuator off its command:   {} 6DMA commands, encoder off the pose: {} slots → encoder mismatches reported {}, pose commands hedged {}",
+            i.actuator_commands, i.encoder_slots, r.pose_mismatches, r.poses_hedged
         );
         let _ = writeln!(o, "  bad blob at boot:           {} → safe-mode slots {}", i.bad_blobs, r.safe_mode_slots);
         if let Some(why) = &result.safe_mode {

@@ -41,6 +41,13 @@ fn every_fault_has_zero_hard_violations_and_its_counted_response() {
             FaultKind::PoseStuck(k) | FaultKind::PoseSlip(k) => {
                 assert_eq!((i.actuator_commands, resp.pose_mismatches), (k as u32, k as u32), "{name}")
             }
+            // The onset and the recovery are reported, and a decision in the window had to
+            // replace its pose to suit both the encoder and the last command (without that,
+            // commanding the wrong reading broke the rotation and half-space limits).
+            FaultKind::EncoderOffset(k) => {
+                assert_eq!(i.encoder_slots, k as u32, "{name}");
+                assert!(resp.pose_mismatches >= 2 && resp.poses_hedged >= 1, "{name}: {resp:?}");
+            }
             FaultKind::BadBlob => {
                 assert_eq!((i.bad_blobs, resp.safe_mode_slots), (1, 60));
                 assert!(r.safe_mode.as_deref().unwrap().contains("CRC mismatch"), "{:?}", r.safe_mode);
