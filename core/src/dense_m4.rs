@@ -16,6 +16,8 @@
 //! - reads: the first `4·blocks` rows, only their first `4·(NI / 4)` words, and as many
 //!   words of the input; writes: the first `4·blocks` entries of `out`. `blocks` comes from
 //!   the slice lengths below.
+//! - alignment: `VLDM`/`VSTM` need 4-byte-aligned addresses; every pointer here comes from a
+//!   `u32` or `f32` slice, so it is.
 //! - registers: the asm uses s0–s31 without declaring them (this toolchain's `asm!` has no
 //!   s-register class on `thumbv7em-none-eabihf`, rust-lang/rust#159976), so it saves all 32
 //!   on entry and restores them on exit (`VPUSH`/`VPOP`, 128 bytes of stack). Core registers
