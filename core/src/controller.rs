@@ -830,8 +830,9 @@ pub enum CsiSource {
     Computed,
     /// The device's estimate, every entry finite.
     Measured,
-    /// The device's estimate with `rows` rows refused (a NaN or infinite entry): those rows
-    /// computed from the positions instead.
+    /// The device's estimate with `rows` rows refused (a NaN or infinite entry, or a power
+    /// beyond [`CSI_GATE_DB`] of the computed row's): those rows computed from the positions
+    /// instead.
     Repaired {
         /// Rows replaced (UAVs and targets together).
         rows: u8,
@@ -856,6 +857,25 @@ impl InputReport {
     pub fn is_plain(&self) -> bool {
         self.telemetry.iter().all(|t| *t == TelemetryStatus::Fresh) && self.csi == CsiSource::Computed && !self.pose_mismatch
     }
+}
+
+/// How far a measured CSI row's power may lie from the row the controller computes from the
+/// positions and the pose (dB, either way): a factor of 100, room for fading and model error,
+/// while a scale or gain glitch (an AGC error, a wrong unit) is caught.
+pub const CSI_GATE_DB: f32 = 20.0;
+
+/// Whether a measured CSI row may replace the computed one: every entry finite, and its power
+/// within [`CSI_GATE_DB`] of the computed row's (compared as a ratio of squared norms, no log).
+pub fn csi_row_plausible(measured: &[C32; ANTENNAS], computed: &[C32; ANTENNAS]) -> bool {
+    if !measured.iter().all(|z| z.re.is_finite() && z.im.is_finite()) {
+        return false;
+    }
+    let power = |row: &[C32; ANTENNAS]| row.iter().map(|z| z.norm_sqr()).sum::<f32>();
+    let (pm, pc) = (power(measured), power(computed));
+    // 10^(20/10) = 100. A computed row of power 0 (or not finite) cannot judge: accepted.
+    const RATIO: f32 = 100.0;
+    const _: () = assert!(CSI_GATE_DB == 20.0, "RATIO is 10^(CSI_GATE_DB / 10)");
+    !(pc > 0.0 && pc.is_finite()) || (pm <= RATIO * pc && pc <= RATIO * pm)
 }
 
 /// Slots in a row a UAV may fly on dead reckoning before it is held (commanded to hover).
@@ -1083,11 +1103,12 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let (mut h_uav, mut h_target) = slot::model_channels(s, &array, &positions_m);
     let mut csi = CsiSource::Computed;
     if let Some(measured) = &input.csi {
-        // Row by row: a row with a NaN or infinite entry keeps the computed channel.
+        // Row by row: a row with a NaN or infinite entry, or whose power is implausible next
+        // to the computed row's ([`csi_row_plausible`]), keeps the computed channel.
         let mut rows = 0u8;
         let uav = h_uav.iter_mut().zip(measured.uav.iter());
         for (h, m) in uav.chain(h_target.iter_mut().zip(measured.target.iter())) {
-            if m.iter().all(|z| z.re.is_finite() && z.im.is_finite()) {
+            if csi_row_plausible(m, h) {
                 *h = *m;
             } else {
                 rows += 1;

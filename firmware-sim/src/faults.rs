@@ -10,6 +10,7 @@
 //! | `telemetry-dropout:K` | one UAV's fix is NaN for K slots | the same |
 //! | `telemetry-jump:K` | one UAV's fix is 500 m off (finite, fresh) for K slots | refused by the telemetry gate, dead reckoning |
 //! | `csi-nan:K`, `csi-inf:K` | the device has CSI; for K slots one row has a NaN / inf entry | the row computed from the positions |
+//! | `csi-scale:K` | the device has CSI; for K slots one row is 100× in amplitude (+40 dB) | refused by the CSI gate, computed |
 //! | `pose-stuck:K` | the positioner ignores K 6DMA commands (that move the surface) | encoder trusted, mismatch reported |
 //! | `pose-slip:K` | the positioner moves half-way for K 6DMA commands (that move it) | the same |
 //! | `encoder-offset:K` | the positioner moves, its encoder reads 0.1 rad off on one axis for K slots (from a 6DMA slot) | mismatch reported; pose commands admissible from both the encoder and the last command |
@@ -35,6 +36,9 @@ pub enum FaultKind {
     CsiNan(usize),
     /// As [`FaultKind::CsiNan`] with +inf.
     CsiInf(usize),
+    /// The device has CSI every slot; for `k` slots one row is [`CSI_SCALE`] times its
+    /// amplitude (finite, but a gain glitch).
+    CsiScale(usize),
     /// The positioner does not move for `k` 6DMA commands.
     PoseStuck(usize),
     /// The positioner reaches only half of the move for `k` 6DMA commands.
@@ -48,12 +52,13 @@ pub enum FaultKind {
 
 impl FaultKind {
     /// Every kind, as the golden fault traces cover them.
-    pub const GOLDEN: [FaultKind; 9] = [
+    pub const GOLDEN: [FaultKind; 10] = [
         FaultKind::TelemetryStale(3),
         FaultKind::TelemetryDropout(8),
         FaultKind::TelemetryJump(3),
         FaultKind::CsiNan(5),
         FaultKind::CsiInf(5),
+        FaultKind::CsiScale(5),
         FaultKind::PoseStuck(2),
         FaultKind::PoseSlip(2),
         FaultKind::EncoderOffset(12),
@@ -77,12 +82,13 @@ impl FaultKind {
             "telemetry-jump" => FaultKind::TelemetryJump(k),
             "csi-nan" => FaultKind::CsiNan(k),
             "csi-inf" => FaultKind::CsiInf(k),
+            "csi-scale" => FaultKind::CsiScale(k),
             "pose-stuck" => FaultKind::PoseStuck(k),
             "pose-slip" => FaultKind::PoseSlip(k),
             "encoder-offset" => FaultKind::EncoderOffset(k),
             other => {
                 return Err(format!(
-                    "unknown fault `{other}` (telemetry-stale, telemetry-dropout, telemetry-jump, csi-nan, csi-inf, pose-stuck, pose-slip, encoder-offset, bad-blob)"
+                    "unknown fault `{other}` (telemetry-stale, telemetry-dropout, telemetry-jump, csi-nan, csi-inf, csi-scale, pose-stuck, pose-slip, encoder-offset, bad-blob)"
                 ));
             }
         })
@@ -96,6 +102,7 @@ impl FaultKind {
             FaultKind::TelemetryJump(k) => format!("telemetry-jump:{k}"),
             FaultKind::CsiNan(k) => format!("csi-nan:{k}"),
             FaultKind::CsiInf(k) => format!("csi-inf:{k}"),
+            FaultKind::CsiScale(k) => format!("csi-scale:{k}"),
             FaultKind::PoseStuck(k) => format!("pose-stuck:{k}"),
             FaultKind::PoseSlip(k) => format!("pose-slip:{k}"),
             FaultKind::EncoderOffset(k) => format!("encoder-offset:{k}"),
@@ -137,6 +144,9 @@ impl InjectedCounts {
 /// (`sixdma_core::controller::telemetry_gate_m`, 85 m after a fresh fix in the default scenario).
 pub const JUMP_M: f32 = 500.0;
 
+/// A CSI scale fault's amplitude factor: +40 dB, beyond the controller's CSI gate (20 dB).
+pub const CSI_SCALE: f32 = 100.0;
+
 /// How far an encoder offset is off (rad, ≈ 5.7°): over half the default rotation step
 /// (10°), so a step planned from the wrong reading can break the limit from the true pose.
 pub const ENCODER_OFFSET_RAD: f32 = 0.1;
@@ -162,7 +172,10 @@ pub struct FaultPlan {
     jump_dir: (f32, f32),
     /// The last slot a jump was counted in (a 6DMA slot reads the telemetry twice).
     jump_counted: Option<usize>,
-    csi: Option<(f32, std::ops::Range<usize>, u64)>,
+    /// (the entry written, or `None` for a row scaled by [`CSI_SCALE`]; slots; draw seed).
+    csi: Option<(Option<f32>, std::ops::Range<usize>, u64)>,
+    /// The last slot a CSI scale was counted in (a 6DMA slot reads the CSI twice).
+    csi_counted: Option<usize>,
     /// (stuck, first decision, commands still to disobey): only commands that move count.
     actuator: Option<(bool, usize, usize)>,
     /// (slots, axis, signed offset in rad) of an encoder offset.
@@ -187,6 +200,7 @@ impl FaultPlan {
             jump_dir: (1.0, 0.0),
             jump_counted: None,
             csi: None,
+            csi_counted: None,
             actuator: None,
             encoder: None,
             encoder_counted: None,
@@ -215,10 +229,14 @@ impl FaultPlan {
                     plan.jump_dir = (cos, sin);
                     plan.telemetry = Some((how, uav, start..start + k));
                 }
-                FaultKind::CsiNan(k) | FaultKind::CsiInf(k) => {
+                FaultKind::CsiNan(k) | FaultKind::CsiInf(k) | FaultKind::CsiScale(k) => {
                     let k = k.min(k_max);
                     let start = draw(&mut rng, k_max - k + 1);
-                    let bad = if matches!(kind, FaultKind::CsiNan(_)) { f32::NAN } else { f32::INFINITY };
+                    let bad = match kind {
+                        FaultKind::CsiNan(_) => Some(f32::NAN),
+                        FaultKind::CsiInf(_) => Some(f32::INFINITY),
+                        _ => None,
+                    };
                     plan.csi = Some((bad, start..start + k, fault_seed ^ episode_seed.rotate_left(17) ^ 0xC5A1));
                 }
                 FaultKind::PoseStuck(k) | FaultKind::PoseSlip(k) => {
@@ -358,7 +376,19 @@ impl FaultPlan {
         let mut pick = SplitMix64::new(*base ^ (slot as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
         let row = draw(&mut pick, rows);
         let entry = draw(&mut pick, ANTENNAS);
-        let z: &mut C32 = if row < UAVS { &mut csi.uav[row][entry] } else { &mut csi.target[row - UAVS][entry] };
+        let line: &mut [C32; ANTENNAS] = if row < UAVS { &mut csi.uav[row] } else { &mut csi.target[row - UAVS] };
+        let Some(bad) = bad else {
+            // Each read of the slot is scaled; the slot is counted once.
+            for z in line.iter_mut() {
+                *z *= CSI_SCALE;
+            }
+            if self.csi_counted != Some(slot) {
+                self.csi_counted = Some(slot);
+                self.injected.csi_rows += 1;
+            }
+            return;
+        };
+        let z = &mut line[entry];
         let fresh = z.re.is_finite();
         z.re = *bad;
         if fresh {

@@ -86,7 +86,7 @@ pub fn render(result: &RunResult, timing: &Timing, header: &str) -> String {
         );
         let _ =
             writeln!(o, "  telemetry jumps (finite):   {} UAV-slots → fixes refused by the gate {}", i.telemetry_jumps, r.fixes_rejected);
-        let _ = writeln!(o, "  CSI rows with NaN/inf:      {} → rows computed from the positions {}", i.csi_rows, r.csi_rows_repaired);
+        let _ = writeln!(o, "  CSI rows NaN/inf or scaled: {} → rows computed from the positions {}", i.csi_rows, r.csi_rows_repaired);
         let _ = writeln!(
             o,
             "  actuator off its command:   {} 6DMA commands, encoder off the pose: {} slots → encoder mismatches reported {}, pose commands hedged {}",

@@ -37,7 +37,9 @@ fn every_fault_has_zero_hard_violations_and_its_counted_response() {
             FaultKind::TelemetryJump(k) => {
                 assert_eq!((i.telemetry_jumps, resp.fixes_rejected, resp.dead_reckoned, resp.held), (k as u32, k as u32, 0, 0), "{name}")
             }
-            FaultKind::CsiNan(k) | FaultKind::CsiInf(k) => assert_eq!((i.csi_rows, resp.csi_rows_repaired), (k as u32, k as u32), "{name}"),
+            FaultKind::CsiNan(k) | FaultKind::CsiInf(k) | FaultKind::CsiScale(k) => {
+                assert_eq!((i.csi_rows, resp.csi_rows_repaired), (k as u32, k as u32), "{name}")
+            }
             FaultKind::PoseStuck(k) | FaultKind::PoseSlip(k) => {
                 assert_eq!((i.actuator_commands, resp.pose_mismatches), (k as u32, k as u32), "{name}")
             }
@@ -67,7 +69,9 @@ fn exact_responses_leave_the_clean_run_unchanged() {
     let strip = |t: &str| -> Vec<String> {
         t.lines().filter(|l| l.starts_with("k=")).map(|l| l.split(" in=").next().unwrap().to_string()).collect()
     };
-    for kind in [FaultKind::TelemetryStale(3), FaultKind::TelemetryJump(3), FaultKind::CsiNan(5), FaultKind::CsiInf(5)] {
+    for kind in
+        [FaultKind::TelemetryStale(3), FaultKind::TelemetryJump(3), FaultKind::CsiNan(5), FaultKind::CsiInf(5), FaultKind::CsiScale(5)]
+    {
         let faulted = golden_fault_run(kind).unwrap().trace.unwrap();
         assert_ne!(faulted, clean, "{}", kind.name());
         assert_eq!(strip(&faulted), strip(&clean), "{}", kind.name());

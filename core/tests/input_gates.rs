@@ -1,10 +1,14 @@
-//! The telemetry gate (`controller::telemetry_gate_m`): a fresh, finite fix farther from the
-//! controller's estimate than the UAV could have flown is refused and dead-reckoned; a fix
-//! within the gate, or in a slot that does not follow the last one, is used. Run in safe
-//! mode (no weights needed): the telemetry rule is the same with and without actors.
-use sixdma_core::Vec3;
-use sixdma_core::controller::{ControllerState, NoHooks, SlotInput, TelemetryStatus, UavFix, decide_safe_mode, telemetry_gate_m};
+//! The plausibility gates on finite inputs. Telemetry (`controller::telemetry_gate_m`): a
+//! fresh fix farther from the controller's estimate than the UAV could have flown is refused
+//! and dead-reckoned; a fix within the gate, or in a slot that does not follow the last one,
+//! is used (run in safe mode, no weights needed: the rule is the same with actors). CSI
+//! (`controller::csi_row_plausible`): a row whose power is more than 20 dB off the computed
+//! row's is refused.
+use sixdma_core::controller::{
+    ControllerState, CsiSource, NoHooks, SlotInput, TelemetryStatus, UavFix, csi_row_plausible, decide_safe_mode, telemetry_gate_m,
+};
 use sixdma_core::scenario::{Scenario, UAVS};
+use sixdma_core::{C32, Vec3};
 
 fn slot(s: &Scenario, state: &mut ControllerState, k: usize, uav0_m: Vec3) -> ([TelemetryStatus; UAVS], Vec3) {
     let mut uav = s.uav_start_m.map(UavFix::fresh);
@@ -60,4 +64,41 @@ fn a_glitch_longer_than_dead_reckoning_holds_the_uav() {
     // 2·5·40 + 5 = 405 m by then, still short of 2 km.
     assert_eq!(&statuses[..4], &[TelemetryStatus::Rejected; 4]);
     assert_eq!(&statuses[4..], &[TelemetryStatus::Held; 2]);
+}
+
+#[test]
+fn csi_rows_far_from_the_computed_power_are_refused() {
+    let computed = [C32::new(1e-4, -2e-4), C32::new(3e-4, 0.0), C32::new(0.0, 1e-4), C32::new(-1e-4, 1e-4)];
+    let scaled = |k: f32| computed.map(|z| z * k);
+    // Power ratio k²: 20 dB is k = 10 (accepted at the edge), beyond it refused, either way.
+    assert!(csi_row_plausible(&scaled(1.0), &computed));
+    assert!(csi_row_plausible(&scaled(9.9), &computed) && csi_row_plausible(&scaled(0.101), &computed));
+    assert!(!csi_row_plausible(&scaled(10.1), &computed) && !csi_row_plausible(&scaled(0.099), &computed));
+    // Another phase at the same power is a channel, not a glitch.
+    assert!(csi_row_plausible(&computed.map(|z| z * C32::new(0.0, 1.0)), &computed));
+    let mut nan = computed;
+    nan[2].im = f32::NAN;
+    assert!(!csi_row_plausible(&nan, &computed));
+    // Nothing to judge against: a computed row of zero power accepts any finite row.
+    assert!(csi_row_plausible(&scaled(1e6), &[C32::new(0.0, 0.0); 4]));
+}
+
+#[test]
+fn a_scaled_csi_row_is_repaired_in_the_decision() {
+    let s = Scenario::paper_default();
+    let mut st = ControllerState::new();
+    let uav = s.uav_start_m.map(UavFix::fresh);
+    let mut input = SlotInput { slot: 0, uav, pose: s.rest_pose, csi: None };
+    let computed = decide_safe_mode(&s, &mut ControllerState::new(), &input, &mut NoHooks).layer2;
+    assert_eq!(computed.input.csi, CsiSource::Computed);
+    // The device's estimate: the computed channels, one UAV row 100× in amplitude.
+    let (h_uav, h_target) =
+        sixdma_core::slot::model_channels(&s, &sixdma_core::geometry::PlacedArray::new(&s.rest_pose, &s.elements_local_m), &s.uav_start_m);
+    let mut csi = sixdma_core::controller::Csi { uav: h_uav, target: h_target };
+    csi.uav[2] = csi.uav[2].map(|z| z * 100.0);
+    input.csi = Some(csi);
+    let d = decide_safe_mode(&s, &mut st, &input, &mut NoHooks).layer2;
+    assert_eq!(d.input.csi, CsiSource::Repaired { rows: 1 });
+    // The repaired decision is the computed one: the same beams to the bit.
+    assert_eq!(d.command.beams, computed.command.beams);
 }
