@@ -14,8 +14,8 @@
 
 use crate::channel::C32;
 use crate::constraints::{
-    Limits, TiltedReach, advance_m, check_flight_area, check_half_space, check_pose_tilted, check_reach_tilted, check_tx_power,
-    check_uav_spacing, check_uav_speed, clamp_checked, finite3, max_f32, min_f32, sqrt_gt, sqrt_le,
+    Limits, TiltedReach, advance_m, check_flight_area, check_half_space, check_pose_tilted, check_reach_tilted, check_rotation,
+    check_tx_power, check_uav_spacing, check_uav_speed, clamp_checked, finite3, max_f32, min_f32, sqrt_gt, sqrt_le,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3, front_margin_m, normal_of};
 
@@ -278,10 +278,18 @@ pub fn shield_pose<const N: usize>(
 
     // A new pose also keeps every point at least POSE_CLEARANCE_M in front: a point left
     // exactly on the plane could never move again without rounding behind it.
+    // `check_pose` and the clearance in one pass over the points: a finite margin of at least
+    // the clearance is also the half-space test's (finite, ≥ 0), so the answer is the same.
     let clear = |pose: &Pose| {
         let normal = normal_of(pose.rotation_rad);
-        check_pose_tilted(current, pose, &normal, points_m, limits, &reach).is_none()
-            && points_m.iter().all(|p| front_margin_m(&pose.center_m, &normal, p) >= POSE_CLEARANCE_M)
+        check_rotation(&current.rotation_rad, &pose.rotation_rad, &limits.rotation).is_none()
+            && check_reach_tilted(&current.center_m, &pose.center_m, &reach).is_none()
+            && finite3(&pose.center_m)
+            && finite3(&normal)
+            && points_m.iter().all(|p| {
+                let margin = front_margin_m(&pose.center_m, &normal, p);
+                margin >= POSE_CLEARANCE_M && margin.is_finite()
+            })
     };
     if clear(&target) {
         return (target, report);

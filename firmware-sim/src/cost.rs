@@ -86,9 +86,9 @@ impl CostModel {
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
         insn_sensing_guard: 9_000,
-        insn_shield_pose: 5_000,
-        insn_step_bisection: 11_000,
-        insn_pose_bisection: 18_500,
+        insn_shield_pose: 4_200,
+        insn_step_bisection: 9_600,
+        insn_pose_bisection: 17_800,
         insn_encoder_hedge: 1_000,
         insn_encoder_replace: 2_000,
     };
