@@ -120,16 +120,9 @@ impl CostModel {
             + self.insn_per_actor as u64
     }
 
-    /// Instructions of every stage the record executed (indexed by [`Stage::index`]); plant
-    /// and audit stages are not priced (they are not flight code).
-    pub fn slot(&self, rec: &SlotRecord, mode: InferenceMode, storage: &[Numeric; UAVS + 2], head: BeamHead) -> SlotCost {
-        let mut insn = [0u64; STAGES];
-        for m in 0..UAVS {
-            insn[Stage::UavAgent(m as u8).index()] = self.actor(UavActor::SHAPES, mode, storage[m]);
-        }
-        let beam = head.shapes();
-        let closed_form = if head == BeamHead::Structured { self.insn_structured_head as u64 } else { 0 };
-        insn[Stage::BeamAgent.index()] = self.actor(beam, mode, storage[UAVS]) + closed_form;
+    /// The layer-2 shield stage: action decoding, beam and UAV shields, verification, and the
+    /// repairs the record reports.
+    fn shield_layer2(&self, rec: &SlotRecord) -> u64 {
         let c = &rec.command;
         let mut shield = self.insn_shield_layer2 as u64;
         if c.shield_uav.has(ShieldReport::SPACING_LIMITED) {
@@ -141,7 +134,28 @@ impl CostModel {
         if c.shield_beam.has(ShieldReport::SENSING_GUARDED) {
             shield += self.insn_sensing_guard as u64;
         }
-        insn[Stage::Shield.index()] = shield;
+        shield
+    }
+
+    /// A safe-mode slot (refused blobs): no actors and no pose decisions, only the layer-2
+    /// shield on the safe actions (MRT beams through the guard, hover).
+    pub fn slot_safe_mode(&self, rec: &SlotRecord) -> SlotCost {
+        let mut insn = [0u64; STAGES];
+        insn[Stage::Shield.index()] = self.shield_layer2(rec);
+        SlotCost { insn }
+    }
+
+    /// Instructions of every stage the record executed (indexed by [`Stage::index`]); plant
+    /// and audit stages are not priced (they are not flight code).
+    pub fn slot(&self, rec: &SlotRecord, mode: InferenceMode, storage: &[Numeric; UAVS + 2], head: BeamHead) -> SlotCost {
+        let mut insn = [0u64; STAGES];
+        for m in 0..UAVS {
+            insn[Stage::UavAgent(m as u8).index()] = self.actor(UavActor::SHAPES, mode, storage[m]);
+        }
+        let beam = head.shapes();
+        let closed_form = if head == BeamHead::Structured { self.insn_structured_head as u64 } else { 0 };
+        insn[Stage::BeamAgent.index()] = self.actor(beam, mode, storage[UAVS]) + closed_form;
+        insn[Stage::Shield.index()] = self.shield_layer2(rec);
         if let Some(six) = &rec.sixdma {
             insn[Stage::SixDmaAgent.index()] = self.actor(SixDmaActor::SHAPES, mode, storage[UAVS + 1]);
             let r = six.command.shield;

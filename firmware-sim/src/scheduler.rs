@@ -251,8 +251,10 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
             }
             summary.record(&rec);
             let _ = writer.slot(&rec);
-            let Some(ctrl) = ctrl else { continue };
-            let cost = config.cost.slot(&rec, ctrl.mode(), &ctrl.storage(), ctrl.beam_head());
+            let cost = match ctrl {
+                Some(c) => config.cost.slot(&rec, c.mode(), &c.storage(), c.beam_head()),
+                None => config.cost.slot_safe_mode(&rec),
+            };
             let insn = cost.controller_insn();
             budget.slots += 1;
             budget.controller_insn_total += insn;

@@ -328,7 +328,8 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
         "--fault",
         "bad-blob",
     ]);
-    cmd.arg("--trace").arg(&host_trace);
+    let host_cost = work.join("host-safe-mode.cost");
+    cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
     eprintln!("xtask: host firmware-sim (safe mode: --fault bad-blob, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
     if !matches!(out.status.code(), Some(0 | 1)) || !host_trace.exists() {
@@ -346,15 +347,23 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
         return Err(format!("safe-mode trace: QEMU differs from the host firmware-sim: {d} (outputs in {})", work.display()));
     }
     eprintln!("xtask: safe-mode trace: QEMU == host, {} lines ({})", host.lines().count(), why.trim_start_matches('@'));
-    let slot_max = stdout
-        .lines()
-        .filter(|l| l.starts_with("@ticks"))
-        .map(|l| {
-            let f = fields(l);
-            CONTROLLER_STAGES.iter().map(|st| f.get(st).copied().unwrap_or(0)).sum::<u64>() * INSN_PER_TICK_EXPECTED as u64
-        })
-        .max()
-        .unwrap_or(0);
+    // The cost model prices safe mode too (the layer-2 shield alone): checked as above.
+    let cost_text = std::fs::read_to_string(&host_cost).map_err(|e| e.to_string())?;
+    let costs: Vec<BTreeMap<&str, u64>> = cost_text.lines().map(fields).collect();
+    let ticks: Vec<BTreeMap<&str, u64>> = stdout.lines().filter(|l| l.starts_with("@ticks")).map(fields).collect();
+    if ticks.len() != costs.len() {
+        return Err(format!("safe mode: {} @ticks lines from QEMU, {} cost lines from the host", ticks.len(), costs.len()));
+    }
+    let mut slot_max = 0;
+    for (t, c) in ticks.iter().zip(&costs) {
+        let mut slot = 0;
+        for st in CONTROLLER_STAGES {
+            let measured = t.get(st).copied().unwrap_or(0) * INSN_PER_TICK_EXPECTED as u64;
+            slot += measured;
+            price_check(st, t, measured, c.get(st).copied().unwrap_or(0))?;
+        }
+        slot_max = slot_max.max(slot);
+    }
     Ok(slot_max)
 }
 
@@ -380,6 +389,24 @@ fn weights_dir(o: &QemuOptions, numeric: &str, work: &Path) -> Result<PathBuf, S
             w
         }
     })
+}
+
+/// The cost model's price of stage `st` in the slot of tick line `t` against what QEMU
+/// executed: never below it (±1 tick of quantisation), never above twice it (+4 000).
+fn price_check(st: &str, t: &BTreeMap<&str, u64>, measured: u64, model: u64) -> Result<(), String> {
+    let slack = INSN_PER_TICK_EXPECTED as u64;
+    let (e, k) = (t.get("e").unwrap_or(&0), t.get("k").unwrap_or(&0));
+    if model + slack < measured {
+        return Err(format!(
+            "cost model underprices {st} at e={e} k={k}: model {model}, QEMU {measured} instructions (raise its price in firmware-sim/src/cost.rs)"
+        ));
+    }
+    if model > 2 * measured + 4_000 {
+        return Err(format!(
+            "cost model overprices {st} at e={e} k={k}: model {model}, QEMU {measured} instructions (more than 2x: recalibrate firmware-sim/src/cost.rs)"
+        ));
+    }
+    Ok(())
 }
 
 fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measured, String> {
@@ -455,22 +482,7 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
             if measured == 0 && model == 0 {
                 continue;
             }
-            // ±1 tick of quantisation on the measurement.
-            let slack = INSN_PER_TICK_EXPECTED as u64;
-            if model + slack < measured {
-                return Err(format!(
-                    "cost model underprices {st} at e={} k={}: model {model}, QEMU {measured} instructions (raise its price in firmware-sim/src/cost.rs)",
-                    t.get("e").unwrap_or(&0),
-                    t.get("k").unwrap_or(&0)
-                ));
-            }
-            if model > 2 * measured + 4_000 {
-                return Err(format!(
-                    "cost model overprices {st} at e={} k={}: model {model}, QEMU {measured} instructions (more than 2x: recalibrate firmware-sim/src/cost.rs)",
-                    t.get("e").unwrap_or(&0),
-                    t.get("k").unwrap_or(&0)
-                ));
-            }
+            price_check(st, t, measured, model)?;
             if measured > 0 {
                 let r = model as f64 / measured as f64;
                 m.model_ratio_min = m.model_ratio_min.min(r);
