@@ -27,7 +27,7 @@ use crate::constraints::advance_m;
 use crate::geometry::{PlacedArray, Pose, Vec3};
 use crate::mlp::{Actor, Numeric, WeightLengthError};
 use crate::scenario::*;
-use crate::shield::ShieldReport;
+use crate::shield::{FrontPlane, ShieldReport};
 use crate::slot::{self, Layer2Action, Layer2Command, Observation, SixDmaCommand};
 
 /// Which forward pass the actors run (the storage format of the weights is the blob's own).
@@ -1145,7 +1145,18 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
 
     hooks.enter(Stage::Shield);
     let hold = telemetry.status.map(|t| t == TelemetryStatus::Held);
-    let mut command = slot::decode_and_shield(s, slot, &array, &positions_m, &action, &h_uav, &hold);
+    // While the encoder is off the last pose command, UAV moves stay in front of both planes.
+    let unconfirmed = state.pose_commanded.filter(|c| poses_differ(c, &input.pose));
+    let read = FrontPlane::of(&array);
+    let mut command = match &unconfirmed {
+        None => slot::decode_and_shield(s, slot, &[read], &positions_m, &action, &h_uav, &hold),
+        Some(c) => {
+            let planes = [read, FrontPlane::of_pose(c)];
+            let mut command = slot::decode_and_shield(s, slot, &planes, &positions_m, &action, &h_uav, &hold);
+            command.shield_uav.set(ShieldReport::ENCODER_UNCONFIRMED);
+            command
+        }
+    };
     guard_command_sensing(s, &mut command, &h_target);
     hooks.exit(Stage::Shield);
 

@@ -358,7 +358,15 @@ impl Env {
     /// [`Env::shield_layer2`] with the UAV channels of [`Env::channels`] already at hand
     /// (on a Cortex-M4F each channel costs four `sincosf`, ~3k instructions apiece).
     pub fn shield_layer2_with_channels(&self, action: &Layer2Action, hu: &[[C32; ANTENNAS]; UAVS]) -> Layer2Command {
-        crate::slot::decode_and_shield(&self.scenario, self.slot, &self.array, &self.uav_m, action, hu, &[false; UAVS])
+        crate::slot::decode_and_shield(
+            &self.scenario,
+            self.slot,
+            &[crate::shield::FrontPlane::of(&self.array)],
+            &self.uav_m,
+            action,
+            hu,
+            &[false; UAVS],
+        )
     }
 
     /// The plant's half of a slot: applies already-shielded commands, checks every hard

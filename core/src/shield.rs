@@ -50,8 +50,9 @@ impl ShieldReport {
     pub const STEP_LIMITED: u16 = 1 << 11;
     /// The beams missed Γ_min and were blended towards sensing ([`guard_sensing`]).
     pub const SENSING_GUARDED: u16 = 1 << 12;
-    /// The encoder disagreed with the last pose command: the pose had to be admissible from
-    /// both ([`crate::slot::hedge_pose`]).
+    /// The encoder disagreed with the last pose command: the command had to suit both poses
+    /// (a pose admissible from both, [`crate::slot::hedge_pose`]; UAV moves in front of both
+    /// planes, [`shield_uav_velocities_planes`]).
     pub const ENCODER_UNCONFIRMED: u16 = 1 << 13;
     /// ... and the shielded pose was not, so it was replaced.
     pub const ENCODER_HEDGED: u16 = 1 << 14;
@@ -108,13 +109,48 @@ pub fn shield_uav_velocities<const M: usize, const N: usize>(
     positions_m: &[Vec3; M],
     proposed_mps: &[Vec3; M],
 ) -> ([Vec3; M], ShieldReport) {
+    shield_uav_velocities_planes(limits, &[FrontPlane::of(array)], positions_m, proposed_mps)
+}
+
+/// A plane the UAVs must stay in front of: a surface's centre and outward normal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrontPlane {
+    /// A point of the plane (the surface centre), metres.
+    pub center_m: Vec3,
+    /// The outward unit normal.
+    pub normal: Vec3,
+}
+
+impl FrontPlane {
+    /// The plane of a placed surface.
+    pub fn of<const N: usize>(array: &PlacedArray<N>) -> Self {
+        Self { center_m: array.center_m, normal: array.normal }
+    }
+    /// The plane of a pose (the same bits as [`FrontPlane::of`] its placed array).
+    pub fn of_pose(pose: &Pose) -> Self {
+        Self { center_m: pose.center_m, normal: normal_of(pose.rotation_rad) }
+    }
+    fn margin_m(&self, p: &Vec3) -> f32 {
+        front_margin_m(&self.center_m, &self.normal, p)
+    }
+}
+
+/// [`shield_uav_velocities`] against every plane of `planes` at once (the surface where the
+/// encoder reads it and where it was last commanded, when the two disagree): the state must be
+/// in front of all of them, and each move is shortened until it stays in front of each.
+pub fn shield_uav_velocities_planes<const M: usize>(
+    limits: &Limits,
+    planes: &[FrontPlane],
+    positions_m: &[Vec3; M],
+    proposed_mps: &[Vec3; M],
+) -> ([Vec3; M], ShieldReport) {
     let mut report = ShieldReport::default();
     let mut velocity = [Vec3::zeros(); M];
     let slot_s = limits.slot_s;
     let state_ok = positions_m.iter().all(finite3)
         && check_flight_area(positions_m, &limits.flight_area).is_none()
         && check_uav_spacing(positions_m, limits.uav_spacing_m_min).is_none()
-        && check_half_space(&array.center_m, &array.normal, positions_m).is_none();
+        && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, positions_m).is_none());
     if !state_ok || !(slot_s > 0.0) || !slot_s.is_finite() {
         report.set(ShieldReport::STATE_INADMISSIBLE | ShieldReport::FALLBACK);
         return (velocity, report);
@@ -139,17 +175,22 @@ pub fn shield_uav_velocities<const M: usize, const N: usize>(
             v = (limits.flight_area.clamp(&next) - p) / slot_s;
             report.set(ShieldReport::AREA_CLAMPED);
         }
-        // Front half-space along the segment p → p + v·Δt is linear in the fraction t.
-        let m0 = array.front_margin_m(&p);
-        let m1 = array.front_margin_m(&advance_m(&p, &v, slot_s));
-        if m1 < 0.0 {
-            let t = if m0 > m1 { (m0 / (m0 - m1)) * 0.999 } else { 0.0 };
-            v *= t.clamp(0.0, 1.0);
-            report.set(ShieldReport::HALF_SPACE_LIMITED);
+        // Front half-space along the segment p → p + v·Δt is linear in the fraction t. Plane
+        // by plane: a shorter move stays in front of the planes already passed.
+        for plane in planes {
+            let m0 = plane.margin_m(&p);
+            let m1 = plane.margin_m(&advance_m(&p, &v, slot_s));
+            if m1 < 0.0 {
+                let t = if m0 > m1 { (m0 / (m0 - m1)) * 0.999 } else { 0.0 };
+                v *= t.clamp(0.0, 1.0);
+                report.set(ShieldReport::HALF_SPACE_LIMITED);
+            }
         }
         // Rounding may still leave the single-UAV checks unmet: then hover.
         let next = advance_m(&p, &v, slot_s);
-        if !sqrt_le(v.norm_squared(), limits.uav_speed_mps_max) || !limits.flight_area.contains(&next) || array.front_margin_m(&next) < 0.0
+        if !sqrt_le(v.norm_squared(), limits.uav_speed_mps_max)
+            || !limits.flight_area.contains(&next)
+            || planes.iter().any(|pl| pl.margin_m(&next) < 0.0)
         {
             report.set(ShieldReport::FALLBACK);
             v = Vec3::zeros();
@@ -188,7 +229,7 @@ pub fn shield_uav_velocities<const M: usize, const N: usize>(
     let ok = check_uav_speed(&velocity, limits.uav_speed_mps_max).is_none()
         && check_flight_area(&next, &limits.flight_area).is_none()
         && check_uav_spacing(&next, limits.uav_spacing_m_min).is_none()
-        && check_half_space(&array.center_m, &array.normal, &next).is_none();
+        && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, &next).is_none());
     if !ok {
         report.set(ShieldReport::FALLBACK);
         velocity = [Vec3::zeros(); M];

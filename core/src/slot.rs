@@ -13,7 +13,7 @@ use crate::channel::C32;
 use crate::constraints::{advance_m, any_perpendicular, check_half_space, check_pose_tilted};
 use crate::geometry::{PlacedArray, Pose, Vec3, normal_of};
 use crate::scenario::*;
-use crate::shield::{ShieldReport, shield_beams, shield_pose, shield_uav_velocities};
+use crate::shield::{FrontPlane, ShieldReport, shield_beams, shield_pose, shield_uav_velocities_planes};
 
 /// Distance at which the normalised CSI has unit magnitude: `h · 4π d_ref / λ`.
 pub const CSI_REFERENCE_DISTANCE_M: f32 = 100.0;
@@ -301,13 +301,15 @@ pub fn uav_velocity_from_action(s: &Scenario, slot: usize, m: usize, p: &Vec3, a
 }
 
 /// Layer-2 actions → beams and UAV velocities through the shield, in slot `slot` with the
-/// surface at `array`, the UAVs at `uav_m` and their channels `hu` (the beam shield's MRT
-/// fallback needs them). A UAV with `hold[m]` set is commanded to hover whatever its action
-/// (the controller's response to lost telemetry); the shield then keeps the others clear of it.
+/// UAVs at `uav_m` kept in front of every plane of `planes` (the surface's, and the last
+/// commanded pose's while the encoder disagrees with it), and their channels `hu` (the beam
+/// shield's MRT fallback needs them). A UAV with `hold[m]` set is commanded to hover whatever
+/// its action (the controller's response to lost telemetry); the shield then keeps the others
+/// clear of it.
 pub fn decode_and_shield(
     s: &Scenario,
     slot: usize,
-    array: &PlacedArray<ANTENNAS>,
+    planes: &[FrontPlane],
     uav_m: &[Vec3; UAVS],
     action: &Layer2Action,
     hu: &[[C32; ANTENNAS]; UAVS],
@@ -336,6 +338,6 @@ pub fn decode_and_shield(
             }
         }
     }
-    let (velocity_mps, shield_uav) = shield_uav_velocities(l, array, uav_m, &proposed_v);
+    let (velocity_mps, shield_uav) = shield_uav_velocities_planes(l, planes, uav_m, &proposed_v);
     Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
 }

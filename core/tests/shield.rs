@@ -4,7 +4,9 @@ use common::*;
 use proptest::prelude::*;
 use sixdma_core::constraints::*;
 use sixdma_core::geometry::{LAYOUT_2X2_M, PlacedArray};
-use sixdma_core::shield::{ShieldReport, mrt_beams, shield_beams, shield_pose, shield_uav_velocities};
+use sixdma_core::shield::{
+    FrontPlane, ShieldReport, mrt_beams, shield_beams, shield_pose, shield_uav_velocities, shield_uav_velocities_planes,
+};
 use sixdma_core::{C32, Pose, Vec3};
 
 const M: usize = 4;
@@ -56,6 +58,30 @@ proptest! {
         let array = PlacedArray::new(&rest_pose(), &LAYOUT_2X2_M);
         let (v, _report) = shield_uav_velocities(&limits, &array, &pos, &proposed);
         assert_uav_command_admissible(&limits, &array, &pos, &v)?;
+    }
+
+    /// Two planes (the surface as the encoder reads it and as last commanded, tilted apart):
+    /// from a state in front of both, the command keeps every UAV in front of both.
+    #[test]
+    fn uav_shield_keeps_every_plane(pos in admissible_positions(), proposed in prop::array::uniform4(wild3()),
+                                    tilt in prop::array::uniform3(-0.5f32..0.5)) {
+        let limits = limits();
+        let read = PlacedArray::new(&rest_pose(), &LAYOUT_2X2_M);
+        let commanded = Pose { rotation_rad: tilt, ..rest_pose() };
+        let planes = [FrontPlane::of(&read), FrontPlane::of_pose(&commanded)];
+        let (v, report) = shield_uav_velocities_planes(&limits, &planes, &pos, &proposed);
+        let other = PlacedArray::new(&commanded, &LAYOUT_2X2_M);
+        prop_assert_eq!(FrontPlane::of(&other), planes[1]);
+        if check_half_space(&other.center_m, &other.normal, &pos).is_none() {
+            assert_uav_command_admissible(&limits, &read, &pos, &v)?;
+            assert_uav_command_admissible(&limits, &other, &pos, &v)?;
+        } else {
+            // Behind the second plane already: every UAV hovers (the fallback).
+            prop_assert!(report.has(ShieldReport::STATE_INADMISSIBLE));
+            prop_assert!(v.iter().all(|v| *v == Vec3::zeros()));
+        }
+        // One plane gives exactly the single-surface shield.
+        prop_assert_eq!(shield_uav_velocities_planes(&limits, &planes[..1], &pos, &proposed), shield_uav_velocities(&limits, &read, &pos, &proposed));
     }
 
     /// UAVs packed together and flying at each other: spacing is kept by shortening moves.

@@ -46,6 +46,10 @@ pub struct CostModel {
     pub insn_spacing_repair: u32,
     /// MRT fallback of the beam shield (when its `FALLBACK` is reported).
     pub insn_mrt_fallback: u32,
+    /// The UAV shield's second plane (when `ENCODER_UNCONFIRMED` is reported on it): the state
+    /// test, the shortening and both verifications once more. Not measured on QEMU (no faults
+    /// there): ≈ 250 instructions, priced at twice that.
+    pub insn_second_plane: u32,
     /// The sensing guard's Gram-matrix squarings and bisection (when `SENSING_GUARDED` is reported).
     pub insn_sensing_guard: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
@@ -85,6 +89,7 @@ impl CostModel {
         insn_shield_layer2: 9_000,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
+        insn_second_plane: 500,
         insn_sensing_guard: 9_000,
         insn_shield_pose: 4_200,
         insn_step_bisection: 9_600,
@@ -133,6 +138,9 @@ impl CostModel {
         }
         if c.shield_beam.has(ShieldReport::SENSING_GUARDED) {
             shield += self.insn_sensing_guard as u64;
+        }
+        if c.shield_uav.has(ShieldReport::ENCODER_UNCONFIRMED) {
+            shield += self.insn_second_plane as u64;
         }
         shield
     }

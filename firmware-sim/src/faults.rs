@@ -11,7 +11,7 @@
 //! | `telemetry-jump:K` | one UAV's fix is 500 m off (finite, fresh) for K slots | refused by the telemetry gate, dead reckoning |
 //! | `csi-nan:K`, `csi-inf:K` | the device has CSI; for K slots one row has a NaN / inf entry | the row computed from the positions |
 //! | `csi-scale:K` | the device has CSI; for K slots one row is 100× in amplitude (+40 dB) | refused by the CSI gate, computed |
-//! | `pose-stuck:K` | the positioner ignores K 6DMA commands (that move the surface) | encoder trusted, mismatch reported |
+//! | `pose-stuck:K` | the positioner ignores K 6DMA commands (that move the surface) | mismatch reported; poses admissible from, and UAV moves in front of, both the encoder's and the commanded pose |
 //! | `pose-slip:K` | the positioner moves half-way for K 6DMA commands (that move it) | the same |
 //! | `encoder-offset:K` | the positioner moves, its encoder reads 0.1 rad off on one axis for K slots (from a 6DMA slot) | mismatch reported; pose commands admissible from both the encoder and the last command |
 //! | `bad-blob` | one byte of one blob flipped | the load refuses it: safe mode |
