@@ -367,17 +367,16 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
     Ok(slot_max)
 }
 
-/// The weights of the `numeric` image: `--weights`, else random ones (seed 42) in that pass's
-/// own storage, written under `work`.
+/// The weights of the `numeric` image: `--weights` (a blob directory, or a run directory, whose
+/// `weights/` goes to the f32 image and `weights-q16/` to the fixed one), else random ones
+/// (seed 42) in that pass's own storage, written under `work`.
 fn weights_dir(o: &QemuOptions, numeric: &str, work: &Path) -> Result<PathBuf, String> {
     let storage = if numeric == "fixed" { "q16" } else { "f32" };
     Ok(match &o.weights {
         Some(w) => {
-            if w.is_absolute() {
-                w.clone()
-            } else {
-                root().join(w)
-            }
+            let w = if w.is_absolute() { w.clone() } else { root().join(w) };
+            let own = w.join(if numeric == "fixed" { "weights-q16" } else { "weights" });
+            if own.join("beam.blob").exists() { own } else { w }
         }
         None => {
             let w = work.join(format!("weights-random-{storage}-{}", o.beam_head));

@@ -29,7 +29,8 @@ tasks:
                 `sim --bless` regenerates firmware-sim/golden/*.trace
   qemu [ARGS]   the firmware on QEMU's mps2-an386 (Cortex-M4): its trace against the
                 simulation's bit for bit, flash/RAM/instructions against firmware/limits.toml
-                (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR,
+                (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR: blobs,
+                or a run directory whose weights/ and weights-q16/ go to each pass,
                 --beam-head direct|structured: the head of the image and of its random
                 weights; needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme on the default scenario into
