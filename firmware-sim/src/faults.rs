@@ -159,6 +159,14 @@ enum TelemetryFault {
     Jump,
 }
 
+/// Whether this is the first read of `slot` (a 6DMA slot reads its inputs twice, and a fault
+/// that corrupts both reads counts once); remembers `slot` in `last`.
+fn first_read(last: &mut Option<usize>, slot: usize) -> bool {
+    let first = *last != Some(slot);
+    *last = Some(slot);
+    first
+}
+
 /// A draw in `0..n` (0 when `n` is 0).
 fn draw(rng: &mut SplitMix64, n: usize) -> usize {
     ((rng.unit_f32() * n as f32) as usize).min(n.saturating_sub(1))
@@ -314,8 +322,7 @@ impl FaultPlan {
         }
         // Each read of the slot is off; the slot is counted once.
         input.pose.rotation_rad[*axis] += *offset_rad;
-        if self.encoder_counted != Some(input.slot) {
-            self.encoder_counted = Some(input.slot);
+        if first_read(&mut self.encoder_counted, input.slot) {
             self.injected.encoder_slots += 1;
         }
     }
@@ -338,8 +345,7 @@ impl FaultPlan {
                 // Each read of the slot is displaced; the slot is counted once.
                 fix.position_m.x += JUMP_M * self.jump_dir.0;
                 fix.position_m.y += JUMP_M * self.jump_dir.1;
-                if self.jump_counted != Some(slot) {
-                    self.jump_counted = Some(slot);
+                if first_read(&mut self.jump_counted, slot) {
                     self.injected.telemetry_jumps += 1;
                 }
                 continue;
@@ -382,8 +388,7 @@ impl FaultPlan {
             for z in line.iter_mut() {
                 *z *= CSI_SCALE;
             }
-            if self.csi_counted != Some(slot) {
-                self.csi_counted = Some(slot);
+            if first_read(&mut self.csi_counted, slot) {
                 self.injected.csi_rows += 1;
             }
             return;

@@ -341,12 +341,8 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
     if !why.contains("beam") {
         return Err(format!("safe mode: the refusal does not name the beam blob: {why}"));
     }
-    let qemu_trace: String = stdout.lines().filter(|l| !l.starts_with('@')).flat_map(|l| [l, "\n"]).collect();
-    let host = std::fs::read_to_string(&host_trace).map_err(|e| e.to_string())?;
-    if let Some(d) = first_difference(&host, &qemu_trace) {
-        return Err(format!("safe-mode trace: QEMU differs from the host firmware-sim: {d} (outputs in {})", work.display()));
-    }
-    eprintln!("xtask: safe-mode trace: QEMU == host, {} lines ({})", host.lines().count(), why.trim_start_matches('@'));
+    let lines = trace_against_host("safe-mode", &host_trace, &stdout, work)?;
+    eprintln!("xtask: safe-mode trace: QEMU == host, {lines} lines ({})", why.trim_start_matches('@'));
     // The cost model prices safe mode too (the layer-2 shield alone): checked as above.
     let cost_text = std::fs::read_to_string(&host_cost).map_err(|e| e.to_string())?;
     let costs: Vec<BTreeMap<&str, u64>> = cost_text.lines().map(fields).collect();
@@ -390,6 +386,17 @@ fn weights_dir(o: &QemuOptions, numeric: &str, work: &Path) -> Result<PathBuf, S
     })
 }
 
+/// The firmware's trace (its output without the `@` lines) against the host's file, line by
+/// line; the number of lines when they are the same.
+fn trace_against_host(tag: &str, host_trace: &Path, stdout: &str, work: &Path) -> Result<usize, String> {
+    let qemu_trace: String = stdout.lines().filter(|l| !l.starts_with('@')).flat_map(|l| [l, "\n"]).collect();
+    let host = std::fs::read_to_string(host_trace).map_err(|e| e.to_string())?;
+    if let Some(d) = first_difference(&host, &qemu_trace) {
+        return Err(format!("{tag} trace: QEMU differs from the host firmware-sim: {d} (outputs in {})", work.display()));
+    }
+    Ok(host.lines().count())
+}
+
 /// The cost model's price of stage `st` in the slot of tick line `t` against what QEMU
 /// executed: never below it (±1 tick of quantisation), never above twice it (+4 000).
 fn price_check(st: &str, t: &BTreeMap<&str, u64>, measured: u64, model: u64) -> Result<(), String> {
@@ -429,12 +436,8 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     let (flash_bytes, ram_static_bytes) = (sizes.flash_bytes, sizes.ram_static_bytes);
 
     // 1. The trace, bit for bit.
-    let qemu_trace: String = stdout.lines().filter(|l| !l.starts_with('@')).flat_map(|l| [l, "\n"]).collect();
-    let host = std::fs::read_to_string(&host_trace).map_err(|e| e.to_string())?;
-    if let Some(d) = first_difference(&host, &qemu_trace) {
-        return Err(format!("{numeric} trace: QEMU differs from the host firmware-sim: {d} (outputs in {})", work.display()));
-    }
-    eprintln!("xtask: {numeric} trace: QEMU == host, {} lines", host.lines().count());
+    let lines = trace_against_host(numeric, &host_trace, &stdout, work)?;
+    eprintln!("xtask: {numeric} trace: QEMU == host, {lines} lines");
 
     // 2. The instruction clock.
     let calib = stdout.lines().find(|l| l.starts_with("@calib")).map(fields).ok_or("no @calib line")?;
