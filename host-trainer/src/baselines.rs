@@ -4,13 +4,16 @@
 //!   beams are MRT with just enough power blended towards the sensing-optimal direction to
 //!   meet Γ_min (bisection on the blend); the 6DMA normal is pointed at the UAVs' centroid
 //!   within the step limits, the rod stays upright.
-//! - `optimizer`: the per-slot beam optimiser of `sixdma beams` every slot, and every T_r
-//!   slots a search over the reachable set (rotation steps × rod positions, each scored by
-//!   the optimiser's sum rate at the current positions). UAVs detour to stations 5 m around
-//!   the mast top, at the lowest altitude, until the destination rule sends them home: the
-//!   link budget is distance-dominated (NOTES §2), so closing in is the big lever.
+//! - `optimizer`: the planner of [`crate::planner`]: fly-hover-fly to searched stations, a
+//!   pose plan that looks ahead over the coming T_r slots, the per-slot beam optimiser of
+//!   `sixdma beams` every slot, and the best of the plans of every scheme with less freedom
+//!   (monotone in freedom by construction). It commands shielded poses directly.
+//! - `detour`: the optimiser before issue 21, kept so that earlier numbers replay: the same
+//!   beam optimiser; every T_r slots a search over the reachable set (rotation steps × rod
+//!   positions, each scored at the current positions); UAVs detour to stations 5 m around
+//!   the mast top, at the lowest altitude, until the destination rule sends them home.
 //!
-//! Both act through the environment's action interface and so through the shield.
+//! All act through the environment's shields.
 
 use std::time::Instant;
 
@@ -23,16 +26,20 @@ use sixdma_core::{C32, Vec3};
 
 use crate::beams;
 use crate::feasibility::{mrt, scenario_geometry};
+use crate::planner::{self, Planner, plan_family};
 use crate::state::{Geometry, evaluate};
+use sixdma_core::slot::SixDmaCommand;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Policy {
     Heuristic,
     Optimizer,
+    Detour,
 }
 
 impl Policy {
+    /// The baselines that evaluations report beside a learned controller.
     pub const ALL: [Policy; 2] = [Policy::Heuristic, Policy::Optimizer];
 
     /// The name on the command line and in reports.
@@ -40,6 +47,7 @@ impl Policy {
         match self {
             Policy::Heuristic => "heuristic",
             Policy::Optimizer => "optimizer",
+            Policy::Detour => "detour",
         }
     }
 }
@@ -107,16 +115,7 @@ pub fn rotation_towards(dir: &Vec3) -> [f32; 3] {
 }
 
 fn uav_action_towards(env: &Env, m: usize, goal: &Vec3, speed_mps: f32) -> [f32; ACT_UAV] {
-    let p = env.uav_positions_m()[m];
-    let d = goal - p;
-    let v_max = env.scenario().limits.uav_speed_mps_max;
-    let dist = d.norm();
-    if dist < 1e-3 {
-        return [0.0; ACT_UAV];
-    }
-    let speed = speed_mps.min(v_max).min(dist / env.scenario().slot_s());
-    let u = d / dist;
-    [u.x, u.y, u.z, 2.0 * speed / v_max - 1.0]
+    crate::planner::uav_action_towards(env.scenario(), &env.uav_positions_m()[m], goal, speed_mps)
 }
 
 /// One policy's decisions for an environment.
@@ -134,16 +133,58 @@ pub struct BaselinePolicy {
     /// beams use channels measured there (plus `csi_errors`), not predicted from the
     /// perceived positions.
     pub measured_at_m: Option<[Vec3; UAVS]>,
+    /// The optimiser's planner (created at its first decision) and the scheme whose pose plan
+    /// it follows (None: the plant's own scheme).
+    planner: Option<Planner>,
+    pub plan_scheme: Option<Scheme>,
 }
 
 impl BaselinePolicy {
     pub fn new(policy: Policy) -> Self {
-        Self { policy, decide_ms: Vec::new(), gamma_margin_db: 0.0, csi_errors: None, measured_at_m: None }
+        Self {
+            policy,
+            decide_ms: Vec::new(),
+            gamma_margin_db: 0.0,
+            csi_errors: None,
+            measured_at_m: None,
+            planner: None,
+            plan_scheme: None,
+        }
     }
 
     /// Γ_min (linear) the optimiser's beams aim at: the scenario's, raised by the margin.
     fn gamma_min_aimed(&self, s: &sixdma_core::scenario::Scenario) -> f64 {
         s.limits.sensing_snr_min as f64 * 10f64.powf(self.gamma_margin_db as f64 / 10.0)
+    }
+
+    /// The planner, made at the first call for this policy's aimed Γ_min.
+    fn planner(&mut self, s: &sixdma_core::scenario::Scenario) -> &mut Planner {
+        let gamma_aim = self.gamma_min_aimed(s);
+        self.planner.get_or_insert_with(|| Planner::new(gamma_aim))
+    }
+
+    /// Optimiser calls of the planner so far (memo misses, memo hits).
+    pub fn planner_calls(&self) -> (u64, u64) {
+        self.planner.as_ref().map(|p| (p.solves, p.memo_hits)).unwrap_or((0, 0))
+    }
+
+    /// The pose command at a due slot: the planner's pose for the optimiser (commanded
+    /// exactly), the shielded action otherwise.
+    pub fn sixdma_command(&mut self, env: &Env) -> Result<SixDmaCommand, String> {
+        self.sixdma_command_seen(env, env)
+    }
+
+    /// [`Self::sixdma_command`] deciding on `seen` (a perceived copy of the plant) and
+    /// commanding the plant `env`.
+    fn sixdma_command_seen(&mut self, env: &Env, seen: &Env) -> Result<SixDmaCommand, String> {
+        if self.policy == Policy::Optimizer {
+            let scheme = self.plan_scheme.unwrap_or(env.scheme());
+            let pose = self.planner(seen.scenario()).pose(seen, scheme)?;
+            return Ok(planner::command_for_pose(env, &pose));
+        }
+        let a = self.sixdma_action(seen)?;
+        let scheme = self.plan_scheme.unwrap_or(env.scheme());
+        Ok(sixdma_core::slot::shield_sixdma(env.scenario(), scheme, env.pose(), env.uav_positions_m(), &a))
     }
 
     fn geometry(&self, env: &Env) -> Result<Geometry, String> {
@@ -173,6 +214,12 @@ impl BaselinePolicy {
                 Ok(a)
             }
             Policy::Optimizer => {
+                let scheme = self.plan_scheme.unwrap_or(env.scheme());
+                let pose = self.planner(s).pose(env, scheme)?;
+                Ok(planner::action_for_pose(s, env.pose(), &pose))
+            }
+            Policy::Detour => {
+                let scheme = self.plan_scheme.unwrap_or(env.scheme());
                 let mut best = ([0.0, 0.0, 0.0, 0.0, -1.0, -1.0], f32::NEG_INFINITY);
                 let mut points: Vec<Vec3> = env.uav_positions_m().to_vec();
                 points.extend_from_slice(&s.targets_m);
@@ -182,7 +229,7 @@ impl BaselinePolicy {
                     for ry in [-1.0f32, 0.0, 1.0] {
                         for (az, tilt) in [(0.0f32, -1.0f32), (-1.0, 1.0), (-0.5, 1.0), (0.0, 1.0), (0.5, 1.0)] {
                             let a = [rx, ry, 0.0, az, tilt, -1.0];
-                            let proposal = env.sixdma_proposal(&a);
+                            let proposal = sixdma_core::slot::sixdma_proposal(s, scheme, env.pose(), &a);
                             let (pose, _) = shield_pose(&s.limits, env.pose(), &proposal, &s.elements_local_m, &points);
                             if seen.contains(&pose) {
                                 continue;
@@ -206,10 +253,21 @@ impl BaselinePolicy {
     /// The layer-2 actions of one slot.
     pub fn layer2_action(&mut self, env: &Env) -> Result<Layer2Action, String> {
         let s = env.scenario();
+        if self.policy == Policy::Optimizer {
+            let uav = self.planner(s).uav_actions(env)?;
+            // Perfect CSI at the perceived positions is the planner's memo; measured or
+            // perturbed CSI is solved afresh.
+            let beams = if self.csi_errors.is_none() && self.measured_at_m.is_none() {
+                self.planner(s).solve(s, env.pose(), env.uav_positions_m())?.1
+            } else {
+                beams::optimise(&self.geometry(env)?, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?.beams
+            };
+            return Ok(Layer2Action { uav, beam: beam_action(&beams) });
+        }
         let geo = self.geometry(env)?;
         let beams = match self.policy {
             Policy::Heuristic => heuristic_beams(&geo, s.limits.tx_power_w_max, s.limits.sensing_snr_min)?,
-            Policy::Optimizer => beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?.beams,
+            _ => beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?.beams,
         };
         let mut uav = [[0.0; ACT_UAV]; UAVS];
         let remaining_s = (s.slots - env.slot()) as f32 * s.slot_s();
@@ -220,7 +278,7 @@ impl BaselinePolicy {
                     let dist = (end - env.uav_positions_m()[m]).norm();
                     uav_action_towards(env, m, &end, dist / remaining_s.max(s.slot_s()))
                 }
-                Policy::Optimizer => {
+                _ => {
                     let top = s.rest_pose.center_m;
                     let phi = std::f32::consts::TAU * m as f32 / UAVS as f32;
                     let station = Vec3::new(top.x + 5.0 * phi.cos(), top.y + 5.0 * phi.sin(), s.limits.flight_area.min_m.z);
@@ -247,6 +305,11 @@ pub struct EpisodeSummary {
     pub shield_interventions: u32,
     /// Median decision time per slot, milliseconds.
     pub decide_ms_median: f64,
+    /// Wall time of the whole episode's decisions over K, milliseconds (the optimiser: every
+    /// plan it compared, and the hover search when this episode ran it).
+    pub plan_ms_per_slot: f64,
+    /// The optimiser: the scheme whose plan it kept (monotone in freedom); None otherwise.
+    pub plan: Option<String>,
     pub trace_hash: String,
 }
 
@@ -265,6 +328,8 @@ pub fn summarise(env: &Env, policy: Policy, seed: u64, decide_ms: &mut [f64]) ->
         destination_misses: m.destination_misses,
         shield_interventions: m.shield_interventions,
         decide_ms_median: decide_ms.get(decide_ms.len() / 2).copied().unwrap_or(0.0),
+        plan_ms_per_slot: 0.0,
+        plan: None,
         trace_hash: format!("{:016x}", env.trace_hash()),
     }
 }
@@ -301,6 +366,11 @@ pub fn run_episode_with_errors(
 
 /// One baseline episode deciding with `errors` (the perceived plant is a copy only when
 /// positions are noisy), calling `on_state` after the reset and after every slot.
+///
+/// The optimiser on perfect information plays the plan of every scheme of
+/// [`plan_family`] in this scheme's plant and keeps the best mean sum rate (the first on a
+/// tie), then replays that plan for `on_state` (from its memo). Its `decide_ms` are the
+/// per-slot planning times of all the plans, and `plan_ms_per_slot` their total over K.
 fn play_baseline(
     scenario: sixdma_core::scenario::Scenario,
     scheme: Scheme,
@@ -309,19 +379,60 @@ fn play_baseline(
     errors: crate::perception::InputErrors,
     mut on_state: impl FnMut(&Env),
 ) -> Result<EpisodeSummary, String> {
-    let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
-    env.reset(seed);
-    on_state(&env);
     let mut p = BaselinePolicy::new(policy);
     if errors.csi_error_db.is_some() {
         p.csi_errors = Some((errors, seed));
     }
+    let t0 = Instant::now();
+    let family: &[Scheme] = if policy == Policy::Optimizer && errors.is_none() { plan_family(scheme) } else { &[] };
+    let mut chosen = None;
+    if !family.is_empty() {
+        let mut best = (f32::NEG_INFINITY, (Policy::Optimizer, scheme));
+        for kind in [Policy::Optimizer, Policy::Detour] {
+            for &plan in family {
+                (p.policy, p.plan_scheme) = (kind, Some(plan));
+                let rate = play_once(scenario, scheme, seed, errors, &mut p, |_| {})?.metrics().mean_sum_rate_bps_hz();
+                if rate > best.0 {
+                    best = (rate, (kind, plan));
+                }
+            }
+        }
+        chosen = Some(best.1);
+    }
+    let mut ms = std::mem::take(&mut p.decide_ms);
+    if let Some((kind, plan)) = chosen {
+        (p.policy, p.plan_scheme) = (kind, Some(plan));
+    }
+    let env = play_once(scenario, scheme, seed, errors, &mut p, &mut on_state)?;
+    if chosen.is_none() {
+        ms = std::mem::take(&mut p.decide_ms);
+    }
+    let total_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let mut summary = summarise(&env, policy, seed, &mut ms);
+    summary.plan = chosen.map(|(kind, plan)| format!("{}:{}", kind.name(), Scheme::name(plan)));
+    summary.plan_ms_per_slot = total_ms / scenario.slots.max(1) as f64;
+    Ok(summary)
+}
+
+/// One episode with `p`'s decisions (its pose plan: `p.plan_scheme`).
+fn play_once(
+    scenario: sixdma_core::scenario::Scenario,
+    scheme: Scheme,
+    seed: u64,
+    errors: crate::perception::InputErrors,
+    p: &mut BaselinePolicy,
+    mut on_state: impl FnMut(&Env),
+) -> Result<Env, String> {
+    let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
+    env.reset(seed);
+    on_state(&env);
     let noisy_positions = errors.position_error_m != 0.0;
     while !env.done() {
         let t0 = Instant::now();
         if env.sixdma_due() {
-            let a = if noisy_positions { p.sixdma_action(&errors.perceived(&env, seed))? } else { p.sixdma_action(&env)? };
-            env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
+            let command =
+                if noisy_positions { p.sixdma_command_seen(&env, &errors.perceived(&env, seed))? } else { p.sixdma_command(&env)? };
+            env.act_sixdma_commanded(&command).map_err(|e| format!("{e:?}"))?;
         }
         let a = if noisy_positions {
             p.measured_at_m = Some(*env.uav_positions_m());
@@ -333,8 +444,7 @@ fn play_baseline(
         env.step(&a).map_err(|e| format!("{e:?}"))?;
         on_state(&env);
     }
-    let mut ms = std::mem::take(&mut p.decide_ms);
-    Ok(summarise(&env, policy, seed, &mut ms))
+    Ok(env)
 }
 
 /// Mean sum rate of `policy` over `episodes` episodes from seed `first_seed` (at least one).

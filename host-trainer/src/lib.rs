@@ -12,11 +12,13 @@
 
 pub mod baselines;
 pub mod beams;
+pub mod bound;
 pub mod eval;
 pub mod feasibility;
 #[cfg(feature = "trainer")]
 pub mod figures;
 pub mod perception;
+pub mod planner;
 pub mod scenario_file;
 pub mod state;
 #[cfg(feature = "trainer")]

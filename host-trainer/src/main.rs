@@ -51,6 +51,29 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// A certified upper bound on each episode's mean sum rate (JSON lines with --json):
+    /// interference and the sensing constraint relaxed, every UAV at its closest reachable
+    /// point, the power water-filled (docs/bound.md).
+    Bound {
+        /// Scenario TOML [default: the shipped scenarios/default.toml].
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Which 6DMA restriction (Section V schemes).
+        #[arg(long, value_enum, default_value = "proposed")]
+        scheme: sixdma_host::baselines::SchemeArg,
+        /// Episodes; episode i uses seed `seed + i` (at least 1).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        episodes: u64,
+        /// First environment seed.
+        #[arg(long)]
+        seed: u64,
+        /// Also run the optimiser on each episode and print optimiser / bound.
+        #[arg(long)]
+        optimizer: bool,
+        /// Print JSON lines (one per episode) instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Train the hierarchical controller (6DMA agent over UAV and beam agents): by default a
     /// teacher phase (DAgger from the optimiser baseline), optionally followed by episodes of
     /// Algorithm 1 (TD3 6DMA agent over a MATD3 of the UAV and beam agents).
@@ -510,6 +533,18 @@ fn main() -> ExitCode {
                 Ok(lines.join("\n"))
             })
         }
+        Command::Bound { scenario, scheme, episodes, seed, optimizer, json } => sixdma_host::scenario_file::load(scenario.as_deref())
+            .and_then(|(_, s)| {
+                let rows = sixdma_host::bound::bounds(&s, (*scheme).into(), *episodes, *seed, *optimizer)?;
+                if *json {
+                    rows.iter()
+                        .map(|r| serde_json::to_string(r).map_err(|e| e.to_string()))
+                        .collect::<Result<Vec<_>, _>>()
+                        .map(|l| l.join("\n"))
+                } else {
+                    Ok(sixdma_host::bound::render(&rows))
+                }
+            }),
         Command::Train(args) => train(args),
         Command::Figures { action } => figures(action),
         Command::Export { run } => (|| {

@@ -537,7 +537,7 @@ impl Run {
                 );
             } else {
                 eprintln!(
-                    "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}; validation {:.4} bit/s/Hz ({:.3} of the optimiser), Γ_min met {:.1} %{}; {:.0} s",
+                    "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}; validation {:.4} bit/s/Hz ({:.3} of the optimiser), Γ_min met {:.1} %{}; {:.0} s ({:.2} ms per labelled state)",
                     r.round + 1,
                     t.rounds,
                     r.rollout,
@@ -549,7 +549,8 @@ impl Run {
                     r.validation_fraction,
                     100.0 * r.validation_gamma_met,
                     if r.kept { " (best so far)" } else { "" },
-                    r.seconds
+                    r.seconds,
+                    r.label_ms_per_state
                 );
             }
         })?;

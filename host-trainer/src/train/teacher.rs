@@ -157,6 +157,10 @@ pub struct RoundRow {
     /// Whether this round's actors are the best so far on validation (the phase keeps those).
     pub kept: bool,
     pub seconds: f32,
+    /// Wall time of the round's rollouts over the layer-2 states they labelled, ms: the
+    /// teacher's cost per labelled state (its planning dominates).
+    #[serde(default)]
+    pub label_ms_per_state: f32,
 }
 
 /// The UAV beams `[re, im]` of a beam action turned so that each `h_m·w_m` is real ≥ 0, then
@@ -455,6 +459,7 @@ pub fn dagger(
     for round in 0..cfg.rounds {
         let t0 = std::time::Instant::now();
         let (mut rate, mut snr_db, mut hard, mut misses) = (0.0f32, 0.0f32, 0u32, 0u32);
+        let labelled_before = data.l2_len();
         for _ in 0..cfg.episodes_per_round {
             let student = if round == 0 { None } else { Some((&*layer1, &*layer2)) };
             let env = labelled_episode(scenario, scheme, teacher_episode_seed(seed, k), &mut teacher, student, &mut data)?;
@@ -466,6 +471,7 @@ pub fn dagger(
             misses += m.destination_misses;
         }
         let e = cfg.episodes_per_round as f32;
+        let label_ms_per_state = t0.elapsed().as_secs_f32() * 1e3 / (data.l2_len() - labelled_before).max(1) as f32;
         let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, &mut rng);
         let loss1 = if scheme == Scheme::Fpa { f32::NAN } else { fit(layer1, &data.l1_obs, &data.l1_act, cfg.fit_steps, cfg.lr, &mut rng) };
         let (val_rate, val_met) = validate(scenario, scheme, layer1, layer2)?;
@@ -493,6 +499,7 @@ pub fn dagger(
             validation_fraction: val_rate / ceiling,
             kept,
             seconds: t0.elapsed().as_secs_f32(),
+            label_ms_per_state,
         };
         on_round(&row);
         rows.push(row);

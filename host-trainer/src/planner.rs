@@ -1,0 +1,356 @@
+//! The optimiser as a planner (issue 21): the ceiling every learned number is judged against,
+//! and the teacher the default method learns from.
+//!
+//! - **Fly-hover-fly with searched hover points.** The M hover points are searched jointly
+//!   (position and altitude, under the spacing limit plus a margin): multistart rings around
+//!   the mast top (radius × phase × two assignments of UAVs to ring places, the previous
+//!   script's 5 m ring among them), then a pattern search on every coordinate with halving
+//!   steps. A layout is scored by the per-slot beam optimiser's sum rate at the rest pose,
+//!   times the share of the episode left for hovering once the nominal flights in and out
+//!   are paid. The response is rugged (grating lobes of the 4λ-spaced array, correlated
+//!   channels of UAVs close in angle), which is why it is a search and not a constant. The
+//!   layout depends on the scenario alone, so it is searched once per scenario and cached:
+//!   every episode and every labelled state of a scenario uses the same stations, which is
+//!   what a student can learn. Each UAV flies at v_max to its station and hovers; the
+//!   destination rule sends it home (Zeng and Zhang's hover-fly shape, NOTES §9).
+//! - **A pose plan that looks ahead.** At a 6DMA slot every candidate of the scheme (the
+//!   step grid of rotations × rod positions through the pose shield, and keeping the pose) is
+//!   scored by the beam optimiser at the positions the UAVs will have over the coming T_r
+//!   slots (first, middle and last slot of the window, from the plan's own kinematics).
+//! - **Monotone in freedom.** An episode under a scheme plays the plan of that scheme and
+//!   the plans of every scheme with less freedom (fpa ⊂ rotation-only, fpa ⊂ circular-only,
+//!   all ⊂ proposed), each commanding its poses exactly, and keeps the best mean sum rate.
+//!   A plan commanded in another scheme's plant plays the same bits (the plant's scheme only
+//!   restricts *actions*, and plans command shielded poses), so on the same seed the result
+//!   is never below that of a scheme with less freedom.
+//! - **A teacher for any state.** [`Planner::pose`] and the stations answer for any state: the
+//!   UAVs fly towards their stations from wherever they are, the pose is re-planned from the
+//!   state's pose and positions.
+//!
+//! Every optimiser call is memoised per planner on the bits of the pose and the positions
+//! (hovering UAVs and repeated candidates make most calls repeats).
+
+use std::collections::HashMap;
+use std::sync::Mutex;
+
+use sixdma_core::blob::Scheme;
+use sixdma_core::constraints::{advance_m, any_perpendicular};
+use sixdma_core::env::Env;
+use sixdma_core::geometry::{PlacedArray, Pose};
+use sixdma_core::scenario::{ACT_SIXDMA, ACT_UAV, Scenario, UAVS};
+use sixdma_core::shield::shield_pose;
+use sixdma_core::slot::{SixDmaCommand, guarded_points, sixdma_proposal, uav_velocity_from_action};
+use sixdma_core::{C32, Vec3};
+
+use crate::beams;
+use crate::feasibility::scenario_geometry;
+
+/// Hover points keep this much more than d_min between them, so the spacing shield never
+/// has to act on a hovering formation.
+pub const HOVER_SPACING_MARGIN_M: f32 = 0.5;
+/// Hover points stay this far in front of the rest surface.
+const HOVER_FRONT_MARGIN_M: f32 = 1.0;
+/// Ring radii (m) and phases (fractions of the ring spacing) of the hover search's starts.
+const RING_RADII_M: [f32; 10] = [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 14.0, 16.0];
+const RING_PHASES: [f32; 4] = [0.0, 0.125, 0.25, 0.375];
+/// Starts refined by the pattern search.
+const REFINED_STARTS: usize = 3;
+/// Step sizes of the pattern search, metres.
+const PATTERN_STEPS_M: [f32; 4] = [2.0, 1.0, 0.5, 0.25];
+/// Passes per step size at most.
+const PATTERN_PASSES: usize = 8;
+/// The memo is emptied when it holds this many calls (about 50 MB).
+const MEMO_ENTRIES_MAX: usize = 200_000;
+/// Score of a layout or pose whose beams cannot meet Γ_min: below every feasible one.
+const INFEASIBLE_PENALTY: f64 = 1e3;
+
+/// The schemes whose plans a scheme's episode compares: itself first, then every scheme with
+/// less 6DMA freedom.
+pub fn plan_family(scheme: Scheme) -> &'static [Scheme] {
+    match scheme {
+        Scheme::Proposed => &[Scheme::Proposed, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa],
+        Scheme::Td3 => &[Scheme::Td3, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Fpa],
+        Scheme::RotationOnly => &[Scheme::RotationOnly, Scheme::Fpa],
+        Scheme::CircularOnly => &[Scheme::CircularOnly, Scheme::Fpa],
+        Scheme::Fpa => &[Scheme::Fpa],
+    }
+}
+
+/// The searched hover layout of a scenario and the score the search reached.
+#[derive(Clone, Copy, Debug)]
+pub struct HoverPlan {
+    pub stations_m: [Vec3; UAVS],
+    /// Sum rate at the rest pose (bit/s/Hz) times the hover share.
+    pub score: f64,
+    /// Optimiser calls the search made.
+    pub evaluations: u32,
+}
+
+/// The hover search's results, per scenario and aimed Γ_min (bits).
+static HOVER_CACHE: Mutex<Vec<(Scenario, u64, HoverPlan)>> = Mutex::new(Vec::new());
+
+/// The hover layout of `s` for beams aiming at `gamma_aim` (linear), searched once per
+/// process and scenario.
+pub fn hover_plan(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
+    if let Ok(cache) = HOVER_CACHE.lock()
+        && let Some((_, _, plan)) = cache.iter().find(|(sc, g, _)| sc == s && *g == gamma_aim.to_bits())
+    {
+        return Ok(*plan);
+    }
+    let plan = search_hover(s, gamma_aim)?;
+    if let Ok(mut cache) = HOVER_CACHE.lock() {
+        cache.push((*s, gamma_aim.to_bits(), plan));
+    }
+    Ok(plan)
+}
+
+/// Whether a layout may be hovered: inside the flight area, d_min plus the margin apart, in
+/// front of the rest surface.
+fn admissible_layout(s: &Scenario, h: &[Vec3; UAVS]) -> bool {
+    let rest = PlacedArray::new(&s.rest_pose, &s.elements_local_m);
+    let spacing = s.limits.uav_spacing_m_min + HOVER_SPACING_MARGIN_M;
+    h.iter().all(|p| s.limits.flight_area.contains(p) && rest.normal.dot(&(p - rest.center_m)) >= HOVER_FRONT_MARGIN_M)
+        && (0..UAVS).all(|i| (i + 1..UAVS).all(|j| (h[i] - h[j]).norm() >= spacing))
+}
+
+/// Slots of the nominal flight start → station → end at v_max (the longest over the UAVs).
+fn travel_slots(s: &Scenario, h: &[Vec3; UAVS]) -> f64 {
+    let step_m = (s.limits.uav_speed_mps_max * s.slot_s()) as f64;
+    (0..UAVS).map(|m| ((s.uav_start_m[m] - h[m]).norm() + (h[m] - s.uav_end_m[m]).norm()) as f64 / step_m).fold(0.0, f64::max)
+}
+
+fn layout_score(s: &Scenario, h: &[Vec3; UAVS], gamma_aim: f64) -> Result<f64, String> {
+    let geo = scenario_geometry(s, &s.rest_pose, h)?;
+    let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, gamma_aim)?;
+    let hover_share = ((s.slots as f64 - travel_slots(s, h)) / s.slots as f64).max(0.0);
+    let rate = sol.report.sum_rate_bps_hz as f64 * hover_share;
+    Ok(if sol.feasible { rate } else { rate - INFEASIBLE_PENALTY })
+}
+
+/// Ring starts: radius × phase × (UAV m at place m, or UAVs placed in the order of their
+/// missions' azimuth around the mast).
+fn ring_starts(s: &Scenario) -> Vec<[Vec3; UAVS]> {
+    let rest = s.rest_pose.center_m;
+    let centre = s.limits.flight_area.clamp(&rest);
+    let azimuth = |m: usize| {
+        let mid = (s.uav_start_m[m] + s.uav_end_m[m]) * 0.5 - rest;
+        mid.y.atan2(mid.x)
+    };
+    let mut by_azimuth: Vec<usize> = (0..UAVS).collect();
+    by_azimuth.sort_by(|a, b| azimuth(*a).total_cmp(&azimuth(*b)));
+    let mut starts = Vec::new();
+    for r in RING_RADII_M {
+        for phase in RING_PHASES {
+            for order in [(0..UAVS).collect::<Vec<_>>(), by_azimuth.clone()] {
+                let mut h = [centre; UAVS];
+                for (place, &m) in order.iter().enumerate() {
+                    let phi = std::f32::consts::TAU * (place as f32 + phase) / UAVS as f32;
+                    h[m] = Vec3::new(centre.x + r * phi.cos(), centre.y + r * phi.sin(), centre.z);
+                }
+                if admissible_layout(s, &h) {
+                    starts.push(h);
+                }
+            }
+        }
+    }
+    starts
+}
+
+fn search_hover(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
+    let mut evaluations = 0u32;
+    let mut score = |h: &[Vec3; UAVS]| {
+        evaluations += 1;
+        layout_score(s, h, gamma_aim)
+    };
+    let mut scored: Vec<(f64, [Vec3; UAVS])> = Vec::new();
+    for h in ring_starts(s) {
+        scored.push((score(&h)?, h));
+    }
+    if scored.is_empty() {
+        return Err("planner: no hover layout fits the flight area with the spacing limit".into());
+    }
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut best = scored[0];
+    for &(mut value, mut h) in scored.iter().take(REFINED_STARTS) {
+        for step_m in PATTERN_STEPS_M {
+            for _ in 0..PATTERN_PASSES {
+                let mut improved = false;
+                for m in 0..UAVS {
+                    for axis in 0..3 {
+                        for sign in [1.0f32, -1.0] {
+                            let mut trial = h;
+                            trial[m][axis] += sign * step_m;
+                            if !admissible_layout(s, &trial) {
+                                continue;
+                            }
+                            let v = score(&trial)?;
+                            if v > value + 1e-9 {
+                                (value, h, improved) = (v, trial, true);
+                            }
+                        }
+                    }
+                }
+                if !improved {
+                    break;
+                }
+            }
+        }
+        if value > best.0 {
+            best = (value, h);
+        }
+    }
+    Ok(HoverPlan { stations_m: best.1, score: best.0, evaluations })
+}
+
+/// A UAV action that flies from `p` towards `goal` at `speed_mps` (at most v_max, and no
+/// further than the goal in one slot); hover at the goal.
+pub fn uav_action_towards(s: &Scenario, p: &Vec3, goal: &Vec3, speed_mps: f32) -> [f32; ACT_UAV] {
+    let d = goal - p;
+    let v_max = s.limits.uav_speed_mps_max;
+    let dist = d.norm();
+    if dist < 1e-3 {
+        return [0.0; ACT_UAV];
+    }
+    let speed = speed_mps.min(v_max).min(dist / s.slot_s());
+    let u = d / dist;
+    [u.x, u.y, u.z, 2.0 * speed / v_max - 1.0]
+}
+
+/// The 6DMA action whose proposal is `pose` from `current` (rotation steps, rod azimuth,
+/// tilt and length): the label a student learns for a planned pose. The planner itself
+/// commands poses, so this inverse need not be exact.
+pub fn action_for_pose(s: &Scenario, current: &Pose, pose: &Pose) -> [f32; ACT_SIXDMA] {
+    let mut a = [0.0f32; ACT_SIXDMA];
+    let step = s.limits.rotation.step_rad_max;
+    for axis in 0..3 {
+        a[axis] = if step > 0.0 { ((pose.rotation_rad[axis] - current.rotation_rad[axis]) / step).clamp(-1.0, 1.0) } else { 0.0 };
+    }
+    let reach = &s.limits.reach;
+    let d = pose.center_m - reach.pivot_m;
+    let length_m = d.norm();
+    let e1 = any_perpendicular(&reach.axis);
+    let e2 = reach.axis.cross(&e1);
+    let tilt_rad = if length_m > 0.0 { (d.dot(&reach.axis) / length_m).clamp(-1.0, 1.0).acos() } else { 0.0 };
+    a[3] = (d.dot(&e2).atan2(d.dot(&e1)) / std::f32::consts::PI).clamp(-1.0, 1.0);
+    a[4] = if reach.tilt_rad_max > 0.0 { (2.0 * tilt_rad / reach.tilt_rad_max - 1.0).clamp(-1.0, 1.0) } else { -1.0 };
+    let span = reach.length_m_max - reach.length_m_min;
+    a[5] = if span > 0.0 { (2.0 * (length_m - reach.length_m_min) / span - 1.0).clamp(-1.0, 1.0) } else { -1.0 };
+    a
+}
+
+/// The pose command for `pose` in `env`'s state: through the pose shield with the plant's
+/// guarded points (a planned pose is admissible, so the shield returns it unchanged).
+pub fn command_for_pose(env: &Env, pose: &Pose) -> SixDmaCommand {
+    let s = env.scenario();
+    let (shielded, shield) = shield_pose(&s.limits, env.pose(), pose, &s.elements_local_m, &guarded_points(s, env.uav_positions_m()));
+    SixDmaCommand { pose: shielded, blocking_proposed: false, shield }
+}
+
+/// Key of a memoised optimiser call: the bits of the pose and the UAV positions.
+fn geometry_key(pose: &Pose, uav_m: &[Vec3; UAVS]) -> Vec<u32> {
+    pose.center_m.iter().chain(pose.rotation_rad.iter()).chain(uav_m.iter().flat_map(|p| p.iter())).map(|x| x.to_bits()).collect()
+}
+
+/// The planner's state: the aimed Γ_min and the memo of optimiser calls.
+pub struct Planner {
+    gamma_aim: f64,
+    memo: HashMap<Vec<u32>, (f64, Vec<C32>)>,
+    /// Optimiser calls made (memo misses) and answered from the memo.
+    pub solves: u64,
+    pub memo_hits: u64,
+}
+
+impl Planner {
+    pub fn new(gamma_aim: f64) -> Self {
+        Self { gamma_aim, memo: HashMap::new(), solves: 0, memo_hits: 0 }
+    }
+
+    /// The stations of `s`.
+    pub fn stations(&self, s: &Scenario) -> Result<[Vec3; UAVS], String> {
+        Ok(hover_plan(s, self.gamma_aim)?.stations_m)
+    }
+
+    /// Score (sum rate, below every feasible one when Γ_min is missed) and beams of one slot.
+    pub fn solve(&mut self, s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS]) -> Result<(f64, Vec<C32>), String> {
+        let key = geometry_key(pose, uav_m);
+        if let Some(hit) = self.memo.get(&key) {
+            self.memo_hits += 1;
+            return Ok(hit.clone());
+        }
+        self.solves += 1;
+        if self.memo.len() >= MEMO_ENTRIES_MAX {
+            self.memo.clear();
+        }
+        let geo = scenario_geometry(s, pose, uav_m)?;
+        let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_aim)?;
+        let score = sol.report.sum_rate_bps_hz as f64 - if sol.feasible { 0.0 } else { INFEASIBLE_PENALTY };
+        self.memo.insert(key, (score, sol.beams.clone()));
+        Ok((score, sol.beams))
+    }
+
+    /// The UAV actions of the plan in `env`'s state: towards the stations at v_max.
+    pub fn uav_actions(&self, env: &Env) -> Result<[[f32; ACT_UAV]; UAVS], String> {
+        let s = env.scenario();
+        let stations = self.stations(s)?;
+        let p = env.uav_positions_m();
+        Ok(std::array::from_fn(|m| uav_action_towards(s, &p[m], &stations[m], s.limits.uav_speed_mps_max)))
+    }
+
+    /// Where the plan puts the UAVs at the first, middle and last slot of the window that
+    /// starts in `env`'s slot (distinct position sets only): the plan's kinematics with the
+    /// destination rule, without the shield.
+    fn window_positions(&self, env: &Env) -> Result<Vec<[Vec3; UAVS]>, String> {
+        let s = env.scenario();
+        let stations = self.stations(s)?;
+        let first = env.slot();
+        let last = (first + s.sixdma_period_slots).min(s.slots) - 1;
+        let sampled = [first, (first + last) / 2, last];
+        let mut p = *env.uav_positions_m();
+        let mut out: Vec<[Vec3; UAVS]> = Vec::new();
+        for k in first..=last {
+            if sampled.contains(&k) && !out.contains(&p) {
+                out.push(p);
+            }
+            for m in 0..UAVS {
+                let a = uav_action_towards(s, &p[m], &stations[m], s.limits.uav_speed_mps_max);
+                let v = uav_velocity_from_action(s, k, m, &p[m], &a);
+                p[m] = advance_m(&p[m], &v, s.slot_s());
+            }
+        }
+        Ok(out)
+    }
+
+    /// The pose the plan of `scheme` commands at `env`'s 6DMA slot: keeping the pose, or the
+    /// best of the scheme's step grid through the pose shield, scored at the window's
+    /// positions. Ties keep the pose.
+    pub fn pose(&mut self, env: &Env, scheme: Scheme) -> Result<Pose, String> {
+        let s = *env.scenario();
+        let current = *env.pose();
+        let window = self.window_positions(env)?;
+        let guarded = guarded_points(&s, env.uav_positions_m());
+        let mut candidates = vec![current];
+        for rx in [-1.0f32, 0.0, 1.0] {
+            for ry in [-1.0f32, 0.0, 1.0] {
+                for (az, tilt) in [(0.0f32, -1.0f32), (-1.0, 1.0), (-0.5, 1.0), (0.0, 1.0), (0.5, 1.0)] {
+                    let proposal = sixdma_proposal(&s, scheme, &current, &[rx, ry, 0.0, az, tilt, -1.0]);
+                    let (pose, _) = shield_pose(&s.limits, &current, &proposal, &s.elements_local_m, &guarded);
+                    if !candidates.contains(&pose) {
+                        candidates.push(pose);
+                    }
+                }
+            }
+        }
+        let mut best = (f64::NEG_INFINITY, current);
+        for pose in candidates {
+            let mut total = 0.0;
+            for uav_m in &window {
+                total += self.solve(&s, &pose, uav_m)?.0;
+            }
+            let score = total / window.len().max(1) as f64;
+            if score > best.0 {
+                best = (score, pose);
+            }
+        }
+        Ok(best.1)
+    }
+}
