@@ -15,6 +15,8 @@ use crate::scheduler::{RunResult, WallSamples};
 pub struct LatencyStats {
     pub samples: usize,
     pub latency_us_avg: f64,
+    /// Nearest-rank median: unlike the mean, not moved by a rare preemption of the host.
+    pub latency_us_median: f64,
     pub latency_us_p99: f64,
     pub latency_us_max: f64,
 }
@@ -31,6 +33,7 @@ pub fn stats(ns: &[u64]) -> Option<LatencyStats> {
     Some(LatencyStats {
         samples: sorted.len(),
         latency_us_avg: us(sorted.iter().sum::<u64>()) / sorted.len() as f64,
+        latency_us_median: us(sorted[sorted.len().div_ceil(2) - 1]),
         latency_us_p99: us(sorted[rank - 1]),
         latency_us_max: us(sorted[sorted.len() - 1]),
     })

@@ -16,7 +16,8 @@
 //! - **A pose plan that looks ahead.** At a 6DMA slot every candidate of the scheme (the
 //!   step grid of rotations × rod positions through the pose shield, and keeping the pose) is
 //!   scored by the beam optimiser at the positions the UAVs will have over the coming T_r
-//!   slots (first, middle and last slot of the window, from the plan's own kinematics).
+//!   slots (first, middle and last slot of the window, from the plan's own kinematics), plus
+//!   what it gives at the stations for the hover slots after the window, as if kept.
 //! - **Monotone in freedom.** An episode under a scheme plays the plan of that scheme and
 //!   the plans of every scheme with less freedom (fpa ⊂ rotation-only, fpa ⊂ circular-only,
 //!   all ⊂ proposed), each commanding its poses exactly, and keeps the best mean sum rate.
@@ -251,7 +252,9 @@ fn geometry_key(pose: &Pose, uav_m: &[Vec3; UAVS]) -> Vec<u32> {
     pose.center_m.iter().chain(pose.rotation_rad.iter()).chain(uav_m.iter().flat_map(|p| p.iter())).map(|x| x.to_bits()).collect()
 }
 
-/// The planner's state: the aimed Γ_min and the memo of optimiser calls.
+/// The planner's state: the aimed Γ_min and the memo of optimiser calls. The stations are
+/// searched for the scenario's own Γ_min whatever the aim, so that a teacher with a margin
+/// flies its students to the ceiling's stations.
 pub struct Planner {
     gamma_aim: f64,
     memo: HashMap<Vec<u32>, (f64, Vec<C32>)>,
@@ -267,7 +270,7 @@ impl Planner {
 
     /// The stations of `s`.
     pub fn stations(&self, s: &Scenario) -> Result<[Vec3; UAVS], String> {
-        Ok(hover_plan(s, self.gamma_aim)?.stations_m)
+        Ok(hover_plan(s, s.limits.sensing_snr_min as f64)?.stations_m)
     }
 
     /// Score (sum rate, below every feasible one when Γ_min is missed) and beams of one slot.
@@ -282,7 +285,13 @@ impl Planner {
             self.memo.clear();
         }
         let geo = scenario_geometry(s, pose, uav_m)?;
-        let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_aim)?;
+        let mut sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_aim)?;
+        // A margin out of reach falls back to Γ_min itself (beams that only sense are worth
+        // nothing to a student).
+        let gamma_min = s.limits.sensing_snr_min as f64;
+        if !sol.feasible && self.gamma_aim > gamma_min {
+            sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, gamma_min)?;
+        }
         let score = sol.report.sum_rate_bps_hz as f64 - if sol.feasible { 0.0 } else { INFEASIBLE_PENALTY };
         self.memo.insert(key, (score, sol.beams.clone()));
         Ok((score, sol.beams))
@@ -340,13 +349,25 @@ impl Planner {
                 }
             }
         }
+        // The pose is also worth what it gives at the stations for the hover slots after this
+        // window (until the last UAV must leave), as if it were kept: without this term a pose
+        // chosen for the far flight in can leave the surface steps away from the hover pose.
+        let stations = self.stations(&s)?;
+        let step_m = s.limits.uav_speed_mps_max * s.slot_s();
+        let home_slots = (0..UAVS).map(|m| ((stations[m] - s.uav_end_m[m]).norm() / step_m).ceil() as usize).max().unwrap_or(0);
+        let window_end = (env.slot() + s.sixdma_period_slots).min(s.slots);
+        let hover_after = s.slots.saturating_sub(window_end + home_slots) as f64;
+        let window_slots = (window_end - env.slot()) as f64;
         let mut best = (f64::NEG_INFINITY, current);
         for pose in candidates {
             let mut total = 0.0;
             for uav_m in &window {
                 total += self.solve(&s, &pose, uav_m)?.0;
             }
-            let score = total / window.len().max(1) as f64;
+            let mut score = total / window.len().max(1) as f64 * window_slots;
+            if hover_after > 0.0 {
+                score += self.solve(&s, &pose, &stations)?.0 * hover_after;
+            }
             if score > best.0 {
                 best = (score, pose);
             }

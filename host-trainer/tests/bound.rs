@@ -72,9 +72,10 @@ fn episode_bound_is_above_the_optimiser_and_the_optimiser_is_monotone_in_freedom
         {
             let b = episode_bound(&s, scheme, seed).unwrap().upper_bound_sum_rate_bps_hz;
             assert!(b >= r, "{name} {scheme:?}: bound {b} < optimiser {r}");
-            // The bound is finite and within an order of magnitude: a broken distance bound
-            // (e.g. zero) would make it huge and the check above vacuous.
-            assert!(b < 10.0 * r.max(0.1), "{name} {scheme:?}: bound {b} vs optimiser {r}");
+            // The bound is finite and not absurd: a broken distance bound (e.g. zero) would
+            // make it huge and the check above vacuous. (Sectors' fixed-pose schemes are far
+            // from it: their UAVs are far off the surface's boresight, docs/bound.md.)
+            assert!(b.is_finite() && b < 20.0 * r.max(0.1), "{name} {scheme:?}: bound {b} vs optimiser {r}");
         }
     }
 }

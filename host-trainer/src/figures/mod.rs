@@ -615,6 +615,9 @@ pub struct LatencyRow {
     pub numeric: String,
     pub samples: usize,
     pub latency_us_avg: f64,
+    /// Absent in outputs written before it was measured.
+    #[serde(default)]
+    pub latency_us_median: f64,
     pub latency_us_p99: f64,
     pub latency_us_max: f64,
 }
@@ -845,6 +848,7 @@ fn latency_job(id: &str, out: &Path, scenario: Scenario, dep: Job, repeats: u32,
                     numeric: name.clone(),
                     samples: s.samples,
                     latency_us_avg: s.latency_us_avg,
+                    latency_us_median: s.latency_us_median,
                     latency_us_p99: s.latency_us_p99,
                     latency_us_max: s.latency_us_max,
                 });

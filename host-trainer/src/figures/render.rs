@@ -65,6 +65,8 @@ pub struct LatencyCsvRow {
     pub numeric: String,
     pub samples: usize,
     pub latency_us_avg: f64,
+    #[serde(default)]
+    pub latency_us_median: f64,
     pub latency_us_p99: f64,
     pub latency_us_max: f64,
     pub paper_latency_ms_avg: f64,
@@ -1087,6 +1089,7 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
                 numeric: r.numeric.clone(),
                 samples: r.samples,
                 latency_us_avg: r.latency_us_avg,
+                latency_us_median: r.latency_us_median,
                 latency_us_p99: r.latency_us_p99,
                 latency_us_max: r.latency_us_max,
                 paper_latency_ms_avg: paper.1,
@@ -1375,18 +1378,29 @@ fn results_md(
         s,
         "Ours: wall time of one actor forward pass of the core (`Controller::infer_*`, f32 and Q16.16 fixed point) on this CPU, timed call by call with `std::time::Instant` over {} calls on real observations; weights: {}. \
          Paper: RTX 5060 Ti desktop (PyTorch), avg 0.185–0.288 ms, P99 0.365–0.535 ms, max < 0.78 ms. Data: `latency.csv`. \
-         Under `cargo xtask figures` the latency job runs alone, after every other job.\n",
+         Under `cargo xtask figures` the latency job runs alone, after every other job. \
+         No sample is dropped: a call that the shared host preempts (milliseconds) stays in the mean and the max, \
+         so the mean can exceed the P99; the median is the typical call.\n",
         cfg.latency_repeats, inp.latency.weights
     );
     let _ = writeln!(
         s,
-        "| agent | ours f32 avg / P99 / max (ms) | ours fixed avg / P99 / max (ms) | paper avg / P99 / max (ms) |\n|---|---|---|---|"
+        "| agent | ours f32 avg / median / P99 / max (ms) | ours fixed avg / median / P99 / max (ms) | paper avg / P99 / max (ms) |\n|---|---|---|---|"
     );
     for (agent, pa, pp, px) in PAPER_TABLE_III_MS {
         let ours = |numeric: &str| {
             lat.iter()
                 .find(|r| r.agent == agent && r.numeric == numeric)
-                .map(|r| format!("{:.4} / {:.4} / {:.4}", r.latency_us_avg / 1e3, r.latency_us_p99 / 1e3, r.latency_us_max / 1e3))
+                .map(|r| {
+                    let ms = |us: f64| us / 1e3;
+                    format!(
+                        "{:.4} / {:.4} / {:.4} / {:.4}",
+                        ms(r.latency_us_avg),
+                        ms(r.latency_us_median),
+                        ms(r.latency_us_p99),
+                        ms(r.latency_us_max)
+                    )
+                })
                 .unwrap_or_else(|| "—".into())
         };
         let _ = writeln!(s, "| {agent} | {} | {} | {pa} / {pp} / {px} |", ours("f32"), ours("fixed"));
