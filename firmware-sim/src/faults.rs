@@ -65,6 +65,9 @@ impl FaultKind {
         FaultKind::BadBlob,
     ];
 
+    /// How many kinds there are ([`FaultKind::index`] is below it).
+    pub const COUNT: usize = 10;
+
     /// Parses `telemetry-stale:K`, `telemetry-dropout:K`, `telemetry-jump:K`, `csi-nan:K`, `csi-inf:K`,
     /// `pose-stuck:K`, `pose-slip:K` (K ≥ 1) or `bad-blob`.
     pub fn parse(s: &str) -> Result<Self, String> {
@@ -76,39 +79,119 @@ impl FaultKind {
         if k == 0 || k > 1000 {
             return Err(format!("fault `{s}`: K must be between 1 and 1000"));
         }
-        Ok(match name {
-            "telemetry-stale" => FaultKind::TelemetryStale(k),
-            "telemetry-dropout" => FaultKind::TelemetryDropout(k),
-            "telemetry-jump" => FaultKind::TelemetryJump(k),
-            "csi-nan" => FaultKind::CsiNan(k),
-            "csi-inf" => FaultKind::CsiInf(k),
-            "csi-scale" => FaultKind::CsiScale(k),
-            "pose-stuck" => FaultKind::PoseStuck(k),
-            "pose-slip" => FaultKind::PoseSlip(k),
-            "encoder-offset" => FaultKind::EncoderOffset(k),
-            other => {
-                return Err(format!(
-                    "unknown fault `{other}` (telemetry-stale, telemetry-dropout, telemetry-jump, csi-nan, csi-inf, csi-scale, pose-stuck, pose-slip, encoder-offset, bad-blob)"
-                ));
+        match Self::GOLDEN.iter().find(|g| g.label() == name && **g != FaultKind::BadBlob) {
+            Some(g) => Ok(g.with_k(k)),
+            None => {
+                let names: Vec<&str> = Self::GOLDEN.iter().map(FaultKind::label).collect();
+                Err(format!("unknown fault `{name}` ({})", names.join(", ")))
             }
-        })
+        }
+    }
+
+    /// The kind's name without its length (`telemetry-stale`, …, `bad-blob`).
+    pub fn label(&self) -> &'static str {
+        match self {
+            FaultKind::TelemetryStale(_) => "telemetry-stale",
+            FaultKind::TelemetryDropout(_) => "telemetry-dropout",
+            FaultKind::TelemetryJump(_) => "telemetry-jump",
+            FaultKind::CsiNan(_) => "csi-nan",
+            FaultKind::CsiInf(_) => "csi-inf",
+            FaultKind::CsiScale(_) => "csi-scale",
+            FaultKind::PoseStuck(_) => "pose-stuck",
+            FaultKind::PoseSlip(_) => "pose-slip",
+            FaultKind::EncoderOffset(_) => "encoder-offset",
+            FaultKind::BadBlob => "bad-blob",
+        }
+    }
+
+    /// Position of the kind in [`FaultKind::GOLDEN`].
+    pub fn index(&self) -> usize {
+        Self::GOLDEN.iter().position(|g| g.label() == self.label()).unwrap_or(0)
+    }
+
+    /// K: slots, or 6DMA commands for the actuator faults; 0 for `bad-blob`.
+    pub fn k(&self) -> usize {
+        match *self {
+            FaultKind::TelemetryStale(k)
+            | FaultKind::TelemetryDropout(k)
+            | FaultKind::TelemetryJump(k)
+            | FaultKind::CsiNan(k)
+            | FaultKind::CsiInf(k)
+            | FaultKind::CsiScale(k)
+            | FaultKind::PoseStuck(k)
+            | FaultKind::PoseSlip(k)
+            | FaultKind::EncoderOffset(k) => k,
+            FaultKind::BadBlob => 0,
+        }
+    }
+
+    /// The same kind with length `k` (`bad-blob` has none).
+    pub fn with_k(self, k: usize) -> Self {
+        match self {
+            FaultKind::TelemetryStale(_) => FaultKind::TelemetryStale(k),
+            FaultKind::TelemetryDropout(_) => FaultKind::TelemetryDropout(k),
+            FaultKind::TelemetryJump(_) => FaultKind::TelemetryJump(k),
+            FaultKind::CsiNan(_) => FaultKind::CsiNan(k),
+            FaultKind::CsiInf(_) => FaultKind::CsiInf(k),
+            FaultKind::CsiScale(_) => FaultKind::CsiScale(k),
+            FaultKind::PoseStuck(_) => FaultKind::PoseStuck(k),
+            FaultKind::PoseSlip(_) => FaultKind::PoseSlip(k),
+            FaultKind::EncoderOffset(_) => FaultKind::EncoderOffset(k),
+            FaultKind::BadBlob => FaultKind::BadBlob,
+        }
     }
 
     /// The name as [`FaultKind::parse`] reads it.
     pub fn name(&self) -> String {
-        match *self {
-            FaultKind::TelemetryStale(k) => format!("telemetry-stale:{k}"),
-            FaultKind::TelemetryDropout(k) => format!("telemetry-dropout:{k}"),
-            FaultKind::TelemetryJump(k) => format!("telemetry-jump:{k}"),
-            FaultKind::CsiNan(k) => format!("csi-nan:{k}"),
-            FaultKind::CsiInf(k) => format!("csi-inf:{k}"),
-            FaultKind::CsiScale(k) => format!("csi-scale:{k}"),
-            FaultKind::PoseStuck(k) => format!("pose-stuck:{k}"),
-            FaultKind::PoseSlip(k) => format!("pose-slip:{k}"),
-            FaultKind::EncoderOffset(k) => format!("encoder-offset:{k}"),
-            FaultKind::BadBlob => "bad-blob".into(),
+        match self {
+            FaultKind::BadBlob => self.label().into(),
+            _ => format!("{}:{}", self.label(), self.k()),
         }
     }
+}
+
+/// One fault of an explicit schedule (the campaigns', `crate::campaign`): its kind and
+/// length, where it starts and what it hits. Written `KIND[:K]@ONSET#TARGET`
+/// ([`ScheduledFault::parse`]), so a shrunk schedule can be replayed from the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ScheduledFault {
+    pub kind: FaultKind,
+    /// The first slot it acts in; actuator faults disobey the next K moving 6DMA commands
+    /// from this slot on; `bad-blob` ignores it.
+    pub onset_slot: usize,
+    /// What it hits. Telemetry: UAV `target % M`, and a jump's direction `(target / M) % 16`
+    /// sixteenths of a turn; CSI: the seed of the rows and entries; encoder: axis
+    /// `target % 3`, `+` offset when `(target / 3)` is even; bad blob: the seed of the flipped
+    /// bit; actuator faults: unused.
+    pub target: u64,
+}
+
+impl ScheduledFault {
+    /// Parses `KIND[:K]@ONSET#TARGET` (`#TARGET` may be left out: 0).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (rest, target) = match s.split_once('#') {
+            Some((r, t)) => (r, t.parse().map_err(|_| format!("fault `{s}`: TARGET must be a whole number"))?),
+            None => (s, 0),
+        };
+        let (kind, onset) = rest.split_once('@').ok_or_else(|| format!("fault `{s}`: expected KIND[:K]@ONSET#TARGET"))?;
+        let onset_slot = onset.parse().map_err(|_| format!("fault `{s}`: ONSET must be a slot number"))?;
+        Ok(Self { kind: FaultKind::parse(kind)?, onset_slot, target })
+    }
+
+    /// The text [`ScheduledFault::parse`] reads.
+    pub fn name(&self) -> String {
+        format!("{}@{}#{}", self.kind.name(), self.onset_slot, self.target)
+    }
+}
+
+/// Parses a comma-separated schedule (`--fault-schedule`); the empty string is no fault.
+pub fn parse_schedule(s: &str) -> Result<Vec<ScheduledFault>, String> {
+    s.split(',').filter(|f| !f.trim().is_empty()).map(|f| ScheduledFault::parse(f.trim())).collect()
+}
+
+/// A schedule as [`parse_schedule`] reads it.
+pub fn schedule_name(faults: &[ScheduledFault]) -> String {
+    faults.iter().map(ScheduledFault::name).collect::<Vec<_>>().join(",")
 }
 
 /// Faults actually injected (the report's left column).
@@ -172,22 +255,49 @@ fn draw(rng: &mut SplitMix64, n: usize) -> usize {
     ((rng.unit_f32() * n as f32) as usize).min(n.saturating_sub(1))
 }
 
-/// Where the faults of one episode land: from `fault_seed` and the episode's plant seed.
+/// One fault as the taps apply it: where it lands, resolved.
+#[derive(Clone, Debug)]
+enum Injection {
+    /// (how, UAV, slots, the unit direction of a jump).
+    Telemetry(TelemetryFault, usize, std::ops::Range<usize>, (f32, f32)),
+    /// (the entry written, or `None` for a row scaled by [`CSI_SCALE`]; slots; draw seed;
+    /// the last slot a scale was counted in: a 6DMA slot reads the CSI twice).
+    Csi(Option<f32>, std::ops::Range<usize>, u64, Option<usize>),
+    /// (stuck, first slot, commands still to disobey): only commands that move count.
+    Actuator(bool, usize, usize),
+    /// (slots, axis, signed offset in rad) of an encoder offset.
+    Encoder(std::ops::Range<usize>, usize, f32),
+}
+
+/// The telemetry window of a fault of length `k` from `start`: never slot 0 (the controller
+/// needs one fresh fix to reckon from), at most K − 2 slots.
+fn telemetry(kind: FaultKind, uav: usize, start: usize, k: usize, angle_rad: f32) -> Injection {
+    let how = match kind {
+        FaultKind::TelemetryStale(_) => TelemetryFault::Stale,
+        FaultKind::TelemetryDropout(_) => TelemetryFault::Dropout,
+        _ => TelemetryFault::Jump,
+    };
+    // The core's f32 sin/cos: the same bits on every host.
+    let (sin, cos) = sixdma_core::trig::sincosf(angle_rad);
+    Injection::Telemetry(how, uav, start.max(1)..start.max(1) + k, (cos, sin))
+}
+
+fn csi(kind: FaultKind, slots: std::ops::Range<usize>, seed: u64) -> Injection {
+    let bad = match kind {
+        FaultKind::CsiNan(_) => Some(f32::NAN),
+        FaultKind::CsiInf(_) => Some(f32::INFINITY),
+        _ => None,
+    };
+    Injection::Csi(bad, slots, seed, None)
+}
+
+/// Where the faults of one episode land: from `fault_seed` and the episode's plant seed, or
+/// from an explicit schedule. Faults combine: each one corrupts what the others left.
 #[derive(Clone, Debug)]
 pub struct FaultPlan {
-    telemetry: Option<(TelemetryFault, usize, std::ops::Range<usize>)>,
-    /// The seeded unit direction of a telemetry jump.
-    jump_dir: (f32, f32),
-    /// The last slot a jump was counted in (a 6DMA slot reads the telemetry twice).
-    jump_counted: Option<usize>,
-    /// (the entry written, or `None` for a row scaled by [`CSI_SCALE`]; slots; draw seed).
-    csi: Option<(Option<f32>, std::ops::Range<usize>, u64)>,
-    /// The last slot a CSI scale was counted in (a 6DMA slot reads the CSI twice).
-    csi_counted: Option<usize>,
-    /// (stuck, first decision, commands still to disobey): only commands that move count.
-    actuator: Option<(bool, usize, usize)>,
-    /// (slots, axis, signed offset in rad) of an encoder offset.
-    encoder: Option<(std::ops::Range<usize>, usize, f32)>,
+    injections: Vec<Injection>,
+    /// Per UAV, the last slot a jump was counted in (a 6DMA slot reads the telemetry twice).
+    jump_counted: [Option<usize>; UAVS],
     /// The last slot an encoder offset was counted in (a 6DMA slot reads the encoder twice).
     encoder_counted: Option<usize>,
     /// Last fix delivered per UAV (slot, input), for stale telemetry.
@@ -203,55 +313,27 @@ impl FaultPlan {
     /// The plan of `kinds` for the episode with plant seed `episode_seed`.
     pub fn new(kinds: &[FaultKind], fault_seed: u64, episode_seed: u64, s: &Scenario) -> Self {
         let mut rng = SplitMix64::new(fault_seed ^ episode_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let mut plan = FaultPlan {
-            telemetry: None,
-            jump_dir: (1.0, 0.0),
-            jump_counted: None,
-            csi: None,
-            csi_counted: None,
-            actuator: None,
-            encoder: None,
-            encoder_counted: None,
-            last_fix: [None; UAVS],
-            last_fix_slot: [0; UAVS],
-            pose_before: None,
-            reach: s.limits.reach,
-            injected: InjectedCounts::default(),
-        };
+        let mut plan = Self::empty(s);
         let k_max = s.slots;
         for kind in kinds {
             match *kind {
                 FaultKind::TelemetryStale(k) | FaultKind::TelemetryDropout(k) | FaultKind::TelemetryJump(k) => {
                     let k = k.min(k_max.saturating_sub(2));
                     let uav = draw(&mut rng, UAVS);
-                    // Never slot 0: the controller needs one fresh fix to reckon from.
                     let start = 1 + draw(&mut rng, k_max.saturating_sub(k + 1));
-                    let how = match kind {
-                        FaultKind::TelemetryStale(_) => TelemetryFault::Stale,
-                        FaultKind::TelemetryDropout(_) => TelemetryFault::Dropout,
-                        _ => TelemetryFault::Jump,
-                    };
                     let angle_rad = rng.unit_f32() * core::f32::consts::TAU;
-                    // The core's f32 sin/cos: the same bits on every host.
-                    let (sin, cos) = sixdma_core::trig::sincosf(angle_rad);
-                    plan.jump_dir = (cos, sin);
-                    plan.telemetry = Some((how, uav, start..start + k));
+                    plan.injections.push(telemetry(*kind, uav, start, k, angle_rad));
                 }
                 FaultKind::CsiNan(k) | FaultKind::CsiInf(k) | FaultKind::CsiScale(k) => {
                     let k = k.min(k_max);
                     let start = draw(&mut rng, k_max - k + 1);
-                    let bad = match kind {
-                        FaultKind::CsiNan(_) => Some(f32::NAN),
-                        FaultKind::CsiInf(_) => Some(f32::INFINITY),
-                        _ => None,
-                    };
-                    plan.csi = Some((bad, start..start + k, fault_seed ^ episode_seed.rotate_left(17) ^ 0xC5A1));
+                    plan.injections.push(csi(*kind, start..start + k, fault_seed ^ episode_seed.rotate_left(17) ^ 0xC5A1));
                 }
                 FaultKind::PoseStuck(k) | FaultKind::PoseSlip(k) => {
                     let decisions = s.slots.div_ceil(s.sixdma_period_slots);
                     // Never the first decision; from a seeded one on, the next k that move.
                     let first = 1 + draw(&mut rng, decisions.saturating_sub(1) / 2);
-                    plan.actuator = Some((matches!(kind, FaultKind::PoseStuck(_)), first, k));
+                    plan.injections.push(Injection::Actuator(matches!(kind, FaultKind::PoseStuck(_)), first * s.sixdma_period_slots, k));
                 }
                 FaultKind::EncoderOffset(k) => {
                     let decisions = s.slots.div_ceil(s.sixdma_period_slots);
@@ -259,7 +341,7 @@ impl FaultPlan {
                     let start = (1 + draw(&mut rng, decisions.saturating_sub(1) / 2)) * s.sixdma_period_slots;
                     let axis = draw(&mut rng, 3);
                     let sign = if rng.unit_f32() < 0.5 { -1.0 } else { 1.0 };
-                    plan.encoder = Some((start..start + k, axis, sign * ENCODER_OFFSET_RAD));
+                    plan.injections.push(Injection::Encoder(start..start + k, axis, sign * ENCODER_OFFSET_RAD));
                 }
                 FaultKind::BadBlob => {}
             }
@@ -267,13 +349,54 @@ impl FaultPlan {
         plan
     }
 
+    /// The plan of an explicit schedule (`bad-blob` is applied at the load, not here).
+    pub fn from_schedule(faults: &[ScheduledFault], s: &Scenario) -> Self {
+        let mut plan = Self::empty(s);
+        plan.extend(faults, s);
+        plan
+    }
+
+    /// Adds the faults of an explicit schedule to the plan.
+    pub fn extend(&mut self, faults: &[ScheduledFault], s: &Scenario) {
+        for f in faults {
+            let (k, at, t) = (f.kind.k(), f.onset_slot, f.target);
+            let injection = match f.kind {
+                FaultKind::TelemetryStale(_) | FaultKind::TelemetryDropout(_) | FaultKind::TelemetryJump(_) => {
+                    let sixteenths = ((t / UAVS as u64) % 16) as f32;
+                    telemetry(f.kind, (t % UAVS as u64) as usize, at, k.min(s.slots), sixteenths / 16.0 * core::f32::consts::TAU)
+                }
+                FaultKind::CsiNan(_) | FaultKind::CsiInf(_) | FaultKind::CsiScale(_) => csi(f.kind, at..at + k, t),
+                FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_) => Injection::Actuator(matches!(f.kind, FaultKind::PoseStuck(_)), at, k),
+                FaultKind::EncoderOffset(_) => {
+                    let sign = if (t / 3) % 2 == 0 { 1.0 } else { -1.0 };
+                    Injection::Encoder(at..at + k, (t % 3) as usize, sign * ENCODER_OFFSET_RAD)
+                }
+                FaultKind::BadBlob => continue,
+            };
+            self.injections.push(injection);
+        }
+    }
+
+    fn empty(s: &Scenario) -> Self {
+        FaultPlan {
+            injections: Vec::new(),
+            jump_counted: [None; UAVS],
+            encoder_counted: None,
+            last_fix: [None; UAVS],
+            last_fix_slot: [0; UAVS],
+            pose_before: None,
+            reach: s.limits.reach,
+            injected: InjectedCounts::default(),
+        }
+    }
+
     /// Whether the device has a CSI estimate in `slot` (it does under a CSI fault).
     pub fn csi_measured(&self) -> bool {
-        self.csi.is_some()
+        self.injections.iter().any(|i| matches!(i, Injection::Csi(..)))
     }
 
     /// Corrupts `tap` in `slot` as planned (idempotent within a slot).
-    pub fn tap(&mut self, slot: usize, tap: &mut Tap<'_>, period_slots: usize) {
+    pub fn tap(&mut self, slot: usize, tap: &mut Tap<'_>) {
         match tap {
             Tap::Input(input) => {
                 self.pose_before.get_or_insert(input.pose);
@@ -286,11 +409,17 @@ impl FaultPlan {
             }
             Tap::Actuator(pose) => {
                 let before = self.pose_before.take();
-                let Some((stuck, first, left)) = &mut self.actuator else { return };
                 let Some(from) = before else { return };
-                if slot / period_slots < *first || *left == 0 || from == **pose {
+                if from == **pose {
                     return;
                 }
+                // The first fault still due disobeys this command (a stuck positioner cannot
+                // also slip).
+                let due = self.injections.iter_mut().find_map(|i| match i {
+                    Injection::Actuator(stuck, first, left) if slot >= *first && *left > 0 => Some((stuck, left)),
+                    _ => None,
+                });
+                let Some((stuck, left)) = due else { return };
                 *left -= 1;
                 self.injected.actuator_commands += 1;
                 if *stuck {
@@ -316,88 +445,96 @@ impl FaultPlan {
     }
 
     fn encoder_tap(&mut self, input: &mut SlotInput) {
-        let Some((slots, axis, offset_rad)) = &self.encoder else { return };
-        if !slots.contains(&input.slot) {
-            return;
+        let mut off = false;
+        for i in &self.injections {
+            if let Injection::Encoder(slots, axis, offset_rad) = i
+                && slots.contains(&input.slot)
+            {
+                // Each read of the slot is off; the slot is counted once.
+                input.pose.rotation_rad[*axis] += *offset_rad;
+                off = true;
+            }
         }
-        // Each read of the slot is off; the slot is counted once.
-        input.pose.rotation_rad[*axis] += *offset_rad;
-        if first_read(&mut self.encoder_counted, input.slot) {
+        if off && first_read(&mut self.encoder_counted, input.slot) {
             self.injected.encoder_slots += 1;
         }
     }
 
     fn telemetry_tap(&mut self, input: &mut SlotInput) {
         let slot = input.slot;
-        let window = self.telemetry.clone();
         for m in 0..UAVS {
-            let faulted = matches!(&window, Some((_, uav, slots)) if *uav == m && slots.contains(&slot));
-            if !faulted {
-                if input.uav[m].age_slots == 0 {
-                    self.last_fix[m] = Some(input.uav[m]);
-                    self.last_fix_slot[m] = slot;
+            let mut faulted = false;
+            for i in &self.injections {
+                let Injection::Telemetry(how, uav, slots, jump_dir) = i else { continue };
+                if *uav != m || !slots.contains(&slot) {
+                    continue;
                 }
-                continue;
-            }
-            let Some((how, _, _)) = &window else { continue };
-            let fix = &mut input.uav[m];
-            if *how == TelemetryFault::Jump {
-                // Each read of the slot is displaced; the slot is counted once.
-                fix.position_m.x += JUMP_M * self.jump_dir.0;
-                fix.position_m.y += JUMP_M * self.jump_dir.1;
-                if first_read(&mut self.jump_counted, slot) {
-                    self.injected.telemetry_jumps += 1;
+                faulted = true;
+                let fix = &mut input.uav[m];
+                if *how == TelemetryFault::Jump {
+                    // Each read of the slot is displaced; the UAV-slot is counted once.
+                    fix.position_m.x += JUMP_M * jump_dir.0;
+                    fix.position_m.y += JUMP_M * jump_dir.1;
+                    if first_read(&mut self.jump_counted[m], slot) {
+                        self.injected.telemetry_jumps += 1;
+                    }
+                    continue;
                 }
-                continue;
-            }
-            let stale = *how == TelemetryFault::Stale;
-            // Idempotent: the second input of a 6DMA slot gets the same corruption.
-            let already = if stale { fix.age_slots > 0 } else { fix.position_m.x.is_nan() };
-            if already {
-                continue;
-            }
-            self.injected.telemetry_slots += 1;
-            if stale {
-                if let Some(last) = self.last_fix[m] {
-                    fix.position_m = last.position_m;
-                    fix.age_slots = (slot - self.last_fix_slot[m]) as u32;
+                let stale = *how == TelemetryFault::Stale;
+                // Idempotent: the second input of a 6DMA slot gets the same corruption.
+                let already = if stale { fix.age_slots > 0 } else { fix.position_m.x.is_nan() };
+                if already {
+                    continue;
                 }
-            } else {
-                fix.position_m = sixdma_core::Vec3::new(f32::NAN, f32::NAN, f32::NAN);
-                fix.age_slots = 0;
+                self.injected.telemetry_slots += 1;
+                if stale {
+                    if let Some(last) = self.last_fix[m] {
+                        fix.position_m = last.position_m;
+                        fix.age_slots = (slot - self.last_fix_slot[m]) as u32;
+                    }
+                } else {
+                    fix.position_m = sixdma_core::Vec3::new(f32::NAN, f32::NAN, f32::NAN);
+                    fix.age_slots = 0;
+                }
+            }
+            if !faulted && input.uav[m].age_slots == 0 {
+                self.last_fix[m] = Some(input.uav[m]);
+                self.last_fix_slot[m] = slot;
             }
         }
     }
 
     fn csi_tap(&mut self, input: &mut SlotInput) {
         let slot = input.slot;
-        let Some((bad, slots, base)) = &self.csi else { return };
         let Some(csi) = &mut input.csi else { return };
-        if !slots.contains(&slot) {
-            return;
-        }
-        let rows = UAVS + TARGETS;
-        // One entry of one row per slot; drawn from the slot so that both inputs of a 6DMA
-        // slot are corrupted alike.
-        let mut pick = SplitMix64::new(*base ^ (slot as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
-        let row = draw(&mut pick, rows);
-        let entry = draw(&mut pick, ANTENNAS);
-        let line: &mut [C32; ANTENNAS] = if row < UAVS { &mut csi.uav[row] } else { &mut csi.target[row - UAVS] };
-        let Some(bad) = bad else {
-            // Each read of the slot is scaled; the slot is counted once.
-            for z in line.iter_mut() {
-                *z *= CSI_SCALE;
+        for i in self.injections.iter_mut() {
+            let Injection::Csi(bad, slots, base, counted) = i else { continue };
+            if !slots.contains(&slot) {
+                continue;
             }
-            if first_read(&mut self.csi_counted, slot) {
+            let rows = UAVS + TARGETS;
+            // One entry of one row per slot; drawn from the slot so that both inputs of a 6DMA
+            // slot are corrupted alike.
+            let mut pick = SplitMix64::new(*base ^ (slot as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
+            let row = draw(&mut pick, rows);
+            let entry = draw(&mut pick, ANTENNAS);
+            let line: &mut [C32; ANTENNAS] = if row < UAVS { &mut csi.uav[row] } else { &mut csi.target[row - UAVS] };
+            let Some(bad) = bad else {
+                // Each read of the slot is scaled; the slot is counted once.
+                for z in line.iter_mut() {
+                    *z *= CSI_SCALE;
+                }
+                if first_read(counted, slot) {
+                    self.injected.csi_rows += 1;
+                }
+                continue;
+            };
+            let z = &mut line[entry];
+            let fresh = z.re.is_finite();
+            z.re = *bad;
+            if fresh {
                 self.injected.csi_rows += 1;
             }
-            return;
-        };
-        let z = &mut line[entry];
-        let fresh = z.re.is_finite();
-        z.re = *bad;
-        if fresh {
-            self.injected.csi_rows += 1;
         }
     }
 }

@@ -67,21 +67,32 @@ pub fn parse_scheme(s: &str) -> Option<Scheme> {
     Scheme::parse(s)
 }
 
+/// Flips one bit of one blob of `weights`, both drawn from `seed` (the `bad-blob` fault).
+pub fn flip_blob_bit(weights: &mut weights::WeightSet, seed: u64) {
+    let mut rng = sixdma_core::rng::SplitMix64::new(seed);
+    let which = ((rng.unit_f32() * weights.blobs.len() as f32) as usize).min(weights.blobs.len() - 1);
+    let mut bytes = weights.blobs[which].bytes().to_vec();
+    let at = ((rng.unit_f32() * bytes.len() as f32) as usize).min(bytes.len() - 1);
+    bytes[at] ^= 1 << ((rng.unit_f32() * 8.0) as u32).min(7);
+    weights.blobs[which] = weights::AlignedBlob::from_bytes(&bytes);
+}
+
 /// Runs `config` on `weights` in `mode`, with its faults: a `bad-blob` fault flips one seeded
-/// byte of one seeded blob first, and the refused load puts the run in safe mode.
+/// bit of one seeded blob first, and the refused load puts the run in safe mode.
 pub fn run_with_faults(
     weights: &weights::WeightSet,
     mode: InferenceMode,
     config: &scheduler::SimConfig,
 ) -> Result<scheduler::RunResult, Box<dyn std::error::Error>> {
+    let mut flips: Vec<u64> = config.fault_schedule.iter().filter(|f| f.kind == faults::FaultKind::BadBlob).map(|f| f.target).collect();
     if config.fault_kinds.contains(&faults::FaultKind::BadBlob) {
+        flips.insert(0, config.fault_seed ^ config.seed ^ 0xB10B);
+    }
+    if !flips.is_empty() {
         let mut bad = weights.clone();
-        let mut rng = sixdma_core::rng::SplitMix64::new(config.fault_seed ^ config.seed ^ 0xB10B);
-        let which = ((rng.unit_f32() * bad.blobs.len() as f32) as usize).min(bad.blobs.len() - 1);
-        let mut bytes = bad.blobs[which].bytes().to_vec();
-        let at = ((rng.unit_f32() * bytes.len() as f32) as usize).min(bytes.len() - 1);
-        bytes[at] ^= 1 << ((rng.unit_f32() * 8.0) as u32).min(7);
-        bad.blobs[which] = weights::AlignedBlob::from_bytes(&bytes);
+        for seed in flips {
+            flip_blob_bit(&mut bad, seed);
+        }
         return match bad.controller(mode) {
             Ok(ctrl) => Ok(scheduler::run(&ctrl, config)?),
             Err(e) => Ok(scheduler::run_safe_mode(config, &e.to_string())?),

@@ -12,7 +12,7 @@ use sixdma_core::scenario::Scenario;
 use sixdma_core::sim::{RunSummary, SlotRecord, TraceWriter, run_slot, run_slot_safe_mode};
 
 use crate::cost::{CostModel, SlotCost, Timing};
-use crate::faults::{FaultKind, FaultPlan, InjectedCounts};
+use crate::faults::{FaultKind, FaultPlan, InjectedCounts, ScheduledFault};
 
 /// Slots (0-based, within every episode) where a test replaces values with NaN.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -45,7 +45,6 @@ pub struct WallSamples {
 struct HostHooks<'f> {
     faults: &'f Faults,
     plan: &'f mut FaultPlan,
-    period_slots: usize,
     probe: Option<(Vec<Option<Instant>>, &'f mut WallSamples)>,
 }
 
@@ -70,7 +69,7 @@ impl SlotHooks for HostHooks<'_> {
         self.plan.csi_measured()
     }
     fn tap(&mut self, slot: usize, mut tap: Tap<'_>) {
-        self.plan.tap(slot, &mut tap, self.period_slots);
+        self.plan.tap(slot, &mut tap);
         let f = self.faults;
         match tap {
             Tap::SixDmaObservation(o) if f.nan_sixdma_observation_slots.contains(&slot) => poison(o),
@@ -103,6 +102,9 @@ pub struct SimConfig {
     pub fault_kinds: Vec<FaultKind>,
     /// Where the faults land: with each episode's plant seed, it fixes every injection.
     pub fault_seed: u64,
+    /// Faults at explicit slots, in every episode, besides `fault_kinds` (the campaigns'
+    /// schedules, `crate::campaign`); a `bad-blob` one is applied at the load.
+    pub fault_schedule: Vec<ScheduledFault>,
     /// Probe wall time per stage (the latency table); off for bit-exact-only runs.
     pub measure_latency: bool,
     /// Keep the text trace of every episode.
@@ -120,6 +122,7 @@ impl SimConfig {
             faults: Faults::default(),
             fault_kinds: Vec::new(),
             fault_seed: 0,
+            fault_schedule: Vec::new(),
             measure_latency: false,
             keep_trace: true,
         }
@@ -227,12 +230,12 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
         let mut summary = RunSummary::default();
         let mut state = ControllerState::new();
         let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
+        plan.extend(&config.fault_schedule, &config.scenario);
         while !env.done() {
             let before: Vec<usize> = wall.ns.iter().map(Vec::len).collect();
             let mut hooks = HostHooks {
                 faults: &config.faults,
                 plan: &mut plan,
-                period_slots: config.scenario.sixdma_period_slots,
                 probe: config.measure_latency.then(|| (vec![None; STAGES], &mut wall)),
             };
             let rec: SlotRecord = match ctrl {
