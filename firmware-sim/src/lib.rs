@@ -7,8 +7,10 @@
 //! - [`scheduler`]: the virtual-clock scheduler, fault injection, wall-clock probes;
 //! - [`cost`]: the instruction cost model and the budget;
 //! - [`faults`]: faults injected by seed (telemetry, CSI, actuator, a bad blob);
-//! - [`report`]: the end-of-run report and the latency table.
+//! - [`report`]: the end-of-run report and the latency table;
+//! - [`campaign`]: seeded random fault campaigns, their replay and shrinking.
 
+pub mod campaign;
 pub mod cost;
 pub mod faults;
 pub mod report;

@@ -7,8 +7,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use firmware_sim::campaign::{self, Campaign, Episode};
 use firmware_sim::cost::Timing;
-use firmware_sim::faults::FaultKind;
+use firmware_sim::faults::{FaultKind, parse_schedule};
 use firmware_sim::scheduler::{self, SimConfig};
 use firmware_sim::weights::WeightSet;
 use firmware_sim::{
@@ -27,6 +28,7 @@ commands:
   check-golden   replay the golden configurations (and golden/faults/) and diff them against
                  the golden traces
   export-random  write a random weight directory (uav0.blob … beam.blob, sixdma.blob)
+  campaign       a seeded random fault campaign (`cargo xtask sim --campaign N` comes here)
 
 run options:
   --weights DIR        weight blob directory (default: random weights)
@@ -47,6 +49,25 @@ run options:
                        (docs/integration.md has the controller's response to each)
   --fault-seed F       where the faults land (UAV, slots, entries, blob byte): with the plant
                        seed it fixes every injection, so a run replays bit for bit (default 1)
+
+campaign options:
+  --campaign N             episodes (1 to 100000000); each one's faults (swarm-style: kinds on
+                           or off, then 1-6 faults with random K, onset, target), plant seed,
+                           targets, numeric and weights follow from (S, episode index) alone
+  --campaign-seed S        the campaign's seed (default 1)
+  --jobs J                 threads over disjoint episode ranges (default 1; the result is the
+                           same for every J)
+  --weights DIR            trained weights, one of the per-episode choices (with random and
+                           extreme finite weights)
+  --replay-every R         run every R-th episode twice and compare its trace hash (default 100,
+                           0: never)
+  --replay-campaign S:E    run episode E of campaign S alone and print its report
+  --fault-schedule SPEC    with --replay-campaign: this schedule instead of the episode's own,
+                           KIND[:K]@ONSET#TARGET,… (a shrunk failure prints one)
+  --trace FILE             with --replay-campaign: write its trace
+  prints `campaign: N episodes, F faults, R responses, V hard violations, P panics`, slots
+  per second and the faults by kind; exit 1 on any V, P, early stop or replay difference,
+  after shrinking the first failures to replay commands
 
 export-random options:
   --out DIR  --weights-seed W  --storage f32|q16  --scheme NAME
@@ -292,6 +313,120 @@ fn cmd_export_random(mut args: Args) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Failures a campaign shrinks and prints as replay commands (each shrink reruns the episode a
+/// few dozen times).
+const SHRINK_MAX: usize = 3;
+
+fn cmd_campaign(mut args: Args) -> Result<(), Failure> {
+    let replay = args.value("--replay-campaign").map_err(usage)?;
+    let schedule = match args.value("--fault-schedule").map_err(usage)? {
+        None => None,
+        Some(s) => Some(parse_schedule(&s).map_err(|e| usage(format!("--fault-schedule: {e}")))?),
+    };
+    let trace_out = args.value("--trace").map_err(usage)?.map(PathBuf::from);
+    let weights_dir = args.value("--weights").map_err(usage)?;
+    let mut c = Campaign::new(1, 1);
+    c.trained = match &weights_dir {
+        None => None,
+        Some(dir) => {
+            let w = WeightSet::load_dir(std::path::Path::new(dir)).map_err(|e| usage(format!("bad weights: {e}")))?;
+            // Refused blobs are bad input here: only the bad-blob fault may corrupt them.
+            w.controller(InferenceMode::F32).map_err(|e| usage(format!("bad weights: {e}")))?;
+            Some(w)
+        }
+    };
+    let weights_arg = weights_dir.map(|d| format!(" --weights {d}")).unwrap_or_default();
+    if let Some(spec) = replay {
+        let (seed, index) = spec
+            .split_once(':')
+            .and_then(|(s, e)| Some((s.parse::<u64>().ok()?, e.parse::<u32>().ok()?)))
+            .ok_or_else(|| usage(format!("--replay-campaign: expected SEED:EPISODE, got `{spec}`")))?;
+        args.finish().map_err(usage)?;
+        return replay_episode(&Campaign { seed, ..c }, index, schedule, trace_out);
+    }
+    if schedule.is_some() || trace_out.is_some() {
+        return Err(usage("--fault-schedule and --trace need --replay-campaign"));
+    }
+    c.episodes = match args.value("--campaign").map_err(usage)? {
+        None => return Err(usage("campaign needs --campaign N (or --replay-campaign S:E)")),
+        Some(v) => v.parse().map_err(|_| usage(format!("--campaign: cannot parse `{v}` (episodes, 1 to 100000000)")))?,
+    };
+    c.seed = args.parsed("--campaign-seed", 1).map_err(usage)?;
+    c.jobs = args.parsed("--jobs", 1).map_err(usage)?;
+    c.replay_every = args.parsed("--replay-every", 100).map_err(usage)?;
+    args.finish().map_err(usage)?;
+    if !(1..=100_000_000).contains(&c.episodes) {
+        return Err(usage("--campaign must be between 1 and 100000000 episodes"));
+    }
+    if !(1..=1024).contains(&c.jobs) {
+        return Err(usage("--jobs must be between 1 and 1024"));
+    }
+    let started = std::time::Instant::now();
+    let report = campaign::run(&c);
+    let wall_s = started.elapsed().as_secs_f64();
+    println!("{}", report.summary_line());
+    println!(
+        "slots: {} in {wall_s:.1} s wall = {:.0} slots/s ({} jobs: {:.0} slots/s per job)",
+        report.slots,
+        report.slots as f64 / wall_s,
+        c.jobs,
+        report.slots as f64 / wall_s / c.jobs as f64
+    );
+    print!("{}", report.details());
+    if report.passed() {
+        println!("campaign seed {}: PASS (no hard violation, no panic, every replay identical)", c.seed);
+        return Ok(());
+    }
+    for (index, why) in report.failures.iter().take(SHRINK_MAX) {
+        println!("failing episode {index}: {why}");
+        if *index == u32::MAX || why.starts_with("the replay") {
+            continue;
+        }
+        let ep = Episode::draw(c.seed, *index, c.trained.is_some(), &c.scenario);
+        let small = campaign::with_loaded(&c, |loaded| campaign::shrink(loaded, &ep));
+        println!("  {}", ep.describe());
+        let finding = campaign::known_finding(&small).unwrap_or("a new finding");
+        println!("  shrunk from {} to {} faults ({finding}):", ep.schedule.len(), small.len());
+        println!("  cargo xtask sim {}{weights_arg}", campaign::replay_args(c.seed, *index, &small));
+    }
+    if report.failures.len() > SHRINK_MAX {
+        println!("({} more failing episodes)", report.failures.len() - SHRINK_MAX);
+    }
+    Err(Failure { status: 1, message: format!("campaign seed {} failed: {}", c.seed, report.summary_line()) })
+}
+
+/// Runs one campaign episode alone (its schedule, or `schedule`) and prints its report.
+fn replay_episode(
+    c: &Campaign,
+    index: u32,
+    schedule: Option<Vec<firmware_sim::faults::ScheduledFault>>,
+    trace_out: Option<PathBuf>,
+) -> Result<(), Failure> {
+    let ep = Episode::draw(c.seed, index, c.trained.is_some(), &c.scenario);
+    let schedule = schedule.unwrap_or_else(|| ep.schedule.clone());
+    let (outcome, result) = campaign::with_loaded(c, |loaded| {
+        (campaign::run_episode(loaded, &ep, &schedule), campaign::run_instance(loaded, &ep, &schedule, true))
+    });
+    let header = format!("campaign seed {} {}\nfaults: {}", c.seed, ep.describe(), firmware_sim::faults::schedule_name(&schedule));
+    match (&outcome.panic, result) {
+        (Some(p), _) => println!("{header}\npanicked: {p}"),
+        (None, Err(e)) => println!("{header}\nstopped early: {e}"),
+        (None, Ok(r)) => {
+            print!("{}", report::render(&r, &Timing::default(), &header));
+            if let (Some(path), Some(trace)) = (&trace_out, &r.trace) {
+                std::fs::write(path, trace).map_err(|e| usage(format!("{}: cannot write trace: {e}", path.display())))?;
+            }
+        }
+    }
+    if outcome.failed() {
+        println!("verdict: FAIL ({})", outcome.why());
+        Err(Failure { status: 1, message: outcome.why() })
+    } else {
+        println!("verdict: PASS (no hard violation, no panic)");
+        Ok(())
+    }
+}
+
 fn main() -> ExitCode {
     let mut rest: Vec<String> = std::env::args().skip(1).collect();
     let command = match rest.first().map(String::as_str) {
@@ -308,6 +443,7 @@ fn main() -> ExitCode {
         "bless" => cmd_bless(args),
         "check-golden" => cmd_check_golden(args),
         "export-random" => cmd_export_random(args),
+        "campaign" => cmd_campaign(args),
         other => Err(usage(format!("unknown command `{other}`\n\n{HELP}"))),
     };
     match result {

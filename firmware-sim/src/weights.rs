@@ -89,17 +89,36 @@ fn he_bound(fan_in: u16) -> f32 {
 /// Bias bound of the random generator: small but non-zero, so every weight word matters.
 const BIAS_BOUND: f32 = 0.1;
 
-/// Random weights of one actor, as 4-byte little-endian words in `storage`.
-fn random_weights(rng: &mut SplitMix64, shapes: &[LayerShape], storage: Numeric) -> Vec<u8> {
+/// How the words of a generated weight set are drawn.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum WordDraw {
+    /// He-uniform weights and small biases ([`WeightSet::random`]).
+    HeUniform,
+    /// Every word ±this magnitude, the sign seeded: finite extremes that saturate every
+    /// output (Q16.16 storage saturates at ±32768).
+    Extreme(f32),
+}
+
+/// Generated weights of one actor, as 4-byte little-endian words in `storage`.
+fn random_weights(rng: &mut SplitMix64, shapes: &[LayerShape], storage: Numeric, how: WordDraw) -> Vec<u8> {
     let mut out = Vec::new();
     for s in shapes {
         let bound = he_bound(s.inputs);
         let n_weights = s.inputs as usize * s.outputs as usize;
         for i in 0..s.words() {
-            let x = rng.symmetric_f32() * if i < n_weights { bound } else { BIAS_BOUND };
+            let x = match how {
+                WordDraw::HeUniform => rng.symmetric_f32() * if i < n_weights { bound } else { BIAS_BOUND },
+                WordDraw::Extreme(a) => {
+                    if rng.unit_f32() < 0.5 {
+                        -a
+                    } else {
+                        a
+                    }
+                }
+            };
             let bits = match storage {
                 Numeric::F32 => x.to_bits(),
-                // Round to the nearest Q16.16 value; |x| < 1 so it cannot saturate.
+                // Round to the nearest Q16.16 value; `as` saturates (He-uniform: |x| < 1).
                 Numeric::Q16_16 => ((x as f64 * 65536.0).round() as i32) as u32,
             };
             out.extend_from_slice(&bits.to_le_bytes());
@@ -135,46 +154,40 @@ impl WeightSet {
     /// [`WeightSet::random`] with a beam actor of either head (the structured one has
     /// [`HeadActor`]'s shapes: 2M outputs).
     pub fn random_with_head(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead) -> Self {
+        Self::generated(seed, storage, scheme, head, WordDraw::HeUniform)
+    }
+
+    /// A generated set: every word drawn as `how` says, SplitMix64 seeded per agent from `seed`.
+    pub fn generated(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead, how: WordDraw) -> Self {
         let names = blob_file_names();
         let beam_shapes: &[LayerShape] = &head.shapes();
         let blobs = core::array::from_fn(|i| {
             // A distinct stream per slot: the same seed gives the same blob for a slot
             // whatever the other slots are.
             let mut rng = SplitMix64::new(seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(i as u64 + 1)));
-            let bytes = match i {
-                i if i < UAVS => encode_blob(
-                    AgentKind::Uav,
-                    i as u8,
-                    scheme,
-                    storage,
-                    &UavActor::SHAPES,
-                    &random_weights(&mut rng, &UavActor::SHAPES, storage),
-                ),
-                i if i == UAVS => {
-                    encode_blob(AgentKind::Beam, 0, scheme, storage, beam_shapes, &random_weights(&mut rng, beam_shapes, storage))
-                }
-                _ => encode_blob(
-                    AgentKind::SixDma,
-                    0,
-                    scheme,
-                    storage,
-                    &SixDmaActor::SHAPES,
-                    &random_weights(&mut rng, &SixDmaActor::SHAPES, storage),
-                ),
+            let (agent, index, shapes): (AgentKind, u8, &[LayerShape]) = match i {
+                i if i < UAVS => (AgentKind::Uav, i as u8, &UavActor::SHAPES),
+                i if i == UAVS => (AgentKind::Beam, 0, beam_shapes),
+                _ => (AgentKind::SixDma, 0, &SixDmaActor::SHAPES),
             };
-            AlignedBlob::from_bytes(&bytes)
+            AlignedBlob::from_bytes(&encode_blob(agent, index, scheme, storage, shapes, &random_weights(&mut rng, shapes, storage, how)))
         });
         let storage_name = match storage {
             Numeric::F32 => "f32",
             Numeric::Q16_16 => "q16.16",
         };
+        let head_name = match head {
+            BeamHead::Direct => "",
+            BeamHead::Structured => ", structured beam head",
+        };
+        let draw_name = match how {
+            WordDraw::HeUniform => "random (He-uniform".to_string(),
+            WordDraw::Extreme(a) => format!("extreme (every word ±{a:e}"),
+        };
         Self {
             blobs,
             origins: names.map(|n| PathBuf::from(format!("random:{n}"))),
-            description: match head {
-                BeamHead::Direct => format!("random (He-uniform, weights seed {seed}, {storage_name} storage)"),
-                BeamHead::Structured => format!("random (He-uniform, weights seed {seed}, {storage_name} storage, structured beam head)"),
-            },
+            description: format!("{draw_name}, weights seed {seed}, {storage_name} storage{head_name})"),
         }
     }
 

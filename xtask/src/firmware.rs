@@ -26,8 +26,13 @@ fn sim_command(args: &[&str]) -> Command {
     cmd
 }
 
-/// `cargo xtask sim [--bless | run options]`.
+/// `cargo xtask sim [--bless | run options | campaign options]`.
 pub fn sim(args: &[String]) -> Result<(), String> {
+    if args.iter().any(|a| a == "--campaign" || a == "--replay-campaign") {
+        let mut cmd = sim_command(&["campaign"]);
+        cmd.args(args);
+        return run("firmware-sim campaign", cmd);
+    }
     if args.iter().any(|a| a == "--bless") {
         if args.len() > 1 {
             return Err("--bless takes no other option".into());

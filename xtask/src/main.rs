@@ -26,7 +26,10 @@ tasks:
   sim [ARGS]    the firmware simulation: the flashed controller under the deterministic slot
                 scheduler, its report (violations, budget, latency); ARGS go to
                 `firmware-sim run` (--weights DIR, --seed S, --numeric f32|fixed, …);
-                `sim --bless` regenerates firmware-sim/golden/*.trace
+                `sim --bless` regenerates firmware-sim/golden/*.trace;
+                `sim --campaign N --campaign-seed S [--jobs J] [--weights DIR]` a seeded
+                random fault campaign, `sim --replay-campaign S:E [--fault-schedule SPEC]`
+                one of its episodes (both go to `firmware-sim campaign`)
   qemu [ARGS]   the firmware on QEMU's mps2-an386 (Cortex-M4): its trace against the
                 simulation's bit for bit, flash/RAM/instructions against firmware/limits.toml
                 (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR: blobs,

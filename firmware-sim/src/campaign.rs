@@ -1,0 +1,666 @@
+//! Seeded random fault campaigns (issue 24), after FoundationDB's simulation, TigerBeetle's
+//! VOPR and swarm testing (Groce et al., ISSTA 2012): many short episodes, each drawn from the
+//! campaign seed and its index alone, so any episode replays bit for bit on its own.
+//!
+//! An episode draws, from (campaign seed, index):
+//! - an *instance*: the plant seed (the UAVs' start jitter), the sensing targets in a zone in
+//!   front of the surface (redrawn until the scenario's own validation accepts them), the
+//!   numeric mode, and the weights: random (He-uniform), extreme (every word ± a huge finite
+//!   value, so every output saturates or overflows to the shield's safe action), or the trained
+//!   ones when a directory is given; storage, scheme and beam head are drawn for generated sets;
+//! - a *fault schedule*, swarm-style: each kind is enabled with [`ENABLE_P`], then 1 to
+//!   [`FAULTS_MAX`] faults of the enabled kinds, each with a random length, onset and target
+//!   ([`ScheduledFault`]); faults combine ([`crate::faults::FaultPlan`]).
+//!
+//! Every slot is audited (hard violations, from the controller's audit and the plant's own
+//! count); a panic is caught and counted with its episode; every `replay_every`-th episode
+//! runs twice and its trace hashes must agree. A failing episode is shrunk ([`shrink`]) to a
+//! schedule that still fails, printed as a replay command.
+
+use std::ops::Range;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::OnceLock;
+
+use rand_core::RngCore;
+use sixdma_core::Vec3;
+use sixdma_core::beam_head::BeamHead;
+use sixdma_core::blob::Scheme;
+use sixdma_core::controller::{Controller, InferenceMode};
+use sixdma_core::mlp::Numeric;
+use sixdma_core::rng::SplitMix64;
+use sixdma_core::scenario::{Scenario, TARGETS, UAVS};
+use sixdma_core::sim::Responses;
+
+use crate::faults::{FaultKind, InjectedCounts, ScheduledFault};
+use crate::scheduler::{RunResult, SimConfig};
+use crate::weights::{WeightSet, WordDraw};
+
+/// Per kind (in [`FaultKind::GOLDEN`]'s order), the chance it is enabled in an episode. A
+/// bad blob puts the whole episode in safe mode, so it is enabled less often; with up to
+/// [`FAULTS_MAX`] faults drawn among ~5 enabled kinds, every kind lands in ≥ 10 % of episodes.
+pub const ENABLE_P: [f32; FaultKind::COUNT] = [0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3];
+
+/// Most faults in one episode.
+pub const FAULTS_MAX: usize = 6;
+
+/// Longest K drawn per kind: slots, or moving 6DMA commands (6 decisions per default episode).
+fn k_max(kind: FaultKind) -> usize {
+    match kind {
+        FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_) => 4,
+        FaultKind::EncoderOffset(_) => 30,
+        FaultKind::BadBlob => 0,
+        _ => 20,
+    }
+}
+
+/// Where the targets are drawn, per axis, from the rest pose's centre (m): 40 m either side
+/// and from 2 m behind to 40 m in front, so that some draws are invalid (behind the surface,
+/// within 1 m of it) and the validation's redraw is exercised.
+pub const TARGET_ZONE_M: [(f32, f32); 3] = [(-40.0, 40.0), (-40.0, 40.0), (-2.0, 40.0)];
+
+/// Redraws of the targets before an episode keeps the scenario's own.
+const TARGET_DRAWS_MAX: u32 = 64;
+
+/// The weights of an episode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EpisodeWeights {
+    /// A generated set ([`WeightSet::generated`]).
+    Generated { seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead, how: WordDraw },
+    /// The campaign's trained set.
+    Trained,
+}
+
+impl EpisodeWeights {
+    /// 0 random, 1 extreme, 2 trained (the report's columns).
+    pub fn index(&self) -> usize {
+        match self {
+            EpisodeWeights::Generated { how: WordDraw::HeUniform, .. } => 0,
+            EpisodeWeights::Generated { how: WordDraw::Extreme(_), .. } => 1,
+            EpisodeWeights::Trained => 2,
+        }
+    }
+}
+
+/// Names of [`EpisodeWeights::index`].
+pub const WEIGHT_KINDS: [&str; 3] = ["random", "extreme", "trained"];
+
+/// One episode of a campaign: its instance and its fault schedule.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    pub index: u32,
+    pub plant_seed: u64,
+    pub mode: InferenceMode,
+    /// The entry of the campaign's weight pool ([`pool_entry`]), or `None`: trained.
+    pub pool_index: Option<u32>,
+    pub weights: EpisodeWeights,
+    pub targets_m: [Vec3; TARGETS],
+    /// Target draws the scenario's validation refused.
+    pub target_redraws: u32,
+    pub schedule: Vec<ScheduledFault>,
+}
+
+/// What a campaign runs.
+#[derive(Clone, Debug)]
+pub struct Campaign {
+    pub episodes: u32,
+    pub seed: u64,
+    /// Threads; the result does not depend on it.
+    pub jobs: usize,
+    pub scenario: Scenario,
+    /// Trained weights, one of the per-episode choices when given.
+    pub trained: Option<WeightSet>,
+    /// Every `replay_every`-th episode runs twice (0: none).
+    pub replay_every: u32,
+    /// A bug planted for the shrinker's test: one hard violation for every slot in which a
+    /// fault of kind index `.0` and another of kind index `.1` ([`FaultKind::index`]) are
+    /// both active. Not reachable from the command line.
+    #[doc(hidden)]
+    pub planted_overlap: Option<(usize, usize)>,
+}
+
+impl Campaign {
+    pub fn new(episodes: u32, seed: u64) -> Self {
+        Self { episodes, seed, jobs: 1, scenario: Scenario::paper_default(), trained: None, replay_every: 100, planted_overlap: None }
+    }
+}
+
+/// An independent stream of episode `index` (`which` tells the instance and the schedule
+/// apart, so that shrinking a schedule leaves the instance as it was).
+fn stream(seed: u64, index: u32, which: u64) -> SplitMix64 {
+    let mut mix = SplitMix64::new(seed ^ (index as u64).wrapping_mul(0xD1B5_4A32_D192_ED03) ^ which.rotate_left(32));
+    SplitMix64::new(mix.next_u64())
+}
+
+/// A draw in `0..n` (0 when `n` is 0).
+fn below(rng: &mut SplitMix64, n: usize) -> usize {
+    if n == 0 { 0 } else { (rng.next_u64() % n as u64) as usize }
+}
+
+/// A fair coin.
+fn coin(rng: &mut SplitMix64) -> bool {
+    rng.next_u64() & 1 == 1
+}
+
+/// Generated weight sets a campaign draws from (per campaign seed): an episode takes one of
+/// them, so that each set is generated and loaded once per campaign (a load verifies ~144 KB
+/// of blobs: as long as ~20 slots).
+pub const POOL_SIZE: u32 = 256;
+
+/// Entry `i` of the weight pool of the campaign of `seed`: the numeric mode and the weights,
+/// in the mode's own storage (as shipped: the export converts; the other storage converts
+/// every word in the forward pass, ~5× slower, and runs with trained weights in fixed mode).
+pub fn pool_entry(seed: u64, i: u32) -> (InferenceMode, EpisodeWeights) {
+    let mut rng = stream(seed, i, 3);
+    let mode = if coin(&mut rng) { InferenceMode::Fixed } else { InferenceMode::F32 };
+    let storage = crate::native_storage(mode);
+    let scheme = Scheme::ALL[below(&mut rng, Scheme::ALL.len())];
+    let head = if coin(&mut rng) { BeamHead::Structured } else { BeamHead::Direct };
+    let how = match below(&mut rng, 8) {
+        0..4 => WordDraw::HeUniform,
+        // Finite, but the sums overflow to ±inf: the non-finite path.
+        4 => WordDraw::Extreme(f32::MAX),
+        // 1e3 … 1e12: finite sums, every tanh output at ±1 (parsed: correctly rounded on every
+        // host).
+        _ => WordDraw::Extreme(format!("1e{}", 3 + below(&mut rng, 10)).parse().unwrap_or(1e3)),
+    };
+    (mode, EpisodeWeights::Generated { seed: rng.next_u64(), storage, scheme, head, how })
+}
+
+impl Episode {
+    /// Episode `index` of the campaign of `seed` (with a trained set to choose from or not).
+    pub fn draw(seed: u64, index: u32, trained: bool, s: &Scenario) -> Self {
+        let mut rng = stream(seed, index, 1);
+        let plant_seed = rng.next_u64();
+        // A third of the episodes on the trained set when there is one.
+        let (pool_index, mode, weights) = if trained && below(&mut rng, 3) == 0 {
+            (None, if coin(&mut rng) { InferenceMode::Fixed } else { InferenceMode::F32 }, EpisodeWeights::Trained)
+        } else {
+            let i = below(&mut rng, POOL_SIZE as usize) as u32;
+            let (mode, weights) = pool_entry(seed, i);
+            (Some(i), mode, weights)
+        };
+        let (targets_m, target_redraws) = draw_targets(&mut rng, s);
+        let schedule = draw_schedule(&mut stream(seed, index, 2), s);
+        Self { index, plant_seed, mode, pool_index, weights, targets_m, target_redraws, schedule }
+    }
+
+    /// The scenario of the episode: the campaign's with its targets.
+    pub fn scenario(&self, s: &Scenario) -> Scenario {
+        Scenario { targets_m: self.targets_m, ..*s }
+    }
+
+    /// One line for reports.
+    pub fn describe(&self) -> String {
+        let weights = match self.weights {
+            EpisodeWeights::Generated { seed, storage, scheme, head, how } => {
+                let what = match how {
+                    WordDraw::HeUniform => "random".to_string(),
+                    WordDraw::Extreme(a) => format!("extreme ±{a:e}"),
+                };
+                format!("{what} (weights seed {seed}, {storage:?} storage, scheme {}, {head:?} beam head)", scheme.name())
+            }
+            EpisodeWeights::Trained => "trained".to_string(),
+        };
+        let t: Vec<String> = self.targets_m.iter().map(|t| format!("({:.1}, {:.1}, {:.1})", t.x, t.y, t.z)).collect();
+        format!(
+            "episode {}: plant seed {}, numeric {}, weights {weights}, targets_m {} ({} redraws)",
+            self.index,
+            self.plant_seed,
+            self.mode.name(),
+            t.join(" "),
+            self.target_redraws
+        )
+    }
+}
+
+/// Targets in [`TARGET_ZONE_M`] that the scenario's validation accepts, and the draws it refused.
+fn draw_targets(rng: &mut SplitMix64, s: &Scenario) -> ([Vec3; TARGETS], u32) {
+    let c = s.rest_pose.center_m;
+    for redraws in 0..TARGET_DRAWS_MAX {
+        let targets_m = core::array::from_fn(|_| {
+            let [x, y, z] = TARGET_ZONE_M.map(|(lo, hi)| lo + (hi - lo) * rng.unit_f32());
+            c + Vec3::new(x, y, z)
+        });
+        if (Scenario { targets_m, ..*s }).validate().is_ok() {
+            return (targets_m, redraws);
+        }
+    }
+    (s.targets_m, TARGET_DRAWS_MAX)
+}
+
+/// A swarm schedule: kinds enabled with [`ENABLE_P`], then 1 to [`FAULTS_MAX`] faults of them.
+fn draw_schedule(rng: &mut SplitMix64, s: &Scenario) -> Vec<ScheduledFault> {
+    let enabled: Vec<FaultKind> =
+        FaultKind::GOLDEN.into_iter().zip(ENABLE_P).filter(|(_, p)| rng.unit_f32() < *p).map(|(k, _)| k).collect();
+    if enabled.is_empty() {
+        return Vec::new();
+    }
+    let n = 1 + below(rng, FAULTS_MAX);
+    (0..n)
+        .map(|_| {
+            let kind = enabled[below(rng, enabled.len())];
+            let kind = kind.with_k(1 + below(rng, k_max(kind)));
+            ScheduledFault { kind, onset_slot: below(rng, s.slots), target: rng.next_u64() }
+        })
+        .collect()
+}
+
+/// The slots in which a fault can act (actuator faults: from their onset to the end).
+pub fn active_slots(f: &ScheduledFault, slots: usize) -> Range<usize> {
+    let k = f.kind.k();
+    match f.kind {
+        FaultKind::TelemetryStale(_) | FaultKind::TelemetryDropout(_) | FaultKind::TelemetryJump(_) => {
+            f.onset_slot.max(1)..f.onset_slot.max(1) + k
+        }
+        FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_) => f.onset_slot..slots,
+        FaultKind::BadBlob => 0..slots,
+        _ => f.onset_slot..f.onset_slot + k,
+    }
+}
+
+/// The planted bug's hard violations ([`Campaign::planted_overlap`]).
+fn planted_violations(c: &Campaign, schedule: &[ScheduledFault]) -> u32 {
+    let Some((a, b)) = c.planted_overlap else { return 0 };
+    let slots = c.scenario.slots;
+    let active = |f: &ScheduledFault, kind: usize, k: usize| f.kind.index() == kind && active_slots(f, slots).contains(&k);
+    let overlapping = |k: usize| {
+        schedule.iter().enumerate().any(|(i, f)| active(f, a, k) && schedule.iter().enumerate().any(|(j, g)| i != j && active(g, b, k)))
+    };
+    (0..slots).filter(|&k| overlapping(k)).count() as u32
+}
+
+/// What one episode did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeOutcome {
+    pub slots: u32,
+    pub hard_violations: u32,
+    pub responses: u32,
+    pub injected: InjectedCounts,
+    /// The trace hash (FNV-1a 64 of the episode's trace before its end line).
+    pub hash: u64,
+    /// The message of a panic, caught.
+    pub panic: Option<String>,
+    /// A run that stopped early (the plant refused a step; trained blobs refused).
+    pub error: Option<String>,
+}
+
+impl EpisodeOutcome {
+    pub fn failed(&self) -> bool {
+        self.hard_violations > 0 || self.panic.is_some() || self.error.is_some()
+    }
+
+    /// Why it failed, in a few words.
+    pub fn why(&self) -> String {
+        match (&self.panic, &self.error) {
+            (Some(p), _) => format!("panic: {p}"),
+            (_, Some(e)) => format!("error: {e}"),
+            _ => format!("{} hard violations", self.hard_violations),
+        }
+    }
+}
+
+/// Every response the controller counted.
+pub fn responses_total(r: &Responses) -> u32 {
+    r.dead_reckoned + r.held + r.fixes_rejected + r.csi_rows_repaired + r.pose_mismatches + r.poses_hedged + r.safe_mode_slots
+}
+
+/// The weight sets and controllers of a campaign, generated and loaded on first use (shared
+/// by the threads; what they hold follows from the seed alone, so the order of use does not
+/// matter).
+pub struct Pool<'c> {
+    campaign: &'c Campaign,
+    sets: Vec<OnceLock<WeightSet>>,
+}
+
+impl<'c> Pool<'c> {
+    pub fn new(campaign: &'c Campaign) -> Self {
+        Self { campaign, sets: (0..POOL_SIZE).map(|_| OnceLock::new()).collect() }
+    }
+
+    /// The weights of `ep`.
+    fn weights(&self, ep: &Episode) -> Result<&WeightSet, String> {
+        match (ep.pool_index, ep.weights) {
+            (Some(i), EpisodeWeights::Generated { seed, storage, scheme, head, how }) => {
+                let slot = self.sets.get(i as usize).ok_or("weight pool index out of range")?;
+                Ok(slot.get_or_init(|| WeightSet::generated(seed, storage, scheme, head, how)))
+            }
+            _ => self.campaign.trained.as_ref().ok_or_else(|| "the episode wants trained weights and the campaign has none".into()),
+        }
+    }
+}
+
+/// The controllers of a [`Pool`], loaded on first use: per pool entry, then the trained set in
+/// f32 and fixed.
+pub struct Loaded<'p> {
+    pool: &'p Pool<'p>,
+    ctrls: Vec<OnceLock<Result<Controller<'p>, String>>>,
+}
+
+impl<'p> Loaded<'p> {
+    pub fn new(pool: &'p Pool<'p>) -> Self {
+        Self { pool, ctrls: (0..POOL_SIZE + 2).map(|_| OnceLock::new()).collect() }
+    }
+
+    fn controller(&self, ep: &Episode) -> Result<&Controller<'p>, String> {
+        let i = match ep.pool_index {
+            Some(i) => i as usize,
+            None => POOL_SIZE as usize + (ep.mode == InferenceMode::Fixed) as usize,
+        };
+        let slot = self.ctrls.get(i).ok_or("weight pool index out of range")?;
+        slot.get_or_init(|| self.pool.weights(ep)?.controller(ep.mode).map_err(|e| e.to_string())).as_ref().map_err(|e| e.clone())
+    }
+}
+
+/// Runs `f` with a fresh pool and its controllers.
+pub fn with_loaded<R>(c: &Campaign, f: impl FnOnce(&Loaded<'_>) -> R) -> R {
+    let pool = Pool::new(c);
+    let loaded = Loaded::new(&pool);
+    f(&loaded)
+}
+
+/// Runs `ep`'s instance under `schedule` (its own, or a shrunk one) with `keep_trace`.
+pub fn run_instance(loaded: &Loaded<'_>, ep: &Episode, schedule: &[ScheduledFault], keep_trace: bool) -> Result<RunResult, String> {
+    let c = loaded.pool.campaign;
+    let config =
+        SimConfig { scenario: ep.scenario(&c.scenario), fault_schedule: schedule.to_vec(), keep_trace, ..SimConfig::new(ep.plant_seed) };
+    if schedule.iter().any(|f| f.kind == FaultKind::BadBlob) {
+        // The corrupted copy is the episode's own.
+        return crate::run_with_faults(loaded.pool.weights(ep)?, ep.mode, &config).map_err(|e| e.to_string());
+    }
+    crate::scheduler::run(loaded.controller(ep)?, &config).map_err(|e| e.to_string())
+}
+
+/// Runs `ep`'s instance under `schedule`, a panic caught and reported.
+pub fn run_episode(loaded: &Loaded<'_>, ep: &Episode, schedule: &[ScheduledFault]) -> EpisodeOutcome {
+    match catch_unwind(AssertUnwindSafe(|| run_instance(loaded, ep, schedule, false))) {
+        Ok(Ok(r)) => EpisodeOutcome {
+            slots: r.summary.slots,
+            hard_violations: r.summary.hard_violations().max(r.env_hard_violations) + planted_violations(loaded.pool.campaign, schedule),
+            responses: responses_total(&r.summary.responses),
+            injected: r.injected,
+            hash: r.episode_hashes.first().copied().unwrap_or(0),
+            panic: None,
+            error: None,
+        },
+        Ok(Err(e)) => EpisodeOutcome { error: Some(e), ..EpisodeOutcome::default() },
+        Err(payload) => {
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "(no message)".into());
+            EpisodeOutcome { panic: Some(message), ..EpisodeOutcome::default() }
+        }
+    }
+}
+
+/// A campaign's totals.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CampaignReport {
+    pub episodes: u32,
+    pub faults: u32,
+    pub responses: u64,
+    pub hard_violations: u64,
+    pub panics: u32,
+    /// Episodes that stopped early (the plant refused a step).
+    pub errors: u32,
+    pub slots: u64,
+    /// Episodes run twice, and those whose trace hashes differed.
+    pub replays: u32,
+    pub replay_mismatches: u32,
+    pub target_redraws: u64,
+    /// Per [`FaultKind::index`]: faults scheduled, and episodes with at least one.
+    pub faults_by_kind: [u32; FaultKind::COUNT],
+    pub episodes_by_kind: [u32; FaultKind::COUNT],
+    /// Per [`EpisodeWeights::index`].
+    pub episodes_by_weights: [u32; 3],
+    /// f32, fixed.
+    pub episodes_by_mode: [u32; 2],
+    pub injected: InjectedCounts,
+    /// (episode index, why) of every failing episode, in episode order.
+    pub failures: Vec<(u32, String)>,
+}
+
+impl CampaignReport {
+    /// `campaign: N episodes, F faults, R responses, V hard violations, P panics`.
+    pub fn summary_line(&self) -> String {
+        format!(
+            "campaign: {} episodes, {} faults, {} responses, {} hard violations, {} panics",
+            self.episodes, self.faults, self.responses, self.hard_violations, self.panics
+        )
+    }
+
+    /// No hard violation, no panic, no early stop, every replay identical.
+    pub fn passed(&self) -> bool {
+        self.hard_violations == 0 && self.panics == 0 && self.errors == 0 && self.replay_mismatches == 0
+    }
+
+    /// The lines after the summary (nothing that depends on wall time or the thread count).
+    pub fn details(&self) -> String {
+        let n = self.episodes.max(1) as f64;
+        let mut o = String::from("faults by kind:            faults  episodes (share)\n");
+        for kind in FaultKind::GOLDEN {
+            let i = kind.index();
+            let share = 100.0 * self.episodes_by_kind[i] as f64 / n;
+            o.push_str(&format!("  {:<20} {:>10} {:>9} ({share:.1} %)\n", kind.label(), self.faults_by_kind[i], self.episodes_by_kind[i]));
+        }
+        let w = &self.episodes_by_weights;
+        o.push_str(&format!(
+            "weights: random {}, extreme {}, trained {}; numeric: f32 {}, fixed {}; target draws refused: {}\n",
+            w[0], w[1], w[2], self.episodes_by_mode[0], self.episodes_by_mode[1], self.target_redraws
+        ));
+        let i = &self.injected;
+        o.push_str(&format!(
+            "injected: telemetry stale or missing {} UAV-slots, jumps {} UAV-slots, CSI rows {}, actuator commands {}, encoder slots {}, bad blobs {}\n",
+            i.telemetry_slots, i.telemetry_jumps, i.csi_rows, i.actuator_commands, i.encoder_slots, i.bad_blobs
+        ));
+        o.push_str(&format!(
+            "replayed from the seed: {} episodes, {} differed; stopped early: {}\n",
+            self.replays, self.replay_mismatches, self.errors
+        ));
+        o
+    }
+
+    fn add_episode(&mut self, ep: &Episode, out: &EpisodeOutcome) {
+        self.episodes += 1;
+        self.faults += ep.schedule.len() as u32;
+        self.responses += out.responses as u64;
+        self.hard_violations += out.hard_violations as u64;
+        self.panics += out.panic.is_some() as u32;
+        self.errors += out.error.is_some() as u32;
+        self.slots += out.slots as u64;
+        self.target_redraws += ep.target_redraws as u64;
+        let mut present = [false; FaultKind::COUNT];
+        for f in &ep.schedule {
+            self.faults_by_kind[f.kind.index()] += 1;
+            present[f.kind.index()] = true;
+        }
+        for (n, p) in self.episodes_by_kind.iter_mut().zip(present) {
+            *n += p as u32;
+        }
+        self.episodes_by_weights[ep.weights.index()] += 1;
+        self.episodes_by_mode[(ep.mode == InferenceMode::Fixed) as usize] += 1;
+        self.injected.add(&out.injected);
+        if out.failed() {
+            self.failures.push((ep.index, out.why()));
+        }
+    }
+
+    fn add(&mut self, o: &CampaignReport) {
+        self.episodes += o.episodes;
+        self.faults += o.faults;
+        self.responses += o.responses;
+        self.hard_violations += o.hard_violations;
+        self.panics += o.panics;
+        self.errors += o.errors;
+        self.slots += o.slots;
+        self.replays += o.replays;
+        self.replay_mismatches += o.replay_mismatches;
+        self.target_redraws += o.target_redraws;
+        for i in 0..FaultKind::COUNT {
+            self.faults_by_kind[i] += o.faults_by_kind[i];
+            self.episodes_by_kind[i] += o.episodes_by_kind[i];
+        }
+        for i in 0..3 {
+            self.episodes_by_weights[i] += o.episodes_by_weights[i];
+        }
+        for i in 0..2 {
+            self.episodes_by_mode[i] += o.episodes_by_mode[i];
+        }
+        self.injected.add(&o.injected);
+        self.failures.extend(o.failures.iter().cloned());
+    }
+}
+
+fn run_range(loaded: &Loaded<'_>, range: Range<u32>) -> CampaignReport {
+    let c = loaded.pool.campaign;
+    let mut report = CampaignReport::default();
+    for index in range {
+        let ep = Episode::draw(c.seed, index, c.trained.is_some(), &c.scenario);
+        let out = run_episode(loaded, &ep, &ep.schedule);
+        if c.replay_every > 0 && index % c.replay_every == 0 {
+            report.replays += 1;
+            // On a fresh pool: the replay loads its weights again, as a replay command does.
+            if with_loaded(c, |fresh| run_episode(fresh, &ep, &ep.schedule)) != out {
+                report.replay_mismatches += 1;
+                report.failures.push((index, "the replay from its seed differed".into()));
+            }
+        }
+        report.add_episode(&ep, &out);
+    }
+    report
+}
+
+/// Runs the campaign on `c.jobs` threads, each over a contiguous range of episodes; the
+/// totals are added in episode order, so they do not depend on the thread count.
+pub fn run(c: &Campaign) -> CampaignReport {
+    let jobs = c.jobs.clamp(1, c.episodes.max(1) as usize) as u32;
+    let chunk = c.episodes.div_ceil(jobs);
+    let pool = Pool::new(c);
+    let loaded = Loaded::new(&pool);
+    let loaded = &loaded;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..jobs)
+            .map(|j| {
+                let range = (j * chunk).min(c.episodes)..((j + 1) * chunk).min(c.episodes);
+                scope.spawn(move || run_range(loaded, range))
+            })
+            .collect();
+        let mut total = CampaignReport::default();
+        for h in handles {
+            match h.join() {
+                Ok(r) => total.add(&r),
+                // Episodes catch their panics; this is the campaign's own code.
+                Err(_) => {
+                    total.panics += 1;
+                    total.failures.push((u32::MAX, "a campaign thread panicked outside an episode".into()));
+                }
+            }
+        }
+        total
+    })
+}
+
+/// The smallest schedule found that still fails `ep`'s instance: faults dropped one at a time
+/// while it fails, then each length and onset lowered (to 1 / 0, to half, by one) while it
+/// fails, until nothing changes. Returns `ep`'s schedule if that does not fail.
+pub fn shrink(loaded: &Loaded<'_>, ep: &Episode) -> Vec<ScheduledFault> {
+    let fails = |s: &[ScheduledFault]| run_episode(loaded, ep, s).failed();
+    let mut s = ep.schedule.clone();
+    if !fails(&s) {
+        return s;
+    }
+    loop {
+        let mut changed = false;
+        let mut i = 0;
+        while i < s.len() {
+            let mut t = s.clone();
+            t.remove(i);
+            if fails(&t) {
+                s = t;
+                changed = true;
+            } else {
+                i += 1;
+            }
+        }
+        for i in 0..s.len() {
+            let f = s[i];
+            let k = f.kind.k();
+            let ks = [1, k / 2, k.saturating_sub(1)].into_iter().filter(|&x| x >= 1 && x < k);
+            let shorter = ks.map(|k| ScheduledFault { kind: f.kind.with_k(k), ..f });
+            let o = f.onset_slot;
+            let earlier = [0, o / 2, o.saturating_sub(1)].into_iter().filter(|&x| x < o).map(|o| ScheduledFault { onset_slot: o, ..f });
+            for g in shorter.chain(earlier) {
+                let mut t = s.clone();
+                t[i] = g;
+                if fails(&t) {
+                    s = t;
+                    changed = true;
+                    break;
+                }
+            }
+        }
+        if !changed {
+            return s;
+        }
+    }
+}
+
+/// The open findings of the first campaigns (docs/campaigns.md), as the shrunk schedules
+/// show them; a failure that shrinks to none of them is new.
+pub const FINDINGS: [&str; 3] = [
+    "F1: a displaced fix passes the telemetry gate once blind slots have widened it (one jump held 7 slots, or two jumps on one UAV at once)",
+    "F2: an encoder offset from slot 0 (no pose command yet to check the encoder against)",
+    "F3: an encoder offset while the positioner disobeys (stuck or slipping)",
+];
+
+/// Which of [`FINDINGS`] a shrunk failing schedule shows, if any.
+pub fn known_finding(schedule: &[ScheduledFault]) -> Option<&'static str> {
+    let jumps = || schedule.iter().filter(|f| matches!(f.kind, FaultKind::TelemetryJump(_)));
+    let uav = |f: &ScheduledFault| f.target % UAVS as u64;
+    let slots = usize::MAX;
+    // F1: one UAV's jumps held 7 slots in all, or two of them at once (their sum can land
+    // inside the gate).
+    let widened = jumps().any(|f| {
+        let same = || jumps().filter(move |g| uav(g) == uav(f));
+        same().map(|g| g.kind.k()).sum::<usize>() >= 7
+            || same().any(|g| g != f && active_slots(g, slots).any(|k| active_slots(f, slots).contains(&k)))
+    });
+    let encoder = || schedule.iter().filter(|f| matches!(f.kind, FaultKind::EncoderOffset(_)));
+    let actuator = schedule.iter().any(|f| matches!(f.kind, FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_)));
+    if widened {
+        Some(FINDINGS[0])
+    } else if encoder().any(|f| f.onset_slot == 0) {
+        Some(FINDINGS[1])
+    } else if actuator && encoder().next().is_some() {
+        Some(FINDINGS[2])
+    } else {
+        None
+    }
+}
+
+/// The arguments that replay episode `index` of the campaign of `seed` under `schedule`
+/// (`cargo xtask sim` + these, plus `--weights DIR` if the campaign had trained weights).
+pub fn replay_args(seed: u64, index: u32, schedule: &[ScheduledFault]) -> String {
+    format!("--replay-campaign {seed}:{index} --fault-schedule '{}'", crate::faults::schedule_name(schedule))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_episode_follows_from_the_seed_and_its_index_alone() {
+        let s = Scenario::paper_default();
+        assert_eq!(Episode::draw(5, 17, false, &s), Episode::draw(5, 17, false, &s));
+        assert_ne!(Episode::draw(5, 17, false, &s), Episode::draw(5, 18, false, &s));
+        assert_ne!(Episode::draw(5, 17, false, &s), Episode::draw(6, 17, false, &s));
+        for i in 0..200 {
+            let ep = Episode::draw(1, i, true, &s);
+            assert!(ep.scenario(&s).validate().is_ok());
+            assert!(ep.schedule.len() <= FAULTS_MAX);
+            let text = crate::faults::schedule_name(&ep.schedule);
+            assert_eq!(crate::faults::parse_schedule(&text), Ok(ep.schedule.clone()), "{text}");
+        }
+    }
+}

@@ -1,0 +1,121 @@
+//! Seeded random fault campaigns (issue 24): the shrinker, the thread count, bad flags, the
+//! replay path, and the short campaign CI runs.
+use std::process::{Command, Output};
+
+use firmware_sim::campaign::{self, Campaign, Episode, FINDINGS, known_finding, with_loaded};
+use firmware_sim::faults::{FaultKind, parse_schedule, schedule_name};
+
+fn sim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_firmware-sim")).args(args).output().expect("runs")
+}
+
+/// A bug planted behind the test-only hook (a hard violation whenever stale telemetry and a
+/// NaN CSI entry are active in the same slot) is shrunk from six faults to the two that
+/// overlap.
+#[test]
+fn the_shrinker_reduces_a_planted_bug_to_two_faults() {
+    let mut c = Campaign::new(1, 11);
+    c.planted_overlap = Some((FaultKind::TelemetryStale(1).index(), FaultKind::CsiNan(1).index()));
+    let mut ep = Episode::draw(c.seed, 0, false, &c.scenario);
+    ep.schedule =
+        parse_schedule("csi-scale:2@5#3,telemetry-stale:6@10#1,pose-slip:1@20#0,csi-nan:5@12#9,csi-inf:3@30#4,telemetry-dropout:4@40#2")
+            .unwrap();
+    with_loaded(&c, |loaded| {
+        assert!(!campaign::run_episode(loaded, &ep, &[]).failed(), "the instance alone must pass");
+        let planted = campaign::run_episode(loaded, &ep, &ep.schedule);
+        assert!(planted.failed() && planted.hard_violations >= 4, "{planted:?}");
+        let small = campaign::shrink(loaded, &ep);
+        assert!(small.len() <= 2, "{}", schedule_name(&small));
+        assert!(campaign::run_episode(loaded, &ep, &small).failed(), "{}", schedule_name(&small));
+        let kinds: Vec<&str> = small.iter().map(|f| f.kind.label()).collect();
+        assert!(kinds.contains(&"telemetry-stale") && kinds.contains(&"csi-nan"), "{kinds:?}");
+        // Lengths shrunk too: one slot of each, at the same slot.
+        assert!(small.iter().all(|f| f.kind.k() == 1), "{}", schedule_name(&small));
+    });
+}
+
+/// The summary and every line after it but the timing are the same on 1 and 2 threads.
+#[test]
+fn the_thread_count_does_not_change_the_result() {
+    let run = |jobs: &str| {
+        let out = sim(&["campaign", "--campaign", "40", "--campaign-seed", "5", "--jobs", jobs, "--replay-every", "10"]);
+        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+        let kept: Vec<String> = stdout.lines().filter(|l| !l.starts_with("slots:")).map(String::from).collect();
+        (out.status.code(), kept)
+    };
+    let (one, two) = (run("1"), run("2"));
+    assert!(one.1[0].starts_with("campaign: 40 episodes, "), "{:?}", one.1);
+    assert_eq!(one, two);
+}
+
+#[test]
+fn bad_campaign_flags_exit_2_and_name_the_flag() {
+    for (args, flag) in [
+        (&["campaign", "--campaign", "0"][..], "--campaign"),
+        (&["campaign", "--campaign", "many"], "--campaign"),
+        (&["campaign", "--campaign", "-3"], "--campaign"),
+        (&["campaign", "--campaign", "10", "--jobs", "0"], "--jobs"),
+        (&["campaign", "--campaign", "10", "--jobs", "two"], "--jobs"),
+        (&["campaign", "--campaign", "10", "--campaign-seed", "x"], "--campaign-seed"),
+        (&["campaign", "--campaign"], "--campaign"),
+        (&["campaign", "--replay-campaign", "7"], "--replay-campaign"),
+        (&["campaign", "--replay-campaign", "7:1", "--fault-schedule", "gremlins:3@1"], "--fault-schedule"),
+        (&["campaign", "--campaign", "10", "--fault-schedule", "csi-nan:1@1"], "--fault-schedule"),
+    ] {
+        let out = sim(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.starts_with("firmware-sim: error:") && stderr.contains(flag) && !stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}
+
+/// The minimal schedules of the open findings (docs/campaigns.md) replay from the command line
+/// and still fail; when one is fixed, this test names it, and its schedule becomes a
+/// regression test that expects 0 hard violations.
+#[test]
+fn the_open_findings_replay_from_their_commands() {
+    for (episode, schedule, finding) in [
+        ("1:3", "telemetry-jump:7@2#8029792362400000817", FINDINGS[0]),
+        ("1:76", "encoder-offset:1@0#12349520131947244166", FINDINGS[1]),
+        ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", FINDINGS[2]),
+    ] {
+        assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), Some(finding));
+        let trace = std::env::temp_dir().join(format!("firmware-sim-campaign-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
+        let out = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule, "--trace", trace.to_str().unwrap()]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(1), "{finding} fixed? {episode} {schedule}:\n{stdout}");
+        assert!(stdout.contains("verdict: FAIL") && stdout.contains(schedule), "{stdout}");
+        assert_eq!(std::fs::read_to_string(&trace).unwrap().lines().count(), 62);
+    }
+    // Without the faults the same instance passes.
+    let out = sim(&["campaign", "--replay-campaign", "1:3", "--fault-schedule", ""]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
+}
+
+/// The short campaign CI runs (`cargo test --workspace`, in `cargo xtask ci`): no panic, no
+/// early stop, every sampled replay identical, and every hard violation shrinks to one of the
+/// open findings (a new one fails here).
+#[test]
+fn a_short_campaign_finds_nothing_new() {
+    let mut c = Campaign::new(1000, 2024);
+    c.jobs = 2;
+    c.replay_every = 25;
+    let started = std::time::Instant::now();
+    let report = campaign::run(&c);
+    eprintln!("{}\n{}in {:.1} s", report.summary_line(), report.details(), started.elapsed().as_secs_f64());
+    assert_eq!(report.episodes, 1000);
+    assert_eq!((report.panics, report.errors, report.replay_mismatches), (0, 0, 0), "{}", report.summary_line());
+    assert_eq!(report.replays, 40);
+    assert!(report.episodes_by_kind.iter().all(|&n| n >= 100), "{:?}", report.episodes_by_kind);
+    with_loaded(&c, |loaded| {
+        for (index, why) in &report.failures {
+            let ep = Episode::draw(c.seed, *index, false, &c.scenario);
+            let small = campaign::shrink(loaded, &ep);
+            assert!(
+                known_finding(&small).is_some(),
+                "a new finding ({why}): cargo xtask sim {}",
+                campaign::replay_args(c.seed, *index, &small)
+            );
+        }
+    });
+}
