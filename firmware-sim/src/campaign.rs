@@ -608,32 +608,40 @@ pub fn shrink(loaded: &Loaded<'_>, ep: &Episode) -> Vec<ScheduledFault> {
 
 /// The open findings of the first campaigns (docs/campaigns.md), as the shrunk schedules
 /// show them; a failure that shrinks to none of them is new.
-pub const FINDINGS: [&str; 3] = [
-    "F1: a displaced fix passes the telemetry gate once blind slots have widened it (one jump held 7 slots, or two jumps on one UAV at once)",
+pub const FINDINGS: [&str; 4] = [
+    "F1: a displaced fix passes the telemetry gate once blind slots have widened it",
     "F2: an encoder offset from slot 0 (no pose command yet to check the encoder against)",
     "F3: an encoder offset while the positioner disobeys (stuck or slipping)",
+    "F4: a slipping positioner stops at a pose the pose shield never checked",
 ];
 
 /// Which of [`FINDINGS`] a shrunk failing schedule shows, if any.
 pub fn known_finding(schedule: &[ScheduledFault]) -> Option<&'static str> {
-    let jumps = || schedule.iter().filter(|f| matches!(f.kind, FaultKind::TelemetryJump(_)));
+    let is = |f: &&ScheduledFault, p: fn(&FaultKind) -> bool| p(&f.kind);
+    let telemetry =
+        |k: &FaultKind| matches!(k, FaultKind::TelemetryStale(_) | FaultKind::TelemetryDropout(_) | FaultKind::TelemetryJump(_));
+    let jump = |k: &FaultKind| matches!(k, FaultKind::TelemetryJump(_));
     let uav = |f: &ScheduledFault| f.target % UAVS as u64;
-    let slots = usize::MAX;
-    // F1: one UAV's jumps held 7 slots in all, or two of them at once (their sum can land
-    // inside the gate).
-    let widened = jumps().any(|f| {
-        let same = || jumps().filter(move |g| uav(g) == uav(f));
-        same().map(|g| g.kind.k()).sum::<usize>() >= 7
-            || same().any(|g| g != f && active_slots(g, slots).any(|k| active_slots(f, slots).contains(&k)))
+    // F1: 7 blind slots of one UAV (stale, missing or displaced) with a jump among them, or
+    // two jumps of one UAV at once (their sum can land inside the gate).
+    let widened = schedule.iter().filter(|f| is(f, jump)).any(|f| {
+        let same = || schedule.iter().filter(move |g| uav(g) == uav(f));
+        same().filter(|g| is(g, telemetry)).map(|g| g.kind.k()).sum::<usize>() >= 7
+            || same()
+                .filter(|g| is(g, jump))
+                .any(|g| g != f && active_slots(g, usize::MAX).any(|k| active_slots(f, usize::MAX).contains(&k)))
     });
     let encoder = || schedule.iter().filter(|f| matches!(f.kind, FaultKind::EncoderOffset(_)));
     let actuator = schedule.iter().any(|f| matches!(f.kind, FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_)));
+    let slip = schedule.iter().any(|f| matches!(f.kind, FaultKind::PoseSlip(_)));
     if widened {
         Some(FINDINGS[0])
     } else if encoder().any(|f| f.onset_slot == 0) {
         Some(FINDINGS[1])
     } else if actuator && encoder().next().is_some() {
         Some(FINDINGS[2])
+    } else if slip {
+        Some(FINDINGS[3])
     } else {
         None
     }

@@ -2,7 +2,8 @@
 //! decisions, blob byte) follows from the fault seed and the episode's plant seed alone, so a
 //! faulted run replays bit for bit. The controller's responses are its own
 //! (docs/integration.md); the simulation only corrupts what the device measures, or what the
-//! positioner does.
+//! positioner does. Faults combine (each corrupts what the others left), and a
+//! [`ScheduledFault`] places one explicitly (the campaigns', `crate::campaign`).
 //!
 //! | fault | what the plant side does | the controller's response |
 //! |---|---|---|

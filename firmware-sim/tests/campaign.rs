@@ -78,6 +78,7 @@ fn the_open_findings_replay_from_their_commands() {
         ("1:3", "telemetry-jump:7@2#8029792362400000817", FINDINGS[0]),
         ("1:76", "encoder-offset:1@0#12349520131947244166", FINDINGS[1]),
         ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", FINDINGS[2]),
+        ("24:11531", "pose-slip:1@1#4577027238369757951", FINDINGS[3]),
     ] {
         assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), Some(finding));
         let trace = std::env::temp_dir().join(format!("firmware-sim-campaign-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
