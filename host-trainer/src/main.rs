@@ -483,6 +483,13 @@ enum ScenarioCommand {
 /// Exit status for malformed input.
 const EXIT_BAD_INPUT: u8 = 2;
 
+/// The scheme a run trained (its config.json).
+fn rows_scheme(run: &std::path::Path) -> Result<sixdma_core::blob::Scheme, String> {
+    let text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
+    let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&text).map_err(|e| format!("config.json: {e}"))?;
+    cfg.scheme()
+}
+
 fn read_input(path: &PathBuf) -> Result<String, String> {
     if path.as_os_str() == "-" {
         let mut text = String::new();
@@ -602,10 +609,29 @@ fn main() -> ExitCode {
             }
             let rows =
                 sixdma_host::eval::evaluate_with_errors(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines, errors)?;
-            if *json {
-                Ok(rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect::<Vec<_>>().join("\n"))
+            // The ceiling beside its bound on the same episodes (the bound needs no decisions).
+            let bound = if *no_baselines {
+                None
             } else {
-                Ok(sixdma_host::eval::render(&rows).trim_end().to_string())
+                let b = sixdma_host::bound::bounds(&scenario, rows_scheme(&run)?, *episodes as u64, *seed, false)?;
+                Some(b.iter().map(|r| r.upper_bound_sum_rate_bps_hz).sum::<f32>() / b.len().max(1) as f32)
+            };
+            let optimizer = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);
+            if *json {
+                let mut lines: Vec<String> = rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect();
+                if let (Some(b), Some(o)) = (bound, optimizer) {
+                    lines.push(
+                        serde_json::json!({"policy": "upper bound", "upper_bound_sum_rate_bps_hz": b, "optimizer_over_bound": o / b})
+                            .to_string(),
+                    );
+                }
+                Ok(lines.join("\n"))
+            } else {
+                let mut text = sixdma_host::eval::render(&rows).trim_end().to_string();
+                if let (Some(b), Some(o)) = (bound, optimizer) {
+                    text.push_str(&format!("\nupper bound (sixdma bound) {b:.4} b/s/Hz; optimizer / bound: {:.3}", o / b));
+                }
+                Ok(text)
             }
         })(),
         Command::Scenario { action: ScenarioCommand::ValueMap { file, out, episodes, tilts_deg, spreads } } => (|| {

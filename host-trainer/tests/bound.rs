@@ -1,5 +1,6 @@
 //! The upper bound of `sixdma bound` (issue 21) against the optimiser: on random states (one
-//! slot) and on whole episodes; and the planner's monotonicity in 6DMA freedom.
+//! slot) and on whole episodes; and the planner's monotonicity in 6DMA freedom and against
+//! the previous optimiser (`--policy detour`).
 
 use sixdma_core::Vec3;
 use sixdma_core::blob::Scheme;

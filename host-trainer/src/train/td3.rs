@@ -65,7 +65,7 @@ impl Default for Td3Config {
 /// A known, differentiable reward of one agent's own observation and action, for agents whose
 /// action does not change the next state: their `∂Q/∂a` is `∂r/∂a`, so the actor step can
 /// ascend this exactly instead of a learned critic (the beam agent: `beam_reward`).
-pub trait ActionReward: Send {
+pub trait ActionReward: Send + Sync {
     /// `obs` `[B, obs_dim]`, `act` `[B, act_dim]` → `[B, 1]`.
     fn reward(&self, obs: Tensor<2>, act: Tensor<2>) -> Tensor<2>;
 }

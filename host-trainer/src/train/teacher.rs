@@ -72,7 +72,7 @@ impl TeacherConfig {
 
     /// This project's default (docs/training.md has the measurements behind it).
     pub const DEFAULT: TeacherConfig =
-        TeacherConfig { rounds: 20, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 1.0, polish_steps: 3000 };
+        TeacherConfig { rounds: 30, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 0.1, polish_steps: 3000 };
 
     /// Errors name the key, as config.json and the command line spell it.
     pub fn validate(&self) -> Result<(), String> {
@@ -118,6 +118,13 @@ pub struct Dataset {
 impl Dataset {
     pub fn new(head: BeamHead, layout: sixdma_core::scenario::UavLayout) -> Self {
         Self { head, layout, l2_obs: Vec::new(), l2_act: Vec::new(), l1_obs: Vec::new(), l1_act: Vec::new() }
+    }
+    /// Appends another dataset's samples (same head and layout).
+    pub fn append(&mut self, other: Dataset) {
+        self.l2_obs.extend(other.l2_obs);
+        self.l2_act.extend(other.l2_act);
+        self.l1_obs.extend(other.l1_obs);
+        self.l1_act.extend(other.l1_act);
     }
     pub fn l2_len(&self) -> usize {
         self.l2_act.len() / l2_act(self.head)
@@ -319,6 +326,47 @@ fn labelled_episode(
     Ok(env)
 }
 
+/// Threads that label a round's episodes (each with its own teacher and planner memo).
+const LABEL_THREADS: usize = 2;
+
+/// [`labelled_episode`] for every seed, on [`LABEL_THREADS`] threads (episode i on thread
+/// i mod threads); the results come back in seed order, each with its own labels, so the
+/// aggregate is the same bits as labelling them one after the other.
+fn labelled_episodes(
+    scenario: Scenario,
+    scheme: Scheme,
+    seeds: &[u64],
+    teachers: &mut [BaselinePolicy],
+    student: Option<(&MultiTd3, &MultiTd3)>,
+    like: &Dataset,
+) -> Result<Vec<(Env, Dataset)>, String> {
+    let threads = teachers.len().max(1);
+    let mut per_thread: Vec<Vec<(usize, Result<(Env, Dataset), String>)>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = teachers
+            .iter_mut()
+            .enumerate()
+            .map(|(t, teacher)| {
+                scope.spawn(move || {
+                    (t..seeds.len())
+                        .step_by(threads)
+                        .map(|i| {
+                            let mut part = Dataset::new(like.head, like.layout);
+                            (i, labelled_episode(scenario, scheme, seeds[i], teacher, student, &mut part).map(|env| (env, part)))
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_default()).collect()
+    });
+    let mut all: Vec<(usize, Result<(Env, Dataset), String>)> = per_thread.drain(..).flatten().collect();
+    if all.len() != seeds.len() {
+        return Err("a labelling thread panicked".into());
+    }
+    all.sort_by_key(|(i, _)| *i);
+    all.into_iter().map(|(_, r)| r).collect()
+}
+
 /// `bs` samples drawn uniformly with replacement from `(obs, act)` (rows of `dims`) into
 /// `o`, `a`.
 fn sample(obs: &[f32], act: &[f32], dims: (usize, usize), bs: usize, rng: &mut SplitMix64, o: &mut Vec<f32>, a: &mut Vec<f32>) {
@@ -448,8 +496,13 @@ pub fn dagger(
     cfg.validate()?;
     debug_assert_eq!(layer2.obs_dim, l2_obs(layout_of(layer2)));
     let ceiling = validation_ceiling(scenario, scheme)?;
-    let mut teacher = BaselinePolicy::new(Policy::Optimizer);
-    teacher.gamma_margin_db = cfg.margin_db;
+    let mut teachers: Vec<BaselinePolicy> = (0..LABEL_THREADS)
+        .map(|_| {
+            let mut teacher = BaselinePolicy::new(Policy::Optimizer);
+            teacher.gamma_margin_db = cfg.margin_db;
+            teacher
+        })
+        .collect();
     let mut rng = SplitMix64::new(seed ^ 0x7465_6163_6865_7200);
     let mut data = Dataset::new(head_of(layer2), layout_of(layer2));
     let mut rows = Vec::new();
@@ -460,10 +513,11 @@ pub fn dagger(
         let t0 = std::time::Instant::now();
         let (mut rate, mut snr_db, mut hard, mut misses) = (0.0f32, 0.0f32, 0u32, 0u32);
         let labelled_before = data.l2_len();
-        for _ in 0..cfg.episodes_per_round {
-            let student = if round == 0 { None } else { Some((&*layer1, &*layer2)) };
-            let env = labelled_episode(scenario, scheme, teacher_episode_seed(seed, k), &mut teacher, student, &mut data)?;
-            k += 1;
+        let student = if round == 0 { None } else { Some((&*layer1, &*layer2)) };
+        let seeds: Vec<u64> = (k..k + cfg.episodes_per_round as u64).map(|e| teacher_episode_seed(seed, e)).collect();
+        k += cfg.episodes_per_round as u64;
+        for (env, part) in labelled_episodes(scenario, scheme, &seeds, &mut teachers, student, &data)? {
+            data.append(part);
             let m = env.metrics();
             rate += m.mean_sum_rate_bps_hz();
             snr_db += sixdma_core::channel::lin_to_db(m.mean_sensing_snr());
