@@ -928,6 +928,14 @@ impl ControllerState {
             pose_commanded: None,
         }
     }
+    /// No history but the positioner's setpoint: `pose` is its last command (the scenario's
+    /// rest pose at boot, or a setpoint kept across a restart). The first pose decision then
+    /// holds the encoder to it as every later one holds it to the last command, so an encoder
+    /// that is off from slot 0 is hedged against instead of trusted alone (F2,
+    /// docs/campaigns.md). [`ControllerState::new`] trusts the first reading.
+    pub fn with_pose_command(pose: Pose) -> Self {
+        Self { pose_expected: Some(pose), pose_commanded: Some(pose), ..Self::new() }
+    }
     /// The pose the controller expects the encoder to read: its last command, or the last
     /// pose it planned at.
     pub fn pose_expected(&self) -> Option<&Pose> {

@@ -56,6 +56,10 @@ impl ShieldReport {
     pub const ENCODER_UNCONFIRMED: u16 = 1 << 13;
     /// ... and the shielded pose was not, so it was replaced.
     pub const ENCODER_HEDGED: u16 = 1 << 14;
+    /// The half-way pose of the move (where a slipping positioner stops, [`half_way_pose`])
+    /// left a point behind the surface or within [`POSE_CLEARANCE_M`]: the pose is kept
+    /// (with [`ShieldReport::FALLBACK`]).
+    pub const PATH_LIMITED: u16 = 1 << 15;
 
     /// Whether `flag` is set.
     pub fn has(self, flag: u16) -> bool {
@@ -88,6 +92,7 @@ const _: () = {
         ShieldReport::SENSING_GUARDED,
         ShieldReport::ENCODER_UNCONFIRMED,
         ShieldReport::ENCODER_HEDGED,
+        ShieldReport::PATH_LIMITED,
     ];
     let mut seen = 0u16;
     let mut i = 0;
@@ -249,13 +254,40 @@ fn lerp_pose(from: &Pose, to: &Pose, t: f32, reach: &TiltedReach<'_>) -> Pose {
     Pose { center_m: reach.project(&center), rotation_rad }
 }
 
+/// Where a positioner that slips half-way stops on the move `from` → `to`: every angle and the
+/// centre half-way, the centre projected onto the rod's reach (a rod is only where it reaches).
+pub fn half_way_pose(reach: &crate::constraints::RodReach, from: &Pose, to: &Pose) -> Pose {
+    lerp_pose(from, to, 0.5, &reach.tilted())
+}
+
+/// Whether every point keeps [`POSE_CLEARANCE_M`] in front of the surface at `pose`.
+fn clear_of_points(pose: &Pose, points_m: &[Vec3]) -> bool {
+    let normal = normal_of(pose.rotation_rad);
+    finite3(&pose.center_m)
+        && finite3(&normal)
+        && points_m.iter().all(|p| {
+            let margin = front_margin_m(&pose.center_m, &normal, p);
+            margin >= POSE_CLEARANCE_M && margin.is_finite()
+        })
+}
+
+/// Whether the half-way pose of the move `from` → `to` ([`half_way_pose`]) keeps every point
+/// clear. The endpoints being clear does not imply it: the normal turns while the centre
+/// moves, so a point in front of both planes can be behind the one in between (F4,
+/// docs/campaigns.md). A move of nothing is clear when its pose is.
+pub(crate) fn half_way_clear(from: &Pose, to: &Pose, points_m: &[Vec3], reach: &TiltedReach<'_>) -> bool {
+    from == to || clear_of_points(&lerp_pose(from, to, 0.5, reach), points_m)
+}
+
 /// Shields a proposed 6DMA pose (taken every T_r slots) given the current pose, the element
 /// layout and every point that must stay in front (UAVs and targets).
 ///
 /// Rotation is clamped per axis to the step and absolute limits; the centre is projected onto
 /// the rod's reachable set; if the step is too long or a point would fall behind the
 /// surface, the change is shortened by bisection along the path from the current pose (which
-/// is admissible), 16 halvings at most; the current pose is the fallback.
+/// is admissible), 16 halvings at most; the current pose is the fallback. The pose half-way
+/// along the chosen move (where a slipping positioner stops) must keep every point clear too,
+/// else the current pose is kept ([`ShieldReport::PATH_LIMITED`]).
 pub fn shield_pose<const N: usize>(
     limits: &Limits,
     current: &Pose,
@@ -322,18 +354,22 @@ pub fn shield_pose<const N: usize>(
     // `check_pose` and the clearance in one pass over the points: a finite margin of at least
     // the clearance is also the half-space test's (finite, ≥ 0), so the answer is the same.
     let clear = |pose: &Pose| {
-        let normal = normal_of(pose.rotation_rad);
         check_rotation(&current.rotation_rad, &pose.rotation_rad, &limits.rotation).is_none()
             && check_reach_tilted(&current.center_m, &pose.center_m, &reach).is_none()
-            && finite3(&pose.center_m)
-            && finite3(&normal)
-            && points_m.iter().all(|p| {
-                let margin = front_margin_m(&pose.center_m, &normal, p);
-                margin >= POSE_CLEARANCE_M && margin.is_finite()
-            })
+            && clear_of_points(pose, points_m)
+    };
+    // The half-way pose is tested once, on the chosen pose, not on every bisection candidate
+    // (budget): a move that fails it is dropped.
+    let path_checked = |pose: Pose, mut report: ShieldReport| {
+        if half_way_clear(current, &pose, points_m, &reach) {
+            (pose, report)
+        } else {
+            report.set(ShieldReport::PATH_LIMITED | ShieldReport::FALLBACK);
+            (*current, report)
+        }
     };
     if clear(&target) {
-        return (target, report);
+        return path_checked(target, report);
     }
     report.set(ShieldReport::POSE_LIMITED);
     let (mut lo, mut hi) = (0.0f32, 1.0f32);
@@ -350,8 +386,9 @@ pub fn shield_pose<const N: usize>(
     }
     if lo == 0.0 {
         report.set(ShieldReport::FALLBACK);
+        return (best, report);
     }
-    (best, report)
+    path_checked(best, report)
 }
 
 /// Maximum-ratio transmission with equal power `P_max / M` per UAV: `w_m ∝ conj(h_m)`.

@@ -13,7 +13,7 @@ use crate::channel::C32;
 use crate::constraints::{advance_m, any_perpendicular, check_half_space, check_pose_tilted};
 use crate::geometry::{PlacedArray, Pose, Vec3, normal_of};
 use crate::scenario::*;
-use crate::shield::{FrontPlane, ShieldReport, shield_beams, shield_pose, shield_uav_velocities_planes};
+use crate::shield::{FrontPlane, ShieldReport, half_way_clear, shield_beams, shield_pose, shield_uav_velocities_planes};
 
 /// Distance at which the normalised CSI has unit magnitude: `h · 4π d_ref / λ`.
 pub const CSI_REFERENCE_DISTANCE_M: f32 = 100.0;
@@ -224,7 +224,8 @@ pub fn shield_sixdma(s: &Scenario, scheme: Scheme, current: &Pose, uav_m: &[Vec3
 /// The 6DMA command when the encoder disagrees with the last pose command. The controller
 /// cannot tell a stuck or slipping actuator (the encoder is right) from a wrong encoder (the
 /// last command is right), so the pose it commands must be admissible from both: rotation
-/// step and bounds, reach and step, every point in front. `command` is [`shield_sixdma`]'s
+/// step and bounds, reach and step, every point in front, at the pose and half-way to it (where
+/// a slipping positioner stops, [`crate::shield::half_way_pose`]). `command` is [`shield_sixdma`]'s
 /// from the encoder's pose, so unless it is a `FALLBACK` it is admissible from the encoder's
 /// pose already and is tested from the last command only. It is kept if it passes; else the
 /// last command, else the encoder's pose, the first admissible from both (flagged
@@ -234,7 +235,10 @@ pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; 
     command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
     let points = guarded_points(s, uav_m);
     let reach = s.limits.reach.tilted();
-    let from = |start: &Pose, p: &Pose, normal: &Vec3| check_pose_tilted(start, p, normal, &points, &s.limits, &reach).is_none();
+    // Admissible from `start`, and so is the pose half-way there (a slip stops there).
+    let from = |start: &Pose, p: &Pose, normal: &Vec3| {
+        check_pose_tilted(start, p, normal, &points, &s.limits, &reach).is_none() && half_way_clear(start, p, &points, &reach)
+    };
     let shielded_from_encoder = !command.shield.has(ShieldReport::FALLBACK);
     let normal = normal_of(command.pose.rotation_rad);
     if from(expected, &command.pose, &normal) && (shielded_from_encoder || from(encoder, &command.pose, &normal)) {

@@ -608,11 +608,16 @@ pub fn shrink(loaded: &Loaded<'_>, ep: &Episode) -> Vec<ScheduledFault> {
 
 /// The open findings of the first campaigns (docs/campaigns.md), as the shrunk schedules
 /// show them; a failure that shrinks to none of them is new.
-pub const FINDINGS: [&str; 4] = [
+pub const FINDINGS: [&str; 2] = [
     "F1: a displaced fix passes the telemetry gate once blind slots have widened it",
-    "F2: an encoder offset from slot 0 (no pose command yet to check the encoder against)",
     "F3: an encoder offset while the positioner disobeys (stuck or slipping)",
-    "F4: a slipping positioner stops at a pose the pose shield never checked",
+];
+
+/// Findings that are fixed (docs/campaigns.md): [`known_finding`] no longer names them, so a
+/// schedule of theirs that fails again fails CI as new.
+pub const FIXED_FINDINGS: [&str; 2] = [
+    "F2: an encoder offset from slot 0 (fixed: the state starts from the positioner's setpoint, ControllerState::with_pose_command)",
+    "F4: a slipping positioner stops at a pose the pose shield never checked (fixed: the half-way pose is checked, ShieldReport::PATH_LIMITED)",
 ];
 
 /// Which of [`FINDINGS`] a shrunk failing schedule shows, if any.
@@ -631,17 +636,13 @@ pub fn known_finding(schedule: &[ScheduledFault]) -> Option<&'static str> {
                 .filter(|g| is(g, jump))
                 .any(|g| g != f && active_slots(g, usize::MAX).any(|k| active_slots(f, usize::MAX).contains(&k)))
     });
-    let encoder = || schedule.iter().filter(|f| matches!(f.kind, FaultKind::EncoderOffset(_)));
+    let encoder = schedule.iter().any(|f| matches!(f.kind, FaultKind::EncoderOffset(_)));
     let actuator = schedule.iter().any(|f| matches!(f.kind, FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_)));
-    let slip = schedule.iter().any(|f| matches!(f.kind, FaultKind::PoseSlip(_)));
     if widened {
         Some(FINDINGS[0])
-    } else if encoder().any(|f| f.onset_slot == 0) {
+    } else if actuator && encoder {
+        // A double fault, outside the hedge's single-fault design.
         Some(FINDINGS[1])
-    } else if actuator && encoder().next().is_some() {
-        Some(FINDINGS[2])
-    } else if slip {
-        Some(FINDINGS[3])
     } else {
         None
     }

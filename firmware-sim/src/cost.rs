@@ -53,7 +53,9 @@ pub struct CostModel {
     /// The sensing guard's Gram-matrix squarings and bisection (when `SENSING_GUARDED` is reported).
     pub insn_sensing_guard: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
-    /// bisection, the two admissibility tests (each the normal alone: 3 f32 `sincosf`).
+    /// bisection, the two admissibility tests (each the normal alone: 3 f32 `sincosf`), and
+    /// the chosen move's half-way pose (one more projection, normal and point test; F4).
+    /// Measured 4 560 on QEMU with the half-way test.
     pub insn_shield_pose: u32,
     /// The 20-step bisection of the centre's move to the per-update step (when
     /// `STEP_LIMITED` is reported).
@@ -64,10 +66,10 @@ pub struct CostModel {
     /// The encoder hedge (when `ENCODER_UNCONFIRMED` is reported): the shielded pose tested
     /// from the last command (one normal, one or two admissibility tests). Not measured on
     /// QEMU (its runs have no faults): priced from ≈ 250 instructions per normal (3 `sincosf`)
-    /// and ≈ 250 per admissibility test.
+    /// and ≈ 250 per admissibility test, plus ≈ 500 per half-way test (one or two).
     pub insn_encoder_hedge: u32,
     /// The hedge's replacement (when `ENCODER_HEDGED` is reported): two more candidates, each
-    /// one normal and two tests.
+    /// one normal, two tests and one half-way test (the other is of a move of nothing).
     pub insn_encoder_replace: u32,
 }
 
@@ -91,11 +93,11 @@ impl CostModel {
         insn_mrt_fallback: 3_000,
         insn_second_plane: 500,
         insn_sensing_guard: 9_000,
-        insn_shield_pose: 4_200,
+        insn_shield_pose: 5_000,
         insn_step_bisection: 9_600,
         insn_pose_bisection: 17_800,
-        insn_encoder_hedge: 1_000,
-        insn_encoder_replace: 2_000,
+        insn_encoder_hedge: 2_000,
+        insn_encoder_replace: 3_000,
     };
 
     fn actor(&self, shapes: [LayerShape; 3], mode: InferenceMode, storage: Numeric) -> u64 {

@@ -228,7 +228,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
             None => writer.header_safe_mode(seed),
         };
         let mut summary = RunSummary::default();
-        let mut state = ControllerState::new();
+        let mut state = ControllerState::with_pose_command(config.scenario.rest_pose);
         let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
         plan.extend(&config.fault_schedule, &config.scenario);
         while !env.done() {

@@ -2,7 +2,7 @@
 //! replay path, and the short campaign CI runs.
 use std::process::{Command, Output};
 
-use firmware_sim::campaign::{self, Campaign, Episode, FINDINGS, known_finding, with_loaded};
+use firmware_sim::campaign::{self, Campaign, Episode, FINDINGS, FIXED_FINDINGS, known_finding, with_loaded};
 use firmware_sim::faults::{FaultKind, parse_schedule, schedule_name};
 
 fn sim(args: &[&str]) -> Output {
@@ -70,15 +70,14 @@ fn bad_campaign_flags_exit_2_and_name_the_flag() {
 }
 
 /// The minimal schedules of the open findings (docs/campaigns.md) replay from the command line
-/// and still fail; when one is fixed, this test names it, and its schedule becomes a
-/// regression test that expects 0 hard violations.
+/// and still fail; when one is fixed, this test names it, and its schedule moves to
+/// `the_fixed_findings_stay_fixed`.
 #[test]
 fn the_open_findings_replay_from_their_commands() {
     for (episode, schedule, finding) in [
         ("1:3", "telemetry-jump:7@2#8029792362400000817", FINDINGS[0]),
-        ("1:76", "encoder-offset:1@0#12349520131947244166", FINDINGS[1]),
-        ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", FINDINGS[2]),
-        ("24:11531", "pose-slip:1@1#4577027238369757951", FINDINGS[3]),
+        ("24:77", "telemetry-jump:7@25#17244907631969105422", FINDINGS[0]),
+        ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", FINDINGS[1]),
     ] {
         assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), Some(finding));
         let trace = std::env::temp_dir().join(format!("firmware-sim-campaign-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
@@ -91,6 +90,30 @@ fn the_open_findings_replay_from_their_commands() {
     // Without the faults the same instance passes.
     let out = sim(&["campaign", "--replay-campaign", "1:3", "--fault-schedule", ""]);
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
+}
+
+/// The minimal schedules of the fixed findings (F2, F4; and the slip case of F3, which the
+/// half-way check also covers) replay with 0 hard violations, and `known_finding` no longer
+/// names them: should one fail again, CI reports it as new.
+#[test]
+fn the_fixed_findings_stay_fixed() {
+    for (episode, schedule, fixed) in [
+        // F2: an encoder 0.1 rad off from slot 0 is hedged against the rest pose.
+        ("24:29", "encoder-offset:1@0#11310900014328384084", Some(FIXED_FINDINGS[0])),
+        ("1:76", "encoder-offset:1@0#12349520131947244166", Some(FIXED_FINDINGS[0])),
+        // F4: a slip stops half-way; that pose is checked before the move.
+        ("24:11531", "pose-slip:1@1#4577027238369757951", Some(FIXED_FINDINGS[1])),
+        // F3's slip example: still a double fault (named F3), but no longer failing.
+        ("24:158", "encoder-offset:2@9#775315968843296299,pose-slip:1@1#4657315922216254358", None),
+    ] {
+        if let Some(fixed) = fixed {
+            assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), None, "{fixed}");
+        }
+        let out = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(0), "{episode} {schedule}:\n{stdout}");
+        assert!(stdout.contains("hard violations total: 0 (plant's own count: 0)") && stdout.contains("verdict: PASS"), "{stdout}");
+    }
 }
 
 /// The short campaign CI runs (`cargo test --workspace`, in `cargo xtask ci`): no panic, no

@@ -221,7 +221,7 @@ fn main() -> ! {
             None => trace.header_safe_mode(seed),
         };
         let mut summary = RunSummary::default();
-        let mut state = ControllerState::new();
+        let mut state = ControllerState::with_pose_command(scenario.rest_pose);
         while !env.done() {
             let mut probe = TickProbe { start: [0; STAGES], ticks: [0; STAGES] };
             let previous = *env.pose();
