@@ -608,9 +608,10 @@ pub fn shrink(loaded: &Loaded<'_>, ep: &Episode) -> Vec<ScheduledFault> {
 
 /// The open findings of the first campaigns (docs/campaigns.md), as the shrunk schedules
 /// show them; a failure that shrinks to none of them is new.
-pub const FINDINGS: [&str; 2] = [
+pub const FINDINGS: [&str; 3] = [
     "F1: a displaced fix passes the telemetry gate once blind slots have widened it",
     "F3: an encoder offset while the positioner disobeys (stuck or slipping)",
+    "F5: after repeated slips the encoder hedge's last resort, the last command, is checked from neither pose",
 ];
 
 /// Findings that are fixed (docs/campaigns.md): [`known_finding`] no longer names them, so a
@@ -638,11 +639,14 @@ pub fn known_finding(schedule: &[ScheduledFault]) -> Option<&'static str> {
     });
     let encoder = schedule.iter().any(|f| matches!(f.kind, FaultKind::EncoderOffset(_)));
     let actuator = schedule.iter().any(|f| matches!(f.kind, FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_)));
+    let slips: usize = schedule.iter().filter(|f| matches!(f.kind, FaultKind::PoseSlip(_))).map(|f| f.kind.k()).sum();
     if widened {
         Some(FINDINGS[0])
     } else if actuator && encoder {
         // A double fault, outside the hedge's single-fault design.
         Some(FINDINGS[1])
+    } else if slips >= 2 {
+        Some(FINDINGS[2])
     } else {
         None
     }

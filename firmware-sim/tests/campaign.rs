@@ -78,6 +78,7 @@ fn the_open_findings_replay_from_their_commands() {
         ("1:3", "telemetry-jump:7@2#8029792362400000817", FINDINGS[0]),
         ("24:77", "telemetry-jump:7@25#17244907631969105422", FINDINGS[0]),
         ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", FINDINGS[1]),
+        ("24:17446", "pose-slip:3@11#11120027569881908672", FINDINGS[2]),
     ] {
         assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), Some(finding));
         let trace = std::env::temp_dir().join(format!("firmware-sim-campaign-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
