@@ -526,8 +526,18 @@ pub fn dagger(
         }
         let e = cfg.episodes_per_round as f32;
         let label_ms_per_state = t0.elapsed().as_secs_f32() * 1e3 / (data.l2_len() - labelled_before).max(1) as f32;
-        let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, &mut rng);
-        let loss1 = if scheme == Scheme::Fpa { f32::NAN } else { fit(layer1, &data.l1_obs, &data.l1_act, cfg.fit_steps, cfg.lr, &mut rng) };
+        // The two layers' fits are independent: one thread each, each with its own stream
+        // drawn from the phase's generator (so a seed still replays bit for bit).
+        let (mut rng2, mut rng1) =
+            (SplitMix64::new(rand_core::RngCore::next_u64(&mut rng)), SplitMix64::new(rand_core::RngCore::next_u64(&mut rng)));
+        let (loss2, loss1) = std::thread::scope(|scope| {
+            let l1 = &mut *layer1;
+            let (o1, a1) = (&data.l1_obs, &data.l1_act);
+            let fit1 =
+                scope.spawn(move || if scheme == Scheme::Fpa { f32::NAN } else { fit(l1, o1, a1, cfg.fit_steps, cfg.lr, &mut rng1) });
+            let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, &mut rng2);
+            (loss2, fit1.join().unwrap_or(f32::NAN))
+        });
         let (val_rate, val_met) = validate(scenario, scheme, layer1, layer2)?;
         // Best validation sum rate among rounds that meet Γ_min as well as the best so far.
         let kept = match best {
