@@ -17,7 +17,7 @@
 //!   step grid of rotations × rod positions through the pose shield, and keeping the pose) is
 //!   scored by the beam optimiser at the positions the UAVs will have over the coming T_r
 //!   slots (first, middle and last slot of the window, from the plan's own kinematics), plus
-//!   what it gives at the stations for the hover slots after the window, as if kept.
+//!   what it gives at the middle slot of every later window, as if kept.
 //! - **Monotone in freedom.** An episode under a scheme plays the plan of that scheme and
 //!   the plans of every scheme with less freedom (fpa ⊂ rotation-only, fpa ⊂ circular-only,
 //!   all ⊂ proposed), each commanding its poses exactly, and keeps the best mean sum rate.
@@ -305,21 +305,15 @@ impl Planner {
         Ok(std::array::from_fn(|m| uav_action_towards(s, &p[m], &stations[m], s.limits.uav_speed_mps_max)))
     }
 
-    /// Where the plan puts the UAVs at the first, middle and last slot of the window that
-    /// starts in `env`'s slot (distinct position sets only): the plan's kinematics with the
-    /// destination rule, without the shield.
-    fn window_positions(&self, env: &Env) -> Result<Vec<[Vec3; UAVS]>, String> {
+    /// Where the plan puts the UAVs from `env`'s slot to the end: the positions at the start
+    /// of every slot, by the plan's kinematics with the destination rule (without the shield).
+    fn planned_positions(&self, env: &Env) -> Result<Vec<[Vec3; UAVS]>, String> {
         let s = env.scenario();
         let stations = self.stations(s)?;
-        let first = env.slot();
-        let last = (first + s.sixdma_period_slots).min(s.slots) - 1;
-        let sampled = [first, (first + last) / 2, last];
         let mut p = *env.uav_positions_m();
-        let mut out: Vec<[Vec3; UAVS]> = Vec::new();
-        for k in first..=last {
-            if sampled.contains(&k) && !out.contains(&p) {
-                out.push(p);
-            }
+        let mut out = Vec::with_capacity(s.slots - env.slot());
+        for k in env.slot()..s.slots {
+            out.push(p);
             for m in 0..UAVS {
                 let a = uav_action_towards(s, &p[m], &stations[m], s.limits.uav_speed_mps_max);
                 let v = uav_velocity_from_action(s, k, m, &p[m], &a);
@@ -335,7 +329,19 @@ impl Planner {
     pub fn pose(&mut self, env: &Env, scheme: Scheme) -> Result<Pose, String> {
         let s = *env.scenario();
         let current = *env.pose();
-        let window = self.window_positions(env)?;
+        // Sampled planned positions, each weighted by the slots it stands for: the first,
+        // middle and last slot of this window (a third of it each), then the middle slot of
+        // every later window, as if the pose were kept. Without the later windows a pose chosen
+        // for the far flight in can leave the surface steps away from the hover pose.
+        let planned = self.planned_positions(env)?;
+        let period = s.sixdma_period_slots.max(1);
+        let first_len = period.min(planned.len());
+        let mut samples: Vec<([Vec3; UAVS], f64)> =
+            [0, (first_len - 1) / 2, first_len - 1].iter().map(|&i| (planned[i], first_len as f64 / 3.0)).collect();
+        for start in (first_len..planned.len()).step_by(period) {
+            let len = period.min(planned.len() - start);
+            samples.push((planned[start + (len - 1) / 2], len as f64));
+        }
         let guarded = guarded_points(&s, env.uav_positions_m());
         let mut candidates = vec![current];
         for rx in [-1.0f32, 0.0, 1.0] {
@@ -349,24 +355,11 @@ impl Planner {
                 }
             }
         }
-        // The pose is also worth what it gives at the stations for the hover slots after this
-        // window (until the last UAV must leave), as if it were kept: without this term a pose
-        // chosen for the far flight in can leave the surface steps away from the hover pose.
-        let stations = self.stations(&s)?;
-        let step_m = s.limits.uav_speed_mps_max * s.slot_s();
-        let home_slots = (0..UAVS).map(|m| ((stations[m] - s.uav_end_m[m]).norm() / step_m).ceil() as usize).max().unwrap_or(0);
-        let window_end = (env.slot() + s.sixdma_period_slots).min(s.slots);
-        let hover_after = s.slots.saturating_sub(window_end + home_slots) as f64;
-        let window_slots = (window_end - env.slot()) as f64;
         let mut best = (f64::NEG_INFINITY, current);
         for pose in candidates {
-            let mut total = 0.0;
-            for uav_m in &window {
-                total += self.solve(&s, &pose, uav_m)?.0;
-            }
-            let mut score = total / window.len().max(1) as f64 * window_slots;
-            if hover_after > 0.0 {
-                score += self.solve(&s, &pose, &stations)?.0 * hover_after;
+            let mut score = 0.0;
+            for (uav_m, weight) in &samples {
+                score += self.solve(&s, &pose, uav_m)?.0 * weight;
             }
             if score > best.0 {
                 best = (score, pose);
