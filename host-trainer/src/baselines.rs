@@ -137,6 +137,8 @@ pub struct BaselinePolicy {
     /// it follows (None: the plant's own scheme).
     planner: Option<Planner>,
     pub plan_scheme: Option<Scheme>,
+    /// The optimiser's pose plan scores the coming window alone (see [`Planner::pose_with_horizon`]).
+    pub myopic: bool,
 }
 
 impl BaselinePolicy {
@@ -149,6 +151,7 @@ impl BaselinePolicy {
             measured_at_m: None,
             planner: None,
             plan_scheme: None,
+            myopic: false,
         }
     }
 
@@ -179,7 +182,8 @@ impl BaselinePolicy {
     fn sixdma_command_seen(&mut self, env: &Env, seen: &Env) -> Result<SixDmaCommand, String> {
         if self.policy == Policy::Optimizer {
             let scheme = self.plan_scheme.unwrap_or(env.scheme());
-            let pose = self.planner(seen.scenario()).pose(seen, scheme)?;
+            let later_windows = !self.myopic;
+            let pose = self.planner(seen.scenario()).pose_with_horizon(seen, scheme, later_windows)?;
             return Ok(planner::command_for_pose(env, &pose));
         }
         let a = self.sixdma_action(seen)?;
@@ -367,9 +371,9 @@ pub fn run_episode_with_errors(
 /// One baseline episode deciding with `errors` (the perceived plant is a copy only when
 /// positions are noisy), calling `on_state` after the reset and after every slot.
 ///
-/// The optimiser on perfect information plays the plan of every scheme of
-/// [`plan_family`] in this scheme's plant and keeps the best mean sum rate (the first on a
-/// tie), then replays that plan for `on_state` (from its memo). Its `decide_ms` are the
+/// The optimiser on perfect information plays three plans (look-ahead, myopic, the previous
+/// script) of every scheme of [`plan_family`] in this scheme's plant and keeps the best mean
+/// sum rate (the first on a tie), then replays that plan for `on_state` (from its memo). Its `decide_ms` are the
 /// per-slot planning times of all the plans, and `plan_ms_per_slot` their total over K.
 fn play_baseline(
     scenario: sixdma_core::scenario::Scenario,
@@ -387,10 +391,13 @@ fn play_baseline(
     let family: &[Scheme] = if policy == Policy::Optimizer && errors.is_none() { plan_family(scheme) } else { &[] };
     let mut chosen = None;
     if !family.is_empty() {
-        let mut best = (f32::NEG_INFINITY, (Policy::Optimizer, scheme));
-        for kind in [Policy::Optimizer, Policy::Detour] {
+        // The plans: look-ahead, myopic, and the previous script, each for every scheme of
+        // the family.
+        let kinds = [(Policy::Optimizer, false), (Policy::Optimizer, true), (Policy::Detour, false)];
+        let mut best = (f32::NEG_INFINITY, (kinds[0], scheme));
+        for kind in kinds {
             for &plan in family {
-                (p.policy, p.plan_scheme) = (kind, Some(plan));
+                (p.policy, p.myopic, p.plan_scheme) = (kind.0, kind.1, Some(plan));
                 let rate = play_once(scenario, scheme, seed, errors, &mut p, |_| {})?.metrics().mean_sum_rate_bps_hz();
                 if rate > best.0 {
                     best = (rate, (kind, plan));
@@ -400,8 +407,8 @@ fn play_baseline(
         chosen = Some(best.1);
     }
     let mut ms = std::mem::take(&mut p.decide_ms);
-    if let Some((kind, plan)) = chosen {
-        (p.policy, p.plan_scheme) = (kind, Some(plan));
+    if let Some(((kind, myopic), plan)) = chosen {
+        (p.policy, p.myopic, p.plan_scheme) = (kind, myopic, Some(plan));
     }
     let env = play_once(scenario, scheme, seed, errors, &mut p, &mut on_state)?;
     if chosen.is_none() {
@@ -409,7 +416,8 @@ fn play_baseline(
     }
     let total_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut summary = summarise(&env, policy, seed, &mut ms);
-    summary.plan = chosen.map(|(kind, plan)| format!("{}:{}", kind.name(), Scheme::name(plan)));
+    summary.plan =
+        chosen.map(|((kind, myopic), plan)| format!("{}{}:{}", kind.name(), if myopic { "-myopic" } else { "" }, Scheme::name(plan)));
     summary.plan_ms_per_slot = total_ms / scenario.slots.max(1) as f64;
     Ok(summary)
 }

@@ -17,13 +17,16 @@
 //!   step grid of rotations × rod positions through the pose shield, and keeping the pose) is
 //!   scored by the beam optimiser at the positions the UAVs will have over the coming T_r
 //!   slots (first, middle and last slot of the window, from the plan's own kinematics), plus
-//!   what it gives at the middle slot of every later window, as if kept.
+//!   what it gives later (the next window's middle, and the middle of the rest), as if kept.
+//!   The myopic variant (this window alone) is a plan of its own.
 //! - **Monotone in freedom.** An episode under a scheme plays the plan of that scheme and
 //!   the plans of every scheme with less freedom (fpa ⊂ rotation-only, fpa ⊂ circular-only,
 //!   all ⊂ proposed), each commanding its poses exactly, and keeps the best mean sum rate.
 //!   A plan commanded in another scheme's plant plays the same bits (the plant's scheme only
 //!   restricts *actions*, and plans command shielded poses), so on the same seed the result
-//!   is never below that of a scheme with less freedom.
+//!   is never below that of a scheme with less freedom. The plans of each scheme are three:
+//!   the look-ahead one, the myopic one, and the previous script (`--policy detour`), so the
+//!   result is never below the previous optimiser either.
 //! - **A teacher for any state.** [`Planner::pose`] and the stations answer for any state: the
 //!   UAVs fly towards their stations from wherever they are, the pose is re-planned from the
 //!   state's pose and positions.
@@ -327,20 +330,31 @@ impl Planner {
     /// best of the scheme's step grid through the pose shield, scored at the window's
     /// positions. Ties keep the pose.
     pub fn pose(&mut self, env: &Env, scheme: Scheme) -> Result<Pose, String> {
+        self.pose_with_horizon(env, scheme, true)
+    }
+
+    /// [`Planner::pose`], scoring this window alone when `later_windows` is false (the myopic
+    /// plan, one more of the plans an episode compares).
+    pub fn pose_with_horizon(&mut self, env: &Env, scheme: Scheme, later_windows: bool) -> Result<Pose, String> {
         let s = *env.scenario();
         let current = *env.pose();
         // Sampled planned positions, each weighted by the slots it stands for: the first,
-        // middle and last slot of this window (a third of it each), then the middle slot of
-        // every later window, as if the pose were kept. Without the later windows a pose chosen
+        // middle and last slot of this window (a third of it each), then later slots, as if
+        // the pose were kept. Without the later windows a pose chosen
         // for the far flight in can leave the surface steps away from the hover pose.
         let planned = self.planned_positions(env)?;
         let period = s.sixdma_period_slots.max(1);
         let first_len = period.min(planned.len());
         let mut samples: Vec<([Vec3; UAVS], f64)> =
             [0, (first_len - 1) / 2, first_len - 1].iter().map(|&i| (planned[i], first_len as f64 / 3.0)).collect();
-        for start in (first_len..planned.len()).step_by(period) {
-            let len = period.min(planned.len() - start);
-            samples.push((planned[start + (len - 1) / 2], len as f64));
+        // Later: the next window's middle, then the middle of all that follows it (two
+        // solves per candidate at most: the teacher pays this at every labelled 6DMA state).
+        let next_end = (first_len + period).min(planned.len());
+        if later_windows && next_end > first_len {
+            samples.push((planned[first_len + (next_end - first_len - 1) / 2], (next_end - first_len) as f64));
+            if planned.len() > next_end {
+                samples.push((planned[next_end + (planned.len() - next_end - 1) / 2], (planned.len() - next_end) as f64));
+            }
         }
         let guarded = guarded_points(&s, env.uav_positions_m());
         let mut candidates = vec![current];
