@@ -613,7 +613,7 @@ fn main() -> ExitCode {
             let bound = if *no_baselines {
                 None
             } else {
-                let b = sixdma_host::bound::bounds(&scenario, rows_scheme(&run)?, *episodes as u64, *seed, false)?;
+                let b = sixdma_host::bound::bounds(&scenario, rows_scheme(run)?, *episodes as u64, *seed, false)?;
                 Some(b.iter().map(|r| r.upper_bound_sum_rate_bps_hz).sum::<f32>() / b.len().max(1) as f32)
             };
             let optimizer = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);

@@ -226,8 +226,8 @@ pub fn uav_action_towards(s: &Scenario, p: &Vec3, goal: &Vec3, speed_mps: f32) -
 pub fn action_for_pose(s: &Scenario, current: &Pose, pose: &Pose) -> [f32; ACT_SIXDMA] {
     let mut a = [0.0f32; ACT_SIXDMA];
     let step = s.limits.rotation.step_rad_max;
-    for axis in 0..3 {
-        a[axis] = if step > 0.0 { ((pose.rotation_rad[axis] - current.rotation_rad[axis]) / step).clamp(-1.0, 1.0) } else { 0.0 };
+    for (a_axis, (to, from)) in a.iter_mut().zip(pose.rotation_rad.iter().zip(current.rotation_rad.iter())) {
+        *a_axis = if step > 0.0 { ((to - from) / step).clamp(-1.0, 1.0) } else { 0.0 };
     }
     let reach = &s.limits.reach;
     let d = pose.center_m - reach.pivot_m;

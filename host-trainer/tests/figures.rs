@@ -233,6 +233,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                             validation_fraction: 0.5 + 0.4 * round as f32,
                             kept: true,
                             seconds: 2.0,
+                            label_ms_per_state: 1.0,
                         })
                         .unwrap();
                     }
@@ -283,6 +284,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                             numeric: n.into(),
                             samples: 100,
                             latency_us_avg: 4.0,
+                            latency_us_median: 3.0,
                             latency_us_p99: 9.0,
                             latency_us_max: 50.0,
                         })

@@ -326,6 +326,9 @@ fn labelled_episode(
     Ok(env)
 }
 
+/// One labelled episode: the finished plant and its labels.
+type Labelled = Result<(Env, Dataset), String>;
+
 /// Threads that label a round's episodes (each with its own teacher and planner memo).
 const LABEL_THREADS: usize = 2;
 
@@ -341,7 +344,7 @@ fn labelled_episodes(
     like: &Dataset,
 ) -> Result<Vec<(Env, Dataset)>, String> {
     let threads = teachers.len().max(1);
-    let mut per_thread: Vec<Vec<(usize, Result<(Env, Dataset), String>)>> = std::thread::scope(|scope| {
+    let mut per_thread: Vec<Vec<(usize, Labelled)>> = std::thread::scope(|scope| {
         let handles: Vec<_> = teachers
             .iter_mut()
             .enumerate()
@@ -359,7 +362,7 @@ fn labelled_episodes(
             .collect();
         handles.into_iter().map(|h| h.join().unwrap_or_default()).collect()
     });
-    let mut all: Vec<(usize, Result<(Env, Dataset), String>)> = per_thread.drain(..).flatten().collect();
+    let mut all: Vec<(usize, Labelled)> = per_thread.drain(..).flatten().collect();
     if all.len() != seeds.len() {
         return Err("a labelling thread panicked".into());
     }
