@@ -318,12 +318,13 @@ pub fn mixed_episode(
     let charge = beams == Decider::Learned;
     while !env.done() {
         if env.sixdma_due() {
-            let a = match flight {
-                Decider::Learned => ctrl.infer_sixdma(&env.observe_sixdma()).action,
-                Decider::Optimizer => teacher.sixdma_action(&env)?,
-                Decider::Heuristic => heuristic.sixdma_action(&env)?,
+            // The optimiser commands its planned pose exactly, as its own episodes do.
+            let command = match flight {
+                Decider::Learned => env.shield_sixdma(&ctrl.infer_sixdma(&env.observe_sixdma()).action),
+                Decider::Optimizer => teacher.sixdma_command(&env)?,
+                Decider::Heuristic => env.shield_sixdma(&heuristic.sixdma_action(&env)?),
             };
-            env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
+            env.act_sixdma_commanded(&command).map_err(|e| format!("{e:?}"))?;
         }
         let (hu, ht) = env.channels();
         let obs = env.observe_with_channels(&hu, &ht);
