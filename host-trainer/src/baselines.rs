@@ -166,11 +166,6 @@ impl BaselinePolicy {
         self.planner.get_or_insert_with(|| Planner::new(gamma_aim))
     }
 
-    /// Optimiser calls of the planner so far (memo misses, memo hits).
-    pub fn planner_calls(&self) -> (u64, u64) {
-        self.planner.as_ref().map(|p| (p.solves, p.memo_hits)).unwrap_or((0, 0))
-    }
-
     /// The pose command at a due slot: the planner's pose for the optimiser (commanded
     /// exactly), the shielded action otherwise.
     pub fn sixdma_command(&mut self, env: &Env) -> Result<SixDmaCommand, String> {
@@ -225,28 +220,21 @@ impl BaselinePolicy {
             Policy::Detour => {
                 let scheme = self.plan_scheme.unwrap_or(env.scheme());
                 let mut best = ([0.0, 0.0, 0.0, 0.0, -1.0, -1.0], f32::NEG_INFINITY);
-                let mut points: Vec<Vec3> = env.uav_positions_m().to_vec();
-                points.extend_from_slice(&s.targets_m);
-                points.extend_from_slice(&s.uav_end_m);
+                let points = sixdma_core::slot::guarded_points(s, env.uav_positions_m());
                 let mut seen: Vec<sixdma_core::Pose> = Vec::new();
-                for rx in [-1.0f32, 0.0, 1.0] {
-                    for ry in [-1.0f32, 0.0, 1.0] {
-                        for (az, tilt) in [(0.0f32, -1.0f32), (-1.0, 1.0), (-0.5, 1.0), (0.0, 1.0), (0.5, 1.0)] {
-                            let a = [rx, ry, 0.0, az, tilt, -1.0];
-                            let proposal = sixdma_core::slot::sixdma_proposal(s, scheme, env.pose(), &a);
-                            let (pose, _) = shield_pose(&s.limits, env.pose(), &proposal, &s.elements_local_m, &points);
-                            if seen.contains(&pose) {
-                                continue;
-                            }
-                            seen.push(pose);
-                            let geo = scenario_geometry(s, &pose, env.uav_positions_m())?;
-                            let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?;
-                            // Feasible poses first, then sum rate.
-                            let score = sol.report.sum_rate_bps_hz + if sol.feasible { 1e3 } else { 0.0 };
-                            if score > best.1 {
-                                best = (a, score);
-                            }
-                        }
+                for a in planner::pose_grid_actions() {
+                    let proposal = sixdma_core::slot::sixdma_proposal(s, scheme, env.pose(), &a);
+                    let (pose, _) = shield_pose(&s.limits, env.pose(), &proposal, &s.elements_local_m, &points);
+                    if seen.contains(&pose) {
+                        continue;
+                    }
+                    seen.push(pose);
+                    let geo = scenario_geometry(s, &pose, env.uav_positions_m())?;
+                    let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?;
+                    // Feasible poses first, then sum rate.
+                    let score = sol.report.sum_rate_bps_hz + if sol.feasible { 1e3 } else { 0.0 };
+                    if score > best.1 {
+                        best = (a, score);
                     }
                 }
                 Ok(best.0)
@@ -312,7 +300,8 @@ pub struct EpisodeSummary {
     /// Wall time of the whole episode's decisions over K, milliseconds (the optimiser: every
     /// plan it compared, and the hover search when this episode ran it).
     pub plan_ms_per_slot: f64,
-    /// The optimiser: the scheme whose plan it kept (monotone in freedom); None otherwise.
+    /// The optimiser: the plan it kept, `kind:scheme` (kind `optimizer`, `optimizer-myopic` or
+    /// `detour`; the scheme whose freedom the plan used); None otherwise.
     pub plan: Option<String>,
     pub trace_hash: String,
 }

@@ -483,11 +483,10 @@ enum ScenarioCommand {
 /// Exit status for malformed input.
 const EXIT_BAD_INPUT: u8 = 2;
 
-/// The scheme a run trained (its config.json).
-fn rows_scheme(run: &std::path::Path) -> Result<sixdma_core::blob::Scheme, String> {
+/// A run's resolved configuration (RUN/config.json).
+fn run_config(run: &std::path::Path) -> Result<sixdma_host::train::hdrl::TrainConfig, String> {
     let text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
-    let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&text).map_err(|e| format!("config.json: {e}"))?;
-    cfg.scheme()
+    serde_json::from_str(&text).map_err(|e| format!("config.json: {e}"))
 }
 
 fn read_input(path: &PathBuf) -> Result<String, String> {
@@ -555,9 +554,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train(args),
         Command::Figures { action } => figures(action),
         Command::Export { run } => (|| {
-            let cfg_text =
-                std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
-            let cfg: sixdma_host::train::hdrl::TrainConfig = serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
+            let cfg = run_config(run)?;
             let files = sixdma_host::train::export::export_run(run, cfg.scheme()?)?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
         })(),
@@ -580,15 +577,11 @@ fn main() -> ExitCode {
                 seed: *error_seed,
             };
             errors.validate()?;
+            // Read once: the run's scenario unless --scenario is given, and its scheme for the bound.
+            let mut cfg = None;
             let scenario_toml = match scenario {
                 Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
-                None => {
-                    let cfg_text = std::fs::read_to_string(run.join("config.json"))
-                        .map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
-                    let cfg: sixdma_host::train::hdrl::TrainConfig =
-                        serde_json::from_str(&cfg_text).map_err(|e| format!("config.json: {e}"))?;
-                    cfg.scenario_toml
-                }
+                None => cfg.insert(run_config(run)?).scenario_toml.clone(),
             };
             let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&scenario_toml)?.to_scenario()?;
             let mode = if numeric == "fixed" {
@@ -613,7 +606,11 @@ fn main() -> ExitCode {
             let bound = if *no_baselines {
                 None
             } else {
-                let b = sixdma_host::bound::bounds(&scenario, rows_scheme(run)?, *episodes as u64, *seed, false)?;
+                let scheme = match cfg {
+                    Some(c) => c.scheme()?,
+                    None => run_config(run)?.scheme()?,
+                };
+                let b = sixdma_host::bound::bounds(&scenario, scheme, *episodes as u64, *seed, false)?;
                 Some(b.iter().map(|r| r.upper_bound_sum_rate_bps_hz).sum::<f32>() / b.len().max(1) as f32)
             };
             let optimizer = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);

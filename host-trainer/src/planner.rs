@@ -206,6 +206,18 @@ fn search_hover(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
     Ok(HoverPlan { stations_m: best.1, score: best.0, evaluations })
 }
 
+/// Rod positions of the pose grid as (azimuth, tilt) actions: upright, and fully tilted at
+/// four azimuths.
+const ROD_GRID: [(f32, f32); 5] = [(0.0, -1.0), (-1.0, 1.0), (-0.5, 1.0), (0.0, 1.0), (0.5, 1.0)];
+
+/// The 6DMA actions a pose search tries from a pose (the planner's and the previous script's):
+/// rotation steps −1, 0, +1 about x and about y × the rod grid, in this fixed order.
+pub fn pose_grid_actions() -> impl Iterator<Item = [f32; ACT_SIXDMA]> {
+    [-1.0f32, 0.0, 1.0].into_iter().flat_map(|rx| {
+        [-1.0f32, 0.0, 1.0].into_iter().flat_map(move |ry| ROD_GRID.into_iter().map(move |(az, tilt)| [rx, ry, 0.0, az, tilt, -1.0]))
+    })
+}
+
 /// A UAV action that flies from `p` towards `goal` at `speed_mps` (at most v_max, and no
 /// further than the goal in one slot); hover at the goal.
 pub fn uav_action_towards(s: &Scenario, p: &Vec3, goal: &Vec3, speed_mps: f32) -> [f32; ACT_UAV] {
@@ -261,14 +273,11 @@ fn geometry_key(pose: &Pose, uav_m: &[Vec3; UAVS]) -> Vec<u32> {
 pub struct Planner {
     gamma_aim: f64,
     memo: HashMap<Vec<u32>, (f64, Vec<C32>)>,
-    /// Optimiser calls made (memo misses) and answered from the memo.
-    pub solves: u64,
-    pub memo_hits: u64,
 }
 
 impl Planner {
     pub fn new(gamma_aim: f64) -> Self {
-        Self { gamma_aim, memo: HashMap::new(), solves: 0, memo_hits: 0 }
+        Self { gamma_aim, memo: HashMap::new() }
     }
 
     /// The stations of `s`.
@@ -280,10 +289,8 @@ impl Planner {
     pub fn solve(&mut self, s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS]) -> Result<(f64, Vec<C32>), String> {
         let key = geometry_key(pose, uav_m);
         if let Some(hit) = self.memo.get(&key) {
-            self.memo_hits += 1;
             return Ok(hit.clone());
         }
-        self.solves += 1;
         if self.memo.len() >= MEMO_ENTRIES_MAX {
             self.memo.clear();
         }
@@ -358,15 +365,11 @@ impl Planner {
         }
         let guarded = guarded_points(&s, env.uav_positions_m());
         let mut candidates = vec![current];
-        for rx in [-1.0f32, 0.0, 1.0] {
-            for ry in [-1.0f32, 0.0, 1.0] {
-                for (az, tilt) in [(0.0f32, -1.0f32), (-1.0, 1.0), (-0.5, 1.0), (0.0, 1.0), (0.5, 1.0)] {
-                    let proposal = sixdma_proposal(&s, scheme, &current, &[rx, ry, 0.0, az, tilt, -1.0]);
-                    let (pose, _) = shield_pose(&s.limits, &current, &proposal, &s.elements_local_m, &guarded);
-                    if !candidates.contains(&pose) {
-                        candidates.push(pose);
-                    }
-                }
+        for a in pose_grid_actions() {
+            let proposal = sixdma_proposal(&s, scheme, &current, &a);
+            let (pose, _) = shield_pose(&s.limits, &current, &proposal, &s.elements_local_m, &guarded);
+            if !candidates.contains(&pose) {
+                candidates.push(pose);
             }
         }
         let mut best = (f64::NEG_INFINITY, current);
