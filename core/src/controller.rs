@@ -809,16 +809,28 @@ pub enum TelemetryStatus {
     /// flown since ([`telemetry_gate_m`]): refused, and the position dead-reckoned as for a
     /// missing fix (a blind slot; held after [`MAX_DEAD_RECKONING_SLOTS`]).
     Rejected,
+    /// A fix accepted only because blind slots had widened the gate: beyond
+    /// [`telemetry_gate_m`]`(0)` of the dead-reckoned estimate. Either the fix is a glitch
+    /// (the UAV is where it was reckoned) or the UAV drifted while blind (the fix is right),
+    /// and nothing tells them apart. The controller plans on the fix, keeps the reckoned
+    /// position as the other hypothesis, and commands the UAV to hover, which is safe wherever
+    /// it is; the other UAVs keep d_min from both positions and the surface keeps both in
+    /// front. It ends when a fix lands within the fresh gate of the other hypothesis (the
+    /// glitch is over: that fix is used) or in a slot that does not follow (F1,
+    /// docs/campaigns.md).
+    Disputed,
 }
 
 impl TelemetryStatus {
-    /// One character in the trace: `.` fresh, `d` dead-reckoned, `h` held, `x` rejected.
+    /// One character in the trace: `.` fresh, `d` dead-reckoned, `h` held, `x` rejected,
+    /// `?` disputed.
     pub fn code(self) -> char {
         match self {
             TelemetryStatus::Fresh => '.',
             TelemetryStatus::DeadReckoned => 'd',
             TelemetryStatus::Held => 'h',
             TelemetryStatus::Rejected => 'x',
+            TelemetryStatus::Disputed => '?',
         }
     }
 }
@@ -904,10 +916,17 @@ pub struct ControllerState {
     position_m: [Vec3; UAVS],
     velocity_mps: [Vec3; UAVS],
     blind_slots: [u32; UAVS],
+    /// Per UAV, the other hypothesis of a disputed fix ([`TelemetryStatus::Disputed`]).
+    other_m: [Option<Vec3>; UAVS],
     pose_expected: Option<Pose>,
     /// The last pose command (kept across slots, unlike `pose_expected`): what the encoder
     /// must read for the next pose decision to trust it alone.
     pose_commanded: Option<Pose>,
+    /// Where the surface may have been when the last command was given ([`pose_hypotheses`]):
+    /// the first `pose_starts_n` entries. One: the encoder's pose, trusted. Two: the encoder's
+    /// pose and the command before, after a hedged decision. None: no history.
+    pose_starts: [Pose; 2],
+    pose_starts_n: u8,
 }
 
 impl Default for ControllerState {
@@ -924,8 +943,11 @@ impl ControllerState {
             position_m: [Vec3::zeros(); UAVS],
             velocity_mps: [Vec3::zeros(); UAVS],
             blind_slots: [0; UAVS],
+            other_m: [None; UAVS],
             pose_expected: None,
             pose_commanded: None,
+            pose_starts: [Pose { center_m: Vec3::zeros(), rotation_rad: [0.0; 3] }; 2],
+            pose_starts_n: 0,
         }
     }
     /// No history but the positioner's setpoint: `pose` is its last command (the scenario's
@@ -934,12 +956,16 @@ impl ControllerState {
     /// that is off from slot 0 is hedged against instead of trusted alone (F2,
     /// docs/campaigns.md). [`ControllerState::new`] trusts the first reading.
     pub fn with_pose_command(pose: Pose) -> Self {
-        Self { pose_expected: Some(pose), pose_commanded: Some(pose), ..Self::new() }
+        Self { pose_expected: Some(pose), pose_commanded: Some(pose), pose_starts: [pose; 2], pose_starts_n: 1, ..Self::new() }
     }
     /// The pose the controller expects the encoder to read: its last command, or the last
     /// pose it planned at.
     pub fn pose_expected(&self) -> Option<&Pose> {
         self.pose_expected.as_ref()
+    }
+    /// Where UAV `m` is if its disputed fix is a glitch ([`TelemetryStatus::Disputed`]).
+    pub fn disputed_position_m(&self, m: usize) -> Option<Vec3> {
+        self.other_m.get(m).copied().flatten()
     }
 }
 
@@ -952,26 +978,58 @@ struct Resolved {
     position_m: [Vec3; UAVS],
     status: [TelemetryStatus; UAVS],
     blind: [u32; UAVS],
+    other_m: [Option<Vec3>; UAVS],
+}
+
+impl Resolved {
+    /// The other hypotheses of disputed fixes, packed at the front, and how many there are.
+    fn others(&self) -> ([Vec3; UAVS], usize) {
+        let mut out = [Vec3::zeros(); UAVS];
+        let mut n = 0;
+        for p in self.other_m.iter().flatten() {
+            out[n] = *p;
+            n += 1;
+        }
+        (out, n)
+    }
 }
 
 fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -> Resolved {
-    let mut r = Resolved { position_m: [Vec3::zeros(); UAVS], status: [TelemetryStatus::Fresh; UAVS], blind: [0; UAVS] };
+    let mut r =
+        Resolved { position_m: [Vec3::zeros(); UAVS], status: [TelemetryStatus::Fresh; UAVS], blind: [0; UAVS], other_m: [None; UAVS] };
     let follows = state.last_slot.is_some_and(|k| k.checked_add(1) == Some(input.slot));
     for m in 0..UAVS {
-        (r.position_m[m], r.status[m], r.blind[m]) = resolve_uav(s, state, &input.uav[m], m, follows);
+        (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, state, &input.uav[m], m, follows);
     }
     r
 }
 
 // Not inlined: one copy of the per-UAV rule, not one per unrolled UAV (flash).
 #[inline(never)]
-fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, follows: bool) -> (Vec3, TelemetryStatus, u32) {
+fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, follows: bool) -> (Vec3, TelemetryStatus, u32, Option<Vec3>) {
+    let slot_s = s.limits.slot_s;
+    let within = |a: &Vec3, b: &Vec3, gate_m: f32| (a - b).norm_squared() <= gate_m * gate_m;
+    let fresh_gate_m = telemetry_gate_m(&s.limits, 0);
+    // The other hypothesis moves as the UAV was commanded (a disputed UAV hovers).
+    let other = if follows { state.other_m[m].map(|p| advance_m(&p, &state.velocity_mps[m], slot_s)) } else { None };
     let mut rejected = false;
     if fix.age_slots == 0 && finite3(&fix.position_m) {
+        if let Some(o) = other
+            && within(&fix.position_m, &o, fresh_gate_m)
+        {
+            // The glitch is over: the fix agrees with the position it had displaced.
+            return (fix.position_m, TelemetryStatus::Fresh, 0, None);
+        }
         // Gated only against an estimate of the controller's own (a slot that follows).
         let gate_m = telemetry_gate_m(&s.limits, state.blind_slots[m]);
-        if !follows || (fix.position_m - state.position_m[m]).norm_squared() <= gate_m * gate_m {
-            return (fix.position_m, TelemetryStatus::Fresh, 0);
+        if !follows || within(&fix.position_m, &state.position_m[m], gate_m) {
+            // Accepted only because the gate had widened: the reckoned position stays a
+            // hypothesis (the first one kept while a dispute lasts).
+            let reckoned = advance_m(&state.position_m[m], &state.velocity_mps[m], slot_s);
+            let disputed = follows && !within(&fix.position_m, &state.position_m[m], fresh_gate_m);
+            let other = other.or(disputed.then_some(reckoned));
+            let status = if other.is_some() { TelemetryStatus::Disputed } else { TelemetryStatus::Fresh };
+            return (fix.position_m, status, 0, other);
         }
         rejected = true;
     }
@@ -984,11 +1042,115 @@ fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, fo
         (s.uav_start_m[m], false)
     };
     let status = match (reckoned && blind <= MAX_DEAD_RECKONING_SLOTS, rejected) {
+        // A dispute outlives a blind slot: the UAV still hovers.
+        _ if other.is_some() => TelemetryStatus::Disputed,
         (true, true) => TelemetryStatus::Rejected,
         (true, false) => TelemetryStatus::DeadReckoned,
         (false, _) => TelemetryStatus::Held,
     };
-    (p, status, blind)
+    (p, status, blind, other)
+}
+
+/// Most poses the surface may be at when the encoder is unexplained ([`pose_hypotheses`]).
+pub const POSE_HYPOTHESES: usize = 6;
+
+/// Where the surface may be, first entry first: what [`pose_hypotheses`] returns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseHypotheses {
+    poses: [Pose; POSE_HYPOTHESES],
+    n: usize,
+    /// Whether the first entry is the encoder's reading (else the reading was ruled out).
+    pub first_is_reading: bool,
+    /// Where the last command is among them, if it is.
+    pub command_index: Option<usize>,
+}
+
+impl PoseHypotheses {
+    /// The poses, at least one.
+    pub fn poses(&self) -> &[Pose] {
+        &self.poses[..self.n]
+    }
+}
+
+/// Where the surface may be when the encoder reads `reading`. With the last command `c`, given
+/// when the surface was at one of the starts `b` (the state's `pose_starts`):
+/// - the reading is `c`, or there is no command yet: the reading alone;
+/// - one trusted start `b`, and the reading is `b` (a stuck positioner) or half-way from `b`
+///   to `c` (a slip, as [`crate::shield::half_way_pose`]): the encoder explains the miss and is
+///   trusted alone (an offset that lands exactly there is not a fault anyone models);
+/// - else the encoder is unexplained. It may be off while the positioner followed (`c`), or
+///   off while it stuck (at a start) or slipped (half-way from one): the reading, `c`, the
+///   starts and the half-way poses, each once. After a hedged decision the starts are its two
+///   first hypotheses, so a positioner that sticks after an offset is covered too.
+///
+/// Of those, a pose with a point of `known_m` behind its plane is ruled out: the shield has
+/// kept every point in front of the true pose, so it is not the truth (unless that rules out
+/// all, when none is). The caller passes the points it knows: the targets, the end points and
+/// the UAVs whose fixes are not disputed.
+///
+/// A command must be admissible from every hypothesis and the UAVs stay in front of every
+/// one (F3 and F5, docs/campaigns.md).
+pub fn pose_hypotheses(s: &Scenario, state: &ControllerState, reading: &Pose, known_m: &[Vec3]) -> PoseHypotheses {
+    let mut h = PoseHypotheses { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None };
+    let Some(c) = state.pose_commanded.filter(|c| poses_differ(c, reading)) else {
+        return h;
+    };
+    let starts = &state.pose_starts[..(state.pose_starts_n as usize).min(2)];
+    let half = |b: &Pose| crate::shield::half_way_pose(&s.limits.reach, b, &c);
+    if let [b] = starts
+        && (!poses_differ(b, reading) || !poses_differ(&half(b), reading))
+    {
+        return h;
+    }
+    let mut all = [*reading; POSE_HYPOTHESES];
+    all[1] = c;
+    let mut n = 2;
+    for p in starts.iter().copied().chain(starts.iter().map(half)) {
+        if n < POSE_HYPOTHESES && all[..n].iter().all(|q| poses_differ(q, &p)) {
+            all[n] = p;
+            n += 1;
+        }
+    }
+    let possible = |p: &Pose| {
+        let plane = crate::shield::FrontPlane::of_pose(p);
+        crate::constraints::check_half_space(&plane.center_m, &plane.normal, known_m).is_none()
+    };
+    h.n = 0;
+    for (i, p) in all[..n].iter().enumerate() {
+        if possible(p) {
+            h.poses[h.n] = *p;
+            if i == 1 {
+                h.command_index = Some(h.n);
+            }
+            h.n += 1;
+        } else if i == 0 {
+            h.first_is_reading = false;
+        }
+    }
+    if h.n == 0 {
+        h.poses[..n].copy_from_slice(&all[..n]);
+        h.n = n;
+        h.first_is_reading = true;
+        h.command_index = Some(1);
+    }
+    h
+}
+
+/// The points a pose hypothesis is judged by ([`pose_hypotheses`]): targets, end points, and
+/// every UAV without a disputed fix (the others may be elsewhere); unused entries repeat a
+/// target.
+fn known_points(s: &Scenario, t: &Resolved) -> ([Vec3; 2 * UAVS + TARGETS], usize) {
+    let mut out = [Vec3::zeros(); 2 * UAVS + TARGETS];
+    out[..TARGETS].copy_from_slice(&s.targets_m);
+    out[TARGETS..TARGETS + UAVS].copy_from_slice(&s.uav_end_m);
+    let mut n = TARGETS + UAVS;
+    for (p, other) in t.position_m.iter().zip(t.other_m.iter()) {
+        if other.is_none() {
+            out[n] = *p;
+            n += 1;
+        }
+    }
+    (out, n)
 }
 
 #[inline(never)]
@@ -1076,17 +1238,32 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     let mut action = inference.action;
     hooks.tap(slot, Tap::SixDmaAction(&mut action));
     hooks.enter(Stage::SixDmaShield);
-    let mut command = slot::shield_sixdma(s, ctrl.scheme(), &input.pose, &telemetry.position_m, &action);
-    // The encoder off the last command (now, or since it was given): a stuck actuator or a
-    // wrong encoder, which the controller cannot tell apart; the command must suit both.
-    if let Some(commanded) = state.pose_commanded
-        && poses_differ(&commanded, &input.pose)
+    // Where UAVs with disputed fixes may be instead: kept in front too.
+    let (others, n_others) = telemetry.others();
+    let others = &others[..n_others];
+    let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), &input.pose, &telemetry.position_m, others, &action);
+    // The encoder off the last command and not explained by a stuck or slipping positioner:
+    // a wrong encoder, perhaps with a disobeying positioner; the command must suit them all.
+    let (known, n_known) = known_points(s, &telemetry);
+    let hypotheses = pose_hypotheses(s, state, &input.pose, &known[..n_known]);
+    let poses = hypotheses.poses();
+    if let [only] = poses
+        && !hypotheses.first_is_reading
     {
-        command = slot::hedge_pose(s, &input.pose, &commanded, &telemetry.position_m, command);
+        // The reading is ruled out and one pose is left: plan from it.
+        command = slot::shield_sixdma_guarding(s, ctrl.scheme(), only, &telemetry.position_m, others, &action);
+        command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
+    } else if poses.len() > 1 {
+        command =
+            slot::hedge_pose_among(s, poses, hypotheses.first_is_reading, hypotheses.command_index, &telemetry.position_m, others, command);
     }
     hooks.exit(Stage::SixDmaShield);
     state.pose_expected = Some(command.pose);
     state.pose_commanded = Some(command.pose);
+    // Where the surface was when this command was given: the reading if it was trusted, else
+    // the reading or the command before (one fault each way).
+    state.pose_starts = [poses[0], poses[poses.len().min(2) - 1]];
+    state.pose_starts_n = poses.len().min(2) as u8;
     let input = InputReport { telemetry: telemetry.status, csi: CsiSource::Computed, pose_mismatch };
     Some(PoseDecision { observation, action, status: status_after_tap(inference.status, &action), command, input })
 }
@@ -1152,19 +1329,24 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let status_beam = status_after_tap(beam_status, &action.beam);
 
     hooks.enter(Stage::Shield);
-    let hold = telemetry.status.map(|t| t == TelemetryStatus::Held);
-    // While the encoder is off the last pose command, UAV moves stay in front of both planes.
-    let unconfirmed = state.pose_commanded.filter(|c| poses_differ(c, &input.pose));
-    let read = FrontPlane::of(&array);
-    let mut command = match &unconfirmed {
-        None => slot::decode_and_shield(s, slot, &[read], &positions_m, &action, &h_uav, &hold),
-        Some(c) => {
-            let planes = [read, FrontPlane::of_pose(c)];
-            let mut command = slot::decode_and_shield(s, slot, &planes, &positions_m, &action, &h_uav, &hold);
-            command.shield_uav.set(ShieldReport::ENCODER_UNCONFIRMED);
-            command
+    // A disputed UAV hovers: the one command safe at both of its positions.
+    let hold = telemetry.status.map(|t| matches!(t, TelemetryStatus::Held | TelemetryStatus::Disputed));
+    let (others, n_others) = telemetry.others();
+    let others = &others[..n_others];
+    // While the encoder is unexplained, UAV moves stay in front of every pose it may hide.
+    let (known, n_known) = known_points(s, &telemetry);
+    let hypotheses = pose_hypotheses(s, state, &input.pose, &known[..n_known]);
+    let poses = hypotheses.poses();
+    let mut planes = [FrontPlane::of(&array); POSE_HYPOTHESES];
+    for (i, (plane, pose)) in planes.iter_mut().zip(poses.iter()).enumerate() {
+        if i > 0 || !hypotheses.first_is_reading {
+            *plane = FrontPlane::of_pose(pose);
         }
-    };
+    }
+    let mut command = slot::decode_and_shield_around(s, slot, &planes[..poses.len()], &positions_m, &action, &h_uav, &hold, others);
+    if poses.len() > 1 || !hypotheses.first_is_reading {
+        command.shield_uav.set(ShieldReport::ENCODER_UNCONFIRMED);
+    }
     guard_command_sensing(s, &mut command, &h_target);
     hooks.exit(Stage::Shield);
 
@@ -1172,6 +1354,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     state.position_m = positions_m;
     state.velocity_mps = command.velocity_mps;
     state.blind_slots = telemetry.blind;
+    state.other_m = telemetry.other_m;
     state.pose_expected = Some(input.pose);
     let input = InputReport { telemetry: telemetry.status, csi, pose_mismatch };
     Layer2Decision { positions_m, observation, action, status_uav, status_beam, command, input }

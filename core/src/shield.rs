@@ -15,7 +15,7 @@
 use crate::channel::C32;
 use crate::constraints::{
     Limits, TiltedReach, advance_m, check_flight_area, check_half_space, check_pose_tilted, check_reach_tilted, check_rotation,
-    check_tx_power, check_uav_spacing, check_uav_speed, clamp_checked, finite3, max_f32, min_f32, sqrt_gt, sqrt_le,
+    check_tx_power, check_uav_spacing, check_uav_speed, clamp_checked, finite3, max_f32, min_f32, sqrt_ge, sqrt_gt, sqrt_le,
 };
 use crate::geometry::{PlacedArray, Pose, Vec3, front_margin_m, normal_of};
 
@@ -149,13 +149,36 @@ pub fn shield_uav_velocities_planes<const M: usize>(
     positions_m: &[Vec3; M],
     proposed_mps: &[Vec3; M],
 ) -> ([Vec3; M], ShieldReport) {
+    shield_uav_velocities_around(limits, planes, positions_m, proposed_mps, &[])
+}
+
+/// Whether every point is d_min from every obstacle (NaN is not).
+fn clear_of_obstacles(points_m: &[Vec3], obstacles_m: &[Vec3], spacing_m_min: f32) -> bool {
+    points_m.iter().all(|p| obstacles_m.iter().all(|o| sqrt_ge((p - o).norm_squared(), spacing_m_min)))
+}
+
+/// [`shield_uav_velocities_planes`] with hovering obstacles: points where a UAV may be although
+/// the controller believes it elsewhere (the other hypothesis of a disputed fix,
+/// [`crate::controller::TelemetryStatus::Disputed`]). Every UAV keeps d_min from each of them,
+/// and each must be in front of every plane; a UAV that would close in is slowed as in a pair.
+/// With no obstacles it is [`shield_uav_velocities_planes`], bit for bit.
+pub fn shield_uav_velocities_around<const M: usize>(
+    limits: &Limits,
+    planes: &[FrontPlane],
+    positions_m: &[Vec3; M],
+    proposed_mps: &[Vec3; M],
+    obstacles_m: &[Vec3],
+) -> ([Vec3; M], ShieldReport) {
     let mut report = ShieldReport::default();
     let mut velocity = [Vec3::zeros(); M];
     let slot_s = limits.slot_s;
     let state_ok = positions_m.iter().all(finite3)
         && check_flight_area(positions_m, &limits.flight_area).is_none()
         && check_uav_spacing(positions_m, limits.uav_spacing_m_min).is_none()
-        && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, positions_m).is_none());
+        && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, positions_m).is_none())
+        && obstacles_m.iter().all(finite3)
+        && clear_of_obstacles(positions_m, obstacles_m, limits.uav_spacing_m_min)
+        && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, obstacles_m).is_none());
     if !state_ok || !(slot_s > 0.0) || !slot_s.is_finite() {
         report.set(ShieldReport::STATE_INADMISSIBLE | ShieldReport::FALLBACK);
         return (velocity, report);
@@ -211,15 +234,20 @@ pub fn shield_uav_velocities_planes<const M: usize>(
         for m in 0..M {
             next[m] = advance_m(&positions_m[m], &(velocity[m] * scale[m]), slot_s);
         }
-        let Some(violation) = check_uav_spacing(&next, limits.uav_spacing_m_min) else {
-            break;
-        };
-        report.set(ShieldReport::SPACING_LIMITED);
-        let (a, b) = (violation.index as usize, violation.other as usize);
-        for i in [a, b] {
-            if i < M {
-                scale[i] = if scale[i] > 0.125 { scale[i] * 0.5 } else { 0.0 };
+        let halve = |x: f32| if x > 0.125 { x * 0.5 } else { 0.0 };
+        if let Some(violation) = check_uav_spacing(&next, limits.uav_spacing_m_min) {
+            report.set(ShieldReport::SPACING_LIMITED);
+            let (a, b) = (violation.index as usize, violation.other as usize);
+            for i in [a, b] {
+                if i < M {
+                    scale[i] = halve(scale[i]);
+                }
             }
+        } else if let Some(i) = (0..M).find(|&i| !clear_of_obstacles(&next[i..=i], obstacles_m, limits.uav_spacing_m_min)) {
+            report.set(ShieldReport::SPACING_LIMITED);
+            scale[i] = halve(scale[i]);
+        } else {
+            break;
         }
     }
     for m in 0..M {
@@ -234,6 +262,7 @@ pub fn shield_uav_velocities_planes<const M: usize>(
     let ok = check_uav_speed(&velocity, limits.uav_speed_mps_max).is_none()
         && check_flight_area(&next, &limits.flight_area).is_none()
         && check_uav_spacing(&next, limits.uav_spacing_m_min).is_none()
+        && clear_of_obstacles(&next, obstacles_m, limits.uav_spacing_m_min)
         && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, &next).is_none());
     if !ok {
         report.set(ShieldReport::FALLBACK);

@@ -254,6 +254,9 @@ pub struct Responses {
     /// UAV-slots whose fresh fix failed the telemetry gate and was dead-reckoned instead
     /// ([`TelemetryStatus::Rejected`]).
     pub fixes_rejected: u32,
+    /// UAV-slots held in hover on a disputed fix, with the position it displaced kept as a
+    /// hypothesis ([`TelemetryStatus::Disputed`]).
+    pub disputed: u32,
     /// CSI rows refused (NaN or infinite) and computed from the positions instead.
     pub csi_rows_repaired: u32,
     /// Slots whose encoder disagreed with the last pose command.
@@ -274,6 +277,7 @@ impl Responses {
         self.dead_reckoned += o.dead_reckoned;
         self.held += o.held;
         self.fixes_rejected += o.fixes_rejected;
+        self.disputed += o.disputed;
         self.csi_rows_repaired += o.csi_rows_repaired;
         self.pose_mismatches += o.pose_mismatches;
         self.poses_hedged += o.poses_hedged;
@@ -298,6 +302,7 @@ impl RunSummary {
             r.dead_reckoned += (*t == TelemetryStatus::DeadReckoned) as u32;
             r.held += (*t == TelemetryStatus::Held) as u32;
             r.fixes_rejected += (*t == TelemetryStatus::Rejected) as u32;
+            r.disputed += (*t == TelemetryStatus::Disputed) as u32;
         }
         if let CsiSource::Repaired { rows } = rec.input.csi {
             r.csi_rows_repaired += rows as u32;

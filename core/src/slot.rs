@@ -13,7 +13,7 @@ use crate::channel::C32;
 use crate::constraints::{advance_m, any_perpendicular, check_half_space, check_pose_tilted};
 use crate::geometry::{PlacedArray, Pose, Vec3, normal_of};
 use crate::scenario::*;
-use crate::shield::{FrontPlane, ShieldReport, half_way_clear, shield_beams, shield_pose, shield_uav_velocities_planes};
+use crate::shield::{FrontPlane, ShieldReport, half_way_clear, shield_beams, shield_pose, shield_uav_velocities_around};
 
 /// Distance at which the normalised CSI has unit magnitude: `h · 4π d_ref / λ`.
 pub const CSI_REFERENCE_DISTANCE_M: f32 = 100.0;
@@ -213,11 +213,40 @@ pub fn guarded_points(s: &Scenario, uav_m: &[Vec3; UAVS]) -> [Vec3; 2 * UAVS + T
 /// A 6DMA decision's command: the proposal from `current` ([`sixdma_proposal`]) through the
 /// pose shield, with the UAVs at `uav_m`.
 pub fn shield_sixdma(s: &Scenario, scheme: Scheme, current: &Pose, uav_m: &[Vec3; UAVS], action: &[f32; ACT_SIXDMA]) -> SixDmaCommand {
+    shield_sixdma_guarding(s, scheme, current, uav_m, &[], action)
+}
+
+/// Most points a pose keeps in front: [`guarded_points`] and one other hypothesis per UAV.
+const GUARDED_MAX: usize = 3 * UAVS + TARGETS;
+
+/// [`guarded_points`] followed by `extra_m` (at most [`UAVS`] points; more are dropped, so a
+/// caller passes one per UAV at most), and how many of the array are used.
+fn guarded_points_and(s: &Scenario, uav_m: &[Vec3; UAVS], extra_m: &[Vec3]) -> ([Vec3; GUARDED_MAX], usize) {
+    let mut points = [Vec3::zeros(); GUARDED_MAX];
+    let base = 2 * UAVS + TARGETS;
+    points[..base].copy_from_slice(&guarded_points(s, uav_m));
+    let extra = extra_m.len().min(UAVS);
+    points[base..base + extra].copy_from_slice(&extra_m[..extra]);
+    (points, base + extra)
+}
+
+/// [`shield_sixdma`] that also keeps `extra_m` in front of the new pose: where UAVs whose fixes
+/// are disputed may be instead ([`crate::controller::TelemetryStatus::Disputed`]). With no
+/// extra points it is [`shield_sixdma`], bit for bit.
+pub fn shield_sixdma_guarding(
+    s: &Scenario,
+    scheme: Scheme,
+    current: &Pose,
+    uav_m: &[Vec3; UAVS],
+    extra_m: &[Vec3],
+    action: &[f32; ACT_SIXDMA],
+) -> SixDmaCommand {
     let proposal = sixdma_proposal(s, scheme, current, action);
     let points = points_in_front(s, uav_m);
     let proposed_array = PlacedArray::new(&proposal, &s.elements_local_m);
     let blocking_proposed = !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
-    let (pose, shield) = shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded_points(s, uav_m));
+    let (guarded, n) = guarded_points_and(s, uav_m, extra_m);
+    let (pose, shield) = shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded[..n]);
     SixDmaCommand { pose, blocking_proposed, shield }
 }
 
@@ -231,31 +260,57 @@ pub fn shield_sixdma(s: &Scenario, scheme: Scheme, current: &Pose, uav_m: &[Vec3
 /// last command, else the encoder's pose, the first admissible from both (flagged
 /// [`ShieldReport::ENCODER_HEDGED`]); else the last command, the positioner's setpoint kept
 /// (also [`ShieldReport::FALLBACK`]). Always flags [`ShieldReport::ENCODER_UNCONFIRMED`].
-pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; UAVS], mut command: SixDmaCommand) -> SixDmaCommand {
+pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; UAVS], command: SixDmaCommand) -> SixDmaCommand {
+    hedge_pose_among(s, &[*encoder, *expected], true, Some(1), uav_m, &[], command)
+}
+
+/// [`hedge_pose`] over any set of poses the surface may be at ([`crate::controller::pose_hypotheses`]).
+/// `command` was shielded from `hypotheses[0]`, which is the encoder's pose when
+/// `first_is_reading`; `hypotheses[command_index]` is the last command (the positioner's
+/// setpoint, the last resort; without it the first hypothesis is). The command must be
+/// admissible from every hypothesis, with its half-way pose; the candidates are the shielded
+/// pose, then the last resort, then the hypotheses in order. `extra_m` are points kept
+/// in front besides [`guarded_points`] (as in [`shield_sixdma_guarding`]). With the encoder
+/// and the last command alone and no extra points it is [`hedge_pose`] bit for bit.
+pub fn hedge_pose_among(
+    s: &Scenario,
+    hypotheses: &[Pose],
+    first_is_reading: bool,
+    command_index: Option<usize>,
+    uav_m: &[Vec3; UAVS],
+    extra_m: &[Vec3],
+    mut command: SixDmaCommand,
+) -> SixDmaCommand {
     command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
-    let points = guarded_points(s, uav_m);
+    let Some(first) = hypotheses.first() else {
+        return command;
+    };
+    let last_resort = command_index.and_then(|i| hypotheses.get(i)).unwrap_or(first);
+    let (guarded, n) = guarded_points_and(s, uav_m, extra_m);
+    let points = &guarded[..n];
     let reach = s.limits.reach.tilted();
     // Admissible from `start`, and so is the pose half-way there (a slip stops there).
     let from = |start: &Pose, p: &Pose, normal: &Vec3| {
-        check_pose_tilted(start, p, normal, &points, &s.limits, &reach).is_none() && half_way_clear(start, p, &points, &reach)
+        check_pose_tilted(start, p, normal, points, &s.limits, &reach).is_none() && half_way_clear(start, p, points, &reach)
     };
-    let shielded_from_encoder = !command.shield.has(ShieldReport::FALLBACK);
+    let shielded_from_first = first_is_reading && !command.shield.has(ShieldReport::FALLBACK);
     let normal = normal_of(command.pose.rotation_rad);
-    if from(expected, &command.pose, &normal) && (shielded_from_encoder || from(encoder, &command.pose, &normal)) {
+    let kept = hypotheses.iter().enumerate().all(|(i, h)| (i == 0 && shielded_from_first) || from(h, &command.pose, &normal));
+    if kept {
         return command;
     }
     command.shield.set(ShieldReport::ENCODER_HEDGED);
-    let from_both = |p: &Pose| {
+    let from_all = |p: &Pose| {
         let normal = normal_of(p.rotation_rad);
-        from(encoder, p, &normal) && from(expected, p, &normal)
+        hypotheses.iter().all(|h| from(h, p, &normal))
     };
-    command.pose = if from_both(expected) {
-        *expected
-    } else if from_both(encoder) {
-        *encoder
-    } else {
-        command.shield.set(ShieldReport::FALLBACK);
-        *expected
+    let order = core::iter::once(last_resort).chain(hypotheses.iter());
+    command.pose = match order.into_iter().find(|p| from_all(p)) {
+        Some(p) => *p,
+        None => {
+            command.shield.set(ShieldReport::FALLBACK);
+            *last_resort
+        }
     };
     command
 }
@@ -319,6 +374,22 @@ pub fn decode_and_shield(
     hu: &[[C32; ANTENNAS]; UAVS],
     hold: &[bool; UAVS],
 ) -> Layer2Command {
+    decode_and_shield_around(s, slot, planes, uav_m, action, hu, hold, &[])
+}
+
+/// [`decode_and_shield`] with every UAV kept d_min from `obstacles_m`: where UAVs whose fixes
+/// are disputed may be instead ([`crate::shield::shield_uav_velocities_around`]).
+#[allow(clippy::too_many_arguments)]
+pub fn decode_and_shield_around(
+    s: &Scenario,
+    slot: usize,
+    planes: &[FrontPlane],
+    uav_m: &[Vec3; UAVS],
+    action: &Layer2Action,
+    hu: &[[C32; ANTENNAS]; UAVS],
+    hold: &[bool; UAVS],
+    obstacles_m: &[Vec3],
+) -> Layer2Command {
     let l = &s.limits;
     let proposed_beams = beams_from_action(s, &action.beam);
     let (beams, shield_beam) = shield_beams(l, &proposed_beams, hu);
@@ -342,6 +413,6 @@ pub fn decode_and_shield(
             }
         }
     }
-    let (velocity_mps, shield_uav) = shield_uav_velocities_planes(l, planes, uav_m, &proposed_v);
+    let (velocity_mps, shield_uav) = shield_uav_velocities_around(l, planes, uav_m, &proposed_v, obstacles_m);
     Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
 }

@@ -41,15 +41,54 @@ fn implausible_fixes_are_refused_and_plausible_ones_used() {
     assert_eq!(t[0], TelemetryStatus::Rejected);
     assert!((used - p1).norm() <= s.limits.uav_speed_mps_max * s.limits.slot_s + 1e-3, "{used:?}");
     assert!(t[1..].iter().all(|x| *x == TelemetryStatus::Fresh), "the other UAVs are untouched");
-    // After a blind slot the gate is wider: beyond the first gate, within the second.
+    // After a blind slot the gate is wider: beyond the first gate, within the second. The fix
+    // is used, but disputed: the reckoned position stays a hypothesis and the UAV hovers.
+    let reckoned = used;
     let p3 = used + east(gate0 + 20.0);
     assert!(gate0 + 20.0 < gate1);
     let (t, used) = slot(&s, &mut st, 3, p3);
-    assert_eq!((t[0], used), (TelemetryStatus::Fresh, p3));
+    assert_eq!((t[0], used), (TelemetryStatus::Disputed, p3));
+    assert_eq!(st.disputed_position_m(0), Some(reckoned));
     // A slot that does not follow (slot 4 missed): no estimate to gate against, the fix is used.
     let far = p3 + east(1000.0);
     let (t, used) = slot(&s, &mut st, 5, far);
     assert_eq!((t[0], used), (TelemetryStatus::Fresh, far));
+    assert_eq!(st.disputed_position_m(0), None);
+}
+
+#[test]
+fn a_disputed_fix_hovers_until_a_fix_agrees_with_the_position_it_displaced() {
+    // F1 (docs/campaigns.md): a fix 500 m off, held for 8 slots. Refused while the gate is
+    // narrow, accepted once blind slots have widened it, but then disputed: the UAV hovers and
+    // the reckoned position is kept, until the true fix returns and ends the dispute.
+    let s = Scenario::paper_default();
+    let mut st = ControllerState::new();
+    let p0 = s.uav_start_m[0];
+    slot(&s, &mut st, 0, p0);
+    let wrong = p0 + Vec3::new(0.0, 500.0, 0.0);
+    let mut seen = Vec::new();
+    for k in 1..=10 {
+        let input = SlotInput {
+            slot: k,
+            uav: {
+                let mut uav = s.uav_start_m.map(UavFix::fresh);
+                uav[0] = UavFix::fresh(if k <= 8 { wrong } else { p0 });
+                uav
+            },
+            pose: s.rest_pose,
+            csi: None,
+        };
+        let d = decide_safe_mode(&s, &mut st, &input, &mut NoHooks).layer2;
+        seen.push((d.input.telemetry[0], d.command.velocity_mps[0]));
+    }
+    let statuses: Vec<_> = seen.iter().map(|x| x.0).collect();
+    use TelemetryStatus::*;
+    assert_eq!(statuses, [Rejected, Rejected, Rejected, Rejected, Held, Held, Disputed, Disputed, Fresh, Fresh]);
+    // Held or disputed, the UAV is commanded to hover: it never flies on the displaced fix.
+    for (t, v) in &seen[4..8] {
+        assert_eq!(*v, Vec3::zeros(), "{t:?}");
+    }
+    assert_eq!(st.disputed_position_m(0), None);
 }
 
 #[test]

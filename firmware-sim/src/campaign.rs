@@ -301,7 +301,7 @@ impl EpisodeOutcome {
 
 /// Every response the controller counted.
 pub fn responses_total(r: &Responses) -> u32 {
-    r.dead_reckoned + r.held + r.fixes_rejected + r.csi_rows_repaired + r.pose_mismatches + r.poses_hedged + r.safe_mode_slots
+    r.dead_reckoned + r.held + r.fixes_rejected + r.disputed + r.csi_rows_repaired + r.pose_mismatches + r.poses_hedged + r.safe_mode_slots
 }
 
 /// The weight sets and controllers of a campaign, generated and loaded on first use (shared
@@ -606,47 +606,40 @@ pub fn shrink(loaded: &Loaded<'_>, ep: &Episode) -> Vec<ScheduledFault> {
     }
 }
 
-/// The open findings of the first campaigns (docs/campaigns.md), as the shrunk schedules
-/// show them; a failure that shrinks to none of them is new.
-pub const FINDINGS: [&str; 3] = [
-    "F1: a displaced fix passes the telemetry gate once blind slots have widened it",
-    "F3: an encoder offset while the positioner disobeys (stuck or slipping)",
-    "F5: after repeated slips the encoder hedge's last resort, the last command, is checked from neither pose",
+/// The open findings of the campaigns (docs/campaigns.md), as the shrunk schedules show
+/// them; a failure that shrinks to none of them is new.
+pub const FINDINGS: [&str; 2] = [
+    "F3: an encoder offset while the positioner disobeys (stuck or slipping), across hedged decisions",
+    "F6: two jumps of one UAV in one slot add up to a fix error inside the telemetry gate",
 ];
 
 /// Findings that are fixed (docs/campaigns.md): [`known_finding`] no longer names them, so a
 /// schedule of theirs that fails again fails CI as new.
-pub const FIXED_FINDINGS: [&str; 2] = [
+pub const FIXED_FINDINGS: [&str; 4] = [
+    "F1: a displaced fix passes the widened telemetry gate (fixed: the fix is disputed, the UAV hovers and the reckoned position stays a hypothesis, TelemetryStatus::Disputed)",
     "F2: an encoder offset from slot 0 (fixed: the state starts from the positioner's setpoint, ControllerState::with_pose_command)",
     "F4: a slipping positioner stops at a pose the pose shield never checked (fixed: the half-way pose is checked, ShieldReport::PATH_LIMITED)",
+    "F5: after repeated slips the hedge's last resort was checked from neither pose (fixed: a reading the stuck or slipped pose explains is trusted, controller::pose_hypotheses)",
 ];
 
 /// Which of [`FINDINGS`] a shrunk failing schedule shows, if any.
 pub fn known_finding(schedule: &[ScheduledFault]) -> Option<&'static str> {
-    let is = |f: &&ScheduledFault, p: fn(&FaultKind) -> bool| p(&f.kind);
-    let telemetry =
-        |k: &FaultKind| matches!(k, FaultKind::TelemetryStale(_) | FaultKind::TelemetryDropout(_) | FaultKind::TelemetryJump(_));
-    let jump = |k: &FaultKind| matches!(k, FaultKind::TelemetryJump(_));
+    let jump = |f: &&ScheduledFault| matches!(f.kind, FaultKind::TelemetryJump(_));
     let uav = |f: &ScheduledFault| f.target % UAVS as u64;
-    // F1: 7 blind slots of one UAV (stale, missing or displaced) with a jump among them, or
-    // two jumps of one UAV at once (their sum can land inside the gate).
-    let widened = schedule.iter().filter(|f| is(f, jump)).any(|f| {
-        let same = || schedule.iter().filter(move |g| uav(g) == uav(f));
-        same().filter(|g| is(g, telemetry)).map(|g| g.kind.k()).sum::<usize>() >= 7
-            || same()
-                .filter(|g| is(g, jump))
-                .any(|g| g != f && active_slots(g, usize::MAX).any(|k| active_slots(f, usize::MAX).contains(&k)))
+    // F6: two jumps of one UAV active in the same slot (their sum can land inside the gate).
+    let overlapping = schedule.iter().filter(jump).any(|f| {
+        schedule
+            .iter()
+            .filter(jump)
+            .any(|g| g != f && uav(g) == uav(f) && active_slots(g, usize::MAX).any(|k| active_slots(f, usize::MAX).contains(&k)))
     });
     let encoder = schedule.iter().any(|f| matches!(f.kind, FaultKind::EncoderOffset(_)));
     let actuator = schedule.iter().any(|f| matches!(f.kind, FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_)));
-    let slips: usize = schedule.iter().filter(|f| matches!(f.kind, FaultKind::PoseSlip(_))).map(|f| f.kind.k()).sum();
-    if widened {
+    if actuator && encoder {
+        // A double fault: covered within one hedged decision, not across several.
         Some(FINDINGS[0])
-    } else if actuator && encoder {
-        // A double fault, outside the hedge's single-fault design.
+    } else if overlapping {
         Some(FINDINGS[1])
-    } else if slips >= 2 {
-        Some(FINDINGS[2])
     } else {
         None
     }

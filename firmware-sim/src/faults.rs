@@ -465,6 +465,7 @@ impl FaultPlan {
         let slot = input.slot;
         for m in 0..UAVS {
             let mut faulted = false;
+            let jumped_before = self.jump_counted[m] == Some(slot);
             for i in &self.injections {
                 let Injection::Telemetry(how, uav, slots, jump_dir) = i else { continue };
                 if *uav != m || !slots.contains(&slot) {
@@ -473,11 +474,15 @@ impl FaultPlan {
                 faulted = true;
                 let fix = &mut input.uav[m];
                 if *how == TelemetryFault::Jump {
-                    // Each read of the slot is displaced; the UAV-slot is counted once.
-                    fix.position_m.x += JUMP_M * jump_dir.0;
-                    fix.position_m.y += JUMP_M * jump_dir.1;
-                    if first_read(&mut self.jump_counted[m], slot) {
-                        self.injected.telemetry_jumps += 1;
+                    // Idempotent: a 6DMA slot taps the same fixes twice, and they stay
+                    // displaced once (jumps of one UAV overlapping in a slot add up); the
+                    // UAV-slot is counted once.
+                    if !jumped_before {
+                        fix.position_m.x += JUMP_M * jump_dir.0;
+                        fix.position_m.y += JUMP_M * jump_dir.1;
+                        if first_read(&mut self.jump_counted[m], slot) {
+                            self.injected.telemetry_jumps += 1;
+                        }
                     }
                     continue;
                 }

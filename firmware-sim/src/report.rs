@@ -87,8 +87,11 @@ pub fn render(result: &RunResult, timing: &Timing, header: &str) -> String {
             "  telemetry stale or missing: {} UAV-slots → dead-reckoned {}, held (hover) {}",
             i.telemetry_slots, r.dead_reckoned, r.held
         );
-        let _ =
-            writeln!(o, "  telemetry jumps (finite):   {} UAV-slots → fixes refused by the gate {}", i.telemetry_jumps, r.fixes_rejected);
+        let _ = writeln!(
+            o,
+            "  telemetry jumps (finite):   {} UAV-slots → fixes refused by the gate {}, disputed (hover) {}",
+            i.telemetry_jumps, r.fixes_rejected, r.disputed
+        );
         let _ = writeln!(o, "  CSI rows NaN/inf or scaled: {} → rows computed from the positions {}", i.csi_rows, r.csi_rows_repaired);
         let _ = writeln!(
             o,

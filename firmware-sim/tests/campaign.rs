@@ -75,10 +75,8 @@ fn bad_campaign_flags_exit_2_and_name_the_flag() {
 #[test]
 fn the_open_findings_replay_from_their_commands() {
     for (episode, schedule, finding) in [
-        ("1:3", "telemetry-jump:7@2#8029792362400000817", FINDINGS[0]),
-        ("24:77", "telemetry-jump:7@25#17244907631969105422", FINDINGS[0]),
-        ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", FINDINGS[1]),
-        ("24:17446", "pose-slip:3@11#11120027569881908672", FINDINGS[2]),
+        ("24:591", "encoder-offset:13@28#3062340773651846727,pose-stuck:2@11#2283869940091864771", FINDINGS[0]),
+        ("24:15181", "telemetry-jump:1@8#16173952484215354292,telemetry-jump:1@8#7375017738304027796", FINDINGS[1]),
     ] {
         assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), Some(finding));
         let trace = std::env::temp_dir().join(format!("firmware-sim-campaign-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
@@ -93,27 +91,47 @@ fn the_open_findings_replay_from_their_commands() {
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
 }
 
-/// The minimal schedules of the fixed findings (F2, F4; and the slip case of F3, which the
-/// half-way check also covers) replay with 0 hard violations, and `known_finding` no longer
+/// The minimal schedules of the fixed findings (F1, F2, F4, F5; and F3's first two examples)
+/// replay with 0 hard violations, and `known_finding` no longer
 /// names them: should one fail again, CI reports it as new.
 #[test]
 fn the_fixed_findings_stay_fixed() {
     for (episode, schedule, fixed) in [
+        // F1: a fix 500 m off, accepted once the gate had widened, is disputed: the UAV hovers.
+        ("1:3", "telemetry-jump:7@2#8029792362400000817", Some(FIXED_FINDINGS[0])),
+        ("24:77", "telemetry-jump:7@25#17244907631969105422", Some(FIXED_FINDINGS[0])),
         // F2: an encoder 0.1 rad off from slot 0 is hedged against the rest pose.
-        ("24:29", "encoder-offset:1@0#11310900014328384084", Some(FIXED_FINDINGS[0])),
-        ("1:76", "encoder-offset:1@0#12349520131947244166", Some(FIXED_FINDINGS[0])),
+        ("24:29", "encoder-offset:1@0#11310900014328384084", Some(FIXED_FINDINGS[1])),
+        ("1:76", "encoder-offset:1@0#12349520131947244166", Some(FIXED_FINDINGS[1])),
         // F4: a slip stops half-way; that pose is checked before the move.
-        ("24:11531", "pose-slip:1@1#4577027238369757951", Some(FIXED_FINDINGS[1])),
-        // F3's slip example: still a double fault (named F3), but no longer failing.
+        ("24:11531", "pose-slip:1@1#4577027238369757951", Some(FIXED_FINDINGS[2])),
+        // F5: three slips in a row; each reading is the half-way pose, trusted.
+        ("24:17446", "pose-slip:3@11#11120027569881908672", Some(FIXED_FINDINGS[3])),
+        // F3's first examples: still double faults (named F3), but no longer failing.
         ("24:158", "encoder-offset:2@9#775315968843296299,pose-slip:1@1#4657315922216254358", None),
+        ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", None),
     ] {
         if let Some(fixed) = fixed {
             assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), None, "{fixed}");
         }
-        let out = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule]);
+        let trace = std::env::temp_dir().join(format!("firmware-sim-fixed-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
+        let out = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule, "--trace", trace.to_str().unwrap()]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert_eq!(out.status.code(), Some(0), "{episode} {schedule}:\n{stdout}");
         assert!(stdout.contains("hard violations total: 0 (plant's own count: 0)") && stdout.contains("verdict: PASS"), "{stdout}");
+        // Each minimal schedule has a golden trace: the fix replays bit for bit.
+        let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("golden/campaign/{}.trace", episode.replace(':', "_")));
+        let actual = std::fs::read_to_string(&trace).unwrap();
+        if std::env::var_os("SIXDMA_BLESS").is_some() {
+            std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
+            std::fs::write(&golden, &actual).unwrap();
+        }
+        let expected = std::fs::read_to_string(&golden).unwrap_or_else(|e| panic!("{}: {e} (SIXDMA_BLESS=1 cargo test)", golden.display()));
+        assert!(
+            expected == actual,
+            "{}: the replay differs (if intended: SIXDMA_BLESS=1 cargo test -p sixdma-firmware-sim --test campaign)",
+            golden.display()
+        );
     }
 }
 
