@@ -923,10 +923,14 @@ pub struct ControllerState {
     /// must read for the next pose decision to trust it alone.
     pose_commanded: Option<Pose>,
     /// Where the surface may have been when the last command was given ([`pose_hypotheses`]):
-    /// the first `pose_starts_n` entries. One: the encoder's pose, trusted. Two: the encoder's
-    /// pose and the command before, after a hedged decision. None: no history.
-    pose_starts: [Pose; 2],
+    /// the first `pose_starts_n` entries. One: the encoder's pose, trusted. More: the
+    /// hypotheses of a hedged decision (the truth was among them). None: no history.
+    pose_starts: [Pose; POSE_STARTS],
     pose_starts_n: u8,
+    /// The last command is, within the tolerance, one of its decision's hypotheses other than
+    /// the command before (the hedge kept, or barely moved from, a pose an unexplained reading
+    /// showed): an encoder that agrees with it proves nothing ([`pose_hypotheses`]).
+    pose_command_kept_hypothesis: bool,
 }
 
 impl Default for ControllerState {
@@ -946,8 +950,9 @@ impl ControllerState {
             other_m: [None; UAVS],
             pose_expected: None,
             pose_commanded: None,
-            pose_starts: [Pose { center_m: Vec3::zeros(), rotation_rad: [0.0; 3] }; 2],
+            pose_starts: [Pose { center_m: Vec3::zeros(), rotation_rad: [0.0; 3] }; POSE_STARTS],
             pose_starts_n: 0,
+            pose_command_kept_hypothesis: false,
         }
     }
     /// No history but the positioner's setpoint: `pose` is its last command (the scenario's
@@ -956,7 +961,7 @@ impl ControllerState {
     /// that is off from slot 0 is hedged against instead of trusted alone (F2,
     /// docs/campaigns.md). [`ControllerState::new`] trusts the first reading.
     pub fn with_pose_command(pose: Pose) -> Self {
-        Self { pose_expected: Some(pose), pose_commanded: Some(pose), pose_starts: [pose; 2], pose_starts_n: 1, ..Self::new() }
+        Self { pose_expected: Some(pose), pose_commanded: Some(pose), pose_starts: [pose; POSE_STARTS], pose_starts_n: 1, ..Self::new() }
     }
     /// The pose the controller expects the encoder to read: its last command, or the last
     /// pose it planned at.
@@ -1052,7 +1057,9 @@ fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, fo
 }
 
 /// Most poses the surface may be at when the encoder is unexplained ([`pose_hypotheses`]).
-pub const POSE_HYPOTHESES: usize = 6;
+pub const POSE_HYPOTHESES: usize = 8;
+/// Most poses kept from a hedged decision as where the next command was given from.
+pub const POSE_STARTS: usize = 4;
 
 /// Where the surface may be, first entry first: what [`pose_hypotheses`] returns.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -1074,14 +1081,17 @@ impl PoseHypotheses {
 
 /// Where the surface may be when the encoder reads `reading`. With the last command `c`, given
 /// when the surface was at one of the starts `b` (the state's `pose_starts`):
-/// - the reading is `c`, or there is no command yet: the reading alone;
+/// - the reading is `c` (within the tolerance, and not the same bits: `c` too), or there is no
+///   command yet: the reading alone; but after a hedged decision that commanded one of its
+///   hypotheses other than the command before, the reading, `c` and the starts (a stuck
+///   positioner under an encoder off by as much again reads exactly `c`);
 /// - one trusted start `b`, and the reading is `b` (a stuck positioner) or half-way from `b`
 ///   to `c` (a slip, as [`crate::shield::half_way_pose`]): the encoder explains the miss and is
 ///   trusted alone (an offset that lands exactly there is not a fault anyone models);
 /// - else the encoder is unexplained. It may be off while the positioner followed (`c`), or
 ///   off while it stuck (at a start) or slipped (half-way from one): the reading, `c`, the
-///   starts and the half-way poses, each once. After a hedged decision the starts are its two
-///   first hypotheses, so a positioner that sticks after an offset is covered too.
+///   starts and the half-way poses, each once. After a hedged decision the starts are its
+///   hypotheses, so a positioner that sticks after an offset is covered too.
 ///
 /// Of those, a pose with a point of `known_m` behind its plane is ruled out: the shield has
 /// kept every point in front of the true pose, so it is not the truth (unless that rules out
@@ -1090,12 +1100,34 @@ impl PoseHypotheses {
 ///
 /// A command must be admissible from every hypothesis and the UAVs stay in front of every
 /// one (F3 and F5, docs/campaigns.md).
+#[inline(never)]
 pub fn pose_hypotheses(s: &Scenario, state: &ControllerState, reading: &Pose, known_m: &[Vec3]) -> PoseHypotheses {
-    let mut h = PoseHypotheses { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None };
-    let Some(c) = state.pose_commanded.filter(|c| poses_differ(c, reading)) else {
+    let h = PoseHypotheses { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None };
+    let Some(c) = state.pose_commanded else {
         return h;
     };
-    let starts = &state.pose_starts[..(state.pose_starts_n as usize).min(2)];
+    let starts = &state.pose_starts[..(state.pose_starts_n as usize).min(POSE_STARTS)];
+    if !poses_differ(&c, reading) {
+        // A hedged decision that commanded one of its hypotheses other than the command before:
+        // the reading agreeing with it proves nothing, since a positioner stuck elsewhere reads
+        // the same under an encoder off by as much again. Else agreement is the truth.
+        if state.pose_command_kept_hypothesis {
+            let mut all = [*reading; POSE_HYPOTHESES];
+            let mut n = 1;
+            let mut command_at = None;
+            for (i, p) in core::iter::once(&c).chain(starts.iter()).enumerate() {
+                if n < POSE_HYPOTHESES && all[..n].iter().all(|q| q != p) {
+                    if i == 0 {
+                        command_at = Some(n);
+                    }
+                    all[n] = *p;
+                    n += 1;
+                }
+            }
+            return prune(h, &all[..n], command_at, known_m);
+        }
+        return agreeing(h, &c, reading);
+    }
     let half = |b: &Pose| crate::shield::half_way_pose(&s.limits.reach, b, &c);
     if let [b] = starts
         && (!poses_differ(b, reading) || !poses_differ(&half(b), reading))
@@ -1105,40 +1137,79 @@ pub fn pose_hypotheses(s: &Scenario, state: &ControllerState, reading: &Pose, kn
     let mut all = [*reading; POSE_HYPOTHESES];
     all[1] = c;
     let mut n = 2;
+    // Each once, to the bit: poses within the tolerance of each other are still distinct planes.
     for p in starts.iter().copied().chain(starts.iter().map(half)) {
-        if n < POSE_HYPOTHESES && all[..n].iter().all(|q| poses_differ(q, &p)) {
+        if n < POSE_HYPOTHESES && all[..n].iter().all(|q| *q != p) {
             all[n] = p;
             n += 1;
         }
     }
-    let possible = |p: &Pose| {
-        let plane = crate::shield::FrontPlane::of_pose(p);
-        crate::constraints::check_half_space(&plane.center_m, &plane.normal, known_m).is_none()
-    };
-    h.n = 0;
-    for (i, p) in all[..n].iter().enumerate() {
-        if possible(p) {
-            h.poses[h.n] = *p;
-            if i == 1 {
-                h.command_index = Some(h.n);
-            }
-            h.n += 1;
-        } else if i == 0 {
-            h.first_is_reading = false;
-        }
-    }
-    if h.n == 0 {
-        h.poses[..n].copy_from_slice(&all[..n]);
-        h.n = n;
-        h.first_is_reading = true;
+    prune(h, &all[..n], Some(1), known_m)
+}
+
+/// The reading agrees with the last command within the tolerance: the reading, and the command
+/// too unless they are the same bits. Either may be the truth (a positioner stuck short of a
+/// small move; two offsets that cancel to a rounding), and a plane a hair off either puts a UAV
+/// that hugs it behind (F3, docs/campaigns.md).
+fn agreeing(mut h: PoseHypotheses, c: &Pose, reading: &Pose) -> PoseHypotheses {
+    if c != reading {
+        h.poses[1] = *c;
+        h.n = 2;
         h.command_index = Some(1);
     }
     h
 }
 
+/// The poses of `all` (the reading first, the last command at `command_at`) that keep every
+/// point of `known_m` in front; all of them if none does.
+fn prune(mut h: PoseHypotheses, all: &[Pose], command_at: Option<usize>, known_m: &[Vec3]) -> PoseHypotheses {
+    // Ruled out only by a point clearly behind (beyond the pose clearance): the true plane has
+    // every point at a margin ≥ 0 up to rounding, and ruling the truth out would be fatal.
+    let possible = |p: &Pose| {
+        let normal = crate::geometry::normal_of(p.rotation_rad);
+        known_m.iter().all(|q| !(crate::geometry::front_margin_m(&p.center_m, &normal, q) < -crate::shield::POSE_CLEARANCE_M))
+    };
+    h.n = 0;
+    h.first_is_reading = false;
+    for (i, p) in all.iter().enumerate() {
+        if possible(p) {
+            h.poses[h.n] = *p;
+            if Some(i) == command_at {
+                h.command_index = Some(h.n);
+            }
+            h.first_is_reading |= i == 0;
+            h.n += 1;
+        }
+    }
+    if h.n == 0 {
+        h.poses[..all.len()].copy_from_slice(all);
+        h.n = all.len();
+        h.first_is_reading = true;
+        h.command_index = command_at;
+    }
+    h
+}
+
+/// [`pose_hypotheses`] with the points the slot knows, gathered only when the encoder is off
+/// the last command (the budget of a plain slot stays as it was).
+#[inline(never)]
+fn hypotheses_for(s: &Scenario, state: &ControllerState, reading: &Pose, t: &Resolved) -> PoseHypotheses {
+    let agrees = state.pose_commanded.is_none_or(|c| !poses_differ(&c, reading));
+    if agrees && !state.pose_command_kept_hypothesis {
+        let h = PoseHypotheses { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None };
+        return match state.pose_commanded {
+            Some(c) => agreeing(h, &c, reading),
+            None => h,
+        };
+    }
+    let (known, n) = known_points(s, t);
+    pose_hypotheses(s, state, reading, &known[..n])
+}
+
 /// The points a pose hypothesis is judged by ([`pose_hypotheses`]): targets, end points, and
 /// every UAV without a disputed fix (the others may be elsewhere); unused entries repeat a
 /// target.
+#[inline(never)]
 fn known_points(s: &Scenario, t: &Resolved) -> ([Vec3; 2 * UAVS + TARGETS], usize) {
     let mut out = [Vec3::zeros(); 2 * UAVS + TARGETS];
     out[..TARGETS].copy_from_slice(&s.targets_m);
@@ -1244,8 +1315,7 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), &input.pose, &telemetry.position_m, others, &action);
     // The encoder off the last command and not explained by a stuck or slipping positioner:
     // a wrong encoder, perhaps with a disobeying positioner; the command must suit them all.
-    let (known, n_known) = known_points(s, &telemetry);
-    let hypotheses = pose_hypotheses(s, state, &input.pose, &known[..n_known]);
+    let hypotheses = hypotheses_for(s, state, &input.pose, &telemetry);
     let poses = hypotheses.poses();
     if let [only] = poses
         && !hypotheses.first_is_reading
@@ -1258,12 +1328,25 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
             slot::hedge_pose_among(s, poses, hypotheses.first_is_reading, hypotheses.command_index, &telemetry.position_m, others, command);
     }
     hooks.exit(Stage::SixDmaShield);
+    let resent = state.pose_commanded == Some(command.pose);
     state.pose_expected = Some(command.pose);
     state.pose_commanded = Some(command.pose);
     // Where the surface was when this command was given: the reading if it was trusted, else
-    // the reading or the command before (one fault each way).
-    state.pose_starts = [poses[0], poses[poses.len().min(2) - 1]];
-    state.pose_starts_n = poses.len().min(2) as u8;
+    // the hypotheses it was hedged against (the first ones, if there are more).
+    let n_starts = poses.len().min(POSE_STARTS);
+    state.pose_starts[..n_starts].copy_from_slice(&poses[..n_starts]);
+    state.pose_starts_n = n_starts as u8;
+    // A command from a trusted reading is what it is; one that re-sends the last command keeps
+    // what was known of that; any other is a kept hypothesis when it equals one that is not the
+    // last command.
+    state.pose_command_kept_hypothesis = if poses.len() == 1 {
+        false
+    } else if resent {
+        state.pose_command_kept_hypothesis
+    } else {
+        // Within the tolerance: a small move from a wrong reading ends where that reading was.
+        poses.iter().enumerate().any(|(i, p)| Some(i) != hypotheses.command_index && !poses_differ(p, &command.pose))
+    };
     let input = InputReport { telemetry: telemetry.status, csi: CsiSource::Computed, pose_mismatch };
     Some(PoseDecision { observation, action, status: status_after_tap(inference.status, &action), command, input })
 }
@@ -1334,8 +1417,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let (others, n_others) = telemetry.others();
     let others = &others[..n_others];
     // While the encoder is unexplained, UAV moves stay in front of every pose it may hide.
-    let (known, n_known) = known_points(s, &telemetry);
-    let hypotheses = pose_hypotheses(s, state, &input.pose, &known[..n_known]);
+    let hypotheses = hypotheses_for(s, state, &input.pose, &telemetry);
     let poses = hypotheses.poses();
     let mut planes = [FrontPlane::of(&array); POSE_HYPOTHESES];
     for (i, (plane, pose)) in planes.iter_mut().zip(poses.iter()).enumerate() {

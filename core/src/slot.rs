@@ -245,8 +245,13 @@ pub fn shield_sixdma_guarding(
     let points = points_in_front(s, uav_m);
     let proposed_array = PlacedArray::new(&proposal, &s.elements_local_m);
     let blocking_proposed = !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
-    let (guarded, n) = guarded_points_and(s, uav_m, extra_m);
-    let (pose, shield) = shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded[..n]);
+    // Without extra points the plain array (no copy: the 6DMA shield's budget).
+    let (pose, shield) = if extra_m.is_empty() {
+        shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded_points(s, uav_m))
+    } else {
+        let (guarded, n) = guarded_points_and(s, uav_m, extra_m);
+        shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded[..n])
+    };
     SixDmaCommand { pose, blocking_proposed, shield }
 }
 
@@ -272,6 +277,7 @@ pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; 
 /// pose, then the last resort, then the hypotheses in order. `extra_m` are points kept
 /// in front besides [`guarded_points`] (as in [`shield_sixdma_guarding`]). With the encoder
 /// and the last command alone and no extra points it is [`hedge_pose`] bit for bit.
+#[inline(never)]
 pub fn hedge_pose_among(
     s: &Scenario,
     hypotheses: &[Pose],

@@ -28,7 +28,7 @@ use sixdma_core::blob::Scheme;
 use sixdma_core::controller::{Controller, InferenceMode};
 use sixdma_core::mlp::Numeric;
 use sixdma_core::rng::SplitMix64;
-use sixdma_core::scenario::{Scenario, TARGETS, UAVS};
+use sixdma_core::scenario::{Scenario, TARGETS};
 use sixdma_core::sim::Responses;
 
 use crate::faults::{FaultKind, InjectedCounts, ScheduledFault};
@@ -607,42 +607,26 @@ pub fn shrink(loaded: &Loaded<'_>, ep: &Episode) -> Vec<ScheduledFault> {
 }
 
 /// The open findings of the campaigns (docs/campaigns.md), as the shrunk schedules show
-/// them; a failure that shrinks to none of them is new.
-pub const FINDINGS: [&str; 2] = [
-    "F3: an encoder offset while the positioner disobeys (stuck or slipping), across hedged decisions",
-    "F6: two jumps of one UAV in one slot add up to a fix error inside the telemetry gate",
-];
+/// them; a failure that shrinks to none of them is new. None is open: the long campaigns of
+/// seeds 24 and 2026 end with 0 hard violations. A new finding gets a name here and a rule in
+/// [`known_finding`] until it is fixed.
+pub const FINDINGS: [&str; 0] = [];
 
-/// Findings that are fixed (docs/campaigns.md): [`known_finding`] no longer names them, so a
+/// Findings that are fixed (docs/campaigns.md): [`known_finding`] does not name them, so a
 /// schedule of theirs that fails again fails CI as new.
-pub const FIXED_FINDINGS: [&str; 4] = [
+pub const FIXED_FINDINGS: [&str; 6] = [
     "F1: a displaced fix passes the widened telemetry gate (fixed: the fix is disputed, the UAV hovers and the reckoned position stays a hypothesis, TelemetryStatus::Disputed)",
     "F2: an encoder offset from slot 0 (fixed: the state starts from the positioner's setpoint, ControllerState::with_pose_command)",
+    "F3: an encoder offset while the positioner disobeys (fixed: every pose the surface may be at is a hypothesis, controller::pose_hypotheses)",
     "F4: a slipping positioner stops at a pose the pose shield never checked (fixed: the half-way pose is checked, ShieldReport::PATH_LIMITED)",
     "F5: after repeated slips the hedge's last resort was checked from neither pose (fixed: a reading the stuck or slipped pose explains is trusted, controller::pose_hypotheses)",
+    "F6: two opposite jumps of one UAV in one slot cancelled to a fix off by float rounding (closed: the injector displaces a fix once)",
 ];
 
-/// Which of [`FINDINGS`] a shrunk failing schedule shows, if any.
+/// Which of [`FINDINGS`] a shrunk failing schedule shows, if any (none is open).
 pub fn known_finding(schedule: &[ScheduledFault]) -> Option<&'static str> {
-    let jump = |f: &&ScheduledFault| matches!(f.kind, FaultKind::TelemetryJump(_));
-    let uav = |f: &ScheduledFault| f.target % UAVS as u64;
-    // F6: two jumps of one UAV active in the same slot (their sum can land inside the gate).
-    let overlapping = schedule.iter().filter(jump).any(|f| {
-        schedule
-            .iter()
-            .filter(jump)
-            .any(|g| g != f && uav(g) == uav(f) && active_slots(g, usize::MAX).any(|k| active_slots(f, usize::MAX).contains(&k)))
-    });
-    let encoder = schedule.iter().any(|f| matches!(f.kind, FaultKind::EncoderOffset(_)));
-    let actuator = schedule.iter().any(|f| matches!(f.kind, FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_)));
-    if actuator && encoder {
-        // A double fault: covered within one hedged decision, not across several.
-        Some(FINDINGS[0])
-    } else if overlapping {
-        Some(FINDINGS[1])
-    } else {
-        None
-    }
+    let _ = schedule;
+    FINDINGS.first().copied()
 }
 
 /// The arguments that replay episode `index` of the campaign of `seed` under `schedule`

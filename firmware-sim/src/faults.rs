@@ -474,15 +474,15 @@ impl FaultPlan {
                 faulted = true;
                 let fix = &mut input.uav[m];
                 if *how == TelemetryFault::Jump {
-                    // Idempotent: a 6DMA slot taps the same fixes twice, and they stay
-                    // displaced once (jumps of one UAV overlapping in a slot add up); the
-                    // UAV-slot is counted once.
-                    if !jumped_before {
+                    // A fix is displaced once, by JUMP_M: by the first jump of the UAV active in
+                    // the slot, and not again on the second read of a 6DMA slot. Overlapping
+                    // jumps do not add up: two opposite ones would cancel to a fix that is off
+                    // by float rounding alone, which is not a glitch but the exact-fix contract
+                    // (docs/campaigns.md, F6). The UAV-slot is counted once.
+                    if !jumped_before && first_read(&mut self.jump_counted[m], slot) {
                         fix.position_m.x += JUMP_M * jump_dir.0;
                         fix.position_m.y += JUMP_M * jump_dir.1;
-                        if first_read(&mut self.jump_counted[m], slot) {
-                            self.injected.telemetry_jumps += 1;
-                        }
+                        self.injected.telemetry_jumps += 1;
                     }
                     continue;
                 }

@@ -69,51 +69,45 @@ fn bad_campaign_flags_exit_2_and_name_the_flag() {
     }
 }
 
-/// The minimal schedules of the open findings (docs/campaigns.md) replay from the command line
-/// and still fail; when one is fixed, this test names it, and its schedule moves to
-/// `the_fixed_findings_stay_fixed`.
+/// No finding is open, and a shrunk schedule of a fixed one is not named: should one fail
+/// again, CI reports it as new. Without faults an instance passes.
 #[test]
-fn the_open_findings_replay_from_their_commands() {
-    for (episode, schedule, finding) in [
-        ("24:591", "encoder-offset:13@28#3062340773651846727,pose-stuck:2@11#2283869940091864771", FINDINGS[0]),
-        ("24:15181", "telemetry-jump:1@8#16173952484215354292,telemetry-jump:1@8#7375017738304027796", FINDINGS[1]),
-    ] {
-        assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), Some(finding));
-        let trace = std::env::temp_dir().join(format!("firmware-sim-campaign-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
-        let out = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule, "--trace", trace.to_str().unwrap()]);
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        assert_eq!(out.status.code(), Some(1), "{finding} fixed? {episode} {schedule}:\n{stdout}");
-        assert!(stdout.contains("verdict: FAIL") && stdout.contains(schedule), "{stdout}");
-        assert_eq!(std::fs::read_to_string(&trace).unwrap().lines().count(), 62);
-    }
-    // Without the faults the same instance passes.
+fn no_finding_is_open() {
+    assert!(FINDINGS.is_empty());
+    let schedule = "encoder-offset:2@49#226535250341887448,pose-slip:2@1#10147501030481390818";
+    assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), None);
     let out = sim(&["campaign", "--replay-campaign", "1:3", "--fault-schedule", ""]);
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
 }
 
-/// The minimal schedules of the fixed findings (F1, F2, F4, F5; and F3's first two examples)
-/// replay with 0 hard violations, and `known_finding` no longer
+/// The minimal schedules of the fixed findings (F1 to F6) replay with 0 hard violations, and `known_finding` no longer
 /// names them: should one fail again, CI reports it as new.
 #[test]
 fn the_fixed_findings_stay_fixed() {
     for (episode, schedule, fixed) in [
         // F1: a fix 500 m off, accepted once the gate had widened, is disputed: the UAV hovers.
-        ("1:3", "telemetry-jump:7@2#8029792362400000817", Some(FIXED_FINDINGS[0])),
-        ("24:77", "telemetry-jump:7@25#17244907631969105422", Some(FIXED_FINDINGS[0])),
+        ("1:3", "telemetry-jump:7@2#8029792362400000817", FIXED_FINDINGS[0]),
+        ("24:77", "telemetry-jump:7@25#17244907631969105422", FIXED_FINDINGS[0]),
         // F2: an encoder 0.1 rad off from slot 0 is hedged against the rest pose.
-        ("24:29", "encoder-offset:1@0#11310900014328384084", Some(FIXED_FINDINGS[1])),
-        ("1:76", "encoder-offset:1@0#12349520131947244166", Some(FIXED_FINDINGS[1])),
+        ("24:29", "encoder-offset:1@0#11310900014328384084", FIXED_FINDINGS[1]),
+        ("1:76", "encoder-offset:1@0#12349520131947244166", FIXED_FINDINGS[1]),
+        // F3: an offset with a stuck or slipping positioner; two offsets that cancel or add.
+        ("24:158", "encoder-offset:2@9#775315968843296299,pose-slip:1@1#4657315922216254358", FIXED_FINDINGS[2]),
+        ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", FIXED_FINDINGS[2]),
+        ("24:591", "encoder-offset:13@28#3062340773651846727,pose-stuck:2@11#2283869940091864771", FIXED_FINDINGS[2]),
+        ("24:7583", "encoder-offset:10@31#743545826134391624,pose-stuck:1@1#8566760614729916057", FIXED_FINDINGS[2]),
+        ("24:11380", "pose-slip:2@1#10147501030481390818,telemetry-stale:7@42#9275326489165118543,encoder-offset:2@49#226535250341887448", FIXED_FINDINGS[2]),
+        ("24:24076", "pose-stuck:1@1#9479741227264393091,encoder-offset:1@11#2234652971523384301", FIXED_FINDINGS[2]),
+        ("24:25473", "encoder-offset:19@32#8403706643050456579,encoder-offset:15@36#16486770734866447210", FIXED_FINDINGS[2]),
+        ("24:70983", "encoder-offset:20@2#5625069650419105288,encoder-offset:9@12#3373512278678985430,pose-stuck:1@1#13935529002369828041", FIXED_FINDINGS[2]),
         // F4: a slip stops half-way; that pose is checked before the move.
-        ("24:11531", "pose-slip:1@1#4577027238369757951", Some(FIXED_FINDINGS[2])),
+        ("24:11531", "pose-slip:1@1#4577027238369757951", FIXED_FINDINGS[3]),
         // F5: three slips in a row; each reading is the half-way pose, trusted.
-        ("24:17446", "pose-slip:3@11#11120027569881908672", Some(FIXED_FINDINGS[3])),
-        // F3's first examples: still double faults (named F3), but no longer failing.
-        ("24:158", "encoder-offset:2@9#775315968843296299,pose-slip:1@1#4657315922216254358", None),
-        ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", None),
+        ("24:17446", "pose-slip:3@11#11120027569881908672", FIXED_FINDINGS[4]),
+        // F6: two opposite jumps of one UAV in one slot; the fix is displaced once.
+        ("24:15181", "telemetry-jump:1@8#16173952484215354292,telemetry-jump:1@8#7375017738304027796", FIXED_FINDINGS[5]),
     ] {
-        if let Some(fixed) = fixed {
-            assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), None, "{fixed}");
-        }
+        assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), None, "{fixed}");
         let trace = std::env::temp_dir().join(format!("firmware-sim-fixed-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
         let out = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule, "--trace", trace.to_str().unwrap()]);
         let stdout = String::from_utf8_lossy(&out.stdout);
@@ -136,8 +130,8 @@ fn the_fixed_findings_stay_fixed() {
 }
 
 /// The short campaign CI runs (`cargo test --workspace`, in `cargo xtask ci`): no panic, no
-/// early stop, every sampled replay identical, and every hard violation shrinks to one of the
-/// open findings (a new one fails here).
+/// early stop, every sampled replay identical, and no hard violation (none is open; a failing
+/// episode is shrunk and its replay named).
 #[test]
 fn a_short_campaign_finds_nothing_new() {
     let mut c = Campaign::new(1000, 2024);
@@ -161,4 +155,6 @@ fn a_short_campaign_finds_nothing_new() {
             );
         }
     });
+    // No finding is open, so no episode fails (the loop above names a failing one's replay).
+    assert_eq!(report.hard_violations, 0, "{}", report.summary_line());
 }
