@@ -1107,61 +1107,46 @@ pub fn pose_hypotheses(s: &Scenario, state: &ControllerState, reading: &Pose, kn
         return h;
     };
     let starts = &state.pose_starts[..(state.pose_starts_n as usize).min(POSE_STARTS)];
-    if !poses_differ(&c, reading) {
-        // A hedged decision that commanded one of its hypotheses other than the command before:
-        // the reading agreeing with it proves nothing, since a positioner stuck elsewhere reads
-        // the same under an encoder off by as much again. Else agreement is the truth.
-        if state.pose_command_kept_hypothesis {
-            let mut all = [*reading; POSE_HYPOTHESES];
-            let mut n = 1;
-            let mut command_at = None;
-            for (i, p) in core::iter::once(&c).chain(starts.iter()).enumerate() {
-                if n < POSE_HYPOTHESES && all[..n].iter().all(|q| q != p) {
-                    if i == 0 {
-                        command_at = Some(n);
-                    }
-                    all[n] = *p;
-                    n += 1;
-                }
-            }
-            return prune(h, &all[..n], command_at, known_m);
-        }
-        return agreeing(h, &c, reading);
+    let agrees = !poses_differ(&c, reading);
+    // After a hedged decision that commanded (or barely moved from) one of its hypotheses other
+    // than the command before, agreement proves nothing: a positioner stuck elsewhere reads the
+    // same under an encoder off by as much again. Else agreement to the bit is the truth.
+    let inconclusive = agrees && state.pose_command_kept_hypothesis;
+    if agrees && !inconclusive && c == *reading {
+        return h;
     }
     let half = |b: &Pose| crate::shield::half_way_pose(&s.limits.reach, b, &c);
-    if let [b] = starts
+    if !agrees
+        && let [b] = starts
         && (!poses_differ(b, reading) || !poses_differ(&half(b), reading))
     {
         return h;
     }
-    let mut all = [*reading; POSE_HYPOTHESES];
-    all[1] = c;
-    let mut n = 2;
     // Each once, to the bit: poses within the tolerance of each other are still distinct planes.
-    for p in starts.iter().copied().chain(starts.iter().map(half)) {
+    let mut all = [*reading; POSE_HYPOTHESES];
+    let (mut n, mut command_at) = (1, None);
+    let mut push = |p: Pose, is_command: bool| {
         if n < POSE_HYPOTHESES && all[..n].iter().all(|q| *q != p) {
+            if is_command {
+                command_at = Some(n);
+            }
             all[n] = p;
             n += 1;
         }
+    };
+    push(c, true);
+    if !agrees || inconclusive {
+        starts.iter().for_each(|b| push(*b, false));
     }
-    prune(h, &all[..n], Some(1), known_m)
-}
-
-/// The reading agrees with the last command within the tolerance: the reading, and the command
-/// too unless they are the same bits. Either may be the truth (a positioner stuck short of a
-/// small move; two offsets that cancel to a rounding), and a plane a hair off either puts a UAV
-/// that hugs it behind (F3, docs/campaigns.md).
-fn agreeing(mut h: PoseHypotheses, c: &Pose, reading: &Pose) -> PoseHypotheses {
-    if c != reading {
-        h.poses[1] = *c;
-        h.n = 2;
-        h.command_index = Some(1);
+    if !agrees {
+        starts.iter().for_each(|b| push(half(b), false));
     }
-    h
+    prune(h, &all[..n], command_at, known_m)
 }
 
 /// The poses of `all` (the reading first, the last command at `command_at`) that keep every
 /// point of `known_m` in front; all of them if none does.
+#[inline(never)]
 fn prune(mut h: PoseHypotheses, all: &[Pose], command_at: Option<usize>, known_m: &[Vec3]) -> PoseHypotheses {
     // Ruled out only by a point clearly behind (beyond the pose clearance): the true plane has
     // every point at a margin ≥ 0 up to rounding, and ruling the truth out would be fatal.
@@ -1194,13 +1179,9 @@ fn prune(mut h: PoseHypotheses, all: &[Pose], command_at: Option<usize>, known_m
 /// the last command (the budget of a plain slot stays as it was).
 #[inline(never)]
 fn hypotheses_for(s: &Scenario, state: &ControllerState, reading: &Pose, t: &Resolved) -> PoseHypotheses {
-    let agrees = state.pose_commanded.is_none_or(|c| !poses_differ(&c, reading));
-    if agrees && !state.pose_command_kept_hypothesis {
-        let h = PoseHypotheses { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None };
-        return match state.pose_commanded {
-            Some(c) => agreeing(h, &c, reading),
-            None => h,
-        };
+    // The common case, the encoder reading the last command to the bit: nothing to gather.
+    if state.pose_commanded.is_none_or(|c| c == *reading) && !state.pose_command_kept_hypothesis {
+        return PoseHypotheses { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None };
     }
     let (known, n) = known_points(s, t);
     pose_hypotheses(s, state, reading, &known[..n])

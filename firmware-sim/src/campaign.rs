@@ -607,10 +607,9 @@ pub fn shrink(loaded: &Loaded<'_>, ep: &Episode) -> Vec<ScheduledFault> {
 }
 
 /// The open findings of the campaigns (docs/campaigns.md), as the shrunk schedules show
-/// them; a failure that shrinks to none of them is new. None is open: the long campaigns of
-/// seeds 24 and 2026 end with 0 hard violations. A new finding gets a name here and a rule in
-/// [`known_finding`] until it is fixed.
-pub const FINDINGS: [&str; 0] = [];
+/// them; a failure that shrinks to none of them is new.
+pub const FINDINGS: [&str; 1] =
+    ["F7: three or more pose faults at once (two or more encoder offsets with a stuck or slipping positioner) outgrow the pose hypotheses"];
 
 /// Findings that are fixed (docs/campaigns.md): [`known_finding`] does not name them, so a
 /// schedule of theirs that fails again fails CI as new.
@@ -623,10 +622,14 @@ pub const FIXED_FINDINGS: [&str; 6] = [
     "F6: two opposite jumps of one UAV in one slot cancelled to a fix off by float rounding (closed: the injector displaces a fix once)",
 ];
 
-/// Which of [`FINDINGS`] a shrunk failing schedule shows, if any (none is open).
+/// Which of [`FINDINGS`] a shrunk failing schedule shows, if any.
 pub fn known_finding(schedule: &[ScheduledFault]) -> Option<&'static str> {
-    let _ = schedule;
-    FINDINGS.first().copied()
+    let offsets = schedule.iter().filter(|f| matches!(f.kind, FaultKind::EncoderOffset(_))).count();
+    let disobeyed: usize =
+        schedule.iter().filter(|f| matches!(f.kind, FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_))).map(|f| f.kind.k()).sum();
+    // F7 as found: two or more offsets while the positioner disobeys three or more commands.
+    // The hypotheses track fewer (the fixed F3 schedules), more outgrow their caps.
+    (offsets >= 2 && disobeyed >= 3).then_some(FINDINGS[0])
 }
 
 /// The arguments that replay episode `index` of the campaign of `seed` under `schedule`

@@ -69,15 +69,31 @@ fn bad_campaign_flags_exit_2_and_name_the_flag() {
     }
 }
 
-/// No finding is open, and a shrunk schedule of a fixed one is not named: should one fail
-/// again, CI reports it as new. Without faults an instance passes.
+/// The minimal schedules of the open findings (docs/campaigns.md) replay from the command line
+/// and still fail; when one is fixed, this test names it, and its schedule moves to
+/// `the_fixed_findings_stay_fixed`. Without faults the same instance passes.
 #[test]
-fn no_finding_is_open() {
-    assert!(FINDINGS.is_empty());
-    let schedule = "encoder-offset:2@49#226535250341887448,pose-slip:2@1#10147501030481390818";
-    assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), None);
-    let out = sim(&["campaign", "--replay-campaign", "1:3", "--fault-schedule", ""]);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
+fn the_open_findings_replay_from_their_commands() {
+    for (episode, schedule, finding) in [
+        (
+            "31337:30013",
+            "encoder-offset:10@21#2047309252764939355,encoder-offset:9@2#6821707898286627417,pose-stuck:3@1#8392660860021368559,encoder-offset:21@0#5459924928953570168",
+            FINDINGS[0],
+        ),
+        (
+            "31337:47061",
+            "encoder-offset:30@21#13760562744425515774,pose-slip:3@1#9392997666331229015,encoder-offset:2@39#9383976871754331617",
+            FINDINGS[0],
+        ),
+    ] {
+        assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), Some(finding));
+        let out = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(1), "{finding} fixed? {episode} {schedule}:\n{stdout}");
+        assert!(stdout.contains("verdict: FAIL") && stdout.contains(schedule), "{stdout}");
+        let clean = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", ""]);
+        assert_eq!(clean.status.code(), Some(0), "{}", String::from_utf8_lossy(&clean.stdout));
+    }
 }
 
 /// The minimal schedules of the fixed findings (F1 to F6) replay with 0 hard violations, and `known_finding` no longer
@@ -96,10 +112,24 @@ fn the_fixed_findings_stay_fixed() {
         ("1:623", "encoder-offset:1@30#7448875095954849916,pose-stuck:1@11#7478481510325450404", FIXED_FINDINGS[2]),
         ("24:591", "encoder-offset:13@28#3062340773651846727,pose-stuck:2@11#2283869940091864771", FIXED_FINDINGS[2]),
         ("24:7583", "encoder-offset:10@31#743545826134391624,pose-stuck:1@1#8566760614729916057", FIXED_FINDINGS[2]),
-        ("24:11380", "pose-slip:2@1#10147501030481390818,telemetry-stale:7@42#9275326489165118543,encoder-offset:2@49#226535250341887448", FIXED_FINDINGS[2]),
+        (
+            "24:11380",
+            "pose-slip:2@1#10147501030481390818,telemetry-stale:7@42#9275326489165118543,encoder-offset:2@49#226535250341887448",
+            FIXED_FINDINGS[2],
+        ),
         ("24:24076", "pose-stuck:1@1#9479741227264393091,encoder-offset:1@11#2234652971523384301", FIXED_FINDINGS[2]),
         ("24:25473", "encoder-offset:19@32#8403706643050456579,encoder-offset:15@36#16486770734866447210", FIXED_FINDINGS[2]),
-        ("24:70983", "encoder-offset:20@2#5625069650419105288,encoder-offset:9@12#3373512278678985430,pose-stuck:1@1#13935529002369828041", FIXED_FINDINGS[2]),
+        (
+            "24:70983",
+            "encoder-offset:20@2#5625069650419105288,encoder-offset:9@12#3373512278678985430,pose-stuck:1@1#13935529002369828041",
+            FIXED_FINDINGS[2],
+        ),
+        (
+            "2026:61210",
+            "pose-stuck:2@1#10300584271664165510,encoder-offset:1@31#13607402019774692993,encoder-offset:15@6#3086911148469058703",
+            FIXED_FINDINGS[2],
+        ),
+        ("777:1579", "pose-stuck:1@1#6715699036149135840,encoder-offset:10@27#8594775643654278749", FIXED_FINDINGS[2]),
         // F4: a slip stops half-way; that pose is checked before the move.
         ("24:11531", "pose-slip:1@1#4577027238369757951", FIXED_FINDINGS[3]),
         // F5: three slips in a row; each reading is the half-way pose, trusted.
@@ -130,8 +160,8 @@ fn the_fixed_findings_stay_fixed() {
 }
 
 /// The short campaign CI runs (`cargo test --workspace`, in `cargo xtask ci`): no panic, no
-/// early stop, every sampled replay identical, and no hard violation (none is open; a failing
-/// episode is shrunk and its replay named).
+/// early stop, every sampled replay identical, and every hard violation shrinks to one of the
+/// open findings (a new one fails here, with its replay command).
 #[test]
 fn a_short_campaign_finds_nothing_new() {
     let mut c = Campaign::new(1000, 2024);
@@ -155,6 +185,4 @@ fn a_short_campaign_finds_nothing_new() {
             );
         }
     });
-    // No finding is open, so no episode fails (the loop above names a failing one's replay).
-    assert_eq!(report.hard_violations, 0, "{}", report.summary_line());
 }

@@ -1175,7 +1175,7 @@ fn results_md(
         writeln!(s, "| scenario | {scenario_name}; its own point: {} mW, T_r {}, {} elements |", d.p_max_mw, d.t_r_slots, d.pattern.tag());
     let _ = writeln!(
         s,
-        "| learned schemes (solid lines) | this project's default method: a teacher phase of {rounds_n} DAgger rounds from the optimiser ({per_round} episodes each, {steps} fit steps), structured beam head, no reward episodes (`cargo xtask train` runs 30 rounds) |"
+        "| learned schemes (solid lines) | this project's default method: a teacher phase of {rounds_n} DAgger rounds from the optimiser ({per_round} episodes each, {steps} fit steps), structured beam head, no reward episodes (`cargo xtask train` runs 28 rounds) |"
     );
     let _ = writeln!(
         s,

@@ -72,7 +72,7 @@ impl TeacherConfig {
 
     /// This project's default (docs/training.md has the measurements behind it).
     pub const DEFAULT: TeacherConfig =
-        TeacherConfig { rounds: 30, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 0.1, polish_steps: 3000 };
+        TeacherConfig { rounds: 28, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 0.1, polish_steps: 3000 };
 
     /// Errors name the key, as config.json and the command line spell it.
     pub fn validate(&self) -> Result<(), String> {
