@@ -1073,6 +1073,10 @@ pub struct PoseHypotheses {
 }
 
 impl PoseHypotheses {
+    /// The reading alone: the encoder trusted.
+    fn reading_alone(reading: &Pose) -> Self {
+        Self { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None }
+    }
     /// The poses, at least one.
     pub fn poses(&self) -> &[Pose] {
         &self.poses[..self.n]
@@ -1102,7 +1106,7 @@ impl PoseHypotheses {
 /// one (F3 and F5, docs/campaigns.md).
 #[inline(never)]
 pub fn pose_hypotheses(s: &Scenario, state: &ControllerState, reading: &Pose, known_m: &[Vec3]) -> PoseHypotheses {
-    let h = PoseHypotheses { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None };
+    let h = PoseHypotheses::reading_alone(reading);
     let Some(c) = state.pose_commanded else {
         return h;
     };
@@ -1181,7 +1185,7 @@ fn prune(mut h: PoseHypotheses, all: &[Pose], command_at: Option<usize>, known_m
 fn hypotheses_for(s: &Scenario, state: &ControllerState, reading: &Pose, t: &Resolved) -> PoseHypotheses {
     // The common case, the encoder reading the last command to the bit: nothing to gather.
     if state.pose_commanded.is_none_or(|c| c == *reading) && !state.pose_command_kept_hypothesis {
-        return PoseHypotheses { poses: [*reading; POSE_HYPOTHESES], n: 1, first_is_reading: true, command_index: None };
+        return PoseHypotheses::reading_alone(reading);
     }
     let (known, n) = known_points(s, t);
     pose_hypotheses(s, state, reading, &known[..n])
@@ -1293,16 +1297,15 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     // Where UAVs with disputed fixes may be instead: kept in front too.
     let (others, n_others) = telemetry.others();
     let others = &others[..n_others];
-    let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), &input.pose, &telemetry.position_m, others, &action);
     // The encoder off the last command and not explained by a stuck or slipping positioner:
     // a wrong encoder, perhaps with a disobeying positioner; the command must suit them all.
     let hypotheses = hypotheses_for(s, state, &input.pose, &telemetry);
     let poses = hypotheses.poses();
-    if let [only] = poses
-        && !hypotheses.first_is_reading
-    {
-        // The reading is ruled out and one pose is left: plan from it.
-        command = slot::shield_sixdma_guarding(s, ctrl.scheme(), only, &telemetry.position_m, others, &action);
+    // Planned from the reading, or from the one pose left when the reading is ruled out.
+    let only_other = poses.len() == 1 && !hypotheses.first_is_reading;
+    let from = if only_other { &poses[0] } else { &input.pose };
+    let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), from, &telemetry.position_m, others, &action);
+    if only_other {
         command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
     } else if poses.len() > 1 {
         command =

@@ -465,7 +465,6 @@ impl FaultPlan {
         let slot = input.slot;
         for m in 0..UAVS {
             let mut faulted = false;
-            let jumped_before = self.jump_counted[m] == Some(slot);
             for i in &self.injections {
                 let Injection::Telemetry(how, uav, slots, jump_dir) = i else { continue };
                 if *uav != m || !slots.contains(&slot) {
@@ -479,7 +478,7 @@ impl FaultPlan {
                     // jumps do not add up: two opposite ones would cancel to a fix that is off
                     // by float rounding alone, which is not a glitch but the exact-fix contract
                     // (docs/campaigns.md, F6). The UAV-slot is counted once.
-                    if !jumped_before && first_read(&mut self.jump_counted[m], slot) {
+                    if first_read(&mut self.jump_counted[m], slot) {
                         fix.position_m.x += JUMP_M * jump_dir.0;
                         fix.position_m.y += JUMP_M * jump_dir.1;
                         self.injected.telemetry_jumps += 1;
