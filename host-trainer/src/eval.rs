@@ -429,3 +429,171 @@ pub fn render_decomposition(d: &Decomposition) -> String {
     ));
     out
 }
+
+/// One draw of `sixdma eval --draws`: the learned controller and the optimiser on the same
+/// drawn instance and episode seed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DrawRow {
+    /// The draw seed; the episode is played with the same seed.
+    pub draw_seed: u64,
+    /// Draws refused before this instance ([`crate::site::draw`]).
+    pub redraws: u32,
+    pub tx_power_mw_max: f64,
+    pub learned: EpisodeEval,
+    pub optimizer: EpisodeEval,
+    /// learned / optimiser sum rate.
+    pub fraction_of_optimizer: f32,
+}
+
+/// The summary line of `sixdma eval --draws`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DrawsSummary {
+    pub draws: u32,
+    pub first_draw_seed: u64,
+    pub numeric: &'static str,
+    pub mean_fraction_of_optimizer: f32,
+    pub worst_fraction_of_optimizer: f32,
+    /// The 10th percentile (nearest rank) of the fractions.
+    pub p10_fraction_of_optimizer: f32,
+    pub worst_draw_seed: u64,
+    pub learned_mean_sum_rate_bps_hz: f32,
+    pub optimizer_mean_sum_rate_bps_hz: f32,
+    /// Slots whose mean sensing SNR met Γ_min, learned controller, as a fraction.
+    pub sensing_met_fraction: f32,
+    pub optimizer_sensing_met_fraction: f32,
+    pub hard_violations: u32,
+    pub destination_misses: u32,
+    pub optimizer_hard_violations: u32,
+    pub optimizer_destination_misses: u32,
+    /// Refused draws over all draws (how often the distribution produced an invalid instance).
+    pub redraws: u32,
+}
+
+/// The nearest-rank `q` quantile of `v` (`q` in [0, 1]).
+fn quantile(v: &[f32], q: f32) -> f32 {
+    let mut s = v.to_vec();
+    s.sort_by(f32::total_cmp);
+    if s.is_empty() {
+        return 0.0;
+    }
+    let rank = ((q * s.len() as f32).ceil() as usize).clamp(1, s.len());
+    s[rank - 1]
+}
+
+/// `sixdma eval --draws`: `draws` instances of `site` from `draw_seed` (draw i uses seed
+/// `draw_seed + i` for the instance and the episode), each played by the blobs in
+/// `weights_dir` and by the optimiser under their scheme. Two worker threads; the rows come
+/// back in draw order, so the output does not depend on the threads.
+pub fn evaluate_draws(
+    weights_dir: &Path,
+    site: &crate::scenario_file::ScenarioFile,
+    draws: u32,
+    draw_seed: u64,
+    mode: InferenceMode,
+) -> Result<(Vec<DrawRow>, DrawsSummary), String> {
+    if draws == 0 {
+        return Err("--draws must be at least 1".into());
+    }
+    let one = |seed: u64| -> Result<DrawRow, String> {
+        let d = crate::site::draw(site, seed)?;
+        let scenario = d.instance.to_scenario()?;
+        with_controller(weights_dir, mode, |ctrl| {
+            let learned = EpisodeEval::from_metrics(seed, play_episode(ctrl, scenario, seed, |_| {})?.metrics());
+            let o = crate::baselines::run_episode(scenario, ctrl.scheme(), Policy::Optimizer, seed)?;
+            let optimizer = EpisodeEval::from_baseline(&o, scenario.slots as u32);
+            let fraction = if optimizer.sum_rate_bps_hz > 0.0 { learned.sum_rate_bps_hz / optimizer.sum_rate_bps_hz } else { 0.0 };
+            Ok(DrawRow {
+                draw_seed: seed,
+                redraws: d.redraws,
+                tx_power_mw_max: d.instance.radio.tx_power_mw_max,
+                learned,
+                optimizer,
+                fraction_of_optimizer: fraction,
+            })
+        })
+    };
+    let workers = 2u64;
+    let results: Vec<Vec<(u64, Result<DrawRow, String>)>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|w| {
+                let one = &one;
+                scope.spawn(move || (w..draws as u64).step_by(workers as usize).map(|i| (i, one(draw_seed + i))).collect::<Vec<_>>())
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_default()).collect()
+    });
+    let mut indexed: Vec<(u64, Result<DrawRow, String>)> = results.into_iter().flatten().collect();
+    if indexed.len() != draws as usize {
+        return Err("an evaluation worker stopped".into());
+    }
+    indexed.sort_by_key(|(i, _)| *i);
+    let rows = indexed.into_iter().map(|(_, r)| r).collect::<Result<Vec<_>, _>>()?;
+    let fractions: Vec<f32> = rows.iter().map(|r| r.fraction_of_optimizer).collect();
+    let n = rows.len() as f32;
+    let met = |f: &dyn Fn(&DrawRow) -> &EpisodeEval| {
+        let slots: u32 = rows.iter().map(|r| f(r).slots).sum();
+        let short: u32 = rows.iter().map(|r| f(r).sensing_shortfall_slots).sum();
+        if slots == 0 { 0.0 } else { 1.0 - short as f32 / slots as f32 }
+    };
+    let worst = rows.iter().min_by(|a, b| a.fraction_of_optimizer.total_cmp(&b.fraction_of_optimizer));
+    let summary = DrawsSummary {
+        draws,
+        first_draw_seed: draw_seed,
+        numeric: mode.name(),
+        mean_fraction_of_optimizer: fractions.iter().sum::<f32>() / n,
+        worst_fraction_of_optimizer: worst.map_or(0.0, |r| r.fraction_of_optimizer),
+        p10_fraction_of_optimizer: quantile(&fractions, 0.1),
+        worst_draw_seed: worst.map_or(draw_seed, |r| r.draw_seed),
+        learned_mean_sum_rate_bps_hz: rows.iter().map(|r| r.learned.sum_rate_bps_hz).sum::<f32>() / n,
+        optimizer_mean_sum_rate_bps_hz: rows.iter().map(|r| r.optimizer.sum_rate_bps_hz).sum::<f32>() / n,
+        sensing_met_fraction: met(&|r| &r.learned),
+        optimizer_sensing_met_fraction: met(&|r| &r.optimizer),
+        hard_violations: rows.iter().map(|r| r.learned.hard_violations).sum(),
+        destination_misses: rows.iter().map(|r| r.learned.destination_misses).sum(),
+        optimizer_hard_violations: rows.iter().map(|r| r.optimizer.hard_violations).sum(),
+        optimizer_destination_misses: rows.iter().map(|r| r.optimizer.destination_misses).sum(),
+        redraws: rows.iter().map(|r| r.redraws).sum(),
+    };
+    Ok((rows, summary))
+}
+
+/// The table of `sixdma eval --draws`: one line per draw, then the summary.
+pub fn render_draws(rows: &[DrawRow], s: &DrawsSummary) -> String {
+    let mut out = format!(
+        "{:>10} {:>8} {:>13} {:>15} {:>10} {:>9} {:>10} {:>7}\n",
+        "draw seed", "P_max mW", "learned b/s/Hz", "optimizer b/s/Hz", "fraction", "SNR met", "hard viol.", "misses"
+    );
+    for r in rows {
+        let e = &r.learned;
+        out.push_str(&format!(
+            "{:>10} {:>8.2} {:>13.4} {:>15.4} {:>10.3} {:>8.1}% {:>10} {:>7}\n",
+            r.draw_seed,
+            r.tx_power_mw_max,
+            e.sum_rate_bps_hz,
+            r.optimizer.sum_rate_bps_hz,
+            r.fraction_of_optimizer,
+            100.0 * (1.0 - e.sensing_shortfall_slots as f32 / e.slots.max(1) as f32),
+            e.hard_violations,
+            e.destination_misses
+        ));
+    }
+    out.push_str(&format!(
+        "{} draws from seed {} ({}): learned / optimizer mean {:.3}, worst {:.3} (draw {}), 10th percentile {:.3}; \
+         Γ_min met {:.1}% of slots (optimizer {:.1}%); hard violations {} (optimizer {}), misses {} (optimizer {}); {} refused draws\n",
+        s.draws,
+        s.first_draw_seed,
+        s.numeric,
+        s.mean_fraction_of_optimizer,
+        s.worst_fraction_of_optimizer,
+        s.worst_draw_seed,
+        s.p10_fraction_of_optimizer,
+        100.0 * s.sensing_met_fraction,
+        100.0 * s.optimizer_sensing_met_fraction,
+        s.hard_violations,
+        s.optimizer_hard_violations,
+        s.destination_misses,
+        s.optimizer_destination_misses,
+        s.redraws
+    ));
+    out
+}

@@ -20,6 +20,7 @@ pub mod figures;
 pub mod perception;
 pub mod planner;
 pub mod scenario_file;
+pub mod site;
 pub mod state;
 #[cfg(feature = "trainer")]
 pub mod train;

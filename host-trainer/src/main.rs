@@ -131,6 +131,15 @@ enum Command {
         /// Seed of those errors (a seed replays a noisy run bit for bit).
         #[arg(long, default_value_t = 0)]
         error_seed: u64,
+        /// Evaluate on this many instances drawn from the site's `[distribution]` (the run's
+        /// scenario, or --scenario's), each beside its own optimiser: one line per draw, then
+        /// the mean, worst and 10th percentile of learned / optimizer.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..),
+              conflicts_with_all = ["episodes", "seed", "decompose", "no_baselines", "csi_error_db", "position_error_m"])]
+        draws: Option<u32>,
+        /// First draw seed (draw i uses seed draw_seed + i for its instance and its episode).
+        #[arg(long, default_value_t = 7_000_000, requires = "draws")]
+        draw_seed: u64,
     },
     /// The paper's Section V (Figs. 5–10, Table III) and our additions: a job list, its
     /// jobs, and the render into CSVs, PNG/SVG figures and RESULTS.md.
@@ -460,6 +469,15 @@ enum ScenarioCommand {
     },
     /// Print the shipped default scenario (TOML, with the reason for every value).
     Default,
+    /// Draw one instance from a site's `[distribution]` and print it as a scenario file (TOML)
+    /// that every other command takes; the same seed gives the same instance.
+    Draw {
+        /// Site TOML [default: the shipped scenarios/default.toml].
+        file: Option<PathBuf>,
+        /// Draw seed.
+        #[arg(long)]
+        seed: u64,
+    },
     /// Map of the 6DMA value (the optimiser's proposed / fpa) over the rest normal's tilt
     /// towards +x and the targets' angular spread: DIR/sixdma_value_map.{png,svg,csv}.
     ValueMap {
@@ -570,6 +588,8 @@ fn main() -> ExitCode {
             csi_error_db,
             position_error_m,
             error_seed,
+            draws,
+            draw_seed,
         } => (|| {
             let errors = sixdma_host::perception::InputErrors {
                 csi_error_db: *csi_error_db,
@@ -578,17 +598,35 @@ fn main() -> ExitCode {
             };
             errors.validate()?;
             // Read once: the run's scenario unless --scenario is given, and its scheme for the bound.
+            let scenario_arg_given = scenario.is_some();
             let mut cfg = None;
             let scenario_toml = match scenario {
                 Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
                 None => cfg.insert(run_config(run)?).scenario_toml.clone(),
             };
-            let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&scenario_toml)?.to_scenario()?;
+            let site = sixdma_host::scenario_file::ScenarioFile::parse(&scenario_toml)?;
+            let scenario = site.to_scenario()?;
             let mode = if numeric == "fixed" {
                 sixdma_core::controller::InferenceMode::Fixed
             } else {
                 sixdma_core::controller::InferenceMode::F32
             };
+            if let Some(n) = draws {
+                if site.distribution.is_none() {
+                    let whose = if scenario_arg_given { "--scenario's file" } else { "the run's scenario" };
+                    return Err(format!(
+                        "--draws needs a site with a `[distribution]` table, and {whose} has none: pass --scenario SITE.toml"
+                    ));
+                }
+                let (rows, summary) = sixdma_host::eval::evaluate_draws(&run.join("weights"), &site, *n, *draw_seed, mode)?;
+                return if *json {
+                    let mut lines = rows.iter().map(serde_json::to_string).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+                    lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
+                    Ok(lines.join("\n"))
+                } else {
+                    Ok(sixdma_host::eval::render_draws(&rows, &summary).trim_end().to_string())
+                };
+            }
             if *decompose && !errors.is_none() {
                 return Err("--decompose runs on perfect information: drop --csi-error-db / --position-error-m".into());
             }
@@ -665,6 +703,16 @@ fn main() -> ExitCode {
             let names: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
             Ok(format!("wrote {} and sixdma_value_map.csv ({} points)", names.join(", "), points.len()))
         })(),
+        Command::Scenario { action: ScenarioCommand::Draw { file, seed } } => {
+            sixdma_host::scenario_file::load(file.as_deref()).and_then(|(site, _)| {
+                if site.distribution.is_none() {
+                    return Err("this scenario has no `[distribution]` table: it is a fixed instance already".into());
+                }
+                let d = sixdma_host::site::draw(&site, *seed)?;
+                let source = file.as_ref().map_or("the shipped default site".to_string(), |p| p.display().to_string());
+                sixdma_host::site::render_instance(&d, &source)
+            })
+        }
         Command::Scenario { action: ScenarioCommand::Default } => Ok(sixdma_host::scenario_file::DEFAULT_TOML.trim_end().to_string()),
     };
     match result {

@@ -21,6 +21,9 @@ pub struct ScenarioFile {
     pub uav: UavSection,
     pub surface: SurfaceSection,
     pub rewards: RewardWeightsFile,
+    /// What varies per episode at this site (issue 22); absent in a fixed instance.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distribution: Option<crate::site::DistributionSection>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -113,8 +116,14 @@ fn points<const K: usize>(list: &[[f64; 3]], key: &str) -> Result<[Vec3; K], Str
 
 impl ScenarioFile {
     /// Parses TOML text; errors name the key (serde's path) and line.
+    /// A `[distribution]` is validated against the file's site here, so a malformed one is
+    /// refused at load.
     pub fn parse(text: &str) -> Result<Self, String> {
-        toml::from_str(text).map_err(|e| format!("invalid scenario: {e}"))
+        let file: Self = toml::from_str(text).map_err(|e| format!("invalid scenario: {e}"))?;
+        if let Some(d) = &file.distribution {
+            d.validate(&file)?;
+        }
+        Ok(file)
     }
 
     pub fn default_file() -> Self {

@@ -78,6 +78,18 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
         assert_eq!(rows[0].episodes, 2);
         assert!(rows.iter().all(|r| r.hard_violations == 0), "{rows:?}");
     }
+    // `eval --draws`: drawn instances, each beside its own optimiser, replayed by seed.
+    let site = sixdma_host::scenario_file::ScenarioFile::default_file();
+    let f32_mode = sixdma_core::controller::InferenceMode::F32;
+    let (rows, summary) = sixdma_host::eval::evaluate_draws(&a.join("weights"), &site, 2, 7, f32_mode).unwrap();
+    assert_eq!(rows.iter().map(|r| r.draw_seed).collect::<Vec<_>>(), [7, 8]);
+    assert!(rows.iter().all(|r| r.optimizer.sum_rate_bps_hz > 0.0 && r.learned.hard_violations == 0), "{rows:?}");
+    let mean = rows.iter().map(|r| r.fraction_of_optimizer).sum::<f32>() / 2.0;
+    assert_eq!(summary.mean_fraction_of_optimizer, mean);
+    assert!(summary.worst_fraction_of_optimizer <= mean && summary.p10_fraction_of_optimizer == summary.worst_fraction_of_optimizer);
+    assert_ne!(rows[0].tx_power_mw_max, rows[1].tx_power_mw_max, "two draws, two instances");
+    let (again, _) = sixdma_host::eval::evaluate_draws(&a.join("weights"), &site, 2, 7, f32_mode).unwrap();
+    assert_eq!(again, rows);
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }

@@ -1,0 +1,122 @@
+//! Site distributions (issue 22): seeded draws are valid instances of their site, replay by
+//! seed, round-trip through TOML, and a malformed distribution is refused naming its key.
+
+use std::process::Command;
+
+use sixdma_host::scenario_file::{DEFAULT_TOML, ScenarioFile};
+use sixdma_host::site::{draw, render_instance};
+
+fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+#[test]
+fn draws_are_valid_instances_inside_the_distribution() {
+    let site = ScenarioFile::default_file();
+    let d = site.distribution.clone().expect("the shipped default is a site");
+    let inside = |v: f64, r: &[f64; 2]| r[0] <= v && v <= r[1];
+    let mut powers = Vec::new();
+    for seed in 0..40 {
+        let x = draw(&site, seed).unwrap();
+        let i = &x.instance;
+        assert!(i.distribution.is_none());
+        let s = i.to_scenario().unwrap();
+        // Sensing feasible at the drawn P_max (draws that are not are refused).
+        assert!(sixdma_host::feasibility::check(&s).unwrap().feasible, "seed {seed}");
+        let m = &d.missions;
+        for (a, b) in i.uav.start_m.iter().zip(i.uav.end_m.iter()) {
+            for p in [a, b] {
+                assert!(inside(p[0], &m.x_m) && inside(p[1], &m.y_m) && inside(p[2], &m.altitude_m), "seed {seed}: {p:?}");
+            }
+            assert!(inside(dist(a, b), &m.length_m), "seed {seed}: length {}", dist(a, b));
+        }
+        for list in [&i.uav.start_m, &i.uav.end_m] {
+            for (k, a) in list.iter().enumerate() {
+                for b in &list[k + 1..] {
+                    assert!(dist(a, b) >= m.spacing_m_min, "seed {seed}");
+                }
+            }
+        }
+        for t in &i.targets.positions_m {
+            assert!(inside(t[0], &d.targets.x_m) && inside(t[1], &d.targets.y_m) && inside(t[2], &d.targets.altitude_m));
+        }
+        assert!(inside(i.radio.tx_power_mw_max, &d.tx_power_mw_max));
+        assert!(inside(i.uav.start_jitter_m, &d.start_jitter_m));
+        powers.push(i.radio.tx_power_mw_max);
+    }
+    // The draws vary (not one instance forty times).
+    powers.sort_by(f64::total_cmp);
+    powers.dedup();
+    assert!(powers.len() > 30, "{powers:?}");
+}
+
+#[test]
+fn a_seed_replays_its_instance_and_the_toml_round_trips() {
+    let site = ScenarioFile::default_file();
+    let a = draw(&site, 7_000_000).unwrap();
+    let b = draw(&site, 7_000_000).unwrap();
+    assert_eq!(a.instance, b.instance);
+    assert_ne!(a.instance, draw(&site, 7_000_001).unwrap().instance);
+    let text = render_instance(&a, "test").unwrap();
+    let back = ScenarioFile::parse(&text).unwrap();
+    assert_eq!(back, a.instance);
+    assert_eq!(back.to_scenario().unwrap(), a.instance.to_scenario().unwrap());
+    // The nominal instance is the file without its table: the fixed-point commands are unchanged.
+    let mut nominal = site.clone();
+    nominal.distribution = None;
+    assert_eq!(nominal.to_scenario().unwrap(), site.to_scenario().unwrap());
+}
+
+/// The shipped default with one line of its `[distribution]` replaced.
+fn with(old: &str, new: &str) -> String {
+    let at = DEFAULT_TOML.find("[distribution]").unwrap();
+    let (head, tail) = DEFAULT_TOML.split_at(at);
+    assert!(tail.contains(old), "{old}");
+    format!("{head}{}", tail.replacen(old, new, 1))
+}
+
+#[test]
+fn malformed_distributions_are_refused_naming_the_key() {
+    for (old, new, key) in [
+        ("x_m = [-220.0, 220.0]", "x_m = [120.0, -120.0]", "distribution.missions.x_m"),
+        ("length_m = [250.0, 450.0]", "length_m = [450.0, 250.0]", "distribution.missions.length_m"),
+        ("length_m = [250.0, 450.0]", "length_m = [250.0, nan]", "distribution.missions.length_m"),
+        ("tx_power_mw_max = [10.0, 50.0]", "tx_power_mw_max = [0.0, 50.0]", "distribution.tx_power_mw_max"),
+        ("altitude_m = [210.0, 222.0]", "altitude_m = [190.0, 222.0]", "distribution.targets"),
+        ("spacing_m_min = 40.0", "spacing_m_min = 20.0", "distribution.missions.spacing_m_min"),
+        ("x_m = [-220.0, 220.0]", "x_m = [-245.0, 245.0]", "distribution.missions.x_m"),
+        ("length_m = [250.0, 450.0]", "length_m = [250.0, 380.0]", "distribution.missions.length_m"),
+        ("start_jitter_m = [0.0, 10.0]", "start_jitter_m = [0.0, 5.0]", "distribution.start_jitter_m"),
+    ] {
+        let err = ScenarioFile::parse(&with(old, new)).unwrap_err();
+        assert!(err.contains(&format!("`{key}")), "{new}: {err}");
+    }
+    let err = ScenarioFile::parse(&with("spacing_m_min = 40.0", "spacing_m_min = 40.0\nspread = 1.0")).unwrap_err();
+    assert!(err.contains("spread"), "{err}");
+}
+
+#[test]
+fn the_command_prints_an_instance_and_refuses_bad_input_with_status_2() {
+    let bin = env!("CARGO_BIN_EXE_sixdma");
+    let out = Command::new(bin).args(["scenario", "draw", "--seed", "3"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let expected = draw(&ScenarioFile::default_file(), 3).unwrap().instance;
+    assert_eq!(ScenarioFile::parse(&text).unwrap(), expected);
+    let dir = std::env::temp_dir().join(format!("sixdma-site-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, with("length_m = [250.0, 450.0]", "length_m = [450.0, 250.0]")).unwrap();
+    let out = Command::new(bin).args(["scenario", "draw"]).arg(&bad).args(["--seed", "3"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("distribution.missions.length_m"));
+    // A fixed instance has nothing to draw; `eval --draws` needs a site.
+    let fixed = dir.join("fixed.toml");
+    std::fs::write(&fixed, &text).unwrap();
+    let out = Command::new(bin).args(["scenario", "draw"]).arg(&fixed).args(["--seed", "3"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out = Command::new(bin).args(["eval"]).arg(dir.join("no-run")).args(["--draws", "0"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--draws"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
