@@ -262,6 +262,11 @@ struct TrainArgs {
     /// Checkpoint every this many episodes (≥ 1).
     #[arg(long, default_value_t = 50)]
     checkpoint_every: u64,
+    /// Train over the scenario's `[distribution]`: every episode (teacher rollout, validation,
+    /// reward-learning episode) plays its own drawn instance. Without it a run trains on the
+    /// nominal instance (the main job, until a site controller beats it there: docs/site.md).
+    #[arg(long)]
+    site: bool,
     /// No progress bar (for logs).
     #[arg(long)]
     quiet: bool,
@@ -284,6 +289,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         let taught = args.teacher_rounds > 0 && !args.paper;
         let episodes = args.episodes.unwrap_or(if taught { 0 } else { 1000 });
         let mut cfg = TrainConfig::paper(scheme, episodes, args.seed, toml);
+        cfg.site_draws = args.site;
         cfg.replay = args.replay;
         cfg.batch = args.batch;
         cfg.updates_per_slot = args.updates_per_slot;

@@ -130,6 +130,11 @@ pub struct TrainConfig {
     /// episode: TD3+BC's remedy for the collapse of fine-tuned clones. 0 = off.
     #[serde(default)]
     pub bc_weight: f32,
+    /// Every episode (teacher rollouts, validation, reward-learning episodes) plays the instance
+    /// drawn from the scenario's `[distribution]` with the episode's seed (issue 22), instead of
+    /// the nominal instance. Written only when on, so a fixed-mission run's config.json is as before.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub site_draws: bool,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
     pub scenario_toml: String,
 }
@@ -165,6 +170,7 @@ impl TrainConfig {
             shared_uav_actor: false,
             uav_neighbours: false,
             bc_weight: 0.0,
+            site_draws: false,
             scenario_toml,
         }
     }
@@ -409,7 +415,10 @@ impl Checkpoint {
 pub struct Run {
     pub dir: PathBuf,
     pub cfg: TrainConfig,
+    /// The nominal instance.
     pub scenario: Scenario,
+    /// What the episodes play: the nominal instance, or the site's draws.
+    pub missions: super::teacher::Missions,
     pub layer1: MultiTd3,
     pub layer2: MultiTd3,
     pub replay1: Replay,
@@ -423,7 +432,16 @@ pub struct Run {
 
 impl Run {
     pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
-        let scenario = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?.to_scenario()?;
+        let file = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?;
+        let scenario = file.to_scenario()?;
+        let missions = if cfg.site_draws {
+            if file.distribution.is_none() {
+                return Err("site_draws needs a scenario with a `[distribution]` table (`sixdma train --site` takes a site file)".into());
+            }
+            super::teacher::Missions::Site(Box::new(file))
+        } else {
+            super::teacher::Missions::Fixed(scenario)
+        };
         cfg.scheme()?;
         cfg.validate_numbers()?;
         cfg.teacher.validate()?;
@@ -443,6 +461,7 @@ impl Run {
             rng: SplitMix64::new(cfg.seed ^ 0x6d6a_7472_6169_6e00),
             cfg,
             scenario,
+            missions,
             layer1,
             layer2,
             replay1,
@@ -523,7 +542,7 @@ impl Run {
             return Ok(());
         }
         let scheme = self.cfg.scheme()?;
-        let rows = super::teacher::dagger(&t, self.scenario, scheme, self.cfg.seed, &mut self.layer1, &mut self.layer2, |r| {
+        let rows = super::teacher::dagger(&t, &self.missions, scheme, self.cfg.seed, &mut self.layer1, &mut self.layer2, |r| {
             // A line per round in logs too (--quiet hides only the progress bar).
             if r.rollout == "polish" {
                 eprintln!(
@@ -574,8 +593,9 @@ impl Run {
         let scheme = self.cfg.scheme()?;
         let e = self.episodes_done;
         let sigma = self.cfg.noise_for(e);
-        let mut env = Env::new(self.scenario, scheme).map_err(|e| e.to_string())?;
-        env.reset(self.cfg.seed.wrapping_mul(1_000_003).wrapping_add(e));
+        let episode_seed = self.cfg.seed.wrapping_mul(1_000_003).wrapping_add(e);
+        let mut env = Env::new(self.missions.instance(episode_seed)?, scheme).map_err(|e| e.to_string())?;
+        env.reset(episode_seed);
         let t0 = Instant::now();
         let (mut r_uav, mut r_beam, mut r_six) = (0.0f32, 0.0f32, 0.0f32);
         let (mut l1, mut l2) = (LossTally::default(), LossTally::default());

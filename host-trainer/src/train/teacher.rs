@@ -239,13 +239,53 @@ fn layer2_label(
 pub const VALIDATION_SEED: u64 = 2_000_000;
 /// Validation episodes after each round.
 pub const VALIDATION_EPISODES: u64 = 5;
+/// Validation episodes after each round when the episodes are a site's draws: one instance
+/// each, so more of them, to tell rounds apart on the distribution rather than on five draws.
+pub const SITE_VALIDATION_EPISODES: u64 = 20;
+
+/// Where the teacher phase's episodes come from: one fixed scenario, or a site whose every
+/// episode (rollout or validation) is the instance drawn with the episode's own seed
+/// ([`crate::site::draw`]). Training rollouts (`teacher_episode_seed`, from 2^40) and
+/// validation (2 000 000 …) draw with seeds that `sixdma eval --draws` (7 000 000 … by
+/// default) does not use.
+#[derive(Clone, Debug)]
+pub enum Missions {
+    Fixed(Scenario),
+    Site(Box<crate::scenario_file::ScenarioFile>),
+}
+
+impl Missions {
+    /// The scenario of the episode with environment seed `seed`.
+    pub fn instance(&self, seed: u64) -> Result<Scenario, String> {
+        match self {
+            Missions::Fixed(s) => Ok(*s),
+            Missions::Site(site) => crate::site::draw(site, seed)?.instance.to_scenario(),
+        }
+    }
+    /// The validation seeds.
+    pub fn validation_seeds(&self) -> std::ops::Range<u64> {
+        let n = match self {
+            Missions::Fixed(_) => VALIDATION_EPISODES,
+            Missions::Site(_) => SITE_VALIDATION_EPISODES,
+        };
+        VALIDATION_SEED..VALIDATION_SEED + n
+    }
+    /// The nominal scenario (a site's fixed values).
+    pub fn nominal(&self) -> Result<Scenario, String> {
+        match self {
+            Missions::Fixed(s) => Ok(*s),
+            Missions::Site(site) => site.to_scenario(),
+        }
+    }
+}
 
 /// The student (deterministic actors) on the validation episodes, with the controller's
 /// sensing guard: (mean sum rate, share of slots meeting Γ_min).
-fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &MultiTd3) -> Result<(f32, f32), String> {
+fn validate(missions: &Missions, scheme: Scheme, layer1: &MultiTd3, layer2: &MultiTd3) -> Result<(f32, f32), String> {
     let (mut rate, mut met, mut slots) = (0.0f32, 0u32, 0u32);
     let layout = layout_of(layer2);
-    for seed in VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES {
+    for seed in missions.validation_seeds() {
+        let scenario = missions.instance(seed)?;
         let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
         env.reset(seed);
         while !env.done() {
@@ -269,9 +309,15 @@ fn validate(scenario: Scenario, scheme: Scheme, layer1: &MultiTd3, layer2: &Mult
 }
 
 /// The optimiser's mean sum rate on the validation episodes (the ceiling the rounds report
-/// against: `sixdma baseline --policy optimizer --seed 2000000 --episodes 5`).
-fn validation_ceiling(scenario: Scenario, scheme: Scheme) -> Result<f32, String> {
-    crate::baselines::mean_sum_rate_bps_hz(scenario, scheme, Policy::Optimizer, VALIDATION_SEED, VALIDATION_EPISODES as u32)
+/// against: for a fixed scenario `sixdma baseline --policy optimizer --seed 2000000 --episodes 5`).
+fn validation_ceiling(missions: &Missions, scheme: Scheme) -> Result<f32, String> {
+    let seeds = missions.validation_seeds();
+    let n = seeds.end - seeds.start;
+    let mut total = 0.0f32;
+    for seed in seeds {
+        total += crate::baselines::mean_sum_rate_bps_hz(missions.instance(seed)?, scheme, Policy::Optimizer, seed, 1)?;
+    }
+    Ok(total / n as f32)
 }
 
 /// Seed of teacher episode `k` of training seed `seed`: a range of its own, apart from the
@@ -285,13 +331,14 @@ pub fn teacher_episode_seed(seed: u64, k: u64) -> u64 {
 /// (deterministic actors); the teacher labels every state either way. Returns the finished
 /// environment.
 fn labelled_episode(
-    scenario: Scenario,
+    missions: &Missions,
     scheme: Scheme,
     seed: u64,
     teacher: &mut BaselinePolicy,
     student: Option<(&MultiTd3, &MultiTd3)>,
     data: &mut Dataset,
 ) -> Result<Env, String> {
+    let scenario = missions.instance(seed)?;
     let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
     env.reset(seed);
     let learns_pose = scheme != Scheme::Fpa;
@@ -336,7 +383,7 @@ const LABEL_THREADS: usize = 2;
 /// i mod threads); the results come back in seed order, each with its own labels, so the
 /// aggregate is the same bits as labelling them one after the other.
 fn labelled_episodes(
-    scenario: Scenario,
+    missions: &Missions,
     scheme: Scheme,
     seeds: &[u64],
     teachers: &mut [BaselinePolicy],
@@ -354,7 +401,7 @@ fn labelled_episodes(
                         .step_by(threads)
                         .map(|i| {
                             let mut part = Dataset::new(like.head, like.layout);
-                            (i, labelled_episode(scenario, scheme, seeds[i], teacher, student, &mut part).map(|env| (env, part)))
+                            (i, labelled_episode(missions, scheme, seeds[i], teacher, student, &mut part).map(|env| (env, part)))
                         })
                         .collect::<Vec<_>>()
                 })
@@ -444,7 +491,7 @@ struct Polish {
 #[allow(clippy::too_many_arguments)]
 fn polish_beams(
     cfg: &TeacherConfig,
-    scenario: Scenario,
+    missions: &Missions,
     scheme: Scheme,
     layer1: &MultiTd3,
     layer2: &mut MultiTd3,
@@ -452,6 +499,11 @@ fn polish_beams(
     start: (f32, f32),
     rng: &mut SplitMix64,
 ) -> Polish {
+    // A direct head's polish grades beams at the nominal instance's radio and P_max.
+    let scenario = match missions.nominal() {
+        Ok(s) => s,
+        Err(_) => return Polish { objective: f32::NAN, validation: start, improved: false },
+    };
     let base = super::beam_reward::BeamRewardModel::new(&scenario);
     let model = super::beam_reward::BeamRewardModel {
         sensing_snr_min: scenario.limits.sensing_snr_min * 10f32.powf(cfg.margin_db / 10.0),
@@ -469,7 +521,7 @@ fn polish_beams(
                 BeamHead::Structured => -agent.clone_step(opt, o, a, lr),
             };
             if ((k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps)
-                && let Ok((rate, met)) = validate(scenario, scheme, layer1, agent)
+                && let Ok((rate, met)) = validate(missions, scheme, layer1, agent)
             {
                 let ((best_rate, best_met), _, _) = best;
                 if met >= best_met - 0.005 && rate > best_rate {
@@ -489,7 +541,7 @@ const FIT_BATCH: usize = 256;
 /// Runs the teacher phase on both layers' actors; returns one row per round.
 pub fn dagger(
     cfg: &TeacherConfig,
-    scenario: Scenario,
+    missions: &Missions,
     scheme: Scheme,
     seed: u64,
     layer1: &mut MultiTd3,
@@ -498,7 +550,7 @@ pub fn dagger(
 ) -> Result<Vec<RoundRow>, String> {
     cfg.validate()?;
     debug_assert_eq!(layer2.obs_dim, l2_obs(layout_of(layer2)));
-    let ceiling = validation_ceiling(scenario, scheme)?;
+    let ceiling = validation_ceiling(missions, scheme)?;
     let mut teachers: Vec<BaselinePolicy> = (0..LABEL_THREADS)
         .map(|_| {
             let mut teacher = BaselinePolicy::new(Policy::Optimizer);
@@ -519,7 +571,7 @@ pub fn dagger(
         let student = if round == 0 { None } else { Some((&*layer1, &*layer2)) };
         let seeds: Vec<u64> = (k..k + cfg.episodes_per_round as u64).map(|e| teacher_episode_seed(seed, e)).collect();
         k += cfg.episodes_per_round as u64;
-        for (env, part) in labelled_episodes(scenario, scheme, &seeds, &mut teachers, student, &data)? {
+        for (env, part) in labelled_episodes(missions, scheme, &seeds, &mut teachers, student, &data)? {
             data.append(part);
             let m = env.metrics();
             rate += m.mean_sum_rate_bps_hz();
@@ -541,7 +593,7 @@ pub fn dagger(
             let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, &mut rng2);
             (loss2, fit1.join().unwrap_or(f32::NAN))
         });
-        let (val_rate, val_met) = validate(scenario, scheme, layer1, layer2)?;
+        let (val_rate, val_met) = validate(missions, scheme, layer1, layer2)?;
         // Best validation sum rate among rounds that meet Γ_min as well as the best so far.
         let kept = match best {
             None => true,
@@ -576,7 +628,7 @@ pub fn dagger(
         layer2.set_actor_weights(&w2);
         if cfg.polish_steps > 0 {
             let t0 = std::time::Instant::now();
-            let p = polish_beams(cfg, scenario, scheme, layer1, layer2, &data, (rate, met), &mut rng);
+            let p = polish_beams(cfg, missions, scheme, layer1, layer2, &data, (rate, met), &mut rng);
             let ((val_rate, val_met), kept, value) = (p.validation, p.improved, p.objective);
             let last = rows.last().cloned().ok_or("no teacher round ran")?;
             let row = RoundRow {
