@@ -113,6 +113,12 @@ def check_scheme(scheme):
     return scheme
 
 
+def check_draws(draws):
+    if not isinstance(draws, bool):
+        raise TypeError(f"`draws` must be True or False (got {type(draws).__name__})")
+    return draws
+
+
 def check_reward(reward):
     if reward not in REWARDS:
         raise ValueError(f"`reward` must be one of {', '.join(map(repr, REWARDS))} (got {reward!r})")
@@ -205,9 +211,9 @@ class _Core:
     (the first reset without a seed uses the constructor's seed, each later one the previous
     seed + 1; ``reset(seed=s)`` restarts the sequence at ``s``)."""
 
-    def _init_core(self, scenario, scheme, seed):
+    def _init_core(self, scenario, scheme, seed, draws):
         kind, text = scenario_source(scenario)
-        self._core = _core.CoreEnv(kind, text, check_scheme(scheme))
+        self._core = _core.CoreEnv(kind, text, check_scheme(scheme), check_draws(draws))
         self._next_seed = check_seed(seed)
         lo, hi = self._core.observation_bounds()
         self._obs_low = np.asarray(lo, dtype=np.float32)
@@ -265,8 +271,8 @@ class SixdmaParallelEnv(_Core, ParallelEnv):
 
     metadata = {"name": "sixdma_v0", "render_modes": [], "is_parallelizable": True}
 
-    def __init__(self, scenario=None, scheme="proposed", seed=0):
-        self._init_core(scenario, scheme, seed)
+    def __init__(self, scenario=None, scheme="proposed", seed=0, draws=False):
+        self._init_core(scenario, scheme, seed, draws)
         self.possible_agents = list(AGENTS)
         self.agents = []
         self.render_mode = None
@@ -349,8 +355,8 @@ class SixdmaGymEnv(_Core, gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario=None, scheme="proposed", seed=0, reward="sum"):
-        self._init_core(scenario, scheme, seed)
+    def __init__(self, scenario=None, scheme="proposed", seed=0, reward="sum", draws=False):
+        self._init_core(scenario, scheme, seed, draws)
         self.reward_kind = check_reward(reward)
         self._reward_index = _REWARD_INDEX[reward]
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
@@ -396,12 +402,12 @@ class SixdmaVectorEnv(gymnasium.vector.VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": _AUTORESET}
 
-    def __init__(self, num_envs=8, scenario=None, scheme="proposed", seed=0, reward="sum"):
+    def __init__(self, num_envs=8, scenario=None, scheme="proposed", seed=0, reward="sum", draws=False):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"`num_envs` must be a positive integer (got {num_envs!r})")
         kind, text = scenario_source(scenario)
         self.num_envs = int(num_envs)
-        self._core = _core.CoreVecEnv(self.num_envs, kind, text, check_scheme(scheme))
+        self._core = _core.CoreVecEnv(self.num_envs, kind, text, check_scheme(scheme), check_draws(draws))
         self._seed = check_seed(seed)
         self.reward_kind = check_reward(reward)
         self._reward_index = _REWARD_INDEX[reward]
@@ -450,16 +456,20 @@ class SixdmaVectorEnv(gymnasium.vector.VectorEnv):
         return self._core.trace_hashes()
 
 
-def parallel_env(scenario=None, scheme="proposed", seed=0):
-    """The paper's MDP as a PettingZoo ``ParallelEnv`` (see :class:`SixdmaParallelEnv`)."""
-    return SixdmaParallelEnv(scenario=scenario, scheme=scheme, seed=seed)
+def parallel_env(scenario=None, scheme="proposed", seed=0, draws=False):
+    """The paper's MDP as a PettingZoo ``ParallelEnv`` (see :class:`SixdmaParallelEnv`).
+    ``draws=True``: ``scenario`` is a site (its ``[distribution]`` table, docs/site.md) and
+    each ``reset(seed=s)`` plays the instance ``sixdma scenario draw --seed s`` prints."""
+    return SixdmaParallelEnv(scenario=scenario, scheme=scheme, seed=seed, draws=draws)
 
 
-def gym_env(scenario=None, scheme="proposed", seed=0, reward="sum"):
-    """The MDP for one centralised controller, as a Gymnasium ``Env`` (:class:`SixdmaGymEnv`)."""
-    return SixdmaGymEnv(scenario=scenario, scheme=scheme, seed=seed, reward=reward)
+def gym_env(scenario=None, scheme="proposed", seed=0, reward="sum", draws=False):
+    """The MDP for one centralised controller, as a Gymnasium ``Env`` (:class:`SixdmaGymEnv`);
+    ``draws`` as for :func:`parallel_env`."""
+    return SixdmaGymEnv(scenario=scenario, scheme=scheme, seed=seed, reward=reward, draws=draws)
 
 
-def vector_env(num_envs=8, scenario=None, scheme="proposed", seed=0, reward="sum"):
-    """``num_envs`` Gymnasium wrappers stepped in one call (:class:`SixdmaVectorEnv`)."""
-    return SixdmaVectorEnv(num_envs=num_envs, scenario=scenario, scheme=scheme, seed=seed, reward=reward)
+def vector_env(num_envs=8, scenario=None, scheme="proposed", seed=0, reward="sum", draws=False):
+    """``num_envs`` Gymnasium wrappers stepped in one call (:class:`SixdmaVectorEnv`); with
+    ``draws=True`` every sub-environment's episode plays the draw of its own seed."""
+    return SixdmaVectorEnv(num_envs=num_envs, scenario=scenario, scheme=scheme, seed=seed, reward=reward, draws=draws)

@@ -248,9 +248,16 @@ fn box_distance(p: &Vec3, lo: &Vec3, hi: &Vec3) -> f32 {
 /// Bounds of every observation entry, guaranteed by the core's model under its shield:
 /// positions are exact (the flight area, the constants p_BS and p_m^end, t ∈ [0, 1]); a CSI
 /// entry is bounded by `g_max · d_ref / d_low` with `d_low` the closest any surface centre the
-/// rod can reach comes to the flight area (UAV rows) or to the target (target rows).
-fn observation_bounds(env: &Env) -> (Vec<f32>, Vec<f32>) {
+/// rod can reach comes to the flight area (UAV rows) or to the target (target rows). On a
+/// site (`draws=True`) the end points span the mission box and the targets the target zone.
+fn observation_bounds(env: &Env, site: Option<&ScenarioFile>) -> (Vec<f32>, Vec<f32>) {
     let s = env.scenario();
+    let corners = |b: &[[f64; 2]; 3]| {
+        (Vec3::new(b[0][0] as f32, b[1][0] as f32, b[2][0] as f32), Vec3::new(b[0][1] as f32, b[1][1] as f32, b[2][1] as f32))
+    };
+    let dist = site.and_then(|f| f.distribution.as_ref());
+    let missions = dist.map(|d| corners(&[d.missions.x_m, d.missions.y_m, d.missions.altitude_m]));
+    let zone = dist.map(|d| corners(&[d.targets.x_m, d.targets.y_m, d.targets.altitude_m]));
     let area = &s.limits.flight_area;
     let (lo_p, hi_p) = (env.normalise_position(&area.min_m), env.normalise_position(&area.max_m));
     let bs = env.normalise_position(&s.bs_m);
@@ -258,11 +265,14 @@ fn observation_bounds(env: &Env) -> (Vec<f32>, Vec<f32>) {
     let mut hi = vec![0.0f32; OBS_TOTAL];
     for m in 0..UAVS {
         let o = m * OBS_UAV;
-        let end = env.normalise_position(&s.uav_end_m[m]);
+        let (end_lo, end_hi) = match &missions {
+            Some((a, b)) => (env.normalise_position(a), env.normalise_position(b)),
+            None => (env.normalise_position(&s.uav_end_m[m]), env.normalise_position(&s.uav_end_m[m])),
+        };
         for i in 0..3 {
             (lo[o + i], hi[o + i]) = (lo_p[i], hi_p[i]);
             (lo[o + 3 + i], hi[o + 3 + i]) = (bs[i], bs[i]);
-            (lo[o + 6 + i], hi[o + 6 + i]) = (end[i], end[i]);
+            (lo[o + 6 + i], hi[o + 6 + i]) = (end_lo[i], end_hi[i]);
         }
         (lo[o + 9], hi[o + 9]) = (0.0, 1.0);
     }
@@ -274,7 +284,12 @@ fn observation_bounds(env: &Env) -> (Vec<f32>, Vec<f32>) {
     let bound = |d: f32| g_max * CSI_REFERENCE_DISTANCE_M / d.max(DISTANCE_M_MIN) * (1.0 + 1e-3);
     let d_uav = box_distance(&reach.pivot_m, &area.min_m, &area.max_m) - reach.length_m_max;
     for row in 0..UAVS + TARGETS {
-        let b = if row < UAVS { bound(d_uav) } else { bound((s.targets_m[row - UAVS] - reach.pivot_m).norm() - reach.length_m_max) };
+        let d_target = match &zone {
+            Some((a, b)) => box_distance(&reach.pivot_m, a, b),
+            None if row >= UAVS => (s.targets_m[row - UAVS] - reach.pivot_m).norm(),
+            None => 0.0,
+        };
+        let b = if row < UAVS { bound(d_uav) } else { bound(d_target - reach.length_m_max) };
         for i in 0..2 * ANTENNAS {
             lo[OBS_BEAM_AT + row * 2 * ANTENNAS + i] = -b;
             hi[OBS_BEAM_AT + row * 2 * ANTENNAS + i] = b;
@@ -312,10 +327,40 @@ fn metrics_dict<'py>(py: Python<'py>, m: &EpisodeMetrics) -> PyResult<Bound<'py,
     Ok(d)
 }
 
+/// The site whose `[distribution]` every reset draws from (`draws=True`), for the kinds that
+/// are scenario files: "default", "toml", "json".
+fn site_from(kind: &str, text: &str) -> Result<ScenarioFile, String> {
+    let file = match kind {
+        "default" => ScenarioFile::default_file(),
+        "toml" => ScenarioFile::parse(text)?,
+        "json" => {
+            let file: ScenarioFile = serde_json::from_str(text).map_err(|e| format!("invalid scenario: {e}"))?;
+            if let Some(d) = &file.distribution {
+                d.validate(&file)?;
+            }
+            file
+        }
+        other => return Err(format!("`draws=True` needs a scenario file with a [distribution] table, not the {other:?} scenario")),
+    };
+    if file.distribution.is_none() {
+        return Err("`draws=True` needs a scenario with a [distribution] table (a site, docs/site.md); this one is a fixed instance".into());
+    }
+    Ok(file)
+}
+
+/// The environment of `seed`'s episode: on a site, the instance drawn with that seed.
+fn env_for(site: &Option<ScenarioFile>, env: &Env, seed: u64) -> Result<Option<Env>, String> {
+    let Some(site) = site else { return Ok(None) };
+    let scenario = sixdma_host::site::draw(site, seed)?.instance.to_scenario()?;
+    Env::new(scenario, env.scheme()).map(Some).map_err(|e| format!("invalid scenario: {e}"))
+}
+
 /// One environment: the core's `Env` behind flat buffers.
 #[pyclass(module = "sixdma._core")]
 struct CoreEnv {
     env: Env,
+    /// Each reset draws its instance from this site (`draws=True`).
+    site: Option<ScenarioFile>,
     seed: u64,
     /// UAV channels of the current state, when the last observation computed them.
     hu: Option<UavChannels>,
@@ -326,15 +371,21 @@ struct CoreEnv {
 #[pymethods]
 impl CoreEnv {
     #[new]
-    fn new(kind: &str, text: &str, scheme: &str) -> PyResult<Self> {
+    #[pyo3(signature = (kind, text, scheme, draws = false))]
+    fn new(kind: &str, text: &str, scheme: &str, draws: bool) -> PyResult<Self> {
         let scheme = parse_scheme(scheme)?;
         let scenario = scenario_from(kind, text).map_err(py_err)?;
+        let site = if draws { Some(site_from(kind, text).map_err(py_err)?) } else { None };
         let env = Env::new(scenario, scheme).map_err(|e| PyValueError::new_err(format!("invalid scenario: {e}")))?;
-        Ok(CoreEnv { env, seed: 0, hu: None, state: ControllerState::new() })
+        Ok(CoreEnv { env, site, seed: 0, hu: None, state: ControllerState::new() })
     }
 
-    /// Resets with `seed` and writes the observations (float32, OBS_TOTAL) into `obs`.
+    /// Resets with `seed` (on a site, into the instance drawn with `seed`) and writes the
+    /// observations (float32, OBS_TOTAL) into `obs`.
     fn reset(&mut self, py: Python<'_>, seed: u64, obs: &Bound<'_, PyAny>) -> PyResult<()> {
+        if let Some(env) = env_for(&self.site, &self.env, seed).map_err(py_err)? {
+            self.env = env;
+        }
         self.env.reset(seed);
         self.state = ControllerState::new();
         self.seed = seed;
@@ -359,7 +410,7 @@ impl CoreEnv {
     }
 
     fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
-        observation_bounds(&self.env)
+        observation_bounds(&self.env, self.site.as_ref())
     }
 
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -421,6 +472,8 @@ impl CoreEnv {
 #[pyclass(module = "sixdma._core")]
 struct CoreVecEnv {
     envs: Vec<Env>,
+    /// Each reset draws its instance from this site (`draws=True`).
+    site: Option<ScenarioFile>,
     hu: Vec<Option<UavChannels>>,
     seed: u64,
     episode: Vec<u64>,
@@ -431,17 +484,28 @@ impl CoreVecEnv {
     fn seed_of(&self, i: usize) -> u64 {
         self.seed.wrapping_add(i as u64).wrapping_add(self.episode[i].wrapping_mul(self.envs.len() as u64))
     }
+
+    /// Resets sub-environment `i` with its seed (on a site, into that seed's draw).
+    fn reset_one(&mut self, i: usize) -> PyResult<()> {
+        let s = self.seed_of(i);
+        if let Some(env) = env_for(&self.site, &self.envs[i], s).map_err(py_err)? {
+            self.envs[i] = env;
+        }
+        self.envs[i].reset(s);
+        Ok(())
+    }
 }
 
 #[pymethods]
 impl CoreVecEnv {
     #[new]
-    fn new(n: usize, kind: &str, text: &str, scheme: &str) -> PyResult<Self> {
+    #[pyo3(signature = (n, kind, text, scheme, draws = false))]
+    fn new(n: usize, kind: &str, text: &str, scheme: &str, draws: bool) -> PyResult<Self> {
         if n == 0 {
             return Err(PyValueError::new_err("`num_envs` must be at least 1"));
         }
-        let one = CoreEnv::new(kind, text, scheme)?;
-        Ok(CoreVecEnv { envs: vec![one.env; n], hu: vec![None; n], seed: 0, episode: vec![0; n], needs_reset: vec![false; n] })
+        let one = CoreEnv::new(kind, text, scheme, draws)?;
+        Ok(CoreVecEnv { envs: vec![one.env; n], site: one.site, hu: vec![None; n], seed: 0, episode: vec![0; n], needs_reset: vec![false; n] })
     }
 
     fn reset(&mut self, py: Python<'_>, seed: u64, obs: &Bound<'_, PyAny>) -> PyResult<()> {
@@ -451,8 +515,7 @@ impl CoreVecEnv {
         for i in 0..n {
             self.episode[i] = 0;
             self.needs_reset[i] = false;
-            let s = self.seed_of(i);
-            self.envs[i].reset(s);
+            self.reset_one(i)?;
             self.hu[i] = Some(observe_all(&self.envs[i], &mut o[i * OBS_TOTAL..(i + 1) * OBS_TOTAL]));
         }
         write_buf(py, obs, &o, "obs")
@@ -477,8 +540,7 @@ impl CoreVecEnv {
             let ri: &mut [f64; REC] = (&mut r[i * REC..(i + 1) * REC]).try_into().expect("record width");
             if self.needs_reset[i] {
                 self.episode[i] += 1;
-                let s = self.seed_of(i);
-                self.envs[i].reset(s);
+                self.reset_one(i)?;
                 self.needs_reset[i] = false;
                 ri[at("slot")] = -1.0;
                 ri[at("sixdma_due")] = self.envs[i].sixdma_due() as u8 as f64;
@@ -507,7 +569,7 @@ impl CoreVecEnv {
     }
 
     fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
-        observation_bounds(&self.envs[0])
+        observation_bounds(&self.envs[0], self.site.as_ref())
     }
 }
 

@@ -153,3 +153,43 @@ def test_every_scheme_and_the_paper_scenario():
     env = sixdma.gym_env(scenario="paper")
     env.reset()
     assert env.slots == 60
+
+
+def test_site_draws_pass_the_api_checks():
+    parallel_api_test(sixdma.parallel_env(draws=True), num_cycles=120)
+    check_env(sixdma.gym_env(draws=True), skip_render_check=True)
+
+
+def test_site_draws_replay_by_seed_and_are_the_cli_instances():
+    import os
+    import subprocess
+    import tomllib
+
+    env = sixdma.parallel_env(draws=True)
+    env.reset(seed=5)
+    a = env.plant_state()
+    env.reset(seed=6)
+    b = env.plant_state()
+    env.reset(seed=5)
+    assert env.plant_state() == a
+    assert a["targets_m"] != b["targets_m"] and a["uav_end_m"] != b["uav_end_m"]
+    # Without draws the shipped default plays its nominal instance.
+    fixed = sixdma.parallel_env()
+    fixed.reset(seed=5)
+    assert np.allclose(fixed.plant_state()["targets_m"], [[12.0, 8.0, 215.0], [-10.0, 12.0, 218.0], [4.0, -14.0, 212.0]])
+    # The vector environment's sub-environments play their own seeds' draws.
+    vec = sixdma.vector_env(num_envs=2, seed=5, draws=True)
+    vec.reset()
+    exe = os.environ.get("SIXDMA_BIN")
+    if exe:
+        text = subprocess.run([exe, "scenario", "draw", "--seed", "5"], check=True, capture_output=True, text=True).stdout
+        inst = tomllib.loads(text)
+        assert np.allclose(a["targets_m"], inst["targets"]["positions_m"], rtol=0, atol=1e-4)
+        assert np.allclose(a["uav_end_m"], inst["uav"]["end_m"], rtol=0, atol=1e-4)
+
+
+def test_draws_need_a_site():
+    with pytest.raises(ValueError, match="distribution"):
+        sixdma.parallel_env(scenario="paper", draws=True)
+    with pytest.raises(TypeError, match="draws"):
+        sixdma.gym_env(draws="yes")
