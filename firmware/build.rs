@@ -33,11 +33,22 @@ fn main() {
     let mut names: Vec<String> = (0..UAVS).map(|m| format!("uav{m}.blob")).collect();
     names.push("beam.blob".into());
     names.push("sixdma.blob".into());
+    let mut bytes = Vec::new();
     for name in &names {
         let src = dir.join(name);
         println!("cargo:rerun-if-changed={}", src.display());
         fs::copy(&src, out.join(name)).unwrap_or_else(|e| fail(&format!("{}: {e}", src.display())));
+        bytes.push(fs::read(&src).unwrap_or_else(|e| fail(&format!("{}: {e}", src.display()))));
     }
+    // A shared UAV actor (agent index 255) is one blob in every UAV slot: embedded once, the
+    // M slots borrow the same bytes (the core checks each slot as for distinct blobs).
+    let shared = bytes[1..UAVS].iter().all(|b| *b == bytes[0]);
+    let uav_blobs = if shared {
+        format!("{{ let uav = blob!(\"uav0.blob\"); [uav; {UAVS}] }}")
+    } else {
+        format!("[{}]", (0..UAVS).map(|m| format!("blob!(\"uav{m}.blob\")")).collect::<Vec<_>>().join(", "))
+    };
+    fs::write(out.join("uav_blobs.rs"), uav_blobs).unwrap_or_else(|e| fail(&format!("uav_blobs.rs: {e}")));
 
     let mode = match env::var("SIXDMA_FW_NUMERIC").as_deref() {
         Ok("fixed") | Err(_) => "FixedPass",

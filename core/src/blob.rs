@@ -89,7 +89,7 @@ impl Scheme {
 pub struct BlobMeta<'a> {
     /// Which agent the weights drive.
     pub agent: AgentKind,
-    /// UAV index for [`AgentKind::Uav`], else 0.
+    /// UAV index for [`AgentKind::Uav`] ([`SHARED_UAV_INDEX`]: one actor for every UAV), else 0.
     pub agent_index: u8,
     /// Training scheme of the weights.
     pub scheme: Scheme,
@@ -221,13 +221,19 @@ pub fn decode(blob: &[u8]) -> Result<BlobMeta<'_>, BlobError> {
     Ok(meta)
 }
 
+/// The `agent_index` of a UAV blob that drives every UAV (a shared actor): the M UAV slots may
+/// then hold one and the same blob, so a firmware image stores it once.
+pub const SHARED_UAV_INDEX: u8 = u8::MAX;
+
 impl BlobMeta<'_> {
-    /// Checks that this blob is the one a controller slot needs.
+    /// Checks that this blob is the one a controller slot needs (a shared UAV blob fits every
+    /// UAV slot).
     pub fn expect(&self, agent: AgentKind, agent_index: u8, fingerprint: u64, shapes: &[LayerShape]) -> Result<(), BlobError> {
         if self.fingerprint != fingerprint {
             return Err(BlobError::FingerprintMismatch { expected: fingerprint, found: self.fingerprint });
         }
-        if self.agent != agent || self.agent_index != agent_index {
+        let shared = agent == AgentKind::Uav && self.agent_index == SHARED_UAV_INDEX;
+        if self.agent != agent || (self.agent_index != agent_index && !shared) {
             return Err(BlobError::WrongAgent);
         }
         if self.layers.as_slice() != shapes {

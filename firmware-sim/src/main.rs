@@ -73,6 +73,8 @@ export-random options:
   --out DIR  --weights-seed W  --storage f32|q16  --scheme NAME
   --beam-head direct|structured  (default direct: the beam actor outputs beams; structured:
                                   2M head parameters, sixdma_core::beam_head)
+  --shared-uav                   one UAV actor in every UAV slot (agent index 255, the same
+                                 bytes in uav0 … uav3.blob; the firmware embeds it once)
 ";
 
 struct Args {
@@ -305,10 +307,14 @@ fn cmd_export_random(mut args: Args) -> Result<(), Failure> {
         Some("structured") => sixdma_core::beam_head::BeamHead::Structured,
         Some(other) => return Err(usage(format!("--beam-head: expected direct or structured, got `{other}`"))),
     };
+    let shared = args.flag("--shared-uav");
     args.finish().map_err(usage)?;
-    WeightSet::random_with_head(seed, storage, scheme, head)
-        .write_dir(&out)
-        .map_err(|e| usage(format!("{}: cannot write blobs: {e}", out.display())))?;
+    let set = if shared {
+        WeightSet::random_shared_uav(seed, storage, scheme, head)
+    } else {
+        WeightSet::random_with_head(seed, storage, scheme, head)
+    };
+    set.write_dir(&out).map_err(|e| usage(format!("{}: cannot write blobs: {e}", out.display())))?;
     println!("wrote random weights (seed {seed}) to {}", out.display());
     Ok(())
 }

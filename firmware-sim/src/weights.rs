@@ -159,13 +159,26 @@ impl WeightSet {
 
     /// A generated set: every word drawn as `how` says, SplitMix64 seeded per agent from `seed`.
     pub fn generated(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead, how: WordDraw) -> Self {
+        Self::generated_with(seed, storage, scheme, head, how, false)
+    }
+
+    /// [`WeightSet::random_with_head`] with one shared UAV actor: UAV 0's weights in every UAV
+    /// slot, agent index [`sixdma_core::blob::SHARED_UAV_INDEX`], byte-identical blobs (what
+    /// `sixdma export` writes for `--shared-uav-actor`; the firmware embeds it once).
+    pub fn random_shared_uav(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead) -> Self {
+        Self::generated_with(seed, storage, scheme, head, WordDraw::HeUniform, true)
+    }
+
+    fn generated_with(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead, how: WordDraw, shared_uav: bool) -> Self {
         let names = blob_file_names();
         let beam_shapes: &[LayerShape] = &head.shapes();
         let blobs = core::array::from_fn(|i| {
             // A distinct stream per slot: the same seed gives the same blob for a slot
             // whatever the other slots are.
-            let mut rng = SplitMix64::new(seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(i as u64 + 1)));
+            let stream = if shared_uav && i < UAVS { 0 } else { i as u64 };
+            let mut rng = SplitMix64::new(seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(stream + 1)));
             let (agent, index, shapes): (AgentKind, u8, &[LayerShape]) = match i {
+                i if i < UAVS && shared_uav => (AgentKind::Uav, sixdma_core::blob::SHARED_UAV_INDEX, &UavActor::SHAPES),
                 i if i < UAVS => (AgentKind::Uav, i as u8, &UavActor::SHAPES),
                 i if i == UAVS => (AgentKind::Beam, 0, beam_shapes),
                 _ => (AgentKind::SixDma, 0, &SixDmaActor::SHAPES),
@@ -180,6 +193,7 @@ impl WeightSet {
             BeamHead::Direct => "",
             BeamHead::Structured => ", structured beam head",
         };
+        let head_name = if shared_uav { format!("{head_name}, one shared UAV actor") } else { head_name.to_string() };
         let draw_name = match how {
             WordDraw::HeUniform => "random (He-uniform".to_string(),
             WordDraw::Extreme(a) => format!("extreme (every word ±{a:e}"),

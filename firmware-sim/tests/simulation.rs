@@ -310,6 +310,37 @@ fn controller_refuses_blobs_in_the_wrong_slot() {
     assert_eq!(Controller::load(&misplaced, InferenceMode::F32).unwrap_err().agent, AgentKind::Beam);
 }
 
+/// A shared UAV actor: one blob (agent index 255) in every UAV slot, byte-identical files, the
+/// same slice borrowed M times (as the firmware embeds it); each UAV's action is the shared
+/// actor's on its own observation. A shared blob is still refused in the beam or 6DMA slot.
+#[test]
+fn a_shared_uav_blob_drives_every_uav_slot() {
+    use sixdma_core::beam_head::BeamHead;
+    use sixdma_core::blob::SHARED_UAV_INDEX;
+    use sixdma_core::mlp::Numeric;
+    let w = firmware_sim::weights::WeightSet::random_shared_uav(3, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let b = w.blobs();
+    assert!(b.uav.iter().all(|u| *u == b.uav[0]));
+    assert_eq!(sixdma_core::blob::decode(b.uav[0]).unwrap().agent_index, SHARED_UAV_INDEX);
+    let one = WeightBlobs { uav: [b.uav[0]; UAVS], ..b };
+    let ctrl = Controller::load(&one, InferenceMode::F32).unwrap();
+    let mut env = Env::new(Scenario::paper_default(), ctrl.scheme()).unwrap();
+    env.reset(9);
+    let obs = env.observe();
+    let own = ctrl.infer_uav_in(0, &obs).action;
+    for m in 1..UAVS {
+        let mut swapped = obs;
+        swapped.uav.swap(0, m);
+        assert_eq!(ctrl.infer_uav_in(m, &swapped).action, own, "UAV {m} runs the same actor");
+    }
+    let mut state = ControllerState::new();
+    while !env.done() {
+        assert_eq!(run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).unwrap().hard_violations(), 0);
+    }
+    let wrong = WeightBlobs { beam: b.uav[0], ..one };
+    assert_eq!(Controller::load(&wrong, InferenceMode::F32).unwrap_err().agent, AgentKind::Beam);
+}
+
 /// The structured beam head in the simulated controller: loaded from its own blob shapes, run
 /// clean in both passes, NaN parameters sent to the shield's fallback, and priced with its
 /// closed form on top of a smaller actor.

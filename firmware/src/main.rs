@@ -180,7 +180,8 @@ fn main() -> ! {
     let _ = writeln!(out, "@calib insn=200000 ticks={}", t0.wrapping_sub(t1) & 0x00FF_FFFF);
 
     let blobs = WeightBlobs {
-        uav: [blob!("uav0.blob"), blob!("uav1.blob"), blob!("uav2.blob"), blob!("uav3.blob")],
+        // A shared UAV actor's four files are byte-identical: build.rs then embeds uav0.blob once.
+        uav: include!(concat!(env!("OUT_DIR"), "/uav_blobs.rs")),
         beam: blob!("beam.blob"),
         sixdma: blob!("sixdma.blob"),
     };

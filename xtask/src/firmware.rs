@@ -515,10 +515,14 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
         .map(fields)
         .and_then(|f| f.get("stack_bytes_peak").copied())
         .ok_or("no @ram line")?;
-    m.weights_bytes = ["uav0", "uav1", "uav2", "uav3", "beam", "sixdma"]
+    // Distinct blobs only: a shared UAV actor's identical files are embedded once (firmware/build.rs).
+    let mut blobs: Vec<Vec<u8>> = ["uav0", "uav1", "uav2", "uav3", "beam", "sixdma"]
         .iter()
-        .map(|n| std::fs::metadata(weights.join(format!("{n}.blob"))).map(|md| md.len()).unwrap_or(0))
-        .sum();
+        .map(|n| std::fs::read(weights.join(format!("{n}.blob"))).unwrap_or_default())
+        .collect();
+    blobs.sort();
+    blobs.dedup();
+    m.weights_bytes = blobs.iter().map(|b| b.len() as u64).sum();
     Ok(m)
 }
 

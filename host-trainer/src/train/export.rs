@@ -91,9 +91,10 @@ pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String
         type Job<'a> = (String, AgentKind, u8, &'a [LayerShape], Vec<f32>);
         let mut jobs: Vec<Job> = Vec::new();
         for m in 0..UAVS {
-            // A shared UAV actor (one member) goes into every UAV's blob.
-            let member = if uav.shape.members == 1 { 0 } else { m };
-            jobs.push((format!("uav{m}.blob"), AgentKind::Uav, m as u8, &uav_shapes, member_words(uav, member)));
+            // A shared UAV actor (one member) goes into every UAV's blob, the same bytes each
+            // (agent index SHARED_UAV_INDEX), so a firmware image stores it once.
+            let (member, index) = if uav.shape.members == 1 { (0, sixdma_core::blob::SHARED_UAV_INDEX) } else { (m, m as u8) };
+            jobs.push((format!("uav{m}.blob"), AgentKind::Uav, index, &uav_shapes, member_words(uav, member)));
         }
         // The structured head's blob differs only in its output width (how the core tells them apart).
         let beam_shapes: &[LayerShape] = &sixdma_core::beam_head::BeamHead::from_outputs(beam.shape.outputs)
