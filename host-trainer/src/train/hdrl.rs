@@ -434,14 +434,7 @@ impl Run {
     pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
         let file = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?;
         let scenario = file.to_scenario()?;
-        let missions = if cfg.site_draws {
-            if file.distribution.is_none() {
-                return Err("site_draws needs a scenario with a `[distribution]` table (`sixdma train --site` takes a site file)".into());
-            }
-            super::teacher::Missions::Site(Box::new(file))
-        } else {
-            super::teacher::Missions::Fixed(scenario)
-        };
+        let missions = if cfg.site_draws { super::teacher::Missions::site(file)? } else { super::teacher::Missions::fixed(scenario) };
         cfg.scheme()?;
         cfg.validate_numbers()?;
         cfg.teacher.validate()?;

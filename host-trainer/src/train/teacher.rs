@@ -249,33 +249,38 @@ pub const SITE_VALIDATION_EPISODES: u64 = 20;
 /// validation (2 000 000 …) draw with seeds that `sixdma eval --draws` (7 000 000 … by
 /// default) does not use.
 #[derive(Clone, Debug)]
-pub enum Missions {
-    Fixed(Scenario),
-    Site(Box<crate::scenario_file::ScenarioFile>),
+pub struct Missions {
+    nominal: Scenario,
+    site: Option<crate::scenario_file::ScenarioFile>,
 }
 
 impl Missions {
+    /// Every episode plays `scenario`.
+    pub fn fixed(scenario: Scenario) -> Self {
+        Self { nominal: scenario, site: None }
+    }
+    /// Every episode plays its seed's draw of `site` (which must have a `[distribution]`).
+    pub fn site(site: crate::scenario_file::ScenarioFile) -> Result<Self, String> {
+        if site.distribution.is_none() {
+            return Err("site_draws needs a scenario with a `[distribution]` table (`sixdma train --site` takes a site file)".into());
+        }
+        Ok(Self { nominal: site.to_scenario()?, site: Some(site) })
+    }
     /// The scenario of the episode with environment seed `seed`.
     pub fn instance(&self, seed: u64) -> Result<Scenario, String> {
-        match self {
-            Missions::Fixed(s) => Ok(*s),
-            Missions::Site(site) => crate::site::draw(site, seed)?.instance.to_scenario(),
+        match &self.site {
+            None => Ok(self.nominal),
+            Some(site) => crate::site::draw(site, seed)?.instance.to_scenario(),
         }
     }
     /// The validation seeds.
     pub fn validation_seeds(&self) -> std::ops::Range<u64> {
-        let n = match self {
-            Missions::Fixed(_) => VALIDATION_EPISODES,
-            Missions::Site(_) => SITE_VALIDATION_EPISODES,
-        };
+        let n = if self.site.is_some() { SITE_VALIDATION_EPISODES } else { VALIDATION_EPISODES };
         VALIDATION_SEED..VALIDATION_SEED + n
     }
     /// The nominal scenario (a site's fixed values).
-    pub fn nominal(&self) -> Result<Scenario, String> {
-        match self {
-            Missions::Fixed(s) => Ok(*s),
-            Missions::Site(site) => site.to_scenario(),
-        }
+    pub fn nominal(&self) -> Scenario {
+        self.nominal
     }
 }
 
@@ -500,10 +505,7 @@ fn polish_beams(
     rng: &mut SplitMix64,
 ) -> Polish {
     // A direct head's polish grades beams at the nominal instance's radio and P_max.
-    let scenario = match missions.nominal() {
-        Ok(s) => s,
-        Err(_) => return Polish { objective: f32::NAN, validation: start, improved: false },
-    };
+    let scenario = missions.nominal();
     let base = super::beam_reward::BeamRewardModel::new(&scenario);
     let model = super::beam_reward::BeamRewardModel {
         sensing_snr_min: scenario.limits.sensing_snr_min * 10f32.powf(cfg.margin_db / 10.0),
