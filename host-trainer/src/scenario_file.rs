@@ -116,11 +116,13 @@ fn points<const K: usize>(list: &[[f64; 3]], key: &str) -> Result<[Vec3; K], Str
 
 impl ScenarioFile {
     /// Parses TOML text; errors name the key (serde's path) and line.
-    /// A `[distribution]` is validated against the file's site here, so a malformed one is
+    /// A `[distribution]` is validated against the file's site here (after the nominal
+    /// instance itself, so an error names the key that is wrong), so a malformed one is
     /// refused at load.
     pub fn parse(text: &str) -> Result<Self, String> {
         let file: Self = toml::from_str(text).map_err(|e| format!("invalid scenario: {e}"))?;
         if let Some(d) = &file.distribution {
+            file.to_scenario()?;
             d.validate(&file)?;
         }
         Ok(file)

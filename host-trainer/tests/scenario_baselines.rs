@@ -58,8 +58,10 @@ fn scenario_check_reports_feasible_and_binding() {
     assert!((ratios[0][1].as_f64().unwrap() - 1.0).abs() < 1e-6);
     assert!(ratios.iter().all(|r| r[1].as_f64().unwrap() > 0.5), "{ratios:?}");
     assert!(["rotation", "position", "neither"].contains(&value["gain_from"].as_str().unwrap()));
-    // Moving the targets 4x farther makes Γ_min unreachable, and the report says so.
-    let far = DEFAULT_TOML.replace(
+    // Moving the targets 4x farther makes Γ_min unreachable, and the report says so (the
+    // nominal instance alone: the site's target zone would refuse these targets).
+    let nominal = DEFAULT_TOML.split("[distribution]").next().unwrap();
+    let far = nominal.replace(
         "positions_m = [[12.0, 8.0, 215.0], [-10.0, 12.0, 218.0], [4.0, -14.0, 212.0]]",
         "positions_m = [[48.0, 32.0, 260.0], [-40.0, 48.0, 272.0], [16.0, -56.0, 248.0]]",
     );

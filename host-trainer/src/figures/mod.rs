@@ -129,6 +129,8 @@ impl GridPoint {
     /// The scenario file of this point: `base` (TOML) with three keys overridden.
     pub fn scenario_file(&self, base: &str) -> Result<ScenarioFile, String> {
         let mut f = ScenarioFile::parse(base)?;
+        // A grid point is a fixed instance: its P_max may lie outside a site's range.
+        f.distribution = None;
         f.radio.tx_power_mw_max = self.p_max_mw as f64;
         f.time.sixdma_period_slots = self.t_r_slots as usize;
         f.radio.element_pattern = match self.pattern {
