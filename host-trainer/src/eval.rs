@@ -597,3 +597,49 @@ pub fn render_draws(rows: &[DrawRow], s: &DrawsSummary) -> String {
     ));
     out
 }
+
+/// `sixdma eval --draws --plot DIR`: `DIR/draws.csv` (one row per draw) and the histogram of
+/// the learned / optimizer fractions (`DIR/draws_fraction.{png,svg}`), with the mean and the
+/// issue's 0.92 marked. Returns the files written.
+#[cfg(feature = "trainer")]
+pub fn plot_draws(dir: &Path, rows: &[DrawRow], s: &DrawsSummary, run: &str) -> Result<Vec<std::path::PathBuf>, String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let mut csv = String::from(
+        "draw_seed,redraws,tx_power_mw_max,learned_bps_hz,optimizer_bps_hz,fraction_of_optimizer,sensing_shortfall_slots,slots,hard_violations,destination_misses\n",
+    );
+    for r in rows {
+        let e = &r.learned;
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{}\n",
+            r.draw_seed,
+            r.redraws,
+            r.tx_power_mw_max,
+            e.sum_rate_bps_hz,
+            r.optimizer.sum_rate_bps_hz,
+            r.fraction_of_optimizer,
+            e.sensing_shortfall_slots,
+            e.slots,
+            e.hard_violations,
+            e.destination_misses
+        ));
+    }
+    let csv_path = dir.join("draws.csv");
+    std::fs::write(&csv_path, csv).map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+    let values: Vec<f64> = rows.iter().map(|r| r.fraction_of_optimizer as f64).collect();
+    let top = values.iter().copied().fold(1.0f64, f64::max).max(1.0);
+    let plot = crate::figures::plots::Histogram {
+        title: "learned / optimizer sum rate over drawn instances".into(),
+        subtitle: format!(
+            "{run} ({}), {} draws from seed {}: mean {:.3}, worst {:.3}, 10th percentile {:.3}",
+            s.numeric, s.draws, s.first_draw_seed, s.mean_fraction_of_optimizer, s.worst_fraction_of_optimizer, s.p10_fraction_of_optimizer
+        ),
+        x_label: "fraction of the draw's own optimiser".into(),
+        values,
+        range: (0.0, (top * 20.0).ceil() / 20.0),
+        bins: ((top * 20.0).ceil() as usize).max(1),
+        marks: vec![(s.mean_fraction_of_optimizer as f64, "mean".into()), (0.92, "issue 22's target mean, 0.92".into())],
+    };
+    let mut files = crate::figures::plots::save_histogram(dir, "draws_fraction", &plot)?;
+    files.push(csv_path);
+    Ok(files)
+}

@@ -140,6 +140,10 @@ enum Command {
         /// First draw seed (draw i uses seed draw_seed + i for its instance and its episode).
         #[arg(long, default_value_t = 7_000_000, requires = "draws")]
         draw_seed: u64,
+        /// With --draws: also write DIR/draws.csv (one row per draw) and the histogram of the
+        /// learned / optimizer fractions, DIR/draws_fraction.{png,svg}.
+        #[arg(long, requires = "draws")]
+        plot: Option<PathBuf>,
     },
     /// The paper's Section V (Figs. 5–10, Table III) and our additions: a job list, its
     /// jobs, and the render into CSVs, PNG/SVG figures and RESULTS.md.
@@ -596,6 +600,7 @@ fn main() -> ExitCode {
             error_seed,
             draws,
             draw_seed,
+            plot,
         } => (|| {
             let errors = sixdma_host::perception::InputErrors {
                 csi_error_db: *csi_error_db,
@@ -625,6 +630,10 @@ fn main() -> ExitCode {
                     ));
                 }
                 let (rows, summary) = sixdma_host::eval::evaluate_draws(&run.join("weights"), &site, *n, *draw_seed, mode)?;
+                if let Some(dir) = plot {
+                    let files = sixdma_host::eval::plot_draws(dir, &rows, &summary, &run.display().to_string())?;
+                    eprintln!("wrote {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+                }
                 return if *json {
                     let mut lines = rows.iter().map(serde_json::to_string).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
                     lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);

@@ -469,3 +469,17 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     assert!(errors.levels.iter().all(|l| l.rows.len() == 3 && l.rows.iter().all(|r| r.hard_violations == 0)));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn a_histogram_counts_every_finite_value_once_clamped_to_its_range() {
+    let h = sixdma_host::figures::plots::Histogram {
+        title: String::new(),
+        subtitle: String::new(),
+        x_label: String::new(),
+        values: vec![-0.5, 0.0, 0.24, 0.25, 0.99, 1.0, 3.0, f64::NAN],
+        range: (0.0, 1.0),
+        bins: 4,
+        marks: vec![],
+    };
+    assert_eq!(h.counts(), vec![3, 1, 0, 3]);
+}

@@ -90,6 +90,13 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
     assert_ne!(rows[0].tx_power_mw_max, rows[1].tx_power_mw_max, "two draws, two instances");
     let (again, _) = sixdma_host::eval::evaluate_draws(&a.join("weights"), &site, 2, 7, f32_mode).unwrap();
     assert_eq!(again, rows);
+    // --plot: one CSV row per draw and the histogram in both formats.
+    let files = sixdma_host::eval::plot_draws(&a.join("draws"), &rows, &summary, "test").unwrap();
+    assert_eq!(files.len(), 3);
+    assert!(files.iter().all(|f| std::fs::metadata(f).unwrap().len() > 100), "{files:?}");
+    let csv = std::fs::read_to_string(a.join("draws/draws.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3);
+    assert!(csv.lines().nth(1).unwrap().starts_with("7,"));
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }

@@ -445,3 +445,86 @@ fn draw_heat<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &HeatPlot)
     }
     Ok(())
 }
+
+/// A histogram of values in `[lo, hi]` with `bins` equal bins (values outside are clamped to
+/// the end bins), and optional vertical reference lines with their legend names.
+#[derive(Clone, Debug)]
+pub struct Histogram {
+    pub title: String,
+    pub subtitle: String,
+    pub x_label: String,
+    pub values: Vec<f64>,
+    pub range: (f64, f64),
+    pub bins: usize,
+    pub marks: Vec<(f64, String)>,
+}
+
+impl Histogram {
+    /// The count in each bin.
+    pub fn counts(&self) -> Vec<u32> {
+        let (lo, hi) = self.range;
+        let mut counts = vec![0u32; self.bins.max(1)];
+        let last = counts.len() - 1;
+        for v in self.values.iter().filter(|v| v.is_finite()) {
+            let i = ((v - lo) / (hi - lo) * counts.len() as f64).floor();
+            counts[(i.max(0.0) as usize).min(last)] += 1;
+        }
+        counts
+    }
+}
+
+pub fn save_histogram(dir: &Path, name: &str, plot: &Histogram) -> Result<Vec<PathBuf>, String> {
+    save_both!(dir, name, |root: &DrawingArea<_, Shift>| draw_histogram(root, plot))
+}
+
+fn draw_histogram<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Histogram) -> Result<(), String> {
+    root.fill(&WHITE).map_err(de)?;
+    let (lo, hi) = plot.range;
+    if !(hi > lo) || plot.bins == 0 {
+        return Err("histogram: the range must be non-empty and the bins at least 1".into());
+    }
+    let counts = plot.counts();
+    let top = counts.iter().copied().max().unwrap_or(0).max(1) as f64 * 1.1;
+    let area = root.titled(&plot.title, (FONT, 24)).map_err(de)?;
+    let area = area.titled(&plot.subtitle, (FONT, 15)).map_err(de)?;
+    let mut chart =
+        ChartBuilder::on(&area).margin(16).x_label_area_size(50).y_label_area_size(60).build_cartesian_2d(lo..hi, 0.0..top).map_err(de)?;
+    chart
+        .configure_mesh()
+        .x_desc(plot.x_label.as_str())
+        .y_desc("draws")
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .x_label_formatter(&|v: &f64| fmt_num(*v))
+        .y_label_formatter(&|v: &f64| fmt_num(*v))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(de)?;
+    let width = (hi - lo) / counts.len() as f64;
+    let fill = color_of("proposed");
+    chart
+        .draw_series(counts.iter().enumerate().map(|(i, c)| {
+            let x = lo + i as f64 * width;
+            Rectangle::new([(x, 0.0), (x + width, *c as f64)], fill.mix(0.7).filled())
+        }))
+        .map_err(de)?;
+    for (k, (x, name)) in plot.marks.iter().enumerate() {
+        let color = if k == 0 { BLACK } else { RED };
+        chart
+            .draw_series(DashedLineSeries::new(vec![(*x, 0.0), (*x, top)], 4, 4, color.stroke_width(2)))
+            .map_err(de)?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2)));
+    }
+    if !plot.marks.is_empty() {
+        chart
+            .configure_series_labels()
+            .label_font((FONT, 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(de)?;
+    }
+    Ok(())
+}
