@@ -494,64 +494,64 @@ pub fn evaluate_draws(
     if draws == 0 {
         return Err("--draws must be at least 1".into());
     }
-    let one = |seed: u64| -> Result<DrawRow, String> {
+    // One draw with a loaded controller (each worker loads the blobs once).
+    let one = |ctrl: &Controller<'_>, seed: u64| -> Result<DrawRow, String> {
         let d = crate::site::draw(site, seed)?;
         let scenario = d.instance.to_scenario()?;
-        with_controller(weights_dir, mode, |ctrl| {
-            let learned = EpisodeEval::from_metrics(seed, play_episode(ctrl, scenario, seed, |_| {})?.metrics());
-            let o = crate::baselines::run_episode(scenario, ctrl.scheme(), Policy::Optimizer, seed)?;
-            let optimizer = EpisodeEval::from_baseline(&o, scenario.slots as u32);
-            let fraction = if optimizer.sum_rate_bps_hz > 0.0 { learned.sum_rate_bps_hz / optimizer.sum_rate_bps_hz } else { 0.0 };
-            Ok(DrawRow {
-                draw_seed: seed,
-                redraws: d.redraws,
-                tx_power_mw_max: d.instance.radio.tx_power_mw_max,
-                learned,
-                optimizer,
-                fraction_of_optimizer: fraction,
-            })
+        let learned = EpisodeEval::from_metrics(seed, play_episode(ctrl, scenario, seed, |_| {})?.metrics());
+        let o = crate::baselines::run_episode(scenario, ctrl.scheme(), Policy::Optimizer, seed)?;
+        let optimizer = EpisodeEval::from_baseline(&o, scenario.slots as u32);
+        let fraction = if optimizer.sum_rate_bps_hz > 0.0 { learned.sum_rate_bps_hz / optimizer.sum_rate_bps_hz } else { 0.0 };
+        Ok(DrawRow {
+            draw_seed: seed,
+            redraws: d.redraws,
+            tx_power_mw_max: d.instance.radio.tx_power_mw_max,
+            learned,
+            optimizer,
+            fraction_of_optimizer: fraction,
         })
     };
     let workers = 2u64;
-    let results: Vec<Vec<(u64, Result<DrawRow, String>)>> = std::thread::scope(|scope| {
+    let results: Vec<Result<Vec<(u64, DrawRow)>, String>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..workers)
             .map(|w| {
                 let one = &one;
-                scope.spawn(move || (w..draws as u64).step_by(workers as usize).map(|i| (i, one(draw_seed + i))).collect::<Vec<_>>())
+                scope.spawn(move || {
+                    with_controller(weights_dir, mode, |ctrl| {
+                        (w..draws as u64).step_by(workers as usize).map(|i| one(ctrl, draw_seed + i).map(|r| (i, r))).collect()
+                    })
+                })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().unwrap_or_default()).collect()
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("an evaluation worker stopped".into()))).collect()
     });
-    let mut indexed: Vec<(u64, Result<DrawRow, String>)> = results.into_iter().flatten().collect();
-    if indexed.len() != draws as usize {
-        return Err("an evaluation worker stopped".into());
+    let mut indexed: Vec<(u64, DrawRow)> = Vec::with_capacity(draws as usize);
+    for part in results {
+        indexed.extend(part?);
     }
     indexed.sort_by_key(|(i, _)| *i);
-    let rows = indexed.into_iter().map(|(_, r)| r).collect::<Result<Vec<_>, _>>()?;
+    let rows: Vec<DrawRow> = indexed.into_iter().map(|(_, r)| r).collect();
     let fractions: Vec<f32> = rows.iter().map(|r| r.fraction_of_optimizer).collect();
-    let n = rows.len() as f32;
-    let met = |f: &dyn Fn(&DrawRow) -> &EpisodeEval| {
-        let slots: u32 = rows.iter().map(|r| f(r).slots).sum();
-        let short: u32 = rows.iter().map(|r| f(r).sensing_shortfall_slots).sum();
-        if slots == 0 { 0.0 } else { 1.0 - short as f32 / slots as f32 }
-    };
+    // The controller's and the optimiser's totals over the draws, as `sixdma eval` sums episodes.
+    let learned = row("learned", &rows.iter().map(|r| r.learned).collect::<Vec<_>>());
+    let optimizer = row("optimizer", &rows.iter().map(|r| r.optimizer).collect::<Vec<_>>());
     let worst = rows.iter().min_by(|a, b| a.fraction_of_optimizer.total_cmp(&b.fraction_of_optimizer));
     let summary = DrawsSummary {
         draws,
         first_draw_seed: draw_seed,
         numeric: mode.name(),
-        mean_fraction_of_optimizer: fractions.iter().sum::<f32>() / n,
+        mean_fraction_of_optimizer: fractions.iter().sum::<f32>() / rows.len() as f32,
         worst_fraction_of_optimizer: worst.map_or(0.0, |r| r.fraction_of_optimizer),
         p10_fraction_of_optimizer: quantile(&fractions, 0.1),
         worst_draw_seed: worst.map_or(draw_seed, |r| r.draw_seed),
-        learned_mean_sum_rate_bps_hz: rows.iter().map(|r| r.learned.sum_rate_bps_hz).sum::<f32>() / n,
-        optimizer_mean_sum_rate_bps_hz: rows.iter().map(|r| r.optimizer.sum_rate_bps_hz).sum::<f32>() / n,
-        sensing_met_fraction: met(&|r| &r.learned),
-        optimizer_sensing_met_fraction: met(&|r| &r.optimizer),
-        hard_violations: rows.iter().map(|r| r.learned.hard_violations).sum(),
-        destination_misses: rows.iter().map(|r| r.learned.destination_misses).sum(),
-        optimizer_hard_violations: rows.iter().map(|r| r.optimizer.hard_violations).sum(),
-        optimizer_destination_misses: rows.iter().map(|r| r.optimizer.destination_misses).sum(),
+        learned_mean_sum_rate_bps_hz: learned.mean_sum_rate_bps_hz,
+        optimizer_mean_sum_rate_bps_hz: optimizer.mean_sum_rate_bps_hz,
+        sensing_met_fraction: learned.sensing_met_fraction,
+        optimizer_sensing_met_fraction: optimizer.sensing_met_fraction,
+        hard_violations: learned.hard_violations,
+        destination_misses: learned.destination_misses,
+        optimizer_hard_violations: optimizer.hard_violations,
+        optimizer_destination_misses: optimizer.destination_misses,
         redraws: rows.iter().map(|r| r.redraws).sum(),
     };
     Ok((rows, summary))
