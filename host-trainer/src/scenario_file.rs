@@ -121,11 +121,17 @@ impl ScenarioFile {
     /// refused at load.
     pub fn parse(text: &str) -> Result<Self, String> {
         let file: Self = toml::from_str(text).map_err(|e| format!("invalid scenario: {e}"))?;
-        if let Some(d) = &file.distribution {
-            file.to_scenario()?;
-            d.validate(&file)?;
+        file.validated()
+    }
+
+    /// The file, once its `[distribution]` (if any) is valid for its site: the check every
+    /// reader of a scenario file makes ([`Self::parse`], the Python package's JSON tables).
+    pub fn validated(self) -> Result<Self, String> {
+        if let Some(d) = &self.distribution {
+            self.to_scenario()?;
+            d.validate(&self)?;
         }
-        Ok(file)
+        Ok(self)
     }
 
     pub fn default_file() -> Self {

@@ -103,26 +103,28 @@ fn parse_scheme(name: &str) -> PyResult<Scheme> {
 }
 
 /// `kind`: "default" (scenarios/default.toml, compiled in), "paper" (the core's
-/// `Scenario::paper_default`), "toml" (TOML text), "json" (the TOML's tables as JSON).
-fn scenario_from(kind: &str, text: &str) -> Result<Scenario, String> {
-    match kind {
-        "default" => scenario_file::load(None).map(|(_, s)| s),
+/// `Scenario::paper_default`), "toml" (TOML text), "json" (the TOML's tables as JSON). The
+/// scenario, and the file it came from (none for "paper"), parsed once.
+fn scenario_from(kind: &str, text: &str) -> Result<(Scenario, Option<ScenarioFile>), String> {
+    let file = match kind {
+        "default" => ScenarioFile::default_file(),
         "paper" => {
             let s = Scenario::paper_default();
             s.validate().map_err(|e| format!("invalid scenario: {e}"))?;
-            Ok(s)
+            return Ok((s, None));
         }
-        "toml" => ScenarioFile::parse(text)?.to_scenario(),
+        "toml" => ScenarioFile::parse(text)?,
         "json" => {
             let de = &mut serde_json::Deserializer::from_str(text);
             let file: ScenarioFile = serde_path_to_error::deserialize(de).map_err(|e| {
                 let path = e.path().to_string();
                 if path == "." { format!("invalid scenario: {}", e.inner()) } else { format!("invalid scenario at `{path}`: {}", e.inner()) }
             })?;
-            file.to_scenario()
+            file.validated()?
         }
-        other => Err(format!("unknown scenario kind {other:?}")),
-    }
+        other => return Err(format!("unknown scenario kind {other:?}")),
+    };
+    Ok((file.to_scenario()?, Some(file)))
 }
 
 fn read_f32<const K: usize>(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<[f32; K]> {
@@ -327,25 +329,16 @@ fn metrics_dict<'py>(py: Python<'py>, m: &EpisodeMetrics) -> PyResult<Bound<'py,
     Ok(d)
 }
 
-/// The site whose `[distribution]` every reset draws from (`draws=True`), for the kinds that
-/// are scenario files: "default", "toml", "json".
-fn site_from(kind: &str, text: &str) -> Result<ScenarioFile, String> {
-    let file = match kind {
-        "default" => ScenarioFile::default_file(),
-        "toml" => ScenarioFile::parse(text)?,
-        "json" => {
-            let file: ScenarioFile = serde_json::from_str(text).map_err(|e| format!("invalid scenario: {e}"))?;
-            if let Some(d) = &file.distribution {
-                d.validate(&file)?;
-            }
-            file
+/// The site whose `[distribution]` every reset draws from (`draws=True`): `file` as
+/// [`scenario_from`] parsed it, which must be a scenario file with that table.
+fn site_from(kind: &str, file: Option<ScenarioFile>) -> Result<ScenarioFile, String> {
+    match file {
+        None => Err(format!("`draws=True` needs a scenario file with a [distribution] table, not the {kind:?} scenario")),
+        Some(f) if f.distribution.is_none() => {
+            Err("`draws=True` needs a scenario with a [distribution] table (a site, docs/site.md); this one is a fixed instance".into())
         }
-        other => return Err(format!("`draws=True` needs a scenario file with a [distribution] table, not the {other:?} scenario")),
-    };
-    if file.distribution.is_none() {
-        return Err("`draws=True` needs a scenario with a [distribution] table (a site, docs/site.md); this one is a fixed instance".into());
+        Some(f) => Ok(f),
     }
-    Ok(file)
 }
 
 /// The environment of `seed`'s episode: on a site, the instance drawn with that seed.
@@ -374,8 +367,8 @@ impl CoreEnv {
     #[pyo3(signature = (kind, text, scheme, draws = false))]
     fn new(kind: &str, text: &str, scheme: &str, draws: bool) -> PyResult<Self> {
         let scheme = parse_scheme(scheme)?;
-        let scenario = scenario_from(kind, text).map_err(py_err)?;
-        let site = if draws { Some(site_from(kind, text).map_err(py_err)?) } else { None };
+        let (scenario, file) = scenario_from(kind, text).map_err(py_err)?;
+        let site = if draws { Some(site_from(kind, file).map_err(py_err)?) } else { None };
         let env = Env::new(scenario, scheme).map_err(|e| PyValueError::new_err(format!("invalid scenario: {e}")))?;
         Ok(CoreEnv { env, site, seed: 0, hu: None, state: ControllerState::new() })
     }
@@ -690,7 +683,7 @@ impl CoreController {
     /// Whole episodes through the core (seeds `seed`, `seed + 1`, …): per episode the
     /// environment's metrics, the controller's own audit and the trace hash.
     fn evaluate<'py>(&self, py: Python<'py>, kind: &str, text: &str, episodes: u32, seed: u64) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        let scenario = scenario_from(kind, text).map_err(py_err)?;
+        let (scenario, _) = scenario_from(kind, text).map_err(py_err)?;
         let ctrl = self.controller()?;
         let mut env = Env::new(scenario, self.scheme).map_err(|e| PyValueError::new_err(format!("invalid scenario: {e}")))?;
         let mut rows = Vec::new();
@@ -720,7 +713,7 @@ impl CoreController {
     /// The bit-exact text trace of one episode (firmware-sim/README.md), as `cargo xtask sim`
     /// and the firmware write it.
     fn trace(&self, kind: &str, text: &str, seed: u64) -> PyResult<String> {
-        let scenario = scenario_from(kind, text).map_err(py_err)?;
+        let (scenario, _) = scenario_from(kind, text).map_err(py_err)?;
         let ctrl = self.controller()?;
         let mut env = Env::new(scenario, self.scheme).map_err(|e| PyValueError::new_err(format!("invalid scenario: {e}")))?;
         env.reset(seed);

@@ -193,3 +193,10 @@ def test_draws_need_a_site():
         sixdma.parallel_env(scenario="paper", draws=True)
     with pytest.raises(TypeError, match="draws"):
         sixdma.gym_env(draws="yes")
+    # A site given as a dict is validated like a TOML file: the key is named.
+    import tomllib
+
+    site = tomllib.loads(_core.DEFAULT_SCENARIO_TOML)
+    site["distribution"]["missions"]["length_m"] = [450.0, 250.0]
+    with pytest.raises(ValueError, match="distribution.missions.length_m"):
+        sixdma.parallel_env(scenario=site)
