@@ -252,19 +252,26 @@ pub const SITE_VALIDATION_EPISODES: u64 = 20;
 pub struct Missions {
     nominal: Scenario,
     site: Option<crate::scenario_file::ScenarioFile>,
+    /// The validation episodes' seeds and instances, drawn once: every round plays them.
+    validation: Vec<(u64, Scenario)>,
 }
 
 impl Missions {
     /// Every episode plays `scenario`.
     pub fn fixed(scenario: Scenario) -> Self {
-        Self { nominal: scenario, site: None }
+        let validation = (VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES).map(|s| (s, scenario)).collect();
+        Self { nominal: scenario, site: None, validation }
     }
     /// Every episode plays its seed's draw of `site` (which must have a `[distribution]`).
     pub fn site(site: crate::scenario_file::ScenarioFile) -> Result<Self, String> {
         if site.distribution.is_none() {
             return Err("site_draws needs a scenario with a `[distribution]` table (`sixdma train --site` takes a site file)".into());
         }
-        Ok(Self { nominal: site.to_scenario()?, site: Some(site) })
+        let mut m = Self { nominal: site.to_scenario()?, site: Some(site), validation: Vec::new() };
+        m.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
+            .map(|s| m.instance(s).map(|scenario| (s, scenario)))
+            .collect::<Result<_, _>>()?;
+        Ok(m)
     }
     /// The scenario of the episode with environment seed `seed`.
     pub fn instance(&self, seed: u64) -> Result<Scenario, String> {
@@ -273,10 +280,9 @@ impl Missions {
             Some(site) => crate::site::draw(site, seed)?.instance.to_scenario(),
         }
     }
-    /// The validation seeds.
-    pub fn validation_seeds(&self) -> std::ops::Range<u64> {
-        let n = if self.site.is_some() { SITE_VALIDATION_EPISODES } else { VALIDATION_EPISODES };
-        VALIDATION_SEED..VALIDATION_SEED + n
+    /// The validation episodes: (environment seed, instance).
+    pub fn validation(&self) -> &[(u64, Scenario)] {
+        &self.validation
     }
     /// The nominal scenario (a site's fixed values).
     pub fn nominal(&self) -> Scenario {
@@ -289,8 +295,7 @@ impl Missions {
 fn validate(missions: &Missions, scheme: Scheme, layer1: &MultiTd3, layer2: &MultiTd3) -> Result<(f32, f32), String> {
     let (mut rate, mut met, mut slots) = (0.0f32, 0u32, 0u32);
     let layout = layout_of(layer2);
-    for seed in missions.validation_seeds() {
-        let scenario = missions.instance(seed)?;
+    for &(seed, scenario) in missions.validation() {
         let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
         env.reset(seed);
         while !env.done() {
@@ -316,13 +321,11 @@ fn validate(missions: &Missions, scheme: Scheme, layer1: &MultiTd3, layer2: &Mul
 /// The optimiser's mean sum rate on the validation episodes (the ceiling the rounds report
 /// against: for a fixed scenario `sixdma baseline --policy optimizer --seed 2000000 --episodes 5`).
 fn validation_ceiling(missions: &Missions, scheme: Scheme) -> Result<f32, String> {
-    let seeds = missions.validation_seeds();
-    let n = seeds.end - seeds.start;
     let mut total = 0.0f32;
-    for seed in seeds {
-        total += crate::baselines::mean_sum_rate_bps_hz(missions.instance(seed)?, scheme, Policy::Optimizer, seed, 1)?;
+    for &(seed, scenario) in missions.validation() {
+        total += crate::baselines::mean_sum_rate_bps_hz(scenario, scheme, Policy::Optimizer, seed, 1)?;
     }
-    Ok(total / n as f32)
+    Ok(total / missions.validation().len().max(1) as f32)
 }
 
 /// Seed of teacher episode `k` of training seed `seed`: a range of its own, apart from the
