@@ -37,8 +37,9 @@ fn main() {
     for name in &names {
         let src = dir.join(name);
         println!("cargo:rerun-if-changed={}", src.display());
-        fs::copy(&src, out.join(name)).unwrap_or_else(|e| fail(&format!("{}: {e}", src.display())));
-        bytes.push(fs::read(&src).unwrap_or_else(|e| fail(&format!("{}: {e}", src.display()))));
+        let blob = fs::read(&src).unwrap_or_else(|e| fail(&format!("{}: {e}", src.display())));
+        fs::write(out.join(name), &blob).unwrap_or_else(|e| fail(&format!("{}: {e}", out.join(name).display())));
+        bytes.push(blob);
     }
     // A shared UAV actor (agent index 255) is one blob in every UAV slot: embedded once, the
     // M slots borrow the same bytes (the core checks each slot as for distinct blobs).
