@@ -26,7 +26,7 @@ use sixdma_core::{C32, Vec3};
 
 use crate::beams;
 use crate::feasibility::{mrt, scenario_geometry};
-use crate::planner::{self, Planner, plan_family};
+use crate::planner::{self, Planner, Stations, plan_family};
 use crate::state::{Geometry, evaluate};
 use sixdma_core::slot::SixDmaCommand;
 
@@ -139,6 +139,8 @@ pub struct BaselinePolicy {
     pub plan_scheme: Option<Scheme>,
     /// The optimiser's pose plan scores the coming window alone (see [`Planner::pose_with_horizon`]).
     pub myopic: bool,
+    /// The stations the optimiser's plan flies to.
+    pub stations: Stations,
 }
 
 impl BaselinePolicy {
@@ -152,6 +154,7 @@ impl BaselinePolicy {
             planner: None,
             plan_scheme: None,
             myopic: false,
+            stations: Stations::Hover,
         }
     }
 
@@ -163,7 +166,9 @@ impl BaselinePolicy {
     /// The planner, made at the first call for this policy's aimed Γ_min.
     fn planner(&mut self, s: &sixdma_core::scenario::Scenario) -> &mut Planner {
         let gamma_aim = self.gamma_min_aimed(s);
-        self.planner.get_or_insert_with(|| Planner::new(gamma_aim))
+        let planner = self.planner.get_or_insert_with(|| Planner::new(gamma_aim));
+        planner.station_kind = self.stations;
+        planner
     }
 
     /// The pose command at a due slot: the planner's pose for the optimiser (commanded
@@ -300,8 +305,9 @@ pub struct EpisodeSummary {
     /// Wall time of the whole episode's decisions over K, milliseconds (the optimiser: every
     /// plan it compared, and the hover search when this episode ran it).
     pub plan_ms_per_slot: f64,
-    /// The optimiser: the plan it kept, `kind:scheme` (kind `optimizer`, `optimizer-myopic` or
-    /// `detour`; the scheme whose freedom the plan used); None otherwise.
+    /// The optimiser: the plan it kept, `kind:scheme` (kind `optimizer`, `optimizer-myopic`,
+    /// `optimizer-route`, `optimizer-route-myopic` or `detour`; the scheme whose freedom the
+    /// plan used); None otherwise.
     pub plan: Option<String>,
     pub trace_hash: String,
 }
@@ -381,23 +387,34 @@ fn play_baseline(
     let mut chosen = None;
     if !family.is_empty() {
         // The plans: look-ahead, myopic, and the previous script, each for every scheme of
-        // the family.
-        let kinds = [(Policy::Optimizer, false), (Policy::Optimizer, true), (Policy::Detour, false)];
-        let mut best = (f32::NEG_INFINITY, (kinds[0], scheme));
+        // the family; then look-ahead and myopic to the route stations where the scenario
+        // has them (`planner::route_plan`).
+        let mut kinds = vec![
+            Plan { policy: Policy::Optimizer, myopic: false, stations: Stations::Hover, scheme },
+            Plan { policy: Policy::Optimizer, myopic: true, stations: Stations::Hover, scheme },
+            Plan { policy: Policy::Detour, myopic: false, stations: Stations::Hover, scheme },
+        ];
+        if planner::route_plan(&scenario, scenario.limits.sensing_snr_min as f64)?.is_some() {
+            for myopic in [false, true] {
+                kinds.push(Plan { policy: Policy::Optimizer, myopic, stations: Stations::Route, scheme });
+            }
+        }
+        let mut best = (f32::NEG_INFINITY, kinds[0]);
         for kind in kinds {
-            for &plan in family {
-                (p.policy, p.myopic, p.plan_scheme) = (kind.0, kind.1, Some(plan));
+            for &plan_scheme in family {
+                let plan = Plan { scheme: plan_scheme, ..kind };
+                plan.set(&mut p);
                 let rate = play_once(scenario, scheme, seed, errors, &mut p, |_| {})?.metrics().mean_sum_rate_bps_hz();
                 if rate > best.0 {
-                    best = (rate, (kind, plan));
+                    best = (rate, plan);
                 }
             }
         }
         chosen = Some(best.1);
     }
     let mut ms = std::mem::take(&mut p.decide_ms);
-    if let Some(((kind, myopic), plan)) = chosen {
-        (p.policy, p.myopic, p.plan_scheme) = (kind, myopic, Some(plan));
+    if let Some(plan) = chosen {
+        plan.set(&mut p);
     }
     let env = play_once(scenario, scheme, seed, errors, &mut p, &mut on_state)?;
     if chosen.is_none() {
@@ -405,10 +422,32 @@ fn play_baseline(
     }
     let total_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut summary = summarise(&env, policy, seed, &mut ms);
-    summary.plan =
-        chosen.map(|((kind, myopic), plan)| format!("{}{}:{}", kind.name(), if myopic { "-myopic" } else { "" }, Scheme::name(plan)));
+    summary.plan = chosen.map(|plan| plan.name());
     summary.plan_ms_per_slot = total_ms / scenario.slots.max(1) as f64;
     Ok(summary)
+}
+
+/// One of the optimiser's plans: whose decisions, to which stations, with whose freedom.
+#[derive(Clone, Copy, Debug)]
+struct Plan {
+    policy: Policy,
+    myopic: bool,
+    stations: Stations,
+    scheme: Scheme,
+}
+
+impl Plan {
+    fn set(&self, p: &mut BaselinePolicy) {
+        (p.policy, p.myopic, p.stations, p.plan_scheme) = (self.policy, self.myopic, self.stations, Some(self.scheme));
+    }
+
+    /// `kind:scheme`, the kind `optimizer`, `optimizer-myopic`, `optimizer-route`,
+    /// `optimizer-route-myopic` or `detour`.
+    fn name(&self) -> String {
+        let route = if self.stations == Stations::Route { "-route" } else { "" };
+        let myopic = if self.myopic { "-myopic" } else { "" };
+        format!("{}{route}{myopic}:{}", self.policy.name(), Scheme::name(self.scheme))
+    }
 }
 
 /// One episode with `p`'s decisions (its pose plan: `p.plan_scheme`).

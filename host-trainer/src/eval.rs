@@ -313,6 +313,7 @@ pub fn mixed_episode(
     let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
     env.reset(seed);
     let mut teacher = BaselinePolicy::new(Policy::Optimizer);
+    teacher.stations = crate::planner::Stations::Route; // the teacher's stations
     let mut heuristic = BaselinePolicy::new(Policy::Heuristic);
     let gamma = scenario.limits.sensing_snr_min;
     let charge = beams == Decider::Learned;

@@ -13,6 +13,13 @@
 //!   every episode and every labelled state of a scenario uses the same stations, which is
 //!   what a student can learn. Each UAV flies at v_max to its station and hovers; the
 //!   destination rule sends it home (Zeng and Zhang's hover-fly shape, NOTES §9).
+//! - **Routes for missions too long to hover.** Where the nominal flights in and out leave
+//!   less than half the episode to hover ([`ROUTE_HOVER_SHARE_MAX`]), the hover score says
+//!   little (it is 0 for every layout near the mast). Such a scenario also gets a second set
+//!   of stations, searched by the mean sum rate along the whole route (start → station → end
+//!   by the destination rule, sampled at [`ROUTE_SAMPLES`] slots) at the pose that points
+//!   the surface at the missions, from starts on each mission's line towards the mast. Its
+//!   plans are compared beside the hover plans (`optimizer-route`), never instead of them.
 //! - **A pose plan that looks ahead.** At a 6DMA slot every candidate of the scheme (the
 //!   step grid of rotations × rod positions through the pose shield, and keeping the pose) is
 //!   scored by the beam optimiser at the positions the UAVs will have over the coming T_r
@@ -67,6 +74,15 @@ const PATTERN_PASSES: usize = 8;
 const MEMO_ENTRIES_MAX: usize = 200_000;
 /// Score of a layout or pose whose beams cannot meet Γ_min: below every feasible one.
 const INFEASIBLE_PENALTY: f64 = 1e3;
+/// A scenario whose best hover layout leaves less than this share of the episode to hover
+/// also gets route stations.
+pub const ROUTE_HOVER_SHARE_MAX: f64 = 0.5;
+/// Slots of a route scored (evenly spaced, at their middles).
+pub const ROUTE_SAMPLES: usize = 6;
+/// Shares of each UAV's affordable excursion towards the mast that the route search starts from.
+const EXCURSION_SHARES: [f32; 5] = [0.25, 0.5, 0.75, 0.9, 1.0];
+/// Step sizes of the route search's pattern search, metres (routes span hundreds of metres).
+const ROUTE_STEPS_M: [f32; 4] = [16.0, 8.0, 4.0, 2.0];
 
 /// The schemes whose plans a scheme's episode compares: itself first, then every scheme with
 /// less 6DMA freedom.
@@ -86,26 +102,56 @@ pub struct HoverPlan {
     pub stations_m: [Vec3; UAVS],
     /// Sum rate at the rest pose (bit/s/Hz) times the hover share.
     pub score: f64,
+    /// Share of the episode left for hovering once the nominal flights in and out are paid.
+    pub hover_share: f64,
     /// Optimiser calls the search made.
     pub evaluations: u32,
 }
 
-/// The hover search's results, per scenario and aimed Γ_min (bits).
-static HOVER_CACHE: Mutex<Vec<(Scenario, u64, HoverPlan)>> = Mutex::new(Vec::new());
+/// Which stations a plan flies to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stations {
+    /// The hover layout ([`hover_plan`]).
+    Hover,
+    /// The route layout ([`route_plan`]); the hover layout where a scenario has none.
+    Route,
+}
+
+/// A search's results per scenario and aimed Γ_min (bits).
+type PlanCache<T> = Mutex<Vec<(Scenario, u64, T)>>;
+
+/// The hover search's and the route search's results.
+static HOVER_CACHE: PlanCache<HoverPlan> = Mutex::new(Vec::new());
+static ROUTE_CACHE: PlanCache<Option<HoverPlan>> = Mutex::new(Vec::new());
+
+/// `search(s, gamma_aim)`, run once per process, scenario and aim.
+fn cached<T: Copy>(cache: &PlanCache<T>, s: &Scenario, gamma_aim: f64, search: impl FnOnce() -> Result<T, String>) -> Result<T, String> {
+    if let Ok(c) = cache.lock()
+        && let Some((_, _, plan)) = c.iter().find(|(sc, g, _)| sc == s && *g == gamma_aim.to_bits())
+    {
+        return Ok(*plan);
+    }
+    let plan = search()?;
+    if let Ok(mut c) = cache.lock() {
+        c.push((*s, gamma_aim.to_bits(), plan));
+    }
+    Ok(plan)
+}
 
 /// The hover layout of `s` for beams aiming at `gamma_aim` (linear), searched once per
 /// process and scenario.
 pub fn hover_plan(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
-    if let Ok(cache) = HOVER_CACHE.lock()
-        && let Some((_, _, plan)) = cache.iter().find(|(sc, g, _)| sc == s && *g == gamma_aim.to_bits())
-    {
-        return Ok(*plan);
+    cached(&HOVER_CACHE, s, gamma_aim, || search_hover(s, gamma_aim))
+}
+
+/// The route layout of `s` (its `score` is the mean sum rate along the sampled route), or
+/// None where the hover layout leaves at least [`ROUTE_HOVER_SHARE_MAX`] of the episode to
+/// hover. Searched once per process and scenario.
+pub fn route_plan(s: &Scenario, gamma_aim: f64) -> Result<Option<HoverPlan>, String> {
+    if hover_plan(s, gamma_aim)?.hover_share >= ROUTE_HOVER_SHARE_MAX {
+        return Ok(None);
     }
-    let plan = search_hover(s, gamma_aim)?;
-    if let Ok(mut cache) = HOVER_CACHE.lock() {
-        cache.push((*s, gamma_aim.to_bits(), plan));
-    }
-    Ok(plan)
+    cached(&ROUTE_CACHE, s, gamma_aim, || search_route(s, gamma_aim).map(Some))
 }
 
 /// Whether a layout may be hovered: inside the flight area, d_min plus the margin apart, in
@@ -123,11 +169,22 @@ fn travel_slots(s: &Scenario, h: &[Vec3; UAVS]) -> f64 {
     (0..UAVS).map(|m| ((s.uav_start_m[m] - h[m]).norm() + (h[m] - s.uav_end_m[m]).norm()) as f64 / step_m).fold(0.0, f64::max)
 }
 
+fn hover_share(s: &Scenario, h: &[Vec3; UAVS]) -> f64 {
+    ((s.slots as f64 - travel_slots(s, h)) / s.slots as f64).max(0.0)
+}
+
+/// Sum rate of the optimal beams at `pose` with the UAVs at `uav_m`, below every feasible one
+/// when Γ_min is missed.
+fn slot_score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], gamma_aim: f64) -> Result<f64, String> {
+    let geo = scenario_geometry(s, pose, uav_m)?;
+    let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, gamma_aim)?;
+    Ok(sol.report.sum_rate_bps_hz as f64 - if sol.feasible { 0.0 } else { INFEASIBLE_PENALTY })
+}
+
 fn layout_score(s: &Scenario, h: &[Vec3; UAVS], gamma_aim: f64) -> Result<f64, String> {
     let geo = scenario_geometry(s, &s.rest_pose, h)?;
     let sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, gamma_aim)?;
-    let hover_share = ((s.slots as f64 - travel_slots(s, h)) / s.slots as f64).max(0.0);
-    let rate = sol.report.sum_rate_bps_hz as f64 * hover_share;
+    let rate = sol.report.sum_rate_bps_hz as f64 * hover_share(s, h);
     Ok(if sol.feasible { rate } else { rate - INFEASIBLE_PENALTY })
 }
 
@@ -162,12 +219,24 @@ fn ring_starts(s: &Scenario) -> Vec<[Vec3; UAVS]> {
 
 fn search_hover(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
     let mut evaluations = 0u32;
-    let mut score = |h: &[Vec3; UAVS]| {
+    let best = pattern_search(s, ring_starts(s), &PATTERN_STEPS_M, |h| {
         evaluations += 1;
         layout_score(s, h, gamma_aim)
-    };
+    })?;
+    Ok(HoverPlan { stations_m: best.1, score: best.0, hover_share: hover_share(s, &best.1), evaluations })
+}
+
+/// The best layout of a multistart pattern search: the starts scored, the best
+/// [`REFINED_STARTS`] refined on every coordinate with the steps `steps_m`, each at most
+/// [`PATTERN_PASSES`] passes, admissible layouts only.
+fn pattern_search(
+    s: &Scenario,
+    starts: Vec<[Vec3; UAVS]>,
+    steps_m: &[f32],
+    mut score: impl FnMut(&[Vec3; UAVS]) -> Result<f64, String>,
+) -> Result<(f64, [Vec3; UAVS]), String> {
     let mut scored: Vec<(f64, [Vec3; UAVS])> = Vec::new();
-    for h in ring_starts(s) {
+    for h in starts {
         scored.push((score(&h)?, h));
     }
     if scored.is_empty() {
@@ -176,7 +245,7 @@ fn search_hover(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
     scored.sort_by(|a, b| b.0.total_cmp(&a.0));
     let mut best = scored[0];
     for &(mut value, mut h) in scored.iter().take(REFINED_STARTS) {
-        for step_m in PATTERN_STEPS_M {
+        for &step_m in steps_m {
             for _ in 0..PATTERN_PASSES {
                 let mut improved = false;
                 for m in 0..UAVS {
@@ -203,7 +272,101 @@ fn search_hover(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
             best = (value, h);
         }
     }
-    Ok(HoverPlan { stations_m: best.1, score: best.0, evaluations })
+    Ok(best)
+}
+
+/// Positions at the start of every slot when every UAV flies from its nominal start towards
+/// its station `h[m]` at v_max and the destination rule sends it home (no shield, no jitter).
+fn route_positions(s: &Scenario, h: &[Vec3; UAVS]) -> Vec<[Vec3; UAVS]> {
+    let mut p = s.uav_start_m;
+    let mut out = Vec::with_capacity(s.slots);
+    for k in 0..s.slots {
+        out.push(p);
+        for m in 0..UAVS {
+            let a = uav_action_towards(s, &p[m], &h[m], s.limits.uav_speed_mps_max);
+            let v = uav_velocity_from_action(s, k, m, &p[m], &a);
+            p[m] = advance_m(&p[m], &v, s.slot_s());
+        }
+    }
+    out
+}
+
+/// The pose whose normal points nearest to the missions' centroid (their midpoints'), within
+/// the joint's range about the rest rotation, at the rest centre: where a surface that can
+/// rotate spends a route. A scheme that cannot rotate still flies these stations; the plans
+/// then compare them at its own poses.
+fn pointing_pose(s: &Scenario) -> Pose {
+    let centroid = (0..UAVS).map(|m| (s.uav_start_m[m] + s.uav_end_m[m]) * 0.5).fold(Vec3::zeros(), |a, p| a + p) / UAVS as f32;
+    let aim = crate::baselines::rotation_towards(&(centroid - s.rest_pose.center_m));
+    let (rest, range) = (s.limits.rotation.rest_rad, s.limits.rotation.abs_rad_max);
+    let mut pose = s.rest_pose;
+    for axis in 0..3 {
+        pose.rotation_rad[axis] = rest[axis] + (aim[axis] - rest[axis]).clamp(-range, range);
+    }
+    pose
+}
+
+/// Mean score of the beams at the pointing pose along the route to `h`, sampled at the
+/// middles of [`ROUTE_SAMPLES`] equal parts of the episode.
+fn route_score(s: &Scenario, h: &[Vec3; UAVS], pose: &Pose, gamma_aim: f64) -> Result<f64, String> {
+    let route = route_positions(s, h);
+    let mut total = 0.0;
+    for i in 0..ROUTE_SAMPLES {
+        total += slot_score(s, pose, &route[(2 * i + 1) * route.len() / (2 * ROUTE_SAMPLES)], gamma_aim)?;
+    }
+    Ok(total / ROUTE_SAMPLES as f64)
+}
+
+/// Excursion starts: every UAV's station on the line from its mission's midpoint towards the
+/// mast top, at each share of [`EXCURSION_SHARES`] of the furthest point on that line it
+/// can fly to and still reach its end in K − 1 slots.
+fn excursion_starts(s: &Scenario) -> Vec<[Vec3; UAVS]> {
+    let top = s.limits.flight_area.clamp(&s.rest_pose.center_m);
+    let budget_m = s.limits.uav_speed_mps_max * s.slot_s() * s.slots.saturating_sub(1) as f32;
+    let mut starts = Vec::new();
+    for share in EXCURSION_SHARES {
+        let mut h = s.uav_start_m;
+        for (m, station) in h.iter_mut().enumerate() {
+            let (a, b) = (s.uav_start_m[m], s.uav_end_m[m]);
+            let mid = (a + b) * 0.5;
+            let reach_m = (top - mid).norm();
+            let u = if reach_m > 1e-3 { (top - mid) / reach_m } else { Vec3::zeros() };
+            let cost_m = |t: f32| {
+                let q = mid + u * t;
+                (a - q).norm() + (q - b).norm()
+            };
+            // The furthest affordable point by bisection (the cost grows along the line).
+            let (mut lo, mut hi) = (0.0f32, reach_m);
+            if cost_m(hi) <= budget_m {
+                lo = hi;
+            } else {
+                for _ in 0..40 {
+                    let t = 0.5 * (lo + hi);
+                    if cost_m(t) <= budget_m { lo = t } else { hi = t }
+                }
+            }
+            *station = s.limits.flight_area.clamp(&(mid + u * (lo * share)));
+        }
+        if admissible_layout(s, &h) {
+            starts.push(h);
+        }
+    }
+    starts
+}
+
+/// The route search: excursion and ring starts, scored along the route at the pointing pose.
+fn search_route(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
+    let pose = pointing_pose(s);
+    let mut evaluations = 0u32;
+    // The hover layout among the starts: the route layout is never worse along the route.
+    let mut starts = vec![hover_plan(s, gamma_aim)?.stations_m];
+    starts.extend(excursion_starts(s));
+    starts.extend(ring_starts(s));
+    let best = pattern_search(s, starts, &ROUTE_STEPS_M, |h| {
+        evaluations += 1;
+        route_score(s, h, &pose, gamma_aim)
+    })?;
+    Ok(HoverPlan { stations_m: best.1, score: best.0, hover_share: hover_share(s, &best.1), evaluations })
 }
 
 /// Rod positions of the pose grid as (azimuth, tilt) actions: upright, and fully tilted at
@@ -273,16 +436,24 @@ fn geometry_key(pose: &Pose, uav_m: &[Vec3; UAVS]) -> Vec<u32> {
 pub struct Planner {
     gamma_aim: f64,
     memo: HashMap<Vec<u32>, (f64, Vec<C32>)>,
+    /// Which stations the plan flies to (the hover layout unless set).
+    pub station_kind: Stations,
 }
 
 impl Planner {
     pub fn new(gamma_aim: f64) -> Self {
-        Self { gamma_aim, memo: HashMap::new() }
+        Self { gamma_aim, memo: HashMap::new(), station_kind: Stations::Hover }
     }
 
-    /// The stations of `s`.
+    /// The stations of `s` of the planner's `station_kind`.
     pub fn stations(&self, s: &Scenario) -> Result<[Vec3; UAVS], String> {
-        Ok(hover_plan(s, s.limits.sensing_snr_min as f64)?.stations_m)
+        let gamma_min = s.limits.sensing_snr_min as f64;
+        if self.station_kind == Stations::Route
+            && let Some(route) = route_plan(s, gamma_min)?
+        {
+            return Ok(route.stations_m);
+        }
+        Ok(hover_plan(s, gamma_min)?.stations_m)
     }
 
     /// Score (sum rate, below every feasible one when Γ_min is missed) and beams of one slot.
@@ -383,5 +554,60 @@ impl Planner {
             }
         }
         Ok(best.1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(name: &str) -> Scenario {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name);
+        crate::scenario_file::load(Some(&path)).unwrap().1
+    }
+
+    /// The default scenario hovers most of its episode and gets no route stations (its plans
+    /// are those of before); sectors' missions leave no time to hover, and its route layout
+    /// is admissible and at least as good along the route as the hover layout.
+    #[test]
+    fn route_stations_only_where_missions_leave_little_hover() {
+        let default = scenario("default.toml");
+        let g = default.limits.sensing_snr_min as f64;
+        assert!(hover_plan(&default, g).unwrap().hover_share >= ROUTE_HOVER_SHARE_MAX);
+        assert!(route_plan(&default, g).unwrap().is_none());
+        let sectors = scenario("sectors.toml");
+        let g = sectors.limits.sensing_snr_min as f64;
+        let hover = hover_plan(&sectors, g).unwrap();
+        assert!(hover.hover_share < ROUTE_HOVER_SHARE_MAX, "{hover:?}");
+        let route = route_plan(&sectors, g).unwrap().expect("sectors has route stations");
+        assert!(admissible_layout(&sectors, &route.stations_m));
+        let pose = pointing_pose(&sectors);
+        let hover_along_route = route_score(&sectors, &hover.stations_m, &pose, g).unwrap();
+        assert!(route.score >= hover_along_route, "route {} < hover {hover_along_route}", route.score);
+        assert!(route.score > 0.0 && route.score.is_finite());
+        // Every UAV of the route still reaches its end (the destination rule flies it home).
+        let end = route_positions(&sectors, &route.stations_m);
+        let last = end.last().unwrap();
+        for (m, p) in last.iter().enumerate() {
+            let a = uav_action_towards(&sectors, p, &route.stations_m[m], sectors.limits.uav_speed_mps_max);
+            let v = uav_velocity_from_action(&sectors, sectors.slots - 1, m, p, &a);
+            let arrived = advance_m(p, &v, sectors.slot_s());
+            assert!((arrived - sectors.uav_end_m[m]).norm() <= sectors.arrival_tolerance_m, "UAV {m}");
+        }
+    }
+
+    /// The pointing pose stays within the joint's range and turns the normal towards the
+    /// missions (sectors' missions lie off +x of a surface that faces up at rest).
+    #[test]
+    fn pointing_pose_is_within_the_joints_range() {
+        let s = scenario("sectors.toml");
+        let pose = pointing_pose(&s);
+        for axis in 0..3 {
+            let off = pose.rotation_rad[axis] - s.limits.rotation.rest_rad[axis];
+            assert!(off.abs() <= s.limits.rotation.abs_rad_max + 1e-6, "axis {axis}: {off}");
+        }
+        let normal = PlacedArray::new(&pose, &s.elements_local_m).normal;
+        let rest = PlacedArray::new(&s.rest_pose, &s.elements_local_m).normal;
+        assert!(normal.x > rest.x + 0.3, "{normal:?} vs rest {rest:?}");
     }
 }
