@@ -387,7 +387,13 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     let text = std::fs::read_to_string(out.join("latency.csv")).unwrap();
     std::fs::write(out.join("latency.csv"), text.replacen("agent,numeric", "agent,numerics", 1)).unwrap();
     std::fs::write(out.join("tr_sweep.csv"), pmax.lines().next().unwrap()).unwrap();
+    // An fpa ceiling above the proposed one: the ceilings must be ordered in freedom.
+    let damaged: Vec<String> =
+        pmax.lines().map(|l| if l.starts_with("\"optimizer, fpa\"") { l.replacen(",1.5,", ",9.5,", 1) } else { l.to_string() }).collect();
+    assert_ne!(damaged.join("\n"), pmax.trim_end());
+    std::fs::write(out.join("pmax_sweep.csv"), damaged.join("\n")).unwrap();
     let err = render::check(&out).unwrap_err();
+    assert!(err.contains("ceilings out of order") && err.contains("< fpa 9.5"), "{err}");
     assert!(err.contains("fig8_sum_rate_vs_pmax.svg: missing"), "{err}");
     assert!(err.contains("latency.csv"), "{err}");
     assert!(err.contains("tr_sweep.csv: no data rows"), "{err}");

@@ -1482,6 +1482,36 @@ fn results_md(
     Ok(s)
 }
 
+/// The ceilings' order in freedom at every point of the sweeps: proposed ≥ rotation-only,
+/// proposed ≥ circular-only, each of those ≥ fpa, exactly (the optimiser compares the plans
+/// of every scheme with less freedom on the same seeds, so every episode, and hence every
+/// mean, is ordered). One line per pair out of order.
+fn ceiling_order_problems(out: &Path) -> Vec<String> {
+    let mut ceilings: BTreeMap<(u32, u32, String), BTreeMap<String, f64>> = BTreeMap::new();
+    for name in ["pmax_sweep.csv", "tr_sweep.csv", "patterns.csv"] {
+        let Ok(mut rdr) = csv::Reader::from_path(out.join(name)) else { continue };
+        for row in rdr.deserialize::<SweepRow>().flatten() {
+            if row.method == "baseline" && row.policy.starts_with("optimizer") {
+                ceilings.entry((row.p_max_mw, row.t_r_slots, row.pattern.clone())).or_default().insert(row.scheme, row.sum_rate_bps_hz_mean);
+            }
+        }
+    }
+    let pairs = [("proposed", "rotation-only"), ("proposed", "circular-only"), ("rotation-only", "fpa"), ("circular-only", "fpa")];
+    let mut problems = Vec::new();
+    for ((p_max_mw, t_r_slots, pattern), by_scheme) in &ceilings {
+        for (more, less) in pairs {
+            if let (Some(a), Some(b)) = (by_scheme.get(more), by_scheme.get(less))
+                && a < b
+            {
+                problems.push(format!(
+                    "ceilings out of order at {p_max_mw} mW, T_r {t_r_slots}, {pattern}: {more} {a} < {less} {b}"
+                ));
+            }
+        }
+    }
+    problems
+}
+
 fn check_csv<T: DeserializeOwned + Serialize>(path: &Path) -> Result<usize, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let header = text.lines().next().unwrap_or_default().to_string();
@@ -1532,6 +1562,7 @@ pub fn check(out: &Path) -> Result<String, String> {
             Err(e) => problems.push(e),
         }
     }
+    problems.extend(ceiling_order_problems(out));
     for f in FIGURES {
         let png = out.join(format!("{f}.png"));
         if let Ok(bytes) = std::fs::read(&png)
