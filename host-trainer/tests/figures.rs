@@ -366,6 +366,7 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
         assert!(md.contains(&format!("({f}.png)")), "RESULTS.md does not embed {f}");
     }
     assert!(md.contains("0.185") && md.contains("wins and loses") && md.contains("--quick"));
+    assert!(md.contains("## The ceilings against the upper bound") && md.contains("ceiling / bound: proposed"), "{md}");
     let pmax = std::fs::read_to_string(out.join("pmax_sweep.csv")).unwrap();
     // 2 points × (5 schemes + the paper's method + the heuristic + 4 ceilings) rows.
     assert_eq!(pmax.lines().count(), 1 + 2 * 11);

@@ -1230,6 +1230,8 @@ fn results_md(
         .collect();
     let _ = writeln!(s, "\nThe proposed scheme over its {} training seeds: {} bit/s/Hz.\n", cfg.seeds, seeds.join(", "));
 
+    s.push_str(&bound_section(cfg.base_toml(), cfg.eval_episodes, p_rows.iter().chain(t_rows).chain(pat_rows))?);
+
     let _ = writeln!(s, "## The 6DMA value at the optimiser\n");
     let _ = writeln!(
         s,
@@ -1482,6 +1484,56 @@ fn results_md(
     Ok(s)
 }
 
+/// RESULTS.md's section on the ceilings against the certified upper bound (`sixdma bound`,
+/// docs/bound.md), computed here on the evaluation seeds of every ceiling point (the bound
+/// costs milliseconds an episode, so no job stores it).
+fn bound_section<'a>(base_toml: &str, eval_episodes: u32, rows: impl Iterator<Item = &'a SweepRow>) -> Result<String, String> {
+    let mut points: BTreeMap<(u32, u32, String), Vec<(String, f64)>> = BTreeMap::new();
+    for r in rows.filter(|r| r.method == "baseline" && r.policy.starts_with("optimizer")) {
+        let schemes = points.entry((r.p_max_mw, r.t_r_slots, r.pattern.clone())).or_default();
+        if !schemes.iter().any(|(scheme, _)| *scheme == r.scheme) {
+            schemes.push((r.scheme.clone(), r.sum_rate_bps_hz_mean));
+        }
+    }
+    let mut s = String::from("## The ceilings against the upper bound\n\n");
+    let _ = writeln!(
+        s,
+        "Each ceiling over the certified upper bound on the same {eval_episodes} evaluation episodes (`sixdma bound --scheme S --episodes {eval_episodes} --seed {EVAL_SEED}` at the point; the derivation and why it is loose: docs/bound.md). The bound relaxes interference, the sensing constraint and the pointing, so a ratio well below 1 is the bound's slack as much as the optimiser's.\n"
+    );
+    let order = ["proposed", "rotation-only", "circular-only", "fpa"];
+    let _ = writeln!(
+        s,
+        "| point | proposed ceiling (bit/s/Hz) | its upper bound | ceiling / bound: {} |\n|---|---|---|---|---|---|---|",
+        order.join(" | ")
+    );
+    for ((p_max_mw, t_r_slots, tag), schemes) in &points {
+        let pattern = Pattern::parse(tag).ok_or_else(|| format!("sweep row with unknown pattern `{tag}`"))?;
+        let scenario = GridPoint { p_max_mw: *p_max_mw, t_r_slots: *t_r_slots, pattern }.scenario(base_toml)?;
+        let mut cells = Vec::new();
+        let mut proposed = None;
+        for name in order {
+            let Some((_, ceiling)) = schemes.iter().find(|(scheme, _)| scheme == name) else {
+                cells.push("–".to_string());
+                continue;
+            };
+            let scheme = Scheme::parse(name).ok_or_else(|| format!("unknown scheme `{name}`"))?;
+            let mut total = 0.0f64;
+            for e in 0..eval_episodes.max(1) as u64 {
+                total += crate::bound::episode_bound(&scenario, scheme, EVAL_SEED + e)?.upper_bound_sum_rate_bps_hz as f64;
+            }
+            let bound = total / eval_episodes.max(1) as f64;
+            if name == "proposed" {
+                proposed = Some((*ceiling, bound));
+            }
+            cells.push(format!("{:.3}", ceiling / bound));
+        }
+        let (c, b) = proposed.map_or(("–".to_string(), "–".to_string()), |(c, b)| (plots::fmt_num(c), plots::fmt_num(b)));
+        let _ = writeln!(s, "| {p_max_mw} mW, T_r {t_r_slots}, {tag} | {c} | {b} | {} |", cells.join(" | "));
+    }
+    s.push('\n');
+    Ok(s)
+}
+
 /// The ceilings' order in freedom at every point of the sweeps: proposed ≥ rotation-only,
 /// proposed ≥ circular-only, each of those ≥ fpa, exactly (the optimiser compares the plans
 /// of every scheme with less freedom on the same seeds, so every episode, and hence every
@@ -1492,7 +1544,10 @@ fn ceiling_order_problems(out: &Path) -> Vec<String> {
         let Ok(mut rdr) = csv::Reader::from_path(out.join(name)) else { continue };
         for row in rdr.deserialize::<SweepRow>().flatten() {
             if row.method == "baseline" && row.policy.starts_with("optimizer") {
-                ceilings.entry((row.p_max_mw, row.t_r_slots, row.pattern.clone())).or_default().insert(row.scheme, row.sum_rate_bps_hz_mean);
+                ceilings
+                    .entry((row.p_max_mw, row.t_r_slots, row.pattern.clone()))
+                    .or_default()
+                    .insert(row.scheme, row.sum_rate_bps_hz_mean);
             }
         }
     }
@@ -1503,9 +1558,7 @@ fn ceiling_order_problems(out: &Path) -> Vec<String> {
             if let (Some(a), Some(b)) = (by_scheme.get(more), by_scheme.get(less))
                 && a < b
             {
-                problems.push(format!(
-                    "ceilings out of order at {p_max_mw} mW, T_r {t_r_slots}, {pattern}: {more} {a} < {less} {b}"
-                ));
+                problems.push(format!("ceilings out of order at {p_max_mw} mW, T_r {t_r_slots}, {pattern}: {more} {a} < {less} {b}"));
             }
         }
     }
