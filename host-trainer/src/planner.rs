@@ -575,6 +575,12 @@ mod tests {
         let g = default.limits.sensing_snr_min as f64;
         assert!(hover_plan(&default, g).unwrap().hover_share >= ROUTE_HOVER_SHARE_MAX);
         assert!(route_plan(&default, g).unwrap().is_none());
+        // Nor do the draws of its site (missions of at most 450 m in 60 slots of 40 m).
+        let site = crate::scenario_file::ScenarioFile::default_file();
+        for seed in 7_000_000..7_000_004u64 {
+            let instance = crate::site::draw(&site, seed).unwrap().instance.to_scenario().unwrap();
+            assert!(route_plan(&instance, instance.limits.sensing_snr_min as f64).unwrap().is_none(), "draw {seed}");
+        }
         let sectors = scenario("sectors.toml");
         let g = sectors.limits.sensing_snr_min as f64;
         let hover = hover_plan(&sectors, g).unwrap();
