@@ -158,6 +158,14 @@ impl BaselinePolicy {
         }
     }
 
+    /// The trainer's teacher: the optimiser's look-ahead plan with beams aiming `margin_db`
+    /// above Γ_min, flying to the route stations where a scenario has them (missions too
+    /// long to hover; on the validation seeds of sectors.toml their look-ahead plan scores
+    /// 0.582 against the hover plan's 0.470, 10 episodes, margin 0.1 dB), else the hover ones.
+    pub fn teacher(margin_db: f32) -> Self {
+        Self { gamma_margin_db: margin_db, stations: Stations::Route, ..Self::new(Policy::Optimizer) }
+    }
+
     /// Γ_min (linear) the optimiser's beams aim at: the scenario's, raised by the margin.
     fn gamma_min_aimed(&self, s: &sixdma_core::scenario::Scenario) -> f64 {
         s.limits.sensing_snr_min as f64 * 10f64.powf(self.gamma_margin_db as f64 / 10.0)

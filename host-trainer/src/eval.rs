@@ -312,8 +312,7 @@ pub fn mixed_episode(
     use sixdma_core::scenario::{ACT_UAV, UAVS};
     let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
     env.reset(seed);
-    let mut teacher = BaselinePolicy::new(Policy::Optimizer);
-    teacher.stations = crate::planner::Stations::Route; // the teacher's stations
+    let mut teacher = BaselinePolicy::teacher(0.0);
     let mut heuristic = BaselinePolicy::new(Policy::Heuristic);
     let gamma = scenario.limits.sensing_snr_min;
     let charge = beams == Decider::Learned;

@@ -100,7 +100,8 @@ pub fn plan_family(scheme: Scheme) -> &'static [Scheme] {
 #[derive(Clone, Copy, Debug)]
 pub struct HoverPlan {
     pub stations_m: [Vec3; UAVS],
-    /// Sum rate at the rest pose (bit/s/Hz) times the hover share.
+    /// What the search maximised: the sum rate at the rest pose (bit/s/Hz) times the hover
+    /// share for a hover layout, the mean sum rate along the route for a route layout.
     pub score: f64,
     /// Share of the episode left for hovering once the nominal flights in and out are paid.
     pub hover_share: f64,
@@ -275,12 +276,13 @@ fn pattern_search(
     Ok(best)
 }
 
-/// Positions at the start of every slot when every UAV flies from its nominal start towards
-/// its station `h[m]` at v_max and the destination rule sends it home (no shield, no jitter).
-fn route_positions(s: &Scenario, h: &[Vec3; UAVS]) -> Vec<[Vec3; UAVS]> {
-    let mut p = s.uav_start_m;
-    let mut out = Vec::with_capacity(s.slots);
-    for k in 0..s.slots {
+/// Positions at the start of every slot from `slot` to the end when the UAVs, at `from_m`
+/// at the start of `slot`, fly towards their stations `h` at v_max and the destination rule
+/// sends them home (the plan's kinematics, without the shield).
+fn flown_positions(s: &Scenario, slot: usize, from_m: &[Vec3; UAVS], h: &[Vec3; UAVS]) -> Vec<[Vec3; UAVS]> {
+    let mut p = *from_m;
+    let mut out = Vec::with_capacity(s.slots.saturating_sub(slot));
+    for k in slot..s.slots {
         out.push(p);
         for m in 0..UAVS {
             let a = uav_action_towards(s, &p[m], &h[m], s.limits.uav_speed_mps_max);
@@ -289,6 +291,11 @@ fn route_positions(s: &Scenario, h: &[Vec3; UAVS]) -> Vec<[Vec3; UAVS]> {
         }
     }
     out
+}
+
+/// The whole route to the stations `h` from the nominal starts (no jitter).
+fn route_positions(s: &Scenario, h: &[Vec3; UAVS]) -> Vec<[Vec3; UAVS]> {
+    flown_positions(s, 0, &s.uav_start_m, h)
 }
 
 /// The pose whose normal points nearest to the missions' centroid (their midpoints'), within
@@ -490,18 +497,7 @@ impl Planner {
     /// of every slot, by the plan's kinematics with the destination rule (without the shield).
     fn planned_positions(&self, env: &Env) -> Result<Vec<[Vec3; UAVS]>, String> {
         let s = env.scenario();
-        let stations = self.stations(s)?;
-        let mut p = *env.uav_positions_m();
-        let mut out = Vec::with_capacity(s.slots - env.slot());
-        for k in env.slot()..s.slots {
-            out.push(p);
-            for m in 0..UAVS {
-                let a = uav_action_towards(s, &p[m], &stations[m], s.limits.uav_speed_mps_max);
-                let v = uav_velocity_from_action(s, k, m, &p[m], &a);
-                p[m] = advance_m(&p[m], &v, s.slot_s());
-            }
-        }
-        Ok(out)
+        Ok(flown_positions(s, env.slot(), env.uav_positions_m(), &self.stations(s)?))
     }
 
     /// The pose the plan of `scheme` commands at `env`'s 6DMA slot: keeping the pose, or the

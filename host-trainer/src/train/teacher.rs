@@ -556,17 +556,7 @@ pub fn dagger(
     cfg.validate()?;
     debug_assert_eq!(layer2.obs_dim, l2_obs(layout_of(layer2)));
     let ceiling = validation_ceiling(missions, scheme)?;
-    let mut teachers: Vec<BaselinePolicy> = (0..LABEL_THREADS)
-        .map(|_| {
-            let mut teacher = BaselinePolicy::new(Policy::Optimizer);
-            teacher.gamma_margin_db = cfg.margin_db;
-            // Route stations where a scenario has them (missions too long to hover): on the
-            // validation seeds of sectors.toml their look-ahead plan scores 0.582 against
-            // the hover plan's 0.470 (10 episodes, margin 0.1 dB).
-            teacher.stations = crate::planner::Stations::Route;
-            teacher
-        })
-        .collect();
+    let mut teachers: Vec<BaselinePolicy> = (0..LABEL_THREADS).map(|_| BaselinePolicy::teacher(cfg.margin_db)).collect();
     let mut rng = SplitMix64::new(seed ^ 0x7465_6163_6865_7200);
     let mut data = Dataset::new(head_of(layer2), layout_of(layer2));
     let mut rows = Vec::new();
