@@ -137,12 +137,18 @@ fn cholesky_solve<const N: usize>(l: &[[C32; N]; N], b: &[C32; N]) -> [C32; N] {
 /// when the parameters or the rows are unusable (non-finite, all-zero rows), which the beam
 /// shield turns into its MRT fallback.
 pub fn structured_beams<const N: usize, const M: usize>(params: &[f32], h: &[[C32; N]; M]) -> [[C32; N]; M] {
+    let rho_sq = h.iter().map(|r| r.iter().map(|c| c.norm_sqr()).sum::<f32>()).sum::<f32>() / M as f32;
+    structured_beams_around(params, h, 1.0 / rho_sq)
+}
+
+/// [`structured_beams`] with λ relative to `lambda_ref` (λ_i = 10^{Λ a_{M+i}} · `lambda_ref`)
+/// instead of `1/ρ²`.
+pub fn structured_beams_around<const N: usize, const M: usize>(params: &[f32], h: &[[C32; N]; M], lambda_ref: f32) -> [[C32; N]; M] {
     let nan = [[C32::new(f32::NAN, f32::NAN); N]; M];
     if params.len() != 2 * M || !params.iter().all(|x| x.is_finite()) {
         return nan;
     }
-    let rho_sq = h.iter().map(|r| r.iter().map(|c| c.norm_sqr()).sum::<f32>()).sum::<f32>() / M as f32;
-    if !(rho_sq > 0.0 && rho_sq.is_finite()) {
+    if !(lambda_ref > 0.0 && lambda_ref.is_finite()) {
         return nan;
     }
     // A = I + Σ_i λ_i g_i g_iᴴ with g = conj(h): A[a][b] = δ_ab + Σ_i λ_i conj(h_ia) h_ib.
@@ -152,7 +158,7 @@ pub fn structured_beams<const N: usize, const M: usize>(params: &[f32], h: &[[C3
     }
     for (i, hi) in h.iter().enumerate() {
         let x = params[M + i].clamp(-1.0, 1.0) * LAMBDA_DECADES * core::f32::consts::LN_10;
-        let lambda = libm::expf(x) / rho_sq;
+        let lambda = libm::expf(x) * lambda_ref;
         for r in 0..N {
             for c in 0..N {
                 a[r][c] += hi[r].conj() * hi[c] * lambda;
@@ -265,6 +271,18 @@ mod tests {
         let a = structured_beams(&[9.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.0], &h);
         let b = structured_beams(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0], &h);
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_common_row_scale_changes_no_beam() {
+        // Observation layout 4 scales every row by √(P_max / P_ref): the beams stay.
+        let h = rows();
+        let scaled = h.map(|r| r.map(|c| c * 0.6));
+        let params = [0.3, -0.2, 0.1, 0.5, 0.4, -0.3, 0.9, 0.0];
+        let (w, v) = (structured_beams(&params, &h), structured_beams(&params, &scaled));
+        for (a, b) in w.as_flattened().iter().zip(v.as_flattened().iter()) {
+            assert!((*a - *b).norm_sqr() < 1e-10, "{a} vs {b}");
+        }
     }
 
     #[test]

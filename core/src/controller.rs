@@ -283,22 +283,23 @@ fn load_actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usi
 }
 
 /// The observation layout a blob set runs on: the first UAV blob's (a blob that names none is
-/// refused by its fingerprint when it loads).
-#[cfg(feature = "uav-neighbours")]
+/// refused by its fingerprint when it loads). Without feature `uav-neighbours` a neighbours
+/// blob is read as layout 2, and refused by its fingerprint when it loads.
 fn layout_of(bytes: &[u8]) -> UavLayout {
-    blob::decode(bytes).ok().and_then(|m| UavLayout::from_fingerprint(m.fingerprint)).unwrap_or_default()
-}
-/// Without feature `uav-neighbours` every set runs on layout 2 (a neighbours blob is refused
-/// by its fingerprint when it loads).
-#[cfg(not(feature = "uav-neighbours"))]
-fn layout_of(_: &[u8]) -> UavLayout {
-    UavLayout::Plain
+    match blob::decode(bytes).ok().and_then(|m| UavLayout::from_fingerprint(m.fingerprint)) {
+        #[cfg(not(feature = "uav-neighbours"))]
+        Some(UavLayout::Neighbours) => UavLayout::Plain,
+        Some(layout) => layout,
+        None => UavLayout::Plain,
+    }
 }
 
 /// A UAV actor on its observation layout ([`UavLayout`]).
 #[derive(Clone, Copy, Debug)]
 enum UavNet<'a> {
     Plain(UavActor<'a>),
+    /// The layout-2 actor shape on the stations layout (o_m carries s_m over p_BS).
+    Station(UavActor<'a>),
     #[cfg(feature = "uav-neighbours")]
     Neighbours(UavNeighboursActor<'a>),
 }
@@ -308,26 +309,28 @@ impl<'a> UavNet<'a> {
         match layout {
             #[cfg(feature = "uav-neighbours")]
             UavLayout::Neighbours => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Neighbours(a), s)),
+            UavLayout::Station => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Station(a), s)),
             _ => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Plain(a), s)),
         }
     }
     fn layout(&self) -> UavLayout {
         match self {
             UavNet::Plain(_) => UavLayout::Plain,
+            UavNet::Station(_) => UavLayout::Station,
             #[cfg(feature = "uav-neighbours")]
             UavNet::Neighbours(_) => UavLayout::Neighbours,
         }
     }
     fn numeric(&self) -> Numeric {
         match self {
-            UavNet::Plain(a) => a.numeric(),
+            UavNet::Plain(a) | UavNet::Station(a) => a.numeric(),
             #[cfg(feature = "uav-neighbours")]
             UavNet::Neighbours(a) => a.numeric(),
         }
     }
     fn is_aligned(&self) -> bool {
         match self {
-            UavNet::Plain(a) => a.is_aligned(),
+            UavNet::Plain(a) | UavNet::Station(a) => a.is_aligned(),
             #[cfg(feature = "uav-neighbours")]
             UavNet::Neighbours(a) => a.is_aligned(),
         }
@@ -478,8 +481,8 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     /// (it needs [`Controller::infer_uav_in`] or [`Controller::infer_uav_neighbours`]).
     pub fn infer_uav(&self, m: usize, observation: &[f32; OBS_UAV]) -> Inference<ACT_UAV> {
         match (self.uav.get(m), self.mode()) {
-            (Some(UavNet::Plain(actor)), InferenceMode::F32) => uav_f32(actor, observation),
-            (Some(UavNet::Plain(actor)), InferenceMode::Fixed) => uav_fixed(actor, observation),
+            (Some(UavNet::Plain(actor) | UavNet::Station(actor)), InferenceMode::F32) => uav_f32(actor, observation),
+            (Some(UavNet::Plain(actor) | UavNet::Station(actor)), InferenceMode::Fixed) => uav_fixed(actor, observation),
             #[cfg(feature = "uav-neighbours")]
             (Some(UavNet::Neighbours(_)), _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::Unavailable },
             (None, _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
@@ -489,7 +492,7 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     /// UAVs' positions: [`slot::uav_observation_with_neighbours`]) from `observation`.
     pub fn infer_uav_in(&self, m: usize, observation: &Observation) -> Inference<ACT_UAV> {
         match (self.uav.get(m), observation.uav.get(m)) {
-            (Some(UavNet::Plain(_)), Some(o)) => self.infer_uav(m, o),
+            (Some(UavNet::Plain(_) | UavNet::Station(_)), Some(o)) => self.infer_uav(m, o),
             #[cfg(feature = "uav-neighbours")]
             (Some(UavNet::Neighbours(_)), Some(_)) => match slot::uav_observation_with_neighbours(observation, m) {
                 Some(o) => self.infer_uav_neighbours(m, &o),
@@ -505,7 +508,9 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
         match (self.uav.get(m), self.mode()) {
             (Some(UavNet::Neighbours(actor)), InferenceMode::F32) => uav_neighbours_f32(actor, observation),
             (Some(UavNet::Neighbours(actor)), InferenceMode::Fixed) => uav_neighbours_fixed(actor, observation),
-            (Some(UavNet::Plain(_)), _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::Unavailable },
+            (Some(UavNet::Plain(_) | UavNet::Station(_)), _) => {
+                Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::Unavailable }
+            }
             (None, _) => Inference { action: [f32::NAN; ACT_UAV], status: InferenceStatus::NonFiniteInput },
         }
     }
@@ -1370,6 +1375,9 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     }
     hooks.tap(slot, Tap::Channels(&mut h_uav, &mut h_target));
     let mut observation = slot::encode_observation(s, slot, &positions_m, &h_uav, &h_target);
+    if ctrl.is_some_and(|c| c.uav_layout() == UavLayout::Station) {
+        slot::write_layout_4(s, &mut observation);
+    }
     hooks.exit(Stage::Observe);
     hooks.tap(slot, Tap::Observation(&mut observation));
     let mut action = Layer2Action { uav: [[f32::NAN; ACT_UAV]; UAVS], beam: [f32::NAN; ACT_BEAM] };

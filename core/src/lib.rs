@@ -47,6 +47,7 @@ pub mod shield;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod slot;
+pub mod stations;
 pub mod trig;
 
 pub use channel::{C32, ElementPattern, RadioParams};
@@ -61,6 +62,11 @@ pub const OBS_LAYOUT_VERSION: u32 = 2;
 /// ([`slot::uav_observation_with_neighbours`], [`scenario::UavLayout::Neighbours`]). Its blobs
 /// carry their own fingerprint ([`scenario::FINGERPRINT_NEIGHBOURS`]).
 pub const OBS_LAYOUT_VERSION_NEIGHBOURS: u32 = 3;
+/// The opt-in layout a run chooses with `sixdma train --uav-stations`: layout 2 with p_BS in
+/// each o_m replaced by UAV m's hover station ([`stations`]) and o_beam scaled by P_max
+/// ([`slot::write_layout_4`], [`scenario::UavLayout::Station`]). Same widths as layout 2, own
+/// fingerprint ([`scenario::FINGERPRINT_STATION`]).
+pub const OBS_LAYOUT_VERSION_STATION: u32 = 4;
 
 /// FNV-1a 64 over the controller's sizes: weights trained for one (N, M, J) cannot be loaded
 /// into a controller built for another.

@@ -41,6 +41,8 @@ const _: () = assert!(ACT_SIXDMA == 3 + 3, "rotation change, azimuth, tilt, leng
 pub const FINGERPRINT: u64 = crate::fingerprint(ANTENNAS, UAVS, TARGETS);
 /// The fingerprint of blobs trained on the neighbours layout ([`UavLayout::Neighbours`]).
 pub const FINGERPRINT_NEIGHBOURS: u64 = crate::fingerprint_of_layout(crate::OBS_LAYOUT_VERSION_NEIGHBOURS, ANTENNAS, UAVS, TARGETS);
+/// Fingerprint of the blobs trained on the stations layout ([`UavLayout::Station`]).
+pub const FINGERPRINT_STATION: u64 = crate::fingerprint_of_layout(crate::OBS_LAYOUT_VERSION_STATION, ANTENNAS, UAVS, TARGETS);
 
 /// What a UAV agent's observation o_m carries, chosen per training run and stamped into every
 /// blob of the run through its fingerprint: the controller runs each blob set with its own
@@ -54,6 +56,10 @@ pub enum UavLayout {
     /// Observation layout 3: layout 2, then the other M−1 UAVs' positions relative to UAV m,
     /// in UAV order ([`crate::slot::uav_observation_with_neighbours`]).
     Neighbours,
+    /// Observation layout 4: o_m = {p_m, s_m, p_m^end, t}, with s_m UAV m's hover station
+    /// (the site's `hover_layout_m` assigned to the mission), and o_beam's CSI rows scaled
+    /// by √(P_max / 40 mW) ([`crate::slot::write_layout_4`]). Layout 2's widths; in every build.
+    Station,
 }
 
 impl UavLayout {
@@ -62,6 +68,7 @@ impl UavLayout {
         match self {
             UavLayout::Plain => crate::OBS_LAYOUT_VERSION,
             UavLayout::Neighbours => crate::OBS_LAYOUT_VERSION_NEIGHBOURS,
+            UavLayout::Station => crate::OBS_LAYOUT_VERSION_STATION,
         }
     }
     /// The fingerprint the blobs of this layout carry.
@@ -69,6 +76,7 @@ impl UavLayout {
         match self {
             UavLayout::Plain => FINGERPRINT,
             UavLayout::Neighbours => FINGERPRINT_NEIGHBOURS,
+            UavLayout::Station => FINGERPRINT_STATION,
         }
     }
     /// The layout a blob's fingerprint names, if it is one of this build's sizes.
@@ -76,20 +84,21 @@ impl UavLayout {
         match fingerprint {
             FINGERPRINT => Some(UavLayout::Plain),
             FINGERPRINT_NEIGHBOURS => Some(UavLayout::Neighbours),
+            FINGERPRINT_STATION => Some(UavLayout::Station),
             _ => None,
         }
     }
     /// Width of o_m.
     pub const fn obs_dim(self) -> usize {
         match self {
-            UavLayout::Plain => OBS_UAV,
+            UavLayout::Plain | UavLayout::Station => OBS_UAV,
             UavLayout::Neighbours => OBS_UAV_NEIGHBOURS,
         }
     }
     /// The UAV actor's layer shapes under this layout.
     pub const fn shapes(self) -> [crate::mlp::LayerShape; 3] {
         match self {
-            UavLayout::Plain => UavActor::SHAPES,
+            UavLayout::Plain | UavLayout::Station => UavActor::SHAPES,
             UavLayout::Neighbours => UavNeighboursActor::SHAPES,
         }
     }
@@ -98,6 +107,7 @@ impl UavLayout {
         match self {
             UavLayout::Plain => "o_m without neighbours",
             UavLayout::Neighbours => "o_m with the neighbours' relative positions",
+            UavLayout::Station => "o_m with the UAV's hover station in place of p_BS",
         }
     }
 }
@@ -143,6 +153,10 @@ pub struct Scenario {
     pub uav_end_m: [Vec3; UAVS],
     /// Each episode moves every start point by up to this much per axis (seeded).
     pub start_jitter_m: f32,
+    /// The site's hover layout: M points near the mast where the UAVs hover, assigned to the
+    /// UAVs per mission ([`crate::stations`]); what observation layout 4 tells each UAV agent.
+    /// `None` where the site has none (that layout's blobs are then refused).
+    pub hover_layout_m: Option<[Vec3; UAVS]>,
     /// Positions of the J sensing targets.
     pub targets_m: [Vec3; TARGETS],
     /// Rod tilt of the circular-movement-only scheme (its circle).
@@ -232,6 +246,13 @@ impl Scenario {
                 Vec3::new(150.0, 200.0, 270.0),
             ],
             start_jitter_m: 10.0,
+            // The site layout of `sixdma scenario layout --draws 40` (scenarios/default.toml).
+            hover_layout_m: Some([
+                Vec3::new(-0.281, 2.946, 220.000),
+                Vec3::new(-2.696, -1.781, 220.000),
+                Vec3::new(0.281, -4.696, 220.000),
+                Vec3::new(2.696, 0.781, 220.000),
+            ]),
             targets_m: [Vec3::new(12.0, 8.0, 215.0), Vec3::new(-10.0, 12.0, 218.0), Vec3::new(4.0, -14.0, 212.0)],
             circle_tilt_rad: 20f32.to_radians(),
             arrival_tolerance_m: 1.0,
@@ -338,6 +359,19 @@ impl Scenario {
         }
         if min_pairwise_distance_m(&self.uav_start_m) < l.uav_spacing_m_min + 2.0 * libm::sqrtf(3.0) * self.start_jitter_m {
             bad("uav.start_m", "start points (with their jitter) closer than d_min")?;
+        }
+        if let Some(layout) = &self.hover_layout_m {
+            for p in layout.iter() {
+                if !finite3(p) || !l.flight_area.contains(p) {
+                    bad("uav.hover_layout_m", "every station must lie inside the flight area")?;
+                }
+                if front_margin_m(&array.center_m, &array.normal, p) < 0.0 {
+                    bad("uav.hover_layout_m", "a station is behind the surface at its rest pose")?;
+                }
+            }
+            if min_pairwise_distance_m(layout) < l.uav_spacing_m_min {
+                bad("uav.hover_layout_m", "stations closer than d_min")?;
+            }
         }
         for t in self.targets_m.iter() {
             if !finite3(t) {

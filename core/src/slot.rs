@@ -143,6 +143,33 @@ pub fn encode_observation(
     Observation { uav, beam }
 }
 
+/// P_max at which observation layout 4 leaves the CSI rows as layout 2 scales them (the
+/// shipped default's 40 mW).
+pub const CSI_POWER_REFERENCE_W: f32 = 0.040;
+
+/// What observation layout 4 ([`UavLayout::Station`]) adds to layout 2, written over a
+/// layout-2 observation:
+/// - each UAV's hover station, normalised like the other positions, over p_BS in its o_m. The
+///   stations are the site's `hover_layout_m` assigned to the mission's nominal start and end
+///   points ([`crate::stations::assign_stations`]), so they are the same in every slot of a
+///   mission. A scenario without a layout gets NaN there, which the UAV actors refuse (their
+///   safe action);
+/// - P_max, as a factor `sqrt(P_max / CSI_POWER_REFERENCE_W)` on every CSI row of o_beam, so
+///   the beam agent sees the channels at the SNR they will be served at (1 at 40 mW). The
+///   structured head's beams do not change with a common row scale (λ is relative to the rows'
+///   mean norm), so only what the actor reads does.
+pub fn write_layout_4(s: &Scenario, observation: &mut Observation) {
+    let stations = s.hover_layout_m.map(|layout| crate::stations::assign_stations(&layout, &s.uav_start_m, &s.uav_end_m));
+    for (m, o) in observation.uav.iter_mut().enumerate() {
+        let station = stations.map_or([f32::NAN; 3], |st| normalise_position(s, &st[m]));
+        o[3..6].copy_from_slice(&station);
+    }
+    let power_scale = libm::sqrtf(s.limits.tx_power_w_max / CSI_POWER_REFERENCE_W);
+    for x in observation.beam.iter_mut() {
+        *x *= power_scale;
+    }
+}
+
 /// UAV m's observation on the neighbours layout ([`UavLayout::Neighbours`], observation layout
 /// 3): its layout-2 o_m, then for every other UAV k in UAV order the position relative to
 /// UAV m, `p̂_k − p̂_m`, the difference of the normalised positions o_k[0..3] − o_m[0..3]

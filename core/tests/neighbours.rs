@@ -2,51 +2,14 @@
 //! relative to UAV m; its blobs carry their own fingerprint, the controller runs them on their
 //! own layout and refuses a set that mixes layouts, naming them.
 #![cfg(feature = "uav-neighbours")]
+mod common;
 
-use sixdma_core::blob::{self, AgentKind, BlobError, BlobMeta, Scheme};
-use sixdma_core::controller::{Controller, InferenceMode, InferenceStatus, LoadErrorKind, WeightBlobs, write_blob_error};
+use common::{blob_of, blob_set, load};
+use sixdma_core::blob::{AgentKind, BlobError, Scheme};
+use sixdma_core::controller::{InferenceStatus, LoadErrorKind, write_blob_error};
 use sixdma_core::env::Env;
-use sixdma_core::mlp::{LayerShape, Numeric};
-use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 use sixdma_core::slot::uav_observation_with_neighbours;
-
-fn words(seed: u64, n: usize) -> Vec<u8> {
-    let mut rng = SplitMix64::new(seed);
-    (0..n).flat_map(|_| (rng.symmetric_f32() * 0.3).to_le_bytes()).collect()
-}
-
-fn blob_of(layout: UavLayout, agent: AgentKind, index: u8, shapes: &[LayerShape], seed: u64) -> Vec<u8> {
-    let n: usize = shapes.iter().map(|s| s.words()).sum();
-    let weights = words(seed, n);
-    let meta = BlobMeta {
-        agent,
-        agent_index: index,
-        scheme: Scheme::Proposed,
-        numeric: Numeric::F32,
-        fingerprint: layout.fingerprint(),
-        layers: heapless::Vec::from_slice(shapes).unwrap(),
-        padding: &[],
-        weights: &weights,
-    };
-    let mut out = vec![0u8; blob::encoded_len_max(weights.len())];
-    let len = blob::encode(&meta, &mut out).unwrap();
-    out.truncate(len);
-    out
-}
-
-/// A blob set on `layout`: UAVs 0…M−1, the structured beam head, the 6DMA actor.
-fn blob_set(layout: UavLayout) -> (Vec<Vec<u8>>, Vec<u8>, Vec<u8>) {
-    let uav = (0..UAVS).map(|m| blob_of(layout, AgentKind::Uav, m as u8, &layout.shapes(), 10 + m as u64)).collect();
-    let beam = blob_of(layout, AgentKind::Beam, 0, &HeadActor::SHAPES, 20);
-    let six = blob_of(layout, AgentKind::SixDma, 0, &SixDmaActor::SHAPES, 21);
-    (uav, beam, six)
-}
-
-fn load<'a>(uav: &'a [Vec<u8>], beam: &'a [u8], six: &'a [u8]) -> Result<Controller<'a>, sixdma_core::controller::LoadError> {
-    let blobs = WeightBlobs { uav: core::array::from_fn(|m| &uav[m][..]), beam, sixdma: six };
-    Controller::load(&blobs, InferenceMode::F32)
-}
 
 #[test]
 fn layouts_have_their_own_versions_widths_and_fingerprints() {

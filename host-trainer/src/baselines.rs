@@ -396,7 +396,8 @@ fn play_baseline(
     if !family.is_empty() {
         // The plans: look-ahead, myopic, and the previous script, each for every scheme of
         // the family; then look-ahead and myopic to the route stations where the scenario
-        // has them (`planner::route_plan`).
+        // has them (`planner::route_plan`), and to the site's hover layout where the scenario
+        // ships one (`uav.hover_layout_m`, assigned to the missions as the controller does).
         let mut kinds = vec![
             Plan { policy: Policy::Optimizer, myopic: false, stations: Stations::Hover, scheme },
             Plan { policy: Policy::Optimizer, myopic: true, stations: Stations::Hover, scheme },
@@ -405,6 +406,11 @@ fn play_baseline(
         if planner::route_plan(&scenario, scenario.limits.sensing_snr_min as f64)?.is_some() {
             for myopic in [false, true] {
                 kinds.push(Plan { policy: Policy::Optimizer, myopic, stations: Stations::Route, scheme });
+            }
+        }
+        if scenario.hover_layout_m.is_some() {
+            for myopic in [false, true] {
+                kinds.push(Plan { policy: Policy::Optimizer, myopic, stations: Stations::Site, scheme });
             }
         }
         let mut best = (f32::NEG_INFINITY, kinds[0]);
@@ -450,9 +456,13 @@ impl Plan {
     }
 
     /// `kind:scheme`, the kind `optimizer`, `optimizer-myopic`, `optimizer-route`,
-    /// `optimizer-route-myopic` or `detour`.
+    /// `optimizer-route-myopic`, `optimizer-site`, `optimizer-site-myopic` or `detour`.
     fn name(&self) -> String {
-        let route = if self.stations == Stations::Route { "-route" } else { "" };
+        let route = match self.stations {
+            Stations::Hover => "",
+            Stations::Route => "-route",
+            Stations::Site => "-site",
+        };
         let myopic = if self.myopic { "-myopic" } else { "" };
         format!("{}{route}{myopic}:{}", self.policy.name(), Scheme::name(self.scheme))
     }

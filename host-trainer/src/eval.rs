@@ -248,6 +248,9 @@ pub enum Decider {
     /// The heuristic baseline's beams (MRT blended towards sensing just enough for Γ_min): a
     /// closed-form reference for the beams only.
     Heuristic,
+    /// Regularised zero-forcing at equal power, λ = P_max / (M σ²) (the MMSE regularisation),
+    /// through the controller's sensing guard: a closed-form reference for the beams only.
+    Rzf,
 }
 
 impl Decider {
@@ -257,6 +260,7 @@ impl Decider {
             Decider::Learned => "learned",
             Decider::Optimizer => "optimizer",
             Decider::Heuristic => "heuristic",
+            Decider::Rzf => "rzf",
         }
     }
 }
@@ -277,7 +281,10 @@ pub struct BeamRegret {
 /// One row of `sixdma eval --decompose`.
 #[derive(Clone, Debug, Serialize)]
 pub struct DecomposeRow {
-    pub flight_and_pose: Decider,
+    /// Who flies the UAVs.
+    pub flight: Decider,
+    /// Who sets the surface's pose.
+    pub pose: Decider,
     pub beams: Decider,
     pub eval: EvalRow,
     /// This row's sum rate over the optimiser row's.
@@ -301,7 +308,7 @@ pub fn mixed_episode(
     ctrl: &Controller<'_>,
     scenario: Scenario,
     seed: u64,
-    flight: Decider,
+    (flight, pose): (Decider, Decider),
     beams: Decider,
     mut regret: Option<&mut BeamRegret>,
 ) -> Result<Env, String> {
@@ -319,26 +326,32 @@ pub fn mixed_episode(
     while !env.done() {
         if env.sixdma_due() {
             // The optimiser commands its planned pose exactly, as its own episodes do.
-            let command = match flight {
+            let command = match pose {
                 Decider::Learned => env.shield_sixdma(&ctrl.infer_sixdma(&env.observe_sixdma()).action),
                 Decider::Optimizer => teacher.sixdma_command(&env)?,
-                Decider::Heuristic => env.shield_sixdma(&heuristic.sixdma_action(&env)?),
+                Decider::Heuristic | Decider::Rzf => env.shield_sixdma(&heuristic.sixdma_action(&env)?),
             };
             env.act_sixdma_commanded(&command).map_err(|e| format!("{e:?}"))?;
         }
         let (hu, ht) = env.channels();
-        let obs = env.observe_with_channels(&hu, &ht);
+        let mut obs = env.observe_with_channels(&hu, &ht);
+        if ctrl.uav_layout() == sixdma_core::scenario::UavLayout::Station {
+            sixdma_core::slot::write_layout_4(&scenario, &mut obs);
+        }
         let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: ctrl.infer_beam(&obs.beam).action };
         for (m, a) in action.uav.iter_mut().enumerate() {
             *a = ctrl.infer_uav_in(m, &obs).action;
         }
-        let wants = |who: Decider| flight == who || beams == who;
+        let wants = |who: Decider| flight == who || beams == who || pose == who;
         let taught = if wants(Decider::Optimizer) || (charge && regret.is_some()) { Some(teacher.layer2_action(&env)?) } else { None };
         let guided = if wants(Decider::Heuristic) { Some(heuristic.layer2_action(&env)?) } else { None };
+        let rzf =
+            if wants(Decider::Rzf) { Some(Layer2Action { uav: action.uav, beam: rzf_beam_action(&scenario, &obs.beam) }) } else { None };
         let pick = |who: Decider| match who {
             Decider::Learned => None,
             Decider::Optimizer => taught,
             Decider::Heuristic => guided,
+            Decider::Rzf => rzf,
         };
         if let Some(a) = pick(flight) {
             action.uav = a.uav;
@@ -348,7 +361,7 @@ pub fn mixed_episode(
         }
         // As run_slot: the shield, and for the controller's beams its sensing guard.
         let mut command = env.shield_layer2_with_channels(&action, &hu);
-        if charge {
+        if charge || beams == Decider::Rzf {
             guard_command_sensing(&scenario, &mut command, &ht);
         }
         if let (Some(r), Some(t), true) = (regret.as_deref_mut(), taught, charge) {
@@ -366,6 +379,21 @@ pub fn mixed_episode(
     Ok(env)
 }
 
+/// The beam action of regularised zero-forcing at equal power on a beam observation.
+fn rzf_beam_action(scenario: &Scenario, obs_beam: &[f32; sixdma_core::scenario::OBS_BEAM]) -> [f32; sixdma_core::scenario::ACT_BEAM] {
+    use sixdma_core::beam_head::{HEAD_PARAMS, structured_beams_around, uav_rows};
+    use sixdma_core::scenario::UAVS;
+    let c = sixdma_core::env::csi_scale(scenario.radio.wavelength_m);
+    let lambda_ref = scenario.limits.tx_power_w_max / (UAVS as f32 * scenario.radio.noise_comm_w * c * c);
+    let w = structured_beams_around(&[0.0; HEAD_PARAMS], &uav_rows(obs_beam), lambda_ref);
+    let mut a = [0.0f32; sixdma_core::scenario::ACT_BEAM];
+    for (i, x) in w.as_flattened().iter().enumerate() {
+        a[2 * i] = x.re;
+        a[2 * i + 1] = x.im;
+    }
+    a
+}
+
 /// `sixdma eval --decompose`: where the learned controller loses against the optimiser.
 pub fn decompose(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode) -> Result<Decomposition, String> {
     with_controller(weights_dir, mode, |ctrl| decompose_with(ctrl, scenario, episodes, seed))
@@ -373,23 +401,27 @@ pub fn decompose(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u6
 
 fn decompose_with(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32, seed: u64) -> Result<Decomposition, String> {
     let mut regret = BeamRegret::default();
+    use Decider::{Heuristic, Learned, Optimizer, Rzf};
     let mixes = [
-        (Decider::Learned, Decider::Learned),
-        (Decider::Learned, Decider::Optimizer),
-        (Decider::Optimizer, Decider::Learned),
-        (Decider::Optimizer, Decider::Heuristic),
-        (Decider::Optimizer, Decider::Optimizer),
+        (Learned, Learned, Learned),
+        (Learned, Learned, Optimizer),
+        (Learned, Optimizer, Optimizer),
+        (Optimizer, Learned, Optimizer),
+        (Optimizer, Optimizer, Learned),
+        (Optimizer, Optimizer, Heuristic),
+        (Optimizer, Optimizer, Rzf),
+        (Optimizer, Optimizer, Optimizer),
     ];
     let mut rows = Vec::new();
-    for (flight, beams) in mixes {
+    for (flight, pose, beams) in mixes {
         let mut per = Vec::new();
         for s in seed..seed + episodes as u64 {
-            let charge = (flight, beams) == (Decider::Learned, Decider::Learned);
-            let env = mixed_episode(ctrl, scenario, s, flight, beams, charge.then_some(&mut regret))?;
+            let charge = (flight, pose, beams) == (Learned, Learned, Learned);
+            let env = mixed_episode(ctrl, scenario, s, (flight, pose), beams, charge.then_some(&mut regret))?;
             per.push(EpisodeEval::from_metrics(s, env.metrics()));
         }
-        let name = format!("{} flight+pose, {} beams", flight.name(), beams.name());
-        rows.push(DecomposeRow { flight_and_pose: flight, beams, eval: row(&name, &per), fraction_of_optimizer: 0.0 });
+        let name = format!("{} flight, {} pose, {} beams", flight.name(), pose.name(), beams.name());
+        rows.push(DecomposeRow { flight: flight, pose, beams, eval: row(&name, &per), fraction_of_optimizer: 0.0 });
     }
     let optimum = rows.last().map(|r| r.eval.mean_sum_rate_bps_hz).unwrap_or(0.0);
     for r in rows.iter_mut() {
@@ -400,13 +432,14 @@ fn decompose_with(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32, seed
 
 pub fn render_decomposition(d: &Decomposition) -> String {
     let mut out = format!(
-        "{:<12} {:<10} {:>15} {:>12} {:>9} {:>10} {:>7} {:>10}\n",
-        "flight+pose", "beams", "sum rate b/s/Hz", "mean SNR dB", "SNR met", "hard viol.", "misses", "/ optimum"
+        "{:<10} {:<10} {:<10} {:>15} {:>12} {:>9} {:>10} {:>7} {:>10}\n",
+        "flight", "pose", "beams", "sum rate b/s/Hz", "mean SNR dB", "SNR met", "hard viol.", "misses", "/ optimum"
     );
     for r in &d.rows {
         out.push_str(&format!(
-            "{:<12} {:<10} {:>15.4} {:>12.2} {:>8.1}% {:>10} {:>7} {:>10.3}\n",
-            r.flight_and_pose.name(),
+            "{:<10} {:<10} {:<10} {:>15.4} {:>12.2} {:>8.1}% {:>10} {:>7} {:>10.3}\n",
+            r.flight.name(),
+            r.pose.name(),
             r.beams.name(),
             r.eval.mean_sum_rate_bps_hz,
             r.eval.mean_sensing_snr_db,

@@ -251,6 +251,11 @@ struct TrainArgs {
     /// built without core feature uav-neighbours, refuse them).
     #[arg(long)]
     uav_neighbours: bool,
+    /// Each UAV's observation carries its hover station in place of p_BS: the scenario's
+    /// `uav.hover_layout_m` assigned to the mission (observation layout 4; its blobs carry
+    /// their own fingerprint), and the teacher flies those stations.
+    #[arg(long, conflicts_with = "uav_neighbours")]
+    uav_stations: bool,
     /// Initial weight of a behaviour-cloning term toward the actors the reward-learning phase
     /// starts from (the clone), decaying linearly to 0 by the last episode (TD3+BC's term).
     #[arg(long, default_value_t = 0.0)]
@@ -315,6 +320,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         use sixdma_host::train::hdrl::BeamHeadArg;
         cfg.shared_uav_actor = args.shared_uav_actor;
         cfg.uav_neighbours = args.uav_neighbours;
+        cfg.uav_stations = args.uav_stations;
         cfg.bc_weight = args.bc_weight;
         cfg.beam_head = args.beam_head.unwrap_or(if taught { BeamHeadArg::Structured } else { BeamHeadArg::Direct });
         if args.paper {
@@ -488,6 +494,21 @@ enum ScenarioCommand {
         #[arg(long)]
         seed: u64,
     },
+    /// The planner's hover layout of a scenario's nominal instance, as the `uav.hover_layout_m`
+    /// line a site file ships (the stations of observation layout 4, `train --uav-stations`).
+    Layout {
+        /// Scenario TOML [default: the shipped scenarios/default.toml].
+        file: Option<PathBuf>,
+        /// Also search over this many draws of the site's `[distribution]`: the layout, of
+        /// the nominal instance's and each draw's own, that scores best on average once each
+        /// instance's missions are assigned to it (0: the nominal instance's layout).
+        #[arg(long, default_value_t = 0)]
+        draws: u32,
+        /// Seed of the first draw (draw i uses S + i); keep it apart from the evaluation
+        /// draws (7 000 000 …) and the validation draws (2 000 000 …).
+        #[arg(long, default_value_t = 3_000_000)]
+        draw_seed: u64,
+    },
     /// Map of the 6DMA value (the optimiser's proposed / fpa) over the rest normal's tilt
     /// towards +x and the targets' angular spread: DIR/sixdma_value_map.{png,svg,csv}.
     ValueMap {
@@ -525,6 +546,48 @@ fn read_input(path: &PathBuf) -> Result<String, String> {
     } else {
         std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))
     }
+}
+
+/// `sixdma scenario layout`: the `uav.hover_layout_m` line, and how it was chosen.
+fn layout_command(
+    site: &sixdma_host::scenario_file::ScenarioFile,
+    scenario: &sixdma_core::scenario::Scenario,
+    draws: u32,
+    draw_seed: u64,
+) -> Result<String, String> {
+    let line = |layout: &[sixdma_core::Vec3]| {
+        let points: Vec<String> = layout.iter().map(|p| format!("[{:.3}, {:.3}, {:.3}]", p.x, p.y, p.z)).collect();
+        format!("hover_layout_m = [{}]", points.join(", "))
+    };
+    if draws == 0 {
+        let plan = sixdma_host::planner::hover_plan(scenario, scenario.limits.sensing_snr_min as f64)?;
+        return Ok(format!(
+            "# the planner's hover layout of the nominal instance (score {:.4}: bit/s/Hz × hover share {:.3}; {} optimiser calls)\n{}",
+            plan.score,
+            plan.hover_share,
+            plan.evaluations,
+            line(&plan.stations_m)
+        ));
+    }
+    if site.distribution.is_none() {
+        return Err("`--draws` needs a scenario with a `[distribution]` table".into());
+    }
+    let mut instances = Vec::new();
+    for i in 0..draws as u64 {
+        instances.push(sixdma_host::site::draw(site, draw_seed + i)?.instance.to_scenario()?);
+    }
+    let found = sixdma_host::planner::site_layout(scenario, &instances)?;
+    let best = found.candidate_scores.iter().position(|v| *v == found.mean_score).unwrap_or(0);
+    let which = if best == 0 { "the nominal instance's".to_string() } else { format!("draw {}'s", draw_seed + best as u64 - 1) };
+    Ok(format!(
+        "# the site layout: {which} hover layout, mean score {:.4} over the nominal instance and {draws} draws from seed {draw_seed}\n# (the nominal instance's own layout: {:.4}; the {} candidates: {:.4} … {:.4})\n{}",
+        found.mean_score,
+        found.candidate_scores[0],
+        found.candidate_scores.len(),
+        found.candidate_scores.iter().cloned().fold(f64::INFINITY, f64::min),
+        found.candidate_scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        line(&found.layout_m)
+    ))
 }
 
 fn main() -> ExitCode {
@@ -583,7 +646,7 @@ fn main() -> ExitCode {
         Command::Figures { action } => figures(action),
         Command::Export { run } => (|| {
             let cfg = run_config(run)?;
-            let files = sixdma_host::train::export::export_run(run, cfg.scheme()?)?;
+            let files = sixdma_host::train::export::export_run(run, cfg.scheme()?, cfg.uav_stations)?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
         })(),
         Command::Eval {
@@ -727,6 +790,10 @@ fn main() -> ExitCode {
                 let source = file.as_ref().map_or("the shipped default site".to_string(), |p| p.display().to_string());
                 sixdma_host::site::render_instance(&d, &source)
             })
+        }
+        Command::Scenario { action: ScenarioCommand::Layout { file, draws, draw_seed } } => {
+            sixdma_host::scenario_file::load(file.as_deref())
+                .and_then(|(site, scenario)| layout_command(&site, &scenario, *draws, *draw_seed))
         }
         Command::Scenario { action: ScenarioCommand::Default } => Ok(sixdma_host::scenario_file::DEFAULT_TOML.trim_end().to_string()),
     };

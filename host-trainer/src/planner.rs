@@ -116,6 +116,11 @@ pub enum Stations {
     Hover,
     /// The route layout ([`route_plan`]); the hover layout where a scenario has none.
     Route,
+    /// The site's hover layout (`uav.hover_layout_m`) assigned to the mission by the
+    /// controller's own rule ([`sixdma_core::stations::assign_stations`]): the stations a
+    /// station-layout controller tells its UAV agents, so a teacher flying them teaches what
+    /// the students see. Where the site has no layout, as [`Stations::Route`].
+    Site,
 }
 
 /// A search's results per scenario and aimed Γ_min (bits).
@@ -153,6 +158,45 @@ pub fn route_plan(s: &Scenario, gamma_aim: f64) -> Result<Option<HoverPlan>, Str
         return Ok(None);
     }
     cached(&ROUTE_CACHE, s, gamma_aim, || search_route(s, gamma_aim).map(Some))
+}
+
+/// The site layout search of `sixdma scenario layout --draws N`: which candidate layout,
+/// assigned per mission by the controller's rule, scores best on average over a site's draws.
+#[derive(Clone, Debug)]
+pub struct SiteLayout {
+    pub layout_m: [Vec3; UAVS],
+    /// Mean over the scored instances of [`HoverPlan::score`] with the layout assigned.
+    pub mean_score: f64,
+    /// The same mean for each candidate, in candidate order (the nominal instance's hover
+    /// layout first, then each draw's).
+    pub candidate_scores: Vec<f64>,
+    /// The instances scored: the nominal one, then the draws.
+    pub instances: usize,
+}
+
+/// The site layout of `site` from `nominal` and `draws` (instances of the site): the
+/// candidates are every instance's own hover layout; each is assigned to every instance's
+/// missions by [`sixdma_core::stations::assign_stations`] and scored as the hover search
+/// scores a layout. A layout inadmissible for an instance (too close, behind the surface)
+/// scores that instance as infeasible.
+pub fn site_layout(nominal: &Scenario, draws: &[Scenario]) -> Result<SiteLayout, String> {
+    let instances: Vec<&Scenario> = std::iter::once(nominal).chain(draws.iter()).collect();
+    let mut candidates = Vec::new();
+    for s in &instances {
+        candidates.push(hover_plan(s, s.limits.sensing_snr_min as f64)?.stations_m);
+    }
+    let mut candidate_scores = Vec::new();
+    for layout in &candidates {
+        let mut total = 0.0;
+        for s in &instances {
+            let h = sixdma_core::stations::assign_stations(layout, &s.uav_start_m, &s.uav_end_m);
+            total += if admissible_layout(s, &h) { layout_score(s, &h, s.limits.sensing_snr_min as f64)? } else { -INFEASIBLE_PENALTY };
+        }
+        candidate_scores.push(total / instances.len() as f64);
+    }
+    // The first best candidate: the nominal layout wins ties.
+    let best = (0..candidates.len()).fold(0, |b, i| if candidate_scores[i] > candidate_scores[b] { i } else { b });
+    Ok(SiteLayout { layout_m: candidates[best], mean_score: candidate_scores[best], candidate_scores, instances: instances.len() })
 }
 
 /// Whether a layout may be hovered: inside the flight area, d_min plus the margin apart, in
@@ -455,7 +499,12 @@ impl Planner {
     /// The stations of `s` of the planner's `station_kind`.
     pub fn stations(&self, s: &Scenario) -> Result<[Vec3; UAVS], String> {
         let gamma_min = s.limits.sensing_snr_min as f64;
-        if self.station_kind == Stations::Route
+        if self.station_kind == Stations::Site
+            && let Some(layout) = &s.hover_layout_m
+        {
+            return Ok(sixdma_core::stations::assign_stations(layout, &s.uav_start_m, &s.uav_end_m));
+        }
+        if self.station_kind != Stations::Hover
             && let Some(route) = route_plan(s, gamma_min)?
         {
             return Ok(route.stations_m);

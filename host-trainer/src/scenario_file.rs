@@ -73,6 +73,9 @@ pub struct UavSection {
     pub end_m: Vec<[f64; 3]>,
     pub start_jitter_m: f64,
     pub arrival_tolerance_m: f64,
+    /// The site's hover layout (`sixdma scenario layout` prints the planner's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hover_layout_m: Option<Vec<[f64; 3]>>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -200,6 +203,7 @@ impl ScenarioFile {
             uav_start_m: points::<UAVS>(&self.uav.start_m, "uav.start_m")?,
             uav_end_m: points::<UAVS>(&self.uav.end_m, "uav.end_m")?,
             start_jitter_m: self.uav.start_jitter_m as f32,
+            hover_layout_m: self.uav.hover_layout_m.as_ref().map(|l| points::<UAVS>(l, "uav.hover_layout_m")).transpose()?,
             targets_m: points::<TARGETS>(&self.targets.positions_m, "targets.positions_m")?,
             circle_tilt_rad: (s.circle_tilt_deg as f32).to_radians(),
             arrival_tolerance_m: self.uav.arrival_tolerance_m as f32,

@@ -120,3 +120,53 @@ fn the_command_prints_an_instance_and_refuses_bad_input_with_status_2() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--draws"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The shipped default with its `uav.hover_layout_m` line replaced.
+fn with_layout(new: &str) -> String {
+    let line = DEFAULT_TOML.lines().find(|l| l.starts_with("hover_layout_m = ")).expect("the shipped site has a layout");
+    DEFAULT_TOML.replacen(line, new, 1)
+}
+
+#[test]
+fn the_site_layout_is_parsed_kept_in_every_draw_and_malformed_ones_are_refused() {
+    let site = ScenarioFile::default_file();
+    let nominal = site.to_scenario().unwrap();
+    assert_eq!(nominal.hover_layout_m, sixdma_core::scenario::Scenario::paper_default().hover_layout_m);
+    // A site property: every draw keeps it.
+    for seed in [3u64, 4] {
+        assert_eq!(draw(&site, seed).unwrap().instance.to_scenario().unwrap().hover_layout_m, nominal.hover_layout_m);
+    }
+    // A file without the line has no layout.
+    let line = DEFAULT_TOML.lines().find(|l| l.starts_with("hover_layout_m = ")).unwrap();
+    let without = DEFAULT_TOML.replacen(line, "", 1);
+    assert_eq!(ScenarioFile::parse(&without).unwrap().to_scenario().unwrap().hover_layout_m, None);
+    for bad in [
+        "hover_layout_m = [[0.0, 3.0, 220.0], [0.0, -3.0, 220.0], [3.0, 0.0, 220.0]]",
+        "hover_layout_m = [[0.0, 3.0, 220.0], [0.0, -3.0, 220.0], [3.0, 0.0, 220.0], [3.0, 1.0, 220.0]]",
+        "hover_layout_m = [[0.0, 3.0, 220.0], [0.0, -3.0, 220.0], [3.0, 0.0, 220.0], [-3.0, 0.0, 320.0]]",
+        "hover_layout_m = [[0.0, 3.0, 220.0], [0.0, -3.0, 220.0], [3.0, 0.0, 220.0], [-3.0, 0.0, nan]]",
+    ] {
+        let err = ScenarioFile::parse(&with_layout(bad)).and_then(|f| f.to_scenario()).unwrap_err();
+        assert!(err.contains("uav.hover_layout_m"), "{bad}: {err}");
+    }
+}
+
+#[test]
+fn the_layout_command_prints_a_line_the_file_takes() {
+    let bin = env!("CARGO_BIN_EXE_sixdma");
+    let out = Command::new(bin).args(["scenario", "layout", "--draws", "2"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let line = text.lines().find(|l| l.starts_with("hover_layout_m = ")).expect("a layout line");
+    let parsed = ScenarioFile::parse(&with_layout(line)).unwrap().to_scenario().unwrap();
+    assert!(parsed.hover_layout_m.is_some());
+    // A fixed instance has no draws to search over.
+    let dir = std::env::temp_dir().join(format!("sixdma-layout-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fixed = dir.join("fixed.toml");
+    std::fs::write(&fixed, render_instance(&draw(&ScenarioFile::default_file(), 5).unwrap(), "test").unwrap()).unwrap();
+    let out = Command::new(bin).args(["scenario", "layout"]).arg(&fixed).args(["--draws", "2"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--draws"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -61,7 +61,7 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
     let err = Run::resume(&b).err().expect("corrupt checkpoint must be refused");
     assert!(err.contains("corrupt"), "{err}");
     // And the exported blobs load into the core (from run `a`).
-    let files = sixdma_host::train::export::export_run(&a, Scheme::Proposed).unwrap();
+    let files = sixdma_host::train::export::export_run(&a, Scheme::Proposed, false).unwrap();
     assert_eq!(files.len(), 12);
     for f in &files {
         let bytes = std::fs::read(f).unwrap();
@@ -210,7 +210,7 @@ fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     let score = |run: &Run| {
         run.write_config().unwrap();
         run.checkpoint().unwrap();
-        sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
+        sixdma_host::train::export::export_run(&dir, Scheme::Proposed, false).unwrap();
         let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 10, 1_000_000, InferenceMode::F32, false).unwrap();
         (rows[0].mean_sum_rate_bps_hz, rows[0].mean_sensing_snr_db, rows[0].hard_violations)
     };
@@ -257,7 +257,7 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     assert_eq!(run.teacher_rows[6].rollout, "polish");
     assert!(run.teacher_rows.iter().any(|r| r.kept));
     assert!(dir.join("teacher.csv").exists());
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, false).unwrap();
     let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 5, 1_000_000, InferenceMode::F32, true).unwrap();
     let (learned, optimizer) = (&rows[0], rows.iter().find(|r| r.policy == "optimizer").unwrap());
     let fraction = learned.mean_sum_rate_bps_hz / optimizer.mean_sum_rate_bps_hz;
@@ -278,10 +278,10 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
         let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
         let seed = 1_000_003;
         let core = play_episode(&ctrl, scenario, seed, |_| {}).unwrap();
-        let mixed = mixed_episode(&ctrl, scenario, seed, Decider::Learned, Decider::Learned, None).unwrap();
+        let mixed = mixed_episode(&ctrl, scenario, seed, (Decider::Learned, Decider::Learned), Decider::Learned, None).unwrap();
         assert_eq!(core.trace_hash(), mixed.trace_hash());
         assert_eq!(core.metrics(), mixed.metrics());
-        let teacher = mixed_episode(&ctrl, scenario, seed, Decider::Optimizer, Decider::Optimizer, None).unwrap();
+        let teacher = mixed_episode(&ctrl, scenario, seed, (Decider::Optimizer, Decider::Optimizer), Decider::Optimizer, None).unwrap();
         let baseline =
             sixdma_host::baselines::run_episode(scenario, Scheme::Proposed, sixdma_host::baselines::Policy::Optimizer, seed).unwrap();
         // The decomposition's optimiser is the look-ahead plan of the proposed scheme; the
@@ -318,7 +318,7 @@ fn direct_head_teacher_run_polishes_and_exports_beams() {
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     assert_eq!(run.teacher_rows.len(), 2);
     assert_eq!(run.teacher_rows[1].rollout, "polish");
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, false).unwrap();
     let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
     let blobs = set.blobs();
     let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
@@ -351,7 +351,7 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
         run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
         let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
         assert!(config.contains("\"uav_neighbours\": true") || config.contains("\"uav_neighbours\":true"), "{config}");
-        sixdma_host::train::export::export_run(&dir, Scheme::Proposed).unwrap();
+        sixdma_host::train::export::export_run(&dir, Scheme::Proposed, false).unwrap();
         runs.push((dir, run));
     }
     let (a, b) = (&runs[0], &runs[1]);
@@ -390,4 +390,64 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
     for (dir, _) in runs {
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+/// `--uav-stations` in miniature (one teacher round): config.json records it, the blobs carry
+/// layout 4's fingerprint, and the core, writing the stations itself, runs them on the same
+/// observation the trainer built. A scenario without a layout is refused, naming the key.
+#[test]
+fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
+    use sixdma_core::controller::{Controller, InferenceMode};
+    use sixdma_core::scenario::{ACT_UAV, FINGERPRINT_STATION, UAVS, UavLayout};
+    use sixdma_host::train::teacher::TeacherConfig;
+    let mut cfg = small_cfg(1);
+    cfg.episodes = 0;
+    cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 60, polish_steps: 0, ..TeacherConfig::DEFAULT };
+    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
+    cfg.uav_stations = true;
+    assert_eq!(cfg.uav_layout(), UavLayout::Station);
+    let dir = tmp("stations");
+    let mut run = Run::new(&dir, cfg.clone()).unwrap();
+    run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
+    let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
+    assert!(config.contains("\"uav_stations\": true") || config.contains("\"uav_stations\":true"), "{config}");
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, true).unwrap();
+    let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+    let blobs = set.blobs();
+    for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {
+        assert_eq!(blob::decode(bytes).unwrap().fingerprint, FINGERPRINT_STATION);
+    }
+    let ctrl = Controller::load(&blobs, InferenceMode::F32).unwrap();
+    assert_eq!(ctrl.uav_layout(), UavLayout::Station);
+    let mut env = sixdma_core::env::Env::new(run.scenario, Scheme::Proposed).unwrap();
+    env.reset(1_000_000);
+    // At another P_max than the reference, so that o_beam's scale is not 1.
+    let scenario = sixdma_core::scenario::Scenario {
+        limits: sixdma_core::constraints::Limits { tx_power_w_max: 0.020, ..run.scenario.limits },
+        ..run.scenario
+    };
+    let mut env = sixdma_core::env::Env::new(scenario, Scheme::Proposed).unwrap();
+    env.reset(1_000_000);
+    let joint_obs = sixdma_host::train::hdrl::joint_obs(&env, UavLayout::Station);
+    let joint = run.layer2.act(&joint_obs);
+    let mut obs = env.observe();
+    sixdma_core::slot::write_layout_4(&scenario, &mut obs);
+    for m in 0..UAVS {
+        let core = ctrl.infer_uav_in(m, &obs).action;
+        for (c, t) in core.iter().zip(joint[m * ACT_UAV..(m + 1) * ACT_UAV].iter()) {
+            assert!((c - t).abs() < 1e-4, "UAV {m}: core {c} vs trainer {t}");
+        }
+    }
+    // The beam actor too, on o_beam at P_max: the beams of the trainer's head parameters.
+    let trainer_beam = sixdma_host::train::hdrl::layer2_action(&joint, &joint_obs).beam;
+    for (c, t) in ctrl.infer_beam(&obs.beam).action.iter().zip(trainer_beam.iter()) {
+        assert!((c - t).abs() < 1e-4, "beams: core {c} vs trainer {t}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    // Without `uav.hover_layout_m` there are no stations to learn.
+    let line = cfg.scenario_toml.lines().find(|l| l.starts_with("hover_layout_m = ")).unwrap().to_string();
+    cfg.scenario_toml = cfg.scenario_toml.replacen(&line, "", 1);
+    let err = Run::new(&tmp("stations-bare"), cfg).err().expect("refused");
+    assert!(err.contains("uav.hover_layout_m"), "{err}");
+    let _ = std::fs::remove_dir_all(tmp("stations-bare"));
 }

@@ -639,6 +639,12 @@ impl CoreController {
     fn act(&self, py: Python<'_>, obs: &Bound<'_, PyAny>, action: &Bound<'_, PyAny>) -> PyResult<()> {
         let o = read_f32::<OBS_TOTAL>(py, obs, "obs")?;
         let ctrl = self.controller()?;
+        if ctrl.uav_layout() == sixdma_core::scenario::UavLayout::Station {
+            // The flat observations are layout 2's; the stations come from the scenario.
+            return Err(PyValueError::new_err(
+                "this controller runs on observation layout 4 (hover stations, `train --uav-stations`), which it writes from the scenario itself: play it with step()",
+            ));
+        }
         let mut a = [0.0f32; ACT_TOTAL];
         let ob: [f32; OBS_BEAM] = core::array::from_fn(|i| o[OBS_BEAM_AT + i]);
         // Each UAV actor on its own layout: a neighbours controller takes the other UAVs'

@@ -74,14 +74,19 @@ pub fn encode_blob_for(
 }
 
 /// Writes every agent's blob for a checkpoint into `dir/weights` and `dir/weights-q16`.
-pub fn export_run(run_dir: &Path, scheme: Scheme) -> Result<Vec<PathBuf>, String> {
+pub fn export_run(run_dir: &Path, scheme: Scheme, stations: bool) -> Result<Vec<PathBuf>, String> {
     let bytes =
         std::fs::read(run_dir.join("checkpoint.bin")).map_err(|e| format!("cannot read {}/checkpoint.bin: {e}", run_dir.display()))?;
     let ck = Checkpoint::from_bytes(&bytes)?;
     let (uav, beam) = (&ck.layer2.actors[0], &ck.layer2.actors[1]);
     let six = &ck.layer1.actors[0];
     // The UAV actors' input width says the run's observation layout; every blob carries it.
-    let layout = if uav.shape.inputs == OBS_UAV_NEIGHBOURS { UavLayout::Neighbours } else { UavLayout::Plain };
+    // The stations layout has layout 2's width: the run's configuration says it.
+    let layout = match (uav.shape.inputs == OBS_UAV_NEIGHBOURS, stations) {
+        (true, _) => UavLayout::Neighbours,
+        (false, true) => UavLayout::Station,
+        (false, false) => UavLayout::Plain,
+    };
     let uav_shapes = layout.shapes();
     let mut written = Vec::new();
     for (sub, numeric) in [("weights", Numeric::F32), ("weights-q16", Numeric::Q16_16)] {

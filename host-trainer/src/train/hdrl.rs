@@ -125,6 +125,10 @@ pub struct TrainConfig {
     /// `UavLayout::Neighbours`). Written only when on, so a default run's config.json is as before.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub uav_neighbours: bool,
+    /// o_m carries UAV m's hover station in place of p_BS (observation layout 4,
+    /// `UavLayout::Station`), and the teacher flies those stations. Written only when on.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub uav_stations: bool,
     /// Initial weight of a behaviour-cloning term toward the actors as the reward-learning
     /// phase finds them (the clone, after a teacher phase), decaying linearly to 0 by the last
     /// episode: TD3+BC's remedy for the collapse of fine-tuned clones. 0 = off.
@@ -169,6 +173,7 @@ impl TrainConfig {
             beam_head: BeamHeadArg::Direct,
             shared_uav_actor: false,
             uav_neighbours: false,
+            uav_stations: false,
             bc_weight: 0.0,
             site_draws: false,
             scenario_toml,
@@ -181,7 +186,11 @@ impl TrainConfig {
 
     /// The UAV observation layout of the run.
     pub fn uav_layout(&self) -> UavLayout {
-        if self.uav_neighbours { UavLayout::Neighbours } else { UavLayout::Plain }
+        match (self.uav_neighbours, self.uav_stations) {
+            (true, _) => UavLayout::Neighbours,
+            (false, true) => UavLayout::Station,
+            (false, false) => UavLayout::Plain,
+        }
     }
 
     /// Nonsense values are errors that name the key (a zero batch used to panic inside burn,
@@ -303,10 +312,13 @@ fn learn(replay: &mut Replay, agent: &mut MultiTd3, batch: usize, beta: f32, rng
 /// Joint layer-2 observation of the environment's current state, with o_m on `layout`
 /// (the controller's: `sixdma_core::slot::uav_observation_with_neighbours` for the neighbours).
 pub fn joint_obs(env: &Env, layout: UavLayout) -> Vec<f32> {
-    let obs = env.observe();
+    let mut obs = env.observe();
+    if layout == UavLayout::Station {
+        sixdma_core::slot::write_layout_4(env.scenario(), &mut obs);
+    }
     let mut s = Vec::with_capacity(l2_obs(layout));
     match layout {
-        UavLayout::Plain => s.extend_from_slice(obs.uav.as_flattened()),
+        UavLayout::Plain | UavLayout::Station => s.extend_from_slice(obs.uav.as_flattened()),
         UavLayout::Neighbours => {
             for m in 0..UAVS {
                 s.extend_from_slice(&sixdma_core::slot::uav_observation_with_neighbours(&obs, m).expect("m < M"));
@@ -436,6 +448,11 @@ impl Run {
         let scenario = file.to_scenario()?;
         let missions = if cfg.site_draws { super::teacher::Missions::site(file)? } else { super::teacher::Missions::fixed(scenario) };
         cfg.scheme()?;
+        if cfg.uav_stations && scenario.hover_layout_m.is_none() {
+            return Err(
+                "`--uav-stations` needs the scenario's `uav.hover_layout_m` (`sixdma scenario layout --draws 40` prints one)".into()
+            );
+        }
         cfg.validate_numbers()?;
         cfg.teacher.validate()?;
         let layer1 = MultiTd3::new(layer1_groups(), OBS_SIXDMA, ACT_SIXDMA, cfg.layer1, cfg.seed.wrapping_mul(31).wrapping_add(1));
@@ -535,37 +552,46 @@ impl Run {
             return Ok(());
         }
         let scheme = self.cfg.scheme()?;
-        let rows = super::teacher::dagger(&t, &self.missions, scheme, self.cfg.seed, &mut self.layer1, &mut self.layer2, |r| {
-            // A line per round in logs too (--quiet hides only the progress bar).
-            if r.rollout == "polish" {
-                eprintln!(
-                    "teacher polish of the beam actor: objective {:.4}; validation {:.4} bit/s/Hz ({:.3} of the optimiser), Γ_min met {:.1} %, {}; {:.0} s",
-                    -r.fit_loss_l2,
-                    r.validation_sum_rate_bps_hz,
-                    r.validation_fraction,
-                    100.0 * r.validation_gamma_met,
-                    if r.kept { "kept" } else { "not better: dropped" },
-                    r.seconds
-                );
-            } else {
-                eprintln!(
-                    "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}; validation {:.4} bit/s/Hz ({:.3} of the optimiser), Γ_min met {:.1} %{}; {:.0} s ({:.2} ms per labelled state)",
-                    r.round + 1,
-                    t.rounds,
-                    r.rollout,
-                    r.sum_rate_bps_hz_mean,
-                    r.sensing_snr_db_mean,
-                    r.layer2_samples,
-                    r.fit_loss_l2,
-                    r.validation_sum_rate_bps_hz,
-                    r.validation_fraction,
-                    100.0 * r.validation_gamma_met,
-                    if r.kept { " (best so far)" } else { "" },
-                    r.seconds,
-                    r.label_ms_per_state
-                );
-            }
-        })?;
+        let rows = super::teacher::dagger(
+            &t,
+            &self.missions,
+            scheme,
+            self.cfg.seed,
+            &mut self.layer1,
+            &mut self.layer2,
+            self.cfg.uav_layout(),
+            |r| {
+                // A line per round in logs too (--quiet hides only the progress bar).
+                if r.rollout == "polish" {
+                    eprintln!(
+                        "teacher polish of the beam actor: objective {:.4}; validation {:.4} bit/s/Hz ({:.3} of the optimiser), Γ_min met {:.1} %, {}; {:.0} s",
+                        -r.fit_loss_l2,
+                        r.validation_sum_rate_bps_hz,
+                        r.validation_fraction,
+                        100.0 * r.validation_gamma_met,
+                        if r.kept { "kept" } else { "not better: dropped" },
+                        r.seconds
+                    );
+                } else {
+                    eprintln!(
+                        "teacher round {}/{} ({} rollouts): sum rate {:.4} bit/s/Hz, SNR {:+.2} dB; fit on {} states, loss {:.4}; validation {:.4} bit/s/Hz ({:.3} of the optimiser), Γ_min met {:.1} %{}; {:.0} s ({:.2} ms per labelled state)",
+                        r.round + 1,
+                        t.rounds,
+                        r.rollout,
+                        r.sum_rate_bps_hz_mean,
+                        r.sensing_snr_db_mean,
+                        r.layer2_samples,
+                        r.fit_loss_l2,
+                        r.validation_sum_rate_bps_hz,
+                        r.validation_fraction,
+                        100.0 * r.validation_gamma_met,
+                        if r.kept { " (best so far)" } else { "" },
+                        r.seconds,
+                        r.label_ms_per_state
+                    );
+                }
+            },
+        )?;
         self.teacher_rows = rows;
         let mut w = csv::Writer::from_writer(Vec::new());
         for r in &self.teacher_rows {

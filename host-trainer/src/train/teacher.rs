@@ -33,10 +33,11 @@ use sixdma_core::env::Env;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 
-use super::hdrl::{beam_observation, head_of, joint_obs, l2_act, l2_obs, layer2_action, layout_of};
+use super::hdrl::{beam_observation, head_of, joint_obs, l2_act, l2_obs, layer2_action};
 use super::td3::MultiTd3;
 use crate::baselines::{BaselinePolicy, Policy};
 use sixdma_core::beam_head::BeamHead;
+use sixdma_core::scenario::UavLayout;
 
 /// Peak magnitude of a beam label's entries.
 pub const BEAM_LABEL_PEAK: f32 = 0.9;
@@ -292,9 +293,8 @@ impl Missions {
 
 /// The student (deterministic actors) on the validation episodes, with the controller's
 /// sensing guard: (mean sum rate, share of slots meeting Γ_min).
-fn validate(missions: &Missions, scheme: Scheme, layer1: &MultiTd3, layer2: &MultiTd3) -> Result<(f32, f32), String> {
+fn validate(missions: &Missions, scheme: Scheme, layer1: &MultiTd3, layer2: &MultiTd3, layout: UavLayout) -> Result<(f32, f32), String> {
     let (mut rate, mut met, mut slots) = (0.0f32, 0u32, 0u32);
-    let layout = layout_of(layer2);
     for &(seed, scenario) in missions.validation() {
         let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
         env.reset(seed);
@@ -526,7 +526,7 @@ fn polish_beams(
                 BeamHead::Structured => -agent.clone_step(opt, o, a, lr),
             };
             if ((k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps)
-                && let Ok((rate, met)) = validate(missions, scheme, layer1, agent)
+                && let Ok((rate, met)) = validate(missions, scheme, layer1, agent, data.layout)
             {
                 let ((best_rate, best_met), _, _) = best;
                 if met >= best_met - 0.005 && rate > best_rate {
@@ -551,14 +551,23 @@ pub fn dagger(
     seed: u64,
     layer1: &mut MultiTd3,
     layer2: &mut MultiTd3,
+    layout: UavLayout,
     mut on_round: impl FnMut(&RoundRow),
 ) -> Result<Vec<RoundRow>, String> {
     cfg.validate()?;
-    debug_assert_eq!(layer2.obs_dim, l2_obs(layout_of(layer2)));
+    debug_assert_eq!(layer2.obs_dim, l2_obs(layout));
     let ceiling = validation_ceiling(missions, scheme)?;
-    let mut teachers: Vec<BaselinePolicy> = (0..LABEL_THREADS).map(|_| BaselinePolicy::teacher(cfg.margin_db)).collect();
+    // On the stations layout the teacher flies the stations its students are told.
+    let teacher = || {
+        let mut t = BaselinePolicy::teacher(cfg.margin_db);
+        if layout == UavLayout::Station {
+            t.stations = crate::planner::Stations::Site;
+        }
+        t
+    };
+    let mut teachers: Vec<BaselinePolicy> = (0..LABEL_THREADS).map(|_| teacher()).collect();
     let mut rng = SplitMix64::new(seed ^ 0x7465_6163_6865_7200);
-    let mut data = Dataset::new(head_of(layer2), layout_of(layer2));
+    let mut data = Dataset::new(head_of(layer2), layout);
     let mut rows = Vec::new();
     let mut k = 0u64;
     type Actors = (Vec<super::nets::EnsembleWeights>, Vec<super::nets::EnsembleWeights>);
@@ -592,7 +601,7 @@ pub fn dagger(
             let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, &mut rng2);
             (loss2, fit1.join().unwrap_or(f32::NAN))
         });
-        let (val_rate, val_met) = validate(missions, scheme, layer1, layer2)?;
+        let (val_rate, val_met) = validate(missions, scheme, layer1, layer2, layout)?;
         // Best validation sum rate among rounds that meet Γ_min as well as the best so far.
         let kept = match best {
             None => true,
