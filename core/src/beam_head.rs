@@ -138,17 +138,17 @@ fn cholesky_solve<const N: usize>(l: &[[C32; N]; N], b: &[C32; N]) -> [C32; N] {
 /// shield turns into its MRT fallback.
 pub fn structured_beams<const N: usize, const M: usize>(params: &[f32], h: &[[C32; N]; M]) -> [[C32; N]; M] {
     let rho_sq = h.iter().map(|r| r.iter().map(|c| c.norm_sqr()).sum::<f32>()).sum::<f32>() / M as f32;
-    structured_beams_around(params, h, 1.0 / rho_sq)
+    structured_beams_around(params, h, rho_sq)
 }
 
-/// [`structured_beams`] with λ relative to `lambda_ref` (λ_i = 10^{Λ a_{M+i}} · `lambda_ref`)
+/// [`structured_beams`] with λ relative to `1 / scale_sq` (λ_i = 10^{Λ a_{M+i}} / `scale_sq`)
 /// instead of `1/ρ²`.
-pub fn structured_beams_around<const N: usize, const M: usize>(params: &[f32], h: &[[C32; N]; M], lambda_ref: f32) -> [[C32; N]; M] {
+pub fn structured_beams_around<const N: usize, const M: usize>(params: &[f32], h: &[[C32; N]; M], scale_sq: f32) -> [[C32; N]; M] {
     let nan = [[C32::new(f32::NAN, f32::NAN); N]; M];
     if params.len() != 2 * M || !params.iter().all(|x| x.is_finite()) {
         return nan;
     }
-    if !(lambda_ref > 0.0 && lambda_ref.is_finite()) {
+    if !(scale_sq > 0.0 && scale_sq.is_finite()) {
         return nan;
     }
     // A = I + Σ_i λ_i g_i g_iᴴ with g = conj(h): A[a][b] = δ_ab + Σ_i λ_i conj(h_ia) h_ib.
@@ -158,7 +158,7 @@ pub fn structured_beams_around<const N: usize, const M: usize>(params: &[f32], h
     }
     for (i, hi) in h.iter().enumerate() {
         let x = params[M + i].clamp(-1.0, 1.0) * LAMBDA_DECADES * core::f32::consts::LN_10;
-        let lambda = libm::expf(x) * lambda_ref;
+        let lambda = libm::expf(x) / scale_sq;
         for r in 0..N {
             for c in 0..N {
                 a[r][c] += hi[r].conj() * hi[c] * lambda;

@@ -159,11 +159,14 @@ impl BaselinePolicy {
     }
 
     /// The trainer's teacher: the optimiser's look-ahead plan with beams aiming `margin_db`
-    /// above Γ_min, flying to the route stations where a scenario has them (missions too
-    /// long to hover; on the validation seeds of sectors.toml their look-ahead plan scores
-    /// 0.582 against the hover plan's 0.470, 10 episodes, margin 0.1 dB), else the hover ones.
+    /// above Γ_min, flying to the site's stations where the scenario ships a hover layout (on
+    /// the nominal instance of scenarios/default.toml the site plan is the optimiser's best in
+    /// all 10 validation episodes from seed 2 000 000), else to the route stations where a
+    /// scenario has them (missions too long to hover; on the validation seeds of sectors.toml
+    /// their look-ahead plan scores 0.582 against the hover plan's 0.470, 10 episodes, margin
+    /// 0.1 dB), else to the hover ones. A station-layout student is told the same stations.
     pub fn teacher(margin_db: f32) -> Self {
-        Self { gamma_margin_db: margin_db, stations: Stations::Route, ..Self::new(Policy::Optimizer) }
+        Self { gamma_margin_db: margin_db, stations: Stations::Site, ..Self::new(Policy::Optimizer) }
     }
 
     /// Γ_min (linear) the optimiser's beams aim at: the scenario's, raised by the margin.

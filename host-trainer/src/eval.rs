@@ -384,8 +384,9 @@ fn rzf_beam_action(scenario: &Scenario, obs_beam: &[f32; sixdma_core::scenario::
     use sixdma_core::beam_head::{HEAD_PARAMS, structured_beams_around, uav_rows};
     use sixdma_core::scenario::UAVS;
     let c = sixdma_core::env::csi_scale(scenario.radio.wavelength_m);
-    let lambda_ref = scenario.limits.tx_power_w_max / (UAVS as f32 * scenario.radio.noise_comm_w * c * c);
-    let w = structured_beams_around(&[0.0; HEAD_PARAMS], &uav_rows(obs_beam), lambda_ref);
+    // λ = P_max / (M σ² c²) in the observation's scale (rows are c·h).
+    let scale_sq = UAVS as f32 * scenario.radio.noise_comm_w * c * c / scenario.limits.tx_power_w_max;
+    let w = structured_beams_around(&[0.0; HEAD_PARAMS], &uav_rows(obs_beam), scale_sq);
     let mut a = [0.0f32; sixdma_core::scenario::ACT_BEAM];
     for (i, x) in w.as_flattened().iter().enumerate() {
         a[2 * i] = x.re;

@@ -120,6 +120,7 @@ pub enum Stations {
     /// controller's own rule ([`sixdma_core::stations::assign_stations`]): the stations a
     /// station-layout controller tells its UAV agents, so a teacher flying them teaches what
     /// the students see. Where the site has no layout, as [`Stations::Route`].
+    /// The teacher's stations ([`crate::baselines::BaselinePolicy::teacher`]).
     Site,
 }
 

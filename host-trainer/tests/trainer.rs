@@ -284,10 +284,10 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
         let teacher = mixed_episode(&ctrl, scenario, seed, (Decider::Optimizer, Decider::Optimizer), Decider::Optimizer, None).unwrap();
         let baseline =
             sixdma_host::baselines::run_episode(scenario, Scheme::Proposed, sixdma_host::baselines::Policy::Optimizer, seed).unwrap();
-        // The decomposition's optimiser is the look-ahead plan of the proposed scheme; the
-        // baseline keeps the best of its plans: the same episode when that plan won, never
-        // below it otherwise.
-        if baseline.plan.as_deref() == Some("optimizer:proposed") {
+        // The decomposition's optimiser is the teacher's plan (the look-ahead plan of the
+        // proposed scheme to the site's stations); the baseline keeps the best of its plans:
+        // the same episode when that plan won, never below it otherwise.
+        if baseline.plan.as_deref() == Some("optimizer-site:proposed") {
             assert_eq!(format!("{:016x}", teacher.trace_hash()), baseline.trace_hash);
         }
         assert!(baseline.mean_sum_rate_bps_hz >= teacher.metrics().mean_sum_rate_bps_hz(), "{baseline:?}");

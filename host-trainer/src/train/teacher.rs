@@ -557,15 +557,7 @@ pub fn dagger(
     cfg.validate()?;
     debug_assert_eq!(layer2.obs_dim, l2_obs(layout));
     let ceiling = validation_ceiling(missions, scheme)?;
-    // On the stations layout the teacher flies the stations its students are told.
-    let teacher = || {
-        let mut t = BaselinePolicy::teacher(cfg.margin_db);
-        if layout == UavLayout::Station {
-            t.stations = crate::planner::Stations::Site;
-        }
-        t
-    };
-    let mut teachers: Vec<BaselinePolicy> = (0..LABEL_THREADS).map(|_| teacher()).collect();
+    let mut teachers: Vec<BaselinePolicy> = (0..LABEL_THREADS).map(|_| BaselinePolicy::teacher(cfg.margin_db)).collect();
     let mut rng = SplitMix64::new(seed ^ 0x7465_6163_6865_7200);
     let mut data = Dataset::new(head_of(layer2), layout);
     let mut rows = Vec::new();
