@@ -17,7 +17,8 @@ use sixdma_core::stations::assign_stations;
 fn the_stations_layout_has_its_own_version_and_fingerprint_and_layout_2_width() {
     assert_eq!(UavLayout::Station.version(), 4);
     assert_eq!(UavLayout::Station.fingerprint(), FINGERPRINT_STATION);
-    assert!(FINGERPRINT_STATION != FINGERPRINT && FINGERPRINT_STATION != FINGERPRINT_NEIGHBOURS);
+    assert_ne!(FINGERPRINT_STATION, FINGERPRINT);
+    assert_ne!(FINGERPRINT_STATION, FINGERPRINT_NEIGHBOURS);
     assert_eq!(UavLayout::from_fingerprint(FINGERPRINT_STATION), Some(UavLayout::Station));
     assert_eq!(UavLayout::Station.obs_dim(), OBS_UAV);
     assert_eq!(UavLayout::Station.shapes(), UavLayout::Plain.shapes());
@@ -34,8 +35,8 @@ fn written_stations_are_the_assigned_layout_normalised() {
     let plain = env.observe();
     let mut obs = plain;
     write_layout_4(&s, &mut obs);
-    for m in 0..UAVS {
-        let want = (stations[m] - centre) / scale;
+    for (m, station) in stations.iter().enumerate() {
+        let want = (station - centre) / scale;
         for i in 0..3 {
             assert!((obs.uav[m][3 + i] - want[i]).abs() < 1e-6, "UAV {m} axis {i}");
         }

@@ -422,7 +422,7 @@ fn decompose_with(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32, seed
             per.push(EpisodeEval::from_metrics(s, env.metrics()));
         }
         let name = format!("{} flight, {} pose, {} beams", flight.name(), pose.name(), beams.name());
-        rows.push(DecomposeRow { flight: flight, pose, beams, eval: row(&name, &per), fraction_of_optimizer: 0.0 });
+        rows.push(DecomposeRow { flight, pose, beams, eval: row(&name, &per), fraction_of_optimizer: 0.0 });
     }
     let optimum = rows.last().map(|r| r.eval.mean_sum_rate_bps_hz).unwrap_or(0.0);
     for r in rows.iter_mut() {

@@ -557,9 +557,7 @@ impl Run {
             &self.missions,
             scheme,
             self.cfg.seed,
-            &mut self.layer1,
-            &mut self.layer2,
-            self.cfg.uav_layout(),
+            (&mut self.layer1, &mut self.layer2, self.cfg.uav_layout()),
             |r| {
                 // A line per round in logs too (--quiet hides only the progress bar).
                 if r.rollout == "polish" {

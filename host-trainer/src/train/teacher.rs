@@ -543,17 +543,17 @@ fn polish_beams(
 /// Minibatch of the fit.
 const FIT_BATCH: usize = 256;
 
-/// Runs the teacher phase on both layers' actors; returns one row per round.
+/// Runs the teacher phase on both layers' actors (`layers`: the 6DMA layer, then layer 2 with
+/// the UAV observation layout it reads); returns one row per round.
 pub fn dagger(
     cfg: &TeacherConfig,
     missions: &Missions,
     scheme: Scheme,
     seed: u64,
-    layer1: &mut MultiTd3,
-    layer2: &mut MultiTd3,
-    layout: UavLayout,
+    layers: (&mut MultiTd3, &mut MultiTd3, UavLayout),
     mut on_round: impl FnMut(&RoundRow),
 ) -> Result<Vec<RoundRow>, String> {
+    let (layer1, layer2, layout) = layers;
     cfg.validate()?;
     debug_assert_eq!(layer2.obs_dim, l2_obs(layout));
     let ceiling = validation_ceiling(missions, scheme)?;
