@@ -195,7 +195,13 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
                     layout.describe(),
                     runs.version(),
                     runs.describe(),
-                    if cfg!(feature = "uav-neighbours") { "" } else { "; this build has no UAV neighbours (core feature uav-neighbours)" }
+                    match layout {
+                        UavLayout::Neighbours if !cfg!(feature = "uav-neighbours") =>
+                            "; this build has no UAV neighbours (core feature uav-neighbours)",
+                        UavLayout::Station if !cfg!(feature = "uav-stations") =>
+                            "; this build has no hover stations (feature uav-stations)",
+                        _ => "",
+                    }
                 ),
                 _ => write!(f, "trained for other scenario sizes (fingerprint {found:#018x}, this build is {expected:#018x})"),
             }
@@ -283,12 +289,14 @@ fn load_actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usi
 }
 
 /// The observation layout a blob set runs on: the first UAV blob's (a blob that names none is
-/// refused by its fingerprint when it loads). Without feature `uav-neighbours` a neighbours
-/// blob is read as layout 2, and refused by its fingerprint when it loads.
+/// refused by its fingerprint when it loads). Without feature `uav-neighbours` (`uav-stations`)
+/// a neighbours (stations) blob is read as layout 2, and refused by its fingerprint when it loads.
 fn layout_of(bytes: &[u8]) -> UavLayout {
     match blob::decode(bytes).ok().and_then(|m| UavLayout::from_fingerprint(m.fingerprint)) {
         #[cfg(not(feature = "uav-neighbours"))]
         Some(UavLayout::Neighbours) => UavLayout::Plain,
+        #[cfg(not(feature = "uav-stations"))]
+        Some(UavLayout::Station) => UavLayout::Plain,
         Some(layout) => layout,
         None => UavLayout::Plain,
     }
@@ -309,8 +317,10 @@ impl<'a> UavNet<'a> {
         match layout {
             #[cfg(feature = "uav-neighbours")]
             UavLayout::Neighbours => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Neighbours(a), s)),
-            UavLayout::Station => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Station(a), s)),
-            _ => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Plain(a), s)),
+            // One call for both layout-2-shaped nets: each call site of `load_actor` is a copy
+            // of the blob decoder in the image.
+            _ => load_actor(bytes, AgentKind::Uav, index, layout)
+                .map(|(a, s)| (if layout == UavLayout::Station { UavNet::Station(a) } else { UavNet::Plain(a) }, s)),
         }
     }
     fn layout(&self) -> UavLayout {
@@ -1375,6 +1385,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     }
     hooks.tap(slot, Tap::Channels(&mut h_uav, &mut h_target));
     let mut observation = slot::encode_observation(s, slot, &positions_m, &h_uav, &h_target);
+    #[cfg(feature = "uav-stations")]
     if ctrl.is_some_and(|c| c.uav_layout() == UavLayout::Station) {
         slot::write_layout_4(s, &mut observation);
     }

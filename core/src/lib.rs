@@ -47,6 +47,7 @@ pub mod shield;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod slot;
+#[cfg(feature = "uav-stations")]
 pub mod stations;
 pub mod trig;
 
@@ -64,7 +65,7 @@ pub const OBS_LAYOUT_VERSION: u32 = 2;
 pub const OBS_LAYOUT_VERSION_NEIGHBOURS: u32 = 3;
 /// The opt-in layout a run chooses with `sixdma train --uav-stations`: layout 2 with p_BS in
 /// each o_m replaced by UAV m's hover station ([`stations`]) and o_beam scaled by P_max
-/// ([`slot::write_layout_4`], [`scenario::UavLayout::Station`]). Same widths as layout 2, own
+/// (`slot::write_layout_4`, core feature `uav-stations`, [`scenario::UavLayout::Station`]). Same widths as layout 2, own
 /// fingerprint ([`scenario::FINGERPRINT_STATION`]).
 pub const OBS_LAYOUT_VERSION_STATION: u32 = 4;
 

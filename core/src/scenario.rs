@@ -58,7 +58,8 @@ pub enum UavLayout {
     Neighbours,
     /// Observation layout 4: o_m = {p_m, s_m, p_m^end, t}, with s_m UAV m's hover station
     /// (the site's `hover_layout_m` assigned to the mission), and o_beam's CSI rows scaled
-    /// by √(P_max / 40 mW) ([`crate::slot::write_layout_4`]). Layout 2's widths; in every build.
+    /// by √(P_max / 40 mW) (`slot::write_layout_4`). Layout 2's widths; core feature `uav-stations`
+    /// (on by default; the firmware's own feature of that name).
     Station,
 }
 
@@ -154,7 +155,7 @@ pub struct Scenario {
     /// Each episode moves every start point by up to this much per axis (seeded).
     pub start_jitter_m: f32,
     /// The site's hover layout: M points near the mast where the UAVs hover, assigned to the
-    /// UAVs per mission ([`crate::stations`]); what observation layout 4 tells each UAV agent.
+    /// UAVs per mission (`stations`); what observation layout 4 tells each UAV agent.
     /// `None` where the site has none (that layout's blobs are then refused).
     pub hover_layout_m: Option<[Vec3; UAVS]>,
     /// Positions of the J sensing targets.
@@ -360,6 +361,8 @@ impl Scenario {
         if min_pairwise_distance_m(&self.uav_start_m) < l.uav_spacing_m_min + 2.0 * libm::sqrtf(3.0) * self.start_jitter_m {
             bad("uav.start_m", "start points (with their jitter) closer than d_min")?;
         }
+        // Read only by observation layout 4; a build without it never looks at the layout.
+        #[cfg(feature = "uav-stations")]
         if let Some(layout) = &self.hover_layout_m {
             for p in layout.iter() {
                 if !finite3(p) || !l.flight_area.contains(p) {

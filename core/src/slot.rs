@@ -158,6 +158,8 @@ pub const CSI_POWER_REFERENCE_W: f32 = 0.040;
 ///   the beam agent sees the channels at the SNR they will be served at (1 at 40 mW). The
 ///   structured head's beams do not change with a common row scale (λ is relative to the rows'
 ///   mean norm), so only what the actor reads does.
+#[cfg(feature = "uav-stations")]
+#[inline(never)]
 pub fn write_layout_4(s: &Scenario, observation: &mut Observation) {
     let stations = s.hover_layout_m.map(|layout| crate::stations::assign_stations(&layout, &s.uav_start_m, &s.uav_end_m));
     for (m, o) in observation.uav.iter_mut().enumerate() {

@@ -16,6 +16,7 @@
 use crate::geometry::Vec3;
 
 /// Next lexicographic permutation of `p` in place; false after the last one.
+#[inline(never)]
 fn next_permutation<const M: usize>(p: &mut [usize; M]) -> bool {
     let Some(i) = (1..M).rev().find(|&i| p[i - 1] < p[i]) else {
         return false;
@@ -31,6 +32,9 @@ fn next_permutation<const M: usize>(p: &mut [usize; M]) -> bool {
 /// Station of each UAV: `layout[π(m)]` for the permutation π with the shortest longest route
 /// `|start_m − layout[π(m)]| + |layout[π(m)] − end_m|`, then the shortest total. Where a
 /// point is not finite the identity is returned.
+// Out of line: it runs once per slot at most, and inlined and unrolled it cost the firmware
+// image kilobytes of flash.
+#[inline(never)]
 pub fn assign_stations<const M: usize>(layout: &[Vec3; M], start_m: &[Vec3; M], end_m: &[Vec3; M]) -> [Vec3; M] {
     let mut route_m = [[0.0f32; M]; M];
     for m in 0..M {

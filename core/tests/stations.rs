@@ -2,6 +2,7 @@
 //! `hover_layout_m` assigned to the mission) in place of p_BS, and o_beam the CSI at P_max. Its blobs carry their own
 //! fingerprint; the controller writes the stations itself, so a station set needs no caller
 //! change, and a scenario without a layout leaves the UAV actors a NaN input (their safe action).
+#![cfg(feature = "uav-stations")]
 mod common;
 
 use common::{blob_of, blob_set, load};

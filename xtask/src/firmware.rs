@@ -51,12 +51,21 @@ struct QemuOptions {
     weights: Option<PathBuf>,
     /// Beam head of the random weights (`direct` or `structured`), when `weights` is None.
     beam_head: String,
+    /// Build the image with observation layout 4 (feature `uav-stations`).
+    uav_stations: bool,
     timeout_s: u64,
 }
 
 fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
-    let mut o =
-        QemuOptions { numerics: vec!["fixed", "f32"], seed: 42, episodes: 4, weights: None, beam_head: "direct".into(), timeout_s: 120 };
+    let mut o = QemuOptions {
+        numerics: vec!["fixed", "f32"],
+        seed: 42,
+        episodes: 4,
+        weights: None,
+        beam_head: "direct".into(),
+        uav_stations: false,
+        timeout_s: 120,
+    };
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
@@ -83,6 +92,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
                     return Err(format!("--beam-head: expected direct or structured, got `{}`", o.beam_head));
                 }
             }
+            "--uav-stations" => o.uav_stations = true,
             "--timeout-s" => o.timeout_s = value()?.parse().map_err(|_| "--timeout-s: not an integer".to_string())?,
             other => return Err(format!("qemu: unknown option `{other}`")),
         }
@@ -274,7 +284,7 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
     let (seed, episodes) = (o.seed.to_string(), o.episodes.to_string());
     let mut build = cargo();
     build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--features"]);
-    build.arg(format!("{}-beam-head", o.beam_head));
+    build.arg(format!("{}-beam-head{}", o.beam_head, if o.uav_stations { ",uav-stations" } else { "" }));
     // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
     build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
     build

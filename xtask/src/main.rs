@@ -35,7 +35,8 @@ tasks:
                 (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR: blobs,
                 or a run directory whose weights/ and weights-q16/ go to each pass,
                 --beam-head direct|structured: the head of the image and of its random
-                weights; needs qemu-system-arm)
+                weights, --uav-stations: an image for observation layout 4's blobs;
+                needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme on the default scenario into
                 runs/default and export its weight blobs (ARGS go to `sixdma train`,
                 e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
