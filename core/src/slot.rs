@@ -147,13 +147,21 @@ pub fn encode_observation(
 /// shipped default's 40 mW).
 pub const CSI_POWER_REFERENCE_W: f32 = 0.040;
 
+/// The mission's hover stations: the site's `hover_layout_m` assigned to the mission's nominal
+/// start and end points ([`crate::stations::assign_stations`]); `None` without a layout. The
+/// same for every slot of a mission; recomputed each slot all the same, since it is cheap (on
+/// QEMU, caching it in the controller's state moved no slot's instruction count by more than
+/// 80) and a state-free slot cannot go stale.
+#[cfg(feature = "uav-stations")]
+pub fn mission_stations(s: &Scenario) -> Option<[Vec3; UAVS]> {
+    s.hover_layout_m.map(|layout| crate::stations::assign_stations(&layout, &s.uav_start_m, &s.uav_end_m))
+}
+
 /// What observation layout 4 ([`UavLayout::Station`]) adds to layout 2, written over a
 /// layout-2 observation:
-/// - each UAV's hover station, normalised like the other positions, over p_BS in its o_m. The
-///   stations are the site's `hover_layout_m` assigned to the mission's nominal start and end
-///   points ([`crate::stations::assign_stations`]), so they are the same in every slot of a
-///   mission. A scenario without a layout gets NaN there, which the UAV actors refuse (their
-///   safe action);
+/// - each UAV's hover station ([`mission_stations`]), normalised like the other positions,
+///   over p_BS in its o_m. A scenario without a layout gets NaN there, which the UAV actors
+///   refuse (their safe action);
 /// - P_max, as a factor `sqrt(P_max / CSI_POWER_REFERENCE_W)` on every CSI row of o_beam, so
 ///   the beam agent sees the channels at the SNR they will be served at (1 at 40 mW). The
 ///   structured head's beams do not change with a common row scale (λ is relative to the rows'
@@ -161,7 +169,7 @@ pub const CSI_POWER_REFERENCE_W: f32 = 0.040;
 #[cfg(feature = "uav-stations")]
 #[inline(never)]
 pub fn write_layout_4(s: &Scenario, observation: &mut Observation) {
-    let stations = s.hover_layout_m.map(|layout| crate::stations::assign_stations(&layout, &s.uav_start_m, &s.uav_end_m));
+    let stations = mission_stations(s);
     for (m, o) in observation.uav.iter_mut().enumerate() {
         let station = stations.map_or([f32::NAN; 3], |st| normalise_position(s, &st[m]));
         o[3..6].copy_from_slice(&station);

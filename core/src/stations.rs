@@ -11,7 +11,7 @@
 //! The assignment minimises the longest route start → station → end over the UAVs (what
 //! bounds the hover time of the worst-placed UAV), then the total route length. The M!
 //! permutations are enumerated in lexicographic order and the first best one is kept, so the
-//! result is deterministic. It is computed once per mission, not per slot.
+//! result is deterministic. It depends on the scenario alone, so it is the same in every slot.
 
 use crate::geometry::Vec3;
 
@@ -32,8 +32,7 @@ fn next_permutation<const M: usize>(p: &mut [usize; M]) -> bool {
 /// Station of each UAV: `layout[π(m)]` for the permutation π with the shortest longest route
 /// `|start_m − layout[π(m)]| + |layout[π(m)] − end_m|`, then the shortest total. Where a
 /// point is not finite the identity is returned.
-// Out of line: it runs once per slot at most, and inlined and unrolled it cost the firmware
-// image kilobytes of flash.
+// Out of line: inlined and unrolled it cost the firmware image kilobytes of flash.
 #[inline(never)]
 pub fn assign_stations<const M: usize>(layout: &[Vec3; M], start_m: &[Vec3; M], end_m: &[Vec3; M]) -> [Vec3; M] {
     let mut route_m = [[0.0f32; M]; M];

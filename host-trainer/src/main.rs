@@ -577,11 +577,11 @@ fn layout_command(
         instances.push(sixdma_host::site::draw(site, draw_seed + i)?.instance.to_scenario()?);
     }
     let found = sixdma_host::planner::site_layout(scenario, &instances)?;
-    let best = found.candidate_scores.iter().position(|v| *v == found.mean_score).unwrap_or(0);
+    let best = found.best;
     let which = if best == 0 { "the nominal instance's".to_string() } else { format!("draw {}'s", draw_seed + best as u64 - 1) };
     Ok(format!(
         "# the site layout: {which} hover layout, mean score {:.4} over the nominal instance and {draws} draws from seed {draw_seed}\n# (the nominal instance's own layout: {:.4}; the {} candidates: {:.4} … {:.4})\n{}",
-        found.mean_score,
+        found.candidate_scores[best],
         found.candidate_scores[0],
         found.candidate_scores.len(),
         found.candidate_scores.iter().cloned().fold(f64::INFINITY, f64::min),
@@ -646,7 +646,7 @@ fn main() -> ExitCode {
         Command::Figures { action } => figures(action),
         Command::Export { run } => (|| {
             let cfg = run_config(run)?;
-            let files = sixdma_host::train::export::export_run(run, cfg.scheme()?, cfg.uav_stations)?;
+            let files = sixdma_host::train::export::export_run(run, cfg.scheme()?, cfg.uav_layout())?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
         })(),
         Command::Eval {

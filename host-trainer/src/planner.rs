@@ -117,10 +117,10 @@ pub enum Stations {
     /// The route layout ([`route_plan`]); the hover layout where a scenario has none.
     Route,
     /// The site's hover layout (`uav.hover_layout_m`) assigned to the mission by the
-    /// controller's own rule ([`sixdma_core::stations::assign_stations`]): the stations a
-    /// station-layout controller tells its UAV agents, so a teacher flying them teaches what
-    /// the students see. Where the site has no layout, as [`Stations::Route`].
-    /// The teacher's stations ([`crate::baselines::BaselinePolicy::teacher`]).
+    /// controller's own rule ([`sixdma_core::slot::mission_stations`]): the stations a
+    /// station-layout controller tells its UAV agents, so the teacher
+    /// ([`crate::baselines::BaselinePolicy::teacher`]) flying them teaches what the students
+    /// see. Where the site has no layout, as [`Stations::Route`].
     Site,
 }
 
@@ -166,13 +166,11 @@ pub fn route_plan(s: &Scenario, gamma_aim: f64) -> Result<Option<HoverPlan>, Str
 #[derive(Clone, Debug)]
 pub struct SiteLayout {
     pub layout_m: [Vec3; UAVS],
-    /// Mean over the scored instances of [`HoverPlan::score`] with the layout assigned.
-    pub mean_score: f64,
-    /// The same mean for each candidate, in candidate order (the nominal instance's hover
-    /// layout first, then each draw's).
+    /// Which candidate it is: 0 the nominal instance's hover layout, i ≥ 1 draw i − 1's.
+    pub best: usize,
+    /// For each candidate, in that order, the mean over the scored instances (the nominal
+    /// one, then the draws) of [`HoverPlan::score`] with the layout assigned.
     pub candidate_scores: Vec<f64>,
-    /// The instances scored: the nominal one, then the draws.
-    pub instances: usize,
 }
 
 /// The site layout of `site` from `nominal` and `draws` (instances of the site): the
@@ -197,7 +195,7 @@ pub fn site_layout(nominal: &Scenario, draws: &[Scenario]) -> Result<SiteLayout,
     }
     // The first best candidate: the nominal layout wins ties.
     let best = (0..candidates.len()).fold(0, |b, i| if candidate_scores[i] > candidate_scores[b] { i } else { b });
-    Ok(SiteLayout { layout_m: candidates[best], mean_score: candidate_scores[best], candidate_scores, instances: instances.len() })
+    Ok(SiteLayout { layout_m: candidates[best], best, candidate_scores })
 }
 
 /// Whether a layout may be hovered: inside the flight area, d_min plus the margin apart, in
@@ -501,9 +499,9 @@ impl Planner {
     pub fn stations(&self, s: &Scenario) -> Result<[Vec3; UAVS], String> {
         let gamma_min = s.limits.sensing_snr_min as f64;
         if self.station_kind == Stations::Site
-            && let Some(layout) = &s.hover_layout_m
+            && let Some(stations) = sixdma_core::slot::mission_stations(s)
         {
-            return Ok(sixdma_core::stations::assign_stations(layout, &s.uav_start_m, &s.uav_end_m));
+            return Ok(stations);
         }
         if self.station_kind != Stations::Hover
             && let Some(route) = route_plan(s, gamma_min)?

@@ -4,7 +4,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use sixdma_core::blob::{self, AgentKind, Scheme};
-use sixdma_core::scenario::{BeamActor, FINGERPRINT, OBS_BEAM, OBS_UAV, UavActor};
+use sixdma_core::scenario::{BeamActor, FINGERPRINT, OBS_BEAM, OBS_UAV, UavActor, UavLayout};
 use sixdma_host::train::hdrl::{Run, TrainConfig};
 use sixdma_host::train::nets::{Ensemble, Head};
 
@@ -61,7 +61,7 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
     let err = Run::resume(&b).err().expect("corrupt checkpoint must be refused");
     assert!(err.contains("corrupt"), "{err}");
     // And the exported blobs load into the core (from run `a`).
-    let files = sixdma_host::train::export::export_run(&a, Scheme::Proposed, false).unwrap();
+    let files = sixdma_host::train::export::export_run(&a, Scheme::Proposed, UavLayout::Plain).unwrap();
     assert_eq!(files.len(), 12);
     for f in &files {
         let bytes = std::fs::read(f).unwrap();
@@ -210,7 +210,7 @@ fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     let score = |run: &Run| {
         run.write_config().unwrap();
         run.checkpoint().unwrap();
-        sixdma_host::train::export::export_run(&dir, Scheme::Proposed, false).unwrap();
+        sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
         let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 10, 1_000_000, InferenceMode::F32, false).unwrap();
         (rows[0].mean_sum_rate_bps_hz, rows[0].mean_sensing_snr_db, rows[0].hard_violations)
     };
@@ -257,7 +257,7 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     assert_eq!(run.teacher_rows[6].rollout, "polish");
     assert!(run.teacher_rows.iter().any(|r| r.kept));
     assert!(dir.join("teacher.csv").exists());
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, false).unwrap();
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
     let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 5, 1_000_000, InferenceMode::F32, true).unwrap();
     let (learned, optimizer) = (&rows[0], rows.iter().find(|r| r.policy == "optimizer").unwrap());
     let fraction = learned.mean_sum_rate_bps_hz / optimizer.mean_sum_rate_bps_hz;
@@ -318,7 +318,7 @@ fn direct_head_teacher_run_polishes_and_exports_beams() {
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     assert_eq!(run.teacher_rows.len(), 2);
     assert_eq!(run.teacher_rows[1].rollout, "polish");
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, false).unwrap();
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
     let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
     let blobs = set.blobs();
     let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
@@ -332,7 +332,7 @@ fn direct_head_teacher_run_polishes_and_exports_beams() {
 #[test]
 fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
     use sixdma_core::controller::{Controller, InferenceMode};
-    use sixdma_core::scenario::{ACT_UAV, FINGERPRINT_NEIGHBOURS, UAVS, UavLayout};
+    use sixdma_core::scenario::{ACT_UAV, FINGERPRINT_NEIGHBOURS, UAVS};
     use sixdma_host::train::teacher::TeacherConfig;
     let cfg = || {
         let mut cfg = small_cfg(1);
@@ -351,7 +351,7 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
         run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
         let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
         assert!(config.contains("\"uav_neighbours\": true") || config.contains("\"uav_neighbours\":true"), "{config}");
-        sixdma_host::train::export::export_run(&dir, Scheme::Proposed, false).unwrap();
+        sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Neighbours).unwrap();
         runs.push((dir, run));
     }
     let (a, b) = (&runs[0], &runs[1]);
@@ -398,7 +398,7 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
 #[test]
 fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
     use sixdma_core::controller::{Controller, InferenceMode};
-    use sixdma_core::scenario::{ACT_UAV, FINGERPRINT_STATION, UAVS, UavLayout};
+    use sixdma_core::scenario::{ACT_UAV, FINGERPRINT_STATION, UAVS};
     use sixdma_host::train::teacher::TeacherConfig;
     let mut cfg = small_cfg(1);
     cfg.episodes = 0;
@@ -411,7 +411,7 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
     assert!(config.contains("\"uav_stations\": true") || config.contains("\"uav_stations\":true"), "{config}");
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, true).unwrap();
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Station).unwrap();
     let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
     let blobs = set.blobs();
     for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {

@@ -765,7 +765,7 @@ fn train_job(
                 e
             }
         })?;
-        crate::train::export::export_run(&dir, scheme, config.uav_stations)?;
+        crate::train::export::export_run(&dir, scheme, config.uav_layout())?;
         // The weights, metrics.csv and teacher.csv are all the figures need; a finished
         // checkpoint (about 100 MB, mostly replay buffer) would only fill the disk.
         write_json(&trained_path, &Trained { config: config.clone() })?;

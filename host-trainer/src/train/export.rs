@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::mlp::{LayerShape, Numeric};
-use sixdma_core::scenario::{OBS_UAV_NEIGHBOURS, SixDmaActor, UAVS, UavLayout};
+use sixdma_core::scenario::{SixDmaActor, UAVS, UavLayout};
 
 use super::hdrl::{Checkpoint, write_atomic};
 use super::nets::EnsembleWeights;
@@ -73,20 +73,22 @@ pub fn encode_blob_for(
     Ok(out)
 }
 
-/// Writes every agent's blob for a checkpoint into `dir/weights` and `dir/weights-q16`.
-pub fn export_run(run_dir: &Path, scheme: Scheme, stations: bool) -> Result<Vec<PathBuf>, String> {
+/// Writes every agent's blob for a checkpoint into `dir/weights` and `dir/weights-q16`, on
+/// the run's observation `layout` (`TrainConfig::uav_layout`), which every blob carries.
+pub fn export_run(run_dir: &Path, scheme: Scheme, layout: UavLayout) -> Result<Vec<PathBuf>, String> {
     let bytes =
         std::fs::read(run_dir.join("checkpoint.bin")).map_err(|e| format!("cannot read {}/checkpoint.bin: {e}", run_dir.display()))?;
     let ck = Checkpoint::from_bytes(&bytes)?;
     let (uav, beam) = (&ck.layer2.actors[0], &ck.layer2.actors[1]);
     let six = &ck.layer1.actors[0];
-    // The UAV actors' input width says the run's observation layout; every blob carries it.
-    // The stations layout has layout 2's width: the run's configuration says it.
-    let layout = match (uav.shape.inputs == OBS_UAV_NEIGHBOURS, stations) {
-        (true, _) => UavLayout::Neighbours,
-        (false, true) => UavLayout::Station,
-        (false, false) => UavLayout::Plain,
-    };
+    if uav.shape.inputs != layout.obs_dim() {
+        return Err(format!(
+            "the checkpoint's UAV actors take {} inputs, observation layout {} has {}",
+            uav.shape.inputs,
+            layout.version(),
+            layout.obs_dim()
+        ));
+    }
     let uav_shapes = layout.shapes();
     let mut written = Vec::new();
     for (sub, numeric) in [("weights", Numeric::F32), ("weights-q16", Numeric::Q16_16)] {
