@@ -27,10 +27,6 @@ pub fn l2_obs(layout: UavLayout) -> usize {
     UAVS * layout.obs_dim() + OBS_BEAM
 }
 
-/// The UAV observation layout of a layer-2 learner, from its joint observation width.
-pub fn layout_of(layer2: &MultiTd3) -> UavLayout {
-    if layer2.obs_dim == l2_obs(UavLayout::Neighbours) { UavLayout::Neighbours } else { UavLayout::Plain }
-}
 /// Joint layer-2 action: the M UAV actions, then the beam action.
 pub const L2_ACT: usize = UAVS * ACT_UAV + ACT_BEAM;
 /// Layer-2 agents: M UAVs and the beamformer.
