@@ -24,7 +24,7 @@ fn main() {
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");
 
-    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES"] {
+    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES", "SIXDMA_FW_TRAFFIC"] {
         println!("cargo:rerun-if-env-changed={var}");
     }
     let dir = env::var_os("SIXDMA_FW_WEIGHTS")
@@ -67,13 +67,20 @@ fn main() {
             _ => fail(&format!("SIXDMA_FW_EPISODES must be an integer in 1..=1000, not `{s}`")),
         },
     };
+    let traffic = match env::var("SIXDMA_FW_TRAFFIC").as_deref() {
+        Err(_) | Ok("0") => false,
+        Ok("1") => true,
+        Ok(other) => fail(&format!("SIXDMA_FW_TRAFFIC must be 0 or 1, not `{other}`")),
+    };
     let config = format!(
         "/// Forward pass of this build (SIXDMA_FW_NUMERIC), fixed at compile time.\n\
          pub const PASS: sixdma_core::controller::{mode} = sixdma_core::controller::{mode};\n\
          /// Plant seed of the episode (SIXDMA_FW_SEED).\n\
          pub const SEED: u64 = {seed};\n\
          /// Episodes to run, plant seeds SEED, SEED+1, … (SIXDMA_FW_EPISODES).\n\
-         pub const EPISODES: u32 = {episodes};\n"
+         pub const EPISODES: u32 = {episodes};\n\
+         /// UAVs join and leave as in `Scenario::traffic_windows` (SIXDMA_FW_TRAFFIC).\n\
+         pub const TRAFFIC: bool = {traffic};\n"
     );
     fs::write(out.join("config.rs"), config).unwrap_or_else(|e| fail(&format!("config.rs: {e}")));
 }

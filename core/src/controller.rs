@@ -26,6 +26,7 @@ use crate::blob::{self, AgentKind, BlobError, Scheme};
 use crate::constraints::advance_m;
 use crate::geometry::{PlacedArray, Pose, Vec3};
 use crate::mlp::{Actor, Numeric, WeightLengthError};
+use crate::presence::ActiveUavs;
 use crate::scenario::*;
 use crate::shield::{FrontPlane, ShieldReport};
 use crate::slot::{self, Layer2Action, Layer2Command, Observation, SixDmaCommand};
@@ -225,16 +226,20 @@ pub enum InferenceStatus {
     /// No actor: safe mode after refused blobs ([`decide_layer2`] with no controller); the
     /// action is all NaN (safe action).
     Unavailable,
+    /// The UAV is not in the system this slot ([`SlotInput::active`]): its actor did not run.
+    Absent,
 }
 
 impl InferenceStatus {
-    /// One character in the trace: `.` ok, `i` input refused, `o` output refused, `s` safe mode.
+    /// One character in the trace: `.` ok, `i` input refused, `o` output refused, `s` safe
+    /// mode, `a` absent.
     pub fn code(self) -> char {
         match self {
             InferenceStatus::Ok => '.',
             InferenceStatus::NonFiniteInput => 'i',
             InferenceStatus::NonFiniteOutput => 'o',
             InferenceStatus::Unavailable => 's',
+            InferenceStatus::Absent => 'a',
         }
     }
 }
@@ -807,6 +812,12 @@ pub struct SlotInput {
     pub pose: Pose,
     /// The CSI, when the device has an estimate (else it is computed from the positions).
     pub csi: Option<Csi>,
+    /// The UAVs in the system this slot ([`crate::presence`]): only they are served, shielded
+    /// and observed; the others' fixes are ignored. A UAV that joins has no history: its
+    /// first fix is taken as it is. Build the set with [`ActiveUavs::from_indices`], which
+    /// refuses an index listed twice or `≥ M`.
+    #[cfg(feature = "uav-presence")]
+    pub active: ActiveUavs,
 }
 
 /// Where a UAV's position came from this slot.
@@ -946,6 +957,9 @@ pub struct ControllerState {
     /// the command before (the hedge kept, or barely moved from, a pose an unexplained reading
     /// showed): an encoder that agrees with it proves nothing ([`pose_hypotheses`]).
     pose_command_kept_hypothesis: bool,
+    /// The last slot's active set: a UAV that was not in it has no history.
+    #[cfg(feature = "uav-presence")]
+    active: ActiveUavs,
 }
 
 impl Default for ControllerState {
@@ -968,6 +982,8 @@ impl ControllerState {
             pose_starts: [Pose { center_m: Vec3::zeros(), rotation_rad: [0.0; 3] }; POSE_STARTS],
             pose_starts_n: 0,
             pose_command_kept_hypothesis: false,
+            #[cfg(feature = "uav-presence")]
+            active: ActiveUavs::ALL,
         }
     }
     /// No history but the positioner's setpoint: `pose` is its last command (the scenario's
@@ -1019,6 +1035,9 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
         Resolved { position_m: [Vec3::zeros(); UAVS], status: [TelemetryStatus::Fresh; UAVS], blind: [0; UAVS], other_m: [None; UAVS] };
     let follows = state.last_slot.is_some_and(|k| k.checked_add(1) == Some(input.slot));
     for m in 0..UAVS {
+        // A UAV that joins (or is absent) has no history to gate its fix against.
+        #[cfg(feature = "uav-presence")]
+        let follows = follows && state.active.contains(m) && input.active.contains(m);
         (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, state, &input.uav[m], m, follows);
     }
     r
@@ -1299,8 +1318,15 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     let slot = input.slot;
     let pose_mismatch = pose_disagrees(state, &input.pose);
     hooks.enter(Stage::SixDmaObserve);
-    let telemetry = resolve_telemetry(s, state, input);
+    #[allow(unused_mut)]
+    let mut telemetry = resolve_telemetry(s, state, input);
     let mut observation = slot::encode_sixdma_observation(s, &telemetry.position_m);
+    // Absent UAVs: zeros in o_6DMA; to the pose shield, stand-ins that add no constraint.
+    #[cfg(feature = "uav-presence")]
+    if !input.active.is_all() {
+        slot::mask_absent_sixdma(&mut observation, input.active);
+        telemetry.position_m = input.active.stand_ins(&telemetry.position_m, &s.targets_m[0]);
+    }
     hooks.exit(Stage::SixDmaObserve);
     hooks.tap(slot, Tap::SixDmaObservation(&mut observation));
     hooks.enter(Stage::SixDmaAgent);
@@ -1384,11 +1410,24 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
         csi = if rows == 0 { CsiSource::Measured } else { CsiSource::Repaired { rows } };
     }
     hooks.tap(slot, Tap::Channels(&mut h_uav, &mut h_target));
+    #[cfg(feature = "uav-presence")]
+    let active = input.active;
+    #[cfg(not(feature = "uav-presence"))]
+    let active = ActiveUavs::ALL;
+    // An absent UAV's channel is not known: a zero row, which no beam serves.
+    #[cfg(feature = "uav-presence")]
+    for (m, h) in h_uav.iter_mut().enumerate() {
+        if !active.contains(m) {
+            *h = [C32::new(0.0, 0.0); ANTENNAS];
+        }
+    }
     let mut observation = slot::encode_observation(s, slot, &positions_m, &h_uav, &h_target);
     #[cfg(feature = "uav-stations")]
     if ctrl.is_some_and(|c| c.uav_layout() == UavLayout::Station) {
         slot::write_layout_4(s, &mut observation);
     }
+    #[cfg(feature = "uav-presence")]
+    slot::mask_absent(&mut observation, active);
     hooks.exit(Stage::Observe);
     hooks.tap(slot, Tap::Observation(&mut observation));
     let mut action = Layer2Action { uav: [[f32::NAN; ACT_UAV]; UAVS], beam: [f32::NAN; ACT_BEAM] };
@@ -1396,6 +1435,10 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let mut beam_status = InferenceStatus::Unavailable;
     if let Some(ctrl) = ctrl {
         for (m, (a, st)) in action.uav.iter_mut().zip(status_uav.iter_mut()).enumerate() {
+            if !active.contains(m) {
+                *st = InferenceStatus::Absent;
+                continue;
+            }
             hooks.enter(Stage::UavAgent(m as u8));
             let inference = ctrl.infer_uav_in(m, &observation);
             hooks.exit(Stage::UavAgent(m as u8));
@@ -1428,9 +1471,14 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
             *plane = FrontPlane::of_pose(pose);
         }
     }
-    let mut command = slot::decode_and_shield_around(s, slot, &planes[..poses.len()], &positions_m, &action, &h_uav, &hold, others);
+    let mut command = slot::decode_and_shield_around(s, slot, &planes[..poses.len()], &positions_m, &action, &h_uav, &hold, others, active);
     if poses.len() > 1 || !hypotheses.first_is_reading {
         command.shield_uav.set(ShieldReport::ENCODER_UNCONFIRMED);
+    }
+    // No UAV to serve: the beams serve sensing alone.
+    #[cfg(feature = "uav-presence")]
+    if active.count() == 0 {
+        command.beams = crate::shield::sensing_only_beams(&h_target, s.limits.tx_power_w_max);
     }
     guard_command_sensing(s, &mut command, &h_target);
     hooks.exit(Stage::Shield);
@@ -1441,6 +1489,10 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     state.blind_slots = telemetry.blind;
     state.other_m = telemetry.other_m;
     state.pose_expected = Some(input.pose);
+    #[cfg(feature = "uav-presence")]
+    {
+        state.active = active;
+    }
     let input = InputReport { telemetry: telemetry.status, csi, pose_mismatch };
     Layer2Decision { positions_m, observation, action, status_uav, status_beam, command, input }
 }

@@ -230,13 +230,31 @@ impl Env {
 
     /// o_6DMA = {p_BS, p_1 … p_M}, normalised.
     pub fn observe_sixdma(&self) -> [f32; OBS_SIXDMA] {
-        crate::slot::encode_sixdma_observation(&self.scenario, &self.uav_m)
+        #[allow(unused_mut)]
+        let mut o = crate::slot::encode_sixdma_observation(&self.scenario, &self.uav_m);
+        #[cfg(feature = "uav-presence")]
+        crate::slot::mask_absent_sixdma(&mut o, self.active());
+        o
+    }
+
+    /// The UAVs in the system in the slot to play ([`Scenario::active_at`]).
+    pub fn active(&self) -> crate::presence::ActiveUavs {
+        self.scenario.active_at(self.slot)
     }
 
     /// Channels to the UAVs and targets at the current pose. Errors (a receiver at the
     /// surface centre) cannot occur in a validated scenario under the shield; they yield zeros.
+    /// A UAV not in the system has a zero row: nobody is there to receive.
     pub fn channels(&self) -> ([[C32; ANTENNAS]; UAVS], [[C32; ANTENNAS]; TARGETS]) {
-        crate::slot::model_channels(&self.scenario, &self.array, &self.uav_m)
+        #[allow(unused_mut)]
+        let (mut hu, ht) = crate::slot::model_channels(&self.scenario, &self.array, &self.uav_m);
+        #[cfg(feature = "uav-presence")]
+        for (m, h) in hu.iter_mut().enumerate() {
+            if !self.active().contains(m) {
+                *h = [C32::new(0.0, 0.0); ANTENNAS];
+            }
+        }
+        (hu, ht)
     }
 
     /// Layer-2 observations: o_m = {p_m, p_BS, p_m^end, t} and o_beam = {H_c, H_s}, each CSI
@@ -249,7 +267,11 @@ impl Env {
     /// [`Env::observe`] from channels already at hand (those of [`Env::channels`]): the
     /// controller computes the CSI once per slot for the beam agent and the beam shield.
     pub fn observe_with_channels(&self, hu: &[[C32; ANTENNAS]; UAVS], ht: &[[C32; ANTENNAS]; TARGETS]) -> Observation {
-        crate::slot::encode_observation(&self.scenario, self.slot, &self.uav_m, hu, ht)
+        #[allow(unused_mut)]
+        let mut o = crate::slot::encode_observation(&self.scenario, self.slot, &self.uav_m, hu, ht);
+        #[cfg(feature = "uav-presence")]
+        crate::slot::mask_absent(&mut o, self.active());
+        o
     }
 
     /// The pose a 6DMA action asks for, restricted by the scheme (before the shield).
@@ -274,13 +296,23 @@ impl Env {
     /// half-space is convex, so the straight flight of the destination rule can then never be
     /// blocked by the surface).
     fn guarded_points(&self) -> [Vec3; 2 * UAVS + TARGETS] {
-        crate::slot::guarded_points(&self.scenario, &self.uav_m)
+        crate::slot::guarded_points(&self.scenario, &self.present_positions_m())
+    }
+
+    /// The UAV positions the pose must keep in front: absent UAVs' replaced by a present one's
+    /// ([`crate::presence::ActiveUavs::stand_ins`]).
+    fn present_positions_m(&self) -> [Vec3; UAVS] {
+        #[cfg(feature = "uav-presence")]
+        if !self.active().is_all() {
+            return self.active().stand_ins(&self.uav_m, &self.scenario.targets_m[0]);
+        }
+        self.uav_m
     }
 
     /// The controller's half of a 6DMA decision: the proposal through the shield, without
     /// changing the plant (what the positioner's microcontroller computes).
     pub fn shield_sixdma(&self, action: &[f32; ACT_SIXDMA]) -> SixDmaCommand {
-        crate::slot::shield_sixdma(&self.scenario, self.scheme, &self.pose, &self.uav_m, action)
+        crate::slot::shield_sixdma(&self.scenario, self.scheme, &self.pose, &self.present_positions_m(), action)
     }
 
     /// The plant's half of a 6DMA decision: moves the surface to an already-shielded pose,
@@ -358,7 +390,8 @@ impl Env {
     /// [`Env::shield_layer2`] with the UAV channels of [`Env::channels`] already at hand
     /// (on a Cortex-M4F each channel costs four `sincosf`, ~3k instructions apiece).
     pub fn shield_layer2_with_channels(&self, action: &Layer2Action, hu: &[[C32; ANTENNAS]; UAVS]) -> Layer2Command {
-        crate::slot::decode_and_shield(
+        #[allow(unused_mut)]
+        let mut command = crate::slot::decode_and_shield_around(
             &self.scenario,
             self.slot,
             &[crate::shield::FrontPlane::of(&self.array)],
@@ -366,7 +399,16 @@ impl Env {
             action,
             hu,
             &[false; UAVS],
-        )
+            &[],
+            self.active(),
+        );
+        // No UAV to serve: the beams serve sensing alone.
+        #[cfg(feature = "uav-presence")]
+        if self.active().count() == 0 {
+            let (_, ht) = self.channels();
+            command.beams = crate::shield::sensing_only_beams(&ht, self.scenario.limits.tx_power_w_max);
+        }
+        command
     }
 
     /// The plant's half of a slot: applies already-shielded commands, checks every hard
@@ -402,23 +444,35 @@ impl Env {
         count(check_tx_power(beams.as_flattened(), l.tx_power_w_max), &mut self.metrics);
         let metrics = slot_metrics(&hu, &ht, &beams, &s.radio);
 
-        // UAV moves.
+        // UAV moves; a UAV not in the system stays parked (at its start before it joins, where
+        // it left after) and is in no check.
+        let active = self.active();
         let mut next = self.uav_m;
         for m in 0..UAVS {
-            next[m] = advance_m(&self.uav_m[m], &velocity[m], l.slot_s);
+            if active.contains(m) {
+                next[m] = advance_m(&self.uav_m[m], &velocity[m], l.slot_s);
+            }
         }
-        count(check_uav_speed(&velocity, l.uav_speed_mps_max), &mut self.metrics);
-        count(check_uav_spacing(&next, l.uav_spacing_m_min), &mut self.metrics);
-        count(check_flight_area(&next, &l.flight_area), &mut self.metrics);
-        count(check_half_space(&self.array.center_m, &self.array.normal, &next), &mut self.metrics);
+        let (next_present, n) = active.pack(&next);
+        let (velocity_present, _) = active.pack(&velocity);
+        count(check_uav_speed(&velocity_present[..n], l.uav_speed_mps_max), &mut self.metrics);
+        count(check_uav_spacing(&next_present[..n], l.uav_spacing_m_min), &mut self.metrics);
+        count(check_flight_area(&next_present[..n], &l.flight_area), &mut self.metrics);
+        count(check_half_space(&self.array.center_m, &self.array.normal, &next_present[..n]), &mut self.metrics);
         count(crate::constraints::check_sensing_snr(metrics.sensing_snr_mean, l.sensing_snr_min), &mut self.metrics);
 
         // Rewards, eq. (26).
         let w = &s.rewards;
         let rate = metrics.sum_rate_bps_hz;
         let mut reward_uav = [0.0; UAVS];
-        for (r, c) in reward_uav.iter_mut().zip(collision_proposed.iter()) {
-            *r = if *c { -w.collision } else { rate };
+        for (m, (r, c)) in reward_uav.iter_mut().zip(collision_proposed.iter()).enumerate() {
+            *r = if !active.contains(m) {
+                0.0
+            } else if *c {
+                -w.collision
+            } else {
+                rate
+            };
         }
         let shortfall = (l.sensing_snr_min - metrics.sensing_snr_mean).max(0.0);
         let excess_w = (metrics.tx_power_w - l.tx_power_w_max).max(0.0);
@@ -465,11 +519,12 @@ impl Env {
         } else {
             None
         };
-        if done {
-            for (p, end) in self.uav_m.iter().zip(s.uav_end_m.iter()) {
-                if !crate::constraints::arrived(p, end, s.arrival_tolerance_m) {
-                    self.metrics.destination_misses += 1;
-                }
+        // A UAV must have arrived when it leaves: at the end of its window (K if it stays).
+        for (m, (p, end)) in self.uav_m.iter().zip(s.uav_end_m.iter()).enumerate() {
+            let [join, _] = s.uav_window_slots[m];
+            let leaves_now = (join as usize) < s.uav_leave_slot(m) && s.uav_leave_slot(m) == played + 1;
+            if leaves_now && !crate::constraints::arrived(p, end, s.arrival_tolerance_m) {
+                self.metrics.destination_misses += 1;
             }
         }
         Ok(SlotOutcome {

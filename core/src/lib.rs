@@ -41,6 +41,7 @@ pub mod env;
 pub mod geometry;
 pub mod hash;
 pub mod mlp;
+pub mod presence;
 pub mod rng;
 pub mod scenario;
 pub mod shield;

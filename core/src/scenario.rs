@@ -158,6 +158,10 @@ pub struct Scenario {
     /// UAVs per mission (`stations`); what observation layout 4 tells each UAV agent.
     /// `None` where the site has none (that layout's blobs are then refused).
     pub hover_layout_m: Option<[Vec3; UAVS]>,
+    /// When each UAV is in the system: `[join, leave)`, slots `join ≤ k < leave`
+    /// ([`crate::presence`]); `[0, K]` for every UAV of a fixed mission, `[0, 0]` for one that
+    /// never comes. A UAV that leaves before K must have reached its end point by then.
+    pub uav_window_slots: [[u32; 2]; UAVS],
     /// Positions of the J sensing targets.
     pub targets_m: [Vec3; TARGETS],
     /// Rod tilt of the circular-movement-only scheme (its circle).
@@ -183,6 +187,26 @@ impl core::fmt::Display for ScenarioError {
         write!(f, "`{}` {}", self.key, self.reason)
     }
 }
+
+/// Per UAV: a window out of order or beyond K, and a window too short to fly start → end.
+const WINDOW_REASONS: [[&str; 2]; UAVS] = [
+    [
+        "UAV 0: join must not follow leave, and leave must not exceed K",
+        "UAV 0 has no time to reach its end point at v_max within its window",
+    ],
+    [
+        "UAV 1: join must not follow leave, and leave must not exceed K",
+        "UAV 1 has no time to reach its end point at v_max within its window",
+    ],
+    [
+        "UAV 2: join must not follow leave, and leave must not exceed K",
+        "UAV 2 has no time to reach its end point at v_max within its window",
+    ],
+    [
+        "UAV 3: join must not follow leave, and leave must not exceed K",
+        "UAV 3 has no time to reach its end point at v_max within its window",
+    ],
+];
 
 fn bad(key: &'static str, reason: &'static str) -> Result<(), ScenarioError> {
     Err(ScenarioError { key, reason })
@@ -254,6 +278,7 @@ impl Scenario {
                 Vec3::new(0.281, -4.696, 220.000),
                 Vec3::new(2.696, 0.781, 220.000),
             ]),
+            uav_window_slots: [[0, slots as u32]; UAVS],
             targets_m: [Vec3::new(12.0, 8.0, 215.0), Vec3::new(-10.0, 12.0, 218.0), Vec3::new(4.0, -14.0, 212.0)],
             circle_tilt_rad: 20f32.to_radians(),
             arrival_tolerance_m: 1.0,
@@ -271,6 +296,46 @@ impl Scenario {
     /// Δt in seconds.
     pub fn slot_s(&self) -> f32 {
         self.limits.slot_s
+    }
+
+    /// The UAVs in the system in slot `slot` ([`Scenario::uav_window_slots`]).
+    pub fn active_at(&self, slot: usize) -> crate::presence::ActiveUavs {
+        let mut bits = 0u8;
+        for (m, [join, leave]) in self.uav_window_slots.iter().enumerate() {
+            if (*join as usize) <= slot && slot < *leave as usize {
+                bits |= 1 << m;
+            }
+        }
+        crate::presence::ActiveUavs::from_bits(bits).unwrap_or(crate::presence::ActiveUavs::NONE)
+    }
+
+    /// The slot before which UAV `m` must reach its end point: its leave slot (K for a UAV
+    /// that stays to the end).
+    pub fn uav_leave_slot(&self, m: usize) -> usize {
+        self.uav_window_slots.get(m).map_or(self.slots, |w| (w[1] as usize).min(self.slots))
+    }
+
+    /// The windows of `scenarios/traffic.toml` scaled to K: one UAV from the start, the second
+    /// joins at K/12, the third joins at K/6 and leaves at 5K/6, the fourth joins at K/4 and
+    /// leaves at 11K/12, so 1, 2, 3 and 4 UAVs are in the system at different times.
+    pub fn traffic_windows(&self) -> [[u32; 2]; UAVS] {
+        let k = self.slots as u32;
+        let mut w = [[0, k]; UAVS];
+        let shape = [[0, 12], [1, 12], [2, 10], [3, 11]];
+        for (wm, [join, leave]) in w.iter_mut().zip(shape.iter()) {
+            *wm = [k * join / 12, k * leave / 12];
+        }
+        w
+    }
+
+    /// This scenario with only the first `k` UAVs, each in the system for the whole episode
+    /// (`sixdma eval --active-uavs K`).
+    pub fn with_active_uavs(&self, k: usize) -> Self {
+        let mut s = *self;
+        for (m, w) in s.uav_window_slots.iter_mut().enumerate() {
+            *w = if m < k { [0, self.slots as u32] } else { [0, 0] };
+        }
+        s
     }
 
     /// How observations normalise positions: the flight area's centre, and its largest
@@ -387,12 +452,24 @@ impl Scenario {
                 bad("targets.positions_m", "a target is within 1 m of the surface")?;
             }
         }
-        let steps_needed = self.uav_start_m.iter().zip(self.uav_end_m.iter()).map(|(s, e)| {
+        let full = [0, self.slots as u32];
+        for (m, ((s, e), w)) in self.uav_start_m.iter().zip(self.uav_end_m.iter()).zip(self.uav_window_slots.iter()).enumerate() {
+            let [join, leave] = *w;
+            if *w != full {
+                #[cfg(not(feature = "uav-presence"))]
+                bad("uav.window_slots", "UAVs that join or leave need the core feature `uav-presence`")?;
+                if join > leave || leave as usize > self.slots {
+                    bad("uav.window_slots", WINDOW_REASONS[m][0])?;
+                }
+            }
             let d = (e - s).norm() + 2.0 * libm::sqrtf(3.0) * self.start_jitter_m;
-            libm::ceilf(d / (l.uav_speed_mps_max * l.slot_s)) as usize
-        });
-        if steps_needed.into_iter().any(|n| n + 1 > self.slots) {
-            bad("uav.end_m", "an end point is unreachable in K slots at v_max")?;
+            let steps_needed = libm::ceilf(d / (l.uav_speed_mps_max * l.slot_s)) as usize;
+            if join < leave && steps_needed + 1 > (leave - join) as usize {
+                if *w == full {
+                    bad("uav.end_m", "an end point is unreachable in K slots at v_max")?;
+                }
+                bad("uav.window_slots", WINDOW_REASONS[m][1])?;
+            }
         }
         Ok(())
     }

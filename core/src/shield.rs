@@ -169,6 +169,22 @@ pub fn shield_uav_velocities_around<const M: usize>(
     proposed_mps: &[Vec3; M],
     obstacles_m: &[Vec3],
 ) -> ([Vec3; M], ShieldReport) {
+    shield_uav_velocities_first(limits, planes, positions_m, proposed_mps, obstacles_m, M)
+}
+
+/// [`shield_uav_velocities_around`] on the first `n` UAVs only (the active set, packed at the
+/// front by [`crate::presence::ActiveUavs::pack`]); the others are in no check and get zero.
+/// With `n = M` it is [`shield_uav_velocities_around`], bit for bit.
+pub fn shield_uav_velocities_first<const M: usize>(
+    limits: &Limits,
+    planes: &[FrontPlane],
+    positions_all_m: &[Vec3; M],
+    proposed_mps: &[Vec3; M],
+    obstacles_m: &[Vec3],
+    n: usize,
+) -> ([Vec3; M], ShieldReport) {
+    let n = n.min(M);
+    let positions_m = &positions_all_m[..n];
     let mut report = ShieldReport::default();
     let mut velocity = [Vec3::zeros(); M];
     let slot_s = limits.slot_s;
@@ -184,7 +200,7 @@ pub fn shield_uav_velocities_around<const M: usize>(
         return (velocity, report);
     }
 
-    for m in 0..M {
+    for m in 0..n {
         let p = positions_m[m];
         let mut v = proposed_mps[m];
         if !finite3(&v) {
@@ -229,41 +245,41 @@ pub fn shield_uav_velocities_around<const M: usize>(
     // Pairwise spacing: shrink both moves of a violating pair. Each round lowers at least one
     // scale, each scale takes at most 5 values, so this ends within 5·M rounds.
     let mut scale = [1.0f32; M];
-    for _ in 0..(5 * M + 1) {
+    for _ in 0..(5 * n + 1) {
         let mut next = [Vec3::zeros(); M];
-        for m in 0..M {
+        for m in 0..n {
             next[m] = advance_m(&positions_m[m], &(velocity[m] * scale[m]), slot_s);
         }
         let halve = |x: f32| if x > 0.125 { x * 0.5 } else { 0.0 };
-        if let Some(violation) = check_uav_spacing(&next, limits.uav_spacing_m_min) {
+        if let Some(violation) = check_uav_spacing(&next[..n], limits.uav_spacing_m_min) {
             report.set(ShieldReport::SPACING_LIMITED);
             let (a, b) = (violation.index as usize, violation.other as usize);
             for i in [a, b] {
-                if i < M {
+                if i < n {
                     scale[i] = halve(scale[i]);
                 }
             }
-        } else if let Some(i) = (0..M).find(|&i| !clear_of_obstacles(&next[i..=i], obstacles_m, limits.uav_spacing_m_min)) {
+        } else if let Some(i) = (0..n).find(|&i| !clear_of_obstacles(&next[i..=i], obstacles_m, limits.uav_spacing_m_min)) {
             report.set(ShieldReport::SPACING_LIMITED);
             scale[i] = halve(scale[i]);
         } else {
             break;
         }
     }
-    for m in 0..M {
+    for m in 0..n {
         velocity[m] *= scale[m];
     }
 
     // Verify the whole command; hover is admissible because the state is.
     let mut next = [Vec3::zeros(); M];
-    for m in 0..M {
+    for m in 0..n {
         next[m] = advance_m(&positions_m[m], &velocity[m], slot_s);
     }
-    let ok = check_uav_speed(&velocity, limits.uav_speed_mps_max).is_none()
-        && check_flight_area(&next, &limits.flight_area).is_none()
-        && check_uav_spacing(&next, limits.uav_spacing_m_min).is_none()
-        && clear_of_obstacles(&next, obstacles_m, limits.uav_spacing_m_min)
-        && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, &next).is_none());
+    let ok = check_uav_speed(&velocity[..n], limits.uav_speed_mps_max).is_none()
+        && check_flight_area(&next[..n], &limits.flight_area).is_none()
+        && check_uav_spacing(&next[..n], limits.uav_spacing_m_min).is_none()
+        && clear_of_obstacles(&next[..n], obstacles_m, limits.uav_spacing_m_min)
+        && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, &next[..n]).is_none());
     if !ok {
         report.set(ShieldReport::FALLBACK);
         velocity = [Vec3::zeros(); M];
@@ -420,19 +436,25 @@ pub fn shield_pose<const N: usize>(
     path_checked(best, report)
 }
 
-/// Maximum-ratio transmission with equal power `P_max / M` per UAV: `w_m ∝ conj(h_m)`.
-/// A UAV whose channel is non-finite or zero gets a zero beam.
+/// Maximum-ratio transmission with equal power per UAV: `w_m ∝ conj(h_m)`. A UAV whose
+/// channel is non-finite or zero gets a zero beam, and the others share P_max.
 pub fn mrt_beams<const N: usize, const M: usize>(h_uav: &[[C32; N]; M], power_w_max: f32) -> [[C32; N]; M] {
     let mut beams = [[C32::new(0.0, 0.0); N]; M];
     if M == 0 || !(power_w_max > 0.0) || !power_w_max.is_finite() {
         return beams;
     }
-    let per_uav_w = power_w_max / M as f32 * (1.0 - 1e-6);
-    for (w, h) in beams.iter_mut().zip(h_uav.iter()) {
+    let usable = |h: &[C32; N]| {
         let norm_sq: f32 = h.iter().map(|c| c.norm_sqr()).sum();
-        if !(norm_sq > 0.0) || !norm_sq.is_finite() {
+        norm_sq > 0.0 && norm_sq.is_finite()
+    };
+    // Absent UAVs have zero rows (crate::presence): the power goes to the others.
+    let served = h_uav.iter().filter(|h| usable(h)).count().max(1);
+    let per_uav_w = power_w_max / served as f32 * (1.0 - 1e-6);
+    for (w, h) in beams.iter_mut().zip(h_uav.iter()) {
+        if !usable(h) {
             continue;
         }
+        let norm_sq: f32 = h.iter().map(|c| c.norm_sqr()).sum();
         let scale = libm::sqrtf(per_uav_w / norm_sq);
         for (wn, hn) in w.iter_mut().zip(h.iter()) {
             *wn = hn.conj() * scale;
@@ -634,4 +656,21 @@ pub fn guard_sensing<const N: usize, const M: usize, const J: usize>(
         return unchanged;
     }
     (guarded, true)
+}
+
+/// Beams with no UAV to serve ([`crate::presence`]: none in the system): the first stream
+/// carries P_max along the sensing direction, the others are zero. Zero beams without targets
+/// or with a degenerate target Gram matrix.
+pub fn sensing_only_beams<const N: usize, const M: usize, const J: usize>(h_target: &[[C32; N]; J], power_w_max: f32) -> [[C32; N]; M] {
+    let mut beams = [[C32::new(0.0, 0.0); N]; M];
+    if J == 0 || M == 0 || !(power_w_max > 0.0 && power_w_max.is_finite()) {
+        return beams;
+    }
+    if let Some(u) = sensing_direction(h_target) {
+        let amplitude = libm::sqrtf(power_w_max * (1.0 - 1e-6));
+        for (w, un) in beams[0].iter_mut().zip(u.iter()) {
+            *w = un * amplitude;
+        }
+    }
+    beams
 }

@@ -72,7 +72,7 @@ impl SlotRecord {
     /// Actors whose output was replaced by the safe action this slot.
     pub fn inference_fallbacks(&self) -> u32 {
         let six = self.sixdma.map(|s| s.status != InferenceStatus::Ok).unwrap_or(false) as u32;
-        let uav = self.status_uav.iter().filter(|s| **s != InferenceStatus::Ok).count() as u32;
+        let uav = self.status_uav.iter().filter(|s| !matches!(s, InferenceStatus::Ok | InferenceStatus::Absent)).count() as u32;
         six + uav + (self.status_beam != InferenceStatus::Ok) as u32
     }
 }
@@ -87,17 +87,23 @@ pub fn check_commanded(env: &Env, previous: &Pose, command: &Layer2Command, next
     let array = env.array();
     let pose = env.pose();
     let mut v: SlotViolations = [None; ConstraintKind::COUNT];
+    // Only the UAVs in the system (an absent one stays parked and is in no check).
+    let active = env.active();
+    let (now_m, n) = active.pack(env.uav_positions_m());
+    let (next_m, _) = active.pack(next_m);
+    let (velocity_mps, _) = active.pack(&command.velocity_mps);
+    let (now_m, next_m, velocity_mps) = (&now_m[..n], &next_m[..n], &velocity_mps[..n]);
     v[ConstraintKind::UavSpacing as usize] = check_uav_spacing(next_m, l.uav_spacing_m_min);
-    v[ConstraintKind::UavSpeed as usize] = check_uav_speed(&command.velocity_mps, l.uav_speed_mps_max);
+    v[ConstraintKind::UavSpeed as usize] = check_uav_speed(velocity_mps, l.uav_speed_mps_max);
     v[ConstraintKind::ElementSpacing as usize] = check_element_spacing(&array.element_positions_m(), l.element_spacing_m_min);
     v[ConstraintKind::Rotation as usize] = check_rotation(&previous.rotation_rad, &pose.rotation_rad, &l.rotation);
     v[ConstraintKind::TxPower as usize] = check_tx_power(command.beams.as_flattened(), l.tx_power_w_max);
     // Every UAV where it starts and ends the slot, and every target, in front.
     let mut points = [Vec3::zeros(); 2 * UAVS + TARGETS];
-    points[..UAVS].copy_from_slice(env.uav_positions_m());
-    points[UAVS..2 * UAVS].copy_from_slice(next_m);
-    points[2 * UAVS..].copy_from_slice(&s.targets_m);
-    v[ConstraintKind::HalfSpace as usize] = check_half_space(&array.center_m, &array.normal, &points);
+    points[..n].copy_from_slice(now_m);
+    points[n..2 * n].copy_from_slice(next_m);
+    points[2 * n..2 * n + TARGETS].copy_from_slice(&s.targets_m);
+    v[ConstraintKind::HalfSpace as usize] = check_half_space(&array.center_m, &array.normal, &points[..2 * n + TARGETS]);
     v[ConstraintKind::FlightArea as usize] = check_flight_area(next_m, &l.flight_area);
     v[ConstraintKind::Reach as usize] = check_reach(&previous.center_m, &pose.center_m, &l.reach);
     v
@@ -110,7 +116,14 @@ pub fn measure(env: &Env, with_csi: bool) -> SlotInput {
         let (uav, target) = env.channels();
         Csi { uav, target }
     });
-    SlotInput { slot: env.slot(), uav: env.uav_positions_m().map(UavFix::fresh), pose: *env.pose(), csi }
+    SlotInput {
+        slot: env.slot(),
+        uav: env.uav_positions_m().map(UavFix::fresh),
+        pose: *env.pose(),
+        csi,
+        #[cfg(feature = "uav-presence")]
+        active: env.active(),
+    }
 }
 
 /// Plays one slot of Algorithm 1 with the controller's actors: the plant's measurements

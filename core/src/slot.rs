@@ -12,6 +12,7 @@ use crate::blob::Scheme;
 use crate::channel::C32;
 use crate::constraints::{advance_m, any_perpendicular, check_half_space, check_pose_tilted};
 use crate::geometry::{PlacedArray, Pose, Vec3, normal_of};
+use crate::presence::ActiveUavs;
 use crate::scenario::*;
 use crate::shield::{FrontPlane, ShieldReport, half_way_clear, shield_beams, shield_pose, shield_uav_velocities_around};
 
@@ -382,7 +383,8 @@ pub fn uav_velocity_from_action(s: &Scenario, slot: usize, m: usize, p: &Vec3, a
     let to_end = s.uav_end_m[m] - p;
     let dist_m = to_end.norm();
     let step_m = v_max * s.slot_s();
-    let remaining = s.slots.saturating_sub(slot + 1);
+    // K for a UAV that stays to the end; its leave slot for one that leaves earlier.
+    let remaining = s.uav_leave_slot(m).saturating_sub(slot + 1);
     if libm::ceilf(dist_m / step_m) as usize >= remaining {
         if dist_m <= 0.0 {
             return Vec3::zeros();
@@ -417,11 +419,13 @@ pub fn decode_and_shield(
     hu: &[[C32; ANTENNAS]; UAVS],
     hold: &[bool; UAVS],
 ) -> Layer2Command {
-    decode_and_shield_around(s, slot, planes, uav_m, action, hu, hold, &[])
+    decode_and_shield_around(s, slot, planes, uav_m, action, hu, hold, &[], ActiveUavs::ALL)
 }
 
 /// [`decode_and_shield`] with every UAV kept d_min from `obstacles_m`: where UAVs whose fixes
-/// are disputed may be instead ([`crate::shield::shield_uav_velocities_around`]).
+/// are disputed may be instead ([`crate::shield::shield_uav_velocities_around`]). Only the UAVs
+/// of `active` are served and shielded; the others get a zero beam and a zero velocity and are
+/// in no check ([`crate::presence`]; feature `uav-presence`, without which all are served).
 #[allow(clippy::too_many_arguments)]
 pub fn decode_and_shield_around(
     s: &Scenario,
@@ -432,7 +436,12 @@ pub fn decode_and_shield_around(
     hu: &[[C32; ANTENNAS]; UAVS],
     hold: &[bool; UAVS],
     obstacles_m: &[Vec3],
+    active: ActiveUavs,
 ) -> Layer2Command {
+    #[cfg(feature = "uav-presence")]
+    if !active.is_all() {
+        return decode_and_shield_present(s, slot, planes, uav_m, action, hu, hold, obstacles_m, active);
+    }
     let l = &s.limits;
     let proposed_beams = beams_from_action(s, &action.beam);
     let (beams, shield_beam) = shield_beams(l, &proposed_beams, hu);
@@ -442,6 +451,14 @@ pub fn decode_and_shield_around(
             *v = uav_velocity_from_action(s, slot, m, &uav_m[m], &action.uav[m]);
         }
     }
+    let collision_proposed = proposed_collisions(s, uav_m, &proposed_v, active);
+    let (velocity_mps, shield_uav) = shield_uav_velocities_around(l, planes, uav_m, &proposed_v, obstacles_m);
+    Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
+}
+
+/// Per UAV of `active`, whether its proposed move ends closer than d_min to another's.
+fn proposed_collisions(s: &Scenario, uav_m: &[Vec3; UAVS], proposed_v: &[Vec3; UAVS], active: ActiveUavs) -> [bool; UAVS] {
+    let l = &s.limits;
     let mut proposed_next = [Vec3::zeros(); UAVS];
     for m in 0..UAVS {
         proposed_next[m] = advance_m(&uav_m[m], &proposed_v[m], l.slot_s);
@@ -450,12 +467,81 @@ pub fn decode_and_shield_around(
     for i in 0..UAVS {
         for j in (i + 1)..UAVS {
             let d = (proposed_next[i] - proposed_next[j]).norm();
-            if !(d >= l.uav_spacing_m_min) {
+            if !(d >= l.uav_spacing_m_min) && active.contains(i) && active.contains(j) {
                 collision_proposed[i] = true;
                 collision_proposed[j] = true;
             }
         }
     }
-    let (velocity_mps, shield_uav) = shield_uav_velocities_around(l, planes, uav_m, &proposed_v, obstacles_m);
+    collision_proposed
+}
+
+/// [`decode_and_shield_around`] for a partial active set: the absent UAVs' beam entries are
+/// zeroed before the power scaling (the present ones share P_max), the velocity shield runs on
+/// the present UAVs packed at the front, and absent UAVs hover and get zero beams. With none
+/// present the beams are zero; the caller adds the sensing beam ([`crate::shield::sensing_only_beams`]).
+#[cfg(feature = "uav-presence")]
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn decode_and_shield_present(
+    s: &Scenario,
+    slot: usize,
+    planes: &[FrontPlane],
+    uav_m: &[Vec3; UAVS],
+    action: &Layer2Action,
+    hu: &[[C32; ANTENNAS]; UAVS],
+    hold: &[bool; UAVS],
+    obstacles_m: &[Vec3],
+    active: ActiveUavs,
+) -> Layer2Command {
+    let l = &s.limits;
+    let zero = [C32::new(0.0, 0.0); ANTENNAS];
+    let mut beam_action = action.beam;
+    let mut rows = *hu;
+    for m in 0..UAVS {
+        if !active.contains(m) {
+            beam_action[2 * ANTENNAS * m..2 * ANTENNAS * (m + 1)].fill(0.0);
+            rows[m] = zero;
+        }
+    }
+    let (mut beams, shield_beam) = if active.count() == 0 {
+        ([zero; UAVS], crate::shield::ShieldReport::default())
+    } else {
+        shield_beams(l, &beams_from_action(s, &beam_action), &rows)
+    };
+    let mut proposed_v = [Vec3::zeros(); UAVS];
+    for m in 0..UAVS {
+        if !active.contains(m) {
+            beams[m] = zero;
+        } else if !hold[m] {
+            proposed_v[m] = uav_velocity_from_action(s, slot, m, &uav_m[m], &action.uav[m]);
+        }
+    }
+    let collision_proposed = proposed_collisions(s, uav_m, &proposed_v, active);
+    let (packed_m, n) = active.pack(uav_m);
+    let (packed_v, _) = active.pack(&proposed_v);
+    let (shielded_v, shield_uav) = crate::shield::shield_uav_velocities_first(l, planes, &packed_m, &packed_v, obstacles_m, n);
+    let mut velocity_mps = [Vec3::zeros(); UAVS];
+    active.unpack(&shielded_v, &mut velocity_mps);
     Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
+}
+
+/// Zeroes the observations of the UAVs not in `active`: their o_m and their CSI rows of o_beam
+/// (a zero row is never a real channel, so it is the mask the beam agent sees).
+pub fn mask_absent(observation: &mut Observation, active: ActiveUavs) {
+    for m in 0..UAVS {
+        if !active.contains(m) {
+            observation.uav[m] = [0.0; OBS_UAV];
+            observation.beam[2 * ANTENNAS * m..2 * ANTENNAS * (m + 1)].fill(0.0);
+        }
+    }
+}
+
+/// Zeroes the absent UAVs' positions in o_6DMA ([`encode_sixdma_observation`]).
+pub fn mask_absent_sixdma(observation: &mut [f32; OBS_SIXDMA], active: ActiveUavs) {
+    for m in 0..UAVS {
+        if !active.contains(m) {
+            observation[3 + 3 * m..6 + 3 * m].fill(0.0);
+        }
+    }
 }

@@ -7,13 +7,14 @@
 use sixdma_core::controller::{
     ControllerState, CsiSource, NoHooks, SlotInput, TelemetryStatus, UavFix, csi_row_plausible, decide_safe_mode, telemetry_gate_m,
 };
+use sixdma_core::presence::ActiveUavs;
 use sixdma_core::scenario::{Scenario, UAVS};
 use sixdma_core::{C32, Vec3};
 
 fn slot(s: &Scenario, state: &mut ControllerState, k: usize, uav0_m: Vec3) -> ([TelemetryStatus; UAVS], Vec3) {
     let mut uav = s.uav_start_m.map(UavFix::fresh);
     uav[0] = UavFix::fresh(uav0_m);
-    let input = SlotInput { slot: k, uav, pose: s.rest_pose, csi: None };
+    let input = SlotInput { slot: k, uav, pose: s.rest_pose, csi: None, active: ActiveUavs::ALL };
     let d = decide_safe_mode(s, state, &input, &mut NoHooks).layer2;
     (d.input.telemetry, d.positions_m[0])
 }
@@ -77,6 +78,7 @@ fn a_disputed_fix_hovers_until_a_fix_agrees_with_the_position_it_displaced() {
             },
             pose: s.rest_pose,
             csi: None,
+            active: ActiveUavs::ALL,
         };
         let d = decide_safe_mode(&s, &mut st, &input, &mut NoHooks).layer2;
         seen.push((d.input.telemetry[0], d.command.velocity_mps[0]));
@@ -127,7 +129,7 @@ fn a_scaled_csi_row_is_repaired_in_the_decision() {
     let s = Scenario::paper_default();
     let mut st = ControllerState::new();
     let uav = s.uav_start_m.map(UavFix::fresh);
-    let mut input = SlotInput { slot: 0, uav, pose: s.rest_pose, csi: None };
+    let mut input = SlotInput { slot: 0, uav, pose: s.rest_pose, csi: None, active: ActiveUavs::ALL };
     let computed = decide_safe_mode(&s, &mut ControllerState::new(), &input, &mut NoHooks).layer2;
     assert_eq!(computed.input.csi, CsiSource::Computed);
     // The device's estimate: the computed channels, one UAV row 100× in amplitude.

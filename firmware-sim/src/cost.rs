@@ -8,7 +8,7 @@
 //! No wall time enters: the same record always costs the same.
 
 use sixdma_core::beam_head::BeamHead;
-use sixdma_core::controller::{InferenceMode, STAGES, Stage};
+use sixdma_core::controller::{InferenceMode, InferenceStatus, STAGES, Stage};
 use sixdma_core::mlp::{LayerShape, Numeric};
 use sixdma_core::scenario::{SixDmaActor, UAVS, UavActor};
 use sixdma_core::shield::ShieldReport;
@@ -160,7 +160,10 @@ impl CostModel {
     pub fn slot(&self, rec: &SlotRecord, mode: InferenceMode, storage: &[Numeric; UAVS + 2], head: BeamHead) -> SlotCost {
         let mut insn = [0u64; STAGES];
         for m in 0..UAVS {
-            insn[Stage::UavAgent(m as u8).index()] = self.actor(UavActor::SHAPES, mode, storage[m]);
+            // An absent UAV's actor does not run (issue 23).
+            if rec.status_uav[m] != InferenceStatus::Absent {
+                insn[Stage::UavAgent(m as u8).index()] = self.actor(UavActor::SHAPES, mode, storage[m]);
+            }
         }
         let beam = head.shapes();
         let closed_form = if head == BeamHead::Structured { self.insn_structured_head as u64 } else { 0 };

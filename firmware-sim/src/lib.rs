@@ -55,6 +55,23 @@ pub fn golden_trace(mode: InferenceMode) -> Result<String, Box<dyn std::error::E
     result.trace.ok_or_else(|| "no trace kept".into())
 }
 
+/// `firmware-sim/golden/seed42_traffic_random_<f32|fixed>.trace`: the golden configuration
+/// with UAVs that join and leave (issue 23).
+pub fn golden_traffic_path(mode: InferenceMode) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("golden").join(format!("seed{GOLDEN_SEED}_traffic_random_{}.trace", mode.name()))
+}
+
+/// The golden configuration's trace on [`sixdma_core::scenario::Scenario::traffic_windows`]:
+/// one UAV, then two, three, four, and three again as they join and leave.
+pub fn golden_traffic_trace(mode: InferenceMode) -> Result<String, Box<dyn std::error::Error>> {
+    let w = golden_weights(mode);
+    let ctrl = w.controller(mode)?;
+    let mut config = scheduler::SimConfig::new(GOLDEN_SEED);
+    config.scenario.uav_window_slots = config.scenario.traffic_windows();
+    let result = scheduler::run(&ctrl, &config)?;
+    result.trace.ok_or_else(|| "no trace kept".into())
+}
+
 /// Parses `f32` / `fixed`.
 pub fn parse_mode(s: &str) -> Option<InferenceMode> {
     match s {

@@ -13,7 +13,8 @@ use firmware_sim::faults::{FaultKind, parse_schedule};
 use firmware_sim::scheduler::{self, SimConfig};
 use firmware_sim::weights::WeightSet;
 use firmware_sim::{
-    golden_fault_path, golden_fault_run, golden_path, golden_trace, native_storage, parse_mode, parse_scheme, report, run_with_faults,
+    golden_fault_path, golden_fault_run, golden_path, golden_trace, golden_traffic_path, golden_traffic_trace, native_storage, parse_mode,
+    parse_scheme, report, run_with_faults,
 };
 use sixdma_core::blob::Scheme;
 use sixdma_core::controller::{InferenceMode, Stage, scheme_name};
@@ -40,6 +41,7 @@ run options:
   --trace FILE         write the trace (every episode, each header … end)
   --cost-out FILE      write the cost model's instructions per stage of every slot
   --no-latency         skip the wall-clock latency table
+  --traffic            UAVs join and leave (`Scenario::traffic_windows`: 1 to 4 in the system)
   --period-ms P        control period (default 10)
   --budget-percent X   share of the period for the controller (default 10)
   --cpu-mhz F          assumed core clock (default 168)
@@ -158,6 +160,7 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         fault_kinds.push(FaultKind::parse(&f).map_err(|e| usage(format!("--fault: {e}")))?);
     }
     let fault_seed: u64 = args.parsed("--fault-seed", 1).map_err(usage)?;
+    let traffic = args.flag("--traffic");
     args.finish().map_err(usage)?;
     if episodes == 0 || episodes > 100_000 {
         return Err(usage("--episodes must be between 1 and 100000"));
@@ -184,8 +187,11 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
     };
     let timing =
         Timing { period_us: period_ms * 1e3, budget_fraction: budget_percent / 100.0, cpu_hz: cpu_mhz * 1e6, cycles_per_insn: cpi };
-    let config =
+    let mut config =
         SimConfig { episodes, timing, measure_latency: latency, fault_kinds: fault_kinds.clone(), fault_seed, ..SimConfig::new(seed) };
+    if traffic {
+        config.scenario.uav_window_slots = config.scenario.traffic_windows();
+    }
     let result = match &checked {
         Some(ctrl) => scheduler::run(ctrl, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?,
         None => run_with_faults(&weights, mode, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?,
@@ -242,11 +248,15 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
     }
 }
 
+/// The golden episodes without faults: the default scenario, and UAVs that join and leave.
+type GoldenRun = (fn(InferenceMode) -> PathBuf, fn(InferenceMode) -> Result<String, Box<dyn std::error::Error>>);
+const GOLDEN_RUNS: [GoldenRun; 2] = [(golden_path, golden_trace), (golden_traffic_path, golden_traffic_trace)];
+
 fn cmd_bless(args: Args) -> Result<(), Failure> {
     args.finish().map_err(usage)?;
-    for mode in [InferenceMode::F32, InferenceMode::Fixed] {
-        let trace = golden_trace(mode).map_err(|e| Failure { status: 1, message: e.to_string() })?;
-        let path = golden_path(mode);
+    for (mode, (path_of, run)) in [InferenceMode::F32, InferenceMode::Fixed].into_iter().flat_map(|m| GOLDEN_RUNS.map(|g| (m, g))) {
+        let trace = run(mode).map_err(|e| Failure { status: 1, message: e.to_string() })?;
+        let path = path_of(mode);
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(|e| usage(format!("{}: {e}", dir.display())))?;
         }
@@ -277,10 +287,10 @@ fn cmd_check_golden(args: Args) -> Result<(), Failure> {
             Some(d) => bad.push(format!("{}: {d}", path.display())),
         }
     }
-    for mode in [InferenceMode::F32, InferenceMode::Fixed] {
-        let path = golden_path(mode);
+    for (mode, (path_of, run)) in [InferenceMode::F32, InferenceMode::Fixed].into_iter().flat_map(|m| GOLDEN_RUNS.map(|g| (m, g))) {
+        let path = path_of(mode);
         let expected = std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
-        let actual = golden_trace(mode).map_err(|e| Failure { status: 1, message: e.to_string() })?;
+        let actual = run(mode).map_err(|e| Failure { status: 1, message: e.to_string() })?;
         match scheduler::first_difference(&expected, &actual) {
             None => println!("{}: identical ({} lines)", path.display(), expected.lines().count()),
             Some(d) => bad.push(format!("{}: {d}", path.display())),

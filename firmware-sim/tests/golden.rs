@@ -2,19 +2,26 @@
 //! configurations (plant seed 42, random weights seed 42) must reproduce the checked-in traces
 //! byte for byte. Regenerate after an intended change with `cargo xtask sim --bless`.
 use firmware_sim::scheduler::first_difference;
-use firmware_sim::{golden_path, golden_trace};
+use firmware_sim::{golden_path, golden_trace, golden_traffic_path, golden_traffic_trace};
 use sixdma_core::controller::InferenceMode;
 
+type Run = fn(InferenceMode) -> Result<String, Box<dyn std::error::Error>>;
+
 fn replay(mode: InferenceMode) {
-    let path = golden_path(mode);
+    replay_of(mode, golden_path, golden_trace);
+}
+
+fn replay_of(mode: InferenceMode, path_of: fn(InferenceMode) -> std::path::PathBuf, run: Run) -> String {
+    let path = path_of(mode);
     let expected = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run `cargo xtask sim --bless`)", path.display()));
-    let actual = golden_trace(mode).unwrap();
+    let actual = run(mode).unwrap();
     if let Some(d) = first_difference(&expected, &actual) {
         panic!("{} differs from the replay: {d}\n(if the change is intended: cargo xtask sim --bless)", path.display());
     }
     // Header, 60 slots, end line.
     assert_eq!(actual.lines().count(), 62);
     assert!(actual.lines().next().unwrap().contains(&format!("numeric={}", mode.name())));
+    actual
 }
 
 #[test]
@@ -25,6 +32,20 @@ fn golden_f32_trace_replays_bit_for_bit() {
 #[test]
 fn golden_fixed_trace_replays_bit_for_bit() {
     replay(InferenceMode::Fixed);
+}
+
+/// UAVs that join and leave: the trace shows them absent (`a`) and zero-rated while they are
+/// not in the system, with every constraint kept and every UAV home when it leaves.
+#[test]
+fn golden_traffic_traces_replay_bit_for_bit() {
+    for mode in [InferenceMode::F32, InferenceMode::Fixed] {
+        let trace = replay_of(mode, golden_traffic_path, golden_traffic_trace);
+        let slot0 = trace.lines().nth(1).unwrap();
+        assert!(slot0.contains(" iu=.aaa "), "only UAV 0 is in the system at slot 0: {slot0}");
+        assert!(trace.lines().nth(19).unwrap().contains(" iu=.... "), "all four at slot 18");
+        let end = trace.lines().last().unwrap();
+        assert!(end.contains(" hard=0 ") && end.contains(" miss=0 "), "{end}");
+    }
 }
 
 /// The end line's hash is FNV-1a 64 of every byte before it, so a trace can be checked alone

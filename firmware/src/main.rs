@@ -200,7 +200,10 @@ fn main() -> ! {
             None
         }
     };
-    let scenario = Scenario::paper_default();
+    let mut scenario = Scenario::paper_default();
+    if TRAFFIC {
+        scenario.uav_window_slots = scenario.traffic_windows();
+    }
     let scheme = ctrl.map(|c| c.scheme()).unwrap_or(sixdma_core::blob::Scheme::Fpa);
     let mut env = match Env::new(scenario, scheme) {
         Ok(e) => e,

@@ -76,6 +76,10 @@ pub struct UavSection {
     /// The site's hover layout (`sixdma scenario layout` prints the planner's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hover_layout_m: Option<Vec<[f64; 3]>>,
+    /// When each UAV is in the system, `[join, leave)` in slots (issue 23); absent: `[0, K]`
+    /// for every UAV.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_slots: Option<Vec<[u32; 2]>>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -204,6 +208,13 @@ impl ScenarioFile {
             uav_end_m: points::<UAVS>(&self.uav.end_m, "uav.end_m")?,
             start_jitter_m: self.uav.start_jitter_m as f32,
             hover_layout_m: self.uav.hover_layout_m.as_ref().map(|l| points::<UAVS>(l, "uav.hover_layout_m")).transpose()?,
+            uav_window_slots: match &self.uav.window_slots {
+                None => [[0, t.slots as u32]; UAVS],
+                Some(w) if w.len() == UAVS => core::array::from_fn(|m| w[m]),
+                Some(w) => {
+                    return Err(format!("`uav.window_slots` lists {} windows but this build is compiled for {UAVS} UAVs", w.len()));
+                }
+            },
             targets_m: points::<TARGETS>(&self.targets.positions_m, "targets.positions_m")?,
             circle_tilt_rad: (s.circle_tilt_deg as f32).to_radians(),
             arrival_tolerance_m: self.uav.arrival_tolerance_m as f32,

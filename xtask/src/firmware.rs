@@ -53,6 +53,8 @@ struct QemuOptions {
     beam_head: String,
     /// Build the image with observation layout 4 (feature `uav-stations`).
     uav_stations: bool,
+    /// Run the episodes with `Scenario::traffic_windows` (UAVs join and leave).
+    traffic: bool,
     timeout_s: u64,
 }
 
@@ -64,6 +66,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
         weights: None,
         beam_head: "direct".into(),
         uav_stations: false,
+        traffic: false,
         timeout_s: 120,
     };
     let mut it = args.iter();
@@ -93,6 +96,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
                 }
             }
             "--uav-stations" => o.uav_stations = true,
+            "--traffic" => o.traffic = true,
             "--timeout-s" => o.timeout_s = value()?.parse().map_err(|_| "--timeout-s: not an integer".to_string())?,
             other => return Err(format!("qemu: unknown option `{other}`")),
         }
@@ -284,14 +288,16 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
     let (seed, episodes) = (o.seed.to_string(), o.episodes.to_string());
     let mut build = cargo();
     build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--features"]);
-    build.arg(format!("{}-beam-head{}", o.beam_head, if o.uav_stations { ",uav-stations" } else { "" }));
+    // Every image serves UAVs that join and leave (`uav-presence`: it fits beside either head).
+    build.arg(format!("{}-beam-head,uav-presence{}", o.beam_head, if o.uav_stations { ",uav-stations" } else { "" }));
     // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
     build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
     build
         .env("SIXDMA_FW_WEIGHTS", weights)
         .env("SIXDMA_FW_NUMERIC", numeric)
         .env("SIXDMA_FW_SEED", &seed)
-        .env("SIXDMA_FW_EPISODES", &episodes);
+        .env("SIXDMA_FW_EPISODES", &episodes)
+        .env("SIXDMA_FW_TRAFFIC", if o.traffic { "1" } else { "0" });
     run(&format!("build firmware ({tag}) for {FIRMWARE_TARGET}"), build)?;
     let elf = target_dir().join(FIRMWARE_TARGET).join("release/sixdma-firmware");
     let elf_bytes = std::fs::read(&elf).map_err(|e| format!("{}: {e}", elf.display()))?;
@@ -345,6 +351,9 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
     ]);
     let host_cost = work.join("host-safe-mode.cost");
     cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
+    if o.traffic {
+        cmd.arg("--traffic");
+    }
     eprintln!("xtask: host firmware-sim (safe mode: --fault bad-blob, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
     if !matches!(out.status.code(), Some(0 | 1)) || !host_trace.exists() {
@@ -441,6 +450,9 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     let mut cmd =
         sim_command(&["run", "--numeric", numeric, "--weights", &weights_s, "--seed", &seed, "--episodes", &episodes, "--no-latency"]);
     cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
+    if o.traffic {
+        cmd.arg("--traffic");
+    }
     eprintln!("xtask: host firmware-sim ({numeric}, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
     if !matches!(out.status.code(), Some(0 | 1)) || !host_trace.exists() {

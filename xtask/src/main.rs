@@ -35,7 +35,8 @@ tasks:
                 (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR: blobs,
                 or a run directory whose weights/ and weights-q16/ go to each pass,
                 --beam-head direct|structured: the head of the image and of its random
-                weights, --uav-stations: an image for observation layout 4's blobs;
+                weights, --uav-stations: an image for observation layout 4's blobs,
+                --traffic: episodes in which UAVs join and leave;
                 needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme on the default scenario into
                 runs/default and export its weight blobs (ARGS go to `sixdma train`,
@@ -220,7 +221,9 @@ fn main() -> ExitCode {
             .and_then(|_| figures::figures(&["--quick".into(), "--out".into(), "target/figures-quick".into()]))
             .and_then(|_| firmware::qemu(&[]))
             // The trainer's default beam head: its closed form measured on QEMU as well.
-            .and_then(|_| firmware::qemu(&["--beam-head".into(), "structured".into()])),
+            .and_then(|_| firmware::qemu(&["--beam-head".into(), "structured".into()]))
+            // UAVs that join and leave (issue 23): the same traces, bit for bit, on the device.
+            .and_then(|_| firmware::qemu(&["--traffic".into(), "--episodes".into(), "2".into()])),
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),
         Some("plant-free") => plant_free_check(),
