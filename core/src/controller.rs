@@ -1321,11 +1321,12 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     #[allow(unused_mut)]
     let mut telemetry = resolve_telemetry(s, state, input);
     let mut observation = slot::encode_sixdma_observation(s, &telemetry.position_m);
-    // Absent UAVs: zeros in o_6DMA; to the pose shield, stand-ins that add no constraint.
+    // Absent UAVs: zeros in o_6DMA; to the pose shield, where they will join or where they
+    // left (slot::positions_with_absent).
     #[cfg(feature = "uav-presence")]
     if !input.active.is_all() {
         slot::mask_absent_sixdma(&mut observation, input.active);
-        telemetry.position_m = input.active.stand_ins(&telemetry.position_m, &s.targets_m[0]);
+        telemetry.position_m = slot::positions_with_absent(s, slot, input.active, &telemetry.position_m);
     }
     hooks.exit(Stage::SixDmaObserve);
     hooks.tap(slot, Tap::SixDmaObservation(&mut observation));
@@ -1460,7 +1461,17 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     hooks.enter(Stage::Shield);
     // A disputed UAV hovers: the one command safe at both of its positions.
     let hold = telemetry.status.map(|t| matches!(t, TelemetryStatus::Held | TelemetryStatus::Disputed));
-    let (others, n_others) = telemetry.others();
+    #[allow(unused_mut)]
+    let (mut others, mut n_others) = telemetry.others();
+    // UAVs that will join appear at their starts: the present ones keep d_min from them.
+    #[cfg(feature = "uav-presence")]
+    let (others, n_others) = {
+        let mut all = [Vec3::zeros(); 2 * UAVS];
+        all[..n_others].copy_from_slice(&others[..n_others]);
+        let (waiting, n_waiting) = slot::waiting_starts(s, slot);
+        all[n_others..n_others + n_waiting].copy_from_slice(&waiting[..n_waiting]);
+        (all, n_others + n_waiting)
+    };
     let others = &others[..n_others];
     // While the encoder is unexplained, UAV moves stay in front of every pose it may hide.
     let hypotheses = hypotheses_for(s, state, &input.pose, &telemetry);

@@ -156,9 +156,13 @@ impl Env {
         let s = &self.scenario;
         let mut rng = SplitMix64::new(seed);
         let mut start = s.uav_start_m;
-        for p in start.iter_mut() {
+        for (m, p) in start.iter_mut().enumerate() {
             let j = Vec3::new(rng.symmetric_f32(), rng.symmetric_f32(), rng.symmetric_f32()) * s.start_jitter_m;
-            *p = s.limits.flight_area.clamp(&(*p + j));
+            // A UAV that joins later appears at its nominal start, which the others keep clear
+            // (crate::slot::waiting_starts) and the pose keeps in front.
+            if s.uav_window_slots[m][0] == 0 {
+                *p = s.limits.flight_area.clamp(&(*p + j));
+            }
         }
         // Validation reserved room for the jitter, so these hold; keep the plain starts if not.
         let array = PlacedArray::new(&s.rest_pose, &s.elements_local_m);
@@ -299,12 +303,11 @@ impl Env {
         crate::slot::guarded_points(&self.scenario, &self.present_positions_m())
     }
 
-    /// The UAV positions the pose must keep in front: absent UAVs' replaced by a present one's
-    /// ([`crate::presence::ActiveUavs::stand_ins`]).
+    /// The UAV positions the pose must keep in front ([`crate::slot::positions_with_absent`]).
     fn present_positions_m(&self) -> [Vec3; UAVS] {
         #[cfg(feature = "uav-presence")]
         if !self.active().is_all() {
-            return self.active().stand_ins(&self.uav_m, &self.scenario.targets_m[0]);
+            return crate::slot::positions_with_absent(&self.scenario, self.slot, self.active(), &self.uav_m);
         }
         self.uav_m
     }
@@ -391,6 +394,8 @@ impl Env {
     /// (on a Cortex-M4F each channel costs four `sincosf`, ~3k instructions apiece).
     pub fn shield_layer2_with_channels(&self, action: &Layer2Action, hu: &[[C32; ANTENNAS]; UAVS]) -> Layer2Command {
         #[allow(unused_mut)]
+        // UAVs that will join appear at their starts: the present ones keep d_min from them.
+        let (waiting, n_waiting) = crate::slot::waiting_starts(&self.scenario, self.slot);
         let mut command = crate::slot::decode_and_shield_around(
             &self.scenario,
             self.slot,
@@ -399,7 +404,7 @@ impl Env {
             action,
             hu,
             &[false; UAVS],
-            &[],
+            &waiting[..n_waiting],
             self.active(),
         );
         // No UAV to serve: the beams serve sensing alone.

@@ -3,7 +3,6 @@
 //! counts in no rate or reward, is in no spacing check, and appears in the observations only
 //! as zeros. M stays the compiled maximum; flash and RAM stay sized for it.
 
-use crate::Vec3;
 use crate::scenario::UAVS;
 
 /// A set of UAV indices `< M`, one bit each.
@@ -104,13 +103,6 @@ impl ActiveUavs {
                 n += 1;
             }
         }
-    }
-    /// Positions with every absent UAV's replaced by a present one's (the first), or by
-    /// `fallback` when none is present: the pose shield keeps every point of the set in front,
-    /// and a duplicate adds no constraint.
-    pub fn stand_ins(self, positions_m: &[Vec3; UAVS], fallback: &Vec3) -> [Vec3; UAVS] {
-        let first = (0..UAVS).find(|&m| self.contains(m)).map(|m| positions_m[m]).unwrap_or(*fallback);
-        core::array::from_fn(|m| if self.contains(m) { positions_m[m] } else { first })
     }
 }
 

@@ -526,6 +526,36 @@ fn decode_and_shield_present(
     Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
 }
 
+/// The UAV positions the pose must keep in front in slot `slot`: a UAV not in the system
+/// stands where it will join (its nominal start, where the plant holds a UAV that joins after
+/// slot 0) or where it left (its end point). The positions of absent UAVs are not known to the
+/// controller; these points are mission facts.
+pub fn positions_with_absent(s: &Scenario, slot: usize, active: ActiveUavs, uav_m: &[Vec3; UAVS]) -> [Vec3; UAVS] {
+    core::array::from_fn(|m| {
+        if active.contains(m) {
+            uav_m[m]
+        } else if slot < s.uav_window_slots[m][0] as usize {
+            s.uav_start_m[m]
+        } else {
+            s.uav_end_m[m]
+        }
+    })
+}
+
+/// Where UAVs that have yet to join will appear (their nominal starts), packed at the front,
+/// and how many: the present UAVs keep d_min from them, so a UAV that joins finds room.
+pub fn waiting_starts(s: &Scenario, slot: usize) -> ([Vec3; UAVS], usize) {
+    let mut out = [Vec3::zeros(); UAVS];
+    let mut n = 0;
+    for (m, w) in s.uav_window_slots.iter().enumerate() {
+        if slot < w[0] as usize && w[0] < w[1] {
+            out[n] = s.uav_start_m[m];
+            n += 1;
+        }
+    }
+    (out, n)
+}
+
 /// Zeroes the observations of the UAVs not in `active`: their o_m and their CSI rows of o_beam
 /// (a zero row is never a real channel, so it is the mask the beam agent sees).
 pub fn mask_absent(observation: &mut Observation, active: ActiveUavs) {

@@ -77,9 +77,9 @@ fn random_action(rng: &mut SplitMix64) -> Layer2Action {
 
 #[test]
 fn the_plant_parks_absent_uavs_and_counts_only_present_ones() {
-    for (s, seed) in
-        [(traffic(), 3), (Scenario::paper_default().with_active_uavs(2), 4), (Scenario::paper_default().with_active_uavs(0), 5)]
-    {
+    let mut cases: Vec<(Scenario, u64)> = (0..8).map(|seed| (traffic(), seed)).collect();
+    cases.extend([(Scenario::paper_default().with_active_uavs(2), 4), (Scenario::paper_default().with_active_uavs(0), 5)]);
+    for (s, seed) in cases {
         let mut env = Env::new(s, Scheme::Proposed).unwrap();
         env.reset(seed);
         let starts = *env.start_positions_m();
@@ -121,9 +121,9 @@ fn the_controller_serves_the_active_set_only_in_safe_mode_and_with_actors() {
     let (uav, beam, six) = blob_set(UavLayout::Plain);
     let ctrl = load(&uav, &beam, &six).unwrap();
     for s in [traffic(), Scenario::paper_default().with_active_uavs(1), Scenario::paper_default().with_active_uavs(0)] {
-        for with_actors in [false, true] {
+        for (with_actors, seed) in [false, true].into_iter().flat_map(|a| (11..15).map(move |seed| (a, seed))) {
             let mut env = Env::new(s, Scheme::Proposed).unwrap();
-            env.reset(11);
+            env.reset(seed);
             let mut state = ControllerState::new();
             while !env.done() {
                 let active = env.active();

@@ -88,7 +88,7 @@ impl CostModel {
         insn_per_input: [6, 30],
         insn_per_actor: 600,
         insn_structured_head: 3_000,
-        insn_shield_layer2: 9_000,
+        insn_shield_layer2: 9_500,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
         insn_second_plane: 500,
