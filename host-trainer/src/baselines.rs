@@ -18,6 +18,7 @@
 use std::time::Instant;
 
 use serde::Serialize;
+use sixdma_core::presence::ActiveUavs;
 use sixdma_core::blob::Scheme;
 use sixdma_core::env::{Env, EpisodeMetrics, Layer2Action};
 use sixdma_core::scenario::{ACT_BEAM, ACT_SIXDMA, ACT_UAV, UAVS};
@@ -202,9 +203,20 @@ impl BaselinePolicy {
         Ok(sixdma_core::slot::shield_sixdma(env.scenario(), scheme, env.pose(), env.uav_positions_m(), &a))
     }
 
-    fn geometry(&self, env: &Env) -> Result<Geometry, String> {
+    /// The beams `solve` finds on the present UAVs' geometry, as M rows (zeros for the absent;
+    /// the sensing beam when nobody is present: `crate::presence`).
+    fn present_beams(&self, env: &Env, solve: impl FnOnce(&Geometry) -> Result<Vec<C32>, String>) -> Result<Vec<C32>, String> {
+        let s = env.scenario();
+        let active = env.active();
+        if active.count() == 0 {
+            return Ok(crate::presence::sensing_only(s, &self.geometry(env, ActiveUavs::ALL)?, s.limits.sensing_snr_min as f64).0);
+        }
+        Ok(crate::presence::scatter_beams(&solve(&self.geometry(env, active)?)?, active))
+    }
+
+    fn geometry(&self, env: &Env, active: ActiveUavs) -> Result<Geometry, String> {
         let at = self.measured_at_m.as_ref().unwrap_or(env.uav_positions_m());
-        let mut geo = scenario_geometry(env.scenario(), env.pose(), at)?;
+        let mut geo = scenario_geometry(env.scenario(), env.pose(), &crate::presence::present_positions(at, active))?;
         if let Some((errors, episode_seed)) = &self.csi_errors {
             let n = geo.antennas();
             errors.perturb_csi(&mut geo.h_uav, n, *episode_seed, env.slot(), crate::perception::CSI_OBSERVED);
@@ -266,17 +278,16 @@ impl BaselinePolicy {
             // Perfect CSI at the perceived positions is the planner's memo; measured or
             // perturbed CSI is solved afresh.
             let beams = if self.csi_errors.is_none() && self.measured_at_m.is_none() {
-                self.planner(s).solve(s, env.pose(), env.uav_positions_m())?.1
+                self.planner(s).solve(s, env.pose(), env.uav_positions_m(), env.active())?.1
             } else {
-                beams::optimise(&self.geometry(env)?, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?.beams
+                self.present_beams(env, |geo| Ok(beams::optimise(geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?.beams))?
             };
             return Ok(Layer2Action { uav, beam: beam_action(&beams) });
         }
-        let geo = self.geometry(env)?;
-        let beams = match self.policy {
-            Policy::Heuristic => heuristic_beams(&geo, s.limits.tx_power_w_max, s.limits.sensing_snr_min)?,
-            _ => beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?.beams,
-        };
+        let beams = self.present_beams(env, |geo| match self.policy {
+            Policy::Heuristic => heuristic_beams(geo, s.limits.tx_power_w_max, s.limits.sensing_snr_min),
+            _ => Ok(beams::optimise(geo, s.limits.tx_power_w_max as f64, self.gamma_min_aimed(s))?.beams),
+        })?;
         let mut uav = [[0.0; ACT_UAV]; UAVS];
         let remaining_s = (s.slots - env.slot()) as f32 * s.slot_s();
         for (m, a) in uav.iter_mut().enumerate() {

@@ -95,8 +95,11 @@ pub fn slot_bound_bps_hz(s: &Scenario, distances_m: &[f64]) -> f64 {
 fn distance_lower_bound_m(s: &Scenario, start_m: &Vec3, m: usize, k: usize, ball: &(Vec3, f64)) -> f64 {
     let step_m = (s.limits.uav_speed_mps_max * s.slot_s()) as f64;
     let (c, radius_m) = ball;
-    let from_start = (c - start_m).norm() as f64 - k as f64 * step_m;
-    let from_end = (c - s.uav_end_m[m]).norm() as f64 - (s.slots - k) as f64 * step_m - s.arrival_tolerance_m as f64;
+    // In the system from its join slot (where it starts) to its leave slot (where it must
+    // have arrived): K for a UAV that stays.
+    let [join, _] = s.uav_window_slots[m];
+    let from_start = (c - start_m).norm() as f64 - k.saturating_sub(join as usize) as f64 * step_m;
+    let from_end = (c - s.uav_end_m[m]).norm() as f64 - s.uav_leave_slot(m).saturating_sub(k) as f64 * step_m - s.arrival_tolerance_m as f64;
     from_start.max(from_end).max(distance_to_box_m(c, s)).max(0.0) - radius_m
 }
 
@@ -108,7 +111,8 @@ pub fn episode_bound(s: &Scenario, scheme: Scheme, seed: u64) -> Result<EpisodeB
     let ball = centre_ball(s, scheme);
     let (mut total, mut peak) = (0.0f64, 0.0f64);
     for k in 0..s.slots {
-        let d: Vec<f64> = (0..UAVS).map(|m| distance_lower_bound_m(s, &starts[m], m, k, &ball)).collect();
+        // Only the UAVs in the system in slot k are users (issue 23).
+        let d: Vec<f64> = (0..UAVS).filter(|&m| s.active_at(k).contains(m)).map(|m| distance_lower_bound_m(s, &starts[m], m, k, &ball)).collect();
         let b = slot_bound_bps_hz(s, &d);
         total += b;
         peak = peak.max(b);

@@ -16,14 +16,15 @@ pub fn scenario_geometry(s: &Scenario, pose: &Pose, uavs_m: &[Vec3]) -> Result<G
     Geometry::new(s.radio, pose.center_m, pose.rotation_rad, &elements, uavs_m.to_vec(), s.targets_m.to_vec())
 }
 
-/// MRT at full power split equally, the communication-only beam.
+/// MRT at full power split equally, the communication-only beam (one row per UAV of `geo`).
 pub fn mrt(geo: &Geometry, power_w_max: f32) -> Vec<C32> {
     let n = geo.antennas();
     let mut h = [[C32::new(0.0, 0.0); sixdma_core::scenario::ANTENNAS]; UAVS];
     for (row, src) in h.iter_mut().zip(geo.h_uav.chunks_exact(n)) {
         row.copy_from_slice(src);
     }
-    mrt_beams(&h, power_w_max).as_flattened().to_vec()
+    // Rows beyond the geometry's UAVs (fewer than M present) are zero and get no power.
+    mrt_beams(&h, power_w_max).as_flattened()[..geo.h_uav.len().min(UAVS * n)].to_vec()
 }
 
 #[derive(Debug, Serialize)]

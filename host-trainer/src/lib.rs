@@ -19,6 +19,7 @@ pub mod feasibility;
 pub mod figures;
 pub mod perception;
 pub mod planner;
+pub mod presence;
 pub mod scenario_file;
 pub mod site;
 pub mod state;

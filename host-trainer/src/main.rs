@@ -144,6 +144,10 @@ enum Command {
         /// learned / optimizer fractions, DIR/draws_fraction.{png,svg}.
         #[arg(long, requires = "draws")]
         plot: Option<PathBuf>,
+        /// Only the first K UAVs, each in the system for the whole episode (issue 23); the
+        /// learned controller, the baselines and the bound all serve those K.
+        #[arg(long, value_parser = clap::value_parser!(u8).range(0..=sixdma_core::scenario::UAVS as i64), conflicts_with = "draws")]
+        active_uavs: Option<u8>,
     },
     /// The paper's Section V (Figs. 5–10, Table III) and our additions: a job list, its
     /// jobs, and the render into CSVs, PNG/SVG figures and RESULTS.md.
@@ -664,6 +668,7 @@ fn main() -> ExitCode {
             draws,
             draw_seed,
             plot,
+            active_uavs,
         } => (|| {
             let errors = sixdma_host::perception::InputErrors {
                 csi_error_db: *csi_error_db,
@@ -679,7 +684,11 @@ fn main() -> ExitCode {
                 None => cfg.insert(run_config(run)?).scenario_toml.clone(),
             };
             let site = sixdma_host::scenario_file::ScenarioFile::parse(&scenario_toml)?;
-            let scenario = site.to_scenario()?;
+            let mut scenario = site.to_scenario()?;
+            if let Some(k) = active_uavs {
+                scenario = scenario.with_active_uavs(*k as usize);
+                scenario.validate().map_err(|e| format!("--active-uavs {k}: {e}"))?;
+            }
             let mode = if numeric == "fixed" {
                 sixdma_core::controller::InferenceMode::Fixed
             } else {

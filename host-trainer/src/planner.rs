@@ -50,10 +50,12 @@ use sixdma_core::env::Env;
 use sixdma_core::geometry::{PlacedArray, Pose};
 use sixdma_core::scenario::{ACT_SIXDMA, ACT_UAV, Scenario, UAVS};
 use sixdma_core::shield::shield_pose;
-use sixdma_core::slot::{SixDmaCommand, guarded_points, sixdma_proposal, uav_velocity_from_action};
+use sixdma_core::presence::ActiveUavs;
+use sixdma_core::slot::{SixDmaCommand, guarded_points, positions_with_absent, sixdma_proposal, uav_velocity_from_action};
 use sixdma_core::{C32, Vec3};
 
 use crate::beams;
+use crate::presence;
 use crate::feasibility::scenario_geometry;
 
 /// Hover points keep this much more than d_min between them, so the spacing shield never
@@ -327,7 +329,8 @@ fn flown_positions(s: &Scenario, slot: usize, from_m: &[Vec3; UAVS], h: &[Vec3; 
     let mut out = Vec::with_capacity(s.slots.saturating_sub(slot));
     for k in slot..s.slots {
         out.push(p);
-        for m in 0..UAVS {
+        // A UAV not in the system stays where the plant parks it.
+        for m in (0..UAVS).filter(|&m| s.active_at(k).contains(m)) {
             let a = uav_action_towards(s, &p[m], &h[m], s.limits.uav_speed_mps_max);
             let v = uav_velocity_from_action(s, k, m, &p[m], &a);
             p[m] = advance_m(&p[m], &v, s.slot_s());
@@ -511,26 +514,35 @@ impl Planner {
         Ok(hover_plan(s, gamma_min)?.stations_m)
     }
 
-    /// Score (sum rate, below every feasible one when Γ_min is missed) and beams of one slot.
-    pub fn solve(&mut self, s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS]) -> Result<(f64, Vec<C32>), String> {
-        let key = geometry_key(pose, uav_m);
+    /// Score (sum rate, below every feasible one when Γ_min is missed) and beams (M × N rows)
+    /// of one slot, serving the UAVs of `active` (issue 23: the others get zero rows; with
+    /// none, the sensing beam).
+    pub fn solve(&mut self, s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], active: ActiveUavs) -> Result<(f64, Vec<C32>), String> {
+        let mut key = geometry_key(pose, uav_m);
+        key.push(active.bits() as u32);
         if let Some(hit) = self.memo.get(&key) {
             return Ok(hit.clone());
         }
         if self.memo.len() >= MEMO_ENTRIES_MAX {
             self.memo.clear();
         }
-        let geo = scenario_geometry(s, pose, uav_m)?;
-        let mut sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_aim)?;
-        // A margin out of reach falls back to Γ_min itself (beams that only sense are worth
-        // nothing to a student).
         let gamma_min = s.limits.sensing_snr_min as f64;
-        if !sol.feasible && self.gamma_aim > gamma_min {
-            sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, gamma_min)?;
-        }
-        let score = sol.report.sum_rate_bps_hz as f64 - if sol.feasible { 0.0 } else { INFEASIBLE_PENALTY };
-        self.memo.insert(key, (score, sol.beams.clone()));
-        Ok((score, sol.beams))
+        let (score, beams) = if active.count() == 0 {
+            let (beams, feasible) = presence::sensing_only(s, &scenario_geometry(s, pose, uav_m)?, gamma_min);
+            (if feasible { 0.0 } else { -INFEASIBLE_PENALTY }, beams)
+        } else {
+            let geo = presence::present_geometry(s, pose, uav_m, active)?;
+            let mut sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, self.gamma_aim)?;
+            // A margin out of reach falls back to Γ_min itself (beams that only sense are
+            // worth nothing to a student).
+            if !sol.feasible && self.gamma_aim > gamma_min {
+                sol = beams::optimise(&geo, s.limits.tx_power_w_max as f64, gamma_min)?;
+            }
+            let score = sol.report.sum_rate_bps_hz as f64 - if sol.feasible { 0.0 } else { INFEASIBLE_PENALTY };
+            (score, presence::scatter_beams(&sol.beams, active))
+        };
+        self.memo.insert(key, (score, beams.clone()));
+        Ok((score, beams))
     }
 
     /// The UAV actions of the plan in `env`'s state: towards the stations at v_max.
@@ -567,18 +579,20 @@ impl Planner {
         let planned = self.planned_positions(env)?;
         let period = s.sixdma_period_slots.max(1);
         let first_len = period.min(planned.len());
-        let mut samples: Vec<([Vec3; UAVS], f64)> =
-            [0, (first_len - 1) / 2, first_len - 1].iter().map(|&i| (planned[i], first_len as f64 / 3.0)).collect();
+        let at = |i: usize| (planned[i], s.active_at(env.slot() + i));
+        let mut samples: Vec<(([Vec3; UAVS], ActiveUavs), f64)> =
+            [0, (first_len - 1) / 2, first_len - 1].iter().map(|&i| (at(i), first_len as f64 / 3.0)).collect();
         // Later: the next window's middle, then the middle of all that follows it (two
         // solves per candidate at most: the teacher pays this at every labelled 6DMA state).
         let next_end = (first_len + period).min(planned.len());
         if later_windows && next_end > first_len {
-            samples.push((planned[first_len + (next_end - first_len - 1) / 2], (next_end - first_len) as f64));
+            samples.push((at(first_len + (next_end - first_len - 1) / 2), (next_end - first_len) as f64));
             if planned.len() > next_end {
-                samples.push((planned[next_end + (planned.len() - next_end - 1) / 2], (planned.len() - next_end) as f64));
+                samples.push((at(next_end + (planned.len() - next_end - 1) / 2), (planned.len() - next_end) as f64));
             }
         }
-        let guarded = guarded_points(&s, env.uav_positions_m());
+        // Absent UAVs: where they will join or where they left, as the plant's shield keeps them.
+        let guarded = guarded_points(&s, &positions_with_absent(&s, env.slot(), env.active(), env.uav_positions_m()));
         let mut candidates = vec![current];
         for a in pose_grid_actions() {
             let proposal = sixdma_proposal(&s, scheme, &current, &a);
@@ -590,8 +604,8 @@ impl Planner {
         let mut best = (f64::NEG_INFINITY, current);
         for pose in candidates {
             let mut score = 0.0;
-            for (uav_m, weight) in &samples {
-                score += self.solve(&s, &pose, uav_m)?.0 * weight;
+            for ((uav_m, active), weight) in &samples {
+                score += self.solve(&s, &pose, uav_m, *active)?.0 * weight;
             }
             if score > best.0 {
                 best = (score, pose);

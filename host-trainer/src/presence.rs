@@ -1,0 +1,50 @@
+//! The optimisers on the active set (issue 23): a UAV not in the system is not a user. The
+//! beam optimisers see only the present UAVs' rows, and their beams come back as M rows with
+//! zeros for the absent; with nobody present, the one stream carries the core's sensing beam
+//! (`shield::sensing_only_beams`, what the controller sends).
+
+use sixdma_core::geometry::Pose;
+use sixdma_core::presence::ActiveUavs;
+use sixdma_core::scenario::{ANTENNAS, Scenario, TARGETS, UAVS};
+use sixdma_core::{C32, Vec3};
+
+use crate::feasibility::scenario_geometry;
+use crate::state::Geometry;
+
+/// The present UAVs' positions, in index order.
+pub fn present_positions(uav_m: &[Vec3; UAVS], active: ActiveUavs) -> Vec<Vec3> {
+    (0..UAVS).filter(|&m| active.contains(m)).map(|m| uav_m[m]).collect()
+}
+
+/// The geometry of the present UAVs only (rows in index order).
+pub fn present_geometry(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], active: ActiveUavs) -> Result<Geometry, String> {
+    scenario_geometry(s, pose, &present_positions(uav_m, active))
+}
+
+/// `K × N` beams of the present UAVs (index order) as `M × N` rows, zeros for the absent.
+pub fn scatter_beams(present: &[C32], active: ActiveUavs) -> Vec<C32> {
+    let zero = C32::new(0.0, 0.0);
+    let mut out = vec![zero; UAVS * ANTENNAS];
+    let mut rows = present.chunks_exact(ANTENNAS);
+    for m in (0..UAVS).filter(|&m| active.contains(m)) {
+        if let Some(row) = rows.next() {
+            out[m * ANTENNAS..(m + 1) * ANTENNAS].copy_from_slice(row);
+        }
+    }
+    out
+}
+
+/// With nobody to serve: the core's sensing beam on stream 0 (M × N rows), and whether it
+/// meets `gamma_min` (linear mean over the targets).
+pub fn sensing_only(s: &Scenario, geo: &Geometry, gamma_min: f64) -> (Vec<C32>, bool) {
+    let mut h_target = [[C32::new(0.0, 0.0); ANTENNAS]; TARGETS];
+    for (row, src) in h_target.iter_mut().zip(geo.h_target.chunks_exact(ANTENNAS)) {
+        row.copy_from_slice(src);
+    }
+    let beams: [[C32; ANTENNAS]; UAVS] = sixdma_core::shield::sensing_only_beams(&h_target, s.limits.tx_power_w_max);
+    let mut snr = [0.0f32; TARGETS];
+    let flat = beams.as_flattened();
+    let _ = sixdma_core::channel::sensing_snr_into(&geo.h_target, flat, ANTENNAS, s.radio.noise_sense_w, &mut snr);
+    let mean = snr.iter().sum::<f32>() as f64 / TARGETS.max(1) as f64;
+    (flat.to_vec(), TARGETS == 0 || mean >= gamma_min)
+}
