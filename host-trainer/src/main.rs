@@ -280,6 +280,10 @@ struct TrainArgs {
     /// nominal instance (the main job, until a site controller beats it there: docs/site.md).
     #[arg(long)]
     site: bool,
+    /// Train over which UAVs are in the system (issue 23): every episode draws a count and
+    /// a subset, or join and leave slots (docs/presence.md).
+    #[arg(long)]
+    presence: bool,
     /// No progress bar (for logs).
     #[arg(long)]
     quiet: bool,
@@ -303,6 +307,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         let episodes = args.episodes.unwrap_or(if taught { 0 } else { 1000 });
         let mut cfg = TrainConfig::paper(scheme, episodes, args.seed, toml);
         cfg.site_draws = args.site;
+        cfg.presence = args.presence;
         cfg.replay = args.replay;
         cfg.batch = args.batch;
         cfg.updates_per_slot = args.updates_per_slot;

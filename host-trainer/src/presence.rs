@@ -48,3 +48,45 @@ pub fn sensing_only(s: &Scenario, geo: &Geometry, gamma_min: f64) -> (Vec<C32>, 
     let mean = snr.iter().sum::<f32>() as f64 / TARGETS.max(1) as f64;
     (flat.to_vec(), TARGETS == 0 || mean >= gamma_min)
 }
+
+/// Salt of the presence draws, so they are independent of the mission draws of the same seed.
+const PRESENCE_SALT: u64 = 0x5052_4553_454e_4345;
+
+/// The windows an episode with environment seed `seed` trains on (`sixdma train --presence`,
+/// issue 23). Half the episodes: K uniform in 1..=M UAVs, a uniform subset of that size, each
+/// there for the whole episode (the shapes of `eval --active-uavs`, with every agent absent
+/// in some). The other half: every UAV joins in the first quarter of the episode and leaves in
+/// the last quarter (the shapes of `scenarios/traffic.toml`); a window too short for its
+/// mission, or a scenario that already has windows, is kept as the scenario has it. Seeded:
+/// the same seed, the same windows.
+pub fn draw_windows(s: &Scenario, seed: u64) -> Scenario {
+    let full = [0, s.slots as u32];
+    if s.uav_window_slots.iter().any(|w| *w != full) {
+        return *s;
+    }
+    let mut rng = sixdma_core::rng::SplitMix64::new(seed ^ PRESENCE_SALT);
+    let mut below = |n: u64| if n == 0 { 0 } else { ((rng.unit_f32() as f64 * n as f64) as u64).min(n - 1) };
+    let mut out = *s;
+    if below(2) == 0 {
+        let k = 1 + below(UAVS as u64) as usize;
+        let mut order: [usize; UAVS] = core::array::from_fn(|m| m);
+        for i in (1..UAVS).rev() {
+            order.swap(i, below(i as u64 + 1) as usize);
+        }
+        for (rank, m) in order.iter().enumerate() {
+            out.uav_window_slots[*m] = if rank < k { full } else { [0, 0] };
+        }
+    } else {
+        let quarter = (s.slots / 4) as u64;
+        for m in 0..UAVS {
+            let join = below(quarter + 1) as u32;
+            let leave = s.slots as u32 - below(quarter + 1) as u32;
+            let before = out.uav_window_slots[m];
+            out.uav_window_slots[m] = [join, leave];
+            if out.validate().is_err() {
+                out.uav_window_slots[m] = before;
+            }
+        }
+    }
+    out
+}

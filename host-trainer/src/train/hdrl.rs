@@ -135,6 +135,10 @@ pub struct TrainConfig {
     /// the nominal instance. Written only when on, so a fixed-mission run's config.json is as before.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub site_draws: bool,
+    /// Every episode also draws which UAVs are in the system when (issue 23,
+    /// `crate::presence::draw_windows`). Written only when on.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub presence: bool,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
     pub scenario_toml: String,
 }
@@ -172,6 +176,7 @@ impl TrainConfig {
             uav_stations: false,
             bc_weight: 0.0,
             site_draws: false,
+            presence: false,
             scenario_toml,
         }
     }
@@ -443,6 +448,7 @@ impl Run {
         let file = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?;
         let scenario = file.to_scenario()?;
         let missions = if cfg.site_draws { super::teacher::Missions::site(file)? } else { super::teacher::Missions::fixed(scenario) };
+        let missions = if cfg.presence { missions.with_presence()? } else { missions };
         cfg.scheme()?;
         if cfg.uav_stations && scenario.hover_layout_m.is_none() {
             return Err(

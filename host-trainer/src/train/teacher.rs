@@ -253,6 +253,8 @@ pub const SITE_VALIDATION_EPISODES: u64 = 20;
 pub struct Missions {
     nominal: Scenario,
     site: Option<crate::scenario_file::ScenarioFile>,
+    /// Every episode also draws which UAVs are in the system when ([`crate::presence::draw_windows`]).
+    presence: bool,
     /// The validation episodes' seeds and instances, drawn once: every round plays them.
     validation: Vec<(u64, Scenario)>,
 }
@@ -261,14 +263,23 @@ impl Missions {
     /// Every episode plays `scenario`.
     pub fn fixed(scenario: Scenario) -> Self {
         let validation = (VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES).map(|s| (s, scenario)).collect();
-        Self { nominal: scenario, site: None, validation }
+        Self { nominal: scenario, site: None, presence: false, validation }
+    }
+    /// These missions with every episode's windows drawn too (issue 23); the validation
+    /// episodes become [`SITE_VALIDATION_EPISODES`] draws, so that they cover the counts.
+    pub fn with_presence(mut self) -> Result<Self, String> {
+        self.presence = true;
+        self.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
+            .map(|s| self.instance(s).map(|scenario| (s, scenario)))
+            .collect::<Result<_, _>>()?;
+        Ok(self)
     }
     /// Every episode plays its seed's draw of `site` (which must have a `[distribution]`).
     pub fn site(site: crate::scenario_file::ScenarioFile) -> Result<Self, String> {
         if site.distribution.is_none() {
             return Err("site_draws needs a scenario with a `[distribution]` table (`sixdma train --site` takes a site file)".into());
         }
-        let mut m = Self { nominal: site.to_scenario()?, site: Some(site), validation: Vec::new() };
+        let mut m = Self { nominal: site.to_scenario()?, site: Some(site), presence: false, validation: Vec::new() };
         m.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
             .map(|s| m.instance(s).map(|scenario| (s, scenario)))
             .collect::<Result<_, _>>()?;
@@ -276,10 +287,11 @@ impl Missions {
     }
     /// The scenario of the episode with environment seed `seed`.
     pub fn instance(&self, seed: u64) -> Result<Scenario, String> {
-        match &self.site {
-            None => Ok(self.nominal),
-            Some(site) => crate::site::draw(site, seed)?.instance.to_scenario(),
-        }
+        let s = match &self.site {
+            None => self.nominal,
+            Some(site) => crate::site::draw(site, seed)?.instance.to_scenario()?,
+        };
+        Ok(if self.presence { crate::presence::draw_windows(&s, seed) } else { s })
     }
     /// The validation episodes: (environment seed, instance).
     pub fn validation(&self) -> &[(u64, Scenario)] {
