@@ -241,9 +241,10 @@ impl Env {
         o
     }
 
-    /// The UAVs in the system in the slot to play ([`Scenario::active_at`]).
+    /// The UAVs in the system in the slot to play ([`Scenario::active_at`]); once the episode
+    /// is over, those of its last slot (the final observation shows who was there at the end).
     pub fn active(&self) -> crate::presence::ActiveUavs {
-        self.scenario.active_at(self.slot)
+        self.scenario.active_at(self.slot.min(self.scenario.slots.saturating_sub(1)))
     }
 
     /// Channels to the UAVs and targets at the current pose. Errors (a receiver at the

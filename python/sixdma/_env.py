@@ -139,6 +139,9 @@ def _action(value, key, width):
 _I = {k: a for k, (a, b) in _REC.items()}
 _S = {k: slice(a, b) for k, (a, b) in _REC.items()}
 _N_AGENTS = len(AGENTS)
+# The UAV agents lead AGENTS (uav_0 … uav_{M-1}), then beam and sixdma.
+_UAVS = _N_AGENTS - 2
+assert all(a == f"uav_{m}" for m, a in enumerate(AGENTS[:_UAVS]))
 assert _REWARD_COLS == list(range(_N_AGENTS)), "the six rewards lead the record"
 
 
@@ -291,11 +294,17 @@ class SixdmaParallelEnv(_Core, ParallelEnv):
     def _split(self, obs):
         return {a: obs[i:j] for a, (i, j) in _OBS.items()}
 
+    def _live(self):
+        """The agents of the next slot: the UAVs in the system (issue 23), the beam and 6DMA agents."""
+        bits = self._core.active_bits
+        return [a for m, a in enumerate(AGENTS) if m >= _UAVS or bits & (1 << m)]
+
     def reset(self, seed=None, options=None):
         obs = self._reset_core(seed)
-        self.agents = list(AGENTS)
+        self.agents = self._live()
         info = {"seed": self._core.seed, "sixdma_due": self._core.sixdma_due}
-        return self._split(obs), {a: info for a in AGENTS}
+        split = self._split(obs)
+        return {a: split[a] for a in self.agents}, {a: info for a in self.agents}
 
     def _flat_actions(self, actions):
         if not isinstance(actions, Mapping):
@@ -307,7 +316,8 @@ class SixdmaParallelEnv(_Core, ParallelEnv):
         flat = self._flat
         for name, (i, j) in _ACT.items():
             if name not in actions:
-                if name == "sixdma" and not due:
+                # The 6DMA agent off its slots, and UAVs not in the system, need no action.
+                if (name == "sixdma" and not due) or name not in self.agents:
                     flat[i:j] = 0.0
                     continue
                 raise ValueError(f"`actions` is missing agent `{name}`")
@@ -317,16 +327,20 @@ class SixdmaParallelEnv(_Core, ParallelEnv):
     def _finish(self, obs, rec, done):
         info = slot_info(rec)
         rewards = dict(zip(AGENTS, info["rewards"].tolist()))
-        self.agents = [] if done else list(AGENTS)
+        acted = self.agents
+        self.agents = [] if done else self._live()
         if done:
             info["trace_hash"] = self._core.trace_hash
             info["episode"] = self._core.episode_metrics()
+        # A UAV that leaves is terminated; one that joins appears with reward 0 (issue 23).
+        keys = acted + [a for a in self.agents if a not in acted]
+        split = self._split(obs)
         return (
-            self._split(obs),
-            rewards,
-            {a: done for a in AGENTS},
-            {a: False for a in AGENTS},
-            {a: info for a in AGENTS},
+            {a: split[a] for a in keys},
+            {a: rewards[a] if a in acted else 0.0 for a in keys},
+            {a: done or a not in self.agents for a in keys},
+            {a: False for a in keys},
+            {a: info for a in keys},
         )
 
     def step(self, actions):

@@ -441,6 +441,11 @@ impl CoreEnv {
     fn sixdma_due(&self) -> bool {
         self.env.sixdma_due()
     }
+    /// The UAVs in the system in the next slot, bit m for UAV m (issue 23).
+    #[getter]
+    fn active_bits(&self) -> u8 {
+        self.env.active().bits()
+    }
     #[getter]
     fn slots(&self) -> usize {
         self.env.scenario().slots

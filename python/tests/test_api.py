@@ -200,3 +200,36 @@ def test_draws_need_a_site():
     site["distribution"]["missions"]["length_m"] = [450.0, 250.0]
     with pytest.raises(ValueError, match="distribution.missions.length_m"):
         sixdma.parallel_env(scenario=site)
+
+
+def test_traffic_agents_join_and_leave_within_the_parallel_api():
+    # scenarios/traffic.toml (issue 23): uav_0 throughout, uav_1 joins at slot 5, uav_2 is in
+    # the system in slots 10–49, uav_3 in 15–54.
+    import warnings
+
+    from conftest import ROOT
+
+    traffic = ROOT / "scenarios" / "traffic.toml"
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*(Live agent|dead last turn|revived).*")
+        parallel_api_test(sixdma.parallel_env(scenario=traffic), num_cycles=200)
+    env = sixdma.parallel_env(scenario=traffic)
+    obs, infos = env.reset(seed=4)
+    assert env.agents == ["uav_0", "beam", "sixdma"] and set(obs) == set(env.agents)
+    joined, left = {}, {}
+    while env.agents:
+        slot = env.slot
+        before = list(env.agents)
+        actions = {a: env.action_space(a).sample() for a in before}
+        obs, rewards, terminated, truncated, infos = env.step(actions)
+        for a in env.agents:
+            if a not in before:
+                joined[a] = slot + 1
+                assert rewards[a] == 0.0 and not terminated[a] and a in obs
+        for a in before:
+            if terminated[a] and env.agents:
+                left[a] = slot + 1
+    assert joined == {"uav_1": 5, "uav_2": 10, "uav_3": 15}
+    assert left == {"uav_2": 50, "uav_3": 55}
+    metrics = env.episode_metrics()
+    assert (metrics["destination_misses"], metrics["hard_violations"]) == (0, 0), metrics
