@@ -18,9 +18,9 @@
 use std::time::Instant;
 
 use serde::Serialize;
-use sixdma_core::presence::ActiveUavs;
 use sixdma_core::blob::Scheme;
 use sixdma_core::env::{Env, EpisodeMetrics, Layer2Action};
+use sixdma_core::presence::ActiveUavs;
 use sixdma_core::scenario::{ACT_BEAM, ACT_SIXDMA, ACT_UAV, UAVS};
 use sixdma_core::shield::shield_pose;
 use sixdma_core::{C32, Vec3};

@@ -99,7 +99,8 @@ fn distance_lower_bound_m(s: &Scenario, start_m: &Vec3, m: usize, k: usize, ball
     // have arrived): K for a UAV that stays.
     let [join, _] = s.uav_window_slots[m];
     let from_start = (c - start_m).norm() as f64 - k.saturating_sub(join as usize) as f64 * step_m;
-    let from_end = (c - s.uav_end_m[m]).norm() as f64 - s.uav_leave_slot(m).saturating_sub(k) as f64 * step_m - s.arrival_tolerance_m as f64;
+    let from_end =
+        (c - s.uav_end_m[m]).norm() as f64 - s.uav_leave_slot(m).saturating_sub(k) as f64 * step_m - s.arrival_tolerance_m as f64;
     from_start.max(from_end).max(distance_to_box_m(c, s)).max(0.0) - radius_m
 }
 
@@ -112,7 +113,8 @@ pub fn episode_bound(s: &Scenario, scheme: Scheme, seed: u64) -> Result<EpisodeB
     let (mut total, mut peak) = (0.0f64, 0.0f64);
     for k in 0..s.slots {
         // Only the UAVs in the system in slot k are users (issue 23).
-        let d: Vec<f64> = (0..UAVS).filter(|&m| s.active_at(k).contains(m)).map(|m| distance_lower_bound_m(s, &starts[m], m, k, &ball)).collect();
+        let d: Vec<f64> =
+            (0..UAVS).filter(|&m| s.active_at(k).contains(m)).map(|m| distance_lower_bound_m(s, &starts[m], m, k, &ball)).collect();
         let b = slot_bound_bps_hz(s, &d);
         total += b;
         peak = peak.max(b);

@@ -48,15 +48,15 @@ use sixdma_core::blob::Scheme;
 use sixdma_core::constraints::{advance_m, any_perpendicular};
 use sixdma_core::env::Env;
 use sixdma_core::geometry::{PlacedArray, Pose};
+use sixdma_core::presence::ActiveUavs;
 use sixdma_core::scenario::{ACT_SIXDMA, ACT_UAV, Scenario, UAVS};
 use sixdma_core::shield::shield_pose;
-use sixdma_core::presence::ActiveUavs;
 use sixdma_core::slot::{SixDmaCommand, guarded_points, positions_with_absent, sixdma_proposal, uav_velocity_from_action};
 use sixdma_core::{C32, Vec3};
 
 use crate::beams;
-use crate::presence;
 use crate::feasibility::scenario_geometry;
+use crate::presence;
 
 /// Hover points keep this much more than d_min between them, so the spacing shield never
 /// has to act on a hovering formation.

@@ -39,7 +39,8 @@ fn a_window_too_short_for_its_mission_is_refused_naming_the_uav() {
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("UAV 2"));
     // --active-uavs beyond M is a usage error.
-    let out = Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["eval"]).arg(dir.join("no-run")).args(["--active-uavs", "5"]).output().unwrap();
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_sixdma")).args(["eval"]).arg(dir.join("no-run")).args(["--active-uavs", "5"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
 }
