@@ -8,7 +8,7 @@
 //! whose share is small is switched off. The parameters, each in [-1, 1] (the actor's tanh):
 //! - `a[k]`, k < M: power share `q_k = e^{κ a_k} / Σ_i e^{κ a_i}` with [`POWER_SHARE_SPAN`] κ;
 //! - `a[M + i]`: `λ_i = 10^{Λ a_{M+i}} / ρ²` with [`LAMBDA_DECADES`] Λ, where `ρ²` is the mean
-//!   squared norm of the rows, so λ is relative to the channels' scale.
+//!   squared norm of the non-zero rows (the UAVs present), so λ is relative to the channels' scale.
 //!
 //! The sensing constraint is left to the controller's sensing guard
 //! ([`crate::shield::guard_sensing`]), which blends the beams towards the targets by just enough.
@@ -137,7 +137,11 @@ fn cholesky_solve<const N: usize>(l: &[[C32; N]; N], b: &[C32; N]) -> [C32; N] {
 /// when the parameters or the rows are unusable (non-finite, all-zero rows), which the beam
 /// shield turns into its MRT fallback.
 pub fn structured_beams<const N: usize, const M: usize>(params: &[f32], h: &[[C32; N]; M]) -> [[C32; N]; M] {
-    let rho_sq = h.iter().map(|r| r.iter().map(|c| c.norm_sqr()).sum::<f32>()).sum::<f32>() / M as f32;
+    // The mean over the UAVs present: an absent UAV's zero row (crate::presence) must not move
+    // the λ scale of the others.
+    let norms_sq = h.map(|r| r.iter().map(|c| c.norm_sqr()).sum::<f32>());
+    let present = norms_sq.iter().filter(|x| **x > 0.0).count().max(1);
+    let rho_sq = norms_sq.iter().sum::<f32>() / present as f32;
     structured_beams_around(params, h, rho_sq)
 }
 
