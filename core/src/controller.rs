@@ -1035,7 +1035,20 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
         Resolved { position_m: [Vec3::zeros(); UAVS], status: [TelemetryStatus::Fresh; UAVS], blind: [0; UAVS], other_m: [None; UAVS] };
     let follows = state.last_slot.is_some_and(|k| k.checked_add(1) == Some(input.slot));
     for m in 0..UAVS {
-        // A UAV that joins (or is absent) has no history to gate its fix against.
+        // An absent UAV has no history. One that joins after the first slot appears at its
+        // nominal start (the plant holds it there; a device flies it there): its first fix is
+        // gated against that point, as against a hover, so a glitch at the join is refused
+        // (campaign finding F8, docs/campaigns.md).
+        #[cfg(feature = "uav-presence")]
+        if follows && input.active.contains(m) && !state.active.contains(m) {
+            let mut joined = *state;
+            joined.position_m[m] = s.uav_start_m[m];
+            joined.velocity_mps[m] = Vec3::zeros();
+            joined.blind_slots[m] = 0;
+            joined.other_m[m] = None;
+            (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, &joined, &input.uav[m], m, true);
+            continue;
+        }
         #[cfg(feature = "uav-presence")]
         let follows = follows && state.active.contains(m) && input.active.contains(m);
         (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, state, &input.uav[m], m, follows);

@@ -151,22 +151,25 @@ fn the_controller_serves_the_active_set_only_in_safe_mode_and_with_actors() {
 }
 
 #[test]
-fn a_joining_uav_has_no_history_to_gate_its_fix_against() {
+fn a_joining_uav_is_gated_against_its_start() {
     use sixdma_core::controller::{SlotInput, TelemetryStatus, UavFix, decide_safe_mode};
     let s = traffic();
-    let mut state = ControllerState::new();
-    let far = sixdma_core::Vec3::new(100.0, 100.0, 260.0);
-    for k in 0..8 {
-        let mut uav = s.uav_start_m.map(UavFix::fresh);
-        // UAV 1 (joins at 5) reports a position far from where the plant parked it.
-        if k >= 5 {
-            uav[1] = UavFix::fresh(far);
-        }
-        let input = SlotInput { slot: k, uav, pose: s.rest_pose, csi: None, active: s.active_at(k) };
-        let d = decide_safe_mode(&s, &mut state, &input, &mut NoHooks).layer2;
-        if k == 5 {
-            assert_eq!(d.input.telemetry[1], TelemetryStatus::Fresh, "the first fix after the join is used");
-            assert_eq!(d.positions_m[1], far);
+    // UAV 1 joins at slot 5, at its nominal start; its first fix is gated against that point.
+    let start = s.uav_start_m[1];
+    for (offset_m, expected, used) in [(20.0, TelemetryStatus::Fresh, true), (500.0, TelemetryStatus::Rejected, false)] {
+        let fix_m = start + sixdma_core::Vec3::new(offset_m, 0.0, 0.0);
+        let mut state = ControllerState::new();
+        for k in 0..6 {
+            let mut uav = s.uav_start_m.map(UavFix::fresh);
+            if k >= 5 {
+                uav[1] = UavFix::fresh(fix_m);
+            }
+            let input = SlotInput { slot: k, uav, pose: s.rest_pose, csi: None, active: s.active_at(k) };
+            let d = decide_safe_mode(&s, &mut state, &input, &mut NoHooks).layer2;
+            if k == 5 {
+                assert_eq!(d.input.telemetry[1], expected, "a fix {offset_m} m from the start");
+                assert_eq!(d.positions_m[1], if used { fix_m } else { start });
+            }
         }
     }
 }

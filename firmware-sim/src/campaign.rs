@@ -28,7 +28,7 @@ use sixdma_core::blob::Scheme;
 use sixdma_core::controller::{Controller, InferenceMode};
 use sixdma_core::mlp::Numeric;
 use sixdma_core::rng::SplitMix64;
-use sixdma_core::scenario::{Scenario, TARGETS};
+use sixdma_core::scenario::{Scenario, TARGETS, UAVS};
 use sixdma_core::sim::Responses;
 
 use crate::faults::{FaultKind, InjectedCounts, ScheduledFault};
@@ -96,6 +96,9 @@ pub struct Episode {
     pub targets_m: [Vec3; TARGETS],
     /// Target draws the scenario's validation refused.
     pub target_redraws: u32,
+    /// When each UAV is in the system ([`Episode::with_presence`]; the campaign scenario's
+    /// windows otherwise).
+    pub windows: [[u32; 2]; UAVS],
     pub schedule: Vec<ScheduledFault>,
 }
 
@@ -111,6 +114,8 @@ pub struct Campaign {
     pub trained: Option<WeightSet>,
     /// Every `replay_every`-th episode runs twice (0: none).
     pub replay_every: u32,
+    /// Every episode also draws which UAVs are in the system when (`--presence`, issue 23).
+    pub presence: bool,
     /// A bug planted for the shrinker's test: one hard violation for every slot in which a
     /// fault of kind index `.0` and another of kind index `.1` ([`FaultKind::index`]) are
     /// both active. Not reachable from the command line.
@@ -120,7 +125,22 @@ pub struct Campaign {
 
 impl Campaign {
     pub fn new(episodes: u32, seed: u64) -> Self {
-        Self { episodes, seed, jobs: 1, scenario: Scenario::paper_default(), trained: None, replay_every: 100, planted_overlap: None }
+        Self {
+            episodes,
+            seed,
+            jobs: 1,
+            scenario: Scenario::paper_default(),
+            trained: None,
+            replay_every: 100,
+            presence: false,
+            planted_overlap: None,
+        }
+    }
+
+    /// Episode `index` of this campaign ([`Episode::draw`], with its windows when `presence`).
+    pub fn episode(&self, index: u32) -> Episode {
+        let ep = Episode::draw(self.seed, index, self.trained.is_some(), &self.scenario);
+        if self.presence { ep.with_presence(self.seed, &self.scenario) } else { ep }
     }
 }
 
@@ -181,12 +201,43 @@ impl Episode {
         };
         let (targets_m, target_redraws) = draw_targets(&mut rng, s);
         let schedule = draw_schedule(&mut stream(seed, index, 2), s);
-        Self { index, plant_seed, mode, pool_index, weights, targets_m, target_redraws, schedule }
+        Self { index, plant_seed, mode, pool_index, weights, targets_m, target_redraws, windows: s.uav_window_slots, schedule }
     }
 
-    /// The scenario of the episode: the campaign's with its targets.
+    /// This episode with drawn windows (its own stream, so the instance and the schedule stay
+    /// as they are): half the episodes keep every UAV; in the others each UAV is, with equal
+    /// odds, there throughout, absent throughout, joining in the first half, leaving in the
+    /// second half, or both. A window the scenario's validation refuses (too short for the
+    /// mission) is kept whole.
+    pub fn with_presence(mut self, seed: u64, s: &Scenario) -> Self {
+        let mut rng = stream(seed, self.index, 4);
+        if coin(&mut rng) {
+            return self;
+        }
+        let k = s.slots as u32;
+        let half = (s.slots / 2) as usize;
+        for m in 0..UAVS {
+            let join = below(&mut rng, half + 1) as u32;
+            let leave = k - below(&mut rng, half + 1) as u32;
+            let w = match below(&mut rng, 5) {
+                0 => [0, k],
+                1 => [0, 0],
+                2 => [join, k],
+                3 => [0, leave],
+                _ => [join, leave],
+            };
+            let before = self.windows[m];
+            self.windows[m] = w;
+            if self.scenario(s).validate().is_err() {
+                self.windows[m] = before;
+            }
+        }
+        self
+    }
+
+    /// The scenario of the episode: the campaign's with its targets (and its windows).
     pub fn scenario(&self, s: &Scenario) -> Scenario {
-        Scenario { targets_m: self.targets_m, ..*s }
+        Scenario { targets_m: self.targets_m, uav_window_slots: self.windows, ..*s }
     }
 
     /// One line for reports.
@@ -202,13 +253,15 @@ impl Episode {
             EpisodeWeights::Trained => "trained".to_string(),
         };
         let t: Vec<String> = self.targets_m.iter().map(|t| format!("({:.1}, {:.1}, {:.1})", t.x, t.y, t.z)).collect();
+        let w: Vec<String> = self.windows.iter().map(|[j, l]| format!("[{j}, {l})")).collect();
         format!(
-            "episode {}: plant seed {}, numeric {}, weights {weights}, targets_m {} ({} redraws)",
+            "episode {}: plant seed {}, numeric {}, weights {weights}, targets_m {} ({} redraws), windows {}",
             self.index,
             self.plant_seed,
             self.mode.name(),
             t.join(" "),
-            self.target_redraws
+            self.target_redraws,
+            w.join(" ")
         )
     }
 }
@@ -516,7 +569,7 @@ fn run_range(loaded: &Loaded<'_>, range: Range<u32>) -> CampaignReport {
     let c = loaded.pool.campaign;
     let mut report = CampaignReport::default();
     for index in range {
-        let ep = Episode::draw(c.seed, index, c.trained.is_some(), &c.scenario);
+        let ep = c.episode(index);
         let out = run_episode(loaded, &ep, &ep.schedule);
         if c.replay_every > 0 && index % c.replay_every == 0 {
             report.replays += 1;
@@ -613,13 +666,14 @@ pub const FINDINGS: [&str; 1] =
 
 /// Findings that are fixed (docs/campaigns.md): [`known_finding`] does not name them, so a
 /// schedule of theirs that fails again fails CI as new.
-pub const FIXED_FINDINGS: [&str; 6] = [
+pub const FIXED_FINDINGS: [&str; 7] = [
     "F1: a displaced fix passes the widened telemetry gate (fixed: the fix is disputed, the UAV hovers and the reckoned position stays a hypothesis, TelemetryStatus::Disputed)",
     "F2: an encoder offset from slot 0 (fixed: the state starts from the positioner's setpoint, ControllerState::with_pose_command)",
     "F3: an encoder offset while the positioner disobeys (fixed: every pose the surface may be at is a hypothesis, controller::pose_hypotheses)",
     "F4: a slipping positioner stops at a pose the pose shield never checked (fixed: the half-way pose is checked, ShieldReport::PATH_LIMITED)",
     "F5: after repeated slips the hedge's last resort was checked from neither pose (fixed: a reading the stuck or slipped pose explains is trusted, controller::pose_hypotheses)",
     "F6: two opposite jumps of one UAV in one slot cancelled to a fix off by float rounding (closed: the injector displaces a fix once)",
+    "F8: a UAV's first fix after it joins was trusted alone, so a glitch there was taken as its position (fixed: a UAV that joins is gated against its nominal start)",
 ];
 
 /// Which of [`FINDINGS`] a shrunk failing schedule shows, if any.

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use firmware_sim::campaign::{self, Campaign, Episode};
+use firmware_sim::campaign::{self, Campaign};
 use firmware_sim::cost::Timing;
 use firmware_sim::faults::{FaultKind, parse_schedule};
 use firmware_sim::scheduler::{self, SimConfig};
@@ -63,6 +63,8 @@ campaign options:
                            extreme finite weights)
   --replay-every R         run every R-th episode twice and compare its trace hash (default 100,
                            0: never)
+  --presence               each episode also draws which UAVs are in the system when (half the
+                           episodes: per UAV there throughout, absent, joining, leaving, or both)
   --replay-campaign S:E    run episode E of campaign S alone and print its report
   --fault-schedule SPEC    with --replay-campaign: this schedule instead of the episode's own,
                            KIND[:K]@ONSET#TARGET,… (a shrunk failure prints one)
@@ -342,6 +344,7 @@ fn cmd_campaign(mut args: Args) -> Result<(), Failure> {
     let trace_out = args.value("--trace").map_err(usage)?.map(PathBuf::from);
     let weights_dir = args.value("--weights").map_err(usage)?;
     let mut c = Campaign::new(1, 1);
+    c.presence = args.flag("--presence");
     c.trained = match &weights_dir {
         None => None,
         Some(dir) => {
@@ -351,7 +354,7 @@ fn cmd_campaign(mut args: Args) -> Result<(), Failure> {
             Some(w)
         }
     };
-    let weights_arg = weights_dir.map(|d| format!(" --weights {d}")).unwrap_or_default();
+    let weights_arg = weights_dir.map(|d| format!(" --weights {d}")).unwrap_or_default() + if c.presence { " --presence" } else { "" };
     if let Some(spec) = replay {
         let (seed, index) = spec
             .split_once(':')
@@ -398,7 +401,7 @@ fn cmd_campaign(mut args: Args) -> Result<(), Failure> {
         if *index == u32::MAX || why.starts_with("the replay") {
             continue;
         }
-        let ep = Episode::draw(c.seed, *index, c.trained.is_some(), &c.scenario);
+        let ep = c.episode(*index);
         let small = campaign::with_loaded(&c, |loaded| campaign::shrink(loaded, &ep));
         println!("  {}", ep.describe());
         let finding = campaign::known_finding(&small).unwrap_or("a new finding");
@@ -418,7 +421,7 @@ fn replay_episode(
     schedule: Option<Vec<firmware_sim::faults::ScheduledFault>>,
     trace_out: Option<PathBuf>,
 ) -> Result<(), Failure> {
-    let ep = Episode::draw(c.seed, index, c.trained.is_some(), &c.scenario);
+    let ep = c.episode(index);
     let schedule = schedule.unwrap_or_else(|| ep.schedule.clone());
     let (outcome, result) = campaign::with_loaded(c, |loaded| {
         (campaign::run_episode(loaded, &ep, &schedule), campaign::run_instance(loaded, &ep, &schedule, true))

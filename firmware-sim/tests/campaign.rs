@@ -186,3 +186,52 @@ fn a_short_campaign_finds_nothing_new() {
         }
     });
 }
+
+/// Issue 23 as a campaign dimension: episodes whose UAVs join, leave or never come, with the
+/// faults on top; every drawn scenario is valid, the draws vary, and the campaign passes.
+#[test]
+fn presence_campaigns_draw_valid_windows_and_pass() {
+    let mut c = Campaign::new(400, 9);
+    c.presence = true;
+    let mut partial = 0;
+    for index in 0..400 {
+        let ep = c.episode(index);
+        let s = ep.scenario(&c.scenario);
+        s.validate().unwrap();
+        if ep.windows != c.scenario.uav_window_slots {
+            partial += 1;
+        }
+        // The instance and the schedule are those of the episode without presence.
+        let plain = Episode::draw(c.seed, index, false, &c.scenario);
+        assert_eq!((plain.plant_seed, plain.schedule.clone()), (ep.plant_seed, ep.schedule.clone()));
+    }
+    assert!((120..=280).contains(&partial), "{partial} of 400 episodes with partial windows");
+    let out = sim(&["campaign", "--campaign", "400", "--campaign-seed", "9", "--presence"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("PASS"), "{stdout}");
+}
+
+/// F8 (issue 23): a jump at the slot a UAV joins was its first fix, trusted alone; the UAV
+/// flew out of the flight area. Fixed: the joiner's first fix is gated against its nominal
+/// start. The minimal schedule replays clean, bit for bit against its golden trace.
+#[test]
+fn a_glitch_at_a_join_is_refused() {
+    let (episode, schedule) = ("9:13", "telemetry-jump:10@0#16026260741928686792");
+    let trace = std::env::temp_dir().join(format!("firmware-sim-f8-{}.trace", std::process::id()));
+    let out =
+        sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule, "--presence", "--trace", trace.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("windows [10, 46)") && stdout.contains("hard violations total: 0"), "{stdout}");
+    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/campaign/9_13_presence.trace");
+    let actual = std::fs::read_to_string(&trace).unwrap();
+    if std::env::var_os("SIXDMA_BLESS").is_some() {
+        std::fs::write(&golden, &actual).unwrap();
+    }
+    let expected = std::fs::read_to_string(&golden).unwrap_or_else(|e| panic!("{}: {e} (SIXDMA_BLESS=1 cargo test)", golden.display()));
+    assert!(expected == actual, "{}: the replay differs", golden.display());
+    // The refusal is in the trace: UAV 0's fix at its join (slot 10) is rejected.
+    let slot10 = actual.lines().find(|l| l.starts_with("k=10 ")).unwrap();
+    assert!(slot10.contains(" in=x"), "{slot10}");
+}
