@@ -1035,6 +1035,14 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
         Resolved { position_m: [Vec3::zeros(); UAVS], status: [TelemetryStatus::Fresh; UAVS], blind: [0; UAVS], other_m: [None; UAVS] };
     let follows = state.last_slot.is_some_and(|k| k.checked_add(1) == Some(input.slot));
     for m in 0..UAVS {
+        // An absent UAV's fix is ignored: it stands where it will join or where it left, the
+        // points the pose keeps in front (a parked UAV's real position may be behind the
+        // surface, and would wrongly rule out pose hypotheses: campaign finding F9).
+        #[cfg(feature = "uav-presence")]
+        if !input.active.contains(m) {
+            r.position_m[m] = slot::absent_point(s, input.slot, m);
+            continue;
+        }
         // An absent UAV has no history. One that joins after the first slot appears at its
         // nominal start (the plant holds it there; a device flies it there): its first fix is
         // gated against that point, as against a hover, so a glitch at the join is refused
@@ -1331,16 +1339,12 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     let slot = input.slot;
     let pose_mismatch = pose_disagrees(state, &input.pose);
     hooks.enter(Stage::SixDmaObserve);
-    #[allow(unused_mut)]
-    let mut telemetry = resolve_telemetry(s, state, input);
+    let telemetry = resolve_telemetry(s, state, input);
     let mut observation = slot::encode_sixdma_observation(s, &telemetry.position_m);
-    // Absent UAVs: zeros in o_6DMA; to the pose shield, where they will join or where they
-    // left (slot::positions_with_absent).
+    // Absent UAVs: zeros in o_6DMA (the pose shield sees where they will join or where they
+    // left: resolve_telemetry).
     #[cfg(feature = "uav-presence")]
-    if !input.active.is_all() {
-        slot::mask_absent_sixdma(&mut observation, input.active);
-        telemetry.position_m = slot::positions_with_absent(s, slot, input.active, &telemetry.position_m);
-    }
+    slot::mask_absent_sixdma(&mut observation, input.active);
     hooks.exit(Stage::SixDmaObserve);
     hooks.tap(slot, Tap::SixDmaObservation(&mut observation));
     hooks.enter(Stage::SixDmaAgent);

@@ -531,15 +531,14 @@ fn decode_and_shield_present(
 /// slot 0) or where it left (its end point). The positions of absent UAVs are not known to the
 /// controller; these points are mission facts.
 pub fn positions_with_absent(s: &Scenario, slot: usize, active: ActiveUavs, uav_m: &[Vec3; UAVS]) -> [Vec3; UAVS] {
-    core::array::from_fn(|m| {
-        if active.contains(m) {
-            uav_m[m]
-        } else if slot < s.uav_window_slots[m][0] as usize {
-            s.uav_start_m[m]
-        } else {
-            s.uav_end_m[m]
-        }
-    })
+    core::array::from_fn(|m| if active.contains(m) { uav_m[m] } else { absent_point(s, slot, m) })
+}
+
+/// Where absent UAV `m` stands for the controller in slot `slot`: its nominal start before it
+/// joins, its end point after it leaves (a UAV that never comes: its end point). Both are kept
+/// in front of every pose, so they may also rule out pose hypotheses.
+pub fn absent_point(s: &Scenario, slot: usize, m: usize) -> Vec3 {
+    if slot < s.uav_window_slots[m][0] as usize { s.uav_start_m[m] } else { s.uav_end_m[m] }
 }
 
 /// Where UAVs that have yet to join will appear (their nominal starts), packed at the front,

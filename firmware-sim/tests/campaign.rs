@@ -212,26 +212,45 @@ fn presence_campaigns_draw_valid_windows_and_pass() {
     assert!(stdout.contains("PASS"), "{stdout}");
 }
 
-/// F8 (issue 23): a jump at the slot a UAV joins was its first fix, trusted alone; the UAV
-/// flew out of the flight area. Fixed: the joiner's first fix is gated against its nominal
-/// start. The minimal schedule replays clean, bit for bit against its golden trace.
+/// F8 and F9 (issue 23), each a minimal schedule of a presence campaign that failed before its
+/// fix; each replays clean, bit for bit against its golden trace.
+/// - F8: a jump at the slot a UAV joins was its first fix, trusted alone; the UAV flew out of
+///   the flight area. Fixed: the joiner's first fix is gated against its nominal start.
+/// - F9: an encoder offset while a UAV that never comes is parked behind the surface: its
+///   parked fix ruled out the true pose hypothesis, and a present UAV crossed the plane.
+///   Fixed: an absent UAV stands at its join or leave point for the controller.
 #[test]
-fn a_glitch_at_a_join_is_refused() {
-    let (episode, schedule) = ("9:13", "telemetry-jump:10@0#16026260741928686792");
-    let trace = std::env::temp_dir().join(format!("firmware-sim-f8-{}.trace", std::process::id()));
-    let out =
-        sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule, "--presence", "--trace", trace.to_str().unwrap()]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{stdout}");
-    assert!(stdout.contains("windows [10, 46)") && stdout.contains("hard violations total: 0"), "{stdout}");
-    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/campaign/9_13_presence.trace");
-    let actual = std::fs::read_to_string(&trace).unwrap();
-    if std::env::var_os("SIXDMA_BLESS").is_some() {
-        std::fs::write(&golden, &actual).unwrap();
+fn the_presence_findings_stay_fixed() {
+    for (episode, schedule, needle) in [
+        ("9:13", "telemetry-jump:10@0#16026260741928686792", "windows [10, 46)"),
+        ("23:9690", "encoder-offset:1@18#7802676847607344477", "windows [3, 39) [0, 0)"),
+    ] {
+        let trace = std::env::temp_dir().join(format!("firmware-sim-presence-{}-{}.trace", std::process::id(), episode.replace(':', "_")));
+        let out = sim(&[
+            "campaign",
+            "--replay-campaign",
+            episode,
+            "--fault-schedule",
+            schedule,
+            "--presence",
+            "--trace",
+            trace.to_str().unwrap(),
+        ]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(0), "{stdout}");
+        assert!(stdout.contains(needle) && stdout.contains("hard violations total: 0"), "{stdout}");
+        let golden =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("golden/campaign/{}_presence.trace", episode.replace(':', "_")));
+        let actual = std::fs::read_to_string(&trace).unwrap();
+        if std::env::var_os("SIXDMA_BLESS").is_some() {
+            std::fs::write(&golden, &actual).unwrap();
+        }
+        let expected = std::fs::read_to_string(&golden).unwrap_or_else(|e| panic!("{}: {e} (SIXDMA_BLESS=1 cargo test)", golden.display()));
+        assert!(expected == actual, "{}: the replay differs", golden.display());
+        if episode == "9:13" {
+            // The refusal is in the trace: UAV 0's fix at its join (slot 10) is rejected.
+            let slot10 = actual.lines().find(|l| l.starts_with("k=10 ")).unwrap();
+            assert!(slot10.contains(" in=x"), "{slot10}");
+        }
     }
-    let expected = std::fs::read_to_string(&golden).unwrap_or_else(|e| panic!("{}: {e} (SIXDMA_BLESS=1 cargo test)", golden.display()));
-    assert!(expected == actual, "{}: the replay differs", golden.display());
-    // The refusal is in the trace: UAV 0's fix at its join (slot 10) is rejected.
-    let slot10 = actual.lines().find(|l| l.starts_with("k=10 ")).unwrap();
-    assert!(slot10.contains(" in=x"), "{slot10}");
 }
