@@ -39,7 +39,8 @@ tasks:
                 --traffic: episodes in which UAVs join and leave;
                 needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme on the default scenario into
-                runs/default and export its weight blobs (ARGS go to `sixdma train`,
+                runs/default, over who is in the system (--presence, 20 teacher episodes
+                per round), and export its weight blobs (ARGS go to `sixdma train`,
                 e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
   figures [--quick] [--jobs N] [--out DIR] [--episodes N] [--seeds S] [--scenario FILE]
           [--teacher-rounds R] [--p-max-grid-mw A,B,..] [--t-r-grid-slots A,B,..]
@@ -198,6 +199,17 @@ fn train(extra: &[String]) -> Result<(), String> {
     let mut args: Vec<String> = vec!["train".into()];
     if !resuming && !has_out {
         args.extend(["--out".into(), "runs/default".into()]);
+    }
+    // The main job trains over who is in the system (issue 23) with 20 teacher episodes per
+    // round: chosen on the validation seeds (2 000 000 …) over the fixed-mission run with 10
+    // (docs/presence.md). Either can be overridden; a resumed run keeps its own config.
+    if !resuming {
+        if !extra.iter().any(|a| a == "--presence") {
+            args.push("--presence".into());
+        }
+        if !extra.iter().any(|a| a.starts_with("--teacher-episodes")) {
+            args.extend(["--teacher-episodes".into(), "20".into()]);
+        }
     }
     args.extend(extra.iter().cloned());
     run("train (sixdma train)", sixdma(&args))?;
