@@ -1057,8 +1057,6 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
             (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, &joined, &input.uav[m], m, true);
             continue;
         }
-        #[cfg(feature = "uav-presence")]
-        let follows = follows && state.active.contains(m) && input.active.contains(m);
         (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, state, &input.uav[m], m, follows);
     }
     r
@@ -1478,8 +1476,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     hooks.enter(Stage::Shield);
     // A disputed UAV hovers: the one command safe at both of its positions.
     let hold = telemetry.status.map(|t| matches!(t, TelemetryStatus::Held | TelemetryStatus::Disputed));
-    #[allow(unused_mut)]
-    let (mut others, mut n_others) = telemetry.others();
+    let (others, n_others) = telemetry.others();
     // UAVs that will join appear at their starts: the present ones keep d_min from them.
     #[cfg(feature = "uav-presence")]
     let (others, n_others) = {

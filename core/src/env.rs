@@ -254,9 +254,12 @@ impl Env {
         #[allow(unused_mut)]
         let (mut hu, ht) = crate::slot::model_channels(&self.scenario, &self.array, &self.uav_m);
         #[cfg(feature = "uav-presence")]
-        for (m, h) in hu.iter_mut().enumerate() {
-            if !self.active().contains(m) {
-                *h = [C32::new(0.0, 0.0); ANTENNAS];
+        {
+            let active = self.active();
+            for (m, h) in hu.iter_mut().enumerate() {
+                if !active.contains(m) {
+                    *h = [C32::new(0.0, 0.0); ANTENNAS];
+                }
             }
         }
         (hu, ht)
@@ -307,8 +310,11 @@ impl Env {
     /// The UAV positions the pose must keep in front ([`crate::slot::positions_with_absent`]).
     fn present_positions_m(&self) -> [Vec3; UAVS] {
         #[cfg(feature = "uav-presence")]
-        if !self.active().is_all() {
-            return crate::slot::positions_with_absent(&self.scenario, self.slot, self.active(), &self.uav_m);
+        {
+            let active = self.active();
+            if !active.is_all() {
+                return crate::slot::positions_with_absent(&self.scenario, self.slot, active, &self.uav_m);
+            }
         }
         self.uav_m
     }
@@ -394,9 +400,9 @@ impl Env {
     /// [`Env::shield_layer2`] with the UAV channels of [`Env::channels`] already at hand
     /// (on a Cortex-M4F each channel costs four `sincosf`, ~3k instructions apiece).
     pub fn shield_layer2_with_channels(&self, action: &Layer2Action, hu: &[[C32; ANTENNAS]; UAVS]) -> Layer2Command {
-        #[allow(unused_mut)]
         // UAVs that will join appear at their starts: the present ones keep d_min from them.
         let (waiting, n_waiting) = crate::slot::waiting_starts(&self.scenario, self.slot);
+        #[allow(unused_mut)]
         let mut command = crate::slot::decode_and_shield_around(
             &self.scenario,
             self.slot,

@@ -76,10 +76,6 @@ impl ActiveUavs {
     pub fn is_all(self) -> bool {
         self == Self::ALL
     }
-    /// Per UAV, whether it is in the set.
-    pub fn mask(self) -> [bool; UAVS] {
-        core::array::from_fn(|m| self.contains(m))
-    }
     /// The set's members' entries of `values`, packed at the front, and how many there are
     /// (the shields and checks run on `&packed[..n]`).
     pub fn pack<T: Copy>(self, values: &[T; UAVS]) -> ([T; UAVS], usize) {
