@@ -556,6 +556,19 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
             }
         }
     }
+    /// A structured head's parameters for `observation` (before the closed form turns them
+    /// into beams), or `None` for a direct head or a refused input. For the host's analyses
+    /// (`sixdma eval --decompose`); the slot never calls it.
+    #[cfg(feature = "structured-beam-head")]
+    pub fn infer_head_params(&self, observation: &[f32; OBS_BEAM]) -> Option<[f32; crate::beam_head::HEAD_PARAMS]> {
+        let params = match (&self.beam, self.mode()) {
+            (BeamNet::Structured(a), InferenceMode::F32) => head_f32(a, observation),
+            (BeamNet::Structured(a), InferenceMode::Fixed) => head_fixed(a, observation),
+            #[cfg(feature = "direct-beam-head")]
+            (BeamNet::Direct(_), _) => return None,
+        };
+        (params.status == InferenceStatus::Ok).then_some(params.action)
+    }
     /// The 6DMA agent's action.
     pub fn infer_sixdma(&self, observation: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
         match self.mode() {

@@ -251,6 +251,10 @@ pub enum Decider {
     /// Regularised zero-forcing at equal power, λ = P_max / (M σ²) (the MMSE regularisation),
     /// through the controller's sensing guard: a closed-form reference for the beams only.
     Rzf,
+    /// The learned beams improved every slot by a search of the structured head's parameters
+    /// with this many probes ([`crate::head_search`]): what an on-device search would add.
+    /// A direct head's beams pass unchanged.
+    Searched(u8),
 }
 
 impl Decider {
@@ -261,6 +265,7 @@ impl Decider {
             Decider::Optimizer => "optimizer",
             Decider::Heuristic => "heuristic",
             Decider::Rzf => "rzf",
+            Decider::Searched(_) => "searched",
         }
     }
 }
@@ -323,13 +328,14 @@ pub fn mixed_episode(
     let mut heuristic = BaselinePolicy::new(Policy::Heuristic);
     let gamma = scenario.limits.sensing_snr_min;
     let charge = beams == Decider::Learned;
+    let mut search = crate::head_search::HeadSearch::default();
     while !env.done() {
         if env.sixdma_due() {
             // The optimiser commands its planned pose exactly, as its own episodes do.
             let command = match pose {
                 Decider::Learned => env.shield_sixdma(&ctrl.infer_sixdma(&env.observe_sixdma()).action),
                 Decider::Optimizer => teacher.sixdma_command(&env)?,
-                Decider::Heuristic | Decider::Rzf => env.shield_sixdma(&heuristic.sixdma_action(&env)?),
+                Decider::Heuristic | Decider::Rzf | Decider::Searched(_) => env.shield_sixdma(&heuristic.sixdma_action(&env)?),
             };
             env.act_sixdma_commanded(&command).map_err(|e| format!("{e:?}"))?;
         }
@@ -348,7 +354,7 @@ pub fn mixed_episode(
         let rzf =
             if wants(Decider::Rzf) { Some(Layer2Action { uav: action.uav, beam: rzf_beam_action(&scenario, &obs.beam) }) } else { None };
         let pick = |who: Decider| match who {
-            Decider::Learned => None,
+            Decider::Learned | Decider::Searched(_) => None,
             Decider::Optimizer => taught,
             Decider::Heuristic => guided,
             Decider::Rzf => rzf,
@@ -361,7 +367,12 @@ pub fn mixed_episode(
         }
         // As run_slot: the shield, and for the controller's beams its sensing guard.
         let mut command = env.shield_layer2_with_channels(&action, &hu);
-        if charge || beams == Decider::Rzf {
+        let searched = matches!(beams, Decider::Searched(_));
+        let fallback = command.shield_beam.has(sixdma_core::shield::ShieldReport::FALLBACK);
+        if let (Decider::Searched(probes), false, Some(p)) = (beams, fallback, ctrl.infer_head_params(&obs.beam)) {
+            command.beams = search.step(&scenario, &p, &command.beams, &hu, &ht, probes as usize);
+        }
+        if charge || searched || beams == Decider::Rzf {
             guard_command_sensing(&scenario, &mut command, &ht);
         }
         if let (Some(r), Some(t), true) = (regret.as_deref_mut(), taught, charge) {
@@ -396,14 +407,29 @@ fn rzf_beam_action(scenario: &Scenario, obs_beam: &[f32; sixdma_core::scenario::
 }
 
 /// `sixdma eval --decompose`: where the learned controller loses against the optimiser.
-pub fn decompose(weights_dir: &Path, scenario: Scenario, episodes: u32, seed: u64, mode: InferenceMode) -> Result<Decomposition, String> {
-    with_controller(weights_dir, mode, |ctrl| decompose_with(ctrl, scenario, episodes, seed))
+/// With `head_search_probes`, two more rows: the searched beams ([`Decider::Searched`]) on
+/// the learned and on the optimiser's flight and pose.
+pub fn decompose(
+    weights_dir: &Path,
+    scenario: Scenario,
+    episodes: u32,
+    seed: u64,
+    mode: InferenceMode,
+    head_search_probes: Option<u8>,
+) -> Result<Decomposition, String> {
+    with_controller(weights_dir, mode, |ctrl| decompose_with(ctrl, scenario, episodes, seed, head_search_probes))
 }
 
-fn decompose_with(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32, seed: u64) -> Result<Decomposition, String> {
+fn decompose_with(
+    ctrl: &Controller<'_>,
+    scenario: Scenario,
+    episodes: u32,
+    seed: u64,
+    probes: Option<u8>,
+) -> Result<Decomposition, String> {
     let mut regret = BeamRegret::default();
     use Decider::{Heuristic, Learned, Optimizer, Rzf};
-    let mixes = [
+    let mut mixes = vec![
         (Learned, Learned, Learned),
         (Learned, Learned, Optimizer),
         (Learned, Optimizer, Optimizer),
@@ -413,6 +439,11 @@ fn decompose_with(ctrl: &Controller<'_>, scenario: Scenario, episodes: u32, seed
         (Optimizer, Optimizer, Rzf),
         (Optimizer, Optimizer, Optimizer),
     ];
+    if let Some(n) = probes {
+        // Before the optimiser's row, which stays last.
+        mixes.insert(mixes.len() - 1, (Learned, Learned, Decider::Searched(n)));
+        mixes.insert(mixes.len() - 1, (Optimizer, Optimizer, Decider::Searched(n)));
+    }
     let mut rows = Vec::new();
     for (flight, pose, beams) in mixes {
         let mut per = Vec::new();

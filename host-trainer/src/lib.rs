@@ -17,6 +17,7 @@ pub mod eval;
 pub mod feasibility;
 #[cfg(feature = "trainer")]
 pub mod figures;
+pub mod head_search;
 pub mod perception;
 pub mod planner;
 pub mod presence;

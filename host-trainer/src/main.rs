@@ -115,6 +115,12 @@ enum Command {
         /// learned beams' regret on the learned states.
         #[arg(long)]
         decompose: bool,
+        /// With --decompose: two more rows, the learned beams improved every slot by a search
+        /// of the structured head's parameters with this many probes per slot (0: the
+        /// actor's output or the best parameters kept from the last slot). An analysis of
+        /// what an on-device search would add; the controller does not run it.
+        #[arg(long, requires = "decompose")]
+        head_search_probes: Option<u8>,
         /// Evaluate in this scenario instead of the one the run trained on (other missions,
         /// targets, P_max, jitter; the sizes N, M, J must be this build's, and an error names
         /// the key that differs).
@@ -666,6 +672,7 @@ fn main() -> ExitCode {
             no_baselines,
             json,
             decompose,
+            head_search_probes,
             scenario,
             csi_error_db,
             position_error_m,
@@ -723,7 +730,7 @@ fn main() -> ExitCode {
                 return Err("--decompose runs on perfect information: drop --csi-error-db / --position-error-m".into());
             }
             if *decompose {
-                let d = sixdma_host::eval::decompose(&run.join("weights"), scenario, *episodes, *seed, mode)?;
+                let d = sixdma_host::eval::decompose(&run.join("weights"), scenario, *episodes, *seed, mode, *head_search_probes)?;
                 return if *json {
                     serde_json::to_string_pretty(&d).map_err(|e| e.to_string())
                 } else {
