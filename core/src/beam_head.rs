@@ -20,7 +20,7 @@
 
 use crate::channel::C32;
 use crate::mlp::LayerShape;
-use crate::scenario::{ACT_BEAM, ANTENNAS, BeamActor, HeadActor, OBS_BEAM, UAVS};
+use crate::scenario::{ACT_BEAM, ANTENNAS, BeamActor, HeadActor, OBS_BEAM, TARGETS, UAVS};
 
 /// Outputs of a structured beam actor: a power share and a λ per UAV.
 pub const HEAD_PARAMS: usize = 2 * UAVS;
@@ -212,6 +212,56 @@ pub fn structured_beam_action(params: &[f32; HEAD_PARAMS], observation: &[f32; O
     action
 }
 
+/// CSI rows in o_beam: the UAVs, then the targets.
+const CSI_ROWS: usize = UAVS + TARGETS;
+/// Entries [`correlation_features`] fills: the row norms, the normalised correlations of every
+/// pair of rows (real and imaginary parts), the magnitudes of the UAV pairs' correlations, and
+/// the share of UAVs present.
+pub const CORRELATION_FEATURES: usize = CSI_ROWS + CSI_ROWS * (CSI_ROWS - 1) + UAVS * (UAVS - 1) / 2 + 1;
+const _: () = assert!(CORRELATION_FEATURES <= OBS_BEAM, "the correlation features must fit o_beam's width");
+
+/// The beam actor's input under observation layout 5 ([`crate::scenario::UavLayout::Correlation`]),
+/// from the beam observation `observation` (its CSI rows as the environment writes them),
+/// padded with zeros to o_beam's width:
+/// - each row's norm ‖r_i‖ (UAVs, then targets; zero for an absent UAV);
+/// - for each pair i < j, `r_iᴴ r_j / (‖r_i‖ ‖r_j‖)`, real then imaginary (zero when a row is);
+/// - for each pair of UAVs, the magnitude of that correlation;
+/// - the share of the M UAVs present.
+///
+/// What the structured head's parameters depend on is how strong each channel is and how
+/// much the channels overlap, which raw CSI gives an MLP only through products it has to learn;
+/// these are those products, bounded (|correlation| ≤ 1).
+pub fn correlation_features(observation: &[f32; OBS_BEAM]) -> [f32; OBS_BEAM] {
+    let mut rows = [[C32::new(0.0, 0.0); ANTENNAS]; CSI_ROWS];
+    for (i, c) in rows.as_flattened_mut().iter_mut().enumerate() {
+        *c = C32::new(observation[2 * i], observation[2 * i + 1]);
+    }
+    let norms = rows.map(|r| libm::sqrtf(r.iter().map(|c| c.norm_sqr()).sum::<f32>()));
+    let mut f = [0.0f32; OBS_BEAM];
+    f[..CSI_ROWS].copy_from_slice(&norms);
+    let mut k = CSI_ROWS;
+    let mut m = CSI_ROWS + CSI_ROWS * (CSI_ROWS - 1);
+    for i in 0..CSI_ROWS {
+        for j in (i + 1)..CSI_ROWS {
+            let mut c = C32::new(0.0, 0.0);
+            for (a, b) in rows[i].iter().zip(rows[j].iter()) {
+                c += a.conj() * b;
+            }
+            let d = norms[i] * norms[j];
+            let c = if d > 0.0 && d.is_finite() { c / d } else { C32::new(0.0, 0.0) };
+            f[k] = c.re;
+            f[k + 1] = c.im;
+            k += 2;
+            if j < UAVS {
+                f[m] = libm::sqrtf(c.norm_sqr());
+                m += 1;
+            }
+        }
+    }
+    f[m] = norms[..UAVS].iter().filter(|n| **n > 0.0).count() as f32 / UAVS as f32;
+    f
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -224,6 +274,48 @@ mod tests {
                 C32::new(libm::cosf(phase), libm::sinf(phase)) * (1.0 + m as f32)
             })
         })
+    }
+
+    /// The correlation features: the norms, correlations bounded by 1, a row turned by a
+    /// common phase changes only its correlations' phases (not their magnitudes), an absent
+    /// UAV's zero row gives zeros, and NaN stays visible (the actor refuses it).
+    #[test]
+    fn correlation_features_are_bounded_and_see_what_matters() {
+        let mut obs = [0.0f32; OBS_BEAM];
+        for (i, x) in obs.iter_mut().enumerate() {
+            *x = libm::sinf(0.37 * i as f32 + 0.1) * (1.0 + (i / 8) as f32);
+        }
+        let f = correlation_features(&obs);
+        let rows = CSI_ROWS;
+        for (i, n) in f[..rows].iter().enumerate() {
+            let expect = libm::sqrtf(obs[8 * i..8 * (i + 1)].iter().map(|x| x * x).sum::<f32>());
+            assert!((n - expect).abs() < 1e-5, "norm {i}");
+        }
+        assert!(f[rows..CORRELATION_FEATURES - 1].iter().all(|x| x.abs() <= 1.0 + 1e-5));
+        assert!(f[CORRELATION_FEATURES..].iter().all(|x| *x == 0.0));
+        assert_eq!(f[CORRELATION_FEATURES - 1], 1.0);
+        // Turn UAV 1's row by a common phase: its pairs' magnitudes stay.
+        let mut turned = obs;
+        for a in 0..ANTENNAS {
+            let c = C32::new(obs[8 + 2 * a], obs[8 + 2 * a + 1]) * C32::new(libm::cosf(0.9), libm::sinf(0.9));
+            turned[8 + 2 * a] = c.re;
+            turned[8 + 2 * a + 1] = c.im;
+        }
+        let g = correlation_features(&turned);
+        let mags = CSI_ROWS + CSI_ROWS * (CSI_ROWS - 1);
+        for k in mags..CORRELATION_FEATURES - 1 {
+            assert!((f[k] - g[k]).abs() < 1e-5, "magnitude {k}");
+        }
+        assert!(f[rows..mags].iter().zip(&g[rows..mags]).any(|(a, b)| (a - b).abs() > 1e-3), "phases should move");
+        // UAV 2 absent: its norm, its correlations and the present share follow.
+        let mut absent = obs;
+        absent[16..24].iter_mut().for_each(|x| *x = 0.0);
+        let h = correlation_features(&absent);
+        assert_eq!(h[2], 0.0);
+        assert_eq!(h[CORRELATION_FEATURES - 1], 0.75);
+        let mut bad = obs;
+        bad[3] = f32::NAN;
+        assert!(correlation_features(&bad).iter().any(|x| x.is_nan()));
     }
 
     fn leakage(w: &[[C32; 4]; 4], h: &[[C32; 4]; 4]) -> f32 {

@@ -201,6 +201,8 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
                             "; this build has no UAV neighbours (core feature uav-neighbours)",
                         UavLayout::Station if !cfg!(feature = "uav-stations") =>
                             "; this build has no hover stations (feature uav-stations)",
+                        UavLayout::Correlation if !cfg!(feature = "beam-correlation") =>
+                            "; this build has no correlation inputs (feature beam-correlation)",
                         _ => "",
                     }
                 ),
@@ -265,6 +267,8 @@ pub struct Controller<'a, P: ForwardPass = InferenceMode> {
     /// CRC-32 of each blob (its last four bytes), UAVs then beam then 6DMA: names the
     /// weights in the trace header.
     crc: [u32; UAVS + 2],
+    /// Observation layout 5: the beam actor reads [`crate::beam_head::correlation_features`].
+    correlation: bool,
 }
 
 fn blob_crc(bytes: &[u8]) -> u32 {
@@ -302,6 +306,8 @@ fn layout_of(bytes: &[u8]) -> UavLayout {
         Some(UavLayout::Neighbours) => UavLayout::Plain,
         #[cfg(not(feature = "uav-stations"))]
         Some(UavLayout::Station) => UavLayout::Plain,
+        #[cfg(not(feature = "beam-correlation"))]
+        Some(UavLayout::Correlation) => UavLayout::Plain,
         Some(layout) => layout,
         None => UavLayout::Plain,
     }
@@ -324,6 +330,7 @@ impl<'a> UavNet<'a> {
             UavLayout::Neighbours => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Neighbours(a), s)),
             // One call for both layout-2-shaped nets: each call site of `load_actor` is a copy
             // of the blob decoder in the image.
+            // The correlation layout's UAV actors are layout 2's (Controller::correlation).
             _ => load_actor(bytes, AgentKind::Uav, index, layout)
                 .map(|(a, s)| (if layout == UavLayout::Station { UavNet::Station(a) } else { UavNet::Plain(a) }, s)),
         }
@@ -454,7 +461,8 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
         same_scheme(s, AgentKind::SixDma, 0)?;
         crc[UAVS] = blob_crc(blobs.beam);
         crc[UAVS + 1] = blob_crc(blobs.sixdma);
-        Ok(Self { pass, scheme, uav, beam, sixdma, crc })
+        let correlation = cfg!(feature = "beam-correlation") && layout == UavLayout::Correlation;
+        Ok(Self { pass, scheme, uav, beam, sixdma, crc, correlation })
     }
 
     /// The forward pass the actors run.
@@ -467,7 +475,7 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     }
     /// The observation layout the UAV actors were trained on.
     pub fn uav_layout(&self) -> UavLayout {
-        self.uav[0].layout()
+        if self.correlation { UavLayout::Correlation } else { self.uav[0].layout() }
     }
     /// The fingerprint every blob of this controller carries ([`UavLayout::fingerprint`]).
     pub fn fingerprint(&self) -> u64 {
@@ -541,29 +549,44 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     /// The beam action; a structured head's parameters become beams here
     /// ([`crate::beam_head::structured_beam_action`], on the observation's CSI).
     pub fn infer_beam(&self, observation: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
+        let features = self.beam_input(observation);
+        let x = features.as_ref().unwrap_or(observation);
         match (&self.beam, self.mode()) {
             #[cfg(feature = "direct-beam-head")]
-            (BeamNet::Direct(a), InferenceMode::F32) => beam_f32(a, observation),
+            (BeamNet::Direct(a), InferenceMode::F32) => beam_f32(a, x),
             #[cfg(feature = "direct-beam-head")]
-            (BeamNet::Direct(a), InferenceMode::Fixed) => beam_fixed(a, observation),
+            (BeamNet::Direct(a), InferenceMode::Fixed) => beam_fixed(a, x),
             #[cfg(feature = "structured-beam-head")]
             (BeamNet::Structured(a), mode) => {
                 let params = match mode {
-                    InferenceMode::F32 => head_f32(a, observation),
-                    InferenceMode::Fixed => head_fixed(a, observation),
+                    InferenceMode::F32 => head_f32(a, x),
+                    InferenceMode::Fixed => head_fixed(a, x),
                 };
+                // The closed form works on the CSI rows themselves.
                 beam_from_head(&params, observation)
             }
         }
+    }
+    /// The beam actor's input when it is not o_beam itself: its correlation features on
+    /// observation layout 5.
+    fn beam_input(&self, observation: &[f32; OBS_BEAM]) -> Option<[f32; OBS_BEAM]> {
+        #[cfg(feature = "beam-correlation")]
+        if self.correlation {
+            return Some(crate::beam_head::correlation_features(observation));
+        }
+        let _ = observation;
+        None
     }
     /// A structured head's parameters for `observation` (before the closed form turns them
     /// into beams), or `None` for a direct head or a refused input. For the host's analyses
     /// (`sixdma eval --decompose`); the slot never calls it.
     #[cfg(feature = "structured-beam-head")]
     pub fn infer_head_params(&self, observation: &[f32; OBS_BEAM]) -> Option<[f32; crate::beam_head::HEAD_PARAMS]> {
+        let features = self.beam_input(observation);
+        let x = features.as_ref().unwrap_or(observation);
         let params = match (&self.beam, self.mode()) {
-            (BeamNet::Structured(a), InferenceMode::F32) => head_f32(a, observation),
-            (BeamNet::Structured(a), InferenceMode::Fixed) => head_fixed(a, observation),
+            (BeamNet::Structured(a), InferenceMode::F32) => head_f32(a, x),
+            (BeamNet::Structured(a), InferenceMode::Fixed) => head_fixed(a, x),
             #[cfg(feature = "direct-beam-head")]
             (BeamNet::Direct(_), _) => return None,
         };

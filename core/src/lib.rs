@@ -69,6 +69,12 @@ pub const OBS_LAYOUT_VERSION_NEIGHBOURS: u32 = 3;
 /// (`slot::write_layout_4`, core feature `uav-stations`, [`scenario::UavLayout::Station`]). Same widths as layout 2, own
 /// fingerprint ([`scenario::FINGERPRINT_STATION`]).
 pub const OBS_LAYOUT_VERSION_STATION: u32 = 4;
+/// The opt-in layout a run chooses with `sixdma train --beam-correlation`: layout 2, and the
+/// beam actor reads o_beam's CSI as row norms and normalised correlations
+/// ([`beam_head::correlation_features`], [`scenario::UavLayout::Correlation`]; core feature
+/// `beam-correlation`). Same widths as layout 2, own fingerprint
+/// ([`scenario::FINGERPRINT_CORRELATION`]).
+pub const OBS_LAYOUT_VERSION_CORRELATION: u32 = 5;
 
 /// FNV-1a 64 over the controller's sizes: weights trained for one (N, M, J) cannot be loaded
 /// into a controller built for another.

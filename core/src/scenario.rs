@@ -43,6 +43,8 @@ pub const FINGERPRINT: u64 = crate::fingerprint(ANTENNAS, UAVS, TARGETS);
 pub const FINGERPRINT_NEIGHBOURS: u64 = crate::fingerprint_of_layout(crate::OBS_LAYOUT_VERSION_NEIGHBOURS, ANTENNAS, UAVS, TARGETS);
 /// Fingerprint of the blobs trained on the stations layout ([`UavLayout::Station`]).
 pub const FINGERPRINT_STATION: u64 = crate::fingerprint_of_layout(crate::OBS_LAYOUT_VERSION_STATION, ANTENNAS, UAVS, TARGETS);
+/// Fingerprint of the blobs trained on the correlation layout ([`UavLayout::Correlation`]).
+pub const FINGERPRINT_CORRELATION: u64 = crate::fingerprint_of_layout(crate::OBS_LAYOUT_VERSION_CORRELATION, ANTENNAS, UAVS, TARGETS);
 
 /// What a UAV agent's observation o_m carries, chosen per training run and stamped into every
 /// blob of the run through its fingerprint: the controller runs each blob set with its own
@@ -61,6 +63,11 @@ pub enum UavLayout {
     /// by √(P_max / 40 mW) (`slot::write_layout_4`). Layout 2's widths; core feature `uav-stations`
     /// (on by default; the firmware's own feature of that name).
     Station,
+    /// Observation layout 5: layout 2's o_m; the beam actor reads o_beam as its rows' norms
+    /// and normalised correlations ([`crate::beam_head::correlation_features`]), while the
+    /// structured head's closed form still works on the CSI rows. Layout 2's widths; core
+    /// feature `beam-correlation` (on by default; the firmware's own feature of that name).
+    Correlation,
 }
 
 impl UavLayout {
@@ -70,6 +77,7 @@ impl UavLayout {
             UavLayout::Plain => crate::OBS_LAYOUT_VERSION,
             UavLayout::Neighbours => crate::OBS_LAYOUT_VERSION_NEIGHBOURS,
             UavLayout::Station => crate::OBS_LAYOUT_VERSION_STATION,
+            UavLayout::Correlation => crate::OBS_LAYOUT_VERSION_CORRELATION,
         }
     }
     /// The fingerprint the blobs of this layout carry.
@@ -78,6 +86,7 @@ impl UavLayout {
             UavLayout::Plain => FINGERPRINT,
             UavLayout::Neighbours => FINGERPRINT_NEIGHBOURS,
             UavLayout::Station => FINGERPRINT_STATION,
+            UavLayout::Correlation => FINGERPRINT_CORRELATION,
         }
     }
     /// The layout a blob's fingerprint names, if it is one of this build's sizes.
@@ -86,20 +95,21 @@ impl UavLayout {
             FINGERPRINT => Some(UavLayout::Plain),
             FINGERPRINT_NEIGHBOURS => Some(UavLayout::Neighbours),
             FINGERPRINT_STATION => Some(UavLayout::Station),
+            FINGERPRINT_CORRELATION => Some(UavLayout::Correlation),
             _ => None,
         }
     }
     /// Width of o_m.
     pub const fn obs_dim(self) -> usize {
         match self {
-            UavLayout::Plain | UavLayout::Station => OBS_UAV,
+            UavLayout::Plain | UavLayout::Station | UavLayout::Correlation => OBS_UAV,
             UavLayout::Neighbours => OBS_UAV_NEIGHBOURS,
         }
     }
     /// The UAV actor's layer shapes under this layout.
     pub const fn shapes(self) -> [crate::mlp::LayerShape; 3] {
         match self {
-            UavLayout::Plain | UavLayout::Station => UavActor::SHAPES,
+            UavLayout::Plain | UavLayout::Station | UavLayout::Correlation => UavActor::SHAPES,
             UavLayout::Neighbours => UavNeighboursActor::SHAPES,
         }
     }
@@ -109,6 +119,7 @@ impl UavLayout {
             UavLayout::Plain => "o_m without neighbours",
             UavLayout::Neighbours => "o_m with the neighbours' relative positions",
             UavLayout::Station => "o_m with the UAV's hover station in place of p_BS",
+            UavLayout::Correlation => "the beam actor reading the CSI's norms and correlations",
         }
     }
 }

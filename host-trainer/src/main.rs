@@ -266,6 +266,10 @@ struct TrainArgs {
     /// their own fingerprint), and the teacher flies those stations.
     #[arg(long, conflicts_with = "uav_neighbours")]
     uav_stations: bool,
+    /// The beam actor reads the CSI rows' norms and normalised correlations instead of the
+    /// rows (observation layout 5; its blobs carry their own fingerprint). Structured head only.
+    #[arg(long, conflicts_with_all = ["uav_neighbours", "uav_stations"])]
+    beam_correlation: bool,
     /// Initial weight of a behaviour-cloning term toward the actors the reward-learning phase
     /// starts from (the clone), decaying linearly to 0 by the last episode (TD3+BC's term).
     #[arg(long, default_value_t = 0.0)]
@@ -336,6 +340,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         cfg.shared_uav_actor = args.shared_uav_actor;
         cfg.uav_neighbours = args.uav_neighbours;
         cfg.uav_stations = args.uav_stations;
+        cfg.beam_correlation = args.beam_correlation;
         cfg.bc_weight = args.bc_weight;
         cfg.beam_head = args.beam_head.unwrap_or(if taught { BeamHeadArg::Structured } else { BeamHeadArg::Direct });
         if args.paper {

@@ -451,3 +451,49 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
     assert!(err.contains("uav.hover_layout_m"), "{err}");
     let _ = std::fs::remove_dir_all(tmp("stations-bare"));
 }
+
+/// `--beam-correlation` in miniature (one teacher round): config.json records it, the blobs
+/// carry layout 5's fingerprint, and the core's beam actor, computing the correlation
+/// features itself, gives the beams the trainer's head gives on the same slot. A direct head
+/// is refused for it, naming the flag.
+#[test]
+fn correlation_run_exports_layout_5_and_the_core_beams_match_the_trainer() {
+    use sixdma_core::controller::{Controller, InferenceMode};
+    use sixdma_core::scenario::FINGERPRINT_CORRELATION;
+    use sixdma_host::train::teacher::TeacherConfig;
+    let mut cfg = small_cfg(1);
+    cfg.episodes = 0;
+    cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 60, polish_steps: 0, ..TeacherConfig::DEFAULT };
+    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
+    cfg.beam_correlation = true;
+    assert_eq!(cfg.uav_layout(), UavLayout::Correlation);
+    let dir = tmp("correlation");
+    let mut run = Run::new(&dir, cfg.clone()).unwrap();
+    run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
+    let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
+    assert!(config.contains("\"beam_correlation\": true") || config.contains("\"beam_correlation\":true"), "{config}");
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Correlation).unwrap();
+    let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+    let blobs = set.blobs();
+    for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {
+        assert_eq!(blob::decode(bytes).unwrap().fingerprint, FINGERPRINT_CORRELATION);
+    }
+    let ctrl = Controller::load(&blobs, InferenceMode::F32).unwrap();
+    assert_eq!(ctrl.uav_layout(), UavLayout::Correlation);
+    let mut env = sixdma_core::env::Env::new(run.scenario, Scheme::Proposed).unwrap();
+    env.reset(1_000_000);
+    let joint_obs = sixdma_host::train::hdrl::joint_obs(&env, UavLayout::Correlation);
+    assert_eq!(joint_obs.len(), sixdma_host::train::hdrl::l2_obs(UavLayout::Correlation));
+    let joint = run.layer2.act(&joint_obs);
+    let trainer_beam = sixdma_host::train::hdrl::layer2_action(&joint, &joint_obs).beam;
+    let obs = env.observe();
+    let core_beam = ctrl.infer_beam(&obs.beam).action;
+    for (c, t) in core_beam.iter().zip(trainer_beam.iter()) {
+        assert!((c - t).abs() < 1e-4, "beams: core {c} vs trainer {t}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Direct;
+    let err = Run::new(&tmp("correlation-direct"), cfg).err().expect("refused");
+    assert!(err.contains("--beam-correlation"), "{err}");
+    let _ = std::fs::remove_dir_all(tmp("correlation-direct"));
+}

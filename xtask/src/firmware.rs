@@ -53,6 +53,8 @@ struct QemuOptions {
     beam_head: String,
     /// Build the image with observation layout 4 (feature `uav-stations`).
     uav_stations: bool,
+    /// Build the image with observation layout 5 (feature `beam-correlation`).
+    beam_correlation: bool,
     /// Run the episodes with `Scenario::traffic_windows` (UAVs join and leave).
     traffic: bool,
     timeout_s: u64,
@@ -66,6 +68,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
         weights: None,
         beam_head: "direct".into(),
         uav_stations: false,
+        beam_correlation: false,
         traffic: false,
         timeout_s: 120,
     };
@@ -96,6 +99,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
                 }
             }
             "--uav-stations" => o.uav_stations = true,
+            "--beam-correlation" => o.beam_correlation = true,
             "--traffic" => o.traffic = true,
             "--timeout-s" => o.timeout_s = value()?.parse().map_err(|_| "--timeout-s: not an integer".to_string())?,
             other => return Err(format!("qemu: unknown option `{other}`")),
@@ -289,7 +293,12 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
     let mut build = cargo();
     build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--features"]);
     // Every image serves UAVs that join and leave (`uav-presence`: it fits beside either head).
-    build.arg(format!("{}-beam-head,uav-presence{}", o.beam_head, if o.uav_stations { ",uav-stations" } else { "" }));
+    let layout = match (o.uav_stations, o.beam_correlation) {
+        (true, _) => ",uav-stations",
+        (false, true) => ",beam-correlation",
+        (false, false) => "",
+    };
+    build.arg(format!("{}-beam-head,uav-presence{layout}", o.beam_head));
     // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
     build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
     build

@@ -24,7 +24,9 @@ pub const L2_OBS: usize = UAVS * OBS_UAV + OBS_BEAM;
 
 /// Width of the joint layer-2 observation when o_m has `layout`.
 pub fn l2_obs(layout: UavLayout) -> usize {
-    UAVS * layout.obs_dim() + OBS_BEAM
+    // Layout 5 puts the beam actor's correlation features where o_beam is, and o_beam itself
+    // after them (the structured head's closed form and the labels need the CSI rows).
+    UAVS * layout.obs_dim() + OBS_BEAM + if layout == UavLayout::Correlation { OBS_BEAM } else { 0 }
 }
 
 /// Joint layer-2 action: the M UAV actions, then the beam action.
@@ -125,6 +127,10 @@ pub struct TrainConfig {
     /// `UavLayout::Station`), and the teacher flies those stations. Written only when on.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub uav_stations: bool,
+    /// The beam actor reads the CSI rows' norms and correlations (observation layout 5,
+    /// `UavLayout::Correlation`). Written only when on.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub beam_correlation: bool,
     /// Initial weight of a behaviour-cloning term toward the actors as the reward-learning
     /// phase finds them (the clone, after a teacher phase), decaying linearly to 0 by the last
     /// episode: TD3+BC's remedy for the collapse of fine-tuned clones. 0 = off.
@@ -174,6 +180,7 @@ impl TrainConfig {
             shared_uav_actor: false,
             uav_neighbours: false,
             uav_stations: false,
+            beam_correlation: false,
             bc_weight: 0.0,
             site_draws: false,
             presence: false,
@@ -187,10 +194,11 @@ impl TrainConfig {
 
     /// The UAV observation layout of the run.
     pub fn uav_layout(&self) -> UavLayout {
-        match (self.uav_neighbours, self.uav_stations) {
-            (true, _) => UavLayout::Neighbours,
-            (false, true) => UavLayout::Station,
-            (false, false) => UavLayout::Plain,
+        match (self.uav_neighbours, self.uav_stations, self.beam_correlation) {
+            (true, _, _) => UavLayout::Neighbours,
+            (false, true, _) => UavLayout::Station,
+            (false, false, true) => UavLayout::Correlation,
+            (false, false, false) => UavLayout::Plain,
         }
     }
 
@@ -319,12 +327,15 @@ pub fn joint_obs(env: &Env, layout: UavLayout) -> Vec<f32> {
     }
     let mut s = Vec::with_capacity(l2_obs(layout));
     match layout {
-        UavLayout::Plain | UavLayout::Station => s.extend_from_slice(obs.uav.as_flattened()),
+        UavLayout::Plain | UavLayout::Station | UavLayout::Correlation => s.extend_from_slice(obs.uav.as_flattened()),
         UavLayout::Neighbours => {
             for m in 0..UAVS {
                 s.extend_from_slice(&sixdma_core::slot::uav_observation_with_neighbours(&obs, m).expect("m < M"));
             }
         }
+    }
+    if layout == UavLayout::Correlation {
+        s.extend_from_slice(&sixdma_core::beam_head::correlation_features(&obs.beam));
     }
     s.extend_from_slice(&obs.beam);
     s
@@ -450,6 +461,9 @@ impl Run {
         let missions = if cfg.site_draws { super::teacher::Missions::site(file)? } else { super::teacher::Missions::fixed(scenario) };
         let missions = if cfg.presence { missions.with_presence()? } else { missions };
         cfg.scheme()?;
+        if cfg.beam_correlation && (cfg.uav_neighbours || cfg.uav_stations || cfg.beam_head != BeamHeadArg::Structured) {
+            return Err("`--beam-correlation` is a layout of its own for a structured beam head: drop --uav-neighbours / --uav-stations, keep --beam-head structured".into());
+        }
         if cfg.uav_stations && scenario.hover_layout_m.is_none() {
             return Err(
                 "`--uav-stations` needs the scenario's `uav.hover_layout_m` (`sixdma scenario layout --draws 40` prints one)".into()
