@@ -201,8 +201,7 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
                             "; this build has no UAV neighbours (core feature uav-neighbours)",
                         UavLayout::Station if !cfg!(feature = "uav-stations") =>
                             "; this build has no hover stations (feature uav-stations)",
-                        UavLayout::Correlation if !cfg!(feature = "beam-correlation") =>
-                            "; this build has no correlation inputs (feature beam-correlation)",
+                        UavLayout::Correlation if !cfg!(feature = "beam-correlation") => "; no feature beam-correlation",
                         _ => "",
                     }
                 ),
@@ -549,13 +548,18 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     /// The beam action; a structured head's parameters become beams here
     /// ([`crate::beam_head::structured_beam_action`], on the observation's CSI).
     pub fn infer_beam(&self, observation: &[f32; OBS_BEAM]) -> Inference<ACT_BEAM> {
+        self.infer_beam_and_head(observation).0
+    }
+    /// [`Controller::infer_beam`], and for a structured head whose actor's output is usable
+    /// its parameters as well (what the head search starts from, [`search_command_beams`]).
+    pub fn infer_beam_and_head(&self, observation: &[f32; OBS_BEAM]) -> (Inference<ACT_BEAM>, Option<HeadParams>) {
         let features = self.beam_input(observation);
         let x = features.as_ref().unwrap_or(observation);
         match (&self.beam, self.mode()) {
             #[cfg(feature = "direct-beam-head")]
-            (BeamNet::Direct(a), InferenceMode::F32) => beam_f32(a, x),
+            (BeamNet::Direct(a), InferenceMode::F32) => (beam_f32(a, x), None),
             #[cfg(feature = "direct-beam-head")]
-            (BeamNet::Direct(a), InferenceMode::Fixed) => beam_fixed(a, x),
+            (BeamNet::Direct(a), InferenceMode::Fixed) => (beam_fixed(a, x), None),
             #[cfg(feature = "structured-beam-head")]
             (BeamNet::Structured(a), mode) => {
                 let params = match mode {
@@ -563,7 +567,8 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
                     InferenceMode::Fixed => head_fixed(a, x),
                 };
                 // The closed form works on the CSI rows themselves.
-                beam_from_head(&params, observation)
+                let usable = (params.status == InferenceStatus::Ok).then_some(params.action);
+                (beam_from_head(&params, observation), usable)
             }
         }
     }
@@ -576,21 +581,6 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
         }
         let _ = observation;
         None
-    }
-    /// A structured head's parameters for `observation` (before the closed form turns them
-    /// into beams), or `None` for a direct head or a refused input. For the host's analyses
-    /// (`sixdma eval --decompose`); the slot never calls it.
-    #[cfg(feature = "structured-beam-head")]
-    pub fn infer_head_params(&self, observation: &[f32; OBS_BEAM]) -> Option<[f32; crate::beam_head::HEAD_PARAMS]> {
-        let features = self.beam_input(observation);
-        let x = features.as_ref().unwrap_or(observation);
-        let params = match (&self.beam, self.mode()) {
-            (BeamNet::Structured(a), InferenceMode::F32) => head_f32(a, x),
-            (BeamNet::Structured(a), InferenceMode::Fixed) => head_fixed(a, x),
-            #[cfg(feature = "direct-beam-head")]
-            (BeamNet::Direct(_), _) => return None,
-        };
-        (params.status == InferenceStatus::Ok).then_some(params.action)
     }
     /// The 6DMA agent's action.
     pub fn infer_sixdma(&self, observation: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
@@ -661,6 +651,13 @@ fn sixdma_f32(actor: &SixDmaActor<'_>, x: &[f32; OBS_SIXDMA]) -> Inference<ACT_S
 fn sixdma_fixed(actor: &SixDmaActor<'_>, x: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
     infer(actor, InferenceMode::Fixed, x)
 }
+
+/// A structured head's parameters ([`crate::beam_head`]).
+#[cfg(feature = "structured-beam-head")]
+pub type HeadParams = [f32; crate::beam_head::HEAD_PARAMS];
+/// A structured head's parameters: none in a build without a structured head.
+#[cfg(not(feature = "structured-beam-head"))]
+pub type HeadParams = [f32; 0];
 
 /// The parts of a slot that a probe can time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -996,6 +993,9 @@ pub struct ControllerState {
     /// The last slot's active set: a UAV that was not in it has no history.
     #[cfg(feature = "uav-presence")]
     active: ActiveUavs,
+    /// The structured head's search from slot to slot ([`crate::head_search`]).
+    #[cfg(feature = "structured-beam-head")]
+    head_search: crate::head_search::HeadSearch,
 }
 
 impl Default for ControllerState {
@@ -1020,6 +1020,8 @@ impl ControllerState {
             pose_command_kept_hypothesis: false,
             #[cfg(feature = "uav-presence")]
             active: ActiveUavs::ALL,
+            #[cfg(feature = "structured-beam-head")]
+            head_search: crate::head_search::HeadSearch::new(),
         }
     }
     /// No history but the positioner's setpoint: `pose` is its last command (the scenario's
@@ -1485,6 +1487,8 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let mut action = Layer2Action { uav: [[f32::NAN; ACT_UAV]; UAVS], beam: [f32::NAN; ACT_BEAM] };
     let mut status_uav = [InferenceStatus::Unavailable; UAVS];
     let mut beam_status = InferenceStatus::Unavailable;
+    #[allow(unused_mut, unused_assignments)]
+    let mut head_params: Option<HeadParams> = None;
     if let Some(ctrl) = ctrl {
         for (m, (a, st)) in action.uav.iter_mut().zip(status_uav.iter_mut()).enumerate() {
             if !active.contains(m) {
@@ -1498,7 +1502,8 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
             *st = inference.status;
         }
         hooks.enter(Stage::BeamAgent);
-        let beam = ctrl.infer_beam(&observation.beam);
+        let (beam, params) = ctrl.infer_beam_and_head(&observation.beam);
+        head_params = params;
         hooks.exit(Stage::BeamAgent);
         action.beam = beam.action;
         beam_status = beam.status;
@@ -1540,6 +1545,13 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     #[cfg(feature = "uav-presence")]
     if active.count() == 0 {
         command.beams = crate::shield::sensing_only_beams(&h_target, s.limits.tx_power_w_max);
+    }
+    // Not in a 6DMA slot: the worst slot of the budget already holds the pose's agent and
+    // shield, and a pose that moves makes the kept parameters stale anyway.
+    #[cfg(feature = "structured-beam-head")]
+    if let (Some(params), true) = (&head_params, active.count() > 0 && !slot.is_multiple_of(s.sixdma_period_slots)) {
+        let probes = crate::head_search::HEAD_PROBES;
+        search_command_beams(s, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
     }
     guard_command_sensing(s, &mut command, &h_target);
     hooks.exit(Stage::Shield);
@@ -1617,6 +1629,49 @@ impl<P: ForwardPass> Controller<'_, P> {
 /// sensing guard). Never panics; every hard constraint still holds.
 pub fn decide_safe_mode<H: SlotHooks>(scenario: &Scenario, state: &mut ControllerState, input: &SlotInput, hooks: &mut H) -> SlotCommand {
     decide(None::<&Controller<'_, InferenceMode>>, scenario, state, input, hooks)
+}
+
+/// A structured head's beams searched on the controller's own channels from the head's
+/// parameters `params` on the beam observation `obs_beam` ([`crate::head_search`], `probes`
+/// probes; the controller runs [`crate::head_search::HEAD_PROBES`]), before the sensing guard.
+/// Fallback beams pass unchanged; `h_uav` has zero rows for absent UAVs, and at least one is
+/// present.
+#[cfg(feature = "structured-beam-head")]
+#[allow(clippy::too_many_arguments)]
+pub fn search_command_beams(
+    s: &Scenario,
+    command: &mut Layer2Command,
+    params: &HeadParams,
+    obs_beam: &[f32; OBS_BEAM],
+    h_uav: &[[C32; ANTENNAS]; UAVS],
+    h_target: &[[C32; ANTENNAS]; TARGETS],
+    search: &mut crate::head_search::HeadSearch,
+    probes: usize,
+) {
+    if command.shield_beam.has(ShieldReport::FALLBACK) {
+        return;
+    }
+    let r = &s.radio;
+    let scorer = crate::head_search::HeadScorer::new(h_uav, h_target, r.noise_comm_w, r.noise_sense_w, s.limits.sensing_snr_min);
+    let p_max = s.limits.tx_power_w_max;
+    let mut best = search.starts(s, params, obs_beam, &command.beams, &scorer);
+    if probes > 0 {
+        best = search.probe(s, obs_beam, &scorer, best, probes);
+    }
+    let beams = best.1;
+    // Verified like any beams (finite, within P_max), or the shield's stay.
+    if crate::constraints::check_tx_power(beams.as_flattened(), p_max).is_none() {
+        command.beams = beams;
+    }
+    // The sensing guard along the direction the scorer computed (the controller's guard
+    // after this then finds Γ_min met, without computing the direction again).
+    if let Some(u) = scorer.sensing_direction() {
+        let (guarded, changed) = crate::shield::guard_sensing_along(&command.beams, h_target, u, r.noise_sense_w, s.limits.sensing_snr_min);
+        if changed {
+            command.beams = guarded;
+            command.shield_beam.set(ShieldReport::SENSING_GUARDED);
+        }
+    }
 }
 
 /// The controller's sensing guard on shielded layer-2 commands ([`crate::shield::guard_sensing`]

@@ -40,6 +40,8 @@ mod dense_m4;
 pub mod env;
 pub mod geometry;
 pub mod hash;
+#[cfg(feature = "structured-beam-head")]
+pub mod head_search;
 pub mod mlp;
 pub mod presence;
 pub mod rng;

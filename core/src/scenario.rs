@@ -119,7 +119,7 @@ impl UavLayout {
             UavLayout::Plain => "o_m without neighbours",
             UavLayout::Neighbours => "o_m with the neighbours' relative positions",
             UavLayout::Station => "o_m with the UAV's hover station in place of p_BS",
-            UavLayout::Correlation => "the beam actor reading the CSI's norms and correlations",
+            UavLayout::Correlation => "CSI correlations",
         }
     }
 }

@@ -519,7 +519,7 @@ fn sensing_snr_mean<const N: usize, const M: usize, const J: usize>(beams: &[[C3
 /// The unit direction `u` that maximises `Σ_j |h_j·u|²`: the principal eigenvector of the
 /// Gram matrix `A[a][b] = Σ_j conj(h_j[a])·h_j[b]`, as `A^(2^k)` applied to the first
 /// target's matched direction.
-fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J]) -> Option<[C32; N]> {
+pub fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J]) -> Option<[C32; N]> {
     let zero = C32::new(0.0, 0.0);
     let mut a = [[zero; N]; N];
     for h in h_target.iter() {
@@ -583,15 +583,55 @@ pub fn guard_sensing<const N: usize, const M: usize, const J: usize>(
     noise_sense_w: f32,
     gamma_min: f32,
 ) -> ([[C32; N]; M], bool) {
+    let Some(power_w) = guard_needed(beams, h_target, noise_sense_w, gamma_min) else { return (*beams, false) };
+    match sensing_direction(h_target) {
+        Some(u) => blend_towards(beams, h_target, &u, power_w, noise_sense_w, gamma_min),
+        None => (*beams, false),
+    }
+}
+
+/// [`guard_sensing`] along a sensing direction `u` already at hand (the slot's
+/// [`sensing_direction`]): the same beams, bit for bit, without its Gram-matrix squarings.
+pub fn guard_sensing_along<const N: usize, const M: usize, const J: usize>(
+    beams: &[[C32; N]; M],
+    h_target: &[[C32; N]; J],
+    u: &[C32; N],
+    noise_sense_w: f32,
+    gamma_min: f32,
+) -> ([[C32; N]; M], bool) {
+    match guard_needed(beams, h_target, noise_sense_w, gamma_min) {
+        Some(power_w) => blend_towards(beams, h_target, u, power_w, noise_sense_w, gamma_min),
+        None => (*beams, false),
+    }
+}
+
+/// The beams' power when the guard has work: they miss `gamma_min` and can be blended
+/// (targets, finite power and noise); `None` when they pass unchanged.
+#[inline(never)]
+fn guard_needed<const N: usize, const M: usize, const J: usize>(
+    beams: &[[C32; N]; M],
+    h_target: &[[C32; N]; J],
+    noise_sense_w: f32,
+    gamma_min: f32,
+) -> Option<f32> {
     let power_w = crate::channel::tx_power_w(beams.as_flattened());
-    let unchanged = (*beams, false);
     if J == 0 || !(power_w > 0.0 && power_w.is_finite()) || !(noise_sense_w > 0.0) || !gamma_min.is_finite() {
-        return unchanged;
+        return None;
     }
-    if !(sensing_snr_mean(beams, h_target, noise_sense_w) < gamma_min) {
-        return unchanged;
-    }
-    let Some(u) = sensing_direction(h_target) else { return unchanged };
+    (sensing_snr_mean(beams, h_target, noise_sense_w) < gamma_min).then_some(power_w)
+}
+
+/// The guard's blend along `u` (see [`guard_sensing`]) of beams with power `power_w`.
+#[inline(never)]
+fn blend_towards<const N: usize, const M: usize, const J: usize>(
+    beams: &[[C32; N]; M],
+    h_target: &[[C32; N]; J],
+    u: &[C32; N],
+    power_w: f32,
+    noise_sense_w: f32,
+    gamma_min: f32,
+) -> ([[C32; N]; M], bool) {
+    let unchanged = (*beams, false);
     // Each beam's sensing part t_i: its norm along u, in phase with its own projection.
     let zero = C32::new(0.0, 0.0);
     let mut towards = [[zero; N]; M];

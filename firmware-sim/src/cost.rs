@@ -52,6 +52,11 @@ pub struct CostModel {
     pub insn_second_plane: u32,
     /// The sensing guard's Gram-matrix squarings and bisection (when `SENSING_GUARDED` is reported).
     pub insn_sensing_guard: u32,
+    /// A structured head's search (`core::head_search`, in a slot without a 6DMA decision
+    /// whenever its actor's output was usable, the beams are not the fallback and a UAV is
+    /// present): the slot's sensing direction, two candidates scored through the guard, the
+    /// kept parameters' closed form, and the guard along that direction.
+    pub insn_head_search: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
     /// bisection, the two admissibility tests (each the normal alone: 3 f32 `sincosf`), and
     /// the chosen move's half-way pose (one more projection, normal and point test; F4).
@@ -92,7 +97,8 @@ impl CostModel {
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
         insn_second_plane: 500,
-        insn_sensing_guard: 9_000,
+        insn_sensing_guard: 9_300,
+        insn_head_search: 25_000,
         insn_shield_pose: 5_000,
         insn_step_bisection: 9_600,
         insn_pose_bisection: 17_800,
@@ -169,6 +175,15 @@ impl CostModel {
         let closed_form = if head == BeamHead::Structured { self.insn_structured_head as u64 } else { 0 };
         insn[Stage::BeamAgent.index()] = self.actor(beam, mode, storage[UAVS]) + closed_form;
         insn[Stage::Shield.index()] = self.shield_layer2(rec);
+        let present = rec.status_uav.iter().any(|s| *s != InferenceStatus::Absent);
+        if head == BeamHead::Structured
+            && rec.status_beam == InferenceStatus::Ok
+            && !rec.command.shield_beam.has(ShieldReport::FALLBACK)
+            && present
+            && rec.sixdma.is_none()
+        {
+            insn[Stage::Shield.index()] += self.insn_head_search as u64;
+        }
         if let Some(six) = &rec.sixdma {
             insn[Stage::SixDmaAgent.index()] = self.actor(SixDmaActor::SHAPES, mode, storage[UAVS + 1]);
             let r = six.command.shield;

@@ -251,9 +251,10 @@ pub enum Decider {
     /// Regularised zero-forcing at equal power, λ = P_max / (M σ²) (the MMSE regularisation),
     /// through the controller's sensing guard: a closed-form reference for the beams only.
     Rzf,
-    /// The learned beams improved every slot by a search of the structured head's parameters
-    /// with this many probes ([`crate::head_search`]): what an on-device search would add.
-    /// A direct head's beams pass unchanged.
+    /// The learned beams with the controller's head search ([`sixdma_core::head_search`])
+    /// run with this many probes per slot instead of its own
+    /// [`sixdma_core::head_search::HEAD_PROBES`]: what a larger budget would add. A direct
+    /// head's beams pass unchanged.
     Searched(u8),
 }
 
@@ -328,7 +329,7 @@ pub fn mixed_episode(
     let mut heuristic = BaselinePolicy::new(Policy::Heuristic);
     let gamma = scenario.limits.sensing_snr_min;
     let charge = beams == Decider::Learned;
-    let mut search = crate::head_search::HeadSearch::default();
+    let mut search = sixdma_core::head_search::HeadSearch::new();
     while !env.done() {
         if env.sixdma_due() {
             // The optimiser commands its planned pose exactly, as its own episodes do.
@@ -344,7 +345,8 @@ pub fn mixed_episode(
         if ctrl.uav_layout() == sixdma_core::scenario::UavLayout::Station {
             sixdma_core::slot::write_layout_4(&scenario, &mut obs);
         }
-        let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: ctrl.infer_beam(&obs.beam).action };
+        let (beam, head_params) = ctrl.infer_beam_and_head(&obs.beam);
+        let mut action = Layer2Action { uav: [[0.0; ACT_UAV]; UAVS], beam: beam.action };
         for (m, a) in action.uav.iter_mut().enumerate() {
             *a = ctrl.infer_uav_in(m, &obs).action;
         }
@@ -367,10 +369,17 @@ pub fn mixed_episode(
         }
         // As run_slot: the shield, and for the controller's beams its sensing guard.
         let mut command = env.shield_layer2_with_channels(&action, &hu);
+        // As decide_layer2: the head search on the learned beams (absent UAVs' rows are zeros
+        // in Env::channels); the analysis rows with their own number of probes.
+        let probes = match beams {
+            Decider::Learned => Some(sixdma_core::head_search::HEAD_PROBES),
+            Decider::Searched(n) => Some(n as usize),
+            _ => None,
+        };
         let searched = matches!(beams, Decider::Searched(_));
-        let fallback = command.shield_beam.has(sixdma_core::shield::ShieldReport::FALLBACK);
-        if let (Decider::Searched(probes), false, Some(p)) = (beams, fallback, ctrl.infer_head_params(&obs.beam)) {
-            command.beams = search.step(&scenario, &p, &command.beams, &hu, &ht, probes as usize);
+        let pose_slot = env.slot().is_multiple_of(scenario.sixdma_period_slots);
+        if let (Some(n), Some(p), true) = (probes, &head_params, env.active().count() > 0 && !pose_slot) {
+            sixdma_core::controller::search_command_beams(&scenario, &mut command, p, &obs.beam, &hu, &ht, &mut search, n);
         }
         if charge || searched || beams == Decider::Rzf {
             guard_command_sensing(&scenario, &mut command, &ht);

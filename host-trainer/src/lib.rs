@@ -17,7 +17,6 @@ pub mod eval;
 pub mod feasibility;
 #[cfg(feature = "trainer")]
 pub mod figures;
-pub mod head_search;
 pub mod perception;
 pub mod planner;
 pub mod presence;

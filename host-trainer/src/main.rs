@@ -115,10 +115,9 @@ enum Command {
         /// learned beams' regret on the learned states.
         #[arg(long)]
         decompose: bool,
-        /// With --decompose: two more rows, the learned beams improved every slot by a search
-        /// of the structured head's parameters with this many probes per slot (0: the
-        /// actor's output or the best parameters kept from the last slot). An analysis of
-        /// what an on-device search would add; the controller does not run it.
+        /// With --decompose: two more rows, the learned beams with the controller's head
+        /// search run with this many probes per slot instead of its own one (0: only the
+        /// actor's output against the parameters kept from the last slot).
         #[arg(long, requires = "decompose")]
         head_search_probes: Option<u8>,
         /// Evaluate in this scenario instead of the one the run trained on (other missions,
