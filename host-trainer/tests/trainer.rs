@@ -392,35 +392,49 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
     }
 }
 
+/// A one-round structured teacher run on `layout` (set by `on`), trained into `tmp(name)`:
+/// config.json records the flag `key`, every exported blob carries the layout's fingerprint,
+/// and the core loads them on that layout. Returns the folder, the run, its configuration and
+/// the exported blob set.
+fn layout_run(
+    name: &str,
+    layout: UavLayout,
+    key: &str,
+    on: impl FnOnce(&mut TrainConfig),
+) -> (std::path::PathBuf, Run, TrainConfig, firmware_sim::weights::WeightSet) {
+    use sixdma_core::controller::{Controller, InferenceMode};
+    use sixdma_host::train::teacher::TeacherConfig;
+    let mut cfg = small_cfg(1);
+    cfg.episodes = 0;
+    cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 60, polish_steps: 0, ..TeacherConfig::DEFAULT };
+    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
+    on(&mut cfg);
+    assert_eq!(cfg.uav_layout(), layout);
+    let dir = tmp(name);
+    let mut run = Run::new(&dir, cfg.clone()).unwrap();
+    run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
+    let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
+    assert!(config.contains(&format!("\"{key}\": true")) || config.contains(&format!("\"{key}\":true")), "{config}");
+    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, layout).unwrap();
+    let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+    let blobs = set.blobs();
+    for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {
+        assert_eq!(blob::decode(bytes).unwrap().fingerprint, layout.fingerprint());
+    }
+    assert_eq!(Controller::load(&blobs, InferenceMode::F32).unwrap().uav_layout(), layout);
+    (dir, run, cfg, set)
+}
+
 /// `--uav-stations` in miniature (one teacher round): config.json records it, the blobs carry
 /// layout 4's fingerprint, and the core, writing the stations itself, runs them on the same
 /// observation the trainer built. A scenario without a layout is refused, naming the key.
 #[test]
 fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
     use sixdma_core::controller::{Controller, InferenceMode};
-    use sixdma_core::scenario::{ACT_UAV, FINGERPRINT_STATION, UAVS};
-    use sixdma_host::train::teacher::TeacherConfig;
-    let mut cfg = small_cfg(1);
-    cfg.episodes = 0;
-    cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 60, polish_steps: 0, ..TeacherConfig::DEFAULT };
-    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
-    cfg.uav_stations = true;
-    assert_eq!(cfg.uav_layout(), UavLayout::Station);
-    let dir = tmp("stations");
-    let mut run = Run::new(&dir, cfg.clone()).unwrap();
-    run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
-    let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
-    assert!(config.contains("\"uav_stations\": true") || config.contains("\"uav_stations\":true"), "{config}");
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Station).unwrap();
-    let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+    use sixdma_core::scenario::{ACT_UAV, UAVS};
+    let (dir, run, mut cfg, set) = layout_run("stations", UavLayout::Station, "uav_stations", |c| c.uav_stations = true);
     let blobs = set.blobs();
-    for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {
-        assert_eq!(blob::decode(bytes).unwrap().fingerprint, FINGERPRINT_STATION);
-    }
     let ctrl = Controller::load(&blobs, InferenceMode::F32).unwrap();
-    assert_eq!(ctrl.uav_layout(), UavLayout::Station);
-    let mut env = sixdma_core::env::Env::new(run.scenario, Scheme::Proposed).unwrap();
-    env.reset(1_000_000);
     // At another P_max than the reference, so that o_beam's scale is not 1.
     let scenario = sixdma_core::scenario::Scenario {
         limits: sixdma_core::constraints::Limits { tx_power_w_max: 0.020, ..run.scenario.limits },
@@ -459,27 +473,9 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
 #[test]
 fn correlation_run_exports_layout_5_and_the_core_beams_match_the_trainer() {
     use sixdma_core::controller::{Controller, InferenceMode};
-    use sixdma_core::scenario::FINGERPRINT_CORRELATION;
-    use sixdma_host::train::teacher::TeacherConfig;
-    let mut cfg = small_cfg(1);
-    cfg.episodes = 0;
-    cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 60, polish_steps: 0, ..TeacherConfig::DEFAULT };
-    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
-    cfg.beam_correlation = true;
-    assert_eq!(cfg.uav_layout(), UavLayout::Correlation);
-    let dir = tmp("correlation");
-    let mut run = Run::new(&dir, cfg.clone()).unwrap();
-    run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
-    let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
-    assert!(config.contains("\"beam_correlation\": true") || config.contains("\"beam_correlation\":true"), "{config}");
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Correlation).unwrap();
-    let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+    let (dir, run, mut cfg, set) = layout_run("correlation", UavLayout::Correlation, "beam_correlation", |c| c.beam_correlation = true);
     let blobs = set.blobs();
-    for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {
-        assert_eq!(blob::decode(bytes).unwrap().fingerprint, FINGERPRINT_CORRELATION);
-    }
     let ctrl = Controller::load(&blobs, InferenceMode::F32).unwrap();
-    assert_eq!(ctrl.uav_layout(), UavLayout::Correlation);
     let mut env = sixdma_core::env::Env::new(run.scenario, Scheme::Proposed).unwrap();
     env.reset(1_000_000);
     let joint_obs = sixdma_host::train::hdrl::joint_obs(&env, UavLayout::Correlation);
