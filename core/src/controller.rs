@@ -1546,12 +1546,10 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     if active.count() == 0 {
         command.beams = crate::shield::sensing_only_beams(&h_target, s.limits.tx_power_w_max);
     }
-    // Not in a 6DMA slot: the worst slot of the budget already holds the pose's agent and
-    // shield, and a pose that moves makes the kept parameters stale anyway.
     #[cfg(feature = "structured-beam-head")]
-    if let (Some(params), true) = (&head_params, active.count() > 0 && !slot.is_multiple_of(s.sixdma_period_slots)) {
+    if let (Some(params), true) = (&head_params, active.count() > 0) {
         let probes = crate::head_search::HEAD_PROBES;
-        search_command_beams(s, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
+        search_command_beams(s, slot, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
     }
     guard_command_sensing(s, &mut command, &h_target);
     hooks.exit(Stage::Shield);
@@ -1634,12 +1632,14 @@ pub fn decide_safe_mode<H: SlotHooks>(scenario: &Scenario, state: &mut Controlle
 /// A structured head's beams searched on the controller's own channels from the head's
 /// parameters `params` on the beam observation `obs_beam` ([`crate::head_search`], `probes`
 /// probes; the controller runs [`crate::head_search::HEAD_PROBES`]), before the sensing guard.
-/// Fallback beams pass unchanged; `h_uav` has zero rows for absent UAVs, and at least one is
-/// present.
+/// `h_uav` has zero rows for absent UAVs, and at least one is present. Nothing changes in a
+/// 6DMA slot (`slot`: the worst slot of the budget already holds the pose's agent and shield,
+/// and a pose that moves makes the kept parameters stale) or for fallback beams.
 #[cfg(feature = "structured-beam-head")]
 #[allow(clippy::too_many_arguments)]
 pub fn search_command_beams(
     s: &Scenario,
+    slot: usize,
     command: &mut Layer2Command,
     params: &HeadParams,
     obs_beam: &[f32; OBS_BEAM],
@@ -1648,7 +1648,7 @@ pub fn search_command_beams(
     search: &mut crate::head_search::HeadSearch,
     probes: usize,
 ) {
-    if command.shield_beam.has(ShieldReport::FALLBACK) {
+    if slot.is_multiple_of(s.sixdma_period_slots) || command.shield_beam.has(ShieldReport::FALLBACK) {
         return;
     }
     let r = &s.radio;

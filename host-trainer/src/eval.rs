@@ -377,9 +377,8 @@ pub fn mixed_episode(
             _ => None,
         };
         let searched = matches!(beams, Decider::Searched(_));
-        let pose_slot = env.slot().is_multiple_of(scenario.sixdma_period_slots);
-        if let (Some(n), Some(p), true) = (probes, &head_params, env.active().count() > 0 && !pose_slot) {
-            sixdma_core::controller::search_command_beams(&scenario, &mut command, p, &obs.beam, &hu, &ht, &mut search, n);
+        if let (Some(n), Some(p), true) = (probes, &head_params, env.active().count() > 0) {
+            sixdma_core::controller::search_command_beams(&scenario, env.slot(), &mut command, p, &obs.beam, &hu, &ht, &mut search, n);
         }
         if charge || searched || beams == Decider::Rzf {
             guard_command_sensing(&scenario, &mut command, &ht);
