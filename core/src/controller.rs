@@ -1487,7 +1487,6 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let mut action = Layer2Action { uav: [[f32::NAN; ACT_UAV]; UAVS], beam: [f32::NAN; ACT_BEAM] };
     let mut status_uav = [InferenceStatus::Unavailable; UAVS];
     let mut beam_status = InferenceStatus::Unavailable;
-    #[allow(unused_mut, unused_assignments)]
     let mut head_params: Option<HeadParams> = None;
     if let Some(ctrl) = ctrl {
         for (m, (a, st)) in action.uav.iter_mut().zip(status_uav.iter_mut()).enumerate() {
@@ -1508,6 +1507,9 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
         action.beam = beam.action;
         beam_status = beam.status;
     }
+    // Only the structured head's search reads them.
+    #[cfg(not(feature = "structured-beam-head"))]
+    let _ = head_params;
     hooks.tap(slot, Tap::Layer2Action(&mut action));
     for (st, a) in status_uav.iter_mut().zip(action.uav.iter()) {
         *st = status_after_tap(*st, a);

@@ -122,6 +122,9 @@ pub struct Env {
     window_open: bool,
     window_blocking: bool,
     window_pointing: f32,
+    /// UAVs released on arrival that have arrived: out of the system from then on.
+    #[cfg(feature = "release-on-arrival")]
+    released: u8,
     metrics: EpisodeMetrics,
     trace_hash: Fnv1a64,
 }
@@ -144,6 +147,8 @@ impl Env {
             window_open: false,
             window_blocking: false,
             window_pointing: 0.0,
+            #[cfg(feature = "release-on-arrival")]
+            released: 0,
             metrics: EpisodeMetrics::default(),
             trace_hash: Fnv1a64::new(),
         };
@@ -181,6 +186,10 @@ impl Env {
         self.window_open = false;
         self.window_blocking = false;
         self.window_pointing = 0.0;
+        #[cfg(feature = "release-on-arrival")]
+        {
+            self.released = 0;
+        }
         self.metrics = EpisodeMetrics { sensing_snr_mean_min: f32::INFINITY, ..EpisodeMetrics::default() };
         self.trace_hash = Fnv1a64::with_state(FNV1A64_OFFSET ^ seed);
     }
@@ -241,10 +250,14 @@ impl Env {
         o
     }
 
-    /// The UAVs in the system in the slot to play ([`Scenario::active_at`]); once the episode
-    /// is over, those of its last slot (the final observation shows who was there at the end).
+    /// The UAVs in the system in the slot to play ([`Scenario::active_at`], less those
+    /// released on arrival that have arrived); once the episode is over, those of its last slot
+    /// (the final observation shows who was there at the end).
     pub fn active(&self) -> crate::presence::ActiveUavs {
-        self.scenario.active_at(self.slot.min(self.scenario.slots.saturating_sub(1)))
+        let scheduled = self.scenario.active_at(self.slot.min(self.scenario.slots.saturating_sub(1)));
+        #[cfg(feature = "release-on-arrival")]
+        let scheduled = scheduled.without(self.released);
+        scheduled
     }
 
     /// Channels to the UAVs and targets at the current pose. Errors (a receiver at the
@@ -519,6 +532,10 @@ impl Env {
 
         let played = self.slot;
         self.uav_m = next;
+        #[cfg(feature = "release-on-arrival")]
+        {
+            self.released |= s.released_arrivals(active, &next);
+        }
         self.slot += 1;
         let done = self.done();
         if self.window_open {

@@ -61,8 +61,12 @@ impl ActiveUavs {
         }
     }
     /// The bit mask (bit m: UAV m).
-    pub fn bits(self) -> u8 {
+    pub const fn bits(self) -> u8 {
         self.0
+    }
+    /// This set without the UAVs of bit mask `bits`.
+    pub fn without(self, bits: u8) -> Self {
+        Self(self.0 & !bits)
     }
     /// Whether UAV `m` is in the set.
     pub fn contains(self, m: usize) -> bool {

@@ -173,6 +173,11 @@ pub struct Scenario {
     /// ([`crate::presence`]); `[0, K]` for every UAV of a fixed mission, `[0, 0]` for one that
     /// never comes. A UAV that leaves before K must have reached its end point by then.
     pub uav_window_slots: [[u32; 2]; UAVS],
+    /// Bit m set: UAV m is released when it arrives. It leaves the system in the slot after
+    /// the one that brought it within [`Scenario::arrival_tolerance_m`] of its end point, or
+    /// at its window's leave slot if that comes first ([`Scenario::released_arrivals`]).
+    /// 0 for every shipped mission but `scenarios/delivery.toml`.
+    pub uav_released_on_arrival: u8,
     /// Positions of the J sensing targets.
     pub targets_m: [Vec3; TARGETS],
     /// Rod tilt of the circular-movement-only scheme (its circle).
@@ -290,6 +295,7 @@ impl Scenario {
                 Vec3::new(2.696, 0.781, 220.000),
             ]),
             uav_window_slots: [[0, slots as u32]; UAVS],
+            uav_released_on_arrival: 0,
             targets_m: [Vec3::new(12.0, 8.0, 215.0), Vec3::new(-10.0, 12.0, 218.0), Vec3::new(4.0, -14.0, 212.0)],
             circle_tilt_rad: 20f32.to_radians(),
             arrival_tolerance_m: 1.0,
@@ -318,6 +324,21 @@ impl Scenario {
             }
         }
         crate::presence::ActiveUavs::from_bits(bits).unwrap_or(crate::presence::ActiveUavs::NONE)
+    }
+
+    /// The UAVs of `active` that are released on arrival and stand within the arrival
+    /// tolerance of their end points at `positions_m`: from the next slot on they are not in
+    /// the system ([`Scenario::uav_released_on_arrival`]; the plant and the planner's
+    /// kinematics both call this).
+    pub fn released_arrivals(&self, active: crate::presence::ActiveUavs, positions_m: &[Vec3; UAVS]) -> u8 {
+        let mut bits = 0;
+        for m in 0..UAVS {
+            let flagged = active.contains(m) && self.uav_released_on_arrival & (1 << m) != 0;
+            if flagged && crate::constraints::arrived(&positions_m[m], &self.uav_end_m[m], self.arrival_tolerance_m) {
+                bits |= 1 << m;
+            }
+        }
+        bits
     }
 
     /// The slot before which UAV `m` must reach its end point: its leave slot (K for a UAV
@@ -462,6 +483,14 @@ impl Scenario {
             if (t - array.center_m).norm() < 1.0 {
                 bad("targets.positions_m", "a target is within 1 m of the surface")?;
             }
+        }
+        // The UAVs that may be flagged, and why another is refused (one message per build).
+        #[cfg(feature = "release-on-arrival")]
+        const RELEASABLE: (u8, &str) = (crate::presence::ActiveUavs::ALL.bits(), "lists more UAVs than this build serves");
+        #[cfg(not(feature = "release-on-arrival"))]
+        const RELEASABLE: (u8, &str) = (0, "needs the core feature `release-on-arrival`");
+        if self.uav_released_on_arrival & !RELEASABLE.0 != 0 {
+            bad("uav.released_on_arrival", RELEASABLE.1)?;
         }
         let full = [0, self.slots as u32];
         for (m, ((s, e), w)) in self.uav_start_m.iter().zip(self.uav_end_m.iter()).zip(self.uav_window_slots.iter()).enumerate() {

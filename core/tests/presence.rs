@@ -173,3 +173,59 @@ fn a_joining_uav_is_gated_against_its_start() {
         }
     }
 }
+
+/// Actions that fly UAV `m` straight to its end point (at v_max, the last step exactly onto
+/// it) and hold the others where they are.
+fn home_action(s: &Scenario, env: &Env, m: usize) -> Layer2Action {
+    let mut a = Layer2Action { uav: [[0.0, 0.0, 0.0, -1.0]; UAVS], beam: [0.0; ACT_BEAM] };
+    let to_end = s.uav_end_m[m] - env.uav_positions_m()[m];
+    let speed_share = (to_end.norm() / (s.limits.uav_speed_mps_max * s.slot_s())).min(1.0);
+    // The direction's entries are clipped to [-1, 1]: give a unit vector.
+    let d = to_end / to_end.norm().max(1e-6);
+    a.uav[m] = [d.x, d.y, d.z, 2.0 * speed_share - 1.0];
+    a
+}
+
+#[test]
+fn a_uav_released_on_arrival_leaves_the_slot_after_it_arrives() {
+    // UAV 0 flies home early (400 m at 40 m per slot); the others hover until the destination
+    // rule flies them home.
+    let mut released = Scenario::paper_default();
+    released.uav_released_on_arrival = 0b0001;
+    released.validate().unwrap();
+    for (s, flagged) in [(released, true), (Scenario::paper_default(), false)] {
+        let mut env = Env::new(s, Scheme::Proposed).unwrap();
+        env.reset(3);
+        let (mut arrived_at, mut left_at) = (None, None);
+        while !env.done() {
+            let active = env.active();
+            if !active.contains(0) && left_at.is_none() {
+                left_at = Some(env.slot());
+            }
+            let before = env.uav_positions_m()[0];
+            let out = env.step(&home_action(&s, &env, 0)).unwrap();
+            assert_eq!(out.hard_violations, 0, "slot {}", out.slot);
+            if !active.contains(0) {
+                assert_eq!(out.metrics.rate_bps_hz[0], 0.0, "a released UAV has a rate in slot {}", out.slot);
+                assert_eq!(env.uav_positions_m()[0], before, "a released UAV stays where it arrived");
+            }
+            if arrived_at.is_none() && sixdma_core::constraints::arrived(&env.uav_positions_m()[0], &s.uav_end_m[0], s.arrival_tolerance_m)
+            {
+                arrived_at = Some(out.slot);
+            }
+            // The others are untouched by UAV 0's release.
+            assert!((1..UAVS).all(|m| active.contains(m)));
+        }
+        let arrived_at = arrived_at.expect("UAV 0 reaches its end");
+        // About 400 m at 40 m a slot.
+        assert!(arrived_at <= 11, "UAV 0 flies home early: slot {arrived_at}");
+        let expected = if flagged { Some(arrived_at + 1) } else { None };
+        assert_eq!(left_at, expected, "released from the slot after it arrived, and only with the flag");
+        let m = env.metrics();
+        assert_eq!((m.hard_violations(), m.destination_misses), (0, 0), "{m:?}");
+    }
+    // The flag needs a UAV of the build.
+    let mut bad = Scenario::paper_default();
+    bad.uav_released_on_arrival = 1 << UAVS;
+    assert_eq!(bad.validate().unwrap_err().key, "uav.released_on_arrival");
+}

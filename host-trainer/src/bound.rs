@@ -112,7 +112,9 @@ pub fn episode_bound(s: &Scenario, scheme: Scheme, seed: u64) -> Result<EpisodeB
     let ball = centre_ball(s, scheme);
     let (mut total, mut peak) = (0.0f64, 0.0f64);
     for k in 0..s.slots {
-        // Only the UAVs in the system in slot k are users (issue 23).
+        // Only the UAVs in the system in slot k are users (issue 23). A UAV released on
+        // arrival counts to its window's end: a user more never lowers the water-filled rate,
+        // so the bound stays a bound for whatever slot it really leaves.
         let d: Vec<f64> =
             (0..UAVS).filter(|&m| s.active_at(k).contains(m)).map(|m| distance_lower_bound_m(s, &starts[m], m, k, &ball)).collect();
         let b = slot_bound_bps_hz(s, &d);

@@ -339,6 +339,25 @@ fn flown_positions(s: &Scenario, slot: usize, from_m: &[Vec3; UAVS], h: &[Vec3; 
     out
 }
 
+/// Who is in the system at each of `planned`'s slots (from `env`'s on): the schedule, less
+/// the UAVs released on arrival once the plan brings them home, as the plant releases them.
+fn planned_active(s: &Scenario, env: &Env, planned: &[[Vec3; UAVS]]) -> Vec<ActiveUavs> {
+    let mut active = env.active();
+    let mut released = s.active_at(env.slot()).bits() & !active.bits();
+    let mut out = Vec::with_capacity(planned.len());
+    for i in 0..planned.len() {
+        if i > 0 {
+            active = s.active_at(env.slot() + i).without(released);
+        }
+        out.push(active);
+        // Arrived by the end of this slot: gone from the next.
+        if let Some(next) = planned.get(i + 1) {
+            released |= s.released_arrivals(active, next);
+        }
+    }
+    out
+}
+
 /// The whole route to the stations `h` from the nominal starts (no jitter).
 fn route_positions(s: &Scenario, h: &[Vec3; UAVS]) -> Vec<[Vec3; UAVS]> {
     flown_positions(s, 0, &s.uav_start_m, h)
@@ -579,7 +598,8 @@ impl Planner {
         let planned = self.planned_positions(env)?;
         let period = s.sixdma_period_slots.max(1);
         let first_len = period.min(planned.len());
-        let at = |i: usize| (planned[i], s.active_at(env.slot() + i));
+        let active = planned_active(&s, env, &planned);
+        let at = |i: usize| (planned[i], active[i]);
         let mut samples: Vec<(([Vec3; UAVS], ActiveUavs), f64)> =
             [0, (first_len - 1) / 2, first_len - 1].iter().map(|&i| (at(i), first_len as f64 / 3.0)).collect();
         // Later: the next window's middle, then the middle of all that follows it (two

@@ -80,6 +80,10 @@ pub struct UavSection {
     /// for every UAV.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window_slots: Option<Vec<[u32; 2]>>,
+    /// Per UAV: whether it leaves the system once it arrives at its end point (issue 23);
+    /// absent: none does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub released_on_arrival: Option<Vec<bool>>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -213,6 +217,13 @@ impl ScenarioFile {
                 Some(w) if w.len() == UAVS => core::array::from_fn(|m| w[m]),
                 Some(w) => {
                     return Err(format!("`uav.window_slots` lists {} windows but this build is compiled for {UAVS} UAVs", w.len()));
+                }
+            },
+            uav_released_on_arrival: match &self.uav.released_on_arrival {
+                None => 0,
+                Some(r) if r.len() == UAVS => r.iter().enumerate().fold(0, |bits, (m, on)| bits | (u8::from(*on) << m)),
+                Some(r) => {
+                    return Err(format!("`uav.released_on_arrival` lists {} UAVs but this build is compiled for {UAVS} UAVs", r.len()));
                 }
             },
             targets_m: points::<TARGETS>(&self.targets.positions_m, "targets.positions_m")?,

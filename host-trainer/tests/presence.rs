@@ -8,9 +8,26 @@ use sixdma_core::scenario::{Scenario, UAVS};
 use sixdma_host::baselines::{Policy, run_episode};
 use sixdma_host::scenario_file::{DEFAULT_TOML, ScenarioFile};
 
-fn traffic_file() -> Scenario {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/traffic.toml")).unwrap();
+fn shipped(name: &str) -> Scenario {
+    let text = std::fs::read_to_string(format!("{}/../scenarios/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap();
     ScenarioFile::parse(&text).unwrap().to_scenario().unwrap()
+}
+
+fn traffic_file() -> Scenario {
+    shipped("traffic.toml")
+}
+
+#[test]
+fn the_delivery_file_is_the_traffic_file_with_every_uav_released_on_arrival() {
+    let delivery = shipped("delivery.toml");
+    assert_eq!(delivery.uav_released_on_arrival, (1 << UAVS) - 1);
+    assert_eq!(Scenario { uav_released_on_arrival: 0, ..delivery }, traffic_file());
+    // A list of the wrong length is refused, naming the key.
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/delivery.toml")).unwrap();
+    let bad = text.replace("released_on_arrival = [true, true, true, true]", "released_on_arrival = [true, true]");
+    assert_ne!(bad, text);
+    let err = ScenarioFile::parse(&bad).and_then(|f| f.to_scenario()).unwrap_err();
+    assert!(err.contains("uav.released_on_arrival"), "{err}");
 }
 
 #[test]
@@ -48,7 +65,12 @@ fn a_window_too_short_for_its_mission_is_refused_naming_the_uav() {
 #[test]
 fn the_optimiser_serves_the_active_set_under_its_bound() {
     let s = Scenario::paper_default();
-    for (scenario, name) in [(s.with_active_uavs(1), "K=1"), (s.with_active_uavs(3), "K=3"), (traffic_file(), "traffic")] {
+    for (scenario, name) in [
+        (s.with_active_uavs(1), "K=1"),
+        (s.with_active_uavs(3), "K=3"),
+        (traffic_file(), "traffic"),
+        (shipped("delivery.toml"), "delivery"),
+    ] {
         let opt = run_episode(scenario, Scheme::Proposed, Policy::Optimizer, 1_000_000).unwrap();
         assert_eq!((opt.hard_violations, opt.destination_misses, opt.sensing_shortfall_slots), (0, 0, 0), "{name}: {opt:?}");
         let bound = sixdma_host::bound::episode_bound(&scenario, Scheme::Proposed, 1_000_000).unwrap();

@@ -233,3 +233,35 @@ def test_traffic_agents_join_and_leave_within_the_parallel_api():
     assert left == {"uav_2": 50, "uav_3": 55}
     metrics = env.episode_metrics()
     assert (metrics["destination_misses"], metrics["hard_violations"]) == (0, 0), metrics
+
+
+def test_a_uav_released_on_arrival_leaves_the_agents_after_it_arrives():
+    # scenarios/delivery.toml: the traffic windows, and every UAV is released when it arrives.
+    # uav_0 flies straight home (o_m = p_m, p_BS, p_end, t in units of the area's 250 m
+    # half-extent; 40 m a slot at v_max) and leaves `agents` the slot after it arrives; the
+    # others hover until the destination rule flies them home.
+    from conftest import ROOT
+
+    env = sixdma.parallel_env(scenario=ROOT / "scenarios" / "delivery.toml")
+    obs, _ = env.reset(seed=4)
+    left = None
+    while env.agents:
+        before = list(env.agents)
+        actions = {a: np.zeros(env.action_space(a).shape, np.float32) for a in before}
+        for a in before:
+            if a.startswith("uav_"):
+                actions[a][3] = -1.0
+        if "uav_0" in before:
+            to_end_m = (obs["uav_0"][6:9] - obs["uav_0"][0:3]) * 250.0
+            actions["uav_0"][:3] = to_end_m / max(float(np.linalg.norm(to_end_m)), 1e-6)
+            actions["uav_0"][3] = 2.0 * min(1.0, float(np.linalg.norm(to_end_m)) / 40.0) - 1.0
+        slot = env.slot
+        obs, rewards, terminated, truncated, infos = env.step(actions)
+        if "uav_0" in before and "uav_0" not in env.agents and left is None:
+            left = slot + 1
+            assert terminated["uav_0"]
+    # 400 m at 40 m a slot: home in about ten slots, gone from the next; without the release
+    # it would stay to the end (slot 60).
+    assert left is not None and left <= 12, left
+    metrics = env.episode_metrics()
+    assert (metrics["destination_misses"], metrics["hard_violations"]) == (0, 0), metrics
