@@ -20,6 +20,10 @@ fn fail(message: &str) -> ! {
 fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").unwrap_or_else(|| fail("OUT_DIR is not set")));
     fs::copy("memory.x", out.join("memory.x")).unwrap_or_else(|e| fail(&format!("memory.x: {e}")));
+    // cortex-m-rt's `device` link.x includes device.x for the interrupt handlers' weak
+    // aliases; the firmware claims none (every vector is DefaultHandler), so it is empty.
+    fs::write(out.join("device.x"), "/* no device interrupt handlers: see __INTERRUPTS */\n")
+        .unwrap_or_else(|e| fail(&format!("device.x: {e}")));
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");

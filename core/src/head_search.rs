@@ -27,8 +27,10 @@ use crate::beam_head::{HEAD_PARAMS, structured_beam_action};
 use crate::channel::C32;
 use crate::scenario::{ANTENNAS, OBS_BEAM, Scenario, TARGETS, UAVS};
 
-/// Coordinate probes per slot after the two starts (each one closed form and one scoring).
-pub const HEAD_PROBES: usize = 0;
+/// Coordinate probes per slot after the two starts (each one closed form and one scoring,
+/// about 10 500 instructions on the Cortex-M4F). One fits the slot budget: a layer-2 slot
+/// with it stays under the 6DMA slot's worst case; a second would not (f32 112 000).
+pub const HEAD_PROBES: usize = 1;
 /// The search's first step (tanh units of the head's parameters).
 pub const STEP_START: f32 = 0.25;
 /// Its smallest step.

@@ -57,6 +57,9 @@ pub struct CostModel {
     /// present): the slot's sensing direction, two candidates scored through the guard, the
     /// kept parameters' closed form, and the guard along that direction.
     pub insn_head_search: u32,
+    /// Each of the search's [`sixdma_core::head_search::HEAD_PROBES`] probes: one closed form
+    /// and one scoring.
+    pub insn_head_probe: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
     /// bisection, the two admissibility tests (each the normal alone: 3 f32 `sincosf`), and
     /// the chosen move's half-way pose (one more projection, normal and point test; F4).
@@ -99,6 +102,7 @@ impl CostModel {
         insn_second_plane: 500,
         insn_sensing_guard: 9_300,
         insn_head_search: 25_000,
+        insn_head_probe: 10_500,
         insn_shield_pose: 5_000,
         insn_step_bisection: 9_600,
         insn_pose_bisection: 17_800,
@@ -182,7 +186,8 @@ impl CostModel {
             && present
             && rec.sixdma.is_none()
         {
-            insn[Stage::Shield.index()] += self.insn_head_search as u64;
+            let probes = sixdma_core::head_search::HEAD_PROBES as u64;
+            insn[Stage::Shield.index()] += self.insn_head_search as u64 + probes * self.insn_head_probe as u64;
         }
         if let Some(six) = &rec.sixdma {
             insn[Stage::SixDmaAgent.index()] = self.actor(SixDmaActor::SHAPES, mode, storage[UAVS + 1]);

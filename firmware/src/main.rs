@@ -33,6 +33,18 @@ use sixdma_core::sim::{RunSummary, TraceWriter, finish_slot, measure, move_posit
 
 include!(concat!(env!("OUT_DIR"), "/config.rs"));
 
+unsafe extern "C" {
+    /// cortex-m-rt's handler of every vector nobody claims.
+    fn DefaultHandler();
+}
+
+/// The part's interrupt vectors (cortex-m-rt feature `device`): an STM32F401, the 256 KiB /
+/// 64 KiB part of memory.x, has 85 (stm32-rs's `stm32f4` PAC), not the 240 cortex-m-rt
+/// reserves without a device crate: 620 B of flash back. The firmware enables none.
+#[unsafe(link_section = ".vector_table.interrupts")]
+#[unsafe(no_mangle)]
+pub static __INTERRUPTS: [unsafe extern "C" fn(); 85] = [DefaultHandler; 85];
+
 /// 4-byte alignment for `include_bytes!`: aligned blobs take the actors' fast path
 /// (docs/weight-blob.md).
 #[repr(C, align(4))]
