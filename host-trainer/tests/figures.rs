@@ -62,6 +62,8 @@ fn job_ids_are_unique_and_parse_back() {
         Job::Baseline { policy: Policy::Optimizer, scheme: Scheme::RotationOnly, point: GridPoint { p_max_mw: 10, ..DEFAULT_POINT } }
     );
     assert_eq!(Job::parse("errors-t6").unwrap(), Job::Errors { method: Method::teacher(6) });
+    assert_eq!(Job::parse("onectl-t6").unwrap(), Job::OneController { method: Method::teacher(6) });
+    assert_eq!(Job::parse("draws-t6-n100").unwrap(), Job::Draws { method: Method::teacher(6), draws: 100 });
     for bad in [
         "",
         "proposed",
@@ -75,6 +77,9 @@ fn job_ids_are_unique_and_parse_back() {
         "proposed-p40-tr10-iso-s0-x6",
         "optimizer-proposed-p40-tr10-iso",
         "optimizer-nope-p40-tr10-iso",
+        "draws-t6-n0",
+        "draws-t6",
+        "onectl",
     ] {
         assert!(Job::parse(bad).is_err(), "`{bad}` parsed");
     }
@@ -134,6 +139,9 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
     }
     assert!(has(&Job::Train { scheme: Scheme::RotationOnly, point: three_gpp, seed: 0, method: teacher }));
     assert!(has(&Job::Errors { method: teacher }));
+    // Issue 22: one controller across P_max, and held-out draws of the default's distribution.
+    assert!(has(&Job::OneController { method: teacher }));
+    assert!(has(&Job::Draws { method: teacher, draws: DRAWS_QUICK }));
     for (i, j) in jobs.iter().enumerate() {
         for dep in j.depends_on(DEFAULT_POINT) {
             let at = jobs.iter().position(|k| *k == dep).unwrap_or_else(|| panic!("{} depends on missing {}", j.id(), dep.id()));
@@ -169,6 +177,8 @@ fn grid_points_override_the_base_scenario() {
     assert_eq!(own.scenario(&sectors).unwrap(), base);
     let plan = Plan::new(cfg.clone()).unwrap();
     assert!(plan.jobs.contains(&"rotation-only-p40-tr10-iso-s0-t1.1.50".to_string()), "{:?}", plan.jobs);
+    // No distribution in that file: no held-out draws to plot.
+    assert!(!plan.parsed().unwrap().iter().any(|j| matches!(j, Job::Draws { .. })), "{:?}", plan.jobs);
     // A grid without the scenario's own point is refused, naming it.
     let err = Plan::new(PlanConfig { p_max_grid_mw: vec![10, 20], ..cfg.clone() }).unwrap_err();
     assert!(err.contains("P_max 40 mW"), "{err}");
@@ -315,6 +325,43 @@ fn synthesize(out: &Path, plan: &Plan) {
                     },
                 );
             }
+            Job::OneController { method } => {
+                // The default run's blobs at every P_max point: below each point's own run.
+                let points = plan
+                    .config
+                    .p_points()
+                    .unwrap()
+                    .into_iter()
+                    .map(|point| {
+                        let per_episode = (0..k as u64).map(|e| episode(EVAL_SEED + e, 0.005 + point.p_max_mw as f32 * 1e-4)).collect();
+                        let mut e = EvalOutput::learned(&id, Scheme::Proposed, method, point, 0, per_episode);
+                        e.method = ONE_CONTROLLER.into();
+                        e
+                    })
+                    .collect();
+                write(&dir.join("one_controller.json"), &OneControllerOutput { id: id.clone(), weights: "x".into(), points });
+            }
+            Job::Draws { draws, .. } => {
+                write(
+                    &dir.join("draws.json"),
+                    &DrawsOutput {
+                        id: id.clone(),
+                        weights: "x".into(),
+                        draws,
+                        first_draw_seed: DRAW_SEED,
+                        mean_fraction_of_optimizer: 0.8,
+                        worst_fraction_of_optimizer: 0.5,
+                        p10_fraction_of_optimizer: 0.6,
+                        worst_draw_seed: DRAW_SEED + 1,
+                        sensing_met_fraction: 0.99,
+                        hard_violations: 0,
+                        destination_misses: 0,
+                    },
+                );
+                for f in render::DRAWS_FILES {
+                    std::fs::write(dir.join(f), format!("synthetic {f}")).unwrap();
+                }
+            }
             Job::Errors { .. } => {
                 let levels = ERROR_LEVELS
                     .iter()
@@ -368,8 +415,14 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     assert!(md.contains("0.185") && md.contains("wins and loses") && md.contains("--quick"));
     assert!(md.contains("## The ceilings against the upper bound") && md.contains("ceiling / bound: proposed"), "{md}");
     let pmax = std::fs::read_to_string(out.join("pmax_sweep.csv")).unwrap();
-    // 2 points × (5 schemes + the paper's method + the heuristic + 4 ceilings) rows.
-    assert_eq!(pmax.lines().count(), 1 + 2 * 11);
+    // 2 points × (5 schemes + the paper's method + the heuristic + 4 ceilings + the one
+    // controller) rows.
+    assert_eq!(pmax.lines().count(), 1 + 2 * 12);
+    assert!(md.contains("**One controller across P_max.**") && md.contains("| proposed, one controller |"), "{md}");
+    assert!(md.contains("## Held-out draws") && md.contains("mean 0.800, worst 0.500"), "{md}");
+    for f in render::DRAWS_FILES {
+        assert!(out.join(f).exists(), "{f} not copied");
+    }
     // The fractions: of the proposed ceiling (1.8) and of the own one (fpa's: 1.5).
     let frac: Vec<render::FractionRow> =
         csv::Reader::from_path(out.join("fraction_of_optimizer.csv")).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
@@ -398,6 +451,8 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     assert!(err.contains("fig8_sum_rate_vs_pmax.svg: missing"), "{err}");
     assert!(err.contains("latency.csv"), "{err}");
     assert!(err.contains("tr_sweep.csv: no data rows"), "{err}");
+    std::fs::remove_file(out.join("draws_fraction.png")).unwrap();
+    assert!(render::check(&out).unwrap_err().contains("draws_fraction.png: missing"));
     assert_eq!(CSV_FILES.len(), 10);
 
     // A corrupt job output is an error, not a panic.

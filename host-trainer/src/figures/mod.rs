@@ -48,6 +48,11 @@ pub const ERROR_LEVELS: [(Option<f32>, f32); 5] =
     [(None, 0.0), (Some(-20.0), 0.5), (Some(-15.0), 1.0), (Some(-10.0), 2.0), (Some(-5.0), 5.0)];
 /// Seed of the imperfect-information noise.
 pub const ERROR_SEED: u64 = 7;
+/// Held-out draws of the base scenario's distribution (issue 22's 100, from its seed), and
+/// the quick plan's.
+pub const DRAWS: u32 = 100;
+pub const DRAWS_QUICK: u32 = 2;
+pub const DRAW_SEED: u64 = 7_000_000;
 
 fn parse_policy(s: &str) -> Option<Policy> {
     Policy::ALL.into_iter().find(|p| p.name() == s)
@@ -230,6 +235,13 @@ pub enum Job {
     /// The proposed default run, the heuristic and the optimiser on noisy CSI and positions
     /// ([`ERROR_LEVELS`]).
     Errors { method: Method },
+    /// Figs. 8–9's one-controller line (issue 22): the proposed default run's blobs, trained
+    /// at the base point only, evaluated at every P_max point beside that point's own run.
+    OneController { method: Method },
+    /// The proposed default run on `draws` held-out draws of the base scenario's distribution,
+    /// each beside its own optimiser (`sixdma eval --draws`): the histogram of the fractions.
+    /// Only in plans whose base scenario has a `[distribution]`.
+    Draws { method: Method, draws: u32 },
 }
 
 impl Job {
@@ -241,6 +253,8 @@ impl Job {
             Job::Latency { method, repeats } => format!("latency-{}-r{repeats}", method.tag()),
             Job::Trajectory { method } => format!("trajectory-{}", method.tag()),
             Job::Errors { method } => format!("errors-{}", method.tag()),
+            Job::OneController { method } => format!("onectl-{}", method.tag()),
+            Job::Draws { method, draws } => format!("draws-{}-n{draws}", method.tag()),
         }
     }
 
@@ -248,7 +262,7 @@ impl Job {
     pub fn parse(id: &str) -> Result<Job, String> {
         let bad = || {
             format!(
-                "`{id}` is not a figures job id (e.g. proposed-p40-tr10-iso-s0-t6, proposed-p40-tr10-iso-s0-e100, optimizer-p40-tr10-iso, optimizer-fpa-p40-tr10-iso, latency-t6-r20000, trajectory-t6, errors-t6)"
+                "`{id}` is not a figures job id (e.g. proposed-p40-tr10-iso-s0-t6, proposed-p40-tr10-iso-s0-e100, optimizer-p40-tr10-iso, optimizer-fpa-p40-tr10-iso, latency-t6-r20000, trajectory-t6, errors-t6, onectl-t6, draws-t6-n100)"
             )
         };
         let parts: Vec<&str> = id.split('-').collect();
@@ -260,6 +274,11 @@ impl Job {
             }
             ["trajectory", m] => Job::Trajectory { method: method(m)? },
             ["errors", m] => Job::Errors { method: method(m)? },
+            ["onectl", m] => Job::OneController { method: method(m)? },
+            ["draws", m, n] => Job::Draws {
+                method: method(m)?,
+                draws: num(n, "n").and_then(|n| u32::try_from(n).ok()).filter(|n| *n > 0).ok_or_else(bad)?,
+            },
             [policy, scheme @ .., p, tr, pat] if parse_policy(policy).is_some() => Job::Baseline {
                 policy: parse_policy(policy).ok_or_else(bad)?,
                 scheme: if scheme.is_empty() { Scheme::Proposed } else { parse_scheme(&scheme.join("-")).map_err(|_| bad())? },
@@ -282,7 +301,11 @@ impl Job {
     /// Jobs whose outputs this one reads (`default`: the plan's base point).
     pub fn depends_on(&self, default: GridPoint) -> Vec<Job> {
         match self {
-            Job::Latency { method, .. } | Job::Trajectory { method } | Job::Errors { method } => vec![proposed_default(default, *method)],
+            Job::Latency { method, .. }
+            | Job::Trajectory { method }
+            | Job::Errors { method }
+            | Job::OneController { method }
+            | Job::Draws { method, .. } => vec![proposed_default(default, *method)],
             _ => Vec::new(),
         }
     }
@@ -446,6 +469,10 @@ impl Plan {
         }
         add(Job::Trajectory { method: teacher });
         add(Job::Errors { method: teacher });
+        add(Job::OneController { method: teacher });
+        if ScenarioFile::parse(config.base_toml())?.distribution.is_some() {
+            add(Job::Draws { method: teacher, draws: if config.quick { DRAWS_QUICK } else { DRAWS } });
+        }
         // The default method: every scheme at every sweep point, the rotation-only scheme at the
         // other pattern, more seeds at the default point.
         let pattern = config.pattern_point()?;
@@ -721,6 +748,8 @@ pub fn run_job(id: &str, out: &Path, eval_episodes: u32, stop: Arc<AtomicBool>) 
         }
         Job::Trajectory { method } => trajectory_job(id, out, default.scenario(base)?, proposed_default(default, method))?,
         Job::Errors { method } => errors_job(id, out, default.scenario(base)?, proposed_default(default, method), eval_episodes)?,
+        Job::OneController { method } => one_controller_job(id, out, &plan.config, proposed_default(default, method), eval_episodes)?,
+        Job::Draws { method, draws } => draws_job(id, out, base, proposed_default(default, method), draws)?,
     };
     let wall_s = t0.elapsed().as_secs_f64();
     write_json(&job_dir(out, id).join("done.json"), &Done { id: id.into(), eval_episodes, wall_s })?;
@@ -905,6 +934,75 @@ fn trajectory_job(id: &str, out: &Path, scenario: Scenario, dep: Job) -> Result<
     };
     write_json(&job_dir(out, id).join("trajectory.json"), &output)?;
     Ok(format!("recorded {} slots of the learned and the optimiser's flights", scenario.slots))
+}
+
+/// The one-controller line's evaluations: one per P_max point, the same blobs at each.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OneControllerOutput {
+    pub id: String,
+    /// The run whose blobs were evaluated (its job id).
+    pub weights: String,
+    /// Policy `proposed, one controller`, method [`ONE_CONTROLLER`], one per point.
+    pub points: Vec<EvalOutput>,
+}
+
+/// The method tag of the one-controller line's rows.
+pub const ONE_CONTROLLER: &str = "one controller";
+
+fn one_controller_job(id: &str, out: &Path, config: &PlanConfig, dep: Job, eval_episodes: u32) -> Result<String, String> {
+    let weights = trained_weights(out, dep)?;
+    let Job::Train { scheme, seed, method, .. } = dep else { return Err(format!("{id}: depends on a training job")) };
+    let mut points = Vec::new();
+    for point in config.p_points()? {
+        let per_episode =
+            crate::eval::evaluate_episodes(&weights, point.scenario(config.base_toml())?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
+        let mut e = EvalOutput::learned(id, scheme, method, point, seed, per_episode);
+        e.method = ONE_CONTROLLER.into();
+        points.push(e);
+    }
+    let n = points.len();
+    write_json(&job_dir(out, id).join("one_controller.json"), &OneControllerOutput { id: id.into(), weights: dep.id(), points })?;
+    Ok(format!("evaluated the blobs of {} at {n} P_max points", dep.id()))
+}
+
+/// The held-out draws' summary (`sixdma eval --draws --json`'s fields the figures use).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DrawsOutput {
+    pub id: String,
+    pub weights: String,
+    pub draws: u32,
+    pub first_draw_seed: u64,
+    pub mean_fraction_of_optimizer: f32,
+    pub worst_fraction_of_optimizer: f32,
+    pub p10_fraction_of_optimizer: f32,
+    pub worst_draw_seed: u64,
+    pub sensing_met_fraction: f32,
+    pub hard_violations: u32,
+    pub destination_misses: u32,
+}
+
+fn draws_job(id: &str, out: &Path, base: &str, dep: Job, draws: u32) -> Result<String, String> {
+    let weights = trained_weights(out, dep)?;
+    let site = ScenarioFile::parse(base)?;
+    let dir = job_dir(out, id);
+    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let (rows, s) = crate::eval::evaluate_draws(&weights, &site, draws, DRAW_SEED, InferenceMode::F32)?;
+    crate::eval::plot_draws(&dir, &rows, &s, &dep.id())?;
+    let summary = DrawsOutput {
+        id: id.into(),
+        weights: dep.id(),
+        draws,
+        first_draw_seed: DRAW_SEED,
+        mean_fraction_of_optimizer: s.mean_fraction_of_optimizer,
+        worst_fraction_of_optimizer: s.worst_fraction_of_optimizer,
+        p10_fraction_of_optimizer: s.p10_fraction_of_optimizer,
+        worst_draw_seed: s.worst_draw_seed,
+        sensing_met_fraction: s.sensing_met_fraction,
+        hard_violations: s.hard_violations,
+        destination_misses: s.destination_misses,
+    };
+    write_json(&job_dir(out, id).join("draws.json"), &summary)?;
+    Ok(format!("{draws} draws: mean fraction {:.3}, worst {:.3}", s.mean_fraction_of_optimizer, s.worst_fraction_of_optimizer))
 }
 
 fn errors_job(id: &str, out: &Path, scenario: Scenario, dep: Job, eval_episodes: u32) -> Result<String, String> {

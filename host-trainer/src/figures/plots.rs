@@ -82,6 +82,7 @@ pub fn color_of(name: &str) -> RGBColor {
         "optimizer" => RGBColor(23, 23, 23),
         "isotropic" | "iso" => RGBColor(31, 119, 180),
         "3gpp" => RGBColor(255, 127, 14),
+        "one-controller" => RGBColor(255, 127, 14),
         _ => RGBColor(188, 189, 34),
     }
 }

@@ -192,7 +192,11 @@ pub const FIGURES: [&str; 13] = [
     "imperfect_information_gamma_met",
 ];
 
-/// Every file `render` writes into the output folder.
+/// What `render` copies from the held-out draws' job (a base scenario with a distribution).
+pub const DRAWS_FILES: [&str; 3] = ["draws.csv", "draws_fraction.png", "draws_fraction.svg"];
+
+/// Every file `render` writes into the output folder (and [`DRAWS_FILES`] where the plan has
+/// a draws job).
 pub fn expected_files() -> Vec<String> {
     let mut files: Vec<String> = CSV_FILES.iter().map(|s| s.to_string()).collect();
     for f in FIGURES {
@@ -214,6 +218,10 @@ struct Inputs {
     latency: LatencyOutput,
     trajectory: TrajectoryOutput,
     errors: ErrorsOutput,
+    /// Figs. 8–9's one-controller line.
+    one_controller: OneControllerOutput,
+    /// The held-out draws (a base scenario with a distribution only), and their job's folder.
+    draws: Option<(DrawsOutput, std::path::PathBuf)>,
 }
 
 fn read_rows<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, String> {
@@ -237,7 +245,7 @@ fn load(out: &Path) -> Result<Inputs, String> {
         ));
     }
     let (mut evals, mut metrics, mut rounds) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
-    let (mut latency, mut trajectory, mut errors) = (None, None, None);
+    let (mut latency, mut trajectory, mut errors, mut one_controller, mut draws) = (None, None, None, None, None);
     for job in plan.parsed()? {
         let id = job.id();
         let dir = job_dir(out, &id);
@@ -259,6 +267,8 @@ fn load(out: &Path) -> Result<Inputs, String> {
             Job::Latency { .. } => latency = Some(read_json::<LatencyOutput>(&dir.join("latency.json"))?),
             Job::Trajectory { .. } => trajectory = Some(read_json::<TrajectoryOutput>(&dir.join("trajectory.json"))?),
             Job::Errors { .. } => errors = Some(read_json::<ErrorsOutput>(&dir.join("errors.json"))?),
+            Job::OneController { .. } => one_controller = Some(read_json::<OneControllerOutput>(&dir.join("one_controller.json"))?),
+            Job::Draws { .. } => draws = Some((read_json::<DrawsOutput>(&dir.join("draws.json"))?, dir.clone())),
         }
     }
     Ok(Inputs {
@@ -269,6 +279,8 @@ fn load(out: &Path) -> Result<Inputs, String> {
         latency: latency.ok_or("the plan has no latency job")?,
         trajectory: trajectory.ok_or("the plan has no trajectory job")?,
         errors: errors.ok_or("the plan has no imperfect-information job")?,
+        one_controller: one_controller.ok_or("the plan has no one-controller job")?,
+        draws,
     })
 }
 
@@ -291,6 +303,7 @@ pub fn series_name(e: &EvalOutput) -> String {
         "reward" => format!("{}, Algorithm 1", e.scheme),
         "baseline" if e.policy == "optimizer" && e.scheme != "proposed" => format!("optimizer, {}", e.scheme),
         "baseline" => e.policy.clone(),
+        ONE_CONTROLLER => format!("{}, one controller", e.scheme),
         _ => e.scheme.clone(),
     }
 }
@@ -301,6 +314,7 @@ fn series_color(r: &SweepRow) -> plotters::style::RGBColor {
         "reward" => color_of("algorithm-1"),
         "baseline" if r.policy == "optimizer" || r.policy.starts_with("optimizer,") => color_of(&r.scheme),
         "baseline" => color_of(&r.policy),
+        ONE_CONTROLLER => color_of("one-controller"),
         _ => color_of(&r.scheme),
     }
 }
@@ -879,7 +893,9 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
     )?);
 
     // P_max sweep (Figs. 8, 9) and T_r sweep (Fig. 10), the paper's line and ceilings included.
-    let p_rows = rows_at(&inp, &cfg.p_points()?, &SCHEMES)?;
+    let mut p_rows = rows_at(&inp, &cfg.p_points()?, &SCHEMES)?;
+    // Figs. 8–9's one-controller line: the default point's blobs at every P_max.
+    p_rows.extend(inp.one_controller.points.iter().map(sweep_row));
     let t_rows = rows_at(&inp, &cfg.t_points()?, &SCHEMES)?;
     write_csv(&csv_path("pmax_sweep.csv"), &p_rows)?;
     write_csv(&csv_path("tr_sweep.csv"), &t_rows)?;
@@ -1104,10 +1120,69 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
         written.push(out.join(name));
     }
 
+    // The held-out draws' histogram and rows, from their job's folder.
+    if let Some((_, dir)) = &inp.draws {
+        for name in DRAWS_FILES {
+            let (from, to) = (dir.join(name), out.join(name));
+            std::fs::copy(&from, &to).map_err(|e| format!("cannot copy {} to {}: {e}", from.display(), to.display()))?;
+            written.push(to);
+        }
+    }
+
     let md = results_md(out, &inp, &conv, &rounds, &p_rows, &t_rows, &pat_rows, &frac, &value, &err_rows, &lat)?;
     write_atomic(&out.join("RESULTS.md"), md.as_bytes())?;
     written.push(out.join("RESULTS.md"));
     Ok(written)
+}
+
+/// One controller across P_max (issue 22): the default point's blobs at every point, each
+/// against that point's proposed ceiling, beside the point's own run.
+fn one_controller_section(inp: &Inputs, frac: &[FractionRow], trained_at_mw: u32) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "\n**One controller across P_max.** `proposed, one controller` is one set of blobs ({}, trained at {trained_at_mw} mW only) \
+         evaluated at every P_max, beside each point's own run (`proposed`); fraction of each point's proposed ceiling:\n",
+        inp.one_controller.weights
+    );
+    let _ = writeln!(s, "| P_max (mW) | one controller | per-point run |\n|---|---|---|");
+    let at = |policy: &str, p: u32| {
+        frac.iter()
+            .find(|f| f.sweep == "p_max" && f.policy == policy && f.p_max_mw == p)
+            .map_or("—".to_string(), |f| format!("{:.3}", f.fraction_of_optimizer))
+    };
+    for e in &inp.one_controller.points {
+        let p = e.point.p_max_mw;
+        let _ = writeln!(s, "| {p} | {} | {} |", at(&format!("{}, one controller", e.scheme), p), at(&e.scheme, p));
+    }
+    s
+}
+
+/// The held-out draws of the base scenario's distribution (issue 22's histogram).
+fn draws_section(d: &DrawsOutput) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "\n## Held-out draws of the scenario's distribution\n");
+    let _ = writeln!(
+        s,
+        "{} ({}) on {} draws from seed {}, each against its own optimiser (`sixdma eval RUN --draws {} --draw-seed {}`): \
+         mean {:.3}, worst {:.3} (draw {}), 10th percentile {:.3}; Γ_min met in {:.1} % of slots; {} hard violations, {} destination misses. \
+         Data: `draws.csv`.\n",
+        d.weights,
+        "f32",
+        d.draws,
+        d.first_draw_seed,
+        d.draws,
+        d.first_draw_seed,
+        d.mean_fraction_of_optimizer,
+        d.worst_fraction_of_optimizer,
+        d.worst_draw_seed,
+        d.p10_fraction_of_optimizer,
+        100.0 * d.sensing_met_fraction,
+        d.hard_violations,
+        d.destination_misses
+    );
+    s.push_str(&img("draws_fraction"));
+    s
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -1369,6 +1444,10 @@ fn results_md(
     s.push_str(&table(p_rows, |r| r.p_max_mw.to_string(), "P_max (mW)", |r| (r.sensing_snr_db_mean, Some(r.sensing_snr_db_std))));
     let _ = writeln!(s, "\nSlots meeting Γ_min (fraction):\n");
     s.push_str(&table(p_rows, |r| r.p_max_mw.to_string(), "P_max (mW)", |r| (r.sensing_met_fraction, None)));
+    s.push_str(&one_controller_section(inp, frac, d.p_max_mw));
+    if let Some((draws, _)) = &inp.draws {
+        s.push_str(&draws_section(draws));
+    }
 
     let _ = writeln!(s, "\n## Fig. 10: sum rate versus T_r (P_max = {} mW)\n", d.p_max_mw);
     s.push_str(&img("fig10_sum_rate_vs_tr"));
@@ -1587,7 +1666,12 @@ fn check_csv<T: DeserializeOwned + Serialize>(path: &Path) -> Result<usize, Stri
 pub fn check(out: &Path) -> Result<String, String> {
     let mut problems = Vec::new();
     let mut rows_total = 0;
-    for name in expected_files() {
+    let mut expected = expected_files();
+    // A plan with held-out draws also renders their histogram and rows.
+    if Plan::read(out).is_ok_and(|p| p.parsed().is_ok_and(|jobs| jobs.iter().any(|j| matches!(j, Job::Draws { .. })))) {
+        expected.extend(DRAWS_FILES.iter().map(|f| f.to_string()));
+    }
+    for name in expected {
         let path = out.join(&name);
         match std::fs::metadata(&path) {
             Err(_) => problems.push(format!("{}: missing", path.display())),
