@@ -1164,11 +1164,10 @@ fn draws_section(d: &DrawsOutput) -> String {
     let _ = writeln!(s, "\n## Held-out draws of the scenario's distribution\n");
     let _ = writeln!(
         s,
-        "{} ({}) on {} draws from seed {}, each against its own optimiser (`sixdma eval RUN --draws {} --draw-seed {}`): \
+        "{} (f32) on {} draws from seed {}, each against its own optimiser (`sixdma eval RUN --draws {} --draw-seed {}`): \
          mean {:.3}, worst {:.3} (draw {}), 10th percentile {:.3}; Γ_min met in {:.1} % of slots; {} hard violations, {} destination misses. \
          Data: `draws.csv`.\n",
         d.weights,
-        "f32",
         d.draws,
         d.first_draw_seed,
         d.draws,
