@@ -99,6 +99,9 @@ pub struct Episode {
     /// When each UAV is in the system ([`Episode::with_presence`]; the campaign scenario's
     /// windows otherwise).
     pub windows: [[u32; 2]; UAVS],
+    /// Bit m: UAV m is released when it arrives ([`Episode::with_presence`]; the campaign
+    /// scenario's flags otherwise).
+    pub released: u8,
     pub schedule: Vec<ScheduledFault>,
 }
 
@@ -116,6 +119,9 @@ pub struct Campaign {
     pub replay_every: u32,
     /// Every episode also draws which UAVs are in the system when (`--presence`, issue 23).
     pub presence: bool,
+    /// With `presence`: the episodes with drawn windows also draw which UAVs are released on
+    /// arrival (`--release-on-arrival`).
+    pub release_on_arrival: bool,
     /// A bug planted for the shrinker's test: one hard violation for every slot in which a
     /// fault of kind index `.0` and another of kind index `.1` ([`FaultKind::index`]) are
     /// both active. Not reachable from the command line.
@@ -133,6 +139,7 @@ impl Campaign {
             trained: None,
             replay_every: 100,
             presence: false,
+            release_on_arrival: false,
             planted_overlap: None,
         }
     }
@@ -140,7 +147,7 @@ impl Campaign {
     /// Episode `index` of this campaign ([`Episode::draw`], with its windows when `presence`).
     pub fn episode(&self, index: u32) -> Episode {
         let ep = Episode::draw(self.seed, index, self.trained.is_some(), &self.scenario);
-        if self.presence { ep.with_presence(self.seed, &self.scenario) } else { ep }
+        if self.presence { ep.with_presence(self.seed, &self.scenario, self.release_on_arrival) } else { ep }
     }
 }
 
@@ -201,15 +208,27 @@ impl Episode {
         };
         let (targets_m, target_redraws) = draw_targets(&mut rng, s);
         let schedule = draw_schedule(&mut stream(seed, index, 2), s);
-        Self { index, plant_seed, mode, pool_index, weights, targets_m, target_redraws, windows: s.uav_window_slots, schedule }
+        Self {
+            index,
+            plant_seed,
+            mode,
+            pool_index,
+            weights,
+            targets_m,
+            target_redraws,
+            windows: s.uav_window_slots,
+            released: s.uav_released_on_arrival,
+            schedule,
+        }
     }
 
     /// This episode with drawn windows (its own stream, so the instance and the schedule stay
     /// as they are): half the episodes keep every UAV; in the others each UAV is, with equal
     /// odds, there throughout, absent throughout, joining in the first half, leaving in the
     /// second half, or both. A window the scenario's validation refuses (too short for the
-    /// mission) is kept whole.
-    pub fn with_presence(mut self, seed: u64, s: &Scenario) -> Self {
+    /// mission) is kept whole. With `release`, in those same episodes each UAV is also released
+    /// on arrival with even odds (a stream of its own: the windows are the same either way).
+    pub fn with_presence(mut self, seed: u64, s: &Scenario, release: bool) -> Self {
         let mut rng = stream(seed, self.index, 4);
         if coin(&mut rng) {
             return self;
@@ -232,12 +251,20 @@ impl Episode {
                 self.windows[m] = before;
             }
         }
+        if release {
+            let mut rng = stream(seed, self.index, 5);
+            for m in 0..UAVS {
+                if coin(&mut rng) {
+                    self.released |= 1 << m;
+                }
+            }
+        }
         self
     }
 
     /// The scenario of the episode: the campaign's with its targets (and its windows).
     pub fn scenario(&self, s: &Scenario) -> Scenario {
-        Scenario { targets_m: self.targets_m, uav_window_slots: self.windows, ..*s }
+        Scenario { targets_m: self.targets_m, uav_window_slots: self.windows, uav_released_on_arrival: self.released, ..*s }
     }
 
     /// One line for reports.
@@ -254,8 +281,10 @@ impl Episode {
         };
         let t: Vec<String> = self.targets_m.iter().map(|t| format!("({:.1}, {:.1}, {:.1})", t.x, t.y, t.z)).collect();
         let w: Vec<String> = self.windows.iter().map(|[j, l]| format!("[{j}, {l})")).collect();
+        let released: Vec<String> = (0..UAVS).filter(|m| self.released & (1 << m) != 0).map(|m| m.to_string()).collect();
+        let released = if released.is_empty() { String::new() } else { format!(", released on arrival: UAV {}", released.join(", ")) };
         format!(
-            "episode {}: plant seed {}, numeric {}, weights {weights}, targets_m {} ({} redraws), windows {}",
+            "episode {}: plant seed {}, numeric {}, weights {weights}, targets_m {} ({} redraws), windows {}{released}",
             self.index,
             self.plant_seed,
             self.mode.name(),
@@ -331,6 +360,8 @@ pub struct EpisodeOutcome {
     pub injected: InjectedCounts,
     /// The trace hash (FNV-1a 64 of the episode's trace before its end line).
     pub hash: u64,
+    /// UAV-slots a UAV released on arrival was gone before its window's end.
+    pub released_uav_slots: u32,
     /// The message of a panic, caught.
     pub panic: Option<String>,
     /// A run that stopped early (the plant refused a step; trained blobs refused).
@@ -432,6 +463,7 @@ pub fn run_episode(loaded: &Loaded<'_>, ep: &Episode, schedule: &[ScheduledFault
             responses: responses_total(&r.summary.responses),
             injected: r.injected,
             hash: r.episode_hashes.first().copied().unwrap_or(0),
+            released_uav_slots: r.released_uav_slots,
             panic: None,
             error: None,
         },
@@ -470,6 +502,9 @@ pub struct CampaignReport {
     /// f32, fixed.
     pub episodes_by_mode: [u32; 2],
     pub injected: InjectedCounts,
+    /// UAV-slots in which a UAV released on arrival had already left, and the episodes with any.
+    pub released_uav_slots: u64,
+    pub released_episodes: u32,
     /// (episode index, why) of every failing episode, in episode order.
     pub failures: Vec<(u32, String)>,
 }
@@ -507,6 +542,12 @@ impl CampaignReport {
             "injected: telemetry stale or missing {} UAV-slots, jumps {} UAV-slots, CSI rows {}, actuator commands {}, encoder slots {}, bad blobs {}\n",
             i.telemetry_slots, i.telemetry_jumps, i.csi_rows, i.actuator_commands, i.encoder_slots, i.bad_blobs
         ));
+        if self.released_episodes > 0 {
+            o.push_str(&format!(
+                "released on arrival before their leave slot: {} UAV-slots in {} episodes\n",
+                self.released_uav_slots, self.released_episodes
+            ));
+        }
         o.push_str(&format!(
             "replayed from the seed: {} episodes, {} differed; stopped early: {}\n",
             self.replays, self.replay_mismatches, self.errors
@@ -534,6 +575,8 @@ impl CampaignReport {
         self.episodes_by_weights[ep.weights.index()] += 1;
         self.episodes_by_mode[(ep.mode == InferenceMode::Fixed) as usize] += 1;
         self.injected.add(&out.injected);
+        self.released_uav_slots += out.released_uav_slots as u64;
+        self.released_episodes += (out.released_uav_slots > 0) as u32;
         if out.failed() {
             self.failures.push((ep.index, out.why()));
         }
@@ -561,6 +604,8 @@ impl CampaignReport {
             self.episodes_by_mode[i] += o.episodes_by_mode[i];
         }
         self.injected.add(&o.injected);
+        self.released_uav_slots += o.released_uav_slots;
+        self.released_episodes += o.released_episodes;
         self.failures.extend(o.failures.iter().cloned());
     }
 }

@@ -65,6 +65,8 @@ campaign options:
                            0: never)
   --presence               each episode also draws which UAVs are in the system when (half the
                            episodes: per UAV there throughout, absent, joining, leaving, or both)
+  --release-on-arrival     with --presence: those episodes also release each UAV on arrival
+                           with even odds (`uav.released_on_arrival`)
   --replay-campaign S:E    run episode E of campaign S alone and print its report
   --fault-schedule SPEC    with --replay-campaign: this schedule instead of the episode's own,
                            KIND[:K]@ONSET#TARGET,… (a shrunk failure prints one)
@@ -345,6 +347,10 @@ fn cmd_campaign(mut args: Args) -> Result<(), Failure> {
     let weights_dir = args.value("--weights").map_err(usage)?;
     let mut c = Campaign::new(1, 1);
     c.presence = args.flag("--presence");
+    c.release_on_arrival = args.flag("--release-on-arrival");
+    if c.release_on_arrival && !c.presence {
+        return Err(usage("--release-on-arrival needs --presence"));
+    }
     c.trained = match &weights_dir {
         None => None,
         Some(dir) => {
@@ -354,7 +360,9 @@ fn cmd_campaign(mut args: Args) -> Result<(), Failure> {
             Some(w)
         }
     };
-    let weights_arg = weights_dir.map(|d| format!(" --weights {d}")).unwrap_or_default() + if c.presence { " --presence" } else { "" };
+    let weights_arg = weights_dir.map(|d| format!(" --weights {d}")).unwrap_or_default()
+        + if c.presence { " --presence" } else { "" }
+        + if c.release_on_arrival { " --release-on-arrival" } else { "" };
     if let Some(spec) = replay {
         let (seed, index) = spec
             .split_once(':')

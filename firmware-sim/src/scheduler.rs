@@ -175,6 +175,8 @@ pub struct RunResult {
     /// The environment's own counters, summed over episodes (cross-check of the audit).
     pub env_hard_violations: u32,
     pub env_destination_misses: u32,
+    /// UAV-slots in which a UAV released on arrival had left before its window's end.
+    pub released_uav_slots: u32,
     pub budget: BudgetReport,
     /// Priced instructions of every slot: (episode, cost).
     pub slot_costs: Vec<(u32, SlotCost)>,
@@ -214,7 +216,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
     let mut slot_costs = Vec::new();
     let mut trace = config.keep_trace.then(String::new);
     let mut episode_hashes = Vec::new();
-    let (mut env_hard, mut env_misses) = (0, 0);
+    let (mut env_hard, mut env_misses, mut released_uav_slots) = (0, 0, 0u32);
     // The virtual clock: slot n of the run is released at n · period.
     let period_us = config.timing.period_us.round() as u64;
     let mut release_us = 0u64;
@@ -232,6 +234,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
         let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
         plan.extend(&config.fault_schedule, &config.scenario);
         while !env.done() {
+            released_uav_slots += (env.scenario().active_at(env.slot()).bits() & !env.active().bits()).count_ones();
             let before: Vec<usize> = wall.ns.iter().map(Vec::len).collect();
             let mut hooks = HostHooks {
                 faults: &config.faults,
@@ -288,6 +291,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
         summary: total,
         env_hard_violations: env_hard,
         env_destination_misses: env_misses,
+        released_uav_slots,
         budget,
         slot_costs,
         trace,

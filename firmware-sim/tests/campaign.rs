@@ -212,6 +212,41 @@ fn presence_campaigns_draw_valid_windows_and_pass() {
     assert!(stdout.contains("PASS"), "{stdout}");
 }
 
+/// UAVs released on arrival as a campaign dimension (`--release-on-arrival`, with
+/// `--presence`): the episodes that draw windows (about half) draw the flags too, from their
+/// own stream, so the windows, the instance and the schedule stay those of the presence
+/// campaign.
+#[test]
+fn release_campaigns_flag_only_presence_episodes_and_pass() {
+    let mut presence = Campaign::new(400, 9);
+    presence.presence = true;
+    let mut release = presence.clone();
+    release.release_on_arrival = true;
+    let mut flagged = 0;
+    for index in 0..400 {
+        let (a, b) = (presence.episode(index), release.episode(index));
+        assert_eq!((a.windows, a.plant_seed, a.schedule.clone(), a.released), (b.windows, b.plant_seed, b.schedule.clone(), 0));
+        if b.released != 0 {
+            flagged += 1;
+            assert!(b.describe().contains("released on arrival: UAV"), "{}", b.describe());
+            b.scenario(&release.scenario).validate().unwrap();
+        }
+    }
+    assert!((100..=280).contains(&flagged), "{flagged} of 400 episodes with flags");
+    let out = sim(&["campaign", "--campaign", "400", "--campaign-seed", "9", "--presence", "--release-on-arrival"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("PASS"), "{stdout}");
+    // UAVs did leave before their windows' ends (the plant's release is exercised).
+    let line =
+        stdout.lines().find(|l| l.starts_with("released on arrival before their leave slot: ")).unwrap_or_else(|| panic!("{stdout}"));
+    let slots: u64 = line.split(' ').nth(7).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{line}"));
+    assert!(slots > 0, "{line}");
+    let out = sim(&["campaign", "--campaign", "10", "--release-on-arrival"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("needs --presence"));
+}
+
 /// F8 and F9 (issue 23), each a minimal schedule of a presence campaign that failed before its
 /// fix; each replays clean, bit for bit against its golden trace.
 /// - F8: a jump at the slot a UAV joins was its first fix, trusted alone; the UAV flew out of
