@@ -8,7 +8,9 @@
 //! at most v_max·Δt), so the controller keeps the best parameters it has found and goes on
 //! improving them, a few candidates per slot:
 //! - the actor's beams and the kept parameters' beams are scored on this slot's channels; the
-//!   better one wins (the actor's, when it wins, restarts the search around its parameters);
+//!   better one wins (the actor's, when it wins, restarts the search around its parameters).
+//!   When a UAV joins or leaves, the UAVs that stay keep their parameters and the others take
+//!   the actor's;
 //! - then [`HEAD_PROBES`] probes of a coordinate pattern search: one share or λ of a present
 //!   UAV ± the step per probe, in turn; a full cycle without a gain halves the step, down to
 //!   [`STEP_MIN`], where the search goes on (the channels drift).
@@ -163,9 +165,10 @@ fn present(h_uav: &Rows) -> (u8, [u8; UAVS], usize) {
 impl HeadSearch {
     /// The slot's two starts (module docs): `beams` (the controller's shielded beams from the
     /// actor's parameters `actor` on the beam observation `obs_beam`) against the kept
-    /// parameters' beams, by `scorer`; a new active set (rows of `scorer` that are zero are
-    /// absent UAVs) clears the memory, and the actor's output, when it wins, restarts the
-    /// search around it. Returns the better candidate (beams before the guard).
+    /// parameters' beams, by `scorer`. Under a new active set (rows of `scorer` that are zero
+    /// are absent UAVs) the kept start is the staying UAVs' kept parameters with the actor's
+    /// for the others. The actor's output, when it wins, restarts the search around it.
+    /// Returns the better candidate (beams before the guard).
     #[inline(never)]
     pub fn starts(
         &mut self,
@@ -177,10 +180,21 @@ impl HeadSearch {
     ) -> Best {
         let (active, _, _) = present(scorer.h_uav);
         let from_actor = (scorer.score(beams), *beams);
-        if self.active == Some(active) {
-            let w = head_beams(scenario, &self.params, obs_beam);
+        if let Some(kept_set) = self.active {
+            // A new set: the UAVs that stay keep their parameters, the others take the actor's.
+            let mut p = *actor;
+            for m in 0..UAVS {
+                if kept_set & active & (1 << m) != 0 {
+                    p[m] = self.params[m];
+                    p[UAVS + m] = self.params[UAVS + m];
+                }
+            }
+            let w = head_beams(scenario, &p, obs_beam);
             let v = scorer.score(&w);
             if v >= from_actor.0 {
+                if kept_set != active {
+                    *self = HeadSearch { params: p, active: Some(active), ..HeadSearch::new() };
+                }
                 return (v, w);
             }
         }

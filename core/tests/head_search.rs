@@ -14,15 +14,16 @@ use sixdma_core::shield::shield_beams;
 use sixdma_core::slot::beams_from_action;
 
 /// One hovering episode of the traffic windows with drifting "actor" parameters: per slot the
-/// searched score, the actor's score, and the beams sent.
-fn episode(probes: usize) -> (Vec<(f32, f32)>, Vec<Rows>) {
+/// searched score, the actor's score, the beams sent, and the active set's bits.
+fn episode(probes: usize) -> (Vec<(f32, f32)>, Vec<Rows>, Vec<u8>) {
     let s = Scenario { uav_window_slots: Scenario::paper_default().traffic_windows(), ..Scenario::paper_default() };
     let mut env = Env::new(s, Scheme::Proposed).unwrap();
     env.reset(2_000_000);
     let mut rng = SplitMix64::new(7);
     let mut search = HeadSearch::new();
-    let (mut scores, mut sent) = (Vec::new(), Vec::new());
+    let (mut scores, mut sent, mut sets) = (Vec::new(), Vec::new(), Vec::new());
     while !env.done() {
+        sets.push(env.active().bits());
         let (hu, ht) = env.channels();
         let obs = env.observe();
         let actor: [f32; HEAD_PARAMS] = core::array::from_fn(|_| 0.6 * rng.symmetric_f32());
@@ -48,16 +49,21 @@ fn episode(probes: usize) -> (Vec<(f32, f32)>, Vec<Rows>) {
         command.beams = best.1;
         env.step_commanded(&command).unwrap();
     }
-    (scores, sent)
+    (scores, sent, sets)
 }
 
 #[test]
 fn the_search_never_scores_below_the_actor_and_gains_over_the_episode() {
     for probes in [0, 1, 4] {
-        let (scores, _) = episode(probes);
+        let (scores, _, sets) = episode(probes);
         for (k, (searched, actor)) in scores.iter().enumerate() {
             assert!(searched >= actor, "probes {probes}, slot {k}: {searched} below the actor's {actor}");
         }
+        // Where a UAV joins or leaves, the UAVs that stay keep what was found for them: the
+        // search can beat the actor in those slots too (a cleared memory could only match it).
+        let changes: Vec<usize> = (1..sets.len()).filter(|&k| sets[k] != sets[k - 1]).collect();
+        assert_eq!(changes.len(), 5, "{sets:?}");
+        assert!(changes.iter().any(|&k| scores[k].0 > scores[k].1), "probes {probes}: no gain where the set changed");
         let (searched, actor): (f32, f32) = scores.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x.max(0.0).ln(), b + y.max(0.0).ln()));
         assert!(searched > actor, "probes {probes}: no gain ({searched} vs {actor})");
     }
@@ -68,8 +74,8 @@ fn the_search_never_scores_below_the_actor_and_gains_over_the_episode() {
 
 #[test]
 fn the_search_is_deterministic() {
-    let (a, wa) = episode(1);
-    let (b, wb) = episode(1);
+    let (a, wa, _) = episode(1);
+    let (b, wb, _) = episode(1);
     assert_eq!(a, b);
     assert_eq!(wa, wb);
 }
