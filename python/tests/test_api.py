@@ -213,6 +213,8 @@ def test_traffic_agents_join_and_leave_within_the_parallel_api():
     with warnings.catch_warnings():
         warnings.filterwarnings("error", message=".*(Live agent|dead last turn|revived).*")
         parallel_api_test(sixdma.parallel_env(scenario=traffic), num_cycles=200)
+        # And where a UAV also leaves once it arrives (released on arrival).
+        parallel_api_test(sixdma.parallel_env(scenario=ROOT / "scenarios" / "delivery.toml"), num_cycles=200)
     env = sixdma.parallel_env(scenario=traffic)
     obs, infos = env.reset(seed=4)
     assert env.agents == ["uav_0", "beam", "sixdma"] and set(obs) == set(env.agents)
