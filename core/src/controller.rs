@@ -1660,17 +1660,12 @@ pub fn search_command_beams(
     if probes > 0 {
         best = search.probe(s, obs_beam, &scorer, best, probes);
     }
-    let beams = best.1;
-    // Verified like any beams (finite, within P_max), or the shield's stay.
-    if crate::constraints::check_tx_power(beams.as_flattened(), p_max).is_none() {
-        command.beams = beams;
-    }
-    // The sensing guard along the direction the scorer computed (the controller's guard
-    // after this then finds Γ_min met, without computing the direction again).
-    if let Some(u) = scorer.sensing_direction() {
-        let (guarded, changed) = crate::shield::guard_sensing_along(&command.beams, h_target, u, r.noise_sense_w, s.limits.sensing_snr_min);
-        if changed {
-            command.beams = guarded;
+    // Verified like any beams (finite, within P_max): the winner goes out as the scorer
+    // guarded it (the controller's guard after this then finds Γ_min met). Else the shield's
+    // beams stay, and that guard guards them.
+    if crate::constraints::check_tx_power(best.beams.as_flattened(), p_max).is_none() {
+        command.beams = best.guarded;
+        if best.guard_changed {
             command.shield_beam.set(ShieldReport::SENSING_GUARDED);
         }
     }

@@ -99,15 +99,26 @@ impl<'a> HeadScorer<'a> {
         self.u.as_ref()
     }
 
-    /// The score of beams `w` as the controller would send them (module docs): after the
-    /// sensing guard, Π(1 + SINR_k) when the mean sensing SNR meets Γ_min, else that SNR over
-    /// Γ_min minus 1 (negative). Beams that are not finite score −1.
-    #[inline(never)]
+    /// The score of beams `w` as the controller would send them ([`HeadScorer::candidate`]).
     pub fn score(&self, w: &Rows) -> f32 {
-        let g = match &self.u {
-            Some(u) => crate::shield::guard_sensing_along(w, self.h_target, u, self.noise_sense_w, self.gamma_min).0,
-            None => *w,
+        self.candidate(w).score
+    }
+
+    /// Beams `w` as a candidate: their beams after the sensing guard (what the controller sends
+    /// if they win, so the guard runs once per candidate) and their score (module docs):
+    /// Π(1 + SINR_k) when the mean sensing SNR meets Γ_min, else that SNR over Γ_min minus 1
+    /// (negative). Beams that are not finite score −1.
+    #[inline(never)]
+    pub fn candidate(&self, w: &Rows) -> Best {
+        let (guarded, guard_changed) = match &self.u {
+            Some(u) => crate::shield::guard_sensing_along(w, self.h_target, u, self.noise_sense_w, self.gamma_min),
+            None => (*w, false),
         };
+        Best { score: self.score_guarded(&guarded), beams: *w, guarded, guard_changed }
+    }
+
+    /// The score of beams already through the guard.
+    fn score_guarded(&self, g: &Rows) -> f32 {
         // Opaque trip counts: unrolled, these loops cost more flash than the image has left.
         let (m_n, j_n) = (core::hint::black_box(UAVS).min(UAVS), core::hint::black_box(TARGETS).min(TARGETS));
         if TARGETS > 0 {
@@ -146,8 +157,18 @@ fn head_beams(scenario: &Scenario, p: &[f32; HEAD_PARAMS], obs_beam: &[f32; OBS_
     crate::slot::beams_from_action(scenario, &structured_beam_action(p, obs_beam))
 }
 
-/// A slot's best candidate so far: its score and its beams.
-pub type Best = (f32, Rows);
+/// A candidate beam set of a slot ([`HeadScorer::candidate`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Best {
+    /// Its score ([`HeadScorer::candidate`]).
+    pub score: f32,
+    /// The beams, before the sensing guard.
+    pub beams: Rows,
+    /// The same beams after the guard.
+    pub guarded: Rows,
+    /// Whether the guard changed them.
+    pub guard_changed: bool,
+}
 
 /// The active set of the rows (bit m: UAV m has a non-zero row) and the present UAVs in order.
 fn present(h_uav: &Rows) -> (u8, [u8; UAVS], usize) {
@@ -179,7 +200,7 @@ impl HeadSearch {
         scorer: &HeadScorer<'_>,
     ) -> Best {
         let (active, _, _) = present(scorer.h_uav);
-        let from_actor = (scorer.score(beams), *beams);
+        let from_actor = scorer.candidate(beams);
         if let Some(kept_set) = self.active {
             // A new set: the UAVs that stay keep their parameters, the others take the actor's.
             let mut p = *actor;
@@ -189,13 +210,12 @@ impl HeadSearch {
                     p[UAVS + m] = self.params[UAVS + m];
                 }
             }
-            let w = head_beams(scenario, &p, obs_beam);
-            let v = scorer.score(&w);
-            if v >= from_actor.0 {
+            let kept = scorer.candidate(&head_beams(scenario, &p, obs_beam));
+            if kept.score >= from_actor.score {
                 if kept_set != active {
                     *self = HeadSearch { params: p, active: Some(active), ..HeadSearch::new() };
                 }
-                return (v, w);
+                return kept;
             }
         }
         *self = HeadSearch { params: *actor, active: Some(active), ..HeadSearch::new() };
@@ -222,11 +242,10 @@ impl HeadSearch {
             let mut p = self.params;
             p[coord] = (p[coord] + sign * self.step).clamp(-1.0, 1.0);
             let gain = p[coord] != self.params[coord] && {
-                let w = head_beams(scenario, &p, obs_beam);
-                let v = scorer.score(&w);
-                let better = v > best.0 + 1e-6 * best.0.abs();
+                let c = scorer.candidate(&head_beams(scenario, &p, obs_beam));
+                let better = c.score > best.score + 1e-6 * best.score.abs();
                 if better {
-                    best = (v, w);
+                    best = c;
                 }
                 better
             };

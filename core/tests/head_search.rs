@@ -34,19 +34,19 @@ fn episode(probes: usize) -> (Vec<(f32, f32)>, Vec<Rows>, Vec<u8>) {
             best = search.probe(&s, &obs.beam, &scorer, best, probes);
         }
         let actor_score = scorer.score(&beams);
-        scores.push((best.0, actor_score));
-        assert_eq!(best.0, scorer.score(&best.1), "slot {}: the score returned is the beams'", env.slot());
-        let power_w: f32 = best.1.as_flattened().iter().map(|c| c.norm_sqr()).sum();
+        scores.push((best.score, actor_score));
+        assert_eq!(best.score, scorer.score(&best.beams), "slot {}: the score returned is the beams'", env.slot());
+        let power_w: f32 = best.beams.as_flattened().iter().map(|c| c.norm_sqr()).sum();
         assert!(power_w <= s.limits.tx_power_w_max, "slot {}: {power_w} W", env.slot());
         for m in 0..UAVS {
             if !env.active().contains(m) {
-                assert!(best.1[m].iter().all(|c| c.norm_sqr() == 0.0), "slot {}: absent UAV {m} has a beam", env.slot());
+                assert!(best.beams[m].iter().all(|c| c.norm_sqr() == 0.0), "slot {}: absent UAV {m} has a beam", env.slot());
             }
         }
-        sent.push(best.1);
+        sent.push(best.beams);
         let hover = Layer2Action { uav: [[0.0, 0.0, 0.0, -1.0]; UAVS], beam: [0.0; ACT_BEAM] };
         let mut command = env.shield_layer2(&hover);
-        command.beams = best.1;
+        command.beams = best.beams;
         env.step_commanded(&command).unwrap();
     }
     (scores, sent, sets)
