@@ -95,11 +95,6 @@ impl<'a> HeadScorer<'a> {
         Self { h_uav, h_target, u, noise_comm_w, noise_sense_w, gamma_min }
     }
 
-    /// The slot's sensing direction, if the targets have one.
-    pub fn sensing_direction(&self) -> Option<&[C32; ANTENNAS]> {
-        self.u.as_ref()
-    }
-
     /// The score of beams `w` as the controller would send them ([`HeadScorer::candidate`]).
     pub fn score(&self, w: &Rows) -> f32 {
         self.candidate(w).score
@@ -190,7 +185,7 @@ impl HeadSearch {
     /// parameters' beams, by `scorer`. Under a new active set (rows of `scorer` that are zero
     /// are absent UAVs) the kept start is the staying UAVs' kept parameters with the actor's
     /// for the others. The actor's output, when it wins, restarts the search around it.
-    /// Returns the better candidate (beams before the guard).
+    /// Returns the better candidate.
     #[inline(never)]
     pub fn starts(
         &mut self,

@@ -54,8 +54,10 @@ pub struct CostModel {
     pub insn_sensing_guard: u32,
     /// A structured head's search (`core::head_search`, in a slot without a 6DMA decision
     /// whenever its actor's output was usable, the beams are not the fallback and a UAV is
-    /// present): the slot's sensing direction, two candidates scored through the guard, the
-    /// kept parameters' closed form, and the guard along that direction.
+    /// present): the slot's sensing direction, two candidates scored through the guard, and
+    /// the kept parameters' closed form. Measured when the winner was guarded a second time
+    /// (since gone: the candidates carry their guarded beams), so it now prices up to 3 000
+    /// instructions high.
     pub insn_head_search: u32,
     /// Each of the search's [`sixdma_core::head_search::HEAD_PROBES`] probes: one closed form
     /// and one scoring.

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use sixdma_core::controller::{Controller, ControllerState, InferenceMode, NoHooks, SlotHooks};
 use sixdma_core::env::{Env, EpisodeMetrics};
 use sixdma_core::scenario::Scenario;
@@ -518,12 +518,12 @@ pub struct DrawRow {
     pub fraction_of_optimizer: f32,
 }
 
-/// The summary line of `sixdma eval --draws`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// The summary line of `sixdma eval --draws` (and what `sixdma figures` keeps of a draws job).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DrawsSummary {
     pub draws: u32,
     pub first_draw_seed: u64,
-    pub numeric: &'static str,
+    pub numeric: String,
     pub mean_fraction_of_optimizer: f32,
     pub worst_fraction_of_optimizer: f32,
     /// The 10th percentile (nearest rank) of the fractions.
@@ -612,7 +612,7 @@ pub fn evaluate_draws(
     let summary = DrawsSummary {
         draws,
         first_draw_seed: draw_seed,
-        numeric: mode.name(),
+        numeric: mode.name().into(),
         mean_fraction_of_optimizer: fractions.iter().sum::<f32>() / rows.len() as f32,
         worst_fraction_of_optimizer: worst.map_or(0.0, |r| r.fraction_of_optimizer),
         p10_fraction_of_optimizer: quantile(&fractions, 0.1),

@@ -965,20 +965,12 @@ fn one_controller_job(id: &str, out: &Path, config: &PlanConfig, dep: Job, eval_
     Ok(format!("evaluated the blobs of {} at {n} P_max points", dep.id()))
 }
 
-/// The held-out draws' summary (`sixdma eval --draws --json`'s fields the figures use).
+/// The held-out draws' job output: whose blobs, and `sixdma eval --draws --json`'s summary.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DrawsOutput {
     pub id: String,
     pub weights: String,
-    pub draws: u32,
-    pub first_draw_seed: u64,
-    pub mean_fraction_of_optimizer: f32,
-    pub worst_fraction_of_optimizer: f32,
-    pub p10_fraction_of_optimizer: f32,
-    pub worst_draw_seed: u64,
-    pub sensing_met_fraction: f32,
-    pub hard_violations: u32,
-    pub destination_misses: u32,
+    pub summary: crate::eval::DrawsSummary,
 }
 
 fn draws_job(id: &str, out: &Path, base: &str, dep: Job, draws: u32) -> Result<String, String> {
@@ -986,23 +978,12 @@ fn draws_job(id: &str, out: &Path, base: &str, dep: Job, draws: u32) -> Result<S
     let site = ScenarioFile::parse(base)?;
     let dir = job_dir(out, id);
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let (rows, s) = crate::eval::evaluate_draws(&weights, &site, draws, DRAW_SEED, InferenceMode::F32)?;
-    crate::eval::plot_draws(&dir, &rows, &s, &dep.id())?;
-    let summary = DrawsOutput {
-        id: id.into(),
-        weights: dep.id(),
-        draws,
-        first_draw_seed: DRAW_SEED,
-        mean_fraction_of_optimizer: s.mean_fraction_of_optimizer,
-        worst_fraction_of_optimizer: s.worst_fraction_of_optimizer,
-        p10_fraction_of_optimizer: s.p10_fraction_of_optimizer,
-        worst_draw_seed: s.worst_draw_seed,
-        sensing_met_fraction: s.sensing_met_fraction,
-        hard_violations: s.hard_violations,
-        destination_misses: s.destination_misses,
-    };
-    write_json(&job_dir(out, id).join("draws.json"), &summary)?;
-    Ok(format!("{draws} draws: mean fraction {:.3}, worst {:.3}", s.mean_fraction_of_optimizer, s.worst_fraction_of_optimizer))
+    let (rows, summary) = crate::eval::evaluate_draws(&weights, &site, draws, DRAW_SEED, InferenceMode::F32)?;
+    crate::eval::plot_draws(&dir, &rows, &summary, &dep.id())?;
+    let line =
+        format!("{draws} draws: mean fraction {:.3}, worst {:.3}", summary.mean_fraction_of_optimizer, summary.worst_fraction_of_optimizer);
+    write_json(&dir.join("draws.json"), &DrawsOutput { id: id.into(), weights: dep.id(), summary })?;
+    Ok(line)
 }
 
 fn errors_job(id: &str, out: &Path, scenario: Scenario, dep: Job, eval_episodes: u32) -> Result<String, String> {

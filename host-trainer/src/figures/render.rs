@@ -1159,15 +1159,17 @@ fn one_controller_section(inp: &Inputs, frac: &[FractionRow], trained_at_mw: u32
 }
 
 /// The held-out draws of the base scenario's distribution (issue 22's histogram).
-fn draws_section(d: &DrawsOutput) -> String {
+fn draws_section(out: &DrawsOutput) -> String {
+    let d = &out.summary;
     let mut s = String::new();
     let _ = writeln!(s, "\n## Held-out draws of the scenario's distribution\n");
     let _ = writeln!(
         s,
-        "{} (f32) on {} draws from seed {}, each against its own optimiser (`sixdma eval RUN --draws {} --draw-seed {}`): \
+        "{} ({}) on {} draws from seed {}, each against its own optimiser (`sixdma eval RUN --draws {} --draw-seed {}`): \
          mean {:.3}, worst {:.3} (draw {}), 10th percentile {:.3}; Γ_min met in {:.1} % of slots; {} hard violations, {} destination misses. \
          Data: `draws.csv`.\n",
-        d.weights,
+        out.weights,
+        d.numeric,
         d.draws,
         d.first_draw_seed,
         d.draws,
