@@ -289,6 +289,11 @@ struct TrainArgs {
     /// nominal instance (the main job, until a site controller beats it there: docs/site.md).
     #[arg(long)]
     site: bool,
+    /// With --site: the share of episodes (chosen by episode seed, validation included) that
+    /// play the site's nominal instance instead of a draw, so that the site controller also
+    /// serves the site's own missions (docs/site.md).
+    #[arg(long, default_value_t = 0.0)]
+    site_nominal_share: f32,
     /// Train over which UAVs are in the system (issue 23): every episode draws a count and
     /// a subset, or join and leave slots (docs/presence.md).
     #[arg(long)]
@@ -316,6 +321,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         let episodes = args.episodes.unwrap_or(if taught { 0 } else { 1000 });
         let mut cfg = TrainConfig::paper(scheme, episodes, args.seed, toml);
         cfg.site_draws = args.site;
+        cfg.site_nominal_share = args.site_nominal_share;
         cfg.presence = args.presence;
         cfg.replay = args.replay;
         cfg.batch = args.batch;

@@ -170,3 +170,32 @@ fn the_layout_command_prints_a_line_the_file_takes() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--draws"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_nominal_share_plays_the_nominal_instance_in_that_share_of_episodes_by_seed() {
+    use sixdma_host::train::teacher::{Missions, nominal_episode};
+    let site = ScenarioFile::default_file();
+    let nominal = site.to_scenario().unwrap();
+    let missions = Missions::site(site.clone(), 0.25).unwrap();
+    let seeds = 1u64 << 40..(1u64 << 40) + 400;
+    let picked: Vec<u64> = seeds.clone().filter(|s| nominal_episode(*s, 0.25)).collect();
+    // About a quarter, chosen by seed (a replay picks the same).
+    assert!((70..=130).contains(&picked.len()), "{} of 400", picked.len());
+    assert_eq!(picked, seeds.clone().filter(|s| nominal_episode(*s, 0.25)).collect::<Vec<_>>());
+    for s in seeds.take(40) {
+        let instance = missions.instance(s).unwrap();
+        if nominal_episode(s, 0.25) {
+            assert_eq!(instance, nominal, "seed {s}");
+        } else {
+            assert_eq!(instance, draw(&site, s).unwrap().instance.to_scenario().unwrap(), "seed {s}");
+        }
+    }
+    // Off: every episode a draw; none and all are the ends.
+    assert!(!(0..100).any(|s| nominal_episode(s, 0.0)));
+    assert!((0..100).all(|s| nominal_episode(s, 1.0)));
+    // A share outside [0, 1] is refused, naming the key.
+    for bad in [-0.1f32, 1.5, f32::NAN] {
+        let err = Missions::site(site.clone(), bad).unwrap_err();
+        assert!(err.contains("site_nominal_share"), "{bad}: {err}");
+    }
+}

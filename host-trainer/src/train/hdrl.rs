@@ -141,6 +141,11 @@ pub struct TrainConfig {
     /// the nominal instance. Written only when on, so a fixed-mission run's config.json is as before.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub site_draws: bool,
+    /// With `site_draws`: the share of episodes (rollouts and validation, chosen by episode
+    /// seed) that play the nominal instance instead of a draw, so that the site controller
+    /// also serves the site's own missions. Written only when on.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub site_nominal_share: f32,
     /// Every episode also draws which UAVs are in the system when (issue 23,
     /// `crate::presence::draw_windows`). Written only when on.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
@@ -183,6 +188,7 @@ impl TrainConfig {
             beam_correlation: false,
             bc_weight: 0.0,
             site_draws: false,
+            site_nominal_share: 0.0,
             presence: false,
             scenario_toml,
         }
@@ -458,7 +464,14 @@ impl Run {
     pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
         let file = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?;
         let scenario = file.to_scenario()?;
-        let missions = if cfg.site_draws { super::teacher::Missions::site(file)? } else { super::teacher::Missions::fixed(scenario) };
+        if cfg.site_nominal_share != 0.0 && !cfg.site_draws {
+            return Err("site_nominal_share needs site draws (`--site`)".into());
+        }
+        let missions = if cfg.site_draws {
+            super::teacher::Missions::site(file, cfg.site_nominal_share)?
+        } else {
+            super::teacher::Missions::fixed(scenario)
+        };
         let missions = if cfg.presence { missions.with_presence()? } else { missions };
         cfg.scheme()?;
         if cfg.beam_correlation && (cfg.uav_neighbours || cfg.uav_stations || cfg.beam_head != BeamHeadArg::Structured) {
@@ -783,4 +796,9 @@ mod tests {
         assert!((total(&path_a) + start_phi).abs() < 1e-5);
         assert!((total(&path_a) - total(&path_b)).abs() < 1e-5);
     }
+}
+
+/// serde's `skip_serializing_if` for a share that is off.
+fn is_zero(x: &f32) -> bool {
+    *x == 0.0
 }

@@ -253,6 +253,9 @@ pub const SITE_VALIDATION_EPISODES: u64 = 20;
 pub struct Missions {
     nominal: Scenario,
     site: Option<crate::scenario_file::ScenarioFile>,
+    /// Share of a site's episodes that play the nominal instance instead of a draw, chosen
+    /// per episode seed ([`nominal_episode`]); 0 without a site.
+    nominal_share: f32,
     /// Every episode also draws which UAVs are in the system when ([`crate::presence::draw_windows`]).
     presence: bool,
     /// The validation episodes' seeds and instances, drawn once: every round plays them.
@@ -263,7 +266,7 @@ impl Missions {
     /// Every episode plays `scenario`.
     pub fn fixed(scenario: Scenario) -> Self {
         let validation = (VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES).map(|s| (s, scenario)).collect();
-        Self { nominal: scenario, site: None, presence: false, validation }
+        Self { nominal: scenario, site: None, nominal_share: 0.0, presence: false, validation }
     }
     /// These missions with every episode's windows drawn too (issue 23); the validation
     /// episodes become [`SITE_VALIDATION_EPISODES`] draws, so that they cover the counts.
@@ -275,11 +278,15 @@ impl Missions {
         Ok(self)
     }
     /// Every episode plays its seed's draw of `site` (which must have a `[distribution]`).
-    pub fn site(site: crate::scenario_file::ScenarioFile) -> Result<Self, String> {
+    /// A share `nominal_share` of them (chosen by seed) plays the nominal instance instead.
+    pub fn site(site: crate::scenario_file::ScenarioFile, nominal_share: f32) -> Result<Self, String> {
         if site.distribution.is_none() {
             return Err("site_draws needs a scenario with a `[distribution]` table (`sixdma train --site` takes a site file)".into());
         }
-        let mut m = Self { nominal: site.to_scenario()?, site: Some(site), presence: false, validation: Vec::new() };
+        if !(0.0..=1.0).contains(&nominal_share) {
+            return Err(format!("site_nominal_share must be in [0, 1] (got {nominal_share})"));
+        }
+        let mut m = Self { nominal: site.to_scenario()?, site: Some(site), nominal_share, presence: false, validation: Vec::new() };
         m.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
             .map(|s| m.instance(s).map(|scenario| (s, scenario)))
             .collect::<Result<_, _>>()?;
@@ -289,6 +296,7 @@ impl Missions {
     pub fn instance(&self, seed: u64) -> Result<Scenario, String> {
         let s = match &self.site {
             None => self.nominal,
+            Some(_) if nominal_episode(seed, self.nominal_share) => self.nominal,
             Some(site) => crate::site::draw(site, seed)?.instance.to_scenario()?,
         };
         Ok(if self.presence { crate::presence::draw_windows(&s, seed) } else { s })
@@ -302,6 +310,16 @@ impl Missions {
         self.nominal
     }
 }
+
+/// Whether the site episode with environment seed `seed` plays the nominal instance, for a
+/// nominal share `share`: a hash of the seed below the share, so that the choice is the
+/// seed's (a replay plays the same) and independent of the draw it replaces.
+pub fn nominal_episode(seed: u64, share: f32) -> bool {
+    share > 0.0 && sixdma_core::rng::SplitMix64::new(seed ^ NOMINAL_SALT).unit_f32() < share
+}
+
+/// Salt of [`nominal_episode`]'s stream, apart from the draws' and the windows'.
+const NOMINAL_SALT: u64 = 0x6e6f_6d69_6e61_6c00;
 
 /// The student (deterministic actors) on the validation episodes, with the controller's
 /// sensing guard: (mean sum rate, share of slots meeting Γ_min).
