@@ -996,6 +996,10 @@ pub struct ControllerState {
     /// The structured head's search from slot to slot ([`crate::head_search`]).
     #[cfg(feature = "structured-beam-head")]
     head_search: crate::head_search::HeadSearch,
+    /// A site controller's last pose decision: the pose and its sensing capability, when the
+    /// pose sensing guard knows it ([`slot::guard_pose_sensing`]).
+    #[cfg(feature = "uav-stations")]
+    pose_capability: Option<(Pose, f32)>,
 }
 
 impl Default for ControllerState {
@@ -1022,6 +1026,8 @@ impl ControllerState {
             active: ActiveUavs::ALL,
             #[cfg(feature = "structured-beam-head")]
             head_search: crate::head_search::HeadSearch::new(),
+            #[cfg(feature = "uav-stations")]
+            pose_capability: None,
         }
     }
     /// No history but the positioner's setpoint: `pose` is its last command (the scenario's
@@ -1031,6 +1037,19 @@ impl ControllerState {
     /// docs/campaigns.md). [`ControllerState::new`] trusts the first reading.
     pub fn with_pose_command(pose: Pose) -> Self {
         Self { pose_expected: Some(pose), pose_commanded: Some(pose), pose_starts: [pose; POSE_STARTS], pose_starts_n: 1, ..Self::new() }
+    }
+    /// [`ControllerState::with_pose_command`] at the scenario's rest pose, the state at boot,
+    /// which also knows the rest pose's sensing capability (a site controller's pose sensing
+    /// guard, [`slot::guard_pose_sensing`], then computes one capability at its first decision
+    /// instead of two; the decisions are the same).
+    pub fn at_rest(s: &Scenario) -> Self {
+        #[cfg(feature = "uav-stations")]
+        {
+            let capability = slot::pose_sensing_capability(s, &s.rest_pose);
+            Self { pose_capability: Some((s.rest_pose, capability)), ..Self::with_pose_command(s.rest_pose) }
+        }
+        #[cfg(not(feature = "uav-stations"))]
+        Self::with_pose_command(s.rest_pose)
     }
     /// The pose the controller expects the encoder to read: its last command, or the last
     /// pose it planned at.
@@ -1405,6 +1424,15 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     } else if poses.len() > 1 {
         command =
             slot::hedge_pose_among(s, poses, hypotheses.first_is_reading, hypotheses.command_index, &telemetry.position_m, others, command);
+    }
+    // A site controller (layout 4) keeps a pose that reaches Γ_min; only from a trusted
+    // reading, where holding it is the shield's own fallback.
+    #[cfg(feature = "uav-stations")]
+    if ctrl.uav_layout() == UavLayout::Station && poses.len() == 1 && hypotheses.first_is_reading {
+        let known = state.pose_capability.filter(|(p, _)| *p == input.pose).map(|(_, c)| c);
+        let (guarded, capability) = slot::guard_pose_sensing(s, &input.pose, known, &telemetry.position_m, others, command);
+        command = guarded;
+        state.pose_capability = capability.map(|c| (command.pose, c));
     }
     hooks.exit(Stage::SixDmaShield);
     let resent = state.pose_commanded == Some(command.pose);

@@ -306,7 +306,7 @@ pub fn half_way_pose(reach: &crate::constraints::RodReach, from: &Pose, to: &Pos
 }
 
 /// Whether every point keeps [`POSE_CLEARANCE_M`] in front of the surface at `pose`.
-fn clear_of_points(pose: &Pose, points_m: &[Vec3]) -> bool {
+pub(crate) fn clear_of_points(pose: &Pose, points_m: &[Vec3]) -> bool {
     let normal = normal_of(pose.rotation_rad);
     finite3(&pose.center_m)
         && finite3(&normal)
@@ -568,6 +568,59 @@ pub fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J
     }
     v.iter_mut().for_each(|c| *c /= n);
     Some(v)
+}
+
+/// The largest mean sensing SNR (linear) that beams of total power `power_w` can give the
+/// targets of `h_target`: all of it along their principal direction, so `power_w · λ_max /
+/// (J · noise_w)` with λ_max the largest eigenvalue of the targets' Gram matrix. For J ≤ 3 that
+/// is the J×J matrix `G[i][k] = h_i·conj(h_k)` (the same non-zero eigenvalues as the N×N one),
+/// in closed form ([`largest_eigenvalue_3`]); for more targets, the Rayleigh quotient of
+/// [`sensing_direction`]. 0 when the matrix is degenerate or the result not finite; infinite
+/// without targets (nothing to sense).
+pub fn sensing_capability<const N: usize, const J: usize>(h_target: &[[C32; N]; J], power_w: f32, noise_w: f32) -> f32 {
+    if J == 0 {
+        return f32::INFINITY;
+    }
+    let gain = if J <= 3 {
+        let zero = C32::new(0.0, 0.0);
+        let mut g = [[zero; 3]; 3];
+        for i in 0..J {
+            for k in i..J {
+                let x = h_target[i].iter().zip(h_target[k].iter()).fold(zero, |acc, (a, b)| acc + a * b.conj());
+                g[i][k] = x;
+                g[k][i] = x.conj();
+            }
+        }
+        largest_eigenvalue_3(&g)
+    } else {
+        match sensing_direction(h_target) {
+            Some(u) => h_target.iter().map(|h| crate::channel::amplitude(h, &u).norm_sqr()).sum(),
+            None => 0.0,
+        }
+    };
+    let capability = power_w * gain / (J as f32 * noise_w);
+    if capability.is_finite() && capability > 0.0 { capability } else { 0.0 }
+}
+
+/// The largest eigenvalue of a 3×3 Hermitian matrix `a`, from its characteristic cubic by the
+/// trigonometric method (O. K. Smith, "Eigenvalues of a symmetric 3 × 3 matrix", CACM 4(4),
+/// 1961): `λ = q + 2p·cos(acos(det(B)/2)/3)` with `q = tr(a)/3`, `p² = ‖a − qI‖²_F / 6` and
+/// `B = (a − qI)/p`. One `acosf` and one `cosf` instead of a power iteration.
+pub fn largest_eigenvalue_3(a: &[[C32; 3]; 3]) -> f32 {
+    let (d0, d1, d2) = (a[0][0].re, a[1][1].re, a[2][2].re);
+    let off = a[0][1].norm_sqr() + a[0][2].norm_sqr() + a[1][2].norm_sqr();
+    let q = (d0 + d1 + d2) / 3.0;
+    let (b0, b1, b2) = (d0 - q, d1 - q, d2 - q);
+    let p = libm::sqrtf((b0 * b0 + b1 * b1 + b2 * b2 + 2.0 * off) / 6.0);
+    if !(p > 0.0 && p.is_finite()) {
+        // A multiple of the identity (or nonsense, which the caller turns into 0).
+        return q;
+    }
+    // det(a − qI) of a Hermitian matrix, real: b0 b1 b2 + 2 Re(a01 a12 a20) − b0|a12|² − b1|a02|² − b2|a01|².
+    let triple = (a[0][1] * a[1][2] * a[2][0]).re;
+    let det = b0 * b1 * b2 + 2.0 * triple - b0 * a[1][2].norm_sqr() - b1 * a[0][2].norm_sqr() - b2 * a[0][1].norm_sqr();
+    let r = (det / (2.0 * p * p * p)).clamp(-1.0, 1.0);
+    q + 2.0 * p * libm::cosf(libm::acosf(r) / 3.0)
 }
 
 /// The sensing guard (constraint P1f is soft, so the hard-constraint shields leave it alone).

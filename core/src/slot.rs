@@ -293,6 +293,62 @@ pub fn shield_sixdma_guarding(
     SixDmaCommand { pose, blocking_proposed, shield }
 }
 
+/// The margin over Γ_min, in dB, that the pose sensing guard ([`guard_pose_sensing`]) keeps:
+/// a pose that only just reaches Γ_min leaves the beams almost nothing but sensing.
+pub const POSE_SENSING_MARGIN_DB: f32 = 1.0;
+
+/// The sensing capability of `pose` ([`crate::shield::sensing_capability`] at P_max on the
+/// scenario's targets), linear.
+pub fn pose_sensing_capability(s: &Scenario, pose: &Pose) -> f32 {
+    let array = PlacedArray::new(pose, &s.elements_local_m);
+    match array.channels(&s.radio, &s.targets_m) {
+        Ok(ht) => crate::shield::sensing_capability::<ANTENNAS, TARGETS>(&ht, s.limits.tx_power_w_max, s.radio.noise_sense_w),
+        Err(_) => 0.0,
+    }
+}
+
+/// The pose sensing guard (issue 22: the worst site draws are the low-P_max ones, where a
+/// learned pose can leave Γ_min out of every beam's reach). A shielded 6DMA command whose pose
+/// cannot reach Γ_min plus [`POSE_SENSING_MARGIN_DB`] at P_max ([`pose_sensing_capability`])
+/// holds the `current` pose instead when the current one reaches more. Either way the pose's
+/// report is flagged [`ShieldReport::SENSING_GUARDED`] (the command's pose fell short; whether
+/// it was held shows in the pose). Holding is a move of nothing, the pose shield's own
+/// fallback, and the current pose is held only if every point (UAVs at `uav_m`, and `extra_m`,
+/// as [`shield_sixdma_guarding`] shielded the command) is clear in front of it.
+///
+/// `current_capability` is the current pose's capability when known (the guard's result at the
+/// decision that chose it, [`crate::controller::ControllerState::at_rest`] at boot): with it
+/// a decision computes one capability, without it two when the command falls short. The
+/// decision is the same either way. Returns the command and its pose's capability.
+pub fn guard_pose_sensing(
+    s: &Scenario,
+    current: &Pose,
+    current_capability: Option<f32>,
+    uav_m: &[Vec3; UAVS],
+    extra_m: &[Vec3],
+    mut command: SixDmaCommand,
+) -> (SixDmaCommand, Option<f32>) {
+    if command.pose == *current || !current.is_finite() {
+        return (command, current_capability);
+    }
+    let commanded = pose_sensing_capability(s, &command.pose);
+    let floor = s.limits.sensing_snr_min * libm::expf(POSE_SENSING_MARGIN_DB * (core::f32::consts::LN_10 / 10.0));
+    if commanded >= floor {
+        return (command, Some(commanded));
+    }
+    command.shield.set(ShieldReport::SENSING_GUARDED);
+    let held = current_capability.unwrap_or_else(|| pose_sensing_capability(s, current));
+    if held <= commanded {
+        return (command, Some(commanded));
+    }
+    let (points, n) = guarded_points_and(s, uav_m, extra_m);
+    if !crate::shield::clear_of_points(current, &points[..n]) {
+        return (command, Some(commanded));
+    }
+    command.pose = *current;
+    (command, Some(held))
+}
+
 /// The 6DMA command when the encoder disagrees with the last pose command. The controller
 /// cannot tell a stuck or slipping actuator (the encoder is right) from a wrong encoder (the
 /// last command is right), so the pose it commands must be admissible from both: rotation

@@ -10,7 +10,7 @@
 use sixdma_core::beam_head::BeamHead;
 use sixdma_core::controller::{InferenceMode, InferenceStatus, STAGES, Stage};
 use sixdma_core::mlp::{LayerShape, Numeric};
-use sixdma_core::scenario::{SixDmaActor, UAVS, UavActor};
+use sixdma_core::scenario::{SixDmaActor, UAVS, UavActor, UavLayout};
 use sixdma_core::shield::ShieldReport;
 use sixdma_core::sim::SlotRecord;
 
@@ -81,6 +81,14 @@ pub struct CostModel {
     /// The hedge's replacement (when `ENCODER_HEDGED` is reported): two more candidates, each
     /// one normal, two tests and one half-way test (the other is of a move of nothing).
     pub insn_encoder_replace: u32,
+    /// The pose sensing guard of a site controller (layout 4, `core::slot::guard_pose_sensing`),
+    /// in every 6DMA slot of such a controller: the commanded pose's sensing capability (the
+    /// targets' channels, their Gram matrix and its largest eigenvalue).
+    pub insn_pose_sensing: u32,
+    /// ... and when that pose fell short (`SENSING_GUARDED` on the pose's report): the current
+    /// pose's capability (priced as if the state did not know it, as after a reading that is
+    /// not the last command) and its clearance test.
+    pub insn_pose_sensing_hold: u32,
 }
 
 impl CostModel {
@@ -102,7 +110,7 @@ impl CostModel {
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
         insn_second_plane: 500,
-        insn_sensing_guard: 9_300,
+        insn_sensing_guard: 9_400,
         insn_head_search: 25_000,
         insn_head_probe: 10_500,
         insn_shield_pose: 5_000,
@@ -110,6 +118,8 @@ impl CostModel {
         insn_pose_bisection: 17_800,
         insn_encoder_hedge: 2_000,
         insn_encoder_replace: 3_000,
+        insn_pose_sensing: 8_000,
+        insn_pose_sensing_hold: 10_000,
     };
 
     fn actor(&self, shapes: [LayerShape; 3], mode: InferenceMode, storage: Numeric) -> u64 {
@@ -169,7 +179,16 @@ impl CostModel {
 
     /// Instructions of every stage the record executed (indexed by [`Stage::index`]); plant
     /// and audit stages are not priced (they are not flight code).
-    pub fn slot(&self, rec: &SlotRecord, mode: InferenceMode, storage: &[Numeric; UAVS + 2], head: BeamHead) -> SlotCost {
+    /// `layout` is the controller's observation layout: a site controller's (layout 4) 6DMA
+    /// slots run the pose sensing guard.
+    pub fn slot(
+        &self,
+        rec: &SlotRecord,
+        mode: InferenceMode,
+        storage: &[Numeric; UAVS + 2],
+        head: BeamHead,
+        layout: UavLayout,
+    ) -> SlotCost {
         let mut insn = [0u64; STAGES];
         for m in 0..UAVS {
             // An absent UAV's actor does not run (issue 23).
@@ -206,6 +225,12 @@ impl CostModel {
             }
             if r.has(ShieldReport::ENCODER_HEDGED) {
                 pose += self.insn_encoder_replace as u64;
+            }
+            if layout == UavLayout::Station {
+                pose += self.insn_pose_sensing as u64;
+                if r.has(ShieldReport::SENSING_GUARDED) {
+                    pose += self.insn_pose_sensing_hold as u64;
+                }
             }
             insn[Stage::SixDmaShield.index()] = pose;
         }

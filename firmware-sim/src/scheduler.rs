@@ -230,7 +230,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
             None => writer.header_safe_mode(seed),
         };
         let mut summary = RunSummary::default();
-        let mut state = ControllerState::with_pose_command(config.scenario.rest_pose);
+        let mut state = ControllerState::at_rest(&config.scenario);
         let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
         plan.extend(&config.fault_schedule, &config.scenario);
         while !env.done() {
@@ -258,7 +258,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
             summary.record(&rec);
             let _ = writer.slot(&rec);
             let cost = match ctrl {
-                Some(c) => config.cost.slot(&rec, c.mode(), &c.storage(), c.beam_head()),
+                Some(c) => config.cost.slot(&rec, c.mode(), &c.storage(), c.beam_head(), c.uav_layout()),
                 None => config.cost.slot_safe_mode(&rec),
             };
             let insn = cost.controller_insn();

@@ -237,7 +237,7 @@ fn main() -> ! {
             None => trace.header_safe_mode(seed),
         };
         let mut summary = RunSummary::default();
-        let mut state = ControllerState::with_pose_command(scenario.rest_pose);
+        let mut state = ControllerState::at_rest(&scenario);
         while !env.done() {
             let mut probe = TickProbe { start: [0; STAGES], ticks: [0; STAGES] };
             let previous = *env.pose();
