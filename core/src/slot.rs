@@ -296,7 +296,7 @@ pub fn shield_sixdma_guarding(
 /// The margin over Γ_min, in dB, that the pose sensing guard ([`guard_pose_sensing`]) keeps:
 /// a pose that only just reaches Γ_min leaves the beams almost nothing but sensing. 3 dB: Γ_min
 /// with half of P_max. Chosen on 100 validation draws (seeds 2 000 000 …) with `runs/site-st2`:
-/// mean fraction of the optimiser 0.919 / 0.922 / 0.922 / 0.921 at 1 / 3 / 6 / 30 dB (0.900
+/// mean fraction of the optimiser 0.919 / 0.922 / 0.921 / 0.921 at 1 / 3 / 6 / 30 dB (0.900
 /// without the guard; docs/site.md).
 pub const POSE_SENSING_MARGIN_DB: f32 = 3.0;
 
