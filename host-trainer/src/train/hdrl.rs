@@ -775,6 +775,11 @@ impl Run {
     }
 }
 
+/// serde's `skip_serializing_if` for a share that is off.
+fn is_zero(x: &f32) -> bool {
+    *x == 0.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -796,9 +801,4 @@ mod tests {
         assert!((total(&path_a) + start_phi).abs() < 1e-5);
         assert!((total(&path_a) - total(&path_b)).abs() < 1e-5);
     }
-}
-
-/// serde's `skip_serializing_if` for a share that is off.
-fn is_zero(x: &f32) -> bool {
-    *x == 0.0
 }
