@@ -301,7 +301,9 @@ pub fn shield_sixdma_guarding(
 pub const POSE_SENSING_MARGIN_DB: f32 = 3.0;
 
 /// The sensing capability of `pose` ([`crate::shield::sensing_capability`] at P_max on the
-/// scenario's targets), linear.
+/// scenario's targets), linear. With `uav-stations` only (like its one caller, the guard):
+/// compiled into an image without it, it changed how LLVM inlined the channels there (+628 B).
+#[cfg(feature = "uav-stations")]
 pub fn pose_sensing_capability(s: &Scenario, pose: &Pose) -> f32 {
     let array = PlacedArray::new(pose, &s.elements_local_m);
     match array.channels(&s.radio, &s.targets_m) {
@@ -323,6 +325,7 @@ pub fn pose_sensing_capability(s: &Scenario, pose: &Pose) -> f32 {
 /// decision that chose it, [`crate::controller::ControllerState::at_rest`] at boot): with it
 /// a decision computes one capability, without it two when the command falls short. The
 /// decision is the same either way. Returns the command and its pose's capability.
+#[cfg(feature = "uav-stations")]
 pub fn guard_pose_sensing(
     s: &Scenario,
     current: &Pose,
