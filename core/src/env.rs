@@ -321,7 +321,7 @@ impl Env {
     }
 
     /// The UAV positions the pose must keep in front ([`crate::slot::positions_with_absent`]).
-    fn present_positions_m(&self) -> [Vec3; UAVS] {
+    pub fn present_positions_m(&self) -> [Vec3; UAVS] {
         #[cfg(feature = "uav-presence")]
         {
             let active = self.active();

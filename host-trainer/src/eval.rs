@@ -334,7 +334,16 @@ pub fn mixed_episode(
         if env.sixdma_due() {
             // The optimiser commands its planned pose exactly, as its own episodes do.
             let command = match pose {
-                Decider::Learned => env.shield_sixdma(&ctrl.infer_sixdma(&env.observe_sixdma()).action),
+                Decider::Learned => {
+                    let command = env.shield_sixdma(&ctrl.infer_sixdma(&env.observe_sixdma()).action);
+                    // As decide_pose: a site controller's pose sensing guard.
+                    if ctrl.uav_layout() == sixdma_core::scenario::UavLayout::Station {
+                        let uav_m = env.present_positions_m();
+                        sixdma_core::slot::guard_pose_sensing(&scenario, env.pose(), None, &uav_m, &[], command).0
+                    } else {
+                        command
+                    }
+                }
                 Decider::Optimizer => teacher.sixdma_command(&env)?,
                 Decider::Heuristic | Decider::Rzf | Decider::Searched(_) => env.shield_sixdma(&heuristic.sixdma_action(&env)?),
             };

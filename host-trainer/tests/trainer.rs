@@ -457,6 +457,57 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
     for (c, t) in ctrl.infer_beam(&obs.beam).action.iter().zip(trainer_beam.iter()) {
         assert!((c - t).abs() < 1e-4, "beams: core {c} vs trainer {t}");
     }
+    // The decomposition's learned row is the controller, its pose sensing guard included: on
+    // a scenario whose floor is the median reach of the poses the controller takes when the
+    // guard is idle, so that it holds some.
+    {
+        use sixdma_core::scenario::Scenario;
+        use sixdma_host::eval::{Decider, mixed_episode, play_episode};
+        let seed = 1_000_001;
+        // (records' 6DMA poses and whether each was a hold) of one episode on `s`.
+        let poses = |s: Scenario| {
+            let mut env = sixdma_core::env::Env::new(s, Scheme::Proposed).unwrap();
+            env.reset(seed);
+            let mut state = sixdma_core::controller::ControllerState::new();
+            let (mut out, mut last) = (Vec::new(), s.rest_pose);
+            while !env.done() {
+                let rec = sixdma_core::sim::run_slot(&ctrl, &mut state, &mut env, &mut sixdma_core::controller::NoHooks).unwrap();
+                if let Some(d) = rec.sixdma {
+                    let flagged = d.command.shield.has(sixdma_core::shield::ShieldReport::SENSING_GUARDED);
+                    out.push((d.command.pose, flagged && d.command.pose == last));
+                    last = d.command.pose;
+                }
+            }
+            (out, env.trace_hash())
+        };
+        // The targets mirrored through the mast in x, y or both, until the poses the
+        // controller takes lose reach somewhere (the first such is deterministic).
+        let margin = 10f32.powf(0.1 * sixdma_core::slot::POSE_SENSING_MARGIN_DB);
+        let base: Scenario = run.scenario;
+        let mut hard = None;
+        for (sx, sy) in [(1.0f32, 1.0f32), (-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0)] {
+            let mut idle: Scenario = base;
+            idle.limits.sensing_snr_min = 1e-9;
+            for t in idle.targets_m.iter_mut() {
+                t[0] *= sx;
+                t[1] *= sy;
+            }
+            let mut reach: Vec<f32> = poses(idle).0.iter().map(|(p, _)| sixdma_core::slot::pose_sensing_capability(&idle, p)).collect();
+            reach.sort_by(f32::total_cmp);
+            let mut candidate = idle;
+            candidate.limits.sensing_snr_min = reach[reach.len() / 2] / margin;
+            if poses(candidate).0.iter().any(|(_, held)| *held) {
+                hard = Some(candidate);
+                break;
+            }
+        }
+        let hard = hard.expect("the guard must hold a pose in one of the mirrored scenarios for this to test it");
+        let (_, hash) = poses(hard);
+        let core = play_episode(&ctrl, hard, seed, |_| {}).unwrap();
+        let mixed = mixed_episode(&ctrl, hard, seed, (Decider::Learned, Decider::Learned), Decider::Learned, None).unwrap();
+        assert_eq!(core.trace_hash(), hash);
+        assert_eq!(core.trace_hash(), mixed.trace_hash());
+    }
     let _ = std::fs::remove_dir_all(&dir);
     // Without `uav.hover_layout_m` there are no stations to learn.
     let line = cfg.scenario_toml.lines().find(|l| l.starts_with("hover_layout_m = ")).unwrap().to_string();
