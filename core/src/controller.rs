@@ -1581,7 +1581,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
         let probes = crate::head_search::HEAD_PROBES;
         search_command_beams(s, slot, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
     }
-    guard_command_sensing(s, &mut command, &h_target);
+    guard_command_sensing(s, &mut command, &h_uav, &h_target);
     hooks.exit(Stage::Shield);
 
     state.last_slot = Some(slot);
@@ -1699,14 +1699,24 @@ pub fn search_command_beams(
     }
 }
 
-/// The controller's sensing guard on shielded layer-2 commands ([`crate::shield::guard_sensing`]
-/// with the scenario's Γ_min and sensing noise): blended beams are flagged
+/// The controller's sensing guard on shielded layer-2 commands
+/// ([`crate::shield::guard_sensing_serving`] with the scenario's Γ_min and sensing noise, on the
+/// controller's channels: absent UAVs' rows zero): blended beams are flagged
 /// [`ShieldReport::SENSING_GUARDED`] in `command.shield_beam`.
-pub fn guard_command_sensing(scenario: &crate::scenario::Scenario, command: &mut Layer2Command, h_target: &[[C32; ANTENNAS]; TARGETS]) {
-    let (beams, changed) =
-        crate::shield::guard_sensing(&command.beams, h_target, scenario.radio.noise_sense_w, scenario.limits.sensing_snr_min);
+pub fn guard_command_sensing(
+    scenario: &crate::scenario::Scenario,
+    command: &mut Layer2Command,
+    h_uav: &[[C32; ANTENNAS]; UAVS],
+    h_target: &[[C32; ANTENNAS]; TARGETS],
+) {
+    let changed = crate::shield::guard_sensing_serving(
+        &mut command.beams,
+        h_uav,
+        h_target,
+        scenario.radio.noise_sense_w,
+        scenario.limits.sensing_snr_min,
+    );
     if changed {
-        command.beams = beams;
         command.shield_beam.set(ShieldReport::SENSING_GUARDED);
     }
 }

@@ -636,10 +636,84 @@ pub fn guard_sensing<const N: usize, const M: usize, const J: usize>(
     noise_sense_w: f32,
     gamma_min: f32,
 ) -> ([[C32; N]; M], bool) {
-    let Some(power_w) = guard_needed(beams, h_target, noise_sense_w, gamma_min) else { return (*beams, false) };
+    let (guarded, blend) = guard_sensing_blend(beams, h_target, noise_sense_w, gamma_min);
+    (guarded, blend != Blend::Unchanged)
+}
+
+/// What the guard's blend did.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Blend {
+    Unchanged,
+    /// Blended to Γ_min.
+    Met,
+    /// Blended all the way, and still short of Γ_min.
+    Short,
+}
+
+fn guard_sensing_blend<const N: usize, const M: usize, const J: usize>(
+    beams: &[[C32; N]; M],
+    h_target: &[[C32; N]; J],
+    noise_sense_w: f32,
+    gamma_min: f32,
+) -> ([[C32; N]; M], Blend) {
+    let Some(power_w) = guard_needed(beams, h_target, noise_sense_w, gamma_min) else { return (*beams, Blend::Unchanged) };
     match sensing_direction(h_target) {
         Some(u) => blend_towards(beams, h_target, &u, power_w, noise_sense_w, gamma_min),
-        None => (*beams, false),
+        None => (*beams, Blend::Unchanged),
+    }
+}
+
+/// [`guard_sensing`] that also serves the UAVs as well as it can when even full sensing
+/// misses Γ_min (the pose cannot reach it; the optimiser's convention is then the beams closest
+/// to Γ_min). Full sensing puts every beam along the sensing direction `u`, and on one
+/// direction the sum rate is convex in the power split (each term is `log(σ² + g_k P) −
+/// log(σ² + g_k (P − p_k))`), so its best is every watt on the one stream whose UAV gains most
+/// along `u`, `g_k = |h_k·u|²`: the same covariance `P·u·uᴴ`, so the same sensing SNR, at the
+/// best rate. `h_uav`'s zero rows (absent UAVs) never win; with no gain anywhere the blend stays.
+/// In place (flash: no copies of the beams); returns whether the beams changed.
+#[inline(never)]
+pub fn guard_sensing_serving<const N: usize, const M: usize, const J: usize>(
+    beams: &mut [[C32; N]; M],
+    h_uav: &[[C32; N]; M],
+    h_target: &[[C32; N]; J],
+    noise_sense_w: f32,
+    gamma_min: f32,
+) -> bool {
+    let blend;
+    (*beams, blend) = guard_sensing_blend(beams, h_target, noise_sense_w, gamma_min);
+    if blend == Blend::Short {
+        serve_strongest(beams.as_flattened_mut(), h_uav.as_flattened(), N);
+    }
+    blend != Blend::Unchanged
+}
+
+/// Fully blended beams (every row along the sensing direction; `n` antennas per row) become
+/// one stream of their whole power, on the row of the UAV that gains most along that
+/// direction: each row is along it, so UAV k's gain is `|h_k·w_k|² / ‖w_k‖²` from its own row
+/// (a row without power, as an absent UAV's, cannot win). Slices with an opaque row length keep
+/// the loops rolled (flash).
+#[cold]
+#[inline(never)]
+fn serve_strongest(beams: &mut [C32], h_uav: &[C32], n: usize) {
+    let n = core::hint::black_box(n).max(1);
+    let (mut best, mut best_gain, mut best_w, mut power_w) = (usize::MAX, 0.0f32, 1.0f32, 0.0f32);
+    for (k, (w, h)) in beams.chunks_exact(n).zip(h_uav.chunks_exact(n)).enumerate() {
+        let p = crate::channel::tx_power_w(w);
+        power_w += p;
+        let g = crate::channel::amplitude(h, w).norm_sqr();
+        // g / p > best_gain / best_w, without the divisions.
+        if g * best_w > best_gain * p {
+            (best, best_gain, best_w) = (k, g, p);
+        }
+    }
+    if best == usize::MAX {
+        return;
+    }
+    // The whole power on one row, a hair under it (f32 sums of the same power differ by ulps).
+    let scale = libm::sqrtf(power_w / best_w) * (1.0 - 1e-5);
+    for (k, w) in beams.chunks_exact_mut(n).enumerate() {
+        let f = if k == best { scale } else { 0.0 };
+        w.iter_mut().for_each(|c| *c *= f);
     }
 }
 
@@ -653,7 +727,10 @@ pub fn guard_sensing_along<const N: usize, const M: usize, const J: usize>(
     gamma_min: f32,
 ) -> ([[C32; N]; M], bool) {
     match guard_needed(beams, h_target, noise_sense_w, gamma_min) {
-        Some(power_w) => blend_towards(beams, h_target, u, power_w, noise_sense_w, gamma_min),
+        Some(power_w) => {
+            let (guarded, blend) = blend_towards(beams, h_target, u, power_w, noise_sense_w, gamma_min);
+            (guarded, blend != Blend::Unchanged)
+        }
         None => (*beams, false),
     }
 }
@@ -674,7 +751,8 @@ fn guard_needed<const N: usize, const M: usize, const J: usize>(
     (sensing_snr_mean(beams, h_target, noise_sense_w) < gamma_min).then_some(power_w)
 }
 
-/// The guard's blend along `u` (see [`guard_sensing`]) of beams with power `power_w`.
+/// The guard's blend along `u` (see [`guard_sensing`]) of beams with power `power_w`, and
+/// whether it met Γ_min.
 #[inline(never)]
 fn blend_towards<const N: usize, const M: usize, const J: usize>(
     beams: &[[C32; N]; M],
@@ -683,8 +761,8 @@ fn blend_towards<const N: usize, const M: usize, const J: usize>(
     power_w: f32,
     noise_sense_w: f32,
     gamma_min: f32,
-) -> ([[C32; N]; M], bool) {
-    let unchanged = (*beams, false);
+) -> ([[C32; N]; M], Blend) {
+    let unchanged = (*beams, Blend::Unchanged);
     // Each beam's sensing part t_i: its norm along u, in phase with its own projection.
     let zero = C32::new(0.0, 0.0);
     let mut towards = [[zero; N]; M];
@@ -748,7 +826,8 @@ fn blend_towards<const N: usize, const M: usize, const J: usize>(
     {
         return unchanged;
     }
-    (guarded, true)
+    // Bisection keeps hi = 1 exactly only when no weight met the aim.
+    (guarded, if hi < 1.0 { Blend::Met } else { Blend::Short })
 }
 
 /// Beams with no UAV to serve ([`crate::presence`]: none in the system): the first stream

@@ -315,7 +315,8 @@ pub fn pose_sensing_capability(s: &Scenario, pose: &Pose) -> f32 {
 /// The pose sensing guard (issue 22: the worst site draws are the low-P_max ones, where a
 /// learned pose can leave Γ_min out of every beam's reach). A shielded 6DMA command whose pose
 /// cannot reach Γ_min plus [`POSE_SENSING_MARGIN_DB`] at P_max ([`pose_sensing_capability`])
-/// holds the `current` pose instead when the current one reaches more. Either way the pose's
+/// holds the `current` pose instead when the current one reaches more and meets Γ_min itself
+/// (where no pose near meets it, the guard's hold would trade rate for no slot). Either way the pose's
 /// report is flagged [`ShieldReport::SENSING_GUARDED`] (the command's pose fell short; whether
 /// it was held shows in the pose). Holding is a move of nothing, the pose shield's own
 /// fallback, and the current pose is held only if every point (UAVs at `uav_m`, and `extra_m`,
@@ -344,7 +345,8 @@ pub fn guard_pose_sensing(
     }
     command.shield.set(ShieldReport::SENSING_GUARDED);
     let held = current_capability.unwrap_or_else(|| pose_sensing_capability(s, current));
-    if held <= commanded {
+    // Holding a pose that cannot meet Γ_min either buys no slot of sensing, only rate lost.
+    if held <= commanded || !(held >= s.limits.sensing_snr_min) {
         return (command, Some(commanded));
     }
     let (points, n) = guarded_points_and(s, uav_m, extra_m);

@@ -259,6 +259,70 @@ proptest! {
     }
 }
 
+/// Sum rate (bit/s/Hz) of `beams` on the UAV channels `h_uav` (row k serves UAV k).
+fn sum_rate(beams: &[[C32; 4]; M], h_uav: &[[C32; 4]; M], noise_w: f32) -> f32 {
+    let mut rate = 0.0f32;
+    for (k, h) in h_uav.iter().enumerate() {
+        let (mut signal, mut interference) = (0.0f32, noise_w);
+        for (j, b) in beams.iter().enumerate() {
+            let g = sixdma_core::channel::amplitude(h, b).norm_sqr();
+            if j == k { signal = g } else { interference += g }
+        }
+        rate += libm::log2f(1.0 + signal / interference);
+    }
+    rate
+}
+
+proptest! {
+    /// Where even full sensing misses Γ_min, the serving guard sends the same sensing SNR as the
+    /// guard's full blend, at a sum rate no lower, within the same power, and never to a UAV
+    /// whose row is zero (absent); elsewhere it is the guard bit for bit.
+    #[test]
+    fn serving_guard_keeps_the_sensing_and_gains_rate_when_gamma_is_out_of_reach(
+        h in prop::array::uniform12((-1f32..1.0, -1f32..1.0)),
+        hu in prop::array::uniform16((-1f32..1.0, -1f32..1.0)),
+        w in prop::array::uniform16((-1f32..1.0, -1f32..1.0)),
+        gamma in 0.1f32..40.0,
+        absent in 0usize..M + 1,
+    ) {
+        use sixdma_core::shield::{guard_sensing, guard_sensing_serving};
+        let mut h_target = [[C32::new(0.0, 0.0); 4]; 3];
+        for (c, (re, im)) in h_target.as_flattened_mut().iter_mut().zip(h.iter()) {
+            *c = C32::new(*re, *im);
+        }
+        let mut h_uav = [[C32::new(0.0, 0.0); 4]; M];
+        for (c, (re, im)) in h_uav.as_flattened_mut().iter_mut().zip(hu.iter()) {
+            *c = C32::new(*re, *im);
+        }
+        if absent < M {
+            h_uav[absent] = [C32::new(0.0, 0.0); 4];
+        }
+        let mut beams = [[C32::new(0.0, 0.0); 4]; M];
+        for (c, (re, im)) in beams.as_flattened_mut().iter_mut().zip(w.iter()) {
+            *c = C32::new(*re, *im) * 0.05;
+        }
+        let noise_w = 1e-3;
+        let power_w = sixdma_core::channel::tx_power_w(beams.as_flattened());
+        let (blend, blend_changed) = guard_sensing(&beams, &h_target, noise_w, gamma);
+        let mut out = beams;
+        let changed = guard_sensing_serving(&mut out, &h_uav, &h_target, noise_w, gamma);
+        prop_assert_eq!(changed, blend_changed);
+        prop_assert!(sixdma_core::channel::tx_power_w(out.as_flattened()) <= power_w);
+        let (snr_blend, snr_out) = (mean_snr(&blend, &h_target, noise_w), mean_snr(&out, &h_target, noise_w));
+        if !changed || snr_blend >= gamma {
+            prop_assert_eq!(out, blend);
+        } else {
+            prop_assert!((snr_out - snr_blend).abs() <= 1e-3 * snr_blend, "sensing {} → {}", snr_blend, snr_out);
+            prop_assert!(sum_rate(&out, &h_uav, noise_w) >= sum_rate(&blend, &h_uav, noise_w) - 1e-4);
+            let served = out.iter().filter(|b| b.iter().any(|c| c.norm_sqr() > 0.0)).count();
+            prop_assert_eq!(served, 1);
+            if absent < M {
+                prop_assert!(out[absent].iter().all(|c| c.norm_sqr() == 0.0), "an absent UAV was served");
+            }
+        }
+    }
+}
+
 /// A limit that may be anything: NaN, ±inf, signed zeros, extremes, or an ordinary number.
 fn any_limit() -> impl Strategy<Value = f32> {
     prop_oneof![

@@ -52,6 +52,11 @@ pub struct CostModel {
     pub insn_second_plane: u32,
     /// The sensing guard's Gram-matrix squarings and bisection (when `SENSING_GUARDED` is reported).
     pub insn_sensing_guard: u32,
+    /// The guard's serving step when even full sensing misses Γ_min (`SENSING_GUARDED` and the
+    /// slot short of Γ_min: every watt to the strongest UAV, `shield::guard_sensing_serving`).
+    /// Not measured on QEMU (its episodes meet Γ_min): 380 B of code, M rows of 2N complex
+    /// multiply-adds and one of N scalings, ≈ 500 instructions, priced at twice that.
+    pub insn_sensing_serve: u32,
     /// A structured head's search (`core::head_search`, in a slot without a 6DMA decision
     /// whenever its actor's output was usable, the beams are not the fallback and a UAV is
     /// present): the slot's sensing direction, two candidates scored through the guard, and
@@ -111,6 +116,7 @@ impl CostModel {
         insn_mrt_fallback: 3_000,
         insn_second_plane: 500,
         insn_sensing_guard: 9_400,
+        insn_sensing_serve: 1_000,
         insn_head_search: 25_000,
         insn_head_probe: 10_500,
         insn_shield_pose: 5_000,
@@ -162,6 +168,9 @@ impl CostModel {
         }
         if c.shield_beam.has(ShieldReport::SENSING_GUARDED) {
             shield += self.insn_sensing_guard as u64;
+            if rec.violations[sixdma_core::constraints::ConstraintKind::SensingSnr as usize].is_some() {
+                shield += self.insn_sensing_serve as u64;
+            }
         }
         if c.shield_uav.has(ShieldReport::ENCODER_UNCONFIRMED) {
             shield += self.insn_second_plane as u64;

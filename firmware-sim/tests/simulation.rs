@@ -203,7 +203,8 @@ fn split_controller_path_equals_env_step() {
                 assert_eq!(out.pose, six.command.pose);
             }
             let mut command = b.shield_layer2(&rec.action);
-            guard_command_sensing(b.scenario(), &mut command, &b.channels().1);
+            let (hu, ht) = b.channels();
+            guard_command_sensing(b.scenario(), &mut command, &hu, &ht);
             guarded += command.shield_beam.has(ShieldReport::SENSING_GUARDED) as u32;
             let out = b.step_commanded(&command).unwrap();
             assert_eq!(out, rec.outcome, "{mode:?} slot {}", rec.slot);

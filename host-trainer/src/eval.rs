@@ -390,7 +390,7 @@ pub fn mixed_episode(
             sixdma_core::controller::search_command_beams(&scenario, env.slot(), &mut command, p, &obs.beam, &hu, &ht, &mut search, n);
         }
         if charge || searched || beams == Decider::Rzf {
-            guard_command_sensing(&scenario, &mut command, &ht);
+            guard_command_sensing(&scenario, &mut command, &hu, &ht);
         }
         if let (Some(r), Some(t), true) = (regret.as_deref_mut(), taught, charge) {
             let learned = slot_metrics(&hu, &ht, &command.beams, &scenario.radio);
