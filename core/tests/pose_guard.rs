@@ -149,6 +149,12 @@ fn a_pose_that_cannot_reach_the_floor_is_refused_unless_the_current_reaches_less
     let (out, cap) = guard_pose_sensing(&s, &low, None, &uav_m, &[], cmd(high));
     assert_eq!(out, cmd(high));
     assert_eq!(cap, Some(cap_high));
+    // A current pose that cannot meet Γ_min either: holding it buys no slot of sensing, so the
+    // command stands (flagged).
+    let out_of_reach = Scenario { limits: sixdma_core::constraints::Limits { sensing_snr_min: 2.0 * cap_high, ..s.limits }, ..s };
+    let (out, cap) = guard_pose_sensing(&out_of_reach, &high, None, &uav_m, &[], cmd(low));
+    assert_eq!((out.pose, cap), (low, Some(cap_low)));
+    assert!(out.shield.has(ShieldReport::SENSING_GUARDED));
     // A point behind the current pose's plane: holding it would block, so the command stands.
     let behind = Vec3::from(s.rest_pose.center_m) - sixdma_core::geometry::normal_of(high.rotation_rad) * 1.0;
     let (out, _) = guard_pose_sensing(&s, &high, None, &uav_m, &[behind], cmd(low));
@@ -197,8 +203,9 @@ fn a_site_controller_never_moves_to_a_pose_short_of_the_floor_it_could_hold() {
             if *new != pose {
                 moved += 1;
                 let cap = pose_sensing_capability(&s, new);
-                // Below the floor only from a pose that reaches even less.
-                assert!(cap >= floor * (1.0 - 1e-6) || cap >= pose_sensing_capability(&s, &pose), "seed {seed}: {cap} < {floor}");
+                // Below the floor only from a pose that reaches even less, or misses Γ_min itself.
+                let from = pose_sensing_capability(&s, &pose);
+                assert!(cap >= floor * (1.0 - 1e-6) || cap >= from || from < s.limits.sensing_snr_min, "seed {seed}: {cap} < {floor}");
             } else if report.has(ShieldReport::SENSING_GUARDED) {
                 held += 1;
             }
