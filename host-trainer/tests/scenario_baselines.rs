@@ -117,3 +117,36 @@ fn the_value_map_skips_invalid_points() {
     assert!(points[1].value >= 1.3, "{:?}", points[1]);
     assert!((points[1].value - points[1].proposed_bps_hz / points[1].fpa_bps_hz).abs() < 1e-6);
 }
+
+/// Where full sensing misses Γ_min (10 mW on the nominal instance), the heuristic's beams are
+/// one stream along the sensing direction: the full blend's sensing SNR at a higher sum rate.
+#[test]
+fn the_heuristic_serves_one_uav_when_gamma_min_is_out_of_reach() {
+    use sixdma_host::baselines::heuristic_beams;
+    use sixdma_host::feasibility::scenario_geometry;
+    use sixdma_host::state::evaluate;
+    let mut s = Scenario::paper_default();
+    s.limits.tx_power_w_max = 0.010;
+    let geo = scenario_geometry(&s, &s.rest_pose, &s.uav_start_m).unwrap();
+    let w = heuristic_beams(&geo, s.limits.tx_power_w_max, s.limits.sensing_snr_min).unwrap();
+    let n = geo.antennas();
+    let served = w.chunks_exact(n).filter(|b| b.iter().any(|c| c.norm_sqr() > 0.0)).count();
+    assert_eq!(served, 1, "one stream");
+    let r = evaluate(&geo, &w).unwrap();
+    let snr = r.sensing_snr.iter().sum::<f32>() / r.sensing_snr.len() as f32;
+    assert!(snr < s.limits.sensing_snr_min, "the point must be out of reach to test this");
+    // The full blend at the same power: every MRT beam turned onto the sensing direction.
+    let mut blend = w.clone();
+    let u = sixdma_host::beams::sensing_direction(&geo);
+    let mrt = sixdma_host::feasibility::mrt(&geo, s.limits.tx_power_w_max);
+    for (b, m) in blend.chunks_exact_mut(n).zip(mrt.chunks_exact(n)) {
+        let norm = m.iter().map(|c| c.norm_sqr()).sum::<f32>().sqrt();
+        for (x, d) in b.iter_mut().zip(u.iter()) {
+            *x = sixdma_core::C32::new(d.re as f32, d.im as f32) * norm;
+        }
+    }
+    let rb = evaluate(&geo, &blend).unwrap();
+    let snr_blend = rb.sensing_snr.iter().sum::<f32>() / rb.sensing_snr.len() as f32;
+    assert!((snr - snr_blend).abs() <= 1e-3 * snr_blend, "sensing {snr_blend} → {snr}");
+    assert!(r.sum_rate_bps_hz > rb.sum_rate_bps_hz, "rate {} → {}", rb.sum_rate_bps_hz, r.sum_rate_bps_hz);
+}
