@@ -294,6 +294,10 @@ struct TrainArgs {
     /// serves the site's own missions (docs/site.md).
     #[arg(long, default_value_t = 0.0)]
     site_nominal_share: f32,
+    /// With --site-nominal-share: those nominal episodes play the nominal missions at a P_max
+    /// drawn from the site's range, Γ_min reachable or not (Fig. 8's points; docs/site.md).
+    #[arg(long)]
+    site_nominal_pmax: bool,
     /// Train over which UAVs are in the system (issue 23): every episode draws a count and
     /// a subset, or join and leave slots (docs/presence.md).
     #[arg(long)]
@@ -322,6 +326,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         let mut cfg = TrainConfig::paper(scheme, episodes, args.seed, toml);
         cfg.site_draws = args.site;
         cfg.site_nominal_share = args.site_nominal_share;
+        cfg.site_nominal_pmax = args.site_nominal_pmax;
         cfg.presence = args.presence;
         cfg.replay = args.replay;
         cfg.batch = args.batch;

@@ -3,6 +3,7 @@
 
 use std::process::Command;
 
+use sixdma_core::scenario::Scenario;
 use sixdma_host::scenario_file::{DEFAULT_TOML, ScenarioFile};
 use sixdma_host::site::{draw, render_instance};
 
@@ -198,4 +199,34 @@ fn a_nominal_share_plays_the_nominal_instance_in_that_share_of_episodes_by_seed(
         let err = Missions::site(site.clone(), bad).unwrap_err();
         assert!(err.contains("site_nominal_share"), "{bad}: {err}");
     }
+}
+
+#[test]
+fn nominal_episodes_can_draw_their_p_max_reachable_or_not() {
+    use sixdma_host::train::teacher::{Missions, nominal_episode};
+    let site = ScenarioFile::default_file();
+    let nominal = site.to_scenario().unwrap();
+    let plain = Missions::site(site.clone(), 0.5).unwrap();
+    let drawn = Missions::site(site.clone(), 0.5).unwrap().with_nominal_pmax().unwrap();
+    let (mut powers, mut unreachable) = (Vec::new(), 0);
+    for s in 1u64 << 41..(1u64 << 41) + 200 {
+        let (a, b) = (plain.instance(s).unwrap(), drawn.instance(s).unwrap());
+        if !nominal_episode(s, 0.5) {
+            assert_eq!(a, b, "a draw is the same either way (seed {s})");
+            continue;
+        }
+        assert_eq!(a, nominal);
+        // The nominal missions at the seed's P_max, in the site's range, the same on a replay.
+        let p_w = b.limits.tx_power_w_max;
+        assert!((0.010..=0.050).contains(&p_w), "seed {s}: {p_w}");
+        assert_eq!(Scenario { limits: nominal.limits, ..b }, nominal);
+        assert_eq!(drawn.instance(s).unwrap(), b);
+        powers.push(p_w);
+        unreachable += (!sixdma_host::feasibility::check(&b).unwrap().feasible) as u32;
+    }
+    assert!(powers.len() > 60 && powers.iter().any(|p| *p != powers[0]), "{powers:?}");
+    // Some are where Γ_min is out of reach: what the site's redrawn draws never are.
+    assert!(unreachable > 0);
+    // Without a share there are no nominal episodes to draw for.
+    assert!(Missions::site(site, 0.0).unwrap().with_nominal_pmax().unwrap_err().contains("site_nominal_pmax"));
 }

@@ -146,6 +146,10 @@ pub struct TrainConfig {
     /// also serves the site's own missions. Written only when on.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub site_nominal_share: f32,
+    /// With `site_nominal_share`: those nominal episodes draw P_max from the site's range,
+    /// Γ_min reachable or not (`Missions::with_nominal_pmax`). Written only when on.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub site_nominal_pmax: bool,
     /// Every episode also draws which UAVs are in the system when (issue 23,
     /// `crate::presence::draw_windows`). Written only when on.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
@@ -189,6 +193,7 @@ impl TrainConfig {
             bc_weight: 0.0,
             site_draws: false,
             site_nominal_share: 0.0,
+            site_nominal_pmax: false,
             presence: false,
             scenario_toml,
         }
@@ -464,11 +469,15 @@ impl Run {
     pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
         let file = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?;
         let scenario = file.to_scenario()?;
+        if cfg.site_nominal_pmax && !cfg.site_draws {
+            return Err("site_nominal_pmax needs site draws (`--site`) and a nominal share above 0".into());
+        }
         if cfg.site_nominal_share != 0.0 && !cfg.site_draws {
             return Err("site_nominal_share needs site draws (`--site`)".into());
         }
         let missions = if cfg.site_draws {
-            super::teacher::Missions::site(file, cfg.site_nominal_share)?
+            let m = super::teacher::Missions::site(file, cfg.site_nominal_share)?;
+            if cfg.site_nominal_pmax { m.with_nominal_pmax()? } else { m }
         } else {
             super::teacher::Missions::fixed(scenario)
         };

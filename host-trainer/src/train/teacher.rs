@@ -256,6 +256,9 @@ pub struct Missions {
     /// Share of a site's episodes that play the nominal instance instead of a draw, chosen
     /// per episode seed ([`nominal_episode`]); 0 without a site.
     nominal_share: f32,
+    /// The P_max range (mW) the nominal episodes draw theirs from ([`Missions::with_nominal_pmax`]),
+    /// reachable Γ_min or not; `None`: they play the nominal P_max.
+    nominal_pmax_mw: Option<[f64; 2]>,
     /// Every episode also draws which UAVs are in the system when ([`crate::presence::draw_windows`]).
     presence: bool,
     /// The validation episodes' seeds and instances, drawn once: every round plays them.
@@ -266,7 +269,7 @@ impl Missions {
     /// Every episode plays `scenario`.
     pub fn fixed(scenario: Scenario) -> Self {
         let validation = (VALIDATION_SEED..VALIDATION_SEED + VALIDATION_EPISODES).map(|s| (s, scenario)).collect();
-        Self { nominal: scenario, site: None, nominal_share: 0.0, presence: false, validation }
+        Self { nominal: scenario, site: None, nominal_share: 0.0, nominal_pmax_mw: None, presence: false, validation }
     }
     /// These missions with every episode's windows drawn too (issue 23); the validation
     /// episodes become [`SITE_VALIDATION_EPISODES`] draws, so that they cover the counts.
@@ -286,17 +289,50 @@ impl Missions {
         if !(0.0..=1.0).contains(&nominal_share) {
             return Err(format!("site_nominal_share must be in [0, 1] (got {nominal_share})"));
         }
-        let mut m = Self { nominal: site.to_scenario()?, site: Some(site), nominal_share, presence: false, validation: Vec::new() };
+        let mut m = Self {
+            nominal: site.to_scenario()?,
+            site: Some(site),
+            nominal_share,
+            nominal_pmax_mw: None,
+            presence: false,
+            validation: Vec::new(),
+        };
         m.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
             .map(|s| m.instance(s).map(|scenario| (s, scenario)))
             .collect::<Result<_, _>>()?;
         Ok(m)
     }
+    /// These site missions with each nominal episode at a P_max drawn (by its seed) from the
+    /// site's `[distribution]` range, whether Γ_min is reachable there or not: the site's
+    /// draws never are where it is not (they are redrawn), and Fig. 8's lowest points are such
+    /// instances. Needs a site and a nominal share above 0.
+    pub fn with_nominal_pmax(mut self) -> Result<Self, String> {
+        let range = self.site.as_ref().and_then(|f| f.distribution.as_ref()).map(|d| d.tx_power_mw_max);
+        match range {
+            Some(r) if self.nominal_share > 0.0 => self.nominal_pmax_mw = Some(r),
+            _ => return Err("site_nominal_pmax needs site draws (`--site`) and a nominal share above 0".into()),
+        }
+        self.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
+            .map(|s| self.instance(s).map(|scenario| (s, scenario)))
+            .collect::<Result<_, _>>()?;
+        Ok(self)
+    }
     /// The scenario of the episode with environment seed `seed`.
     pub fn instance(&self, seed: u64) -> Result<Scenario, String> {
         let s = match &self.site {
             None => self.nominal,
-            Some(_) if nominal_episode(seed, self.nominal_share) => self.nominal,
+            Some(_) if nominal_episode(seed, self.nominal_share) => match self.nominal_pmax_mw {
+                // Rounded to the µW, as a draw's.
+                Some([lo, hi]) => {
+                    let u = sixdma_core::rng::SplitMix64::new(seed ^ NOMINAL_PMAX_SALT).unit_f32() as f64;
+                    let p_mw = ((lo + (hi - lo) * u) * 1000.0).round() / 1000.0;
+                    Scenario {
+                        limits: sixdma_core::constraints::Limits { tx_power_w_max: (p_mw * 1e-3) as f32, ..self.nominal.limits },
+                        ..self.nominal
+                    }
+                }
+                None => self.nominal,
+            },
             Some(site) => crate::site::draw(site, seed)?.instance.to_scenario()?,
         };
         Ok(if self.presence { crate::presence::draw_windows(&s, seed) } else { s })
@@ -320,6 +356,8 @@ pub fn nominal_episode(seed: u64, share: f32) -> bool {
 
 /// Salt of [`nominal_episode`]'s stream, apart from the draws' and the windows'.
 const NOMINAL_SALT: u64 = 0x6e6f_6d69_6e61_6c00;
+/// Salt of a nominal episode's P_max ([`Missions::with_nominal_pmax`]).
+const NOMINAL_PMAX_SALT: u64 = 0x6e6f_6d70_6d61_7800;
 
 /// The student (deterministic actors) on the validation episodes, with the controller's
 /// sensing guard: (mean sum rate, share of slots meeting Γ_min).
