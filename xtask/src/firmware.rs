@@ -299,8 +299,13 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
         (false, false) => "",
     };
     build.arg(format!("{}-beam-head,uav-presence{layout}", o.beam_head));
-    // The firmware's link flags live in firmware/.cargo/config.toml; RUSTFLAGS would replace them.
-    build.env_remove("RUSTFLAGS").env_remove("CARGO_ENCODED_RUSTFLAGS");
+    // The flags, whole (they replace firmware/.cargo/config.toml's, which a build by hand
+    // uses): its linker script, and the checkout's path mapped to `.`, because the core's
+    // panic locations are in flash with the path cargo gives rustc. Without the map the
+    // image's bytes and size depend on where the tree is cloned (16 B more in a clone under
+    // /tmp than here); with it every clone links the same image.
+    let remap = format!("--remap-path-prefix={}=.", root().display());
+    build.env_remove("RUSTFLAGS").env("CARGO_ENCODED_RUSTFLAGS", ["-C", "link-arg=-Tlink.x", &remap].join("\x1f"));
     build
         .env("SIXDMA_FW_WEIGHTS", weights)
         .env("SIXDMA_FW_NUMERIC", numeric)
