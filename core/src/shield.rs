@@ -690,11 +690,12 @@ pub fn guard_sensing_serving<const N: usize, const M: usize, const J: usize>(
 /// Fully blended beams (every row along the sensing direction; `n` antennas per row) become
 /// one stream of their whole power, on the row of the UAV that gains most along that
 /// direction: each row is along it, so UAV k's gain is `|h_k·w_k|² / ‖w_k‖²` from its own row
-/// (a row without power, as an absent UAV's, cannot win). Slices with an opaque row length keep
-/// the loops rolled (flash).
+/// (a row without power, as an absent UAV's, cannot win); with no gain anywhere they stay.
+/// Slices with an opaque row length keep the loops rolled (flash). The host's heuristic
+/// baseline calls it on its own full blend.
 #[cold]
 #[inline(never)]
-fn serve_strongest(beams: &mut [C32], h_uav: &[C32], n: usize) {
+pub fn serve_strongest(beams: &mut [C32], h_uav: &[C32], n: usize) {
     let n = core::hint::black_box(n).max(1);
     let (mut best, mut best_gain, mut best_w, mut power_w) = (usize::MAX, 0.0f32, 1.0f32, 0.0f32);
     for (k, (w, h)) in beams.chunks_exact(n).zip(h_uav.chunks_exact(n)).enumerate() {

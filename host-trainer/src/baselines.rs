@@ -66,35 +66,10 @@ pub fn beam_action(beams: &[C32]) -> [f32; ACT_BEAM] {
     a
 }
 
-/// All of `power_w_max` along the sensing direction `sense` on the row of the UAV with the
-/// largest `|h_k·sense|²`; `None` when no UAV gains.
-fn strongest_along_sensing(geo: &Geometry, sense: &[crate::beams::C64], power_w_max: f32) -> Option<Vec<C32>> {
-    let n = geo.antennas();
-    let u: Vec<C32> = sense.iter().map(|s| C32::new(s.re as f32, s.im as f32)).collect();
-    let mut best: Option<(usize, f32)> = None;
-    for (k, h) in geo.h_uav.chunks_exact(n).enumerate() {
-        let g = sixdma_core::channel::amplitude(h, &u).norm_sqr();
-        if g > 0.0 && g.is_finite() && best.is_none_or(|(_, b)| g > b) {
-            best = Some((k, g));
-        }
-    }
-    let (k, _) = best?;
-    let norm = u.iter().map(|c| c.norm_sqr()).sum::<f32>().sqrt();
-    if !(norm > 0.0) {
-        return None;
-    }
-    let amplitude = (power_w_max * (1.0 - 1e-5)).sqrt() / norm;
-    let mut w = vec![C32::new(0.0, 0.0); geo.h_uav.len()];
-    for (x, c) in w[k * n..(k + 1) * n].iter_mut().zip(u.iter()) {
-        *x = c * amplitude;
-    }
-    Some(w)
-}
-
 /// MRT blended towards the sensing-optimal direction with the smallest weight that meets
 /// Γ_min; when nothing does, all power along that direction to the one UAV that gains most on
-/// it (the full blend's sensing at its best rate, as the controller's guard,
-/// `shield::guard_sensing_serving`).
+/// it (the full blend's sensing at its best rate: `shield::serve_strongest`, as the
+/// controller's guard).
 pub fn heuristic_beams(geo: &Geometry, power_w_max: f32, gamma_min: f32) -> Result<Vec<C32>, String> {
     let comm = mrt(geo, power_w_max);
     if geo.targets_m.is_empty() {
@@ -124,8 +99,10 @@ pub fn heuristic_beams(geo: &Geometry, power_w_max: f32, gamma_min: f32) -> Resu
     if meets(&comm)? {
         return Ok(comm);
     }
-    if !meets(&mix(1.0))? {
-        return Ok(strongest_along_sensing(geo, &sense, power_w_max).unwrap_or_else(|| mix(1.0)));
+    let mut full = mix(1.0);
+    if !meets(&full)? {
+        sixdma_core::shield::serve_strongest(&mut full, &geo.h_uav, n);
+        return Ok(full);
     }
     let (mut lo, mut hi) = (0.0f32, 1.0f32);
     for _ in 0..30 {

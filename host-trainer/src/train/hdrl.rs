@@ -469,18 +469,16 @@ impl Run {
     pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
         let file = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?;
         let scenario = file.to_scenario()?;
-        if cfg.site_nominal_pmax && !cfg.site_draws {
-            return Err("site_nominal_pmax needs site draws (`--site`) and a nominal share above 0".into());
-        }
         if cfg.site_nominal_share != 0.0 && !cfg.site_draws {
             return Err("site_nominal_share needs site draws (`--site`)".into());
         }
         let missions = if cfg.site_draws {
-            let m = super::teacher::Missions::site(file, cfg.site_nominal_share)?;
-            if cfg.site_nominal_pmax { m.with_nominal_pmax()? } else { m }
+            super::teacher::Missions::site(file, cfg.site_nominal_share)?
         } else {
             super::teacher::Missions::fixed(scenario)
         };
+        // Refused without a site and a nominal share, naming the key.
+        let missions = if cfg.site_nominal_pmax { missions.with_nominal_pmax()? } else { missions };
         let missions = if cfg.presence { missions.with_presence()? } else { missions };
         cfg.scheme()?;
         if cfg.beam_correlation && (cfg.uav_neighbours || cfg.uav_stations || cfg.beam_head != BeamHeadArg::Structured) {

@@ -275,9 +275,7 @@ impl Missions {
     /// episodes become [`SITE_VALIDATION_EPISODES`] draws, so that they cover the counts.
     pub fn with_presence(mut self) -> Result<Self, String> {
         self.presence = true;
-        self.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
-            .map(|s| self.instance(s).map(|scenario| (s, scenario)))
-            .collect::<Result<_, _>>()?;
+        self.validation = self.site_validation()?;
         Ok(self)
     }
     /// Every episode plays its seed's draw of `site` (which must have a `[distribution]`).
@@ -297,9 +295,7 @@ impl Missions {
             presence: false,
             validation: Vec::new(),
         };
-        m.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
-            .map(|s| m.instance(s).map(|scenario| (s, scenario)))
-            .collect::<Result<_, _>>()?;
+        m.validation = m.site_validation()?;
         Ok(m)
     }
     /// These site missions with each nominal episode at a P_max drawn (by its seed) from the
@@ -312,10 +308,12 @@ impl Missions {
             Some(r) if self.nominal_share > 0.0 => self.nominal_pmax_mw = Some(r),
             _ => return Err("site_nominal_pmax needs site draws (`--site`) and a nominal share above 0".into()),
         }
-        self.validation = (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES)
-            .map(|s| self.instance(s).map(|scenario| (s, scenario)))
-            .collect::<Result<_, _>>()?;
+        self.validation = self.site_validation()?;
         Ok(self)
+    }
+    /// The [`SITE_VALIDATION_EPISODES`] validation episodes as these missions draw them.
+    fn site_validation(&self) -> Result<Vec<(u64, Scenario)>, String> {
+        (VALIDATION_SEED..VALIDATION_SEED + SITE_VALIDATION_EPISODES).map(|s| self.instance(s).map(|scenario| (s, scenario))).collect()
     }
     /// The scenario of the episode with environment seed `seed`.
     pub fn instance(&self, seed: u64) -> Result<Scenario, String> {
