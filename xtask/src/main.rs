@@ -38,9 +38,11 @@ tasks:
                 weights, --uav-stations: an image for observation layout 4's blobs,
                 --traffic: episodes in which UAVs join and leave;
                 needs qemu-system-arm)
-  train [ARGS]  the main job: train the proposed scheme on the default scenario into
-                runs/default, over who is in the system (--presence, 20 teacher episodes
-                per round), and export its weight blobs (ARGS go to `sixdma train`,
+  train [ARGS]  the main job: train the proposed scheme's site controller on the default
+                scenario into runs/default, over the site's draws and who is in the system
+                (--site --presence --shared-uav-actor --uav-stations --site-nominal-share
+                0.25, 20 teacher episodes per round), and export its weight blobs (ARGS go to
+                `sixdma train`,
                 e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
   figures [--quick] [--jobs N] [--out DIR] [--episodes N] [--seeds S] [--scenario FILE]
           [--teacher-rounds R] [--p-max-grid-mw A,B,..] [--t-r-grid-slots A,B,..]
@@ -200,12 +202,21 @@ fn train(extra: &[String]) -> Result<(), String> {
     if !resuming && !has_out {
         args.extend(["--out".into(), "runs/default".into()]);
     }
-    // The main job trains over who is in the system (issue 23) with 20 teacher episodes per
-    // round: chosen on the validation seeds (2 000 000 …) over the fixed-mission run with 10
-    // (docs/presence.md). Either can be overridden; a resumed run keeps its own config.
+    // The main job trains the site controller (issue 22): every episode plays its own draw of
+    // the site's missions, targets and P_max, a quarter of them the nominal instance, with the
+    // UAV agents told their hover stations (one shared UAV actor, observation layout 4), over
+    // who is in the system (issue 23), 20 teacher episodes per round. Chosen on the validation
+    // seeds and draws (2 000 000 …) over the fixed-mission run (docs/site.md, "The main job
+    // trains the site controller"). The share and the episodes can be overridden; a resumed
+    // run keeps its own config.
     if !resuming {
-        if !extra.iter().any(|a| a == "--presence") {
-            args.push("--presence".into());
+        for flag in ["--site", "--presence", "--shared-uav-actor", "--uav-stations"] {
+            if !extra.iter().any(|a| a == flag) {
+                args.push(flag.into());
+            }
+        }
+        if !extra.iter().any(|a| a.starts_with("--site-nominal-share")) {
+            args.extend(["--site-nominal-share".into(), "0.25".into()]);
         }
         if !extra.iter().any(|a| a.starts_with("--teacher-episodes")) {
             args.extend(["--teacher-episodes".into(), "20".into()]);
