@@ -81,6 +81,9 @@ export-random options:
                                   2M head parameters, sixdma_core::beam_head)
   --shared-uav                   one UAV actor in every UAV slot (agent index 255, the same
                                  bytes in uav0 … uav3.blob; the firmware embeds it once)
+  --uav-stations                 observation layout 4 (hover stations) with one shared UAV
+                                 actor: the main job's kind of set (an image with the
+                                 uav-stations feature)
 ";
 
 struct Args {
@@ -322,8 +325,11 @@ fn cmd_export_random(mut args: Args) -> Result<(), Failure> {
         Some(other) => return Err(usage(format!("--beam-head: expected direct or structured, got `{other}`"))),
     };
     let shared = args.flag("--shared-uav");
+    let stations = args.flag("--uav-stations");
     args.finish().map_err(usage)?;
-    let set = if shared {
+    let set = if stations {
+        WeightSet::random_stations(seed, storage, scheme, head)
+    } else if shared {
         WeightSet::random_shared_uav(seed, storage, scheme, head)
     } else {
         WeightSet::random_with_head(seed, storage, scheme, head)

@@ -10,7 +10,7 @@ use sixdma_core::blob::{self, AgentKind, BlobMeta, Scheme};
 use sixdma_core::controller::{Controller, InferenceMode, LoadError, WeightBlobs};
 use sixdma_core::mlp::{LayerShape, Numeric};
 use sixdma_core::rng::SplitMix64;
-use sixdma_core::scenario::{FINGERPRINT, SixDmaActor, UAVS, UavActor};
+use sixdma_core::scenario::{FINGERPRINT, SixDmaActor, UAVS, UavActor, UavLayout};
 
 /// Largest blob file accepted: the biggest actor is ~40 KB; anything far larger is not ours.
 pub const BLOB_BYTES_MAX: u64 = 1 << 20;
@@ -129,12 +129,26 @@ fn random_weights(rng: &mut SplitMix64, shapes: &[LayerShape], storage: Numeric,
 
 /// A complete blob for one controller slot.
 pub fn encode_blob(agent: AgentKind, index: u8, scheme: Scheme, storage: Numeric, shapes: &[LayerShape], weights: &[u8]) -> Vec<u8> {
+    encode_blob_on(agent, index, scheme, storage, shapes, weights, FINGERPRINT)
+}
+
+/// [`encode_blob`] for the observation layout whose fingerprint is `fingerprint`
+/// (`UavLayout::fingerprint`).
+pub fn encode_blob_on(
+    agent: AgentKind,
+    index: u8,
+    scheme: Scheme,
+    storage: Numeric,
+    shapes: &[LayerShape],
+    weights: &[u8],
+    fingerprint: u64,
+) -> Vec<u8> {
     let mut layers = heapless::Vec::new();
     for s in shapes {
         // At most 3 layers per actor, MAX_LAYERS is 4.
         let _ = layers.push(*s);
     }
-    let meta = BlobMeta { agent, agent_index: index, scheme, numeric: storage, fingerprint: FINGERPRINT, layers, padding: &[], weights };
+    let meta = BlobMeta { agent, agent_index: index, scheme, numeric: storage, fingerprint, layers, padding: &[], weights };
     let mut buf = vec![0u8; blob::encoded_len_max(weights.len())];
     match blob::encode(&meta, &mut buf) {
         Ok(n) => buf.truncate(n),
@@ -159,17 +173,32 @@ impl WeightSet {
 
     /// A generated set: every word drawn as `how` says, SplitMix64 seeded per agent from `seed`.
     pub fn generated(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead, how: WordDraw) -> Self {
-        Self::generated_with(seed, storage, scheme, head, how, false)
+        Self::generated_with(seed, storage, scheme, head, how, false, UavLayout::Plain)
     }
 
     /// [`WeightSet::random_with_head`] with one shared UAV actor: UAV 0's weights in every UAV
     /// slot, agent index [`sixdma_core::blob::SHARED_UAV_INDEX`], byte-identical blobs (what
     /// `sixdma export` writes for `--shared-uav-actor`; the firmware embeds it once).
     pub fn random_shared_uav(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead) -> Self {
-        Self::generated_with(seed, storage, scheme, head, WordDraw::HeUniform, true)
+        Self::generated_with(seed, storage, scheme, head, WordDraw::HeUniform, true, UavLayout::Plain)
     }
 
-    fn generated_with(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead, how: WordDraw, shared_uav: bool) -> Self {
+    /// [`WeightSet::random_shared_uav`] on observation layout 4 (the hover stations,
+    /// `UavLayout::Station`): the kind of set the main job exports, for an image built with
+    /// the `uav-stations` feature.
+    pub fn random_stations(seed: u64, storage: Numeric, scheme: Scheme, head: BeamHead) -> Self {
+        Self::generated_with(seed, storage, scheme, head, WordDraw::HeUniform, true, UavLayout::Station)
+    }
+
+    fn generated_with(
+        seed: u64,
+        storage: Numeric,
+        scheme: Scheme,
+        head: BeamHead,
+        how: WordDraw,
+        shared_uav: bool,
+        layout: UavLayout,
+    ) -> Self {
         let names = blob_file_names();
         let beam_shapes: &[LayerShape] = &head.shapes();
         let blobs = core::array::from_fn(|i| {
@@ -183,7 +212,8 @@ impl WeightSet {
                 i if i == UAVS => (AgentKind::Beam, 0, beam_shapes),
                 _ => (AgentKind::SixDma, 0, &SixDmaActor::SHAPES),
             };
-            AlignedBlob::from_bytes(&encode_blob(agent, index, scheme, storage, shapes, &random_weights(&mut rng, shapes, storage, how)))
+            let words = random_weights(&mut rng, shapes, storage, how);
+            AlignedBlob::from_bytes(&encode_blob_on(agent, index, scheme, storage, shapes, &words, layout.fingerprint()))
         });
         let storage_name = match storage {
             Numeric::F32 => "f32",
@@ -194,6 +224,7 @@ impl WeightSet {
             BeamHead::Structured => ", structured beam head",
         };
         let head_name = if shared_uav { format!("{head_name}, one shared UAV actor") } else { head_name.to_string() };
+        let head_name = if layout == UavLayout::Plain { head_name } else { format!("{head_name}, layout {}", layout.version()) };
         let draw_name = match how {
             WordDraw::HeUniform => "random (He-uniform".to_string(),
             WordDraw::Extreme(a) => format!("extreme (every word ±{a:e}"),

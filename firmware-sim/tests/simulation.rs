@@ -342,6 +342,30 @@ fn a_shared_uav_blob_drives_every_uav_slot() {
     assert_eq!(Controller::load(&wrong, InferenceMode::F32).unwrap_err().agent, AgentKind::Beam);
 }
 
+/// Random weights of the main job's kind (`export-random --uav-stations`): layout 4 on every
+/// blob, one shared UAV actor; the controller runs them on the stations layout, and a set whose
+/// 6DMA blob is layout 2's is refused.
+#[test]
+fn random_station_weights_are_the_main_jobs_kind_of_set() {
+    use sixdma_core::beam_head::BeamHead;
+    use sixdma_core::blob::SHARED_UAV_INDEX;
+    use sixdma_core::mlp::Numeric;
+    use sixdma_core::scenario::UavLayout;
+    let w = firmware_sim::weights::WeightSet::random_stations(3, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let b = w.blobs();
+    for blob in b.uav.iter().chain([&b.beam, &b.sixdma]) {
+        assert_eq!(sixdma_core::blob::decode(blob).unwrap().fingerprint, UavLayout::Station.fingerprint());
+    }
+    assert_eq!(sixdma_core::blob::decode(b.uav[0]).unwrap().agent_index, SHARED_UAV_INDEX);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    assert_eq!(ctrl.uav_layout(), UavLayout::Station);
+    let r = scheduler::run(&ctrl, &SimConfig { keep_trace: false, ..SimConfig::new(4) }).unwrap();
+    assert_eq!(r.summary.hard_violations() + r.env_hard_violations, 0);
+    let plain = firmware_sim::weights::WeightSet::random_shared_uav(3, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let mixed = WeightBlobs { sixdma: plain.blobs().sixdma, ..b };
+    assert_eq!(Controller::load(&mixed, InferenceMode::F32).unwrap_err().agent, AgentKind::SixDma);
+}
+
 /// The structured beam head in the simulated controller: loaded from its own blob shapes, run
 /// clean in both passes, NaN parameters sent to the shield's fallback, and priced with its
 /// closed form on top of a smaller actor.

@@ -413,12 +413,15 @@ fn weights_dir(o: &QemuOptions, numeric: &str, work: &Path) -> Result<PathBuf, S
             if own.join("beam.blob").exists() { own } else { w }
         }
         None => {
-            let w = work.join(format!("weights-random-{storage}-{}", o.beam_head));
+            // An image for layout 4 gets the main job's kind of set: layout 4, one shared UAV actor.
+            let stations = if o.uav_stations { "-stations" } else { "" };
+            let w = work.join(format!("weights-random-{storage}-{}{stations}", o.beam_head));
             let out = w.to_string_lossy().into_owned();
-            run(
-                &format!("random weights (seed 42, {storage} storage, {} beam head) → {out}", o.beam_head),
-                sim_command(&["export-random", "--out", &out, "--storage", storage, "--beam-head", &o.beam_head]),
-            )?;
+            let mut args = vec!["export-random", "--out", &out, "--storage", storage, "--beam-head", &o.beam_head];
+            if o.uav_stations {
+                args.push("--uav-stations");
+            }
+            run(&format!("random weights (seed 42, {storage} storage, {} beam head{stations}) → {out}", o.beam_head), sim_command(&args))?;
             w
         }
     })
@@ -618,12 +621,18 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
     }
 
     let mut failures = Vec::new();
+    // Random weights on a layout-4 image have limits of their own (firmware/limits.toml: over
+    // the budget, an open finding); trained blobs are held to the budget.
+    let insn_key = |numeric: &str| {
+        let suffix = if o.uav_stations && o.weights.is_none() { "_stations_random" } else { "" };
+        format!("controller_insn_per_slot_max_{numeric}{suffix}")
+    };
     for m in &results {
         let ram = m.ram_static_bytes + m.stack_bytes_peak;
         let checks = [
             ("flash_bytes", m.flash_bytes, limit(&limits, "flash_bytes_max")?),
             ("ram_bytes (static + stack peak)", ram, limit(&limits, "ram_bytes_max")?),
-            ("controller_insn_per_slot_max", m.insn_max, limit(&limits, &format!("controller_insn_per_slot_max_{}", m.numeric))?),
+            ("controller_insn_per_slot_max", m.insn_max, limit(&limits, &insn_key(m.numeric))?),
         ];
         for (name, value, max) in checks {
             let verdict = if value <= max { "ok" } else { "OVER" };

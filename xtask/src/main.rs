@@ -16,7 +16,8 @@ tasks:
   ci            everything CI runs: formatting (cargo fmt --check), clippy -D warnings
                 (benches too), plant-free, embedded build, no_std
                 link check, all tests, `figures --quick --out target/figures-quick`, QEMU
-                (both beam heads)
+                (both beam heads, UAVs joining and leaving, and the main job's kind of
+                image: layout 4 with the uav-stations feature)
   plant-free    the controller's modules do not name the plant (env, sim; outside comments),
                 only core/src/dense_m4.rs may allow unsafe code, and sixdma-core builds
                 without feature `sim`
@@ -246,7 +247,19 @@ fn main() -> ExitCode {
             // The trainer's default beam head: its closed form measured on QEMU as well.
             .and_then(|_| firmware::qemu(&["--beam-head".into(), "structured".into()]))
             // UAVs that join and leave (issue 23): the same traces, bit for bit, on the device.
-            .and_then(|_| firmware::qemu(&["--traffic".into(), "--episodes".into(), "2".into()])),
+            .and_then(|_| firmware::qemu(&["--traffic".into(), "--episodes".into(), "2".into()]))
+            // The main job's kind of image (issue 22): layout 4, one shared UAV actor, the
+            // structured head, with UAVs joining and leaving.
+            .and_then(|_| {
+                firmware::qemu(&[
+                    "--beam-head".into(),
+                    "structured".into(),
+                    "--uav-stations".into(),
+                    "--traffic".into(),
+                    "--episodes".into(),
+                    "2".into(),
+                ])
+            }),
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),
         Some("plant-free") => plant_free_check(),
