@@ -421,7 +421,8 @@ fn weights_dir(o: &QemuOptions, numeric: &str, work: &Path) -> Result<PathBuf, S
             if o.uav_stations {
                 args.push("--uav-stations");
             }
-            run(&format!("random weights (seed 42, {storage} storage, {} beam head{stations}) → {out}", o.beam_head), sim_command(&args))?;
+            let layout = if o.uav_stations { ", layout 4, one shared UAV actor" } else { "" };
+            run(&format!("random weights (seed 42, {storage} storage, {} beam head{layout}) → {out}", o.beam_head), sim_command(&args))?;
             w
         }
     })
