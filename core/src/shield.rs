@@ -324,13 +324,24 @@ pub(crate) fn half_way_clear(from: &Pose, to: &Pose, points_m: &[Vec3], reach: &
     from == to || clear_of_points(&lerp_pose(from, to, 0.5, reach), points_m)
 }
 
+/// Halvings of the centre's move when it is longer than the per-update step: the step kept is
+/// within 2^-12 of the move short of the longest (< 1 mm on the shipped rod). Each costs about
+/// 425 instructions on the Cortex-M4, so 12 rather than 20 keep a site controller's 6DMA slot
+/// within the 1 ms budget whatever its weights (docs/results.md).
+pub const STEP_BISECTIONS: usize = 12;
+
+/// Halvings of the pose path when the shortened pose would leave a point behind the surface:
+/// the fraction kept is within 1/256 of the move short of the largest. Each is an admissibility
+/// test (three `sincosf`, the rod, every point), about 875 instructions on the Cortex-M4.
+pub const POSE_BISECTIONS: usize = 8;
+
 /// Shields a proposed 6DMA pose (taken every T_r slots) given the current pose, the element
 /// layout and every point that must stay in front (UAVs and targets).
 ///
 /// Rotation is clamped per axis to the step and absolute limits; the centre is projected onto
 /// the rod's reachable set; if the step is too long or a point would fall behind the
 /// surface, the change is shortened by bisection along the path from the current pose (which
-/// is admissible), 16 halvings at most; the current pose is the fallback. The pose half-way
+/// is admissible), [`POSE_BISECTIONS`] halvings at most; the current pose is the fallback. The pose half-way
 /// along the chosen move (where a slipping positioner stops) must keep every point clear too,
 /// else the current pose is kept ([`ShieldReport::PATH_LIMITED`]).
 pub fn shield_pose<const N: usize>(
@@ -382,7 +393,7 @@ pub fn shield_pose<const N: usize>(
         let goal = target.center_m;
         let (mut lo, mut hi) = (0.0f32, 1.0f32);
         target.center_m = current.center_m;
-        for _ in 0..20 {
+        for _ in 0..STEP_BISECTIONS {
             let mid = 0.5 * (lo + hi);
             let c = reach.project(&(current.center_m + (goal - current.center_m) * mid));
             if check_reach_tilted(&current.center_m, &c, &reach).is_none() {
@@ -419,7 +430,7 @@ pub fn shield_pose<const N: usize>(
     report.set(ShieldReport::POSE_LIMITED);
     let (mut lo, mut hi) = (0.0f32, 1.0f32);
     let mut best = *current;
-    for _ in 0..16 {
+    for _ in 0..POSE_BISECTIONS {
         let mid = 0.5 * (lo + hi);
         let candidate = lerp_pose(current, &target, mid, &reach);
         if clear(&candidate) {

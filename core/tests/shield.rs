@@ -5,7 +5,7 @@ use proptest::prelude::*;
 use sixdma_core::constraints::*;
 use sixdma_core::geometry::{LAYOUT_2X2_M, PlacedArray};
 use sixdma_core::shield::{
-    FrontPlane, ShieldReport, mrt_beams, shield_beams, shield_pose, shield_uav_velocities, shield_uav_velocities_planes,
+    FrontPlane, STEP_BISECTIONS, ShieldReport, mrt_beams, shield_beams, shield_pose, shield_uav_velocities, shield_uav_velocities_planes,
 };
 use sixdma_core::{C32, Pose, Vec3};
 
@@ -109,6 +109,31 @@ proptest! {
         let placed = PlacedArray::new(&pose, &LAYOUT_2X2_M);
         prop_assert_eq!(check_pose(&current, &pose, &placed.normal, &points, &limits), None);
         prop_assert_eq!(check_element_spacing(&placed.element_positions_m(), limits.element_spacing_m_min), None);
+    }
+
+    /// The step bisection's halvings are few (budget), but the step it keeps is within
+    /// 2^-STEP_BISECTIONS of the move of the longest: a long move towards any reachable centre
+    /// loses under a millimetre of the 0.5 m step.
+    #[test]
+    fn step_bisection_keeps_nearly_the_whole_step(azimuth_rad in -3.2f32..3.2, tilt_deg in 10f32..30.0) {
+        let limits = limits();
+        let current = rest_pose();
+        let reach = &limits.reach;
+        let tilt_rad = tilt_deg.to_radians();
+        let (s, c) = tilt_rad.sin_cos();
+        let goal = reach.pivot_m + Vec3::new(s * azimuth_rad.cos(), s * azimuth_rad.sin(), c) * reach.length_m_max;
+        let move_m = (goal - current.center_m).norm();
+        prop_assume!(move_m > reach.step_m_max + 0.05);
+        // Points far from the surface: only the step limits this move.
+        let points = [Vec3::new(0.0, 0.0, 260.0)];
+        let proposed = Pose { center_m: goal, rotation_rad: current.rotation_rad };
+        let (pose, report) = shield_pose(&limits, &current, &proposed, &LAYOUT_2X2_M, &points);
+        prop_assert!(report.has(ShieldReport::STEP_LIMITED) && !report.has(ShieldReport::FALLBACK), "{report:?}");
+        let step_m = (pose.center_m - current.center_m).norm();
+        let lost_m_max = 1.1 * move_m / (1u32 << STEP_BISECTIONS) as f32 + 1e-5;
+        prop_assert!(step_m <= reach.step_m_max + 1e-6, "{step_m}");
+        prop_assert!(step_m >= reach.step_m_max - lost_m_max, "{step_m} lost more than {lost_m_max}");
+        prop_assert!(lost_m_max < 1e-3);
     }
 
     #[test]

@@ -72,11 +72,12 @@ pub struct CostModel {
     /// the chosen move's half-way pose (one more projection, normal and point test; F4).
     /// Measured 4 560 on QEMU with the half-way test.
     pub insn_shield_pose: u32,
-    /// The 20-step bisection of the centre's move to the per-update step (when
+    /// The bisection of the centre's move to the per-update step
+    /// ([`sixdma_core::shield::STEP_BISECTIONS`] steps, when
     /// `STEP_LIMITED` is reported).
     pub insn_step_bisection: u32,
-    /// The 16-step bisection along the pose path (when `POSE_LIMITED` is reported): 16 more
-    /// admissibility tests.
+    /// The bisection along the pose path (when `POSE_LIMITED` is reported):
+    /// [`sixdma_core::shield::POSE_BISECTIONS`] more admissibility tests.
     pub insn_pose_bisection: u32,
     /// The encoder hedge (when `ENCODER_UNCONFIRMED` is reported): the shielded pose tested
     /// from the last command (one normal, one or two admissibility tests). Not measured on
@@ -120,8 +121,8 @@ impl CostModel {
         insn_head_search: 25_000,
         insn_head_probe: 10_500,
         insn_shield_pose: 5_000,
-        insn_step_bisection: 9_600,
-        insn_pose_bisection: 17_800,
+        insn_step_bisection: 5_800,
+        insn_pose_bisection: 9_000,
         insn_encoder_hedge: 2_000,
         insn_encoder_replace: 3_000,
         insn_pose_sensing: 8_000,

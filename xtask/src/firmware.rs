@@ -622,18 +622,12 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
     }
 
     let mut failures = Vec::new();
-    // Random weights on a layout-4 image have limits of their own (firmware/limits.toml: over
-    // the budget, an open finding); trained blobs are held to the budget.
-    let insn_key = |numeric: &str| {
-        let suffix = if o.uav_stations && o.weights.is_none() { "_stations_random" } else { "" };
-        format!("controller_insn_per_slot_max_{numeric}{suffix}")
-    };
     for m in &results {
         let ram = m.ram_static_bytes + m.stack_bytes_peak;
         let checks = [
             ("flash_bytes", m.flash_bytes, limit(&limits, "flash_bytes_max")?),
             ("ram_bytes (static + stack peak)", ram, limit(&limits, "ram_bytes_max")?),
-            ("controller_insn_per_slot_max", m.insn_max, limit(&limits, &insn_key(m.numeric))?),
+            ("controller_insn_per_slot_max", m.insn_max, limit(&limits, &format!("controller_insn_per_slot_max_{}", m.numeric))?),
         ];
         for (name, value, max) in checks {
             let verdict = if value <= max { "ok" } else { "OVER" };
