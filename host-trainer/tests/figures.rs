@@ -62,8 +62,11 @@ fn job_ids_are_unique_and_parse_back() {
         Job::Baseline { policy: Policy::Optimizer, scheme: Scheme::RotationOnly, point: GridPoint { p_max_mw: 10, ..DEFAULT_POINT } }
     );
     assert_eq!(Job::parse("errors-t6").unwrap(), Job::Errors { method: Method::teacher(6) });
-    assert_eq!(Job::parse("onectl-t6").unwrap(), Job::OneController { method: Method::teacher(6) });
-    assert_eq!(Job::parse("draws-t6-n100").unwrap(), Job::Draws { method: Method::teacher(6), draws: 100 });
+    assert_eq!(Job::parse("onectl-t6").unwrap(), Job::OneController { method: Method::teacher(6), site: false });
+    assert_eq!(Job::parse("draws-t6-n100").unwrap(), Job::Draws { method: Method::teacher(6), draws: 100, site: false });
+    assert_eq!(Job::parse("site-t28.20.3000").unwrap(), Job::Site { method: SITE_TEACHER });
+    assert_eq!(Job::parse("onectl-site-t28.20.3000").unwrap(), Job::OneController { method: SITE_TEACHER, site: true });
+    assert_eq!(Job::parse("draws-site-t28.20.3000-n100").unwrap(), Job::Draws { method: SITE_TEACHER, draws: 100, site: true });
     for bad in [
         "",
         "proposed",
@@ -80,6 +83,11 @@ fn job_ids_are_unique_and_parse_back() {
         "draws-t6-n0",
         "draws-t6",
         "onectl",
+        "site",
+        "site-x6",
+        "onectl-site",
+        "draws-site-t6",
+        "onectl-fleet-t6",
     ] {
         assert!(Job::parse(bad).is_err(), "`{bad}` parsed");
     }
@@ -102,6 +110,15 @@ fn the_full_plan_has_the_issue_grid() {
     assert!(plan.jobs.contains(&"proposed-p40-tr10-iso-s0-t6".to_string()));
     assert!(plan.jobs.contains(&"optimizer-fpa-p10-tr10-iso".to_string()));
     assert_eq!(plan.config.eval_episodes, 20);
+    // The shipped default is a site: Figs. 8–9's one controller and the held-out draws are the
+    // site controller's, trained as the main job trains it.
+    for id in ["site-t28.20.3000", "onectl-site-t28.20.3000", "draws-site-t28.20.3000-n100"] {
+        assert!(plan.jobs.contains(&id.to_string()), "{id}");
+    }
+    assert!(!plan.jobs.iter().any(|j| j == "onectl-t6" || j == "draws-t6-n100"), "{:?}", plan.jobs);
+    let cfg = site_config(SITE_TEACHER, 0, sixdma_host::scenario_file::DEFAULT_TOML.to_string());
+    assert!(cfg.site_draws && cfg.presence && cfg.shared_uav_actor && cfg.uav_stations && cfg.site_nominal_share == 0.25);
+    assert_eq!((cfg.teacher.rounds, cfg.teacher.episodes_per_round, cfg.teacher.fit_steps, cfg.teacher.polish_steps), (28, 20, 3000, 3000));
 }
 
 #[test]
@@ -140,8 +157,9 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
     assert!(has(&Job::Train { scheme: Scheme::RotationOnly, point: three_gpp, seed: 0, method: teacher }));
     assert!(has(&Job::Errors { method: teacher }));
     // Issue 22: one controller across P_max, and held-out draws of the default's distribution.
-    assert!(has(&Job::OneController { method: teacher }));
-    assert!(has(&Job::Draws { method: teacher, draws: DRAWS_QUICK }));
+    assert!(has(&Job::Site { method: teacher }));
+    assert!(has(&Job::OneController { method: teacher, site: true }));
+    assert!(has(&Job::Draws { method: teacher, draws: DRAWS_QUICK, site: true }));
     for (i, j) in jobs.iter().enumerate() {
         for dep in j.depends_on(DEFAULT_POINT) {
             let at = jobs.iter().position(|k| *k == dep).unwrap_or_else(|| panic!("{} depends on missing {}", j.id(), dep.id()));
@@ -178,7 +196,8 @@ fn grid_points_override_the_base_scenario() {
     let plan = Plan::new(cfg.clone()).unwrap();
     assert!(plan.jobs.contains(&"rotation-only-p40-tr10-iso-s0-t1.1.50".to_string()), "{:?}", plan.jobs);
     // No distribution in that file: no held-out draws to plot.
-    assert!(!plan.parsed().unwrap().iter().any(|j| matches!(j, Job::Draws { .. })), "{:?}", plan.jobs);
+    assert!(!plan.parsed().unwrap().iter().any(|j| matches!(j, Job::Draws { .. } | Job::Site { .. })), "{:?}", plan.jobs);
+    assert!(plan.jobs.contains(&"onectl-t1.1.50".to_string()), "{:?}", plan.jobs);
     // A grid without the scenario's own point is refused, naming it.
     let err = Plan::new(PlanConfig { p_max_grid_mw: vec![10, 20], ..cfg.clone() }).unwrap_err();
     assert!(err.contains("P_max 40 mW"), "{err}");
@@ -325,7 +344,8 @@ fn synthesize(out: &Path, plan: &Plan) {
                     },
                 );
             }
-            Job::OneController { method } => {
+            Job::Site { .. } => {}
+            Job::OneController { method, .. } => {
                 // The default run's blobs at every P_max point: below each point's own run.
                 let points = plan
                     .config
@@ -339,7 +359,8 @@ fn synthesize(out: &Path, plan: &Plan) {
                         e
                     })
                     .collect();
-                write(&dir.join("one_controller.json"), &OneControllerOutput { id: id.clone(), weights: "x".into(), points });
+                let weights = Job::Site { method }.id();
+                write(&dir.join("one_controller.json"), &OneControllerOutput { id: id.clone(), weights, points });
             }
             Job::Draws { draws, .. } => {
                 write(
@@ -428,6 +449,7 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     // controller) rows.
     assert_eq!(pmax.lines().count(), 1 + 2 * 12);
     assert!(md.contains("**One controller across P_max.**") && md.contains("| proposed, one controller |"), "{md}");
+    assert!(md.contains("(site-t1.1.50, the site controller"), "{md}");
     assert!(md.contains("## Held-out draws") && md.contains("mean 0.800, worst 0.500"), "{md}");
     for f in render::DRAWS_FILES {
         assert!(out.join(f).exists(), "{f} not copied");
@@ -534,7 +556,19 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     let traj: TrajectoryOutput = read_json(&job_dir(&out, "trajectory-t1.1.50").join("trajectory.json")).unwrap();
     assert_eq!(traj.flights.len(), 2);
     assert!(traj.flights.iter().all(|f| f.slots.len() == 61 && f.slots[0].uav_m.len() == 4));
-    run_job("errors-t1.1.50", &out, 1, stop).unwrap();
+    run_job("errors-t1.1.50", &out, 1, stop.clone()).unwrap();
+    // The site controller: trained over the distribution on layout 4, then the one-controller
+    // line evaluates its blobs at every P_max point.
+    let err = run_job("onectl-site-t1.1.50", &out, 1, stop.clone()).unwrap_err();
+    assert!(err.contains("site-t1.1.50"), "{err}");
+    run_job("site-t1.1.50", &out, 1, stop.clone()).unwrap();
+    let site: sixdma_host::figures::Trained = read_json(&run_dir(&out, "site-t1.1.50").join("trained.json")).unwrap();
+    assert!(site.config.site_draws && site.config.uav_stations && site.config.presence);
+    run_job("onectl-site-t1.1.50", &out, 1, stop).unwrap();
+    let one: OneControllerOutput = read_json(&job_dir(&out, "onectl-site-t1.1.50").join("one_controller.json")).unwrap();
+    assert_eq!(one.weights, "site-t1.1.50");
+    assert_eq!(one.points.len(), PlanConfig::quick().p_max_grid_mw.len());
+    assert!(one.points.iter().all(|e| e.per_episode.len() == 1 && e.method == ONE_CONTROLLER));
     let errors: ErrorsOutput = read_json(&job_dir(&out, "errors-t1.1.50").join("errors.json")).unwrap();
     assert_eq!(errors.levels.len(), ERROR_LEVELS.len());
     assert!(errors.levels.iter().all(|l| l.rows.len() == 3 && l.rows.iter().all(|r| r.hard_violations == 0)));

@@ -235,13 +235,24 @@ pub enum Job {
     /// The proposed default run, the heuristic and the optimiser on noisy CSI and positions
     /// ([`ERROR_LEVELS`]).
     Errors { method: Method },
-    /// Figs. 8–9's one-controller line (issue 22): the proposed default run's blobs, trained
-    /// at the base point only, evaluated at every P_max point beside that point's own run.
-    OneController { method: Method },
-    /// The proposed default run on `draws` held-out draws of the base scenario's distribution,
-    /// each beside its own optimiser (`sixdma eval --draws`): the histogram of the fractions.
-    /// Only in plans whose base scenario has a `[distribution]`.
-    Draws { method: Method, draws: u32 },
+    /// The site controller (issue 22), what `cargo xtask train` trains: the proposed scheme
+    /// over the base scenario's `[distribution]` ([`site_config`]), training seed 0. Only in
+    /// plans whose base scenario has one.
+    Site { method: Method },
+    /// Figs. 8–9's one-controller line (issue 22): one set of blobs evaluated at every P_max
+    /// point beside that point's own run: the site controller's (`site`), else the proposed
+    /// default run's, trained at the base point only.
+    OneController { method: Method, site: bool },
+    /// The site controller (`site`), else the proposed default run, on `draws` held-out draws
+    /// of the base scenario's distribution, each beside its own optimiser (`sixdma eval
+    /// --draws`): the histogram of the fractions. Only in plans whose base scenario has a
+    /// `[distribution]`.
+    Draws { method: Method, draws: u32, site: bool },
+}
+
+/// `site-` in the id of a job on the site controller's blobs.
+fn site_tag(site: bool) -> &'static str {
+    if site { "site-" } else { "" }
 }
 
 impl Job {
@@ -253,8 +264,9 @@ impl Job {
             Job::Latency { method, repeats } => format!("latency-{}-r{repeats}", method.tag()),
             Job::Trajectory { method } => format!("trajectory-{}", method.tag()),
             Job::Errors { method } => format!("errors-{}", method.tag()),
-            Job::OneController { method } => format!("onectl-{}", method.tag()),
-            Job::Draws { method, draws } => format!("draws-{}-n{draws}", method.tag()),
+            Job::Site { method } => format!("site-{}", method.tag()),
+            Job::OneController { method, site } => format!("onectl-{}{}", site_tag(*site), method.tag()),
+            Job::Draws { method, draws, site } => format!("draws-{}{}-n{draws}", site_tag(*site), method.tag()),
         }
     }
 
@@ -262,7 +274,7 @@ impl Job {
     pub fn parse(id: &str) -> Result<Job, String> {
         let bad = || {
             format!(
-                "`{id}` is not a figures job id (e.g. proposed-p40-tr10-iso-s0-t6, proposed-p40-tr10-iso-s0-e100, optimizer-p40-tr10-iso, optimizer-fpa-p40-tr10-iso, latency-t6-r20000, trajectory-t6, errors-t6, onectl-t6, draws-t6-n100)"
+                "`{id}` is not a figures job id (e.g. proposed-p40-tr10-iso-s0-t6, proposed-p40-tr10-iso-s0-e100, optimizer-p40-tr10-iso, optimizer-fpa-p40-tr10-iso, latency-t6-r20000, trajectory-t6, errors-t6, onectl-t6, site-t28.20.3000, onectl-site-t28.20.3000, draws-t6-n100, draws-site-t28.20.3000-n100)"
             )
         };
         let parts: Vec<&str> = id.split('-').collect();
@@ -274,10 +286,18 @@ impl Job {
             }
             ["trajectory", m] => Job::Trajectory { method: method(m)? },
             ["errors", m] => Job::Errors { method: method(m)? },
-            ["onectl", m] => Job::OneController { method: method(m)? },
+            ["site", m] => Job::Site { method: method(m)? },
+            ["onectl", m] => Job::OneController { method: method(m)?, site: false },
+            ["onectl", "site", m] => Job::OneController { method: method(m)?, site: true },
             ["draws", m, n] => Job::Draws {
                 method: method(m)?,
                 draws: num(n, "n").and_then(|n| u32::try_from(n).ok()).filter(|n| *n > 0).ok_or_else(bad)?,
+                site: false,
+            },
+            ["draws", "site", m, n] => Job::Draws {
+                method: method(m)?,
+                draws: num(n, "n").and_then(|n| u32::try_from(n).ok()).filter(|n| *n > 0).ok_or_else(bad)?,
+                site: true,
             },
             [policy, scheme @ .., p, tr, pat] if parse_policy(policy).is_some() => Job::Baseline {
                 policy: parse_policy(policy).ok_or_else(bad)?,
@@ -301,11 +321,8 @@ impl Job {
     /// Jobs whose outputs this one reads (`default`: the plan's base point).
     pub fn depends_on(&self, default: GridPoint) -> Vec<Job> {
         match self {
-            Job::Latency { method, .. }
-            | Job::Trajectory { method }
-            | Job::Errors { method }
-            | Job::OneController { method }
-            | Job::Draws { method, .. } => vec![proposed_default(default, *method)],
+            Job::Latency { method, .. } | Job::Trajectory { method } | Job::Errors { method } => vec![proposed_default(default, *method)],
+            Job::OneController { method, site } | Job::Draws { method, site, .. } => vec![blobs_of(default, *method, *site)],
             _ => Vec::new(),
         }
     }
@@ -319,6 +336,31 @@ impl Job {
 /// The proposed scheme at the default point, training seed 0: Table III and the trajectory.
 pub fn proposed_default(point: GridPoint, method: Method) -> Job {
     Job::Train { scheme: Scheme::Proposed, point, seed: 0, method }
+}
+
+/// The training job whose blobs a one-controller or draws job evaluates.
+fn blobs_of(default: GridPoint, method: Method, site: bool) -> Job {
+    if site { Job::Site { method } } else { proposed_default(default, method) }
+}
+
+/// The site controller's teacher in the full plan: the main job's (`cargo xtask train`: 28
+/// rounds of 20 episodes, 3000 fit and polish steps), so the figures show the controller
+/// that ships.
+pub const SITE_TEACHER: Method =
+    Method::Teacher { rounds: TeacherConfig::DEFAULT.rounds, episodes: 20, fit_steps: TeacherConfig::DEFAULT.fit_steps };
+
+/// The main job's training configuration (`cargo xtask train`, xtask/src/main.rs: `sixdma
+/// train --site --presence --shared-uav-actor --uav-stations --site-nominal-share 0.25
+/// --teacher-episodes 20`) with `method`'s teacher, on `site_toml` (a scenario with a
+/// `[distribution]`).
+pub fn site_config(method: Method, seed: u64, site_toml: String) -> TrainConfig {
+    let mut cfg = method.config(Scheme::Proposed, seed, site_toml);
+    cfg.site_draws = true;
+    cfg.site_nominal_share = 0.25;
+    cfg.presence = true;
+    cfg.shared_uav_actor = true;
+    cfg.uav_stations = true;
+    cfg
 }
 
 /// The scenario a plan reproduces.
@@ -382,6 +424,12 @@ impl PlanConfig {
             latency_repeats: 2_000,
             scenario: None,
         }
+    }
+
+    /// The site controller's teacher: the main job's ([`SITE_TEACHER`]), the quick plan's own
+    /// teacher in a quick plan.
+    pub fn site_teacher(&self) -> Method {
+        if self.quick { self.teacher } else { SITE_TEACHER }
     }
 
     /// The base scenario's TOML text.
@@ -469,9 +517,15 @@ impl Plan {
         }
         add(Job::Trajectory { method: teacher });
         add(Job::Errors { method: teacher });
-        add(Job::OneController { method: teacher });
+        // Issue 22: where the base scenario is a site, Figs. 8–9's one-controller line and the
+        // held-out draws are the site controller's; else the default point's run across P_max.
         if ScenarioFile::parse(config.base_toml())?.distribution.is_some() {
-            add(Job::Draws { method: teacher, draws: if config.quick { DRAWS_QUICK } else { DRAWS } });
+            let site = config.site_teacher();
+            add(Job::Site { method: site });
+            add(Job::OneController { method: site, site: true });
+            add(Job::Draws { method: site, draws: if config.quick { DRAWS_QUICK } else { DRAWS }, site: true });
+        } else {
+            add(Job::OneController { method: teacher, site: false });
         }
         // The default method: every scheme at every sweep point, the rotation-only scheme at the
         // other pattern, more seeds at the default point.
@@ -748,8 +802,9 @@ pub fn run_job(id: &str, out: &Path, eval_episodes: u32, stop: Arc<AtomicBool>) 
         }
         Job::Trajectory { method } => trajectory_job(id, out, default.scenario(base)?, proposed_default(default, method))?,
         Job::Errors { method } => errors_job(id, out, default.scenario(base)?, proposed_default(default, method), eval_episodes)?,
-        Job::OneController { method } => one_controller_job(id, out, &plan.config, proposed_default(default, method), eval_episodes)?,
-        Job::Draws { method, draws } => draws_job(id, out, base, proposed_default(default, method), draws)?,
+        Job::Site { method } => site_job(id, out, base, method, stop)?,
+        Job::OneController { method, site } => one_controller_job(id, out, &plan.config, blobs_of(default, method, site), eval_episodes)?,
+        Job::Draws { method, draws, site } => draws_job(id, out, base, blobs_of(default, method, site), draws)?,
     };
     let wall_s = t0.elapsed().as_secs_f64();
     write_json(&job_dir(out, id).join("done.json"), &Done { id: id.into(), eval_episodes, wall_s })?;
@@ -769,15 +824,34 @@ fn train_job(
     stop: Arc<AtomicBool>,
 ) -> Result<String, String> {
     let dir = run_dir(out, id);
+    train_into(id, &dir, scheme, method, method.config(scheme, seed, point.scenario_toml(base)?), stop)?;
+    let per_episode =
+        crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario(base)?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
+    let eval = EvalOutput::learned(id, scheme, method, point, seed, per_episode);
+    write_json(&job_dir(out, id).join("eval.json"), &eval)?;
+    Ok(format!("trained and evaluated (mean sum rate {:.4} bit/s/Hz)", eval.mean_sum_rate_bps_hz()))
+}
+
+/// The site controller: trained and exported; the one-controller and draws jobs evaluate it.
+fn site_job(id: &str, out: &Path, base: &str, method: Method, stop: Arc<AtomicBool>) -> Result<String, String> {
+    if ScenarioFile::parse(base)?.distribution.is_none() {
+        return Err(format!("{id}: the plan's base scenario has no [distribution] to train a site controller over"));
+    }
+    train_into(id, &run_dir(out, id), Scheme::Proposed, method, site_config(method, 0, base.to_string()), stop)?;
+    Ok("trained the site controller".into())
+}
+
+/// Trains `config` into `dir` (resuming its checkpoint) and exports its blobs, unless `dir`
+/// already holds that training (`trained.json`).
+fn train_into(id: &str, dir: &Path, scheme: Scheme, method: Method, config: TrainConfig, stop: Arc<AtomicBool>) -> Result<(), String> {
     let trained_path = dir.join("trained.json");
-    let config = method.config(scheme, seed, point.scenario_toml(base)?);
     let trained = matches!(read_json::<Trained>(&trained_path), Ok(t) if t.config == config);
     if !trained && trained_path.exists() {
         return Err(format!("{} was trained with other settings than job {id} now uses; remove it", dir.display()));
     }
     if !trained {
         let mut run = if dir.join("checkpoint.bin").exists() {
-            let run = Run::resume(&dir)?;
+            let run = Run::resume(dir)?;
             if run.cfg != config {
                 return Err(format!("{} holds a run of other settings than job {id}; remove it", dir.display()));
             }
@@ -785,7 +859,7 @@ fn train_job(
             run
         } else {
             eprintln!("{id}: training ({}) into {}", method.tag(), dir.display());
-            Run::new(&dir, config.clone())?
+            Run::new(dir, config.clone())?
         };
         run.train(stop.clone(), false).map_err(|e| {
             if stop.load(std::sync::atomic::Ordering::SeqCst) {
@@ -794,7 +868,7 @@ fn train_job(
                 e
             }
         })?;
-        crate::train::export::export_run(&dir, scheme, config.uav_layout())?;
+        crate::train::export::export_run(dir, scheme, config.uav_layout())?;
         // The weights, metrics.csv and teacher.csv are all the figures need; a finished
         // checkpoint (about 100 MB, mostly replay buffer) would only fill the disk.
         write_json(&trained_path, &Trained { config: config.clone() })?;
@@ -803,11 +877,7 @@ fn train_job(
             std::fs::remove_file(&ckpt).map_err(|e| format!("cannot remove {}: {e}", ckpt.display()))?;
         }
     }
-    let per_episode =
-        crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario(base)?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
-    let eval = EvalOutput::learned(id, scheme, method, point, seed, per_episode);
-    write_json(&job_dir(out, id).join("eval.json"), &eval)?;
-    Ok(format!("trained and evaluated (mean sum rate {:.4} bit/s/Hz)", eval.mean_sum_rate_bps_hz()))
+    Ok(())
 }
 
 fn baseline_job(
@@ -951,7 +1021,11 @@ pub const ONE_CONTROLLER: &str = "one controller";
 
 fn one_controller_job(id: &str, out: &Path, config: &PlanConfig, dep: Job, eval_episodes: u32) -> Result<String, String> {
     let weights = trained_weights(out, dep)?;
-    let Job::Train { scheme, seed, method, .. } = dep else { return Err(format!("{id}: depends on a training job")) };
+    let (scheme, seed, method) = match dep {
+        Job::Train { scheme, seed, method, .. } => (scheme, seed, method),
+        Job::Site { method } => (Scheme::Proposed, 0, method),
+        _ => return Err(format!("{id}: depends on a training job")),
+    };
     let mut points = Vec::new();
     for point in config.p_points()? {
         let per_episode =

@@ -267,6 +267,8 @@ fn load(out: &Path) -> Result<Inputs, String> {
             Job::Latency { .. } => latency = Some(read_json::<LatencyOutput>(&dir.join("latency.json"))?),
             Job::Trajectory { .. } => trajectory = Some(read_json::<TrajectoryOutput>(&dir.join("trajectory.json"))?),
             Job::Errors { .. } => errors = Some(read_json::<ErrorsOutput>(&dir.join("errors.json"))?),
+            // Its blobs are read by the one-controller and draws jobs.
+            Job::Site { .. } => {}
             Job::OneController { .. } => one_controller = Some(read_json::<OneControllerOutput>(&dir.join("one_controller.json"))?),
             Job::Draws { .. } => draws = Some((read_json::<DrawsOutput>(&dir.join("draws.json"))?, dir.clone())),
         }
@@ -1139,11 +1141,19 @@ pub fn render(out: &Path) -> Result<Vec<PathBuf>, String> {
 /// against that point's proposed ceiling, beside the point's own run.
 fn one_controller_section(inp: &Inputs, frac: &[FractionRow], trained_at_mw: u32) -> String {
     let mut s = String::new();
+    let weights = &inp.one_controller.weights;
+    let trained = if Job::parse(weights).is_ok_and(|j| matches!(j, Job::Site { .. })) {
+        "the site controller, what `cargo xtask train` trains: over the scenario's distribution of missions, targets and P_max, \
+         on every number of UAVs"
+            .to_string()
+    } else {
+        format!("trained at {trained_at_mw} mW only")
+    };
     let _ = writeln!(
         s,
-        "\n**One controller across P_max.** `proposed, one controller` is one set of blobs ({}, trained at {trained_at_mw} mW only) \
-         evaluated at every P_max, beside each point's own run (`proposed`); fraction of each point's proposed ceiling:\n",
-        inp.one_controller.weights
+        "\n**One controller across P_max.** `proposed, one controller` is one set of blobs ({weights}, {trained}) \
+         evaluated at every P_max on the scenario's own missions, beside each point's own run (`proposed`); fraction of each \
+         point's proposed ceiling:\n"
     );
     let _ = writeln!(s, "| P_max (mW) | one controller | per-point run |\n|---|---|---|");
     let at = |policy: &str, p: u32| {
