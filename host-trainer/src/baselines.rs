@@ -229,26 +229,6 @@ impl BaselinePolicy {
         Ok(geo)
     }
 
-    /// The optimiser's 6DMA label for a student that proposes `own`: `own` itself when the
-    /// pose it gives scores within `tolerance` (a fraction) of the planner's best, else the
-    /// best's action. Near-ties between grid poses otherwise fall on either side at random
-    /// as the student sees it, and a fit by mean squared error averages them into a pose
-    /// neither label meant (the structured head's labels start from the student's own output
-    /// for the same reason, docs/training.md). The optimiser only; others label as
-    /// [`Self::sixdma_action`].
-    pub fn sixdma_action_near(&mut self, env: &Env, own: &[f32; ACT_SIXDMA], tolerance: f64) -> Result<[f32; ACT_SIXDMA], String> {
-        if self.policy != Policy::Optimizer || !(tolerance > 0.0) {
-            return self.sixdma_action(env);
-        }
-        let s = env.scenario();
-        let scheme = self.plan_scheme.unwrap_or(env.scheme());
-        let (pose, best, extra) = self.planner(s).pose_scored(env, scheme, true, Some(own))?;
-        match extra {
-            Some((_, score)) if score.is_finite() && score >= best - tolerance * best.abs() => Ok(*own),
-            _ => Ok(planner::action_for_pose(s, env.pose(), &pose)),
-        }
-    }
-
     /// The 6DMA action at a due slot.
     pub fn sixdma_action(&mut self, env: &Env) -> Result<[f32; ACT_SIXDMA], String> {
         let s = env.scenario();

@@ -246,10 +246,6 @@ struct TrainArgs {
     /// Adam learning rate of the cloning fit.
     #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.lr)]
     teacher_lr: f64,
-    /// In DAgger rounds after the first, the 6DMA label is the student's own action when its
-    /// pose scores within this fraction of the planner's best (0 = always the best).
-    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.pose_tolerance)]
-    teacher_pose_tolerance: f32,
     /// The beam actor's output: `structured` (a power share and a λ per UAV; the core makes
     /// the beams in closed form, docs/training.md) or `direct` (the beams themselves, the
     /// paper's design) [default: structured after a teacher phase, else direct].
@@ -348,7 +344,6 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             margin_db: args.teacher_margin_db,
             lr: args.teacher_lr,
             polish_steps: args.teacher_polish_steps,
-            pose_tolerance: args.teacher_pose_tolerance,
         };
         cfg.critic_warmup_episodes = args.critic_warmup_episodes;
         use sixdma_host::train::hdrl::BeamHeadArg;

@@ -589,19 +589,6 @@ impl Planner {
     /// [`Planner::pose`], scoring this window alone when `later_windows` is false (the myopic
     /// plan, one more of the plans an episode compares).
     pub fn pose_with_horizon(&mut self, env: &Env, scheme: Scheme, later_windows: bool) -> Result<Pose, String> {
-        Ok(self.pose_scored(env, scheme, later_windows, None)?.0)
-    }
-
-    /// The best pose of [`Planner::pose`] and its score, with `extra` (a 6DMA action, shielded
-    /// as the grid's are) scored among the candidates too: `(best, best score, extra's pose
-    /// and score)`. The score is the planned sum rate summed over the sampled slots.
-    pub fn pose_scored(
-        &mut self,
-        env: &Env,
-        scheme: Scheme,
-        later_windows: bool,
-        extra: Option<&[f32; ACT_SIXDMA]>,
-    ) -> Result<(Pose, f64, Option<(Pose, f64)>), String> {
         let s = *env.scenario();
         let current = *env.pose();
         // Sampled planned positions, each weighted by the slots it stands for: the first,
@@ -626,38 +613,25 @@ impl Planner {
         }
         // Absent UAVs: where they will join or where they left, as the plant's shield keeps them.
         let guarded = guarded_points(&s, &positions_with_absent(&s, env.slot(), env.active(), env.uav_positions_m()));
-        let shielded = |a: &[f32; ACT_SIXDMA]| {
-            shield_pose(&s.limits, &current, &sixdma_proposal(&s, scheme, &current, a), &s.elements_local_m, &guarded).0
-        };
         let mut candidates = vec![current];
         for a in pose_grid_actions() {
-            let pose = shielded(&a);
+            let proposal = sixdma_proposal(&s, scheme, &current, &a);
+            let (pose, _) = shield_pose(&s.limits, &current, &proposal, &s.elements_local_m, &guarded);
             if !candidates.contains(&pose) {
                 candidates.push(pose);
             }
         }
-        let mut score_of = |pose: &Pose| -> Result<f64, String> {
-            let mut score = 0.0;
-            for ((uav_m, active), weight) in &samples {
-                score += self.solve(&s, pose, uav_m, *active)?.0 * weight;
-            }
-            Ok(score)
-        };
         let mut best = (f64::NEG_INFINITY, current);
         for pose in candidates {
-            let score = score_of(&pose)?;
+            let mut score = 0.0;
+            for ((uav_m, active), weight) in &samples {
+                score += self.solve(&s, &pose, uav_m, *active)?.0 * weight;
+            }
             if score > best.0 {
                 best = (score, pose);
             }
         }
-        let extra = match extra {
-            Some(a) => {
-                let pose = shielded(a);
-                Some((pose, score_of(&pose)?))
-            }
-            None => None,
-        };
-        Ok((best.1, best.0, extra))
+        Ok(best.1)
     }
 }
 

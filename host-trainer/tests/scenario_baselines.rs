@@ -150,33 +150,3 @@ fn the_heuristic_serves_one_uav_when_gamma_min_is_out_of_reach() {
     assert!((snr - snr_blend).abs() <= 1e-3 * snr_blend, "sensing {snr_blend} → {snr}");
     assert!(r.sum_rate_bps_hz > rb.sum_rate_bps_hz, "rate {} → {}", rb.sum_rate_bps_hz, r.sum_rate_bps_hz);
 }
-
-/// The pose label near a student's own action: the student's action when its pose scores
-/// within the tolerance of the planner's best, else the planner's; off at tolerance 0.
-#[test]
-fn the_pose_label_keeps_the_students_action_only_when_it_is_nearly_as_good() {
-    use sixdma_host::baselines::BaselinePolicy;
-    let s = Scenario::paper_default();
-    let mut env = sixdma_core::env::Env::new(s, Scheme::Proposed).unwrap();
-    env.reset(1_000_000);
-    assert!(env.sixdma_due());
-    let mut teacher = BaselinePolicy::teacher(0.1);
-    let best = teacher.sixdma_action(&env).unwrap();
-    // Its own best is within any tolerance of itself.
-    let nudged = best.map(|a| (a * 0.999).clamp(-1.0, 1.0));
-    assert_eq!(teacher.sixdma_action_near(&env, &nudged, 0.05).unwrap(), nudged);
-    // Off: the planner's label, whatever the student does.
-    assert_eq!(teacher.sixdma_action_near(&env, &nudged, 0.0).unwrap(), best);
-    // A grid action that scores clearly below the best: the planner's label stands at a
-    // tolerance below the gap, the student's own action is kept at one above it.
-    let mut planner = sixdma_host::planner::Planner::new(s.limits.sensing_snr_min as f64 * 10f64.powf(0.01));
-    planner.station_kind = sixdma_host::planner::Stations::Site;
-    let worse = sixdma_host::planner::pose_grid_actions()
-        .find(|a| {
-            let (_, best_score, own) = planner.pose_scored(&env, Scheme::Proposed, true, Some(a)).unwrap();
-            own.is_some_and(|(_, score)| score < 0.98 * best_score)
-        })
-        .expect("a grid action 2 % below the best");
-    assert_eq!(teacher.sixdma_action_near(&env, &worse, 0.001).unwrap(), best);
-    assert_eq!(teacher.sixdma_action_near(&env, &worse, 0.5).unwrap(), worse);
-}

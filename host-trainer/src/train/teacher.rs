@@ -64,28 +64,16 @@ pub struct TeacherConfig {
     /// labels); kept only if the validation score improves. 0 = off.
     #[serde(default)]
     pub polish_steps: u32,
-    /// In DAgger rounds ≥ 1 the 6DMA label is the student's own action when its pose scores
-    /// within this fraction of the planner's best (`BaselinePolicy::sixdma_action_near`);
-    /// 0 = always the planner's best.
-    #[serde(default)]
-    pub pose_tolerance: f32,
 }
 
 impl TeacherConfig {
     /// No teacher: the paper's method.
     pub const OFF: TeacherConfig =
-        TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0, polish_steps: 0, pose_tolerance: 0.0 };
+        TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0, polish_steps: 0 };
 
     /// This project's default (docs/training.md has the measurements behind it).
-    pub const DEFAULT: TeacherConfig = TeacherConfig {
-        rounds: 28,
-        episodes_per_round: 10,
-        fit_steps: 3000,
-        lr: 1e-3,
-        margin_db: 0.1,
-        polish_steps: 3000,
-        pose_tolerance: 0.0,
-    };
+    pub const DEFAULT: TeacherConfig =
+        TeacherConfig { rounds: 28, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 0.1, polish_steps: 3000 };
 
     /// Errors name the key, as config.json and the command line spell it.
     pub fn validate(&self) -> Result<(), String> {
@@ -103,9 +91,6 @@ impl TeacherConfig {
         }
         if !(self.margin_db.is_finite() && (0.0..=10.0).contains(&self.margin_db)) {
             return Err(format!("teacher.margin_db must be a finite number in [0, 10] dB (got {})", self.margin_db));
-        }
-        if !(self.pose_tolerance.is_finite() && (0.0..=0.5).contains(&self.pose_tolerance)) {
-            return Err(format!("teacher.pose_tolerance must be a finite fraction in [0, 0.5] (got {})", self.pose_tolerance));
         }
         Ok(())
     }
@@ -426,7 +411,6 @@ fn labelled_episode(
     seed: u64,
     teacher: &mut BaselinePolicy,
     student: Option<(&MultiTd3, &MultiTd3)>,
-    pose_tolerance: f32,
     data: &mut Dataset,
 ) -> Result<Env, String> {
     let scenario = missions.instance(seed)?;
@@ -436,17 +420,16 @@ fn labelled_episode(
     while !env.done() {
         if env.sixdma_due() {
             let o6 = env.observe_sixdma();
-            let own = student.map(|(l1, _)| {
-                let mut a = [0.0f32; ACT_SIXDMA];
-                a.copy_from_slice(&l1.act(&o6));
-                a
-            });
-            let label = match (learns_pose, own) {
-                (false, _) => [0.0; ACT_SIXDMA],
-                (true, Some(a)) => teacher.sixdma_action_near(&env, &a, pose_tolerance as f64)?,
-                (true, None) => teacher.sixdma_action(&env)?,
+            let label = if learns_pose { teacher.sixdma_action(&env)? } else { [0.0; ACT_SIXDMA] };
+            let act = match student {
+                Some((l1, _)) => {
+                    let v = l1.act(&o6);
+                    let mut a = [0.0f32; ACT_SIXDMA];
+                    a.copy_from_slice(&v);
+                    a
+                }
+                None => label,
             };
-            let act = own.unwrap_or(label);
             if learns_pose {
                 data.l1_obs.extend_from_slice(&o6);
                 data.l1_act.extend(label.iter().map(|x| x.clamp(-LABEL_CLIP, LABEL_CLIP)));
@@ -480,7 +463,6 @@ fn labelled_episodes(
     seeds: &[u64],
     teachers: &mut [BaselinePolicy],
     student: Option<(&MultiTd3, &MultiTd3)>,
-    pose_tolerance: f32,
     like: &Dataset,
 ) -> Result<Vec<(Env, Dataset)>, String> {
     let threads = teachers.len().max(1);
@@ -494,11 +476,7 @@ fn labelled_episodes(
                         .step_by(threads)
                         .map(|i| {
                             let mut part = Dataset::new(like.head, like.layout);
-                            (
-                                i,
-                                labelled_episode(missions, scheme, seeds[i], teacher, student, pose_tolerance, &mut part)
-                                    .map(|env| (env, part)),
-                            )
+                            (i, labelled_episode(missions, scheme, seeds[i], teacher, student, &mut part).map(|env| (env, part)))
                         })
                         .collect::<Vec<_>>()
                 })
@@ -660,7 +638,7 @@ pub fn dagger(
         let student = if round == 0 { None } else { Some((&*layer1, &*layer2)) };
         let seeds: Vec<u64> = (k..k + cfg.episodes_per_round as u64).map(|e| teacher_episode_seed(seed, e)).collect();
         k += cfg.episodes_per_round as u64;
-        for (env, part) in labelled_episodes(missions, scheme, &seeds, &mut teachers, student, cfg.pose_tolerance, &data)? {
+        for (env, part) in labelled_episodes(missions, scheme, &seeds, &mut teachers, student, &data)? {
             data.append(part);
             let m = env.metrics();
             rate += m.mean_sum_rate_bps_hz();
@@ -792,8 +770,6 @@ mod tests {
             TeacherConfig { fit_steps: 0, ..TeacherConfig::DEFAULT },
             TeacherConfig { lr: f64::NAN, ..TeacherConfig::DEFAULT },
             TeacherConfig { margin_db: -1.0, ..TeacherConfig::DEFAULT },
-            TeacherConfig { pose_tolerance: f32::NAN, ..TeacherConfig::DEFAULT },
-            TeacherConfig { pose_tolerance: 0.9, ..TeacherConfig::DEFAULT },
         ];
         for (cfg, key) in bad.iter().zip(["episodes_per_round", "fit_steps", "lr", "margin_db"]) {
             let err = cfg.validate().unwrap_err();
