@@ -365,9 +365,9 @@ pub fn guard_pose_sensing(
 /// from the encoder's pose, so unless it is a `FALLBACK` it is admissible from the encoder's
 /// pose already and is tested from the last command only. It is kept if it passes; else the
 /// last command, else the encoder's pose, the first admissible from both (flagged
-/// [`ShieldReport::ENCODER_HEDGED`]); else (also [`ShieldReport::FALLBACK`]) the last command,
-/// the positioner's setpoint kept, unless a point is behind it: then the one of the two whose
-/// plane keeps the points furthest in front. Always flags [`ShieldReport::ENCODER_UNCONFIRMED`].
+/// [`ShieldReport::ENCODER_HEDGED`]); else (also [`ShieldReport::FALLBACK`]) the one of the two
+/// whose plane keeps the points furthest in front, the last command (the positioner's
+/// setpoint kept) on a tie. Always flags [`ShieldReport::ENCODER_UNCONFIRMED`].
 pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; UAVS], command: SixDmaCommand) -> SixDmaCommand {
     hedge_pose_among(s, &[*encoder, *expected], true, Some(1), uav_m, &[], command)
 }
@@ -377,9 +377,8 @@ pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; 
 /// `first_is_reading`; `hypotheses[command_index]` is the last command (the positioner's
 /// setpoint, the last resort; without it the first hypothesis is). The command must be
 /// admissible from every hypothesis, with its half-way pose; the candidates are the shielded
-/// pose, then the last resort, then the hypotheses in order. When none is, the last resort, unless
-/// a point is behind it: then the candidate (the last resort, then the hypotheses) whose
-/// plane keeps the points furthest in front. `extra_m` are points kept
+/// pose, then the last resort, then the hypotheses in order. When none is, the candidate (the last
+/// resort, then the hypotheses) whose plane keeps the points furthest in front. `extra_m` are points kept
 /// in front besides [`guarded_points`] (as in [`shield_sixdma_guarding`]). With the encoder
 /// and the last command alone and no extra points it is [`hedge_pose`] bit for bit.
 #[inline(never)]
@@ -420,18 +419,16 @@ pub fn hedge_pose_among(
         Some(p) => *p,
         None => {
             command.shield.set(ShieldReport::FALLBACK);
-            // No candidate is admissible from every hypothesis: keep the last resort (the
-            // positioner's setpoint), unless a point is behind it. Then command the candidate
-            // whose plane keeps the points furthest in front (the earliest on a tie): the true
-            // pose is among them, and a point the UAV shield left on its plane puts every other
-            // candidate behind it (campaign seed 26, episode 324; docs/campaigns.md).
+            // No candidate is admissible from every hypothesis, and commanding one is a move
+            // unless it is the truth. Command the one whose plane keeps the points furthest in
+            // front (the earliest on a tie): the true pose is among them, and a point the UAV
+            // shield left on its plane puts every other candidate behind it (campaign seed 26,
+            // episode 324; docs/campaigns.md).
             let mut best = (*last_resort, worst_front_margin_m(last_resort, points));
-            if !(best.1 >= 0.0) {
-                for p in hypotheses {
-                    let m = worst_front_margin_m(p, points);
-                    if m > best.1 || (best.1.is_nan() && !m.is_nan()) {
-                        best = (*p, m);
-                    }
+            for p in hypotheses {
+                let m = worst_front_margin_m(p, points);
+                if m > best.1 || (best.1.is_nan() && !m.is_nan()) {
+                    best = (*p, m);
                 }
             }
             best.0

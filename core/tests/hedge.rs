@@ -1,7 +1,7 @@
 //! The encoder hedge (`slot::hedge_pose`): whatever the encoder reads against the last
-//! command, the pose commanded is admissible from both, or (FALLBACK) the last command (the
-//! positioner's setpoint kept), unless a point is behind it: then the one of the two whose
-//! plane keeps the points furthest in front.
+//! command, the pose commanded is admissible from both, or (FALLBACK) the one of the two whose
+//! plane keeps the points furthest in front, the last command (the positioner's setpoint
+//! kept) on a tie.
 use proptest::prelude::*;
 use sixdma_core::blob::Scheme;
 use sixdma_core::constraints::check_pose;
@@ -58,13 +58,13 @@ proptest! {
             // Kept only when it passes; replaced poses are flagged.
             prop_assert_eq!(out.pose == shielded, !out.shield.has(ShieldReport::ENCODER_HEDGED));
         } else {
-            // Neither suits both: the last command, unless a point is behind it; then the one
-            // whose plane keeps the points furthest in front, the last command on a tie.
+            // Neither suits both: the one whose plane keeps the points furthest in front, the
+            // last command on a tie.
             let worst = |p: &Pose| {
                 let n = normal_of(p.rotation_rad);
                 points.iter().map(|q| sixdma_core::geometry::front_margin_m(&p.center_m, &n, q)).fold(f32::INFINITY, f32::min)
             };
-            let want = if !(worst(&expected) >= 0.0) && worst(&encoder) > worst(&expected) { encoder } else { expected };
+            let want = if worst(&encoder) > worst(&expected) { encoder } else { expected };
             prop_assert_eq!(out.pose, want);
             prop_assert!(out.shield.has(ShieldReport::FALLBACK) && out.shield.has(ShieldReport::ENCODER_HEDGED));
         }
