@@ -365,9 +365,8 @@ pub fn guard_pose_sensing(
 /// from the encoder's pose, so unless it is a `FALLBACK` it is admissible from the encoder's
 /// pose already and is tested from the last command only. It is kept if it passes; else the
 /// last command, else the encoder's pose, the first admissible from both (flagged
-/// [`ShieldReport::ENCODER_HEDGED`]); else (also [`ShieldReport::FALLBACK`]) the one of the two
-/// whose plane keeps the points furthest in front, the last command (the positioner's
-/// setpoint kept) on a tie. Always flags [`ShieldReport::ENCODER_UNCONFIRMED`].
+/// [`ShieldReport::ENCODER_HEDGED`]); else the last command, the positioner's setpoint kept
+/// (also [`ShieldReport::FALLBACK`]). Always flags [`ShieldReport::ENCODER_UNCONFIRMED`].
 pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; UAVS], command: SixDmaCommand) -> SixDmaCommand {
     hedge_pose_among(s, &[*encoder, *expected], true, Some(1), uav_m, &[], command)
 }
@@ -377,8 +376,7 @@ pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; 
 /// `first_is_reading`; `hypotheses[command_index]` is the last command (the positioner's
 /// setpoint, the last resort; without it the first hypothesis is). The command must be
 /// admissible from every hypothesis, with its half-way pose; the candidates are the shielded
-/// pose, then the last resort, then the hypotheses in order. When none is, the candidate (the last
-/// resort, then the hypotheses) whose plane keeps the points furthest in front. `extra_m` are points kept
+/// pose, then the last resort, then the hypotheses in order. `extra_m` are points kept
 /// in front besides [`guarded_points`] (as in [`shield_sixdma_guarding`]). With the encoder
 /// and the last command alone and no extra points it is [`hedge_pose`] bit for bit.
 #[inline(never)]
@@ -419,29 +417,10 @@ pub fn hedge_pose_among(
         Some(p) => *p,
         None => {
             command.shield.set(ShieldReport::FALLBACK);
-            // No candidate is admissible from every hypothesis, and commanding one is a move
-            // unless it is the truth. Command the one whose plane keeps the points furthest in
-            // front (the earliest on a tie): the true pose is among them, and a point the UAV
-            // shield left on its plane puts every other candidate behind it (campaign seed 26,
-            // episode 324; docs/campaigns.md).
-            let mut best = (*last_resort, worst_front_margin_m(last_resort, points));
-            for p in hypotheses {
-                let m = worst_front_margin_m(p, points);
-                if m > best.1 || (best.1.is_nan() && !m.is_nan()) {
-                    best = (*p, m);
-                }
-            }
-            best.0
+            *last_resort
         }
     };
     command
-}
-
-/// The smallest margin of `points_m` in front of the surface at `pose` (negative: behind).
-#[inline(never)]
-fn worst_front_margin_m(pose: &Pose, points_m: &[Vec3]) -> f32 {
-    let normal = normal_of(pose.rotation_rad);
-    points_m.iter().map(|q| crate::geometry::front_margin_m(&pose.center_m, &normal, q)).fold(f32::INFINITY, f32::min)
 }
 
 /// Beams from a beam action: `W = √(P_max / ‖A‖²_F) · A` (NOTES §4: full power loses
