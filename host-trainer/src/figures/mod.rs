@@ -280,6 +280,7 @@ impl Job {
         let parts: Vec<&str> = id.split('-').collect();
         let num = |s: &str, prefix: &str| s.strip_prefix(prefix).and_then(|v| v.parse::<u64>().ok());
         let method = |s: &str| Method::parse(s).ok_or_else(bad);
+        let draw_count = |n: &str| num(n, "n").and_then(|n| u32::try_from(n).ok()).filter(|n| *n > 0).ok_or_else(bad);
         let job = match parts.as_slice() {
             ["latency", m, r] => {
                 Job::Latency { method: method(m)?, repeats: num(r, "r").and_then(|r| u32::try_from(r).ok()).ok_or_else(bad)? }
@@ -289,16 +290,8 @@ impl Job {
             ["site", m] => Job::Site { method: method(m)? },
             ["onectl", m] => Job::OneController { method: method(m)?, site: false },
             ["onectl", "site", m] => Job::OneController { method: method(m)?, site: true },
-            ["draws", m, n] => Job::Draws {
-                method: method(m)?,
-                draws: num(n, "n").and_then(|n| u32::try_from(n).ok()).filter(|n| *n > 0).ok_or_else(bad)?,
-                site: false,
-            },
-            ["draws", "site", m, n] => Job::Draws {
-                method: method(m)?,
-                draws: num(n, "n").and_then(|n| u32::try_from(n).ok()).filter(|n| *n > 0).ok_or_else(bad)?,
-                site: true,
-            },
+            ["draws", m, n] => Job::Draws { method: method(m)?, draws: draw_count(n)?, site: false },
+            ["draws", "site", m, n] => Job::Draws { method: method(m)?, draws: draw_count(n)?, site: true },
             [policy, scheme @ .., p, tr, pat] if parse_policy(policy).is_some() => Job::Baseline {
                 policy: parse_policy(policy).ok_or_else(bad)?,
                 scheme: if scheme.is_empty() { Scheme::Proposed } else { parse_scheme(&scheme.join("-")).map_err(|_| bad())? },
