@@ -230,9 +230,9 @@ struct TrainArgs {
     /// (docs/training.md). 0 = learn from rewards alone, as the paper does.
     #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.rounds)]
     teacher_rounds: u32,
-    /// Episodes rolled out and labelled per teacher round.
-    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.episodes_per_round)]
-    teacher_episodes: u32,
+    /// Episodes rolled out and labelled per teacher round [default: 10; with --main-job 20].
+    #[arg(long)]
+    teacher_episodes: Option<u32>,
     /// Gradient steps of the cloning fit after each teacher round.
     #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.fit_steps)]
     teacher_fit_steps: u32,
@@ -291,9 +291,9 @@ struct TrainArgs {
     site: bool,
     /// With --site: the share of episodes (chosen by episode seed, validation included) that
     /// play the site's nominal instance instead of a draw, so that the site controller also
-    /// serves the site's own missions (docs/site.md).
-    #[arg(long, default_value_t = 0.0)]
-    site_nominal_share: f32,
+    /// serves the site's own missions (docs/site.md) [default: 0; with --main-job 0.25].
+    #[arg(long)]
+    site_nominal_share: Option<f32>,
     /// With --site-nominal-share: those nominal episodes play the nominal missions at a P_max
     /// drawn from the site's range, Γ_min reachable or not (Fig. 8's points; docs/site.md).
     #[arg(long)]
@@ -302,6 +302,11 @@ struct TrainArgs {
     /// a subset, or join and leave slots (docs/presence.md).
     #[arg(long)]
     presence: bool,
+    /// The main job's settings (what `cargo xtask train` runs): --site --presence
+    /// --shared-uav-actor --uav-stations --site-nominal-share 0.25 --teacher-episodes 20. An
+    /// explicit --site-nominal-share or --teacher-episodes wins.
+    #[arg(long, conflicts_with_all = ["uav_neighbours", "beam_correlation", "paper", "resume"])]
+    main_job: bool,
     /// No progress bar (for logs).
     #[arg(long)]
     quiet: bool,
@@ -325,7 +330,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         let episodes = args.episodes.unwrap_or(if taught { 0 } else { 1000 });
         let mut cfg = TrainConfig::paper(scheme, episodes, args.seed, toml);
         cfg.site_draws = args.site;
-        cfg.site_nominal_share = args.site_nominal_share;
+        cfg.site_nominal_share = args.site_nominal_share.unwrap_or(0.0);
         cfg.site_nominal_pmax = args.site_nominal_pmax;
         cfg.presence = args.presence;
         cfg.replay = args.replay;
@@ -339,7 +344,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         cfg.uav_shaping = args.uav_shaping;
         cfg.teacher = sixdma_host::train::teacher::TeacherConfig {
             rounds: args.teacher_rounds,
-            episodes_per_round: args.teacher_episodes,
+            episodes_per_round: args.teacher_episodes.unwrap_or(sixdma_host::train::teacher::TeacherConfig::DEFAULT.episodes_per_round),
             fit_steps: args.teacher_fit_steps,
             margin_db: args.teacher_margin_db,
             lr: args.teacher_lr,
@@ -358,6 +363,11 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             cfg.teacher = sixdma_host::train::teacher::TeacherConfig::OFF;
             cfg.beam_gradient = sixdma_host::train::hdrl::BeamGradient::Critic;
             cfg.uav_shaping = 0.0;
+        }
+        if args.main_job {
+            cfg = cfg.with_main_job_inputs();
+            cfg.site_nominal_share = args.site_nominal_share.unwrap_or(cfg.site_nominal_share);
+            cfg.teacher.episodes_per_round = args.teacher_episodes.unwrap_or(sixdma_host::train::hdrl::MAIN_JOB_TEACHER_EPISODES);
         }
         for l in [&mut cfg.layer1, &mut cfg.layer2] {
             l.actor_hidden = args.actor_hidden;

@@ -55,3 +55,37 @@ fn eval_in_a_scenario_of_other_sizes_names_the_mismatch() {
     assert!(stderr.contains("targets.positions_m") && stderr.contains("compiled for 3"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `sixdma train --main-job` is the main job's configuration, the one the figures' site job
+/// trains (`figures::site_config`), and an explicit value beats the main job's.
+#[test]
+fn the_main_job_flag_is_the_figures_site_configuration_and_explicit_values_win() {
+    use sixdma_host::figures::{SITE_TEACHER, site_config};
+    use sixdma_host::train::hdrl::TrainConfig;
+    let config = |args: &[&str]| -> TrainConfig {
+        // No teacher rounds and no episodes: the run folder's config.json, nothing trained.
+        let dir = std::env::temp_dir().join(format!("sixdma-train-cli-{}-main-job-{}", std::process::id(), args.len()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let out = Command::new(env!("CARGO_BIN_EXE_sixdma"))
+            .args(["train", "--quiet", "--main-job", "--teacher-rounds", "0", "--episodes", "0", "--out"])
+            .arg(&dir)
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        let text = std::fs::read_to_string(dir.join("config.json")).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        serde_json::from_str(&text).unwrap()
+    };
+    let cli = config(&[]);
+    let figures = site_config(SITE_TEACHER, 0, sixdma_host::scenario_file::DEFAULT_TOML.to_string());
+    let inputs = |c: &TrainConfig| (c.site_draws, c.site_nominal_share, c.presence, c.shared_uav_actor, c.uav_stations);
+    assert_eq!(inputs(&cli), inputs(&figures));
+    assert_eq!(cli.teacher.episodes_per_round, figures.teacher.episodes_per_round);
+    let own = config(&["--site-nominal-share", "0.5", "--teacher-episodes", "7"]);
+    assert_eq!((own.site_nominal_share, own.teacher.episodes_per_round), (0.5, 7));
+    assert!(own.site_draws && own.presence && own.uav_stations);
+    // The main job's layout 4 cannot be combined with another layout.
+    let (code, stderr, _) = train(&["--main-job", "--uav-neighbours"]);
+    assert_eq!(code, 2, "{stderr}");
+}

@@ -41,9 +41,9 @@ tasks:
                 needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme's site controller on the default
                 scenario into runs/default, over the site's draws and who is in the system
-                (--site --presence --shared-uav-actor --uav-stations --site-nominal-share
-                0.25, 20 teacher episodes per round), and export its weight blobs (ARGS go to
-                `sixdma train`,
+                (`sixdma train --main-job`: --site --presence --shared-uav-actor
+                --uav-stations --site-nominal-share 0.25, 20 teacher episodes per round), and
+                export its weight blobs (ARGS go to `sixdma train`,
                 e.g. --episodes 200; see `cargo run -p sixdma-host --bin sixdma -- train --help`)
   figures [--quick] [--jobs N] [--out DIR] [--episodes N] [--seeds S] [--scenario FILE]
           [--teacher-rounds R] [--p-max-grid-mw A,B,..] [--t-r-grid-slots A,B,..]
@@ -203,25 +203,11 @@ fn train(extra: &[String]) -> Result<(), String> {
     if !resuming && !has_out {
         args.extend(["--out".into(), "runs/default".into()]);
     }
-    // The main job trains the site controller (issue 22): every episode plays its own draw of
-    // the site's missions, targets and P_max, a quarter of them the nominal instance, with the
-    // UAV agents told their hover stations (one shared UAV actor, observation layout 4), over
-    // who is in the system (issue 23), 20 teacher episodes per round. Chosen on the validation
-    // seeds and draws (2 000 000 …) over the fixed-mission run (docs/site.md, "The main job
-    // trains the site controller"). The share and the episodes can be overridden; a resumed
-    // run keeps its own config.
-    if !resuming {
-        for flag in ["--site", "--presence", "--shared-uav-actor", "--uav-stations"] {
-            if !extra.iter().any(|a| a == flag) {
-                args.push(flag.into());
-            }
-        }
-        if !extra.iter().any(|a| a.starts_with("--site-nominal-share")) {
-            args.extend(["--site-nominal-share".into(), "0.25".into()]);
-        }
-        if !extra.iter().any(|a| a.starts_with("--teacher-episodes")) {
-            args.extend(["--teacher-episodes".into(), "20".into()]);
-        }
+    // The main job trains the site controller (issues 22, 23): `sixdma train --main-job`, whose
+    // settings are defined once, in `TrainConfig::with_main_job_inputs`. A resumed run keeps
+    // its own config.
+    if !resuming && !extra.iter().any(|a| a == "--main-job") {
+        args.push("--main-job".into());
     }
     args.extend(extra.iter().cloned());
     run("train (sixdma train)", sixdma(&args))?;

@@ -339,21 +339,17 @@ fn blobs_of(default: GridPoint, method: Method, site: bool) -> Job {
 /// The site controller's teacher in the full plan: the main job's (`cargo xtask train`: 28
 /// rounds of 20 episodes, 3000 fit and polish steps), so the figures show the controller
 /// that ships.
-pub const SITE_TEACHER: Method =
-    Method::Teacher { rounds: TeacherConfig::DEFAULT.rounds, episodes: 20, fit_steps: TeacherConfig::DEFAULT.fit_steps };
+pub const SITE_TEACHER: Method = Method::Teacher {
+    rounds: TeacherConfig::DEFAULT.rounds,
+    episodes: crate::train::hdrl::MAIN_JOB_TEACHER_EPISODES,
+    fit_steps: TeacherConfig::DEFAULT.fit_steps,
+};
 
-/// The main job's training configuration (`cargo xtask train`, xtask/src/main.rs: `sixdma
-/// train --site --presence --shared-uav-actor --uav-stations --site-nominal-share 0.25
-/// --teacher-episodes 20`) with `method`'s teacher, on `site_toml` (a scenario with a
-/// `[distribution]`).
+/// The main job's training configuration (`sixdma train --main-job`,
+/// [`TrainConfig::with_main_job_inputs`]) with `method`'s teacher, on `site_toml` (a scenario
+/// with a `[distribution]`).
 pub fn site_config(method: Method, seed: u64, site_toml: String) -> TrainConfig {
-    let mut cfg = method.config(Scheme::Proposed, seed, site_toml);
-    cfg.site_draws = true;
-    cfg.site_nominal_share = 0.25;
-    cfg.presence = true;
-    cfg.shared_uav_actor = true;
-    cfg.uav_stations = true;
-    cfg
+    method.config(Scheme::Proposed, seed, site_toml).with_main_job_inputs()
 }
 
 /// The scenario a plan reproduces.

@@ -158,7 +158,27 @@ pub struct TrainConfig {
     pub scenario_toml: String,
 }
 
+/// Teacher episodes per DAgger round of the main job (`sixdma train --main-job`).
+pub const MAIN_JOB_TEACHER_EPISODES: u32 = 20;
+/// Share of the main job's episodes that play the site's nominal instance.
+pub const MAIN_JOB_NOMINAL_SHARE: f32 = 0.25;
+
 impl TrainConfig {
+    /// The main job's inputs and plant on top of `self` (`cargo xtask train`, `sixdma train
+    /// --main-job`, the figures' site job): every episode draws its instance from the site
+    /// ([`MAIN_JOB_NOMINAL_SHARE`] of them the nominal one) and who is in the system, with one
+    /// shared UAV actor told its hover station (observation layout 4). Chosen on validation
+    /// (docs/site.md, "The main job trains the site controller"). The teacher is the caller's:
+    /// the main job's runs [`MAIN_JOB_TEACHER_EPISODES`] episodes per round.
+    pub fn with_main_job_inputs(mut self) -> Self {
+        self.site_draws = true;
+        self.site_nominal_share = MAIN_JOB_NOMINAL_SHARE;
+        self.presence = true;
+        self.shared_uav_actor = true;
+        self.uav_stations = true;
+        self
+    }
+
     /// Paper Table II defaults for `episodes` episodes (exploration scaled to 60 %).
     pub fn paper(scheme: Scheme, episodes: u64, seed: u64, scenario_toml: String) -> Self {
         let layer2 = Td3Config { centralised: scheme != Scheme::Td3, ..Td3Config::default() };
