@@ -362,6 +362,11 @@ pub struct EpisodeOutcome {
     pub hash: u64,
     /// UAV-slots a UAV released on arrival was gone before its window's end.
     pub released_uav_slots: u32,
+    /// The cost model's most expensive slot (controller instructions), and the slots whose
+    /// priced time exceeded the budget (a figure, not an invariant: the fault-free budget is
+    /// QEMU's check, `firmware/limits.toml`).
+    pub insn_max: u64,
+    pub overruns: u32,
     /// The message of a panic, caught.
     pub panic: Option<String>,
     /// A run that stopped early (the plant refused a step; trained blobs refused).
@@ -464,6 +469,8 @@ pub fn run_episode(loaded: &Loaded<'_>, ep: &Episode, schedule: &[ScheduledFault
             injected: r.injected,
             hash: r.episode_hashes.first().copied().unwrap_or(0),
             released_uav_slots: r.released_uav_slots,
+            insn_max: r.budget.controller_insn_max,
+            overruns: r.budget.overruns,
             panic: None,
             error: None,
         },
@@ -505,6 +512,16 @@ pub struct CampaignReport {
     /// UAV-slots in which a UAV released on arrival had already left, and the episodes with any.
     pub released_uav_slots: u64,
     pub released_episodes: u32,
+    /// Per numeric mode (f32, fixed): the cost model's most expensive slot over the campaign
+    /// and its episode (the first such episode).
+    pub insn_max: [u64; 2],
+    pub insn_max_episode: [u32; 2],
+    /// f32 slots whose priced time exceeded the cost model's budget (1 000 µs by default, the
+    /// 112 000 instructions QEMU holds the fault-free episodes to), and the episodes with any.
+    /// Q16.16 slots are priced against the same clock, which they exceed by design (their
+    /// limit is 186 000 instructions), so only their worst slot is reported.
+    pub overrun_slots_f32: u64,
+    pub overrun_episodes_f32: u32,
     /// (episode index, why) of every failing episode, in episode order.
     pub failures: Vec<(u32, String)>,
 }
@@ -549,6 +566,15 @@ impl CampaignReport {
             ));
         }
         o.push_str(&format!(
+            "cost model, worst slot: f32 {} instructions (episode {}), Q16.16 {} (episode {}); f32 slots over the budget: {} in {} episodes\n",
+            self.insn_max[0],
+            self.insn_max_episode[0],
+            self.insn_max[1],
+            self.insn_max_episode[1],
+            self.overrun_slots_f32,
+            self.overrun_episodes_f32
+        ));
+        o.push_str(&format!(
             "replayed from the seed: {} episodes, {} differed; stopped early: {}\n",
             self.replays, self.replay_mismatches, self.errors
         ));
@@ -577,6 +603,12 @@ impl CampaignReport {
         self.injected.add(&out.injected);
         self.released_uav_slots += out.released_uav_slots as u64;
         self.released_episodes += (out.released_uav_slots > 0) as u32;
+        let mode = (ep.mode == InferenceMode::Fixed) as usize;
+        self.note_worst_slot(mode, out.insn_max, ep.index);
+        if mode == 0 {
+            self.overrun_slots_f32 += out.overruns as u64;
+            self.overrun_episodes_f32 += (out.overruns > 0) as u32;
+        }
         if out.failed() {
             self.failures.push((ep.index, out.why()));
         }
@@ -606,7 +638,21 @@ impl CampaignReport {
         self.injected.add(&o.injected);
         self.released_uav_slots += o.released_uav_slots;
         self.released_episodes += o.released_episodes;
+        for mode in 0..2 {
+            self.note_worst_slot(mode, o.insn_max[mode], o.insn_max_episode[mode]);
+        }
+        self.overrun_slots_f32 += o.overrun_slots_f32;
+        self.overrun_episodes_f32 += o.overrun_episodes_f32;
         self.failures.extend(o.failures.iter().cloned());
+    }
+
+    /// Keeps the most expensive slot, the lowest episode index among equals (the same for
+    /// every job count).
+    fn note_worst_slot(&mut self, mode: usize, insn: u64, episode: u32) {
+        let (max, at) = (&mut self.insn_max[mode], &mut self.insn_max_episode[mode]);
+        if insn > *max || (insn == *max && insn > 0 && episode < *at) {
+            (*max, *at) = (insn, episode);
+        }
     }
 }
 

@@ -175,6 +175,18 @@ fn a_short_campaign_finds_nothing_new() {
     assert_eq!(report.replays, 40);
     assert!(report.episodes_by_kind.iter().all(|&n| n >= 100), "{:?}", report.episodes_by_kind);
     with_loaded(&c, |loaded| {
+        // The worst slot the report names per numeric mode is that episode's own worst slot.
+        for mode in 0..2 {
+            let worst = Episode::draw(c.seed, report.insn_max_episode[mode], false, &c.scenario);
+            let out = campaign::run_episode(loaded, &worst, &worst.schedule);
+            assert_eq!((worst.mode == sixdma_core::controller::InferenceMode::Fixed) as usize, mode);
+            assert!(
+                report.insn_max[mode] > 0 && out.insn_max == report.insn_max[mode],
+                "{} against {}",
+                out.insn_max,
+                report.insn_max[mode]
+            );
+        }
         for (index, why) in &report.failures {
             let ep = Episode::draw(c.seed, *index, false, &c.scenario);
             let small = campaign::shrink(loaded, &ep);
