@@ -28,7 +28,7 @@ fn main() {
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");
 
-    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES", "SIXDMA_FW_TRAFFIC"] {
+    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES", "SIXDMA_FW_TRAFFIC", "SIXDMA_FW_TARGETS"] {
         println!("cargo:rerun-if-env-changed={var}");
     }
     let dir = env::var_os("SIXDMA_FW_WEIGHTS")
@@ -76,6 +76,22 @@ fn main() {
         Ok("1") => true,
         Ok(other) => fail(&format!("SIXDMA_FW_TRAFFIC must be 0 or 1, not `{other}`")),
     };
+    // `x,y,z;x,y,z;…` (metres): the targets instead of the shipped ones (a campaign episode's
+    // instance); empty or unset: the shipped ones. main.rs checks the count against J.
+    let targets = match env::var("SIXDMA_FW_TARGETS").as_deref() {
+        Err(_) | Ok("") => "None".to_string(),
+        Ok(spec) => {
+            let mut points = Vec::new();
+            for p in spec.split(';') {
+                let xyz: Vec<f32> = p.split(',').map(|c| c.trim().parse::<f32>()).collect::<Result<_, _>>().unwrap_or_default();
+                if xyz.len() != 3 || !xyz.iter().all(|c| c.is_finite()) {
+                    fail(&format!("SIXDMA_FW_TARGETS: `{p}` is not three finite numbers x,y,z"));
+                }
+                points.push(format!("[{:?}, {:?}, {:?}]", xyz[0], xyz[1], xyz[2]));
+            }
+            format!("Some(&[{}])", points.join(", "))
+        }
+    };
     let config = format!(
         "/// Forward pass of this build (SIXDMA_FW_NUMERIC), fixed at compile time.\n\
          pub const PASS: sixdma_core::controller::{mode} = sixdma_core::controller::{mode};\n\
@@ -84,7 +100,9 @@ fn main() {
          /// Episodes to run, plant seeds SEED, SEED+1, … (SIXDMA_FW_EPISODES).\n\
          pub const EPISODES: u32 = {episodes};\n\
          /// UAVs join and leave as in `Scenario::traffic_windows` (SIXDMA_FW_TRAFFIC).\n\
-         pub const TRAFFIC: bool = {traffic};\n"
+         pub const TRAFFIC: bool = {traffic};\n\
+         /// The targets instead of the shipped ones (SIXDMA_FW_TARGETS).\n\
+         pub const TARGETS_M: Option<&[[f32; 3]]> = {targets};\n"
     );
     fs::write(out.join("config.rs"), config).unwrap_or_else(|e| fail(&format!("config.rs: {e}")));
 }

@@ -22,6 +22,7 @@ use std::path::PathBuf;
 use sixdma_core::blob::Scheme;
 use sixdma_core::controller::InferenceMode;
 use sixdma_core::mlp::Numeric;
+use sixdma_core::scenario::TARGETS;
 
 /// Plant seed of the golden traces.
 pub const GOLDEN_SEED: u64 = 42;
@@ -70,6 +71,24 @@ pub fn golden_traffic_trace(mode: InferenceMode) -> Result<String, Box<dyn std::
     config.scenario.uav_window_slots = config.scenario.traffic_windows();
     let result = scheduler::run(&ctrl, &config)?;
     result.trace.ok_or_else(|| "no trace kept".into())
+}
+
+/// The J targets of `X,Y,Z;X,Y,Z;…` (metres, finite): exactly [`TARGETS`] points.
+pub fn parse_targets(spec: &str) -> Result<[sixdma_core::Vec3; TARGETS], String> {
+    let points: Vec<&str> = spec.split(';').collect();
+    if points.len() != TARGETS {
+        return Err(format!("expected {TARGETS} points `x,y,z` separated by `;`, got {}", points.len()));
+    }
+    let mut out = [sixdma_core::Vec3::zeros(); TARGETS];
+    for (t, p) in out.iter_mut().zip(points) {
+        let xyz: Vec<f32> =
+            p.split(',').map(|c| c.trim().parse::<f32>()).collect::<Result<_, _>>().map_err(|_| format!("`{p}` is not x,y,z"))?;
+        match xyz[..] {
+            [x, y, z] if xyz.iter().all(|c| c.is_finite()) => *t = sixdma_core::Vec3::new(x, y, z),
+            _ => return Err(format!("`{p}` is not three finite numbers x,y,z")),
+        }
+    }
+    Ok(out)
 }
 
 /// Parses `f32` / `fixed`.

@@ -42,6 +42,8 @@ run options:
   --cost-out FILE      write the cost model's instructions per stage of every slot
   --no-latency         skip the wall-clock latency table
   --traffic            UAVs join and leave (`Scenario::traffic_windows`: 1 to 4 in the system)
+  --targets X,Y,Z;…    the J targets' positions in metres instead of the shipped ones (a
+                       campaign episode's, to replay its instance on QEMU too)
   --period-ms P        control period (default 10)
   --budget-percent X   share of the period for the controller (default 10)
   --cpu-mhz F          assumed core clock (default 168)
@@ -168,6 +170,10 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
     }
     let fault_seed: u64 = args.parsed("--fault-seed", 1).map_err(usage)?;
     let traffic = args.flag("--traffic");
+    let targets = match args.value("--targets").map_err(usage)? {
+        Some(spec) => Some(firmware_sim::parse_targets(&spec).map_err(|e| usage(format!("--targets: {e}")))?),
+        None => None,
+    };
     args.finish().map_err(usage)?;
     if episodes == 0 || episodes > 100_000 {
         return Err(usage("--episodes must be between 1 and 100000"));
@@ -196,6 +202,9 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         Timing { period_us: period_ms * 1e3, budget_fraction: budget_percent / 100.0, cpu_hz: cpu_mhz * 1e6, cycles_per_insn: cpi };
     let mut config =
         SimConfig { episodes, timing, measure_latency: latency, fault_kinds: fault_kinds.clone(), fault_seed, ..SimConfig::new(seed) };
+    if let Some(t) = targets {
+        config.scenario.targets_m = t;
+    }
     if traffic {
         config.scenario.uav_window_slots = config.scenario.traffic_windows();
     }

@@ -164,6 +164,9 @@ fn bad_arguments_are_usage_errors() {
         &["run", "--bogus"],
         &["frobnicate"],
         &["export-random"],
+        &["run", "--targets", "1,2,3"],
+        &["run", "--targets", "1,2,3;4,5,6;7,8"],
+        &["run", "--targets", "1,2,3;4,5,6;7,8,nan"],
     ] {
         let out = sim(args);
         let stderr = String::from_utf8_lossy(&out.stderr);
@@ -182,4 +185,19 @@ fn exported_random_weights_load_with_the_fast_path() {
     let ctrl = w.controller(sixdma_core::controller::InferenceMode::Fixed).unwrap();
     assert!(ctrl.weights_aligned());
     assert_eq!(ctrl.storage(), [Numeric::Q16_16; UAVS + 2]);
+}
+
+/// `--targets` replays an instance with other targets (a campaign episode's): the run is
+/// another one, and the shipped targets given explicitly change nothing.
+#[test]
+fn targets_replace_the_shipped_ones() {
+    let hash = |extra: &[&str]| {
+        let out = sim(&[&["run", "--no-latency"], extra].concat());
+        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+        stdout.lines().find(|l| l.starts_with("trace hash")).map(String::from).unwrap_or_else(|| panic!("{extra:?}: {stdout}"))
+    };
+    let shipped = sixdma_core::scenario::Scenario::paper_default().targets_m;
+    let spec: Vec<String> = shipped.iter().map(|t| format!("{:?},{:?},{:?}", t.x, t.y, t.z)).collect();
+    assert_eq!(hash(&[]), hash(&["--targets", &spec.join(";")]));
+    assert_ne!(hash(&[]), hash(&["--targets", "-39.5,-37.2,203.8;-31.8,-35.8,236.8;11.3,-24.4,225.1"]));
 }

@@ -32,6 +32,13 @@ use sixdma_core::scenario::Scenario;
 use sixdma_core::sim::{RunSummary, TraceWriter, finish_slot, measure, move_positioner};
 
 include!(concat!(env!("OUT_DIR"), "/config.rs"));
+const _: () = assert!(
+    match TARGETS_M {
+        Some(t) => t.len() == sixdma_core::scenario::TARGETS,
+        None => true,
+    },
+    "SIXDMA_FW_TARGETS must name exactly J targets"
+);
 
 unsafe extern "C" {
     /// cortex-m-rt's handler of every vector nobody claims.
@@ -213,6 +220,11 @@ fn main() -> ! {
         }
     };
     let mut scenario = Scenario::paper_default();
+    if let Some(targets) = TARGETS_M {
+        for (t, p) in scenario.targets_m.iter_mut().zip(targets) {
+            *t = sixdma_core::Vec3::new(p[0], p[1], p[2]);
+        }
+    }
     if TRAFFIC {
         scenario.uav_window_slots = scenario.traffic_windows();
     }

@@ -57,6 +57,8 @@ struct QemuOptions {
     beam_correlation: bool,
     /// Run the episodes with `Scenario::traffic_windows` (UAVs join and leave).
     traffic: bool,
+    /// The targets instead of the shipped ones (`x,y,z;…`, metres): a campaign episode's.
+    targets: Option<String>,
     timeout_s: u64,
 }
 
@@ -70,6 +72,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
         uav_stations: false,
         beam_correlation: false,
         traffic: false,
+        targets: None,
         timeout_s: 120,
     };
     let mut it = args.iter();
@@ -101,6 +104,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
             "--uav-stations" => o.uav_stations = true,
             "--beam-correlation" => o.beam_correlation = true,
             "--traffic" => o.traffic = true,
+            "--targets" => o.targets = Some(value()?),
             "--timeout-s" => o.timeout_s = value()?.parse().map_err(|_| "--timeout-s: not an integer".to_string())?,
             other => return Err(format!("qemu: unknown option `{other}`")),
         }
@@ -311,7 +315,8 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
         .env("SIXDMA_FW_NUMERIC", numeric)
         .env("SIXDMA_FW_SEED", &seed)
         .env("SIXDMA_FW_EPISODES", &episodes)
-        .env("SIXDMA_FW_TRAFFIC", if o.traffic { "1" } else { "0" });
+        .env("SIXDMA_FW_TRAFFIC", if o.traffic { "1" } else { "0" })
+        .env("SIXDMA_FW_TARGETS", o.targets.as_deref().unwrap_or(""));
     run(&format!("build firmware ({tag}) for {FIRMWARE_TARGET}"), build)?;
     let elf = target_dir().join(FIRMWARE_TARGET).join("release/sixdma-firmware");
     let elf_bytes = std::fs::read(&elf).map_err(|e| format!("{}: {e}", elf.display()))?;
@@ -367,6 +372,9 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
     cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
     if o.traffic {
         cmd.arg("--traffic");
+    }
+    if let Some(t) = &o.targets {
+        cmd.arg("--targets").arg(t);
     }
     eprintln!("xtask: host firmware-sim (safe mode: --fault bad-blob, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
@@ -470,6 +478,9 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
     if o.traffic {
         cmd.arg("--traffic");
+    }
+    if let Some(t) = &o.targets {
+        cmd.arg("--targets").arg(t);
     }
     eprintln!("xtask: host firmware-sim ({numeric}, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;

@@ -37,7 +37,8 @@ tasks:
                 or a run directory whose weights/ and weights-q16/ go to each pass,
                 --beam-head direct|structured: the head of the image and of its random
                 weights, --uav-stations: an image for observation layout 4's blobs,
-                --traffic: episodes in which UAVs join and leave;
+                --traffic: episodes in which UAVs join and leave,
+                --targets X,Y,Z;…: other targets (a campaign episode's instance);
                 needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme's site controller on the default
                 scenario into runs/default, over the site's draws and who is in the system
