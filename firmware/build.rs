@@ -28,7 +28,7 @@ fn main() {
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");
 
-    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES", "SIXDMA_FW_TRAFFIC", "SIXDMA_FW_TARGETS"] {
+    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES", "SIXDMA_FW_TRAFFIC", "SIXDMA_FW_TARGETS", "SIXDMA_FW_PMAX_MW"] {
         println!("cargo:rerun-if-env-changed={var}");
     }
     let dir = env::var_os("SIXDMA_FW_WEIGHTS")
@@ -92,6 +92,13 @@ fn main() {
             format!("Some(&[{}])", points.join(", "))
         }
     };
+    let pmax = match env::var("SIXDMA_FW_PMAX_MW").as_deref() {
+        Err(_) | Ok("") => "None".to_string(),
+        Ok(v) => match v.parse::<f32>() {
+            Ok(p) if p.is_finite() && p > 0.0 => format!("Some({p:?})"),
+            _ => fail(&format!("SIXDMA_FW_PMAX_MW must be a positive number of mW, not `{v}`")),
+        },
+    };
     let config = format!(
         "/// Forward pass of this build (SIXDMA_FW_NUMERIC), fixed at compile time.\n\
          pub const PASS: sixdma_core::controller::{mode} = sixdma_core::controller::{mode};\n\
@@ -102,7 +109,9 @@ fn main() {
          /// UAVs join and leave as in `Scenario::traffic_windows` (SIXDMA_FW_TRAFFIC).\n\
          pub const TRAFFIC: bool = {traffic};\n\
          /// The targets instead of the shipped ones (SIXDMA_FW_TARGETS).\n\
-         pub const TARGETS_M: Option<&[[f32; 3]]> = {targets};\n"
+         pub const TARGETS_M: Option<&[[f32; 3]]> = {targets};\n\
+         /// P_max in mW instead of the shipped one (SIXDMA_FW_PMAX_MW).\n\
+         pub const PMAX_MW: Option<f32> = {pmax};\n"
     );
     fs::write(out.join("config.rs"), config).unwrap_or_else(|e| fail(&format!("config.rs: {e}")));
 }

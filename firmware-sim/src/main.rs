@@ -44,6 +44,7 @@ run options:
   --traffic            UAVs join and leave (`Scenario::traffic_windows`: 1 to 4 in the system)
   --targets X,Y,Z;…    the J targets' positions in metres instead of the shipped ones (a
                        campaign episode's, to replay its instance on QEMU too)
+  --pmax-mw P          P_max in mW instead of the shipped 40 (Fig. 8's points)
   --period-ms P        control period (default 10)
   --budget-percent X   share of the period for the controller (default 10)
   --cpu-mhz F          assumed core clock (default 168)
@@ -170,6 +171,13 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
     }
     let fault_seed: u64 = args.parsed("--fault-seed", 1).map_err(usage)?;
     let traffic = args.flag("--traffic");
+    let pmax_mw: Option<f32> = match args.value("--pmax-mw").map_err(usage)? {
+        Some(v) => match v.parse::<f32>() {
+            Ok(p) if p.is_finite() && p > 0.0 => Some(p),
+            _ => return Err(usage(format!("--pmax-mw: expected a positive number of mW, got `{v}`"))),
+        },
+        None => None,
+    };
     let targets = match args.value("--targets").map_err(usage)? {
         Some(spec) => Some(firmware_sim::parse_targets(&spec).map_err(|e| usage(format!("--targets: {e}")))?),
         None => None,
@@ -204,6 +212,9 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         SimConfig { episodes, timing, measure_latency: latency, fault_kinds: fault_kinds.clone(), fault_seed, ..SimConfig::new(seed) };
     if let Some(t) = targets {
         config.scenario.targets_m = t;
+    }
+    if let Some(p) = pmax_mw {
+        config.scenario.limits.tx_power_w_max = p * 1e-3;
     }
     if traffic {
         config.scenario.uav_window_slots = config.scenario.traffic_windows();

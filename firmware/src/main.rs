@@ -225,6 +225,9 @@ fn main() -> ! {
             *t = sixdma_core::Vec3::new(p[0], p[1], p[2]);
         }
     }
+    if let Some(p) = PMAX_MW {
+        scenario.limits.tx_power_w_max = p * 1e-3;
+    }
     if TRAFFIC {
         scenario.uav_window_slots = scenario.traffic_windows();
     }

@@ -59,6 +59,8 @@ struct QemuOptions {
     traffic: bool,
     /// The targets instead of the shipped ones (`x,y,z;…`, metres): a campaign episode's.
     targets: Option<String>,
+    /// P_max in mW instead of the shipped one.
+    pmax_mw: Option<String>,
     timeout_s: u64,
 }
 
@@ -73,6 +75,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
         beam_correlation: false,
         traffic: false,
         targets: None,
+        pmax_mw: None,
         timeout_s: 120,
     };
     let mut it = args.iter();
@@ -105,6 +108,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
             "--beam-correlation" => o.beam_correlation = true,
             "--traffic" => o.traffic = true,
             "--targets" => o.targets = Some(value()?),
+            "--pmax-mw" => o.pmax_mw = Some(value()?),
             "--timeout-s" => o.timeout_s = value()?.parse().map_err(|_| "--timeout-s: not an integer".to_string())?,
             other => return Err(format!("qemu: unknown option `{other}`")),
         }
@@ -316,7 +320,8 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
         .env("SIXDMA_FW_SEED", &seed)
         .env("SIXDMA_FW_EPISODES", &episodes)
         .env("SIXDMA_FW_TRAFFIC", if o.traffic { "1" } else { "0" })
-        .env("SIXDMA_FW_TARGETS", o.targets.as_deref().unwrap_or(""));
+        .env("SIXDMA_FW_TARGETS", o.targets.as_deref().unwrap_or(""))
+        .env("SIXDMA_FW_PMAX_MW", o.pmax_mw.as_deref().unwrap_or(""));
     run(&format!("build firmware ({tag}) for {FIRMWARE_TARGET}"), build)?;
     let elf = target_dir().join(FIRMWARE_TARGET).join("release/sixdma-firmware");
     let elf_bytes = std::fs::read(&elf).map_err(|e| format!("{}: {e}", elf.display()))?;
@@ -375,6 +380,9 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
     }
     if let Some(t) = &o.targets {
         cmd.arg("--targets").arg(t);
+    }
+    if let Some(p) = &o.pmax_mw {
+        cmd.arg("--pmax-mw").arg(p);
     }
     eprintln!("xtask: host firmware-sim (safe mode: --fault bad-blob, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
@@ -481,6 +489,9 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     }
     if let Some(t) = &o.targets {
         cmd.arg("--targets").arg(t);
+    }
+    if let Some(p) = &o.pmax_mw {
+        cmd.arg("--pmax-mw").arg(p);
     }
     eprintln!("xtask: host firmware-sim ({numeric}, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;

@@ -38,7 +38,8 @@ tasks:
                 --beam-head direct|structured: the head of the image and of its random
                 weights, --uav-stations: an image for observation layout 4's blobs,
                 --traffic: episodes in which UAVs join and leave,
-                --targets X,Y,Z;…: other targets (a campaign episode's instance);
+                --targets X,Y,Z;…: other targets (a campaign episode's instance),
+                --pmax-mw P: another P_max;
                 needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme's site controller on the default
                 scenario into runs/default, over the site's draws and who is in the system
