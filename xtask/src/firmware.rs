@@ -116,6 +116,20 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
     Ok(o)
 }
 
+/// The host run's options for the instance the image plays (what the build's SIXDMA_FW_TRAFFIC,
+/// SIXDMA_FW_TARGETS and SIXDMA_FW_PMAX_MW give the firmware), so both play the same one.
+fn instance_args(o: &QemuOptions, cmd: &mut Command) {
+    if o.traffic {
+        cmd.arg("--traffic");
+    }
+    if let Some(t) = &o.targets {
+        cmd.arg("--targets").arg(t);
+    }
+    if let Some(p) = &o.pmax_mw {
+        cmd.arg("--pmax-mw").arg(p);
+    }
+}
+
 fn target_dir() -> PathBuf {
     match std::env::var_os("CARGO_TARGET_DIR") {
         Some(d) => {
@@ -375,15 +389,7 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
     ]);
     let host_cost = work.join("host-safe-mode.cost");
     cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
-    if o.traffic {
-        cmd.arg("--traffic");
-    }
-    if let Some(t) = &o.targets {
-        cmd.arg("--targets").arg(t);
-    }
-    if let Some(p) = &o.pmax_mw {
-        cmd.arg("--pmax-mw").arg(p);
-    }
+    instance_args(o, &mut cmd);
     eprintln!("xtask: host firmware-sim (safe mode: --fault bad-blob, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
     if !matches!(out.status.code(), Some(0 | 1)) || !host_trace.exists() {
@@ -484,15 +490,7 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     let mut cmd =
         sim_command(&["run", "--numeric", numeric, "--weights", &weights_s, "--seed", &seed, "--episodes", &episodes, "--no-latency"]);
     cmd.arg("--trace").arg(&host_trace).arg("--cost-out").arg(&host_cost);
-    if o.traffic {
-        cmd.arg("--traffic");
-    }
-    if let Some(t) = &o.targets {
-        cmd.arg("--targets").arg(t);
-    }
-    if let Some(p) = &o.pmax_mw {
-        cmd.arg("--pmax-mw").arg(p);
-    }
+    instance_args(o, &mut cmd);
     eprintln!("xtask: host firmware-sim ({numeric}, seeds {seed}.., {episodes} episodes)");
     let out = cmd.output().map_err(|e| format!("firmware-sim: {e}"))?;
     if !matches!(out.status.code(), Some(0 | 1)) || !host_trace.exists() {
