@@ -1576,12 +1576,18 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     if active.count() == 0 {
         command.beams = crate::shield::sensing_only_beams(&h_target, s.limits.tx_power_w_max);
     }
+    // The search's sensing direction, reused by the guard (the winner misses Γ_min when even
+    // full sensing cannot meet it, and the guard then blends it again).
+    let mut direction = None;
     #[cfg(feature = "structured-beam-head")]
     if let (Some(params), true) = (&head_params, active.count() > 0) {
         let probes = crate::head_search::HEAD_PROBES;
-        search_command_beams(s, slot, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
+        direction =
+            search_command_beams(s, slot, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
     }
-    guard_command_sensing(s, &mut command, &h_uav, &h_target);
+    #[cfg(not(feature = "structured-beam-head"))]
+    let _ = &mut direction;
+    guard_command_sensing(s, &mut command, &h_uav, &h_target, direction.as_ref());
     hooks.exit(Stage::Shield);
 
     state.last_slot = Some(slot);
@@ -1664,7 +1670,9 @@ pub fn decide_safe_mode<H: SlotHooks>(scenario: &Scenario, state: &mut Controlle
 /// probes; the controller runs [`crate::head_search::HEAD_PROBES`]), before the sensing guard.
 /// `h_uav` has zero rows for absent UAVs, and at least one is present. Nothing changes in a
 /// 6DMA slot (`slot`: the worst slot of the budget already holds the pose's agent and shield,
-/// and a pose that moves makes the kept parameters stale) or for fallback beams.
+/// and a pose that moves makes the kept parameters stale) or for fallback beams. Returns the
+/// slot's sensing direction when it searched and the direction exists, for
+/// [`guard_command_sensing`].
 #[cfg(feature = "structured-beam-head")]
 #[allow(clippy::too_many_arguments)]
 pub fn search_command_beams(
@@ -1677,9 +1685,9 @@ pub fn search_command_beams(
     h_target: &[[C32; ANTENNAS]; TARGETS],
     search: &mut crate::head_search::HeadSearch,
     probes: usize,
-) {
+) -> Option<[C32; ANTENNAS]> {
     if slot.is_multiple_of(s.sixdma_period_slots) || command.shield_beam.has(ShieldReport::FALLBACK) {
-        return;
+        return None;
     }
     let r = &s.radio;
     let scorer = crate::head_search::HeadScorer::new(h_uav, h_target, r.noise_comm_w, r.noise_sense_w, s.limits.sensing_snr_min);
@@ -1697,22 +1705,26 @@ pub fn search_command_beams(
             command.shield_beam.set(ShieldReport::SENSING_GUARDED);
         }
     }
+    scorer.direction().copied()
 }
 
 /// The controller's sensing guard on shielded layer-2 commands
 /// ([`crate::shield::guard_sensing_serving`] with the scenario's Γ_min and sensing noise, on the
 /// controller's channels: absent UAVs' rows zero): blended beams are flagged
-/// [`ShieldReport::SENSING_GUARDED`] in `command.shield_beam`.
+/// [`ShieldReport::SENSING_GUARDED`] in `command.shield_beam`. `direction`: the slot's sensing
+/// direction when at hand ([`search_command_beams`] returns it), else computed when needed.
 pub fn guard_command_sensing(
     scenario: &crate::scenario::Scenario,
     command: &mut Layer2Command,
     h_uav: &[[C32; ANTENNAS]; UAVS],
     h_target: &[[C32; ANTENNAS]; TARGETS],
+    direction: Option<&[C32; ANTENNAS]>,
 ) {
     let changed = crate::shield::guard_sensing_serving(
         &mut command.beams,
         h_uav,
         h_target,
+        direction,
         scenario.radio.noise_sense_w,
         scenario.limits.sensing_snr_min,
     );

@@ -95,6 +95,12 @@ impl<'a> HeadScorer<'a> {
         Self { h_uav, h_target, u, noise_comm_w, noise_sense_w, gamma_min }
     }
 
+    /// The slot's sensing direction, for the controller's guard after the search (`None`
+    /// when the targets' Gram matrix is degenerate).
+    pub fn direction(&self) -> Option<&[C32; ANTENNAS]> {
+        self.u.as_ref()
+    }
+
     /// The score of beams `w` as the controller would send them ([`HeadScorer::candidate`]).
     pub fn score(&self, w: &Rows) -> f32 {
         self.candidate(w).score
@@ -167,9 +173,12 @@ pub struct Best {
 }
 
 /// The active set of the rows (bit m: UAV m has a non-zero row) and the present UAVs in order.
+/// Out of line on an opaque row length: rolled loops (flash).
+#[inline(never)]
 fn present(h_uav: &Rows) -> (u8, [u8; UAVS], usize) {
     let (mut active, mut order, mut count) = (0u8, [0u8; UAVS], 0);
-    for (m, h) in h_uav.iter().enumerate() {
+    let n = core::hint::black_box(ANTENNAS).clamp(1, ANTENNAS);
+    for (m, h) in h_uav.as_flattened().chunks_exact(n).take(UAVS).enumerate() {
         if h.iter().any(|c| c.norm_sqr() > 0.0) {
             active |= 1 << m;
             order[count] = m as u8;

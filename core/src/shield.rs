@@ -449,29 +449,37 @@ pub fn shield_pose<const N: usize>(
 
 /// Maximum-ratio transmission with equal power per UAV: `w_m ∝ conj(h_m)`. A UAV whose
 /// channel is non-finite or zero gets a zero beam, and the others share P_max.
+#[inline(never)]
 pub fn mrt_beams<const N: usize, const M: usize>(h_uav: &[[C32; N]; M], power_w_max: f32) -> [[C32; N]; M] {
     let mut beams = [[C32::new(0.0, 0.0); N]; M];
     if M == 0 || !(power_w_max > 0.0) || !power_w_max.is_finite() {
         return beams;
     }
-    let usable = |h: &[C32; N]| {
-        let norm_sq: f32 = h.iter().map(|c| c.norm_sqr()).sum();
-        norm_sq > 0.0 && norm_sq.is_finite()
-    };
+    mrt_into(beams.as_flattened_mut(), h_uav.as_flattened(), N, power_w_max);
+    beams
+}
+
+/// [`mrt_beams`] on rows of `n` antennas, into zeroed `beams`. A fallback, so out of line on
+/// slices with an opaque row length: rolled loops (flash).
+#[cold]
+#[inline(never)]
+fn mrt_into(beams: &mut [C32], h_uav: &[C32], n: usize, power_w_max: f32) {
+    let n = core::hint::black_box(n).max(1);
+    let usable = |norm_sq: f32| norm_sq > 0.0 && norm_sq.is_finite();
+    let norm_sq = |h: &[C32]| h.iter().map(|c| c.norm_sqr()).sum::<f32>();
     // Absent UAVs have zero rows (crate::presence): the power goes to the others.
-    let served = h_uav.iter().filter(|h| usable(h)).count().max(1);
+    let served = h_uav.chunks_exact(n).filter(|h| usable(norm_sq(h))).count().max(1);
     let per_uav_w = power_w_max / served as f32 * (1.0 - 1e-6);
-    for (w, h) in beams.iter_mut().zip(h_uav.iter()) {
-        if !usable(h) {
+    for (w, h) in beams.chunks_exact_mut(n).zip(h_uav.chunks_exact(n)) {
+        let norm_sq = norm_sq(h);
+        if !usable(norm_sq) {
             continue;
         }
-        let norm_sq: f32 = h.iter().map(|c| c.norm_sqr()).sum();
         let scale = libm::sqrtf(per_uav_w / norm_sq);
         for (wn, hn) in w.iter_mut().zip(h.iter()) {
             *wn = hn.conj() * scale;
         }
     }
-    beams
 }
 
 /// Shields beams: non-finite → MRT fallback; above P_max → scaled onto it; verified.
@@ -647,7 +655,7 @@ pub fn guard_sensing<const N: usize, const M: usize, const J: usize>(
     noise_sense_w: f32,
     gamma_min: f32,
 ) -> ([[C32; N]; M], bool) {
-    let (guarded, blend) = guard_sensing_blend(beams, h_target, noise_sense_w, gamma_min);
+    let (guarded, blend) = guard_sensing_blend(beams, h_target, None, noise_sense_w, gamma_min);
     (guarded, blend != Blend::Unchanged)
 }
 
@@ -661,17 +669,28 @@ enum Blend {
     Short,
 }
 
+/// `direction`: the slot's [`sensing_direction`] when at hand (the same bits), else computed
+/// here, and only when the guard has work.
 fn guard_sensing_blend<const N: usize, const M: usize, const J: usize>(
     beams: &[[C32; N]; M],
     h_target: &[[C32; N]; J],
+    direction: Option<&[C32; N]>,
     noise_sense_w: f32,
     gamma_min: f32,
 ) -> ([[C32; N]; M], Blend) {
     let Some(power_w) = guard_needed(beams, h_target, noise_sense_w, gamma_min) else { return (*beams, Blend::Unchanged) };
-    match sensing_direction(h_target) {
-        Some(u) => blend_towards(beams, h_target, &u, power_w, noise_sense_w, gamma_min),
-        None => (*beams, Blend::Unchanged),
-    }
+    let computed;
+    let u = match direction {
+        Some(u) => u,
+        None => {
+            computed = sensing_direction(h_target);
+            match &computed {
+                Some(u) => u,
+                None => return (*beams, Blend::Unchanged),
+            }
+        }
+    };
+    blend_towards(beams, h_target, u, power_w, noise_sense_w, gamma_min)
 }
 
 /// [`guard_sensing`] that also serves the UAVs as well as it can when even full sensing
@@ -681,17 +700,20 @@ fn guard_sensing_blend<const N: usize, const M: usize, const J: usize>(
 /// log(σ² + g_k (P − p_k))`), so its best is every watt on the one stream whose UAV gains most
 /// along `u`, `g_k = |h_k·u|²`: the same covariance `P·u·uᴴ`, so the same sensing SNR, at the
 /// best rate. `h_uav`'s zero rows (absent UAVs) never win; with no gain anywhere the blend stays.
+/// `direction`: the slot's [`sensing_direction`] of `h_target` when the caller has it (the head
+/// search does), which spares its Gram-matrix squarings; `None` computes it when needed.
 /// In place (flash: no copies of the beams); returns whether the beams changed.
 #[inline(never)]
 pub fn guard_sensing_serving<const N: usize, const M: usize, const J: usize>(
     beams: &mut [[C32; N]; M],
     h_uav: &[[C32; N]; M],
     h_target: &[[C32; N]; J],
+    direction: Option<&[C32; N]>,
     noise_sense_w: f32,
     gamma_min: f32,
 ) -> bool {
     let blend;
-    (*beams, blend) = guard_sensing_blend(beams, h_target, noise_sense_w, gamma_min);
+    (*beams, blend) = guard_sensing_blend(beams, h_target, direction, noise_sense_w, gamma_min);
     if blend == Blend::Short {
         serve_strongest(beams.as_flattened_mut(), h_uav.as_flattened(), N);
     }
@@ -738,13 +760,8 @@ pub fn guard_sensing_along<const N: usize, const M: usize, const J: usize>(
     noise_sense_w: f32,
     gamma_min: f32,
 ) -> ([[C32; N]; M], bool) {
-    match guard_needed(beams, h_target, noise_sense_w, gamma_min) {
-        Some(power_w) => {
-            let (guarded, blend) = blend_towards(beams, h_target, u, power_w, noise_sense_w, gamma_min);
-            (guarded, blend != Blend::Unchanged)
-        }
-        None => (*beams, false),
-    }
+    let (guarded, blend) = guard_sensing_blend(beams, h_target, Some(u), noise_sense_w, gamma_min);
+    (guarded, blend != Blend::Unchanged)
 }
 
 /// The beams' power when the guard has work: they miss `gamma_min` and can be blended

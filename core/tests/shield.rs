@@ -330,8 +330,15 @@ proptest! {
         let power_w = sixdma_core::channel::tx_power_w(beams.as_flattened());
         let (blend, blend_changed) = guard_sensing(&beams, &h_target, noise_w, gamma);
         let mut out = beams;
-        let changed = guard_sensing_serving(&mut out, &h_uav, &h_target, noise_w, gamma);
+        let changed = guard_sensing_serving(&mut out, &h_uav, &h_target, None, noise_w, gamma);
         prop_assert_eq!(changed, blend_changed);
+        // The slot's direction handed in (as the head search hands it) changes no bit.
+        if let Some(u) = sixdma_core::shield::sensing_direction(&h_target) {
+            let mut along = beams;
+            let changed_along = guard_sensing_serving(&mut along, &h_uav, &h_target, Some(&u), noise_w, gamma);
+            prop_assert_eq!(changed_along, changed);
+            prop_assert_eq!(along, out);
+        }
         prop_assert!(sixdma_core::channel::tx_power_w(out.as_flattened()) <= power_w);
         let (snr_blend, snr_out) = (mean_snr(&blend, &h_target, noise_w), mean_snr(&out, &h_target, noise_w));
         if !changed || snr_blend >= gamma {

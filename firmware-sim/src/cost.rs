@@ -51,6 +51,8 @@ pub struct CostModel {
     /// there): ≈ 250 instructions, priced at twice that.
     pub insn_second_plane: u32,
     /// The sensing guard's Gram-matrix squarings and bisection (when `SENSING_GUARDED` is reported).
+    /// A 6DMA slot's layer-2 shield with it measured 18 960 on QEMU (f32, the main job's
+    /// blobs, P_max 40 mW) once the guard could take the head search's direction.
     pub insn_sensing_guard: u32,
     /// The guard's serving step when even full sensing misses Γ_min (`SENSING_GUARDED` and the
     /// slot short of Γ_min: every watt to the strongest UAV, `shield::guard_sensing_serving`).
@@ -116,7 +118,7 @@ impl CostModel {
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
         insn_second_plane: 500,
-        insn_sensing_guard: 9_400,
+        insn_sensing_guard: 9_600,
         insn_sensing_serve: 1_000,
         insn_head_search: 25_000,
         insn_head_probe: 10_500,

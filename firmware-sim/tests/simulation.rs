@@ -204,7 +204,7 @@ fn split_controller_path_equals_env_step() {
             }
             let mut command = b.shield_layer2(&rec.action);
             let (hu, ht) = b.channels();
-            guard_command_sensing(b.scenario(), &mut command, &hu, &ht);
+            guard_command_sensing(b.scenario(), &mut command, &hu, &ht, None);
             guarded += command.shield_beam.has(ShieldReport::SENSING_GUARDED) as u32;
             let out = b.step_commanded(&command).unwrap();
             assert_eq!(out, rec.outcome, "{mode:?} slot {}", rec.slot);

@@ -386,11 +386,13 @@ pub fn mixed_episode(
             _ => None,
         };
         let searched = matches!(beams, Decider::Searched(_));
+        let mut direction = None;
         if let (Some(n), Some(p), true) = (probes, &head_params, env.active().count() > 0) {
-            sixdma_core::controller::search_command_beams(&scenario, env.slot(), &mut command, p, &obs.beam, &hu, &ht, &mut search, n);
+            direction =
+                sixdma_core::controller::search_command_beams(&scenario, env.slot(), &mut command, p, &obs.beam, &hu, &ht, &mut search, n);
         }
         if charge || searched || beams == Decider::Rzf {
-            guard_command_sensing(&scenario, &mut command, &hu, &ht);
+            guard_command_sensing(&scenario, &mut command, &hu, &ht, direction.as_ref());
         }
         if let (Some(r), Some(t), true) = (regret.as_deref_mut(), taught, charge) {
             let learned = slot_metrics(&hu, &ht, &command.beams, &scenario.radio);

@@ -247,6 +247,20 @@ fn main() -> ExitCode {
                     "--episodes".into(),
                     "2".into(),
                 ])
+            })
+            // The same kind at P_max 20 mW, where Γ_min is out of reach and the sensing guard
+            // works in every slot (its f32 worst slot was 116 040 before the guard took the
+            // head search's sensing direction).
+            .and_then(|_| {
+                firmware::qemu(&[
+                    "--beam-head".into(),
+                    "structured".into(),
+                    "--uav-stations".into(),
+                    "--pmax-mw".into(),
+                    "20".into(),
+                    "--episodes".into(),
+                    "2".into(),
+                ])
             }),
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),

@@ -374,7 +374,7 @@ fn validate(missions: &Missions, scheme: Scheme, layer1: &MultiTd3, layer2: &Mul
             let joint = layer2.act(&obs);
             let mut command = env.shield_layer2(&layer2_action(&joint, &obs));
             let (hu, ht) = env.channels();
-            sixdma_core::controller::guard_command_sensing(&scenario, &mut command, &hu, &ht);
+            sixdma_core::controller::guard_command_sensing(&scenario, &mut command, &hu, &ht, None);
             let out = env.step_commanded(&command).map_err(|e| format!("{e:?}"))?;
             rate += out.metrics.sum_rate_bps_hz;
             met += (out.metrics.sensing_snr_mean >= scenario.limits.sensing_snr_min) as u32;
