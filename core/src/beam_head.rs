@@ -100,7 +100,7 @@ fn cholesky<const N: usize>(a: &mut [[C32; N]; N]) -> bool {
         if !(d > 0.0 && d.is_finite()) {
             return false;
         }
-        let l_jj = libm::sqrtf(d);
+        let l_jj = crate::fpu::sqrtf(d);
         a[j][j] = C32::new(l_jj, 0.0);
         for i in (j + 1)..N {
             let mut s = a[i][j];
@@ -188,7 +188,7 @@ pub fn structured_beams_around<const N: usize, const M: usize>(params: &[f32], h
             // A zero row gets a zero beam; its share is lost, the others keep theirs.
             continue;
         }
-        let scale = libm::sqrtf(share[k] / total / norm_sq);
+        let scale = crate::fpu::sqrtf(share[k] / total / norm_sq);
         for (x, vn) in wk.iter_mut().zip(v.iter()) {
             *x = *vn * scale;
         }
@@ -236,7 +236,7 @@ pub fn correlation_features(observation: &[f32; OBS_BEAM]) -> [f32; OBS_BEAM] {
     for (i, c) in rows.as_flattened_mut().iter_mut().enumerate() {
         *c = C32::new(observation[2 * i], observation[2 * i + 1]);
     }
-    let norms = rows.map(|r| libm::sqrtf(r.iter().map(|c| c.norm_sqr()).sum::<f32>()));
+    let norms = rows.map(|r| crate::fpu::sqrtf(r.iter().map(|c| c.norm_sqr()).sum::<f32>()));
     let mut f = [0.0f32; OBS_BEAM];
     f[..CSI_ROWS].copy_from_slice(&norms);
     let mut k = CSI_ROWS;
@@ -253,7 +253,7 @@ pub fn correlation_features(observation: &[f32; OBS_BEAM]) -> [f32; OBS_BEAM] {
             f[k + 1] = c.im;
             k += 2;
             if j < UAVS {
-                f[m] = libm::sqrtf(c.norm_sqr());
+                f[m] = crate::fpu::sqrtf(c.norm_sqr());
                 m += 1;
             }
         }
@@ -288,7 +288,7 @@ mod tests {
         let f = correlation_features(&obs);
         let rows = CSI_ROWS;
         for (i, n) in f[..rows].iter().enumerate() {
-            let expect = libm::sqrtf(obs[8 * i..8 * (i + 1)].iter().map(|x| x * x).sum::<f32>());
+            let expect = crate::fpu::sqrtf(obs[8 * i..8 * (i + 1)].iter().map(|x| x * x).sum::<f32>());
             assert!((n - expect).abs() < 1e-5, "norm {i}");
         }
         assert!(f[rows..CORRELATION_FEATURES - 1].iter().all(|x| x.abs() <= 1.0 + 1e-5));
@@ -338,8 +338,8 @@ mod tests {
         assert!(leakage(&zf, &h) < 1e-2 * leakage(&mrt, &h), "zf {} mrt {}", leakage(&zf, &h), leakage(&mrt, &h));
         // λ → 0: each beam along conj(h_k).
         for (wk, hk) in mrt.iter().zip(h.iter()) {
-            let g = libm::sqrtf(amplitude(hk, wk).norm_sqr());
-            let bound = libm::sqrtf(hk.iter().map(|c| c.norm_sqr()).sum::<f32>() * wk.iter().map(|c| c.norm_sqr()).sum::<f32>());
+            let g = crate::fpu::sqrtf(amplitude(hk, wk).norm_sqr());
+            let bound = crate::fpu::sqrtf(hk.iter().map(|c| c.norm_sqr()).sum::<f32>() * wk.iter().map(|c| c.norm_sqr()).sum::<f32>());
             assert!(g > 0.99 * bound, "{g} vs Cauchy–Schwarz {bound}");
         }
     }

@@ -110,7 +110,7 @@ pub fn channel_into(
         return Err(ChannelError::BadWavelength);
     }
     let diff = point_m - center_m;
-    let distance_m = diff.norm();
+    let distance_m = crate::geometry::norm(&diff);
     if !distance_m.is_finite() || !normal.iter().all(|v| v.is_finite()) {
         return Err(ChannelError::NonFinite);
     }

@@ -323,7 +323,7 @@ impl TiltedReach<'_> {
     fn outside_exact_m(&self, center_m: &Vec3) -> f32 {
         let reach = self.reach;
         let v = center_m - reach.pivot_m;
-        let r = v.norm();
+        let r = crate::geometry::norm(&v);
         let radial = max_f32(max_f32(reach.length_m_min - r, r - reach.length_m_max), 0.0);
         if r <= 0.0 {
             return radial;
@@ -346,7 +346,7 @@ impl TiltedReach<'_> {
             return Vec3::repeat(f32::NAN);
         }
         let v = center_m - reach.pivot_m;
-        let r = v.norm();
+        let r = crate::geometry::norm(&v);
         let dir = if r > 1e-9 && finite3(&v) { v / r } else { reach.axis };
         let cos_tilt = dir.dot(&reach.axis).clamp(-1.0, 1.0);
         // tilt > tilt_max as cos(tilt) < cos(tilt_max) (acos is decreasing): no acosf.

@@ -1,4 +1,5 @@
-//! The f32 dense kernel of the Cortex-M4F: the one `unsafe` module of the core.
+//! The f32 dense kernel of the Cortex-M4F: one of the core's two `unsafe` modules (the other is
+//! `fpu`, one instruction).
 //!
 //! Why assembly: the compiler loads each weight with its own `VLDR` (about 2.4 instructions
 //! per multiply-accumulate), and safe Rust cannot ask for the multi-register `VLDM`. This

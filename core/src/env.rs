@@ -371,7 +371,7 @@ impl Env {
         let mut angle_sum_rad = 0.0;
         for p in self.uav_m.iter() {
             let d = p - array.center_m;
-            let n = d.norm();
+            let n = crate::geometry::norm(&d);
             let c = if n > 0.0 { (d.dot(&array.normal) / n).clamp(-1.0, 1.0) } else { 1.0 };
             angle_sum_rad += libm::acosf(c);
         }

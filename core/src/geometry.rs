@@ -9,6 +9,14 @@ use nalgebra::{Matrix3, Vector3};
 
 /// A point or direction in metres (global frame unless the name says local).
 pub type Vec3 = Vector3<f32>;
+
+/// `‖v‖`: nalgebra's `norm()` (the same sum of squares, the same correctly rounded root)
+/// through [`crate::fpu::sqrtf`], the FPU's root on the Cortex-M4F.
+#[inline(always)]
+pub fn norm(v: &Vec3) -> f32 {
+    crate::fpu::sqrtf(v.norm_squared())
+}
+
 /// A 3x3 rotation matrix.
 pub type Mat3 = Matrix3<f32>;
 
@@ -114,7 +122,7 @@ pub fn min_pairwise_distance_m(points_m: &[Vec3]) -> f32 {
     let mut best = f32::INFINITY;
     for (i, a) in points_m.iter().enumerate() {
         for b in points_m.iter().skip(i + 1) {
-            let d = (a - b).norm();
+            let d = norm(&(a - b));
             // NaN compares false: make a NaN distance the minimum so it is never hidden.
             if !(d >= best) {
                 best = d;

@@ -38,6 +38,7 @@ pub mod controller;
 mod dense_m4;
 #[cfg(feature = "sim")]
 pub mod env;
+pub mod fpu;
 pub mod geometry;
 pub mod hash;
 #[cfg(feature = "structured-beam-head")]

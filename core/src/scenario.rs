@@ -409,7 +409,7 @@ impl Scenario {
             bad("area", "each minimum must be below its maximum")?;
         }
         let reach = &l.reach;
-        if !finite3(&reach.pivot_m) || !((reach.axis.norm() - 1.0).abs() < 1e-4) {
+        if !finite3(&reach.pivot_m) || !((crate::geometry::norm(&reach.axis) - 1.0).abs() < 1e-4) {
             bad("surface.rod_axis", "pivot must be finite and the axis a unit vector")?;
         }
         positive(reach.length_m_min, "surface.rod_length_m_min")?;
@@ -455,7 +455,7 @@ impl Scenario {
                 bad("uav.start_m / uav.end_m", "a start or end point is behind the surface at its rest pose")?;
             }
         }
-        if min_pairwise_distance_m(&self.uav_start_m) < l.uav_spacing_m_min + 2.0 * libm::sqrtf(3.0) * self.start_jitter_m {
+        if min_pairwise_distance_m(&self.uav_start_m) < l.uav_spacing_m_min + 2.0 * crate::fpu::sqrtf(3.0) * self.start_jitter_m {
             bad("uav.start_m", "start points (with their jitter) closer than d_min")?;
         }
         // Read only by observation layout 4; a build without it never looks at the layout.
@@ -480,7 +480,7 @@ impl Scenario {
             if front_margin_m(&array.center_m, &array.normal, t) < 0.0 {
                 bad("targets.positions_m", "a target is behind the surface at its rest pose")?;
             }
-            if (t - array.center_m).norm() < 1.0 {
+            if crate::geometry::norm(&(t - array.center_m)) < 1.0 {
                 bad("targets.positions_m", "a target is within 1 m of the surface")?;
             }
         }
@@ -502,7 +502,7 @@ impl Scenario {
                     bad("uav.window_slots", WINDOW_REASONS[m][0])?;
                 }
             }
-            let d = (e - s).norm() + 2.0 * libm::sqrtf(3.0) * self.start_jitter_m;
+            let d = crate::geometry::norm(&(e - s)) + 2.0 * crate::fpu::sqrtf(3.0) * self.start_jitter_m;
             let steps_needed = libm::ceilf(d / (l.uav_speed_mps_max * l.slot_s)) as usize;
             if join < leave && steps_needed + 1 > (leave - join) as usize {
                 if *w == full {

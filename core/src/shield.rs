@@ -208,7 +208,7 @@ pub fn shield_uav_velocities_first<const M: usize>(
             continue; // hover
         }
         if sqrt_gt(v.norm_squared(), limits.uav_speed_mps_max) {
-            let speed = v.norm();
+            let speed = crate::geometry::norm(&v);
             // A hair inside the limit so rounding in `norm` cannot push it back over.
             v *= limits.uav_speed_mps_max / speed * (1.0 - 1e-6);
             report.set(ShieldReport::SPEED_CLAMPED);
@@ -383,7 +383,7 @@ pub fn shield_pose<const N: usize>(
         target.rotation_rad[axis] = clamped;
     }
     let projected = reach.project(&target.center_m);
-    if (projected - target.center_m).norm() > 0.0 {
+    if crate::geometry::norm(&(projected - target.center_m)) > 0.0 {
         report.set(ShieldReport::REACH_CLAMPED);
     }
     target.center_m = projected;
@@ -475,7 +475,7 @@ fn mrt_into(beams: &mut [C32], h_uav: &[C32], n: usize, power_w_max: f32) {
         if !usable(norm_sq) {
             continue;
         }
-        let scale = libm::sqrtf(per_uav_w / norm_sq);
+        let scale = crate::fpu::sqrtf(per_uav_w / norm_sq);
         for (wn, hn) in w.iter_mut().zip(h.iter()) {
             *wn = hn.conj() * scale;
         }
@@ -502,7 +502,7 @@ pub fn shield_beams<const N: usize, const M: usize>(
             report.set(ShieldReport::NON_FINITE_INPUT | ShieldReport::FALLBACK);
             beams = mrt_beams(h_uav, p_max);
         } else if power_w > p_max {
-            let scale = libm::sqrtf(p_max / power_w) * (1.0 - 1e-6);
+            let scale = crate::fpu::sqrtf(p_max / power_w) * (1.0 - 1e-6);
             for c in beams.as_flattened_mut() {
                 *c *= scale;
             }
@@ -581,7 +581,7 @@ pub fn sensing_direction<const N: usize, const J: usize>(h_target: &[[C32; N]; J
             *x += a[r][c] * h0.conj();
         }
     }
-    let n = libm::sqrtf(v.iter().map(|c| c.norm_sqr()).sum::<f32>());
+    let n = crate::fpu::sqrtf(v.iter().map(|c| c.norm_sqr()).sum::<f32>());
     if !(n > 0.0 && n.is_finite()) {
         return None;
     }
@@ -630,7 +630,7 @@ pub fn largest_eigenvalue_3(a: &[[C32; 3]; 3]) -> f32 {
     let off = a[0][1].norm_sqr() + a[0][2].norm_sqr() + a[1][2].norm_sqr();
     let q = (d0 + d1 + d2) / 3.0;
     let (b0, b1, b2) = (d0 - q, d1 - q, d2 - q);
-    let p = libm::sqrtf((b0 * b0 + b1 * b1 + b2 * b2 + 2.0 * off) / 6.0);
+    let p = crate::fpu::sqrtf((b0 * b0 + b1 * b1 + b2 * b2 + 2.0 * off) / 6.0);
     if !(p > 0.0 && p.is_finite()) {
         // A multiple of the identity (or nonsense, which the caller turns into 0).
         return q;
@@ -744,7 +744,7 @@ pub fn serve_strongest(beams: &mut [C32], h_uav: &[C32], n: usize) {
         return;
     }
     // The whole power on one row, a hair under it (f32 sums of the same power differ by ulps).
-    let scale = libm::sqrtf(power_w / best_w) * (1.0 - 1e-5);
+    let scale = crate::fpu::sqrtf(power_w / best_w) * (1.0 - 1e-5);
     for (k, w) in beams.chunks_exact_mut(n).enumerate() {
         let f = if k == best { scale } else { 0.0 };
         w.iter_mut().for_each(|c| *c *= f);
@@ -799,12 +799,12 @@ fn blend_towards<const N: usize, const M: usize, const J: usize>(
     // Σ‖a·w + b·t‖², are a²·X_ww + 2ab·X_wt + b²·X_tt: six sums, computed once.
     let (mut s_ww, mut s_wt, mut s_tt, mut p_wt) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
     for (t, w) in towards.iter_mut().zip(beams.iter()) {
-        let norm = libm::sqrtf(w.iter().map(|c| c.norm_sqr()).sum::<f32>());
+        let norm = crate::fpu::sqrtf(w.iter().map(|c| c.norm_sqr()).sum::<f32>());
         let mut proj = zero;
         for (un, wn) in u.iter().zip(w.iter()) {
             proj += un.conj() * wn;
         }
-        let mag = libm::sqrtf(proj.norm_sqr());
+        let mag = crate::fpu::sqrtf(proj.norm_sqr());
         let phase = if mag > 0.0 { proj / mag } else { C32::new(1.0, 0.0) };
         for (tn, un) in t.iter_mut().zip(u.iter()) {
             *tn = un * phase * norm;
@@ -846,7 +846,7 @@ fn blend_towards<const N: usize, const M: usize, const J: usize>(
     }
     let p = crate::channel::tx_power_w(guarded.as_flattened());
     if p > 0.0 && p.is_finite() {
-        let k = libm::sqrtf(power_w / p) * (1.0 - 1e-6);
+        let k = crate::fpu::sqrtf(power_w / p) * (1.0 - 1e-6);
         guarded.as_flattened_mut().iter_mut().for_each(|c| *c *= k);
     }
     // Never trade a hard constraint for the soft one: the rescale must not exceed the power.
@@ -868,7 +868,7 @@ pub fn sensing_only_beams<const N: usize, const M: usize, const J: usize>(h_targ
         return beams;
     }
     if let Some(u) = sensing_direction(h_target) {
-        let amplitude = libm::sqrtf(power_w_max * (1.0 - 1e-6));
+        let amplitude = crate::fpu::sqrtf(power_w_max * (1.0 - 1e-6));
         for (w, un) in beams[0].iter_mut().zip(u.iter()) {
             *w = un * amplitude;
         }

@@ -71,7 +71,7 @@ pub struct SixDmaCommand {
 
 /// `conj(z)/|z|`, the unit factor that turns `z` real and positive (1 for zero or non-finite `z`).
 pub fn phase_reference(z: &C32) -> C32 {
-    let mag = libm::sqrtf(z.norm_sqr());
+    let mag = crate::fpu::sqrtf(z.norm_sqr());
     if mag > 0.0 && mag.is_finite() { C32::new(z.re / mag, -z.im / mag) } else { C32::new(1.0, 0.0) }
 }
 
@@ -175,7 +175,7 @@ pub fn write_layout_4(s: &Scenario, observation: &mut Observation) {
         let station = stations.map_or([f32::NAN; 3], |st| normalise_position(s, &st[m]));
         o[3..6].copy_from_slice(&station);
     }
-    let power_scale = libm::sqrtf(s.limits.tx_power_w_max / CSI_POWER_REFERENCE_W);
+    let power_scale = crate::fpu::sqrtf(s.limits.tx_power_w_max / CSI_POWER_REFERENCE_W);
     for x in observation.beam.iter_mut() {
         *x *= power_scale;
     }
@@ -431,7 +431,8 @@ pub fn beams_from_action(s: &Scenario, action: &[f32; ACT_BEAM]) -> [[C32; ANTEN
         *c = C32::new(clip(action[2 * i]), clip(action[2 * i + 1]));
     }
     let norm_sq: f32 = w.as_flattened().iter().map(|c| c.norm_sqr()).sum();
-    let scale = if norm_sq > 0.0 && norm_sq.is_finite() { libm::sqrtf(s.limits.tx_power_w_max / norm_sq) * (1.0 - 1e-6) } else { f32::NAN };
+    let scale =
+        if norm_sq > 0.0 && norm_sq.is_finite() { crate::fpu::sqrtf(s.limits.tx_power_w_max / norm_sq) * (1.0 - 1e-6) } else { f32::NAN };
     for c in w.as_flattened_mut() {
         *c *= scale;
     }
@@ -445,7 +446,7 @@ pub fn beams_from_action(s: &Scenario, action: &[f32; ACT_BEAM]) -> [[C32; ANTEN
 pub fn uav_velocity_from_action(s: &Scenario, slot: usize, m: usize, p: &Vec3, action: &[f32; ACT_UAV]) -> Vec3 {
     let v_max = s.limits.uav_speed_mps_max;
     let to_end = s.uav_end_m[m] - p;
-    let dist_m = to_end.norm();
+    let dist_m = crate::geometry::norm(&to_end);
     let step_m = v_max * s.slot_s();
     // K for a UAV that stays to the end; its leave slot for one that leaves earlier.
     let remaining = s.uav_leave_slot(m).saturating_sub(slot + 1);
@@ -461,7 +462,7 @@ pub fn uav_velocity_from_action(s: &Scenario, slot: usize, m: usize, p: &Vec3, a
     if !dir.iter().all(|x| x.is_finite()) || !a[3].is_finite() {
         return Vec3::new(f32::NAN, f32::NAN, f32::NAN);
     }
-    let n = dir.norm();
+    let n = crate::geometry::norm(&dir);
     if n < 1e-6 {
         return Vec3::zeros();
     }
@@ -530,7 +531,7 @@ fn proposed_collisions(s: &Scenario, uav_m: &[Vec3; UAVS], proposed_v: &[Vec3; U
     let mut collision_proposed = [false; UAVS];
     for i in 0..UAVS {
         for j in (i + 1)..UAVS {
-            let d = (proposed_next[i] - proposed_next[j]).norm();
+            let d = crate::geometry::norm(&(proposed_next[i] - proposed_next[j]));
             if !(d >= l.uav_spacing_m_min) && active.contains(i) && active.contains(j) {
                 collision_proposed[i] = true;
                 collision_proposed[j] = true;

@@ -38,7 +38,7 @@ pub fn assign_stations<const M: usize>(layout: &[Vec3; M], start_m: &[Vec3; M], 
     let mut route_m = [[0.0f32; M]; M];
     for m in 0..M {
         for (k, station) in layout.iter().enumerate() {
-            route_m[m][k] = (start_m[m] - station).norm() + (station - end_m[m]).norm();
+            route_m[m][k] = crate::geometry::norm(&(start_m[m] - station)) + crate::geometry::norm(&(station - end_m[m]));
         }
     }
     if !route_m.as_flattened().iter().all(|d| d.is_finite()) {

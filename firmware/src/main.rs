@@ -197,6 +197,19 @@ fn main() -> ! {
     spin(100_000);
     let t1 = SYST::get_current();
     let _ = writeln!(out, "@calib insn=200000 ticks={}", t0.wrapping_sub(t1) & 0x00FF_FFFF);
+    // The core's VSQRT root (core::fpu) against libm's software root, bit for bit, on every
+    // 65 521st f32 bit pattern (every exponent and sign, subnormals and infinities; NaNs agree
+    // as NaNs): `cargo xtask qemu` fails on a mismatch.
+    let (mut n, mut mismatches, mut bits) = (0u32, 0u32, 0u32);
+    loop {
+        let x = f32::from_bits(bits);
+        let (a, b) = (sixdma_core::fpu::sqrtf(x), libm::sqrtf(x));
+        mismatches += (a.to_bits() != b.to_bits() && !(a.is_nan() && b.is_nan())) as u32;
+        n += 1;
+        let Some(next) = bits.checked_add(65_521) else { break };
+        bits = next;
+    }
+    let _ = writeln!(out, "@sqrt n={n} mismatches={mismatches}");
 
     let blobs = WeightBlobs {
         // A shared UAV actor's four files are byte-identical: build.rs then embeds uav0.blob once.

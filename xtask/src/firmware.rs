@@ -512,6 +512,12 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
         return Err(format!("SysTick calibration: {insn_per_tick:.3} instructions per tick, expected 40 (-icount shift=0, 25 MHz)"));
     }
     let insn = |t: u64| t * INSN_PER_TICK_EXPECTED as u64;
+    // The FPU's root (core::fpu) against libm's on the device.
+    let sqrt = stdout.lines().find(|l| l.starts_with("@sqrt")).map(fields).ok_or("no @sqrt line")?;
+    match (sqrt.get("n"), sqrt.get("mismatches")) {
+        (Some(n), Some(0)) if *n > 0 => {}
+        _ => return Err(format!("{numeric}: core::fpu::sqrtf differs from libm::sqrtf on the device: {sqrt:?}")),
+    }
 
     // 3. Instructions per slot, against the cost model.
     let cost_text = std::fs::read_to_string(&host_cost).map_err(|e| e.to_string())?;

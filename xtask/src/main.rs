@@ -17,9 +17,9 @@ tasks:
                 (benches too), plant-free, embedded build, no_std
                 link check, all tests, `figures --quick --out target/figures-quick`, QEMU
                 (both beam heads, UAVs joining and leaving, and the main job's kind of
-                image: layout 4 with the uav-stations feature)
+                image: layout 4 with the uav-stations feature, also at P_max 20 mW)
   plant-free    the controller's modules do not name the plant (env, sim; outside comments),
-                only core/src/dense_m4.rs may allow unsafe code, and sixdma-core builds
+                only core/src/dense_m4.rs and core/src/fpu.rs may allow unsafe code, and sixdma-core builds
                 without feature `sim`
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
@@ -98,8 +98,9 @@ fn clippy() -> Result<(), String> {
 /// The plant (`env`) and the slot loop against it (`sim`) are the simulator's: no other core
 /// module may name them (outside comments), and the core builds without feature `sim`.
 const PLANT_MODULES: [&str; 2] = ["env.rs", "sim.rs"];
-/// The one core module that may contain `unsafe` (the Cortex-M4F dense kernel).
-const UNSAFE_MODULE: &str = "dense_m4.rs";
+/// The core modules that may contain `unsafe`, each with its audit notes: the Cortex-M4F dense
+/// kernel and its square root.
+const UNSAFE_MODULES: [&str; 2] = ["dense_m4.rs", "fpu.rs"];
 const PLANT_NAMES: [&str; 9] = ["crate::env", "crate::sim", "super::env", "super::sim", "env::", "sim::", "Env", "EnvError", "SlotOutcome"];
 
 /// Lines of `text` (Rust source) outside comments that name the plant.
@@ -142,16 +143,16 @@ fn plant_free_check() -> Result<(), String> {
         }
     }
     let lib = std::fs::read_to_string(dir.join("lib.rs")).map_err(|e| format!("lib.rs: {e}"))?;
-    // `unsafe` is denied crate-wide and allowed in the M4 kernel's module alone (its audit
-    // notes are in that file).
+    // `unsafe` is denied crate-wide and allowed in the M4 modules alone (their audit notes
+    // are in those files).
     if !lib.contains("#![deny(unsafe_code)]") {
         found.push("core/src/lib.rs: `#![deny(unsafe_code)]` is missing".into());
     }
     for path in files.iter().filter(|p| p.extension().is_some_and(|x| x == "rs")) {
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        if name != UNSAFE_MODULE && text.contains("allow(unsafe_code)") {
-            found.push(format!("core/src/{name}: allows unsafe code (only core/src/{UNSAFE_MODULE} may)"));
+        if !UNSAFE_MODULES.contains(&name) && text.contains("allow(unsafe_code)") {
+            found.push(format!("core/src/{name}: allows unsafe code (only {} may)", UNSAFE_MODULES.join(" and ")));
         }
     }
     for module in ["env", "sim"] {
