@@ -61,6 +61,9 @@ struct QemuOptions {
     targets: Option<String>,
     /// P_max in mW instead of the shipped one.
     pmax_mw: Option<String>,
+    /// Print the `N` functions that execute the most instructions (a second QEMU run with
+    /// `-d in_asm,exec,nochain`, `crate::profile`).
+    profile: Option<usize>,
     timeout_s: u64,
 }
 
@@ -76,6 +79,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
         traffic: false,
         targets: None,
         pmax_mw: None,
+        profile: None,
         timeout_s: 120,
     };
     let mut it = args.iter();
@@ -109,6 +113,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
             "--traffic" => o.traffic = true,
             "--targets" => o.targets = Some(value()?),
             "--pmax-mw" => o.pmax_mw = Some(value()?),
+            "--profile" => o.profile = Some(value()?.parse().map_err(|_| "--profile: not a count of functions".to_string())?),
             "--timeout-s" => o.timeout_s = value()?.parse().map_err(|_| "--timeout-s: not an integer".to_string())?,
             other => return Err(format!("qemu: unknown option `{other}`")),
         }
@@ -153,10 +158,12 @@ fn qemu_version() -> Result<String, String> {
 }
 
 /// Runs QEMU on the ELF, killing it after `timeout`. Returns (exit status code, stdout, stderr).
-fn run_qemu(elf: &Path, timeout: Duration) -> Result<(i32, String, String), String> {
+fn run_qemu(elf: &Path, timeout: Duration, extra: &[&str]) -> Result<(i32, String, String), String> {
     let mut child = Command::new("qemu-system-arm")
         .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
-        .args(["-semihosting-config", "enable=on,target=native", "-icount", "shift=0", "-kernel"])
+        .args(["-semihosting-config", "enable=on,target=native", "-icount", "shift=0"])
+        .args(extra)
+        .arg("-kernel")
         .arg(elf)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -344,7 +351,7 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
     eprintln!("xtask: {tag} ELF sections: {}", listing.join(" "));
 
     eprintln!("xtask: qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0 ({tag})");
-    let (code, stdout, stderr) = run_qemu(&elf, Duration::from_secs(o.timeout_s))?;
+    let (code, stdout, stderr) = run_qemu(&elf, Duration::from_secs(o.timeout_s), &[])?;
     std::fs::write(work.join(format!("qemu-{tag}.out")), &stdout).map_err(|e| e.to_string())?;
     if let Some(l) = stdout.lines().chain(stderr.lines()).find(|l| l.starts_with("@error") || l.starts_with("@panic")) {
         return Err(format!("firmware ({tag}): {l}"));
@@ -352,7 +359,32 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
     if code != 0 {
         return Err(format!("firmware ({tag}) exited with status {code}; stderr: {}", stderr.trim()));
     }
+    if let Some(top) = o.profile {
+        let slots = stdout.lines().filter(|l| l.starts_with("@ticks")).count() as u64;
+        profile_run(o, &elf, &elf_bytes, work, tag, (top, slots))?;
+    }
     Ok((stdout, sizes))
+}
+
+/// `--profile`: the image once more under QEMU's block log, and its functions by instructions
+/// (`crate::profile`). The log (about 300 MB per episode) is removed after it is read.
+fn profile_run(o: &QemuOptions, elf: &Path, elf_bytes: &[u8], work: &Path, tag: &str, (top, slots): (usize, u64)) -> Result<(), String> {
+    let log = work.join(format!("qemu-{tag}.exec.log"));
+    let log_s = log.to_string_lossy().into_owned();
+    eprintln!("xtask: {tag}: profiling (qemu-system-arm -d in_asm,exec,nochain -D {log_s})");
+    let (code, _, stderr) = run_qemu(elf, Duration::from_secs(o.timeout_s * 10), &["-d", "in_asm,exec,nochain", "-D", &log_s])?;
+    if code != 0 {
+        return Err(format!("firmware ({tag}, profiled) exited with status {code}; stderr: {}", stderr.trim()));
+    }
+    let starts = crate::profile::functions(elf_bytes)?;
+    let file = std::fs::File::open(&log).map_err(|e| format!("{}: {e}", log.display()))?;
+    let rows = crate::profile::profile(std::io::BufReader::new(file), &starts)?;
+    let _ = std::fs::remove_file(&log);
+    println!("\n{tag} image: instructions by function over the whole run (boot, plant, trace and {slots} slots)");
+    for line in crate::profile::table(&rows, slots, top) {
+        println!("{line}");
+    }
+    Ok(())
 }
 
 /// The refused-blob path on the device: the f32 image built around `good` with one byte of

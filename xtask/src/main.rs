@@ -6,6 +6,7 @@ use std::process::{Command, ExitCode};
 
 mod figures;
 mod firmware;
+mod profile;
 
 const EMBEDDED_TARGET: &str = "thumbv7em-none-eabihf";
 
@@ -39,7 +40,9 @@ tasks:
                 weights, --uav-stations: an image for observation layout 4's blobs,
                 --traffic: episodes in which UAVs join and leave,
                 --targets X,Y,Z;…: other targets (a campaign episode's instance),
-                --pmax-mw P: another P_max;
+                --pmax-mw P: another P_max,
+                --profile N: also the N functions that execute the most instructions,
+                from a second run under QEMU's block log (about 300 MB per episode, removed);
                 needs qemu-system-arm)
   train [ARGS]  the main job: train the proposed scheme's site controller on the default
                 scenario into runs/default, over the site's draws and who is in the system
