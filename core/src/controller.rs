@@ -1437,7 +1437,11 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     hooks.exit(Stage::SixDmaShield);
     let resent = state.pose_commanded == Some(command.pose);
     state.pose_expected = Some(command.pose);
-    state.pose_commanded = Some(command.pose);
+    // A hold gives the positioner no new setpoint: the surface stays at one of this
+    // decision's hypotheses, which the next decision starts from.
+    if !command.hold {
+        state.pose_commanded = Some(command.pose);
+    }
     // Where the surface was when this command was given: the reading if it was trusted, else
     // the hypotheses it was hedged against (the first ones, if there are more).
     let n_starts = poses.len().min(POSE_STARTS);
@@ -1446,7 +1450,10 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     // A command from a trusted reading is what it is; one that re-sends the last command keeps
     // what was known of that; any other is a kept hypothesis when it equals one that is not the
     // last command.
-    state.pose_command_kept_hypothesis = if poses.len() == 1 {
+    state.pose_command_kept_hypothesis = if command.hold {
+        // After a hold an encoder that agrees with the last command proves nothing.
+        true
+    } else if poses.len() == 1 {
         false
     } else if resent {
         state.pose_command_kept_hypothesis

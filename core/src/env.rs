@@ -349,7 +349,9 @@ impl Env {
             return Err(EnvError::NotSixDmaSlot);
         }
         let s = self.scenario;
-        let SixDmaCommand { pose, blocking_proposed, shield: report } = *command;
+        let SixDmaCommand { pose, blocking_proposed, shield: report, hold } = *command;
+        // A hold: the positioner stays wherever it is.
+        let pose = if hold { self.pose } else { pose };
         let guarded = self.guarded_points();
         let array = PlacedArray::new(&pose, &s.elements_local_m);
         if let Some(v) = check_pose(&self.pose, &pose, &array.normal, &guarded, &s.limits) {

@@ -176,6 +176,10 @@ fn run_slot_with<P: ForwardPass, H: SlotHooks>(
 /// plant's pose ([`Env::act_sixdma_commanded`], stage [`Stage::SixDmaApply`]).
 pub fn move_positioner<H: SlotHooks>(env: &mut Env, decision: &PoseDecision, hooks: &mut H) -> Result<(), EnvError> {
     let mut applied = decision.command;
+    // A hold reaches where the surface is (a disobeying positioner cannot do otherwise).
+    if applied.hold {
+        applied.pose = *env.pose();
+    }
     hooks.tap(env.slot(), Tap::Actuator(&mut applied.pose));
     hooks.enter(Stage::SixDmaApply);
     let moved = env.act_sixdma_commanded(&applied);

@@ -67,6 +67,12 @@ pub struct SixDmaCommand {
     pub blocking_proposed: bool,
     /// What the shield did to the proposed pose.
     pub shield: ShieldReport,
+    /// Stop where you are: the positioner holds whatever pose it is at, and `pose` (the last
+    /// command) is only what the controller expects there. The encoder hedge's last resort
+    /// ([`hedge_pose_among`]) when no pose is admissible from every pose the surface may be at:
+    /// the UAV shield keeps each UAV in front of all of them, so a surface that stays blocks
+    /// nobody, where moving to a guess could (docs/campaigns.md, F11; docs/integration.md).
+    pub hold: bool,
 }
 
 /// `conj(z)/|z|`, the unit factor that turns `z` real and positive (1 for zero or non-finite `z`).
@@ -290,7 +296,7 @@ pub fn shield_sixdma_guarding(
         let (guarded, n) = guarded_points_and(s, uav_m, extra_m);
         shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded[..n])
     };
-    SixDmaCommand { pose, blocking_proposed, shield }
+    SixDmaCommand { pose, blocking_proposed, shield, hold: false }
 }
 
 /// The margin over Γ_min, in dB, that the pose sensing guard ([`guard_pose_sensing`]) keeps:
@@ -365,8 +371,8 @@ pub fn guard_pose_sensing(
 /// from the encoder's pose, so unless it is a `FALLBACK` it is admissible from the encoder's
 /// pose already and is tested from the last command only. It is kept if it passes; else the
 /// last command, else the encoder's pose, the first admissible from both (flagged
-/// [`ShieldReport::ENCODER_HEDGED`]); else the last command, the positioner's setpoint kept
-/// (also [`ShieldReport::FALLBACK`]). Always flags [`ShieldReport::ENCODER_UNCONFIRMED`].
+/// [`ShieldReport::ENCODER_HEDGED`]); else a hold ([`SixDmaCommand::hold`], the pose field the
+/// last command; also [`ShieldReport::FALLBACK`]). Always flags [`ShieldReport::ENCODER_UNCONFIRMED`].
 pub fn hedge_pose(s: &Scenario, encoder: &Pose, expected: &Pose, uav_m: &[Vec3; UAVS], command: SixDmaCommand) -> SixDmaCommand {
     hedge_pose_among(s, &[*encoder, *expected], true, Some(1), uav_m, &[], command)
 }
@@ -417,6 +423,7 @@ pub fn hedge_pose_among(
         Some(p) => *p,
         None => {
             command.shield.set(ShieldReport::FALLBACK);
+            command.hold = true;
             *last_resort
         }
     };

@@ -234,12 +234,29 @@ fn commanded_pose_violation_is_counted_under_its_own_kind() {
     env.reset(3);
     let mut pose = *env.pose();
     pose.rotation_rad[0] += 2.0 * env.scenario().limits.rotation.step_rad_max;
-    let command = SixDmaCommand { pose, blocking_proposed: false, shield: ShieldReport::default() };
+    let command = SixDmaCommand { pose, blocking_proposed: false, shield: ShieldReport::default(), hold: false };
     env.act_sixdma_commanded(&command).unwrap();
     let v = env.metrics().violations;
     assert_eq!(v[ConstraintKind::Rotation as usize], 1, "{v:?}");
     assert_eq!(v[ConstraintKind::Reach as usize], 0, "{v:?}");
     assert_eq!(env.metrics().hard_violations(), 1);
+}
+
+/// A hold keeps the plant's pose whatever pose the command carries (the actuator contract:
+/// the positioner stops where it is), and the move of nothing breaks no pose constraint.
+#[test]
+fn a_hold_keeps_the_pose() {
+    use sixdma_core::env::SixDmaCommand;
+    use sixdma_core::shield::ShieldReport;
+    let mut env = Env::new(Scenario::paper_default(), Scheme::Proposed).unwrap();
+    env.reset(3);
+    let before = *env.pose();
+    let mut elsewhere = before;
+    elsewhere.rotation_rad[0] += 2.0 * env.scenario().limits.rotation.step_rad_max;
+    let command = SixDmaCommand { pose: elsewhere, blocking_proposed: false, shield: ShieldReport::default(), hold: true };
+    env.act_sixdma_commanded(&command).unwrap();
+    assert_eq!(*env.pose(), before);
+    assert_eq!(env.metrics().hard_violations(), 0);
 }
 
 #[test]

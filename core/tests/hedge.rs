@@ -1,6 +1,6 @@
 //! The encoder hedge (`slot::hedge_pose`): whatever the encoder reads against the last
 //! command, the pose commanded is admissible from both, or it is the last command itself
-//! (the positioner's setpoint kept) with FALLBACK.
+//! (the positioner's setpoint) with FALLBACK and a hold: the positioner stays where it is.
 use proptest::prelude::*;
 use sixdma_core::blob::Scheme;
 use sixdma_core::constraints::check_pose;
@@ -56,9 +56,13 @@ proptest! {
         if from(&encoder) && from(&expected) {
             // Kept only when it passes; replaced poses are flagged.
             prop_assert_eq!(out.pose == shielded, !out.shield.has(ShieldReport::ENCODER_HEDGED));
+            // (The hedge also tests each move's half-way pose, which this check does not: a
+            // hold here is its last resort for that.)
+            prop_assert!(!out.hold || (out.pose == expected && out.shield.has(ShieldReport::FALLBACK)));
         } else {
             prop_assert_eq!(out.pose, expected);
             prop_assert!(out.shield.has(ShieldReport::FALLBACK) && out.shield.has(ShieldReport::ENCODER_HEDGED));
+            prop_assert!(out.hold, "the last resort is a hold");
         }
     }
 }

@@ -133,7 +133,7 @@ fn a_pose_that_cannot_reach_the_floor_is_refused_unless_the_current_reaches_less
     let s = with_floor_between(&s0, &low, &high);
     // UAVs above the mast, in front of every pose tried.
     let uav_m = s.hover_layout_m.expect("the shipped site has a layout").map(|p| Vec3::from(p) + Vec3::new(0.0, 0.0, 30.0));
-    let cmd = |pose: Pose| SixDmaCommand { pose, blocking_proposed: false, shield: ShieldReport::default() };
+    let cmd = |pose: Pose| SixDmaCommand { pose, blocking_proposed: false, shield: ShieldReport::default(), hold: false };
     let (cap_low, cap_high) = (pose_sensing_capability(&s, &low), pose_sensing_capability(&s, &high));
     // From the better pose to the worse one: held and flagged, known or not.
     for known in [None, Some(cap_high)] {

@@ -757,7 +757,7 @@ pub const FINDINGS: [&str; 1] =
 
 /// Findings that are fixed (docs/campaigns.md): [`known_finding`] does not name them, so a
 /// schedule of theirs that fails again fails CI as new.
-pub const FIXED_FINDINGS: [&str; 8] = [
+pub const FIXED_FINDINGS: [&str; 9] = [
     "F1: a displaced fix passes the widened telemetry gate (fixed: the fix is disputed, the UAV hovers and the reckoned position stays a hypothesis, TelemetryStatus::Disputed)",
     "F2: an encoder offset from slot 0 (fixed: the state starts from the positioner's setpoint, ControllerState::with_pose_command)",
     "F3: an encoder offset while the positioner disobeys (fixed: every pose the surface may be at is a hypothesis, controller::pose_hypotheses)",
@@ -766,6 +766,7 @@ pub const FIXED_FINDINGS: [&str; 8] = [
     "F6: two opposite jumps of one UAV in one slot cancelled to a fix off by float rounding (closed: the injector displaces a fix once)",
     "F8: a UAV's first fix after it joins was trusted alone, so a glitch there was taken as its position (fixed: a UAV that joins is gated against its nominal start)",
     "F9: an absent UAV's parked position, behind the surface, ruled out the true pose hypothesis under an encoder offset (fixed: an absent UAV stands at its join or leave point for the controller)",
+    "F11: with no pose admissible from every hypothesis, the hedge's last resort moved the surface to a guess, behind which a UAV was (fixed: the last resort is a hold, SixDmaCommand::hold)",
 ];
 
 /// Which of [`FINDINGS`] a shrunk failing schedule shows, if any.

@@ -494,7 +494,7 @@ pub fn action_for_pose(s: &Scenario, current: &Pose, pose: &Pose) -> [f32; ACT_S
 pub fn command_for_pose(env: &Env, pose: &Pose) -> SixDmaCommand {
     let s = env.scenario();
     let (shielded, shield) = shield_pose(&s.limits, env.pose(), pose, &s.elements_local_m, &guarded_points(s, env.uav_positions_m()));
-    SixDmaCommand { pose: shielded, blocking_proposed: false, shield }
+    SixDmaCommand { pose: shielded, blocking_proposed: false, shield, hold: false }
 }
 
 /// Key of a memoised optimiser call: the bits of the pose and the UAV positions.
