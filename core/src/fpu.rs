@@ -1,8 +1,8 @@
 //! The Cortex-M4F's square root: `VSQRT.F32`, the core's second `unsafe` item.
 //!
 //! Why: `libm::sqrtf` has no ARM path (libm 0.2.16 uses hardware only on x86 SSE, aarch64
-//! and wasm), so on `thumbv7em-none-eabihf` it is the generic bit-by-bit routine, about a
-//! hundred instructions a call, and the controller calls it dozens of times a slot (norms,
+//! and wasm), so on `thumbv7em-none-eabihf` it is the generic bit-by-bit routine, about 40
+//! instructions a call, and a slot takes about 130 roots, the QEMU image's plant included (norms,
 //! distances, power rescales). The FPU computes the same correctly rounded IEEE 754 result in
 //! one instruction (14 cycles). The host keeps `libm::sqrtf` (SSE `sqrtss` there, also
 //! correctly rounded), so every finite or infinite input gives the host's bits; `cargo xtask
