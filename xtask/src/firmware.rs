@@ -200,6 +200,50 @@ fn run_qemu(elf: &Path, timeout: Duration, extra: &[&str]) -> Result<(i32, Strin
     Ok((status.code().unwrap_or(-1), stdout, stderr))
 }
 
+/// The section header table of a 32-bit little-endian ELF (shared by [`elf_sizes`] and
+/// `crate::profile::functions`).
+pub struct SectionTable<'a> {
+    bytes: &'a [u8],
+    offset: usize,
+    entry_size: usize,
+    /// Number of sections.
+    pub count: usize,
+    /// Index of the section that holds the section names.
+    pub names: usize,
+}
+
+impl<'a> SectionTable<'a> {
+    /// The table of `bytes`, or why it is not one.
+    pub fn of(bytes: &'a [u8]) -> Result<Self, String> {
+        if bytes.get(0..4) != Some(b"\x7fELF".as_slice()) || bytes.get(4) != Some(&1) || bytes.get(5) != Some(&1) {
+            return Err("not a 32-bit little-endian ELF".into());
+        }
+        let t = SectionTable { bytes, offset: 0, entry_size: 0, count: 0, names: 0 };
+        let bad = || "truncated ELF section table".to_string();
+        Ok(SectionTable {
+            offset: t.u32_at(0x20).ok_or_else(bad)?,
+            entry_size: t.u16_at(0x2E).ok_or_else(bad)?,
+            count: t.u16_at(0x30).ok_or_else(bad)?,
+            names: t.u16_at(0x32).ok_or_else(bad)?,
+            bytes,
+        })
+    }
+
+    fn u16_at(&self, o: usize) -> Option<usize> {
+        self.bytes.get(o..o + 2).map(|b| u16::from_le_bytes([b[0], b[1]]) as usize)
+    }
+
+    /// The little-endian u32 at byte `o` of the file.
+    pub fn u32_at(&self, o: usize) -> Option<usize> {
+        self.bytes.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    }
+
+    /// The 32-bit word at byte `field` of section header `i`.
+    pub fn field(&self, i: usize, field: usize) -> Result<usize, String> {
+        self.u32_at(self.offset + i * self.entry_size + field).ok_or_else(|| "truncated ELF section table".to_string())
+    }
+}
+
 /// Allocated sections of a 32-bit little-endian ELF.
 pub struct ElfSizes {
     /// Every allocated section with contents (code, read-only data, the .data image).
@@ -211,18 +255,9 @@ pub struct ElfSizes {
 }
 
 pub fn elf_sizes(bytes: &[u8]) -> Result<ElfSizes, String> {
-    let u16_at = |o: usize| bytes.get(o..o + 2).map(|b| u16::from_le_bytes([b[0], b[1]]) as usize);
-    let u32_at = |o: usize| bytes.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64);
-    if bytes.get(0..4) != Some(b"\x7fELF".as_slice()) || bytes.get(4) != Some(&1) || bytes.get(5) != Some(&1) {
-        return Err("not a 32-bit little-endian ELF".into());
-    }
-    let bad = || "truncated ELF section table".to_string();
-    let shoff = u32_at(0x20).ok_or_else(bad)? as usize;
-    let shentsize = u16_at(0x2E).ok_or_else(bad)?;
-    let shnum = u16_at(0x30).ok_or_else(bad)?;
-    let shstrndx = u16_at(0x32).ok_or_else(bad)?;
-    let sh = |i: usize, field: usize| u32_at(shoff + i * shentsize + field).ok_or_else(bad);
-    let strtab = sh(shstrndx, 0x10)? as usize;
+    let table = SectionTable::of(bytes)?;
+    let (shnum, sh) = (table.count, |i: usize, field: usize| table.field(i, field).map(|v| v as u64));
+    let strtab = sh(table.names, 0x10)? as usize;
     let name_of = |off: usize| {
         let start = strtab + off;
         let end = bytes.get(start..).and_then(|s| s.iter().position(|b| *b == 0)).map(|n| start + n).unwrap_or(start);

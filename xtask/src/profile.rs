@@ -25,25 +25,20 @@ pub struct Entry {
 /// Function start addresses (Thumb bit cleared) and names from a 32-bit little-endian ELF's
 /// `.symtab`: every `STT_FUNC` symbol.
 pub fn functions(elf: &[u8]) -> Result<HashMap<u64, String>, String> {
-    let u16_at = |o: usize| elf.get(o..o + 2).map(|b| u16::from_le_bytes([b[0], b[1]]) as usize);
-    let u32_at = |o: usize| elf.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
-    if elf.get(0..4) != Some(b"\x7fELF".as_slice()) || elf.get(4) != Some(&1) || elf.get(5) != Some(&1) {
-        return Err("not a 32-bit little-endian ELF".into());
-    }
+    let table = crate::firmware::SectionTable::of(elf)?;
     let bad = || "truncated ELF".to_string();
-    let (shoff, shentsize, shnum) = (u32_at(0x20).ok_or_else(bad)?, u16_at(0x2E).ok_or_else(bad)?, u16_at(0x30).ok_or_else(bad)?);
-    let sh = |i: usize, field: usize| u32_at(shoff + i * shentsize + field).ok_or_else(bad);
     const SHT_SYMTAB: usize = 2;
     const STT_FUNC: u8 = 2;
     let mut out = HashMap::new();
-    for i in 0..shnum {
-        if sh(i, 4)? != SHT_SYMTAB {
+    for i in 0..table.count {
+        if table.field(i, 4)? != SHT_SYMTAB {
             continue;
         }
-        let (off, size, link) = (sh(i, 0x10)?, sh(i, 0x14)?, sh(i, 0x18)?);
-        let strtab = sh(link, 0x10)?;
+        let (off, size, link) = (table.field(i, 0x10)?, table.field(i, 0x14)?, table.field(i, 0x18)?);
+        let strtab = table.field(link, 0x10)?;
         for s in (off..off + size).step_by(16) {
-            let (name, value, info) = (u32_at(s).ok_or_else(bad)?, u32_at(s + 4).ok_or_else(bad)?, *elf.get(s + 12).ok_or_else(bad)?);
+            let (name, value) = (table.u32_at(s).ok_or_else(bad)?, table.u32_at(s + 4).ok_or_else(bad)?);
+            let info = *elf.get(s + 12).ok_or_else(bad)?;
             if info & 0xF != STT_FUNC {
                 continue;
             }
