@@ -1000,6 +1000,9 @@ pub struct ControllerState {
     /// pose sensing guard knows it ([`slot::guard_pose_sensing`]).
     #[cfg(feature = "uav-stations")]
     pose_capability: Option<(Pose, f32)>,
+    /// The mission's pose plan ([`ControllerState::plan_mission`]), while it holds.
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+    pose_plan: Option<crate::pose_plan::PosePlan>,
 }
 
 impl Default for ControllerState {
@@ -1028,6 +1031,8 @@ impl ControllerState {
             head_search: crate::head_search::HeadSearch::new(),
             #[cfg(feature = "uav-stations")]
             pose_capability: None,
+            #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+            pose_plan: None,
         }
     }
     /// No history but the positioner's setpoint: `pose` is its last command (the scenario's
@@ -1050,6 +1055,21 @@ impl ControllerState {
         }
         #[cfg(not(feature = "uav-stations"))]
         Self::with_pose_command(s.rest_pose)
+    }
+    /// Plans the mission's poses ([`crate::pose_plan`]) for `ctrl`: when the mission is set,
+    /// before its first slot (a few million instructions, outside every slot). A site
+    /// controller's only (observation layout 4 and the structured head, whose closed form
+    /// the plan scores with); without hover stations there is no plan either, and the 6DMA
+    /// actor decides every pose.
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+    pub fn plan_mission<P: ForwardPass>(&mut self, s: &Scenario, ctrl: &Controller<'_, P>) {
+        let site = ctrl.uav_layout() == UavLayout::Station && ctrl.beam_head() == BeamHead::Structured;
+        self.pose_plan = if site { crate::pose_plan::PosePlan::for_mission(s, ctrl.scheme()) } else { None };
+    }
+    /// The mission's pose plan, while it holds (`None` once a decision left it).
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+    pub fn pose_plan(&self) -> Option<&crate::pose_plan::PosePlan> {
+        self.pose_plan.as_ref()
     }
     /// The pose the controller expects the encoder to read: its last command, or the last
     /// pose it planned at.
@@ -1325,7 +1345,7 @@ fn pose_disagrees(state: &ControllerState, measured: &Pose) -> bool {
 }
 
 /// Whether two poses differ by more than the encoder tolerance on any axis (NaN differs).
-fn poses_differ(expected: &Pose, measured: &Pose) -> bool {
+pub(crate) fn poses_differ(expected: &Pose, measured: &Pose) -> bool {
     let centre = (0..3).any(|i| !((measured.center_m[i] - expected.center_m[i]).abs() <= POSE_TOLERANCE_M));
     let rotation = (0..3).any(|i| !((measured.rotation_rad[i] - expected.rotation_rad[i]).abs() <= POSE_TOLERANCE_RAD));
     centre || rotation
@@ -1418,13 +1438,46 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     // Planned from the reading, or from the one pose left when the reading is ruled out.
     let only_other = poses.len() == 1 && !hypotheses.first_is_reading;
     let from = if only_other { &poses[0] } else { &input.pose };
-    let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), from, &telemetry.position_m, others, &action);
-    if only_other {
-        command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
-    } else if poses.len() > 1 {
-        command =
-            slot::hedge_pose_among(s, poses, hypotheses.first_is_reading, hypotheses.command_index, &telemetry.position_m, others, command);
-    }
+    // The mission's plan, from a trusted reading only (module pose_plan): a decision it has
+    // no admissible move for is the actor's; an untrusted reading ends it (the hedge decides
+    // from then on).
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+    let planned = match &state.pose_plan {
+        Some(plan) if poses.len() == 1 && hypotheses.first_is_reading => {
+            #[cfg(feature = "uav-presence")]
+            let active = input.active;
+            #[cfg(not(feature = "uav-presence"))]
+            let active = ActiveUavs::ALL;
+            plan.command(s, slot, &input.pose, active, &telemetry.position_m, others)
+        }
+        Some(_) => {
+            state.pose_plan = None;
+            None
+        }
+        None => None,
+    };
+    #[cfg(not(all(feature = "uav-stations", feature = "structured-beam-head")))]
+    let planned: Option<SixDmaCommand> = None;
+    let mut command = match planned {
+        Some(c) => c,
+        None => {
+            let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), from, &telemetry.position_m, others, &action);
+            if only_other {
+                command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
+            } else if poses.len() > 1 {
+                command = slot::hedge_pose_among(
+                    s,
+                    poses,
+                    hypotheses.first_is_reading,
+                    hypotheses.command_index,
+                    &telemetry.position_m,
+                    others,
+                    command,
+                );
+            }
+            command
+        }
+    };
     // A site controller (layout 4) keeps a pose that reaches Γ_min; only from a trusted
     // reading, where holding it is the shield's own fallback.
     #[cfg(feature = "uav-stations")]

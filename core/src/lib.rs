@@ -44,6 +44,8 @@ pub mod hash;
 #[cfg(feature = "structured-beam-head")]
 pub mod head_search;
 pub mod mlp;
+#[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+pub mod pose_plan;
 pub mod presence;
 pub mod rng;
 pub mod scenario;

@@ -285,7 +285,13 @@ pub fn shield_sixdma_guarding(
     extra_m: &[Vec3],
     action: &[f32; ACT_SIXDMA],
 ) -> SixDmaCommand {
-    let proposal = sixdma_proposal(s, scheme, current, action);
+    shield_proposal_guarding(s, current, &sixdma_proposal(s, scheme, current, action), uav_m, extra_m)
+}
+
+/// [`shield_sixdma_guarding`] of a proposed pose rather than an action (the mission's pose
+/// plan proposes its poses, [`crate::pose_plan`]).
+pub fn shield_proposal_guarding(s: &Scenario, current: &Pose, proposal: &Pose, uav_m: &[Vec3; UAVS], extra_m: &[Vec3]) -> SixDmaCommand {
+    let proposal = *proposal;
     let points = points_in_front(s, uav_m);
     let proposed_array = PlacedArray::new(&proposal, &s.elements_local_m);
     let blocking_proposed = !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
@@ -355,12 +361,25 @@ pub fn guard_pose_sensing(
     if held <= commanded || !(held >= s.limits.sensing_snr_min) {
         return (command, Some(commanded));
     }
-    let (points, n) = guarded_points_and(s, uav_m, extra_m);
-    if !crate::shield::clear_of_points(current, &points[..n]) {
+    if keep_pose_command(s, current, uav_m, extra_m).is_none() {
         return (command, Some(commanded));
     }
     command.pose = *current;
     (command, Some(held))
+}
+
+/// A command that keeps the surface at `current`, if every point (UAVs at `uav_m`, and
+/// `extra_m`, as [`shield_sixdma_guarding`] guards them) is clear in front of it: a move of
+/// nothing, which no other pose constraint can refuse.
+#[cfg(feature = "uav-stations")]
+pub fn keep_pose_command(s: &Scenario, current: &Pose, uav_m: &[Vec3; UAVS], extra_m: &[Vec3]) -> Option<SixDmaCommand> {
+    let (points, n) = guarded_points_and(s, uav_m, extra_m);
+    crate::shield::clear_of_points(current, &points[..n]).then_some(SixDmaCommand {
+        pose: *current,
+        blocking_proposed: false,
+        shield: ShieldReport::default(),
+        hold: false,
+    })
 }
 
 /// The 6DMA command when the encoder disagrees with the last pose command. The controller

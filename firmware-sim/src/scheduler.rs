@@ -231,6 +231,10 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
         };
         let mut summary = RunSummary::default();
         let mut state = ControllerState::at_rest(&config.scenario);
+        // The mission's pose plan, as the firmware makes it at boot.
+        if let Some(c) = ctrl {
+            state.plan_mission(&config.scenario, c);
+        }
         let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
         plan.extend(&config.fault_schedule, &config.scenario);
         while !env.done() {

@@ -266,6 +266,16 @@ fn main() -> ! {
         };
         let mut summary = RunSummary::default();
         let mut state = ControllerState::at_rest(&scenario);
+        // The mission's pose plan (core::pose_plan), before the first slot: its cost is the
+        // mission's, outside every slot's budget.
+        #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+        if let Some(c) = ctrl {
+            let t0 = SYST::get_current();
+            state.plan_mission(&scenario, c);
+            let t1 = SYST::get_current();
+            let decisions = state.pose_plan().map_or(0, |p| p.len());
+            let _ = writeln!(trace.inner_mut(), "@plan e={episode} ticks={} decisions={decisions}", t0.wrapping_sub(t1) & 0x00FF_FFFF);
+        }
         while !env.done() {
             let mut probe = TickProbe { start: [0; STAGES], ticks: [0; STAGES] };
             let previous = *env.pose();

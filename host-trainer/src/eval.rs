@@ -3,6 +3,7 @@
 //! and optimiser baselines on the same seeds.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use serde::{Deserialize, Serialize};
 use sixdma_core::controller::{Controller, ControllerState, InferenceMode, NoHooks, SlotHooks};
@@ -86,8 +87,19 @@ pub fn load_weights(dir: &Path) -> Result<firmware_sim::weights::WeightSet, Stri
     firmware_sim::weights::WeightSet::load_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))
 }
 
+/// Whether the controllers this process plays plan their missions' poses
+/// ([`ControllerState::plan_mission`], the controller's default; `sixdma eval --no-pose-plan`
+/// turns it off to measure the 6DMA actor alone).
+static POSE_PLAN: AtomicBool = AtomicBool::new(true);
+
+/// Sets whether the controllers this process plays plan their missions' poses ([`POSE_PLAN`]).
+pub fn set_pose_plan(on: bool) {
+    POSE_PLAN.store(on, Ordering::Relaxed);
+}
+
 /// One seeded episode of `ctrl` through the core with `hooks`, calling `on_state` after the
-/// reset and after every slot; returns the finished plant.
+/// reset and after every slot; returns the finished plant. The mission's poses are planned
+/// first ([`POSE_PLAN`]), as the firmware plans them at boot.
 fn play_with_hooks(
     ctrl: &Controller<'_>,
     scenario: Scenario,
@@ -99,6 +111,9 @@ fn play_with_hooks(
     env.reset(seed);
     on_state(&env);
     let mut state = ControllerState::new();
+    if POSE_PLAN.load(Ordering::Relaxed) {
+        state.plan_mission(env.scenario(), ctrl);
+    }
     while !env.done() {
         run_slot(ctrl, &mut state, &mut env, hooks).map_err(|err| format!("{err:?}"))?;
         on_state(&env);

@@ -120,6 +120,10 @@ enum Command {
         /// actor's output against the parameters kept from the last slot).
         #[arg(long, requires = "decompose")]
         head_search_probes: Option<u8>,
+        /// Leave the mission's pose plan out (core::pose_plan): every pose is the 6DMA actor's,
+        /// as before the plan, to measure what the plan adds.
+        #[arg(long)]
+        no_pose_plan: bool,
         /// Evaluate in this scenario instead of the one the run trained on (other missions,
         /// targets, P_max, jitter; the sizes N, M, J must be this build's, and an error names
         /// the key that differs).
@@ -698,6 +702,7 @@ fn main() -> ExitCode {
             json,
             decompose,
             head_search_probes,
+            no_pose_plan,
             scenario,
             csi_error_db,
             position_error_m,
@@ -707,6 +712,7 @@ fn main() -> ExitCode {
             plot,
             active_uavs,
         } => (|| {
+            sixdma_host::eval::set_pose_plan(!*no_pose_plan);
             let errors = sixdma_host::perception::InputErrors {
                 csi_error_db: *csi_error_db,
                 position_error_m: *position_error_m,

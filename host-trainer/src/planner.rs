@@ -441,16 +441,11 @@ fn search_route(s: &Scenario, gamma_aim: f64) -> Result<HoverPlan, String> {
     Ok(HoverPlan { stations_m: best.1, score: best.0, hover_share: hover_share(s, &best.1), evaluations })
 }
 
-/// Rod positions of the pose grid as (azimuth, tilt) actions: upright, and fully tilted at
-/// four azimuths.
-const ROD_GRID: [(f32, f32); 5] = [(0.0, -1.0), (-1.0, 1.0), (-0.5, 1.0), (0.0, 1.0), (0.5, 1.0)];
-
-/// The 6DMA actions a pose search tries from a pose (the planner's and the previous script's):
-/// rotation steps −1, 0, +1 about x and about y × the rod grid, in this fixed order.
+/// The 6DMA actions a pose search tries from a pose (the planner's, the previous script's and
+/// the controller's mission plan, `sixdma_core::pose_plan`): rotation steps −1, 0, +1 about x
+/// and about y × the rod grid (upright, and fully tilted at four azimuths), in this fixed order.
 pub fn pose_grid_actions() -> impl Iterator<Item = [f32; ACT_SIXDMA]> {
-    [-1.0f32, 0.0, 1.0].into_iter().flat_map(|rx| {
-        [-1.0f32, 0.0, 1.0].into_iter().flat_map(move |ry| ROD_GRID.into_iter().map(move |(az, tilt)| [rx, ry, 0.0, az, tilt, -1.0]))
-    })
+    (0..sixdma_core::pose_plan::GRID_ACTIONS).map(sixdma_core::pose_plan::grid_action)
 }
 
 /// A UAV action that flies from `p` towards `goal` at `speed_mps` (at most v_max, and no

@@ -586,6 +586,16 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
         _ => return Err(format!("{numeric}: core::fpu::sqrtf differs from libm::sqrtf on the device: {sqrt:?}")),
     }
 
+    // The mission's pose plan (site images): instructions before the first slot.
+    let plans: Vec<BTreeMap<&str, u64>> = stdout.lines().filter(|l| l.starts_with("@plan")).map(fields).collect();
+    if let Some(worst) = plans.iter().filter_map(|p| p.get("ticks")).max() {
+        let decisions = plans.iter().filter_map(|p| p.get("decisions")).max().copied().unwrap_or(0);
+        eprintln!(
+            "xtask: {numeric} mission pose plan: at most {} instructions before the first slot, {decisions} decisions planned",
+            insn(*worst)
+        );
+    }
+
     // 3. Instructions per slot, against the cost model.
     let cost_text = std::fs::read_to_string(&host_cost).map_err(|e| e.to_string())?;
     let costs: Vec<BTreeMap<&str, u64>> = cost_text.lines().map(fields).collect();

@@ -1,0 +1,171 @@
+//! The mission's pose plan (issues 22 and 23): the surface's poses for a mission, searched
+//! when the mission is set (not in a slot), which the 6DMA decisions command while it holds.
+//!
+//! Why: the learned pose is where the main job's controller loses most (docs/site.md, "Where
+//! the learned pose loses"): with the optimiser's pose the learned flight and beams reach
+//! 0.99 of the optimiser, with the learned pose 0.68–0.79. What the host planner has and the
+//! 6DMA actor has not is a comparison of candidate poses at the flight they will serve. A site
+//! controller knows that flight: its UAVs hover at their stations
+//! ([`crate::slot::mission_stations`]) for most of the episode, and the stations are fixed for
+//! the mission. So the plan is the host planner's greedy pose search
+//! (host-trainer `Planner::pose`) with the stations for the flight and the controller's own
+//! beams for the optimiser:
+//! - decision d (slot d·T_r) starts from the pose of decision d − 1 (the rest pose at d = 0)
+//!   and serves the UAVs the schedule has in the system then ([`Scenario::active_at`]);
+//! - its candidates are that pose kept and the planner's grid of [`GRID_ACTIONS`] 6DMA
+//!   actions through the pose shield (the stations standing for the UAVs);
+//! - a candidate's score is the structured head's closed form at neutral parameters (equal
+//!   shares, λ = 1/ρ²) through the sensing guard, on the channels from the pose to the
+//!   stations and the targets, scored as the head search scores ([`HeadScorer`]): Π(1 +
+//!   SINR_k), and only poses whose guarded beams meet Γ_min count. The best wins; ties keep
+//!   the earlier (the kept pose first). Where no candidate meets Γ_min the plan has no pose
+//!   for that decision and stops there.
+//!
+//! At a decision the controller commands the plan's pose where the plan has a move for it
+//! ([`PosePlan::command`]): the encoder is trusted, the active set is the one planned, and the
+//! pose shield, from where the surface is and with the UAVs where they are, finds an
+//! admissible move towards the planned pose (the pose itself, or as far towards it as the
+//! shield allows). Elsewhere (a UAV released early, a UAV in the way, a decision past the
+//! plan) the 6DMA actor decides, as before, and the plan goes on at the next decision from
+//! wherever the surface is. An untrusted encoder reading (a hedged decision, a fault) ends the
+//! plan for the episode: the hedge decides from then on.
+//!
+//! Cost: up to 1 + [`GRID_ACTIONS`] candidates per decision, each a pose shield, the channels
+//! to the stations and targets, one closed form, one sensing direction and one guard: 7.5
+//! million instructions for the shipped default's six decisions on the Cortex-M4F (`cargo
+//! xtask qemu --beam-head structured --uav-stations` prints it), 45 ms at 168 MHz, once per
+//! mission and outside every slot. State: [`PLAN_DECISIONS`] poses and active sets, about
+//! 400 bytes of RAM.
+
+use crate::beam_head::{HEAD_PARAMS, structured_beams};
+use crate::blob::Scheme;
+use crate::channel::C32;
+use crate::geometry::{PlacedArray, Pose, Vec3};
+use crate::head_search::HeadScorer;
+use crate::presence::ActiveUavs;
+use crate::scenario::*;
+use crate::shield::ShieldReport;
+use crate::slot::{self, SixDmaCommand};
+
+/// Decisions a plan covers (K / T_r is 6 in the shipped files; 16 covers T_r = 5 at K = 60
+/// with room). Later decisions are the 6DMA actor's.
+pub const PLAN_DECISIONS: usize = 16;
+/// Rod positions of the grid as (azimuth, tilt) actions: upright, and fully tilted at four
+/// azimuths (the host planner's grid).
+const ROD_GRID: [(f32, f32); 5] = [(0.0, -1.0), (-1.0, 1.0), (-0.5, 1.0), (0.0, 1.0), (0.5, 1.0)];
+/// The grid's 6DMA actions: rotation steps −1, 0, +1 about x and about y × the rod grid.
+pub const GRID_ACTIONS: usize = 9 * ROD_GRID.len();
+
+/// Grid action `i` (< [`GRID_ACTIONS`]): rotation steps about x (outermost) and y, then the
+/// rod, in the host planner's order; the rod's length and the rotation about z at rest.
+pub fn grid_action(i: usize) -> [f32; ACT_SIXDMA] {
+    let (az, tilt) = ROD_GRID[i % ROD_GRID.len()];
+    let steps = i / ROD_GRID.len();
+    [(steps / 3) as f32 - 1.0, (steps % 3) as f32 - 1.0, 0.0, az, tilt, -1.0]
+}
+
+/// The plan of a mission ([`PosePlan::for_mission`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PosePlan {
+    /// The pose of each planned decision.
+    poses: [Pose; PLAN_DECISIONS],
+    /// The active set each assumed (bit m: UAV m).
+    active: [u8; PLAN_DECISIONS],
+    /// Decisions planned.
+    n: u8,
+}
+
+/// Π(1 + SINR_k) of the neutral closed-form beams at `pose` through the sensing guard, for
+/// the UAVs of `active` at `uav_m`; `None` where the guarded beams miss Γ_min.
+fn score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], active: ActiveUavs) -> Option<f32> {
+    let array = PlacedArray::new(pose, &s.elements_local_m);
+    let (mut h_uav, h_target) = slot::model_channels(s, &array, uav_m);
+    for (m, h) in h_uav.iter_mut().enumerate() {
+        if !active.contains(m) {
+            *h = [C32::new(0.0, 0.0); ANTENNAS];
+        }
+    }
+    let r = &s.radio;
+    let scorer = HeadScorer::new(&h_uav, &h_target, r.noise_comm_w, r.noise_sense_w, s.limits.sensing_snr_min);
+    let mut beams = structured_beams(&[0.0; HEAD_PARAMS], &h_uav);
+    // At P_max: an absent UAV's zero row leaves its share unspent.
+    let power: f32 = beams.as_flattened().iter().map(|c| c.norm_sqr()).sum();
+    let scale = crate::fpu::sqrtf(s.limits.tx_power_w_max / power);
+    beams.as_flattened_mut().iter_mut().for_each(|c| *c *= scale);
+    // Met Γ_min: at least 1 (the product of 1 + SINR); missed: negative.
+    let product = scorer.score(&beams);
+    (product >= 1.0).then_some(product)
+}
+
+impl PosePlan {
+    /// The plan of the mission in `s` for a controller of `scheme` (module docs); `None`
+    /// without hover stations (a scenario with no hover layout) or where the first decision
+    /// has no pose that meets Γ_min.
+    pub fn for_mission(s: &Scenario, scheme: Scheme) -> Option<Self> {
+        let stations = slot::mission_stations(s)?;
+        let period = s.sixdma_period_slots.max(1);
+        let decisions = s.slots.div_ceil(period).min(PLAN_DECISIONS);
+        let mut plan = PosePlan { poses: [s.rest_pose; PLAN_DECISIONS], active: [0; PLAN_DECISIONS], n: 0 };
+        let mut pose = s.rest_pose;
+        for d in 0..decisions {
+            let active = s.active_at(d * period);
+            let mut best = score(s, &pose, &stations, active).map(|sc| (sc, pose));
+            if active.count() > 0 {
+                for i in 0..GRID_ACTIONS {
+                    let c = slot::shield_sixdma_guarding(s, scheme, &pose, &stations, &[], &grid_action(i));
+                    if c.shield.has(ShieldReport::FALLBACK) || c.pose == pose {
+                        continue;
+                    }
+                    if let Some(sc) = score(s, &c.pose, &stations, active)
+                        && best.is_none_or(|(b, _)| sc > b)
+                    {
+                        best = Some((sc, c.pose));
+                    }
+                }
+            }
+            let Some((_, next)) = best else { break };
+            plan.poses[d] = next;
+            plan.active[d] = active.bits();
+            plan.n = d as u8 + 1;
+            pose = next;
+        }
+        (plan.n > 0).then_some(plan)
+    }
+
+    /// Decisions planned.
+    pub fn len(&self) -> usize {
+        self.n as usize
+    }
+
+    /// Whether no decision is planned (never, for a plan [`PosePlan::for_mission`] returned).
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The planned pose of decision `d`, if planned.
+    pub fn pose(&self, d: usize) -> Option<&Pose> {
+        self.poses[..self.len()].get(d)
+    }
+
+    /// The plan's command at the 6DMA decision of `slot`, if it has one (module docs): the
+    /// active set is the planned one and the pose shield, from the surface's
+    /// `current` pose (a trusted reading) with the UAVs at `uav_m` and the points `extra_m`
+    /// also kept in front, has an admissible move towards the planned pose (the planned pose
+    /// itself, or as far towards it as the shield allows).
+    pub fn command(
+        &self,
+        s: &Scenario,
+        slot: usize,
+        current: &Pose,
+        active: ActiveUavs,
+        uav_m: &[Vec3; UAVS],
+        extra_m: &[Vec3],
+    ) -> Option<SixDmaCommand> {
+        let d = slot / s.sixdma_period_slots.max(1);
+        if d >= self.len() || self.active[d] != active.bits() {
+            return None;
+        }
+        let command = slot::shield_proposal_guarding(s, current, &self.poses[d], uav_m, extra_m);
+        (!command.shield.has(ShieldReport::FALLBACK)).then_some(command)
+    }
+}
