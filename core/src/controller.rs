@@ -582,6 +582,14 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
         let _ = observation;
         None
     }
+    /// The pose plan of the mission in `s` ([`crate::pose_plan::PosePlan::for_mission`]) if
+    /// this is a site controller (observation layout 4 and the structured head, whose closed
+    /// form the plan scores with), else `None` ([`ControllerState::plan_mission`] keeps it).
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+    pub fn plan_mission(&self, s: &Scenario) -> Option<crate::pose_plan::PosePlan> {
+        let site = self.uav_layout() == UavLayout::Station && self.beam_head() == BeamHead::Structured;
+        if site { crate::pose_plan::PosePlan::for_mission(s, self.scheme()) } else { None }
+    }
     /// The 6DMA agent's action.
     pub fn infer_sixdma(&self, observation: &[f32; OBS_SIXDMA]) -> Inference<ACT_SIXDMA> {
         match self.mode() {
@@ -1063,8 +1071,7 @@ impl ControllerState {
     /// actor decides every pose.
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pub fn plan_mission<P: ForwardPass>(&mut self, s: &Scenario, ctrl: &Controller<'_, P>) {
-        let site = ctrl.uav_layout() == UavLayout::Station && ctrl.beam_head() == BeamHead::Structured;
-        self.pose_plan = if site { crate::pose_plan::PosePlan::for_mission(s, ctrl.scheme()) } else { None };
+        self.pose_plan = ctrl.plan_mission(s);
     }
     /// The mission's pose plan, while it holds (`None` once a decision left it).
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]

@@ -345,15 +345,22 @@ pub fn mixed_episode(
     let gamma = scenario.limits.sensing_snr_min;
     let charge = beams == Decider::Learned;
     let mut search = sixdma_core::head_search::HeadSearch::new();
+    // The mission's pose plan, as play_episode's controller has it (it ends where that one's
+    // would: never, without faults).
+    let plan = if POSE_PLAN.load(Ordering::Relaxed) { ctrl.plan_mission(&scenario) } else { None };
     while !env.done() {
         if env.sixdma_due() {
             // The optimiser commands its planned pose exactly, as its own episodes do.
             let command = match pose {
                 Decider::Learned => {
-                    let command = env.shield_sixdma(&ctrl.infer_sixdma(&env.observe_sixdma()).action);
+                    let uav_m = env.present_positions_m();
+                    let planned = plan.as_ref().and_then(|p| p.command(&scenario, env.slot(), env.pose(), env.active(), &uav_m, &[]));
+                    let command = match planned {
+                        Some(c) => c,
+                        None => env.shield_sixdma(&ctrl.infer_sixdma(&env.observe_sixdma()).action),
+                    };
                     // As decide_pose: a site controller's pose sensing guard.
                     if ctrl.uav_layout() == sixdma_core::scenario::UavLayout::Station {
-                        let uav_m = env.present_positions_m();
                         sixdma_core::slot::guard_pose_sensing(&scenario, env.pose(), None, &uav_m, &[], command).0
                     } else {
                         command

@@ -465,10 +465,14 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
         use sixdma_host::eval::{Decider, mixed_episode, play_episode};
         let seed = 1_000_001;
         // (records' 6DMA poses and whether each was a hold) of one episode on `s`.
-        let poses = |s: Scenario| {
+        // With `plan`, the mission's pose plan, as play_episode's controller has it.
+        let poses = |s: Scenario, plan: bool| {
             let mut env = sixdma_core::env::Env::new(s, Scheme::Proposed).unwrap();
             env.reset(seed);
             let mut state = sixdma_core::controller::ControllerState::new();
+            if plan {
+                state.plan_mission(&s, &ctrl);
+            }
             let (mut out, mut last) = (Vec::new(), s.rest_pose);
             while !env.done() {
                 let rec = sixdma_core::sim::run_slot(&ctrl, &mut state, &mut env, &mut sixdma_core::controller::NoHooks).unwrap();
@@ -480,8 +484,9 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
             }
             (out, env.trace_hash())
         };
-        // The targets mirrored through the mast in x, y or both, until the poses the
-        // controller takes lose reach somewhere (the first such is deterministic).
+        // The targets mirrored through the mast in x, y or both, until the poses the actor
+        // takes lose reach somewhere (the first such is deterministic; without the plan,
+        // whose poses keep Γ_min in reach by construction).
         let margin = 10f32.powf(0.1 * sixdma_core::slot::POSE_SENSING_MARGIN_DB);
         let base: Scenario = run.scenario;
         let mut hard = None;
@@ -492,17 +497,18 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
                 t[0] *= sx;
                 t[1] *= sy;
             }
-            let mut reach: Vec<f32> = poses(idle).0.iter().map(|(p, _)| sixdma_core::slot::pose_sensing_capability(&idle, p)).collect();
+            let mut reach: Vec<f32> =
+                poses(idle, false).0.iter().map(|(p, _)| sixdma_core::slot::pose_sensing_capability(&idle, p)).collect();
             reach.sort_by(f32::total_cmp);
             let mut candidate = idle;
             candidate.limits.sensing_snr_min = reach[reach.len() / 2] / margin;
-            if poses(candidate).0.iter().any(|(_, held)| *held) {
+            if poses(candidate, false).0.iter().any(|(_, held)| *held) {
                 hard = Some(candidate);
                 break;
             }
         }
         let hard = hard.expect("the guard must hold a pose in one of the mirrored scenarios for this to test it");
-        let (_, hash) = poses(hard);
+        let (_, hash) = poses(hard, true);
         let core = play_episode(&ctrl, hard, seed, |_| {}).unwrap();
         let mixed = mixed_episode(&ctrl, hard, seed, (Decider::Learned, Decider::Learned), Decider::Learned, None).unwrap();
         assert_eq!(core.trace_hash(), hash);
