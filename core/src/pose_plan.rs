@@ -97,6 +97,28 @@ fn score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], active: ActiveUavs) ->
     (product >= 1.0).then_some(product)
 }
 
+/// The distinct active sets of the window from `first` (its first, middle and last slot, as
+/// the schedule has them): UAVs that join or leave within it count too. Sets with no UAV are
+/// left out.
+fn window_sets(s: &Scenario, first: usize, period: usize) -> ([ActiveUavs; 3], usize) {
+    let last_slot = s.slots.saturating_sub(1);
+    let (mut sets, mut n) = ([ActiveUavs::NONE; 3], 0);
+    for k in [first, first + period / 2, first + period - 1] {
+        let set = s.active_at(k.min(last_slot));
+        if set.count() > 0 && !sets[..n].contains(&set) {
+            sets[n] = set;
+            n += 1;
+        }
+    }
+    (sets, n)
+}
+
+/// The product of [`score`] over `sets` (the sum of their sum rates' order); `None` where
+/// one misses Γ_min; 1 with no set (no UAV to serve: every pose ties, and keeping wins).
+fn window_score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], sets: &[ActiveUavs]) -> Option<f32> {
+    sets.iter().try_fold(1.0f32, |acc, set| score(s, pose, uav_m, *set).map(|sc| acc * sc))
+}
+
 impl PosePlan {
     /// The plan of the mission in `s` for a controller of `scheme` (module docs); `None`
     /// without hover stations (a scenario with no hover layout) or where the first decision
@@ -109,14 +131,16 @@ impl PosePlan {
         let mut pose = s.rest_pose;
         for d in 0..decisions {
             let active = s.active_at(d * period);
-            let mut best = score(s, &pose, &stations, active).map(|sc| (sc, pose));
-            if active.count() > 0 {
+            let (sets, n_sets) = window_sets(s, d * period, period);
+            let sets = &sets[..n_sets];
+            let mut best = window_score(s, &pose, &stations, sets).map(|sc| (sc, pose));
+            if !sets.is_empty() {
                 for i in 0..GRID_ACTIONS {
                     let c = slot::shield_sixdma_guarding(s, scheme, &pose, &stations, &[], &grid_action(i));
                     if c.shield.has(ShieldReport::FALLBACK) || c.pose == pose {
                         continue;
                     }
-                    if let Some(sc) = score(s, &c.pose, &stations, active)
+                    if let Some(sc) = window_score(s, &c.pose, &stations, sets)
                         && best.is_none_or(|(b, _)| sc > b)
                     {
                         best = Some((sc, c.pose));
