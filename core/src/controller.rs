@@ -1371,6 +1371,11 @@ pub struct PoseDecision {
     pub command: SixDmaCommand,
     /// Where the UAV positions came from; whether the encoder disagreed with the last command.
     pub input: InputReport,
+    /// Whether the command is the mission's pose plan's ([`crate::pose_plan`]) rather than
+    /// the actor's.
+    pub planned: bool,
+    /// Whether the command keeps the pose the decision started from (the encoder's reading).
+    pub kept_pose: bool,
 }
 
 /// The layer-2 decision of a slot: what the agents read and proposed, and the commands.
@@ -1465,6 +1470,7 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     };
     #[cfg(not(all(feature = "uav-stations", feature = "structured-beam-head")))]
     let planned: Option<SixDmaCommand> = None;
+    let is_planned = planned.is_some();
     let mut command = match planned {
         Some(c) => c,
         None => {
@@ -1495,6 +1501,7 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         state.pose_capability = capability.map(|c| (command.pose, c));
     }
     hooks.exit(Stage::SixDmaShield);
+    let kept_pose = command.pose == input.pose;
     let resent = state.pose_commanded == Some(command.pose);
     state.pose_expected = Some(command.pose);
     // A hold gives the positioner no new setpoint: the surface stays at one of this
@@ -1522,7 +1529,15 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         poses.iter().enumerate().any(|(i, p)| Some(i) != hypotheses.command_index && !poses_differ(p, &command.pose))
     };
     let input = InputReport { telemetry: telemetry.status, csi: CsiSource::Computed, pose_mismatch };
-    Some(PoseDecision { observation, action, status: status_after_tap(inference.status, &action), command, input })
+    Some(PoseDecision {
+        observation,
+        action,
+        status: status_after_tap(inference.status, &action),
+        command,
+        input,
+        planned: is_planned,
+        kept_pose,
+    })
 }
 
 /// The layer-2 half of a slot ([`Controller::decide_layer2`]); `None` is safe mode: every

@@ -74,6 +74,8 @@ pub struct CostModel {
     /// the chosen move's half-way pose (one more projection, normal and point test; F4).
     /// Measured 4 560 on QEMU with the half-way test.
     pub insn_shield_pose: u32,
+    /// A 6DMA decision that keeps the mission plan's pose (QEMU: 3 760 with the guard).
+    pub insn_planned_keep: u32,
     /// The bisection of the centre's move to the per-update step
     /// ([`sixdma_core::shield::STEP_BISECTIONS`] steps, when
     /// `STEP_LIMITED` is reported).
@@ -123,6 +125,7 @@ impl CostModel {
         insn_head_search: 25_000,
         insn_head_probe: 10_500,
         insn_shield_pose: 5_000,
+        insn_planned_keep: 4_000,
         insn_step_bisection: 5_800,
         insn_pose_bisection: 9_000,
         insn_encoder_hedge: 2_000,
@@ -225,7 +228,9 @@ impl CostModel {
         if let Some(six) = &rec.sixdma {
             insn[Stage::SixDmaAgent.index()] = self.actor(SixDmaActor::SHAPES, mode, storage[UAVS + 1]);
             let r = six.command.shield;
-            let mut pose = self.insn_shield_pose as u64;
+            // The plan's pose kept: the shield passes a move of nothing and the pose sensing
+            // guard has nothing to compare (the actor's keep is a FALLBACK or a guard's hold).
+            let mut pose = if six.planned && six.kept_pose { self.insn_planned_keep as u64 } else { self.insn_shield_pose as u64 };
             if r.has(ShieldReport::STEP_LIMITED) {
                 pose += self.insn_step_bisection as u64;
             }
@@ -238,7 +243,8 @@ impl CostModel {
             if r.has(ShieldReport::ENCODER_HEDGED) {
                 pose += self.insn_encoder_replace as u64;
             }
-            if layout == UavLayout::Station {
+            let kept_plan = six.planned && six.kept_pose;
+            if layout == UavLayout::Station && !kept_plan {
                 pose += self.insn_pose_sensing as u64;
                 if r.has(ShieldReport::SENSING_GUARDED) {
                     pose += self.insn_pose_sensing_hold as u64;
