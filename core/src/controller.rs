@@ -1373,8 +1373,10 @@ pub struct PoseDecision {
     pub input: InputReport,
     /// Whether the command is the mission's pose plan's ([`crate::pose_plan`]) rather than
     /// the actor's.
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pub planned: bool,
     /// Whether the command keeps the pose the decision started from (the encoder's reading).
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pub kept_pose: bool,
 }
 
@@ -1468,29 +1470,31 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         }
         None => None,
     };
-    #[cfg(not(all(feature = "uav-stations", feature = "structured-beam-head")))]
-    let planned: Option<SixDmaCommand> = None;
-    let is_planned = planned.is_some();
-    let mut command = match planned {
-        Some(c) => c,
-        None => {
-            let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), from, &telemetry.position_m, others, &action);
-            if only_other {
-                command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
-            } else if poses.len() > 1 {
-                command = slot::hedge_pose_among(
-                    s,
-                    poses,
-                    hypotheses.first_is_reading,
-                    hypotheses.command_index,
-                    &telemetry.position_m,
-                    others,
-                    command,
-                );
-            }
-            command
+    // The actor's command (the plan's, where it has one, skips its shield).
+    let actor_command = || {
+        let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), from, &telemetry.position_m, others, &action);
+        if only_other {
+            command.shield.set(ShieldReport::ENCODER_UNCONFIRMED);
+        } else if poses.len() > 1 {
+            command = slot::hedge_pose_among(
+                s,
+                poses,
+                hypotheses.first_is_reading,
+                hypotheses.command_index,
+                &telemetry.position_m,
+                others,
+                command,
+            );
         }
+        command
     };
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+    let is_planned = planned.is_some();
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+    let mut command = planned.unwrap_or_else(actor_command);
+    #[cfg(not(all(feature = "uav-stations", feature = "structured-beam-head")))]
+    #[cfg_attr(not(feature = "uav-stations"), allow(unused_mut))]
+    let mut command = actor_command();
     // A site controller (layout 4) keeps a pose that reaches Γ_min; only from a trusted
     // reading, where holding it is the shield's own fallback.
     #[cfg(feature = "uav-stations")]
@@ -1501,6 +1505,7 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         state.pose_capability = capability.map(|c| (command.pose, c));
     }
     hooks.exit(Stage::SixDmaShield);
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     let kept_pose = command.pose == input.pose;
     let resent = state.pose_commanded == Some(command.pose);
     state.pose_expected = Some(command.pose);
@@ -1535,7 +1540,9 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         status: status_after_tap(inference.status, &action),
         command,
         input,
+        #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
         planned: is_planned,
+        #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
         kept_pose,
     })
 }

@@ -291,16 +291,15 @@ pub fn shield_sixdma_guarding(
 /// [`shield_sixdma_guarding`] of a proposed pose rather than an action (the mission's pose
 /// plan proposes its poses, [`crate::pose_plan`]).
 pub fn shield_proposal_guarding(s: &Scenario, current: &Pose, proposal: &Pose, uav_m: &[Vec3; UAVS], extra_m: &[Vec3]) -> SixDmaCommand {
-    let proposal = *proposal;
     let points = points_in_front(s, uav_m);
-    let proposed_array = PlacedArray::new(&proposal, &s.elements_local_m);
+    let proposed_array = PlacedArray::new(proposal, &s.elements_local_m);
     let blocking_proposed = !proposal.is_finite() || check_half_space(&proposed_array.center_m, &proposed_array.normal, &points).is_some();
     // Without extra points the plain array (no copy: the 6DMA shield's budget).
     let (pose, shield) = if extra_m.is_empty() {
-        shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded_points(s, uav_m))
+        shield_pose(&s.limits, current, proposal, &s.elements_local_m, &guarded_points(s, uav_m))
     } else {
         let (guarded, n) = guarded_points_and(s, uav_m, extra_m);
-        shield_pose(&s.limits, current, &proposal, &s.elements_local_m, &guarded[..n])
+        shield_pose(&s.limits, current, proposal, &s.elements_local_m, &guarded[..n])
     };
     SixDmaCommand { pose, blocking_proposed, shield, hold: false }
 }

@@ -74,7 +74,7 @@ pub struct CostModel {
     /// the chosen move's half-way pose (one more projection, normal and point test; F4).
     /// Measured 4 560 on QEMU with the half-way test.
     pub insn_shield_pose: u32,
-    /// A 6DMA decision that keeps the mission plan's pose (QEMU: 3 760 with the guard).
+    /// A 6DMA decision that keeps the mission plan's pose (QEMU: 3 760 to 10 720 instructions).
     pub insn_planned_keep: u32,
     /// The bisection of the centre's move to the per-update step
     /// ([`sixdma_core::shield::STEP_BISECTIONS`] steps, when
@@ -125,7 +125,7 @@ impl CostModel {
         insn_head_search: 25_000,
         insn_head_probe: 10_500,
         insn_shield_pose: 5_000,
-        insn_planned_keep: 4_000,
+        insn_planned_keep: 11_000,
         insn_step_bisection: 5_800,
         insn_pose_bisection: 9_000,
         insn_encoder_hedge: 2_000,
