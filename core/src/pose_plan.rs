@@ -23,10 +23,10 @@
 //!
 //! At a decision the controller commands the plan's pose where the plan has a move for it
 //! ([`PosePlan::command`]): the encoder is trusted, the active set is the one planned, and the
-//! pose shield, from where the surface is and with the UAVs where they are, finds an
-//! admissible move towards the planned pose (the pose itself, or as far towards it as the
-//! shield allows). Elsewhere (a UAV released early, a UAV in the way, a decision past the
-//! plan) the 6DMA actor decides, as before, and the plan goes on at the next decision from
+//! command is the pose shield's move towards the planned pose from where the surface is, with
+//! the UAVs where they are (the pose itself, as far towards it as the shield allows, or the
+//! shield's fallback, the pose kept: one shield per decision, as the slot budget allows).
+//! Elsewhere (a UAV released early, a decision past the plan) the 6DMA actor decides, as before, and the plan goes on at the next decision from
 //! wherever the surface is. An untrusted encoder reading (a hedged decision, a fault) ends the
 //! plan for the episode: the hedge decides from then on.
 //!
@@ -172,10 +172,10 @@ impl PosePlan {
     }
 
     /// The plan's command at the 6DMA decision of `slot`, if it has one (module docs): the
-    /// active set is the planned one and the pose shield, from the surface's
-    /// `current` pose (a trusted reading) with the UAVs at `uav_m` and the points `extra_m`
-    /// also kept in front, has an admissible move towards the planned pose (the planned pose
-    /// itself, or as far towards it as the shield allows).
+    /// active set is the planned one; the command is the pose shield's move from the
+    /// surface's `current` pose (a trusted reading) towards the planned pose, with the UAVs at
+    /// `uav_m` and the points `extra_m` also kept in front (the planned pose itself, as far
+    /// towards it as the shield allows, or the shield's fallback: the pose kept).
     pub fn command(
         &self,
         s: &Scenario,
@@ -189,7 +189,8 @@ impl PosePlan {
         if d >= self.len() || self.active[d] != active.bits() {
             return None;
         }
-        let command = slot::shield_proposal_guarding(s, current, &self.poses[d], uav_m, extra_m);
-        (!command.shield.has(ShieldReport::FALLBACK)).then_some(command)
+        // The shield's own fallback (the pose kept) included: a second shield for the actor
+        // would not fit the slot (CI's site traffic image: 117 920 > 112 000 instructions).
+        Some(slot::shield_proposal_guarding(s, current, &self.poses[d], uav_m, extra_m))
     }
 }
