@@ -1452,9 +1452,9 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     // Planned from the reading, or from the one pose left when the reading is ruled out.
     let only_other = poses.len() == 1 && !hypotheses.first_is_reading;
     let from = if only_other { &poses[0] } else { &input.pose };
-    // The mission's plan, from a trusted reading only (module pose_plan): a decision it has
-    // no admissible move for is the actor's; an untrusted reading ends it (the hedge decides
-    // from then on).
+    // The mission's plan, from a trusted reading only (module pose_plan): a decision past it
+    // or under another active set is the actor's; an untrusted reading ends it (the hedge
+    // decides from then on).
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     let planned = match &state.pose_plan {
         Some(plan) if poses.len() == 1 && hypotheses.first_is_reading => {

@@ -26,8 +26,8 @@
 //! command is the pose shield's move towards the planned pose from where the surface is, with
 //! the UAVs where they are (the pose itself, as far towards it as the shield allows, or the
 //! shield's fallback, the pose kept: one shield per decision, as the slot budget allows).
-//! Elsewhere (a UAV released early, a decision past the plan) the 6DMA actor decides, as before, and the plan goes on at the next decision from
-//! wherever the surface is. An untrusted encoder reading (a hedged decision, a fault) ends the
+//! Elsewhere (a UAV released early, a decision past the plan) the 6DMA actor decides, as
+//! before, and the plan goes on at the next decision from wherever the surface is. An untrusted encoder reading (a hedged decision, a fault) ends the
 //! plan for the episode: the hedge decides from then on.
 //!
 //! Cost: up to 1 + [`GRID_ACTIONS`] candidates per decision, each a pose shield, the channels

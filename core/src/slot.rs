@@ -360,25 +360,12 @@ pub fn guard_pose_sensing(
     if held <= commanded || !(held >= s.limits.sensing_snr_min) {
         return (command, Some(commanded));
     }
-    if keep_pose_command(s, current, uav_m, extra_m).is_none() {
+    let (points, n) = guarded_points_and(s, uav_m, extra_m);
+    if !crate::shield::clear_of_points(current, &points[..n]) {
         return (command, Some(commanded));
     }
     command.pose = *current;
     (command, Some(held))
-}
-
-/// A command that keeps the surface at `current`, if every point (UAVs at `uav_m`, and
-/// `extra_m`, as [`shield_sixdma_guarding`] guards them) is clear in front of it: a move of
-/// nothing, which no other pose constraint can refuse.
-#[cfg(feature = "uav-stations")]
-pub fn keep_pose_command(s: &Scenario, current: &Pose, uav_m: &[Vec3; UAVS], extra_m: &[Vec3]) -> Option<SixDmaCommand> {
-    let (points, n) = guarded_points_and(s, uav_m, extra_m);
-    crate::shield::clear_of_points(current, &points[..n]).then_some(SixDmaCommand {
-        pose: *current,
-        blocking_proposed: false,
-        shield: ShieldReport::default(),
-        hold: false,
-    })
 }
 
 /// The 6DMA command when the encoder disagrees with the last pose command. The controller

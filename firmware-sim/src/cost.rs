@@ -230,11 +230,8 @@ impl CostModel {
             let r = six.command.shield;
             // The plan's pose kept: the shield passes a move of nothing and the pose sensing
             // guard has nothing to compare (the actor's keep is a FALLBACK or a guard's hold).
-            let mut pose = if six.planned && six.kept_pose && !r.has(ShieldReport::FALLBACK) {
-                self.insn_planned_keep as u64
-            } else {
-                self.insn_shield_pose as u64
-            };
+            let kept_plan = six.planned && six.kept_pose && !r.has(ShieldReport::FALLBACK);
+            let mut pose = if kept_plan { self.insn_planned_keep as u64 } else { self.insn_shield_pose as u64 };
             if r.has(ShieldReport::STEP_LIMITED) {
                 pose += self.insn_step_bisection as u64;
             }
@@ -247,7 +244,6 @@ impl CostModel {
             if r.has(ShieldReport::ENCODER_HEDGED) {
                 pose += self.insn_encoder_replace as u64;
             }
-            let kept_plan = six.planned && six.kept_pose && !r.has(ShieldReport::FALLBACK);
             if layout == UavLayout::Station && !kept_plan {
                 pose += self.insn_pose_sensing as u64;
                 if r.has(ShieldReport::SENSING_GUARDED) {
