@@ -250,6 +250,11 @@ struct TrainArgs {
     /// Adam learning rate of the cloning fit.
     #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.lr)]
     teacher_lr: f64,
+    /// A site controller's student rollouts and validation episodes follow the mission's pose
+    /// plan where it has a move, as the controller does (core::pose_plan) [default: true with
+    /// --main-job, else false].
+    #[arg(long)]
+    teacher_pose_plan: Option<bool>,
     /// The beam actor's output: `structured` (a power share and a λ per UAV; the core makes
     /// the beams in closed form, docs/training.md) or `direct` (the beams themselves, the
     /// paper's design) [default: structured after a teacher phase, else direct].
@@ -307,8 +312,9 @@ struct TrainArgs {
     #[arg(long)]
     presence: bool,
     /// The main job's settings (what `cargo xtask train` runs): --site --presence
-    /// --shared-uav-actor --uav-stations --site-nominal-share 0.25 --teacher-episodes 20. An
-    /// explicit --site-nominal-share or --teacher-episodes wins.
+    /// --shared-uav-actor --uav-stations --site-nominal-share 0.25 --teacher-episodes 20
+    /// --teacher-pose-plan true. An explicit --site-nominal-share, --teacher-episodes or
+    /// --teacher-pose-plan wins.
     #[arg(long, conflicts_with_all = ["uav_neighbours", "beam_correlation", "paper", "resume"])]
     main_job: bool,
     /// No progress bar (for logs).
@@ -353,6 +359,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             margin_db: args.teacher_margin_db,
             lr: args.teacher_lr,
             polish_steps: args.teacher_polish_steps,
+            pose_plan: args.teacher_pose_plan.unwrap_or(false),
         };
         cfg.critic_warmup_episodes = args.critic_warmup_episodes;
         use sixdma_host::train::hdrl::BeamHeadArg;
@@ -372,6 +379,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             cfg = cfg.with_main_job_inputs();
             cfg.site_nominal_share = args.site_nominal_share.unwrap_or(cfg.site_nominal_share);
             cfg.teacher.episodes_per_round = args.teacher_episodes.unwrap_or(sixdma_host::train::hdrl::MAIN_JOB_TEACHER_EPISODES);
+            cfg.teacher.pose_plan = args.teacher_pose_plan.unwrap_or(true);
         }
         for l in [&mut cfg.layer1, &mut cfg.layer2] {
             l.actor_hidden = args.actor_hidden;

@@ -37,6 +37,7 @@ use super::hdrl::{beam_observation, head_of, joint_obs, l2_act, l2_obs, layer2_a
 use super::td3::MultiTd3;
 use crate::baselines::{BaselinePolicy, Policy};
 use sixdma_core::beam_head::BeamHead;
+use sixdma_core::pose_plan::PosePlan;
 use sixdma_core::scenario::UavLayout;
 
 /// Peak magnitude of a beam label's entries.
@@ -64,16 +65,29 @@ pub struct TeacherConfig {
     /// labels); kept only if the validation score improves. 0 = off.
     #[serde(default)]
     pub polish_steps: u32,
+    /// Student rollouts and validation episodes of a site controller (observation layout 4,
+    /// structured head) command the mission's pose plan where it has a move
+    /// (`core::pose_plan`), as the controller does, so the students learn the states the
+    /// plan makes. False in runs saved before it existed.
+    #[serde(default)]
+    pub pose_plan: bool,
 }
 
 impl TeacherConfig {
     /// No teacher: the paper's method.
     pub const OFF: TeacherConfig =
-        TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0, polish_steps: 0 };
+        TeacherConfig { rounds: 0, episodes_per_round: 0, fit_steps: 0, lr: 0.0, margin_db: 0.0, polish_steps: 0, pose_plan: false };
 
     /// This project's default (docs/training.md has the measurements behind it).
-    pub const DEFAULT: TeacherConfig =
-        TeacherConfig { rounds: 28, episodes_per_round: 10, fit_steps: 3000, lr: 1e-3, margin_db: 0.1, polish_steps: 3000 };
+    pub const DEFAULT: TeacherConfig = TeacherConfig {
+        rounds: 28,
+        episodes_per_round: 10,
+        fit_steps: 3000,
+        lr: 1e-3,
+        margin_db: 0.1,
+        polish_steps: 3000,
+        pose_plan: false,
+    };
 
     /// Errors name the key, as config.json and the command line spell it.
     pub fn validate(&self) -> Result<(), String> {
@@ -359,16 +373,25 @@ const NOMINAL_PMAX_SALT: u64 = 0x6e6f_6d70_6d61_7800;
 
 /// The student (deterministic actors) on the validation episodes, with the controller's
 /// sensing guard: (mean sum rate, share of slots meeting Γ_min).
-fn validate(missions: &Missions, scheme: Scheme, layer1: &MultiTd3, layer2: &MultiTd3, layout: UavLayout) -> Result<(f32, f32), String> {
+fn validate(
+    missions: &Missions,
+    scheme: Scheme,
+    layer1: &MultiTd3,
+    layer2: &MultiTd3,
+    layout: UavLayout,
+    pose_plan: bool,
+) -> Result<(f32, f32), String> {
     let (mut rate, mut met, mut slots) = (0.0f32, 0u32, 0u32);
+    let head = head_of(layer2);
     for &(seed, scenario) in missions.validation() {
         let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
         env.reset(seed);
+        let plan = rollout_plan(pose_plan, &scenario, scheme, layout, head);
         while !env.done() {
             if env.sixdma_due() {
                 let mut a = [0.0f32; ACT_SIXDMA];
                 a.copy_from_slice(&layer1.act(&env.observe_sixdma()));
-                env.act_sixdma(&a).map_err(|e| format!("{e:?}"))?;
+                act_pose(&mut env, plan.as_ref(), &a)?;
             }
             let obs = joint_obs(&env, layout);
             let joint = layer2.act(&obs);
@@ -402,6 +425,28 @@ pub fn teacher_episode_seed(seed: u64, k: u64) -> u64 {
     (1u64 << 40).wrapping_add(seed.wrapping_mul(1_000_003)).wrapping_add(k)
 }
 
+/// The mission's pose plan for a rollout of `scenario` when `pose_plan` is set and the
+/// controller is a site controller (layout 4, structured head), as
+/// `Controller::plan_mission` decides.
+fn rollout_plan(pose_plan: bool, scenario: &Scenario, scheme: Scheme, layout: UavLayout, head: BeamHead) -> Option<PosePlan> {
+    let site = layout == UavLayout::Station && head == BeamHead::Structured;
+    if pose_plan && site { PosePlan::for_mission(scenario, scheme) } else { None }
+}
+
+/// The 6DMA decision of a rollout: the plan's move where it has one (with the pose sensing
+/// guard, as `controller::decide_pose` sends it), else the actor's action `a`.
+fn act_pose(env: &mut Env, plan: Option<&PosePlan>, a: &[f32; ACT_SIXDMA]) -> Result<(), String> {
+    let s = *env.scenario();
+    let uav_m = env.present_positions_m();
+    match plan.and_then(|p| p.command(&s, env.slot(), env.pose(), env.active(), &uav_m, &[])) {
+        Some(c) => {
+            let command = sixdma_core::slot::guard_pose_sensing(&s, env.pose(), None, &uav_m, &[], c).0;
+            env.act_sixdma_commanded(&command).map(|_| ()).map_err(|e| format!("{e:?}"))
+        }
+        None => env.act_sixdma(a).map(|_| ()).map_err(|e| format!("{e:?}")),
+    }
+}
+
 /// Plays one labelled episode: the teacher acts when `student` is None, else the student
 /// (deterministic actors); the teacher labels every state either way. Returns the finished
 /// environment.
@@ -412,11 +457,14 @@ fn labelled_episode(
     teacher: &mut BaselinePolicy,
     student: Option<(&MultiTd3, &MultiTd3)>,
     data: &mut Dataset,
+    pose_plan: bool,
 ) -> Result<Env, String> {
     let scenario = missions.instance(seed)?;
     let mut env = Env::new(scenario, scheme).map_err(|e| e.to_string())?;
     env.reset(seed);
     let learns_pose = scheme != Scheme::Fpa;
+    // The teacher's own rollouts (round 0) follow the teacher.
+    let plan = student.and_then(|_| rollout_plan(pose_plan, &scenario, scheme, data.layout, data.head));
     while !env.done() {
         if env.sixdma_due() {
             let o6 = env.observe_sixdma();
@@ -434,7 +482,7 @@ fn labelled_episode(
                 data.l1_obs.extend_from_slice(&o6);
                 data.l1_act.extend(label.iter().map(|x| x.clamp(-LABEL_CLIP, LABEL_CLIP)));
             }
-            env.act_sixdma(&act).map_err(|e| format!("{e:?}"))?;
+            act_pose(&mut env, plan.as_ref(), &act)?;
         }
         let s = joint_obs(&env, data.layout);
         let student_joint = student.map(|(_, l2)| l2.act(&s));
@@ -464,6 +512,7 @@ fn labelled_episodes(
     teachers: &mut [BaselinePolicy],
     student: Option<(&MultiTd3, &MultiTd3)>,
     like: &Dataset,
+    pose_plan: bool,
 ) -> Result<Vec<(Env, Dataset)>, String> {
     let threads = teachers.len().max(1);
     let mut per_thread: Vec<Vec<(usize, Labelled)>> = std::thread::scope(|scope| {
@@ -476,7 +525,7 @@ fn labelled_episodes(
                         .step_by(threads)
                         .map(|i| {
                             let mut part = Dataset::new(like.head, like.layout);
-                            (i, labelled_episode(missions, scheme, seeds[i], teacher, student, &mut part).map(|env| (env, part)))
+                            (i, labelled_episode(missions, scheme, seeds[i], teacher, student, &mut part, pose_plan).map(|env| (env, part)))
                         })
                         .collect::<Vec<_>>()
                 })
@@ -593,7 +642,7 @@ fn polish_beams(
                 BeamHead::Structured => -agent.clone_step(opt, o, a, lr),
             };
             if ((k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps)
-                && let Ok((rate, met)) = validate(missions, scheme, layer1, agent, data.layout)
+                && let Ok((rate, met)) = validate(missions, scheme, layer1, agent, data.layout, cfg.pose_plan)
             {
                 let ((best_rate, best_met), _, _) = best;
                 if met >= best_met - 0.005 && rate > best_rate {
@@ -638,7 +687,7 @@ pub fn dagger(
         let student = if round == 0 { None } else { Some((&*layer1, &*layer2)) };
         let seeds: Vec<u64> = (k..k + cfg.episodes_per_round as u64).map(|e| teacher_episode_seed(seed, e)).collect();
         k += cfg.episodes_per_round as u64;
-        for (env, part) in labelled_episodes(missions, scheme, &seeds, &mut teachers, student, &data)? {
+        for (env, part) in labelled_episodes(missions, scheme, &seeds, &mut teachers, student, &data, cfg.pose_plan)? {
             data.append(part);
             let m = env.metrics();
             rate += m.mean_sum_rate_bps_hz();
@@ -660,7 +709,7 @@ pub fn dagger(
             let loss2 = fit(layer2, &data.l2_obs, &data.l2_act, cfg.fit_steps, cfg.lr, &mut rng2);
             (loss2, fit1.join().unwrap_or(f32::NAN))
         });
-        let (val_rate, val_met) = validate(missions, scheme, layer1, layer2, layout)?;
+        let (val_rate, val_met) = validate(missions, scheme, layer1, layer2, layout, cfg.pose_plan)?;
         // Best validation sum rate among rounds that meet Γ_min as well as the best so far.
         let kept = match best {
             None => true,
@@ -761,6 +810,42 @@ mod tests {
     fn a_hover_label_means_speed_zero() {
         assert_eq!(uav_label(&[0.0; ACT_UAV]), [0.0, 0.0, 0.0, -LABEL_CLIP]);
         assert_eq!(uav_label(&[1.0, 0.0, 0.0, 1.0]), [LABEL_CLIP, 0.0, 0.0, LABEL_CLIP]);
+    }
+
+    /// With the flag, a site controller's rollout commands the plan's moves at its decisions
+    /// (the surface ends nearer the planned pose than an actor that keeps it); without the
+    /// flag, or for a controller that is not a site controller, there is no plan.
+    #[test]
+    fn a_site_rollout_follows_the_pose_plan() {
+        let s = crate::scenario_file::ScenarioFile::default_file().to_scenario().unwrap();
+        let scheme = Scheme::Proposed;
+        assert!(rollout_plan(false, &s, scheme, UavLayout::Station, BeamHead::Structured).is_none());
+        assert!(rollout_plan(true, &s, scheme, UavLayout::Plain, BeamHead::Structured).is_none());
+        assert!(rollout_plan(true, &s, scheme, UavLayout::Station, BeamHead::Direct).is_none());
+        let plan = rollout_plan(true, &s, scheme, UavLayout::Station, BeamHead::Structured).expect("the shipped default has a plan");
+        let (mut with, mut without) = (Env::new(s, scheme).unwrap(), Env::new(s, scheme).unwrap());
+        with.reset(5);
+        without.reset(5);
+        // An actor that never moves the surface (no rotation step, the rod upright).
+        let keep = [0.0, 0.0, 0.0, 0.0, -1.0, -1.0];
+        let off_m = |env: &Env, planned: &sixdma_core::geometry::Pose| (env.pose().center_m - planned.center_m).norm();
+        let mut nearer = 0;
+        while !with.done() {
+            if with.sixdma_due() {
+                let d = with.slot() / s.sixdma_period_slots;
+                act_pose(&mut with, Some(&plan), &keep).unwrap();
+                act_pose(&mut without, None, &keep).unwrap();
+                if let Some(planned) = plan.pose(d) {
+                    nearer += (off_m(&with, planned) + 1e-3 < off_m(&without, planned)) as u32;
+                }
+            }
+            for env in [&mut with, &mut without] {
+                let hover = [[0.0; ACT_UAV]; UAVS];
+                env.step(&sixdma_core::env::Layer2Action { uav: hover, beam: [0.1; ACT_BEAM] }).unwrap();
+            }
+        }
+        assert!(nearer as usize == plan.len(), "nearer the planned pose at {nearer} of {} decisions", plan.len());
+        assert_eq!(with.metrics().hard_violations(), 0);
     }
 
     #[test]
