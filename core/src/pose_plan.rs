@@ -17,9 +17,13 @@
 //! - a candidate's score is the structured head's closed form at neutral parameters (equal
 //!   shares, λ = 1/ρ²) through the sensing guard, on the channels from the pose to the
 //!   stations and the targets, scored as the head search scores ([`HeadScorer`]): Π(1 +
-//!   SINR_k), and only poses whose guarded beams meet Γ_min count. The best wins; ties keep
-//!   the earlier (the kept pose first). Where no candidate meets Γ_min the plan has no pose
-//!   for that decision and stops there.
+//!   SINR_k). A pose whose guarded beams miss Γ_min in fewer of the window's sets wins, as the
+//!   optimiser's score puts every pose that misses below every one that meets; among poses
+//!   that meet, the higher product; among poses that miss (Γ_min out of every candidate's
+//!   reach, as at 10 and 20 mW for the shipped missions), the higher sum rate of the beams
+//!   the controller's guard then sends, every watt along the sensing direction to the UAV
+//!   that gains most (`shield::guard_sensing_serving`), which is the optimiser's convention
+//!   there too. Ties keep the earlier (the kept pose first).
 //!
 //! At a decision the controller commands the plan's pose where the plan has a move for it
 //! ([`PosePlan::command`]): the encoder is trusted, the active set is the one planned, and the
@@ -75,9 +79,11 @@ pub struct PosePlan {
     n: u8,
 }
 
-/// Π(1 + SINR_k) of the neutral closed-form beams at `pose` through the sensing guard, for
-/// the UAVs of `active` at `uav_m`; `None` where the guarded beams miss Γ_min.
-fn score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], active: ActiveUavs) -> Option<f32> {
+/// A pose's score for one active set: `Ok(Π(1 + SINR_k))` of the neutral closed-form beams
+/// at `pose` through the sensing guard where they meet Γ_min; else `Err(rate)`, the sum rate
+/// (bit/s/Hz) of the beams the controller's guard then sends (every watt along the sensing
+/// direction to the UAV that gains most, `shield::guard_sensing_serving`).
+fn score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], active: ActiveUavs) -> Result<f32, f32> {
     let array = PlacedArray::new(pose, &s.elements_local_m);
     let (mut h_uav, h_target) = slot::model_channels(s, &array, uav_m);
     for (m, h) in h_uav.iter_mut().enumerate() {
@@ -94,7 +100,28 @@ fn score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], active: ActiveUavs) ->
     beams.as_flattened_mut().iter_mut().for_each(|c| *c *= scale);
     // Met Γ_min: at least 1 (the product of 1 + SINR); missed: negative.
     let product = scorer.score(&beams);
-    (product >= 1.0).then_some(product)
+    if product >= 1.0 {
+        return Ok(product);
+    }
+    crate::shield::guard_sensing_serving(&mut beams, &h_uav, &h_target, scorer.direction(), r.noise_sense_w, s.limits.sensing_snr_min);
+    let rate = crate::channel::slot_metrics(&h_uav, &h_target, &beams, r).sum_rate_bps_hz;
+    Err(if rate.is_finite() { rate } else { 0.0 })
+}
+
+/// A window's score ([`window_score`]): the sets that miss Γ_min, and then the product of
+/// Π(1 + SINR) over the sets (none missed) or the sum of the sets' sum rates (some missed).
+#[derive(Clone, Copy, PartialEq)]
+struct WindowScore {
+    missed: u8,
+    value: f32,
+}
+
+impl WindowScore {
+    /// Fewer sets that miss Γ_min, then the higher value: the optimiser's order (its score
+    /// puts a pose that misses below every one that meets).
+    fn beats(&self, other: &Self) -> bool {
+        self.missed < other.missed || (self.missed == other.missed && self.value > other.value)
+    }
 }
 
 /// The distinct active sets of the window from `first` (its first, middle and last slot, as
@@ -113,16 +140,29 @@ fn window_sets(s: &Scenario, first: usize, period: usize) -> ([ActiveUavs; 3], u
     (sets, n)
 }
 
-/// The product of [`score`] over `sets` (the sum of their sum rates' order); `None` where
-/// one misses Γ_min; 1 with no set (no UAV to serve: every pose ties, and keeping wins).
-fn window_score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], sets: &[ActiveUavs]) -> Option<f32> {
-    sets.iter().try_fold(1.0f32, |acc, set| score(s, pose, uav_m, *set).map(|sc| acc * sc))
+/// [`score`] over `sets`: how many miss Γ_min, and the product of Π(1 + SINR) (none missed:
+/// the sum of their sum rates' order) or the sum of the sets' sum rates in bit/s/Hz (some
+/// missed); a product of 1 with no set (no UAV to serve: every pose ties, and keeping wins).
+fn window_score(s: &Scenario, pose: &Pose, uav_m: &[Vec3; UAVS], sets: &[ActiveUavs]) -> WindowScore {
+    let (mut product, mut rate_sum, mut missed) = (1.0f32, 0.0f32, 0u8);
+    for set in sets {
+        match score(s, pose, uav_m, *set) {
+            Ok(p) => {
+                product *= p;
+                rate_sum += libm::log2f(p);
+            }
+            Err(rate) => {
+                missed += 1;
+                rate_sum += rate;
+            }
+        }
+    }
+    WindowScore { missed, value: if missed == 0 { product } else { rate_sum } }
 }
 
 impl PosePlan {
     /// The plan of the mission in `s` for a controller of `scheme` (module docs); `None`
-    /// without hover stations (a scenario with no hover layout) or where the first decision
-    /// has no pose that meets Γ_min.
+    /// without hover stations (a scenario with no hover layout).
     pub fn for_mission(s: &Scenario, scheme: Scheme) -> Option<Self> {
         let stations = slot::mission_stations(s)?;
         let period = s.sixdma_period_slots.max(1);
@@ -133,21 +173,20 @@ impl PosePlan {
             let active = s.active_at(d * period);
             let (sets, n_sets) = window_sets(s, d * period, period);
             let sets = &sets[..n_sets];
-            let mut best = window_score(s, &pose, &stations, sets).map(|sc| (sc, pose));
+            let mut best = (window_score(s, &pose, &stations, sets), pose);
             if !sets.is_empty() {
                 for i in 0..GRID_ACTIONS {
                     let c = slot::shield_sixdma_guarding(s, scheme, &pose, &stations, &[], &grid_action(i));
                     if c.shield.has(ShieldReport::FALLBACK) || c.pose == pose {
                         continue;
                     }
-                    if let Some(sc) = window_score(s, &c.pose, &stations, sets)
-                        && best.is_none_or(|(b, _)| sc > b)
-                    {
-                        best = Some((sc, c.pose));
+                    let sc = window_score(s, &c.pose, &stations, sets);
+                    if sc.beats(&best.0) {
+                        best = (sc, c.pose);
                     }
                 }
             }
-            let Some((_, next)) = best else { break };
+            let next = best.1;
             plan.poses[d] = next;
             plan.active[d] = active.bits();
             plan.n = d as u8 + 1;

@@ -49,9 +49,46 @@ fn a_site_mission_is_planned_within_the_pose_limits_and_within_reach_of_gamma() 
     assert!(plan.pose(plan.len()).is_none());
     // Without hover stations there is nothing to plan for.
     assert!(PosePlan::for_mission(&Scenario { hover_layout_m: None, ..s }, Scheme::Proposed).is_none());
-    // Where no pose reaches Γ_min, no plan.
-    let out_of_reach = Scenario { limits: sixdma_core::constraints::Limits { sensing_snr_min: 1e12, ..s.limits }, ..s };
-    assert!(PosePlan::for_mission(&out_of_reach, Scheme::Proposed).is_none());
+}
+
+/// The sum rate at the stations of what the controller sends from the neutral closed form
+/// at `pose` when Γ_min is out of reach: every watt along the sensing direction to the UAV
+/// that gains most (the sensing guard's last resort).
+fn out_of_reach_rate_at_stations(s: &Scenario, pose: &sixdma_core::geometry::Pose) -> f32 {
+    let stations = sixdma_core::slot::mission_stations(s).unwrap();
+    let array = sixdma_core::geometry::PlacedArray::new(pose, &s.elements_local_m);
+    let (h_uav, h_target) = sixdma_core::slot::model_channels(s, &array, &stations);
+    let mut beams = sixdma_core::beam_head::structured_beams(&[0.0; sixdma_core::beam_head::HEAD_PARAMS], &h_uav);
+    let power: f32 = beams.as_flattened().iter().map(|c| c.norm_sqr()).sum();
+    let scale = (s.limits.tx_power_w_max / power).sqrt();
+    beams.as_flattened_mut().iter_mut().for_each(|c| *c *= scale);
+    let (noise, gamma) = (s.radio.noise_sense_w, s.limits.sensing_snr_min);
+    sixdma_core::shield::guard_sensing_serving(&mut beams, &h_uav, &h_target, None, noise, gamma);
+    let m = sixdma_core::channel::slot_metrics(&h_uav, &h_target, &beams, &s.radio);
+    assert!(m.sensing_snr_mean < gamma, "Γ_min is in reach");
+    m.sum_rate_bps_hz
+}
+
+/// Where no pose reaches Γ_min (the nominal missions at 10 mW; the optimiser misses it too),
+/// the plan still covers every decision, within the limits, and chooses as the optimiser
+/// does there: the rate of what the guard sends, which no decision lowers.
+#[test]
+fn out_of_reach_of_gamma_the_plan_serves_what_the_guard_sends() {
+    let s = Scenario::paper_default();
+    let low = Scenario { limits: sixdma_core::constraints::Limits { tx_power_w_max: 0.010, ..s.limits }, ..s };
+    let plan = PosePlan::for_mission(&low, Scheme::Proposed).expect("a plan out of Γ_min's reach too");
+    assert_eq!(plan.len(), s.slots.div_ceil(s.sixdma_period_slots));
+    let mut previous = low.rest_pose;
+    let rest_rate = out_of_reach_rate_at_stations(&low, &previous);
+    for d in 0..plan.len() {
+        let pose = plan.pose(d).unwrap();
+        assert_eq!(check_rotation(&previous.rotation_rad, &pose.rotation_rad, &s.limits.rotation), None, "decision {d}");
+        assert_eq!(check_reach(&previous.center_m, &pose.center_m, &s.limits.reach), None, "decision {d}");
+        let (before, after) = (out_of_reach_rate_at_stations(&low, &previous), out_of_reach_rate_at_stations(&low, pose));
+        assert!(after >= before, "decision {d} lowers the rate: {before} → {after}");
+        previous = *pose;
+    }
+    assert!(out_of_reach_rate_at_stations(&low, &previous) > rest_rate, "the plan gains nothing on the rest pose");
 }
 
 #[test]
