@@ -1,7 +1,8 @@
-//! Puts memory.x where link.x finds it, embeds the weight directory named by
-//! SIXDMA_FW_WEIGHTS (uav0.blob … uav3.blob, beam.blob, sixdma.blob; see docs/weight-blob.md),
-//! and writes the run's configuration (SIXDMA_FW_NUMERIC = fixed | f32, SIXDMA_FW_SEED,
-//! SIXDMA_FW_EPISODES). `cargo xtask qemu` sets them.
+//! Writes memory.x from part.toml (the part's one owner of its figures), embeds the weight
+//! directory named by SIXDMA_FW_WEIGHTS (uav0.blob … uav3.blob, beam.blob, sixdma.blob; see
+//! docs/weight-blob.md), and writes the build's configuration (SIXDMA_FW_NUMERIC = fixed |
+//! f32; for the plant image SIXDMA_FW_SEED, SIXDMA_FW_EPISODES, …). `cargo xtask qemu` and
+//! `cargo xtask hil` set them.
 
 use std::env;
 use std::fs;
@@ -17,18 +18,66 @@ fn fail(message: &str) -> ! {
     exit(1)
 }
 
+/// `key = value` lines of part.toml (`#` comments; `_` in numbers; `0x` hex; quoted strings).
+fn part_value(text: &str, key: &str) -> String {
+    for line in text.lines() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if let Some((k, v)) = line.split_once('=')
+            && k.trim() == key
+        {
+            return v.trim().trim_matches('"').replace('_', "");
+        }
+    }
+    fail(&format!("part.toml has no `{key}`"))
+}
+
+fn part_u64(text: &str, key: &str) -> u64 {
+    let v = part_value(text, key);
+    let parsed = match v.strip_prefix("0x") {
+        Some(hex) => u64::from_str_radix(hex, 16),
+        None => v.parse(),
+    };
+    parsed.unwrap_or_else(|_| fail(&format!("part.toml: `{key}` = `{v}` is not an integer")))
+}
+
 fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").unwrap_or_else(|| fail("OUT_DIR is not set")));
-    fs::copy("memory.x", out.join("memory.x")).unwrap_or_else(|e| fail(&format!("memory.x: {e}")));
-    // cortex-m-rt's `device` link.x includes device.x for the interrupt handlers' weak
-    // aliases; the firmware claims none (every vector is DefaultHandler), so it is empty.
-    fs::write(out.join("device.x"), "/* no device interrupt handlers: see __INTERRUPTS */\n")
-        .unwrap_or_else(|e| fail(&format!("device.x: {e}")));
+    let part = fs::read_to_string("part.toml").unwrap_or_else(|e| fail(&format!("part.toml: {e}")));
+    let memory = format!(
+        "/* Written by build.rs from part.toml ({name}). The stack is the top of RAM. */\n\
+         MEMORY\n{{\n  FLASH  : ORIGIN = {fo:#010x}, LENGTH = {fl}\n  RAM    : ORIGIN = {ro:#010x}, LENGTH = {rl}\n  CCMRAM : ORIGIN = {co:#010x}, LENGTH = {cl}\n}}\n",
+        name = part_value(&part, "name"),
+        fo = part_u64(&part, "flash_origin"),
+        fl = part_u64(&part, "flash_bytes"),
+        ro = part_u64(&part, "ram_origin"),
+        rl = part_u64(&part, "ram_bytes"),
+        co = part_u64(&part, "ccm_origin"),
+        cl = part_u64(&part, "ccm_bytes"),
+    );
+    fs::write(out.join("memory.x"), memory).unwrap_or_else(|e| fail(&format!("memory.x: {e}")));
     println!("cargo:rustc-link-search={}", out.display());
-    println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed=part.toml");
     println!("cargo:rerun-if-changed=build.rs");
+    let part_rs = format!(
+        "/// The part's core clock (part.toml `core_clock_hz`).\npub const CORE_CLOCK_HZ: u32 = {};\n\
+         /// The controller's UART rate (part.toml `uart_baud`).\npub const UART_BAUD: u32 = {};\n\
+         /// The cost model's cycles per instruction, in tenths (part.toml `cycles_per_insn`).\npub const CPI_TENTHS: u32 = {};\n",
+        part_u64(&part, "core_clock_hz"),
+        part_u64(&part, "uart_baud"),
+        (part_value(&part, "cycles_per_insn").parse::<f64>().unwrap_or_else(|_| fail("part.toml: cycles_per_insn is not a number")) * 10.0)
+            .round() as u32,
+    );
+    fs::write(out.join("part.rs"), part_rs).unwrap_or_else(|e| fail(&format!("part.rs: {e}")));
 
-    for var in ["SIXDMA_FW_WEIGHTS", "SIXDMA_FW_NUMERIC", "SIXDMA_FW_SEED", "SIXDMA_FW_EPISODES", "SIXDMA_FW_TRAFFIC", "SIXDMA_FW_TARGETS", "SIXDMA_FW_PMAX_MW"] {
+    for var in [
+        "SIXDMA_FW_WEIGHTS",
+        "SIXDMA_FW_NUMERIC",
+        "SIXDMA_FW_SEED",
+        "SIXDMA_FW_EPISODES",
+        "SIXDMA_FW_TRAFFIC",
+        "SIXDMA_FW_TARGETS",
+        "SIXDMA_FW_PMAX_MW",
+    ] {
         println!("cargo:rerun-if-env-changed={var}");
     }
     let dir = env::var_os("SIXDMA_FW_WEIGHTS")
@@ -102,6 +151,8 @@ fn main() {
     let config = format!(
         "/// Forward pass of this build (SIXDMA_FW_NUMERIC), fixed at compile time.\n\
          pub const PASS: sixdma_core::controller::{mode} = sixdma_core::controller::{mode};\n\
+         /// The pass is Q16.16.\n\
+         pub const NUMERIC_FIXED: bool = {fixed};\n\
          /// Plant seed of the episode (SIXDMA_FW_SEED).\n\
          pub const SEED: u64 = {seed};\n\
          /// Episodes to run, plant seeds SEED, SEED+1, … (SIXDMA_FW_EPISODES).\n\
@@ -111,7 +162,8 @@ fn main() {
          /// The targets instead of the shipped ones (SIXDMA_FW_TARGETS).\n\
          pub const TARGETS_M: Option<&[[f32; 3]]> = {targets};\n\
          /// P_max in mW instead of the shipped one (SIXDMA_FW_PMAX_MW).\n\
-         pub const PMAX_MW: Option<f32> = {pmax};\n"
+         pub const PMAX_MW: Option<f32> = {pmax};\n",
+        fixed = mode == "FixedPass",
     );
     fs::write(out.join("config.rs"), config).unwrap_or_else(|e| fail(&format!("config.rs: {e}")));
 }

@@ -21,6 +21,7 @@ pub const DISTANCE_M_MIN: f32 = 1e-3;
 
 /// Element radiation pattern.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum ElementPattern {
     /// The paper's model: unit field gain in every direction.
     #[default]
@@ -47,6 +48,7 @@ impl ElementPattern {
 
 /// Radio parameters of a scenario.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RadioParams {
     /// Carrier wavelength λ in metres.
     pub wavelength_m: f32,

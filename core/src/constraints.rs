@@ -214,6 +214,7 @@ pub(crate) fn clamp_checked(x: f32, lo: f32, hi: f32) -> Option<f32> {
 
 /// Axis-aligned box, e.g. the flight area with its altitude bounds.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Aabb {
     /// Lower corner.
     pub min_m: Vec3,
@@ -247,6 +248,7 @@ impl Aabb {
 /// What θ_max bounds: the change per 6DMA update, the angle from the rest orientation, or
 /// both. An unbounded side is `f32::INFINITY`.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RotationLimit {
     /// Largest change of each rotation angle per update.
     pub step_rad_max: f32,
@@ -261,6 +263,7 @@ pub struct RotationLimit {
 /// between `length_m_min` and `length_m_max`. Each update moves the centre by at most
 /// `step_m_max`.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RodReach {
     /// Hinge point of the rod.
     pub pivot_m: Vec3,
@@ -374,6 +377,7 @@ pub fn any_perpendicular(v: &Vec3) -> Vec3 {
 
 /// The bounds of problem (P1) the controller must respect.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Limits {
     /// Δt: duration of one slot.
     pub slot_s: f32,

@@ -217,6 +217,7 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
 
 /// How an actor's inference went.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum InferenceStatus {
     /// The action is the actor's finite output.
     Ok,
@@ -818,6 +819,7 @@ impl SlotHooks for NoHooks {}
 
 /// One UAV's position as the device knows it (telemetry).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct UavFix {
     /// Position in metres, in the scenario's frame; NaN when the device has none.
     pub position_m: Vec3,
@@ -835,6 +837,7 @@ impl UavFix {
 /// Channel estimates in √W-normalised amplitude (the units of [`crate::channel`]), one row
 /// per receiver: the UAVs, then the targets.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Csi {
     /// h_m, one row per UAV.
     pub uav: [[C32; ANTENNAS]; UAVS],
@@ -863,6 +866,7 @@ pub struct SlotInput {
 
 /// Where a UAV's position came from this slot.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum TelemetryStatus {
     /// A finite fix of age 0.
     Fresh,
@@ -904,6 +908,7 @@ impl TelemetryStatus {
 
 /// Where the slot's CSI came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum CsiSource {
     /// Computed from the positions and the pose (the device had no estimate).
     Computed,
@@ -920,6 +925,7 @@ pub enum CsiSource {
 
 /// What the controller made of its inputs: telemetry per UAV, the CSI, the encoder.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct InputReport {
     /// Per UAV, where its position came from.
     pub telemetry: [TelemetryStatus; UAVS],
@@ -1382,6 +1388,7 @@ pub struct PoseDecision {
 
 /// The layer-2 decision of a slot: what the agents read and proposed, and the commands.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Layer2Decision {
     /// The UAV positions the controller decided on (fixes or estimates).
     pub positions_m: [Vec3; UAVS],

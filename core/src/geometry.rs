@@ -50,6 +50,7 @@ pub fn normal_of(angles_rad: [f32; 3]) -> Vec3 {
 
 /// Position of the surface centre and its array rotation vector.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Pose {
     /// Surface centre `p_a`, metres.
     pub center_m: Vec3,

@@ -20,6 +20,9 @@
 //! With feature `sim` (default): `env`, the MDP (the simulated plant, for the trainer and the
 //! simulations), and `sim`, one slot of the controller against it, its audit and its trace.
 //! The controller's modules never import them (`cargo xtask ci` checks).
+//!
+//! With feature `wire`: [`wire`], the UART frames between the plant and the controller-only
+//! image (serde for the scenario and the slot's inputs and decisions, feature `serde`).
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -49,6 +52,8 @@ pub mod pose_plan;
 pub mod presence;
 pub mod rng;
 pub mod scenario;
+#[cfg(feature = "serde")]
+mod serde_array;
 pub mod shield;
 #[cfg(feature = "sim")]
 pub mod sim;
@@ -56,6 +61,8 @@ pub mod slot;
 #[cfg(feature = "uav-stations")]
 pub mod stations;
 pub mod trig;
+#[cfg(feature = "wire")]
+pub mod wire;
 
 pub use channel::{C32, ElementPattern, RadioParams};
 pub use geometry::{Mat3, Pose, Vec3};

@@ -126,6 +126,7 @@ impl UavLayout {
 
 /// Reward and penalty weights of eq. (26).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RewardWeights {
     /// δ1: penalty when the UAV agents propose a move that breaks d_min.
     pub collision: f32,
@@ -144,6 +145,7 @@ pub struct RewardWeights {
 
 /// Everything a run needs besides the policy.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Scenario {
     /// Wavelength, noise powers and element pattern.
     pub radio: RadioParams,

@@ -21,6 +21,7 @@ use crate::geometry::{PlacedArray, Pose, Vec3, front_margin_m, normal_of};
 
 /// What the shield had to do, as bit flags.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ShieldReport(pub u16);
 
 impl ShieldReport {

@@ -26,16 +26,19 @@ pub fn csi_scale(wavelength_m: f32) -> f32 {
 
 /// Layer-2 observations.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Observation {
     /// o_m per UAV agent: positions normalised ([`normalise_position`]), t = k/K.
     pub uav: [[f32; OBS_UAV]; UAVS],
     /// o_beam: the scaled, phase-turned CSI rows (UAVs, then targets) as real and imaginary parts.
+    #[cfg_attr(feature = "serde", serde(with = "crate::serde_array"))]
     pub beam: [f32; OBS_BEAM],
 }
 
 /// Layer-2 actions, each entry in [-1, 1] (values outside are clipped; NaN goes to the
 /// shield's safe action).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Layer2Action {
     /// a_m per UAV agent: direction (3) and speed.
     pub uav: [[f32; ACT_UAV]; UAVS],
@@ -45,6 +48,7 @@ pub struct Layer2Action {
 
 /// Layer-2 commands after the shield: what the actuators receive for one slot.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Layer2Command {
     /// Transmit beams in √W, one row per UAV.
     pub beams: [[C32; ANTENNAS]; UAVS],
@@ -60,6 +64,7 @@ pub struct Layer2Command {
 
 /// A 6DMA command after the shield.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SixDmaCommand {
     /// The shielded pose.
     pub pose: Pose,

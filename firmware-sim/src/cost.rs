@@ -284,9 +284,9 @@ pub struct Timing {
 
 impl Default for Timing {
     fn default() -> Self {
-        // A 168 MHz Cortex-M4F (STM32F4 class), CPI 1.5: a pessimistic figure for code that
-        // streams weights out of flash through a 5-wait-state bus with a prefetch buffer.
-        Timing { period_us: 10_000.0, budget_fraction: 0.10, cpu_hz: 168e6, cycles_per_insn: 1.5 }
+        // The part's clock and CPI (firmware/part.toml); the paper's 100 Hz loop, 10 % of it.
+        let part = crate::part::Part::shipped();
+        Timing { period_us: 10_000.0, budget_fraction: 0.10, cpu_hz: part.core_clock_hz, cycles_per_insn: part.cycles_per_insn }
     }
 }
 

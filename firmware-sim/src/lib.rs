@@ -8,11 +8,15 @@
 //! - [`cost`]: the instruction cost model and the budget;
 //! - [`faults`]: faults injected by seed (telemetry, CSI, actuator, a bad blob);
 //! - [`report`]: the end-of-run report and the latency table;
-//! - [`campaign`]: seeded random fault campaigns, their replay and shrinking.
+//! - [`campaign`]: seeded random fault campaigns, their replay and shrinking;
+//! - [`hil`]: hardware in the loop, the plant here and the controller on a device, over frames;
+//! - [`part`]: the part's figures (firmware/part.toml).
 
 pub mod campaign;
 pub mod cost;
 pub mod faults;
+pub mod hil;
+pub mod part;
 pub mod report;
 pub mod scheduler;
 pub mod weights;

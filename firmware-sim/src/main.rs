@@ -7,6 +7,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod hil_cmd;
+
 use firmware_sim::campaign::{self, Campaign};
 use firmware_sim::cost::Timing;
 use firmware_sim::faults::{FaultKind, parse_schedule};
@@ -30,6 +32,8 @@ commands:
                  the golden traces
   export-random  write a random weight directory (uav0.blob … beam.blob, sixdma.blob)
   campaign       a seeded random fault campaign (`cargo xtask sim --campaign N` comes here)
+  hil            hardware in the loop: the plant here, the controller on the device (`cargo
+                 xtask hil` comes here), its trace against the host's own run
 
 run options:
   --weights DIR        weight blob directory (default: random weights)
@@ -77,6 +81,17 @@ campaign options:
   prints `campaign: N episodes, F faults, R responses, V hard violations, P panics`, slots
   per second and the faults by kind; exit 1 on any V, P, early stop or replay difference,
   after shrinking the first failures to replay commands
+
+hil options (besides the run options --weights, --numeric, --seed, --episodes, --traffic,
+--targets, --pmax-mw, --fault, --fault-seed, --trace):
+  --elf IMAGE              the controller-only image, run on QEMU's netduinoplus2 (STM32F405)
+                           with USART1 on QEMU's stdio; --weights must be the blobs it embeds
+  --loopback               the device's responder in this process instead (no QEMU)
+  --fault-schedule SPEC    faults at explicit slots, KIND[:K]@ONSET#TARGET,…
+  --replay-campaign S:E    campaign S's episode E (its instance, plant seed and schedule);
+                           --presence as the campaign had it; the image must hold its weights
+  --malformed              first send one frame of each kind the device must refuse
+  --timeout-s T            wall seconds the device may take for one reply (default 60)
 
 export-random options:
   --out DIR  --weights-seed W  --storage f32|q16  --scheme NAME
@@ -497,6 +512,7 @@ fn main() -> ExitCode {
         "check-golden" => cmd_check_golden(args),
         "export-random" => cmd_export_random(args),
         "campaign" => cmd_campaign(args),
+        "hil" => hil_cmd::cmd_hil(args),
         other => Err(usage(format!("unknown command `{other}`\n\n{HELP}"))),
     };
     match result {

@@ -1,6 +1,7 @@
-//! `cargo xtask sim` (the firmware simulation) and `cargo xtask qemu` (the firmware on a
-//! Cortex-M4 under QEMU, checked bit for bit against the simulation). No dependencies: the
-//! ELF section table and firmware/limits.toml are read by hand.
+//! `cargo xtask sim` (the firmware simulation) and `cargo xtask qemu` (the development image,
+//! controller and plant together, on QEMU's STM32F405, checked bit for bit against the
+//! simulation). No dependencies: the ELF section table, firmware/part.toml and
+//! firmware/limits.toml are read by hand.
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -13,14 +14,46 @@ use crate::{cargo, root, run};
 const FIRMWARE_TARGET: &str = "thumbv7em-none-eabihf";
 /// The instruction cost of `@calib`'s loop: 100 000 iterations of `subs; bne`.
 const CALIB_INSN: u64 = 200_000;
-/// Under `-icount shift=0` one instruction is 1 ns; the AN386's SysTick runs at 25 MHz.
-const INSN_PER_TICK_EXPECTED: f64 = 40.0;
-/// The targets for the six agents and the shields in one slot: Q16.16 ≤ 200k instructions; f32
-/// the 1 ms budget at 168 MHz and CPI 1.5 (the cost model's default part).
-const CONTROLLER_INSN_TARGET: u64 = 200_000;
-const CONTROLLER_INSN_TARGET_F32: u64 = 112_000;
+/// The QEMU machine of the part (firmware/part.toml): the STM32F405RGT6 of a Netduino Plus 2.
+pub const QEMU_MACHINE: &str = "netduinoplus2";
 
-fn sim_command(args: &[&str]) -> Command {
+/// firmware/part.toml's `key = value` lines (strings unquoted, `_` dropped from numbers).
+pub fn read_part() -> Result<BTreeMap<String, String>, String> {
+    let path = root().join("firmware/part.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| l.split('#').next()?.split_once('='))
+        .map(|(k, v)| (k.trim().to_string(), v.trim().trim_matches('"').replace('_', "")))
+        .collect())
+}
+
+/// A number of part.toml.
+pub fn part_number(part: &BTreeMap<String, String>, key: &str) -> Result<f64, String> {
+    let v = part.get(key).ok_or_else(|| format!("firmware/part.toml has no `{key}`"))?;
+    match v.strip_prefix("0x") {
+        Some(hex) => u64::from_str_radix(hex, 16).map(|n| n as f64).ok(),
+        None => v.parse().ok(),
+    }
+    .ok_or_else(|| format!("firmware/part.toml: `{key}` = `{v}` is not a number"))
+}
+
+/// Instructions per SysTick tick under `-icount shift=0` (1 ns each): SysTick counts the
+/// part's core clock, which QEMU's model fixes at the part's 168 MHz.
+pub fn insn_per_tick() -> Result<f64, String> {
+    Ok(1e9 / part_number(&read_part()?, "core_clock_hz")?)
+}
+
+/// The 1 ms compute budget in instructions: the part's clock at its CPI.
+pub fn budget_insn() -> Result<u64, String> {
+    let part = read_part()?;
+    Ok((part_number(&part, "core_clock_hz")? * 1e-3 / part_number(&part, "cycles_per_insn")?).round() as u64)
+}
+
+/// Q16.16's target per slot (issue 10): 200 000 instructions.
+const CONTROLLER_INSN_TARGET: u64 = 200_000;
+
+pub(crate) fn sim_command(args: &[&str]) -> Command {
     let mut cmd = cargo();
     cmd.args(["run", "--quiet", "--release", "-p", "sixdma-firmware-sim", "--bin", "firmware-sim", "--"]).args(args);
     cmd
@@ -44,30 +77,30 @@ pub fn sim(args: &[String]) -> Result<(), String> {
     run("firmware-sim run", cmd)
 }
 
-struct QemuOptions {
-    numerics: Vec<&'static str>,
-    seed: u64,
-    episodes: u32,
-    weights: Option<PathBuf>,
+pub(crate) struct QemuOptions {
+    pub(crate) numerics: Vec<&'static str>,
+    pub(crate) seed: u64,
+    pub(crate) episodes: u32,
+    pub(crate) weights: Option<PathBuf>,
     /// Beam head of the random weights (`direct` or `structured`), when `weights` is None.
-    beam_head: String,
+    pub(crate) beam_head: String,
     /// Build the image with observation layout 4 (feature `uav-stations`).
-    uav_stations: bool,
+    pub(crate) uav_stations: bool,
     /// Build the image with observation layout 5 (feature `beam-correlation`).
-    beam_correlation: bool,
+    pub(crate) beam_correlation: bool,
     /// Run the episodes with `Scenario::traffic_windows` (UAVs join and leave).
-    traffic: bool,
+    pub(crate) traffic: bool,
     /// The targets instead of the shipped ones (`x,y,z;…`, metres): a campaign episode's.
-    targets: Option<String>,
+    pub(crate) targets: Option<String>,
     /// P_max in mW instead of the shipped one.
-    pmax_mw: Option<String>,
+    pub(crate) pmax_mw: Option<String>,
     /// Print the `N` functions that execute the most instructions (a second QEMU run with
     /// `-d in_asm,exec,nochain`, `crate::profile`).
-    profile: Option<usize>,
-    timeout_s: u64,
+    pub(crate) profile: Option<usize>,
+    pub(crate) timeout_s: u64,
 }
 
-fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
+pub(crate) fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
     let mut o = QemuOptions {
         numerics: vec!["fixed", "f32"],
         seed: 42,
@@ -123,7 +156,7 @@ fn parse_qemu_args(args: &[String]) -> Result<QemuOptions, String> {
 
 /// The host run's options for the instance the image plays (what the build's SIXDMA_FW_TRAFFIC,
 /// SIXDMA_FW_TARGETS and SIXDMA_FW_PMAX_MW give the firmware), so both play the same one.
-fn instance_args(o: &QemuOptions, cmd: &mut Command) {
+pub(crate) fn instance_args(o: &QemuOptions, cmd: &mut Command) {
     if o.traffic {
         cmd.arg("--traffic");
     }
@@ -135,7 +168,7 @@ fn instance_args(o: &QemuOptions, cmd: &mut Command) {
     }
 }
 
-fn target_dir() -> PathBuf {
+pub(crate) fn target_dir() -> PathBuf {
     match std::env::var_os("CARGO_TARGET_DIR") {
         Some(d) => {
             let d = PathBuf::from(d);
@@ -146,13 +179,13 @@ fn target_dir() -> PathBuf {
     }
 }
 
-fn qemu_version() -> Result<String, String> {
+pub fn qemu_version() -> Result<String, String> {
     match Command::new("qemu-system-arm").arg("--version").output() {
         Ok(out) if out.status.success() => Ok(String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or("qemu-system-arm").to_string()),
         Ok(out) => Err(format!("qemu-system-arm --version failed ({})", out.status)),
         Err(e) => Err(format!(
             "qemu-system-arm not found ({e}): install it (Debian: `apt-get update && apt-get install -y qemu-system-arm`); \
-             `cargo xtask qemu` runs the firmware on its mps2-an386 machine"
+             `cargo xtask qemu` and `hil` run the firmware on its netduinoplus2 machine (STM32F405)"
         )),
     }
 }
@@ -160,7 +193,7 @@ fn qemu_version() -> Result<String, String> {
 /// Runs QEMU on the ELF, killing it after `timeout`. Returns (exit status code, stdout, stderr).
 fn run_qemu(elf: &Path, timeout: Duration, extra: &[&str]) -> Result<(i32, String, String), String> {
     let mut child = Command::new("qemu-system-arm")
-        .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
+        .args(["-machine", QEMU_MACHINE, "-nographic"])
         .args(["-semihosting-config", "enable=on,target=native", "-icount", "shift=0"])
         .args(extra)
         .arg("-kernel")
@@ -284,7 +317,7 @@ pub fn elf_sizes(bytes: &[u8]) -> Result<ElfSizes, String> {
 }
 
 /// `key = integer` lines of firmware/limits.toml (comments with `#`).
-fn read_limits(path: &Path) -> Result<BTreeMap<String, u64>, String> {
+pub(crate) fn read_limits(path: &Path) -> Result<BTreeMap<String, u64>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut limits = BTreeMap::new();
     for (n, line) in text.lines().enumerate() {
@@ -300,7 +333,7 @@ fn read_limits(path: &Path) -> Result<BTreeMap<String, u64>, String> {
     Ok(limits)
 }
 
-fn limit(limits: &BTreeMap<String, u64>, key: &str) -> Result<u64, String> {
+pub(crate) fn limit(limits: &BTreeMap<String, u64>, key: &str) -> Result<u64, String> {
     limits.get(key).copied().ok_or_else(|| format!("firmware/limits.toml has no `{key}`"))
 }
 
@@ -362,7 +395,7 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
         (false, true) => ",beam-correlation",
         (false, false) => "",
     };
-    build.arg(format!("{}-beam-head,uav-presence{layout}", o.beam_head));
+    build.arg(format!("{}-beam-head,uav-presence{layout},plant", o.beam_head)).args(["--bin", "sixdma-firmware"]);
     // The flags, whole (they replace firmware/.cargo/config.toml's, which a build by hand
     // uses): its linker script, and the checkout's path mapped to `.`, because the core's
     // panic locations are in flash with the path cargo gives rustc. Without the map the
@@ -385,7 +418,7 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
     let listing: Vec<String> = sizes.sections.iter().map(|(n, a, sz)| format!("{n}@{a:#x}={sz}")).collect();
     eprintln!("xtask: {tag} ELF sections: {}", listing.join(" "));
 
-    eprintln!("xtask: qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0 ({tag})");
+    eprintln!("xtask: qemu-system-arm -machine {QEMU_MACHINE} -icount shift=0 ({tag})");
     let (code, stdout, stderr) = run_qemu(&elf, Duration::from_secs(o.timeout_s), &[])?;
     std::fs::write(work.join(format!("qemu-{tag}.out")), &stdout).map_err(|e| e.to_string())?;
     if let Some(l) = stdout.lines().chain(stderr.lines()).find(|l| l.starts_with("@error") || l.starts_with("@panic")) {
@@ -478,10 +511,11 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
         return Err(format!("safe mode: {} @ticks lines from QEMU, {} cost lines from the host", ticks.len(), costs.len()));
     }
     let mut slot_max = 0;
+    let per_tick = insn_per_tick()?;
     for (t, c) in ticks.iter().zip(&costs) {
         let mut slot = 0;
         for st in CONTROLLER_STAGES {
-            let measured = t.get(st).copied().unwrap_or(0) * INSN_PER_TICK_EXPECTED as u64;
+            let measured = (t.get(st).copied().unwrap_or(0) as f64 * per_tick).round() as u64;
             slot += measured;
             price_check(st, t, measured, c.get(st).copied().unwrap_or(0))?;
         }
@@ -493,7 +527,7 @@ fn qemu_safe_mode(o: &QemuOptions, good: &Path, work: &Path) -> Result<u64, Stri
 /// The weights of the `numeric` image: `--weights` (a blob directory, or a run directory, whose
 /// `weights/` goes to the f32 image and `weights-q16/` to the fixed one), else random ones
 /// (seed 42) in that pass's own storage, written under `work`.
-fn weights_dir(o: &QemuOptions, numeric: &str, work: &Path) -> Result<PathBuf, String> {
+pub(crate) fn weights_dir(o: &QemuOptions, numeric: &str, work: &Path) -> Result<PathBuf, String> {
     let storage = if numeric == "fixed" { "q16" } else { "f32" };
     Ok(match &o.weights {
         Some(w) => {
@@ -531,7 +565,7 @@ fn trace_against_host(tag: &str, host_trace: &Path, stdout: &str, work: &Path) -
 /// The cost model's price of stage `st` in the slot of tick line `t` against what QEMU
 /// executed: never below it (±1 tick of quantisation), never above twice it (+4 000).
 fn price_check(st: &str, t: &BTreeMap<&str, u64>, measured: u64, model: u64) -> Result<(), String> {
-    let slack = INSN_PER_TICK_EXPECTED as u64;
+    let slack = insn_per_tick()?.ceil() as u64;
     let (e, k) = (t.get("e").unwrap_or(&0), t.get("k").unwrap_or(&0));
     if model + slack < measured {
         return Err(format!(
@@ -574,11 +608,14 @@ fn qemu_one(o: &QemuOptions, numeric: &'static str, work: &Path) -> Result<Measu
     // 2. The instruction clock.
     let calib = stdout.lines().find(|l| l.starts_with("@calib")).map(fields).ok_or("no @calib line")?;
     let ticks = *calib.get("ticks").ok_or("@calib without ticks")?;
-    let insn_per_tick = CALIB_INSN as f64 / ticks.max(1) as f64;
-    if (insn_per_tick - INSN_PER_TICK_EXPECTED).abs() > 0.05 {
-        return Err(format!("SysTick calibration: {insn_per_tick:.3} instructions per tick, expected 40 (-icount shift=0, 25 MHz)"));
+    let measured_per_tick = CALIB_INSN as f64 / ticks.max(1) as f64;
+    let per_tick = insn_per_tick()?;
+    if (measured_per_tick - per_tick).abs() > 0.01 {
+        return Err(format!(
+            "SysTick calibration: {measured_per_tick:.3} instructions per tick, expected {per_tick:.3} (-icount shift=0, the part's clock)"
+        ));
     }
-    let insn = |t: u64| t * INSN_PER_TICK_EXPECTED as u64;
+    let insn = |t: u64| (t as f64 * per_tick).round() as u64;
     // The FPU's root (core::fpu) against libm's on the device.
     let sqrt = stdout.lines().find(|l| l.starts_with("@sqrt")).map(fields).ok_or("no @sqrt line")?;
     match (sqrt.get("n"), sqrt.get("mismatches")) {
@@ -685,7 +722,7 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
     let safe_mode_insn = if o.numerics.contains(&"f32") { Some(qemu_safe_mode(&o, &weights_dir(&o, "f32", &work)?, &work)?) } else { None };
 
     println!(
-        "\nfirmware on QEMU mps2-an386 (Cortex-M4), {} episodes from seed {}, instructions by SysTick at -icount shift=0",
+        "\ndevelopment image (controller and plant) on QEMU {QEMU_MACHINE} (STM32F405), {} episodes from seed {}, instructions by SysTick at -icount shift=0",
         o.episodes, o.seed
     );
     println!(
@@ -739,7 +776,7 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
                 failures.push(format!("{} {name} {value} exceeds firmware/limits.toml's {max}", m.numeric));
             }
         }
-        let goal = if m.numeric == "f32" { CONTROLLER_INSN_TARGET_F32 } else { CONTROLLER_INSN_TARGET };
+        let goal = if m.numeric == "f32" { budget_insn()? } else { CONTROLLER_INSN_TARGET };
         let target = if m.insn_max <= goal { "met" } else { "MISSED (reported, not enforced)" };
         println!("target {:<5} six agents + shield <= {goal} insn per slot: max {}, {target}", m.numeric, m.insn_max);
     }

@@ -6,6 +6,7 @@ use std::process::{Command, ExitCode};
 
 mod figures;
 mod firmware;
+mod hil;
 mod profile;
 
 const EMBEDDED_TARGET: &str = "thumbv7em-none-eabihf";
@@ -32,7 +33,14 @@ tasks:
                 `sim --campaign N --campaign-seed S [--jobs J] [--weights DIR]` a seeded
                 random fault campaign, `sim --replay-campaign S:E [--fault-schedule SPEC]`
                 one of its episodes (both go to `firmware-sim campaign`)
-  qemu [ARGS]   the firmware on QEMU's mps2-an386 (Cortex-M4): its trace against the
+  hil [ARGS]    hardware in the loop: the controller-only image (the one you flash) on QEMU's
+                netduinoplus2 (STM32F405), driven over USART1 by the host's plant and fault
+                injector; its traces against the host's own run bit for bit, flash/RAM/worst
+                slot against firmware/limits.toml (the qemu options below, and --fault K,
+                --fault-seed F, --fault-schedule S, --replay-campaign S:E [--presence],
+                --malformed: first one frame of each kind the device must refuse)
+  qemu [ARGS]   the development image (controller and plant in one) on QEMU's netduinoplus2
+                (STM32F405): its trace against the
                 simulation's bit for bit, flash/RAM/instructions against firmware/limits.toml
                 (--numeric fixed|f32|both, --episodes N, --seed S, --weights DIR: blobs,
                 or a run directory whose weights/ and weights-q16/ go to each pass,
@@ -274,6 +282,7 @@ fn main() -> ExitCode {
         Some("figures") => figures::figures(&args[1..]),
         Some("sim") => firmware::sim(&args[1..]),
         Some("qemu") => firmware::qemu(&args[1..]),
+        Some("hil") => hil::hil(&args[1..]),
         Some("-h" | "--help" | "help") | None => {
             print!("{HELP}");
             Ok(())

@@ -1,7 +1,9 @@
-//! The 6DMA-ISAC controller on a Cortex-M4F, and the integration example of the controller
-//! API (docs/integration.md): loads the embedded weight blobs (verified like any flashed
-//! image; refused blobs put it in safe mode), then runs `EPISODES` episodes (default 1) of the
-//! slot loop against the simulated plant, which stands in for the sensors and actuators:
+//! The development image: the controller and the simulated plant in one image on the
+//! STM32F405 (QEMU's netduinoplus2), and the integration example of the controller API
+//! (docs/integration.md). Not the image you flash (that is `sixdma-controller`): it exists to
+//! count the controller's instructions against the host's trace. It loads the embedded
+//! weight blobs (refused blobs put it in safe mode), then runs `EPISODES` episodes of the
+//! slot loop against the plant, which stands in for the sensors and actuators:
 //!
 //! 1. sensors → `SlotInput` (telemetry, encoder, CSI when there is an estimate);
 //! 2. every T_r slots `decide_pose` → the positioner, then the encoder read again;
@@ -9,29 +11,29 @@
 //!
 //! It prints over semihosting:
 //! - the slot trace (the same text as the host's firmware-sim, written by the same code);
-//! - `@` lines for the host tooling: the SysTick calibration, SysTick ticks per stage of
-//!   every slot, and the stack's high-water mark.
+//! - `@` lines for the host tooling: the clock set-up, the SysTick calibration, SysTick
+//!   ticks per stage of every slot, and the stack's high-water mark.
 //!
 //! Instruction counting: under `qemu-system-arm -icount shift=0` every instruction advances
-//! virtual time by 1 ns, and SysTick (core clock, 25 MHz on the AN386 model) ticks every
-//! 40 ns, i.e. every 40 instructions. QEMU does not emulate the DWT cycle counter (CYCCNT
-//! reads 0), so SysTick it is; `@calib` runs a loop of a known instruction count so the
-//! host can check the 40.
+//! virtual time by 1 ns, and SysTick counts the model's 168 MHz core clock, so a tick is
+//! 1000/168 instructions. QEMU does not emulate the DWT cycle counter (CYCCNT reads 0), so
+//! SysTick it is; `@calib` runs a loop of a known instruction count so the host can check
+//! the rate.
 #![no_std]
 #![no_main]
 
 use core::fmt::Write;
 
-use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::{Peripherals, SYST};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hio};
-use sixdma_core::controller::{Controller, ControllerState, STAGES, SlotHooks, Stage, WeightBlobs, decide_layer2, decide_pose};
+use sixdma_core::controller::{Controller, ControllerState, Stage, decide_layer2, decide_pose};
 use sixdma_core::env::Env;
 use sixdma_core::scenario::Scenario;
 use sixdma_core::sim::{RunSummary, TraceWriter, finish_slot, measure, move_positioner};
-
-include!(concat!(env!("OUT_DIR"), "/config.rs"));
+use sixdma_firmware::board::Board;
+use sixdma_firmware::config::{EPISODES, PASS, PMAX_MW, SEED, TARGETS_M, TRAFFIC};
+use sixdma_firmware::{TickProbe, paint_stack, spin, stack_bytes_peak, weight_blobs};
 const _: () = assert!(
     match TARGETS_M {
         Some(t) => t.len() == sixdma_core::scenario::TARGETS,
@@ -39,30 +41,6 @@ const _: () = assert!(
     },
     "SIXDMA_FW_TARGETS must name exactly J targets"
 );
-
-unsafe extern "C" {
-    /// cortex-m-rt's handler of every vector nobody claims.
-    fn DefaultHandler();
-}
-
-/// The part's interrupt vectors (cortex-m-rt feature `device`): an STM32F401, the 256 KiB /
-/// 64 KiB part of memory.x, has 85 (stm32-rs's `stm32f4` PAC), not the 240 cortex-m-rt
-/// reserves without a device crate: 620 B of flash back. The firmware enables none.
-#[unsafe(link_section = ".vector_table.interrupts")]
-#[unsafe(no_mangle)]
-pub static __INTERRUPTS: [unsafe extern "C" fn(); 85] = [DefaultHandler; 85];
-
-/// 4-byte alignment for `include_bytes!`: aligned blobs take the actors' fast path
-/// (docs/weight-blob.md).
-#[repr(C, align(4))]
-struct Aligned<T: ?Sized>(T);
-
-macro_rules! blob {
-    ($name:literal) => {{
-        static BLOB: &Aligned<[u8]> = &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/", $name)));
-        &BLOB.0
-    }};
-}
 
 /// Semihosting output, one host call per line (or per full buffer).
 struct LineOut {
@@ -96,67 +74,6 @@ impl Write for LineOut {
     }
 }
 
-/// SysTick ticks per stage of one slot.
-struct TickProbe {
-    start: [u32; STAGES],
-    ticks: [u32; STAGES],
-}
-
-impl SlotHooks for TickProbe {
-    fn enter(&mut self, stage: Stage) {
-        self.start[stage.index()] = SYST::get_current();
-    }
-    fn exit(&mut self, stage: Stage) {
-        // SysTick counts down through 24 bits.
-        let now = SYST::get_current();
-        let i = stage.index();
-        self.ticks[i] = self.ticks[i].wrapping_add(self.start[i].wrapping_sub(now) & 0x00FF_FFFF);
-    }
-}
-
-/// `n` iterations of `subs; bne`: exactly 2n instructions.
-fn spin(n: u32) {
-    // SAFETY: a register-only countdown loop; touches no memory, no stack.
-    unsafe { core::arch::asm!("1:", "subs {0}, #1", "bne 1b", inout(reg) n => _, options(nomem, nostack)) };
-}
-
-const STACK_PAINT: u32 = 0x5AD3_A5C3;
-
-unsafe extern "C" {
-    /// End of .data/.bss (cortex-m-rt): the lowest address the stack may reach.
-    static mut _stack_end: u32;
-    /// Top of RAM: the initial stack pointer.
-    static mut _stack_start: u32;
-}
-
-fn stack_bounds() -> (usize, usize) {
-    (&raw const _stack_end as usize, &raw const _stack_start as usize)
-}
-
-/// Fills the unused stack below the current frame (with 256 bytes of slack) with a pattern.
-fn paint_stack() {
-    let (low, _) = stack_bounds();
-    let sp = cortex_m::register::msp::read() as usize;
-    let mut p = low;
-    while p + 4 <= sp.saturating_sub(256) {
-        // SAFETY: [low, sp - 256) is RAM between the statics and the live stack; nothing
-        // else owns it (no heap, no other threads, interrupts not yet enabled).
-        unsafe { core::ptr::write_volatile(p as *mut u32, STACK_PAINT) };
-        p += 4;
-    }
-}
-
-/// Bytes of stack ever used: from the top down to the lowest word no longer painted.
-fn stack_bytes_peak() -> usize {
-    let (low, high) = stack_bounds();
-    let mut p = low;
-    // SAFETY: reads of RAM in [low, high), which is always mapped.
-    while p < high && unsafe { core::ptr::read_volatile(p as *const u32) } == STACK_PAINT {
-        p += 4;
-    }
-    high - p
-}
-
 fn exit(ok: bool) -> ! {
     debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
     #[allow(clippy::empty_loop)]
@@ -184,14 +101,12 @@ fn panic(info: &core::panic::PanicInfo) -> ! {
 fn main() -> ! {
     paint_stack();
     let mut out = LineOut { host: hio::hstdout().ok(), buf: [0; 512], len: 0 };
-    let Some(mut p) = Peripherals::take() else {
+    let (Some(mut p), Some(dp)) = (Peripherals::take(), stm32f4::stm32f405::Peripherals::take()) else {
         let _ = writeln!(out, "@error peripherals already taken");
         exit(false)
     };
-    p.SYST.set_clock_source(SystClkSource::Core);
-    p.SYST.set_reload(0x00FF_FFFF);
-    p.SYST.clear_current();
-    p.SYST.enable_counter();
+    let board = Board::init(dp, &mut p.SYST);
+    let _ = writeln!(out, "@clock pll_locked={}", board.pll_locked as u8);
 
     let t0 = SYST::get_current();
     spin(100_000);
@@ -211,12 +126,7 @@ fn main() -> ! {
     }
     let _ = writeln!(out, "@sqrt n={n} mismatches={mismatches}");
 
-    let blobs = WeightBlobs {
-        // A shared UAV actor's four files are byte-identical: build.rs then embeds uav0.blob once.
-        uav: include!(concat!(env!("OUT_DIR"), "/uav_blobs.rs")),
-        beam: blob!("beam.blob"),
-        sixdma: blob!("sixdma.blob"),
-    };
+    let blobs = weight_blobs();
     let t0 = SYST::get_current();
     let loaded = Controller::load(&blobs, PASS);
     let t1 = SYST::get_current();
@@ -277,7 +187,7 @@ fn main() -> ! {
             let _ = writeln!(trace.inner_mut(), "@plan e={episode} ticks={} decisions={decisions}", t0.wrapping_sub(t1) & 0x00FF_FFFF);
         }
         while !env.done() {
-            let mut probe = TickProbe { start: [0; STAGES], ticks: [0; STAGES] };
+            let mut probe = TickProbe::new();
             let previous = *env.pose();
             // 1. Sensors: telemetry and the encoder (the CSI is computed from the positions).
             let mut input = measure(&env, false);

@@ -1,0 +1,425 @@
+//! Hardware in the loop: the plant and the fault injector here, the controller on a device
+//! (the controller-only image under QEMU, or a board), the two talking in frames
+//! ([`sixdma_core::wire`]) over a byte link, as over the part's UART.
+//!
+//! [`run`] plays the slots exactly as [`crate::scheduler::run`] does (the same measurements,
+//! taps, positioner and audit, in the same order), with each decision made by the device,
+//! so the two traces must be the same bit for bit. A [`Loopback`] link runs the device's
+//! [`Responder`] in this process: the protocol, tested without QEMU.
+
+use std::collections::VecDeque;
+use std::io::{Read, Write};
+use std::path::Path;
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::Duration;
+
+use sixdma_core::controller::{Controller, ControllerState, ForwardPass, STAGES, SlotHooks, Tap, sixdma_due};
+use sixdma_core::env::Env;
+use sixdma_core::sim::{RunSummary, TraceWriter, finish_slot, measure, move_positioner};
+use sixdma_core::wire::{
+    self, AfterMove, DeviceMessage, ENCODED_BYTES_MAX, FrameReader, HostMessage, Layer2Reply, NoClock, Pushed, Ready, Responder,
+    SlotInputFrame, WireError,
+};
+
+use crate::cost::SlotCost;
+use crate::faults::{FaultKind, FaultPlan, InjectedCounts};
+use crate::scheduler::SimConfig;
+
+/// A byte link to the device.
+pub trait Link {
+    /// Sends `bytes`.
+    fn send(&mut self, bytes: &[u8]) -> Result<(), String>;
+    /// The next byte from the device.
+    fn recv(&mut self) -> Result<u8, String>;
+}
+
+/// The controller-only image under QEMU's netduinoplus2 (STM32F405), its USART1 on QEMU's
+/// stdio chardev. The process is killed when the link is dropped.
+pub struct QemuLink {
+    child: Child,
+    stdin: ChildStdin,
+    rx: Receiver<Vec<u8>>,
+    pending: VecDeque<u8>,
+    timeout: Duration,
+}
+
+impl QemuLink {
+    /// Starts `qemu-system-arm -machine netduinoplus2 -icount shift=0` on `elf`; a reply that
+    /// takes longer than `timeout` (wall time) fails the run.
+    pub fn spawn(elf: &Path, timeout: Duration) -> Result<QemuLink, String> {
+        let mut child = Command::new("qemu-system-arm")
+            .args(["-machine", "netduinoplus2", "-display", "none", "-monitor", "none", "-icount", "shift=0"])
+            .args(["-chardev", "stdio,id=uart1,signal=off", "-serial", "chardev:uart1"])
+            .arg("-kernel")
+            .arg(elf)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .map_err(|e| format!("cannot start qemu-system-arm: {e} (Debian: apt-get install qemu-system-arm)"))?;
+        let stdin = child.stdin.take().ok_or("qemu: no stdin")?;
+        let mut stdout = child.stdout.take().ok_or("qemu: no stdout")?;
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            while let Ok(n) = stdout.read(&mut buf) {
+                if n == 0 || tx.send(buf[..n].to_vec()).is_err() {
+                    break;
+                }
+            }
+        });
+        Ok(QemuLink { child, stdin, rx, pending: VecDeque::new(), timeout })
+    }
+}
+
+impl Drop for QemuLink {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Link for QemuLink {
+    fn send(&mut self, bytes: &[u8]) -> Result<(), String> {
+        self.stdin.write_all(bytes).and_then(|()| self.stdin.flush()).map_err(|e| format!("qemu: write: {e}"))
+    }
+    fn recv(&mut self) -> Result<u8, String> {
+        loop {
+            if let Some(b) = self.pending.pop_front() {
+                return Ok(b);
+            }
+            match self.rx.recv_timeout(self.timeout) {
+                Ok(chunk) => self.pending.extend(chunk),
+                Err(RecvTimeoutError::Timeout) => return Err(format!("qemu: no reply within {} s", self.timeout.as_secs())),
+                Err(RecvTimeoutError::Disconnected) => return Err("qemu exited".into()),
+            }
+        }
+    }
+}
+
+/// The device's [`Responder`] in this process, behind the same frames.
+pub struct Loopback<'c, P: ForwardPass> {
+    responder: Responder<'c, P, NoClock>,
+    reader: FrameReader,
+    out: VecDeque<u8>,
+}
+
+impl<'c, P: ForwardPass> Loopback<'c, P> {
+    /// A device running `ctrl` (`None`: safe mode), which has sent its Ready frame.
+    pub fn new(ctrl: Option<&'c Controller<'c, P>>, fixed_point: bool) -> Self {
+        let mut link = Loopback { responder: Responder::new(ctrl, NoClock), reader: FrameReader::new(), out: VecDeque::new() };
+        let ready =
+            Ready { wire_version: wire::WIRE_VERSION, fixed_point, safe_mode: ctrl.is_none(), pll_locked: false, budget_timer_ticks: 0 };
+        link.reply(0, &DeviceMessage::Ready(ready));
+        link
+    }
+
+    fn reply(&mut self, seq: u32, message: &DeviceMessage) {
+        let mut buf = [0u8; ENCODED_BYTES_MAX];
+        let n = wire::encode(seq, message, &mut buf).expect("every device message fits a frame");
+        self.out.extend(&buf[..n]);
+    }
+
+    /// The controller's state (what a refused frame must leave alone).
+    pub fn state(&self) -> Option<&ControllerState> {
+        self.responder.state()
+    }
+}
+
+impl<P: ForwardPass> Link for Loopback<'_, P> {
+    fn send(&mut self, bytes: &[u8]) -> Result<(), String> {
+        for &b in bytes {
+            let (seq, reply) = match self.reader.push(b) {
+                Pushed::More => continue,
+                Pushed::Oversized => (0, DeviceMessage::Refused(wire::Refusal { error: WireError::Oversized, seq: 0 })),
+                Pushed::Frame(len) => self.responder.answer(self.reader.frame(len)),
+            };
+            self.reply(seq, &reply);
+        }
+        Ok(())
+    }
+    fn recv(&mut self) -> Result<u8, String> {
+        self.out.pop_front().ok_or_else(|| "loopback: no reply".to_string())
+    }
+}
+
+/// The host's end of the link: numbered requests, their replies.
+pub struct Device<L: Link> {
+    /// The byte link.
+    pub link: L,
+    seq: u32,
+    reader: FrameReader,
+    /// What the device said at boot.
+    pub ready: Ready,
+    /// Bytes sent and received, frames included.
+    pub bytes_sent: u64,
+    /// See `bytes_sent`.
+    pub bytes_received: u64,
+    /// The longest frame each way (encoded, with its delimiter).
+    pub frame_bytes_max: (usize, usize),
+}
+
+impl<L: Link> Device<L> {
+    /// Waits for the device's Ready frame.
+    pub fn connect(link: L) -> Result<Self, String> {
+        let mut d = Device {
+            link,
+            seq: 0,
+            reader: FrameReader::new(),
+            ready: Ready { wire_version: 0, fixed_point: false, safe_mode: true, pll_locked: false, budget_timer_ticks: 0 },
+            bytes_sent: 0,
+            bytes_received: 0,
+            frame_bytes_max: (0, 0),
+        };
+        match d.receive()? {
+            (_, DeviceMessage::Ready(r)) if r.wire_version == wire::WIRE_VERSION => d.ready = r,
+            (_, DeviceMessage::Ready(r)) => {
+                return Err(format!("device speaks wire version {}, the host {}", r.wire_version, wire::WIRE_VERSION));
+            }
+            (_, other) => return Err(format!("device: expected Ready at boot, got {other:?}")),
+        }
+        Ok(d)
+    }
+
+    fn receive(&mut self) -> Result<(u32, DeviceMessage), String> {
+        let mut n = 0usize;
+        loop {
+            let b = self.link.recv()?;
+            n += 1;
+            match self.reader.push(b) {
+                Pushed::More => {}
+                Pushed::Oversized => return Err("device: oversized reply".into()),
+                Pushed::Frame(len) => {
+                    self.bytes_received += n as u64;
+                    self.frame_bytes_max.1 = self.frame_bytes_max.1.max(n);
+                    return wire::decode::<DeviceMessage>(self.reader.frame(len)).map_err(|e| format!("device reply: {e}"));
+                }
+            }
+        }
+    }
+
+    /// Sends raw bytes (a test's malformed frame) and returns the reply.
+    pub fn send_raw(&mut self, bytes: &[u8]) -> Result<(u32, DeviceMessage), String> {
+        self.link.send(bytes)?;
+        self.receive()
+    }
+
+    /// The next sequence number [`Device::request`] will use.
+    pub fn next_seq(&self) -> u32 {
+        self.seq.wrapping_add(1)
+    }
+
+    /// Sends `message` with the next sequence number; the reply, which must echo it.
+    pub fn request(&mut self, message: &HostMessage) -> Result<DeviceMessage, String> {
+        self.seq = self.seq.wrapping_add(1);
+        let mut buf = [0u8; ENCODED_BYTES_MAX];
+        let n = wire::encode(self.seq, message, &mut buf).ok_or("host: message too large for a frame")?;
+        self.bytes_sent += n as u64;
+        self.frame_bytes_max.0 = self.frame_bytes_max.0.max(n);
+        self.link.send(&buf[..n])?;
+        let (seq, reply) = self.receive()?;
+        if seq != self.seq {
+            return Err(format!("device replied to frame {seq}, expected {}", self.seq));
+        }
+        Ok(reply)
+    }
+}
+
+/// The fault plan's taps, on the host's side of the link.
+struct PlantHooks<'p>(&'p mut FaultPlan);
+
+impl SlotHooks for PlantHooks<'_> {
+    fn tap(&mut self, slot: usize, mut tap: Tap<'_>) {
+        self.0.tap(slot, &mut tap);
+    }
+    fn csi_measured(&mut self, _slot: usize) -> bool {
+        self.0.csi_measured()
+    }
+}
+
+/// What a HIL run produced.
+#[derive(Clone, Debug, Default)]
+pub struct HilResult {
+    /// Every episode's trace (header … end), as the scheduler writes it.
+    pub trace: String,
+    /// Each episode's trace hash.
+    pub episode_hashes: Vec<u64>,
+    pub summary: RunSummary,
+    /// Per slot: (episode, the device's stage ticks, the cost model's price).
+    pub slots: Vec<(u32, [u32; STAGES], SlotCost)>,
+    /// Slots whose budget timer ran out on the device.
+    pub overruns: u32,
+    /// The mission plans' ticks, per episode.
+    pub plan_ticks: Vec<u32>,
+    pub injected: InjectedCounts,
+}
+
+fn expect_layer2(reply: DeviceMessage) -> Result<Layer2Reply, String> {
+    match reply {
+        DeviceMessage::Layer2(l) => Ok(l),
+        other => Err(format!("device: expected a layer-2 reply, got {other:?}")),
+    }
+}
+
+/// Plays `config` with the device deciding every slot; `host` is the same controller on the
+/// host (the trace's header and the cost model read it), `None` where the device is in safe
+/// mode. A `bad-blob` fault cannot be injected over the link (the blobs are in the image).
+pub fn run<L: Link, P: ForwardPass>(
+    device: &mut Device<L>,
+    host: Option<&Controller<'_, P>>,
+    config: &SimConfig,
+) -> Result<HilResult, String> {
+    if config.fault_kinds.contains(&FaultKind::BadBlob) || config.fault_schedule.iter().any(|f| f.kind == FaultKind::BadBlob) {
+        return Err("a bad-blob fault is the image's own blobs: build the image with a corrupt blob instead".into());
+    }
+    if !config.faults.is_empty() {
+        return Err("NaN taps inside the controller cannot cross the link".into());
+    }
+    if device.ready.safe_mode != host.is_none() {
+        return Err(format!(
+            "the device is {}in safe mode, the host {}",
+            if device.ready.safe_mode { "" } else { "not " },
+            if host.is_none() { "is" } else { "is not" }
+        ));
+    }
+    let scheme = host.map(|c| c.scheme()).unwrap_or(sixdma_core::blob::Scheme::Fpa);
+    let mut env = Env::new(config.scenario, scheme).map_err(|e| format!("invalid scenario: {}: {}", e.key, e.reason))?;
+    let mut result = HilResult::default();
+    for episode in 0..config.episodes {
+        let seed = config.seed.wrapping_add(episode as u64);
+        env.reset(seed);
+        let mut writer = TraceWriter::new(String::new());
+        let _ = match host {
+            Some(c) => writer.header(c, seed),
+            None => writer.header_safe_mode(seed),
+        };
+        match device.request(&HostMessage::Mission(config.scenario))? {
+            DeviceMessage::MissionSet(m) => result.plan_ticks.push(m.plan_ticks),
+            other => return Err(format!("device refused the mission: {other:?}")),
+        }
+        let mut summary = RunSummary::default();
+        let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
+        plan.extend(&config.fault_schedule, &config.scenario);
+        while !env.done() {
+            let mut hooks = PlantHooks(&mut plan);
+            let slot = env.slot();
+            let previous = *env.pose();
+            let due = host.is_some() && sixdma_due(env.scenario(), slot);
+            let mut input = measure(&env, !due && hooks.csi_measured(slot));
+            hooks.tap(slot, Tap::Input(&mut input));
+            let reply = device.request(&HostMessage::Slot(SlotInputFrame::of(&input)))?;
+            let (sixdma, layer2) = match reply {
+                DeviceMessage::Pose(p) => {
+                    let decision = p.decision.decision();
+                    move_positioner(&mut env, &decision, &mut hooks).map_err(|e| format!("plant refused the move: {e:?}"))?;
+                    let after = measure(&env, hooks.csi_measured(slot));
+                    input.pose = after.pose;
+                    input.csi = after.csi;
+                    hooks.tap(slot, Tap::Input(&mut input));
+                    let l2 = expect_layer2(device.request(&HostMessage::AfterMove(AfterMove { pose: input.pose, csi: input.csi }))?)?;
+                    (Some(decision), l2)
+                }
+                other => (None, expect_layer2(other)?),
+            };
+            let rec = finish_slot(&mut env, &previous, sixdma, &layer2.decision, host.is_none(), &mut hooks)
+                .map_err(|e| format!("plant refused the slot: {e:?}"))?;
+            plan.end_slot();
+            summary.record(&rec);
+            let _ = writer.slot(&rec);
+            let cost = match host {
+                Some(c) => config.cost.slot(&rec, c.mode(), &c.storage(), c.beam_head(), c.uav_layout()),
+                None => config.cost.slot_safe_mode(&rec),
+            };
+            result.overruns += layer2.overrun as u32;
+            result.slots.push((episode, layer2.stage_ticks, cost));
+        }
+        result.injected.add(&plan.injected);
+        summary.finish_episode(&env);
+        result.episode_hashes.push(writer.hash());
+        let _ = writer.end(&summary);
+        result.trace.push_str(&writer.into_inner());
+        result.summary.add(&summary);
+    }
+    Ok(result)
+}
+
+/// Sends one malformed or misplaced frame of each kind the device must refuse and checks
+/// each refusal's code; the device must be in a mission with no slot in progress. Returns the
+/// number of frames refused as they should be. A run after it that stays bit-exact shows
+/// that none was acted on.
+pub fn refuse_malformed<L: Link>(device: &mut Device<L>, scenario: &sixdma_core::scenario::Scenario) -> Result<usize, String> {
+    let mut raw = [0u8; wire::FRAME_BYTES_MAX];
+    let mut encoded = vec![0u8; ENCODED_BYTES_MAX + 64];
+    let status = HostMessage::Status;
+    let mut cases: Vec<(&str, Vec<u8>, WireError)> = Vec::new();
+    let mut cobs_of = |bytes: &[u8]| -> Vec<u8> {
+        let n = wire::encode_raw(bytes, &mut encoded).expect("test frames fit");
+        encoded[..n].to_vec()
+    };
+    let seq = device.next_seq();
+    let n = wire::raw_frame(seq, &status, &mut raw).ok_or("status frame")?;
+    cases.push(("truncated", cobs_of(&raw[..n - 5]), WireError::Truncated));
+    let mut flipped = raw[..n].to_vec();
+    flipped[5] ^= 0x40;
+    cases.push(("crc", cobs_of(&flipped), WireError::Crc));
+    let mut version = raw[..n].to_vec();
+    version[0] = wire::WIRE_VERSION.wrapping_add(1);
+    let crc = sixdma_core::blob::crc32(&version[..n - 4]).to_le_bytes();
+    version[n - 4..].copy_from_slice(&crc);
+    cases.push(("version", cobs_of(&version), WireError::Version));
+    let mut garbage = raw[..5].to_vec();
+    garbage.extend([0xFF; 9]);
+    let crc = sixdma_core::blob::crc32(&garbage).to_le_bytes();
+    garbage.extend(crc);
+    cases.push(("undecodable", cobs_of(&garbage), WireError::Decode));
+    let mut oversized = vec![0x55u8; ENCODED_BYTES_MAX + 16];
+    oversized.push(0);
+    cases.push(("oversized", oversized, WireError::Oversized));
+    cases.push(("not cobs", vec![0x05, 0x11, 0x00], WireError::Cobs));
+    for (name, bytes, want) in &cases {
+        match device.send_raw(bytes)? {
+            (_, DeviceMessage::Refused(r)) if r.error == *want => {}
+            other => return Err(format!("{name} frame: expected a {want:?} refusal, got {other:?}")),
+        }
+    }
+    // Frames that decode but break the exchange's rules (each takes a sequence number).
+    let bad_active = {
+        let mut f = SlotInputFrame::of(&measure(&Env::new(*scenario, sixdma_core::blob::Scheme::Fpa).map_err(|e| e.reason)?, false));
+        f.active = 0xF0;
+        HostMessage::Slot(f)
+    };
+    let late_slot = {
+        let mut f = SlotInputFrame::of(&measure(&Env::new(*scenario, sixdma_core::blob::Scheme::Fpa).map_err(|e| e.reason)?, false));
+        f.slot = scenario.slots as u32;
+        HostMessage::Slot(f)
+    };
+    let no_pose = HostMessage::AfterMove(AfterMove { pose: scenario.rest_pose, csi: None });
+    let mut bad_scenario = *scenario;
+    bad_scenario.limits.tx_power_w_max = f32::NAN;
+    for (name, message, want) in [
+        ("active set beyond M", bad_active, WireError::BadActive),
+        ("slot index K", late_slot, WireError::Unexpected),
+        ("after-move with no pose decision", no_pose, WireError::Unexpected),
+        ("scenario out of range (P_max NaN)", HostMessage::Mission(bad_scenario), WireError::BadScenario),
+    ] {
+        match device.request(&message)? {
+            DeviceMessage::Refused(r) if r.error == want => {}
+            other => return Err(format!("{name}: expected a {want:?} refusal, got {other:?}")),
+        }
+    }
+    // A repeated sequence number, then one that skips ahead (the device resynchronises on it).
+    let last = device.seq;
+    let n = wire::encode(last, &status, &mut encoded).ok_or("status frame")?;
+    let repeat = encoded[..n].to_vec();
+    match device.send_raw(&repeat)? {
+        (_, DeviceMessage::Refused(r)) if r.error == WireError::Duplicate => {}
+        other => return Err(format!("duplicate frame: expected a Duplicate refusal, got {other:?}")),
+    }
+    device.seq = last.wrapping_add(3);
+    match device.request(&status)? {
+        DeviceMessage::Refused(r) if r.error == WireError::OutOfOrder => {}
+        other => return Err(format!("frame after a lost one: expected an OutOfOrder refusal, got {other:?}")),
+    }
+    Ok(cases.len() + 6)
+}
