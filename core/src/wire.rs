@@ -590,3 +590,148 @@ impl<'c, P: ForwardPass, C: DeviceClock> Responder<'c, P, C> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::InferenceMode;
+    use crate::scenario::Scenario;
+
+    type SafeResponder = Responder<'static, InferenceMode, NoClock>;
+
+    fn frame(seq: u32, m: &HostMessage) -> [u8; ENCODED_BYTES_MAX] {
+        let mut out = [0u8; ENCODED_BYTES_MAX];
+        encode(seq, m, &mut out).expect("fits");
+        out
+    }
+
+    /// The frame's bytes without the delimiter (what `FrameReader` hands over).
+    fn body(buf: &mut [u8; ENCODED_BYTES_MAX]) -> &mut [u8] {
+        let n = buf.iter().position(|b| *b == 0).unwrap();
+        &mut buf[..n]
+    }
+
+    fn slot_input(s: &Scenario, slot: u32) -> SlotInputFrame {
+        SlotInputFrame {
+            slot,
+            uav: core::array::from_fn(|m| UavFix::fresh(s.uav_start_m[m])),
+            pose: s.rest_pose,
+            csi: None,
+            active: ActiveUavs::ALL.bits(),
+        }
+    }
+
+    #[test]
+    fn every_message_round_trips_and_the_largest_fit() {
+        let s = Scenario::paper_default();
+        let messages = [HostMessage::Mission(s), HostMessage::Slot(slot_input(&s, 3)), HostMessage::Status];
+        for (i, m) in messages.iter().enumerate() {
+            let mut buf = frame(40 + i as u32, m);
+            let (seq, back) = decode::<HostMessage>(body(&mut buf)).unwrap();
+            assert_eq!((seq, &back), (40 + i as u32, m));
+        }
+        // A layer-2 reply with every float at its longest encoding (NaN included).
+        let mut r = SafeResponder::new(None, NoClock);
+        let mut mission = frame(1, &HostMessage::Mission(s));
+        r.answer(body(&mut mission));
+        let mut slot = frame(2, &HostMessage::Slot(slot_input(&s, 0)));
+        let (_, reply) = r.answer(body(&mut slot));
+        let DeviceMessage::Layer2(l2) = reply else { panic!("safe mode has no pose decision: {reply:?}") };
+        let mut out = [0u8; ENCODED_BYTES_MAX];
+        let n = encode(2, &DeviceMessage::Layer2(Layer2Reply { stage_ticks: [u32::MAX; STAGES], ..l2 }), &mut out).expect("fits");
+        assert!(n < ENCODED_BYTES_MAX);
+    }
+
+    #[test]
+    fn each_malformed_frame_is_refused_by_its_own_code() {
+        let mut raw = [0u8; FRAME_BYTES_MAX];
+        let n = raw_frame(7, &HostMessage::Status, &mut raw).unwrap();
+        let check = |bytes: &[u8], want: WireError| {
+            let mut enc = [0u8; ENCODED_BYTES_MAX];
+            let m = encode_raw(bytes, &mut enc).unwrap();
+            assert_eq!(decode::<HostMessage>(&mut enc[..m - 1]).unwrap_err(), want, "{bytes:02x?}");
+        };
+        check(&raw[..n - 1], WireError::Crc);
+        check(&raw[..3], WireError::Truncated);
+        let mut bad = raw;
+        bad[0] ^= 0x80;
+        check(&bad[..n], WireError::Crc);
+        let crc = crate::blob::crc32(&bad[..n - 4]).to_le_bytes();
+        bad[n - 4..n].copy_from_slice(&crc);
+        check(&bad[..n], WireError::Version);
+        let mut trailing = [0u8; 16];
+        trailing[..n - 4].copy_from_slice(&raw[..n - 4]);
+        trailing[n - 4] = 0x55;
+        let crc = crate::blob::crc32(&trailing[..n - 3]).to_le_bytes();
+        trailing[n - 3..n + 1].copy_from_slice(&crc);
+        check(&trailing[..n + 1], WireError::Decode);
+        assert_eq!(decode::<HostMessage>(&mut [0x05, 0x01]).unwrap_err(), WireError::Cobs);
+        assert_eq!(decode::<HostMessage>(&mut [1u8; ENCODED_BYTES_MAX + 1]).unwrap_err(), WireError::Oversized);
+    }
+
+    #[test]
+    fn the_reader_splits_frames_and_drops_an_oversized_one() {
+        let mut reader = FrameReader::new();
+        let mut a = frame(1, &HostMessage::Status);
+        let n = a.iter().position(|b| *b == 0).unwrap() + 1;
+        let mut got = None;
+        for &b in &a[..n] {
+            if let Pushed::Frame(len) = reader.push(b) {
+                got = Some(decode::<HostMessage>(reader.frame(len)).unwrap());
+            }
+        }
+        assert_eq!(got, Some((1, HostMessage::Status)));
+        assert_eq!(reader.push(0), Pushed::More, "an empty frame is skipped");
+        for _ in 0..ENCODED_BYTES_MAX + 3 {
+            assert_eq!(reader.push(7), Pushed::More);
+        }
+        assert_eq!(reader.push(0), Pushed::Oversized);
+        // The reader is clean after it.
+        let len = body(&mut a).len();
+        for &b in &a[..len] {
+            assert_eq!(reader.push(b), Pushed::More);
+        }
+        assert_eq!(reader.push(0), Pushed::Frame(len));
+    }
+
+    #[test]
+    fn sequence_numbers_refuse_repeats_and_resynchronise_after_a_gap() {
+        let mut s = SeqCheck::default();
+        assert_eq!(s.accept(10), Ok(()));
+        assert_eq!(s.accept(11), Ok(()));
+        assert_eq!(s.accept(11), Err(WireError::Duplicate));
+        assert_eq!(s.accept(9), Err(WireError::Duplicate));
+        assert_eq!(s.accept(14), Err(WireError::OutOfOrder));
+        assert_eq!(s.accept(15), Ok(()));
+        let mut w = SeqCheck::default();
+        assert_eq!(w.accept(u32::MAX), Ok(()));
+        assert_eq!(w.accept(0), Ok(()), "the count wraps");
+    }
+
+    #[test]
+    fn a_refused_frame_changes_no_state() {
+        let s = Scenario::paper_default();
+        let mut r = SafeResponder::new(None, NoClock);
+        let mut slot = frame(1, &HostMessage::Slot(slot_input(&s, 0)));
+        assert_eq!(r.answer(body(&mut slot)), (1, DeviceMessage::Refused(Refusal { error: WireError::NoMission, seq: 1 })));
+        let mut mission = frame(2, &HostMessage::Mission(s));
+        assert!(matches!(r.answer(body(&mut mission)).1, DeviceMessage::MissionSet(_)));
+        let before = *r.state().unwrap();
+        let mut bad = s;
+        bad.slots = 0;
+        for (seq, m, want) in [
+            (3, HostMessage::Mission(bad), WireError::BadScenario),
+            (4, HostMessage::Slot(SlotInputFrame { active: 0x80, ..slot_input(&s, 0) }), WireError::BadActive),
+            (5, HostMessage::Slot(slot_input(&s, s.slots as u32)), WireError::Unexpected),
+            (6, HostMessage::AfterMove(AfterMove { pose: s.rest_pose, csi: None }), WireError::Unexpected),
+        ] {
+            let mut f = frame(seq, &m);
+            assert_eq!(r.answer(body(&mut f)).1, DeviceMessage::Refused(Refusal { error: want, seq }));
+            assert_eq!(r.state(), Some(&before));
+        }
+        let mut ok = frame(7, &HostMessage::Slot(slot_input(&s, 0)));
+        assert!(matches!(r.answer(body(&mut ok)).1, DeviceMessage::Layer2(_)));
+        let mut again = frame(8, &HostMessage::Slot(slot_input(&s, 0)));
+        assert_eq!(r.answer(body(&mut again)).1, DeviceMessage::Refused(Refusal { error: WireError::Unexpected, seq: 8 }), "slot 0 twice");
+    }
+}

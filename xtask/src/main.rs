@@ -19,8 +19,11 @@ tasks:
                 (benches too), plant-free, embedded build, no_std
                 link check, all tests, `figures --quick --out target/figures-quick`, QEMU
                 (both beam heads, UAVs joining and leaving, and the main job's kind of
-                image: layout 4 with the uav-stations feature, also at P_max 20 mW)
-  plant-free    the controller's modules do not name the plant (env, sim; outside comments),
+                image: layout 4 with the uav-stations feature, also at P_max 20 mW), and HIL
+                (the controller-only image over its UART: malformed frames, faults, a
+                campaign episode)
+  plant-free    the controller's modules and the controller-only image do not name the plant
+                (env, sim; outside comments), the image uses no semihosting,
                 only core/src/dense_m4.rs and core/src/fpu.rs may allow unsafe code, and sixdma-core builds
                 without feature `sim`
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
@@ -166,6 +169,16 @@ fn plant_free_check() -> Result<(), String> {
             found.push(format!("core/src/{name}: allows unsafe code (only {} may)", UNSAFE_MODULES.join(" and ")));
         }
     }
+    // The controller-only image (the one you flash) and what it links from the firmware crate.
+    for file in ["firmware/src/lib.rs", "firmware/src/board.rs", "firmware/src/bin/controller.rs"] {
+        let text = std::fs::read_to_string(root().join(file)).map_err(|e| format!("{file}: {e}"))?;
+        for (line, code) in plant_references(&text) {
+            found.push(format!("{file}:{line}: {code}"));
+        }
+        if text.lines().any(|l| l.contains("semihosting") && !l.trim_start().starts_with("//")) {
+            found.push(format!("{file}: uses semihosting (a board without a debugger faults on it)"));
+        }
+    }
     for module in ["env", "sim"] {
         if !lib.contains(&format!("#[cfg(feature = \"sim\")]\npub mod {module};")) {
             found.push(format!("core/src/lib.rs: `pub mod {module};` must be behind #[cfg(feature = \"sim\")]"));
@@ -258,6 +271,39 @@ fn main() -> ExitCode {
                     "--traffic".into(),
                     "--episodes".into(),
                     "2".into(),
+                ])
+            })
+            // The controller-only image (the one you flash) over its UART, against the host's
+            // plant: both numerics with malformed frames first; then the main job's kind with
+            // faults, and a campaign episode's instance and schedule.
+            .and_then(|_| hil::hil(&["--episodes".into(), "2".into(), "--malformed".into()]))
+            .and_then(|_| {
+                hil::hil(&[
+                    "--beam-head".into(),
+                    "structured".into(),
+                    "--uav-stations".into(),
+                    "--traffic".into(),
+                    "--numeric".into(),
+                    "f32".into(),
+                    "--episodes".into(),
+                    "2".into(),
+                    "--fault".into(),
+                    "telemetry-jump:3".into(),
+                    "--fault".into(),
+                    "pose-stuck:2".into(),
+                    "--fault".into(),
+                    "encoder-offset:12".into(),
+                ])
+            })
+            .and_then(|_| {
+                hil::hil(&[
+                    "--beam-head".into(),
+                    "structured".into(),
+                    "--numeric".into(),
+                    "fixed".into(),
+                    "--replay-campaign".into(),
+                    "24:3".into(),
+                    "--presence".into(),
                 ])
             })
             // The same kind at P_max 20 mW, where Γ_min is out of reach and the sensing guard

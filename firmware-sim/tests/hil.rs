@@ -1,0 +1,79 @@
+//! Hardware in the loop through the in-process loopback (the device's responder behind the
+//! same frames; `cargo xtask hil` runs the image itself on QEMU): every decision crosses the
+//! wire, and the trace must be the scheduler's own, bit for bit.
+use firmware_sim::campaign::Campaign;
+use firmware_sim::faults::FaultKind;
+use firmware_sim::hil::{self, Device, Loopback};
+use firmware_sim::scheduler::{self, SimConfig};
+use firmware_sim::weights::WeightSet;
+use sixdma_core::beam_head::BeamHead;
+use sixdma_core::blob::Scheme;
+use sixdma_core::controller::InferenceMode;
+use sixdma_core::mlp::Numeric;
+
+fn same_over_the_wire(weights: &WeightSet, mode: InferenceMode, config: &SimConfig, malformed: bool) {
+    let ctrl = weights.controller(mode).unwrap();
+    let host = scheduler::run(&ctrl, config).unwrap();
+    let mut device = Device::connect(Loopback::new(Some(&ctrl), mode == InferenceMode::Fixed)).unwrap();
+    if malformed {
+        let set = device.request(&sixdma_core::wire::HostMessage::Mission(config.scenario)).unwrap();
+        assert!(matches!(set, sixdma_core::wire::DeviceMessage::MissionSet(_)), "{set:?}");
+        assert_eq!(hil::refuse_malformed(&mut device, &config.scenario).unwrap(), 12);
+    }
+    let wired = hil::run(&mut device, Some(&ctrl), config).unwrap();
+    let host_trace = host.trace.unwrap();
+    assert_eq!(scheduler::first_difference(&host_trace, &wired.trace), None);
+    assert_eq!(host.episode_hashes, wired.episode_hashes);
+    assert_eq!(wired.slots.len(), host.slot_costs.len());
+    assert!(wired.slots.iter().zip(&host.slot_costs).all(|(w, h)| w.2 == h.1), "the cost model reads the same records");
+}
+
+#[test]
+fn random_weights_play_the_same_over_the_wire_in_both_numerics() {
+    for (mode, storage) in [(InferenceMode::F32, Numeric::F32), (InferenceMode::Fixed, Numeric::Q16_16)] {
+        let w = WeightSet::random(42, storage, Scheme::Proposed);
+        same_over_the_wire(&w, mode, &SimConfig { episodes: 2, ..SimConfig::new(42) }, mode == InferenceMode::F32);
+    }
+}
+
+#[test]
+fn faults_and_traffic_play_the_same_over_the_wire() {
+    let w = WeightSet::random_stations(7, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let mut config = SimConfig {
+        fault_kinds: vec![FaultKind::TelemetryJump(3), FaultKind::CsiNan(5), FaultKind::PoseSlip(2), FaultKind::EncoderOffset(12)],
+        fault_seed: 3,
+        ..SimConfig::new(5)
+    };
+    config.scenario.uav_window_slots = config.scenario.traffic_windows();
+    same_over_the_wire(&w, InferenceMode::F32, &config, false);
+}
+
+#[test]
+fn campaign_episodes_play_the_same_over_the_wire() {
+    // Each episode's instance (plant seed, targets, who is in the system when) and its drawn
+    // schedule, on one weight set: the wire must not change what the controller does.
+    let w = WeightSet::random_with_head(11, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let mut c = Campaign::new(1, 24);
+    c.presence = true;
+    for index in 0..6 {
+        let ep = c.episode(index);
+        let config = SimConfig { scenario: ep.scenario(&c.scenario), fault_schedule: ep.schedule.clone(), ..SimConfig::new(ep.plant_seed) };
+        if ep.schedule.iter().any(|f| f.kind == FaultKind::BadBlob) {
+            continue;
+        }
+        same_over_the_wire(&w, InferenceMode::F32, &config, false);
+    }
+}
+
+#[test]
+fn a_device_in_safe_mode_is_refused_by_a_host_that_is_not() {
+    let w = WeightSet::random(42, Numeric::F32, Scheme::Proposed);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let mut device = Device::connect(Loopback::<InferenceMode>::new(None, false)).unwrap();
+    let e = hil::run(&mut device, Some(&ctrl), &SimConfig::new(1)).unwrap_err();
+    assert!(e.contains("safe mode"), "{e}");
+    let mut config = SimConfig::new(1);
+    config.fault_kinds = vec![FaultKind::BadBlob];
+    let mut device = Device::connect(Loopback::new(Some(&ctrl), false)).unwrap();
+    assert!(hil::run(&mut device, Some(&ctrl), &config).unwrap_err().contains("bad-blob"));
+}
