@@ -33,6 +33,8 @@ const HEADER_BYTES: usize = 5;
 const CRC_BYTES: usize = 4;
 
 /// Host → controller.
+// No allocator to box the large variants in: one message at a time lives on the stack.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum HostMessage {
     /// A new mission: the controller validates it, resets its state and plans the mission's
@@ -47,6 +49,7 @@ pub enum HostMessage {
 }
 
 /// Controller → host.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum DeviceMessage {
     /// Sent once at boot, before any frame is read.

@@ -124,7 +124,7 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
         Some(d) => failures.push(format!("the device's trace differs from the host's: {d}")),
     }
     let (mut worst, mut worst_at, mut model_worst) = (0u64, (0u32, 0usize), 0u64);
-    let mut stage_max = vec![0u64; sixdma_core::controller::STAGES];
+    let mut stage_max = [0u64; sixdma_core::controller::STAGES];
     let mut k = 0usize;
     for (i, (episode, ticks, cost)) in hil.slots.iter().enumerate() {
         k = if i > 0 && hil.slots[i - 1].0 == *episode { k + 1 } else { 0 };
