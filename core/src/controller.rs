@@ -1124,6 +1124,9 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
     let mut r =
         Resolved { position_m: [Vec3::zeros(); UAVS], status: [TelemetryStatus::Fresh; UAVS], blind: [0; UAVS], other_m: [None; UAVS] };
     let follows = state.last_slot.is_some_and(|k| k.checked_add(1) == Some(input.slot));
+    // Slots the controller did not see since its last (a frame lost on the link): the UAVs
+    // flew on without it, so its estimates are that many slots old.
+    let skipped = state.last_slot.and_then(|k| input.slot.checked_sub(k + 1)).map_or(0, |g| g.min(u32::MAX as usize) as u32);
     for m in 0..UAVS {
         // An absent UAV's fix is ignored: it stands where it will join or where it left, the
         // points the pose keeps in front (a parked UAV's real position may be behind the
@@ -1147,9 +1150,50 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
             (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, &joined, &input.uav[m], m, true);
             continue;
         }
-        (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, state, &input.uav[m], m, follows);
+        (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = if skipped > 0 {
+            resolve_after_gap(s, state, &input.uav[m], m, skipped)
+        } else {
+            resolve_uav(s, state, &input.uav[m], m, follows)
+        };
     }
     r
+}
+
+/// A UAV's position after `skipped` slots the controller did not see (frames lost on the
+/// link). Its estimate, and a disputed fix's other hypothesis, are the last ones moved one
+/// slot by the velocity it commanded; the UAV may have flown `skipped` slots more, so every
+/// gate is widened by them. A fresh fix within the widened gate of the estimate is taken (it
+/// stays disputed while the other hypothesis lasts); one beyond it is disputed, with the
+/// estimate as the other hypothesis, so the UAV hovers and the others keep clear of both. A
+/// dispute ends when a fix lands within the widened gate of the other hypothesis. No fresh
+/// fix: the UAV is held at the estimate.
+#[inline(never)]
+fn resolve_after_gap(
+    s: &Scenario,
+    state: &ControllerState,
+    fix: &UavFix,
+    m: usize,
+    skipped: u32,
+) -> (Vec3, TelemetryStatus, u32, Option<Vec3>) {
+    let slot_s = s.limits.slot_s;
+    let within = |a: &Vec3, b: &Vec3, gate_m: f32| (a - b).norm_squared() <= gate_m * gate_m;
+    let reckoned = advance_m(&state.position_m[m], &state.velocity_mps[m], slot_s);
+    let other = state.other_m[m].map(|p| advance_m(&p, &state.velocity_mps[m], slot_s));
+    let blind = state.blind_slots[m].saturating_add(skipped);
+    if fix.age_slots == 0 && finite3(&fix.position_m) {
+        if let Some(o) = other
+            && within(&fix.position_m, &o, telemetry_gate_m(&s.limits, skipped))
+        {
+            return (fix.position_m, TelemetryStatus::Fresh, 0, None);
+        }
+        if within(&fix.position_m, &state.position_m[m], telemetry_gate_m(&s.limits, blind)) {
+            let status = if other.is_some() { TelemetryStatus::Disputed } else { TelemetryStatus::Fresh };
+            return (fix.position_m, status, 0, other);
+        }
+        return (fix.position_m, TelemetryStatus::Disputed, 0, other.or(Some(reckoned)));
+    }
+    let status = if other.is_some() { TelemetryStatus::Disputed } else { TelemetryStatus::Held };
+    (reckoned, status, blind.max(MAX_DEAD_RECKONING_SLOTS + 1), other)
 }
 
 // Not inlined: one copy of the per-UAV rule, not one per unrolled UAV (flash).

@@ -185,16 +185,16 @@ pub enum WireError {
     Version,
     /// The message does not decode, or bytes follow it.
     Decode,
-    /// The sequence number repeats or precedes the last accepted one.
+    /// The sequence number repeats the last accepted one.
     Duplicate,
-    /// The sequence number skips ahead (a frame was lost): the device resynchronises on it.
+    /// The sequence number precedes the last accepted one (a late or replayed frame).
     OutOfOrder,
     /// A slot frame before any mission.
     NoMission,
     /// The mission's scenario is out of range ([`Scenario::validate`]).
     BadScenario,
     /// A frame the exchange does not expect now (an after-move frame with no pose decision
-    /// pending, a slot frame while one is, a slot index out of order or ≥ K).
+    /// pending, a slot index not after the last one or ≥ K).
     Unexpected,
     /// The active set names a UAV the build does not have.
     BadActive,
@@ -218,8 +218,8 @@ impl core::fmt::Display for WireError {
             WireError::Crc => "frame CRC mismatch",
             WireError::Version => "frame of another protocol version",
             WireError::Decode => "frame message does not decode",
-            WireError::Duplicate => "frame sequence number repeats or goes back",
-            WireError::OutOfOrder => "frame sequence number skips ahead",
+            WireError::Duplicate => "frame sequence number repeats the last one",
+            WireError::OutOfOrder => "frame sequence number goes back",
             WireError::NoMission => "slot frame before any mission",
             WireError::BadScenario => "mission scenario out of range",
             WireError::Unexpected => "frame out of the exchange's order",
@@ -409,35 +409,26 @@ impl FrameReader {
     }
 }
 
-/// The receiver's rule for sequence numbers: each frame's must be the last accepted one
-/// plus one (the first frame's may be anything).
+/// The receiver's rule for sequence numbers: each frame's must come after the last accepted
+/// one (the first frame's may be anything). A gap is a lost frame, and the frame after it is
+/// taken: the controller's state survives a skipped slot as it survives any missing input.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SeqCheck {
     last: Option<u32>,
 }
 
 impl SeqCheck {
-    /// Whether `seq` is the next one. A repeat or an older one is refused as a duplicate; one
-    /// that skips ahead is refused as out of order, and the receiver resynchronises on it, so
-    /// the frame after it is accepted.
+    /// Whether `seq` comes after the last accepted one (within half the number range, so
+    /// the count may wrap). A repeat is refused as a duplicate, an older one as out of order.
     pub fn accept(&mut self, seq: u32) -> Result<(), WireError> {
-        match self.last {
-            None => {
-                self.last = Some(seq);
-                Ok(())
-            }
-            Some(last) => {
-                let ahead = seq.wrapping_sub(last);
-                if ahead == 1 {
-                    self.last = Some(seq);
-                    Ok(())
-                } else if ahead == 0 || ahead > u32::MAX / 2 {
-                    Err(WireError::Duplicate)
-                } else {
-                    self.last = Some(seq);
-                    Err(WireError::OutOfOrder)
-                }
-            }
+        let ahead = self.last.map_or(1, |last| seq.wrapping_sub(last));
+        if ahead == 0 {
+            Err(WireError::Duplicate)
+        } else if ahead > u32::MAX / 2 {
+            Err(WireError::OutOfOrder)
+        } else {
+            self.last = Some(seq);
+            Ok(())
         }
     }
 }
@@ -555,14 +546,15 @@ impl<'c, P: ForwardPass, C: DeviceClock> Responder<'c, P, C> {
             }
             HostMessage::Slot(frame) => {
                 let Some((scenario, state)) = &mut self.mission else { return Err(WireError::NoMission) };
-                if self.pending.is_some() {
-                    return Err(WireError::Unexpected);
-                }
                 let input = frame.input()?;
                 let in_order = self.last_slot.is_none_or(|last| input.slot > last);
                 if input.slot >= scenario.slots || !in_order {
                     return Err(WireError::Unexpected);
                 }
+                // A later slot abandons a 6DMA slot still waiting for its after-move frame
+                // (the plant gave up on its reply): its pose command stands as given, and
+                // the next encoder reading tells the controller what the positioner did.
+                self.pending = None;
                 self.clock.start_budget();
                 self.last_slot = Some(input.slot);
                 let mut probe = self.clock.probe();
@@ -698,13 +690,14 @@ mod tests {
     }
 
     #[test]
-    fn sequence_numbers_refuse_repeats_and_resynchronise_after_a_gap() {
+    fn sequence_numbers_refuse_repeats_and_old_frames_and_pass_a_gap() {
         let mut s = SeqCheck::default();
         assert_eq!(s.accept(10), Ok(()));
         assert_eq!(s.accept(11), Ok(()));
         assert_eq!(s.accept(11), Err(WireError::Duplicate));
-        assert_eq!(s.accept(9), Err(WireError::Duplicate));
-        assert_eq!(s.accept(14), Err(WireError::OutOfOrder));
+        assert_eq!(s.accept(9), Err(WireError::OutOfOrder));
+        assert_eq!(s.accept(14), Ok(()), "a lost frame: the next one is taken");
+        assert_eq!(s.accept(12), Err(WireError::OutOfOrder));
         assert_eq!(s.accept(15), Ok(()));
         let mut w = SeqCheck::default();
         assert_eq!(w.accept(u32::MAX), Ok(()));

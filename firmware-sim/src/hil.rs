@@ -14,7 +14,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::Duration;
 
-use sixdma_core::controller::{Controller, ControllerState, ForwardPass, STAGES, SlotHooks, Tap, sixdma_due};
+use sixdma_core::controller::{Controller, ControllerState, ForwardPass, Layer2Decision, STAGES, SlotHooks, Tap, sixdma_due};
 use sixdma_core::env::Env;
 use sixdma_core::sim::{RunSummary, TraceWriter, finish_slot, measure, move_positioner};
 use sixdma_core::wire::{
@@ -148,7 +148,8 @@ impl<P: ForwardPass> Link for Loopback<'_, P> {
 pub struct Device<L: Link> {
     /// The byte link.
     pub link: L,
-    seq: u32,
+    /// The last sequence number sent (a lost frame takes one too).
+    pub seq: u32,
     reader: FrameReader,
     /// What the device said at boot.
     pub ready: Ready,
@@ -158,6 +159,7 @@ pub struct Device<L: Link> {
     pub bytes_received: u64,
     /// The longest frame each way (encoded, with its delimiter).
     pub frame_bytes_max: (usize, usize),
+    last_frame: Vec<u8>,
 }
 
 impl<L: Link> Device<L> {
@@ -171,6 +173,7 @@ impl<L: Link> Device<L> {
             bytes_sent: 0,
             bytes_received: 0,
             frame_bytes_max: (0, 0),
+            last_frame: Vec::new(),
         };
         match d.receive()? {
             (_, DeviceMessage::Ready(r)) if r.wire_version == wire::WIRE_VERSION => d.ready = r,
@@ -205,6 +208,13 @@ impl<L: Link> Device<L> {
         self.receive()
     }
 
+    /// Sends the last request's frame again, as it was; the reply.
+    pub fn resend(&mut self) -> Result<DeviceMessage, String> {
+        let frame = self.last_frame.clone();
+        self.bytes_sent += frame.len() as u64;
+        self.send_raw(&frame).map(|(_, reply)| reply)
+    }
+
     /// The next sequence number [`Device::request`] will use.
     pub fn next_seq(&self) -> u32 {
         self.seq.wrapping_add(1)
@@ -218,6 +228,7 @@ impl<L: Link> Device<L> {
         self.bytes_sent += n as u64;
         self.frame_bytes_max.0 = self.frame_bytes_max.0.max(n);
         self.link.send(&buf[..n])?;
+        self.last_frame = buf[..n].to_vec();
         let (seq, reply) = self.receive()?;
         if seq != self.seq {
             return Err(format!("device replied to frame {seq}, expected {}", self.seq));
@@ -238,6 +249,65 @@ impl SlotHooks for PlantHooks<'_> {
     }
 }
 
+/// What a link fault does to one slot's frame (host → device).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinkFaultKind {
+    /// The slot frame is lost: the device never sees it, the plant applies the safe action,
+    /// and the device sees a gap in the sequence numbers next slot.
+    Drop,
+    /// The device's reply comes after the slot's deadline: the plant has applied the safe
+    /// action, and the device's decision (a pose command included) never reached the
+    /// actuators.
+    Late,
+    /// The slot frame arrives twice: the second copy is refused as a duplicate.
+    Duplicate,
+}
+
+/// A link fault at slot `slot` of every episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LinkFault {
+    pub kind: LinkFaultKind,
+    pub slot: usize,
+}
+
+impl LinkFault {
+    /// `drop@K`, `late@K` or `duplicate@K`.
+    pub fn parse(s: &str) -> Result<LinkFault, String> {
+        let (kind, slot) = s.split_once('@').ok_or_else(|| format!("link fault `{s}`: expected drop@K, late@K or duplicate@K"))?;
+        let slot = slot.parse().map_err(|_| format!("link fault `{s}`: K must be a slot index"))?;
+        let kind = match kind {
+            "drop" => LinkFaultKind::Drop,
+            "late" => LinkFaultKind::Late,
+            "duplicate" => LinkFaultKind::Duplicate,
+            other => return Err(format!("link fault `{other}`: expected drop, late or duplicate")),
+        };
+        Ok(LinkFault { kind, slot })
+    }
+}
+
+/// The plant's own safe action for a slot without the controller's answer: every UAV hovers,
+/// the positioner holds (no pose command), nothing is transmitted.
+pub fn plant_safe_action(input: &sixdma_core::controller::SlotInput) -> Layer2Decision {
+    use sixdma_core::controller::{CsiSource, InferenceStatus, InputReport, TelemetryStatus};
+    use sixdma_core::scenario::{ACT_BEAM, ACT_UAV, ANTENNAS, OBS_BEAM, OBS_UAV, UAVS};
+    use sixdma_core::slot::{Layer2Action, Layer2Command, Observation};
+    Layer2Decision {
+        positions_m: input.uav.map(|f| f.position_m),
+        observation: Observation { uav: [[0.0; OBS_UAV]; UAVS], beam: [0.0; OBS_BEAM] },
+        action: Layer2Action { uav: [[f32::NAN; ACT_UAV]; UAVS], beam: [f32::NAN; ACT_BEAM] },
+        status_uav: [InferenceStatus::Unavailable; UAVS],
+        status_beam: InferenceStatus::Unavailable,
+        command: Layer2Command {
+            beams: [[sixdma_core::C32::new(0.0, 0.0); ANTENNAS]; UAVS],
+            velocity_mps: [sixdma_core::Vec3::zeros(); UAVS],
+            shield_beam: sixdma_core::shield::ShieldReport(0),
+            shield_uav: sixdma_core::shield::ShieldReport(0),
+            collision_proposed: [false; UAVS],
+        },
+        input: InputReport { telemetry: [TelemetryStatus::Fresh; UAVS], csi: CsiSource::Computed, pose_mismatch: false },
+    }
+}
+
 /// What a HIL run produced.
 #[derive(Clone, Debug, Default)]
 pub struct HilResult {
@@ -252,6 +322,8 @@ pub struct HilResult {
     pub overruns: u32,
     /// The mission plans' ticks, per episode.
     pub plan_ticks: Vec<u32>,
+    /// Slots whose frame a link fault hit.
+    pub link_faults: u32,
     pub injected: InjectedCounts,
 }
 
@@ -269,6 +341,17 @@ pub fn run<L: Link, P: ForwardPass>(
     device: &mut Device<L>,
     host: Option<&Controller<'_, P>>,
     config: &SimConfig,
+) -> Result<HilResult, String> {
+    run_with_link_faults(device, host, config, &[])
+}
+
+/// [`run`] with `link` faults on the slot frames ([`LinkFault`]): a slot whose frame is lost
+/// or whose reply is late gets the plant's safe action ([`plant_safe_action`]).
+pub fn run_with_link_faults<L: Link, P: ForwardPass>(
+    device: &mut Device<L>,
+    host: Option<&Controller<'_, P>>,
+    config: &SimConfig,
+    link: &[LinkFault],
 ) -> Result<HilResult, String> {
     if config.fault_kinds.contains(&FaultKind::BadBlob) || config.fault_schedule.iter().any(|f| f.kind == FaultKind::BadBlob) {
         return Err("a bad-blob fault is the image's own blobs: build the image with a corrupt blob instead".into());
@@ -308,7 +391,36 @@ pub fn run<L: Link, P: ForwardPass>(
             let due = host.is_some() && sixdma_due(env.scenario(), slot);
             let mut input = measure(&env, !due && hooks.csi_measured(slot));
             hooks.tap(slot, Tap::Input(&mut input));
-            let reply = device.request(&HostMessage::Slot(SlotInputFrame::of(&input)))?;
+            let frame = HostMessage::Slot(SlotInputFrame::of(&input));
+            let fault = link.iter().find(|f| f.slot == slot).map(|f| f.kind);
+            let reply = match fault {
+                Some(LinkFaultKind::Drop) => {
+                    device.seq = device.seq.wrapping_add(1);
+                    None
+                }
+                Some(LinkFaultKind::Late) => {
+                    let _ = device.request(&frame)?;
+                    None
+                }
+                Some(LinkFaultKind::Duplicate) => {
+                    let reply = device.request(&frame)?;
+                    match device.resend()? {
+                        DeviceMessage::Refused(r) if r.error == WireError::Duplicate => Some(reply),
+                        other => return Err(format!("slot {slot}: a duplicated frame got {other:?}")),
+                    }
+                }
+                None => Some(device.request(&frame)?),
+            };
+            result.link_faults += fault.is_some() as u32;
+            let Some(reply) = reply else {
+                let safe = plant_safe_action(&input);
+                let rec = finish_slot(&mut env, &previous, None, &safe, true, &mut hooks)
+                    .map_err(|e| format!("plant refused the slot: {e:?}"))?;
+                plan.end_slot();
+                summary.record(&rec);
+                let _ = writer.slot(&rec);
+                continue;
+            };
             let (sixdma, layer2) = match reply {
                 DeviceMessage::Pose(p) => {
                     let decision = p.decision.decision();
@@ -408,18 +520,15 @@ pub fn refuse_malformed<L: Link>(device: &mut Device<L>, scenario: &sixdma_core:
             other => return Err(format!("{name}: expected a {want:?} refusal, got {other:?}")),
         }
     }
-    // A repeated sequence number, then one that skips ahead (the device resynchronises on it).
+    // A repeated sequence number, then an older one.
     let last = device.seq;
-    let n = wire::encode(last, &status, &mut encoded).ok_or("status frame")?;
-    let repeat = encoded[..n].to_vec();
-    match device.send_raw(&repeat)? {
-        (_, DeviceMessage::Refused(r)) if r.error == WireError::Duplicate => {}
-        other => return Err(format!("duplicate frame: expected a Duplicate refusal, got {other:?}")),
-    }
-    device.seq = last.wrapping_add(3);
-    match device.request(&status)? {
-        DeviceMessage::Refused(r) if r.error == WireError::OutOfOrder => {}
-        other => return Err(format!("frame after a lost one: expected an OutOfOrder refusal, got {other:?}")),
+    for (name, seq, want) in [("duplicate", last, WireError::Duplicate), ("older", last.wrapping_sub(2), WireError::OutOfOrder)] {
+        let n = wire::encode(seq, &status, &mut encoded).ok_or("status frame")?;
+        let frame = encoded[..n].to_vec();
+        match device.send_raw(&frame)? {
+            (_, DeviceMessage::Refused(r)) if r.error == want => {}
+            other => return Err(format!("{name} frame: expected a {want:?} refusal, got {other:?}")),
+        }
     }
     Ok(cases.len() + 6)
 }

@@ -13,7 +13,7 @@ use firmware_sim::weights::WeightSet;
 use firmware_sim::{native_storage, parse_mode};
 use sixdma_core::controller::{Controller, InferenceMode, Stage};
 
-use crate::{Args, Failure, usage};
+use crate::{Args, Failure, Instance, usage};
 
 /// `--replay-campaign S:E` → the campaign's episode `E` (its instance and schedule).
 fn campaign_episode(spec: &str, presence: bool) -> Result<firmware_sim::campaign::Episode, Failure> {
@@ -53,15 +53,11 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
     };
     let replay = args.value("--replay-campaign").map_err(usage)?;
     let presence = args.flag("--presence");
-    let traffic = args.flag("--traffic");
-    let pmax_mw: Option<f32> = match args.value("--pmax-mw").map_err(usage)? {
-        Some(v) => Some(v.parse::<f32>().ok().filter(|p| p.is_finite() && *p > 0.0).ok_or_else(|| usage(format!("--pmax-mw: `{v}`")))?),
-        None => None,
-    };
-    let targets = match args.value("--targets").map_err(usage)? {
-        Some(spec) => Some(firmware_sim::parse_targets(&spec).map_err(|e| usage(format!("--targets: {e}")))?),
-        None => None,
-    };
+    let instance = Instance::parse(&mut args)?;
+    let mut link = Vec::new();
+    while let Some(f) = args.value("--link-fault").map_err(usage)? {
+        link.push(hil::LinkFault::parse(&f).map_err(|e| usage(format!("--link-fault: {e}")))?);
+    }
     let malformed = args.flag("--malformed");
     let trace_out = args.value("--trace").map_err(usage)?.map(PathBuf::from);
     let timeout_s: u64 = args.parsed("--timeout-s", 60).map_err(usage)?;
@@ -80,15 +76,7 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
     };
     let ctrl = weights.controller(mode).map_err(|e| usage(format!("bad weights: {e}")))?;
     let mut config = SimConfig { episodes, fault_kinds, fault_seed, measure_latency: false, ..SimConfig::new(seed) };
-    if let Some(t) = targets {
-        config.scenario.targets_m = t;
-    }
-    if let Some(p) = pmax_mw {
-        config.scenario.limits.tx_power_w_max = p * 1e-3;
-    }
-    if traffic {
-        config.scenario.uav_window_slots = config.scenario.traffic_windows();
-    }
+    instance.apply(&mut config.scenario);
     let mut what = String::new();
     if let Some(spec) = &replay {
         let ep = campaign_episode(spec, presence)?;
@@ -101,13 +89,19 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
         config.fault_schedule = s.clone();
     }
 
-    let host = scheduler::run(&ctrl, &config).map_err(|e| fail(format!("host run: {e}")))?;
+    // The reference: the scheduler's own run, or, where link faults change what the plant
+    // applies, the same faults through the in-process responder.
+    let reference = if link.is_empty() {
+        scheduler::run(&ctrl, &config).map_err(|e| fail(format!("host run: {e}")))?.trace.unwrap_or_default()
+    } else {
+        play(Loopback::new(Some(&ctrl), mode == InferenceMode::Fixed), &ctrl, &config, false, &link)?.1.trace
+    };
     let result = match &elf {
         Some(elf) => {
-            let link = QemuLink::spawn(elf, Duration::from_secs(timeout_s)).map_err(fail)?;
-            play(link, &ctrl, &config, malformed)?
+            let qemu = QemuLink::spawn(elf, Duration::from_secs(timeout_s)).map_err(fail)?;
+            play(qemu, &ctrl, &config, malformed, &link)?
         }
-        None => play(Loopback::new(Some(&ctrl), mode == InferenceMode::Fixed), &ctrl, &config, malformed)?,
+        None => play(Loopback::new(Some(&ctrl), mode == InferenceMode::Fixed), &ctrl, &config, malformed, &link)?,
     };
     let (stats, hil) = result;
     if let Some(path) = &trace_out {
@@ -118,8 +112,7 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
     let per_tick = part.qemu_insn_per_tick();
     let slack = per_tick.ceil() as u64;
     let mut failures = Vec::new();
-    let host_trace = host.trace.as_deref().unwrap_or("");
-    match first_difference(host_trace, &hil.trace) {
+    match first_difference(&reference, &hil.trace) {
         None => {}
         Some(d) => failures.push(format!("the device's trace differs from the host's: {d}")),
     }
@@ -145,7 +138,7 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
     }
     let slots = hil.slots.len().max(1) as u64;
     println!(
-        "hil: {} ({}), {} episodes from plant seed {}{what}: {} slots, {} hard violations, {} fault injections (slots or commands)",
+        "hil: {} ({}), {} episodes from plant seed {}{what}: {} slots, {} hard violations, {} fault injections (slots or commands), {} link faults",
         if elf.is_some() { "QEMU netduinoplus2 (STM32F405), controller-only image" } else { "loopback" },
         mode.name(),
         config.episodes,
@@ -155,7 +148,8 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
         {
             let i = &hil.injected;
             i.telemetry_slots + i.telemetry_jumps + i.csi_rows + i.actuator_commands + i.encoder_slots
-        }
+        },
+        hil.link_faults
     );
     println!(
         "hil: link {} B sent, {} B received ({:.0} B per slot); longest frame {} B to the device, {} B from it",
@@ -185,8 +179,9 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
     let hashes: Vec<String> = hil.episode_hashes.iter().map(|h| format!("{h:016x}")).collect();
     println!("hil: trace hashes {}", hashes.join(" "));
     if failures.is_empty() {
+        let reference = if link.is_empty() { "the host's" } else { "the in-process responder's under the same link faults" };
         println!(
-            "hil: PASS (the device's trace is the host's, bit for bit{})",
+            "hil: PASS (the device's trace is {reference}, bit for bit{})",
             if elf.is_some() { "; the cost model bounds every stage" } else { "" }
         );
         Ok(())
@@ -207,8 +202,14 @@ struct LinkStats {
     frame_bytes_max: (usize, usize),
 }
 
-fn play<L: Link>(link: L, ctrl: &Controller<'_>, config: &SimConfig, malformed: bool) -> Result<(LinkStats, hil::HilResult), Failure> {
-    let mut device = Device::connect(link).map_err(fail)?;
+fn play<L: Link>(
+    to_device: L,
+    ctrl: &Controller<'_>,
+    config: &SimConfig,
+    malformed: bool,
+    link: &[hil::LinkFault],
+) -> Result<(LinkStats, hil::HilResult), Failure> {
+    let mut device = Device::connect(to_device).map_err(fail)?;
     if device.ready.fixed_point != (ctrl.mode() == InferenceMode::Fixed) {
         return Err(usage(format!(
             "the image runs {}, --numeric says {}",
@@ -225,7 +226,7 @@ fn play<L: Link>(link: L, ctrl: &Controller<'_>, config: &SimConfig, malformed: 
         let n = hil::refuse_malformed(&mut device, &config.scenario).map_err(fail)?;
         println!("hil: {n} malformed or misplaced frames, each refused with its code");
     }
-    let result = hil::run(&mut device, Some(ctrl), config).map_err(fail)?;
+    let result = hil::run_with_link_faults(&mut device, Some(ctrl), config, link).map_err(fail)?;
     let stack_bytes_peak = match device.request(&sixdma_core::wire::HostMessage::Status).map_err(fail)? {
         sixdma_core::wire::DeviceMessage::Status(s) => s.stack_bytes_peak,
         other => return Err(fail(format!("device: expected its status, got {other:?}"))),

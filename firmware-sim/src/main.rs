@@ -90,6 +90,11 @@ hil options (besides the run options --weights, --numeric, --seed, --episodes, -
   --fault-schedule SPEC    faults at explicit slots, KIND[:K]@ONSET#TARGET,…
   --replay-campaign S:E    campaign S's episode E (its instance, plant seed and schedule);
                            --presence as the campaign had it; the image must hold its weights
+  --link-fault F@K         a link fault at slot K of every episode (repeatable): drop (the
+                           slot frame is lost), late (its reply misses the slot), duplicate
+                           (it arrives twice); the plant applies its safe action where the
+                           controller's answer is missing, and the reference is the in-process
+                           responder under the same faults
   --malformed              first send one frame of each kind the device must refuse
   --timeout-s T            wall seconds the device may take for one reply (default 60)
 
@@ -145,6 +150,43 @@ impl Args {
     }
 }
 
+/// The instance options of `run` and `hil`: `--traffic`, `--pmax-mw P`, `--targets X,Y,Z;…`.
+struct Instance {
+    traffic: bool,
+    pmax_mw: Option<f32>,
+    targets: Option<[sixdma_core::Vec3; sixdma_core::scenario::TARGETS]>,
+}
+
+impl Instance {
+    fn parse(args: &mut Args) -> Result<Self, Failure> {
+        let traffic = args.flag("--traffic");
+        let pmax_mw = match args.value("--pmax-mw").map_err(usage)? {
+            Some(v) => match v.parse::<f32>() {
+                Ok(p) if p.is_finite() && p > 0.0 => Some(p),
+                _ => return Err(usage(format!("--pmax-mw: expected a positive number of mW, got `{v}`"))),
+            },
+            None => None,
+        };
+        let targets = match args.value("--targets").map_err(usage)? {
+            Some(spec) => Some(firmware_sim::parse_targets(&spec).map_err(|e| usage(format!("--targets: {e}")))?),
+            None => None,
+        };
+        Ok(Instance { traffic, pmax_mw, targets })
+    }
+
+    fn apply(&self, s: &mut sixdma_core::scenario::Scenario) {
+        if let Some(t) = self.targets {
+            s.targets_m = t;
+        }
+        if let Some(p) = self.pmax_mw {
+            s.limits.tx_power_w_max = p * 1e-3;
+        }
+        if self.traffic {
+            s.uav_window_slots = s.traffic_windows();
+        }
+    }
+}
+
 /// A failure and its exit status.
 struct Failure {
     status: u8,
@@ -185,18 +227,7 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         fault_kinds.push(FaultKind::parse(&f).map_err(|e| usage(format!("--fault: {e}")))?);
     }
     let fault_seed: u64 = args.parsed("--fault-seed", 1).map_err(usage)?;
-    let traffic = args.flag("--traffic");
-    let pmax_mw: Option<f32> = match args.value("--pmax-mw").map_err(usage)? {
-        Some(v) => match v.parse::<f32>() {
-            Ok(p) if p.is_finite() && p > 0.0 => Some(p),
-            _ => return Err(usage(format!("--pmax-mw: expected a positive number of mW, got `{v}`"))),
-        },
-        None => None,
-    };
-    let targets = match args.value("--targets").map_err(usage)? {
-        Some(spec) => Some(firmware_sim::parse_targets(&spec).map_err(|e| usage(format!("--targets: {e}")))?),
-        None => None,
-    };
+    let instance = Instance::parse(&mut args)?;
     args.finish().map_err(usage)?;
     if episodes == 0 || episodes > 100_000 {
         return Err(usage("--episodes must be between 1 and 100000"));
@@ -225,15 +256,7 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         Timing { period_us: period_ms * 1e3, budget_fraction: budget_percent / 100.0, cpu_hz: cpu_mhz * 1e6, cycles_per_insn: cpi };
     let mut config =
         SimConfig { episodes, timing, measure_latency: latency, fault_kinds: fault_kinds.clone(), fault_seed, ..SimConfig::new(seed) };
-    if let Some(t) = targets {
-        config.scenario.targets_m = t;
-    }
-    if let Some(p) = pmax_mw {
-        config.scenario.limits.tx_power_w_max = p * 1e-3;
-    }
-    if traffic {
-        config.scenario.uav_window_slots = config.scenario.traffic_windows();
-    }
+    instance.apply(&mut config.scenario);
     let result = match &checked {
         Some(ctrl) => scheduler::run(ctrl, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?,
         None => run_with_faults(&weights, mode, &config).map_err(|e| Failure { status: 1, message: e.to_string() })?,

@@ -77,3 +77,39 @@ fn a_device_in_safe_mode_is_refused_by_a_host_that_is_not() {
     let mut device = Device::connect(Loopback::new(Some(&ctrl), false)).unwrap();
     assert!(hil::run(&mut device, Some(&ctrl), &config).unwrap_err().contains("bad-blob"));
 }
+
+#[test]
+fn lost_late_and_duplicated_frames_break_no_hard_constraint() {
+    use firmware_sim::hil::{LinkFault, LinkFaultKind};
+    use rand_core::RngCore;
+    use sixdma_core::rng::SplitMix64;
+    // Campaign episodes' instances and sensor faults (the open encoder-offset family left
+    // out: docs/campaigns.md), each with 1 to 4 link faults drawn from its index.
+    let w = WeightSet::random_with_head(3, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let mut c = Campaign::new(1, 77);
+    c.presence = true;
+    let (mut slots_hit, mut hard) = (0, 0);
+    for index in 0..60 {
+        let ep = c.episode(index);
+        let schedule: Vec<_> =
+            ep.schedule.iter().filter(|f| !matches!(f.kind, FaultKind::EncoderOffset(_) | FaultKind::BadBlob)).copied().collect();
+        let config = SimConfig { scenario: ep.scenario(&c.scenario), fault_schedule: schedule, ..SimConfig::new(ep.plant_seed) };
+        let mut rng = SplitMix64::new(0x11AC ^ index as u64);
+        let link: Vec<LinkFault> = (0..1 + rng.next_u64() % 4)
+            .map(|_| LinkFault {
+                kind: [LinkFaultKind::Drop, LinkFaultKind::Late, LinkFaultKind::Duplicate][(rng.next_u64() % 3) as usize],
+                slot: (rng.next_u64() % config.scenario.slots as u64) as usize,
+            })
+            .collect();
+        let mut device = Device::connect(Loopback::new(Some(&ctrl), false)).unwrap();
+        let r = hil::run_with_link_faults(&mut device, Some(&ctrl), &config, &link).unwrap();
+        slots_hit += r.link_faults;
+        hard += r.summary.hard_violations();
+        // The same faults replay bit for bit.
+        let mut again = Device::connect(Loopback::new(Some(&ctrl), false)).unwrap();
+        assert_eq!(hil::run_with_link_faults(&mut again, Some(&ctrl), &config, &link).unwrap().episode_hashes, r.episode_hashes);
+    }
+    assert!(slots_hit >= 60, "{slots_hit}");
+    assert_eq!(hard, 0);
+}

@@ -15,7 +15,7 @@ use crate::{cargo, root, run};
 const FIRMWARE_TARGET: &str = "thumbv7em-none-eabihf";
 
 /// Options `firmware-sim hil` takes as they are (the rest are `cargo xtask qemu`'s).
-const PASSED_WITH_VALUE: [&str; 4] = ["--fault", "--fault-seed", "--fault-schedule", "--replay-campaign"];
+const PASSED_WITH_VALUE: [&str; 5] = ["--fault", "--fault-seed", "--fault-schedule", "--replay-campaign", "--link-fault"];
 const PASSED_FLAGS: [&str; 2] = ["--presence", "--malformed"];
 
 /// Builds the controller-only image of `numeric` around `weights` (QEMU's timer clock).
