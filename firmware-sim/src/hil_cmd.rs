@@ -117,6 +117,9 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
         Some(d) => failures.push(format!("the device's trace differs from the host's: {d}")),
     }
     let (mut worst, mut worst_at, mut model_worst) = (0u64, (0u32, 0usize), 0u64);
+    // Every stage the device ran (the observations too, which the controller figure leaves
+    // out): what the budget timer times.
+    let mut compute_worst = 0u64;
     let mut stage_max = [0u64; sixdma_core::controller::STAGES];
     let mut k = 0usize;
     for (i, (episode, ticks, cost)) in hil.slots.iter().enumerate() {
@@ -134,6 +137,7 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
         if slot > worst {
             (worst, worst_at) = (slot, (*episode, k));
         }
+        compute_worst = compute_worst.max((ticks.iter().map(|t| *t as u64).sum::<u64>() as f64 * per_tick).round() as u64);
         model_worst = model_worst.max(cost.controller_insn());
     }
     let slots = hil.slots.len().max(1) as u64;
@@ -168,6 +172,10 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
             100.0 * worst as f64 / budget,
             hil.overruns
         );
+        println!(
+            "hil: worst slot's whole compute (observations included) {compute_worst} instructions, {:.0} % of the budget",
+            100.0 * compute_worst as f64 / budget
+        );
         let stages: Vec<String> =
             Stage::all().iter().filter(|s| s.is_controller()).map(|s| format!("{}={}", s.name(), stage_max[s.index()])).collect();
         println!("hil: per-stage instruction max: {}", stages.join(" "));
@@ -175,7 +183,7 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
             println!("hil: mission pose plan: at most {:.0} instructions, before the first slot", *p as f64 * per_tick);
         }
     }
-    println!("@hil worst_insn={worst} overruns={} stack_bytes_peak={}", hil.overruns, stats.stack_bytes_peak);
+    println!("@hil worst_insn={worst} compute_insn={compute_worst} overruns={} stack_bytes_peak={}", hil.overruns, stats.stack_bytes_peak);
     let hashes: Vec<String> = hil.episode_hashes.iter().map(|h| format!("{h:016x}")).collect();
     println!("hil: trace hashes {}", hashes.join(" "));
     if failures.is_empty() {

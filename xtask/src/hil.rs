@@ -105,7 +105,7 @@ pub fn hil(args: &[String]) -> Result<(), String> {
         let get = |k: &str| f.get(k).copied().ok_or_else(|| format!("@hil line without {k}"));
         let ram = sizes.ram_static_bytes + get("stack_bytes_peak")?;
         let worst = get("worst_insn")?;
-        rows.push((numeric.to_string(), sizes.flash_bytes, ram, worst, get("overruns")?));
+        rows.push((numeric.to_string(), sizes.flash_bytes, ram, worst, get("compute_insn")?, get("overruns")?));
         let checks = [
             ("flash_bytes", sizes.flash_bytes, limit(&limits, "flash_bytes_max")?),
             ("ram_bytes (static + stack peak)", ram, limit(&limits, "ram_bytes_max")?),
@@ -123,12 +123,12 @@ pub fn hil(args: &[String]) -> Result<(), String> {
         "\ncontroller-only image on QEMU {QEMU_MACHINE} (STM32F405RG: {part_flash} B flash, {part_ram} B SRAM), the plant over USART1"
     );
     println!(
-        "{:<8} {:>11} {:>7} {:>10} {:>7} {:>14} {:>9}",
-        "numeric", "flash_bytes", "flash%", "ram_bytes", "ram%", "ctrl_insn_max", "overruns"
+        "{:<8} {:>11} {:>7} {:>10} {:>7} {:>14} {:>17} {:>9}",
+        "numeric", "flash_bytes", "flash%", "ram_bytes", "ram%", "ctrl_insn_max", "compute_insn_max", "overruns"
     );
-    for (numeric, flash, ram, worst, overruns) in &rows {
+    for (numeric, flash, ram, worst, compute, overruns) in &rows {
         println!(
-            "{numeric:<8} {flash:>11} {:>6.1}% {ram:>10} {:>6.1}% {worst:>14} {overruns:>9}",
+            "{numeric:<8} {flash:>11} {:>6.1}% {ram:>10} {:>6.1}% {worst:>14} {compute:>17} {overruns:>9}",
             100.0 * *flash as f64 / part_flash as f64,
             100.0 * *ram as f64 / part_ram as f64
         );
