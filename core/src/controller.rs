@@ -1161,12 +1161,12 @@ fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &SlotInput) -
 
 /// A UAV's position after `skipped` slots the controller did not see (frames lost on the
 /// link). Its estimate, and a disputed fix's other hypothesis, are the last ones moved one
-/// slot by the velocity it commanded; the UAV may have flown `skipped` slots more, so every
-/// gate is widened by them. A fresh fix within the widened gate of the estimate is taken (it
-/// stays disputed while the other hypothesis lasts); one beyond it is disputed, with the
-/// estimate as the other hypothesis, so the UAV hovers and the others keep clear of both. A
-/// dispute ends when a fix lands within the widened gate of the other hypothesis. No fresh
-/// fix: the UAV is held at the estimate.
+/// slot by the velocity it commanded; the UAV may have flown `skipped` slots more unseen. A
+/// fresh fix within the telemetry gate widened by those slots is taken (disputed still while
+/// an other hypothesis lasts); one beyond it is disputed, with the estimate as the other
+/// hypothesis, so the UAV hovers and the others keep clear of both. A dispute ends when a fix
+/// lands within that gate of the other hypothesis. No fresh fix: the UAV is held at the
+/// estimate.
 #[inline(never)]
 fn resolve_after_gap(
     s: &Scenario,
@@ -1180,17 +1180,19 @@ fn resolve_after_gap(
     let reckoned = advance_m(&state.position_m[m], &state.velocity_mps[m], slot_s);
     let other = state.other_m[m].map(|p| advance_m(&p, &state.velocity_mps[m], slot_s));
     let blind = state.blind_slots[m].saturating_add(skipped);
+    // The gate widened by the gap alone: the slots the UAV flew unseen.
+    let gap_gate_m = telemetry_gate_m(&s.limits, skipped);
     if fix.age_slots == 0 && finite3(&fix.position_m) {
         if let Some(o) = other
-            && within(&fix.position_m, &o, telemetry_gate_m(&s.limits, skipped))
+            && within(&fix.position_m, &o, gap_gate_m)
         {
             return (fix.position_m, TelemetryStatus::Fresh, 0, None);
         }
-        if within(&fix.position_m, &state.position_m[m], telemetry_gate_m(&s.limits, blind)) {
-            let status = if other.is_some() { TelemetryStatus::Disputed } else { TelemetryStatus::Fresh };
-            return (fix.position_m, status, 0, other);
-        }
-        return (fix.position_m, TelemetryStatus::Disputed, 0, other.or(Some(reckoned)));
+        // Beyond that gate the fix may be a glitch or a drift nothing tells apart: disputed,
+        // as a fix the widened gate of blind slots accepts (resolve_uav).
+        let other = if within(&fix.position_m, &state.position_m[m], gap_gate_m) { other } else { other.or(Some(reckoned)) };
+        let status = if other.is_some() { TelemetryStatus::Disputed } else { TelemetryStatus::Fresh };
+        return (fix.position_m, status, 0, other);
     }
     let status = if other.is_some() { TelemetryStatus::Disputed } else { TelemetryStatus::Held };
     (reckoned, status, blind.max(MAX_DEAD_RECKONING_SLOTS + 1), other)

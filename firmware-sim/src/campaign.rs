@@ -103,6 +103,11 @@ pub struct Episode {
     /// scenario's flags otherwise).
     pub released: u8,
     pub schedule: Vec<ScheduledFault>,
+    /// Faults on the link to the device ([`Episode::with_link_faults`]; none otherwise): the
+    /// episode then runs over the wire, through the device's responder in this process.
+    pub link_faults: Vec<crate::hil::LinkFault>,
+    /// The episode runs over the wire ([`Episode::with_link_faults`]).
+    pub over_the_wire: bool,
 }
 
 /// What a campaign runs.
@@ -122,6 +127,9 @@ pub struct Campaign {
     /// With `presence`: the episodes with drawn windows also draw which UAVs are released on
     /// arrival (`--release-on-arrival`).
     pub release_on_arrival: bool,
+    /// Every episode runs over the wire (`--link`), and half of them draw faults on it: a lost,
+    /// late or duplicated slot frame ([`Episode::with_link_faults`]).
+    pub link: bool,
     /// A bug planted for the shrinker's test: one hard violation for every slot in which a
     /// fault of kind index `.0` and another of kind index `.1` ([`FaultKind::index`]) are
     /// both active. Not reachable from the command line.
@@ -140,6 +148,7 @@ impl Campaign {
             replay_every: 100,
             presence: false,
             release_on_arrival: false,
+            link: false,
             planted_overlap: None,
         }
     }
@@ -147,7 +156,8 @@ impl Campaign {
     /// Episode `index` of this campaign ([`Episode::draw`], with its windows when `presence`).
     pub fn episode(&self, index: u32) -> Episode {
         let ep = Episode::draw(self.seed, index, self.trained.is_some(), &self.scenario);
-        if self.presence { ep.with_presence(self.seed, &self.scenario, self.release_on_arrival) } else { ep }
+        let ep = if self.presence { ep.with_presence(self.seed, &self.scenario, self.release_on_arrival) } else { ep };
+        if self.link { ep.with_link_faults(self.seed, &self.scenario) } else { ep }
     }
 }
 
@@ -219,7 +229,29 @@ impl Episode {
             windows: s.uav_window_slots,
             released: s.uav_released_on_arrival,
             schedule,
+            link_faults: Vec::new(),
+            over_the_wire: false,
         }
+    }
+
+    /// This episode over the wire, with link faults drawn from a stream of its own (the
+    /// instance, the windows and the schedule stay as they are): half the episodes keep a clean
+    /// link; the others get 1 to 4 faults, each a lost, late or duplicated slot frame at a
+    /// drawn slot. An episode over the wire without faults still crosses it, so the codec is
+    /// in every episode.
+    pub fn with_link_faults(mut self, seed: u64, s: &Scenario) -> Self {
+        use crate::hil::{LinkFault, LinkFaultKind};
+        let mut rng = stream(seed, self.index, 6);
+        self.link_faults.clear();
+        if coin(&mut rng) {
+            let n = 1 + below(&mut rng, 4);
+            for _ in 0..n {
+                let kind = [LinkFaultKind::Drop, LinkFaultKind::Late, LinkFaultKind::Duplicate][below(&mut rng, 3)];
+                self.link_faults.push(LinkFault { kind, slot: below(&mut rng, s.slots) });
+            }
+        }
+        self.over_the_wire = true;
+        self
     }
 
     /// This episode with drawn windows (its own stream, so the instance and the schedule stay
@@ -283,6 +315,12 @@ impl Episode {
         let w: Vec<String> = self.windows.iter().map(|[j, l]| format!("[{j}, {l})")).collect();
         let released: Vec<String> = (0..UAVS).filter(|m| self.released & (1 << m) != 0).map(|m| m.to_string()).collect();
         let released = if released.is_empty() { String::new() } else { format!(", released on arrival: UAV {}", released.join(", ")) };
+        let link: Vec<String> = self.link_faults.iter().map(|f| f.to_string()).collect();
+        let released = match (self.over_the_wire, link.is_empty()) {
+            (false, _) => released,
+            (true, true) => format!("{released}, over the wire"),
+            (true, false) => format!("{released}, over the wire with link faults {}", link.join(",")),
+        };
         format!(
             "episode {}: plant seed {}, numeric {}, weights {weights}, targets_m {} ({} redraws), windows {}{released}",
             self.index,
@@ -456,7 +494,11 @@ pub fn run_instance(loaded: &Loaded<'_>, ep: &Episode, schedule: &[ScheduledFaul
         // The corrupted copy is the episode's own.
         return crate::run_with_faults(loaded.pool.weights(ep)?, ep.mode, &config).map_err(|e| e.to_string());
     }
-    crate::scheduler::run(loaded.controller(ep)?, &config).map_err(|e| e.to_string())
+    let ctrl = loaded.controller(ep)?;
+    if ep.over_the_wire {
+        return crate::hil::run_loopback(ctrl, &config, &ep.link_faults);
+    }
+    crate::scheduler::run(ctrl, &config).map_err(|e| e.to_string())
 }
 
 /// Runs `ep`'s instance under `schedule`, a panic caught and reported.

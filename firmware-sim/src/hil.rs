@@ -270,6 +270,17 @@ pub struct LinkFault {
     pub slot: usize,
 }
 
+impl std::fmt::Display for LinkFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let kind = match self.kind {
+            LinkFaultKind::Drop => "drop",
+            LinkFaultKind::Late => "late",
+            LinkFaultKind::Duplicate => "duplicate",
+        };
+        write!(f, "{kind}@{}", self.slot)
+    }
+}
+
 impl LinkFault {
     /// `drop@K`, `late@K` or `duplicate@K`.
     pub fn parse(s: &str) -> Result<LinkFault, String> {
@@ -324,6 +335,9 @@ pub struct HilResult {
     pub plan_ticks: Vec<u32>,
     /// Slots whose frame a link fault hit.
     pub link_faults: u32,
+    /// The plant's own counters, summed over episodes (the audit's cross-check).
+    pub env_hard_violations: u32,
+    pub env_destination_misses: u32,
     pub injected: InjectedCounts,
 }
 
@@ -448,12 +462,34 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
         }
         result.injected.add(&plan.injected);
         summary.finish_episode(&env);
+        result.env_hard_violations += env.metrics().hard_violations();
+        result.env_destination_misses += env.metrics().destination_misses;
         result.episode_hashes.push(writer.hash());
         let _ = writer.end(&summary);
         result.trace.push_str(&writer.into_inner());
         result.summary.add(&summary);
     }
     Ok(result)
+}
+
+/// [`run_with_link_faults`] through the in-process [`Loopback`], as a scheduler result (the
+/// campaigns' form; no budget report: the device's clock is not modelled here).
+pub fn run_loopback(ctrl: &Controller<'_>, config: &SimConfig, link: &[LinkFault]) -> Result<crate::scheduler::RunResult, String> {
+    let mut device = Device::connect(Loopback::new(Some(ctrl), ctrl.mode() == sixdma_core::controller::InferenceMode::Fixed))?;
+    let r = run_with_link_faults(&mut device, Some(ctrl), config, link)?;
+    Ok(crate::scheduler::RunResult {
+        summary: r.summary,
+        env_hard_violations: r.env_hard_violations,
+        env_destination_misses: r.env_destination_misses,
+        released_uav_slots: 0,
+        budget: crate::scheduler::BudgetReport::default(),
+        slot_costs: r.slots.iter().map(|(e, _, c)| (*e, *c)).collect(),
+        trace: config.keep_trace.then_some(r.trace),
+        episode_hashes: r.episode_hashes,
+        wall: None,
+        injected: r.injected,
+        safe_mode: None,
+    })
 }
 
 /// Sends one malformed or misplaced frame of each kind the device must refuse and checks

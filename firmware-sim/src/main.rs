@@ -72,6 +72,9 @@ campaign options:
                            0: never)
   --presence               each episode also draws which UAVs are in the system when (half the
                            episodes: per UAV there throughout, absent, joining, leaving, or both)
+  --link                   every episode runs over the wire (the device's responder in this
+                           process), and half of them draw link faults: 1 to 4 lost, late or
+                           duplicated slot frames, where the plant applies its safe action
   --release-on-arrival     with --presence: those episodes also release each UAV on arrival
                            with even odds (`uav.released_on_arrival`)
   --replay-campaign S:E    run episode E of campaign S alone and print its report
@@ -412,6 +415,7 @@ fn cmd_campaign(mut args: Args) -> Result<(), Failure> {
     let mut c = Campaign::new(1, 1);
     c.presence = args.flag("--presence");
     c.release_on_arrival = args.flag("--release-on-arrival");
+    c.link = args.flag("--link");
     if c.release_on_arrival && !c.presence {
         return Err(usage("--release-on-arrival needs --presence"));
     }
@@ -426,7 +430,8 @@ fn cmd_campaign(mut args: Args) -> Result<(), Failure> {
     };
     let weights_arg = weights_dir.map(|d| format!(" --weights {d}")).unwrap_or_default()
         + if c.presence { " --presence" } else { "" }
-        + if c.release_on_arrival { " --release-on-arrival" } else { "" };
+        + if c.release_on_arrival { " --release-on-arrival" } else { "" }
+        + if c.link { " --link" } else { "" };
     if let Some(spec) = replay {
         let (seed, index) = spec
             .split_once(':')

@@ -301,3 +301,28 @@ fn the_presence_findings_stay_fixed() {
         }
     }
 }
+
+/// Link faults as a campaign dimension (`--link`): every episode crosses the wire, about half
+/// draw faults on it from their own stream (the instance, windows and schedule stay those of
+/// the campaign without it), and the campaign passes, its replays identical.
+#[test]
+fn link_campaigns_keep_the_instance_and_pass() {
+    let mut c = Campaign::new(300, 12);
+    c.presence = true;
+    c.link = true;
+    let mut faulty = 0;
+    for index in 0..300 {
+        let ep = c.episode(index);
+        let mut plain = c.clone();
+        plain.link = false;
+        let p = plain.episode(index);
+        assert_eq!((p.plant_seed, &p.schedule, p.windows), (ep.plant_seed, &ep.schedule, ep.windows));
+        assert!(ep.over_the_wire && ep.link_faults.len() <= 4);
+        faulty += !ep.link_faults.is_empty() as u32;
+    }
+    assert!((90..=210).contains(&faulty), "{faulty} of 300 episodes with link faults");
+    let out = sim(&["campaign", "--campaign", "300", "--campaign-seed", "12", "--presence", "--link", "--replay-every", "10"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("PASS"), "{stdout}");
+}
