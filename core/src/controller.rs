@@ -477,6 +477,19 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     pub fn uav_layout(&self) -> UavLayout {
         if self.correlation { UavLayout::Correlation } else { self.uav[0].layout() }
     }
+    /// Whether this controller can serve the mission in `s`: a controller whose UAV agents
+    /// read hover stations (observation layout 4) needs the site's stations
+    /// (`Scenario::hover_layout_m`); without them it would observe a layout it was never
+    /// trained on.
+    pub fn check_mission(&self, s: &Scenario) -> Result<(), crate::scenario::ScenarioError> {
+        if self.uav_layout() == UavLayout::Station && s.hover_layout_m.is_none() {
+            return Err(crate::scenario::ScenarioError {
+                key: "uav.hover_layout_m",
+                reason: "is missing, and the controller's UAV agents read hover stations (observation layout 4): add the site's line (`sixdma scenario layout` prints one)",
+            });
+        }
+        Ok(())
+    }
     /// The fingerprint every blob of this controller carries ([`UavLayout::fingerprint`]).
     pub fn fingerprint(&self) -> u64 {
         self.uav_layout().fingerprint()

@@ -191,7 +191,8 @@ pub enum WireError {
     OutOfOrder,
     /// A slot frame before any mission.
     NoMission,
-    /// The mission's scenario is out of range ([`Scenario::validate`]).
+    /// The mission's scenario is out of range ([`Scenario::validate`]), or one the controller
+    /// cannot serve ([`Controller::check_mission`]: a site controller without the stations).
     BadScenario,
     /// A frame the exchange does not expect now (an after-move frame with no pose decision
     /// pending, a slot index not after the last one or ≥ K).
@@ -528,6 +529,9 @@ impl<'c, P: ForwardPass, C: DeviceClock> Responder<'c, P, C> {
         match message {
             HostMessage::Mission(scenario) => {
                 scenario.validate().map_err(|_| WireError::BadScenario)?;
+                if let Some(c) = self.ctrl {
+                    c.check_mission(&scenario).map_err(|_| WireError::BadScenario)?;
+                }
                 #[allow(unused_mut)]
                 let mut state = ControllerState::at_rest(&scenario);
                 let t0 = self.clock.now();

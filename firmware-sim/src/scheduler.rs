@@ -208,6 +208,9 @@ pub fn run_safe_mode(config: &SimConfig, why: &str) -> Result<RunResult, SimErro
 fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResult, SimError> {
     // Safe mode keeps the rest pose whatever the scheme: FPA names that.
     let scheme = ctrl.map(|c| c.scheme()).unwrap_or(sixdma_core::blob::Scheme::Fpa);
+    if let Some(c) = ctrl {
+        c.check_mission(&config.scenario).map_err(SimError::Scenario)?;
+    }
     let mut env = Env::new(config.scenario, scheme).map_err(SimError::Scenario)?;
     let mut injected = InjectedCounts::default();
     let mut total = RunSummary::default();

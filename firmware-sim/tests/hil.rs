@@ -113,3 +113,22 @@ fn lost_late_and_duplicated_frames_break_no_hard_constraint() {
     assert!(slots_hit >= 60, "{slots_hit}");
     assert_eq!(hard, 0);
 }
+
+#[test]
+fn a_site_controller_refuses_a_mission_without_its_stations() {
+    let w = WeightSet::random_stations(5, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let mut config = SimConfig::new(1);
+    config.scenario.hover_layout_m = None;
+    let e = scheduler::run(&ctrl, &config).unwrap_err().to_string();
+    assert!(e.contains("uav.hover_layout_m"), "{e}");
+    // Over the wire: the mission frame is refused, and nothing else changes.
+    let mut device = Device::connect(Loopback::new(Some(&ctrl), false)).unwrap();
+    let reply = device.request(&sixdma_core::wire::HostMessage::Mission(config.scenario)).unwrap();
+    assert!(
+        matches!(reply, sixdma_core::wire::DeviceMessage::Refused(r) if r.error == sixdma_core::wire::WireError::BadScenario),
+        "{reply:?}"
+    );
+    // With the stations, the same controller plays.
+    assert!(scheduler::run(&ctrl, &SimConfig::new(1)).is_ok());
+}

@@ -107,6 +107,7 @@ fn play_with_hooks(
     hooks: &mut impl SlotHooks,
     mut on_state: impl FnMut(&Env),
 ) -> Result<Env, String> {
+    ctrl.check_mission(&scenario).map_err(|e| e.to_string())?;
     let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
     env.reset(seed);
     on_state(&env);
