@@ -1092,6 +1092,12 @@ impl ControllerState {
     pub fn plan_mission<P: ForwardPass>(&mut self, s: &Scenario, ctrl: &Controller<'_, P>) {
         self.pose_plan = ctrl.plan_mission(s);
     }
+    /// The plant applied its own safe action instead of the last decision (its answer came
+    /// too late): every UAV hovered, so the estimates move with no velocity. A pose command
+    /// that was not applied shows at the next decision as an encoder that disagrees.
+    pub fn note_safe_action(&mut self) {
+        self.velocity_mps = [Vec3::zeros(); UAVS];
+    }
     /// The mission's pose plan, while it holds (`None` once a decision left it).
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pub fn pose_plan(&self) -> Option<&crate::pose_plan::PosePlan> {

@@ -112,6 +112,9 @@ pub struct SlotInputFrame {
     pub csi: Option<Csi>,
     /// The UAVs in the system ([`ActiveUavs::bits`]).
     pub active: u8,
+    /// Whether the plant applied the controller's last answer (false: its reply came too late
+    /// and the plant applied its own safe action, [`ControllerState::note_safe_action`]).
+    pub previous_applied: bool,
 }
 
 /// A 6DMA slot's readings after the move.
@@ -237,7 +240,7 @@ impl SlotInputFrame {
         let active = input.active.bits();
         #[cfg(not(feature = "uav-presence"))]
         let active = ActiveUavs::ALL.bits();
-        SlotInputFrame { slot: input.slot as u32, uav: input.uav, pose: input.pose, csi: input.csi, active }
+        SlotInputFrame { slot: input.slot as u32, uav: input.uav, pose: input.pose, csi: input.csi, active, previous_applied: true }
     }
 
     /// The controller's input, or [`WireError::BadActive`] for an active set beyond M (and,
@@ -559,6 +562,9 @@ impl<'c, P: ForwardPass, C: DeviceClock> Responder<'c, P, C> {
                 // (the plant gave up on its reply): its pose command stands as given, and
                 // the next encoder reading tells the controller what the positioner did.
                 self.pending = None;
+                if !frame.previous_applied {
+                    state.note_safe_action();
+                }
                 self.clock.start_budget();
                 self.last_slot = Some(input.slot);
                 let mut probe = self.clock.probe();
@@ -617,6 +623,7 @@ mod tests {
             pose: s.rest_pose,
             csi: None,
             active: ActiveUavs::ALL.bits(),
+            previous_applied: true,
         }
     }
 

@@ -564,6 +564,13 @@ pub struct CampaignReport {
     /// limit is 186 000 instructions), so only their worst slot is reported.
     pub overrun_slots_f32: u64,
     pub overrun_episodes_f32: u32,
+    /// Per fault kind ([`FaultKind::index`]), over the f32 episodes that have it: the cost
+    /// model's worst slot and the slots priced over the budget (the compute line per kind).
+    pub insn_max_by_kind_f32: [u64; FaultKind::COUNT],
+    pub overrun_slots_by_kind_f32: [u64; FaultKind::COUNT],
+    /// The same over the f32 episodes without any fault.
+    pub insn_max_fault_free_f32: u64,
+    pub overrun_slots_fault_free_f32: u64,
     /// (episode index, why) of every failing episode, in episode order.
     pub failures: Vec<(u32, String)>,
 }
@@ -585,12 +592,23 @@ impl CampaignReport {
     /// The lines after the summary (nothing that depends on wall time or the thread count).
     pub fn details(&self) -> String {
         let n = self.episodes.max(1) as f64;
-        let mut o = String::from("faults by kind:            faults  episodes (share)\n");
+        let mut o = String::from("faults by kind:            faults  episodes (share)    f32: worst slot  slots over budget\n");
         for kind in FaultKind::GOLDEN {
             let i = kind.index();
             let share = 100.0 * self.episodes_by_kind[i] as f64 / n;
-            o.push_str(&format!("  {:<20} {:>10} {:>9} ({share:.1} %)\n", kind.label(), self.faults_by_kind[i], self.episodes_by_kind[i]));
+            o.push_str(&format!(
+                "  {:<20} {:>10} {:>9} ({share:>4.1} %) {:>17} {:>18}\n",
+                kind.label(),
+                self.faults_by_kind[i],
+                self.episodes_by_kind[i],
+                self.insn_max_by_kind_f32[i],
+                self.overrun_slots_by_kind_f32[i]
+            ));
         }
+        o.push_str(&format!(
+            "  {:<20} {:>10} {:>9} {:>8} {:>17} {:>18}\n",
+            "(no fault)", "", "", "", self.insn_max_fault_free_f32, self.overrun_slots_fault_free_f32
+        ));
         let w = &self.episodes_by_weights;
         o.push_str(&format!(
             "weights: random {}, extreme {}, trained {}; numeric: f32 {}, fixed {}; target draws refused: {}\n",
@@ -650,6 +668,14 @@ impl CampaignReport {
         if mode == 0 {
             self.overrun_slots_f32 += out.overruns as u64;
             self.overrun_episodes_f32 += (out.overruns > 0) as u32;
+            for i in (0..FaultKind::COUNT).filter(|i| present[*i]) {
+                self.insn_max_by_kind_f32[i] = self.insn_max_by_kind_f32[i].max(out.insn_max);
+                self.overrun_slots_by_kind_f32[i] += out.overruns as u64;
+            }
+            if ep.schedule.is_empty() {
+                self.insn_max_fault_free_f32 = self.insn_max_fault_free_f32.max(out.insn_max);
+                self.overrun_slots_fault_free_f32 += out.overruns as u64;
+            }
         }
         if out.failed() {
             self.failures.push((ep.index, out.why()));
@@ -670,7 +696,11 @@ impl CampaignReport {
         for i in 0..FaultKind::COUNT {
             self.faults_by_kind[i] += o.faults_by_kind[i];
             self.episodes_by_kind[i] += o.episodes_by_kind[i];
+            self.insn_max_by_kind_f32[i] = self.insn_max_by_kind_f32[i].max(o.insn_max_by_kind_f32[i]);
+            self.overrun_slots_by_kind_f32[i] += o.overrun_slots_by_kind_f32[i];
         }
+        self.insn_max_fault_free_f32 = self.insn_max_fault_free_f32.max(o.insn_max_fault_free_f32);
+        self.overrun_slots_fault_free_f32 += o.overrun_slots_fault_free_f32;
         for i in 0..3 {
             self.episodes_by_weights[i] += o.episodes_by_weights[i];
         }

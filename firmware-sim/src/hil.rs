@@ -398,6 +398,8 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
         let mut summary = RunSummary::default();
         let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
         plan.extend(&config.fault_schedule, &config.scenario);
+        // Whether the plant applied the device's last answer (a late one it did not).
+        let mut previous_applied = true;
         while !env.done() {
             let mut hooks = PlantHooks(&mut plan);
             let slot = env.slot();
@@ -405,7 +407,7 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
             let due = host.is_some() && sixdma_due(env.scenario(), slot);
             let mut input = measure(&env, !due && hooks.csi_measured(slot));
             hooks.tap(slot, Tap::Input(&mut input));
-            let frame = HostMessage::Slot(SlotInputFrame::of(&input));
+            let frame = HostMessage::Slot(SlotInputFrame { previous_applied, ..SlotInputFrame::of(&input) });
             let fault = link.iter().find(|f| f.slot == slot).map(|f| f.kind);
             let reply = match fault {
                 Some(LinkFaultKind::Drop) => {
@@ -413,7 +415,10 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
                     None
                 }
                 Some(LinkFaultKind::Late) => {
+                    // Answered, but after the slot: the plant applied its safe action, and
+                    // tells the device with the next frame.
                     let _ = device.request(&frame)?;
+                    previous_applied = false;
                     None
                 }
                 Some(LinkFaultKind::Duplicate) => {
@@ -425,6 +430,9 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
                 }
                 None => Some(device.request(&frame)?),
             };
+            if reply.is_some() {
+                previous_applied = true;
+            }
             result.link_faults += fault.is_some() as u32;
             let Some(reply) = reply else {
                 let safe = plant_safe_action(&input);
@@ -477,12 +485,25 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
 pub fn run_loopback(ctrl: &Controller<'_>, config: &SimConfig, link: &[LinkFault]) -> Result<crate::scheduler::RunResult, String> {
     let mut device = Device::connect(Loopback::new(Some(ctrl), ctrl.mode() == sixdma_core::controller::InferenceMode::Fixed))?;
     let r = run_with_link_faults(&mut device, Some(ctrl), config, link)?;
+    // The cost model's verdict on the slots the device answered, as the scheduler keeps it.
+    let mut budget = crate::scheduler::BudgetReport { budget_us: config.timing.budget_us(), ..Default::default() };
+    let mut k = 0u32;
+    for (i, (episode, _, cost)) in r.slots.iter().enumerate() {
+        k = if i > 0 && r.slots[i - 1].0 == *episode { k + 1 } else { 0 };
+        let insn = cost.controller_insn();
+        budget.slots += 1;
+        budget.controller_insn_total += insn;
+        if insn > budget.controller_insn_max {
+            (budget.controller_insn_max, budget.worst_slot) = (insn, (*episode, k));
+        }
+        budget.overruns += (config.timing.insn_to_us(insn) > budget.budget_us) as u32;
+    }
     Ok(crate::scheduler::RunResult {
         summary: r.summary,
         env_hard_violations: r.env_hard_violations,
         env_destination_misses: r.env_destination_misses,
         released_uav_slots: 0,
-        budget: crate::scheduler::BudgetReport::default(),
+        budget,
         slot_costs: r.slots.iter().map(|(e, _, c)| (*e, *c)).collect(),
         trace: config.keep_trace.then_some(r.trace),
         episode_hashes: r.episode_hashes,
