@@ -331,7 +331,7 @@ pub struct HilResult {
     pub slots: Vec<(u32, [u32; STAGES], SlotCost)>,
     /// Slots whose budget timer ran out on the device.
     pub overruns: u32,
-    /// The mission plans' ticks, per episode.
+    /// The mission plans' ticks, per episode with a plan.
     pub plan_ticks: Vec<u32>,
     /// Slots whose frame a link fault hit.
     pub link_faults: u32,
@@ -392,7 +392,8 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
             None => writer.header_safe_mode(seed),
         };
         match device.request(&HostMessage::Mission(config.scenario))? {
-            DeviceMessage::MissionSet(m) => result.plan_ticks.push(m.plan_ticks),
+            DeviceMessage::MissionSet(m) if m.plan_decisions > 0 => result.plan_ticks.push(m.plan_ticks),
+            DeviceMessage::MissionSet(_) => {}
             other => return Err(format!("device refused the mission: {other:?}")),
         }
         let mut summary = RunSummary::default();

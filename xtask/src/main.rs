@@ -20,8 +20,8 @@ tasks:
                 link check, all tests, `figures --quick --out target/figures-quick`, QEMU
                 (both beam heads, UAVs joining and leaving, and the main job's kind of
                 image: layout 4 with the uav-stations feature, also at P_max 20 mW), and HIL
-                (the controller-only image over its UART: malformed frames, faults, a
-                campaign episode)
+                (the controller-only image over its UART: malformed frames, faults, link
+                faults, a campaign episode)
   plant-free    the controller's modules and the controller-only image do not name the plant
                 (env, sim; outside comments), the image uses no semihosting,
                 only core/src/dense_m4.rs and core/src/fpu.rs may allow unsafe code, and sixdma-core builds
@@ -293,6 +293,21 @@ fn main() -> ExitCode {
                     "pose-stuck:2".into(),
                     "--fault".into(),
                     "encoder-offset:12".into(),
+                ])
+            })
+            // Link faults: QEMU against the in-process responder under the same faults.
+            .and_then(|_| {
+                hil::hil(&[
+                    "--numeric".into(),
+                    "f32".into(),
+                    "--episodes".into(),
+                    "2".into(),
+                    "--link-fault".into(),
+                    "drop@5".into(),
+                    "--link-fault".into(),
+                    "late@20".into(),
+                    "--link-fault".into(),
+                    "duplicate@33".into(),
                 ])
             })
             .and_then(|_| {
