@@ -6,9 +6,10 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::elf::elf_sizes;
 use crate::firmware::{
-    QEMU_MACHINE, QemuOptions, elf_sizes, instance_args, limit, parse_qemu_args, part_number, qemu_version, read_limits, read_part,
-    sim_command, target_dir, weights_dir,
+    QEMU_MACHINE, QemuOptions, instance_args, limit, parse_qemu_args, part_number, qemu_version, read_limits, read_part, sim_command,
+    target_dir, weights_dir,
 };
 use crate::{cargo, root, run};
 

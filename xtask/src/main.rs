@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
+mod elf;
 mod figures;
 mod firmware;
 mod hil;

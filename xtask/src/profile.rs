@@ -25,7 +25,7 @@ pub struct Entry {
 /// Function start addresses (Thumb bit cleared) and names from a 32-bit little-endian ELF's
 /// `.symtab`: every `STT_FUNC` symbol.
 pub fn functions(elf: &[u8]) -> Result<HashMap<u64, String>, String> {
-    let table = crate::firmware::SectionTable::of(elf)?;
+    let table = crate::elf::SectionTable::of(elf)?;
     let bad = || "truncated ELF".to_string();
     const SHT_SYMTAB: usize = 2;
     const STT_FUNC: u8 = 2;
