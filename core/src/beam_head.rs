@@ -20,10 +20,10 @@
 
 use crate::channel::C32;
 use crate::mlp::LayerShape;
-use crate::scenario::{ACT_BEAM, ANTENNAS, BeamActor, HeadActor, OBS_BEAM, TARGETS, UAVS};
+use crate::scenario::{BeamActor, HeadActor};
+use crate::sizes::{ACT_BEAM, ANTENNAS, OBS_BEAM, TARGETS, UAVS};
 
-/// Outputs of a structured beam actor: a power share and a λ per UAV.
-pub const HEAD_PARAMS: usize = 2 * UAVS;
+pub use crate::sizes::HEAD_PARAMS;
 
 /// κ: `a = ±1` gives a power ratio of `e^{2κ}` between two UAVs (about 3000:1 at 4), enough
 /// to switch a UAV off.
@@ -173,7 +173,7 @@ pub fn structured_beams_around<const N: usize, const M: usize>(params: &[f32], h
         return nan;
     }
     // Power shares: a softmax, shifted by the largest exponent so that nothing overflows.
-    let top = params[..M].iter().fold(-1.0f32, |t, x| crate::constraints::max_f32(t, x.clamp(-1.0, 1.0)));
+    let top = params[..M].iter().fold(-1.0f32, |t, x| crate::float::max_f32(t, x.clamp(-1.0, 1.0)));
     let mut share = [0.0f32; M];
     for (q, x) in share.iter_mut().zip(params[..M].iter()) {
         *q = libm::expf(POWER_SHARE_SPAN * (x.clamp(-1.0, 1.0) - top));

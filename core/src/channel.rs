@@ -39,7 +39,7 @@ impl ElementPattern {
             ElementPattern::ThreeGpp => {
                 let psi_deg = libm::acosf(cos_psi.clamp(-1.0, 1.0)).to_degrees();
                 let ratio = psi_deg / 65.0;
-                let gain_dbi = 8.0 - crate::constraints::min_f32(12.0 * ratio * ratio, 30.0);
+                let gain_dbi = 8.0 - crate::float::min_f32(12.0 * ratio * ratio, 30.0);
                 libm::powf(10.0, gain_dbi / 20.0)
             }
         }

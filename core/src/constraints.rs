@@ -4,6 +4,7 @@
 //! and it verifies its own output with these same functions.
 
 use crate::channel::C32;
+pub(crate) use crate::float::{max_f32, min_f32};
 use crate::geometry::{Pose, Vec3, front_margin_m};
 
 /// Which constraint failed.
@@ -138,19 +139,6 @@ pub(crate) fn finite3(v: &Vec3) -> bool {
 /// `x.clamp(lo, hi)` when `lo ≤ hi` (neither NaN), else `None`: `f32::clamp` panics there, and
 /// `Limits` is plain public data that only `Scenario::validate` checks. For valid bounds the
 /// result is exactly `f32::clamp`'s.
-/// `a.max(b)` without the `fmaxf` call a Cortex-M4 makes for `f32::max` (no VMAXNM before
-/// Armv8): the result of libm's `fmaxf` (a NaN operand ignored; of two equal operands, ±0
-/// included, `a`) on every target.
-#[inline(always)]
-pub(crate) fn max_f32(a: f32, b: f32) -> f32 {
-    if a.is_nan() || a < b { b } else { a }
-}
-
-/// `a.min(b)` without the `fminf` call (see [`max_f32`]): libm's `fminf` result.
-#[inline(always)]
-pub(crate) fn min_f32(a: f32, b: f32) -> f32 {
-    if b.is_nan() || a < b { a } else { b }
-}
 
 /// Relative margin around `m²` outside which the square-root comparisons below are decided
 /// without the root: far wider than the roundings of `m²` and of the root (2⁻²⁴ each).

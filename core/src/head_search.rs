@@ -260,7 +260,7 @@ impl HeadSearch {
             } else {
                 self.misses = self.misses.saturating_add(1);
                 if self.misses as usize >= cycle {
-                    self.step = crate::constraints::max_f32(0.5 * self.step, STEP_MIN);
+                    self.step = crate::float::max_f32(0.5 * self.step, STEP_MIN);
                     self.misses = 0;
                 }
             }

@@ -41,6 +41,7 @@ pub mod controller;
 mod dense_m4;
 #[cfg(feature = "sim")]
 pub mod env;
+mod float;
 pub mod fpu;
 pub mod geometry;
 pub mod hash;
@@ -57,6 +58,7 @@ mod serde_array;
 pub mod shield;
 #[cfg(feature = "sim")]
 pub mod sim;
+mod sizes;
 pub mod slot;
 #[cfg(feature = "uav-stations")]
 pub mod stations;

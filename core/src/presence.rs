@@ -3,7 +3,7 @@
 //! counts in no rate or reward, is in no spacing check, and appears in the observations only
 //! as zeros. M stays the compiled maximum; flash and RAM stay sized for it.
 
-use crate::scenario::UAVS;
+use crate::sizes::UAVS;
 
 /// A set of UAV indices `< M`, one bit each.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -8,34 +8,9 @@ use crate::channel::{ElementPattern, RadioParams, db_to_lin, dbm_to_w};
 use crate::constraints::{Aabb, Limits, RodReach, RotationLimit, finite3};
 use crate::geometry::{LAYOUT_2X2_M, PlacedArray, Pose, Vec3, front_margin_m, min_pairwise_distance_m};
 
-/// N: antennas on the surface.
-pub const ANTENNAS: usize = 4;
-/// M: UAVs served.
-pub const UAVS: usize = 4;
-/// J: sensing targets.
-pub const TARGETS: usize = 3;
-
-/// o_m = {p_m, p_BS, p_m^end, t}.
-pub const OBS_UAV: usize = 10;
-/// Entries the neighbours add to o_m ([`UavLayout::Neighbours`]): the other M−1 UAVs'
-/// positions relative to UAV m.
-pub const OBS_NEIGHBOURS: usize = 3 * (UAVS - 1);
-/// o_m with its neighbours: {p_m, p_BS, p_m^end, t, p_k − p_m for k ≠ m}.
-pub const OBS_UAV_NEIGHBOURS: usize = OBS_UAV + OBS_NEIGHBOURS;
-/// o_beam = {H_c, H_s} as real and imaginary parts.
-pub const OBS_BEAM: usize = 2 * ANTENNAS * (UAVS + TARGETS);
-/// o_6DMA = {p_BS, p_1 … p_M}.
-pub const OBS_SIXDMA: usize = 3 + 3 * UAVS;
-/// UAV action: direction (3, normalised by the environment) and speed.
-pub const ACT_UAV: usize = 4;
-/// Beam action: 2NM reals → W at full power.
-pub const ACT_BEAM: usize = 2 * ANTENNAS * UAVS;
-/// 6DMA action: rotation change (3), rod azimuth, rod tilt, rod length.
-pub const ACT_SIXDMA: usize = 6;
-// The layouts the constants above count (`Env::observe_with_channels`, the action decoders).
-const _: () = assert!(OBS_UAV == 3 + 3 + 3 + 1, "o_m: p_m, p_BS, p_m^end, t");
-const _: () = assert!(ACT_UAV == 3 + 1, "direction, speed");
-const _: () = assert!(ACT_SIXDMA == 3 + 3, "rotation change, azimuth, tilt, length");
+pub use crate::sizes::{
+    ACT_BEAM, ACT_SIXDMA, ACT_UAV, ANTENNAS, OBS_BEAM, OBS_NEIGHBOURS, OBS_SIXDMA, OBS_UAV, OBS_UAV_NEIGHBOURS, TARGETS, UAVS,
+};
 
 /// Fingerprint of this build's sizes, stamped into every weight blob.
 pub const FINGERPRINT: u64 = crate::fingerprint(ANTENNAS, UAVS, TARGETS);
@@ -527,6 +502,6 @@ pub type UavNeighboursActor<'a> = crate::mlp::Actor<'a, OBS_UAV_NEIGHBOURS, ACTO
 /// The beamforming agent's actor: o_beam → 64 → 64 → 2NM.
 pub type BeamActor<'a> = crate::mlp::Actor<'a, OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>;
 /// A beam actor with the structured head ([`crate::beam_head`]): 2M parameters, not beams.
-pub type HeadActor<'a> = crate::mlp::Actor<'a, OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::beam_head::HEAD_PARAMS }>;
+pub type HeadActor<'a> = crate::mlp::Actor<'a, OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::sizes::HEAD_PARAMS }>;
 /// The 6DMA agent's actor: o_6DMA → 64 → 64 → 6.
 pub type SixDmaActor<'a> = crate::mlp::Actor<'a, OBS_SIXDMA, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_SIXDMA>;

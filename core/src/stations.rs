@@ -50,7 +50,7 @@ pub fn assign_stations<const M: usize>(layout: &[Vec3; M], start_m: &[Vec3; M], 
         let mut longest = 0.0f32;
         let mut total = 0.0f32;
         for (m, &k) in perm.iter().enumerate() {
-            longest = crate::constraints::max_f32(longest, route_m[m][k]);
+            longest = crate::float::max_f32(longest, route_m[m][k]);
             total += route_m[m][k];
         }
         // Strictly better only: the first of equal permutations stays.

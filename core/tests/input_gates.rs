@@ -1,7 +1,8 @@
 //! The plausibility gates on finite inputs. Telemetry (`controller::telemetry_gate_m`): a
 //! fresh fix farther from the controller's estimate than the UAV could have flown is refused
-//! and dead-reckoned; a fix within the gate, or in a slot that does not follow the last one,
-//! is used (run in safe mode, no weights needed: the rule is the same with actors). CSI
+//! and dead-reckoned; a fix within the gate is used; after slots the controller did not see
+//! the gate widens by them and a fix beyond it is disputed (run in safe mode, no weights
+//! needed: the rule is the same with actors). CSI
 //! (`controller::csi_row_plausible`): a row whose power is more than 20 dB off the computed
 //! row's is refused.
 use sixdma_core::controller::{
@@ -50,10 +51,37 @@ fn implausible_fixes_are_refused_and_plausible_ones_used() {
     let (t, used) = slot(&s, &mut st, 3, p3);
     assert_eq!((t[0], used), (TelemetryStatus::Disputed, p3));
     assert_eq!(st.disputed_position_m(0), Some(reckoned));
-    // A slot that does not follow (slot 4 missed): no estimate to gate against, the fix is used.
+    // A slot that does not follow (slot 4 lost on the link): the estimate is a slot older and
+    // the gate widens by it, but a fix 1 000 m away is no flight: disputed, and the dispute
+    // of slot 3 goes on (the UAV hovers, the others keep clear of both positions).
     let far = p3 + east(1000.0);
     let (t, used) = slot(&s, &mut st, 5, far);
-    assert_eq!((t[0], used), (TelemetryStatus::Fresh, far));
+    assert_eq!((t[0], used), (TelemetryStatus::Disputed, far));
+    assert!(st.disputed_position_m(0).is_some());
+}
+
+#[test]
+fn after_a_lost_slot_the_gate_widens_by_it_and_a_fix_beyond_is_disputed() {
+    let s = Scenario::paper_default();
+    let mut st = ControllerState::new();
+    let p0 = s.uav_start_m[0];
+    let east = |m: f32| Vec3::new(m, 0.0, 0.0);
+    slot(&s, &mut st, 0, p0);
+    // Slot 1 missed: the UAV may have flown two slots; a fix within that gate is taken.
+    let gap_gate = telemetry_gate_m(&s.limits, 1);
+    let p2 = p0 + east(gap_gate - 1.0);
+    assert!(gap_gate - 1.0 > telemetry_gate_m(&s.limits, 0), "beyond the gate of a slot that follows");
+    let (t, used) = slot(&s, &mut st, 2, p2);
+    assert_eq!((t[0], used), (TelemetryStatus::Fresh, p2));
+    // Slot 3 missed, and the fix is beyond the widened gate: disputed, the estimate kept.
+    let far = p2 + east(gap_gate + 50.0);
+    let (t, used) = slot(&s, &mut st, 4, far);
+    assert_eq!((t[0], used), (TelemetryStatus::Disputed, far));
+    let estimate = st.disputed_position_m(0).expect("the estimate is the other hypothesis");
+    assert!((estimate - p2).norm() <= s.limits.uav_speed_mps_max * s.limits.slot_s + 1e-3, "{estimate:?}");
+    // A fix back at the estimate ends the dispute.
+    let (t, used) = slot(&s, &mut st, 5, estimate);
+    assert_eq!((t[0], used), (TelemetryStatus::Fresh, estimate));
     assert_eq!(st.disputed_position_m(0), None);
 }
 
