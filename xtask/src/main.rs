@@ -8,6 +8,7 @@ mod elf;
 mod figures;
 mod firmware;
 mod hil;
+mod modules;
 mod profile;
 
 const EMBEDDED_TARGET: &str = "thumbv7em-none-eabihf";
@@ -17,7 +18,7 @@ cargo xtask <task>
 
 tasks:
   ci            everything CI runs: formatting (cargo fmt --check), clippy -D warnings
-                (benches too), plant-free, embedded build, no_std
+                (benches too), plant-free, modules, embedded build, no_std
                 link check, all tests, `figures --quick --out target/figures-quick`, QEMU
                 (both beam heads, UAVs joining and leaving, and the main job's kind of
                 image: layout 4 with the uav-stations feature, also at P_max 20 mW), and HIL
@@ -27,6 +28,8 @@ tasks:
                 (env, sim; outside comments), the image uses no semihosting,
                 only core/src/dense_m4.rs and core/src/fpu.rs may allow unsafe code, and sixdma-core builds
                 without feature `sim`
+  modules       no module import circles (files that name each other, directly or round a
+                loop) in core, firmware-sim, firmware and xtask; host-trainer's are reported
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
   test          cargo test --workspace
@@ -253,6 +256,7 @@ fn main() -> ExitCode {
         Some("ci") => fmt_check()
             .and_then(|_| clippy())
             .and_then(|_| plant_free_check())
+            .and_then(|_| modules::check())
             .and_then(|_| embedded())
             .and_then(|_| nostd_check())
             .and_then(|_| test())
@@ -339,6 +343,7 @@ fn main() -> ExitCode {
         Some("embedded") => embedded(),
         Some("nostd-check") => nostd_check(),
         Some("plant-free") => plant_free_check(),
+        Some("modules") => modules::check(),
         Some("test") => test(),
         Some("train") => train(&args[1..]),
         Some("figures") => figures::figures(&args[1..]),
