@@ -17,11 +17,12 @@ fn feed(responder: &mut Responder<'_, InferenceMode, NoClock>, reader: &mut Fram
     let mut out = [0u8; ENCODED_BYTES_MAX];
     for &b in bytes {
         let Pushed::Frame(len) = reader.push(b) else { continue };
-        let before = responder.state().copied();
+        // Compared as text: a state may hold NaN (from NaN inputs), which is never `==` itself.
+        let before = format!("{:?}", responder.state());
         let (seq, reply) = responder.answer(reader.frame(len));
         assert!(wire::encode(seq, &reply, &mut out).is_some(), "every reply fits a frame: {reply:?}");
         if let DeviceMessage::Refused(_) = reply {
-            assert_eq!(responder.state().copied(), before, "a refused frame changed the state");
+            assert_eq!(format!("{:?}", responder.state()), before, "a refused frame changed the state");
         }
     }
 }
