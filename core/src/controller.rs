@@ -827,6 +827,7 @@ pub trait SlotHooks {
 }
 
 /// No probes, no faults.
+#[derive(Clone, Copy, Debug, Default)]
 pub struct NoHooks;
 impl SlotHooks for NoHooks {}
 

@@ -487,14 +487,17 @@ impl DeviceClock for NoClock {
 }
 
 /// A 6DMA slot between its pose decision and the after-move frame.
+#[derive(Clone)]
 struct Pending<H> {
     input: SlotInput,
     probe: H,
 }
 
-/// The controller's side of the exchange: frames in, replies out. It holds the mission, the
+/// The controller's side of the exchange: frames in, replies out. Cloning it (with its
+/// clock) copies the exchange's whole state, as a test or a fuzz target starts from one. It holds the mission, the
 /// controller's state and the slot in progress; a refused frame changes none of them (its
 /// sequence number aside: [`SeqCheck`]).
+#[derive(Clone)]
 pub struct Responder<'c, P: ForwardPass, C: DeviceClock> {
     ctrl: Option<&'c Controller<'c, P>>,
     /// The hardware's clocks.

@@ -8,6 +8,8 @@
 //! decoder and the exchange's rules; clear: the rest goes to the reader as it is.
 #![no_main]
 
+use std::sync::OnceLock;
+
 use libfuzzer_sys::fuzz_target;
 use sixdma_core::controller::InferenceMode;
 use sixdma_core::scenario::Scenario;
@@ -29,11 +31,19 @@ fn feed(responder: &mut Responder<'_, InferenceMode, NoClock>, reader: &mut Fram
 
 fuzz_target!(|data: &[u8]| {
     let Some((&mode, rest)) = data.split_first() else { return };
-    let mut responder = Responder::<InferenceMode, NoClock>::new(None, NoClock);
+    // Every input starts from the same responder, the mission already set (its planning is
+    // the same every time, and would dominate each run).
+    static MISSION_SET: OnceLock<Responder<'static, InferenceMode, NoClock>> = OnceLock::new();
+    let mut responder = MISSION_SET
+        .get_or_init(|| {
+            let mut r = Responder::new(None, NoClock);
+            let mut first = [0u8; ENCODED_BYTES_MAX];
+            let n = wire::encode(0, &HostMessage::Mission(Scenario::paper_default()), &mut first).expect("the mission fits");
+            feed(&mut r, &mut FrameReader::new(), &first[..n]);
+            r
+        })
+        .clone();
     let mut reader = FrameReader::new();
-    let mut first = [0u8; ENCODED_BYTES_MAX];
-    let n = wire::encode(0, &HostMessage::Mission(Scenario::paper_default()), &mut first).expect("the mission fits");
-    feed(&mut responder, &mut reader, &first[..n]);
     if mode & 1 == 0 {
         feed(&mut responder, &mut reader, rest);
         return;
