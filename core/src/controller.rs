@@ -1093,12 +1093,6 @@ impl ControllerState {
     pub fn plan_mission<P: ForwardPass>(&mut self, s: &Scenario, ctrl: &Controller<'_, P>) {
         self.pose_plan = ctrl.plan_mission(s);
     }
-    /// The plant applied its own safe action instead of the last decision (its answer came
-    /// too late): every UAV hovered, so the estimates move with no velocity. A pose command
-    /// that was not applied shows at the next decision as an encoder that disagrees.
-    pub fn note_safe_action(&mut self) {
-        self.velocity_mps = [Vec3::zeros(); UAVS];
-    }
     /// The mission's pose plan, while it holds (`None` once a decision left it).
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pub fn pose_plan(&self) -> Option<&crate::pose_plan::PosePlan> {
@@ -1247,7 +1241,7 @@ fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, fo
         }
         rejected = true;
     }
-    let blind = state.blind_slots[m].saturating_add(1);
+    let mut blind = state.blind_slots[m].saturating_add(1);
     let (p, reckoned) = if follows {
         (advance_m(&state.position_m[m], &state.velocity_mps[m], s.limits.slot_s), true)
     } else if finite3(&fix.position_m) {
@@ -1255,6 +1249,12 @@ fn resolve_uav(s: &Scenario, state: &ControllerState, fix: &UavFix, m: usize, fo
     } else {
         (s.uav_start_m[m], false)
     };
+    if !reckoned {
+        // A stale fix or the nominal start is no estimate of the controller's own: the UAV
+        // stays held until a fresh fix, rather than flown on a reckoning from it (its first
+        // frame lost on the link left the UAV where no estimate had it).
+        blind = blind.max(MAX_DEAD_RECKONING_SLOTS + 1);
+    }
     let status = match (reckoned && blind <= MAX_DEAD_RECKONING_SLOTS, rejected) {
         // A dispute outlives a blind slot: the UAV still hovers.
         _ if other.is_some() => TelemetryStatus::Disputed,

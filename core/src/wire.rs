@@ -113,7 +113,8 @@ pub struct SlotInputFrame {
     /// The UAVs in the system ([`ActiveUavs::bits`]).
     pub active: u8,
     /// Whether the plant applied the controller's last answer (false: its reply came too late
-    /// and the plant applied its own safe action, [`ControllerState::note_safe_action`]).
+    /// and the plant applied its own safe action instead; the controller then takes back that
+    /// slot's decisions, as if it had not seen the slot).
     pub previous_applied: bool,
 }
 
@@ -506,12 +507,15 @@ pub struct Responder<'c, P: ForwardPass, C: DeviceClock> {
     pending: Option<Pending<C::Probe>>,
     last_slot: Option<usize>,
     seqs: SeqCheck,
+    /// The controller's state before the last slot's decisions, for a plant that did not
+    /// apply them.
+    before_last: Option<ControllerState>,
 }
 
 impl<'c, P: ForwardPass, C: DeviceClock> Responder<'c, P, C> {
     /// A responder for `ctrl` (`None`: safe mode, the blobs were refused), before any mission.
     pub fn new(ctrl: Option<&'c Controller<'c, P>>, clock: C) -> Self {
-        Responder { ctrl, clock, mission: None, pending: None, last_slot: None, seqs: SeqCheck::default() }
+        Responder { ctrl, clock, mission: None, pending: None, last_slot: None, seqs: SeqCheck::default(), before_last: None }
     }
 
     /// The controller's state in the current mission (`None` before the first).
@@ -552,6 +556,7 @@ impl<'c, P: ForwardPass, C: DeviceClock> Responder<'c, P, C> {
                 self.mission = Some((scenario, state));
                 self.pending = None;
                 self.last_slot = None;
+                self.before_last = None;
                 Ok(DeviceMessage::MissionSet(MissionSet { plan_ticks, plan_decisions }))
             }
             HostMessage::Slot(frame) => {
@@ -565,9 +570,16 @@ impl<'c, P: ForwardPass, C: DeviceClock> Responder<'c, P, C> {
                 // (the plant gave up on its reply): its pose command stands as given, and
                 // the next encoder reading tells the controller what the positioner did.
                 self.pending = None;
-                if !frame.previous_applied {
-                    state.note_safe_action();
+                // The plant did not apply the last answer (it came too late: every UAV hovered,
+                // the positioner held): the controller takes that slot's decisions back, and
+                // meets this slot as one after a slot it did not see (the gap's gates, the
+                // pose command before).
+                if !frame.previous_applied
+                    && let Some(before) = self.before_last
+                {
+                    *state = before;
                 }
+                self.before_last = Some(*state);
                 self.clock.start_budget();
                 self.last_slot = Some(input.slot);
                 let mut probe = self.clock.probe();
