@@ -136,10 +136,6 @@ pub(crate) fn finite3(v: &Vec3) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
-/// `x.clamp(lo, hi)` when `lo ≤ hi` (neither NaN), else `None`: `f32::clamp` panics there, and
-/// `Limits` is plain public data that only `Scenario::validate` checks. For valid bounds the
-/// result is exactly `f32::clamp`'s.
-
 /// Relative margin around `m²` outside which the square-root comparisons below are decided
 /// without the root: far wider than the roundings of `m²` and of the root (2⁻²⁴ each).
 const SQRT_MARGIN: f32 = 1e-5;
@@ -195,6 +191,9 @@ pub(crate) fn sqrt_le(s: f32, m: f32) -> bool {
     libm::sqrtf(s) <= m
 }
 
+/// `x.clamp(lo, hi)` when `lo ≤ hi` (neither NaN), else `None`: `f32::clamp` panics there, and
+/// `Limits` is plain public data that only `Scenario::validate` checks. For valid bounds the
+/// result is exactly `f32::clamp`'s.
 #[inline]
 pub(crate) fn clamp_checked(x: f32, lo: f32, hi: f32) -> Option<f32> {
     if lo <= hi { Some(x.clamp(lo, hi)) } else { None }
