@@ -46,9 +46,11 @@ pub struct CostModel {
     pub insn_spacing_repair: u32,
     /// MRT fallback of the beam shield (when its `FALLBACK` is reported).
     pub insn_mrt_fallback: u32,
-    /// The UAV shield's second plane (when `ENCODER_UNCONFIRMED` is reported on it): the state
-    /// test, the shortening and both verifications once more. Not measured on QEMU (no faults
-    /// there): ≈ 250 instructions, priced at twice that.
+    /// The UAV shield's planes beyond the first (when `ENCODER_UNCONFIRMED` is reported on
+    /// it): the state test, the shortening and both verifications for every pose hypothesis.
+    /// Measured over the wire on QEMU (`cargo xtask hil` with encoder-offset and pose-stuck
+    /// faults): up to 8 100 instructions above the rest of the layer-2 shield's price, priced
+    /// with a margin.
     pub insn_second_plane: u32,
     /// The sensing guard's Gram-matrix squarings and bisection (when `SENSING_GUARDED` is reported).
     /// A 6DMA slot's layer-2 shield with it measured 18 960 on QEMU (f32, the main job's
@@ -84,9 +86,10 @@ pub struct CostModel {
     /// [`sixdma_core::shield::POSE_BISECTIONS`] more admissibility tests.
     pub insn_pose_bisection: u32,
     /// The encoder hedge (when `ENCODER_UNCONFIRMED` is reported): the shielded pose tested
-    /// from the last command (one normal, one or two admissibility tests). Not measured on
-    /// QEMU (its runs have no faults): priced from ≈ 250 instructions per normal (3 `sincosf`)
-    /// and ≈ 250 per admissibility test, plus ≈ 500 per half-way test (one or two).
+    /// from every pose hypothesis (a normal, admissibility and half-way tests each). Measured
+    /// over the wire on QEMU (`cargo xtask hil` with encoder-offset and pose-stuck faults, the
+    /// structured head's site image): up to 2 900 instructions above the rest of the pose
+    /// shield's price, priced with a margin.
     pub insn_encoder_hedge: u32,
     /// The hedge's replacement (when `ENCODER_HEDGED` is reported): two more candidates, each
     /// one normal, two tests and one half-way test (the other is of a move of nothing).
@@ -119,7 +122,7 @@ impl CostModel {
         insn_shield_layer2: 9_500,
         insn_spacing_repair: 20_000,
         insn_mrt_fallback: 3_000,
-        insn_second_plane: 500,
+        insn_second_plane: 9_000,
         insn_sensing_guard: 9_600,
         insn_sensing_serve: 1_000,
         insn_head_search: 25_000,
@@ -128,7 +131,7 @@ impl CostModel {
         insn_planned_keep: 11_000,
         insn_step_bisection: 5_800,
         insn_pose_bisection: 9_000,
-        insn_encoder_hedge: 2_000,
+        insn_encoder_hedge: 5_500,
         insn_encoder_replace: 3_000,
         insn_pose_sensing: 8_000,
         insn_pose_sensing_hold: 10_000,
