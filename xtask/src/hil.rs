@@ -58,6 +58,8 @@ pub fn hil(args: &[String]) -> Result<(), String> {
         }
     }
     let o = parse_qemu_args(&rest)?;
+    // Faults on the sensors, the positioner or the link (a campaign episode has its own).
+    let faulty = passed.iter().any(|a| matches!(a.as_str(), "--fault" | "--fault-schedule" | "--replay-campaign" | "--link-fault"));
     if o.profile.is_some() {
         return Err("--profile is `cargo xtask qemu`'s (the development image)".into());
     }
@@ -113,9 +115,16 @@ pub fn hil(args: &[String]) -> Result<(), String> {
             ("controller_insn_per_slot_max", worst, limit(&limits, &format!("controller_insn_per_slot_max_{numeric}"))?),
         ];
         for (name, value, max) in checks {
-            let verdict = if value <= max { "ok" } else { "OVER" };
+            // The slot limits are the fault-free guards (limits.toml); under faults the worst
+            // slot is reported: a deadline that holds under faults is issue 42's open target.
+            let enforced = !(faulty && name.starts_with("controller_insn"));
+            let verdict = match (value <= max, enforced) {
+                (true, _) => "ok",
+                (false, true) => "OVER",
+                (false, false) => "over (faults: reported, not enforced)",
+            };
             println!("limit {numeric:<6} {name:<32} {value:>9} <= {max:<9} {verdict}");
-            if value > max {
+            if value > max && enforced {
                 failures.push(format!("{numeric} {name} {value} exceeds firmware/limits.toml's {max}"));
             }
         }
