@@ -319,6 +319,18 @@ pub fn plant_safe_action(input: &sixdma_core::controller::SlotInput) -> Layer2De
     }
 }
 
+/// One slot the device answered.
+#[derive(Clone, Copy, Debug)]
+pub struct HilSlot {
+    pub episode: u32,
+    /// Index k of the slot.
+    pub slot: u32,
+    /// The device's SysTick ticks per [`sixdma_core::controller::Stage::index`].
+    pub stage_ticks: [u32; STAGES],
+    /// The cost model's price of the slot's record.
+    pub cost: SlotCost,
+}
+
 /// What a HIL run produced.
 #[derive(Clone, Debug, Default)]
 pub struct HilResult {
@@ -327,8 +339,8 @@ pub struct HilResult {
     /// Each episode's trace hash.
     pub episode_hashes: Vec<u64>,
     pub summary: RunSummary,
-    /// Per slot: (episode, the device's stage ticks, the cost model's price).
-    pub slots: Vec<(u32, [u32; STAGES], SlotCost)>,
+    /// Every slot the device answered.
+    pub slots: Vec<HilSlot>,
     /// Slots whose budget timer ran out on the device.
     pub overruns: u32,
     /// The mission plans' ticks, per episode with a plan.
@@ -467,7 +479,7 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
                 None => config.cost.slot_safe_mode(&rec),
             };
             result.overruns += layer2.overrun as u32;
-            result.slots.push((episode, layer2.stage_ticks, cost));
+            result.slots.push(HilSlot { episode, slot: rec.slot, stage_ticks: layer2.stage_ticks, cost });
         }
         result.injected.add(&plan.injected);
         summary.finish_episode(&env);
@@ -488,16 +500,8 @@ pub fn run_loopback(ctrl: &Controller<'_>, config: &SimConfig, link: &[LinkFault
     let r = run_with_link_faults(&mut device, Some(ctrl), config, link)?;
     // The cost model's verdict on the slots the device answered, as the scheduler keeps it.
     let mut budget = crate::scheduler::BudgetReport { budget_us: config.timing.budget_us(), ..Default::default() };
-    let mut k = 0u32;
-    for (i, (episode, _, cost)) in r.slots.iter().enumerate() {
-        k = if i > 0 && r.slots[i - 1].0 == *episode { k + 1 } else { 0 };
-        let insn = cost.controller_insn();
-        budget.slots += 1;
-        budget.controller_insn_total += insn;
-        if insn > budget.controller_insn_max {
-            (budget.controller_insn_max, budget.worst_slot) = (insn, (*episode, k));
-        }
-        budget.overruns += (config.timing.insn_to_us(insn) > budget.budget_us) as u32;
+    for s in &r.slots {
+        budget.record(&config.timing, s.episode, s.slot, s.cost.controller_insn());
     }
     Ok(crate::scheduler::RunResult {
         summary: r.summary,
@@ -505,7 +509,7 @@ pub fn run_loopback(ctrl: &Controller<'_>, config: &SimConfig, link: &[LinkFault
         env_destination_misses: r.env_destination_misses,
         released_uav_slots: 0,
         budget,
-        slot_costs: r.slots.iter().map(|(e, _, c)| (*e, *c)).collect(),
+        slot_costs: r.slots.iter().map(|s| (s.episode, s.cost)).collect(),
         trace: config.keep_trace.then_some(r.trace),
         episode_hashes: r.episode_hashes,
         wall: None,

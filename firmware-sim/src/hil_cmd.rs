@@ -116,14 +116,13 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
         None => {}
         Some(d) => failures.push(format!("the device's trace differs from the host's: {d}")),
     }
-    let (mut worst, mut worst_at, mut model_worst) = (0u64, (0u32, 0usize), 0u64);
+    let (mut worst, mut worst_at, mut model_worst) = (0u64, (0u32, 0u32), 0u64);
     // Every stage the device ran (the observations too, which the controller figure leaves
     // out): what the budget timer times.
     let mut compute_worst = 0u64;
     let mut stage_max = [0u64; sixdma_core::controller::STAGES];
-    let mut k = 0usize;
-    for (i, (episode, ticks, cost)) in hil.slots.iter().enumerate() {
-        k = if i > 0 && hil.slots[i - 1].0 == *episode { k + 1 } else { 0 };
+    for s in &hil.slots {
+        let (episode, k, ticks, cost) = (s.episode, s.slot, &s.stage_ticks, &s.cost);
         let mut slot = 0;
         for st in Stage::all().iter().filter(|s| s.is_controller()) {
             let measured = (ticks[st.index()] as f64 * per_tick).round() as u64;
@@ -135,7 +134,7 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
             }
         }
         if slot > worst {
-            (worst, worst_at) = (slot, (*episode, k));
+            (worst, worst_at) = (slot, (episode, k));
         }
         compute_worst = compute_worst.max((ticks.iter().map(|t| *t as u64).sum::<u64>() as f64 * per_tick).round() as u64);
         model_worst = model_worst.max(cost.controller_insn());

@@ -145,6 +145,19 @@ pub struct BudgetReport {
 }
 
 impl BudgetReport {
+    /// Counts slot `slot` of `episode`, priced at `insn` controller instructions.
+    pub fn record(&mut self, timing: &Timing, episode: u32, slot: u32, insn: u64) {
+        self.slots += 1;
+        self.controller_insn_total += insn;
+        if insn > self.controller_insn_max {
+            self.controller_insn_max = insn;
+            self.worst_slot = (episode, slot);
+        }
+        if timing.insn_to_us(insn) > self.budget_us {
+            self.overruns += 1;
+        }
+    }
+
     pub fn controller_insn_mean(&self) -> f64 {
         if self.slots == 0 { 0.0 } else { self.controller_insn_total as f64 / self.slots as f64 }
     }
@@ -269,15 +282,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
                 None => config.cost.slot_safe_mode(&rec),
             };
             let insn = cost.controller_insn();
-            budget.slots += 1;
-            budget.controller_insn_total += insn;
-            if insn > budget.controller_insn_max {
-                budget.controller_insn_max = insn;
-                budget.worst_slot = (episode, rec.slot);
-            }
-            if config.timing.insn_to_us(insn) > budget.budget_us {
-                budget.overruns += 1;
-            }
+            budget.record(&config.timing, episode, rec.slot, insn);
             budget.clock_us_end = release_us + config.timing.insn_to_us_ceil(insn);
             release_us += period_us;
             slot_costs.push((episode, cost));

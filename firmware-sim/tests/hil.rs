@@ -25,7 +25,7 @@ fn same_over_the_wire(weights: &WeightSet, mode: InferenceMode, config: &SimConf
     assert_eq!(scheduler::first_difference(&host_trace, &wired.trace), None);
     assert_eq!(host.episode_hashes, wired.episode_hashes);
     assert_eq!(wired.slots.len(), host.slot_costs.len());
-    assert!(wired.slots.iter().zip(&host.slot_costs).all(|(w, h)| w.2 == h.1), "the cost model reads the same records");
+    assert!(wired.slots.iter().zip(&host.slot_costs).all(|(w, h)| w.cost == h.1), "the cost model reads the same records");
 }
 
 #[test]

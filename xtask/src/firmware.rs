@@ -303,17 +303,13 @@ struct Measured {
 /// Builds the firmware image of `numeric` around the blobs in `weights` (plant seeds and
 /// episodes from `o`), runs it on QEMU and returns its output and section sizes; an `@error`
 /// or `@panic` line, or a non-zero exit, is an error. `tag` names the output file.
-fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path, tag: &str) -> Result<(String, ElfSizes), String> {
-    let (seed, episodes) = (o.seed.to_string(), o.episodes.to_string());
+/// `cargo build --release` of firmware binary `bin` for `o`'s head and layout, with `extra`
+/// features, around the blobs in `weights` for `numeric` (the caller adds its own env).
+pub(crate) fn firmware_build(o: &QemuOptions, bin: &str, extra: &str, numeric: &str, weights: &Path) -> Command {
     let mut build = cargo();
-    build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--features"]);
+    build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--bin", bin, "--features"]);
     // Every image serves UAVs that join and leave (`uav-presence`: it fits beside either head).
-    let layout = match (o.uav_stations, o.beam_correlation) {
-        (true, _) => ",uav-stations",
-        (false, true) => ",beam-correlation",
-        (false, false) => "",
-    };
-    build.arg(format!("{}-beam-head,uav-presence{layout},plant", o.beam_head)).args(["--bin", "sixdma-firmware"]);
+    build.arg(format!("{}-beam-head,uav-presence{},{extra}", o.beam_head, layout_feature(o)));
     // The flags, whole (they replace firmware/.cargo/config.toml's, which a build by hand
     // uses): its linker script, and the checkout's path mapped to `.`, because the core's
     // panic locations are in flash with the path cargo gives rustc. Without the map the
@@ -321,9 +317,23 @@ fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path,
     // /tmp than here); with it every clone links the same image.
     let remap = format!("--remap-path-prefix={}=.", root().display());
     build.env_remove("RUSTFLAGS").env("CARGO_ENCODED_RUSTFLAGS", ["-C", "link-arg=-Tlink.x", &remap].join("\x1f"));
+    build.env("SIXDMA_FW_WEIGHTS", weights).env("SIXDMA_FW_NUMERIC", numeric);
     build
-        .env("SIXDMA_FW_WEIGHTS", weights)
-        .env("SIXDMA_FW_NUMERIC", numeric)
+}
+
+/// The observation layout's firmware feature, with its leading comma (none for layout 2).
+pub(crate) fn layout_feature(o: &QemuOptions) -> &'static str {
+    match (o.uav_stations, o.beam_correlation) {
+        (true, _) => ",uav-stations",
+        (false, true) => ",beam-correlation",
+        (false, false) => "",
+    }
+}
+
+fn firmware_on_qemu(o: &QemuOptions, numeric: &str, weights: &Path, work: &Path, tag: &str) -> Result<(String, ElfSizes), String> {
+    let (seed, episodes) = (o.seed.to_string(), o.episodes.to_string());
+    let mut build = firmware_build(o, "sixdma-firmware", "plant", numeric, weights);
+    build
         .env("SIXDMA_FW_SEED", &seed)
         .env("SIXDMA_FW_EPISODES", &episodes)
         .env("SIXDMA_FW_TRAFFIC", if o.traffic { "1" } else { "0" })

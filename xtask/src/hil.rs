@@ -8,10 +8,10 @@ use std::path::Path;
 
 use crate::elf::elf_sizes;
 use crate::firmware::{
-    QEMU_MACHINE, QemuOptions, instance_args, limit, parse_qemu_args, part_number, qemu_version, read_limits, read_part, sim_command,
-    target_dir, weights_dir,
+    QEMU_MACHINE, QemuOptions, firmware_build, instance_args, layout_feature, limit, parse_qemu_args, part_number, qemu_version,
+    read_limits, read_part, sim_command, target_dir, weights_dir,
 };
-use crate::{cargo, root, run};
+use crate::{root, run};
 
 const FIRMWARE_TARGET: &str = "thumbv7em-none-eabihf";
 
@@ -21,19 +21,8 @@ const PASSED_FLAGS: [&str; 2] = ["--presence", "--malformed"];
 
 /// Builds the controller-only image of `numeric` around `weights` (QEMU's timer clock).
 fn build_image(o: &QemuOptions, numeric: &str, weights: &Path) -> Result<std::path::PathBuf, String> {
-    let mut build = cargo();
-    build.current_dir(root().join("firmware")).args(["build", "--release", "--no-default-features", "--bin", "sixdma-controller"]);
-    let layout = match (o.uav_stations, o.beam_correlation) {
-        (true, _) => ",uav-stations",
-        (false, true) => ",beam-correlation",
-        (false, false) => "",
-    };
-    build.arg("--features").arg(format!("{}-beam-head,uav-presence{layout},qemu", o.beam_head));
-    // As for the plant image: the linker script, and the checkout's path mapped to `.`.
-    let remap = format!("--remap-path-prefix={}=.", root().display());
-    build.env_remove("RUSTFLAGS").env("CARGO_ENCODED_RUSTFLAGS", ["-C", "link-arg=-Tlink.x", &remap].join("\x1f"));
-    build.env("SIXDMA_FW_WEIGHTS", weights).env("SIXDMA_FW_NUMERIC", numeric);
-    run(&format!("build the controller-only image ({numeric}, {} head{layout})", o.beam_head), build)?;
+    let build = firmware_build(o, "sixdma-controller", "qemu", numeric, weights);
+    run(&format!("build the controller-only image ({numeric}, {} head{})", o.beam_head, layout_feature(o)), build)?;
     Ok(target_dir().join(FIRMWARE_TARGET).join("release/sixdma-controller"))
 }
 

@@ -33,7 +33,7 @@ use sixdma_core::scenario::Scenario;
 use sixdma_core::sim::{RunSummary, TraceWriter, finish_slot, measure, move_positioner};
 use sixdma_firmware::board::Board;
 use sixdma_firmware::config::{EPISODES, PASS, PMAX_MW, SEED, TARGETS_M, TRAFFIC};
-use sixdma_firmware::{TickProbe, paint_stack, spin, stack_bytes_peak, weight_blobs};
+use sixdma_firmware::{TickProbe, paint_stack, spin, stack_bytes_peak, ticks_since, weight_blobs};
 const _: () = assert!(
     match TARGETS_M {
         Some(t) => t.len() == sixdma_core::scenario::TARGETS,
@@ -110,8 +110,8 @@ fn main() -> ! {
 
     let t0 = SYST::get_current();
     spin(100_000);
-    let t1 = SYST::get_current();
-    let _ = writeln!(out, "@calib insn=200000 ticks={}", t0.wrapping_sub(t1) & 0x00FF_FFFF);
+    let ticks = ticks_since(t0);
+    let _ = writeln!(out, "@calib insn=200000 ticks={ticks}");
     // The core's VSQRT root (core::fpu) against libm's software root, bit for bit, on every
     // 65 521st f32 bit pattern (every exponent and sign, subnormals and infinities; NaNs agree
     // as NaNs): `cargo xtask qemu` fails on a mismatch.
@@ -129,12 +129,12 @@ fn main() -> ! {
     let blobs = weight_blobs();
     let t0 = SYST::get_current();
     let loaded = Controller::load(&blobs, PASS);
-    let t1 = SYST::get_current();
+    let load_ticks = ticks_since(t0);
     // Refused blobs: safe mode (no actors: hover unless the destination rule flies a UAV home,
     // MRT beams through the sensing guard, the pose kept), never a panic.
     let ctrl = match &loaded {
         Ok(c) => {
-            let _ = writeln!(out, "@load ticks={} aligned={}", t0.wrapping_sub(t1) & 0x00FF_FFFF, c.weights_aligned() as u8);
+            let _ = writeln!(out, "@load ticks={load_ticks} aligned={}", c.weights_aligned() as u8);
             Some(c)
         }
         Err(e) => {
@@ -182,9 +182,9 @@ fn main() -> ! {
         if let Some(c) = ctrl {
             let t0 = SYST::get_current();
             state.plan_mission(&scenario, c);
-            let t1 = SYST::get_current();
+            let ticks = ticks_since(t0);
             let decisions = state.pose_plan().map_or(0, |p| p.len());
-            let _ = writeln!(trace.inner_mut(), "@plan e={episode} ticks={} decisions={decisions}", t0.wrapping_sub(t1) & 0x00FF_FFFF);
+            let _ = writeln!(trace.inner_mut(), "@plan e={episode} ticks={ticks} decisions={decisions}");
         }
         while !env.done() {
             let mut probe = TickProbe::new();
