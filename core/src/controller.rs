@@ -269,6 +269,9 @@ pub struct Controller<'a, P: ForwardPass = InferenceMode> {
     crc: [u32; UAVS + 2],
     /// Observation layout 5: the beam actor reads [`crate::beam_head::correlation_features`].
     correlation: bool,
+    /// The slot's compute budget in priced instructions ([`crate::cost`]): the head search
+    /// takes what the slot's other stages leave of it.
+    slot_budget_insn: u64,
 }
 
 fn blob_crc(bytes: &[u8]) -> u32 {
@@ -462,7 +465,7 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
         crc[UAVS] = blob_crc(blobs.beam);
         crc[UAVS + 1] = blob_crc(blobs.sixdma);
         let correlation = cfg!(feature = "beam-correlation") && layout == UavLayout::Correlation;
-        Ok(Self { pass, scheme, uav, beam, sixdma, crc, correlation })
+        Ok(Self { pass, scheme, uav, beam, sixdma, crc, correlation, slot_budget_insn: crate::cost::SLOT_BUDGET_INSN })
     }
 
     /// The forward pass the actors run.
@@ -497,6 +500,23 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     /// CRC-32 of each blob (its trailer), UAVs then beam then 6DMA, as the trace header lists them.
     pub fn blob_crcs(&self) -> &[u32; UAVS + 2] {
         &self.crc
+    }
+    /// The slot's compute budget in priced instructions (default
+    /// [`crate::cost::SLOT_BUDGET_INSN`], the shipped part's 1 ms).
+    pub fn slot_budget_insn(&self) -> u64 {
+        self.slot_budget_insn
+    }
+    /// The controller for a part with another budget (priced instructions per slot: its
+    /// clock × 1 ms / its cycles per instruction). Host and device must use the same, or their
+    /// traces differ where the search's allowance does.
+    pub fn with_slot_budget_insn(self, budget_insn: u64) -> Self {
+        Self { slot_budget_insn: budget_insn, ..self }
+    }
+    /// Priced instructions of a layer-2 half's observations and agents ([`crate::cost`]):
+    /// `absent` are the UAVs whose actor does not run.
+    pub fn priced_observe_and_agents(&self, absent: &[bool; UAVS]) -> u64 {
+        let m = crate::cost::CostModel::CORTEX_M4F;
+        m.observe(self.uav_layout() == UavLayout::Station) + m.layer2_agents(absent, self.mode(), &self.storage(), self.beam_head())
     }
     /// Storage format of each blob's weights: UAVs, then beam, then 6DMA.
     pub fn storage(&self) -> [Numeric; UAVS + 2] {
@@ -748,9 +768,19 @@ impl Stage {
         all
     }
 
-    /// Whether the stage runs on the controller (agents and shield), not the plant or audit.
+    /// Whether the stage runs on the controller (observations, agents and shields), not the
+    /// plant or audit: what the slot budget covers.
     pub fn is_controller(self) -> bool {
-        matches!(self, Stage::SixDmaAgent | Stage::SixDmaShield | Stage::UavAgent(_) | Stage::BeamAgent | Stage::Shield)
+        matches!(
+            self,
+            Stage::SixDmaObserve
+                | Stage::SixDmaAgent
+                | Stage::SixDmaShield
+                | Stage::Observe
+                | Stage::UavAgent(_)
+                | Stage::BeamAgent
+                | Stage::Shield
+        )
     }
 
     /// Snake-case name, as the cost reports write it.
@@ -1031,6 +1061,9 @@ pub struct ControllerState {
     /// The mission's pose plan ([`ControllerState::plan_mission`]), while it holds.
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pose_plan: Option<crate::pose_plan::PosePlan>,
+    /// The last pose half's slot and its price ([`crate::cost::CostModel::pose_half`]): the
+    /// same slot's layer-2 allowance starts from it.
+    pose_half_insn: Option<(usize, u64)>,
 }
 
 impl Default for ControllerState {
@@ -1061,6 +1094,7 @@ impl ControllerState {
             pose_capability: None,
             #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
             pose_plan: None,
+            pose_half_insn: None,
         }
     }
     /// No history but the positioner's setpoint: `pose` is its last command (the scenario's
@@ -1470,6 +1504,8 @@ pub struct Layer2Decision {
     pub command: Layer2Command,
     /// What the controller made of the slot's inputs.
     pub input: InputReport,
+    /// What the head search ran within the slot's allowance ([`crate::cost`]).
+    pub search: crate::cost::SearchRun,
 }
 
 /// Everything the actuators receive for one slot ([`Controller::decide`]).
@@ -1607,7 +1643,7 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         poses.iter().enumerate().any(|(i, p)| Some(i) != hypotheses.command_index && !poses_differ(p, &command.pose))
     };
     let input = InputReport { telemetry: telemetry.status, csi: CsiSource::Computed, pose_mismatch };
-    Some(PoseDecision {
+    let decision = PoseDecision {
         observation,
         action,
         status: status_after_tap(inference.status, &action),
@@ -1617,7 +1653,10 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         planned: is_planned,
         #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
         kept_pose,
-    })
+    };
+    let priced = crate::cost::CostModel::CORTEX_M4F.pose_half(&decision, ctrl.mode(), ctrl.storage()[UAVS + 1], ctrl.uav_layout());
+    state.pose_half_insn = Some((slot, priced.iter().sum()));
+    Some(decision)
 }
 
 /// The layer-2 half of a slot ([`Controller::decide_layer2`]); `None` is safe mode: every
@@ -1632,6 +1671,8 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
 ) -> Layer2Decision {
     let slot = input.slot;
     let pose_mismatch = pose_disagrees(state, &input.pose);
+    // This slot's pose half, priced (zero in a slot without one).
+    let pose_half_insn = state.pose_half_insn.take().filter(|(k, _)| *k == slot).map_or(0, |(_, insn)| insn);
     hooks.enter(Stage::Observe);
     let telemetry = resolve_telemetry(s, state, input);
     let positions_m = telemetry.position_m;
@@ -1729,7 +1770,25 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
             *plane = FrontPlane::of_pose(pose);
         }
     }
-    let mut command = slot::decode_and_shield_around(s, slot, &planes[..poses.len()], &positions_m, &action, &h_uav, &hold, others, active);
+    // The slot's allowance (crate::cost): the stages whose work the input decides take what
+    // the rest leaves of the budget. `bounded`: the rest fits it at its worst (the pose half,
+    // the observations, the agents, the shield with the beams' fallback and every plane, the
+    // sensing guard); a pass or a slot where it does not runs every stage in full.
+    let model = crate::cost::CostModel::CORTEX_M4F;
+    let absent: [bool; UAVS] = core::array::from_fn(|m| status_uav[m] == InferenceStatus::Absent);
+    let second_plane = poses.len() > 1 || !hypotheses.first_is_reading;
+    // Before the shield: the pose half, the observations and agents (`before_insn`), and the
+    // worst of the shield's other work and the guard's.
+    let before_insn = ctrl.map(|c| pose_half_insn + c.priced_observe_and_agents(&absent));
+    let fixed_insn = before_insn.map(|b| b + model.layer2_worst_but_rounds(second_plane));
+    let budget_insn = ctrl.map_or(u64::MAX, |c| c.slot_budget_insn());
+    let bounded = fixed_insn.is_some_and(|f| f <= budget_insn);
+    let max_spacing_rounds = match fixed_insn {
+        Some(f) if bounded => ((budget_insn - f) / model.insn_spacing_round as u64) as usize,
+        _ => usize::MAX,
+    };
+    let mut command =
+        slot::decode_and_shield_within(s, slot, &planes[..poses.len()], &positions_m, &action, &h_uav, &hold, others, active, max_spacing_rounds);
     if poses.len() > 1 || !hypotheses.first_is_reading {
         command.shield_uav.set(ShieldReport::ENCODER_UNCONFIRMED);
     }
@@ -1741,15 +1800,30 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     // The search's sensing direction, reused by the guard (the winner misses Γ_min when even
     // full sensing cannot meet it, and the guard then blends it again).
     let mut direction = None;
+    let mut search = crate::cost::SearchRun::default();
     #[cfg(feature = "structured-beam-head")]
-    if let (Some(params), true) = (&head_params, active.count() > 0) {
-        let probes = crate::head_search::HEAD_PROBES;
-        direction =
-            search_command_beams(s, slot, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
+    if let (Some(params), true, true) = (&head_params, ctrl.is_some(), active.count() > 0) {
+        // The search takes what the slot has left, the guard after it kept in reserve: its
+        // starts and as many probes as fit, or nothing (the shield's beams stay).
+        let spent = before_insn.unwrap_or(0) + model.shield_layer2_hard(&command);
+        let allowance = if bounded {
+            model.search_allowance(budget_insn, spent + model.sensing_guard_worst(true), crate::head_search::HEAD_PROBES)
+        } else {
+            Some(crate::cost::SearchRun { ran: true, probes: crate::head_search::HEAD_PROBES as u8, guarded_after: false })
+        };
+        if let Some(allowed) = allowance {
+            let probes = allowed.probes as usize;
+            let searched = search_command_beams(s, slot, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
+            if let Some(searched) = searched {
+                direction = searched.direction;
+                search = allowed;
+            }
+        }
     }
     #[cfg(not(feature = "structured-beam-head"))]
     let _ = &mut direction;
-    guard_command_sensing(s, &mut command, &h_uav, &h_target, direction.as_ref());
+    let changed = guard_command_sensing(s, &mut command, &h_uav, &h_target, direction.as_ref());
+    search.guarded_after = search.ran && changed;
     hooks.exit(Stage::Shield);
 
     state.last_slot = Some(slot);
@@ -1763,7 +1837,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
         state.active = active;
     }
     let input = InputReport { telemetry: telemetry.status, csi, pose_mismatch };
-    Layer2Decision { positions_m, observation, action, status_uav, status_beam, command, input }
+    Layer2Decision { positions_m, observation, action, status_uav, status_beam, command, input, search }
 }
 
 /// Both halves of a slot in one call ([`Controller::decide`]); layer 2 is planned at the
@@ -1832,8 +1906,8 @@ pub fn decide_safe_mode<H: SlotHooks>(scenario: &Scenario, state: &mut Controlle
 /// probes; the controller runs [`crate::head_search::HEAD_PROBES`]), before the sensing guard.
 /// `h_uav` has zero rows for absent UAVs, and at least one is present. Nothing changes in a
 /// 6DMA slot (`slot`: the worst slot of the budget already holds the pose's agent and shield,
-/// and a pose that moves makes the kept parameters stale) or for fallback beams. Returns the
-/// slot's sensing direction when it searched and the direction exists, for
+/// and a pose that moves makes the kept parameters stale) or for fallback beams: then `None`.
+/// When it searched, the slot's sensing direction if it exists, for
 /// [`guard_command_sensing`].
 #[cfg(feature = "structured-beam-head")]
 #[allow(clippy::too_many_arguments)]
@@ -1847,7 +1921,7 @@ pub fn search_command_beams(
     h_target: &[[C32; ANTENNAS]; TARGETS],
     search: &mut crate::head_search::HeadSearch,
     probes: usize,
-) -> Option<[C32; ANTENNAS]> {
+) -> Option<Searched> {
     if slot.is_multiple_of(s.sixdma_period_slots) || command.shield_beam.has(ShieldReport::FALLBACK) {
         return None;
     }
@@ -1867,7 +1941,15 @@ pub fn search_command_beams(
             command.shield_beam.set(ShieldReport::SENSING_GUARDED);
         }
     }
-    scorer.direction().copied()
+    Some(Searched { direction: scorer.direction().copied() })
+}
+
+/// A head search that ran ([`search_command_beams`]).
+#[cfg(feature = "structured-beam-head")]
+#[derive(Clone, Copy, Debug)]
+pub struct Searched {
+    /// The slot's sensing direction (`None`: the targets' Gram matrix is degenerate).
+    pub direction: Option<[C32; ANTENNAS]>,
 }
 
 /// The controller's sensing guard on shielded layer-2 commands
@@ -1875,13 +1957,14 @@ pub fn search_command_beams(
 /// controller's channels: absent UAVs' rows zero): blended beams are flagged
 /// [`ShieldReport::SENSING_GUARDED`] in `command.shield_beam`. `direction`: the slot's sensing
 /// direction when at hand ([`search_command_beams`] returns it), else computed when needed.
+/// Returns whether the guard changed the beams.
 pub fn guard_command_sensing(
     scenario: &crate::scenario::Scenario,
     command: &mut Layer2Command,
     h_uav: &[[C32; ANTENNAS]; UAVS],
     h_target: &[[C32; ANTENNAS]; TARGETS],
     direction: Option<&[C32; ANTENNAS]>,
-) {
+) -> bool {
     let changed = crate::shield::guard_sensing_serving(
         &mut command.beams,
         h_uav,
@@ -1893,6 +1976,7 @@ pub fn guard_command_sensing(
     if changed {
         command.shield_beam.set(ShieldReport::SENSING_GUARDED);
     }
+    changed
 }
 
 /// A tap may have replaced a finite output with NaN: say so.

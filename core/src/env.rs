@@ -466,7 +466,7 @@ impl Env {
         };
 
         // Beams and metrics at the current positions and pose.
-        let Layer2Command { beams, velocity_mps: velocity, shield_beam, shield_uav, collision_proposed } = *command;
+        let Layer2Command { beams, velocity_mps: velocity, shield_beam, shield_uav, collision_proposed, .. } = *command;
         let (hu, ht) = self.channels();
         count(check_tx_power(beams.as_flattened(), l.tx_power_w_max), &mut self.metrics);
         let metrics = slot_metrics(&hu, &ht, &beams, &s.radio);

@@ -39,9 +39,8 @@ pub const STEP_START: f32 = 0.25;
 /// Its smallest step.
 pub const STEP_MIN: f32 = 1.0 / 64.0;
 
-/// `h·w`, kept out of line: the scorer calls it from its loops, and the image is short of
-/// flash.
-#[inline(never)]
+/// `h·w`, inlined into the scorer's loops (the part's flash has room for the unrolled copies).
+#[inline(always)]
 fn amplitude(h: &[C32; ANTENNAS], w: &[C32; ANTENNAS]) -> C32 {
     crate::channel::amplitude(h, w)
 }
@@ -121,8 +120,7 @@ impl<'a> HeadScorer<'a> {
 
     /// The score of beams already through the guard.
     fn score_guarded(&self, g: &Rows) -> f32 {
-        // Opaque trip counts: unrolled, these loops cost more flash than the image has left.
-        let (m_n, j_n) = (core::hint::black_box(UAVS).min(UAVS), core::hint::black_box(TARGETS).min(TARGETS));
+        let (m_n, j_n) = (UAVS, TARGETS);
         if TARGETS > 0 {
             let mut received = 0.0f32;
             for h in &self.h_target[..j_n] {

@@ -37,6 +37,7 @@ pub mod blob;
 pub mod channel;
 pub mod constraints;
 pub mod controller;
+pub mod cost;
 #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
 mod dense_m4;
 #[cfg(feature = "sim")]

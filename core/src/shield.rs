@@ -184,6 +184,24 @@ pub fn shield_uav_velocities_first<const M: usize>(
     obstacles_m: &[Vec3],
     n: usize,
 ) -> ([Vec3; M], ShieldReport) {
+    let (velocity, report, _) = shield_uav_velocities_counted(limits, planes, positions_all_m, proposed_mps, obstacles_m, n, usize::MAX);
+    (velocity, report)
+}
+
+/// [`shield_uav_velocities_first`] with at most `max_rounds` rounds of the spacing repair that
+/// find a pair too close (the slot's allowance, [`crate::cost`]): when the repair needs more,
+/// every UAV hovers (admissible, because the state is; flagged [`ShieldReport::FALLBACK`]).
+/// Also returns the rounds that found a pair (what the cost model prices).
+pub fn shield_uav_velocities_counted<const M: usize>(
+    limits: &Limits,
+    planes: &[FrontPlane],
+    positions_all_m: &[Vec3; M],
+    proposed_mps: &[Vec3; M],
+    obstacles_m: &[Vec3],
+    n: usize,
+    max_rounds: usize,
+) -> ([Vec3; M], ShieldReport, u8) {
+    let mut rounds = 0u8;
     let n = n.min(M);
     let positions_m = &positions_all_m[..n];
     let mut report = ShieldReport::default();
@@ -198,7 +216,7 @@ pub fn shield_uav_velocities_first<const M: usize>(
         && planes.iter().all(|pl| check_half_space(&pl.center_m, &pl.normal, obstacles_m).is_none());
     if !state_ok || !(slot_s > 0.0) || !slot_s.is_finite() {
         report.set(ShieldReport::STATE_INADMISSIBLE | ShieldReport::FALLBACK);
-        return (velocity, report);
+        return (velocity, report, rounds);
     }
 
     for m in 0..n {
@@ -252,16 +270,28 @@ pub fn shield_uav_velocities_first<const M: usize>(
             next[m] = advance_m(&positions_m[m], &(velocity[m] * scale[m]), slot_s);
         }
         let halve = |x: f32| if x > 0.125 { x * 0.5 } else { 0.0 };
-        if let Some(violation) = check_uav_spacing(&next[..n], limits.uav_spacing_m_min) {
+        let too_close = check_uav_spacing(&next[..n], limits.uav_spacing_m_min);
+        let near_obstacle = match too_close {
+            Some(_) => None,
+            None => (0..n).find(|&i| !clear_of_obstacles(&next[i..=i], obstacles_m, limits.uav_spacing_m_min)),
+        };
+        if (too_close.is_some() || near_obstacle.is_some()) && rounds as usize >= max_rounds {
+            // The allowance is spent: hover.
+            report.set(ShieldReport::SPACING_LIMITED | ShieldReport::FALLBACK);
+            return ([Vec3::zeros(); M], report, rounds);
+        }
+        if let Some(violation) = too_close {
             report.set(ShieldReport::SPACING_LIMITED);
+            rounds += 1;
             let (a, b) = (violation.index as usize, violation.other as usize);
             for i in [a, b] {
                 if i < n {
                     scale[i] = halve(scale[i]);
                 }
             }
-        } else if let Some(i) = (0..n).find(|&i| !clear_of_obstacles(&next[i..=i], obstacles_m, limits.uav_spacing_m_min)) {
+        } else if let Some(i) = near_obstacle {
             report.set(ShieldReport::SPACING_LIMITED);
+            rounds += 1;
             scale[i] = halve(scale[i]);
         } else {
             break;
@@ -285,7 +315,7 @@ pub fn shield_uav_velocities_first<const M: usize>(
         report.set(ShieldReport::FALLBACK);
         velocity = [Vec3::zeros(); M];
     }
-    (velocity, report)
+    (velocity, report, rounds)
 }
 
 /// Clearance a *new* pose keeps between the surface plane and every UAV, end point and target.

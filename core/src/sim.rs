@@ -58,6 +58,8 @@ pub struct SlotRecord {
     pub input: InputReport,
     /// The slot ran in safe mode (no actors: [`run_slot_safe_mode`]).
     pub safe_mode: bool,
+    /// What the head search ran within the slot's allowance.
+    pub search: crate::cost::SearchRun,
 }
 
 impl SlotRecord {
@@ -237,6 +239,7 @@ pub fn finish_slot<H: SlotHooks>(
         violations,
         input,
         safe_mode,
+        search: layer2.search,
     })
 }
 

@@ -14,7 +14,7 @@ use crate::constraints::{advance_m, any_perpendicular, check_half_space, check_p
 use crate::geometry::{PlacedArray, Pose, Vec3, normal_of};
 use crate::presence::ActiveUavs;
 use crate::scenario::*;
-use crate::shield::{FrontPlane, ShieldReport, half_way_clear, shield_beams, shield_pose, shield_uav_velocities_around};
+use crate::shield::{FrontPlane, ShieldReport, half_way_clear, shield_beams, shield_pose};
 
 /// Distance at which the normalised CSI has unit magnitude: `h · 4π d_ref / λ`.
 pub const CSI_REFERENCE_DISTANCE_M: f32 = 100.0;
@@ -60,6 +60,9 @@ pub struct Layer2Command {
     pub shield_uav: ShieldReport,
     /// UAV agents whose proposal would have broken d_min (for the reward r_m).
     pub collision_proposed: [bool; UAVS],
+    /// Rounds of the shield's spacing repair that found a pair too close (priced by
+    /// [`crate::cost`]; not part of the trace).
+    pub spacing_rounds: u8,
 }
 
 /// A 6DMA command after the shield.
@@ -520,9 +523,28 @@ pub fn decode_and_shield_around(
     obstacles_m: &[Vec3],
     active: ActiveUavs,
 ) -> Layer2Command {
+    decode_and_shield_within(s, slot, planes, uav_m, action, hu, hold, obstacles_m, active, usize::MAX)
+}
+
+/// [`decode_and_shield_around`] with at most `max_spacing_rounds` rounds of the spacing repair
+/// (the slot's allowance; more, and every UAV hovers:
+/// [`crate::shield::shield_uav_velocities_counted`]).
+#[allow(clippy::too_many_arguments)]
+pub fn decode_and_shield_within(
+    s: &Scenario,
+    slot: usize,
+    planes: &[FrontPlane],
+    uav_m: &[Vec3; UAVS],
+    action: &Layer2Action,
+    hu: &[[C32; ANTENNAS]; UAVS],
+    hold: &[bool; UAVS],
+    obstacles_m: &[Vec3],
+    active: ActiveUavs,
+    max_spacing_rounds: usize,
+) -> Layer2Command {
     #[cfg(feature = "uav-presence")]
     if !active.is_all() {
-        return decode_and_shield_present(s, slot, planes, uav_m, action, hu, hold, obstacles_m, active);
+        return decode_and_shield_present(s, slot, planes, uav_m, action, hu, hold, obstacles_m, active, max_spacing_rounds);
     }
     let l = &s.limits;
     let proposed_beams = beams_from_action(s, &action.beam);
@@ -534,8 +556,9 @@ pub fn decode_and_shield_around(
         }
     }
     let collision_proposed = proposed_collisions(s, uav_m, &proposed_v, active);
-    let (velocity_mps, shield_uav) = shield_uav_velocities_around(l, planes, uav_m, &proposed_v, obstacles_m);
-    Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
+    let (velocity_mps, shield_uav, spacing_rounds) =
+        crate::shield::shield_uav_velocities_counted(l, planes, uav_m, &proposed_v, obstacles_m, UAVS, max_spacing_rounds);
+    Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed, spacing_rounds }
 }
 
 /// Per UAV of `active`, whether its proposed move ends closer than d_min to another's.
@@ -575,6 +598,7 @@ fn decode_and_shield_present(
     hold: &[bool; UAVS],
     obstacles_m: &[Vec3],
     active: ActiveUavs,
+    max_spacing_rounds: usize,
 ) -> Layer2Command {
     let l = &s.limits;
     let zero = [C32::new(0.0, 0.0); ANTENNAS];
@@ -602,10 +626,11 @@ fn decode_and_shield_present(
     let collision_proposed = proposed_collisions(s, uav_m, &proposed_v, active);
     let (packed_m, n) = active.pack(uav_m);
     let (packed_v, _) = active.pack(&proposed_v);
-    let (shielded_v, shield_uav) = crate::shield::shield_uav_velocities_first(l, planes, &packed_m, &packed_v, obstacles_m, n);
+    let (shielded_v, shield_uav, spacing_rounds) =
+        crate::shield::shield_uav_velocities_counted(l, planes, &packed_m, &packed_v, obstacles_m, n, max_spacing_rounds);
     let mut velocity_mps = [Vec3::zeros(); UAVS];
     active.unpack(&shielded_v, &mut velocity_mps);
-    Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed }
+    Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed, spacing_rounds }
 }
 
 /// The UAV positions the pose must keep in front in slot `slot`: a UAV not in the system

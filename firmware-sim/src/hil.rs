@@ -314,8 +314,10 @@ pub fn plant_safe_action(input: &sixdma_core::controller::SlotInput) -> Layer2De
             shield_beam: sixdma_core::shield::ShieldReport(0),
             shield_uav: sixdma_core::shield::ShieldReport(0),
             collision_proposed: [false; UAVS],
+            spacing_rounds: 0,
         },
         input: InputReport { telemetry: [TelemetryStatus::Fresh; UAVS], csi: CsiSource::Computed, pose_mismatch: false },
+        search: sixdma_core::cost::SearchRun::default(),
     }
 }
 
@@ -329,6 +331,8 @@ pub struct HilSlot {
     pub stage_ticks: [u32; STAGES],
     /// The cost model's price of the slot's record.
     pub cost: SlotCost,
+    /// What the head search ran (the allowance's verdict).
+    pub search: sixdma_core::cost::SearchRun,
 }
 
 /// What a HIL run produced.
@@ -479,7 +483,7 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
                 None => config.cost.slot_safe_mode(&rec),
             };
             result.overruns += layer2.overrun as u32;
-            result.slots.push(HilSlot { episode, slot: rec.slot, stage_ticks: layer2.stage_ticks, cost });
+            result.slots.push(HilSlot { episode, slot: rec.slot, stage_ticks: layer2.stage_ticks, cost, search: rec.search });
         }
         result.injected.add(&plan.injected);
         summary.finish_episode(&env);
@@ -496,12 +500,14 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
 /// [`run_with_link_faults`] through the in-process [`Loopback`], as a scheduler result (the
 /// campaigns' form; no budget report: the device's clock is not modelled here).
 pub fn run_loopback(ctrl: &Controller<'_>, config: &SimConfig, link: &[LinkFault]) -> Result<crate::scheduler::RunResult, String> {
+    let ctrl = &ctrl.with_slot_budget_insn(config.timing.budget_insn());
     let mut device = Device::connect(Loopback::new(Some(ctrl), ctrl.mode() == sixdma_core::controller::InferenceMode::Fixed))?;
     let r = run_with_link_faults(&mut device, Some(ctrl), config, link)?;
     // The cost model's verdict on the slots the device answered, as the scheduler keeps it.
     let mut budget = crate::scheduler::BudgetReport { budget_us: config.timing.budget_us(), ..Default::default() };
     for s in &r.slots {
-        budget.record(&config.timing, s.episode, s.slot, s.cost.controller_insn());
+        let pose_slot = s.cost.insn[sixdma_core::controller::Stage::SixDmaAgent.index()] > 0;
+        budget.record(&config.timing, s.episode, s.slot, s.cost.controller_insn(), pose_slot);
     }
     Ok(crate::scheduler::RunResult {
         summary: r.summary,

@@ -121,6 +121,8 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
     // out): what the budget timer times.
     let mut compute_worst = 0u64;
     let mut stage_max = [0u64; sixdma_core::controller::STAGES];
+    // Per stage, the tightest price: the least model / device ratio, and the slot.
+    let mut tightest = [(f64::INFINITY, 0u64, 0u64); sixdma_core::controller::STAGES];
     for s in &hil.slots {
         let (episode, k, ticks, cost) = (s.episode, s.slot, &s.stage_ticks, &s.cost);
         let mut slot = 0;
@@ -129,6 +131,9 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
             slot += measured;
             stage_max[st.index()] = stage_max[st.index()].max(measured);
             let model = cost.insn[st.index()];
+            if measured > 0 && (model as f64 / measured as f64) < tightest[st.index()].0 {
+                tightest[st.index()] = (model as f64 / measured as f64, model, measured);
+            }
             if elf.is_some() && model + slack < measured {
                 failures.push(format!("cost model underprices {} at e={episode} k={k}: model {model}, device {measured}", st.name()));
             }
@@ -178,6 +183,31 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
         let stages: Vec<String> =
             Stage::all().iter().filter(|s| s.is_controller()).map(|s| format!("{}={}", s.name(), stage_max[s.index()])).collect();
         println!("hil: per-stage instruction max: {}", stages.join(" "));
+        let tight: Vec<String> = Stage::all()
+            .iter()
+            .filter(|s| s.is_controller() && tightest[s.index()].0.is_finite())
+            .map(|s| {
+                let (r, m, d) = tightest[s.index()];
+                format!("{}={r:.2} ({m}/{d})", s.name())
+            })
+            .collect();
+        println!("hil: per-stage tightest price (model/device): {}", tight.join(" "));
+        // The head search by what the allowance let it run: slots, the shield stage's most.
+        let mut by_probes = [(0u32, 0u64); sixdma_core::head_search::HEAD_PROBES + 2];
+        for s in &hil.slots {
+            let i = if s.search.ran { 1 + s.search.probes as usize } else { 0 };
+            let shield = (s.stage_ticks[Stage::Shield.index()] as f64 * per_tick).round() as u64;
+            by_probes[i] = (by_probes[i].0 + 1, by_probes[i].1.max(shield));
+        }
+        let rows: Vec<String> = by_probes
+            .iter()
+            .enumerate()
+            .map(|(i, (n, max))| match i {
+                0 => format!("no search {n} (shield max {max})"),
+                _ => format!("{} probes {n} ({max})", i - 1),
+            })
+            .collect();
+        println!("hil: head search by allowance: {}", rows.join(", "));
         if let Some(p) = hil.plan_ticks.iter().max().filter(|p| **p > 0) {
             println!("hil: mission pose plan: at most {:.0} instructions, before the first slot", *p as f64 * per_tick);
         }

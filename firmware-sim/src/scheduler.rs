@@ -136,6 +136,9 @@ pub struct BudgetReport {
     pub slots: u32,
     /// Slots whose priced controller time exceeded the budget.
     pub overruns: u32,
+    /// ... of them, slots without a pose decision: the allowance keeps these within the
+    /// budget by construction (the f32 pass on f32 weights), so a campaign asserts none.
+    pub overruns_layer2: u32,
     pub controller_insn_max: u64,
     pub controller_insn_total: u64,
     /// (episode, slot) of the most expensive slot.
@@ -145,8 +148,9 @@ pub struct BudgetReport {
 }
 
 impl BudgetReport {
-    /// Counts slot `slot` of `episode`, priced at `insn` controller instructions.
-    pub fn record(&mut self, timing: &Timing, episode: u32, slot: u32, insn: u64) {
+    /// Counts slot `slot` of `episode`, priced at `insn` controller instructions
+    /// (`pose_slot`: the slot had a pose decision).
+    pub fn record(&mut self, timing: &Timing, episode: u32, slot: u32, insn: u64, pose_slot: bool) {
         self.slots += 1;
         self.controller_insn_total += insn;
         if insn > self.controller_insn_max {
@@ -155,6 +159,7 @@ impl BudgetReport {
         }
         if timing.insn_to_us(insn) > self.budget_us {
             self.overruns += 1;
+            self.overruns_layer2 += !pose_slot as u32;
         }
     }
 
@@ -219,6 +224,9 @@ pub fn run_safe_mode(config: &SimConfig, why: &str) -> Result<RunResult, SimErro
 }
 
 fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResult, SimError> {
+    // The controller's allowance is the budget this run prices against.
+    let budgeted = ctrl.map(|c| c.with_slot_budget_insn(config.timing.budget_insn()));
+    let ctrl = budgeted.as_ref();
     // Safe mode keeps the rest pose whatever the scheme: FPA names that.
     let scheme = ctrl.map(|c| c.scheme()).unwrap_or(sixdma_core::blob::Scheme::Fpa);
     if let Some(c) = ctrl {
@@ -282,7 +290,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
                 None => config.cost.slot_safe_mode(&rec),
             };
             let insn = cost.controller_insn();
-            budget.record(&config.timing, episode, rec.slot, insn);
+            budget.record(&config.timing, episode, rec.slot, insn, rec.sixdma.is_some());
             budget.clock_us_end = release_us + config.timing.insn_to_us_ceil(insn);
             release_us += period_us;
             slot_costs.push((episode, cost));

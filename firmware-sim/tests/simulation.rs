@@ -247,7 +247,7 @@ fn cost_model_prices_what_ran_and_the_budget_decides() {
         + 132 * m.insn_per_neuron[0] as u64
         + 10 * m.insn_per_input[0] as u64
         + 4 * m.insn_per_tanhf as u64
-        + m.insn_per_actor as u64;
+        + m.insn_per_actor[0] as u64;
     for (k, c) in costs.iter().enumerate() {
         assert_eq!(c.insn[Stage::UavAgent(0).index()], uav);
         // The 6DMA agent is priced exactly in its slots (T_r = 10).
@@ -255,9 +255,13 @@ fn cost_model_prices_what_ran_and_the_budget_decides() {
         assert_eq!(c.insn[Stage::Plant.index()], 0, "the plant is not flight code");
     }
     assert_eq!(r.budget.controller_insn_max, costs.iter().map(|c| c.controller_insn()).max().unwrap());
-    // A 168 MHz M4F at CPI 1.5 (the default) fits 10 % of 10 ms; at half the clock it does
-    // not; a 480 MHz part at CPI 1 fits with room.
-    assert_eq!(r.budget.overruns, 0, "max {} insn", r.budget.controller_insn_max);
+    // A 168 MHz M4F at CPI 1.5 (the default) fits 10 % of 10 ms in every slot without a pose
+    // decision (the allowance), and the slots with one are what is left over; at half the
+    // clock it does not; a 480 MHz part at CPI 1 fits with room.
+    assert_eq!(r.budget.overruns_layer2, 0, "max {} insn", r.budget.controller_insn_max);
+    let budget = Timing::default().budget_insn();
+    let over_with_pose = costs.iter().filter(|c| c.controller_insn() > budget && c.insn[Stage::SixDmaAgent.index()] > 0).count();
+    assert_eq!(over_with_pose as u32, r.budget.overruns);
     let slow = Timing { cpu_hz: 84e6, ..Timing::default() };
     let r_slow = scheduler::run(&ctrl, &SimConfig { timing: slow, ..SimConfig::new(42) }).unwrap();
     assert!(r_slow.budget.overruns > 0);
@@ -405,4 +409,43 @@ fn structured_beam_head_runs_clean_in_both_passes() {
         ((BeamActor::SHAPES[2].outputs as u64 - HEAD_PARAMS as u64) * 64 * model.milli_insn_per_mac[0][0] as u64).div_ceil(1000);
     assert!(beam(&rs) + macs_saved > beam(&rd), "the closed form is priced");
     assert!(beam(&rs) >= model.insn_structured_head as u64);
+}
+
+#[test]
+fn the_head_search_takes_what_the_slot_has_left() {
+    use firmware_sim::faults::FaultKind;
+    use sixdma_core::beam_head::BeamHead;
+    // A site controller (structured head, stations) while UAVs come and go, with and without
+    // faults that load the shield (a second plane, disputed fixes).
+    let w = WeightSet::random_stations(7, Numeric::F32, Scheme::Proposed, BeamHead::Structured);
+    let ctrl = w.controller(InferenceMode::F32).unwrap();
+    let mut scenario = Scenario::paper_default();
+    scenario.uav_window_slots = scenario.traffic_windows();
+    let config = |cpu_hz: f64, faults: Vec<FaultKind>| SimConfig {
+        scenario,
+        timing: Timing { cpu_hz, ..Timing::default() },
+        fault_kinds: faults,
+        fault_seed: 3,
+        keep_trace: false,
+        episodes: 2,
+        ..SimConfig::new(42)
+    };
+    let layer2_shield = |r: &scheduler::RunResult| -> u64 {
+        r.slot_costs.iter().filter(|(_, c)| c.insn[Stage::SixDmaAgent.index()] == 0).map(|(_, c)| c.insn[Stage::Shield.index()]).sum()
+    };
+    let faults = vec![FaultKind::TelemetryJump(3), FaultKind::EncoderOffset(12), FaultKind::PoseStuck(2)];
+    let full = scheduler::run(&ctrl, &config(168e6, vec![])).unwrap();
+    let tight = scheduler::run(&ctrl, &config(160e6, vec![])).unwrap();
+    let faulty = scheduler::run(&ctrl, &config(168e6, faults)).unwrap();
+    for r in [&full, &tight, &faulty] {
+        // By construction: no slot without a pose decision is priced over its budget.
+        assert_eq!(r.budget.overruns_layer2, 0, "worst {} at {:?}", r.budget.controller_insn_max, r.budget.worst_slot);
+        assert_eq!(r.summary.hard_violations(), 0);
+    }
+    // A tighter budget leaves the search less, and its decisions differ.
+    assert!(layer2_shield(&tight) < layer2_shield(&full), "{} vs {}", layer2_shield(&tight), layer2_shield(&full));
+    assert_ne!(full.episode_hashes, tight.episode_hashes);
+    // Every slot of the tight run still fits its own budget.
+    let tight_budget = Timing { cpu_hz: 160e6, ..Timing::default() }.budget_insn();
+    assert!(tight.slot_costs.iter().filter(|(_, c)| c.insn[Stage::SixDmaAgent.index()] == 0).all(|(_, c)| c.controller_insn() <= tight_budget));
 }

@@ -412,7 +412,8 @@ pub fn mixed_episode(
         let mut direction = None;
         if let (Some(n), Some(p), true) = (probes, &head_params, env.active().count() > 0) {
             direction =
-                sixdma_core::controller::search_command_beams(&scenario, env.slot(), &mut command, p, &obs.beam, &hu, &ht, &mut search, n);
+                sixdma_core::controller::search_command_beams(&scenario, env.slot(), &mut command, p, &obs.beam, &hu, &ht, &mut search, n)
+                    .and_then(|s| s.direction);
         }
         if charge || searched || beams == Decider::Rzf {
             guard_command_sensing(&scenario, &mut command, &hu, &ht, direction.as_ref());

@@ -374,7 +374,9 @@ fn profile_run(o: &QemuOptions, elf: &Path, elf_bytes: &[u8], work: &Path, tag: 
     }
     let starts = crate::profile::functions(elf_bytes)?;
     let file = std::fs::File::open(&log).map_err(|e| format!("{}: {e}", log.display()))?;
-    let rows = crate::profile::profile(std::io::BufReader::new(file), &starts)?;
+    // SIXDMA_PROFILE_FROM=symbol: count from that function's first block on.
+    let from = std::env::var("SIXDMA_PROFILE_FROM").ok();
+    let rows = crate::profile::profile(std::io::BufReader::new(file), &starts, from.as_deref())?;
     let _ = std::fs::remove_file(&log);
     println!("\n{tag} image: instructions by function over the whole run (boot, plant, trace and {slots} slots)");
     for line in crate::profile::table(&rows, slots, top) {

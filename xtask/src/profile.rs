@@ -57,7 +57,10 @@ fn is_helper(name: &str) -> bool {
 
 /// The profile of a QEMU `-d in_asm,exec,nochain` log: per symbol, and per `caller <- helpers`.
 /// `starts` are the function start addresses ([`functions`]), for the call counts.
-pub fn profile(log: impl BufRead, starts: &HashMap<u64, String>) -> Result<HashMap<String, Entry>, String> {
+/// With `from`, counting starts at the first block of a symbol that contains it (for example
+/// the first actor's, to leave the boot and the mission's plan out).
+pub fn profile(log: impl BufRead, starts: &HashMap<u64, String>, from: Option<&str>) -> Result<HashMap<String, Entry>, String> {
+    let mut counting = from.is_none();
     let mut block_insn: HashMap<u64, u64> = HashMap::new();
     let (mut block, mut block_len) = (None::<u64>, 0u64);
     let mut rows: HashMap<String, Entry> = HashMap::new();
@@ -72,6 +75,10 @@ pub fn profile(log: impl BufRead, starts: &HashMap<u64, String>) -> Result<HashM
             let Some((fields, sym)) = rest.split_once('[').and_then(|(_, r)| r.split_once(']')) else { continue };
             let Some(pc) = fields.split('/').nth(1).and_then(|p| u64::from_str_radix(p, 16).ok()) else { continue };
             let sym = sym.trim();
+            counting = counting || from.is_some_and(|f| sym.contains(f));
+            if !counting {
+                continue;
+            }
             let n = block_insn.get(&pc).copied().unwrap_or(0);
             let called = starts.contains_key(&pc);
             match (&caller, is_helper(sym)) {
@@ -180,7 +187,7 @@ Trace 0: 0x7f20 [00800408/00000300/00000110/ff020200] __aeabi_memcpy4
     #[test]
     fn blocks_are_counted_and_helpers_charged_to_their_caller() {
         let starts: HashMap<u64, String> = [(0x100, "main".into()), (0x200, "guard".into()), (0x300, "memcpy".into())].into();
-        let rows = profile(LOG.as_bytes(), &starts).unwrap();
+        let rows = profile(LOG.as_bytes(), &starts, None).unwrap();
         assert_eq!(rows["main"], Entry { insn: 2, calls: 1 });
         let guard = "_ZN4core6shield5guard17h0123456789abcdefE";
         assert_eq!(rows[guard], Entry { insn: 6, calls: 2 }, "two runs of a 3-instruction block");
