@@ -31,24 +31,7 @@ use crate::scenario::*;
 use crate::shield::{FrontPlane, ShieldReport};
 use crate::slot::{self, Layer2Action, Layer2Command, Observation, SixDmaCommand};
 
-/// Which forward pass the actors run (the storage format of the weights is the blob's own).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum InferenceMode {
-    /// [`Actor::forward_f32`].
-    F32,
-    /// [`Actor::forward_fixed_f32`]: Q16.16 inside, f32 at the boundary.
-    Fixed,
-}
-
-impl InferenceMode {
-    /// Lower-case name, as the trace header (`numeric=`) and the golden files write it.
-    pub fn name(self) -> &'static str {
-        match self {
-            InferenceMode::F32 => "f32",
-            InferenceMode::Fixed => "fixed",
-        }
-    }
-}
+pub use crate::mlp::InferenceMode;
 
 /// Chooses the forward pass: [`InferenceMode`] at run time (the host), or [`F32Pass`] /
 /// [`FixedPass`] at compile time, so a firmware image carries only the pass it runs (the
@@ -1486,6 +1469,17 @@ pub struct PoseDecision {
     pub kept_pose: bool,
 }
 
+impl PoseDecision {
+    /// Whether the decision kept the mission plan's pose: the shield passed a move of nothing
+    /// (the actor's keep is a FALLBACK or a guard's hold).
+    pub fn kept_plan(&self) -> bool {
+        #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+        return self.planned && self.kept_pose && !self.command.shield.has(ShieldReport::FALLBACK);
+        #[cfg(not(all(feature = "uav-stations", feature = "structured-beam-head")))]
+        false
+    }
+}
+
 /// The layer-2 decision of a slot: what the agents read and proposed, and the commands.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -1654,7 +1648,13 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
         kept_pose,
     };
-    let priced = crate::cost::CostModel::CORTEX_M4F.pose_half(&decision, ctrl.mode(), ctrl.storage()[UAVS + 1], ctrl.uav_layout());
+    let priced = crate::cost::CostModel::CORTEX_M4F.pose_half(
+        decision.command.shield,
+        decision.kept_plan(),
+        ctrl.mode(),
+        ctrl.storage()[UAVS + 1],
+        ctrl.uav_layout(),
+    );
     state.pose_half_insn = Some((slot, priced.iter().sum()));
     Some(decision)
 }
@@ -1787,8 +1787,18 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
         Some(f) if bounded => ((budget_insn - f) / model.insn_spacing_round as u64) as usize,
         _ => usize::MAX,
     };
-    let mut command =
-        slot::decode_and_shield_within(s, slot, &planes[..poses.len()], &positions_m, &action, &h_uav, &hold, others, active, max_spacing_rounds);
+    let mut command = slot::decode_and_shield_within(
+        s,
+        slot,
+        &planes[..poses.len()],
+        &positions_m,
+        &action,
+        &h_uav,
+        &hold,
+        others,
+        active,
+        max_spacing_rounds,
+    );
     if poses.len() > 1 || !hypotheses.first_is_reading {
         command.shield_uav.set(ShieldReport::ENCODER_UNCONFIRMED);
     }
@@ -1813,7 +1823,8 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
         };
         if let Some(allowed) = allowance {
             let probes = allowed.probes as usize;
-            let searched = search_command_beams(s, slot, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
+            let searched =
+                search_command_beams(s, slot, &mut command, params, &observation.beam, &h_uav, &h_target, &mut state.head_search, probes);
             if let Some(searched) = searched {
                 direction = searched.direction;
                 search = allowed;

@@ -10,13 +10,9 @@
 //! No wall time enters: the same record always costs the same.
 
 use crate::beam_head::BeamHead;
-use crate::controller::PoseDecision;
-use crate::controller::{InferenceMode, InferenceStatus, STAGES, Stage};
-use crate::mlp::{LayerShape, Numeric};
+use crate::mlp::{InferenceMode, LayerShape, Numeric};
 use crate::scenario::{SixDmaActor, UAVS, UavActor, UavLayout};
 use crate::shield::ShieldReport;
-#[cfg(feature = "sim")]
-use crate::sim::SlotRecord;
 use crate::slot::Layer2Command;
 
 /// The slot's compute budget in instructions: 1 ms (10 % of the 10 ms slot) at the part's
@@ -100,15 +96,13 @@ pub struct CostModel {
     /// Not measured on QEMU (its episodes meet Γ_min): 380 B of code, M rows of 2N complex
     /// multiply-adds and one of N scalings, ≈ 500 instructions, priced at twice that.
     pub insn_sensing_serve: u32,
-    /// A structured head's search (`core::head_search`, in a slot without a 6DMA decision
-    /// whenever its actor's output was usable, the beams are not the fallback and a UAV is
-    /// present): the slot's sensing direction, two candidates scored through the guard, and
-    /// the kept parameters' closed form. Measured when the winner was guarded a second time
-    /// (since gone: the candidates carry their guarded beams), so it now prices up to 3 000
-    /// instructions high.
+    /// A structured head's search, its starts ([`SearchRun::ran`]): the slot's sensing
+    /// direction, the actor's and the kept parameters' candidates (each a closed form, the
+    /// guard and a scoring). QEMU, the main job's blobs: a shield stage with the starts alone
+    /// measures up to 30 100, the common path about 8 500 of it.
     pub insn_head_search: u32,
-    /// Each of the search's [`crate::head_search::HEAD_PROBES`] probes: one closed form
-    /// and one scoring.
+    /// Each probe the search ran ([`SearchRun::probes`]): one closed form, the guard and one
+    /// scoring (QEMU: 8 400 to 9 500).
     pub insn_head_probe: u32,
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
     /// bisection, the two admissibility tests (each the normal alone: 3 f32 `sincosf`), and
@@ -259,16 +253,10 @@ impl CostModel {
     }
 
     /// The pose half of a 6DMA slot, by stage: o_6DMA, the 6DMA actor (`storage`: its
-    /// weights'), and the pose shield with the work its report `d` shows, for a controller on
-    /// observation layout `layout`.
-    pub fn pose_half(&self, d: &PoseDecision, mode: InferenceMode, storage: Numeric, layout: UavLayout) -> [u64; 3] {
-        let r = d.command.shield;
-        // The plan's pose kept: the shield passes a move of nothing and the pose sensing
-        // guard has nothing to compare (the actor's keep is a FALLBACK or a guard's hold).
-        #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
-        let kept_plan = d.planned && d.kept_pose && !r.has(ShieldReport::FALLBACK);
-        #[cfg(not(all(feature = "uav-stations", feature = "structured-beam-head")))]
-        let kept_plan = false;
+    /// weights'), and the pose shield with the work its report `r` shows, for a controller on
+    /// observation layout `layout`. `kept_plan`: the decision kept the mission plan's pose
+    /// (the shield passed a move of nothing, and the pose sensing guard had nothing to compare).
+    pub fn pose_half(&self, r: ShieldReport, kept_plan: bool, mode: InferenceMode, storage: Numeric, layout: UavLayout) -> [u64; 3] {
         let mut pose = if kept_plan { self.insn_planned_keep as u64 } else { self.insn_shield_pose as u64 };
         if r.has(ShieldReport::STEP_LIMITED) {
             pose += self.insn_step_bisection as u64;
@@ -320,71 +308,6 @@ impl CostModel {
         let after_starts = left.checked_sub(self.insn_head_search as u64)?;
         let probes = (after_starts / self.insn_head_probe as u64).min(probes_max as u64);
         Some(SearchRun { ran: true, probes: probes as u8, guarded_after: false })
-    }
-
-    /// The layer-2 shield of a record ([`CostModel::shield_layer2`]).
-    #[cfg(feature = "sim")]
-    fn shield_of(&self, rec: &SlotRecord) -> u64 {
-        let short = rec.violations[crate::constraints::ConstraintKind::SensingSnr as usize].is_some();
-        self.shield_layer2(&rec.command, short, rec.search)
-    }
-
-    /// A safe-mode slot (refused blobs): no actors and no pose decisions, only the
-    /// observations and the layer-2 shield on the safe actions (MRT beams through the guard,
-    /// hover).
-    #[cfg(feature = "sim")]
-    pub fn slot_safe_mode(&self, rec: &SlotRecord) -> SlotCost {
-        let mut insn = [0u64; STAGES];
-        insn[Stage::Observe.index()] = self.observe(false);
-        insn[Stage::Shield.index()] = self.shield_of(rec);
-        SlotCost { insn }
-    }
-
-    /// Instructions of every stage the record executed (indexed by [`Stage::index`]); plant
-    /// and audit stages are not priced (they are not flight code).
-    /// `layout` is the controller's observation layout: a site controller's (layout 4) 6DMA
-    /// slots run the pose sensing guard.
-    #[cfg(feature = "sim")]
-    pub fn slot(
-        &self,
-        rec: &SlotRecord,
-        mode: InferenceMode,
-        storage: &[Numeric; UAVS + 2],
-        head: BeamHead,
-        layout: UavLayout,
-    ) -> SlotCost {
-        let mut insn = [0u64; STAGES];
-        for m in 0..UAVS {
-            // An absent UAV's actor does not run (issue 23).
-            if rec.status_uav[m] != InferenceStatus::Absent {
-                insn[Stage::UavAgent(m as u8).index()] = self.actor(UavActor::SHAPES, mode, storage[m]);
-            }
-        }
-        insn[Stage::BeamAgent.index()] = self.beam_agent(mode, storage[UAVS], head);
-        insn[Stage::Observe.index()] = self.observe(layout == UavLayout::Station);
-        insn[Stage::Shield.index()] = self.shield_of(rec);
-        if let Some(six) = &rec.sixdma {
-            let [observe, agent, shield] = self.pose_half(six, mode, storage[UAVS + 1], layout);
-            insn[Stage::SixDmaObserve.index()] = observe;
-            insn[Stage::SixDmaAgent.index()] = agent;
-            insn[Stage::SixDmaShield.index()] = shield;
-        }
-        SlotCost { insn }
-    }
-}
-
-/// A slot's priced instructions per stage.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct SlotCost {
-    /// Instructions per [`Stage::index`].
-    pub insn: [u64; STAGES],
-}
-
-impl SlotCost {
-    /// The observations, the agents' inference and the shields: what must fit the compute
-    /// budget (what the budget timer times).
-    pub fn controller_insn(&self) -> u64 {
-        Stage::all().iter().filter(|s| s.is_controller()).map(|s| self.insn[s.index()]).sum()
     }
 }
 

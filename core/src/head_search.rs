@@ -29,10 +29,11 @@ use crate::beam_head::{HEAD_PARAMS, structured_beam_action};
 use crate::channel::C32;
 use crate::scenario::{ANTENNAS, OBS_BEAM, Scenario, TARGETS, UAVS};
 
-/// Coordinate probes per slot after the two starts (each one closed form and one scoring,
-/// about 10 500 instructions on the Cortex-M4F). Two fit the f32 slot budget of 112 000
-/// (a layer-2 slot with them measures 109 520 on QEMU with the main job's blobs); a third
-/// would not.
+/// The most coordinate probes per slot after the two starts (each one closed form, the guard
+/// and one scoring, about 9 500 instructions on the Cortex-M4F). The controller runs as many
+/// of them as the slot's allowance has room for ([`crate::cost::CostModel::search_allowance`]):
+/// with the main job's blobs on the f32 pass, none beside four UAV agents, one beside three,
+/// two beside one or two.
 pub const HEAD_PROBES: usize = 2;
 /// The search's first step (tanh units of the head's parameters).
 pub const STEP_START: f32 = 0.25;

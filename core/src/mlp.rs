@@ -20,6 +20,25 @@
 use fixed::types::{I16F16, I32F32};
 use serde::{Deserialize, Serialize};
 
+/// Which forward pass the actors run (the storage format of the weights is the blob's own).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InferenceMode {
+    /// [`Actor::forward_f32`].
+    F32,
+    /// [`Actor::forward_fixed_f32`]: Q16.16 inside, f32 at the boundary.
+    Fixed,
+}
+
+impl InferenceMode {
+    /// Lower-case name, as the trace header (`numeric=`) and the golden files write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            InferenceMode::F32 => "f32",
+            InferenceMode::Fixed => "fixed",
+        }
+    }
+}
+
 /// Activation after a dense layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]

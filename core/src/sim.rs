@@ -8,16 +8,20 @@
 
 use core::fmt::{self, Write};
 
+use crate::beam_head::BeamHead;
 use crate::constraints::{
     ConstraintKind, Violation, advance_m, check_element_spacing, check_flight_area, check_half_space, check_reach, check_rotation,
     check_sensing_snr, check_tx_power, check_uav_spacing, check_uav_speed,
 };
+use crate::controller::STAGES;
 use crate::controller::{
     Controller, ControllerState, Csi, CsiSource, ForwardPass, InferenceMode, InferenceStatus, InputReport, Layer2Decision, PoseDecision,
     SlotHooks, SlotInput, Stage, Tap, TelemetryStatus, UavFix, decide_layer2, decide_pose, scheme_name, sixdma_due,
 };
+use crate::cost::CostModel;
 use crate::env::{Env, EnvError, Layer2Action, Layer2Command, Observation, SlotOutcome};
 use crate::geometry::{Pose, Vec3};
+use crate::mlp::Numeric;
 use crate::scenario::*;
 
 /// A 6DMA decision as it happened (the controller's [`PoseDecision`]).
@@ -241,6 +245,68 @@ pub fn finish_slot<H: SlotHooks>(
         safe_mode,
         search: layer2.search,
     })
+}
+
+/// A slot's priced instructions per stage ([`crate::cost`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SlotCost {
+    /// Instructions per [`Stage::index`].
+    pub insn: [u64; STAGES],
+}
+
+impl SlotCost {
+    /// The observations, the agents' inference and the shields: what must fit the compute
+    /// budget (what the budget timer times).
+    pub fn controller_insn(&self) -> u64 {
+        Stage::all().iter().filter(|s| s.is_controller()).map(|s| self.insn[s.index()]).sum()
+    }
+}
+
+/// The layer-2 shield of a record ([`CostModel::shield_layer2`]).
+fn priced_shield(model: &CostModel, rec: &SlotRecord) -> u64 {
+    let short = rec.violations[ConstraintKind::SensingSnr as usize].is_some();
+    model.shield_layer2(&rec.command, short, rec.search)
+}
+
+/// A safe-mode slot (refused blobs), priced: no actors and no pose decisions, only the
+/// observations and the layer-2 shield on the safe actions (MRT beams through the guard,
+/// hover).
+pub fn price_safe_mode(model: &CostModel, rec: &SlotRecord) -> SlotCost {
+    let mut insn = [0u64; STAGES];
+    insn[Stage::Observe.index()] = model.observe(false);
+    insn[Stage::Shield.index()] = priced_shield(model, rec);
+    SlotCost { insn }
+}
+
+/// Instructions of every stage the record executed (indexed by [`Stage::index`]), as `model`
+/// prices them; plant and audit stages are not priced (they are not flight code). `layout`
+/// is the controller's observation layout: a site controller's (layout 4) 6DMA slots run the
+/// pose sensing guard.
+pub fn price_slot(
+    model: &CostModel,
+    rec: &SlotRecord,
+    mode: InferenceMode,
+    storage: &[Numeric; UAVS + 2],
+    head: BeamHead,
+    layout: UavLayout,
+) -> SlotCost {
+    let mut insn = [0u64; STAGES];
+    for m in 0..UAVS {
+        // An absent UAV's actor does not run (issue 23).
+        if rec.status_uav[m] != InferenceStatus::Absent {
+            insn[Stage::UavAgent(m as u8).index()] = model.actor(UavActor::SHAPES, mode, storage[m]);
+        }
+    }
+    insn[Stage::BeamAgent.index()] = model.beam_agent(mode, storage[UAVS], head);
+    insn[Stage::Observe.index()] = model.observe(layout == UavLayout::Station);
+    insn[Stage::Shield.index()] = priced_shield(model, rec);
+    if let Some(six) = &rec.sixdma {
+        let [observe, agent, shield] = model.pose_half(six.command.shield, six.kept_plan(), mode, storage[UAVS + 1], layout);
+        insn[Stage::SixDmaObserve.index()] = observe;
+        insn[Stage::SixDmaAgent.index()] = agent;
+        insn[Stage::SixDmaShield.index()] = shield;
+    }
+    SlotCost { insn }
 }
 
 /// Totals of a run, from the controller's own audit (not the environment's counters).

@@ -494,8 +494,7 @@ pub fn with_loaded<R>(c: &Campaign, f: impl FnOnce(&Loaded<'_>) -> R) -> R {
 /// Whether `ep`'s controller runs the shipped numeric: the f32 pass on f32 weights (a bad-blob
 /// episode's safe mode runs no actor).
 fn shipped_numeric(loaded: &Loaded<'_>, ep: &Episode) -> bool {
-    ep.mode == InferenceMode::F32
-        && loaded.controller(ep).is_ok_and(|c| c.storage().iter().all(|s| *s == sixdma_core::mlp::Numeric::F32))
+    ep.mode == InferenceMode::F32 && loaded.controller(ep).is_ok_and(|c| c.storage().iter().all(|s| *s == sixdma_core::mlp::Numeric::F32))
 }
 
 /// Runs `ep`'s instance under `schedule` (its own, or a shrunk one) with `keep_trace`.

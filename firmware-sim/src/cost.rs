@@ -4,7 +4,8 @@
 
 // The prices and the slot pricing live in the core (the controller reads them for its
 // allowance); this crate turns instructions into time.
-pub use sixdma_core::cost::{CostModel, SLOT_BUDGET_INSN, SearchRun, SlotCost};
+pub use sixdma_core::cost::{CostModel, SLOT_BUDGET_INSN, SearchRun};
+pub use sixdma_core::sim::SlotCost;
 
 /// How instructions become time, and the per-slot budget.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -41,5 +42,16 @@ impl Timing {
     /// Whole microseconds of a priced slot, rounded up: the virtual clock's unit.
     pub fn insn_to_us_ceil(&self, insn: u64) -> u64 {
         self.insn_to_us(insn).ceil() as u64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cores_slot_budget_is_the_parts() {
+        // The controller's allowance (core::cost) is 1 ms of the shipped part.
+        assert_eq!(Timing::default().budget_insn(), SLOT_BUDGET_INSN);
     }
 }

@@ -479,8 +479,8 @@ pub fn run_with_link_faults<L: Link, P: ForwardPass>(
             summary.record(&rec);
             let _ = writer.slot(&rec);
             let cost = match host {
-                Some(c) => config.cost.slot(&rec, c.mode(), &c.storage(), c.beam_head(), c.uav_layout()),
-                None => config.cost.slot_safe_mode(&rec),
+                Some(c) => sixdma_core::sim::price_slot(&config.cost, &rec, c.mode(), &c.storage(), c.beam_head(), c.uav_layout()),
+                None => sixdma_core::sim::price_safe_mode(&config.cost, &rec),
             };
             result.overruns += layer2.overrun as u32;
             result.slots.push(HilSlot { episode, slot: rec.slot, stage_ticks: layer2.stage_ticks, cost, search: rec.search });

@@ -65,12 +65,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_cores_slot_budget_is_the_parts() {
-        // The controller's allowance (core::cost) is 1 ms of the shipped part.
-        assert_eq!(crate::cost::Timing::default().budget_insn(), crate::cost::SLOT_BUDGET_INSN);
-    }
-
-    #[test]
     fn the_shipped_part_parses() {
         let p = Part::shipped();
         assert_eq!(p.name, "STM32F405RG");

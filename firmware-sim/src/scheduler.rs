@@ -286,8 +286,8 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
             summary.record(&rec);
             let _ = writer.slot(&rec);
             let cost = match ctrl {
-                Some(c) => config.cost.slot(&rec, c.mode(), &c.storage(), c.beam_head(), c.uav_layout()),
-                None => config.cost.slot_safe_mode(&rec),
+                Some(c) => sixdma_core::sim::price_slot(&config.cost, &rec, c.mode(), &c.storage(), c.beam_head(), c.uav_layout()),
+                None => sixdma_core::sim::price_safe_mode(&config.cost, &rec),
             };
             let insn = cost.controller_insn();
             budget.record(&config.timing, episode, rec.slot, insn, rec.sixdma.is_some());

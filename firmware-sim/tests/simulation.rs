@@ -447,5 +447,7 @@ fn the_head_search_takes_what_the_slot_has_left() {
     assert_ne!(full.episode_hashes, tight.episode_hashes);
     // Every slot of the tight run still fits its own budget.
     let tight_budget = Timing { cpu_hz: 160e6, ..Timing::default() }.budget_insn();
-    assert!(tight.slot_costs.iter().filter(|(_, c)| c.insn[Stage::SixDmaAgent.index()] == 0).all(|(_, c)| c.controller_insn() <= tight_budget));
+    assert!(
+        tight.slot_costs.iter().filter(|(_, c)| c.insn[Stage::SixDmaAgent.index()] == 0).all(|(_, c)| c.controller_insn() <= tight_budget)
+    );
 }
