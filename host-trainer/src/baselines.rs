@@ -112,15 +112,10 @@ pub fn heuristic_beams(geo: &Geometry, power_w_max: f32, gamma_min: f32) -> Resu
     Ok(mix(hi))
 }
 
-/// ARV `[θx, θy, 0]` whose normal `R·z` points along `dir` (θz = 0: `n = (sin θy cos θx,
-/// −sin θx, cos θy cos θx)`).
-pub fn rotation_towards(dir: &Vec3) -> [f32; 3] {
-    let d = dir.normalize();
-    [-(d.y.clamp(-1.0, 1.0)).asin(), d.x.atan2(d.z), 0.0]
-}
+pub use crate::steer::rotation_towards;
 
 fn uav_action_towards(env: &Env, m: usize, goal: &Vec3, speed_mps: f32) -> [f32; ACT_UAV] {
-    crate::planner::uav_action_towards(env.scenario(), &env.uav_positions_m()[m], goal, speed_mps)
+    crate::steer::uav_action_towards(env.scenario(), &env.uav_positions_m()[m], goal, speed_mps)
 }
 
 /// One policy's decisions for an environment.

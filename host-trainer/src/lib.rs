@@ -23,5 +23,7 @@ pub mod presence;
 pub mod scenario_file;
 pub mod site;
 pub mod state;
+pub mod steer;
 #[cfg(feature = "trainer")]
 pub mod train;
+pub mod value;

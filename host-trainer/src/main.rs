@@ -655,7 +655,7 @@ fn main() -> ExitCode {
             sixdma_host::scenario_file::load(file.as_deref()).and_then(|(_, scenario)| {
                 let report = sixdma_host::feasibility::check(&scenario)?;
                 let value = if *value_episodes > 0 {
-                    Some(sixdma_host::feasibility::sixdma_value(&scenario, *value_episodes, *value_seed)?)
+                    Some(sixdma_host::value::sixdma_value(&scenario, *value_episodes, *value_seed)?)
                 } else {
                     None
                 };
@@ -666,7 +666,7 @@ fn main() -> ExitCode {
                 } else {
                     let mut text = sixdma_host::feasibility::render(&report);
                     if let Some(v) = &value {
-                        text.push_str(&sixdma_host::feasibility::render_value(v));
+                        text.push_str(&sixdma_host::value::render_value(v));
                     }
                     Ok(text.trim_end().to_string())
                 }
@@ -813,7 +813,7 @@ fn main() -> ExitCode {
                 None => sixdma_host::scenario_file::DEFAULT_TOML.to_string(),
             };
             let f = sixdma_host::scenario_file::ScenarioFile::parse(&text)?;
-            let points = sixdma_host::feasibility::value_map(&f, tilts_deg, spreads, *episodes, 1_000_000)?;
+            let points = sixdma_host::value::value_map(&f, tilts_deg, spreads, *episodes, 1_000_000)?;
             std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
             let mut csv = String::from("rest_tilt_deg,target_spread,fpa_bps_hz,proposed_bps_hz,proposed_over_fpa\n");
             for p in &points {

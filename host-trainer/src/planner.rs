@@ -369,7 +369,7 @@ fn route_positions(s: &Scenario, h: &[Vec3; UAVS]) -> Vec<[Vec3; UAVS]> {
 /// then compare them at its own poses.
 fn pointing_pose(s: &Scenario) -> Pose {
     let centroid = (0..UAVS).map(|m| (s.uav_start_m[m] + s.uav_end_m[m]) * 0.5).fold(Vec3::zeros(), |a, p| a + p) / UAVS as f32;
-    let aim = crate::baselines::rotation_towards(&(centroid - s.rest_pose.center_m));
+    let aim = crate::steer::rotation_towards(&(centroid - s.rest_pose.center_m));
     let (rest, range) = (s.limits.rotation.rest_rad, s.limits.rotation.abs_rad_max);
     let mut pose = s.rest_pose;
     for axis in 0..3 {
@@ -448,19 +448,7 @@ pub fn pose_grid_actions() -> impl Iterator<Item = [f32; ACT_SIXDMA]> {
     (0..sixdma_core::pose_plan::GRID_ACTIONS).map(sixdma_core::pose_plan::grid_action)
 }
 
-/// A UAV action that flies from `p` towards `goal` at `speed_mps` (at most v_max, and no
-/// further than the goal in one slot); hover at the goal.
-pub fn uav_action_towards(s: &Scenario, p: &Vec3, goal: &Vec3, speed_mps: f32) -> [f32; ACT_UAV] {
-    let d = goal - p;
-    let v_max = s.limits.uav_speed_mps_max;
-    let dist = d.norm();
-    if dist < 1e-3 {
-        return [0.0; ACT_UAV];
-    }
-    let speed = speed_mps.min(v_max).min(dist / s.slot_s());
-    let u = d / dist;
-    [u.x, u.y, u.z, 2.0 * speed / v_max - 1.0]
-}
+pub use crate::steer::uav_action_towards;
 
 /// The 6DMA action whose proposal is `pose` from `current` (rotation steps, rod azimuth,
 /// tilt and length): the label a student learns for a planned pose. The planner itself

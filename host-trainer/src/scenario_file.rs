@@ -23,7 +23,7 @@ pub struct ScenarioFile {
     pub rewards: RewardWeightsFile,
     /// What varies per episode at this site (issue 22); absent in a fixed instance.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub distribution: Option<crate::site::DistributionSection>,
+    pub distribution: Option<DistributionSection>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -254,4 +254,39 @@ pub fn load(path: Option<&std::path::Path>) -> Result<(ScenarioFile, Scenario), 
     };
     let scenario = file.to_scenario()?;
     Ok((file, scenario))
+}
+
+/// `[distribution]`: what a draw varies. Ranges are `[min, max]`, inclusive.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DistributionSection {
+    pub missions: MissionsDistribution,
+    pub targets: TargetZone,
+    /// P_max, mW, drawn uniformly.
+    pub tx_power_mw_max: [f64; 2],
+    /// The per-episode start jitter bound (±, per axis), drawn uniformly.
+    pub start_jitter_m: [f64; 2],
+}
+
+/// `[distribution.missions]`: every UAV's start and end point, drawn in one box.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MissionsDistribution {
+    pub x_m: [f64; 2],
+    pub y_m: [f64; 2],
+    /// The altitude band of the start and end points.
+    pub altitude_m: [f64; 2],
+    /// The straight-line distance from a UAV's start to its end.
+    pub length_m: [f64; 2],
+    /// Starts keep this far apart, and so do ends.
+    pub spacing_m_min: f64,
+}
+
+/// `[distribution.targets]`: the box the J targets are drawn in (J fixed by the build).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TargetZone {
+    pub x_m: [f64; 2],
+    pub y_m: [f64; 2],
+    pub altitude_m: [f64; 2],
 }

@@ -8,45 +8,13 @@
 //! tries it took, so a report can say how often that happens.
 
 use rand_core::RngCore;
-use serde::{Deserialize, Serialize};
 use sixdma_core::rng::SplitMix64;
 
 use crate::scenario_file::ScenarioFile;
 
-/// `[distribution]`: what a draw varies. Ranges are `[min, max]`, inclusive.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct DistributionSection {
-    pub missions: MissionsDistribution,
-    pub targets: TargetZone,
-    /// P_max, mW, drawn uniformly.
-    pub tx_power_mw_max: [f64; 2],
-    /// The per-episode start jitter bound (±, per axis), drawn uniformly.
-    pub start_jitter_m: [f64; 2],
-}
-
-/// `[distribution.missions]`: every UAV's start and end point, drawn in one box.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MissionsDistribution {
-    pub x_m: [f64; 2],
-    pub y_m: [f64; 2],
-    /// The altitude band of the start and end points.
-    pub altitude_m: [f64; 2],
-    /// The straight-line distance from a UAV's start to its end.
-    pub length_m: [f64; 2],
-    /// Starts keep this far apart, and so do ends.
-    pub spacing_m_min: f64,
-}
-
-/// `[distribution.targets]`: the box the J targets are drawn in (J fixed by the build).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct TargetZone {
-    pub x_m: [f64; 2],
-    pub y_m: [f64; 2],
-    pub altitude_m: [f64; 2],
-}
+// The `[distribution]` table's types are the file's schema (crate::scenario_file); their
+// validation and the draws are here.
+pub use crate::scenario_file::{DistributionSection, MissionsDistribution, TargetZone};
 
 /// Tries before a draw gives up (a valid distribution needs a handful; the shipped one, a few).
 const DRAW_TRIES: u32 = 1_000;

@@ -98,7 +98,7 @@ fn the_sectors_scenario_pays_for_the_6dma() {
     let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&text).unwrap().to_scenario().unwrap();
     let report = sixdma_host::feasibility::check(&scenario).unwrap();
     assert!(report.feasible);
-    let v = sixdma_host::feasibility::sixdma_value(&scenario, 2, 1_000_000).unwrap();
+    let v = sixdma_host::value::sixdma_value(&scenario, 2, 1_000_000).unwrap();
     let proposed = v.ratio_to_fpa.iter().find(|(n, _)| n == "proposed").unwrap().1;
     assert!(proposed >= 1.3, "proposed/fpa {proposed}");
     assert_eq!(v.gain_from, "rotation");
@@ -111,7 +111,7 @@ fn the_value_map_skips_invalid_points() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/sectors.toml")).unwrap();
     let file = sixdma_host::scenario_file::ScenarioFile::parse(&text).unwrap();
     // Tilted 40° west, the east missions are behind the surface.
-    let points = sixdma_host::feasibility::value_map(&file, &[-40.0, 0.0], &[1.0], 1, 1_000_000).unwrap();
+    let points = sixdma_host::value::value_map(&file, &[-40.0, 0.0], &[1.0], 1, 1_000_000).unwrap();
     assert_eq!(points.len(), 2);
     assert!(points[0].value.is_nan());
     assert!(points[1].value >= 1.3, "{:?}", points[1]);

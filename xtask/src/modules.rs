@@ -8,9 +8,9 @@ use std::path::Path;
 
 use crate::root;
 
-/// The crates held to no circles, and those whose circles are only reported (issue 43).
-const CHECKED: [&str; 4] = ["core/src", "firmware-sim/src", "firmware/src", "xtask/src"];
-const REPORTED: [&str; 1] = ["host-trainer/src"];
+/// The crates held to no circles, and those whose circles are only reported.
+const CHECKED: [&str; 5] = ["core/src", "firmware-sim/src", "firmware/src", "host-trainer/src", "xtask/src"];
+const REPORTED: [&str; 0] = [];
 
 /// Module path of each `.rs` file under `src` (`a/b.rs` and `a/b/mod.rs` are `a::b`; `lib.rs`,
 /// `main.rs` and `bin/…` are the crate root).

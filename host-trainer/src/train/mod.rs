@@ -3,6 +3,7 @@ pub mod beam_reward;
 pub mod export;
 pub mod hdrl;
 pub mod head_label;
+pub mod layout;
 pub mod nets;
 pub mod pendulum;
 pub mod replay;

@@ -33,7 +33,7 @@ use sixdma_core::env::Env;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::*;
 
-use super::hdrl::{beam_observation, head_of, joint_obs, l2_act, l2_obs, layer2_action};
+use super::layout::{beam_observation, head_of, joint_obs, l2_act, l2_obs, layer2_action};
 use super::td3::MultiTd3;
 use crate::baselines::{BaselinePolicy, Policy};
 use sixdma_core::beam_head::BeamHead;
@@ -638,7 +638,7 @@ fn polish_beams(
             // A structured head's parameters are no beams that r_beam could grade: its polish is a
             // longer, slower fit on the aggregate (the value is then minus the loss).
             let value = match head {
-                BeamHead::Direct => agent.reward_step(opt, o, a, lr, &model, super::hdrl::BEAM_GROUP, POLISH_BC_WEIGHT),
+                BeamHead::Direct => agent.reward_step(opt, o, a, lr, &model, super::layout::BEAM_GROUP, POLISH_BC_WEIGHT),
                 BeamHead::Structured => -agent.clone_step(opt, o, a, lr),
             };
             if ((k + 1) % POLISH_CHECK_EVERY == 0 || k + 1 == cfg.polish_steps)
