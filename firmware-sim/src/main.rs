@@ -305,7 +305,8 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
         failures.push(format!("{} hard constraint violations", s.hard_violations().max(result.env_hard_violations)));
     }
     if result.budget.overruns > 0 {
-        failures.push(format!("{} slots over the compute budget", result.budget.overruns));
+        let b = &result.budget;
+        failures.push(format!("{} slots over the compute budget, {} of them without a pose decision", b.overruns, b.overruns_layer2));
     }
     if failures.is_empty() {
         println!("verdict: PASS (no hard violation, every slot within its compute budget)");

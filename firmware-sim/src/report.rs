@@ -118,7 +118,7 @@ pub fn render(result: &RunResult, timing: &Timing, header: &str) -> String {
     let us_max = timing.insn_to_us(b.controller_insn_max);
     let _ = writeln!(
         o,
-        "  controller (6 agents + shield) per slot: insn_max {} (episode {} slot {}), insn_mean {:.0}",
+        "  controller (observations, agents and shields) per slot: insn_max {} (episode {} slot {}), insn_mean {:.0}",
         b.controller_insn_max, b.worst_slot.0, b.worst_slot.1, insn_mean
     );
     let _ = writeln!(

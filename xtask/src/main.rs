@@ -29,7 +29,7 @@ tasks:
                 only core/src/dense_m4.rs and core/src/fpu.rs may allow unsafe code, and sixdma-core builds
                 without feature `sim`
   modules       no module import circles (files that name each other, directly or round a
-                loop) in core, firmware-sim, firmware and xtask; host-trainer's are reported
+                loop) in any crate: core, firmware-sim, firmware, host-trainer and xtask
   embedded      build sixdma-core for thumbv7em-none-eabihf (release)
   nostd-check   link sixdma-core into a #![no_std] #![no_main] host binary
   test          cargo test --workspace
