@@ -495,11 +495,15 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     pub fn with_slot_budget_insn(self, budget_insn: u64) -> Self {
         Self { slot_budget_insn: budget_insn, ..self }
     }
-    /// Priced instructions of a layer-2 half's observations and agents ([`crate::cost`]):
-    /// `absent` are the UAVs whose actor does not run.
-    pub fn priced_observe_and_agents(&self, absent: &[bool; UAVS]) -> u64 {
+    /// The allowance of a layer-2 half ([`crate::cost::Allowance`]): `absent` are the UAVs
+    /// whose actor does not run, `second_plane` whether the UAV moves must suit more than one
+    /// pose plane, `pose_half_insn` what the slot's pose half cost (0 without one).
+    pub fn allowance(&self, absent: &[bool; UAVS], second_plane: bool, pose_half_insn: u64) -> crate::cost::Allowance {
         let m = crate::cost::CostModel::CORTEX_M4F;
-        m.observe(self.uav_layout() == UavLayout::Station) + m.layer2_agents(absent, self.mode(), &self.storage(), self.beam_head())
+        let before = pose_half_insn
+            + m.observe(self.uav_layout() == UavLayout::Station)
+            + m.layer2_agents(absent, self.mode(), &self.storage(), self.beam_head());
+        crate::cost::Allowance::new(&m, self.slot_budget_insn, before, second_plane)
     }
     /// Storage format of each blob's weights: UAVs, then beam, then 6DMA.
     pub fn storage(&self) -> [Numeric; UAVS + 2] {
@@ -1771,22 +1775,14 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
         }
     }
     // The slot's allowance (crate::cost): the stages whose work the input decides take what
-    // the rest leaves of the budget. `bounded`: the rest fits it at its worst (the pose half,
-    // the observations, the agents, the shield with the beams' fallback and every plane, the
-    // sensing guard); a pass or a slot where it does not runs every stage in full.
+    // the rest leaves of the budget; a pass or a slot whose rest does not fit at its worst (the
+    // pose half, the observations, the agents, the shield with the beams' fallback and every
+    // plane, the sensing guard) runs every stage in full.
     let model = crate::cost::CostModel::CORTEX_M4F;
     let absent: [bool; UAVS] = core::array::from_fn(|m| status_uav[m] == InferenceStatus::Absent);
     let second_plane = poses.len() > 1 || !hypotheses.first_is_reading;
-    // Before the shield: the pose half, the observations and agents (`before_insn`), and the
-    // worst of the shield's other work and the guard's.
-    let before_insn = ctrl.map(|c| pose_half_insn + c.priced_observe_and_agents(&absent));
-    let fixed_insn = before_insn.map(|b| b + model.layer2_worst_but_rounds(second_plane));
-    let budget_insn = ctrl.map_or(u64::MAX, |c| c.slot_budget_insn());
-    let bounded = fixed_insn.is_some_and(|f| f <= budget_insn);
-    let max_spacing_rounds = match fixed_insn {
-        Some(f) if bounded => ((budget_insn - f) / model.insn_spacing_round as u64) as usize,
-        _ => usize::MAX,
-    };
+    let allowance = ctrl.map(|c| c.allowance(&absent, second_plane, pose_half_insn));
+    let max_spacing_rounds = allowance.map_or(usize::MAX, |a| a.max_spacing_rounds);
     let mut command = slot::decode_and_shield_within(
         s,
         slot,
@@ -1812,15 +1808,10 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let mut direction = None;
     let mut search = crate::cost::SearchRun::default();
     #[cfg(feature = "structured-beam-head")]
-    if let (Some(params), true, true) = (&head_params, ctrl.is_some(), active.count() > 0) {
+    if let (Some(params), true) = (&head_params, active.count() > 0) {
         // The search takes what the slot has left, the guard after it kept in reserve: its
         // starts and as many probes as fit, or nothing (the shield's beams stay).
-        let spent = before_insn.unwrap_or(0) + model.shield_layer2_hard(&command);
-        let allowance = if bounded {
-            model.search_allowance(budget_insn, spent + model.sensing_guard_worst(true), crate::head_search::HEAD_PROBES)
-        } else {
-            Some(crate::cost::SearchRun { ran: true, probes: crate::head_search::HEAD_PROBES as u8, guarded_after: false })
-        };
+        let allowance = allowance.and_then(|a| a.search(&model, &command, crate::head_search::HEAD_PROBES));
         if let Some(allowed) = allowance {
             let probes = allowed.probes as usize;
             let searched =

@@ -311,6 +311,41 @@ impl CostModel {
     }
 }
 
+/// A layer-2 half's allowance ([`CostModel::search_allowance`] and the spacing repair's
+/// rounds), from what the slot has spent before the shield (`before_insn`: the pose half, the
+/// observations, the agents) and the worst of the rest but the rounds and the search.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Allowance {
+    before_insn: u64,
+    budget_insn: u64,
+    /// The rest fits at its worst: the rounds and the search take what it leaves. Else every
+    /// stage runs in full (a pass or a slot the allowance cannot bring within the budget).
+    pub bounded: bool,
+    /// Rounds of the spacing repair the slot can afford (all of them when not bounded).
+    pub max_spacing_rounds: usize,
+}
+
+impl Allowance {
+    /// The allowance of a slot with `budget_insn`: `before_insn` spent before the shield,
+    /// `second_plane` when the UAV moves must suit more than one pose plane.
+    pub fn new(model: &CostModel, budget_insn: u64, before_insn: u64, second_plane: bool) -> Self {
+        let fixed = before_insn + model.layer2_worst_but_rounds(second_plane);
+        let bounded = fixed <= budget_insn;
+        let max_spacing_rounds = if bounded { ((budget_insn - fixed) / model.insn_spacing_round as u64) as usize } else { usize::MAX };
+        Allowance { before_insn, budget_insn, bounded, max_spacing_rounds }
+    }
+
+    /// The head search the slot can afford after the shield's `command`, with the guard after
+    /// it in reserve (all `probes_max` probes when not bounded).
+    pub fn search(&self, model: &CostModel, command: &Layer2Command, probes_max: usize) -> Option<SearchRun> {
+        if !self.bounded {
+            return Some(SearchRun { ran: true, probes: probes_max as u8, guarded_after: false });
+        }
+        let spent = self.before_insn + model.shield_layer2_hard(command) + model.sensing_guard_worst(true);
+        model.search_allowance(self.budget_insn, spent, probes_max)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

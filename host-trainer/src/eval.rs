@@ -404,7 +404,13 @@ pub fn mixed_episode(
         // As decide_layer2: the head search on the learned beams (absent UAVs' rows are zeros
         // in Env::channels); the analysis rows with their own number of probes.
         let probes = match beams {
-            Decider::Learned => Some(sixdma_core::head_search::HEAD_PROBES),
+            // The controller's allowance decides how much of the search runs (core::cost).
+            Decider::Learned => {
+                let absent = std::array::from_fn(|m| !env.active().contains(m));
+                let model = sixdma_core::cost::CostModel::CORTEX_M4F;
+                let allowance = ctrl.allowance(&absent, false, 0);
+                allowance.search(&model, &command, sixdma_core::head_search::HEAD_PROBES).map(|r| r.probes as usize)
+            }
             Decider::Searched(n) => Some(n as usize),
             _ => None,
         };
