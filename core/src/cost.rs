@@ -131,9 +131,9 @@ pub struct CostModel {
     /// in every 6DMA slot of such a controller: the commanded pose's sensing capability (the
     /// targets' channels, their Gram matrix and its largest eigenvalue).
     pub insn_pose_sensing: u32,
-    /// ... and when that pose fell short (`SENSING_GUARDED` on the pose's report): the current
-    /// pose's capability (priced as if the state did not know it, as after a reading that is
-    /// not the last command) and its clearance test.
+    /// ... and when that pose fell short (`SENSING_GUARDED` on the pose's report): the
+    /// clearance test, and the current pose's capability when the state does not know it
+    /// (about 1 500 and 4 000 instructions; the pose sensing price has room for the rest).
     pub insn_pose_sensing_hold: u32,
 }
 
@@ -171,7 +171,7 @@ impl CostModel {
         insn_encoder_hedge: 5_500,
         insn_encoder_replace: 3_000,
         insn_pose_sensing: 8_000,
-        insn_pose_sensing_hold: 10_000,
+        insn_pose_sensing_hold: 5_000,
     };
 
     /// One actor's forward pass of `shapes` in `mode` on weights stored as `storage`.

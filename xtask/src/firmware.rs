@@ -499,12 +499,12 @@ fn price_check(st: &str, t: &BTreeMap<&str, u64>, measured: u64, model: u64) -> 
     let (e, k) = (t.get("e").unwrap_or(&0), t.get("k").unwrap_or(&0));
     if model + slack < measured {
         return Err(format!(
-            "cost model underprices {st} at e={e} k={k}: model {model}, QEMU {measured} instructions (raise its price in firmware-sim/src/cost.rs)"
+            "cost model underprices {st} at e={e} k={k}: model {model}, QEMU {measured} instructions (raise its price in core/src/cost.rs)"
         ));
     }
     if model > 2 * measured + 4_000 {
         return Err(format!(
-            "cost model overprices {st} at e={e} k={k}: model {model}, QEMU {measured} instructions (more than 2x: recalibrate firmware-sim/src/cost.rs)"
+            "cost model overprices {st} at e={e} k={k}: model {model}, QEMU {measured} instructions (more than 2x: recalibrate core/src/cost.rs)"
         ));
     }
     Ok(())
