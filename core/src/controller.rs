@@ -1778,7 +1778,6 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     // the rest leaves of the budget; a pass or a slot whose rest does not fit at its worst (the
     // pose half, the observations, the agents, the shield with the beams' fallback and every
     // plane, the sensing guard) runs every stage in full.
-    let model = crate::cost::CostModel::CORTEX_M4F;
     let absent: [bool; UAVS] = core::array::from_fn(|m| status_uav[m] == InferenceStatus::Absent);
     let second_plane = poses.len() > 1 || !hypotheses.first_is_reading;
     let allowance = ctrl.map(|c| c.allowance(&absent, second_plane, pose_half_insn));
@@ -1811,6 +1810,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     if let (Some(params), true) = (&head_params, active.count() > 0) {
         // The search takes what the slot has left, the guard after it kept in reserve: its
         // starts and as many probes as fit, or nothing (the shield's beams stay).
+        let model = crate::cost::CostModel::CORTEX_M4F;
         let allowance = allowance.and_then(|a| a.search(&model, &command, crate::head_search::HEAD_PROBES));
         if let Some(allowed) = allowance {
             let probes = allowed.probes as usize;
