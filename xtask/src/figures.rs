@@ -72,6 +72,17 @@ fn sixdma_binary() -> PathBuf {
     target.join("debug").join(format!("sixdma{}", std::env::consts::EXE_SUFFIX))
 }
 
+/// Wall time left, at the pace so far: `elapsed` for `finished` of `total` jobs (an estimate:
+/// the jobs differ in size). `None` before the first job ends and after the last.
+fn eta(elapsed: Duration, finished: usize, total: usize) -> Option<Duration> {
+    (finished > 0 && finished < total).then(|| elapsed.mul_f64((total - finished) as f64 / finished as f64))
+}
+
+/// `, about 41m10s left`, or nothing ([`eta`]).
+fn eta_note(elapsed: Duration, finished: usize, total: usize) -> String {
+    eta(elapsed, finished, total).map(|d| format!(", about {} left", fmt_duration(d))).unwrap_or_default()
+}
+
 fn fmt_duration(d: Duration) -> String {
     let s = d.as_secs();
     if s >= 3600 {
@@ -138,6 +149,7 @@ fn run_jobs(bin: &Path, jobs: &[JobLine], n: usize, out: &Path) -> Result<Vec<St
     let mut exclusive_running = false;
     let mut finished = 0usize;
     let mut failures = Vec::new();
+    let t0 = Instant::now();
     loop {
         // Dependencies of a failed job fail it too.
         for i in 0..jobs.len() {
@@ -200,11 +212,13 @@ fn run_jobs(bin: &Path, jobs: &[JobLine], n: usize, out: &Path) -> Result<Vec<St
         match result {
             Ok(()) => {
                 state[i] = State::Done;
-                eprintln!("[{finished}/{}] done {} in {}", jobs.len(), jobs[i].id, fmt_duration(took));
+                let left = eta_note(t0.elapsed(), finished, jobs.len());
+                eprintln!("[{finished}/{}] done {} in {}{left}", jobs.len(), jobs[i].id, fmt_duration(took));
             }
             Err(e) => {
                 state[i] = State::Failed;
-                eprintln!("[{finished}/{}] FAILED {} after {}: {e}", jobs.len(), jobs[i].id, fmt_duration(took));
+                let left = eta_note(t0.elapsed(), finished, jobs.len());
+                eprintln!("[{finished}/{}] FAILED {} after {}{left}: {e}", jobs.len(), jobs[i].id, fmt_duration(took));
                 failures.push(format!("{}: {e}", jobs[i].id));
             }
         }
@@ -252,4 +266,20 @@ pub fn figures(args: &[String]) -> Result<(), String> {
     run("check (sixdma figures check)", check)?;
     eprintln!("xtask: figures done in {}; see {}", fmt_duration(t0.elapsed()), out_abs.join("RESULTS.md").display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_eta_follows_the_pace_so_far() {
+        let ten_min = Duration::from_secs(600);
+        assert_eq!(eta(ten_min, 0, 46), None);
+        assert_eq!(eta(ten_min, 46, 46), None);
+        // 10 of 40 jobs in 10 minutes: 30 left at that pace.
+        assert_eq!(eta(ten_min, 10, 40), Some(Duration::from_secs(1800)));
+        assert_eq!(eta_note(ten_min, 10, 40), ", about 30m00s left");
+        assert_eq!(eta_note(ten_min, 40, 40), "");
+    }
 }
