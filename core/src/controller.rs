@@ -1782,7 +1782,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let second_plane = poses.len() > 1 || !hypotheses.first_is_reading;
     let allowance = ctrl.map(|c| c.allowance(&absent, second_plane, pose_half_insn));
     let max_spacing_rounds = allowance.map_or(usize::MAX, |a| a.max_spacing_rounds);
-    let mut command = slot::decode_and_shield_within(
+    let mut command = slot::decode_and_shield_around(
         s,
         slot,
         &planes[..poses.len()],

@@ -428,6 +428,7 @@ impl Env {
             &[false; UAVS],
             &waiting[..n_waiting],
             self.active(),
+            usize::MAX,
         );
         // No UAV to serve: the beams serve sensing alone.
         #[cfg(feature = "uav-presence")]

@@ -170,29 +170,18 @@ pub fn shield_uav_velocities_around<const M: usize>(
     proposed_mps: &[Vec3; M],
     obstacles_m: &[Vec3],
 ) -> ([Vec3; M], ShieldReport) {
-    shield_uav_velocities_first(limits, planes, positions_m, proposed_mps, obstacles_m, M)
+    let (velocity, report, _) = shield_uav_velocities_first(limits, planes, positions_m, proposed_mps, obstacles_m, M, usize::MAX);
+    (velocity, report)
 }
 
 /// [`shield_uav_velocities_around`] on the first `n` UAVs only (the active set, packed at the
 /// front by [`crate::presence::ActiveUavs::pack`]); the others are in no check and get zero.
-/// With `n = M` it is [`shield_uav_velocities_around`], bit for bit.
+/// With `n = M` and no round limit it is [`shield_uav_velocities_around`], bit for bit.
+/// At most `max_rounds` rounds of the spacing repair may find a pair too close (the slot's
+/// allowance, [`crate::cost`]): when the repair needs more, every UAV hovers (admissible,
+/// because the state is; flagged [`ShieldReport::FALLBACK`]). Also returns the rounds that
+/// found a pair (what the cost model prices).
 pub fn shield_uav_velocities_first<const M: usize>(
-    limits: &Limits,
-    planes: &[FrontPlane],
-    positions_all_m: &[Vec3; M],
-    proposed_mps: &[Vec3; M],
-    obstacles_m: &[Vec3],
-    n: usize,
-) -> ([Vec3; M], ShieldReport) {
-    let (velocity, report, _) = shield_uav_velocities_counted(limits, planes, positions_all_m, proposed_mps, obstacles_m, n, usize::MAX);
-    (velocity, report)
-}
-
-/// [`shield_uav_velocities_first`] with at most `max_rounds` rounds of the spacing repair that
-/// find a pair too close (the slot's allowance, [`crate::cost`]): when the repair needs more,
-/// every UAV hovers (admissible, because the state is; flagged [`ShieldReport::FALLBACK`]).
-/// Also returns the rounds that found a pair (what the cost model prices).
-pub fn shield_uav_velocities_counted<const M: usize>(
     limits: &Limits,
     planes: &[FrontPlane],
     positions_all_m: &[Vec3; M],

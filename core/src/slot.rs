@@ -504,33 +504,17 @@ pub fn decode_and_shield(
     hu: &[[C32; ANTENNAS]; UAVS],
     hold: &[bool; UAVS],
 ) -> Layer2Command {
-    decode_and_shield_around(s, slot, planes, uav_m, action, hu, hold, &[], ActiveUavs::ALL)
+    decode_and_shield_around(s, slot, planes, uav_m, action, hu, hold, &[], ActiveUavs::ALL, usize::MAX)
 }
 
 /// [`decode_and_shield`] with every UAV kept d_min from `obstacles_m`: where UAVs whose fixes
 /// are disputed may be instead ([`crate::shield::shield_uav_velocities_around`]). Only the UAVs
 /// of `active` are served and shielded; the others get a zero beam and a zero velocity and are
 /// in no check ([`crate::presence`]; feature `uav-presence`, without which all are served).
+/// At most `max_spacing_rounds` rounds of the spacing repair (the slot's allowance; more, and
+/// every UAV hovers: [`crate::shield::shield_uav_velocities_first`]; `usize::MAX`: no limit).
 #[allow(clippy::too_many_arguments)]
 pub fn decode_and_shield_around(
-    s: &Scenario,
-    slot: usize,
-    planes: &[FrontPlane],
-    uav_m: &[Vec3; UAVS],
-    action: &Layer2Action,
-    hu: &[[C32; ANTENNAS]; UAVS],
-    hold: &[bool; UAVS],
-    obstacles_m: &[Vec3],
-    active: ActiveUavs,
-) -> Layer2Command {
-    decode_and_shield_within(s, slot, planes, uav_m, action, hu, hold, obstacles_m, active, usize::MAX)
-}
-
-/// [`decode_and_shield_around`] with at most `max_spacing_rounds` rounds of the spacing repair
-/// (the slot's allowance; more, and every UAV hovers:
-/// [`crate::shield::shield_uav_velocities_counted`]).
-#[allow(clippy::too_many_arguments)]
-pub fn decode_and_shield_within(
     s: &Scenario,
     slot: usize,
     planes: &[FrontPlane],
@@ -557,7 +541,7 @@ pub fn decode_and_shield_within(
     }
     let collision_proposed = proposed_collisions(s, uav_m, &proposed_v, active);
     let (velocity_mps, shield_uav, spacing_rounds) =
-        crate::shield::shield_uav_velocities_counted(l, planes, uav_m, &proposed_v, obstacles_m, UAVS, max_spacing_rounds);
+        crate::shield::shield_uav_velocities_first(l, planes, uav_m, &proposed_v, obstacles_m, UAVS, max_spacing_rounds);
     Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed, spacing_rounds }
 }
 
@@ -627,7 +611,7 @@ fn decode_and_shield_present(
     let (packed_m, n) = active.pack(uav_m);
     let (packed_v, _) = active.pack(&proposed_v);
     let (shielded_v, shield_uav, spacing_rounds) =
-        crate::shield::shield_uav_velocities_counted(l, planes, &packed_m, &packed_v, obstacles_m, n, max_spacing_rounds);
+        crate::shield::shield_uav_velocities_first(l, planes, &packed_m, &packed_v, obstacles_m, n, max_spacing_rounds);
     let mut velocity_mps = [Vec3::zeros(); UAVS];
     active.unpack(&shielded_v, &mut velocity_mps);
     Layer2Command { beams, velocity_mps, shield_beam, shield_uav, collision_proposed, spacing_rounds }

@@ -4,7 +4,7 @@
 
 // The prices and the slot pricing live in the core (the controller reads them for its
 // allowance); this crate turns instructions into time.
-pub use sixdma_core::cost::{CostModel, SLOT_BUDGET_INSN, SearchRun};
+pub use sixdma_core::cost::{CostModel, SLOT_BUDGET_INSN};
 pub use sixdma_core::sim::SlotCost;
 
 /// How instructions become time, and the per-slot budget.

@@ -168,7 +168,7 @@ pub fn cmd_hil(mut args: Args) -> Result<(), Failure> {
         stats.frame_bytes_max.1
     );
     if elf.is_some() {
-        let budget = config.timing.budget_us() * 1e-6 * part.core_clock_hz / part.cycles_per_insn;
+        let budget = config.timing.budget_insn() as f64;
         println!(
             "hil: worst slot {worst} instructions (e={} k={}), {:.0} % of the {budget:.0}-instruction budget; cost model's worst {model_worst}; {} budget-timer overruns",
             worst_at.0,
