@@ -142,10 +142,11 @@ impl CostModel {
     /// storages, both beam heads): each is an upper bound of what was measured, within 10 %
     /// for the actors (firmware-sim/README.md, "Cost model"). f32: 1.47 per kernel MAC (the
     /// assembly kernel's 39 instructions per 32 MACs plus its per-block reduction), 6.5 per
-    /// MAC outside it (short loops with their set-up). Fixed: 3.8 per MAC (SMLAL rows two at a
-    /// time, word pairs, the per-row epilogue included). The converting storages 50 and 113.5.
+    /// MAC outside it (short loops with their set-up). Fixed: 2.8 per MAC (the M4's `SMLAL`
+    /// kernel, 6 instructions per 4 MACs, with its per-row set-up and the row's rounding,
+    /// saturation and activation). The converting storages 50 and 113.5.
     pub const CORTEX_M4F: CostModel = CostModel {
-        milli_insn_per_mac: [[1_470, 50_000], [113_500, 4_200]],
+        milli_insn_per_mac: [[1_470, 50_000], [113_500, 2_800]],
         milli_insn_per_mac_f32_rest: 6_500,
         insn_per_neuron: [8, 12],
         insn_per_tanhf: 25,

@@ -1,5 +1,5 @@
-//! The f32 dense kernel of the Cortex-M4F: one of the core's two `unsafe` modules (the other is
-//! `fpu`, one instruction).
+//! The dense kernels of the Cortex-M4F, f32 ([`block_dots`]) and Q16.16 ([`row_sums_q16`]):
+//! one of the core's two `unsafe` modules (the other is `fpu`, one instruction).
 //!
 //! Why assembly: the compiler loads each weight with its own `VLDR` (about 2.4 instructions
 //! per multiply-accumulate), and safe Rust cannot ask for the multi-register `VLDM`. This
@@ -162,6 +162,85 @@ pub(crate) fn block_dots<const NI: usize>(rows: &[[u32; NI]], x: &[f32; NI], out
             odd = const (NI / CHUNK_INPUTS) % 2,
             chunk_bytes = const 4 * CHUNK_INPUTS * (NI / CHUNK_INPUTS),
             skip_bytes = const 4 * (BLOCK_ROWS * NI - CHUNK_INPUTS * (NI / CHUNK_INPUTS)),
+        );
+    }
+}
+
+/// Q16.16 inputs per kernel step of [`row_sums_q16`]: one `LDM` of 4 words each for the
+/// inputs and the row.
+const Q16_STEP_INPUTS: usize = 4;
+
+/// Exact Q32.32 dot products of the first `min(rows.len(), out.len())` rows with `x`, each
+/// `Σ_c (w_c as i64)·(x_c as i64)` accumulated by `SMLAL` (wrapping i64, so equal to any other
+/// order of the same sum; the caller adds the bias and rounds, as off the M4). 6 instructions
+/// per 4 MACs (`LDM` of 4 inputs, `LDM` of 4 weights, 4 `SMLAL`), the input cursor rewound per
+/// row, the `NI mod 4` tail one `LDR` pair and `SMLAL` each.
+///
+/// Audit notes (the whole contract of the `unsafe` block):
+/// - reads: the first `n` rows, each in full (`NI` words), and `NI` words of `x` per row;
+///   writes: `out[..n]`. `n` comes from the slice lengths below.
+/// - `x`: `I16F16` is `#[repr(transparent)]` over `i32` (the `fixed` crate's documented layout),
+///   so its array is read as words.
+/// - registers: explicit (an `LDM` list must be in ascending order, and it pairs input `c`
+///   with weight `c` by register number): inputs r0–r3, weights r4, r5, r8, r9, the sum
+///   r10:r11, cursors r12 (inputs) and lr (weights); r0 and r1 carry the output cursor and the
+///   row count in, and they live in 8 bytes of stack while the row runs.
+/// - flags: `SUBS` changes APSR (no `preserves_flags`).
+#[inline(never)]
+pub(crate) fn row_sums_q16<const NI: usize>(rows: &[[u32; NI]], x: &[fixed::types::I16F16; NI], out: &mut [i64]) {
+    let n = rows.len().min(out.len());
+    if n == 0 {
+        return;
+    }
+    // SAFETY: the weight cursor starts at row 0 and reads NI words per row for n ≤ rows.len()
+    // rows, contiguous in `rows`. The input cursor reads the NI words of `x` per row and is
+    // rewound by NI words after each. The output cursor stores n i64 (8-byte aligned, from an
+    // `i64` slice) into out[..n], n ≤ out.len(). The stack is restored before the block ends.
+    unsafe {
+        asm!(
+            "sub sp, sp, #8",
+            "str r0, [sp]",
+            "str r1, [sp, #4]",
+            "1:",
+            "movs r10, #0",
+            "movs r11, #0",
+            ".rept {steps}",
+            "ldm r12!, {{r0-r3}}",
+            "ldm lr!, {{r4, r5, r8, r9}}",
+            "smlal r10, r11, r4, r0",
+            "smlal r10, r11, r5, r1",
+            "smlal r10, r11, r8, r2",
+            "smlal r10, r11, r9, r3",
+            ".endr",
+            ".rept {tail}",
+            "ldr r0, [r12], #4",
+            "ldr r4, [lr], #4",
+            "smlal r10, r11, r4, r0",
+            ".endr",
+            "ldr r0, [sp]",
+            "strd r10, r11, [r0], #8",
+            "str r0, [sp]",
+            "sub r12, r12, #{row_bytes}",
+            "ldr r1, [sp, #4]",
+            "subs r1, r1, #1",
+            "str r1, [sp, #4]",
+            "bne 1b",
+            "add sp, sp, #8",
+            inout("r0") out.as_mut_ptr() => _,
+            inout("r1") n => _,
+            out("r2") _,
+            out("r3") _,
+            out("r4") _,
+            out("r5") _,
+            out("r8") _,
+            out("r9") _,
+            out("r10") _,
+            out("r11") _,
+            inout("r12") x.as_ptr() as *const i32 => _,
+            inout("lr") rows.as_ptr() as *const u32 => _,
+            steps = const NI / Q16_STEP_INPUTS,
+            tail = const NI % Q16_STEP_INPUTS,
+            row_bytes = const 4 * NI,
         );
     }
 }

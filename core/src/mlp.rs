@@ -442,6 +442,7 @@ fn round_q32_to_q16(acc: i64) -> I16F16 {
 /// summed in Q32.32 (one rounding shift per row, by the caller). Only called when no partial
 /// sum can leave the i64 range, so it equals the saturating sum bit for bit, in any order.
 /// Each input word is loaded once for both rows.
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
 #[inline(always)]
 fn rows2_q16<const NI: usize>(rows: &[[u32; NI]; 2], bias_bits: [u32; 2], input: &[I16F16; NI]) -> [i64; 2] {
     let mut acc = bias_bits.map(|b| ((b as i32) as i64) << 16);
@@ -466,6 +467,7 @@ fn rows2_q16<const NI: usize>(rows: &[[u32; NI]; 2], bias_bits: [u32; 2], input:
 }
 
 /// [`rows2_q16`] for one row (an odd layer's last).
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
 #[inline(always)]
 fn row_q16<const NI: usize>(row: &[u32; NI], bias_bits: u32, input: &[I16F16; NI]) -> i64 {
     let mut acc = ((bias_bits as i32) as i64) << 16;
@@ -473,6 +475,48 @@ fn row_q16<const NI: usize>(row: &[u32; NI], bias_bits: u32, input: &[I16F16; NI
         acc = acc.wrapping_add(((*w as i32) as i64) * (x.to_bits() as i64));
     }
     acc
+}
+
+/// The exact fixed layer off the M4: two rows at a time ([`rows2_q16`]), then an odd last row.
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+#[inline(always)]
+fn dense_fixed_exact_host<const NI: usize, const NO: usize>(
+    rows: &[[u32; NI]],
+    bias: &[u32],
+    input: &[I16F16; NI],
+    output: &mut [I16F16; NO],
+    act: Activation,
+) {
+    let (pairs, rest) = rows.as_chunks::<2>();
+    let (out_pairs, out_rest) = output.as_chunks_mut::<2>();
+    let (bias_pairs, bias_rest) = bias.as_chunks::<2>();
+    for ((pair, b), y) in pairs.iter().zip(bias_pairs).zip(out_pairs) {
+        let acc = rows2_q16(pair, *b, input);
+        y[0] = activate_q16(round_q32_to_q16(acc[0]), act);
+        y[1] = activate_q16(round_q32_to_q16(acc[1]), act);
+    }
+    for ((row, b), y) in rest.iter().zip(bias_rest).zip(out_rest) {
+        *y = activate_q16(round_q32_to_q16(row_q16(row, *b, input)), act);
+    }
+}
+
+/// The exact fixed layer on the Cortex-M4F: [`crate::dense_m4::row_sums_q16`] sums every row
+/// by `SMLAL`; the bias is added after the sum (an exact integer sum: the same bits as
+/// [`rows2_q16`]'s order), then rounded and activated as off the M4.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[inline(always)]
+fn dense_fixed_exact_m4<const NI: usize, const NO: usize>(
+    rows: &[[u32; NI]],
+    bias: &[u32],
+    input: &[I16F16; NI],
+    output: &mut [I16F16; NO],
+    act: Activation,
+) {
+    let mut sums = [0i64; NO];
+    crate::dense_m4::row_sums_q16(rows, input, &mut sums);
+    for ((y, sum), b) in output.iter_mut().zip(sums).zip(bias) {
+        *y = activate_q16(round_q32_to_q16(sum.wrapping_add(((*b as i32) as i64) << 16)), act);
+    }
 }
 
 /// Fixed-point layer. The fast path (aligned Q16.16 words, and a proof that no partial sum
@@ -493,17 +537,10 @@ fn dense_fixed<const NI: usize, const NO: usize>(
     let exact = numeric == Numeric::Q16_16
         && (NI as u64).checked_mul(max_abs_weight as u64).and_then(|s| s.checked_mul(max_abs_input as u64)).is_some_and(|s| s <= 1 << 62);
     if exact && let Some((rows, bias)) = aligned_layer::<NI, NO>(layer) {
-        let (pairs, rest) = rows.as_chunks::<2>();
-        let (out_pairs, out_rest) = output.as_chunks_mut::<2>();
-        let (bias_pairs, bias_rest) = bias.as_chunks::<2>();
-        for ((pair, b), y) in pairs.iter().zip(bias_pairs).zip(out_pairs) {
-            let acc = rows2_q16(pair, *b, input);
-            y[0] = activate_q16(round_q32_to_q16(acc[0]), act);
-            y[1] = activate_q16(round_q32_to_q16(acc[1]), act);
-        }
-        for ((row, b), y) in rest.iter().zip(bias_rest).zip(out_rest) {
-            *y = activate_q16(round_q32_to_q16(row_q16(row, *b, input)), act);
-        }
+        #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+        dense_fixed_exact_m4(rows, bias, input, output, act);
+        #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+        dense_fixed_exact_host(rows, bias, input, output, act);
         return;
     }
     dense_fixed_dyn(layer, numeric, input, output, act);
