@@ -244,8 +244,21 @@ impl CostModel {
     /// The layer-2 agents of a slot: the actors of the UAVs that are not `absent` and the beam
     /// agent.
     pub fn layer2_agents(&self, absent: &[bool; UAVS], mode: InferenceMode, storage: &[Numeric; UAVS + 2], head: BeamHead) -> u64 {
-        let uavs: u64 = (0..UAVS).filter(|m| !absent[*m]).map(|m| self.actor(UavActor::SHAPES, mode, storage[m])).sum();
-        uavs + self.beam_agent(mode, storage[UAVS], head)
+        self.layer2_agents_running(absent, true, mode, storage, head)
+    }
+
+    /// [`Self::layer2_agents`] for the UAV agents not in `idle` (absent, or holding their last
+    /// action) and the beam agent when `beam` runs.
+    pub fn layer2_agents_running(
+        &self,
+        idle: &[bool; UAVS],
+        beam: bool,
+        mode: InferenceMode,
+        storage: &[Numeric; UAVS + 2],
+        head: BeamHead,
+    ) -> u64 {
+        let uavs: u64 = (0..UAVS).filter(|m| !idle[*m]).map(|m| self.actor(UavActor::SHAPES, mode, storage[m])).sum();
+        uavs + if beam { self.beam_agent(mode, storage[UAVS], head) } else { 0 }
     }
 
     /// A head search's price: its starts, and each probe.

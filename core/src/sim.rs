@@ -78,7 +78,12 @@ impl SlotRecord {
     /// Actors whose output was replaced by the safe action this slot.
     pub fn inference_fallbacks(&self) -> u32 {
         let six = self.sixdma.map(|s| s.status != InferenceStatus::Ok).unwrap_or(false) as u32;
-        let uav = self.status_uav.iter().filter(|s| !matches!(s, InferenceStatus::Ok | InferenceStatus::Absent)).count() as u32;
+        // A UAV agent over the budget reuses its last action: not the safe action.
+        let uav = self
+            .status_uav
+            .iter()
+            .filter(|s| !matches!(s, InferenceStatus::Ok | InferenceStatus::Absent | InferenceStatus::OverBudget))
+            .count() as u32;
         six + uav + (self.status_beam != InferenceStatus::Ok) as u32
     }
 }
@@ -293,11 +298,13 @@ pub fn price_slot(
     let mut insn = [0u64; STAGES];
     for m in 0..UAVS {
         // An absent UAV's actor does not run (issue 23).
-        if rec.status_uav[m] != InferenceStatus::Absent {
+        if !matches!(rec.status_uav[m], InferenceStatus::Absent | InferenceStatus::OverBudget) {
             insn[Stage::UavAgent(m as u8).index()] = model.actor(UavActor::SHAPES, mode, storage[m]);
         }
     }
-    insn[Stage::BeamAgent.index()] = model.beam_agent(mode, storage[UAVS], head);
+    if rec.status_beam != InferenceStatus::OverBudget {
+        insn[Stage::BeamAgent.index()] = model.beam_agent(mode, storage[UAVS], head);
+    }
     insn[Stage::Observe.index()] = model.observe(layout == UavLayout::Station);
     insn[Stage::Shield.index()] = priced_shield(model, rec);
     if let Some(six) = &rec.sixdma {

@@ -79,7 +79,9 @@ fn a_station_set_reads_its_stations_and_refuses_to_fly_without_them() {
     let mut expected = env_at_start(s, 4).observe();
     write_layout_4(&s, &mut expected);
     assert_eq!(record.observation.uav, expected.uav, "the controller writes the stations itself");
-    assert!(record.status_uav.iter().all(|st| *st == InferenceStatus::Ok));
+    // Slot 0 has a pose decision: the UAV agents that do not fit its budget hold (crate::cost).
+    assert!(record.status_uav.iter().all(|st| matches!(st, InferenceStatus::Ok | InferenceStatus::OverBudget)));
+    assert!(record.status_uav.contains(&InferenceStatus::Ok));
     // A scenario without a layout: the UAV actors are refused their NaN input, and the shield
     // commands every UAV safely (no hard violation).
     let bare = Scenario { hover_layout_m: None, ..s };
@@ -87,7 +89,9 @@ fn a_station_set_reads_its_stations_and_refuses_to_fly_without_them() {
     env.reset(4);
     let mut state = ControllerState::with_pose_command(bare.rest_pose);
     let record = run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).unwrap();
-    assert!(record.status_uav.iter().all(|st| *st == InferenceStatus::NonFiniteInput), "{:?}", record.status_uav);
+    let refused = |st: &InferenceStatus| matches!(st, InferenceStatus::NonFiniteInput | InferenceStatus::OverBudget);
+    assert!(record.status_uav.iter().all(refused), "{:?}", record.status_uav);
+    assert!(record.status_uav.contains(&InferenceStatus::NonFiniteInput), "{:?}", record.status_uav);
     assert_eq!(env.metrics().hard_violations(), 0);
 }
 

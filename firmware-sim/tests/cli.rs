@@ -59,15 +59,10 @@ fn a_good_directory_runs_and_reports() {
     ] {
         assert!(stdout.contains(needle), "missing `{needle}` in:\n{stdout}");
     }
-    // The default part (168 MHz, CPI 1.5) keeps every slot without a pose decision within the
-    // budget (the allowance); its 6DMA slots are not bounded yet, and the verdict says so.
-    let out = sim(&["run", "--weights", d.to_str().unwrap(), "--no-latency"]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(1), "{stdout}");
-    assert!(stdout.contains("of them without a pose decision") && stdout.contains(", 0 of them without a pose decision"), "{stdout}");
-    // A part with 10 % more clock meets it in every slot: PASS, status 0, and the trace is written.
+    // On the default part (168 MHz, CPI 1.5) every slot is bounded by the allowance (a slot with
+    // a pose decision sheds agents to fit): PASS, status 0, and the trace is written.
     let trace = d.join("run.trace");
-    let out = sim(&["run", "--weights", d.to_str().unwrap(), "--cpu-mhz", "185", "--trace", trace.to_str().unwrap(), "--no-latency"]);
+    let out = sim(&["run", "--weights", d.to_str().unwrap(), "--trace", trace.to_str().unwrap(), "--no-latency"]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(0), "{stdout}");
     assert!(stdout.contains("verdict: PASS"), "{stdout}");

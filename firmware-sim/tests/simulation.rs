@@ -79,7 +79,9 @@ fn nan_observations_and_outputs_get_the_shields_safe_actions() {
                 let positions = *env.uav_positions_m();
                 let rec = run_slot(&ctrl, &mut state, &mut env, &mut hooks).unwrap();
                 let expected = if name == "observation" { InferenceStatus::NonFiniteInput } else { InferenceStatus::NonFiniteOutput };
-                assert!(rec.status_uav.iter().all(|s| *s == expected) && rec.status_beam == expected, "{name} {rec:?}");
+                // An agent a slot with a pose decision sheds reuses the refused (NaN) last action.
+                let refused = |s: &InferenceStatus| *s == expected || *s == InferenceStatus::OverBudget;
+                assert!(rec.status_uav.iter().all(refused) && refused(&rec.status_beam), "{name} {rec:?}");
                 // Beams: MRT fallback at P_max/M each.
                 let sb = rec.command.shield_beam;
                 assert!(sb.has(ShieldReport::NON_FINITE_INPUT) && sb.has(ShieldReport::FALLBACK), "{name} slot {}", rec.slot);
@@ -131,13 +133,14 @@ impl sixdma_core::controller::SlotHooks for FaultHooks<'_> {
 fn scheduler_fault_injection_keeps_the_run_clean() {
     let w = weights(3, InferenceMode::Fixed);
     let ctrl = w.controller(InferenceMode::Fixed).unwrap();
-    let faults = Faults { nan_observation_slots: vec![0, 5, 17], nan_action_slots: vec![3, 10, 59], ..Faults::default() };
+    // Slots without a pose decision (T_r = 10), where every agent runs.
+    let faults = Faults { nan_observation_slots: vec![1, 5, 17], nan_action_slots: vec![3, 11, 59], ..Faults::default() };
     let r = scheduler::run(&ctrl, &SimConfig { faults, ..SimConfig::new(9) }).unwrap();
     assert_eq!(r.summary.hard_violations() + r.env_hard_violations, 0);
     // Five actors refused in each of the six faulted slots (the 6DMA agent's taps are clean).
     assert_eq!(r.summary.inference_fallbacks, 6 * 5);
     let trace = r.trace.unwrap();
-    assert!(trace.lines().nth(1).unwrap().contains(" iu=iiii ib=i"), "slot 0 refused its inputs");
+    assert!(trace.lines().nth(2).unwrap().contains(" iu=iiii ib=i"), "slot 1 refused its inputs");
     assert!(trace.lines().nth(4).unwrap().contains(" iu=oooo ib=o"), "slot 3 refused its outputs");
 }
 
@@ -178,7 +181,8 @@ fn a_network_that_outputs_nan_gets_the_safe_beams() {
     assert!(rec.action.beam.iter().all(|x| x.is_nan()));
     assert!(rec.command.shield_beam.has(ShieldReport::FALLBACK));
     assert_eq!(rec.hard_violations(), 0);
-    assert_eq!(rec.status_uav, [InferenceStatus::Ok; UAVS]);
+    // Slot 0 has a pose decision: a UAV agent ran, or its slot's budget had no room for it.
+    assert!(rec.status_uav.iter().all(|s| matches!(s, InferenceStatus::Ok | InferenceStatus::OverBudget)));
 }
 
 /// The controller's split path (shield and sensing guard on the controller, `step_commanded` on
@@ -283,8 +287,25 @@ fn latency_table_has_every_agent() {
     let rows = report::latency_rows(wall);
     let names: Vec<&str> = rows.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(&names[..6], ["UAV agent 1", "UAV agent 2", "UAV agent 3", "UAV agent 4", "Beamforming agent", "6DMA agent"]);
-    for (name, s) in &rows {
-        let expected = if name.contains("6DMA") { 12 } else { 120 };
+    // Each agent's samples: the slots it ran in (the trace's `b`: shed by the slot's budget).
+    let trace = r.trace.as_ref().unwrap();
+    let ran = |agent: usize| {
+        trace
+            .lines()
+            .filter_map(|l| {
+                l.split(' ').find_map(|f| f.strip_prefix("iu=")).map(|iu| format!("{iu}{}", l.split(" ib=").nth(1).map_or("", |b| &b[..1])))
+            })
+            .filter(|codes| codes.as_bytes()[agent] != b'b')
+            .count()
+    };
+    for (i, (name, s)) in rows.iter().enumerate() {
+        let expected = if name.contains("6DMA") {
+            12
+        } else if i <= UAVS {
+            ran(i)
+        } else {
+            120
+        };
         assert_eq!(s.samples, expected, "{name}");
         assert!(s.latency_us_avg > 0.0 && s.latency_us_avg <= s.latency_us_max && s.latency_us_p99 <= s.latency_us_max, "{name}: {s:?}");
     }

@@ -192,11 +192,15 @@ pub enum InferenceStatus {
     Unavailable,
     /// The UAV is not in the system this slot ([`SlotInput::active`]): its actor did not run.
     Absent,
+    /// The slot's budget had no room for the actor (a slot with a pose decision whose worst
+    /// case does not fit, [`crate::cost`]): a UAV agent's last action is reused, the beam
+    /// agent's action is all NaN (the shield's MRT).
+    OverBudget,
 }
 
 impl InferenceStatus {
     /// One character in the trace: `.` ok, `i` input refused, `o` output refused, `s` safe
-    /// mode, `a` absent.
+    /// mode, `a` absent, `b` over budget.
     pub fn code(self) -> char {
         match self {
             InferenceStatus::Ok => '.',
@@ -204,6 +208,7 @@ impl InferenceStatus {
             InferenceStatus::NonFiniteOutput => 'o',
             InferenceStatus::Unavailable => 's',
             InferenceStatus::Absent => 'a',
+            InferenceStatus::OverBudget => 'b',
         }
     }
 }
@@ -478,10 +483,15 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     /// whose actor does not run, `second_plane` whether the UAV moves must suit more than one
     /// pose plane, `pose_half_insn` what the slot's pose half cost (0 without one).
     pub fn allowance(&self, absent: &[bool; UAVS], second_plane: bool, pose_half_insn: u64) -> crate::cost::Allowance {
+        self.allowance_running(absent, true, second_plane, pose_half_insn)
+    }
+    /// [`Controller::allowance`] with the UAV agents of `idle` (absent, or holding their last
+    /// action) and, unless `beam`, the beam agent left out.
+    pub fn allowance_running(&self, idle: &[bool; UAVS], beam: bool, second_plane: bool, pose_half_insn: u64) -> crate::cost::Allowance {
         let m = crate::cost::CostModel::CORTEX_M4F;
         let before = pose_half_insn
             + m.observe(self.uav_layout() == UavLayout::Station)
-            + m.layer2_agents(absent, self.mode(), &self.storage(), self.beam_head());
+            + m.layer2_agents_running(idle, beam, self.mode(), &self.storage(), self.beam_head());
         crate::cost::Allowance::new(&m, self.slot_budget_insn, before, second_plane)
     }
     /// Storage format of each blob's weights: UAVs, then beam, then 6DMA.

@@ -138,6 +138,12 @@ pub(super) fn hypotheses_for(s: &Scenario, state: &ControllerState, reading: &Po
     pose_hypotheses(s, state, reading, &known[..n])
 }
 
+/// Whether [`hypotheses_for`] may give more than the reading alone (the only case with one
+/// plane): decided before the slot's hypotheses are gathered, from the state alone.
+pub(super) fn may_hedge(state: &ControllerState, reading: &Pose) -> bool {
+    !(state.pose_commanded.is_none_or(|c| c == *reading) && !state.pose_command_kept_hypothesis)
+}
+
 /// The points a pose hypothesis is judged by ([`pose_hypotheses`]): targets, end points, and
 /// every UAV without a disputed fix (the others may be elsewhere); unused entries repeat a
 /// target.

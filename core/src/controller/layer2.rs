@@ -96,10 +96,20 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let mut status_uav = [InferenceStatus::Unavailable; UAVS];
     let mut beam_status = InferenceStatus::Unavailable;
     let mut head_params: Option<HeadParams> = None;
+    let absent: [bool; UAVS] = core::array::from_fn(|m| !active.contains(m));
+    let shed = match ctrl {
+        Some(c) if pose_half_insn > 0 => shed_agents(c, &absent, may_hedge(state, &input.pose), pose_half_insn),
+        _ => Shed { uav: [false; UAVS], beam: false },
+    };
     if let Some(ctrl) = ctrl {
         for (m, (a, st)) in action.uav.iter_mut().zip(status_uav.iter_mut()).enumerate() {
-            if !active.contains(m) {
+            if absent[m] {
                 *st = InferenceStatus::Absent;
+                continue;
+            }
+            if shed.uav[m] {
+                *a = state.uav_action_last[m].map(f32::from_bits);
+                *st = InferenceStatus::OverBudget;
                 continue;
             }
             hooks.enter(Stage::UavAgent(m as u8));
@@ -108,12 +118,16 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
             *a = inference.action;
             *st = inference.status;
         }
-        hooks.enter(Stage::BeamAgent);
-        let (beam, params) = ctrl.infer_beam_and_head(&observation.beam);
-        head_params = params;
-        hooks.exit(Stage::BeamAgent);
-        action.beam = beam.action;
-        beam_status = beam.status;
+        if shed.beam {
+            beam_status = InferenceStatus::OverBudget;
+        } else {
+            hooks.enter(Stage::BeamAgent);
+            let (beam, params) = ctrl.infer_beam_and_head(&observation.beam);
+            head_params = params;
+            hooks.exit(Stage::BeamAgent);
+            action.beam = beam.action;
+            beam_status = beam.status;
+        }
     }
     // Only the structured head's search reads them.
     #[cfg(not(feature = "structured-beam-head"))]
@@ -151,9 +165,9 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     // the rest leaves of the budget; a pass or a slot whose rest does not fit at its worst (the
     // pose half, the observations, the agents, the shield with the beams' fallback and every
     // plane, the sensing guard) runs every stage in full.
-    let absent: [bool; UAVS] = core::array::from_fn(|m| status_uav[m] == InferenceStatus::Absent);
+    let idle: [bool; UAVS] = core::array::from_fn(|m| absent[m] || shed.uav[m]);
     let second_plane = poses.len() > 1 || !hypotheses.first_is_reading;
-    let allowance = ctrl.map(|c| c.allowance(&absent, second_plane, pose_half_insn));
+    let allowance = ctrl.map(|c| c.allowance_running(&idle, !shed.beam, second_plane, pose_half_insn));
     let max_spacing_rounds = allowance.map_or(usize::MAX, |a| a.max_spacing_rounds);
     let mut command = slot::decode_and_shield_around(
         s,
@@ -204,6 +218,9 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     state.last_slot = Some(slot);
     state.position_m = positions_m;
     state.velocity_mps = command.velocity_mps;
+    for (m, last) in state.uav_action_last.iter_mut().enumerate() {
+        *last = if absent[m] { [f32::NAN.to_bits(); ACT_UAV] } else { action.uav[m].map(f32::to_bits) };
+    }
     state.blind_slots = telemetry.blind;
     state.other_m = telemetry.other_m;
     state.pose_expected = Some(input.pose);
@@ -213,6 +230,36 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     }
     let input = InputReport { telemetry: telemetry.status, csi, pose_mismatch };
     Layer2Decision { positions_m, observation, action, status_uav, status_beam, command, input, search }
+}
+
+/// The agents a slot leaves out to fit its budget.
+struct Shed {
+    /// UAV agents that hold their last action.
+    uav: [bool; UAVS],
+    /// The beam agent yields to the shield's MRT.
+    beam: bool,
+}
+
+/// The agents a slot with a pose decision leaves out so that its worst case fits the budget
+/// ([`Controller::allowance_running`]): none when it fits; else the UAV agents from the last
+/// present one down hold their last action, one at a time, until it fits; and when even none
+/// of them is enough, the beam agent too (the slot then runs as far over as the rest needs).
+/// The pose half has run: its agent's decision is the one this slot cannot put off.
+fn shed_agents<P: ForwardPass>(ctrl: &Controller<'_, P>, absent: &[bool; UAVS], second_plane: bool, pose_half_insn: u64) -> Shed {
+    let mut shed = Shed { uav: [false; UAVS], beam: false };
+    let mut idle = *absent;
+    if ctrl.allowance_running(&idle, true, second_plane, pose_half_insn).bounded {
+        return shed;
+    }
+    for m in (0..UAVS).rev().filter(|m| !absent[*m]) {
+        idle[m] = true;
+        shed.uav[m] = true;
+        if ctrl.allowance_running(&idle, true, second_plane, pose_half_insn).bounded {
+            return shed;
+        }
+    }
+    shed.beam = true;
+    shed
 }
 
 /// A structured head's beams searched on the controller's own channels from the head's

@@ -13,6 +13,10 @@ pub struct ControllerState {
     pub(super) last_slot: Option<usize>,
     pub(super) position_m: [Vec3; UAVS],
     pub(super) velocity_mps: [Vec3; UAVS],
+    /// Each UAV agent's last action as f32 bits (all NaN before its first, and while it is
+    /// absent): what a slot that sheds the agent reuses ([`InferenceStatus::OverBudget`]).
+    /// Bits, so that the state equals itself whatever the actor's output.
+    pub(super) uav_action_last: [[u32; ACT_UAV]; UAVS],
     pub(super) blind_slots: [u32; UAVS],
     /// Per UAV, the other hypothesis of a disputed fix ([`TelemetryStatus::Disputed`]).
     pub(super) other_m: [Option<Vec3>; UAVS],
@@ -60,6 +64,7 @@ impl ControllerState {
             last_slot: None,
             position_m: [Vec3::zeros(); UAVS],
             velocity_mps: [Vec3::zeros(); UAVS],
+            uav_action_last: [[f32::NAN.to_bits(); ACT_UAV]; UAVS],
             blind_slots: [0; UAVS],
             other_m: [None; UAVS],
             pose_expected: None,
