@@ -405,9 +405,9 @@ pub struct EpisodeOutcome {
     /// QEMU's check, `firmware/limits.toml`).
     pub insn_max: u64,
     pub overruns: u32,
-    /// Slots without a pose decision priced over the budget by a controller that runs the
-    /// shipped numeric (the f32 pass on f32 weights): the allowance's invariant, so a failure.
-    pub overruns_layer2_shipped: u32,
+    /// Slots priced over the budget by a controller that runs the shipped numeric (the f32
+    /// pass on f32 weights): the allowance's invariant, so a failure.
+    pub overruns_shipped: u32,
     /// The message of a panic, caught.
     pub panic: Option<String>,
     /// A run that stopped early (the plant refused a step; trained blobs refused).
@@ -416,7 +416,7 @@ pub struct EpisodeOutcome {
 
 impl EpisodeOutcome {
     pub fn failed(&self) -> bool {
-        self.hard_violations > 0 || self.panic.is_some() || self.error.is_some() || self.overruns_layer2_shipped > 0
+        self.hard_violations > 0 || self.panic.is_some() || self.error.is_some() || self.overruns_shipped > 0
     }
 
     /// Why it failed, in a few words.
@@ -425,7 +425,7 @@ impl EpisodeOutcome {
             (Some(p), _) => format!("panic: {p}"),
             (_, Some(e)) => format!("error: {e}"),
             _ if self.hard_violations == 0 => {
-                format!("{} slots without a pose decision priced over the budget", self.overruns_layer2_shipped)
+                format!("{} slots priced over the budget", self.overruns_shipped)
             }
             _ => format!("{} hard violations", self.hard_violations),
         }
@@ -525,7 +525,7 @@ pub fn run_episode(loaded: &Loaded<'_>, ep: &Episode, schedule: &[ScheduledFault
             released_uav_slots: r.released_uav_slots,
             insn_max: r.budget.controller_insn_max,
             overruns: r.budget.overruns,
-            overruns_layer2_shipped: if shipped_numeric(loaded, ep) { r.budget.overruns_layer2 } else { 0 },
+            overruns_shipped: if shipped_numeric(loaded, ep) { r.budget.overruns } else { 0 },
             panic: None,
             error: None,
         },
@@ -576,9 +576,9 @@ pub struct CampaignReport {
     /// Q16.16 slots are priced against the same clock, which they exceed by design (their
     /// limit is 186 000 instructions), so only their worst slot is reported.
     pub overrun_slots_f32: u64,
-    /// Of them, slots without a pose decision of the shipped numeric (f32 on f32 weights): the
-    /// allowance's invariant, 0 in a campaign that passes.
-    pub overrun_layer2_slots_shipped: u64,
+    /// Of them, slots of the shipped numeric (f32 on f32 weights): the allowance's invariant,
+    /// 0 in a campaign that passes.
+    pub overrun_slots_shipped: u64,
     pub overrun_episodes_f32: u32,
     /// Per fault kind ([`FaultKind::index`]), over the f32 episodes that have it: the cost
     /// model's worst slot and the slots priced over the budget (the compute line per kind).
@@ -602,11 +602,7 @@ impl CampaignReport {
 
     /// No hard violation, no panic, no early stop, every replay identical.
     pub fn passed(&self) -> bool {
-        self.hard_violations == 0
-            && self.panics == 0
-            && self.errors == 0
-            && self.replay_mismatches == 0
-            && self.overrun_layer2_slots_shipped == 0
+        self.hard_violations == 0 && self.panics == 0 && self.errors == 0 && self.replay_mismatches == 0 && self.overrun_slots_shipped == 0
     }
 
     /// The lines after the summary (nothing that depends on wall time or the thread count).
@@ -646,14 +642,14 @@ impl CampaignReport {
             ));
         }
         o.push_str(&format!(
-            "cost model, worst slot: f32 {} instructions (episode {}), Q16.16 {} (episode {}); f32 slots over the budget: {} in {} episodes, of them without a pose decision (f32 weights): {}\n",
+            "cost model, worst slot: f32 {} instructions (episode {}), Q16.16 {} (episode {}); f32 slots over the budget: {} in {} episodes, of them on f32 weights: {}\n",
             self.insn_max[0],
             self.insn_max_episode[0],
             self.insn_max[1],
             self.insn_max_episode[1],
             self.overrun_slots_f32,
             self.overrun_episodes_f32,
-            self.overrun_layer2_slots_shipped
+            self.overrun_slots_shipped
         ));
         o.push_str(&format!(
             "replayed from the seed: {} episodes, {} differed; stopped early: {}\n",
@@ -686,7 +682,7 @@ impl CampaignReport {
         self.released_episodes += (out.released_uav_slots > 0) as u32;
         let mode = (ep.mode == InferenceMode::Fixed) as usize;
         self.note_worst_slot(mode, out.insn_max, ep.index);
-        self.overrun_layer2_slots_shipped += out.overruns_layer2_shipped as u64;
+        self.overrun_slots_shipped += out.overruns_shipped as u64;
         if mode == 0 {
             self.overrun_slots_f32 += out.overruns as u64;
             self.overrun_episodes_f32 += (out.overruns > 0) as u32;
@@ -736,7 +732,7 @@ impl CampaignReport {
             self.note_worst_slot(mode, o.insn_max[mode], o.insn_max_episode[mode]);
         }
         self.overrun_slots_f32 += o.overrun_slots_f32;
-        self.overrun_layer2_slots_shipped += o.overrun_layer2_slots_shipped;
+        self.overrun_slots_shipped += o.overrun_slots_shipped;
         self.overrun_episodes_f32 += o.overrun_episodes_f32;
         self.failures.extend(o.failures.iter().cloned());
     }

@@ -506,8 +506,7 @@ pub fn run_loopback(ctrl: &Controller<'_>, config: &SimConfig, link: &[LinkFault
     // The cost model's verdict on the slots the device answered, as the scheduler keeps it.
     let mut budget = crate::scheduler::BudgetReport { budget_us: config.timing.budget_us(), ..Default::default() };
     for s in &r.slots {
-        let pose_slot = s.cost.insn[sixdma_core::controller::Stage::SixDmaAgent.index()] > 0;
-        budget.record(&config.timing, s.episode, s.slot, s.cost.controller_insn(), pose_slot);
+        budget.record(&config.timing, s.episode, s.slot, s.cost.controller_insn());
     }
     Ok(crate::scheduler::RunResult {
         summary: r.summary,

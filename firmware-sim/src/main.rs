@@ -306,7 +306,7 @@ fn cmd_run(mut args: Args) -> Result<(), Failure> {
     }
     if result.budget.overruns > 0 {
         let b = &result.budget;
-        failures.push(format!("{} slots over the compute budget, {} of them without a pose decision", b.overruns, b.overruns_layer2));
+        failures.push(format!("{} slots over the compute budget", b.overruns));
     }
     if failures.is_empty() {
         println!("verdict: PASS (no hard violation, every slot within its compute budget)");

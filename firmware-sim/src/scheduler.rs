@@ -134,11 +134,10 @@ impl SimConfig {
 pub struct BudgetReport {
     pub budget_us: f64,
     pub slots: u32,
-    /// Slots whose priced controller time exceeded the budget.
+    /// Slots whose priced controller time exceeded the budget: none for the f32 pass on f32
+    /// weights, whose allowance keeps every slot within it by construction (a campaign asserts
+    /// it).
     pub overruns: u32,
-    /// ... of them, slots without a pose decision: the allowance keeps these within the
-    /// budget by construction (the f32 pass on f32 weights), so a campaign asserts none.
-    pub overruns_layer2: u32,
     pub controller_insn_max: u64,
     pub controller_insn_total: u64,
     /// (episode, slot) of the most expensive slot.
@@ -148,9 +147,8 @@ pub struct BudgetReport {
 }
 
 impl BudgetReport {
-    /// Counts slot `slot` of `episode`, priced at `insn` controller instructions
-    /// (`pose_slot`: the slot had a pose decision).
-    pub fn record(&mut self, timing: &Timing, episode: u32, slot: u32, insn: u64, pose_slot: bool) {
+    /// Counts slot `slot` of `episode`, priced at `insn` controller instructions.
+    pub fn record(&mut self, timing: &Timing, episode: u32, slot: u32, insn: u64) {
         self.slots += 1;
         self.controller_insn_total += insn;
         if insn > self.controller_insn_max {
@@ -159,7 +157,6 @@ impl BudgetReport {
         }
         if timing.insn_to_us(insn) > self.budget_us {
             self.overruns += 1;
-            self.overruns_layer2 += !pose_slot as u32;
         }
     }
 
@@ -290,7 +287,7 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
                 None => sixdma_core::sim::price_safe_mode(&config.cost, &rec),
             };
             let insn = cost.controller_insn();
-            budget.record(&config.timing, episode, rec.slot, insn, rec.sixdma.is_some());
+            budget.record(&config.timing, episode, rec.slot, insn);
             budget.clock_us_end = release_us + config.timing.insn_to_us_ceil(insn);
             release_us += period_us;
             slot_costs.push((episode, cost));

@@ -259,13 +259,12 @@ fn cost_model_prices_what_ran_and_the_budget_decides() {
         assert_eq!(c.insn[Stage::Plant.index()], 0, "the plant is not flight code");
     }
     assert_eq!(r.budget.controller_insn_max, costs.iter().map(|c| c.controller_insn()).max().unwrap());
-    // A 168 MHz M4F at CPI 1.5 (the default) fits 10 % of 10 ms in every slot without a pose
-    // decision (the allowance), and the slots with one are what is left over; at half the
-    // clock it does not; a 480 MHz part at CPI 1 fits with room.
-    assert_eq!(r.budget.overruns_layer2, 0, "max {} insn", r.budget.controller_insn_max);
+    // A 168 MHz M4F at CPI 1.5 (the default) fits 10 % of 10 ms in every slot (the allowance:
+    // a slot with a pose decision sheds agents); at half the clock it does not; a 480 MHz part
+    // at CPI 1 fits with room.
+    assert_eq!(r.budget.overruns, 0, "max {} insn", r.budget.controller_insn_max);
     let budget = Timing::default().budget_insn();
-    let over_with_pose = costs.iter().filter(|c| c.controller_insn() > budget && c.insn[Stage::SixDmaAgent.index()] > 0).count();
-    assert_eq!(over_with_pose as u32, r.budget.overruns);
+    assert!(costs.iter().all(|c| c.controller_insn() <= budget));
     let slow = Timing { cpu_hz: 84e6, ..Timing::default() };
     let r_slow = scheduler::run(&ctrl, &SimConfig { timing: slow, ..SimConfig::new(42) }).unwrap();
     assert!(r_slow.budget.overruns > 0);
@@ -459,8 +458,8 @@ fn the_head_search_takes_what_the_slot_has_left() {
     let tight = scheduler::run(&ctrl, &config(160e6, vec![])).unwrap();
     let faulty = scheduler::run(&ctrl, &config(168e6, faults)).unwrap();
     for r in [&full, &tight, &faulty] {
-        // By construction: no slot without a pose decision is priced over its budget.
-        assert_eq!(r.budget.overruns_layer2, 0, "worst {} at {:?}", r.budget.controller_insn_max, r.budget.worst_slot);
+        // By construction: no slot is priced over its budget.
+        assert_eq!(r.budget.overruns, 0, "worst {} at {:?}", r.budget.controller_insn_max, r.budget.worst_slot);
         assert_eq!(r.summary.hard_violations(), 0);
     }
     // A tighter budget leaves the search less, and its decisions differ.
