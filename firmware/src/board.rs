@@ -132,8 +132,15 @@ impl Board {
 
     /// Starts the budget timer from zero (a slot's frame has arrived).
     pub fn start_budget(&self) {
+        self.count_from_zero(BUDGET_TIMER_TICKS);
+    }
+
+    /// A one-pulse count of `ticks` from zero, the flag cleared.
+    fn count_from_zero(&self, ticks: u32) {
         self.timer.cr1().modify(|_, w| w.cen().clear_bit());
-        // SAFETY: clearing the status register and the counter.
+        // SAFETY: any 32-bit reload is valid for TIM2; clearing the status register and the
+        // counter.
+        self.timer.arr().write(|w| unsafe { w.bits(ticks) });
         self.timer.sr().write(|w| unsafe { w.bits(0) });
         self.timer.cnt().write(|w| unsafe { w.bits(0) });
         self.timer.cr1().modify(|_, w| w.cen().set_bit());
@@ -142,19 +149,18 @@ impl Board {
     /// Pauses the budget timer (the slot waits on the positioner, outside its compute),
     /// keeping its count for [`Board::resume_budget`].
     pub fn pause_budget(&self) -> u32 {
-        let count = self.timer.cnt().read().bits();
+        // A one-pulse count that has ended reads 0 on the part: report it spent.
+        let count = if self.budget_expired() { BUDGET_TIMER_TICKS } else { self.timer.cnt().read().bits() };
         self.timer.cr1().modify(|_, w| w.cen().clear_bit());
         count
     }
 
-    /// Resumes a paused budget timer from `count` (QEMU's model counts on while CEN is clear,
-    /// so the count is written back; on the part the write is a no-op).
+    /// Resumes a paused budget timer that had counted `count`: a fresh one-pulse count of
+    /// what is left. (QEMU's model counts on, and may set the flag, while CEN is clear; a
+    /// fresh count leaves the wait on the positioner out on both.) A budget spent before the
+    /// pause stays spent: one tick left.
     pub fn resume_budget(&self, count: u32) {
-        if !self.budget_expired() {
-            // SAFETY: any count is valid.
-            self.timer.cnt().write(|w| unsafe { w.bits(count) });
-            self.timer.cr1().modify(|_, w| w.cen().set_bit());
-        }
+        self.count_from_zero(BUDGET_TIMER_TICKS.saturating_sub(count).max(1));
     }
 
     /// Whether the budget ran out since [`Board::start_budget`]: the update flag (set on
@@ -162,6 +168,6 @@ impl Board {
     /// timer model computes CNT from virtual time on every read, but under `-icount` sets
     /// the flag late).
     pub fn budget_expired(&self) -> bool {
-        self.timer.sr().read().uif().bit_is_set() || self.timer.cnt().read().bits() >= BUDGET_TIMER_TICKS
+        self.timer.sr().read().uif().bit_is_set() || self.timer.cnt().read().bits() >= self.timer.arr().read().bits()
     }
 }
