@@ -1,4 +1,4 @@
-//! `sixdma beams`'s text entry point, `sixdma_host::beams::beams_command`. Never panics;
+//! `sixdma beams`'s text entry point, `sixdma_host::slot::beams::beams_command`. Never panics;
 //! errors are fine.
 //!
 //! The optimiser behind it (multistart augmented Lagrangian + L-BFGS) costs milliseconds
@@ -9,7 +9,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use sixdma_host::state;
+use sixdma_host::slot::state;
 
 const MAX_UAVS: usize = 2;
 const MAX_ANTENNAS: usize = 4;
@@ -20,6 +20,6 @@ fuzz_target!(|data: &[u8]| {
     let Ok(parsed) = state::parse(text) else { return };
     let Ok(geo) = state::geometry(&parsed) else { return };
     if geo.uavs_m.len() <= MAX_UAVS && geo.antennas() <= MAX_ANTENNAS && geo.targets_m.len() <= MAX_TARGETS {
-        let _ = sixdma_host::beams::beams_command(text);
+        let _ = sixdma_host::slot::beams::beams_command(text);
     }
 });

@@ -11,11 +11,11 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use sixdma_core::blob::Scheme;
 use sixdma_core::rng::SplitMix64;
-use sixdma_host::train::beam_reward::BeamRewardModel;
-use sixdma_host::train::hdrl::{BEAM_GROUP, L2_ACT, L2_AGENTS, L2_OBS, Run, TrainConfig, layer2_groups};
-use sixdma_host::train::nets::{Ensemble, EnsembleShape, Head};
-use sixdma_host::train::replay::{PerConfig, Replay, ReplayKind};
-use sixdma_host::train::td3::{MultiTd3, Td3Config};
+use sixdma_host::learn::beam_reward::BeamRewardModel;
+use sixdma_host::learn::hdrl::{BEAM_GROUP, L2_ACT, L2_AGENTS, L2_OBS, Run, TrainConfig, layer2_groups};
+use sixdma_host::learn::nets::{Ensemble, EnsembleShape, Head};
+use sixdma_host::learn::replay::{PerConfig, Replay, ReplayKind};
+use sixdma_host::learn::td3::{MultiTd3, Td3Config};
 
 fn filled_replay(n: usize, rng: &mut SplitMix64) -> Replay {
     let mut r = Replay::new(ReplayKind::Prioritized, PerConfig { alpha: 0.6, beta_start: 0.4 }, n, L2_OBS, L2_ACT, L2_AGENTS);
@@ -116,7 +116,7 @@ fn main() {
     // End to end: a short run; episodes after the buffer holds a batch include every update.
     let dir = std::env::temp_dir().join(format!("sixdma-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let mut cfg = TrainConfig::paper(Scheme::Proposed, 10, 0, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let mut cfg = TrainConfig::paper(Scheme::Proposed, 10, 0, sixdma_host::scenario::file::DEFAULT_TOML.into());
     cfg.checkpoint_every = 1000;
     let mut run = Run::new(&dir, cfg).unwrap();
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();

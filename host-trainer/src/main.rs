@@ -37,10 +37,10 @@ enum Command {
     Baseline {
         /// Which baseline.
         #[arg(long, value_enum)]
-        policy: sixdma_host::baselines::Policy,
+        policy: sixdma_host::reference::baselines::Policy,
         /// Which 6DMA restriction (Section V schemes).
         #[arg(long, value_enum, default_value = "proposed")]
-        scheme: sixdma_host::baselines::SchemeArg,
+        scheme: sixdma_host::reference::baselines::SchemeArg,
         /// Scenario TOML [default: the shipped scenarios/default.toml].
         #[arg(long)]
         scenario: Option<PathBuf>,
@@ -60,7 +60,7 @@ enum Command {
         scenario: Option<PathBuf>,
         /// Which 6DMA restriction (Section V schemes).
         #[arg(long, value_enum, default_value = "proposed")]
-        scheme: sixdma_host::baselines::SchemeArg,
+        scheme: sixdma_host::reference::baselines::SchemeArg,
         /// Episodes; episode i uses seed `seed + i` (at least 1).
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         episodes: u64,
@@ -181,7 +181,7 @@ struct TrainArgs {
     scenario: Option<PathBuf>,
     /// Which scheme of Section V.
     #[arg(long, value_enum, default_value = "proposed")]
-    scheme: sixdma_host::baselines::SchemeArg,
+    scheme: sixdma_host::reference::baselines::SchemeArg,
     /// Episodes of learning from rewards (Algorithm 1; the paper: 1000) [default: 0 after a
     /// teacher phase, whose clone fine-tuning makes worse (docs/training.md); 1000 with
     /// --teacher-rounds 0 or --paper].
@@ -198,7 +198,7 @@ struct TrainArgs {
     resume: Option<PathBuf>,
     /// Replay sampling: prioritized (PER, α = 0.6, β 0.4 → 1) or uniform.
     #[arg(long, value_enum, default_value = "prioritized")]
-    replay: sixdma_host::train::replay::ReplayKind,
+    replay: sixdma_host::learn::replay::ReplayKind,
     /// Minibatch size of every update.
     #[arg(long, default_value_t = 256)]
     batch: usize,
@@ -224,7 +224,7 @@ struct TrainArgs {
     /// beams do not change the next state) or `critic` (its first centralised critic, the
     /// paper's MATD3 as written, which does not learn Γ_min once the surface moves).
     #[arg(long, value_enum, default_value = "reward")]
-    beam_gradient: sixdma_host::train::hdrl::BeamGradient,
+    beam_gradient: sixdma_host::learn::hdrl::BeamGradient,
     /// κ of a potential-based shaping of the UAV rewards, Φ(p) = −κ·(distance to the surface's
     /// rest centre)/100 m; policy-invariant (Ng et al. 1999). 0 = off, the paper's rewards.
     #[arg(long, default_value_t = 1.0)]
@@ -232,23 +232,23 @@ struct TrainArgs {
     /// DAgger rounds of the teacher phase before the episodes: the optimiser baseline labels
     /// the states the actors visit and every actor is behaviour-cloned on them
     /// (docs/training.md). 0 = learn from rewards alone, as the paper does.
-    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.rounds)]
+    #[arg(long, default_value_t = sixdma_host::learn::teacher::TeacherConfig::DEFAULT.rounds)]
     teacher_rounds: u32,
     /// Episodes rolled out and labelled per teacher round [default: 10; with --main-job 20].
     #[arg(long)]
     teacher_episodes: Option<u32>,
     /// Gradient steps of the cloning fit after each teacher round.
-    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.fit_steps)]
+    #[arg(long, default_value_t = sixdma_host::learn::teacher::TeacherConfig::DEFAULT.fit_steps)]
     teacher_fit_steps: u32,
     /// The teacher's beams aim at Γ_min plus this margin, in dB.
-    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.margin_db)]
+    #[arg(long, default_value_t = sixdma_host::learn::teacher::TeacherConfig::DEFAULT.margin_db)]
     teacher_margin_db: f32,
     /// Steps that polish the beam actor on the teacher's objective after the teacher rounds
     /// (kept only if validation improves; 0 = off).
-    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.polish_steps)]
+    #[arg(long, default_value_t = sixdma_host::learn::teacher::TeacherConfig::DEFAULT.polish_steps)]
     teacher_polish_steps: u32,
     /// Adam learning rate of the cloning fit.
-    #[arg(long, default_value_t = sixdma_host::train::teacher::TeacherConfig::DEFAULT.lr)]
+    #[arg(long, default_value_t = sixdma_host::learn::teacher::TeacherConfig::DEFAULT.lr)]
     teacher_lr: f64,
     /// A site controller's student rollouts and validation episodes follow the mission's pose
     /// plan where it has a move, as the controller does (core::pose_plan) [default: true with
@@ -259,7 +259,7 @@ struct TrainArgs {
     /// the beams in closed form, docs/training.md) or `direct` (the beams themselves, the
     /// paper's design) [default: structured after a teacher phase, else direct].
     #[arg(long, value_enum)]
-    beam_head: Option<sixdma_host::train::hdrl::BeamHeadArg>,
+    beam_head: Option<sixdma_host::learn::hdrl::BeamHeadArg>,
     /// One actor shared by the M UAV agents (parameter sharing; each agent's observation holds
     /// its own position and end point), exported as M equal blobs.
     #[arg(long)]
@@ -323,7 +323,7 @@ struct TrainArgs {
 }
 
 fn train(args: &TrainArgs) -> Result<String, String> {
-    use sixdma_host::train::hdrl::{Run, TrainConfig, scheme_name};
+    use sixdma_host::learn::hdrl::{Run, TrainConfig, scheme_name};
     use std::sync::atomic::{AtomicBool, Ordering};
     let stop = std::sync::Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -334,7 +334,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         let scheme: sixdma_core::blob::Scheme = args.scheme.into();
         let toml = match &args.scenario {
             Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
-            None => sixdma_host::scenario_file::DEFAULT_TOML.to_string(),
+            None => sixdma_host::scenario::file::DEFAULT_TOML.to_string(),
         };
         let taught = args.teacher_rounds > 0 && !args.paper;
         let episodes = args.episodes.unwrap_or(if taught { 0 } else { 1000 });
@@ -352,9 +352,9 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         cfg.checkpoint_every = args.checkpoint_every;
         cfg.beam_gradient = args.beam_gradient;
         cfg.uav_shaping = args.uav_shaping;
-        cfg.teacher = sixdma_host::train::teacher::TeacherConfig {
+        cfg.teacher = sixdma_host::learn::teacher::TeacherConfig {
             rounds: args.teacher_rounds,
-            episodes_per_round: args.teacher_episodes.unwrap_or(sixdma_host::train::teacher::TeacherConfig::DEFAULT.episodes_per_round),
+            episodes_per_round: args.teacher_episodes.unwrap_or(sixdma_host::learn::teacher::TeacherConfig::DEFAULT.episodes_per_round),
             fit_steps: args.teacher_fit_steps,
             margin_db: args.teacher_margin_db,
             lr: args.teacher_lr,
@@ -362,7 +362,7 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             pose_plan: args.teacher_pose_plan.unwrap_or(false),
         };
         cfg.critic_warmup_episodes = args.critic_warmup_episodes;
-        use sixdma_host::train::hdrl::BeamHeadArg;
+        use sixdma_host::learn::hdrl::BeamHeadArg;
         cfg.shared_uav_actor = args.shared_uav_actor;
         cfg.uav_neighbours = args.uav_neighbours;
         cfg.uav_stations = args.uav_stations;
@@ -371,14 +371,14 @@ fn train(args: &TrainArgs) -> Result<String, String> {
         cfg.beam_head = args.beam_head.unwrap_or(if taught { BeamHeadArg::Structured } else { BeamHeadArg::Direct });
         if args.paper {
             cfg.beam_head = BeamHeadArg::Direct;
-            cfg.teacher = sixdma_host::train::teacher::TeacherConfig::OFF;
-            cfg.beam_gradient = sixdma_host::train::hdrl::BeamGradient::Critic;
+            cfg.teacher = sixdma_host::learn::teacher::TeacherConfig::OFF;
+            cfg.beam_gradient = sixdma_host::learn::hdrl::BeamGradient::Critic;
             cfg.uav_shaping = 0.0;
         }
         if args.main_job {
             cfg = cfg.with_main_job_inputs();
             cfg.site_nominal_share = args.site_nominal_share.unwrap_or(cfg.site_nominal_share);
-            cfg.teacher.episodes_per_round = args.teacher_episodes.unwrap_or(sixdma_host::train::hdrl::MAIN_JOB_TEACHER_EPISODES);
+            cfg.teacher.episodes_per_round = args.teacher_episodes.unwrap_or(sixdma_host::learn::hdrl::MAIN_JOB_TEACHER_EPISODES);
             cfg.teacher.pose_plan = args.teacher_pose_plan.unwrap_or(true);
         }
         for l in [&mut cfg.layer1, &mut cfg.layer2] {
@@ -585,7 +585,7 @@ enum ScenarioCommand {
 const EXIT_BAD_INPUT: u8 = 2;
 
 /// A run's resolved configuration (RUN/config.json).
-fn run_config(run: &std::path::Path) -> Result<sixdma_host::train::hdrl::TrainConfig, String> {
+fn run_config(run: &std::path::Path) -> Result<sixdma_host::learn::hdrl::TrainConfig, String> {
     let text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("config.json: {e}"))
 }
@@ -602,7 +602,7 @@ fn read_input(path: &PathBuf) -> Result<String, String> {
 
 /// `sixdma scenario layout`: the `uav.hover_layout_m` line, and how it was chosen.
 fn layout_command(
-    site: &sixdma_host::scenario_file::ScenarioFile,
+    site: &sixdma_host::scenario::file::ScenarioFile,
     scenario: &sixdma_core::scenario::Scenario,
     draws: u32,
     draw_seed: u64,
@@ -612,7 +612,7 @@ fn layout_command(
         format!("hover_layout_m = [{}]", points.join(", "))
     };
     if draws == 0 {
-        let plan = sixdma_host::planner::hover_plan(scenario, scenario.limits.sensing_snr_min as f64)?;
+        let plan = sixdma_host::reference::planner::hover_plan(scenario, scenario.limits.sensing_snr_min as f64)?;
         return Ok(format!(
             "# the planner's hover layout of the nominal instance (score {:.4}: bit/s/Hz × hover share {:.3}; {} optimiser calls)\n{}",
             plan.score,
@@ -626,9 +626,9 @@ fn layout_command(
     }
     let mut instances = Vec::new();
     for i in 0..draws as u64 {
-        instances.push(sixdma_host::site::draw(site, draw_seed + i)?.instance.to_scenario()?);
+        instances.push(sixdma_host::scenario::site::draw(site, draw_seed + i)?.instance.to_scenario()?);
     }
-    let found = sixdma_host::planner::site_layout(scenario, &instances)?;
+    let found = sixdma_host::reference::planner::site_layout(scenario, &instances)?;
     let best = found.best;
     let which = if best == 0 { "the nominal instance's".to_string() } else { format!("draw {}'s", draw_seed + best as u64 - 1) };
     Ok(format!(
@@ -644,219 +644,232 @@ fn layout_command(
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match &cli.command {
-        Command::Channel { input } => read_input(input)
-            .and_then(|text| sixdma_host::state::channel_command(&text))
-            .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
-        Command::Beams { input } => read_input(input)
-            .and_then(|text| sixdma_host::beams::beams_command(&text))
-            .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
-        Command::Scenario { action: ScenarioCommand::Check { file, json, value_episodes, value_seed } } => {
-            sixdma_host::scenario_file::load(file.as_deref()).and_then(|(_, scenario)| {
-                let report = sixdma_host::feasibility::check(&scenario)?;
-                let value = if *value_episodes > 0 {
-                    Some(sixdma_host::value::sixdma_value(&scenario, *value_episodes, *value_seed)?)
-                } else {
-                    None
-                };
-                if *json {
-                    let mut v = serde_json::to_value(&report).map_err(|e| e.to_string())?;
-                    v["sixdma_value"] = serde_json::to_value(&value).map_err(|e| e.to_string())?;
-                    serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
-                } else {
-                    let mut text = sixdma_host::feasibility::render(&report);
-                    if let Some(v) = &value {
-                        text.push_str(&sixdma_host::value::render_value(v));
+    let result =
+        match &cli.command {
+            Command::Channel { input } => read_input(input)
+                .and_then(|text| sixdma_host::slot::state::channel_command(&text))
+                .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
+            Command::Beams { input } => read_input(input)
+                .and_then(|text| sixdma_host::slot::beams::beams_command(&text))
+                .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
+            Command::Scenario { action: ScenarioCommand::Check { file, json, value_episodes, value_seed } } => {
+                sixdma_host::scenario::file::load(file.as_deref()).and_then(|(_, scenario)| {
+                    let report = sixdma_host::scenario::feasibility::check(&scenario)?;
+                    let value = if *value_episodes > 0 {
+                        Some(sixdma_host::evaluate::value::sixdma_value(&scenario, *value_episodes, *value_seed)?)
+                    } else {
+                        None
+                    };
+                    if *json {
+                        let mut v = serde_json::to_value(&report).map_err(|e| e.to_string())?;
+                        v["sixdma_value"] = serde_json::to_value(&value).map_err(|e| e.to_string())?;
+                        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
+                    } else {
+                        let mut text = sixdma_host::scenario::feasibility::render(&report);
+                        if let Some(v) = &value {
+                            text.push_str(&sixdma_host::evaluate::value::render_value(v));
+                        }
+                        Ok(text.trim_end().to_string())
                     }
-                    Ok(text.trim_end().to_string())
-                }
-            })
-        }
-        Command::Baseline { policy, scheme, scenario, episodes, seed } => {
-            sixdma_host::scenario_file::load(scenario.as_deref()).and_then(|(_, s)| {
-                let mut lines = Vec::new();
-                for i in 0..*episodes {
-                    let summary = sixdma_host::baselines::run_episode(s, (*scheme).into(), *policy, seed + i)?;
-                    lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
-                }
-                Ok(lines.join("\n"))
-            })
-        }
-        Command::Bound { scenario, scheme, episodes, seed, optimizer, json } => sixdma_host::scenario_file::load(scenario.as_deref())
-            .and_then(|(_, s)| {
-                let rows = sixdma_host::bound::bounds(&s, (*scheme).into(), *episodes, *seed, *optimizer)?;
-                if *json {
-                    rows.iter()
-                        .map(|r| serde_json::to_string(r).map_err(|e| e.to_string()))
-                        .collect::<Result<Vec<_>, _>>()
-                        .map(|l| l.join("\n"))
-                } else {
-                    Ok(sixdma_host::bound::render(&rows))
-                }
-            }),
-        Command::Train(args) => train(args),
-        Command::Figures { action } => figures(action),
-        Command::Export { run } => (|| {
-            let cfg = run_config(run)?;
-            let files = sixdma_host::train::export::export_run(run, cfg.scheme()?, cfg.uav_layout())?;
-            Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
-        })(),
-        Command::Eval {
-            run,
-            episodes,
-            seed,
-            numeric,
-            no_baselines,
-            json,
-            decompose,
-            head_search_probes,
-            no_pose_plan,
-            scenario,
-            csi_error_db,
-            position_error_m,
-            error_seed,
-            draws,
-            draw_seed,
-            plot,
-            active_uavs,
-        } => (|| {
-            sixdma_host::eval::set_pose_plan(!*no_pose_plan);
-            let errors = sixdma_host::perception::InputErrors {
-                csi_error_db: *csi_error_db,
-                position_error_m: *position_error_m,
-                seed: *error_seed,
-            };
-            errors.validate()?;
-            // Read once: the run's scenario unless --scenario is given, and its scheme for the bound.
-            let scenario_arg_given = scenario.is_some();
-            let mut cfg = None;
-            let scenario_toml = match scenario {
-                Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
-                None => cfg.insert(run_config(run)?).scenario_toml.clone(),
-            };
-            let site = sixdma_host::scenario_file::ScenarioFile::parse(&scenario_toml)?;
-            let mut scenario = site.to_scenario()?;
-            if let Some(k) = active_uavs {
-                scenario = scenario.with_active_uavs(*k as usize);
-                scenario.validate().map_err(|e| format!("--active-uavs {k}: {e}"))?;
+                })
             }
-            let mode = if numeric == "fixed" {
-                sixdma_core::controller::InferenceMode::Fixed
-            } else {
-                sixdma_core::controller::InferenceMode::F32
-            };
-            if let Some(n) = draws {
-                if site.distribution.is_none() {
-                    let whose = if scenario_arg_given { "--scenario's file" } else { "the run's scenario" };
-                    return Err(format!(
-                        "--draws needs a site with a `[distribution]` table, and {whose} has none: pass --scenario SITE.toml"
-                    ));
+            Command::Baseline { policy, scheme, scenario, episodes, seed } => sixdma_host::scenario::file::load(scenario.as_deref())
+                .and_then(|(_, s)| {
+                    let mut lines = Vec::new();
+                    for i in 0..*episodes {
+                        let summary = sixdma_host::reference::baselines::run_episode(s, (*scheme).into(), *policy, seed + i)?;
+                        lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
+                    }
+                    Ok(lines.join("\n"))
+                }),
+            Command::Bound { scenario, scheme, episodes, seed, optimizer, json } => sixdma_host::scenario::file::load(scenario.as_deref())
+                .and_then(|(_, s)| {
+                    let rows = sixdma_host::reference::bound::bounds(&s, (*scheme).into(), *episodes, *seed, *optimizer)?;
+                    if *json {
+                        rows.iter()
+                            .map(|r| serde_json::to_string(r).map_err(|e| e.to_string()))
+                            .collect::<Result<Vec<_>, _>>()
+                            .map(|l| l.join("\n"))
+                    } else {
+                        Ok(sixdma_host::reference::bound::render(&rows))
+                    }
+                }),
+            Command::Train(args) => train(args),
+            Command::Figures { action } => figures(action),
+            Command::Export { run } => (|| {
+                let cfg = run_config(run)?;
+                let files = sixdma_host::learn::export::export_run(run, cfg.scheme()?, cfg.uav_layout())?;
+                Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
+            })(),
+            Command::Eval {
+                run,
+                episodes,
+                seed,
+                numeric,
+                no_baselines,
+                json,
+                decompose,
+                head_search_probes,
+                no_pose_plan,
+                scenario,
+                csi_error_db,
+                position_error_m,
+                error_seed,
+                draws,
+                draw_seed,
+                plot,
+                active_uavs,
+            } => (|| {
+                sixdma_host::evaluate::episodes::set_pose_plan(!*no_pose_plan);
+                let errors = sixdma_host::scenario::perception::InputErrors {
+                    csi_error_db: *csi_error_db,
+                    position_error_m: *position_error_m,
+                    seed: *error_seed,
+                };
+                errors.validate()?;
+                // Read once: the run's scenario unless --scenario is given, and its scheme for the bound.
+                let scenario_arg_given = scenario.is_some();
+                let mut cfg = None;
+                let scenario_toml = match scenario {
+                    Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+                    None => cfg.insert(run_config(run)?).scenario_toml.clone(),
+                };
+                let site = sixdma_host::scenario::file::ScenarioFile::parse(&scenario_toml)?;
+                let mut scenario = site.to_scenario()?;
+                if let Some(k) = active_uavs {
+                    scenario = scenario.with_active_uavs(*k as usize);
+                    scenario.validate().map_err(|e| format!("--active-uavs {k}: {e}"))?;
                 }
-                let (rows, summary) = sixdma_host::eval::evaluate_draws(&run.join("weights"), &site, *n, *draw_seed, mode)?;
-                if let Some(dir) = plot {
-                    let files = sixdma_host::eval::plot_draws(dir, &rows, &summary, &run.display().to_string())?;
-                    eprintln!("wrote {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+                let mode = if numeric == "fixed" {
+                    sixdma_core::controller::InferenceMode::Fixed
+                } else {
+                    sixdma_core::controller::InferenceMode::F32
+                };
+                if let Some(n) = draws {
+                    if site.distribution.is_none() {
+                        let whose = if scenario_arg_given { "--scenario's file" } else { "the run's scenario" };
+                        return Err(format!(
+                            "--draws needs a site with a `[distribution]` table, and {whose} has none: pass --scenario SITE.toml"
+                        ));
+                    }
+                    let (rows, summary) = sixdma_host::evaluate::draws::evaluate_draws(&run.join("weights"), &site, *n, *draw_seed, mode)?;
+                    if let Some(dir) = plot {
+                        let files = sixdma_host::evaluate::draws::plot_draws(dir, &rows, &summary, &run.display().to_string())?;
+                        eprintln!("wrote {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+                    }
+                    return if *json {
+                        let mut lines = rows.iter().map(serde_json::to_string).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+                        lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
+                        Ok(lines.join("\n"))
+                    } else {
+                        Ok(sixdma_host::evaluate::draws::render_draws(&rows, &summary).trim_end().to_string())
+                    };
                 }
-                return if *json {
-                    let mut lines = rows.iter().map(serde_json::to_string).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
-                    lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
+                if *decompose && !errors.is_none() {
+                    return Err("--decompose runs on perfect information: drop --csi-error-db / --position-error-m".into());
+                }
+                if *decompose {
+                    let d = sixdma_host::evaluate::decompose::decompose(
+                        &run.join("weights"),
+                        scenario,
+                        *episodes,
+                        *seed,
+                        mode,
+                        *head_search_probes,
+                    )?;
+                    return if *json {
+                        serde_json::to_string_pretty(&d).map_err(|e| e.to_string())
+                    } else {
+                        Ok(sixdma_host::evaluate::decompose::render_decomposition(&d).trim_end().to_string())
+                    };
+                }
+                let rows = sixdma_host::evaluate::episodes::evaluate_with_errors(
+                    &run.join("weights"),
+                    scenario,
+                    *episodes,
+                    *seed,
+                    mode,
+                    !*no_baselines,
+                    errors,
+                )?;
+                // The ceiling beside its bound on the same episodes (the bound needs no decisions).
+                let bound = if *no_baselines {
+                    None
+                } else {
+                    let scheme = match cfg {
+                        Some(c) => c.scheme()?,
+                        None => run_config(run)?.scheme()?,
+                    };
+                    let b = sixdma_host::reference::bound::bounds(&scenario, scheme, *episodes as u64, *seed, false)?;
+                    Some(b.iter().map(|r| r.upper_bound_sum_rate_bps_hz).sum::<f32>() / b.len().max(1) as f32)
+                };
+                let optimizer = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);
+                if *json {
+                    let mut lines: Vec<String> = rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect();
+                    if let (Some(b), Some(o)) = (bound, optimizer) {
+                        lines.push(
+                            serde_json::json!({"policy": "upper bound", "upper_bound_sum_rate_bps_hz": b, "optimizer_over_bound": o / b})
+                                .to_string(),
+                        );
+                    }
                     Ok(lines.join("\n"))
                 } else {
-                    Ok(sixdma_host::eval::render_draws(&rows, &summary).trim_end().to_string())
-                };
-            }
-            if *decompose && !errors.is_none() {
-                return Err("--decompose runs on perfect information: drop --csi-error-db / --position-error-m".into());
-            }
-            if *decompose {
-                let d = sixdma_host::eval::decompose(&run.join("weights"), scenario, *episodes, *seed, mode, *head_search_probes)?;
-                return if *json {
-                    serde_json::to_string_pretty(&d).map_err(|e| e.to_string())
-                } else {
-                    Ok(sixdma_host::eval::render_decomposition(&d).trim_end().to_string())
-                };
-            }
-            let rows =
-                sixdma_host::eval::evaluate_with_errors(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines, errors)?;
-            // The ceiling beside its bound on the same episodes (the bound needs no decisions).
-            let bound = if *no_baselines {
-                None
-            } else {
-                let scheme = match cfg {
-                    Some(c) => c.scheme()?,
-                    None => run_config(run)?.scheme()?,
-                };
-                let b = sixdma_host::bound::bounds(&scenario, scheme, *episodes as u64, *seed, false)?;
-                Some(b.iter().map(|r| r.upper_bound_sum_rate_bps_hz).sum::<f32>() / b.len().max(1) as f32)
-            };
-            let optimizer = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);
-            if *json {
-                let mut lines: Vec<String> = rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect();
-                if let (Some(b), Some(o)) = (bound, optimizer) {
-                    lines.push(
-                        serde_json::json!({"policy": "upper bound", "upper_bound_sum_rate_bps_hz": b, "optimizer_over_bound": o / b})
-                            .to_string(),
-                    );
+                    let mut text = sixdma_host::evaluate::episodes::render(&rows).trim_end().to_string();
+                    if let (Some(b), Some(o)) = (bound, optimizer) {
+                        text.push_str(&format!("\nupper bound (sixdma bound) {b:.4} b/s/Hz; optimizer / bound: {:.3}", o / b));
+                    }
+                    Ok(text)
                 }
-                Ok(lines.join("\n"))
-            } else {
-                let mut text = sixdma_host::eval::render(&rows).trim_end().to_string();
-                if let (Some(b), Some(o)) = (bound, optimizer) {
-                    text.push_str(&format!("\nupper bound (sixdma bound) {b:.4} b/s/Hz; optimizer / bound: {:.3}", o / b));
+            })(),
+            Command::Scenario { action: ScenarioCommand::ValueMap { file, out, episodes, tilts_deg, spreads } } => (|| {
+                let text = match file {
+                    Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+                    None => sixdma_host::scenario::file::DEFAULT_TOML.to_string(),
+                };
+                let f = sixdma_host::scenario::file::ScenarioFile::parse(&text)?;
+                let points = sixdma_host::evaluate::value::value_map(&f, tilts_deg, spreads, *episodes, 1_000_000)?;
+                std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+                let mut csv = String::from("rest_tilt_deg,target_spread,fpa_bps_hz,proposed_bps_hz,proposed_over_fpa\n");
+                for p in &points {
+                    csv.push_str(&format!("{},{},{},{},{}\n", p.rest_tilt_deg, p.target_spread, p.fpa_bps_hz, p.proposed_bps_hz, p.value));
                 }
-                Ok(text)
+                std::fs::write(out.join("sixdma_value_map.csv"), csv).map_err(|e| e.to_string())?;
+                let source = file.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "the default scenario".into());
+                let values = spreads
+                    .iter()
+                    .flat_map(|s| tilts_deg.iter().map(move |t| (*s, *t)))
+                    .map(|(s, t)| {
+                        points.iter().find(|p| p.rest_tilt_deg == t && p.target_spread == s).map(|p| p.value as f64).unwrap_or(f64::NAN)
+                    })
+                    .collect();
+                let plot = sixdma_host::plots::HeatPlot {
+                    title: "6DMA value at the optimiser: proposed / fpa sum rate".into(),
+                    subtitle: format!("{source}; {episodes} episodes per scheme and point from seed 1000000"),
+                    x_label: "rest tilt of the surface normal towards +x (deg)".into(),
+                    y_label: "targets' angular spread (× their horizontal offsets)".into(),
+                    xs: tilts_deg.clone(),
+                    ys: spreads.clone(),
+                    values,
+                };
+                let files = sixdma_host::plots::save_heat(out, "sixdma_value_map", &plot)?;
+                let names: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
+                Ok(format!("wrote {} and sixdma_value_map.csv ({} points)", names.join(", "), points.len()))
+            })(),
+            Command::Scenario { action: ScenarioCommand::Draw { file, seed } } => sixdma_host::scenario::file::load(file.as_deref())
+                .and_then(|(site, _)| {
+                    if site.distribution.is_none() {
+                        return Err("this scenario has no `[distribution]` table: it is a fixed instance already".into());
+                    }
+                    let d = sixdma_host::scenario::site::draw(&site, *seed)?;
+                    let source = file.as_ref().map_or("the shipped default site".to_string(), |p| p.display().to_string());
+                    sixdma_host::scenario::site::render_instance(&d, &source)
+                }),
+            Command::Scenario { action: ScenarioCommand::Layout { file, draws, draw_seed } } => {
+                sixdma_host::scenario::file::load(file.as_deref())
+                    .and_then(|(site, scenario)| layout_command(&site, &scenario, *draws, *draw_seed))
             }
-        })(),
-        Command::Scenario { action: ScenarioCommand::ValueMap { file, out, episodes, tilts_deg, spreads } } => (|| {
-            let text = match file {
-                Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
-                None => sixdma_host::scenario_file::DEFAULT_TOML.to_string(),
-            };
-            let f = sixdma_host::scenario_file::ScenarioFile::parse(&text)?;
-            let points = sixdma_host::value::value_map(&f, tilts_deg, spreads, *episodes, 1_000_000)?;
-            std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-            let mut csv = String::from("rest_tilt_deg,target_spread,fpa_bps_hz,proposed_bps_hz,proposed_over_fpa\n");
-            for p in &points {
-                csv.push_str(&format!("{},{},{},{},{}\n", p.rest_tilt_deg, p.target_spread, p.fpa_bps_hz, p.proposed_bps_hz, p.value));
-            }
-            std::fs::write(out.join("sixdma_value_map.csv"), csv).map_err(|e| e.to_string())?;
-            let source = file.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "the default scenario".into());
-            let values = spreads
-                .iter()
-                .flat_map(|s| tilts_deg.iter().map(move |t| (*s, *t)))
-                .map(|(s, t)| {
-                    points.iter().find(|p| p.rest_tilt_deg == t && p.target_spread == s).map(|p| p.value as f64).unwrap_or(f64::NAN)
-                })
-                .collect();
-            let plot = sixdma_host::figures::plots::HeatPlot {
-                title: "6DMA value at the optimiser: proposed / fpa sum rate".into(),
-                subtitle: format!("{source}; {episodes} episodes per scheme and point from seed 1000000"),
-                x_label: "rest tilt of the surface normal towards +x (deg)".into(),
-                y_label: "targets' angular spread (× their horizontal offsets)".into(),
-                xs: tilts_deg.clone(),
-                ys: spreads.clone(),
-                values,
-            };
-            let files = sixdma_host::figures::plots::save_heat(out, "sixdma_value_map", &plot)?;
-            let names: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
-            Ok(format!("wrote {} and sixdma_value_map.csv ({} points)", names.join(", "), points.len()))
-        })(),
-        Command::Scenario { action: ScenarioCommand::Draw { file, seed } } => {
-            sixdma_host::scenario_file::load(file.as_deref()).and_then(|(site, _)| {
-                if site.distribution.is_none() {
-                    return Err("this scenario has no `[distribution]` table: it is a fixed instance already".into());
-                }
-                let d = sixdma_host::site::draw(&site, *seed)?;
-                let source = file.as_ref().map_or("the shipped default site".to_string(), |p| p.display().to_string());
-                sixdma_host::site::render_instance(&d, &source)
-            })
-        }
-        Command::Scenario { action: ScenarioCommand::Layout { file, draws, draw_seed } } => {
-            sixdma_host::scenario_file::load(file.as_deref())
-                .and_then(|(site, scenario)| layout_command(&site, &scenario, *draws, *draw_seed))
-        }
-        Command::Scenario { action: ScenarioCommand::Default } => Ok(sixdma_host::scenario_file::DEFAULT_TOML.trim_end().to_string()),
-    };
+            Command::Scenario { action: ScenarioCommand::Default } => Ok(sixdma_host::scenario::file::DEFAULT_TOML.trim_end().to_string()),
+        };
     match result {
         Ok(json) => {
             println!("{json}");

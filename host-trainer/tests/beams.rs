@@ -5,8 +5,8 @@ use common::run;
 use std::process::Command;
 
 use serde_json::{Value, json};
-use sixdma_host::beams::{self, BeamsReport, C64};
-use sixdma_host::state::{self, Geometry};
+use sixdma_host::slot::beams::{self, BeamsReport, C64};
+use sixdma_host::slot::state::{self, Geometry};
 
 fn example() -> Value {
     common::example()

@@ -7,9 +7,9 @@ use sixdma_core::blob::Scheme;
 use sixdma_core::geometry::Pose;
 use sixdma_core::rng::SplitMix64;
 use sixdma_core::scenario::{Scenario, UAVS};
-use sixdma_host::baselines::{Policy, run_episode};
-use sixdma_host::bound::{episode_bound, slot_bound_bps_hz};
-use sixdma_host::scenario_file::ScenarioFile;
+use sixdma_host::reference::baselines::{Policy, run_episode};
+use sixdma_host::reference::bound::{episode_bound, slot_bound_bps_hz};
+use sixdma_host::scenario::file::ScenarioFile;
 
 fn scenario(name: &str) -> Scenario {
     let path = format!("{}/../scenarios/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -45,10 +45,10 @@ fn slot_bound_is_above_the_beam_optimiser_on_random_states() {
                 rotation_rad: [rng.symmetric_f32() * 0.5, rng.symmetric_f32() * 0.5, rng.symmetric_f32() * 0.5],
             };
             s.limits.tx_power_w_max = 0.005 + rng.unit_f32() * 0.1;
-            let geo = sixdma_host::feasibility::scenario_geometry(&s, &pose, &uav_m).unwrap();
-            let sol = sixdma_host::beams::optimise(&geo, s.limits.tx_power_w_max as f64, s.limits.sensing_snr_min as f64).unwrap();
+            let geo = sixdma_host::scenario::feasibility::scenario_geometry(&s, &pose, &uav_m).unwrap();
+            let sol = sixdma_host::slot::beams::optimise(&geo, s.limits.tx_power_w_max as f64, s.limits.sensing_snr_min as f64).unwrap();
             let d: Vec<f64> = uav_m.iter().map(|p| (p - pose.center_m).norm() as f64).collect();
-            let bound = slot_bound_bps_hz(&s, &d) * (1.0 + sixdma_host::bound::F32_SLACK);
+            let bound = slot_bound_bps_hz(&s, &d) * (1.0 + sixdma_host::reference::bound::F32_SLACK);
             assert!(
                 bound >= sol.report.sum_rate_bps_hz as f64,
                 "{name} case {case}: slot bound {bound} < optimiser {}",

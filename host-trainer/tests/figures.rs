@@ -7,11 +7,11 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use sixdma_core::blob::Scheme;
-use sixdma_host::baselines::Policy;
-use sixdma_host::eval::EpisodeEval;
+use sixdma_host::evaluate::episodes::EpisodeEval;
 use sixdma_host::figures::render::{self, CSV_FILES, expected_files};
 use sixdma_host::figures::*;
-use sixdma_host::train::hdrl::EpisodeRow;
+use sixdma_host::learn::hdrl::EpisodeRow;
+use sixdma_host::reference::baselines::Policy;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("sixdma-figures-{}-{name}", std::process::id()));
@@ -116,7 +116,7 @@ fn the_full_plan_has_the_issue_grid() {
         assert!(plan.jobs.contains(&id.to_string()), "{id}");
     }
     assert!(!plan.jobs.iter().any(|j| j == "onectl-t6" || j == "draws-t6-n100"), "{:?}", plan.jobs);
-    let cfg = site_config(SITE_TEACHER, 0, sixdma_host::scenario_file::DEFAULT_TOML.to_string());
+    let cfg = site_config(SITE_TEACHER, 0, sixdma_host::scenario::file::DEFAULT_TOML.to_string());
     assert!(cfg.site_draws && cfg.presence && cfg.shared_uav_actor && cfg.uav_stations && cfg.site_nominal_share == 0.25);
     assert_eq!((cfg.teacher.rounds, cfg.teacher.episodes_per_round, cfg.teacher.fit_steps, cfg.teacher.polish_steps), (28, 20, 3000, 3000));
 }
@@ -175,13 +175,13 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
 
 #[test]
 fn grid_points_override_the_base_scenario() {
-    let default = sixdma_host::scenario_file::DEFAULT_TOML;
+    let default = sixdma_host::scenario::file::DEFAULT_TOML;
     let s = GridPoint { p_max_mw: 10, t_r_slots: 5, pattern: Pattern::ThreeGpp }.scenario(default).unwrap();
     assert!((s.limits.tx_power_w_max - 0.010).abs() < 1e-9);
     assert_eq!(s.sixdma_period_slots, 5);
     assert_eq!(s.radio.pattern, sixdma_core::channel::ElementPattern::ThreeGpp);
     let d = DEFAULT_POINT.scenario(default).unwrap();
-    assert_eq!(d, sixdma_host::scenario_file::ScenarioFile::default_file().to_scenario().unwrap());
+    assert_eq!(d, sixdma_host::scenario::file::ScenarioFile::default_file().to_scenario().unwrap());
     assert_eq!(PlanConfig::full().default_point().unwrap(), DEFAULT_POINT);
 
     // Another base scenario: its own point is the default point, the pattern point flips.
@@ -191,7 +191,7 @@ fn grid_points_override_the_base_scenario() {
     let own = cfg.default_point().unwrap();
     assert_eq!(own.pattern, Pattern::ThreeGpp);
     assert_eq!(cfg.pattern_point().unwrap().pattern, Pattern::Isotropic);
-    let base = sixdma_host::scenario_file::ScenarioFile::parse(&sectors).unwrap().to_scenario().unwrap();
+    let base = sixdma_host::scenario::file::ScenarioFile::parse(&sectors).unwrap().to_scenario().unwrap();
     assert_eq!(own.scenario(&sectors).unwrap(), base);
     let plan = Plan::new(cfg.clone()).unwrap();
     assert!(plan.jobs.contains(&"rotation-only-p40-tr10-iso-s0-t1.1.50".to_string()), "{:?}", plan.jobs);
@@ -246,7 +246,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                 if let Method::Teacher { rounds, .. } = method {
                     let mut w = csv::Writer::from_path(run.join("teacher.csv")).unwrap();
                     for round in 0..=rounds {
-                        w.serialize(sixdma_host::train::teacher::RoundRow {
+                        w.serialize(sixdma_host::learn::teacher::RoundRow {
                             round,
                             rollout: if round == 0 { "teacher".into() } else { "polish".into() },
                             sum_rate_bps_hz_mean: 1.0,
@@ -368,7 +368,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                     &DrawsOutput {
                         id: id.clone(),
                         weights: "x".into(),
-                        summary: sixdma_host::eval::DrawsSummary {
+                        summary: sixdma_host::evaluate::draws::DrawsSummary {
                             draws,
                             first_draw_seed: DRAW_SEED,
                             numeric: "f32".into(),
@@ -401,7 +401,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                         position_error_m,
                         rows: ["learned (f32)", "heuristic", "optimizer"]
                             .iter()
-                            .map(|p| sixdma_host::eval::EvalRow {
+                            .map(|p| sixdma_host::evaluate::episodes::EvalRow {
                                 policy: p.to_string(),
                                 episodes: k,
                                 mean_sum_rate_bps_hz: 1.0 - 0.1 * i as f32,
@@ -516,8 +516,8 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     // A scheme's ceiling is the optimiser under that scheme.
     run_job("optimizer-fpa-p40-tr10-iso", &out, 1, stop.clone()).unwrap();
     let fpa: EvalOutput = read_json(&job_dir(&out, "optimizer-fpa-p40-tr10-iso").join("eval.json")).unwrap();
-    let direct = sixdma_host::baselines::run_episode(
-        DEFAULT_POINT.scenario(sixdma_host::scenario_file::DEFAULT_TOML).unwrap(),
+    let direct = sixdma_host::reference::baselines::run_episode(
+        DEFAULT_POINT.scenario(sixdma_host::scenario::file::DEFAULT_TOML).unwrap(),
         Scheme::Fpa,
         Policy::Optimizer,
         EVAL_SEED,
@@ -549,7 +549,7 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     run_job(taught, &out, 1, stop.clone()).unwrap();
     let cfg: sixdma_host::figures::Trained = read_json(&run_dir(&out, taught).join("trained.json")).unwrap();
     assert_eq!((cfg.config.episodes, cfg.config.teacher.rounds), (0, 1));
-    assert_eq!(cfg.config.beam_head, sixdma_host::train::hdrl::BeamHeadArg::Structured);
+    assert_eq!(cfg.config.beam_head, sixdma_host::learn::hdrl::BeamHeadArg::Structured);
     assert!(std::fs::read_to_string(run_dir(&out, taught).join("teacher.csv")).unwrap().lines().count() >= 2);
     let t = run_job("trajectory-t1.1.50", &out, 1, stop.clone()).unwrap();
     assert!(t.contains("recorded"), "{t}");
@@ -577,7 +577,7 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
 
 #[test]
 fn a_histogram_counts_every_finite_value_once_clamped_to_its_range() {
-    let h = sixdma_host::figures::plots::Histogram {
+    let h = sixdma_host::plots::Histogram {
         title: String::new(),
         subtitle: String::new(),
         x_label: String::new(),

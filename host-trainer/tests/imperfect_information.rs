@@ -4,9 +4,9 @@ use sixdma_core::blob::Scheme;
 use sixdma_core::controller::{Controller, InferenceMode};
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::Scenario;
-use sixdma_host::baselines::{Policy, run_episode, run_episode_with_errors};
-use sixdma_host::eval::{play_episode, play_episode_with_errors};
-use sixdma_host::perception::InputErrors;
+use sixdma_host::evaluate::episodes::{play_episode, play_episode_with_errors};
+use sixdma_host::reference::baselines::{Policy, run_episode, run_episode_with_errors};
+use sixdma_host::scenario::perception::InputErrors;
 
 fn noisy(seed: u64) -> InputErrors {
     InputErrors { csi_error_db: Some(-10.0), position_error_m: 5.0, seed }

@@ -5,8 +5,8 @@ use std::process::Command;
 use sixdma_core::blob::Scheme;
 use sixdma_core::presence::ActiveUavs;
 use sixdma_core::scenario::{Scenario, UAVS};
-use sixdma_host::baselines::{Policy, run_episode};
-use sixdma_host::scenario_file::{DEFAULT_TOML, ScenarioFile};
+use sixdma_host::reference::baselines::{Policy, run_episode};
+use sixdma_host::scenario::file::{DEFAULT_TOML, ScenarioFile};
 
 fn shipped(name: &str) -> Scenario {
     let text = std::fs::read_to_string(format!("{}/../scenarios/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap();
@@ -73,7 +73,7 @@ fn the_optimiser_serves_the_active_set_under_its_bound() {
     ] {
         let opt = run_episode(scenario, Scheme::Proposed, Policy::Optimizer, 1_000_000).unwrap();
         assert_eq!((opt.hard_violations, opt.destination_misses, opt.sensing_shortfall_slots), (0, 0, 0), "{name}: {opt:?}");
-        let bound = sixdma_host::bound::episode_bound(&scenario, Scheme::Proposed, 1_000_000).unwrap();
+        let bound = sixdma_host::reference::bound::episode_bound(&scenario, Scheme::Proposed, 1_000_000).unwrap();
         assert!(
             opt.mean_sum_rate_bps_hz <= bound.upper_bound_sum_rate_bps_hz,
             "{name}: optimiser {} above its bound {}",
@@ -93,8 +93,8 @@ fn training_draws_cover_every_count_and_are_seeded() {
     let mut seen = [false; UAVS + 1];
     let mut windowed = 0;
     for seed in 0..200u64 {
-        let d = sixdma_host::presence::draw_windows(&s, seed);
-        assert_eq!(d, sixdma_host::presence::draw_windows(&s, seed), "seeded");
+        let d = sixdma_host::reference::presence::draw_windows(&s, seed);
+        assert_eq!(d, sixdma_host::reference::presence::draw_windows(&s, seed), "seeded");
         d.validate().unwrap();
         let counts: Vec<usize> = (0..s.slots).map(|k| d.active_at(k).count()).collect();
         counts.iter().for_each(|&c| seen[c] = true);
@@ -106,6 +106,6 @@ fn training_draws_cover_every_count_and_are_seeded() {
     assert!(windowed > 50, "{windowed} of 200 draws with joins or leaves");
     // A scenario that has its own windows keeps them.
     let t = traffic_file();
-    assert_eq!(sixdma_host::presence::draw_windows(&t, 3), t);
+    assert_eq!(sixdma_host::reference::presence::draw_windows(&t, 3), t);
     assert_eq!(ActiveUavs::first(UAVS), ActiveUavs::ALL);
 }

@@ -3,8 +3,8 @@ use std::process::Command;
 
 use sixdma_core::blob::Scheme;
 use sixdma_core::scenario::Scenario;
-use sixdma_host::baselines::{Policy, run_episode};
-use sixdma_host::scenario_file::{DEFAULT_TOML, ScenarioFile};
+use sixdma_host::reference::baselines::{Policy, run_episode};
+use sixdma_host::scenario::file::{DEFAULT_TOML, ScenarioFile};
 
 #[test]
 fn shipped_default_file_is_the_paper_default() {
@@ -95,10 +95,10 @@ fn baselines_are_safe_deterministic_and_ordered() {
 #[test]
 fn the_sectors_scenario_pays_for_the_6dma() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/sectors.toml")).unwrap();
-    let scenario = sixdma_host::scenario_file::ScenarioFile::parse(&text).unwrap().to_scenario().unwrap();
-    let report = sixdma_host::feasibility::check(&scenario).unwrap();
+    let scenario = sixdma_host::scenario::file::ScenarioFile::parse(&text).unwrap().to_scenario().unwrap();
+    let report = sixdma_host::scenario::feasibility::check(&scenario).unwrap();
     assert!(report.feasible);
-    let v = sixdma_host::value::sixdma_value(&scenario, 2, 1_000_000).unwrap();
+    let v = sixdma_host::evaluate::value::sixdma_value(&scenario, 2, 1_000_000).unwrap();
     let proposed = v.ratio_to_fpa.iter().find(|(n, _)| n == "proposed").unwrap().1;
     assert!(proposed >= 1.3, "proposed/fpa {proposed}");
     assert_eq!(v.gain_from, "rotation");
@@ -109,9 +109,9 @@ fn the_sectors_scenario_pays_for_the_6dma() {
 #[test]
 fn the_value_map_skips_invalid_points() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/sectors.toml")).unwrap();
-    let file = sixdma_host::scenario_file::ScenarioFile::parse(&text).unwrap();
+    let file = sixdma_host::scenario::file::ScenarioFile::parse(&text).unwrap();
     // Tilted 40° west, the east missions are behind the surface.
-    let points = sixdma_host::value::value_map(&file, &[-40.0, 0.0], &[1.0], 1, 1_000_000).unwrap();
+    let points = sixdma_host::evaluate::value::value_map(&file, &[-40.0, 0.0], &[1.0], 1, 1_000_000).unwrap();
     assert_eq!(points.len(), 2);
     assert!(points[0].value.is_nan());
     assert!(points[1].value >= 1.3, "{:?}", points[1]);
@@ -122,9 +122,9 @@ fn the_value_map_skips_invalid_points() {
 /// one stream along the sensing direction: the full blend's sensing SNR at a higher sum rate.
 #[test]
 fn the_heuristic_serves_one_uav_when_gamma_min_is_out_of_reach() {
-    use sixdma_host::baselines::heuristic_beams;
-    use sixdma_host::feasibility::scenario_geometry;
-    use sixdma_host::state::evaluate;
+    use sixdma_host::reference::baselines::heuristic_beams;
+    use sixdma_host::scenario::feasibility::scenario_geometry;
+    use sixdma_host::slot::state::evaluate;
     let mut s = Scenario::paper_default();
     s.limits.tx_power_w_max = 0.010;
     let geo = scenario_geometry(&s, &s.rest_pose, &s.uav_start_m).unwrap();
@@ -137,8 +137,8 @@ fn the_heuristic_serves_one_uav_when_gamma_min_is_out_of_reach() {
     assert!(snr < s.limits.sensing_snr_min, "the point must be out of reach to test this");
     // The full blend at the same power: every MRT beam turned onto the sensing direction.
     let mut blend = w.clone();
-    let u = sixdma_host::beams::sensing_direction(&geo);
-    let mrt = sixdma_host::feasibility::mrt(&geo, s.limits.tx_power_w_max);
+    let u = sixdma_host::slot::beams::sensing_direction(&geo);
+    let mrt = sixdma_host::scenario::feasibility::mrt(&geo, s.limits.tx_power_w_max);
     for (b, m) in blend.chunks_exact_mut(n).zip(mrt.chunks_exact(n)) {
         let norm = m.iter().map(|c| c.norm_sqr()).sum::<f32>().sqrt();
         for (x, d) in b.iter_mut().zip(u.iter()) {

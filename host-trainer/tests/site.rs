@@ -4,8 +4,8 @@
 use std::process::Command;
 
 use sixdma_core::scenario::Scenario;
-use sixdma_host::scenario_file::{DEFAULT_TOML, ScenarioFile};
-use sixdma_host::site::{draw, render_instance};
+use sixdma_host::scenario::file::{DEFAULT_TOML, ScenarioFile};
+use sixdma_host::scenario::site::{draw, render_instance};
 
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
@@ -23,7 +23,7 @@ fn draws_are_valid_instances_inside_the_distribution() {
         assert!(i.distribution.is_none());
         let s = i.to_scenario().unwrap();
         // Sensing feasible at the drawn P_max (draws that are not are refused).
-        assert!(sixdma_host::feasibility::check(&s).unwrap().feasible, "seed {seed}");
+        assert!(sixdma_host::scenario::feasibility::check(&s).unwrap().feasible, "seed {seed}");
         let m = &d.missions;
         for (a, b) in i.uav.start_m.iter().zip(i.uav.end_m.iter()) {
             for p in [a, b] {
@@ -174,7 +174,7 @@ fn the_layout_command_prints_a_line_the_file_takes() {
 
 #[test]
 fn a_nominal_share_plays_the_nominal_instance_in_that_share_of_episodes_by_seed() {
-    use sixdma_host::train::teacher::{Missions, nominal_episode};
+    use sixdma_host::learn::teacher::{Missions, nominal_episode};
     let site = ScenarioFile::default_file();
     let nominal = site.to_scenario().unwrap();
     let missions = Missions::site(site.clone(), 0.25).unwrap();
@@ -203,7 +203,7 @@ fn a_nominal_share_plays_the_nominal_instance_in_that_share_of_episodes_by_seed(
 
 #[test]
 fn nominal_episodes_can_draw_their_p_max_reachable_or_not() {
-    use sixdma_host::train::teacher::{Missions, nominal_episode};
+    use sixdma_host::learn::teacher::{Missions, nominal_episode};
     let site = ScenarioFile::default_file();
     let nominal = site.to_scenario().unwrap();
     let plain = Missions::site(site.clone(), 0.5).unwrap();
@@ -222,7 +222,7 @@ fn nominal_episodes_can_draw_their_p_max_reachable_or_not() {
         assert_eq!(Scenario { limits: nominal.limits, ..b }, nominal);
         assert_eq!(drawn.instance(s).unwrap(), b);
         powers.push(p_w);
-        unreachable += (!sixdma_host::feasibility::check(&b).unwrap().feasible) as u32;
+        unreachable += (!sixdma_host::scenario::feasibility::check(&b).unwrap().feasible) as u32;
     }
     assert!(powers.len() > 60 && powers.iter().any(|p| *p != powers[0]), "{powers:?}");
     // Some are where Γ_min is out of reach: what the site's redrawn draws never are.

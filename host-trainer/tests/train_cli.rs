@@ -41,11 +41,11 @@ fn nonsense_flags_are_errors_that_name_the_setting() {
 fn eval_in_a_scenario_of_other_sizes_names_the_mismatch() {
     let dir = std::env::temp_dir().join(format!("sixdma-eval-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let text = sixdma_host::scenario_file::DEFAULT_TOML.replace(
+    let text = sixdma_host::scenario::file::DEFAULT_TOML.replace(
         "positions_m = [[12.0, 8.0, 215.0], [-10.0, 12.0, 218.0], [4.0, -14.0, 212.0]]",
         "positions_m = [[12.0, 8.0, 215.0], [-10.0, 12.0, 218.0]]",
     );
-    assert_ne!(text, sixdma_host::scenario_file::DEFAULT_TOML, "the test's edit must apply");
+    assert_ne!(text, sixdma_host::scenario::file::DEFAULT_TOML, "the test's edit must apply");
     let file = dir.join("two-targets.toml");
     std::fs::write(&file, text).unwrap();
     let out =
@@ -61,7 +61,7 @@ fn eval_in_a_scenario_of_other_sizes_names_the_mismatch() {
 #[test]
 fn the_main_job_flag_is_the_figures_site_configuration_and_explicit_values_win() {
     use sixdma_host::figures::{SITE_TEACHER, site_config};
-    use sixdma_host::train::hdrl::TrainConfig;
+    use sixdma_host::learn::hdrl::TrainConfig;
     let config = |args: &[&str]| -> TrainConfig {
         // No teacher rounds and no episodes: the run folder's config.json, nothing trained.
         let dir = std::env::temp_dir().join(format!("sixdma-train-cli-{}-main-job-{}", std::process::id(), args.len()));
@@ -78,7 +78,7 @@ fn the_main_job_flag_is_the_figures_site_configuration_and_explicit_values_win()
         serde_json::from_str(&text).unwrap()
     };
     let cli = config(&[]);
-    let figures = site_config(SITE_TEACHER, 0, sixdma_host::scenario_file::DEFAULT_TOML.to_string());
+    let figures = site_config(SITE_TEACHER, 0, sixdma_host::scenario::file::DEFAULT_TOML.to_string());
     let inputs = |c: &TrainConfig| (c.site_draws, c.site_nominal_share, c.presence, c.shared_uav_actor, c.uav_stations);
     assert_eq!(inputs(&cli), inputs(&figures));
     assert_eq!(cli.teacher.episodes_per_round, figures.teacher.episodes_per_round);

@@ -5,8 +5,8 @@ use std::sync::atomic::AtomicBool;
 
 use sixdma_core::blob::{self, AgentKind, Scheme};
 use sixdma_core::scenario::{BeamActor, FINGERPRINT, OBS_BEAM, OBS_UAV, UavActor, UavLayout};
-use sixdma_host::train::hdrl::{Run, TrainConfig};
-use sixdma_host::train::nets::{Ensemble, Head};
+use sixdma_host::learn::hdrl::{Run, TrainConfig};
+use sixdma_host::learn::nets::{Ensemble, Head};
 
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("sixdma-test-{}-{name}", std::process::id()));
@@ -15,7 +15,7 @@ fn tmp(name: &str) -> std::path::PathBuf {
 }
 
 fn small_cfg(episodes: u64) -> TrainConfig {
-    let mut cfg = TrainConfig::paper(Scheme::Proposed, episodes, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let mut cfg = TrainConfig::paper(Scheme::Proposed, episodes, 7, sixdma_host::scenario::file::DEFAULT_TOML.into());
     cfg.batch = 32;
     cfg.checkpoint_every = 1;
     cfg
@@ -23,7 +23,7 @@ fn small_cfg(episodes: u64) -> TrainConfig {
 
 #[test]
 fn td3_learns_pendulum() {
-    let returns = sixdma_host::train::pendulum::train(20_000, 0);
+    let returns = sixdma_host::learn::pendulum::train(20_000, 0);
     let last: Vec<f32> = returns.iter().rev().take(10).cloned().collect();
     let mean = last.iter().sum::<f32>() / last.len() as f32;
     eprintln!("Pendulum: mean return of the last 10 episodes {mean:.1}; first {:.1}", returns[0]);
@@ -61,7 +61,7 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
     let err = Run::resume(&b).err().expect("corrupt checkpoint must be refused");
     assert!(err.contains("corrupt"), "{err}");
     // And the exported blobs load into the core (from run `a`).
-    let files = sixdma_host::train::export::export_run(&a, Scheme::Proposed, UavLayout::Plain).unwrap();
+    let files = sixdma_host::learn::export::export_run(&a, Scheme::Proposed, UavLayout::Plain).unwrap();
     assert_eq!(files.len(), 12);
     for f in &files {
         let bytes = std::fs::read(f).unwrap();
@@ -72,26 +72,32 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
     // a hard constraint, in both numerics, and a baseline row comes beside it.
     for mode in [sixdma_core::controller::InferenceMode::F32, sixdma_core::controller::InferenceMode::Fixed] {
         let scenario = sixdma_core::scenario::Scenario::paper_default();
-        let rows =
-            sixdma_host::eval::evaluate(&a.join("weights"), scenario, 2, 5, mode, mode == sixdma_core::controller::InferenceMode::F32)
-                .unwrap();
+        let rows = sixdma_host::evaluate::episodes::evaluate(
+            &a.join("weights"),
+            scenario,
+            2,
+            5,
+            mode,
+            mode == sixdma_core::controller::InferenceMode::F32,
+        )
+        .unwrap();
         assert_eq!(rows[0].episodes, 2);
         assert!(rows.iter().all(|r| r.hard_violations == 0), "{rows:?}");
     }
     // `eval --draws`: drawn instances, each beside its own optimiser, replayed by seed.
-    let site = sixdma_host::scenario_file::ScenarioFile::default_file();
+    let site = sixdma_host::scenario::file::ScenarioFile::default_file();
     let f32_mode = sixdma_core::controller::InferenceMode::F32;
-    let (rows, summary) = sixdma_host::eval::evaluate_draws(&a.join("weights"), &site, 2, 7, f32_mode).unwrap();
+    let (rows, summary) = sixdma_host::evaluate::draws::evaluate_draws(&a.join("weights"), &site, 2, 7, f32_mode).unwrap();
     assert_eq!(rows.iter().map(|r| r.draw_seed).collect::<Vec<_>>(), [7, 8]);
     assert!(rows.iter().all(|r| r.optimizer.sum_rate_bps_hz > 0.0 && r.learned.hard_violations == 0), "{rows:?}");
     let mean = rows.iter().map(|r| r.fraction_of_optimizer).sum::<f32>() / 2.0;
     assert_eq!(summary.mean_fraction_of_optimizer, mean);
     assert!(summary.worst_fraction_of_optimizer <= mean && summary.p10_fraction_of_optimizer == summary.worst_fraction_of_optimizer);
     assert_ne!(rows[0].tx_power_mw_max, rows[1].tx_power_mw_max, "two draws, two instances");
-    let (again, _) = sixdma_host::eval::evaluate_draws(&a.join("weights"), &site, 2, 7, f32_mode).unwrap();
+    let (again, _) = sixdma_host::evaluate::draws::evaluate_draws(&a.join("weights"), &site, 2, 7, f32_mode).unwrap();
     assert_eq!(again, rows);
     // --plot: one CSV row per draw and the histogram in both formats.
-    let files = sixdma_host::eval::plot_draws(&a.join("draws"), &rows, &summary, "test").unwrap();
+    let files = sixdma_host::evaluate::draws::plot_draws(&a.join("draws"), &rows, &summary, "test").unwrap();
     assert_eq!(files.len(), 3);
     assert!(files.iter().all(|f| std::fs::metadata(f).unwrap().len() > 100), "{files:?}");
     let csv = std::fs::read_to_string(a.join("draws/draws.csv")).unwrap();
@@ -111,8 +117,8 @@ fn inputs(n: usize, seed: u64) -> Vec<f32> {
 fn exported_blobs_match_burn_forward() {
     use burn::prelude::*;
     use burn::tensor::TensorData;
-    use sixdma_host::train::export::{encode_blob, member_words};
-    use sixdma_host::train::nets::EnsembleShape;
+    use sixdma_host::learn::export::{encode_blob, member_words};
+    use sixdma_host::learn::nets::EnsembleShape;
     let device = Device::flex();
     let uav_shape = EnsembleShape { members: 4, inputs: OBS_UAV, hidden1: 64, hidden2: 64, outputs: 4, head: Head::Tanh };
     let beam_shape = EnsembleShape { members: 1, inputs: OBS_BEAM, hidden1: 64, hidden2: 64, outputs: 32, head: Head::Tanh };
@@ -176,7 +182,7 @@ fn exported_blobs_match_burn_forward() {
 #[test]
 fn short_hdrl_run_learns_without_violations() {
     let dir = tmp("hdrl");
-    let cfg = TrainConfig::paper(Scheme::Proposed, 40, 0, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let cfg = TrainConfig::paper(Scheme::Proposed, 40, 0, sixdma_host::scenario::file::DEFAULT_TOML.into());
     let mut run = Run::new(&dir, cfg).unwrap();
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     let rows = &run.rows;
@@ -203,15 +209,16 @@ fn short_hdrl_run_learns_without_violations() {
 fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     use sixdma_core::controller::InferenceMode;
     let dir = tmp("proposed");
-    let cfg = TrainConfig::paper(Scheme::Proposed, 80, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let cfg = TrainConfig::paper(Scheme::Proposed, 80, 7, sixdma_host::scenario::file::DEFAULT_TOML.into());
     let mut run = Run::new(&dir, cfg).unwrap();
     let scenario = run.scenario;
     let gamma_min_db = 10.0 * scenario.limits.sensing_snr_min.log10();
     let score = |run: &Run| {
         run.write_config().unwrap();
         run.checkpoint().unwrap();
-        sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
-        let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 10, 1_000_000, InferenceMode::F32, false).unwrap();
+        sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
+        let rows =
+            sixdma_host::evaluate::episodes::evaluate(&dir.join("weights"), scenario, 10, 1_000_000, InferenceMode::F32, false).unwrap();
         (rows[0].mean_sum_rate_bps_hz, rows[0].mean_sensing_snr_db, rows[0].hard_violations)
     };
     let (rate0, snr0, _) = score(&run);
@@ -243,12 +250,12 @@ fn a_bad_shaping_weight_is_an_error_not_a_poisoned_run() {
 #[test]
 fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     use sixdma_core::controller::InferenceMode;
-    use sixdma_host::train::teacher::TeacherConfig;
+    use sixdma_host::learn::teacher::TeacherConfig;
     let dir = tmp("teacher");
-    let mut cfg = TrainConfig::paper(Scheme::Proposed, 0, 7, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let mut cfg = TrainConfig::paper(Scheme::Proposed, 0, 7, sixdma_host::scenario::file::DEFAULT_TOML.into());
     cfg.teacher = TeacherConfig { rounds: 6, episodes_per_round: 6, fit_steps: 1500, ..TeacherConfig::DEFAULT };
     // The trainer's default method: the structured beam head.
-    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
+    cfg.beam_head = sixdma_host::learn::hdrl::BeamHeadArg::Structured;
     let mut run = Run::new(&dir, cfg).unwrap();
     let scenario = run.scenario;
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
@@ -257,8 +264,8 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     assert_eq!(run.teacher_rows[6].rollout, "polish");
     assert!(run.teacher_rows.iter().any(|r| r.kept));
     assert!(dir.join("teacher.csv").exists());
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
-    let rows = sixdma_host::eval::evaluate(&dir.join("weights"), scenario, 5, 1_000_000, InferenceMode::F32, true).unwrap();
+    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
+    let rows = sixdma_host::evaluate::episodes::evaluate(&dir.join("weights"), scenario, 5, 1_000_000, InferenceMode::F32, true).unwrap();
     let (learned, optimizer) = (&rows[0], rows.iter().find(|r| r.policy == "optimizer").unwrap());
     let fraction = learned.mean_sum_rate_bps_hz / optimizer.mean_sum_rate_bps_hz;
     eprintln!(
@@ -272,8 +279,9 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     assert_eq!(learned.destination_misses, 0);
     // The decomposition's pure rows are the controller and the baseline themselves.
     {
-        use sixdma_host::eval::{Decider, mixed_episode, play_episode};
-        let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+        use sixdma_host::evaluate::decompose::{Decider, mixed_episode};
+        use sixdma_host::evaluate::episodes::play_episode;
+        let set = sixdma_host::evaluate::episodes::load_weights(&dir.join("weights")).unwrap();
         let blobs = set.blobs();
         let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
         let seed = 1_000_003;
@@ -282,8 +290,13 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
         assert_eq!(core.trace_hash(), mixed.trace_hash());
         assert_eq!(core.metrics(), mixed.metrics());
         let teacher = mixed_episode(&ctrl, scenario, seed, (Decider::Optimizer, Decider::Optimizer), Decider::Optimizer, None).unwrap();
-        let baseline =
-            sixdma_host::baselines::run_episode(scenario, Scheme::Proposed, sixdma_host::baselines::Policy::Optimizer, seed).unwrap();
+        let baseline = sixdma_host::reference::baselines::run_episode(
+            scenario,
+            Scheme::Proposed,
+            sixdma_host::reference::baselines::Policy::Optimizer,
+            seed,
+        )
+        .unwrap();
         // The decomposition's optimiser is the teacher's plan (the look-ahead plan of the
         // proposed scheme to the site's stations); the baseline keeps the best of its plans:
         // the same episode when that plan won, never below it otherwise.
@@ -293,7 +306,7 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
         assert!(baseline.mean_sum_rate_bps_hz >= teacher.metrics().mean_sum_rate_bps_hz(), "{baseline:?}");
     }
     {
-        let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+        let set = sixdma_host::evaluate::episodes::load_weights(&dir.join("weights")).unwrap();
         let blobs = set.blobs();
         let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
         assert_eq!(ctrl.beam_head(), sixdma_core::beam_head::BeamHead::Structured);
@@ -309,17 +322,17 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
 #[test]
 fn direct_head_teacher_run_polishes_and_exports_beams() {
     use sixdma_core::controller::InferenceMode;
-    use sixdma_host::train::teacher::TeacherConfig;
+    use sixdma_host::learn::teacher::TeacherConfig;
     let dir = tmp("teacher-direct");
-    let mut cfg = TrainConfig::paper(Scheme::Proposed, 0, 3, sixdma_host::scenario_file::DEFAULT_TOML.into());
+    let mut cfg = TrainConfig::paper(Scheme::Proposed, 0, 3, sixdma_host::scenario::file::DEFAULT_TOML.into());
     cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 50, polish_steps: 20, ..TeacherConfig::DEFAULT };
-    assert_eq!(cfg.beam_head, sixdma_host::train::hdrl::BeamHeadArg::Direct);
+    assert_eq!(cfg.beam_head, sixdma_host::learn::hdrl::BeamHeadArg::Direct);
     let mut run = Run::new(&dir, cfg).unwrap();
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     assert_eq!(run.teacher_rows.len(), 2);
     assert_eq!(run.teacher_rows[1].rollout, "polish");
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
-    let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
+    let set = sixdma_host::evaluate::episodes::load_weights(&dir.join("weights")).unwrap();
     let blobs = set.blobs();
     let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
     assert_eq!(ctrl.beam_head(), sixdma_core::beam_head::BeamHead::Direct);
@@ -333,11 +346,11 @@ fn direct_head_teacher_run_polishes_and_exports_beams() {
 fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
     use sixdma_core::controller::{Controller, InferenceMode};
     use sixdma_core::scenario::{ACT_UAV, FINGERPRINT_NEIGHBOURS, UAVS};
-    use sixdma_host::train::teacher::TeacherConfig;
+    use sixdma_host::learn::teacher::TeacherConfig;
     let cfg = || {
         let mut cfg = small_cfg(1);
         cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 60, polish_steps: 0, ..TeacherConfig::DEFAULT };
-        cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
+        cfg.beam_head = sixdma_host::learn::hdrl::BeamHeadArg::Structured;
         cfg.uav_neighbours = true;
         cfg
     };
@@ -347,11 +360,11 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
     for name in ["neighbours-a", "neighbours-b"] {
         let dir = tmp(name);
         let mut run = Run::new(&dir, cfg()).unwrap();
-        assert_eq!(run.layer2.obs_dim, sixdma_host::train::hdrl::l2_obs(UavLayout::Neighbours));
+        assert_eq!(run.layer2.obs_dim, sixdma_host::learn::hdrl::l2_obs(UavLayout::Neighbours));
         run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
         let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
         assert!(config.contains("\"uav_neighbours\": true") || config.contains("\"uav_neighbours\":true"), "{config}");
-        sixdma_host::train::export::export_run(&dir, Scheme::Proposed, UavLayout::Neighbours).unwrap();
+        sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Neighbours).unwrap();
         runs.push((dir, run));
     }
     let (a, b) = (&runs[0], &runs[1]);
@@ -370,7 +383,7 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
     let again = Run::resume(&a.0).unwrap();
     assert_eq!(again.cfg.uav_layout(), UavLayout::Neighbours);
     // Every blob names layout 3; the core runs them on it, as the trainer's actors do.
-    let set = sixdma_host::eval::load_weights(&a.0.join("weights")).unwrap();
+    let set = sixdma_host::evaluate::episodes::load_weights(&a.0.join("weights")).unwrap();
     let blobs = set.blobs();
     for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {
         assert_eq!(blob::decode(bytes).unwrap().fingerprint, FINGERPRINT_NEIGHBOURS);
@@ -379,7 +392,7 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
     assert_eq!(ctrl.uav_layout(), UavLayout::Neighbours);
     let mut env = sixdma_core::env::Env::new(a.1.scenario, Scheme::Proposed).unwrap();
     env.reset(1_000_000);
-    let joint = a.1.layer2.act(&sixdma_host::train::hdrl::joint_obs(&env, UavLayout::Neighbours));
+    let joint = a.1.layer2.act(&sixdma_host::learn::hdrl::joint_obs(&env, UavLayout::Neighbours));
     let obs = env.observe();
     for m in 0..UAVS {
         let core = ctrl.infer_uav_in(m, &obs).action;
@@ -403,11 +416,11 @@ fn layout_run(
     on: impl FnOnce(&mut TrainConfig),
 ) -> (std::path::PathBuf, Run, TrainConfig, firmware_sim::weights::WeightSet) {
     use sixdma_core::controller::{Controller, InferenceMode};
-    use sixdma_host::train::teacher::TeacherConfig;
+    use sixdma_host::learn::teacher::TeacherConfig;
     let mut cfg = small_cfg(1);
     cfg.episodes = 0;
     cfg.teacher = TeacherConfig { rounds: 1, episodes_per_round: 1, fit_steps: 60, polish_steps: 0, ..TeacherConfig::DEFAULT };
-    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Structured;
+    cfg.beam_head = sixdma_host::learn::hdrl::BeamHeadArg::Structured;
     on(&mut cfg);
     assert_eq!(cfg.uav_layout(), layout);
     let dir = tmp(name);
@@ -415,8 +428,8 @@ fn layout_run(
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
     assert!(config.contains(&format!("\"{key}\": true")) || config.contains(&format!("\"{key}\":true")), "{config}");
-    sixdma_host::train::export::export_run(&dir, Scheme::Proposed, layout).unwrap();
-    let set = sixdma_host::eval::load_weights(&dir.join("weights")).unwrap();
+    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, layout).unwrap();
+    let set = sixdma_host::evaluate::episodes::load_weights(&dir.join("weights")).unwrap();
     let blobs = set.blobs();
     for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {
         assert_eq!(blob::decode(bytes).unwrap().fingerprint, layout.fingerprint());
@@ -442,7 +455,7 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
     };
     let mut env = sixdma_core::env::Env::new(scenario, Scheme::Proposed).unwrap();
     env.reset(1_000_000);
-    let joint_obs = sixdma_host::train::hdrl::joint_obs(&env, UavLayout::Station);
+    let joint_obs = sixdma_host::learn::hdrl::joint_obs(&env, UavLayout::Station);
     let joint = run.layer2.act(&joint_obs);
     let mut obs = env.observe();
     sixdma_core::slot::write_layout_4(&scenario, &mut obs);
@@ -453,7 +466,7 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
         }
     }
     // The beam actor too, on o_beam at P_max: the beams of the trainer's head parameters.
-    let trainer_beam = sixdma_host::train::hdrl::layer2_action(&joint, &joint_obs).beam;
+    let trainer_beam = sixdma_host::learn::hdrl::layer2_action(&joint, &joint_obs).beam;
     for (c, t) in ctrl.infer_beam(&obs.beam).action.iter().zip(trainer_beam.iter()) {
         assert!((c - t).abs() < 1e-4, "beams: core {c} vs trainer {t}");
     }
@@ -462,7 +475,8 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
     // guard is idle, so that it holds some.
     {
         use sixdma_core::scenario::Scenario;
-        use sixdma_host::eval::{Decider, mixed_episode, play_episode};
+        use sixdma_host::evaluate::decompose::{Decider, mixed_episode};
+        use sixdma_host::evaluate::episodes::play_episode;
         let seed = 1_000_001;
         // (records' 6DMA poses and whether each was a hold) of one episode on `s`.
         // With `plan`, the mission's pose plan, as play_episode's controller has it.
@@ -535,17 +549,17 @@ fn correlation_run_exports_layout_5_and_the_core_beams_match_the_trainer() {
     let ctrl = Controller::load(&blobs, InferenceMode::F32).unwrap();
     let mut env = sixdma_core::env::Env::new(run.scenario, Scheme::Proposed).unwrap();
     env.reset(1_000_000);
-    let joint_obs = sixdma_host::train::hdrl::joint_obs(&env, UavLayout::Correlation);
-    assert_eq!(joint_obs.len(), sixdma_host::train::hdrl::l2_obs(UavLayout::Correlation));
+    let joint_obs = sixdma_host::learn::hdrl::joint_obs(&env, UavLayout::Correlation);
+    assert_eq!(joint_obs.len(), sixdma_host::learn::hdrl::l2_obs(UavLayout::Correlation));
     let joint = run.layer2.act(&joint_obs);
-    let trainer_beam = sixdma_host::train::hdrl::layer2_action(&joint, &joint_obs).beam;
+    let trainer_beam = sixdma_host::learn::hdrl::layer2_action(&joint, &joint_obs).beam;
     let obs = env.observe();
     let core_beam = ctrl.infer_beam(&obs.beam).action;
     for (c, t) in core_beam.iter().zip(trainer_beam.iter()) {
         assert!((c - t).abs() < 1e-4, "beams: core {c} vs trainer {t}");
     }
     let _ = std::fs::remove_dir_all(&dir);
-    cfg.beam_head = sixdma_host::train::hdrl::BeamHeadArg::Direct;
+    cfg.beam_head = sixdma_host::learn::hdrl::BeamHeadArg::Direct;
     let err = Run::new(&tmp("correlation-direct"), cfg).err().expect("refused");
     assert!(err.contains("--beam-correlation"), "{err}");
     let _ = std::fs::remove_dir_all(tmp("correlation-direct"));

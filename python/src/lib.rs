@@ -1,6 +1,6 @@
 //! `sixdma._core`: the 6DMA-ISAC core for Python. The Python package (`sixdma/`) wraps it in
 //! PettingZoo / Gymnasium classes; everything that computes is here, in the core's own code:
-//! `Env::act_sixdma` / `Env::step` for the MDP, `sixdma_host::{state, beams}` for the
+//! `Env::act_sixdma` / `Env::step` for the MDP, `sixdma_host::slot::{state, beams}` for the
 //! calculators, `sim::run_slot` for the flashed controller.
 //!
 //! The hot path moves flat `float32` / `float64` buffers (the buffer protocol, no per-element
@@ -21,7 +21,7 @@ use sixdma_core::sim::{run_slot, RunSummary, SlotRecord, TraceWriter};
 use sixdma_core::env::{Env, EnvError, EpisodeMetrics, Layer2Action, SixDmaOutcome, SlotOutcome, CSI_REFERENCE_DISTANCE_M};
 use sixdma_core::scenario::{Scenario, ACT_BEAM, ACT_SIXDMA, ACT_UAV, ANTENNAS, OBS_BEAM, OBS_SIXDMA, OBS_UAV, TARGETS, UAVS};
 use sixdma_core::Vec3;
-use sixdma_host::scenario_file::{self, ScenarioFile};
+use sixdma_host::scenario::file::{self, ScenarioFile};
 
 /// All actions of one slot: `uav_0 … uav_{M-1}`, `beam`, `sixdma`.
 const ACT_TOTAL: usize = UAVS * ACT_UAV + ACT_BEAM + ACT_SIXDMA;
@@ -344,7 +344,7 @@ fn site_from(kind: &str, file: Option<ScenarioFile>) -> Result<ScenarioFile, Str
 /// The environment of `seed`'s episode: on a site, the instance drawn with that seed.
 fn env_for(site: &Option<ScenarioFile>, env: &Env, seed: u64) -> Result<Option<Env>, String> {
     let Some(site) = site else { return Ok(None) };
-    let scenario = sixdma_host::site::draw(site, seed)?.instance.to_scenario()?;
+    let scenario = sixdma_host::scenario::site::draw(site, seed)?.instance.to_scenario()?;
     Env::new(scenario, env.scheme()).map(Some).map_err(|e| format!("invalid scenario: {e}"))
 }
 
@@ -574,14 +574,14 @@ impl CoreVecEnv {
 /// `sixdma channel` on JSON text: the report as JSON text (the CLI's output).
 #[pyfunction]
 fn channel_json(text: &str) -> PyResult<String> {
-    let report = sixdma_host::state::channel_command(text).map_err(py_err)?;
+    let report = sixdma_host::slot::state::channel_command(text).map_err(py_err)?;
     serde_json::to_string(&report).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
 /// `sixdma beams` on JSON text: the report as JSON text (the CLI's output).
 #[pyfunction]
 fn beams_json(py: Python<'_>, text: &str) -> PyResult<String> {
-    let report = py.detach(|| sixdma_host::beams::beams_command(text)).map_err(py_err)?;
+    let report = py.detach(|| sixdma_host::slot::beams::beams_command(text)).map_err(py_err)?;
     serde_json::to_string(&report).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 

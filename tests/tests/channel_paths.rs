@@ -11,7 +11,7 @@ fn calculator_and_controller_paths_agree_bit_for_bit() {
         let mut state: serde_json::Value = serde_json::from_str(&text).unwrap();
         state["surface"]["rotation_deg"] = serde_json::json!(rot);
         state["uavs"][0][0] = serde_json::json!(60.0 + 13.0 * k as f64);
-        let report = sixdma_host::state::channel_command(&state.to_string()).unwrap();
+        let report = sixdma_host::slot::state::channel_command(&state.to_string()).unwrap();
 
         let f = |v: &serde_json::Value| v.as_f64().unwrap() as f32;
         let v3 = |v: &serde_json::Value| Vec3::new(f(&v[0]), f(&v[1]), f(&v[2]));

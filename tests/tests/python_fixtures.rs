@@ -34,7 +34,7 @@ const CASES: &[(&str, Scheme, u64, u64)] = &[
 ];
 
 fn run(scheme: Scheme, seed: u64, action_seed: u64) -> (u64, Vec<f64>, u32) {
-    let (_, scenario) = sixdma_host::scenario_file::load(None).expect("shipped scenario");
+    let (_, scenario) = sixdma_host::scenario::file::load(None).expect("shipped scenario");
     let mut env = Env::new(scenario, scheme).expect("valid scenario");
     env.reset(seed);
     let mut rng = SplitMix64::new(action_seed);
@@ -121,11 +121,11 @@ fn check_or_bless(name: &str, text: &str) {
 fn python_calculator_fixtures_match_the_cli() {
     let example =
         |name: &str| std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name)).unwrap();
-    let channel = sixdma_host::state::channel_command(&example("state.json")).unwrap();
+    let channel = sixdma_host::slot::state::channel_command(&example("state.json")).unwrap();
     // Printed as `sixdma channel` prints it (main.rs: serde_json::to_string_pretty).
     check_or_bless("channel-state.json", &serde_json::to_string_pretty(&channel).unwrap());
-    let beams = sixdma_host::beams::beams_command(&example("beams-state.json")).unwrap();
+    let beams = sixdma_host::slot::beams::beams_command(&example("beams-state.json")).unwrap();
     // solve_ms is a wall time: pinned as 0.
-    let beams = sixdma_host::beams::BeamsReport { solve_ms: 0.0, ..beams };
+    let beams = sixdma_host::slot::beams::BeamsReport { solve_ms: 0.0, ..beams };
     check_or_bless("beams-beams-state.json", &serde_json::to_string_pretty(&beams).unwrap());
 }

@@ -13,7 +13,6 @@
 //! A job id encodes everything that decides its result beside the base scenario, which
 //! `DIR/plan.json` holds: one output folder per scenario.
 
-pub mod plots;
 pub mod render;
 
 use std::path::{Path, PathBuf};
@@ -28,13 +27,13 @@ use sixdma_core::env::Env;
 use sixdma_core::mlp::Numeric;
 use sixdma_core::scenario::{Scenario, UAVS};
 
-use crate::baselines::{Policy, run_episode_observed};
-use crate::eval::{EpisodeEval, EvalRow, load_weights, play_episode};
-use crate::perception::InputErrors;
-use crate::scenario_file::{DEFAULT_TOML, ScenarioFile};
-use crate::state::PatternJson;
-use crate::train::hdrl::{BeamHeadArg, Run, TrainConfig, parse_scheme, scheme_name, write_atomic};
-use crate::train::teacher::TeacherConfig;
+use crate::evaluate::episodes::{EpisodeEval, EvalRow, load_weights, play_episode};
+use crate::learn::hdrl::{BeamHeadArg, Run, TrainConfig, parse_scheme, scheme_name, write_atomic};
+use crate::learn::teacher::TeacherConfig;
+use crate::reference::baselines::{Policy, run_episode_observed};
+use crate::scenario::file::{DEFAULT_TOML, ScenarioFile};
+use crate::scenario::perception::InputErrors;
+use crate::slot::state::PatternJson;
 
 /// First evaluation seed (training uses `1 000 003·seed + e`, far below it).
 pub const EVAL_SEED: u64 = 1_000_000;
@@ -341,7 +340,7 @@ fn blobs_of(default: GridPoint, method: Method, site: bool) -> Job {
 /// that ships.
 pub const SITE_TEACHER: Method = Method::Teacher {
     rounds: TeacherConfig::DEFAULT.rounds,
-    episodes: crate::train::hdrl::MAIN_JOB_TEACHER_EPISODES,
+    episodes: crate::learn::hdrl::MAIN_JOB_TEACHER_EPISODES,
     fit_steps: TeacherConfig::DEFAULT.fit_steps,
 };
 
@@ -814,8 +813,13 @@ fn train_job(
 ) -> Result<String, String> {
     let dir = run_dir(out, id);
     train_into(id, &dir, scheme, method, method.config(scheme, seed, point.scenario_toml(base)?), stop)?;
-    let per_episode =
-        crate::eval::evaluate_episodes(&dir.join("weights"), point.scenario(base)?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
+    let per_episode = crate::evaluate::episodes::evaluate_episodes(
+        &dir.join("weights"),
+        point.scenario(base)?,
+        eval_episodes,
+        EVAL_SEED,
+        InferenceMode::F32,
+    )?;
     let eval = EvalOutput::learned(id, scheme, method, point, seed, per_episode);
     write_json(&job_dir(out, id).join("eval.json"), &eval)?;
     Ok(format!("trained and evaluated (mean sum rate {:.4} bit/s/Hz)", eval.mean_sum_rate_bps_hz()))
@@ -857,7 +861,7 @@ fn train_into(id: &str, dir: &Path, scheme: Scheme, method: Method, config: Trai
                 e
             }
         })?;
-        crate::train::export::export_run(dir, scheme, config.uav_layout())?;
+        crate::learn::export::export_run(dir, scheme, config.uav_layout())?;
         // The weights, metrics.csv and teacher.csv are all the figures need; a finished
         // checkpoint (about 100 MB, mostly replay buffer) would only fill the disk.
         write_json(&trained_path, &Trained { config: config.clone() })?;
@@ -878,7 +882,7 @@ fn baseline_job(
     point: GridPoint,
     eval_episodes: u32,
 ) -> Result<String, String> {
-    let per_episode = crate::eval::baseline_episodes(*scenario, scheme, policy, eval_episodes, EVAL_SEED, InputErrors::NONE)?;
+    let per_episode = crate::evaluate::episodes::baseline_episodes(*scenario, scheme, policy, eval_episodes, EVAL_SEED, InputErrors::NONE)?;
     let eval = EvalOutput::baseline(id, policy, scheme, point, per_episode);
     write_json(&job_dir(out, id).join("eval.json"), &eval)?;
     Ok(format!("evaluated (mean sum rate {:.4} bit/s/Hz)", eval.mean_sum_rate_bps_hz()))
@@ -1017,8 +1021,13 @@ fn one_controller_job(id: &str, out: &Path, config: &PlanConfig, dep: Job, eval_
     };
     let mut points = Vec::new();
     for point in config.p_points()? {
-        let per_episode =
-            crate::eval::evaluate_episodes(&weights, point.scenario(config.base_toml())?, eval_episodes, EVAL_SEED, InferenceMode::F32)?;
+        let per_episode = crate::evaluate::episodes::evaluate_episodes(
+            &weights,
+            point.scenario(config.base_toml())?,
+            eval_episodes,
+            EVAL_SEED,
+            InferenceMode::F32,
+        )?;
         let mut e = EvalOutput::learned(id, scheme, method, point, seed, per_episode);
         e.method = ONE_CONTROLLER.into();
         points.push(e);
@@ -1033,7 +1042,7 @@ fn one_controller_job(id: &str, out: &Path, config: &PlanConfig, dep: Job, eval_
 pub struct DrawsOutput {
     pub id: String,
     pub weights: String,
-    pub summary: crate::eval::DrawsSummary,
+    pub summary: crate::evaluate::draws::DrawsSummary,
 }
 
 fn draws_job(id: &str, out: &Path, base: &str, dep: Job, draws: u32) -> Result<String, String> {
@@ -1041,8 +1050,8 @@ fn draws_job(id: &str, out: &Path, base: &str, dep: Job, draws: u32) -> Result<S
     let site = ScenarioFile::parse(base)?;
     let dir = job_dir(out, id);
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let (rows, summary) = crate::eval::evaluate_draws(&weights, &site, draws, DRAW_SEED, InferenceMode::F32)?;
-    crate::eval::plot_draws(&dir, &rows, &summary, &dep.id())?;
+    let (rows, summary) = crate::evaluate::draws::evaluate_draws(&weights, &site, draws, DRAW_SEED, InferenceMode::F32)?;
+    crate::evaluate::draws::plot_draws(&dir, &rows, &summary, &dep.id())?;
     let line =
         format!("{draws} draws: mean fraction {:.3}, worst {:.3}", summary.mean_fraction_of_optimizer, summary.worst_fraction_of_optimizer);
     write_json(&dir.join("draws.json"), &DrawsOutput { id: id.into(), weights: dep.id(), summary })?;
@@ -1054,7 +1063,15 @@ fn errors_job(id: &str, out: &Path, scenario: Scenario, dep: Job, eval_episodes:
     let mut levels = Vec::new();
     for (csi_error_db, position_error_m) in ERROR_LEVELS {
         let errors = InputErrors { csi_error_db, position_error_m, seed: ERROR_SEED };
-        let rows = crate::eval::evaluate_with_errors(&weights, scenario, eval_episodes, EVAL_SEED, InferenceMode::F32, true, errors)?;
+        let rows = crate::evaluate::episodes::evaluate_with_errors(
+            &weights,
+            scenario,
+            eval_episodes,
+            EVAL_SEED,
+            InferenceMode::F32,
+            true,
+            errors,
+        )?;
         levels.push(ErrorLevel { csi_error_db, position_error_m, rows });
     }
     write_json(

@@ -9,9 +9,9 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use sixdma_core::blob::Scheme;
 
-use super::plots::{self, MarkerShape, Pt, Spread, XyPlot, color_of};
 use super::*;
-use crate::train::hdrl::EpisodeRow;
+use crate::learn::hdrl::EpisodeRow;
+use crate::plots::{self, MarkerShape, Pt, Spread, XyPlot, color_of};
 
 /// `convergence.csv`: every training episode of the default-point runs (long format).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -214,7 +214,7 @@ struct Inputs {
     /// Reward-learning runs' episodes.
     metrics: BTreeMap<String, Vec<EpisodeRow>>,
     /// Teacher runs' rounds.
-    rounds: BTreeMap<String, Vec<crate::train::teacher::RoundRow>>,
+    rounds: BTreeMap<String, Vec<crate::learn::teacher::RoundRow>>,
     latency: LatencyOutput,
     trajectory: TrajectoryOutput,
     errors: ErrorsOutput,
@@ -1422,7 +1422,7 @@ fn results_md(
     let (mut feasible, mut infeasible) = (Vec::new(), Vec::new());
     for point in cfg.p_points()? {
         let p = point.p_max_mw;
-        let r = crate::feasibility::check(&point.scenario(cfg.base_toml())?)?;
+        let r = crate::scenario::feasibility::check(&point.scenario(cfg.base_toml())?)?;
         if r.feasible {
             feasible.push(p.to_string())
         } else {
@@ -1609,7 +1609,7 @@ fn bound_section<'a>(base_toml: &str, eval_episodes: u32, rows: impl Iterator<It
             let scheme = Scheme::parse(name).ok_or_else(|| format!("unknown scheme `{name}`"))?;
             let mut total = 0.0f64;
             for e in 0..eval_episodes.max(1) as u64 {
-                total += crate::bound::episode_bound(&scenario, scheme, EVAL_SEED + e)?.upper_bound_sum_rate_bps_hz as f64;
+                total += crate::reference::bound::episode_bound(&scenario, scheme, EVAL_SEED + e)?.upper_bound_sum_rate_bps_hz as f64;
             }
             let bound = total / eval_episodes.max(1) as f64;
             if name == "proposed" {

@@ -114,8 +114,8 @@ pub fn head_label(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::baselines::{BaselinePolicy, Policy};
-    use crate::train::layout::joint_obs;
+    use crate::learn::layout::joint_obs;
+    use crate::reference::baselines::{BaselinePolicy, Policy};
     use sixdma_core::blob::Scheme;
     use sixdma_core::scenario::Scenario;
 
@@ -134,7 +134,7 @@ mod tests {
             }
             let a = teacher.layer2_action(&env).unwrap();
             let obs = joint_obs(&env, sixdma_core::scenario::UavLayout::Plain);
-            let obs_beam = crate::train::layout::beam_observation(&obs);
+            let obs_beam = crate::learn::layout::beam_observation(&obs);
             let (hu, ht) = env.channels();
             let label = head_label(&env, &obs_beam, &a.beam, None);
             let (r, met) = head_outcome(&env, &obs_beam, &hu, &ht, &label);

@@ -10,11 +10,11 @@
 use rand_core::RngCore;
 use sixdma_core::rng::SplitMix64;
 
-use crate::scenario_file::ScenarioFile;
+use crate::scenario::file::ScenarioFile;
 
-// The `[distribution]` table's types are the file's schema (crate::scenario_file); their
+// The `[distribution]` table's types are the file's schema (crate::scenario::file); their
 // validation and the draws are here.
-pub use crate::scenario_file::{DistributionSection, MissionsDistribution, TargetZone};
+pub use crate::scenario::file::{DistributionSection, MissionsDistribution, TargetZone};
 
 /// Tries before a draw gives up (a valid distribution needs a handful; the shipped one, a few).
 const DRAW_TRIES: u32 = 1_000;
@@ -237,7 +237,7 @@ pub fn draw(site: &ScenarioFile, seed: u64) -> Result<Draw, String> {
         let Some(instance) = dist.candidate(site, &mut rng) else { continue };
         let Ok(scenario) = instance.to_scenario() else { continue };
         // Redrawn when no beams meet Γ_min from the rest pose at the drawn P_max.
-        if crate::feasibility::check(&scenario).is_ok_and(|r| r.feasible) {
+        if crate::scenario::feasibility::check(&scenario).is_ok_and(|r| r.feasible) {
             return Ok(Draw { seed, instance, redraws });
         }
     }

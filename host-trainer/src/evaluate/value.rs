@@ -22,7 +22,7 @@ pub struct SixDmaValue {
 /// [`SixDmaValue`] over `episodes` episodes from seed `first_seed` (`sixdma baseline --policy
 /// optimizer --scheme S --episodes N --seed first_seed`, each scheme).
 pub fn sixdma_value(s: &Scenario, episodes: u32, first_seed: u64) -> Result<SixDmaValue, String> {
-    use crate::baselines::{Policy, mean_sum_rate_bps_hz};
+    use crate::reference::baselines::{Policy, mean_sum_rate_bps_hz};
     use sixdma_core::blob::Scheme;
     let schemes = [Scheme::Fpa, Scheme::RotationOnly, Scheme::CircularOnly, Scheme::Proposed];
     let mut rates = Vec::new();
@@ -59,13 +59,13 @@ pub struct ValuePoint {
 /// of the rest normal's tilt and the targets' angular spread, from scenario file `file`;
 /// points that are no valid scenario are NaN.
 pub fn value_map(
-    file: &crate::scenario_file::ScenarioFile,
+    file: &crate::scenario::file::ScenarioFile,
     tilts_deg: &[f64],
     spreads: &[f64],
     episodes: u32,
     first_seed: u64,
 ) -> Result<Vec<ValuePoint>, String> {
-    use crate::baselines::{Policy, mean_sum_rate_bps_hz};
+    use crate::reference::baselines::{Policy, mean_sum_rate_bps_hz};
     use sixdma_core::blob::Scheme;
     let mast = file.surface.rod_pivot_m;
     let mut out = Vec::new();

@@ -8,7 +8,7 @@ use sixdma_core::scenario::{ANTENNAS, RewardWeights, Scenario, TARGETS, UAVS};
 use sixdma_core::{Pose, Vec3};
 
 /// The shipped default scenario (`scenarios/default.toml`), compiled in.
-pub const DEFAULT_TOML: &str = include_str!("../../scenarios/default.toml");
+pub const DEFAULT_TOML: &str = include_str!("../../../scenarios/default.toml");
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -41,7 +41,7 @@ pub struct RadioSection {
     pub noise_comm_dbm: f64,
     pub noise_sense_dbm: f64,
     pub tx_power_mw_max: f64,
-    pub element_pattern: crate::state::PatternJson,
+    pub element_pattern: crate::slot::state::PatternJson,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -166,8 +166,8 @@ impl ScenarioFile {
         let rest_rad = s.rest_rotation_deg.map(|d| (d as f32).to_radians());
         let elements: [Vec3; ANTENNAS] = points(&s.elements_local_m, "surface.elements_local_m")?;
         let pattern = match self.radio.element_pattern {
-            crate::state::PatternJson::Isotropic => ElementPattern::Isotropic,
-            crate::state::PatternJson::ThreeGpp => ElementPattern::ThreeGpp,
+            crate::slot::state::PatternJson::Isotropic => ElementPattern::Isotropic,
+            crate::slot::state::PatternJson::ThreeGpp => ElementPattern::ThreeGpp,
         };
         let wavelength_m = self.radio.wavelength_m as f32;
         let scenario = Scenario {

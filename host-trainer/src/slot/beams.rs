@@ -25,7 +25,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 use sixdma_core::channel::{C32, Complex};
 
-use crate::state::{self, ChannelReport, Geometry};
+use crate::slot::state::{self, ChannelReport, Geometry};
 
 /// Complex double, the optimiser's working type.
 pub type C64 = Complex<f64>;

@@ -129,7 +129,7 @@ pub struct TrainConfig {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub site_nominal_pmax: bool,
     /// Every episode also draws which UAVs are in the system when (issue 23,
-    /// `crate::presence::draw_windows`). Written only when on.
+    /// `crate::reference::presence::draw_windows`). Written only when on.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub presence: bool,
     /// The scenario as resolved (TOML text), so a run folder is self-contained.
@@ -399,7 +399,7 @@ pub struct Run {
 
 impl Run {
     pub fn new(dir: &Path, cfg: TrainConfig) -> Result<Self, String> {
-        let file = crate::scenario_file::ScenarioFile::parse(&cfg.scenario_toml)?;
+        let file = crate::scenario::file::ScenarioFile::parse(&cfg.scenario_toml)?;
         let scenario = file.to_scenario()?;
         if cfg.site_nominal_share != 0.0 && !cfg.site_draws {
             return Err("site_nominal_share needs site draws (`--site`)".into());

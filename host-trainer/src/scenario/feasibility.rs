@@ -7,8 +7,8 @@ use sixdma_core::scenario::{Scenario, UAVS};
 use sixdma_core::shield::mrt_beams;
 use sixdma_core::{C32, Pose, Vec3};
 
-use crate::beams;
-use crate::state::{Geometry, evaluate};
+use crate::slot::beams;
+use crate::slot::state::{Geometry, evaluate};
 
 /// Channels of a scenario for a pose and UAV positions.
 pub fn scenario_geometry(s: &Scenario, pose: &Pose, uavs_m: &[Vec3]) -> Result<Geometry, String> {

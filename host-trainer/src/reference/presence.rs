@@ -8,8 +8,8 @@ use sixdma_core::presence::ActiveUavs;
 use sixdma_core::scenario::{ANTENNAS, Scenario, TARGETS, UAVS};
 use sixdma_core::{C32, Vec3};
 
-use crate::feasibility::scenario_geometry;
-use crate::state::Geometry;
+use crate::scenario::feasibility::scenario_geometry;
+use crate::slot::state::Geometry;
 
 /// The present UAVs' positions, in index order.
 pub fn present_positions(uav_m: &[Vec3; UAVS], active: ActiveUavs) -> Vec<Vec3> {

@@ -35,7 +35,7 @@ use sixdma_core::scenario::*;
 
 use super::layout::{beam_observation, head_of, joint_obs, l2_act, l2_obs, layer2_action};
 use super::td3::MultiTd3;
-use crate::baselines::{BaselinePolicy, Policy};
+use crate::reference::baselines::{BaselinePolicy, Policy};
 use sixdma_core::beam_head::BeamHead;
 use sixdma_core::pose_plan::PosePlan;
 use sixdma_core::scenario::UavLayout;
@@ -260,20 +260,20 @@ pub const SITE_VALIDATION_EPISODES: u64 = 20;
 
 /// Where the teacher phase's episodes come from: one fixed scenario, or a site whose every
 /// episode (rollout or validation) is the instance drawn with the episode's own seed
-/// ([`crate::site::draw`]). Training rollouts (`teacher_episode_seed`, from 2^40) and
+/// ([`crate::scenario::site::draw`]). Training rollouts (`teacher_episode_seed`, from 2^40) and
 /// validation (2 000 000 …) draw with seeds that `sixdma eval --draws` (7 000 000 … by
 /// default) does not use.
 #[derive(Clone, Debug)]
 pub struct Missions {
     nominal: Scenario,
-    site: Option<crate::scenario_file::ScenarioFile>,
+    site: Option<crate::scenario::file::ScenarioFile>,
     /// Share of a site's episodes that play the nominal instance instead of a draw, chosen
     /// per episode seed ([`nominal_episode`]); 0 without a site.
     nominal_share: f32,
     /// The P_max range (mW) the nominal episodes draw theirs from ([`Missions::with_nominal_pmax`]),
     /// reachable Γ_min or not; `None`: they play the nominal P_max.
     nominal_pmax_mw: Option<[f64; 2]>,
-    /// Every episode also draws which UAVs are in the system when ([`crate::presence::draw_windows`]).
+    /// Every episode also draws which UAVs are in the system when ([`crate::reference::presence::draw_windows`]).
     presence: bool,
     /// The validation episodes' seeds and instances, drawn once: every round plays them.
     validation: Vec<(u64, Scenario)>,
@@ -294,7 +294,7 @@ impl Missions {
     }
     /// Every episode plays its seed's draw of `site` (which must have a `[distribution]`).
     /// A share `nominal_share` of them (chosen by seed) plays the nominal instance instead.
-    pub fn site(site: crate::scenario_file::ScenarioFile, nominal_share: f32) -> Result<Self, String> {
+    pub fn site(site: crate::scenario::file::ScenarioFile, nominal_share: f32) -> Result<Self, String> {
         if site.distribution.is_none() {
             return Err("site_draws needs a scenario with a `[distribution]` table (`sixdma train --site` takes a site file)".into());
         }
@@ -345,9 +345,9 @@ impl Missions {
                 }
                 None => self.nominal,
             },
-            Some(site) => crate::site::draw(site, seed)?.instance.to_scenario()?,
+            Some(site) => crate::scenario::site::draw(site, seed)?.instance.to_scenario()?,
         };
-        Ok(if self.presence { crate::presence::draw_windows(&s, seed) } else { s })
+        Ok(if self.presence { crate::reference::presence::draw_windows(&s, seed) } else { s })
     }
     /// The validation episodes: (environment seed, instance).
     pub fn validation(&self) -> &[(u64, Scenario)] {
@@ -413,7 +413,7 @@ fn validate(
 fn validation_ceiling(missions: &Missions, scheme: Scheme) -> Result<f32, String> {
     let mut total = 0.0f32;
     for &(seed, scenario) in missions.validation() {
-        total += crate::baselines::mean_sum_rate_bps_hz(scenario, scheme, Policy::Optimizer, seed, 1)?;
+        total += crate::reference::baselines::mean_sum_rate_bps_hz(scenario, scheme, Policy::Optimizer, seed, 1)?;
     }
     Ok(total / missions.validation().len().max(1) as f32)
 }
@@ -817,7 +817,7 @@ mod tests {
     /// flag, or for a controller that is not a site controller, there is no plan.
     #[test]
     fn a_site_rollout_follows_the_pose_plan() {
-        let s = crate::scenario_file::ScenarioFile::default_file().to_scenario().unwrap();
+        let s = crate::scenario::file::ScenarioFile::default_file().to_scenario().unwrap();
         let scheme = Scheme::Proposed;
         assert!(rollout_plan(false, &s, scheme, UavLayout::Station, BeamHead::Structured).is_none());
         assert!(rollout_plan(true, &s, scheme, UavLayout::Plain, BeamHead::Structured).is_none());

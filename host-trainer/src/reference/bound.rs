@@ -139,7 +139,8 @@ pub fn bounds(s: &Scenario, scheme: Scheme, episodes: u64, first_seed: u64, with
         .map(|seed| {
             let mut b = episode_bound(s, scheme, seed)?;
             if with_optimizer {
-                let r = crate::baselines::run_episode(*s, scheme, crate::baselines::Policy::Optimizer, seed)?.mean_sum_rate_bps_hz;
+                let r = crate::reference::baselines::run_episode(*s, scheme, crate::reference::baselines::Policy::Optimizer, seed)?
+                    .mean_sum_rate_bps_hz;
                 b.optimizer_sum_rate_bps_hz = Some(r);
                 b.optimizer_over_bound = Some(r / b.upper_bound_sum_rate_bps_hz);
             }

@@ -89,7 +89,7 @@ fn identity() -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::nets::{tensor2, to_vec};
+    use crate::learn::nets::{tensor2, to_vec};
     use sixdma_core::blob::Scheme;
     use sixdma_core::env::{Env, Layer2Action};
     use sixdma_core::rng::SplitMix64;

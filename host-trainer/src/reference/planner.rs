@@ -54,9 +54,9 @@ use sixdma_core::shield::shield_pose;
 use sixdma_core::slot::{SixDmaCommand, guarded_points, positions_with_absent, sixdma_proposal, uav_velocity_from_action};
 use sixdma_core::{C32, Vec3};
 
-use crate::beams;
-use crate::feasibility::scenario_geometry;
-use crate::presence;
+use crate::reference::presence;
+use crate::scenario::feasibility::scenario_geometry;
+use crate::slot::beams;
 
 /// Hover points keep this much more than d_min between them, so the spacing shield never
 /// has to act on a hovering formation.
@@ -121,7 +121,7 @@ pub enum Stations {
     /// The site's hover layout (`uav.hover_layout_m`) assigned to the mission by the
     /// controller's own rule ([`sixdma_core::slot::mission_stations`]): the stations a
     /// station-layout controller tells its UAV agents, so the teacher
-    /// ([`crate::baselines::BaselinePolicy::teacher`]) flying them teaches what the students
+    /// ([`crate::reference::baselines::BaselinePolicy::teacher`]) flying them teaches what the students
     /// see. Where the site has no layout, as [`Stations::Route`].
     Site,
 }
@@ -369,7 +369,7 @@ fn route_positions(s: &Scenario, h: &[Vec3; UAVS]) -> Vec<[Vec3; UAVS]> {
 /// then compare them at its own poses.
 fn pointing_pose(s: &Scenario) -> Pose {
     let centroid = (0..UAVS).map(|m| (s.uav_start_m[m] + s.uav_end_m[m]) * 0.5).fold(Vec3::zeros(), |a, p| a + p) / UAVS as f32;
-    let aim = crate::steer::rotation_towards(&(centroid - s.rest_pose.center_m));
+    let aim = crate::reference::steer::rotation_towards(&(centroid - s.rest_pose.center_m));
     let (rest, range) = (s.limits.rotation.rest_rad, s.limits.rotation.abs_rad_max);
     let mut pose = s.rest_pose;
     for axis in 0..3 {
@@ -448,7 +448,7 @@ pub fn pose_grid_actions() -> impl Iterator<Item = [f32; ACT_SIXDMA]> {
     (0..sixdma_core::pose_plan::GRID_ACTIONS).map(sixdma_core::pose_plan::grid_action)
 }
 
-pub use crate::steer::uav_action_towards;
+pub use crate::reference::steer::uav_action_towards;
 
 /// The 6DMA action whose proposal is `pose` from `current` (rotation steps, rod azimuth,
 /// tilt and length): the label a student learns for a planned pose. The planner itself
@@ -624,7 +624,7 @@ mod tests {
 
     fn scenario(name: &str) -> Scenario {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name);
-        crate::scenario_file::load(Some(&path)).unwrap().1
+        crate::scenario::file::load(Some(&path)).unwrap().1
     }
 
     /// The default scenario hovers most of its episode and gets no route stations (its plans
@@ -637,9 +637,9 @@ mod tests {
         assert!(hover_plan(&default, g).unwrap().hover_share >= ROUTE_HOVER_SHARE_MAX);
         assert!(route_plan(&default, g).unwrap().is_none());
         // Nor do the draws of its site (missions of at most 450 m in 60 slots of 40 m).
-        let site = crate::scenario_file::ScenarioFile::default_file();
+        let site = crate::scenario::file::ScenarioFile::default_file();
         for seed in 7_000_000..7_000_004u64 {
-            let instance = crate::site::draw(&site, seed).unwrap().instance.to_scenario().unwrap();
+            let instance = crate::scenario::site::draw(&site, seed).unwrap().instance.to_scenario().unwrap();
             assert!(route_plan(&instance, instance.limits.sensing_snr_min as f64).unwrap().is_none(), "draw {seed}");
         }
         let sectors = scenario("sectors.toml");

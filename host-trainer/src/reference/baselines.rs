@@ -4,7 +4,7 @@
 //!   beams are MRT with just enough power blended towards the sensing-optimal direction to
 //!   meet Γ_min (bisection on the blend); the 6DMA normal is pointed at the UAVs' centroid
 //!   within the step limits, the rod stays upright.
-//! - `optimizer`: the planner of [`crate::planner`]: fly-hover-fly to searched stations, a
+//! - `optimizer`: the planner of [`crate::reference::planner`]: fly-hover-fly to searched stations, a
 //!   pose plan that looks ahead over the coming T_r slots, the per-slot beam optimiser of
 //!   `sixdma beams` every slot, and the best of the plans of every scheme with less freedom
 //!   (monotone in freedom by construction). It commands shielded poses directly.
@@ -25,10 +25,10 @@ use sixdma_core::scenario::{ACT_BEAM, ACT_SIXDMA, ACT_UAV, UAVS};
 use sixdma_core::shield::shield_pose;
 use sixdma_core::{C32, Vec3};
 
-use crate::beams;
-use crate::feasibility::{mrt, scenario_geometry};
-use crate::planner::{self, Planner, Stations, plan_family};
-use crate::state::{Geometry, evaluate};
+use crate::reference::planner::{self, Planner, Stations, plan_family};
+use crate::scenario::feasibility::{mrt, scenario_geometry};
+use crate::slot::beams;
+use crate::slot::state::{Geometry, evaluate};
 use sixdma_core::slot::SixDmaCommand;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -112,10 +112,10 @@ pub fn heuristic_beams(geo: &Geometry, power_w_max: f32, gamma_min: f32) -> Resu
     Ok(mix(hi))
 }
 
-pub use crate::steer::rotation_towards;
+pub use crate::reference::steer::rotation_towards;
 
 fn uav_action_towards(env: &Env, m: usize, goal: &Vec3, speed_mps: f32) -> [f32; ACT_UAV] {
-    crate::steer::uav_action_towards(env.scenario(), &env.uav_positions_m()[m], goal, speed_mps)
+    crate::reference::steer::uav_action_towards(env.scenario(), &env.uav_positions_m()[m], goal, speed_mps)
 }
 
 /// One policy's decisions for an environment.
@@ -127,8 +127,8 @@ pub struct BaselinePolicy {
     /// The teacher uses a margin so that its students' small errors still meet Γ_min.
     pub gamma_margin_db: f32,
     /// CSI errors of the beam optimiser's geometry (and the episode seed they are drawn for);
-    /// None = perfect CSI (`crate::perception`).
-    pub csi_errors: Option<(crate::perception::InputErrors, u64)>,
+    /// None = perfect CSI (`crate::scenario::perception`).
+    pub csi_errors: Option<(crate::scenario::perception::InputErrors, u64)>,
     /// Where the UAVs truly are when the policy decides on a perceived plant: the per-slot
     /// beams use channels measured there (plus `csi_errors`), not predicted from the
     /// perceived positions.
@@ -203,23 +203,25 @@ impl BaselinePolicy {
     }
 
     /// The beams `solve` finds on the present UAVs' geometry, as M rows (zeros for the absent;
-    /// the sensing beam when nobody is present: `crate::presence`).
+    /// the sensing beam when nobody is present: `crate::reference::presence`).
     fn present_beams(&self, env: &Env, solve: impl FnOnce(&Geometry) -> Result<Vec<C32>, String>) -> Result<Vec<C32>, String> {
         let s = env.scenario();
         let active = env.active();
         if active.count() == 0 {
-            return Ok(crate::presence::sensing_only(s, &self.geometry(env, ActiveUavs::ALL)?, s.limits.sensing_snr_min as f64).0);
+            return Ok(
+                crate::reference::presence::sensing_only(s, &self.geometry(env, ActiveUavs::ALL)?, s.limits.sensing_snr_min as f64).0
+            );
         }
-        Ok(crate::presence::scatter_beams(&solve(&self.geometry(env, active)?)?, active))
+        Ok(crate::reference::presence::scatter_beams(&solve(&self.geometry(env, active)?)?, active))
     }
 
     fn geometry(&self, env: &Env, active: ActiveUavs) -> Result<Geometry, String> {
         let at = self.measured_at_m.as_ref().unwrap_or(env.uav_positions_m());
-        let mut geo = scenario_geometry(env.scenario(), env.pose(), &crate::presence::present_positions(at, active))?;
+        let mut geo = scenario_geometry(env.scenario(), env.pose(), &crate::reference::presence::present_positions(at, active))?;
         if let Some((errors, episode_seed)) = &self.csi_errors {
             let n = geo.antennas();
-            errors.perturb_csi(&mut geo.h_uav, n, *episode_seed, env.slot(), crate::perception::CSI_OBSERVED);
-            errors.perturb_csi(&mut geo.h_target, n, *episode_seed, env.slot(), crate::perception::CSI_TARGETS);
+            errors.perturb_csi(&mut geo.h_uav, n, *episode_seed, env.slot(), crate::scenario::perception::CSI_OBSERVED);
+            errors.perturb_csi(&mut geo.h_target, n, *episode_seed, env.slot(), crate::scenario::perception::CSI_TARGETS);
         }
         Ok(geo)
     }
@@ -368,18 +370,18 @@ pub fn run_episode_observed(
     seed: u64,
     on_state: impl FnMut(&Env),
 ) -> Result<EpisodeSummary, String> {
-    play_baseline(scenario, scheme, policy, seed, crate::perception::InputErrors::NONE, on_state)
+    play_baseline(scenario, scheme, policy, seed, crate::scenario::perception::InputErrors::NONE, on_state)
 }
 
-/// [`run_episode`] with imperfect information (`crate::perception`): flight and pose on the
+/// [`run_episode`] with imperfect information (`crate::scenario::perception`): flight and pose on the
 /// perceived positions, beams on the measured CSI with its error; the plant steps on the
-/// truth. With [`crate::perception::InputErrors::NONE`] it is [`run_episode`], bit for bit.
+/// truth. With [`crate::scenario::perception::InputErrors::NONE`] it is [`run_episode`], bit for bit.
 pub fn run_episode_with_errors(
     scenario: sixdma_core::scenario::Scenario,
     scheme: Scheme,
     policy: Policy,
     seed: u64,
-    errors: crate::perception::InputErrors,
+    errors: crate::scenario::perception::InputErrors,
 ) -> Result<EpisodeSummary, String> {
     play_baseline(scenario, scheme, policy, seed, errors, |_| {})
 }
@@ -396,7 +398,7 @@ fn play_baseline(
     scheme: Scheme,
     policy: Policy,
     seed: u64,
-    errors: crate::perception::InputErrors,
+    errors: crate::scenario::perception::InputErrors,
     mut on_state: impl FnMut(&Env),
 ) -> Result<EpisodeSummary, String> {
     let mut p = BaselinePolicy::new(policy);
@@ -486,7 +488,7 @@ fn play_once(
     scenario: sixdma_core::scenario::Scenario,
     scheme: Scheme,
     seed: u64,
-    errors: crate::perception::InputErrors,
+    errors: crate::scenario::perception::InputErrors,
     p: &mut BaselinePolicy,
     mut on_state: impl FnMut(&Env),
 ) -> Result<Env, String> {
