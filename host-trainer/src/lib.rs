@@ -5,7 +5,7 @@
 //! `sixdma-core`'s, called exactly as the firmware calls it.
 //!
 //! The parts, bottom up: [`slot`] (one slot's channel and beams), [`scenario`] (the file, the
-//! site distribution, feasibility, input errors), [`reference`] (the baselines, the planner,
+//! site distribution, feasibility, input errors), [`reference`](mod@reference) (the baselines, the planner,
 //! the bound), [`evaluate`] (the exported controller through the core), [`learn`] (TD3/MATD3,
 //! the teacher, export), [`plots`] (PNG/SVG drawing, a leaf) and [`figures`] (the paper's
 //! Section V as jobs and a render).

@@ -480,13 +480,14 @@ enum FiguresCommand {
 }
 
 fn figures(action: &FiguresCommand) -> Result<String, String> {
-    use sixdma_host::figures::{self, Plan, PlanConfig};
+    use sixdma_host::figures::plan::{BaseScenario, Method, Plan, PlanConfig};
+    use sixdma_host::figures::{check, jobs, render};
     match action {
         FiguresCommand::Jobs { quick, episodes, teacher_rounds, seeds, scenario, p_max_grid_mw, t_r_grid_slots, out } => {
             let mut cfg = if *quick { PlanConfig::quick() } else { PlanConfig::full() };
             cfg.episodes = episodes.unwrap_or(cfg.episodes);
             cfg.seeds = seeds.unwrap_or(cfg.seeds);
-            if let (Some(r), figures::Method::Teacher { rounds, .. }) = (teacher_rounds, &mut cfg.teacher) {
+            if let (Some(r), Method::Teacher { rounds, .. }) = (teacher_rounds, &mut cfg.teacher) {
                 *rounds = *r;
             }
             if let Some(g) = p_max_grid_mw {
@@ -497,7 +498,7 @@ fn figures(action: &FiguresCommand) -> Result<String, String> {
             }
             if let Some(path) = scenario {
                 let toml = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-                cfg.scenario = Some(figures::BaseScenario { file: path.display().to_string(), toml });
+                cfg.scenario = Some(BaseScenario { file: path.display().to_string(), toml });
             }
             let plan = Plan::new(cfg)?;
             plan.write(out)?;
@@ -508,13 +509,13 @@ fn figures(action: &FiguresCommand) -> Result<String, String> {
             let stop = std::sync::Arc::new(AtomicBool::new(false));
             let flag = stop.clone();
             ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| format!("cannot install Ctrl-C handler: {e}"))?;
-            figures::run_job(id, out, *eval_episodes, stop)
+            jobs::run_job(id, out, *eval_episodes, stop)
         }
         FiguresCommand::Render { out } => {
-            let files = figures::render::render(out)?;
+            let files = render::render(out)?;
             Ok(format!("wrote {} files into {} (see {})", files.len(), out.display(), out.join("RESULTS.md").display()))
         }
-        FiguresCommand::Check { out } => figures::render::check(out),
+        FiguresCommand::Check { out } => check::check(out),
     }
 }
 

@@ -8,8 +8,12 @@ use std::sync::atomic::AtomicBool;
 
 use sixdma_core::blob::Scheme;
 use sixdma_host::evaluate::episodes::EpisodeEval;
-use sixdma_host::figures::render::{self, CSV_FILES, expected_files};
-use sixdma_host::figures::*;
+use sixdma_host::figures::jobs::*;
+use sixdma_host::figures::manifest::{CSV_FILES, DRAWS_FILES, FIGURES, expected_files};
+use sixdma_host::figures::outputs::*;
+use sixdma_host::figures::plan::*;
+use sixdma_host::figures::tables::{FractionRow, ValueRow};
+use sixdma_host::figures::{check, render};
 use sixdma_host::learn::hdrl::EpisodeRow;
 use sixdma_host::reference::baselines::Policy;
 
@@ -388,7 +392,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                         },
                     },
                 );
-                for f in render::DRAWS_FILES {
+                for f in DRAWS_FILES {
                     std::fs::write(dir.join(f), format!("synthetic {f}")).unwrap();
                 }
             }
@@ -429,17 +433,17 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     // Nothing run yet: render names the missing jobs.
     let err = render::render(&out).unwrap_err();
     assert!(err.contains(&plan.jobs[0]) && err.contains(&plan.jobs[plan.jobs.len() - 1]), "{err}");
-    assert!(render::check(&out).is_err());
+    assert!(check::check(&out).is_err());
 
     synthesize(&out, &plan);
     render::render(&out).unwrap();
     for f in expected_files() {
         assert!(out.join(&f).metadata().map(|m| m.len() > 0).unwrap_or(false), "{f} not written");
     }
-    let summary = render::check(&out).unwrap();
+    let summary = check::check(&out).unwrap();
     assert!(summary.contains("10 CSVs parse"), "{summary}");
     let md = std::fs::read_to_string(out.join("RESULTS.md")).unwrap();
-    for f in render::FIGURES {
+    for f in FIGURES {
         assert!(md.contains(&format!("({f}.png)")), "RESULTS.md does not embed {f}");
     }
     assert!(md.contains("0.185") && md.contains("wins and loses") && md.contains("--quick"));
@@ -451,18 +455,18 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     assert!(md.contains("**One controller across P_max.**") && md.contains("| proposed, one controller |"), "{md}");
     assert!(md.contains("(site-t1.1.50, the site controller"), "{md}");
     assert!(md.contains("## Held-out draws") && md.contains("mean 0.800, worst 0.500"), "{md}");
-    for f in render::DRAWS_FILES {
+    for f in DRAWS_FILES {
         assert!(out.join(f).exists(), "{f} not copied");
     }
     // The fractions: of the proposed ceiling (1.8) and of the own one (fpa's: 1.5).
-    let frac: Vec<render::FractionRow> =
+    let frac: Vec<FractionRow> =
         csv::Reader::from_path(out.join("fraction_of_optimizer.csv")).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
     let fpa = frac.iter().find(|f| f.policy == "fpa" && f.sweep == "p_max").unwrap();
     assert!((fpa.fraction_of_optimizer - fpa.sum_rate_bps_hz_mean / 1.8).abs() < 1e-6);
     assert!((fpa.fraction_of_own_ceiling - fpa.sum_rate_bps_hz_mean / 1.5).abs() < 1e-6);
     let td3 = frac.iter().find(|f| f.policy == "td3").unwrap();
     assert_eq!(td3.fraction_of_own_ceiling, td3.fraction_of_optimizer);
-    let value: Vec<render::ValueRow> =
+    let value: Vec<ValueRow> =
         csv::Reader::from_path(out.join("sixdma_value.csv")).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
     assert!(value.iter().all(|v| (v.proposed_over_fpa - 1.2).abs() < 1e-6), "{value:?}");
     assert!(md.contains("| proposed, Algorithm 1 |") && md.contains("fraction of its ceiling"));
@@ -477,13 +481,13 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
         pmax.lines().map(|l| if l.starts_with("\"optimizer, fpa\"") { l.replacen(",1.5,", ",9.5,", 1) } else { l.to_string() }).collect();
     assert_ne!(damaged.join("\n"), pmax.trim_end());
     std::fs::write(out.join("pmax_sweep.csv"), damaged.join("\n")).unwrap();
-    let err = render::check(&out).unwrap_err();
+    let err = check::check(&out).unwrap_err();
     assert!(err.contains("ceilings out of order") && err.contains("< fpa 9.5"), "{err}");
     assert!(err.contains("fig8_sum_rate_vs_pmax.svg: missing"), "{err}");
     assert!(err.contains("latency.csv"), "{err}");
     assert!(err.contains("tr_sweep.csv: no data rows"), "{err}");
     std::fs::remove_file(out.join("draws_fraction.png")).unwrap();
-    assert!(render::check(&out).unwrap_err().contains("draws_fraction.png: missing"));
+    assert!(check::check(&out).unwrap_err().contains("draws_fraction.png: missing"));
     assert_eq!(CSV_FILES.len(), 10);
 
     // A corrupt job output is an error, not a panic.
@@ -547,7 +551,7 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     // The default method: a one-round teacher with the structured head, then what reads it.
     let taught = "proposed-p40-tr10-iso-s0-t1.1.50";
     run_job(taught, &out, 1, stop.clone()).unwrap();
-    let cfg: sixdma_host::figures::Trained = read_json(&run_dir(&out, taught).join("trained.json")).unwrap();
+    let cfg: sixdma_host::figures::outputs::Trained = read_json(&run_dir(&out, taught).join("trained.json")).unwrap();
     assert_eq!((cfg.config.episodes, cfg.config.teacher.rounds), (0, 1));
     assert_eq!(cfg.config.beam_head, sixdma_host::learn::hdrl::BeamHeadArg::Structured);
     assert!(std::fs::read_to_string(run_dir(&out, taught).join("teacher.csv")).unwrap().lines().count() >= 2);
@@ -562,7 +566,7 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     let err = run_job("onectl-site-t1.1.50", &out, 1, stop.clone()).unwrap_err();
     assert!(err.contains("site-t1.1.50"), "{err}");
     run_job("site-t1.1.50", &out, 1, stop.clone()).unwrap();
-    let site: sixdma_host::figures::Trained = read_json(&run_dir(&out, "site-t1.1.50").join("trained.json")).unwrap();
+    let site: sixdma_host::figures::outputs::Trained = read_json(&run_dir(&out, "site-t1.1.50").join("trained.json")).unwrap();
     assert!(site.config.site_draws && site.config.uav_stations && site.config.presence);
     run_job("onectl-site-t1.1.50", &out, 1, stop).unwrap();
     let one: OneControllerOutput = read_json(&job_dir(&out, "onectl-site-t1.1.50").join("one_controller.json")).unwrap();

@@ -57,10 +57,10 @@ fn eval_in_a_scenario_of_other_sizes_names_the_mismatch() {
 }
 
 /// `sixdma train --main-job` is the main job's configuration, the one the figures' site job
-/// trains (`figures::site_config`), and an explicit value beats the main job's.
+/// trains (`figures::plan::site_config`), and an explicit value beats the main job's.
 #[test]
 fn the_main_job_flag_is_the_figures_site_configuration_and_explicit_values_win() {
-    use sixdma_host::figures::{SITE_TEACHER, site_config};
+    use sixdma_host::figures::plan::{SITE_TEACHER, site_config};
     use sixdma_host::learn::hdrl::TrainConfig;
     let config = |args: &[&str]| -> TrainConfig {
         // No teacher rounds and no episodes: the run folder's config.json, nothing trained.

@@ -1,4 +1,4 @@
-//! What the deciders face: the scenario file (TOML ↔ the core's `Scenario`, [`file`]), a
+//! What the deciders face: the scenario file (TOML ↔ the core's `Scenario`, [`file`](mod@file)), a
 //! site's distribution of instances ([`site`]), the feasibility of the sensing constraint
 //! ([`feasibility`], `sixdma scenario check`) and the imperfect information a decider sees
 //! ([`perception`]).
