@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use sixdma_host::evaluate;
 
 #[derive(Parser)]
 #[command(name = "sixdma", version, about = "6DMA-enabled ISAC controller: evaluate, train, export")]
@@ -645,232 +646,216 @@ fn layout_command(
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result =
-        match &cli.command {
-            Command::Channel { input } => read_input(input)
-                .and_then(|text| sixdma_host::slot::state::channel_command(&text))
-                .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
-            Command::Beams { input } => read_input(input)
-                .and_then(|text| sixdma_host::slot::beams::beams_command(&text))
-                .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
-            Command::Scenario { action: ScenarioCommand::Check { file, json, value_episodes, value_seed } } => {
-                sixdma_host::scenario::file::load(file.as_deref()).and_then(|(_, scenario)| {
-                    let report = sixdma_host::scenario::feasibility::check(&scenario)?;
-                    let value = if *value_episodes > 0 {
-                        Some(sixdma_host::evaluate::value::sixdma_value(&scenario, *value_episodes, *value_seed)?)
-                    } else {
-                        None
-                    };
-                    if *json {
-                        let mut v = serde_json::to_value(&report).map_err(|e| e.to_string())?;
-                        v["sixdma_value"] = serde_json::to_value(&value).map_err(|e| e.to_string())?;
-                        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
-                    } else {
-                        let mut text = sixdma_host::scenario::feasibility::render(&report);
-                        if let Some(v) = &value {
-                            text.push_str(&sixdma_host::evaluate::value::render_value(v));
-                        }
-                        Ok(text.trim_end().to_string())
-                    }
-                })
-            }
-            Command::Baseline { policy, scheme, scenario, episodes, seed } => sixdma_host::scenario::file::load(scenario.as_deref())
-                .and_then(|(_, s)| {
-                    let mut lines = Vec::new();
-                    for i in 0..*episodes {
-                        let summary = sixdma_host::reference::baselines::run_episode(s, (*scheme).into(), *policy, seed + i)?;
-                        lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
-                    }
-                    Ok(lines.join("\n"))
-                }),
-            Command::Bound { scenario, scheme, episodes, seed, optimizer, json } => sixdma_host::scenario::file::load(scenario.as_deref())
-                .and_then(|(_, s)| {
-                    let rows = sixdma_host::reference::bound::bounds(&s, (*scheme).into(), *episodes, *seed, *optimizer)?;
-                    if *json {
-                        rows.iter()
-                            .map(|r| serde_json::to_string(r).map_err(|e| e.to_string()))
-                            .collect::<Result<Vec<_>, _>>()
-                            .map(|l| l.join("\n"))
-                    } else {
-                        Ok(sixdma_host::reference::bound::render(&rows))
-                    }
-                }),
-            Command::Train(args) => train(args),
-            Command::Figures { action } => figures(action),
-            Command::Export { run } => (|| {
-                let cfg = run_config(run)?;
-                let files = sixdma_host::learn::export::export_run(run, cfg.scheme()?, cfg.uav_layout())?;
-                Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
-            })(),
-            Command::Eval {
-                run,
-                episodes,
-                seed,
-                numeric,
-                no_baselines,
-                json,
-                decompose,
-                head_search_probes,
-                no_pose_plan,
-                scenario,
-                csi_error_db,
-                position_error_m,
-                error_seed,
-                draws,
-                draw_seed,
-                plot,
-                active_uavs,
-            } => (|| {
-                sixdma_host::evaluate::episodes::set_pose_plan(!*no_pose_plan);
-                let errors = sixdma_host::scenario::perception::InputErrors {
-                    csi_error_db: *csi_error_db,
-                    position_error_m: *position_error_m,
-                    seed: *error_seed,
-                };
-                errors.validate()?;
-                // Read once: the run's scenario unless --scenario is given, and its scheme for the bound.
-                let scenario_arg_given = scenario.is_some();
-                let mut cfg = None;
-                let scenario_toml = match scenario {
-                    Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
-                    None => cfg.insert(run_config(run)?).scenario_toml.clone(),
-                };
-                let site = sixdma_host::scenario::file::ScenarioFile::parse(&scenario_toml)?;
-                let mut scenario = site.to_scenario()?;
-                if let Some(k) = active_uavs {
-                    scenario = scenario.with_active_uavs(*k as usize);
-                    scenario.validate().map_err(|e| format!("--active-uavs {k}: {e}"))?;
-                }
-                let mode = if numeric == "fixed" {
-                    sixdma_core::controller::InferenceMode::Fixed
-                } else {
-                    sixdma_core::controller::InferenceMode::F32
-                };
-                if let Some(n) = draws {
-                    if site.distribution.is_none() {
-                        let whose = if scenario_arg_given { "--scenario's file" } else { "the run's scenario" };
-                        return Err(format!(
-                            "--draws needs a site with a `[distribution]` table, and {whose} has none: pass --scenario SITE.toml"
-                        ));
-                    }
-                    let (rows, summary) = sixdma_host::evaluate::draws::evaluate_draws(&run.join("weights"), &site, *n, *draw_seed, mode)?;
-                    if let Some(dir) = plot {
-                        let files = sixdma_host::evaluate::draws::plot_draws(dir, &rows, &summary, &run.display().to_string())?;
-                        eprintln!("wrote {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
-                    }
-                    return if *json {
-                        let mut lines = rows.iter().map(serde_json::to_string).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
-                        lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
-                        Ok(lines.join("\n"))
-                    } else {
-                        Ok(sixdma_host::evaluate::draws::render_draws(&rows, &summary).trim_end().to_string())
-                    };
-                }
-                if *decompose && !errors.is_none() {
-                    return Err("--decompose runs on perfect information: drop --csi-error-db / --position-error-m".into());
-                }
-                if *decompose {
-                    let d = sixdma_host::evaluate::decompose::decompose(
-                        &run.join("weights"),
-                        scenario,
-                        *episodes,
-                        *seed,
-                        mode,
-                        *head_search_probes,
-                    )?;
-                    return if *json {
-                        serde_json::to_string_pretty(&d).map_err(|e| e.to_string())
-                    } else {
-                        Ok(sixdma_host::evaluate::decompose::render_decomposition(&d).trim_end().to_string())
-                    };
-                }
-                let rows = sixdma_host::evaluate::episodes::evaluate_with_errors(
-                    &run.join("weights"),
-                    scenario,
-                    *episodes,
-                    *seed,
-                    mode,
-                    !*no_baselines,
-                    errors,
-                )?;
-                // The ceiling beside its bound on the same episodes (the bound needs no decisions).
-                let bound = if *no_baselines {
-                    None
-                } else {
-                    let scheme = match cfg {
-                        Some(c) => c.scheme()?,
-                        None => run_config(run)?.scheme()?,
-                    };
-                    let b = sixdma_host::reference::bound::bounds(&scenario, scheme, *episodes as u64, *seed, false)?;
-                    Some(b.iter().map(|r| r.upper_bound_sum_rate_bps_hz).sum::<f32>() / b.len().max(1) as f32)
-                };
-                let optimizer = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);
+    let result = match &cli.command {
+        Command::Channel { input } => read_input(input)
+            .and_then(|text| sixdma_host::slot::state::channel_command(&text))
+            .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
+        Command::Beams { input } => read_input(input)
+            .and_then(|text| sixdma_host::slot::beams::beams_command(&text))
+            .and_then(|report| serde_json::to_string_pretty(&report).map_err(|e| e.to_string())),
+        Command::Scenario { action: ScenarioCommand::Check { file, json, value_episodes, value_seed } } => {
+            sixdma_host::scenario::file::load(file.as_deref()).and_then(|(_, scenario)| {
+                let report = sixdma_host::scenario::feasibility::check(&scenario)?;
+                let value =
+                    if *value_episodes > 0 { Some(evaluate::value::sixdma_value(&scenario, *value_episodes, *value_seed)?) } else { None };
                 if *json {
-                    let mut lines: Vec<String> = rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect();
-                    if let (Some(b), Some(o)) = (bound, optimizer) {
-                        lines.push(
-                            serde_json::json!({"policy": "upper bound", "upper_bound_sum_rate_bps_hz": b, "optimizer_over_bound": o / b})
-                                .to_string(),
-                        );
+                    let mut v = serde_json::to_value(&report).map_err(|e| e.to_string())?;
+                    v["sixdma_value"] = serde_json::to_value(&value).map_err(|e| e.to_string())?;
+                    serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
+                } else {
+                    let mut text = sixdma_host::scenario::feasibility::render(&report);
+                    if let Some(v) = &value {
+                        text.push_str(&evaluate::value::render_value(v));
                     }
+                    Ok(text.trim_end().to_string())
+                }
+            })
+        }
+        Command::Baseline { policy, scheme, scenario, episodes, seed } => {
+            sixdma_host::scenario::file::load(scenario.as_deref()).and_then(|(_, s)| {
+                let mut lines = Vec::new();
+                for i in 0..*episodes {
+                    let summary = sixdma_host::reference::baselines::run_episode(s, (*scheme).into(), *policy, seed + i)?;
+                    lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
+                }
+                Ok(lines.join("\n"))
+            })
+        }
+        Command::Bound { scenario, scheme, episodes, seed, optimizer, json } => sixdma_host::scenario::file::load(scenario.as_deref())
+            .and_then(|(_, s)| {
+                let rows = sixdma_host::reference::bound::bounds(&s, (*scheme).into(), *episodes, *seed, *optimizer)?;
+                if *json {
+                    rows.iter()
+                        .map(|r| serde_json::to_string(r).map_err(|e| e.to_string()))
+                        .collect::<Result<Vec<_>, _>>()
+                        .map(|l| l.join("\n"))
+                } else {
+                    Ok(sixdma_host::reference::bound::render(&rows))
+                }
+            }),
+        Command::Train(args) => train(args),
+        Command::Figures { action } => figures(action),
+        Command::Export { run } => (|| {
+            let cfg = run_config(run)?;
+            let files = sixdma_host::learn::export::export_run(run, cfg.scheme()?, cfg.uav_layout())?;
+            Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
+        })(),
+        Command::Eval {
+            run,
+            episodes,
+            seed,
+            numeric,
+            no_baselines,
+            json,
+            decompose,
+            head_search_probes,
+            no_pose_plan,
+            scenario,
+            csi_error_db,
+            position_error_m,
+            error_seed,
+            draws,
+            draw_seed,
+            plot,
+            active_uavs,
+        } => (|| {
+            evaluate::episodes::set_pose_plan(!*no_pose_plan);
+            let errors = sixdma_host::scenario::perception::InputErrors {
+                csi_error_db: *csi_error_db,
+                position_error_m: *position_error_m,
+                seed: *error_seed,
+            };
+            errors.validate()?;
+            // Read once: the run's scenario unless --scenario is given, and its scheme for the bound.
+            let scenario_arg_given = scenario.is_some();
+            let mut cfg = None;
+            let scenario_toml = match scenario {
+                Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+                None => cfg.insert(run_config(run)?).scenario_toml.clone(),
+            };
+            let site = sixdma_host::scenario::file::ScenarioFile::parse(&scenario_toml)?;
+            let mut scenario = site.to_scenario()?;
+            if let Some(k) = active_uavs {
+                scenario = scenario.with_active_uavs(*k as usize);
+                scenario.validate().map_err(|e| format!("--active-uavs {k}: {e}"))?;
+            }
+            let mode = if numeric == "fixed" {
+                sixdma_core::controller::InferenceMode::Fixed
+            } else {
+                sixdma_core::controller::InferenceMode::F32
+            };
+            if let Some(n) = draws {
+                if site.distribution.is_none() {
+                    let whose = if scenario_arg_given { "--scenario's file" } else { "the run's scenario" };
+                    return Err(format!(
+                        "--draws needs a site with a `[distribution]` table, and {whose} has none: pass --scenario SITE.toml"
+                    ));
+                }
+                let (rows, summary) = evaluate::draws::evaluate_draws(&run.join("weights"), &site, *n, *draw_seed, mode)?;
+                if let Some(dir) = plot {
+                    let files = evaluate::draws::plot_draws(dir, &rows, &summary, &run.display().to_string())?;
+                    eprintln!("wrote {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+                }
+                return if *json {
+                    let mut lines = rows.iter().map(serde_json::to_string).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+                    lines.push(serde_json::to_string(&summary).map_err(|e| e.to_string())?);
                     Ok(lines.join("\n"))
                 } else {
-                    let mut text = sixdma_host::evaluate::episodes::render(&rows).trim_end().to_string();
-                    if let (Some(b), Some(o)) = (bound, optimizer) {
-                        text.push_str(&format!("\nupper bound (sixdma bound) {b:.4} b/s/Hz; optimizer / bound: {:.3}", o / b));
-                    }
-                    Ok(text)
-                }
-            })(),
-            Command::Scenario { action: ScenarioCommand::ValueMap { file, out, episodes, tilts_deg, spreads } } => (|| {
-                let text = match file {
-                    Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
-                    None => sixdma_host::scenario::file::DEFAULT_TOML.to_string(),
+                    Ok(evaluate::draws::render_draws(&rows, &summary).trim_end().to_string())
                 };
-                let f = sixdma_host::scenario::file::ScenarioFile::parse(&text)?;
-                let points = sixdma_host::evaluate::value::value_map(&f, tilts_deg, spreads, *episodes, 1_000_000)?;
-                std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-                let mut csv = String::from("rest_tilt_deg,target_spread,fpa_bps_hz,proposed_bps_hz,proposed_over_fpa\n");
-                for p in &points {
-                    csv.push_str(&format!("{},{},{},{},{}\n", p.rest_tilt_deg, p.target_spread, p.fpa_bps_hz, p.proposed_bps_hz, p.value));
-                }
-                std::fs::write(out.join("sixdma_value_map.csv"), csv).map_err(|e| e.to_string())?;
-                let source = file.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "the default scenario".into());
-                let values = spreads
-                    .iter()
-                    .flat_map(|s| tilts_deg.iter().map(move |t| (*s, *t)))
-                    .map(|(s, t)| {
-                        points.iter().find(|p| p.rest_tilt_deg == t && p.target_spread == s).map(|p| p.value as f64).unwrap_or(f64::NAN)
-                    })
-                    .collect();
-                let plot = sixdma_host::plots::HeatPlot {
-                    title: "6DMA value at the optimiser: proposed / fpa sum rate".into(),
-                    subtitle: format!("{source}; {episodes} episodes per scheme and point from seed 1000000"),
-                    x_label: "rest tilt of the surface normal towards +x (deg)".into(),
-                    y_label: "targets' angular spread (× their horizontal offsets)".into(),
-                    xs: tilts_deg.clone(),
-                    ys: spreads.clone(),
-                    values,
-                };
-                let files = sixdma_host::plots::save_heat(out, "sixdma_value_map", &plot)?;
-                let names: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
-                Ok(format!("wrote {} and sixdma_value_map.csv ({} points)", names.join(", "), points.len()))
-            })(),
-            Command::Scenario { action: ScenarioCommand::Draw { file, seed } } => sixdma_host::scenario::file::load(file.as_deref())
-                .and_then(|(site, _)| {
-                    if site.distribution.is_none() {
-                        return Err("this scenario has no `[distribution]` table: it is a fixed instance already".into());
-                    }
-                    let d = sixdma_host::scenario::site::draw(&site, *seed)?;
-                    let source = file.as_ref().map_or("the shipped default site".to_string(), |p| p.display().to_string());
-                    sixdma_host::scenario::site::render_instance(&d, &source)
-                }),
-            Command::Scenario { action: ScenarioCommand::Layout { file, draws, draw_seed } } => {
-                sixdma_host::scenario::file::load(file.as_deref())
-                    .and_then(|(site, scenario)| layout_command(&site, &scenario, *draws, *draw_seed))
             }
-            Command::Scenario { action: ScenarioCommand::Default } => Ok(sixdma_host::scenario::file::DEFAULT_TOML.trim_end().to_string()),
-        };
+            if *decompose && !errors.is_none() {
+                return Err("--decompose runs on perfect information: drop --csi-error-db / --position-error-m".into());
+            }
+            if *decompose {
+                let d = evaluate::decompose::decompose(&run.join("weights"), scenario, *episodes, *seed, mode, *head_search_probes)?;
+                return if *json {
+                    serde_json::to_string_pretty(&d).map_err(|e| e.to_string())
+                } else {
+                    Ok(evaluate::decompose::render_decomposition(&d).trim_end().to_string())
+                };
+            }
+            let rows =
+                evaluate::episodes::evaluate_with_errors(&run.join("weights"), scenario, *episodes, *seed, mode, !*no_baselines, errors)?;
+            // The ceiling beside its bound on the same episodes (the bound needs no decisions).
+            let bound = if *no_baselines {
+                None
+            } else {
+                let scheme = match cfg {
+                    Some(c) => c.scheme()?,
+                    None => run_config(run)?.scheme()?,
+                };
+                let b = sixdma_host::reference::bound::bounds(&scenario, scheme, *episodes as u64, *seed, false)?;
+                Some(b.iter().map(|r| r.upper_bound_sum_rate_bps_hz).sum::<f32>() / b.len().max(1) as f32)
+            };
+            let optimizer = rows.iter().find(|r| r.policy == "optimizer").map(|r| r.mean_sum_rate_bps_hz);
+            if *json {
+                let mut lines: Vec<String> = rows.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect();
+                if let (Some(b), Some(o)) = (bound, optimizer) {
+                    lines.push(
+                        serde_json::json!({"policy": "upper bound", "upper_bound_sum_rate_bps_hz": b, "optimizer_over_bound": o / b})
+                            .to_string(),
+                    );
+                }
+                Ok(lines.join("\n"))
+            } else {
+                let mut text = evaluate::episodes::render(&rows).trim_end().to_string();
+                if let (Some(b), Some(o)) = (bound, optimizer) {
+                    text.push_str(&format!("\nupper bound (sixdma bound) {b:.4} b/s/Hz; optimizer / bound: {:.3}", o / b));
+                }
+                Ok(text)
+            }
+        })(),
+        Command::Scenario { action: ScenarioCommand::ValueMap { file, out, episodes, tilts_deg, spreads } } => (|| {
+            let text = match file {
+                Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+                None => sixdma_host::scenario::file::DEFAULT_TOML.to_string(),
+            };
+            let f = sixdma_host::scenario::file::ScenarioFile::parse(&text)?;
+            let points = evaluate::value::value_map(&f, tilts_deg, spreads, *episodes, 1_000_000)?;
+            std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+            let mut csv = String::from("rest_tilt_deg,target_spread,fpa_bps_hz,proposed_bps_hz,proposed_over_fpa\n");
+            for p in &points {
+                csv.push_str(&format!("{},{},{},{},{}\n", p.rest_tilt_deg, p.target_spread, p.fpa_bps_hz, p.proposed_bps_hz, p.value));
+            }
+            std::fs::write(out.join("sixdma_value_map.csv"), csv).map_err(|e| e.to_string())?;
+            let source = file.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "the default scenario".into());
+            let values = spreads
+                .iter()
+                .flat_map(|s| tilts_deg.iter().map(move |t| (*s, *t)))
+                .map(|(s, t)| {
+                    points.iter().find(|p| p.rest_tilt_deg == t && p.target_spread == s).map(|p| p.value as f64).unwrap_or(f64::NAN)
+                })
+                .collect();
+            let plot = sixdma_host::plots::HeatPlot {
+                title: "6DMA value at the optimiser: proposed / fpa sum rate".into(),
+                subtitle: format!("{source}; {episodes} episodes per scheme and point from seed 1000000"),
+                x_label: "rest tilt of the surface normal towards +x (deg)".into(),
+                y_label: "targets' angular spread (× their horizontal offsets)".into(),
+                xs: tilts_deg.clone(),
+                ys: spreads.clone(),
+                values,
+            };
+            let files = sixdma_host::plots::save_heat(out, "sixdma_value_map", &plot)?;
+            let names: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
+            Ok(format!("wrote {} and sixdma_value_map.csv ({} points)", names.join(", "), points.len()))
+        })(),
+        Command::Scenario { action: ScenarioCommand::Draw { file, seed } } => {
+            sixdma_host::scenario::file::load(file.as_deref()).and_then(|(site, _)| {
+                if site.distribution.is_none() {
+                    return Err("this scenario has no `[distribution]` table: it is a fixed instance already".into());
+                }
+                let d = sixdma_host::scenario::site::draw(&site, *seed)?;
+                let source = file.as_ref().map_or("the shipped default site".to_string(), |p| p.display().to_string());
+                sixdma_host::scenario::site::render_instance(&d, &source)
+            })
+        }
+        Command::Scenario { action: ScenarioCommand::Layout { file, draws, draw_seed } } => {
+            sixdma_host::scenario::file::load(file.as_deref())
+                .and_then(|(site, scenario)| layout_command(&site, &scenario, *draws, *draw_seed))
+        }
+        Command::Scenario { action: ScenarioCommand::Default } => Ok(sixdma_host::scenario::file::DEFAULT_TOML.trim_end().to_string()),
+    };
     match result {
         Ok(json) => {
             println!("{json}");
