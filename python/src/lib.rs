@@ -21,7 +21,7 @@ use sixdma_core::sim::{run_slot, RunSummary, SlotRecord, TraceWriter};
 use sixdma_core::env::{Env, EnvError, EpisodeMetrics, Layer2Action, SixDmaOutcome, SlotOutcome, CSI_REFERENCE_DISTANCE_M};
 use sixdma_core::scenario::{Scenario, ACT_BEAM, ACT_SIXDMA, ACT_UAV, ANTENNAS, OBS_BEAM, OBS_SIXDMA, OBS_UAV, TARGETS, UAVS};
 use sixdma_core::Vec3;
-use sixdma_host::scenario::file::{self, ScenarioFile};
+use sixdma_host::scenario::file::{self as scenario_file, ScenarioFile};
 
 /// All actions of one slot: `uav_0 … uav_{M-1}`, `beam`, `sixdma`.
 const ACT_TOTAL: usize = UAVS * ACT_UAV + ACT_BEAM + ACT_SIXDMA;
