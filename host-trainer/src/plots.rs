@@ -1,5 +1,8 @@
 //! The figures as PNG and SVG (plotters). Text is laid out with the embedded DejaVu Sans
 //! (ab_glyph), so rendering needs no system font library.
+//!
+//! A leaf: imports nothing of this crate, so [`crate::evaluate`], [`crate::figures`] and the
+//! `sixdma` binary all draw with it.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

@@ -15,8 +15,9 @@
 //! `DIR/plan.json` holds: one output folder per scenario.
 //!
 //! The top layer: imports every other part of the crate; nothing imports it but `main.rs`.
-//! Inside, `plan` < `outputs` < `jobs`, and `tables`, `manifest` < `results_md` < `render`;
-//! `check` reads `tables` and `manifest`.
+//! Inside, each file imports only those before it: `plan` < `outputs` < `jobs`, and
+//! `outputs` < `tables` < `results_md` < `render`; `manifest` imports none of them, `check`
+//! reads `plan`, `tables` and `manifest`. Nothing imports `jobs`, `render` or `check`.
 
 pub mod check;
 pub mod jobs;
