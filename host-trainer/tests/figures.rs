@@ -7,11 +7,15 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use sixdma_core::blob::Scheme;
-use sixdma_host::baselines::Policy;
-use sixdma_host::eval::EpisodeEval;
-use sixdma_host::figures::render::{self, CSV_FILES, expected_files};
-use sixdma_host::figures::*;
-use sixdma_host::train::hdrl::EpisodeRow;
+use sixdma_host::evaluate::episodes::EpisodeEval;
+use sixdma_host::figures::jobs::*;
+use sixdma_host::figures::manifest::{CSV_FILES, DRAWS_FILES, FIGURES, expected_files};
+use sixdma_host::figures::outputs::*;
+use sixdma_host::figures::plan::*;
+use sixdma_host::figures::tables::{FractionRow, ValueRow};
+use sixdma_host::figures::{check, render};
+use sixdma_host::learn::hdrl::EpisodeRow;
+use sixdma_host::reference::baselines::Policy;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("sixdma-figures-{}-{name}", std::process::id()));
@@ -116,7 +120,7 @@ fn the_full_plan_has_the_issue_grid() {
         assert!(plan.jobs.contains(&id.to_string()), "{id}");
     }
     assert!(!plan.jobs.iter().any(|j| j == "onectl-t6" || j == "draws-t6-n100"), "{:?}", plan.jobs);
-    let cfg = site_config(SITE_TEACHER, 0, sixdma_host::scenario_file::DEFAULT_TOML.to_string());
+    let cfg = site_config(SITE_TEACHER, 0, sixdma_host::scenario::file::DEFAULT_TOML.to_string());
     assert!(cfg.site_draws && cfg.presence && cfg.shared_uav_actor && cfg.uav_stations && cfg.site_nominal_share == 0.25);
     assert_eq!((cfg.teacher.rounds, cfg.teacher.episodes_per_round, cfg.teacher.fit_steps, cfg.teacher.polish_steps), (28, 20, 3000, 3000));
 }
@@ -175,13 +179,13 @@ fn the_quick_plan_covers_every_figure_and_orders_dependencies() {
 
 #[test]
 fn grid_points_override_the_base_scenario() {
-    let default = sixdma_host::scenario_file::DEFAULT_TOML;
+    let default = sixdma_host::scenario::file::DEFAULT_TOML;
     let s = GridPoint { p_max_mw: 10, t_r_slots: 5, pattern: Pattern::ThreeGpp }.scenario(default).unwrap();
     assert!((s.limits.tx_power_w_max - 0.010).abs() < 1e-9);
     assert_eq!(s.sixdma_period_slots, 5);
     assert_eq!(s.radio.pattern, sixdma_core::channel::ElementPattern::ThreeGpp);
     let d = DEFAULT_POINT.scenario(default).unwrap();
-    assert_eq!(d, sixdma_host::scenario_file::ScenarioFile::default_file().to_scenario().unwrap());
+    assert_eq!(d, sixdma_host::scenario::file::ScenarioFile::default_file().to_scenario().unwrap());
     assert_eq!(PlanConfig::full().default_point().unwrap(), DEFAULT_POINT);
 
     // Another base scenario: its own point is the default point, the pattern point flips.
@@ -191,7 +195,7 @@ fn grid_points_override_the_base_scenario() {
     let own = cfg.default_point().unwrap();
     assert_eq!(own.pattern, Pattern::ThreeGpp);
     assert_eq!(cfg.pattern_point().unwrap().pattern, Pattern::Isotropic);
-    let base = sixdma_host::scenario_file::ScenarioFile::parse(&sectors).unwrap().to_scenario().unwrap();
+    let base = sixdma_host::scenario::file::ScenarioFile::parse(&sectors).unwrap().to_scenario().unwrap();
     assert_eq!(own.scenario(&sectors).unwrap(), base);
     let plan = Plan::new(cfg.clone()).unwrap();
     assert!(plan.jobs.contains(&"rotation-only-p40-tr10-iso-s0-t1.1.50".to_string()), "{:?}", plan.jobs);
@@ -246,7 +250,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                 if let Method::Teacher { rounds, .. } = method {
                     let mut w = csv::Writer::from_path(run.join("teacher.csv")).unwrap();
                     for round in 0..=rounds {
-                        w.serialize(sixdma_host::train::teacher::RoundRow {
+                        w.serialize(sixdma_host::learn::teacher::RoundRow {
                             round,
                             rollout: if round == 0 { "teacher".into() } else { "polish".into() },
                             sum_rate_bps_hz_mean: 1.0,
@@ -368,7 +372,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                     &DrawsOutput {
                         id: id.clone(),
                         weights: "x".into(),
-                        summary: sixdma_host::eval::DrawsSummary {
+                        summary: sixdma_host::evaluate::draws::DrawsSummary {
                             draws,
                             first_draw_seed: DRAW_SEED,
                             numeric: "f32".into(),
@@ -388,7 +392,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                         },
                     },
                 );
-                for f in render::DRAWS_FILES {
+                for f in DRAWS_FILES {
                     std::fs::write(dir.join(f), format!("synthetic {f}")).unwrap();
                 }
             }
@@ -401,7 +405,7 @@ fn synthesize(out: &Path, plan: &Plan) {
                         position_error_m,
                         rows: ["learned (f32)", "heuristic", "optimizer"]
                             .iter()
-                            .map(|p| sixdma_host::eval::EvalRow {
+                            .map(|p| sixdma_host::evaluate::episodes::EvalRow {
                                 policy: p.to_string(),
                                 episodes: k,
                                 mean_sum_rate_bps_hz: 1.0 - 0.1 * i as f32,
@@ -429,17 +433,17 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     // Nothing run yet: render names the missing jobs.
     let err = render::render(&out).unwrap_err();
     assert!(err.contains(&plan.jobs[0]) && err.contains(&plan.jobs[plan.jobs.len() - 1]), "{err}");
-    assert!(render::check(&out).is_err());
+    assert!(check::check(&out).is_err());
 
     synthesize(&out, &plan);
     render::render(&out).unwrap();
     for f in expected_files() {
         assert!(out.join(&f).metadata().map(|m| m.len() > 0).unwrap_or(false), "{f} not written");
     }
-    let summary = render::check(&out).unwrap();
+    let summary = check::check(&out).unwrap();
     assert!(summary.contains("10 CSVs parse"), "{summary}");
     let md = std::fs::read_to_string(out.join("RESULTS.md")).unwrap();
-    for f in render::FIGURES {
+    for f in FIGURES {
         assert!(md.contains(&format!("({f}.png)")), "RESULTS.md does not embed {f}");
     }
     assert!(md.contains("0.185") && md.contains("wins and loses") && md.contains("--quick"));
@@ -451,18 +455,18 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
     assert!(md.contains("**One controller across P_max.**") && md.contains("| proposed, one controller |"), "{md}");
     assert!(md.contains("(site-t1.1.50, the site controller"), "{md}");
     assert!(md.contains("## Held-out draws") && md.contains("mean 0.800, worst 0.500"), "{md}");
-    for f in render::DRAWS_FILES {
+    for f in DRAWS_FILES {
         assert!(out.join(f).exists(), "{f} not copied");
     }
     // The fractions: of the proposed ceiling (1.8) and of the own one (fpa's: 1.5).
-    let frac: Vec<render::FractionRow> =
+    let frac: Vec<FractionRow> =
         csv::Reader::from_path(out.join("fraction_of_optimizer.csv")).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
     let fpa = frac.iter().find(|f| f.policy == "fpa" && f.sweep == "p_max").unwrap();
     assert!((fpa.fraction_of_optimizer - fpa.sum_rate_bps_hz_mean / 1.8).abs() < 1e-6);
     assert!((fpa.fraction_of_own_ceiling - fpa.sum_rate_bps_hz_mean / 1.5).abs() < 1e-6);
     let td3 = frac.iter().find(|f| f.policy == "td3").unwrap();
     assert_eq!(td3.fraction_of_own_ceiling, td3.fraction_of_optimizer);
-    let value: Vec<render::ValueRow> =
+    let value: Vec<ValueRow> =
         csv::Reader::from_path(out.join("sixdma_value.csv")).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
     assert!(value.iter().all(|v| (v.proposed_over_fpa - 1.2).abs() < 1e-6), "{value:?}");
     assert!(md.contains("| proposed, Algorithm 1 |") && md.contains("fraction of its ceiling"));
@@ -477,13 +481,13 @@ fn render_on_synthetic_outputs_writes_every_file_and_check_catches_damage() {
         pmax.lines().map(|l| if l.starts_with("\"optimizer, fpa\"") { l.replacen(",1.5,", ",9.5,", 1) } else { l.to_string() }).collect();
     assert_ne!(damaged.join("\n"), pmax.trim_end());
     std::fs::write(out.join("pmax_sweep.csv"), damaged.join("\n")).unwrap();
-    let err = render::check(&out).unwrap_err();
+    let err = check::check(&out).unwrap_err();
     assert!(err.contains("ceilings out of order") && err.contains("< fpa 9.5"), "{err}");
     assert!(err.contains("fig8_sum_rate_vs_pmax.svg: missing"), "{err}");
     assert!(err.contains("latency.csv"), "{err}");
     assert!(err.contains("tr_sweep.csv: no data rows"), "{err}");
     std::fs::remove_file(out.join("draws_fraction.png")).unwrap();
-    assert!(render::check(&out).unwrap_err().contains("draws_fraction.png: missing"));
+    assert!(check::check(&out).unwrap_err().contains("draws_fraction.png: missing"));
     assert_eq!(CSV_FILES.len(), 10);
 
     // A corrupt job output is an error, not a panic.
@@ -516,8 +520,8 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     // A scheme's ceiling is the optimiser under that scheme.
     run_job("optimizer-fpa-p40-tr10-iso", &out, 1, stop.clone()).unwrap();
     let fpa: EvalOutput = read_json(&job_dir(&out, "optimizer-fpa-p40-tr10-iso").join("eval.json")).unwrap();
-    let direct = sixdma_host::baselines::run_episode(
-        DEFAULT_POINT.scenario(sixdma_host::scenario_file::DEFAULT_TOML).unwrap(),
+    let direct = sixdma_host::reference::baselines::run_episode(
+        DEFAULT_POINT.scenario(sixdma_host::scenario::file::DEFAULT_TOML).unwrap(),
         Scheme::Fpa,
         Policy::Optimizer,
         EVAL_SEED,
@@ -547,9 +551,9 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     // The default method: a one-round teacher with the structured head, then what reads it.
     let taught = "proposed-p40-tr10-iso-s0-t1.1.50";
     run_job(taught, &out, 1, stop.clone()).unwrap();
-    let cfg: sixdma_host::figures::Trained = read_json(&run_dir(&out, taught).join("trained.json")).unwrap();
+    let cfg: sixdma_host::figures::outputs::Trained = read_json(&run_dir(&out, taught).join("trained.json")).unwrap();
     assert_eq!((cfg.config.episodes, cfg.config.teacher.rounds), (0, 1));
-    assert_eq!(cfg.config.beam_head, sixdma_host::train::hdrl::BeamHeadArg::Structured);
+    assert_eq!(cfg.config.beam_head, sixdma_host::learn::hdrl::BeamHeadArg::Structured);
     assert!(std::fs::read_to_string(run_dir(&out, taught).join("teacher.csv")).unwrap().lines().count() >= 2);
     let t = run_job("trajectory-t1.1.50", &out, 1, stop.clone()).unwrap();
     assert!(t.contains("recorded"), "{t}");
@@ -562,7 +566,7 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
     let err = run_job("onectl-site-t1.1.50", &out, 1, stop.clone()).unwrap_err();
     assert!(err.contains("site-t1.1.50"), "{err}");
     run_job("site-t1.1.50", &out, 1, stop.clone()).unwrap();
-    let site: sixdma_host::figures::Trained = read_json(&run_dir(&out, "site-t1.1.50").join("trained.json")).unwrap();
+    let site: sixdma_host::figures::outputs::Trained = read_json(&run_dir(&out, "site-t1.1.50").join("trained.json")).unwrap();
     assert!(site.config.site_draws && site.config.uav_stations && site.config.presence);
     run_job("onectl-site-t1.1.50", &out, 1, stop).unwrap();
     let one: OneControllerOutput = read_json(&job_dir(&out, "onectl-site-t1.1.50").join("one_controller.json")).unwrap();
@@ -577,7 +581,7 @@ fn jobs_run_skip_when_done_and_latency_falls_back_to_random_weights() {
 
 #[test]
 fn a_histogram_counts_every_finite_value_once_clamped_to_its_range() {
-    let h = sixdma_host::figures::plots::Histogram {
+    let h = sixdma_host::plots::Histogram {
         title: String::new(),
         subtitle: String::new(),
         x_label: String::new(),

@@ -1,5 +1,8 @@
 //! The figures as PNG and SVG (plotters). Text is laid out with the embedded DejaVu Sans
 //! (ab_glyph), so rendering needs no system font library.
+//!
+//! A leaf: imports nothing of this crate, so [`crate::evaluate`], [`crate::figures`] and the
+//! `sixdma` binary all draw with it.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -9,7 +12,7 @@ use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
 /// DejaVu Sans (its licence: assets/fonts/LICENSE-DejaVu.txt).
-static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static DEJAVU_SANS: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 const FONT: &str = "sans-serif";
 
 /// Registers the embedded font once; every later call returns the first outcome.
