@@ -78,13 +78,9 @@ impl SlotRecord {
     /// Actors whose output was replaced by the safe action this slot.
     pub fn inference_fallbacks(&self) -> u32 {
         let six = self.sixdma.map(|s| s.status != InferenceStatus::Ok).unwrap_or(false) as u32;
-        // A UAV agent over the budget reuses its last action: not the safe action.
-        let uav = self
-            .status_uav
-            .iter()
-            .filter(|s| !matches!(s, InferenceStatus::Ok | InferenceStatus::Absent | InferenceStatus::OverBudget))
-            .count() as u32;
-        six + uav + (self.status_beam != InferenceStatus::Ok) as u32
+        // An agent the slot's budget left out is not a refused output (the trace shows `b`).
+        let refused = |s: &InferenceStatus| !matches!(s, InferenceStatus::Ok | InferenceStatus::Absent | InferenceStatus::OverBudget);
+        six + self.status_uav.iter().filter(|s| refused(s)).count() as u32 + refused(&self.status_beam) as u32
     }
 }
 

@@ -176,13 +176,16 @@ fn a_network_that_outputs_nan_gets_the_safe_beams() {
     let ctrl = w.controller(InferenceMode::F32).unwrap();
     let mut env = Env::new(Scenario::paper_default(), Scheme::Proposed).unwrap();
     env.reset(1);
-    let rec = run_slot(&ctrl, &mut ControllerState::new(), &mut env, &mut NoHooks).unwrap();
+    // Slot 1, whose agents all run (slot 0 has a pose decision and may shed the beam agent).
+    let mut state = ControllerState::new();
+    run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).unwrap();
+    let rec = run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).unwrap();
+    assert_eq!(rec.slot, 1);
     assert_eq!(rec.status_beam, InferenceStatus::NonFiniteOutput);
     assert!(rec.action.beam.iter().all(|x| x.is_nan()));
     assert!(rec.command.shield_beam.has(ShieldReport::FALLBACK));
     assert_eq!(rec.hard_violations(), 0);
-    // Slot 0 has a pose decision: a UAV agent ran, or its slot's budget had no room for it.
-    assert!(rec.status_uav.iter().all(|s| matches!(s, InferenceStatus::Ok | InferenceStatus::OverBudget)));
+    assert_eq!(rec.status_uav, [InferenceStatus::Ok; UAVS]);
 }
 
 /// The controller's split path (shield and sensing guard on the controller, `step_commanded` on

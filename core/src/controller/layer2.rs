@@ -98,7 +98,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let mut head_params: Option<HeadParams> = None;
     let absent: [bool; UAVS] = core::array::from_fn(|m| !active.contains(m));
     let shed = match ctrl {
-        Some(c) if pose_half_insn > 0 => shed_agents(c, &absent, may_hedge(state, &input.pose), pose_half_insn),
+        Some(c) if pose_half_insn > 0 => shed_agents(c, state, &absent, may_hedge(state, &input.pose), pose_half_insn),
         _ => Shed { uav: [false; UAVS], beam: false },
     };
     if let Some(ctrl) = ctrl {
@@ -241,24 +241,44 @@ struct Shed {
 }
 
 /// The agents a slot with a pose decision leaves out so that its worst case fits the budget
-/// ([`Controller::allowance_running`]): none when it fits; else the UAV agents from the last
-/// present one down hold their last action, one at a time, until it fits; and when even none
-/// of them is enough, the beam agent too (the slot then runs as far over as the rest needs).
-/// The pose half has run: its agent's decision is the one this slot cannot put off.
-fn shed_agents<P: ForwardPass>(ctrl: &Controller<'_, P>, absent: &[bool; UAVS], second_plane: bool, pose_half_insn: u64) -> Shed {
+/// ([`Controller::allowance_running`]): none when it fits; else, one at a time until it fits,
+/// the UAV agents that have a last action to hold (from the last present one down), then the
+/// beam agent (the shield's MRT), then the UAV agents with none (they hover: a mission's first
+/// slot, a UAV that has just joined). When even all of them are not enough the slot runs as
+/// far over as the rest needs. The pose half has run: its decision is the one this slot
+/// cannot put off.
+fn shed_agents<P: ForwardPass>(
+    ctrl: &Controller<'_, P>,
+    state: &ControllerState,
+    absent: &[bool; UAVS],
+    second_plane: bool,
+    pose_half_insn: u64,
+) -> Shed {
     let mut shed = Shed { uav: [false; UAVS], beam: false };
     let mut idle = *absent;
-    if ctrl.allowance_running(&idle, true, second_plane, pose_half_insn).bounded {
+    let fits = |idle: &[bool; UAVS], beam: bool| ctrl.allowance_running(idle, beam, second_plane, pose_half_insn).bounded;
+    if fits(&idle, true) {
         return shed;
     }
-    for m in (0..UAVS).rev().filter(|m| !absent[*m]) {
+    let has_last = |m: usize| state.uav_action_last[m].iter().all(|b| f32::from_bits(*b).is_finite());
+    for m in (0..UAVS).rev().filter(|m| !absent[*m] && has_last(*m)) {
         idle[m] = true;
         shed.uav[m] = true;
-        if ctrl.allowance_running(&idle, true, second_plane, pose_half_insn).bounded {
+        if fits(&idle, true) {
             return shed;
         }
     }
     shed.beam = true;
+    if fits(&idle, false) {
+        return shed;
+    }
+    for m in (0..UAVS).rev().filter(|m| !absent[*m] && !has_last(*m)) {
+        idle[m] = true;
+        shed.uav[m] = true;
+        if fits(&idle, false) {
+            return shed;
+        }
+    }
     shed
 }
 
