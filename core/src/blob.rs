@@ -12,12 +12,15 @@
 //! Decoding borrows the weight bytes from the input: no allocator, no copy.
 
 use crate::mlp::{LayerShape, Numeric};
+use crate::scenario::UAVS;
 use serde::{Deserialize, Serialize};
 
 /// The blob's first four bytes.
 pub const MAGIC: [u8; 4] = *b"6DMW";
-/// Container format version this build writes and reads.
-pub const FORMAT_VERSION: u16 = 1;
+/// Container format version this build writes (it reads [`FORMAT_VERSION_V1`] too).
+pub const FORMAT_VERSION: u16 = 2;
+/// The first version, without [`BlobMeta::stations_m`]: still read, as blobs without stations.
+pub const FORMAT_VERSION_V1: u16 = 1;
 /// Bytes before the body: magic, version, body length.
 pub const HEADER_LEN: usize = 10;
 /// Bytes of the CRC-32 trailer.
@@ -99,6 +102,10 @@ pub struct BlobMeta<'a> {
     pub fingerprint: u64,
     /// Shape of each dense layer, input to output.
     pub layers: heapless::Vec<LayerShape, MAX_LAYERS>,
+    /// The site's hover stations (`Scenario::hover_layout_m`, metres) a UAV blob of
+    /// observation layout 4 was trained with, so the controller carries them; `None` for every
+    /// other blob, and for a version-1 blob.
+    pub stations_m: Option<[[f32; 3]; UAVS]>,
     /// 0–3 zero bytes so that `weights` starts at a multiple of 4 from the blob's start:
     /// a blob placed on a 4-byte boundary is then read as aligned words. [`encode`] sets it.
     #[serde(borrow)]
@@ -106,6 +113,28 @@ pub struct BlobMeta<'a> {
     /// Layer words, little-endian, as described in [`crate::mlp`].
     #[serde(borrow)]
     pub weights: &'a [u8],
+}
+
+/// [`BlobMeta`] of a version-1 blob: the same fields but the stations.
+#[derive(Deserialize)]
+struct BlobMetaV1<'a> {
+    agent: AgentKind,
+    agent_index: u8,
+    scheme: Scheme,
+    numeric: Numeric,
+    fingerprint: u64,
+    layers: heapless::Vec<LayerShape, MAX_LAYERS>,
+    #[serde(borrow)]
+    padding: &'a [u8],
+    #[serde(borrow)]
+    weights: &'a [u8],
+}
+
+impl<'a> From<BlobMetaV1<'a>> for BlobMeta<'a> {
+    fn from(v: BlobMetaV1<'a>) -> Self {
+        let BlobMetaV1 { agent, agent_index, scheme, numeric, fingerprint, layers, padding, weights } = v;
+        BlobMeta { agent, agent_index, scheme, numeric, fingerprint, layers, stations_m: None, padding, weights }
+    }
 }
 
 /// Every way a blob can be wrong. Each malformation has its own value.
@@ -167,6 +196,11 @@ pub enum BlobError {
         /// Index of the first such weight word.
         word: usize,
     },
+    /// A hover station's coordinate is NaN or infinite.
+    NonFiniteStation {
+        /// The first such station.
+        station: usize,
+    },
     /// The output buffer of `encode` is too small.
     BufferTooSmall {
         /// An upper bound on the bytes needed ([`encoded_len_max`]).
@@ -186,7 +220,7 @@ pub fn decode(blob: &[u8]) -> Result<BlobMeta<'_>, BlobError> {
         return Err(BlobError::BadMagic);
     }
     let version = u16::from_le_bytes([blob[4], blob[5]]);
-    if version != FORMAT_VERSION {
+    if version != FORMAT_VERSION && version != FORMAT_VERSION_V1 {
         return Err(BlobError::UnsupportedVersion { found: version });
     }
     let body_len = u32::from_le_bytes([blob[6], blob[7], blob[8], blob[9]]) as usize;
@@ -203,13 +237,22 @@ pub fn decode(blob: &[u8]) -> Result<BlobMeta<'_>, BlobError> {
     if stored != computed {
         return Err(BlobError::CrcMismatch { stored, computed });
     }
-    let (meta, rest): (BlobMeta<'_>, &[u8]) = postcard::take_from_bytes(&blob[HEADER_LEN..crc_at]).map_err(|_| BlobError::MalformedBody)?;
+    let body = &blob[HEADER_LEN..crc_at];
+    let (meta, rest): (BlobMeta<'_>, &[u8]) = if version == FORMAT_VERSION_V1 {
+        postcard::take_from_bytes::<BlobMetaV1<'_>>(body).map(|(m, r)| (m.into(), r))
+    } else {
+        postcard::take_from_bytes(body)
+    }
+    .map_err(|_| BlobError::MalformedBody)?;
     if !rest.is_empty() {
         return Err(BlobError::BodyTrailingBytes { extra: rest.len() });
     }
     let expected: usize = meta.layers.iter().map(|l| 4 * l.words()).sum();
     if meta.weights.len() != expected {
         return Err(BlobError::WeightLength { expected, found: meta.weights.len() });
+    }
+    if let Some(station) = meta.stations_m.as_ref().and_then(|s| s.iter().position(|p| !p.iter().all(|x| x.is_finite()))) {
+        return Err(BlobError::NonFiniteStation { station });
     }
     if meta.numeric == Numeric::F32 {
         for (i, w) in meta.weights.chunks_exact(4).enumerate() {
@@ -279,6 +322,7 @@ pub fn encode(meta: &BlobMeta<'_>, out: &mut [u8]) -> Result<usize, BlobError> {
 
 /// Upper bound on the encoded size of a blob with `weight_bytes` of weights.
 pub const fn encoded_len_max(weight_bytes: usize) -> usize {
-    // Fixed fields ≤ 16 bytes, 4 layer shapes ≤ 28, padding ≤ 4, two varint lengths ≤ 10.
-    HEADER_LEN + CRC_LEN + weight_bytes + 64
+    // Fixed fields ≤ 16 bytes, 4 layer shapes ≤ 28, stations ≤ 1 + 4·12, padding ≤ 4, two
+    // varint lengths ≤ 10.
+    HEADER_LEN + CRC_LEN + weight_bytes + 64 + 1 + 12 * UAVS
 }

@@ -539,9 +539,11 @@ impl<'c, P: ForwardPass, C: DeviceClock> Responder<'c, P, C> {
         match message {
             HostMessage::Mission(scenario) => {
                 scenario.validate().map_err(|_| WireError::BadScenario)?;
-                if let Some(c) = self.ctrl {
-                    c.check_mission(&scenario).map_err(|_| WireError::BadScenario)?;
-                }
+                // A site controller plays with its blobs' stations when the mission has none.
+                let scenario = match self.ctrl {
+                    Some(c) => c.mission(&scenario).map_err(|_| WireError::BadScenario)?,
+                    None => scenario,
+                };
                 #[allow(unused_mut)]
                 let mut state = ControllerState::at_rest(&scenario);
                 let t0 = self.clock.now();

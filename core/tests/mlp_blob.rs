@@ -103,6 +103,7 @@ fn sample_blob() -> (Vec<u8>, Vec<u8>) {
         numeric: Numeric::F32,
         fingerprint: sixdma_core::fingerprint(4, 4, 3),
         layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(),
+        stations_m: None,
         padding: &[],
         weights: &weights_bytes,
     };
@@ -211,6 +212,7 @@ fn each_malformation_has_its_own_error() {
         numeric: Numeric::F32,
         fingerprint: 1,
         layers: heapless::Vec::from_slice(&UavActor::SHAPES).unwrap(),
+        stations_m: None,
         padding: &[],
         weights: &w,
     };
@@ -225,4 +227,48 @@ fn each_malformation_has_its_own_error() {
     let len = blob::encode(&meta, &mut out).unwrap();
     assert_eq!(blob::decode(&out[..len]), Err(BlobError::NonFiniteWeight { word: 2 }));
     assert!(matches!(blob::encode(&meta, &mut [0u8; 32]), Err(BlobError::BufferTooSmall { .. })));
+}
+
+/// A version-1 blob (no stations field) still decodes, as a blob without stations; a version-2
+/// blob carries them through the CRC, and a non-finite station is refused.
+#[test]
+fn version_1_blobs_still_load_and_version_2_carries_stations() {
+    let (v2, weights_bytes) = sample_blob();
+    let meta = blob::decode(&v2).unwrap();
+    let stations = [[1.0f32, 2.0, 220.0], [-1.0, 2.0, 220.0], [1.0, -2.0, 220.0], [-1.0, -2.0, 220.0]];
+    let encode = |m: &BlobMeta<'_>| {
+        let mut out = vec![0u8; blob::encoded_len_max(m.weights.len())];
+        let n = blob::encode(m, &mut out).unwrap();
+        out.truncate(n);
+        out
+    };
+    let with = encode(&BlobMeta { stations_m: Some(stations), ..meta.clone() });
+    assert_eq!(blob::decode(&with).unwrap().stations_m, Some(stations));
+    // The Option's tag is where the two bodies first differ; a v1 body has no tag.
+    let tag = (blob::HEADER_LEN..v2.len()).find(|&i| v2[i] != with[i]).unwrap();
+    assert_eq!(v2[tag], 0, "None");
+    let body: Vec<u8> = v2[blob::HEADER_LEN..v2.len() - blob::CRC_LEN]
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i + blob::HEADER_LEN != tag)
+        .map(|(_, b)| *b)
+        .collect();
+    let mut v1 = Vec::new();
+    v1.extend_from_slice(&blob::MAGIC);
+    v1.extend_from_slice(&blob::FORMAT_VERSION_V1.to_le_bytes());
+    v1.extend_from_slice(&(body.len() as u32).to_le_bytes());
+    v1.extend_from_slice(&body);
+    let crc = blob::crc32(&v1);
+    v1.extend_from_slice(&crc.to_le_bytes());
+    let old = blob::decode(&v1).unwrap();
+    assert_eq!((old.stations_m, old.weights, old.agent_index), (None, &weights_bytes[..], 2));
+    // A version 3 is not read.
+    let mut v3 = v2.clone();
+    v3[4..6].copy_from_slice(&3u16.to_le_bytes());
+    assert!(matches!(blob::decode(&v3), Err(BlobError::UnsupportedVersion { found: 3 })));
+    // A NaN station is refused by the decoder.
+    let mut bad = stations;
+    bad[3][1] = f32::NAN;
+    let nan = encode(&BlobMeta { stations_m: Some(bad), ..meta });
+    assert_eq!(blob::decode(&nan).unwrap_err(), BlobError::NonFiniteStation { station: 3 });
 }

@@ -7,7 +7,7 @@ mod common;
 
 use common::{blob_of, blob_set, load};
 use sixdma_core::blob::{AgentKind, Scheme};
-use sixdma_core::controller::{ControllerState, InferenceStatus, LoadErrorKind, NoHooks};
+use sixdma_core::controller::{ControllerState, InferenceStatus, LoadErrorKind, MissionError, NoHooks};
 use sixdma_core::env::Env;
 use sixdma_core::scenario::*;
 use sixdma_core::sim::run_slot;
@@ -110,4 +110,50 @@ fn a_set_that_mixes_the_stations_layout_is_refused() {
     assert_eq!(err.kind, LoadErrorKind::LayoutMismatch { expected: UavLayout::Station, found: UavLayout::Plain });
     let text = err.to_string();
     assert!(text.contains("layout 4") && text.contains("layout 2"), "{text}");
+}
+
+/// A site controller's UAV blobs carry the stations it was trained with (blob format 2): a
+/// scenario without a hover layout plays with them, one with the same layout plays as it is,
+/// one with another layout is refused naming both, and UAV blobs that disagree are refused.
+#[test]
+fn the_stations_travel_with_the_blobs() {
+    let s = Scenario::paper_default();
+    let site = s.hover_layout_m.unwrap();
+    let arrays = site.map(|p| [p.x, p.y, p.z]);
+    let (uav, beam, six) = blob_set(UavLayout::Station);
+    let uav: Vec<Vec<u8>> = uav.iter().map(|b| common::with_stations(b, Some(arrays))).collect();
+    let ctrl = load(&uav, &beam, &six).unwrap();
+    assert_eq!(ctrl.stations_m(), Some(&site));
+    // Without the line: the blobs' stations, the same mission as the site's own file.
+    let bare = Scenario { hover_layout_m: None, ..s };
+    assert_eq!(ctrl.mission(&bare).unwrap(), s);
+    assert_eq!(ctrl.mission(&s).unwrap(), s);
+    let mut env = Env::new(ctrl.mission(&bare).unwrap(), Scheme::Proposed).unwrap();
+    env.reset(4);
+    let mut state = ControllerState::with_pose_command(s.rest_pose);
+    run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).unwrap();
+    let record = run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).unwrap();
+    assert!(record.status_uav.iter().all(|st| *st == InferenceStatus::Ok), "{:?}", record.status_uav);
+    // Another site's layout: refused, naming both.
+    let mut other = site;
+    other[0].x += 1.0;
+    let moved = Scenario { hover_layout_m: Some(other), ..s };
+    let e = ctrl.mission(&moved).unwrap_err();
+    assert!(matches!(e, MissionError::StationsDiffer { blobs_m, scenario_m } if blobs_m == site && scenario_m == other));
+    let text = e.to_string();
+    assert!(text.contains(&format!("{:.3}", other[0].x)) && text.contains(&format!("{:.3}", site[0].x)), "{text}");
+    assert!(ctrl.check_mission(&moved).is_err());
+    // UAV blobs that carry different stations.
+    let mut mixed = uav.clone();
+    let mut shifted = arrays;
+    shifted[1][2] += 2.0;
+    mixed[2] = common::with_stations(&mixed[2], Some(shifted));
+    let err = load(&mixed, &beam, &six).unwrap_err();
+    assert_eq!((err.index, err.kind), (2, LoadErrorKind::StationsMismatch));
+    // Blobs without stations (format 1, or a random set) still need the scenario's line.
+    let (plain_uav, ..) = blob_set(UavLayout::Station);
+    let without = load(&plain_uav, &beam, &six).unwrap();
+    assert_eq!(without.stations_m(), None);
+    assert!(matches!(without.mission(&bare), Err(MissionError::Scenario(e)) if e.key == "uav.hover_layout_m"));
+    assert_eq!(without.mission(&s).unwrap(), s);
 }

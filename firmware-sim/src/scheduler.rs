@@ -169,6 +169,8 @@ impl BudgetReport {
 #[derive(Debug)]
 pub enum SimError {
     Scenario(sixdma_core::scenario::ScenarioError),
+    /// The controller cannot play the scenario's mission (`Controller::mission`).
+    Mission(sixdma_core::controller::MissionError),
     Env(EnvError),
 }
 
@@ -176,6 +178,7 @@ impl std::fmt::Display for SimError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             SimError::Scenario(e) => write!(f, "invalid scenario: {}: {}", e.key, e.reason),
+            SimError::Mission(e) => write!(f, "the controller cannot play this scenario: {e}"),
             SimError::Env(e) => write!(f, "plant refused a step: {e:?}"),
         }
     }
@@ -226,10 +229,12 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
     let ctrl = budgeted.as_ref();
     // Safe mode keeps the rest pose whatever the scheme: FPA names that.
     let scheme = ctrl.map(|c| c.scheme()).unwrap_or(sixdma_core::blob::Scheme::Fpa);
-    if let Some(c) = ctrl {
-        c.check_mission(&config.scenario).map_err(SimError::Scenario)?;
-    }
-    let mut env = Env::new(config.scenario, scheme).map_err(SimError::Scenario)?;
+    // A site controller plays a scenario without stations with its blobs' own.
+    let scenario = match ctrl {
+        Some(c) => c.mission(&config.scenario).map_err(SimError::Mission)?,
+        None => config.scenario,
+    };
+    let mut env = Env::new(scenario, scheme).map_err(SimError::Scenario)?;
     let mut injected = InjectedCounts::default();
     let mut total = RunSummary::default();
     let mut budget = BudgetReport { budget_us: config.timing.budget_us(), ..BudgetReport::default() };
@@ -251,13 +256,13 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
             None => writer.header_safe_mode(seed),
         };
         let mut summary = RunSummary::default();
-        let mut state = ControllerState::at_rest(&config.scenario);
+        let mut state = ControllerState::at_rest(&scenario);
         // The mission's pose plan, as the firmware makes it at boot.
         if let Some(c) = ctrl {
-            state.plan_mission(&config.scenario, c);
+            state.plan_mission(&scenario, c);
         }
-        let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &config.scenario);
-        plan.extend(&config.fault_schedule, &config.scenario);
+        let mut plan = FaultPlan::new(&config.fault_kinds, config.fault_seed, seed, &scenario);
+        plan.extend(&config.fault_schedule, &scenario);
         while !env.done() {
             released_uav_slots += (env.scenario().active_at(env.slot()).bits() & !env.active().bits()).count_ones();
             let before: Vec<usize> = wall.ns.iter().map(Vec::len).collect();

@@ -148,7 +148,8 @@ pub fn encode_blob_on(
         // At most 3 layers per actor, MAX_LAYERS is 4.
         let _ = layers.push(*s);
     }
-    let meta = BlobMeta { agent, agent_index: index, scheme, numeric: storage, fingerprint, layers, padding: &[], weights };
+    let meta =
+        BlobMeta { agent, agent_index: index, scheme, numeric: storage, fingerprint, layers, stations_m: None, padding: &[], weights };
     let mut buf = vec![0u8; blob::encoded_len_max(weights.len())];
     match blob::encode(&meta, &mut buf) {
         Ok(n) => buf.truncate(n),

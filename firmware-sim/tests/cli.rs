@@ -116,6 +116,7 @@ fn every_bad_blob_is_a_clear_error() {
         numeric: Numeric::F32,
         fingerprint: 0xDEAD,
         layers,
+        stations_m: None,
         padding: &[],
         weights: &w,
     };

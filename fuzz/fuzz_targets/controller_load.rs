@@ -32,7 +32,7 @@ fn valid_blob(agent: AgentKind, index: u8, numeric: Numeric, shapes: &[LayerShap
     for s in shapes {
         layers.push(*s).expect("at most MAX_LAYERS layers");
     }
-    let meta = BlobMeta { agent, agent_index: index, scheme: Scheme::Proposed, numeric, fingerprint: FINGERPRINT, layers, padding: &[], weights: &weights };
+    let meta = BlobMeta { agent, agent_index: index, scheme: Scheme::Proposed, numeric, fingerprint: FINGERPRINT, layers, stations_m: None, padding: &[], weights: &weights };
     let mut out = vec![0u8; blob::encoded_len_max(weights.len())];
     let n = blob::encode(&meta, &mut out).expect("encode");
     blob_input::Placed::new(&out[..n], 0)

@@ -697,7 +697,7 @@ fn main() -> ExitCode {
         Command::Figures { action } => figures(action),
         Command::Export { run } => (|| {
             let cfg = run_config(run)?;
-            let files = sixdma_host::learn::export::export_run(run, cfg.scheme()?, cfg.uav_layout())?;
+            let files = sixdma_host::learn::export::export_run(run, cfg.scheme()?, cfg.uav_layout(), cfg.stations_m()?)?;
             Ok(files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n"))
         })(),
         Command::Eval {

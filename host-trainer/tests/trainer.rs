@@ -61,7 +61,7 @@ fn resume_replays_bit_for_bit_and_corruption_is_refused() {
     let err = Run::resume(&b).err().expect("corrupt checkpoint must be refused");
     assert!(err.contains("corrupt"), "{err}");
     // And the exported blobs load into the core (from run `a`).
-    let files = sixdma_host::learn::export::export_run(&a, Scheme::Proposed, UavLayout::Plain).unwrap();
+    let files = sixdma_host::learn::export::export_run(&a, Scheme::Proposed, UavLayout::Plain, None).unwrap();
     assert_eq!(files.len(), 12);
     for f in &files {
         let bytes = std::fs::read(f).unwrap();
@@ -216,7 +216,7 @@ fn short_proposed_run_raises_sum_rate_and_meets_gamma_min() {
     let score = |run: &Run| {
         run.write_config().unwrap();
         run.checkpoint().unwrap();
-        sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
+        sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain, None).unwrap();
         let rows =
             sixdma_host::evaluate::episodes::evaluate(&dir.join("weights"), scenario, 10, 1_000_000, InferenceMode::F32, false).unwrap();
         (rows[0].mean_sum_rate_bps_hz, rows[0].mean_sensing_snr_db, rows[0].hard_violations)
@@ -264,7 +264,7 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
     assert_eq!(run.teacher_rows[6].rollout, "polish");
     assert!(run.teacher_rows.iter().any(|r| r.kept));
     assert!(dir.join("teacher.csv").exists());
-    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
+    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain, None).unwrap();
     let rows = sixdma_host::evaluate::episodes::evaluate(&dir.join("weights"), scenario, 5, 1_000_000, InferenceMode::F32, true).unwrap();
     let (learned, optimizer) = (&rows[0], rows.iter().find(|r| r.policy == "optimizer").unwrap());
     let fraction = learned.mean_sum_rate_bps_hz / optimizer.mean_sum_rate_bps_hz;
@@ -331,7 +331,7 @@ fn direct_head_teacher_run_polishes_and_exports_beams() {
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     assert_eq!(run.teacher_rows.len(), 2);
     assert_eq!(run.teacher_rows[1].rollout, "polish");
-    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain).unwrap();
+    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Plain, None).unwrap();
     let set = sixdma_host::evaluate::episodes::load_weights(&dir.join("weights")).unwrap();
     let blobs = set.blobs();
     let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
@@ -364,7 +364,7 @@ fn neighbours_run_replays_bit_for_bit_and_exports_layout_3() {
         run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
         let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
         assert!(config.contains("\"uav_neighbours\": true") || config.contains("\"uav_neighbours\":true"), "{config}");
-        sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Neighbours).unwrap();
+        sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, UavLayout::Neighbours, None).unwrap();
         runs.push((dir, run));
     }
     let (a, b) = (&runs[0], &runs[1]);
@@ -428,7 +428,7 @@ fn layout_run(
     run.train(Arc::new(AtomicBool::new(false)), false).unwrap();
     let config = std::fs::read_to_string(dir.join("config.json")).unwrap();
     assert!(config.contains(&format!("\"{key}\": true")) || config.contains(&format!("\"{key}\":true")), "{config}");
-    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, layout).unwrap();
+    sixdma_host::learn::export::export_run(&dir, Scheme::Proposed, layout, None).unwrap();
     let set = sixdma_host::evaluate::episodes::load_weights(&dir.join("weights")).unwrap();
     let blobs = set.blobs();
     for bytes in blobs.uav.iter().chain([&blobs.beam, &blobs.sixdma]) {

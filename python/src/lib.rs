@@ -679,6 +679,13 @@ impl CoreController {
                 scheme_name(core.env.scheme())
             )));
         }
+        // The environment must play the controller's mission (its blobs' stations included).
+        let mission = ctrl.mission(core.env.scenario()).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        if mission != *core.env.scenario() {
+            return Err(PyValueError::new_err(
+                "the environment's scenario has no `uav.hover_layout_m`, and this controller's blobs carry their own stations: build the environment from a scenario with them (evaluate() and trace() add them)",
+            ));
+        }
         let before = *core.env.metrics();
         let core = &mut *core;
         let r = run_slot(&ctrl, &mut core.state, &mut core.env, &mut NoHooks).map_err(env_err)?;
@@ -696,6 +703,8 @@ impl CoreController {
     fn evaluate<'py>(&self, py: Python<'py>, kind: &str, text: &str, episodes: u32, seed: u64) -> PyResult<Vec<Bound<'py, PyDict>>> {
         let (scenario, _) = scenario_from(kind, text).map_err(py_err)?;
         let ctrl = self.controller()?;
+        // A site controller plays a scenario without stations with its blobs' own.
+        let scenario = ctrl.mission(&scenario).map_err(|e| PyValueError::new_err(e.to_string()))?;
         let mut env = Env::new(scenario, self.scheme).map_err(|e| PyValueError::new_err(format!("invalid scenario: {e}")))?;
         let mut rows = Vec::new();
         for e in 0..episodes {
@@ -726,6 +735,8 @@ impl CoreController {
     fn trace(&self, kind: &str, text: &str, seed: u64) -> PyResult<String> {
         let (scenario, _) = scenario_from(kind, text).map_err(py_err)?;
         let ctrl = self.controller()?;
+        // A site controller plays a scenario without stations with its blobs' own.
+        let scenario = ctrl.mission(&scenario).map_err(|e| PyValueError::new_err(e.to_string()))?;
         let mut env = Env::new(scenario, self.scheme).map_err(|e| PyValueError::new_err(format!("invalid scenario: {e}")))?;
         env.reset(seed);
         let mut writer = TraceWriter::new(String::new());

@@ -84,6 +84,45 @@ pub enum LoadErrorKind {
         /// The layout of this blob.
         found: UavLayout,
     },
+    /// This UAV blob carries other hover stations than the first one ([`blob::BlobMeta::stations_m`]).
+    StationsMismatch,
+}
+
+/// Why a controller cannot play a scenario's mission ([`Controller::mission`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MissionError {
+    /// The scenario is not one the controller can play (a site controller whose blobs carry no
+    /// stations, on a scenario without them; or stations outside the flight area).
+    Scenario(crate::scenario::ScenarioError),
+    /// The scenario's hover layout is not the one the UAV blobs were trained with.
+    StationsDiffer {
+        /// The stations the blobs carry (m).
+        blobs_m: [crate::geometry::Vec3; UAVS],
+        /// The scenario's `uav.hover_layout_m` (m).
+        scenario_m: [crate::geometry::Vec3; UAVS],
+    },
+}
+
+impl fmt::Display for MissionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let list = |f: &mut fmt::Formatter<'_>, s: &[crate::geometry::Vec3; UAVS]| -> fmt::Result {
+            f.write_char('[')?;
+            for (i, p) in s.iter().enumerate() {
+                write!(f, "{}[{:.3}, {:.3}, {:.3}]", if i > 0 { ", " } else { "" }, p.x, p.y, p.z)?;
+            }
+            f.write_char(']')
+        };
+        match self {
+            MissionError::Scenario(e) => write!(f, "{e}"),
+            MissionError::StationsDiffer { blobs_m, scenario_m } => {
+                f.write_str("`uav.hover_layout_m` is ")?;
+                list(f, scenario_m)?;
+                f.write_str(", but the controller's UAV agents were trained with the stations ")?;
+                list(f, blobs_m)?;
+                f.write_str(": play the site they were trained for, or leave the line out to use theirs")
+            }
+        }
+    }
 }
 
 /// A load failure and the slot it happened in.
@@ -119,6 +158,7 @@ impl fmt::Display for LoadError {
             LoadErrorKind::SchemeMismatch { expected, found } => {
                 write!(f, "trained for scheme {} but the other blobs are {}", scheme_name(found), scheme_name(expected))
             }
+            LoadErrorKind::StationsMismatch => f.write_str("carries other hover stations than UAV agent 0's blob"),
             LoadErrorKind::LayoutMismatch { expected, found } => write!(
                 f,
                 "trained on observation layout {} ({}) but the other blobs are layout {} ({})",
@@ -172,6 +212,7 @@ pub fn write_blob_error(f: &mut dyn Write, e: &BlobError) -> fmt::Result {
         }
         BlobError::WrongAgent => f.write_str("blob is for another agent or agent index"),
         BlobError::NonFiniteWeight { word } => write!(f, "weight word {word} is NaN or infinite"),
+        BlobError::NonFiniteStation { station } => write!(f, "hover station {station} is NaN or infinite"),
         BlobError::BufferTooSmall { needed } => write!(f, "encode buffer too small ({needed} bytes needed)"),
         BlobError::Encode => f.write_str("metadata could not be serialised"),
     }
@@ -239,6 +280,24 @@ pub struct Controller<'a, P: ForwardPass = InferenceMode> {
     /// The slot's compute budget in priced instructions ([`crate::cost`]): the head search
     /// takes what the slot's other stages leave of it.
     slot_budget_insn: u64,
+    /// The hover stations the UAV blobs were trained with (observation layout 4, blob format
+    /// 2); `None` otherwise.
+    stations_m: Option<[crate::geometry::Vec3; UAVS]>,
+}
+
+/// The hover stations every UAV blob carries: the first one's, which the others must equal.
+fn stations_of(blobs: &WeightBlobs<'_>) -> Result<Option<[crate::geometry::Vec3; UAVS]>, LoadError> {
+    let mut first = None;
+    for (m, bytes) in blobs.uav.iter().enumerate() {
+        let at = |kind| LoadError { agent: AgentKind::Uav, index: m as u8, kind };
+        let stations = blob::decode(bytes).map_err(|e| at(LoadErrorKind::Blob(e)))?.stations_m;
+        match first {
+            None => first = Some(stations),
+            Some(f) if f != stations => return Err(at(LoadErrorKind::StationsMismatch)),
+            Some(_) => {}
+        }
+    }
+    Ok(first.flatten().map(|s| s.map(|p| crate::geometry::Vec3::new(p[0], p[1], p[2]))))
 }
 
 fn blob_crc(bytes: &[u8]) -> u32 {
@@ -432,7 +491,8 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
         crc[UAVS] = blob_crc(blobs.beam);
         crc[UAVS + 1] = blob_crc(blobs.sixdma);
         let correlation = cfg!(feature = "beam-correlation") && layout == UavLayout::Correlation;
-        Ok(Self { pass, scheme, uav, beam, sixdma, crc, correlation, slot_budget_insn: crate::cost::SLOT_BUDGET_INSN })
+        let stations_m = if layout == UavLayout::Station { stations_of(blobs)? } else { None };
+        Ok(Self { pass, scheme, uav, beam, sixdma, crc, correlation, slot_budget_insn: crate::cost::SLOT_BUDGET_INSN, stations_m })
     }
 
     /// The forward pass the actors run.
@@ -447,18 +507,37 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     pub fn uav_layout(&self) -> UavLayout {
         if self.correlation { UavLayout::Correlation } else { self.uav[0].layout() }
     }
-    /// Whether this controller can serve the mission in `s`: a controller whose UAV agents
-    /// read hover stations (observation layout 4) needs the site's stations
-    /// (`Scenario::hover_layout_m`); without them it would observe a layout it was never
-    /// trained on.
-    pub fn check_mission(&self, s: &Scenario) -> Result<(), crate::scenario::ScenarioError> {
-        if self.uav_layout() == UavLayout::Station && s.hover_layout_m.is_none() {
-            return Err(crate::scenario::ScenarioError {
-                key: "uav.hover_layout_m",
-                reason: "is missing, and the controller's UAV agents read hover stations (observation layout 4): add the site's line (`sixdma scenario layout` prints one)",
-            });
+    /// Whether this controller can serve the mission in `s` ([`Controller::mission`]): a
+    /// controller whose UAV agents read hover stations (observation layout 4) needs the site's
+    /// stations, from its blobs or the scenario, and the two must agree.
+    pub fn check_mission(&self, s: &Scenario) -> Result<(), MissionError> {
+        self.mission(s).map(|_| ())
+    }
+    /// The scenario this controller plays for `s`: `s` itself, or, for a site controller whose
+    /// blobs carry the site's stations ([`Controller::stations_m`]) and a scenario without a
+    /// hover layout, `s` with the blobs' stations. A scenario whose stations differ from the
+    /// blobs' is refused, naming both; a site controller with neither is refused too.
+    pub fn mission(&self, s: &Scenario) -> Result<Scenario, MissionError> {
+        if self.uav_layout() != UavLayout::Station {
+            return Ok(*s);
         }
-        Ok(())
+        match (self.stations_m, s.hover_layout_m) {
+            (Some(blobs_m), Some(scenario_m)) if blobs_m != scenario_m => Err(MissionError::StationsDiffer { blobs_m, scenario_m }),
+            (_, Some(_)) => Ok(*s),
+            (Some(blobs_m), None) => {
+                let filled = Scenario { hover_layout_m: Some(blobs_m), ..*s };
+                filled.validate().map_err(MissionError::Scenario)?;
+                Ok(filled)
+            }
+            (None, None) => Err(MissionError::Scenario(crate::scenario::ScenarioError {
+                key: "uav.hover_layout_m",
+                reason: "is missing, and the controller's UAV agents read hover stations (observation layout 4) that their blobs do not carry: add the site's line (`sixdma scenario layout` prints one)",
+            })),
+        }
+    }
+    /// The hover stations the UAV blobs were trained with (a site controller's, blob format 2).
+    pub fn stations_m(&self) -> Option<&[crate::geometry::Vec3; UAVS]> {
+        self.stations_m.as_ref()
     }
     /// The fingerprint every blob of this controller carries ([`UavLayout::fingerprint`]).
     pub fn fingerprint(&self) -> u64 {

@@ -103,6 +103,7 @@ pub fn blob_of(layout: UavLayout, agent: AgentKind, index: u8, shapes: &[LayerSh
         numeric: Numeric::F32,
         fingerprint: layout.fingerprint(),
         layers: heapless::Vec::from_slice(shapes).unwrap(),
+        stations_m: None,
         padding: &[],
         weights: &weights,
     };
@@ -123,4 +124,15 @@ pub fn blob_set(layout: UavLayout) -> (Vec<Vec<u8>>, Vec<u8>, Vec<u8>) {
 pub fn load<'a>(uav: &'a [Vec<u8>], beam: &'a [u8], six: &'a [u8]) -> Result<Controller<'a>, sixdma_core::controller::LoadError> {
     let blobs = WeightBlobs { uav: core::array::from_fn(|m| &uav[m][..]), beam, sixdma: six };
     Controller::load(&blobs, InferenceMode::F32)
+}
+
+/// `blob` re-encoded with `stations_m` (blob format 2).
+#[allow(dead_code)]
+pub fn with_stations(blob: &[u8], stations_m: Option<[[f32; 3]; UAVS]>) -> Vec<u8> {
+    let meta = blob::decode(blob).unwrap();
+    let meta = BlobMeta { stations_m, ..meta };
+    let mut out = vec![0u8; blob::encoded_len_max(meta.weights.len())];
+    let len = blob::encode(&meta, &mut out).unwrap();
+    out.truncate(len);
+    out
 }

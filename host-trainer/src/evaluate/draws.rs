@@ -76,7 +76,7 @@ pub fn evaluate_draws(
     // One draw with a loaded controller (each worker loads the blobs once).
     let one = |ctrl: &Controller<'_>, seed: u64| -> Result<DrawRow, String> {
         let d = crate::scenario::site::draw(site, seed)?;
-        let scenario = d.instance.to_scenario()?;
+        let scenario = ctrl.mission(&d.instance.to_scenario()?).map_err(|e| e.to_string())?;
         let learned = EpisodeEval::from_metrics(seed, play_episode(ctrl, scenario, seed, |_| {})?.metrics());
         let o = crate::reference::baselines::run_episode(scenario, ctrl.scheme(), Policy::Optimizer, seed)?;
         let optimizer = EpisodeEval::from_baseline(&o, scenario.slots as u32);

@@ -107,7 +107,8 @@ fn play_with_hooks(
     hooks: &mut impl SlotHooks,
     mut on_state: impl FnMut(&Env),
 ) -> Result<Env, String> {
-    ctrl.check_mission(&scenario).map_err(|e| e.to_string())?;
+    // A site controller plays a scenario without stations with its blobs' own.
+    let scenario = ctrl.mission(&scenario).map_err(|e| e.to_string())?;
     let mut env = Env::new(scenario, ctrl.scheme()).map_err(|e| e.to_string())?;
     env.reset(seed);
     on_state(&env);
@@ -195,6 +196,9 @@ pub fn evaluate_with_errors(
 ) -> Result<Vec<EvalRow>, String> {
     errors.validate()?;
     with_controller(weights_dir, mode, |ctrl| {
+        // The baselines play the mission the controller plays (its blobs' stations, if the
+        // scenario has none).
+        let scenario = ctrl.mission(&scenario).map_err(|e| e.to_string())?;
         let mut rows = vec![row(&format!("learned ({})", mode.name()), &controller_episodes(ctrl, scenario, episodes, seed, errors)?)];
         if baselines {
             for policy in Policy::ALL {

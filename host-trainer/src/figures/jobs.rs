@@ -134,7 +134,7 @@ fn train_into(id: &str, dir: &Path, scheme: Scheme, method: Method, config: Trai
                 e
             }
         })?;
-        crate::learn::export::export_run(dir, scheme, config.uav_layout())?;
+        crate::learn::export::export_run(dir, scheme, config.uav_layout(), config.stations_m()?)?;
         // The weights, metrics.csv and teacher.csv are all the figures need; a finished
         // checkpoint (about 100 MB, mostly replay buffer) would only fill the disk.
         write_json(&trained_path, &Trained { config: config.clone() })?;

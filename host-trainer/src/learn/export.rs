@@ -40,12 +40,15 @@ pub fn encode_blob(
     shapes: &[LayerShape],
     words: &[f32],
 ) -> Result<Vec<u8>, String> {
-    encode_blob_for(UavLayout::Plain, agent, index, scheme, numeric, shapes, words)
+    encode_blob_for(UavLayout::Plain, None, agent, index, scheme, numeric, shapes, words)
 }
 
-/// Encodes one blob of a run on observation layout `layout` (its fingerprint).
+/// Encodes one blob of a run on observation layout `layout` (its fingerprint); a UAV blob
+/// carries `stations_m`, the hover stations of a layout-4 run.
+#[allow(clippy::too_many_arguments)]
 pub fn encode_blob_for(
     layout: UavLayout,
+    stations_m: Option<[[f32; 3]; UAVS]>,
     agent: AgentKind,
     index: u8,
     scheme: Scheme,
@@ -64,6 +67,7 @@ pub fn encode_blob_for(
         numeric,
         fingerprint: layout.fingerprint(),
         layers: heapless::Vec::from_slice(shapes).map_err(|_| "too many layers".to_string())?,
+        stations_m: if agent == AgentKind::Uav { stations_m } else { None },
         padding: &[],
         weights: &bytes,
     };
@@ -74,8 +78,9 @@ pub fn encode_blob_for(
 }
 
 /// Writes every agent's blob for a checkpoint into `dir/weights` and `dir/weights-q16`, on
-/// the run's observation `layout` (`TrainConfig::uav_layout`), which every blob carries.
-pub fn export_run(run_dir: &Path, scheme: Scheme, layout: UavLayout) -> Result<Vec<PathBuf>, String> {
+/// the run's observation `layout` (`TrainConfig::uav_layout`), which every blob carries, and
+/// with a layout-4 run's hover stations (`TrainConfig::stations_m`) in its UAV blobs.
+pub fn export_run(run_dir: &Path, scheme: Scheme, layout: UavLayout, stations_m: Option<[[f32; 3]; UAVS]>) -> Result<Vec<PathBuf>, String> {
     let bytes =
         std::fs::read(run_dir.join("checkpoint.bin")).map_err(|e| format!("cannot read {}/checkpoint.bin: {e}", run_dir.display()))?;
     let ck = Checkpoint::from_bytes(&bytes)?;
@@ -110,7 +115,7 @@ pub fn export_run(run_dir: &Path, scheme: Scheme, layout: UavLayout) -> Result<V
         jobs.push(("beam.blob".into(), AgentKind::Beam, 0, beam_shapes, member_words(beam, 0)));
         jobs.push(("sixdma.blob".into(), AgentKind::SixDma, 0, &SixDmaActor::SHAPES, member_words(six, 0)));
         for (name, kind, index, shapes, words) in jobs {
-            let blob = encode_blob_for(layout, kind, index, scheme, numeric, shapes, &words)?;
+            let blob = encode_blob_for(layout, stations_m, kind, index, scheme, numeric, shapes, &words)?;
             let path = dir.join(name);
             write_atomic(&path, &blob)?;
             written.push(path);

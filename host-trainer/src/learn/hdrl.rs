@@ -211,6 +211,16 @@ impl TrainConfig {
         }
     }
 
+    /// The hover stations a run on observation layout 4 was trained with (its scenario's
+    /// `uav.hover_layout_m`), which its UAV blobs carry; `None` on every other layout.
+    pub fn stations_m(&self) -> Result<Option<[[f32; 3]; sixdma_core::scenario::UAVS]>, String> {
+        if self.uav_layout() != UavLayout::Station {
+            return Ok(None);
+        }
+        let scenario = crate::scenario::file::ScenarioFile::parse(&self.scenario_toml)?.to_scenario()?;
+        Ok(scenario.hover_layout_m.map(|s| s.map(|p| [p.x, p.y, p.z])))
+    }
+
     /// Nonsense values are errors that name the key (a zero batch used to panic inside burn,
     /// a NaN noise to train on NaN actions).
     pub fn validate_numbers(&self) -> Result<(), String> {
