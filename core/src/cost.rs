@@ -407,4 +407,31 @@ mod tests {
         c.spacing_rounds = 3;
         assert_eq!(m.shield_layer2_hard(&c), base + 3 * m.insn_spacing_round as u64);
     }
+
+    /// The deadline by construction, for the shipped numeric (f32 on f32 weights): the worst
+    /// pose half (every bisection, both encoder hedges, the pose sensing guard and its hold)
+    /// followed by a layer-2 half that has shed every agent still fits the budget with the
+    /// worst of the rest (the second plane, the fallback, the guard). So shedding (the
+    /// controller's `shed_agents`) can always bound a slot, whatever its input or fault.
+    #[test]
+    fn a_slot_that_sheds_every_agent_fits_after_the_worst_pose_half() {
+        let m = CostModel::CORTEX_M4F;
+        let every = ShieldReport(
+            ShieldReport::STEP_LIMITED
+                | ShieldReport::POSE_LIMITED
+                | ShieldReport::ENCODER_UNCONFIRMED
+                | ShieldReport::ENCODER_HEDGED
+                | ShieldReport::SENSING_GUARDED,
+        );
+        let pose: u64 = m.pose_half(every, false, InferenceMode::F32, Numeric::F32, UavLayout::Station).iter().sum();
+        let storage = [Numeric::F32; UAVS + 2];
+        let shed = m.layer2_agents_running(&[true; UAVS], false, InferenceMode::F32, &storage, BeamHead::Structured);
+        assert_eq!(shed, 0);
+        let before = pose + m.observe(true) + shed;
+        let a = Allowance::new(&m, SLOT_BUDGET_INSN, before, true);
+        assert!(a.bounded, "worst pose half {pose}, then {} of layer 2", m.layer2_worst_but_rounds(true));
+        // And with every agent it does not: shedding is what bounds it.
+        let all = m.layer2_agents(&[false; UAVS], InferenceMode::F32, &storage, BeamHead::Structured);
+        assert!(!Allowance::new(&m, SLOT_BUDGET_INSN, pose + m.observe(true) + all, true).bounded);
+    }
 }
