@@ -283,7 +283,9 @@ fn short_teacher_run_reaches_half_the_optimizer_through_the_core() {
         use sixdma_host::evaluate::episodes::play_episode;
         let set = sixdma_host::evaluate::episodes::load_weights(&dir.join("weights")).unwrap();
         let blobs = set.blobs();
-        let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap();
+        // The decomposition does not model the slot's shedding (a slot with a pose decision that
+        // does not fit the budget): compare it with the controller on an unbounded budget.
+        let ctrl = sixdma_core::controller::Controller::load(&blobs, InferenceMode::F32).unwrap().with_slot_budget_insn(u64::MAX);
         let seed = 1_000_003;
         let core = play_episode(&ctrl, scenario, seed, |_| {}).unwrap();
         let mixed = mixed_episode(&ctrl, scenario, seed, (Decider::Learned, Decider::Learned), Decider::Learned, None).unwrap();
@@ -447,7 +449,8 @@ fn stations_run_exports_layout_4_and_the_core_sees_what_the_trainer_saw() {
     use sixdma_core::scenario::{ACT_UAV, UAVS};
     let (dir, run, mut cfg, set) = layout_run("stations", UavLayout::Station, "uav_stations", |c| c.uav_stations = true);
     let blobs = set.blobs();
-    let ctrl = Controller::load(&blobs, InferenceMode::F32).unwrap();
+    // An unbounded budget: the decomposition below does not model the slot's shedding.
+    let ctrl = Controller::load(&blobs, InferenceMode::F32).unwrap().with_slot_budget_insn(u64::MAX);
     // At another P_max than the reference, so that o_beam's scale is not 1.
     let scenario = sixdma_core::scenario::Scenario {
         limits: sixdma_core::constraints::Limits { tx_power_w_max: 0.020, ..run.scenario.limits },

@@ -84,7 +84,11 @@ pub struct Decomposition {
 
 /// Plays one seeded episode where `flight` decides the UAV moves and the pose and `beams` the
 /// beams. With both `Learned` this is exactly [`play_episode`](super::episodes::play_episode) (the same environment calls as
-/// `run_slot`, the slot's channels computed once). `regret`, when given and the beams are the
+/// `run_slot`, the slot's channels computed once) for a controller whose slot a pose decision
+/// never overfills: the agents a slot sheds to fit its budget (`core::controller`, a slot with
+/// a pose decision) are not modelled here, so a decomposition's learned row is the controller
+/// on an unbounded budget (`Controller::with_slot_budget_insn(u64::MAX)`), which the trainer
+/// tests compare it with. `regret`, when given and the beams are the
 /// learned ones, is charged on every slot's state with the optimiser's beams beside them.
 pub fn mixed_episode(
     ctrl: &Controller<'_>,
