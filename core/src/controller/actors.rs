@@ -285,20 +285,8 @@ pub struct Controller<'a, P: ForwardPass = InferenceMode> {
     stations_m: Option<[crate::geometry::Vec3; UAVS]>,
 }
 
-/// The hover stations every UAV blob carries: the first one's, which the others must equal.
-fn stations_of(blobs: &WeightBlobs<'_>) -> Result<Option<[crate::geometry::Vec3; UAVS]>, LoadError> {
-    let mut first = None;
-    for (m, bytes) in blobs.uav.iter().enumerate() {
-        let at = |kind| LoadError { agent: AgentKind::Uav, index: m as u8, kind };
-        let stations = blob::decode(bytes).map_err(|e| at(LoadErrorKind::Blob(e)))?.stations_m;
-        match first {
-            None => first = Some(stations),
-            Some(f) if f != stations => return Err(at(LoadErrorKind::StationsMismatch)),
-            Some(_) => {}
-        }
-    }
-    Ok(first.flatten().map(|s| s.map(|p| crate::geometry::Vec3::new(p[0], p[1], p[2]))))
-}
+/// The hover stations a blob carries ([`blob::BlobMeta::stations_m`]).
+type BlobStations = Option<[[f32; 3]; UAVS]>;
 
 fn blob_crc(bytes: &[u8]) -> u32 {
     match bytes.len().checked_sub(blob::CRC_LEN).and_then(|at| bytes.get(at..)) {
@@ -312,7 +300,7 @@ fn load_actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usi
     agent: AgentKind,
     index: u8,
     layout: UavLayout,
-) -> Result<(Actor<'a, I, H1, H2, O>, Scheme), LoadError> {
+) -> Result<(Actor<'a, I, H1, H2, O>, Scheme, BlobStations), LoadError> {
     let err = |kind| LoadError { agent, index, kind };
     let meta = blob::decode(bytes).map_err(|e| err(LoadErrorKind::Blob(e)))?;
     // Only a build with both layouts can meet a set that mixes them; one without the
@@ -323,7 +311,7 @@ fn load_actor<'a, const I: usize, const H1: usize, const H2: usize, const O: usi
     }
     meta.expect(agent, index, layout.fingerprint(), &Actor::<I, H1, H2, O>::SHAPES).map_err(|e| err(LoadErrorKind::Blob(e)))?;
     let actor = Actor::from_weights(meta.numeric, meta.weights).map_err(|e| err(LoadErrorKind::Weights(e)))?;
-    Ok((actor, meta.scheme))
+    Ok((actor, meta.scheme, meta.stations_m))
 }
 
 /// The observation layout a blob set runs on: the first UAV blob's (a blob that names none is
@@ -353,15 +341,15 @@ enum UavNet<'a> {
 }
 
 impl<'a> UavNet<'a> {
-    fn load(bytes: &'a [u8], index: u8, layout: UavLayout) -> Result<(Self, Scheme), LoadError> {
+    fn load(bytes: &'a [u8], index: u8, layout: UavLayout) -> Result<(Self, Scheme, BlobStations), LoadError> {
         match layout {
             #[cfg(feature = "uav-neighbours")]
-            UavLayout::Neighbours => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s)| (UavNet::Neighbours(a), s)),
+            UavLayout::Neighbours => load_actor(bytes, AgentKind::Uav, index, layout).map(|(a, s, st)| (UavNet::Neighbours(a), s, st)),
             // One call for both layout-2-shaped nets: each call site of `load_actor` is a copy
             // of the blob decoder in the image.
             // The correlation layout's UAV actors are layout 2's (Controller::correlation).
             _ => load_actor(bytes, AgentKind::Uav, index, layout)
-                .map(|(a, s)| (if layout == UavLayout::Station { UavNet::Station(a) } else { UavNet::Plain(a) }, s)),
+                .map(|(a, s, st)| (if layout == UavLayout::Station { UavNet::Station(a) } else { UavNet::Plain(a) }, s, st)),
         }
     }
     fn layout(&self) -> UavLayout {
@@ -427,7 +415,7 @@ impl BeamNet<'_> {
 fn load_beam(bytes: &[u8], layout: UavLayout) -> Result<(BeamNet<'_>, Scheme), LoadError> {
     #[cfg(feature = "direct-beam-head")]
     let first = match load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>(bytes, AgentKind::Beam, 0, layout) {
-        Ok((a, s)) => return Ok((BeamNet::Direct(a), s)),
+        Ok((a, s, _)) => return Ok((BeamNet::Direct(a), s)),
         Err(e) if e.kind == LoadErrorKind::Blob(BlobError::ShapeMismatch) => e,
         Err(e) => return Err(e),
     };
@@ -436,9 +424,9 @@ fn load_beam(bytes: &[u8], layout: UavLayout) -> Result<(BeamNet<'_>, Scheme), L
         let second =
             load_actor::<OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, { crate::beam_head::HEAD_PARAMS }>(bytes, AgentKind::Beam, 0, layout);
         #[cfg(feature = "direct-beam-head")]
-        return second.map(|(a, s)| (BeamNet::Structured(a), s)).map_err(|_| first);
+        return second.map(|(a, s, _)| (BeamNet::Structured(a), s)).map_err(|_| first);
         #[cfg(not(feature = "direct-beam-head"))]
-        return second.map(|(a, s)| (BeamNet::Structured(a), s));
+        return second.map(|(a, s, _)| (BeamNet::Structured(a), s));
     }
     #[cfg(not(feature = "structured-beam-head"))]
     Err(first)
@@ -468,7 +456,7 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
     /// failure is returned, naming its slot.
     pub fn load(blobs: &WeightBlobs<'a>, pass: P) -> Result<Self, LoadError> {
         let layout = layout_of(blobs.uav[0]);
-        let (u0, scheme) = UavNet::load(blobs.uav[0], 0, layout)?;
+        let (u0, scheme, stations) = UavNet::load(blobs.uav[0], 0, layout)?;
         let mut uav = [u0; UAVS];
         let mut crc = [0u32; UAVS + 2];
         let same_scheme = |found: Scheme, agent, index| {
@@ -479,19 +467,24 @@ impl<'a, P: ForwardPass> Controller<'a, P> {
             }
         };
         for (m, (slot, bytes)) in uav.iter_mut().zip(blobs.uav.iter()).enumerate() {
-            let (actor, s) = UavNet::load(bytes, m as u8, layout)?;
+            let (actor, s, st) = UavNet::load(bytes, m as u8, layout)?;
             same_scheme(s, AgentKind::Uav, m as u8)?;
+            // A site controller's UAV blobs all carry the stations of UAV agent 0's.
+            if layout == UavLayout::Station && st != stations {
+                return Err(LoadError { agent: AgentKind::Uav, index: m as u8, kind: LoadErrorKind::StationsMismatch });
+            }
             *slot = actor;
             crc[m] = blob_crc(bytes);
         }
         let (beam, s) = load_beam(blobs.beam, layout)?;
         same_scheme(s, AgentKind::Beam, 0)?;
-        let (sixdma, s) = load_actor(blobs.sixdma, AgentKind::SixDma, 0, layout)?;
+        let (sixdma, s, _) = load_actor(blobs.sixdma, AgentKind::SixDma, 0, layout)?;
         same_scheme(s, AgentKind::SixDma, 0)?;
         crc[UAVS] = blob_crc(blobs.beam);
         crc[UAVS + 1] = blob_crc(blobs.sixdma);
         let correlation = cfg!(feature = "beam-correlation") && layout == UavLayout::Correlation;
-        let stations_m = if layout == UavLayout::Station { stations_of(blobs)? } else { None };
+        let stations_m =
+            if layout == UavLayout::Station { stations.map(|s| s.map(|p| crate::geometry::Vec3::new(p[0], p[1], p[2]))) } else { None };
         Ok(Self { pass, scheme, uav, beam, sixdma, crc, correlation, slot_budget_insn: crate::cost::SLOT_BUDGET_INSN, stations_m })
     }
 

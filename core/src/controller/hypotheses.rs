@@ -131,7 +131,7 @@ fn prune(mut h: PoseHypotheses, all: &[Pose], command_at: Option<usize>, known_m
 #[inline(never)]
 pub(super) fn hypotheses_for(s: &Scenario, state: &ControllerState, reading: &Pose, t: &Resolved) -> PoseHypotheses {
     // The common case, the encoder reading the last command to the bit: nothing to gather.
-    if state.pose_commanded.is_none_or(|c| c == *reading) && !state.pose_command_kept_hypothesis {
+    if !may_hedge(state, reading) {
         return PoseHypotheses::reading_alone(reading);
     }
     let (known, n) = known_points(s, t);
