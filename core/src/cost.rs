@@ -56,6 +56,9 @@ pub struct CostModel {
     pub insn_per_input: [u32; 2],
     /// Per actor call: fixed overhead, by pass `[f32, fixed]`.
     pub insn_per_actor: [u32; 2],
+    /// The 6DMA agent's stage when the mission's plan decides the pose and the actor does not
+    /// run (its all-NaN action; QEMU: 24 to 30).
+    pub insn_actor_skipped: u32,
     /// The layer-2 observations (`Stage::Observe`): the fixes' resolution, the array's placed
     /// elements, the channels of every UAV and target, the CSI's plausibility test and the
     /// encoding; in every slot, safe mode included.
@@ -138,20 +141,23 @@ pub struct CostModel {
 }
 
 impl CostModel {
-    /// Prices calibrated under QEMU (mps2-an386, `-icount shift=0`, both passes, both
+    /// Prices calibrated under QEMU (netduinoplus2, `-icount shift=0`, both passes, both
     /// storages, both beam heads): each is an upper bound of what was measured, within 10 %
     /// for the actors (firmware-sim/README.md, "Cost model"). f32: 1.47 per kernel MAC (the
     /// assembly kernel's 39 instructions per 32 MACs plus its per-block reduction), 6.5 per
-    /// MAC outside it (short loops with their set-up). Fixed: 2.8 per MAC (the M4's `SMLAL`
-    /// kernel, 6 instructions per 4 MACs, with its per-row set-up and the row's rounding,
-    /// saturation and activation). The converting storages 50 and 113.5.
+    /// MAC outside it (short loops with their set-up), 400 per actor (the 32-32 UAV actor
+    /// measures 3 464). Fixed: 2.2 per MAC (the M4's `SMLAL` kernel, 6 instructions per 4
+    /// MACs, with its per-row set-up and the row's rounding, saturation and activation) and
+    /// 2 600 per actor (its layers' bound checks and set-up: the UAV actor measures 6 667, the
+    /// structured beam agent 24 958). The converting storages 50 and 113.5.
     pub const CORTEX_M4F: CostModel = CostModel {
-        milli_insn_per_mac: [[1_470, 50_000], [113_500, 2_800]],
+        milli_insn_per_mac: [[1_470, 50_000], [113_500, 2_200]],
         milli_insn_per_mac_f32_rest: 6_500,
         insn_per_neuron: [8, 12],
         insn_per_tanhf: 25,
         insn_per_input: [6, 30],
-        insn_per_actor: [100, 600],
+        insn_per_actor: [400, 2_600],
+        insn_actor_skipped: 100,
         insn_observe: 13_000,
         insn_observe_stations: 3_500,
         insn_sixdma_observe: 1_600,
@@ -270,7 +276,8 @@ impl CostModel {
     /// weights'), and the pose shield with the work its report `r` shows, for a controller on
     /// observation layout `layout`. `kept_plan`: the decision kept the mission plan's pose
     /// (the shield passed a move of nothing, and the pose sensing guard had nothing to compare).
-    pub fn pose_half(&self, r: ShieldReport, kept_plan: bool, mode: InferenceMode, storage: Numeric, layout: UavLayout) -> [u64; 3] {
+    /// `actor`: the 6DMA actor ran (not when the plan decided the pose).
+    pub fn pose_half(&self, r: ShieldReport, kept_plan: bool, actor: bool, mode: InferenceMode, storage: Numeric, layout: UavLayout) -> [u64; 3] {
         let mut pose = if kept_plan { self.insn_planned_keep as u64 } else { self.insn_shield_pose as u64 };
         if r.has(ShieldReport::STEP_LIMITED) {
             pose += self.insn_step_bisection as u64;
@@ -290,7 +297,8 @@ impl CostModel {
                 pose += self.insn_pose_sensing_hold as u64;
             }
         }
-        [self.insn_sixdma_observe as u64, self.actor(SixDmaActor::SHAPES, mode, storage), pose]
+        let agent = if actor { self.actor(SixDmaActor::SHAPES, mode, storage) } else { self.insn_actor_skipped as u64 };
+        [self.insn_sixdma_observe as u64, agent, pose]
     }
 
     /// The worst of a layer-2 shield and its guard but for the spacing repair's rounds and the
@@ -423,7 +431,7 @@ mod tests {
                 | ShieldReport::ENCODER_HEDGED
                 | ShieldReport::SENSING_GUARDED,
         );
-        let pose: u64 = m.pose_half(every, false, InferenceMode::F32, Numeric::F32, UavLayout::Station).iter().sum();
+        let pose: u64 = m.pose_half(every, false, true, InferenceMode::F32, Numeric::F32, UavLayout::Station).iter().sum();
         let storage = [Numeric::F32; UAVS + 2];
         let shed = m.layer2_agents_running(&[true; UAVS], false, InferenceMode::F32, &storage, BeamHead::Structured);
         assert_eq!(shed, 0);

@@ -30,11 +30,11 @@ use crate::channel::C32;
 use crate::scenario::{ANTENNAS, OBS_BEAM, Scenario, TARGETS, UAVS};
 
 /// The most coordinate probes per slot after the two starts (each one closed form, the guard
-/// and one scoring, about 9 500 instructions on the Cortex-M4F). The controller runs as many
-/// of them as the slot's allowance has room for ([`crate::cost::CostModel::search_allowance`]):
-/// with the main job's blobs on the f32 pass, none beside four UAV agents, one beside three,
-/// two beside one or two.
-pub const HEAD_PROBES: usize = 2;
+/// and one scoring, about 9 500 instructions on the Cortex-M4F). The controller runs it when
+/// the slot's allowance has room ([`crate::cost::CostModel::search_allowance`]): with the main
+/// job's blobs on the f32 pass, in every slot without a pose decision. One, not two, so that a
+/// fault-free slot stays within 75 % of the budget (docs/experiments.md, "The slot's budget").
+pub const HEAD_PROBES: usize = 1;
 /// The search's first step (tanh units of the head's parameters).
 pub const STEP_START: f32 = 0.25;
 /// Its smallest step.

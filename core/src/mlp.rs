@@ -203,15 +203,38 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> Actor
         let y = self.forward_fixed(&x);
         let mut out = [0.0f32; O];
         for (f, q) in out.iter_mut().zip(y.iter()) {
-            *f = q.to_num::<f32>();
+            *f = from_q16(*q);
         }
         Ok(out)
     }
 }
 
-/// f32 → Q16.16, saturating; NaN maps to 0 (callers reject NaN before this).
+/// f32 → Q16.16, rounded to nearest (ties to even) and saturating; NaN maps to 0 (callers
+/// reject NaN before this). The `fixed` crate's `saturating_from_num` bit for bit (a test
+/// holds them equal), in a few FPU instructions instead of its generic conversion (62
+/// instructions on the Cortex-M4F).
+#[inline]
 pub fn to_q16(x: f32) -> I16F16 {
-    if x.is_nan() { I16F16::ZERO } else { I16F16::saturating_from_num(x) }
+    const TWO_23: f32 = 8_388_608.0;
+    // ×2^16 is exact (a power of two), or ±inf, which the cast saturates.
+    let t = x * 65_536.0;
+    // Below 2^23 adding and taking away 2^23 rounds t to an integer, ties to even (IEEE's
+    // default rounding, on the host and the M4 alike); from 2^23 on t is an integer already.
+    let r = if libm::fabsf(t) < TWO_23 {
+        let m = libm::copysignf(TWO_23, t);
+        (t + m) - m
+    } else {
+        t
+    };
+    // `as` saturates and maps NaN to 0.
+    I16F16::from_bits(r as i32)
+}
+
+/// Q16.16 → f32, rounded to nearest (ties to even): `to_num::<f32>` bit for bit (the i32's
+/// own rounding to f32, then an exact scale by 2^-16).
+#[inline]
+pub fn from_q16(q: I16F16) -> f32 {
+    q.to_bits() as f32 * (1.0 / 65_536.0)
 }
 
 /// Partial sums per dot product in the f32 path.
@@ -259,7 +282,7 @@ fn aligned_layer<'w, const NI: usize, const NO: usize>(layer: &Words<'w>) -> Opt
 fn load_f32(bits: u32, numeric: Numeric) -> f32 {
     match numeric {
         Numeric::F32 => f32::from_bits(bits),
-        Numeric::Q16_16 => I16F16::from_bits(bits as i32).to_num::<f32>(),
+        Numeric::Q16_16 => from_q16(I16F16::from_bits(bits as i32)),
     }
 }
 
@@ -600,6 +623,42 @@ pub const TANH_TABLE_Q16: [i32; 193] = [
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fast conversions equal the `fixed` crate's on the values that matter (every
+    /// tie, both saturations, the edges of the 2^23 branch, subnormals, infinities, NaN) and
+    /// on a spread of random bit patterns.
+    #[test]
+    fn the_conversions_are_the_fixed_crates() {
+        let reference = |x: f32| if x.is_nan() { I16F16::ZERO } else { I16F16::saturating_from_num(x) };
+        let mut values = [
+            0.0f32, -0.0, 1.0, -1.0, 0.5, -0.5, 32767.0, 32768.0, -32768.0, -32769.0, 1e9, -1e9, 127.99998, 128.0,
+            f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 1e-40, -1e-40, f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY, f32::NAN,
+        ]
+        .to_vec();
+        // Half-LSB ties (even and odd neighbours), and the 2^23 edge of ×2^16.
+        for k in [0i32, 1, 2, 3, 1000, 1001, 65_535, -7, -8, 8_388_606, 8_388_607] {
+            let tie = (k as f32 + 0.5) / 65_536.0;
+            values.extend([tie, -tie, f32::from_bits(tie.to_bits() + 1), f32::from_bits(tie.to_bits() - 1)]);
+        }
+        for bits in [0x4B00_0000u32 - 1, 0x4B00_0000, 0x4B00_0001] {
+            let t = f32::from_bits(bits) / 65_536.0;
+            values.extend([t, -t]);
+        }
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        for _ in 0..200_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let x = f32::from_bits((s >> 32) as u32);
+            // Mostly |x| below 2^16, where the rounding is.
+            values.extend([x, x / 2f32.powi(((s & 0x3f) as i32) - 16).max(f32::MIN_POSITIVE)]);
+        }
+        for x in values {
+            assert_eq!(to_q16(x).to_bits(), reference(x).to_bits(), "to_q16({x:e}) ({:#010x})", x.to_bits());
+            let q = I16F16::from_bits((x.to_bits() as i32).wrapping_mul(0x9E37_79B9u32 as i32));
+            assert_eq!(from_q16(q).to_bits(), q.to_num::<f32>().to_bits(), "from_q16({:#010x})", q.to_bits());
+        }
+    }
 
     fn words(n: usize, seed: u64, scale: i64) -> [u32; 16 * 16 + 16] {
         let mut s = seed;

@@ -492,13 +492,17 @@ impl Scenario {
     }
 }
 
-/// Hidden width of every shipped actor (two hidden layers, TD3's usual shape; small enough
-/// for a Cortex-M4: see `cargo bench -p sixdma-core`).
+/// Hidden width of the beam and 6DMA actors (two hidden layers, TD3's usual shape; small
+/// enough for a Cortex-M4: see `cargo bench -p sixdma-core`).
 pub const ACTOR_HIDDEN: usize = 64;
-/// The UAV agents' actor: o_m → 64 → 64 → a_m.
-pub type UavActor<'a> = crate::mlp::Actor<'a, OBS_UAV, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_UAV>;
-/// A UAV actor on the neighbours layout ([`UavLayout::Neighbours`]): o_m with neighbours → 64 → 64 → a_m.
-pub type UavNeighboursActor<'a> = crate::mlp::Actor<'a, OBS_UAV_NEIGHBOURS, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_UAV>;
+/// Hidden width of the UAV actors: a flight direction and speed from 10 inputs, which runs M
+/// times a slot, so its width is the slot's largest lever (docs/experiments.md, "The slot's
+/// budget").
+pub const UAV_ACTOR_HIDDEN: usize = 32;
+/// The UAV agents' actor: o_m → 32 → 32 → a_m.
+pub type UavActor<'a> = crate::mlp::Actor<'a, OBS_UAV, UAV_ACTOR_HIDDEN, UAV_ACTOR_HIDDEN, ACT_UAV>;
+/// A UAV actor on the neighbours layout ([`UavLayout::Neighbours`]): o_m with neighbours → 32 → 32 → a_m.
+pub type UavNeighboursActor<'a> = crate::mlp::Actor<'a, OBS_UAV_NEIGHBOURS, UAV_ACTOR_HIDDEN, UAV_ACTOR_HIDDEN, ACT_UAV>;
 /// The beamforming agent's actor: o_beam → 64 → 64 → 2NM.
 pub type BeamActor<'a> = crate::mlp::Actor<'a, OBS_BEAM, ACTOR_HIDDEN, ACTOR_HIDDEN, ACT_BEAM>;
 /// A beam actor with the structured head ([`crate::beam_head`]): 2M parameters, not beams.

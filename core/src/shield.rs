@@ -326,7 +326,7 @@ pub fn half_way_pose(reach: &crate::constraints::RodReach, from: &Pose, to: &Pos
 }
 
 /// Whether every point keeps [`POSE_CLEARANCE_M`] in front of the surface at `pose`.
-pub(crate) fn clear_of_points(pose: &Pose, points_m: &[Vec3]) -> bool {
+pub fn clear_of_points(pose: &Pose, points_m: &[Vec3]) -> bool {
     let normal = normal_of(pose.rotation_rad);
     finite3(&pose.center_m)
         && finite3(&normal)

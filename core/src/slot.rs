@@ -163,13 +163,30 @@ pub fn encode_observation(
 pub const CSI_POWER_REFERENCE_W: f32 = 0.040;
 
 /// The mission's hover stations: the site's `hover_layout_m` assigned to the mission's nominal
-/// start and end points ([`crate::stations::assign_stations`]); `None` without a layout. The
-/// same for every slot of a mission; recomputed each slot all the same, since it is cheap (on
-/// QEMU, caching it in the controller's state moved no slot's instruction count by more than
-/// 80) and a state-free slot cannot go stale.
+/// start and end points ([`crate::stations::assign_stations`], about 2 000 instructions on the
+/// Cortex-M4F); `None` without a layout. The same for every slot of a mission: the
+/// controller's state keeps them ([`mission_stations_key`]).
 #[cfg(feature = "uav-stations")]
 pub fn mission_stations(s: &Scenario) -> Option<[Vec3; UAVS]> {
     s.hover_layout_m.map(|layout| crate::stations::assign_stations(&layout, &s.uav_start_m, &s.uav_end_m))
+}
+
+/// FNV-1a 64 over the bits of what [`mission_stations`] reads (the layout, the start and end
+/// points): kept stations are used only for the fields they were assigned from.
+#[cfg(feature = "uav-stations")]
+pub fn mission_stations_key(s: &Scenario) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut eat = |p: &Vec3| {
+        for x in [p.x, p.y, p.z] {
+            h = (h ^ x.to_bits() as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    match &s.hover_layout_m {
+        Some(layout) => layout.iter().for_each(&mut eat),
+        None => eat(&Vec3::new(f32::NAN, f32::NAN, f32::NAN)),
+    }
+    s.uav_start_m.iter().chain(s.uav_end_m.iter()).for_each(eat);
+    h
 }
 
 /// What observation layout 4 ([`UavLayout::Station`]) adds to layout 2, written over a
@@ -182,9 +199,14 @@ pub fn mission_stations(s: &Scenario) -> Option<[Vec3; UAVS]> {
 ///   structured head's beams do not change with a common row scale (λ is relative to the rows'
 ///   mean norm), so only what the actor reads does.
 #[cfg(feature = "uav-stations")]
-#[inline(never)]
 pub fn write_layout_4(s: &Scenario, observation: &mut Observation) {
-    let stations = mission_stations(s);
+    write_layout_4_with(s, mission_stations(s), observation);
+}
+
+/// [`write_layout_4`] with the mission's stations already at hand.
+#[cfg(feature = "uav-stations")]
+#[inline(never)]
+pub fn write_layout_4_with(s: &Scenario, stations: Option<[Vec3; UAVS]>, observation: &mut Observation) {
     for (m, o) in observation.uav.iter_mut().enumerate() {
         let station = stations.map_or([f32::NAN; 3], |st| normalise_position(s, &st[m]));
         o[3..6].copy_from_slice(&station);

@@ -24,7 +24,7 @@ use crate::scenario::{ACT_SIXDMA, OBS_SIXDMA, Scenario, UAVS};
 use crate::slot::SixDmaCommand;
 
 /// The protocol version in every frame: a frame of another version is refused.
-pub const WIRE_VERSION: u8 = 3;
+pub const WIRE_VERSION: u8 = 4;
 /// Largest decoded frame (header, message, CRC) either side accepts.
 pub const FRAME_BYTES_MAX: usize = 1536;
 /// Largest encoded frame, the `0x00` delimiter included: the receive buffer's size.

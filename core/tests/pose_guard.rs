@@ -162,8 +162,9 @@ fn a_pose_that_cannot_reach_the_floor_is_refused_unless_the_current_reaches_less
 }
 
 /// The poses a site controller with random layout-4 blobs commands in each of `seeds`' episodes
-/// (every 6DMA decision's pose, in order), and the records' hard violations.
-fn decided_poses(s: &Scenario, seeds: core::ops::Range<u64>) -> Vec<Vec<(Pose, ShieldReport)>> {
+/// (every 6DMA decision's pose, in order, with its report and the UAV positions it decided
+/// on), and the records' hard violations.
+fn decided_poses(s: &Scenario, seeds: core::ops::Range<u64>) -> Vec<Vec<(Pose, ShieldReport, [Vec3; UAVS])>> {
     let (uav, beam, six) = blob_set(UavLayout::Station);
     let ctrl = load(&uav, &beam, &six).unwrap();
     seeds
@@ -176,7 +177,7 @@ fn decided_poses(s: &Scenario, seeds: core::ops::Range<u64>) -> Vec<Vec<(Pose, S
                 let rec = run_slot(&ctrl, &mut state, &mut env, &mut NoHooks).unwrap();
                 assert_eq!(rec.hard_violations(), 0, "seed {seed} slot {}", rec.slot);
                 if let Some(d) = &rec.sixdma {
-                    poses.push((d.command.pose, d.command.shield));
+                    poses.push((d.command.pose, d.command.shield, rec.positions_m));
                 }
             }
             poses
@@ -191,7 +192,7 @@ fn a_site_controller_never_moves_to_a_pose_short_of_the_floor_it_could_hold() {
     let margin = 10f32.powf(0.1 * POSE_SENSING_MARGIN_DB);
     let idle = Scenario { limits: sixdma_core::constraints::Limits { sensing_snr_min: 1e-9, ..s0.limits }, ..s0 };
     let free = decided_poses(&idle, 0..4);
-    let mut caps: Vec<f32> = free.iter().flatten().map(|(p, _)| pose_sensing_capability(&s0, p)).collect();
+    let mut caps: Vec<f32> = free.iter().flatten().map(|(p, _, _)| pose_sensing_capability(&s0, p)).collect();
     caps.sort_by(f32::total_cmp);
     // ... then with the floor at the median of those poses' capabilities.
     let floor = caps[caps.len() / 2];
@@ -199,13 +200,18 @@ fn a_site_controller_never_moves_to_a_pose_short_of_the_floor_it_could_hold() {
     let (mut held, mut moved) = (0, 0);
     for (seed, episode) in decided_poses(&s, 0..4).iter().enumerate() {
         let mut pose = s.rest_pose;
-        for (new, report) in episode {
+        for (new, report, uav_m) in episode {
             if *new != pose {
                 moved += 1;
                 let cap = pose_sensing_capability(&s, new);
-                // Below the floor only from a pose that reaches even less, or misses Γ_min itself.
+                // Below the floor only from a pose that reaches even less, misses Γ_min itself,
+                // or would block a UAV, a target or an end point if it were held.
                 let from = pose_sensing_capability(&s, &pose);
-                assert!(cap >= floor * (1.0 - 1e-6) || cap >= from || from < s.limits.sensing_snr_min, "seed {seed}: {cap} < {floor}");
+                let holdable = sixdma_core::shield::clear_of_points(&pose, &sixdma_core::slot::guarded_points(&s, uav_m));
+                assert!(
+                    cap >= floor * (1.0 - 1e-6) || cap >= from || from < s.limits.sensing_snr_min || !holdable,
+                    "seed {seed}: {cap} < {floor}"
+                );
             } else if report.has(ShieldReport::SENSING_GUARDED) {
                 held += 1;
             }

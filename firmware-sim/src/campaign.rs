@@ -405,8 +405,8 @@ pub struct EpisodeOutcome {
     /// QEMU's check, `firmware/limits.toml`).
     pub insn_max: u64,
     pub overruns: u32,
-    /// Slots priced over the budget by a controller that runs the shipped numeric (the f32
-    /// pass on f32 weights): the allowance's invariant, so a failure.
+    /// Slots priced over the budget by a controller that runs a shipped numeric (the f32 pass
+    /// on f32 weights, Q16.16 on Q16.16): the allowance's invariant, so a failure.
     pub overruns_shipped: u32,
     /// The message of a panic, caught.
     pub panic: Option<String>,
@@ -491,10 +491,15 @@ pub fn with_loaded<R>(c: &Campaign, f: impl FnOnce(&Loaded<'_>) -> R) -> R {
     f(&loaded)
 }
 
-/// Whether `ep`'s controller runs the shipped numeric: the f32 pass on f32 weights (a bad-blob
-/// episode's safe mode runs no actor).
+/// Whether `ep`'s controller runs a numeric an image ships: the f32 pass on f32 weights, or
+/// the Q16.16 pass on Q16.16 weights (a bad-blob episode's safe mode runs no actor).
 fn shipped_numeric(loaded: &Loaded<'_>, ep: &Episode) -> bool {
-    ep.mode == InferenceMode::F32 && loaded.controller(ep).is_ok_and(|c| c.storage().iter().all(|s| *s == sixdma_core::mlp::Numeric::F32))
+    use sixdma_core::mlp::Numeric;
+    let own = match ep.mode {
+        InferenceMode::F32 => Numeric::F32,
+        InferenceMode::Fixed => Numeric::Q16_16,
+    };
+    loaded.controller(ep).is_ok_and(|c| c.storage().iter().all(|s| *s == own))
 }
 
 /// Runs `ep`'s instance under `schedule` (its own, or a shrunk one) with `keep_trace`.
@@ -573,11 +578,11 @@ pub struct CampaignReport {
     pub insn_max_episode: [u32; 2],
     /// f32 slots whose priced time exceeded the cost model's budget (1 000 µs by default, the
     /// 112 000 instructions QEMU holds the fault-free episodes to), and the episodes with any.
-    /// Q16.16 slots are priced against the same clock, which they exceed by design (their
-    /// limit is 186 000 instructions), so only their worst slot is reported.
+    /// Q16.16 slots are priced against the same budget (`overrun_slots_shipped` counts
+    /// those on Q16.16 weights).
     pub overrun_slots_f32: u64,
-    /// Of them, slots of the shipped numeric (f32 on f32 weights): the allowance's invariant,
-    /// 0 in a campaign that passes.
+    /// Slots of a shipped numeric (f32 on f32 weights, Q16.16 on Q16.16) priced over the
+    /// budget: the allowance's invariant, 0 in a campaign that passes.
     pub overrun_slots_shipped: u64,
     pub overrun_episodes_f32: u32,
     /// Per fault kind ([`FaultKind::index`]), over the f32 episodes that have it: the cost
@@ -642,7 +647,7 @@ impl CampaignReport {
             ));
         }
         o.push_str(&format!(
-            "cost model, worst slot: f32 {} instructions (episode {}), Q16.16 {} (episode {}); f32 slots over the budget: {} in {} episodes, of them on f32 weights: {}\n",
+            "cost model, worst slot: f32 {} instructions (episode {}), Q16.16 {} (episode {}); f32 slots over the budget: {} in {} episodes; slots of a shipped numeric (f32 on f32 weights, Q16.16 on Q16.16) over it: {}\n",
             self.insn_max[0],
             self.insn_max_episode[0],
             self.insn_max[1],
@@ -843,8 +848,9 @@ pub fn shrink(loaded: &Loaded<'_>, ep: &Episode) -> Vec<ScheduledFault> {
 
 /// The open findings of the campaigns (docs/campaigns.md), as the shrunk schedules show
 /// them; a failure that shrinks to none of them is new.
-pub const FINDINGS: [&str; 1] =
-    ["F7: three or more pose faults at once (two or more encoder offsets with a stuck or slipping positioner) outgrow the pose hypotheses"];
+pub const FINDINGS: [&str; 1] = [
+    "F7: encoder offsets while the positioner disobeys three or more commands (F7: two or more offsets; F10: one, after slipped commands) outgrow the pose hypotheses",
+];
 
 /// Findings that are fixed (docs/campaigns.md): [`known_finding`] does not name them, so a
 /// schedule of theirs that fails again fails CI as new.
@@ -865,9 +871,9 @@ pub fn known_finding(schedule: &[ScheduledFault]) -> Option<&'static str> {
     let offsets = schedule.iter().filter(|f| matches!(f.kind, FaultKind::EncoderOffset(_))).count();
     let disobeyed: usize =
         schedule.iter().filter(|f| matches!(f.kind, FaultKind::PoseStuck(_) | FaultKind::PoseSlip(_))).map(|f| f.kind.k()).sum();
-    // F7 as found: two or more offsets while the positioner disobeys three or more commands.
-    // The hypotheses track fewer (the fixed F3 schedules), more outgrow their caps.
-    (offsets >= 2 && disobeyed >= 3).then_some(FINDINGS[0])
+    // F7 and F10 as found: one or more offsets while the positioner disobeys three or more
+    // commands. The hypotheses track fewer (the fixed F3 schedules), more outgrow their caps.
+    (offsets >= 1 && disobeyed >= 3).then_some(FINDINGS[0])
 }
 
 /// The arguments that replay episode `index` of the campaign of `seed` under `schedule`

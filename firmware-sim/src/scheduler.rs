@@ -278,6 +278,14 @@ fn run_with(ctrl: Option<&Controller<'_>>, config: &SimConfig) -> Result<RunResu
             .map_err(SimError::Env)?;
             plan.end_slot();
             if config.measure_latency {
+                // A stage entered twice in the slot (the pose shield, before and after the
+                // 6DMA actor) is one sample, as the firmware's stage ticks add up.
+                for (ns, b) in wall.ns.iter_mut().zip(&before) {
+                    if ns.len() > b + 1 {
+                        let sum = ns.drain(*b..).sum();
+                        ns.push(sum);
+                    }
+                }
                 let slot_ns = Stage::all()
                     .iter()
                     .filter(|s| s.is_controller())

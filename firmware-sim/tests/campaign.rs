@@ -75,16 +75,14 @@ fn bad_campaign_flags_exit_2_and_name_the_flag() {
 #[test]
 fn the_open_findings_replay_from_their_commands() {
     for (episode, schedule, finding) in [
+        // Found by `cargo xtask sim --campaign 100000 --campaign-seed 31337` (the random pool
+        // of the 32-32 UAV actors), shrunk: one offset after four and three slipped commands.
         (
-            "31337:30013",
-            "encoder-offset:10@21#2047309252764939355,encoder-offset:9@2#6821707898286627417,pose-stuck:3@1#8392660860021368559,encoder-offset:21@0#5459924928953570168",
+            "31337:15005",
+            "pose-slip:1@1#6665418523850980150,encoder-offset:23@19#10050408747058517000,pose-slip:3@1#3661987110505689409",
             FINDINGS[0],
         ),
-        (
-            "31337:47061",
-            "encoder-offset:30@21#13760562744425515774,pose-slip:3@1#9392997666331229015,encoder-offset:2@39#9383976871754331617",
-            FINDINGS[0],
-        ),
+        ("31337:55747", "pose-slip:3@1#12664657943226143077,encoder-offset:22@9#12360203548088738391", FINDINGS[0]),
     ] {
         assert_eq!(known_finding(&parse_schedule(schedule).unwrap()), Some(finding));
         let out = sim(&["campaign", "--replay-campaign", episode, "--fault-schedule", schedule]);

@@ -124,12 +124,13 @@ fn every_bad_blob_is_a_clear_error() {
     let n = blob::encode(&meta, &mut buf).unwrap();
     std::fs::write(d.join("uav1.blob"), &buf[..n]).unwrap();
     expect_bad(&d, "uav1.blob", "fingerprint");
-    // Right agent, other shapes (32-wide hidden layers).
+    // Right agent, other shapes (hidden layers twice as wide: a UAV blob of release 0.15.0).
     let d = good_dir("shape");
+    let hidden = 2 * sixdma_core::scenario::UAV_ACTOR_HIDDEN as u16;
     let narrow = [
-        LayerShape { inputs: 10, outputs: 32, activation: UavActor::SHAPES[0].activation },
-        LayerShape { inputs: 32, outputs: 32, activation: UavActor::SHAPES[1].activation },
-        LayerShape { inputs: 32, outputs: 4, activation: UavActor::SHAPES[2].activation },
+        LayerShape { inputs: 10, outputs: hidden, activation: UavActor::SHAPES[0].activation },
+        LayerShape { inputs: hidden, outputs: hidden, activation: UavActor::SHAPES[1].activation },
+        LayerShape { inputs: hidden, outputs: 4, activation: UavActor::SHAPES[2].activation },
     ];
     let words: usize = narrow.iter().map(|s| s.words()).sum();
     let blob = encode_blob(AgentKind::Uav, 2, Scheme::Proposed, Numeric::F32, &narrow, &vec![0u8; 4 * words]);

@@ -247,11 +247,12 @@ fn cost_model_prices_what_ran_and_the_budget_decides() {
     let costs: Vec<_> = r.slot_costs.iter().map(|(_, c)| *c).collect();
     assert_eq!(costs.len(), 60);
     let m = CostModel::CORTEX_M4F;
-    // 10 → 64 → 64 → 4: the M4 kernel covers 64·8 + 64·64 + 4·64 MACs, the 2-input tails
-    // of the first layer (64·2) are the rest.
-    let kernel_macs = 64 * 8 + 64 * 64 + 4 * 64;
-    let uav = (kernel_macs * m.milli_insn_per_mac[0][0] as u64 + 64 * 2 * m.milli_insn_per_mac_f32_rest as u64).div_ceil(1000)
-        + 132 * m.insn_per_neuron[0] as u64
+    // 10 → h → h → 4: the M4 kernel covers h·8 + h·h + 4·h MACs, the 2-input tails of the
+    // first layer (h·2) are the rest.
+    let h = sixdma_core::scenario::UAV_ACTOR_HIDDEN as u64;
+    let kernel_macs = h * 8 + h * h + 4 * h;
+    let uav = (kernel_macs * m.milli_insn_per_mac[0][0] as u64 + h * 2 * m.milli_insn_per_mac_f32_rest as u64).div_ceil(1000)
+        + (2 * h + 4) * m.insn_per_neuron[0] as u64
         + 10 * m.insn_per_input[0] as u64
         + 4 * m.insn_per_tanhf as u64
         + m.insn_per_actor[0] as u64;
@@ -458,7 +459,7 @@ fn the_head_search_takes_what_the_slot_has_left() {
     };
     let faults = vec![FaultKind::TelemetryJump(3), FaultKind::EncoderOffset(12), FaultKind::PoseStuck(2)];
     let full = scheduler::run(&ctrl, &config(168e6, vec![])).unwrap();
-    let tight = scheduler::run(&ctrl, &config(160e6, vec![])).unwrap();
+    let tight = scheduler::run(&ctrl, &config(135e6, vec![])).unwrap();
     let faulty = scheduler::run(&ctrl, &config(168e6, faults)).unwrap();
     for r in [&full, &tight, &faulty] {
         // By construction: no slot is priced over its budget.
@@ -469,7 +470,7 @@ fn the_head_search_takes_what_the_slot_has_left() {
     assert!(layer2_shield(&tight) < layer2_shield(&full), "{} vs {}", layer2_shield(&tight), layer2_shield(&full));
     assert_ne!(full.episode_hashes, tight.episode_hashes);
     // Every slot of the tight run still fits its own budget.
-    let tight_budget = Timing { cpu_hz: 160e6, ..Timing::default() }.budget_insn();
+    let tight_budget = Timing { cpu_hz: 135e6, ..Timing::default() }.budget_insn();
     assert!(
         tight.slot_costs.iter().filter(|(_, c)| c.insn[Stage::SixDmaAgent.index()] == 0).all(|(_, c)| c.controller_insn() <= tight_budget)
     );

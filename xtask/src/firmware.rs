@@ -51,9 +51,6 @@ pub fn budget_insn() -> Result<u64, String> {
     Ok((part_number(&part, "core_clock_hz")? * 1e-3 / part_number(&part, "cycles_per_insn")?).round() as u64)
 }
 
-/// Q16.16's target per slot (issue 10): 200 000 instructions.
-const CONTROLLER_INSN_TARGET: u64 = 200_000;
-
 pub(crate) fn sim_command(args: &[&str]) -> Command {
     let mut cmd = cargo();
     cmd.args(["run", "--quiet", "--release", "-p", "sixdma-firmware-sim", "--bin", "firmware-sim", "--"]).args(args);
@@ -706,9 +703,9 @@ pub fn qemu(args: &[String]) -> Result<(), String> {
                 failures.push(format!("{} {name} {value} exceeds firmware/limits.toml's {max}", m.numeric));
             }
         }
-        let goal = if m.numeric == "f32" { budget_insn()? } else { CONTROLLER_INSN_TARGET };
+        let goal = budget_insn()?;
         let target = if m.insn_max <= goal { "met" } else { "MISSED (reported, not enforced)" };
-        println!("target {:<5} six agents + shield <= {goal} insn per slot: max {}, {target}", m.numeric, m.insn_max);
+        println!("target {:<5} six agents + shield <= {goal} insn per slot (the budget): max {}, {target}", m.numeric, m.insn_max);
     }
     if let Some(insn) = safe_mode_insn {
         let max = limit(&limits, "controller_insn_per_slot_max_f32")?;

@@ -98,22 +98,18 @@ pub fn hil(args: &[String]) -> Result<(), String> {
         let ram = sizes.ram_static_bytes + get("stack_bytes_peak")?;
         let worst = get("worst_insn")?;
         rows.push((numeric.to_string(), sizes.flash_bytes, ram, worst, get("compute_insn")?, get("overruns")?));
+        // Fault-free, each numeric has its headroom guard; under faults the budget itself
+        // (limits.toml).
+        let slot_key = if faulty { "controller_insn_per_slot_max_faults".to_string() } else { format!("controller_insn_per_slot_max_{numeric}") };
         let checks = [
             ("flash_bytes", sizes.flash_bytes, limit(&limits, "flash_bytes_max")?),
             ("ram_bytes (static + stack peak)", ram, limit(&limits, "ram_bytes_max")?),
-            ("controller_insn_per_slot_max", worst, limit(&limits, &format!("controller_insn_per_slot_max_{numeric}"))?),
+            (if faulty { "controller_insn_per_slot_max (faults)" } else { "controller_insn_per_slot_max" }, worst, limit(&limits, &slot_key)?),
         ];
         for (name, value, max) in checks {
-            // The slot limits are the fault-free guards (limits.toml); under faults the worst
-            // slot is reported: a deadline that holds under faults is issue 42's open target.
-            let enforced = !(faulty && name.starts_with("controller_insn"));
-            let verdict = match (value <= max, enforced) {
-                (true, _) => "ok",
-                (false, true) => "OVER",
-                (false, false) => "over (faults: reported, not enforced)",
-            };
-            println!("limit {numeric:<6} {name:<32} {value:>9} <= {max:<9} {verdict}");
-            if value > max && enforced {
+            let verdict = if value <= max { "ok" } else { "OVER" };
+            println!("limit {numeric:<6} {name:<38} {value:>9} <= {max:<9} {verdict}");
+            if value > max {
                 failures.push(format!("{numeric} {name} {value} exceeds firmware/limits.toml's {max}"));
             }
         }

@@ -237,11 +237,14 @@ pub enum InferenceStatus {
     /// case does not fit, [`crate::cost`]): a UAV agent's last action is reused, the beam
     /// agent's action is all NaN (the shield's MRT).
     OverBudget,
+    /// The mission's pose plan decided the 6DMA command ([`crate::pose_plan`]): the 6DMA
+    /// actor, whose action it does not read, did not run; the action is all NaN.
+    Planned,
 }
 
 impl InferenceStatus {
     /// One character in the trace: `.` ok, `i` input refused, `o` output refused, `s` safe
-    /// mode, `a` absent, `b` over budget.
+    /// mode, `a` absent, `b` over budget, `p` the plan decided.
     pub fn code(self) -> char {
         match self {
             InferenceStatus::Ok => '.',
@@ -250,6 +253,7 @@ impl InferenceStatus {
             InferenceStatus::Unavailable => 's',
             InferenceStatus::Absent => 'a',
             InferenceStatus::OverBudget => 'b',
+            InferenceStatus::Planned => 'p',
         }
     }
 }

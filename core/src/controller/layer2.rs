@@ -86,7 +86,7 @@ pub fn decide_layer2<P: ForwardPass, H: SlotHooks>(
     let mut observation = slot::encode_observation(s, slot, &positions_m, &h_uav, &h_target);
     #[cfg(feature = "uav-stations")]
     if ctrl.is_some_and(|c| c.uav_layout() == UavLayout::Station) {
-        slot::write_layout_4(s, &mut observation);
+        slot::write_layout_4_with(s, state.mission_stations(s), &mut observation);
     }
     #[cfg(feature = "uav-presence")]
     slot::mask_absent(&mut observation, active);

@@ -73,11 +73,6 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     slot::mask_absent_sixdma(&mut observation, input.active);
     hooks.exit(Stage::SixDmaObserve);
     hooks.tap(slot, Tap::SixDmaObservation(&mut observation));
-    hooks.enter(Stage::SixDmaAgent);
-    let inference = ctrl.infer_sixdma(&observation);
-    hooks.exit(Stage::SixDmaAgent);
-    let mut action = inference.action;
-    hooks.tap(slot, Tap::SixDmaAction(&mut action));
     hooks.enter(Stage::SixDmaShield);
     // Where UAVs with disputed fixes may be instead: kept in front too.
     let (others, n_others) = telemetry.others();
@@ -107,6 +102,19 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         }
         None => None,
     };
+    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
+    let is_planned = planned.is_some();
+    #[cfg(not(all(feature = "uav-stations", feature = "structured-beam-head")))]
+    let is_planned = false;
+    hooks.exit(Stage::SixDmaShield);
+    // The actor runs only where its action is used: a pose the plan decides does not read it.
+    hooks.enter(Stage::SixDmaAgent);
+    let inference =
+        if is_planned { Inference { action: [f32::NAN; ACT_SIXDMA], status: InferenceStatus::Planned } } else { ctrl.infer_sixdma(&observation) };
+    hooks.exit(Stage::SixDmaAgent);
+    let mut action = inference.action;
+    hooks.tap(slot, Tap::SixDmaAction(&mut action));
+    hooks.enter(Stage::SixDmaShield);
     // The actor's command (the plan's, where it has one, skips its shield).
     let actor_command = || {
         let mut command = slot::shield_sixdma_guarding(s, ctrl.scheme(), from, &telemetry.position_m, others, &action);
@@ -125,8 +133,6 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
         }
         command
     };
-    #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
-    let is_planned = planned.is_some();
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     let mut command = planned.unwrap_or_else(actor_command);
     #[cfg(not(all(feature = "uav-stations", feature = "structured-beam-head")))]
@@ -185,6 +191,7 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     let priced = crate::cost::CostModel::CORTEX_M4F.pose_half(
         decision.command.shield,
         decision.kept_plan(),
+        decision.status != InferenceStatus::Planned,
         ctrl.mode(),
         ctrl.storage()[UAVS + 1],
         ctrl.uav_layout(),

@@ -46,6 +46,13 @@ pub struct ControllerState {
     /// The mission's pose plan ([`ControllerState::plan_mission`]), while it holds.
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pub(super) pose_plan: Option<crate::pose_plan::PosePlan>,
+    /// The mission's hover stations ([`crate::slot::mission_stations`]) with the fingerprint
+    /// of the scenario fields they come from ([`crate::slot::mission_stations_key`]), set with
+    /// the mission ([`ControllerState::at_rest`], [`ControllerState::plan_mission`]): a slot
+    /// reads them instead of assigning them again (about 2 000 instructions), and assigns them
+    /// when the key does not match.
+    #[cfg(feature = "uav-stations")]
+    pub(super) stations: Option<(u64, Option<[Vec3; UAVS]>)>,
     /// The last pose half's slot and its price ([`crate::cost::CostModel::pose_half`]): the
     /// same slot's layer-2 allowance starts from it.
     pub(super) pose_half_insn: Option<(usize, u64)>,
@@ -80,6 +87,8 @@ impl ControllerState {
             pose_capability: None,
             #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
             pose_plan: None,
+            #[cfg(feature = "uav-stations")]
+            stations: None,
             pose_half_insn: None,
         }
     }
@@ -99,7 +108,8 @@ impl ControllerState {
         #[cfg(feature = "uav-stations")]
         {
             let capability = crate::slot::pose_sensing_capability(s, &s.rest_pose);
-            Self { pose_capability: Some((s.rest_pose, capability)), ..Self::with_pose_command(s.rest_pose) }
+            let stations = Some((crate::slot::mission_stations_key(s), crate::slot::mission_stations(s)));
+            Self { pose_capability: Some((s.rest_pose, capability)), stations, ..Self::with_pose_command(s.rest_pose) }
         }
         #[cfg(not(feature = "uav-stations"))]
         Self::with_pose_command(s.rest_pose)
@@ -112,6 +122,16 @@ impl ControllerState {
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pub fn plan_mission<P: ForwardPass>(&mut self, s: &Scenario, ctrl: &Controller<'_, P>) {
         self.pose_plan = ctrl.plan_mission(s);
+        self.stations = Some((crate::slot::mission_stations_key(s), crate::slot::mission_stations(s)));
+    }
+    /// The mission's hover stations for `s`: the ones set with the mission when they were set
+    /// for these fields of `s`, else assigned now (the same values either way).
+    #[cfg(feature = "uav-stations")]
+    pub(super) fn mission_stations(&self, s: &Scenario) -> Option<[Vec3; UAVS]> {
+        match self.stations {
+            Some((key, stations)) if key == crate::slot::mission_stations_key(s) => stations,
+            _ => crate::slot::mission_stations(s),
+        }
     }
     /// The mission's pose plan, while it holds (`None` once a decision left it).
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]

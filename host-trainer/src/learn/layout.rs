@@ -39,13 +39,13 @@ pub fn head_of(layer2: &MultiTd3) -> BeamHead {
 pub fn layer2_groups(head: BeamHead, layout: UavLayout) -> Vec<GroupSpec> {
     let o = layout.obs_dim();
     vec![
-        GroupSpec { members: UAVS, obs_offset: 0, obs_dim: o, act_offset: 0, act_dim: ACT_UAV },
-        GroupSpec { members: 1, obs_offset: UAVS * o, obs_dim: OBS_BEAM, act_offset: UAVS * ACT_UAV, act_dim: head.outputs() },
+        GroupSpec { members: UAVS, obs_offset: 0, obs_dim: o, act_offset: 0, act_dim: ACT_UAV, actor_hidden: Some(UAV_ACTOR_HIDDEN) },
+        GroupSpec { members: 1, obs_offset: UAVS * o, obs_dim: OBS_BEAM, act_offset: UAVS * ACT_UAV, act_dim: head.outputs(), actor_hidden: None },
     ]
 }
 
 pub fn layer1_groups() -> Vec<GroupSpec> {
-    vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: OBS_SIXDMA, act_offset: 0, act_dim: ACT_SIXDMA }]
+    vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: OBS_SIXDMA, act_offset: 0, act_dim: ACT_SIXDMA, actor_hidden: None }]
 }
 
 /// Index of the beam agent's group in [`layer2_groups`].

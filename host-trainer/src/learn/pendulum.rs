@@ -47,7 +47,7 @@ impl Pendulum {
 pub fn train(steps: usize, seed: u64) -> Vec<f32> {
     let cfg =
         Td3Config { gamma: 0.98, tau: 0.005, lr_actor: 1e-3, lr_critic: 1e-3, actor_hidden: 64, critic_hidden: 64, ..Td3Config::default() };
-    let group = GroupSpec { members: 1, obs_offset: 0, obs_dim: 3, act_offset: 0, act_dim: 1 };
+    let group = GroupSpec { members: 1, obs_offset: 0, obs_dim: 3, act_offset: 0, act_dim: 1, actor_hidden: None };
     let mut agent = MultiTd3::new(vec![group], 3, 1, cfg, seed);
     let mut replay = Replay::new(ReplayKind::Uniform, PerConfig { alpha: 0.6, beta_start: 0.4 }, steps, 3, 1, 1);
     let mut rng = SplitMix64::new(seed ^ 0x5eed);

@@ -25,6 +25,10 @@ pub struct GroupSpec {
     pub obs_dim: usize,
     pub act_offset: usize,
     pub act_dim: usize,
+    /// The group's actor width when it is not the learner's (`Td3Config::actor_hidden`):
+    /// the UAV actors' `sixdma_core::scenario::UAV_ACTOR_HIDDEN`.
+    #[serde(default)]
+    pub actor_hidden: Option<usize>,
 }
 
 /// Hyper-parameters (paper Table II and NOTES §5).
@@ -149,8 +153,8 @@ impl MultiTd3 {
             .map(|g| EnsembleShape {
                 members: g.members,
                 inputs: g.obs_dim,
-                hidden1: cfg.actor_hidden,
-                hidden2: cfg.actor_hidden,
+                hidden1: g.actor_hidden.unwrap_or(cfg.actor_hidden),
+                hidden2: g.actor_hidden.unwrap_or(cfg.actor_hidden),
                 outputs: g.act_dim,
                 head: Head::Tanh,
             })
@@ -553,7 +557,7 @@ mod tests {
     /// and a checkpoint keeps it shared.
     #[test]
     fn a_shared_group_clones_one_map_for_every_agent_and_survives_a_checkpoint() {
-        let groups = vec![GroupSpec { members: 3, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1 }];
+        let groups = vec![GroupSpec { members: 3, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1, actor_hidden: None }];
         let mut agent = MultiTd3::new(groups, 6, 3, Td3Config::default(), 2);
         agent.share_group(0, 11);
         assert_eq!(agent.actor_shapes()[0].members, 1);
@@ -581,7 +585,7 @@ mod tests {
     /// labels instead.
     #[test]
     fn reward_step_climbs_the_reward_and_the_anchor_holds() {
-        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1 }];
+        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1, actor_hidden: None }];
         let cfg = Td3Config::default();
         let mut rng = SplitMix64::new(5);
         let batch = 64;
@@ -621,7 +625,7 @@ mod tests {
     /// trained on zero rewards); without, the same updates leave the policy where it was.
     #[test]
     fn an_action_reward_replaces_the_critic_in_the_actor_step() {
-        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1 }];
+        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1, actor_hidden: None }];
         let cfg = Td3Config { lr_actor: 3e-3, ..Td3Config::default() };
         let mut rng = SplitMix64::new(9);
         let batch = 64;
@@ -648,7 +652,7 @@ mod tests {
     /// without it the same updates move the actor to the reward's optimum.
     #[test]
     fn a_bc_term_holds_the_actor_at_its_anchor() {
-        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1 }];
+        let groups = vec![GroupSpec { members: 1, obs_offset: 0, obs_dim: 2, act_offset: 0, act_dim: 1, actor_hidden: None }];
         let cfg = Td3Config { lr_actor: 3e-3, ..Td3Config::default() };
         let mut rng = SplitMix64::new(12);
         let batch = 64;
