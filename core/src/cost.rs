@@ -148,15 +148,15 @@ impl CostModel {
     /// MAC outside it (short loops with their set-up), 400 per actor (the 32-32 UAV actor
     /// measures 3 464). Fixed: 2.2 per MAC (the M4's `SMLAL` kernel, 6 instructions per 4
     /// MACs, with its per-row set-up and the row's rounding, saturation and activation) and
-    /// 2 600 per actor (its layers' bound checks and set-up: the UAV actor measures 6 667, the
-    /// structured beam agent 24 958). The converting storages 50 and 113.5.
+    /// 2 900 per actor (its layers' bound checks and set-up: the UAV actor measures 6 667, the
+    /// structured beam agent 24 958, a random 6DMA actor 16 607). The converting storages 50 and 113.5.
     pub const CORTEX_M4F: CostModel = CostModel {
         milli_insn_per_mac: [[1_470, 50_000], [113_500, 2_200]],
         milli_insn_per_mac_f32_rest: 6_500,
         insn_per_neuron: [8, 12],
         insn_per_tanhf: 25,
         insn_per_input: [6, 30],
-        insn_per_actor: [400, 2_600],
+        insn_per_actor: [400, 2_900],
         insn_actor_skipped: 100,
         insn_observe: 13_000,
         insn_observe_stations: 3_500,
