@@ -277,7 +277,15 @@ impl CostModel {
     /// observation layout `layout`. `kept_plan`: the decision kept the mission plan's pose
     /// (the shield passed a move of nothing, and the pose sensing guard had nothing to compare).
     /// `actor`: the 6DMA actor ran (not when the plan decided the pose).
-    pub fn pose_half(&self, r: ShieldReport, kept_plan: bool, actor: bool, mode: InferenceMode, storage: Numeric, layout: UavLayout) -> [u64; 3] {
+    pub fn pose_half(
+        &self,
+        r: ShieldReport,
+        kept_plan: bool,
+        actor: bool,
+        mode: InferenceMode,
+        storage: Numeric,
+        layout: UavLayout,
+    ) -> [u64; 3] {
         let mut pose = if kept_plan { self.insn_planned_keep as u64 } else { self.insn_shield_pose as u64 };
         if r.has(ShieldReport::STEP_LIMITED) {
             pose += self.insn_step_bisection as u64;

@@ -631,8 +631,29 @@ mod tests {
     fn the_conversions_are_the_fixed_crates() {
         let reference = |x: f32| if x.is_nan() { I16F16::ZERO } else { I16F16::saturating_from_num(x) };
         let mut values = [
-            0.0f32, -0.0, 1.0, -1.0, 0.5, -0.5, 32767.0, 32768.0, -32768.0, -32769.0, 1e9, -1e9, 127.99998, 128.0,
-            f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 1e-40, -1e-40, f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY, f32::NAN,
+            0.0f32,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5,
+            -0.5,
+            32767.0,
+            32768.0,
+            -32768.0,
+            -32769.0,
+            1e9,
+            -1e9,
+            127.99998,
+            128.0,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            1e-40,
+            -1e-40,
+            f32::MAX,
+            f32::MIN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
         ]
         .to_vec();
         // Half-LSB ties (even and odd neighbours), and the 2^23 edge of ×2^16.

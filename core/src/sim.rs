@@ -304,7 +304,8 @@ pub fn price_slot(
     insn[Stage::Observe.index()] = model.observe(layout == UavLayout::Station);
     insn[Stage::Shield.index()] = priced_shield(model, rec);
     if let Some(six) = &rec.sixdma {
-        let [observe, agent, shield] = model.pose_half(six.command.shield, six.kept_plan(), six.status != InferenceStatus::Planned, mode, storage[UAVS + 1], layout);
+        let [observe, agent, shield] =
+            model.pose_half(six.command.shield, six.kept_plan(), six.status != InferenceStatus::Planned, mode, storage[UAVS + 1], layout);
         insn[Stage::SixDmaObserve.index()] = observe;
         insn[Stage::SixDmaAgent.index()] = agent;
         insn[Stage::SixDmaShield.index()] = shield;

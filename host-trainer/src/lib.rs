@@ -16,7 +16,8 @@
 // `!(x > 0.0)` is deliberate: it is true for NaN, so a NaN setting is refused.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-// Layers, bottom up: slot < scenario < reference < (plots) < evaluate, learn < figures. A
+// Layers, bottom up: slot < scenario < reference < (plots) < evaluate, learn < figures;
+// standing runs the `sixdma` binary and imports none of them. A
 // module imports only layers below its own (`cargo xtask modules` checks the file graph).
 pub mod evaluate;
 #[cfg(feature = "trainer")]
@@ -28,3 +29,4 @@ pub mod plots;
 pub mod reference;
 pub mod scenario;
 pub mod slot;
+pub mod standing;

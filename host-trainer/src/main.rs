@@ -173,6 +173,20 @@ enum Command {
         #[command(subcommand)]
         action: ScenarioCommand,
     },
+    /// Where a run stands, as the README publishes it: every row of its table is one `sixdma
+    /// eval RUN … --json`; writes OUT/standing.json and OUT/STANDING.md and the README's table
+    /// between its markers (about 10 minutes on 2 cores for the main job).
+    Standing {
+        /// The run [default: runs/default].
+        #[arg(default_value = "runs/default")]
+        run: String,
+        /// Where standing.json, STANDING.md and the nominal-at-P scenarios go.
+        #[arg(long, default_value = "results/standing")]
+        out: PathBuf,
+        /// The README whose block is rewritten (nothing else in it changes).
+        #[arg(long, default_value = "README.md")]
+        readme: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -586,6 +600,22 @@ enum ScenarioCommand {
 /// Exit status for malformed input.
 const EXIT_BAD_INPUT: u8 = 2;
 
+/// `sixdma standing`: measure, write OUT/standing.json and OUT/STANDING.md, rewrite the
+/// README's block.
+fn standing(run: &str, out: &std::path::Path, readme: &std::path::Path) -> Result<String, String> {
+    use sixdma_host::standing;
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this binary: {e}"))?;
+    let readme_text = std::fs::read_to_string(readme).map_err(|e| format!("{}: {e}", readme.display()))?;
+    // Fail before ten minutes of evaluation, not after.
+    standing::readme_block_of(&readme_text)?;
+    let st = standing::measure(&exe, run, &out.join("scenarios"), std::path::Path::new("scenarios/default.toml"))?;
+    let json = serde_json::to_string_pretty(&st).map_err(|e| e.to_string())?;
+    std::fs::write(out.join("standing.json"), json + "\n").map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::write(out.join("STANDING.md"), st.markdown()).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::write(readme, standing::with_readme_block(&readme_text, &st)?).map_err(|e| format!("{}: {e}", readme.display()))?;
+    Ok(format!("wrote {0}/standing.json, {0}/STANDING.md and the table in {1}", out.display(), readme.display()))
+}
+
 /// A run's resolved configuration (RUN/config.json).
 fn run_config(run: &std::path::Path) -> Result<sixdma_host::learn::hdrl::TrainConfig, String> {
     let text = std::fs::read_to_string(run.join("config.json")).map_err(|e| format!("cannot read {}/config.json: {e}", run.display()))?;
@@ -695,6 +725,7 @@ fn main() -> ExitCode {
             }),
         Command::Train(args) => train(args),
         Command::Figures { action } => figures(action),
+        Command::Standing { run, out, readme } => standing(run, out, readme),
         Command::Export { run } => (|| {
             let cfg = run_config(run)?;
             let files = sixdma_host::learn::export::export_run(run, cfg.scheme()?, cfg.uav_layout(), cfg.stations_m()?)?;

@@ -120,8 +120,10 @@ fn exported_blobs_match_burn_forward() {
     use sixdma_host::learn::export::{encode_blob, member_words};
     use sixdma_host::learn::nets::EnsembleShape;
     let device = Device::flex();
-    let uav_shape = EnsembleShape { members: 4, inputs: OBS_UAV, hidden1: UAV_ACTOR_HIDDEN, hidden2: UAV_ACTOR_HIDDEN, outputs: 4, head: Head::Tanh };
-    let beam_shape = EnsembleShape { members: 1, inputs: OBS_BEAM, hidden1: ACTOR_HIDDEN, hidden2: ACTOR_HIDDEN, outputs: 32, head: Head::Tanh };
+    let uav_shape =
+        EnsembleShape { members: 4, inputs: OBS_UAV, hidden1: UAV_ACTOR_HIDDEN, hidden2: UAV_ACTOR_HIDDEN, outputs: 4, head: Head::Tanh };
+    let beam_shape =
+        EnsembleShape { members: 1, inputs: OBS_BEAM, hidden1: ACTOR_HIDDEN, hidden2: ACTOR_HIDDEN, outputs: 32, head: Head::Tanh };
     // Trained-looking weights: larger than the initial ones so tanh saturates sometimes.
     let mut uav = Ensemble::init(uav_shape, 3, &device).to_weights(uav_shape);
     uav.values.iter_mut().for_each(|v| v.iter_mut().for_each(|x| *x *= 3.0));

@@ -100,11 +100,16 @@ pub fn hil(args: &[String]) -> Result<(), String> {
         rows.push((numeric.to_string(), sizes.flash_bytes, ram, worst, get("compute_insn")?, get("overruns")?));
         // Fault-free, each numeric has its headroom guard; under faults the budget itself
         // (limits.toml).
-        let slot_key = if faulty { "controller_insn_per_slot_max_faults".to_string() } else { format!("controller_insn_per_slot_max_{numeric}") };
+        let slot_key =
+            if faulty { "controller_insn_per_slot_max_faults".to_string() } else { format!("controller_insn_per_slot_max_{numeric}") };
         let checks = [
             ("flash_bytes", sizes.flash_bytes, limit(&limits, "flash_bytes_max")?),
             ("ram_bytes (static + stack peak)", ram, limit(&limits, "ram_bytes_max")?),
-            (if faulty { "controller_insn_per_slot_max (faults)" } else { "controller_insn_per_slot_max" }, worst, limit(&limits, &slot_key)?),
+            (
+                if faulty { "controller_insn_per_slot_max (faults)" } else { "controller_insn_per_slot_max" },
+                worst,
+                limit(&limits, &slot_key)?,
+            ),
         ];
         for (name, value, max) in checks {
             let verdict = if value <= max { "ok" } else { "OVER" };

@@ -109,8 +109,11 @@ pub fn decide_pose<P: ForwardPass, H: SlotHooks>(
     hooks.exit(Stage::SixDmaShield);
     // The actor runs only where its action is used: a pose the plan decides does not read it.
     hooks.enter(Stage::SixDmaAgent);
-    let inference =
-        if is_planned { Inference { action: [f32::NAN; ACT_SIXDMA], status: InferenceStatus::Planned } } else { ctrl.infer_sixdma(&observation) };
+    let inference = if is_planned {
+        Inference { action: [f32::NAN; ACT_SIXDMA], status: InferenceStatus::Planned }
+    } else {
+        ctrl.infer_sixdma(&observation)
+    };
     hooks.exit(Stage::SixDmaAgent);
     let mut action = inference.action;
     hooks.tap(slot, Tap::SixDmaAction(&mut action));

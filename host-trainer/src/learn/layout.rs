@@ -40,7 +40,14 @@ pub fn layer2_groups(head: BeamHead, layout: UavLayout) -> Vec<GroupSpec> {
     let o = layout.obs_dim();
     vec![
         GroupSpec { members: UAVS, obs_offset: 0, obs_dim: o, act_offset: 0, act_dim: ACT_UAV, actor_hidden: Some(UAV_ACTOR_HIDDEN) },
-        GroupSpec { members: 1, obs_offset: UAVS * o, obs_dim: OBS_BEAM, act_offset: UAVS * ACT_UAV, act_dim: head.outputs(), actor_hidden: None },
+        GroupSpec {
+            members: 1,
+            obs_offset: UAVS * o,
+            obs_dim: OBS_BEAM,
+            act_offset: UAVS * ACT_UAV,
+            act_dim: head.outputs(),
+            actor_hidden: None,
+        },
     ]
 }
 
