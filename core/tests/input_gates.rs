@@ -85,6 +85,29 @@ fn after_a_lost_slot_the_gate_widens_by_it_and_a_fix_beyond_is_disputed() {
     assert_eq!(st.disputed_position_m(0), None);
 }
 
+/// F12 (docs/campaigns.md): the first slot a state sees may not be slot 0 (its first frames
+/// lost on the link, or a restart). A fix farther from the nominal start than the UAV could
+/// have flown since the mission began is no first estimate: the UAV is held at its start, and
+/// the next fix near it is used. A fix the slots since the start allow is taken as it is.
+#[test]
+fn a_first_fix_farther_from_the_start_than_the_mission_allows_is_held() {
+    let s = Scenario::paper_default();
+    let p0 = s.uav_start_m[0];
+    let east = |m: f32| Vec3::new(m, 0.0, 0.0);
+    let mut st = ControllerState::new();
+    let (t, used) = slot(&s, &mut st, 1, p0 + east(500.0));
+    assert_eq!((t[0], used), (TelemetryStatus::Held, p0));
+    assert!(t[1..].iter().all(|x| *x == TelemetryStatus::Fresh), "the other UAVs are untouched");
+    let near = p0 + east(10.0);
+    let (t, used) = slot(&s, &mut st, 2, near);
+    assert_eq!((t[0], used), (TelemetryStatus::Fresh, near));
+    // Thirty slots into the mission the UAV may be far along its route: the fix is taken.
+    let mut late = ControllerState::new();
+    let along = p0 + east(telemetry_gate_m(&s.limits, 30) - 1.0);
+    let (t, used) = slot(&s, &mut late, 30, along);
+    assert_eq!((t[0], used), (TelemetryStatus::Fresh, along));
+}
+
 #[test]
 fn a_disputed_fix_hovers_until_a_fix_agrees_with_the_position_it_displaced() {
     // F1 (docs/campaigns.md): a fix 500 m off, held for 8 slots. Refused while the gate is

@@ -63,6 +63,19 @@ pub(super) fn resolve_telemetry(s: &Scenario, state: &ControllerState, input: &S
             (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = resolve_uav(s, &joined, &input.uav[m], m, true);
             continue;
         }
+        // No history at all (the first slot this state sees: after boot, or after its first
+        // frames were lost on the link): the UAV is within the gate, widened by the slots since
+        // the mission began, of its nominal start. A fix beyond that is impossible, and taking
+        // it as the first estimate would fly the UAV on it; it is held at its start instead
+        // (campaign finding F12, docs/campaigns.md).
+        if state.last_slot.is_none() {
+            let fix = &input.uav[m];
+            let gate_m = telemetry_gate_m(&s.limits, input.slot.min(u32::MAX as usize) as u32);
+            if fix.age_slots == 0 && finite3(&fix.position_m) && (fix.position_m - s.uav_start_m[m]).norm_squared() > gate_m * gate_m {
+                (r.position_m[m], r.status[m], r.blind[m]) = (s.uav_start_m[m], TelemetryStatus::Held, MAX_DEAD_RECKONING_SLOTS + 1);
+                continue;
+            }
+        }
         (r.position_m[m], r.status[m], r.blind[m], r.other_m[m]) = if skipped > 0 {
             resolve_after_gap(s, state, &input.uav[m], m, skipped)
         } else {
