@@ -110,7 +110,7 @@ pub struct CostModel {
     /// 6DMA shield: proposal, blocking test, clamps, the rod projection and its step
     /// bisection, the two admissibility tests (each the normal alone: 3 f32 `sincosf`), and
     /// the chosen move's half-way pose (one more projection, normal and point test; F4).
-    /// Measured 4 560 on QEMU with the half-way test.
+    /// Measured up to 5 411 on QEMU (`cargo xtask hil --replay-campaign 24:3 --presence`, Q16.16).
     pub insn_shield_pose: u32,
     /// A 6DMA decision that keeps the mission plan's pose (QEMU: 3 760 to 10 720 instructions).
     pub insn_planned_keep: u32,
@@ -171,7 +171,7 @@ impl CostModel {
         insn_sensing_serve: 1_000,
         insn_head_search: 23_500,
         insn_head_probe: 9_800,
-        insn_shield_pose: 5_000,
+        insn_shield_pose: 6_000,
         insn_planned_keep: 11_000,
         insn_step_bisection: 5_800,
         insn_pose_bisection: 9_000,
