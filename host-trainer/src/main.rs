@@ -229,7 +229,8 @@ struct TrainArgs {
     /// Episodes at full exploration noise [default: 60 % of --episodes, the paper's 600/1000].
     #[arg(long)]
     explore_episodes: Option<u64>,
-    /// Hidden width of both hidden layers of every actor (the core is built for 64).
+    /// Hidden width of both hidden layers of the beam and 6DMA actors (the core is built for
+    /// 64); the UAV actors' width is the core's `UAV_ACTOR_HIDDEN` (32).
     #[arg(long, default_value_t = 64)]
     actor_hidden: usize,
     /// Hidden width of both hidden layers of every critic.
@@ -401,7 +402,11 @@ fn train(args: &TrainArgs) -> Result<String, String> {
             l.critic_hidden = args.critic_hidden;
         }
         if args.actor_hidden != sixdma_core::scenario::ACTOR_HIDDEN {
-            eprintln!("warning: actors of width {} cannot be exported to this core build (64)", args.actor_hidden);
+            eprintln!(
+                "warning: beam and 6DMA actors of width {} cannot be exported to this core build ({})",
+                args.actor_hidden,
+                sixdma_core::scenario::ACTOR_HIDDEN
+            );
         }
         let dir = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-seed{}", scheme_name(scheme), args.seed)));
         if dir.join("checkpoint.bin").exists() {

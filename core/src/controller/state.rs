@@ -108,8 +108,7 @@ impl ControllerState {
         #[cfg(feature = "uav-stations")]
         {
             let capability = crate::slot::pose_sensing_capability(s, &s.rest_pose);
-            let stations = Some((crate::slot::mission_stations_key(s), crate::slot::mission_stations(s)));
-            Self { pose_capability: Some((s.rest_pose, capability)), stations, ..Self::with_pose_command(s.rest_pose) }
+            Self { pose_capability: Some((s.rest_pose, capability)), stations: keyed_stations(s), ..Self::with_pose_command(s.rest_pose) }
         }
         #[cfg(not(feature = "uav-stations"))]
         Self::with_pose_command(s.rest_pose)
@@ -122,7 +121,7 @@ impl ControllerState {
     #[cfg(all(feature = "uav-stations", feature = "structured-beam-head"))]
     pub fn plan_mission<P: ForwardPass>(&mut self, s: &Scenario, ctrl: &Controller<'_, P>) {
         self.pose_plan = ctrl.plan_mission(s);
-        self.stations = Some((crate::slot::mission_stations_key(s), crate::slot::mission_stations(s)));
+        self.stations = keyed_stations(s);
     }
     /// The mission's hover stations for `s`: the ones set with the mission when they were set
     /// for these fields of `s`, else assigned now (the same values either way).
@@ -147,6 +146,13 @@ impl ControllerState {
     pub fn disputed_position_m(&self, m: usize) -> Option<Vec3> {
         self.other_m.get(m).copied().flatten()
     }
+}
+
+/// The mission's stations for `s` with the key of the fields they come from
+/// (`ControllerState::stations`).
+#[cfg(feature = "uav-stations")]
+fn keyed_stations(s: &Scenario) -> Option<(u64, Option<[Vec3; UAVS]>)> {
+    Some((crate::slot::mission_stations_key(s), crate::slot::mission_stations(s)))
 }
 
 /// Most poses the surface may be at when the encoder is unexplained ([`pose_hypotheses`]).
